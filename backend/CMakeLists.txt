@@ -1,1 +1,6 @@
-# backend module
+# Server-side SLAM back-end: no gRPC or protobuf here.
+add_library(adit_backend
+  map_builder.cc
+  map_snapshot.cc
+)
+target_link_libraries(adit_backend PUBLIC adit_core Ceres::ceres absl::status absl::strings)

@@ -23,7 +23,10 @@ struct Submap {
   GridGeometry grid_geometry;          // in the submap frame
   std::vector<uint8_t> grid_cells;     // OccupancyGrid::ToBytes() encoding, row-major
   PointCloud2 points;                  // scan end points in the submap frame
-  std::vector<TimedPose2> scan_poses;  // submap_from_scan for each scan, with its timestamp
+  // submap_from_scan of each scan that belongs to this submap, in scan order, with its
+  // timestamp. Every scan belongs to exactly one submap (even if the front-end also inserted
+  // it into the next submap's grid), so concatenating them gives the per-scan trajectory.
+  std::vector<TimedPose2> scan_poses;
   // Pose of this submap in the previous submap's frame (the sequential constraint) and its
   // covariance; for index 0 the pose in the robot's odometry frame.
   Pose2 previous_from_this;

@@ -6,7 +6,7 @@ packages=(
   build-essential cmake ninja-build ccache pkg-config
   libceres-dev libsuitesparse-dev libeigen3-dev libgoogle-glog-dev
   libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler libabsl-dev
-  libsqlite3-dev zlib1g-dev libpng-dev libcli11-dev
+  libsqlite3-dev zlib1g-dev libpng-dev libcli11-dev nlohmann-json3-dev
   libgtest-dev libgmock-dev
 )
 missing=()

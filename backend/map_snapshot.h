@@ -1,0 +1,57 @@
+// An immutable view of the server's map: every submap, its optimised pose in the map frame,
+// and the constraints with their type and status. The graph worker publishes a new snapshot
+// after each update; readers (map, trajectory and graph queries) hold a shared_ptr to one and
+// never wait for an optimisation.
+// Thread-safety: immutable once published; share freely.
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "core/ids.h"
+#include "core/pose2.h"
+#include "core/submap.h"
+
+namespace adit::backend {
+
+enum class ConstraintType { kSequential = 0, kLoopClosure = 1, kInterRobot = 2, kPrior = 3 };
+enum class ConstraintStatus { kActive = 0, kRejected = 1, kCandidate = 2 };
+
+const char* ToString(ConstraintType type);
+const char* ToString(ConstraintStatus status);
+
+// A relative-pose constraint: measured pose of `to` in the frame of `from` (g2o's Z_ij).
+struct Constraint {
+  core::ConstraintId id;
+  core::SubmapId from;
+  core::SubmapId to;
+  core::Pose2 from_to;
+  Eigen::Matrix3d information = Eigen::Matrix3d::Identity();
+  ConstraintType type = ConstraintType::kSequential;
+  ConstraintStatus status = ConstraintStatus::kActive;
+};
+
+struct UpdateStats {
+  double last_update_s = 0;     // wall time of the last AddSubmap (matching + optimisation)
+  double last_optimize_s = 0;   // of which the optimiser
+  int last_iterations = 0;
+  double final_chi2 = 0;        // Σ eᵀΩe over active constraints after the last update
+};
+
+struct MapSnapshot {
+  uint64_t version = 0;  // increases with every published update
+  std::map<core::SubmapId, core::Pose2> submap_poses;  // map_from_submap
+  std::map<core::SubmapId, std::shared_ptr<const core::Submap>> submaps;
+  std::vector<Constraint> constraints;
+  UpdateStats stats;
+};
+
+// Per-scan trajectory of one robot: map_from_scan = map_from_submap * submap_from_scan,
+// in scan order. Each scan belongs to exactly one submap's `scan_poses` (core/submap.h).
+std::vector<core::TimedPose2> ScanTrajectory(const MapSnapshot& snapshot, int32_t robot);
+
+}  // namespace adit::backend
