@@ -1,5 +1,6 @@
 # Server-side SLAM back-end: no gRPC or protobuf here.
 add_library(adit_backend
+  global_map.cc
   map_builder.cc
   map_snapshot.cc
 )

@@ -1,0 +1,111 @@
+#include "backend/global_map.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "absl/strings/str_cat.h"
+
+namespace adit::backend {
+
+namespace {
+
+struct Box {
+  Eigen::Vector2d lo = Eigen::Vector2d::Constant(std::numeric_limits<double>::infinity());
+  Eigen::Vector2d hi = Eigen::Vector2d::Constant(-std::numeric_limits<double>::infinity());
+  void Add(const Eigen::Vector2d& p) { lo = lo.cwiseMin(p); hi = hi.cwiseMax(p); }
+  bool Empty() const { return !(lo.x() <= hi.x() && lo.y() <= hi.y()); }
+};
+
+Box SubmapBoxInMap(const core::Pose2& map_from_submap, const core::GridGeometry& g) {
+  Box box;
+  const Eigen::Vector2d size(g.width * g.resolution_m, g.height * g.resolution_m);
+  for (int cx = 0; cx <= 1; ++cx)
+    for (int cy = 0; cy <= 1; ++cy)
+      box.Add(map_from_submap * (g.origin_m + Eigen::Vector2d(cx * size.x(), cy * size.y())));
+  return box;
+}
+
+}  // namespace
+
+absl::StatusOr<core::OccupancyGrid> AssembleGlobalMap(const MapSnapshot& snapshot,
+                                                      const GlobalMapOptions& options) {
+  if (!(options.resolution_m > 0) || !std::isfinite(options.resolution_m)) {
+    return absl::InvalidArgumentError("resolution_m must be positive");
+  }
+  struct Item {
+    core::Pose2 map_from_submap;
+    const core::Submap* submap;
+  };
+  std::vector<Item> items;
+  Box all;
+  for (const auto& [id, submap] : snapshot.submaps) {
+    if (options.robot >= 0 && id.robot != options.robot) continue;
+    const auto pose = snapshot.submap_poses.find(id);
+    if (pose == snapshot.submap_poses.end()) continue;
+    const core::GridGeometry& g = submap->grid_geometry;
+    if (g.width <= 0 || g.height <= 0) continue;
+    if (submap->grid_cells.size() != size_t(g.width) * size_t(g.height)) continue;
+    items.push_back({pose->second, submap.get()});
+    const Box b = SubmapBoxInMap(pose->second, g);
+    all.Add(b.lo);
+    all.Add(b.hi);
+  }
+  core::OccupancyGridOptions grid_options;
+  grid_options.resolution_m = options.resolution_m;
+  grid_options.min_log_odds = -50;
+  grid_options.max_log_odds = 50;
+  if (options.region_min_m && options.region_max_m) {
+    all.lo = options.region_min_m->cwiseMax(all.lo);
+    all.hi = options.region_max_m->cwiseMin(all.hi);
+  }
+  if (items.empty() || all.Empty()) return core::OccupancyGrid(grid_options);
+
+  core::GridGeometry geometry;
+  geometry.resolution_m = options.resolution_m;
+  geometry.origin_m = (all.lo / options.resolution_m).array().floor().matrix() * options.resolution_m;
+  geometry.width = int(std::ceil((all.hi.x() - geometry.origin_m.x()) / options.resolution_m)) + 1;
+  geometry.height = int(std::ceil((all.hi.y() - geometry.origin_m.y()) / options.resolution_m)) + 1;
+  if (int64_t(geometry.width) * geometry.height > options.max_cells) {
+    return absl::ResourceExhaustedError(absl::StrCat("global map of ", geometry.width, "x",
+                                                     geometry.height, " cells exceeds the limit of ",
+                                                     options.max_cells, " cells"));
+  }
+  core::OccupancyGrid map(grid_options, geometry);
+  std::vector<float> sum(size_t(geometry.width) * geometry.height, 0.f);
+  std::vector<uint8_t> known(sum.size(), 0);
+
+  for (const Item& item : items) {
+    const core::GridGeometry& g = item.submap->grid_geometry;
+    const Box b = SubmapBoxInMap(item.map_from_submap, g);
+    const core::Pose2 submap_from_map = item.map_from_submap.inverse();
+    const Eigen::Matrix2d r = submap_from_map.rotation();
+    const Eigen::Vector2d t = submap_from_map.translation();
+    const Eigen::Array2i lo = map.CellOf(b.lo), hi = map.CellOf(b.hi);
+    const int x0 = std::max(0, lo.x()), x1 = std::min(geometry.width - 1, hi.x());
+    const int y0 = std::max(0, lo.y()), y1 = std::min(geometry.height - 1, hi.y());
+    for (int y = y0; y <= y1; ++y) {
+      for (int x = x0; x <= x1; ++x) {
+        // Nearest submap cell under this map cell's centre.
+        const Eigen::Vector2d p = r * map.CellCenter(x, y) + t;
+        const Eigen::Vector2d c = (p - g.origin_m) / g.resolution_m;
+        const int sx = int(std::floor(c.x())), sy = int(std::floor(c.y()));
+        if (sx < 0 || sy < 0 || sx >= g.width || sy >= g.height) continue;
+        const uint8_t byte = item.submap->grid_cells[size_t(sy) * g.width + sx];
+        if (byte == 0) continue;
+        const double prob = std::clamp(core::OccupancyGrid::ByteToProbability(byte), 0.02, 0.98);
+        const size_t i = size_t(y) * geometry.width + x;
+        sum[i] += float(std::log(prob / (1 - prob)));
+        known[i] = 1;
+      }
+    }
+  }
+  for (int y = 0; y < geometry.height; ++y)
+    for (int x = 0; x < geometry.width; ++x) {
+      const size_t i = size_t(y) * geometry.width + x;
+      if (known[i]) map.SetLogOdds(x, y, std::clamp(sum[i], -50.f, 50.f));
+    }
+  return map;
+}
+
+}  // namespace adit::backend

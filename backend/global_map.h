@@ -1,0 +1,29 @@
+// Assembles the global occupancy map from the submap grids at their optimised poses
+// (DESIGN.md data flow step 5). Each submap's cells are resampled into the map frame and
+// fused as a sum of log-odds, so evidence from overlapping submaps (and robots) adds up.
+// Thread-safety: pure function of an immutable snapshot; safe from any thread.
+#pragma once
+
+#include <optional>
+
+#include <Eigen/Core>
+
+#include "absl/status/statusor.h"
+#include "backend/map_snapshot.h"
+#include "core/occupancy_grid.h"
+
+namespace adit::backend {
+
+struct GlobalMapOptions {
+  double resolution_m = 0.05;
+  // Optional region of interest in the map frame: [min, max] corners. Empty = everything.
+  std::optional<Eigen::Vector2d> region_min_m;
+  std::optional<Eigen::Vector2d> region_max_m;
+  int robot = -1;                     // -1: all robots; else only this robot's submaps
+  int64_t max_cells = 64LL << 20;     // refuse to build larger maps (ResourceExhausted)
+};
+
+absl::StatusOr<core::OccupancyGrid> AssembleGlobalMap(const MapSnapshot& snapshot,
+                                                      const GlobalMapOptions& options = {});
+
+}  // namespace adit::backend
