@@ -1,0 +1,81 @@
+// Conversion between adit.v1 protobuf messages and the core / backend types, validating at the
+// edge (DESIGN.md: "the server converts protobuf to backend types at its edge, validating as it
+// converts"). Every FromProto refuses non-finite numbers, out-of-range sizes and inconsistent
+// fields with InvalidArgument whose message starts with the offending field's path, e.g.
+// "submap.covariance: not symmetric positive-definite" or
+// "submap.grid.cells: 1000 bytes for a 40x30 grid".
+// Thread-safety: pure functions.
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "adit/v1/common.pb.h"
+#include "adit/v1/map_service.pb.h"
+#include "backend/map_snapshot.h"
+#include "core/occupancy_grid.h"
+#include "core/pose2.h"
+#include "core/submap.h"
+
+namespace adit::proto_convert {
+
+// Limits on what a client may upload. The defaults keep one submap well under the server's
+// default maximum receive message size (32 MiB): 4 Mi cells (4 MiB) + 1 Mi points (8 MiB) +
+// 100k scan poses (~3.5 MiB).
+struct SubmapLimits {
+  double min_resolution_m = 0.001;  // grid resolution must be in [min, max]
+  double max_resolution_m = 10.0;
+  int64_t max_grid_cells = int64_t{4} << 20;   // width * height (e.g. 2048 x 2048)
+  int64_t max_points = int64_t{1} << 20;       // points_xy holds 2 floats per point
+  int64_t max_scan_poses = 100000;
+  int max_robot_name_length = 64;
+};
+
+// Robot names: non-empty, at most `max_length` characters of [A-Za-z0-9_.-].
+// `field` names the field in the error ("submap.robot", "robot", ...).
+absl::Status ValidateRobotName(const std::string& name, const std::string& field,
+                               int max_length = 64);
+
+// --- Pose2 / TimedPose2 ---------------------------------------------------------------------
+void ToProto(const core::Pose2& pose, adit::v1::Pose2* out);
+void ToProto(const core::TimedPose2& pose, adit::v1::TimedPose2* out);
+// InvalidArgument "<field>.x_m: not finite" etc.
+absl::StatusOr<core::Pose2> FromProto(const adit::v1::Pose2& in, const std::string& field);
+absl::StatusOr<core::TimedPose2> FromProto(const adit::v1::TimedPose2& in,
+                                           const std::string& field);
+
+// --- Matrix3 (row-major, 9 values) -----------------------------------------------------------
+void ToProto(const Eigen::Matrix3d& m, adit::v1::Matrix3* out);
+// Checks 9 finite values; with `require_spd` also symmetric positive-definite.
+absl::StatusOr<Eigen::Matrix3d> FromProto(const adit::v1::Matrix3& in, const std::string& field,
+                                          bool require_spd);
+
+// --- Grid geometry and grids -----------------------------------------------------------------
+void ToProto(const core::GridGeometry& geometry, adit::v1::GridGeometry* out);
+// Finite origin, resolution in [limits.min_resolution_m, limits.max_resolution_m], width and
+// height > 0 with width * height <= limits.max_grid_cells.
+absl::StatusOr<core::GridGeometry> FromProto(const adit::v1::GridGeometry& in,
+                                             const std::string& field,
+                                             const SubmapLimits& limits);
+// The Grid message (geometry + OccupancyGrid::ToBytes() cells).
+void ToProto(const core::OccupancyGrid& grid, adit::v1::Grid* out);
+absl::StatusOr<core::OccupancyGrid> FromProto(const adit::v1::Grid& in, const std::string& field,
+                                              const SubmapLimits& limits,
+                                              const core::OccupancyGridOptions& options = {});
+
+// --- Submap ----------------------------------------------------------------------------------
+void ToProto(const core::Submap& submap, const std::string& robot_name, adit::v1::Submap* out);
+// Validates everything (see the file comment). The result's id.robot is 0: the server assigns
+// the dense robot id; the robot's name is in.robot().
+absl::StatusOr<core::Submap> FromProto(const adit::v1::Submap& in, const SubmapLimits& limits);
+
+// --- Constraints -----------------------------------------------------------------------------
+adit::v1::ConstraintType ToProto(backend::ConstraintType type);
+adit::v1::ConstraintStatus ToProto(backend::ConstraintStatus status);
+// `from_robot` / `to_robot` are the names of constraint.from.robot / constraint.to.robot.
+void ToProto(const backend::Constraint& constraint, const std::string& from_robot,
+             const std::string& to_robot, adit::v1::GraphConstraint* out);
+
+}  // namespace adit::proto_convert
