@@ -1,7 +1,10 @@
 # Server-side SLAM back-end: no gRPC or protobuf here.
 add_library(adit_backend
-  global_map.cc
+  ceres_optimizer.cc
+  chordal_initializer.cc
+  graph_optimize.cc
   map_builder.cc
   map_snapshot.cc
+  pose_graph.cc
 )
 target_link_libraries(adit_backend PUBLIC adit_core Ceres::ceres absl::status absl::strings)

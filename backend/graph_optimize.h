@@ -1,0 +1,62 @@
+// Batch pose-graph optimisation of a file or an in-memory graph: load → initial guess (chordal
+// relaxation by default, or spanning-tree odometry, or the file's vertices) → Ceres solve →
+// statistics. Used by `adit graph optimize` and bench/posegraph_bench.
+// χ² values are g2o's: Σ eᵀΩe over the constraints, Ω as stored, no robust loss applied.
+// Thread-safety: pure functions.
+#pragma once
+
+#include <string>
+
+#include "absl/status/statusor.h"
+#include "backend/optimizer.h"
+#include "backend/pose_graph.h"
+#include "core/g2o_io.h"
+
+namespace adit::backend {
+
+enum class InitMethod { kChordal, kOdometry, kGiven };
+enum class RobustMode { kNone, kHuber, kCauchy, kLazy };
+
+absl::StatusOr<InitMethod> ParseInitMethod(const std::string& name);  // chordal|odometry|given
+absl::StatusOr<RobustMode> ParseRobustMode(const std::string& name);  // none|huber|cauchy|lazy
+const char* ToString(InitMethod method);
+const char* ToString(RobustMode mode);
+
+struct GraphOptimizeOptions {
+  InitMethod init = InitMethod::kChordal;
+  RobustMode robust = RobustMode::kNone;
+  double robust_scale = 1.0;  // in standard deviations of the whitened residual
+  SolveOptions solve;
+  core::PoseGraphFormat format = core::PoseGraphFormat::kAuto;
+
+  GraphOptimizeOptions() {
+    solve.max_iterations = 100;
+    solve.function_tolerance = 1e-7;
+  }
+};
+
+struct GraphOptimizeResult {
+  int vertices = 0;
+  int edges = 0;
+  InitMethod init = InitMethod::kChordal;
+  double given_chi2 = -1;    // χ² at the file's vertices, −1 when it has none (for every node)
+  double initial_chi2 = 0;   // χ² at the initial guess the solver starts from
+  double final_chi2 = 0;
+  int iterations = 0;
+  bool converged = false;
+  std::string solver_message;
+  double seconds_read = 0;
+  double seconds_init = 0;
+  double seconds_solve = 0;
+  double seconds_total = 0;
+  PoseGraph graph;           // with the optimised poses
+};
+
+// Initial guess in place. kGiven: FailedPrecondition unless every node has a pose.
+absl::Status InitializeGraph(InitMethod method, PoseGraph* graph);
+
+absl::StatusOr<GraphOptimizeResult> OptimizeGraph(PoseGraph graph, const GraphOptimizeOptions& options);
+absl::StatusOr<GraphOptimizeResult> OptimizeGraphFile(const std::string& path,
+                                                      const GraphOptimizeOptions& options);
+
+}  // namespace adit::backend

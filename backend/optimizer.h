@@ -1,0 +1,75 @@
+// A small pose-graph optimiser interface (slam_toolbox's solver plugin shape): nodes with
+// initial poses, relative-pose constraints that can be added and removed between solves, fixed
+// nodes, solve with options, read poses and a summary. The objective is g2o's
+// Σ ρ_k(‖U_k e_k‖²), e = t2v(Z⁻¹·(X_i⁻¹·X_j)), U_k the upper Cholesky factor of Ω_k, ρ_k the
+// constraint's robust loss (identity by default). The gauge of every connected component that
+// has no fixed node is fixed at its first (smallest-id) node.
+// Thread-safety: none; one owner thread.
+#pragma once
+
+#include <map>
+#include <string>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "backend/map_snapshot.h"
+#include "core/ids.h"
+#include "core/pose2.h"
+
+namespace adit::backend {
+
+// Robust loss on the whitened residual; `scale` is in standard deviations (the residual is
+// already scaled by the constraint's information), so a scale of ~1-3 suits any information.
+struct RobustLoss {
+  enum class Kind { kNone, kHuber, kCauchy };
+  Kind kind = Kind::kNone;
+  double scale = 1.0;
+};
+
+struct SolveOptions {
+  int max_iterations = 50;
+  // Stop when the relative decrease of the cost in one step is below this.
+  double function_tolerance = 1e-8;
+  double gradient_tolerance = 1e-10;
+  double parameter_tolerance = 1e-10;
+  // Levenberg-Marquardt's initial trust-region radius: large = Gauss-Newton-like first steps
+  // (right from a good initial guess), small = cautious.
+  double initial_trust_region_radius = 1e12;
+  int num_threads = 2;
+  double max_time_s = 1e9;
+};
+
+struct SolveSummary {
+  double initial_chi2 = 0;   // Σ eᵀΩe (no robust loss) before the solve
+  double final_chi2 = 0;     // and after
+  int iterations = 0;        // successful + unsuccessful LM steps
+  double seconds = 0;        // wall time of Solve
+  bool converged = false;
+  std::string message;
+};
+
+class Optimizer {
+ public:
+  virtual ~Optimizer() = default;
+
+  // Adds node `id` with initial pose, or resets the estimate of an existing one.
+  virtual void SetPose(const core::SubmapId& id, const core::Pose2& map_from_node) = 0;
+  // NotFound for unknown nodes.
+  virtual absl::Status SetFixed(const core::SubmapId& id, bool fixed) = 0;
+  // Both endpoints must have been added (NotFound otherwise); AlreadyExists for a used id;
+  // InvalidArgument when the information is not SPD or the loss scale is not positive.
+  virtual absl::Status AddConstraint(const Constraint& constraint, const RobustLoss& loss = {}) = 0;
+  virtual absl::Status RemoveConstraint(const core::ConstraintId& id) = 0;
+  virtual bool HasConstraint(const core::ConstraintId& id) const = 0;
+
+  virtual absl::StatusOr<SolveSummary> Solve(const SolveOptions& options = {}) = 0;
+
+  virtual absl::StatusOr<core::Pose2> Pose(const core::SubmapId& id) const = 0;
+  virtual std::map<core::SubmapId, core::Pose2> Poses() const = 0;
+  // Σ eᵀΩe (no robust loss) over all constraints at the current estimate.
+  virtual double Chi2() const = 0;
+  virtual int num_nodes() const = 0;
+  virtual int num_constraints() const = 0;
+};
+
+}  // namespace adit::backend
