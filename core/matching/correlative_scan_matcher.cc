@@ -1,0 +1,238 @@
+#include "core/matching/correlative_scan_matcher.h"
+
+#include <algorithm>
+#include <cmath>
+#include <functional>
+
+namespace adit::core {
+
+namespace {
+
+uint8_t Quantise(uint16_t value) {
+  const float p = CellValueToProbability(value);
+  return uint8_t(std::lround((p - kMinProbability) / (kMaxProbability - kMinProbability) * 255.f));
+}
+
+}  // namespace
+
+FastCorrelativeScanMatcher::FastCorrelativeScanMatcher(int branch_and_bound_depth)
+    : depth_(std::max(1, branch_and_bound_depth)) {}
+
+FastCorrelativeScanMatcher::FastCorrelativeScanMatcher(const ProbabilityGrid& grid,
+                                                       int branch_and_bound_depth)
+    : FastCorrelativeScanMatcher(branch_and_bound_depth) {
+  Rebuild(grid);
+}
+
+void FastCorrelativeScanMatcher::Rebuild(const ProbabilityGrid& grid) {
+  geometry_ = grid.geometry();
+  levels_.resize(size_t(depth_));
+  candidate_pool_.resize(size_t(depth_) + 1);
+  const int w = grid.width(), h = grid.height();
+  // Level 0: the quantised grid.
+  uint8_t table[1 << 15];
+  for (int v = 0; v <= kMaxCellValue; ++v) table[v] = Quantise(uint16_t(v));
+  Level& l0 = levels_[0];
+  l0.offset = 0;
+  l0.width = w;
+  l0.height = h;
+  l0.cells.resize(size_t(w) * size_t(h));
+  const std::vector<uint16_t>& src = grid.cells();
+  for (size_t i = 0; i < l0.cells.size(); ++i) l0.cells[i] = table[src[i] & kMaxCellValue];
+  // Level k from level k-1: max over the 2x2 blocks of sub-blocks, s = 2^(k-1) apart.
+  for (int k = 1; k < depth_; ++k) {
+    const Level& prev = levels_[size_t(k - 1)];
+    Level& cur = levels_[size_t(k)];
+    const int s = 1 << (k - 1);
+    cur.offset = (1 << k) - 1;
+    cur.width = w + cur.offset;
+    cur.height = h + cur.offset;
+    cur.cells.resize(size_t(cur.width) * size_t(cur.height));
+    // Horizontal pass into a temporary stored in cur, then vertical in place would alias;
+    // do both in one pass over four lookups (bounds-checked via prev.at).
+    for (int y = 0; y < cur.height; ++y) {
+      const int iy = y - cur.offset;
+      uint8_t* out = cur.cells.data() + size_t(y) * size_t(cur.width);
+      for (int x = 0; x < cur.width; ++x) {
+        const int ix = x - cur.offset;
+        out[x] = std::max(std::max(prev.at(ix, iy), prev.at(ix + s, iy)),
+                          std::max(prev.at(ix, iy + s), prev.at(ix + s, iy + s)));
+      }
+    }
+  }
+}
+
+FastCorrelativeScanMatcher::SearchParams FastCorrelativeScanMatcher::MakeSearchParams(
+    const PointCloud2& points, const CorrelativeSearchWindow& window) const {
+  SearchParams sp;
+  double max_range = 0;
+  for (const Point2& p : points) max_range = std::max(max_range, double(p.norm()));
+  const double res = geometry_.resolution_m;
+  double step = window.angular_step_rad;
+  if (!(step > 0)) {
+    step = max_range > res ? std::acos(1.0 - res * res / (2.0 * max_range * max_range)) : 0.1;
+  }
+  const int half = window.angular_window_rad > 0
+                       ? int(std::ceil(window.angular_window_rad / step))
+                       : 0;
+  sp.num_angles = 2 * half + 1;
+  sp.angle_step = step;
+  sp.linear_cells = std::max(0, int(std::ceil(window.linear_window_m / res - 1e-9)));
+  return sp;
+}
+
+void FastCorrelativeScanMatcher::DiscretiseScans(const Pose2& initial, const PointCloud2& points,
+                                                 const SearchParams& sp) {
+  points_per_angle_ = points.size();
+  discrete_.resize(size_t(sp.num_angles) * points.size());
+  const double inv_res = 1.0 / geometry_.resolution_m;
+  const double ox = (initial.x() - geometry_.origin_m.x()) * inv_res;
+  const double oy = (initial.y() - geometry_.origin_m.y()) * inv_res;
+  const int half = sp.num_angles / 2;
+  for (int a = 0; a < sp.num_angles; ++a) {
+    const double theta = initial.theta() + double(a - half) * sp.angle_step;
+    const double c = std::cos(theta) * inv_res, s = std::sin(theta) * inv_res;
+    Eigen::Array2i* out = discrete_.data() + size_t(a) * points.size();
+    for (size_t i = 0; i < points.size(); ++i) {
+      const double px = points[i].x(), py = points[i].y();
+      out[i] = Eigen::Array2i(int(std::floor(ox + c * px - s * py)),
+                              int(std::floor(oy + s * px + c * py)));
+    }
+  }
+}
+
+int64_t FastCorrelativeScanMatcher::ScoreAt(int level, int angle_index, int x, int y) const {
+  const Level& l = levels_[size_t(level)];
+  const Eigen::Array2i* pts = discrete_.data() + size_t(angle_index) * points_per_angle_;
+  int64_t sum = 0;
+  const int dx = x + l.offset, dy = y + l.offset;
+  const uint8_t* cells = l.cells.data();
+  for (size_t i = 0; i < points_per_angle_; ++i) {
+    const int cx = pts[i].x() + dx, cy = pts[i].y() + dy;
+    if (unsigned(cx) < unsigned(l.width) && unsigned(cy) < unsigned(l.height)) {
+      sum += cells[size_t(cy) * size_t(l.width) + size_t(cx)];
+    }
+  }
+  return sum;
+}
+
+void FastCorrelativeScanMatcher::ScoreCandidates(int level,
+                                                 std::vector<Candidate>* candidates) const {
+  for (Candidate& c : *candidates) c.score = ScoreAt(level, c.angle_index, c.x, c.y);
+  std::sort(candidates->begin(), candidates->end(),
+            [](const Candidate& a, const Candidate& b) { return a.score > b.score; });
+}
+
+FastCorrelativeScanMatcher::Candidate FastCorrelativeScanMatcher::BranchAndBound(
+    int level, std::vector<Candidate>* candidates, int64_t min_score, const SearchParams& sp,
+    int64_t* evaluated) {
+  if (level == 0) return candidates->front();
+  Candidate best;
+  best.score = min_score;
+  const int half = 1 << (level - 1);
+  std::vector<Candidate>& children = candidate_pool_[size_t(level - 1)];
+  for (size_t i = 0; i < candidates->size(); ++i) {
+    const Candidate parent = (*candidates)[i];
+    if (parent.score <= best.score) break;
+    children.clear();
+    for (int dx : {0, half}) {
+      if (parent.x + dx > sp.linear_cells) break;
+      for (int dy : {0, half}) {
+        if (parent.y + dy > sp.linear_cells) break;
+        children.push_back(Candidate{parent.angle_index, parent.x + dx, parent.y + dy, 0});
+      }
+    }
+    ScoreCandidates(level - 1, &children);
+    *evaluated += int64_t(children.size());
+    const Candidate c = BranchAndBound(level - 1, &children, best.score, sp, evaluated);
+    if (c.score > best.score) best = c;
+  }
+  return best;
+}
+
+bool FastCorrelativeScanMatcher::Finish(const Pose2& initial, const SearchParams& sp,
+                                        const Candidate& best, int64_t min_score_q, size_t n,
+                                        CorrelativeMatch* result) const {
+  if (best.score <= min_score_q) return false;
+  const double res = geometry_.resolution_m;
+  const int half = sp.num_angles / 2;
+  result->pose = Pose2(initial.x() + best.x * res, initial.y() + best.y * res,
+                       initial.theta() + double(best.angle_index - half) * sp.angle_step);
+  result->score = QuantisedToProbability(double(best.score) / double(n));
+  return true;
+}
+
+namespace {
+int64_t MinScoreQuantised(double min_score, size_t n) {
+  const double q = (min_score - kMinProbability) / (kMaxProbability - kMinProbability) * 255.0;
+  return int64_t(std::floor(std::max(-1.0, q) * double(n)));
+}
+}  // namespace
+
+bool FastCorrelativeScanMatcher::Match(const Pose2& initial, const PointCloud2& points,
+                                       const CorrelativeSearchWindow& window, double min_score,
+                                       CorrelativeMatch* result) {
+  if (!built() || points.empty()) return false;
+  const SearchParams sp = MakeSearchParams(points, window);
+  DiscretiseScans(initial, points, sp);
+  const int top = depth_ - 1;
+  const int step = 1 << top;
+  std::vector<Candidate>& candidates = candidate_pool_[size_t(depth_)];
+  candidates.clear();
+  for (int a = 0; a < sp.num_angles; ++a) {
+    for (int x = -sp.linear_cells; x <= sp.linear_cells; x += step) {
+      for (int y = -sp.linear_cells; y <= sp.linear_cells; y += step) {
+        candidates.push_back(Candidate{a, x, y, 0});
+      }
+    }
+  }
+  ScoreCandidates(top, &candidates);
+  int64_t evaluated = int64_t(candidates.size());
+  const int64_t min_q = MinScoreQuantised(min_score, points.size());
+  Candidate best;
+  best.score = min_q;
+  if (top == 0) {
+    if (!candidates.empty() && candidates.front().score > min_q) best = candidates.front();
+  } else {
+    best = BranchAndBound(top, &candidates, min_q, sp, &evaluated);
+  }
+  result->evaluated = evaluated;
+  return Finish(initial, sp, best, min_q, points.size(), result);
+}
+
+bool FastCorrelativeScanMatcher::MatchBruteForce(const Pose2& initial, const PointCloud2& points,
+                                                 const CorrelativeSearchWindow& window,
+                                                 double min_score, CorrelativeMatch* result) {
+  if (!built() || points.empty()) return false;
+  const SearchParams sp = MakeSearchParams(points, window);
+  DiscretiseScans(initial, points, sp);
+  const int64_t min_q = MinScoreQuantised(min_score, points.size());
+  Candidate best;
+  best.score = min_q;
+  int64_t evaluated = 0;
+  for (int a = 0; a < sp.num_angles; ++a) {
+    for (int x = -sp.linear_cells; x <= sp.linear_cells; ++x) {
+      for (int y = -sp.linear_cells; y <= sp.linear_cells; ++y) {
+        const int64_t s = ScoreAt(0, a, x, y);
+        ++evaluated;
+        if (s > best.score) best = Candidate{a, x, y, s};
+      }
+    }
+  }
+  result->evaluated = evaluated;
+  return Finish(initial, sp, best, min_q, points.size(), result);
+}
+
+double FastCorrelativeScanMatcher::ScorePose(const Pose2& pose, const PointCloud2& points) const {
+  if (!built() || points.empty()) return 0;
+  const double inv_res = 1.0 / geometry_.resolution_m;
+  const Level& l = levels_[0];
+  int64_t sum = 0;
+  for (const Point2& p : points) {
+    const Eigen::Vector2d w = (pose * p.cast<double>() - geometry_.origin_m) * inv_res;
+    sum += l.at(int(std::floor(w.x())), int(std::floor(w.y())));
+  }
+  return QuantisedToProbability(double(sum) / double(points.size()));
+}
+
+}  // namespace adit::core

@@ -1,0 +1,107 @@
+// Multi-resolution correlative scan matcher with branch-and-bound (Olson 2009, "Real-time
+// correlative scan matching"; Hess et al. 2016, "Real-time loop closure in 2D LIDAR SLAM" §V:
+// Cartographer's FastCorrelativeScanMatcher2D). A stack of precomputed grids holds, at level h,
+// the maximum probability over the 2^h x 2^h block of cells starting at each cell; a candidate
+// at level h covering 2^h x 2^h translations is scored with that grid, which bounds the score of
+// every pose below it, so whole blocks of the search window are pruned without changing the
+// result: the best pose is the same as a brute-force search over the same discretisation
+// (translations on the grid's cells, angles in steps of about one cell at the farthest point).
+// The search window (linear and angular) is chosen per call, so one class serves small
+// real-time windows (around an odometry prediction) and large loop-closure windows.
+// Score = mean probability of the points' cells (in [kMinProbability, kMaxProbability]).
+// Thread-safety: construction/Rebuild and Match use scratch buffers: one thread at a time.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "core/laser_scan.h"
+#include "core/matching/probability_grid.h"
+#include "core/pose2.h"
+
+namespace adit::core {
+
+struct CorrelativeSearchWindow {
+  double linear_window_m = 0.3;     // search x, y within ± this of the initial pose
+  double angular_window_rad = 0.35;  // and theta within ± this
+  // Angular step; 0 = automatic: the angle that moves the farthest point by one cell.
+  double angular_step_rad = 0;
+};
+
+struct CorrelativeMatch {
+  Pose2 pose;              // grid_from_scan of the best candidate
+  double score = 0;        // mean probability of the points at `pose`
+  int64_t evaluated = 0;   // candidates scored (all levels), for profiling
+};
+
+class FastCorrelativeScanMatcher {
+ public:
+  // `branch_and_bound_depth` >= 1 levels (1 = exhaustive search at full resolution).
+  explicit FastCorrelativeScanMatcher(int branch_and_bound_depth = 5);
+  FastCorrelativeScanMatcher(const ProbabilityGrid& grid, int branch_and_bound_depth);
+
+  // Recomputes the grid stack from `grid` (reusing memory). The matcher keeps no reference.
+  void Rebuild(const ProbabilityGrid& grid);
+  bool built() const { return !levels_.empty(); }
+  int depth() const { return depth_; }
+  const GridGeometry& geometry() const { return geometry_; }
+
+  // Best pose within `window` around `initial` (grid_from_scan) with score > min_score;
+  // false when there is none (or no points).
+  bool Match(const Pose2& initial, const PointCloud2& points,
+             const CorrelativeSearchWindow& window, double min_score, CorrelativeMatch* result);
+  // Exhaustive search over the same discretisation (tests and profiling).
+  bool MatchBruteForce(const Pose2& initial, const PointCloud2& points,
+                       const CorrelativeSearchWindow& window, double min_score,
+                       CorrelativeMatch* result);
+
+  // Score of one pose at full resolution (mean probability of the points' cells).
+  double ScorePose(const Pose2& grid_from_scan, const PointCloud2& points) const;
+
+ private:
+  struct Candidate {
+    int angle_index = 0;
+    int x = 0, y = 0;  // offsets in cells
+    int64_t score = 0;  // sum of quantised probabilities
+  };
+  struct Level {
+    int offset = 0;  // cells added on the low side (2^h - 1)
+    int width = 0, height = 0;
+    std::vector<uint8_t> cells;
+    uint8_t at(int ix, int iy) const {  // fine-grid cell coordinates
+      const int x = ix + offset, y = iy + offset;
+      if (x < 0 || y < 0 || x >= width || y >= height) return 0;
+      return cells[size_t(y) * size_t(width) + size_t(x)];
+    }
+  };
+  struct SearchParams {
+    int num_angles = 0;  // angles = initial + (i - num_angles/2) * step, i in [0, num_angles)
+    double angle_step = 0;
+    int linear_cells = 0;
+  };
+
+  SearchParams MakeSearchParams(const PointCloud2& points,
+                                const CorrelativeSearchWindow& window) const;
+  void DiscretiseScans(const Pose2& initial, const PointCloud2& points, const SearchParams& sp);
+  int64_t ScoreAt(int level, int angle_index, int x, int y) const;
+  void ScoreCandidates(int level, std::vector<Candidate>* candidates) const;
+  Candidate BranchAndBound(int level, std::vector<Candidate>* candidates, int64_t min_score,
+                           const SearchParams& sp, int64_t* evaluated);
+  bool Finish(const Pose2& initial, const SearchParams& sp, const Candidate& best,
+              int64_t min_score_q, size_t n, CorrelativeMatch* result) const;
+
+  int depth_;
+  GridGeometry geometry_;
+  std::vector<Level> levels_;
+  // Scratch: the discretised points (fine cell coordinates) per angle, contiguous.
+  std::vector<Eigen::Array2i> discrete_;
+  size_t points_per_angle_ = 0;
+  std::vector<std::vector<Candidate>> candidate_pool_;
+};
+
+// Quantisation of probabilities used by the grid stack: 0 = kMinProbability, 255 = max.
+inline double QuantisedToProbability(double q) {
+  return kMinProbability + (kMaxProbability - kMinProbability) * q / 255.0;
+}
+
+}  // namespace adit::core
