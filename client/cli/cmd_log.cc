@@ -1,0 +1,98 @@
+// `adit log odometry LOG --out FILE`: reads a CARMEN log (core/carmen_reader.h) and writes the
+// raw-odometry per-scan trajectory (the logged laser pose of every front-laser scan, with the
+// scan's own timestamp), the baseline for `adit eval relations`. Prints one JSON object with
+// what the reader found (scans, odometry readings, warnings, max range, beams, field of view).
+#include <iostream>
+#include <numbers>
+#include <string>
+
+#include "absl/strings/match.h"
+#include "absl/strings/str_cat.h"
+#include "client/cli/cli.h"
+#include "core/carmen_reader.h"
+#include "core/trajectory_io.h"
+
+namespace adit::cli {
+namespace {
+
+constexpr double kRadToDeg = 180.0 / std::numbers::pi;
+
+struct LogOdometryFlags {
+  std::string log;
+  std::string out;
+  bool strict = false;
+  double max_range_m = 0;
+};
+
+absl::Status RunLogOdometry(const LogOdometryFlags& flags) {
+  core::CarmenReaderOptions options;
+  options.strict = flags.strict;
+  options.max_range_m = flags.max_range_m;
+  absl::StatusOr<core::CarmenLog> log = core::ReadCarmenLog(flags.log, options);
+  if (!log.ok()) return log.status();
+  for (const std::string& w : log->stats.warnings) std::cerr << "warning: " << w << "\n";
+  if (log->stats.malformed > int64_t(log->stats.warnings.size())) {
+    std::cerr << "warning: " << log->stats.malformed - int64_t(log->stats.warnings.size())
+              << " more malformed lines\n";
+  }
+  if (log->scans.empty()) {
+    return absl::InvalidArgumentError(absl::StrCat(flags.log, ": no front-laser scans (FLASER/ROBOTLASER1)"));
+  }
+  std::vector<core::TimedPose2> trajectory;
+  trajectory.reserve(log->scans.size());
+  for (const core::LaserScan& s : log->scans) trajectory.push_back({s.time_s, s.laser_pose});
+  if (!flags.out.empty()) {
+    const bool tum = absl::EndsWith(flags.out, ".tum") || absl::EndsWith(flags.out, ".tum.gz");
+    absl::Status written = tum ? core::WriteTrajectoryTum(flags.out, trajectory)
+                               : core::WriteTrajectoryText(flags.out, trajectory);
+    if (!written.ok()) return written;
+  }
+  const core::LaserScan& first = log->scans.front();
+  const size_t n = first.ranges_m.size();
+  const size_t steps = n % 2 == 0 ? n : (n > 1 ? n - 1 : 1);
+  int64_t backwards = 0;
+  for (size_t i = 1; i < log->scans.size(); ++i) backwards += log->scans[i].time_s < log->scans[i - 1].time_s;
+
+  nlohmann::json out;
+  out["log"] = flags.log;
+  if (!flags.out.empty()) out["out"] = flags.out;
+  out["scans"] = log->scans.size();
+  out["rear_scans"] = log->rear_scans.size();
+  out["odometry"] = log->odometry.size();
+  out["params"] = log->params.size();
+  out["warnings"] = log->stats.malformed;
+  out["warning_messages"] = log->stats.warnings;
+  out["unknown_messages"] = log->stats.unknown_types;
+  out["max_range_m"] = first.max_range_m;
+  out["max_range_inferred"] = log->inferred_max_range_m > 0;
+  out["beams"] = n;
+  out["angle_min_deg"] = first.angle_min_rad * kRadToDeg;
+  out["angle_increment_deg"] = first.angle_increment_rad * kRadToDeg;
+  out["fov_deg"] = first.angle_increment_rad * double(steps) * kRadToDeg;
+  out["timestamps_backwards"] = backwards;
+  out["base_from_laser"] = {first.base_from_laser.x(), first.base_from_laser.y(),
+                            first.base_from_laser.theta()};
+  out["first_time_s"] = log->scans.front().time_s;
+  out["last_time_s"] = log->scans.back().time_s;
+  PrintJsonResult(out);
+  return absl::OkStatus();
+}
+
+ADIT_CLI_COMMAND([](CLI::App& root) {
+  CLI::App* log = Subcommand(root, "log", "Inspect and convert robot logs");
+  CLI::App* cmd = log->add_subcommand(
+      "odometry",
+      "Write the raw-odometry per-scan trajectory of a CARMEN log (laser pose of each scan)");
+  auto flags = std::make_shared<LogOdometryFlags>();
+  cmd->add_option("log", flags->log, "CARMEN log (.clf/.log, plain or .gz)")->required();
+  cmd->add_option("--out", flags->out,
+                  "trajectory file: 'timestamp x y theta' per scan (TUM when it ends in .tum)");
+  cmd->add_flag("--strict", flags->strict, "fail on the first malformed line instead of skipping it");
+  cmd->add_option("--max-range", flags->max_range_m,
+                  "laser max range in m (readings at/above are no-returns); default: message, "
+                  "PARAM, or inferred from the log");
+  SetRunner(cmd, [flags]() { return RunLogOdometry(*flags); });
+});
+
+}  // namespace
+}  // namespace adit::cli

@@ -1,0 +1,145 @@
+#include "core/relations.h"
+
+#include <algorithm>
+#include <charconv>
+#include <cmath>
+#include <numbers>
+#include <sstream>
+
+#include "absl/strings/str_cat.h"
+#include "core/line_reader.h"
+
+namespace adit::core {
+namespace {
+
+bool ParseFinite(std::string_view s, double* out) {
+  if (!s.empty() && s.front() == '+') s.remove_prefix(1);
+  const char* end = s.data() + s.size();
+  auto [ptr, ec] = std::from_chars(s.data(), end, *out);
+  return ec == std::errc() && ptr == end && std::isfinite(*out);
+}
+
+std::vector<std::string_view> Split(std::string_view line) {
+  std::vector<std::string_view> out;
+  size_t i = 0;
+  while (i < line.size()) {
+    while (i < line.size() && (line[i] == ' ' || line[i] == '\t' || line[i] == '\r')) ++i;
+    if (i >= line.size()) break;
+    size_t j = i;
+    while (j < line.size() && line[j] != ' ' && line[j] != '\t' && line[j] != '\r') ++j;
+    out.push_back(line.substr(i, j - i));
+    i = j;
+  }
+  return out;
+}
+
+// Two-pass mean / population standard deviation (exact enough for squared errors too).
+struct Accumulator {
+  std::vector<double> values;
+  double max = 0;
+  void Add(double v) {
+    values.push_back(v);
+    max = std::max(max, v);
+  }
+  int64_t n() const { return int64_t(values.size()); }
+  double Mean() const {
+    if (values.empty()) return 0.0;
+    double sum = 0;
+    for (double v : values) sum += v;
+    return sum / double(values.size());
+  }
+  double Std() const {
+    if (values.empty()) return 0.0;
+    const double m = Mean();
+    double sum = 0;
+    for (double v : values) sum += (v - m) * (v - m);
+    return std::sqrt(sum / double(values.size()));
+  }
+};
+
+}  // namespace
+
+absl::StatusOr<std::vector<Relation>> ReadRelations(const std::string& path) {
+  auto reader = LineReader::Open(path);
+  if (!reader.ok()) return reader.status();
+  std::vector<Relation> relations;
+  std::string_view line;
+  while ((*reader)->Next(&line)) {
+    const auto tok = Split(line);
+    if (tok.empty() || tok[0].front() == '#') continue;
+    if (tok.size() != 8) {
+      return (*reader)->Error(absl::StrCat("relation: expected 8 numbers, got ", tok.size()));
+    }
+    double v[8];
+    for (int i = 0; i < 8; ++i) {
+      if (!ParseFinite(tok[i], &v[i])) {
+        return (*reader)->Error(absl::StrCat("relation: field ", i + 1, " '", std::string(tok[i]),
+                                             "' is not a finite number"));
+      }
+    }
+    relations.push_back(Relation{v[0], v[1], Pose2(v[2], v[3], v[7])});
+  }
+  if (!(*reader)->status().ok()) return (*reader)->status();
+  return relations;
+}
+
+RelationsResult EvaluateRelations(const std::vector<TimedPose2>& trajectory,
+                                  const std::vector<Relation>& relations,
+                                  const RelationsOptions& options) {
+  // Index sorted by time (the trajectory itself is left as it is).
+  std::vector<size_t> order(trajectory.size());
+  for (size_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) {
+    return trajectory[a].time_s < trajectory[b].time_s;
+  });
+  auto find = [&](double t) -> const Pose2* {
+    auto it = std::lower_bound(order.begin(), order.end(), t, [&](size_t i, double value) {
+      return trajectory[i].time_s < value;
+    });
+    const Pose2* best = nullptr;
+    double best_dt = options.time_tolerance_s;
+    for (auto c : {it, it == order.begin() ? order.end() : it - 1}) {
+      if (c == order.end()) continue;
+      const double dt = std::abs(trajectory[*c].time_s - t);
+      if (dt <= best_dt) {
+        best_dt = dt;
+        best = &trajectory[*c].pose;
+      }
+    }
+    return best;
+  };
+
+  Accumulator trans, trans2, rot, rot2;
+  RelationsResult result;
+  constexpr double kRadToDeg = 180.0 / std::numbers::pi;
+  for (const Relation& r : relations) {
+    const Pose2* p1 = find(r.t1_s);
+    const Pose2* p2 = find(r.t2_s);
+    if (p1 == nullptr || p2 == nullptr) {
+      ++result.missing;
+      continue;
+    }
+    const Pose2 delta = p1->inverse() * *p2;
+    const Pose2 error = r.delta.inverse() * delta;
+    const double t = error.translation().norm();
+    const double a = std::abs(NormalizeAngle(error.theta())) * kRadToDeg;
+    trans.Add(t);
+    trans2.Add(t * t);
+    rot.Add(a);
+    rot2.Add(a * a);
+  }
+  result.pairs = trans.n();
+  result.trans_mean_m = trans.Mean();
+  result.trans_std_m = trans.Std();
+  result.trans2_mean_m2 = trans2.Mean();
+  result.trans2_std_m2 = trans2.Std();
+  result.rot_mean_deg = rot.Mean();
+  result.rot_std_deg = rot.Std();
+  result.rot2_mean_deg2 = rot2.Mean();
+  result.rot2_std_deg2 = rot2.Std();
+  result.trans_max_m = trans.max;
+  result.rot_max_deg = rot.max;
+  return result;
+}
+
+}  // namespace adit::core

@@ -1,0 +1,140 @@
+#include "core/trajectory_io.h"
+
+#include <charconv>
+#include <cmath>
+#include <cstdio>
+
+#include "absl/strings/str_cat.h"
+#include "core/line_reader.h"
+
+namespace adit::core {
+namespace {
+
+bool ParseFinite(std::string_view s, double* out) {
+  if (!s.empty() && s.front() == '+') s.remove_prefix(1);
+  const char* end = s.data() + s.size();
+  auto [ptr, ec] = std::from_chars(s.data(), end, *out);
+  return ec == std::errc() && ptr == end && std::isfinite(*out);
+}
+
+std::vector<std::string_view> Split(std::string_view line) {
+  std::vector<std::string_view> out;
+  size_t i = 0;
+  while (i < line.size()) {
+    while (i < line.size() && (line[i] == ' ' || line[i] == '\t' || line[i] == '\r')) ++i;
+    if (i >= line.size()) break;
+    size_t j = i;
+    while (j < line.size() && line[j] != ' ' && line[j] != '\t' && line[j] != '\r') ++j;
+    out.push_back(line.substr(i, j - i));
+    i = j;
+  }
+  return out;
+}
+
+void AppendNumber(std::string* out, double v) {
+  char buf[32];
+  const int n = std::snprintf(buf, sizeof(buf), "%.17g", v);
+  out->append(buf, size_t(n));
+}
+
+// fields = 0: detect from the first data line (4 or 8).
+absl::StatusOr<std::vector<TimedPose2>> ReadColumns(const std::string& path, size_t fields) {
+  auto reader = LineReader::Open(path);
+  if (!reader.ok()) return reader.status();
+  std::vector<TimedPose2> out;
+  std::string_view line;
+  while ((*reader)->Next(&line)) {
+    const auto tok = Split(line);
+    if (tok.empty() || tok[0].front() == '#') continue;
+    if (fields == 0) {
+      if (tok.size() != 4 && tok.size() != 8) {
+        return (*reader)->Error(absl::StrCat(
+            "trajectory: expected 4 fields (timestamp x y theta) or 8 (TUM), got ", tok.size()));
+      }
+      fields = tok.size();
+    }
+    if (tok.size() != fields) {
+      return (*reader)->Error(absl::StrCat("trajectory: expected ", fields, " fields, got ", tok.size()));
+    }
+    double v[8];
+    for (size_t i = 0; i < fields; ++i) {
+      if (!ParseFinite(tok[i], &v[i])) {
+        return (*reader)->Error(absl::StrCat("trajectory: field ", i + 1, " '", std::string(tok[i]),
+                                             "' is not a finite number"));
+      }
+    }
+    TimedPose2 p;
+    p.time_s = v[0];
+    if (fields == 4) {
+      p.pose = Pose2(v[1], v[2], v[3]);
+    } else {
+      const double qx = v[4], qy = v[5], qz = v[6], qw = v[7];
+      const double norm = std::sqrt(qx * qx + qy * qy + qz * qz + qw * qw);
+      if (norm < 1e-9) return (*reader)->Error("trajectory: zero quaternion");
+      const double yaw = std::atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz));
+      p.pose = Pose2(v[1], v[2], yaw);
+    }
+    out.push_back(p);
+  }
+  if (!(*reader)->status().ok()) return (*reader)->status();
+  return out;
+}
+
+}  // namespace
+
+std::string FormatTrajectoryText(const std::vector<TimedPose2>& trajectory) {
+  std::string out;
+  out.reserve(trajectory.size() * 80);
+  for (const TimedPose2& p : trajectory) {
+    AppendNumber(&out, p.time_s);
+    out += ' ';
+    AppendNumber(&out, p.pose.x());
+    out += ' ';
+    AppendNumber(&out, p.pose.y());
+    out += ' ';
+    AppendNumber(&out, p.pose.theta());
+    out += '\n';
+  }
+  return out;
+}
+
+std::string FormatTrajectoryTum(const std::vector<TimedPose2>& trajectory) {
+  std::string out;
+  out.reserve(trajectory.size() * 140);
+  for (const TimedPose2& p : trajectory) {
+    const double half = 0.5 * p.pose.theta();
+    AppendNumber(&out, p.time_s);
+    out += ' ';
+    AppendNumber(&out, p.pose.x());
+    out += ' ';
+    AppendNumber(&out, p.pose.y());
+    out += " 0 0 0 ";
+    AppendNumber(&out, std::sin(half));
+    out += ' ';
+    AppendNumber(&out, std::cos(half));
+    out += '\n';
+  }
+  return out;
+}
+
+absl::Status WriteTrajectoryText(const std::string& path, const std::vector<TimedPose2>& trajectory) {
+  return WriteFileAtomically(path, FormatTrajectoryText(trajectory));
+}
+
+absl::Status WriteTrajectoryTum(const std::string& path, const std::vector<TimedPose2>& trajectory) {
+  return WriteFileAtomically(path, FormatTrajectoryTum(trajectory));
+}
+
+absl::StatusOr<std::vector<TimedPose2>> ReadTrajectoryText(const std::string& path) {
+  return ReadColumns(path, 4);
+}
+
+absl::StatusOr<std::vector<TimedPose2>> ReadTrajectoryTum(const std::string& path) {
+  return ReadColumns(path, 8);
+}
+
+absl::StatusOr<std::vector<TimedPose2>> ReadTrajectory(const std::string& path) {
+  return ReadColumns(path, 0);
+}
+
+}  // namespace adit::core
