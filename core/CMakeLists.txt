@@ -1,9 +1,14 @@
 add_library(adit_core
+  carmen_reader.cc
   covariance.cc
+  g2o_io.cc
   line_reader.cc
   laser_scan.cc
+  map_io.cc
   occupancy_grid.cc
   pose2.cc
+  relations.cc
+  trajectory_io.cc
 )
 target_include_directories(adit_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(adit_core PUBLIC Eigen3::Eigen absl::status absl::statusor absl::strings PRIVATE ZLIB::ZLIB PNG::PNG)

@@ -1,0 +1,7 @@
+adit_add_test(core_pose2_test SOURCES pose2_test.cc LIBS adit_core)
+adit_add_test(core_occupancy_grid_test SOURCES occupancy_grid_test.cc LIBS adit_core)
+adit_add_test(core_carmen_reader_test SOURCES carmen_reader_test.cc LIBS adit_core)
+adit_add_test(core_relations_test SOURCES relations_test.cc LIBS adit_core)
+adit_add_test(core_trajectory_io_test SOURCES trajectory_io_test.cc LIBS adit_core)
+adit_add_test(core_map_io_test SOURCES map_io_test.cc LIBS adit_core)
+adit_add_test(core_g2o_io_test SOURCES g2o_io_test.cc LIBS adit_core)
