@@ -1,0 +1,71 @@
+// A 2-D simulated world: a fine boolean occupancy raster (default 1 cm cells) built from simple
+// shapes (segments, rectangles, circles) or from an occupancy image, with exact ray casting
+// (grid traversal of Amanatides & Woo 1987: the distance to the first occupied cell's boundary).
+// Seed of the simulator (DESIGN.md "sim/").
+// Thread-safety: build from one thread; const ray casting from many.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "absl/status/statusor.h"
+
+namespace adit::sim {
+
+class World {
+ public:
+  // A world covering [min, max] (metres) with cells of `resolution_m`; everything free.
+  World(const Eigen::Vector2d& min_m, const Eigen::Vector2d& max_m, double resolution_m = 0.01);
+
+  // From an 8-bit image (row 0 = top, as images are stored): pixels darker than
+  // `occupied_below` are occupied. The image's bottom-left corner is at `origin_m`.
+  static absl::StatusOr<World> FromImage(const std::vector<uint8_t>& pixels, int width, int height,
+                                         double resolution_m, const Eigen::Vector2d& origin_m,
+                                         uint8_t occupied_below = 128);
+
+  // Shapes are rasterised with the given wall thickness (at least one cell).
+  void AddSegment(const Eigen::Vector2d& a_m, const Eigen::Vector2d& b_m, double thickness_m = 0.05);
+  void AddRectangleOutline(const Eigen::Vector2d& min_m, const Eigen::Vector2d& max_m,
+                           double thickness_m = 0.05);
+  void AddFilledRectangle(const Eigen::Vector2d& min_m, const Eigen::Vector2d& max_m);
+  void AddFilledCircle(const Eigen::Vector2d& center_m, double radius_m);
+
+  bool IsOccupied(const Eigen::Vector2d& p_m) const;
+  // Distance along the ray from `origin` in direction `angle_rad` to the first occupied cell,
+  // or max_range_m when there is none within it (or the ray leaves the world).
+  double CastRay(const Eigen::Vector2d& origin_m, double angle_rad, double max_range_m) const;
+
+  double resolution_m() const { return resolution_m_; }
+  const Eigen::Vector2d& min_m() const { return origin_m_; }
+  Eigen::Vector2d max_m() const {
+    return origin_m_ + resolution_m_ * Eigen::Vector2d(width_, height_);
+  }
+
+ private:
+  bool Cell(int ix, int iy) const {
+    return ix >= 0 && iy >= 0 && ix < width_ && iy < height_ &&
+           cells_[size_t(iy) * size_t(width_) + size_t(ix)] != 0;
+  }
+  void Set(int ix, int iy) {
+    if (ix >= 0 && iy >= 0 && ix < width_ && iy < height_) {
+      cells_[size_t(iy) * size_t(width_) + size_t(ix)] = 1;
+    }
+  }
+
+  Eigen::Vector2d origin_m_;
+  double resolution_m_;
+  int width_ = 0, height_ = 0;
+  std::vector<uint8_t> cells_;
+};
+
+// Built-in worlds for tests.
+// A closed corridor along x: length × width (inner), walls 5 cm, centred at the origin.
+World MakeCorridorWorld(double length_m = 30.0, double width_m = 2.0);
+// A rectangular loop of corridors around a solid block (outer size × inner block), with a few
+// pillars and boxes so that every place is distinguishable; the centre line is a loop of
+// about 2·(w + h) metres.
+World MakeLoopWorld();
+
+}  // namespace adit::sim
