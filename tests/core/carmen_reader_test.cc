@@ -25,7 +25,11 @@ std::string WriteTemp(const std::string& name, const std::string& contents) {
 
 std::string Ranges(int n, double value) {
   std::string s;
-  for (int i = 0; i < n; ++i) s += " " + std::to_string(value);
+  const std::string one = std::to_string(value);
+  for (int i = 0; i < n; ++i) {
+    s.push_back(' ');
+    s.append(one);
+  }
   return s;
 }
 
