@@ -292,7 +292,9 @@ absl::StatusOr<SolveSummary> CeresOptimizer::Solve(const SolveOptions& options) 
   }
   ceres::Solver::Options o;
   o.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
-  o.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
+  o.sparse_linear_algebra_library_type = options.sparse_library == SolveOptions::SparseLibrary::kEigen
+                                            ? ceres::EIGEN_SPARSE
+                                            : ceres::SUITE_SPARSE;
   o.minimizer_type = ceres::TRUST_REGION;
   o.trust_region_strategy_type = ceres::LEVENBERG_MARQUARDT;
   o.initial_trust_region_radius = options.initial_trust_region_radius;

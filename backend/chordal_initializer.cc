@@ -1,7 +1,9 @@
 #include "backend/chordal_initializer.h"
 
 #include <cmath>
+#include <algorithm>
 #include <deque>
+#include <numeric>
 #include <vector>
 
 #include <Eigen/Dense>
@@ -35,45 +37,123 @@ struct Indexing {
   std::vector<Edge> edges;             // active constraints with both endpoints present
 };
 
+int FindRoot(std::vector<int>& parent, int i) {
+  while (parent[i] != i) {
+    parent[i] = parent[parent[i]];
+    i = parent[i];
+  }
+  return i;
+}
+
 Indexing MakeIndexing(PoseGraph* graph) {
   Indexing ix;
-  std::map<core::SubmapId, int> index;
+  std::vector<core::SubmapId> ids;
+  ids.reserve(graph->nodes.size());
+  ix.nodes.reserve(graph->nodes.size());
   for (auto& [id, node] : graph->nodes) {
-    index.emplace(id, static_cast<int>(ix.nodes.size()));
+    ids.push_back(id);
     ix.nodes.push_back(&node);
   }
-  ix.unknown.assign(ix.nodes.size(), 0);
-  for (const std::vector<core::SubmapId>& component : graph->ConnectedComponents()) {
-    bool anchored = false;
-    for (const core::SubmapId& id : component) {
-      PoseGraphNode& node = graph->nodes.at(id);
-      if (node.fixed && node.has_pose) {
-        ix.unknown[index.at(id)] = -1;
-        anchored = true;
-      }
+  auto index_of = [&ids](const core::SubmapId& id) {
+    const auto it = std::lower_bound(ids.begin(), ids.end(), id);
+    return (it != ids.end() && *it == id) ? static_cast<int>(it - ids.begin()) : -1;
+  };
+  const int num_nodes = static_cast<int>(ids.size());
+  std::vector<int> parent(num_nodes);
+  std::iota(parent.begin(), parent.end(), 0);
+  ix.edges.reserve(graph->constraints.size());
+  for (const Constraint& c : graph->constraints) {
+    if (c.status != ConstraintStatus::kActive) continue;
+    const int a = index_of(c.from), b = index_of(c.to);
+    if (a < 0 || b < 0 || a == b) continue;
+    ix.edges.push_back({a, b, &c});
+    const int ra = FindRoot(parent, a), rb = FindRoot(parent, b);
+    if (ra != rb) parent[std::max(ra, rb)] = std::min(ra, rb);  // root = smallest id
+  }
+  // Anchors: fixed nodes with a pose; else the component's smallest id (its root).
+  std::vector<char> root_anchored(num_nodes, 0);
+  ix.unknown.assign(num_nodes, 0);
+  for (int i = 0; i < num_nodes; ++i) {
+    if (ix.nodes[i]->fixed && ix.nodes[i]->has_pose) {
+      ix.unknown[i] = -1;
+      root_anchored[FindRoot(parent, i)] = 1;
     }
-    if (!anchored) {
-      PoseGraphNode& first = graph->nodes.at(component.front());
-      if (!first.has_pose) first.pose = core::Pose2();
-      first.has_pose = true;
-      ix.unknown[index.at(component.front())] = -1;
+  }
+  for (int i = 0; i < num_nodes; ++i) {
+    if (FindRoot(parent, i) == i && !root_anchored[i]) {
+      PoseGraphNode* first = ix.nodes[i];
+      if (!first->has_pose) first->pose = core::Pose2();
+      first->has_pose = true;
+      ix.unknown[i] = -1;
     }
   }
   for (int& u : ix.unknown) u = (u == -1) ? -1 : ix.num_unknown++;
-  for (const Constraint& c : graph->constraints) {
-    if (c.status != ConstraintStatus::kActive) continue;
-    const auto a = index.find(c.from), b = index.find(c.to);
-    if (a == index.end() || b == index.end()) continue;
-    ix.edges.push_back({a->second, b->second, &c});
-  }
   return ix;
 }
 
-// Accumulates the normal equations of residuals J_a x_a + J_b x_b − c weighted by P, over 2-vector
-// unknowns; anchored endpoints (unknown index −1) move to the right-hand side with value x_known.
+// Fill-reducing ordering of a matrix made of 2×2 blocks: AMD on the block graph, expanded
+// (4× fewer entries for AMD than the scalar pattern, and blocks stay together).
+struct BlockAmdOrdering {
+  using PermutationType = Eigen::PermutationMatrix<Eigen::Dynamic, Eigen::Dynamic, int>;
+  template <typename MatrixType>
+  void operator()(const MatrixType& mat, PermutationType& perm) {
+    const int n = static_cast<int>(mat.rows()) / 2;
+    std::vector<Eigen::Triplet<double>> triplets;
+    triplets.reserve(mat.nonZeros() / 4 + n);
+    for (int k = 0; k < mat.outerSize(); k += 2) {
+      for (typename MatrixType::InnerIterator it(mat, k); it; ++it) {
+        if (it.index() % 2 == 0) triplets.emplace_back(static_cast<int>(it.index()) / 2, k / 2, 1.0);
+      }
+    }
+    Eigen::SparseMatrix<double> blocks(n, n);
+    blocks.setFromTriplets(triplets.begin(), triplets.end());
+    PermutationType block_perm;
+    Eigen::AMDOrdering<int>()(blocks, block_perm);
+    perm.resize(2 * n);
+    for (int i = 0; i < n; ++i) {
+      perm.indices()(2 * i) = 2 * block_perm.indices()(i);
+      perm.indices()(2 * i + 1) = 2 * block_perm.indices()(i) + 1;
+    }
+  }
+};
+
+// Normal equations over 2-vector unknowns with a fixed block pattern (from the graph's edges),
+// filled in place: residuals J_a x_a + J_b x_b − c weighted by P; anchored endpoints (unknown
+// index −1) move to the right-hand side with their known value.
 class NormalEquations {
  public:
-  explicit NormalEquations(int num_unknown) : b_(Eigen::VectorXd::Zero(2 * num_unknown)), n_(num_unknown) {}
+  NormalEquations(const Indexing& ix) : n_(ix.num_unknown) {
+    // Lower-triangle block pattern: for block column c, rows r ≥ c.
+    std::vector<std::vector<int>> rows(n_);
+    for (int u = 0; u < n_; ++u) rows[u].push_back(u);
+    for (const Indexing::Edge& e : ix.edges) {
+      const int ua = ix.unknown[e.a], ub = ix.unknown[e.b];
+      if (ua < 0 || ub < 0) continue;
+      rows[std::min(ua, ub)].push_back(std::max(ua, ub));
+    }
+    std::vector<Eigen::Triplet<double>> triplets;
+    for (int c = 0; c < n_; ++c) {
+      std::sort(rows[c].begin(), rows[c].end());
+      rows[c].erase(std::unique(rows[c].begin(), rows[c].end()), rows[c].end());
+      for (int r : rows[c]) {
+        for (int j = 0; j < 2; ++j) {
+          for (int i = 0; i < 2; ++i) {
+            if (r == c && i < j) continue;  // lower triangle of the diagonal block
+            triplets.emplace_back(2 * r + i, 2 * c + j, 0.0);
+          }
+        }
+      }
+    }
+    a_.resize(2 * n_, 2 * n_);
+    a_.setFromTriplets(triplets.begin(), triplets.end());
+    a_.makeCompressed();
+    b_ = Eigen::VectorXd::Zero(2 * n_);
+  }
+
+  void Reset() {
+    std::fill(a_.valuePtr(), a_.valuePtr() + a_.nonZeros(), 0.0);
+    b_.setZero();
+  }
 
   void Add(int ua, int ub, const Mat2& ja, const Mat2& jb, const Mat2& p, const Vec2& c,
            const Vec2& xa_known, const Vec2& xb_known) {
@@ -89,28 +169,37 @@ class NormalEquations {
       b_.segment<2>(2 * ub) += jb.transpose() * p * rhs_c;
     }
     if (ua >= 0 && ub >= 0) {
-      const Mat2 ab = ja.transpose() * p * jb;
-      AddBlock(ua, ub, ab);
-      AddBlock(ub, ua, ab.transpose());
+      const Mat2 ab = ja.transpose() * p * jb;  // block (ua, ub)
+      if (ua > ub) {
+        AddBlock(ua, ub, ab);
+      } else {
+        AddBlock(ub, ua, ab.transpose());
+      }
     }
   }
 
-  Eigen::SparseMatrix<double> Matrix() const {
-    Eigen::SparseMatrix<double> a(2 * n_, 2 * n_);
-    a.setFromTriplets(triplets_.begin(), triplets_.end());
-    return a;
-  }
+  const Eigen::SparseMatrix<double>& matrix() const { return a_; }
   const Eigen::VectorXd& rhs() const { return b_; }
 
  private:
+  // Adds m to block (r, c), r ≥ c, of the lower triangle.
   void AddBlock(int r, int c, const Mat2& m) {
-    for (int i = 0; i < 2; ++i) {
-      for (int j = 0; j < 2; ++j) triplets_.emplace_back(2 * r + i, 2 * c + j, m(i, j));
+    for (int j = 0; j < 2; ++j) {
+      const int col = 2 * c + j;
+      const int* inner = a_.innerIndexPtr();
+      const int begin = a_.outerIndexPtr()[col], end = a_.outerIndexPtr()[col + 1];
+      const int row0 = 2 * r;
+      int k = static_cast<int>(std::lower_bound(inner + begin, inner + end, row0) - inner);
+      for (int i = 0; i < 2; ++i) {
+        if (r == c && i < j) continue;
+        while (inner[k] != row0 + i) ++k;
+        a_.valuePtr()[k] += m(i, j);
+      }
     }
   }
-  std::vector<Eigen::Triplet<double>> triplets_;
-  Eigen::VectorXd b_;
   int n_;
+  Eigen::SparseMatrix<double> a_;
+  Eigen::VectorXd b_;
 };
 
 }  // namespace
@@ -125,24 +214,25 @@ absl::Status ChordalInitialize(PoseGraph* graph) {
     for (PoseGraphNode* node : ix.nodes) node->has_pose = true;
     return absl::OkStatus();
   }
-  using Solver = Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>, Eigen::Lower,
-                                       Eigen::AMDOrdering<int>>;
+  using Solver = Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>, Eigen::Lower, BlockAmdOrdering>;
   Solver solver;
+  NormalEquations normal(ix);
 
   // 1. Rotations: z_b − R(θ_ab) z_a = 0, weight κ = 1 / Σ_θθ.
-  NormalEquations rot(n);
+  NormalEquations& rot = normal;
   for (const Indexing::Edge& e : ix.edges) {
-    const Eigen::Matrix3d cov = e.c->information.inverse();
-    const double kappa = 1.0 / cov(2, 2);
+    // Marginal information of θ: Ω_θθ − Ω_θt Ω_tt⁻¹ Ω_tθ (= 1 / Σ_θθ).
+    const Eigen::Matrix3d& om = e.c->information;
+    const double kappa =
+        om(2, 2) - om.block<1, 2>(2, 0) * om.topLeftCorner<2, 2>().ldlt().solve(om.block<2, 1>(0, 2));
     const int ua = ix.unknown[e.a], ub = ix.unknown[e.b];
     const Vec2 za(std::cos(ix.nodes[e.a]->pose.theta()), std::sin(ix.nodes[e.a]->pose.theta()));
     const Vec2 zb(std::cos(ix.nodes[e.b]->pose.theta()), std::sin(ix.nodes[e.b]->pose.theta()));
     rot.Add(ua, ub, -Rot(e.c->from_to.theta()), Mat2::Identity(), kappa * Mat2::Identity(),
             Vec2::Zero(), za, zb);
   }
-  const Eigen::SparseMatrix<double> a_rot = rot.Matrix();
-  solver.analyzePattern(a_rot);
-  solver.factorize(a_rot);
+  solver.analyzePattern(rot.matrix());
+  solver.factorize(rot.matrix());
   if (solver.info() != Eigen::Success) {
     return absl::InternalError("chordal initialisation: rotation system is singular");
   }
@@ -159,7 +249,8 @@ absl::Status ChordalInitialize(PoseGraph* graph) {
   // 3. Translations with rotations fixed: e_t = Bᵀ(t_b − t_a) − g, B = R(θ_a + θ_z), g = R_zᵀ t_z;
   // χ² = e_tᵀ W e_t + 2 e_tᵀ h + const with W = Ω_tt, h = Ω_tθ e_θ, i.e. the residual
   // Bᵀ(t_b − t_a) − (g − W⁻¹h) weighted by W.
-  NormalEquations trans(n);
+  NormalEquations& trans = normal;
+  trans.Reset();
   for (const Indexing::Edge& e : ix.edges) {
     const core::Pose2& pa = ix.nodes[e.a]->pose;
     const core::Pose2& pb = ix.nodes[e.b]->pose;
@@ -172,8 +263,7 @@ absl::Status ChordalInitialize(PoseGraph* graph) {
     const Vec2 g = Rot(zm.theta()).transpose() * zm.translation() - w.ldlt().solve(h);
     trans.Add(ix.unknown[e.a], ix.unknown[e.b], -bt, bt, w, g, pa.translation(), pb.translation());
   }
-  const Eigen::SparseMatrix<double> a_trans = trans.Matrix();
-  solver.factorize(a_trans);  // same pattern as the rotation system
+  solver.factorize(trans.matrix());  // same pattern: the symbolic analysis is reused
   if (solver.info() != Eigen::Success) {
     return absl::InternalError("chordal initialisation: translation system is singular");
   }

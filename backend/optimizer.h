@@ -37,6 +37,11 @@ struct SolveOptions {
   double initial_trust_region_radius = 1e12;
   int num_threads = 2;
   double max_time_s = 1e9;
+  // Sparse Cholesky behind Ceres' SPARSE_NORMAL_CHOLESKY. Measured on city10000 here (Debian's
+  // SuiteSparse 5.12 with ATLAS BLAS): Eigen's simplicial LDLT factorises in about half the time of
+  // CHOLMOD's supernodal factorisation, so it is the default; SuiteSparse stays selectable.
+  enum class SparseLibrary { kEigen, kSuiteSparse };
+  SparseLibrary sparse_library = SparseLibrary::kEigen;
 };
 
 struct SolveSummary {

@@ -1,0 +1,89 @@
+// `adit graph optimize IN.g2o[.gz] [--out OUT.g2o] [--init chordal|odometry|given]
+//  [--robust none|huber|cauchy|lazy]`: batch pose-graph optimisation (backend/graph_optimize.h);
+// prints one JSON line with vertices, edges, init, initial_chi2, final_chi2, iterations,
+// seconds_total (+ seconds_read, seconds_init, seconds_solve).
+#include <string>
+
+#include "backend/graph_optimize.h"
+#include "client/cli/cli.h"
+#include "core/g2o_io.h"
+
+namespace adit::cli {
+namespace {
+
+struct GraphOptimizeArgs {
+  std::string input;
+  std::string output;
+  std::string init = "chordal";
+  std::string robust = "none";
+  std::string format = "auto";
+  double robust_scale = 1.0;
+  int max_iterations = 100;
+};
+
+absl::Status RunGraphOptimize(const GraphOptimizeArgs& args) {
+  backend::GraphOptimizeOptions options;
+  absl::StatusOr<backend::InitMethod> init = backend::ParseInitMethod(args.init);
+  if (!init.ok()) return init.status();
+  absl::StatusOr<backend::RobustMode> robust = backend::ParseRobustMode(args.robust);
+  if (!robust.ok()) return robust.status();
+  options.init = *init;
+  options.robust = *robust;
+  options.robust_scale = args.robust_scale;
+  options.solve.max_iterations = args.max_iterations;
+  if (args.format == "g2o") options.format = core::PoseGraphFormat::kG2o;
+  else if (args.format == "toro") options.format = core::PoseGraphFormat::kToro;
+  else if (args.format == "isam") options.format = core::PoseGraphFormat::kIsam;
+  else if (args.format != "auto") {
+    return absl::InvalidArgumentError("--format must be auto, g2o, toro or isam");
+  }
+  absl::StatusOr<backend::GraphOptimizeResult> result =
+      backend::OptimizeGraphFile(args.input, options);
+  if (!result.ok()) return result.status();
+  if (!args.output.empty()) {
+    if (absl::Status s = core::WriteG2oFile(args.output, backend::PoseGraphToFile(result->graph));
+        !s.ok()) {
+      return s;
+    }
+  }
+  nlohmann::json j;
+  j["input"] = args.input;
+  j["vertices"] = result->vertices;
+  j["edges"] = result->edges;
+  j["init"] = backend::ToString(result->init);
+  j["robust"] = backend::ToString(options.robust);
+  if (result->given_chi2 >= 0) j["given_chi2"] = result->given_chi2;
+  j["initial_chi2"] = result->initial_chi2;
+  j["final_chi2"] = result->final_chi2;
+  j["iterations"] = result->iterations;
+  j["converged"] = result->converged;
+  j["seconds_read"] = result->seconds_read;
+  j["seconds_init"] = result->seconds_init;
+  j["seconds_solve"] = result->seconds_solve;
+  j["seconds_total"] = result->seconds_total;
+  if (!args.output.empty()) j["out"] = args.output;
+  PrintJsonResult(j);
+  return absl::OkStatus();
+}
+
+ADIT_CLI_COMMAND([](CLI::App& root) {
+  CLI::App* graph = Subcommand(root, "graph", "pose-graph tools");
+  CLI::App* cmd = graph->add_subcommand(
+      "optimize", "optimise a 2-D pose graph (g2o, TORO or iSAM text, plain or .gz)");
+  auto args = std::make_shared<GraphOptimizeArgs>();
+  cmd->add_option("input", args->input, "input graph (IN.g2o[.gz])")->required();
+  cmd->add_option("--out", args->output, "write the optimised graph as g2o (17 significant digits)");
+  cmd->add_option("--init", args->init, "initial guess: chordal (default), odometry, given")
+      ->check(CLI::IsMember({"chordal", "odometry", "given"}));
+  cmd->add_option("--robust", args->robust, "loss on every edge: none (default), huber, cauchy, lazy")
+      ->check(CLI::IsMember({"none", "huber", "cauchy", "lazy"}));
+  cmd->add_option("--robust-scale", args->robust_scale,
+                  "robust loss scale in standard deviations (default 1)");
+  cmd->add_option("--max-iterations", args->max_iterations, "solver iteration limit (default 100)");
+  cmd->add_option("--format", args->format, "input format: auto (default), g2o, toro, isam")
+      ->check(CLI::IsMember({"auto", "g2o", "toro", "isam"}));
+  SetRunner(cmd, [args]() { return RunGraphOptimize(*args); });
+});
+
+}  // namespace
+}  // namespace adit::cli
