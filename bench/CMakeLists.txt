@@ -1,1 +1,4 @@
 # bench module
+add_executable(posegraph_bench posegraph_bench.cc)
+target_link_libraries(posegraph_bench PRIVATE adit_backend CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_compile_definitions(posegraph_bench PRIVATE ADIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
