@@ -1,0 +1,113 @@
+#include "server/graph_worker.h"
+
+#include <iostream>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "server/submap_store.h"
+
+namespace adit::server {
+namespace {
+
+bool SameConstraint(const backend::Constraint& a, const backend::Constraint& b) {
+  return a.from == b.from && a.to == b.to && a.type == b.type && a.status == b.status &&
+         a.from_to.vector() == b.from_to.vector() && a.information == b.information;
+}
+
+}  // namespace
+
+GraphWorker::GraphWorker(const backend::MapBuilderOptions& options, SubmapStore* store)
+    : builder_(options), store_(store) {
+  if (store_) {
+    auto stored = store_->Constraints();
+    if (stored.ok()) {
+      for (const backend::Constraint& c : *stored) persisted_[c.id.value] = c;
+    }
+  }
+  thread_ = std::thread([this] { Run(); });
+}
+
+GraphWorker::~GraphWorker() { Shutdown(); }
+
+void GraphWorker::Enqueue(std::shared_ptr<const core::Submap> submap) {
+  {
+    std::lock_guard lock(mutex_);
+    if (stop_) return;
+    queue_.push_back(std::move(submap));
+    ++stats_.enqueued;
+  }
+  wake_.notify_one();
+}
+
+void GraphWorker::WaitUntilIdle() {
+  std::unique_lock lock(mutex_);
+  idle_.wait(lock, [this] { return (queue_.empty() && !busy_) || stop_; });
+}
+
+void GraphWorker::Shutdown() {
+  {
+    std::lock_guard lock(mutex_);
+    stop_ = true;
+    queue_.clear();
+  }
+  wake_.notify_all();
+  idle_.notify_all();
+  if (thread_.joinable()) thread_.join();
+}
+
+GraphWorkerStats GraphWorker::stats() const {
+  std::lock_guard lock(mutex_);
+  return stats_;
+}
+
+void GraphWorker::Run() {
+  for (;;) {
+    std::shared_ptr<const core::Submap> submap;
+    {
+      std::unique_lock lock(mutex_);
+      wake_.wait(lock, [this] { return stop_ || !queue_.empty(); });
+      if (stop_) break;
+      submap = std::move(queue_.front());
+      queue_.pop_front();
+      busy_ = true;
+    }
+    const core::SubmapId id = submap->id;
+    const absl::Status status = builder_.AddSubmap(std::move(submap));
+    if (status.ok()) {
+      PersistConstraints(*builder_.snapshot());
+    } else {
+      std::cerr << "adit-server: graph worker: submap " << id.ToString() << ": " << status
+                << std::endl;
+    }
+    {
+      std::lock_guard lock(mutex_);
+      busy_ = false;
+      ++stats_.processed;
+      if (!status.ok()) {
+        ++stats_.failed;
+        stats_.last_error = std::string(status.message());
+      }
+      if (queue_.empty()) idle_.notify_all();
+    }
+  }
+  std::lock_guard lock(mutex_);
+  busy_ = false;
+  idle_.notify_all();
+}
+
+void GraphWorker::PersistConstraints(const backend::MapSnapshot& snapshot) {
+  if (!store_) return;
+  std::vector<backend::Constraint> changed;
+  for (const backend::Constraint& c : snapshot.constraints) {
+    const auto it = persisted_.find(c.id.value);
+    if (it == persisted_.end() || !SameConstraint(it->second, c)) changed.push_back(c);
+  }
+  if (changed.empty()) return;
+  if (const absl::Status s = store_->PutConstraints(changed); !s.ok()) {
+    std::cerr << "adit-server: graph worker: " << s << std::endl;
+    return;
+  }
+  for (const backend::Constraint& c : changed) persisted_[c.id.value] = c;
+}
+
+}  // namespace adit::server

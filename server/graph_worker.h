@@ -1,0 +1,72 @@
+// The server's single graph worker (Cartographer's "one writer thread"): one thread owns all
+// mutation of the backend::MapBuilder and takes submaps from a FIFO queue; readers call
+// snapshot() and never wait for an optimisation (DESIGN.md data flow steps 4-5). After each
+// update the worker records the back-end's constraints that changed in the SubmapStore.
+// Submaps in the queue are already durable, so Shutdown() may drop the ones not yet processed:
+// they are replayed from the store at the next start.
+// Thread-safety: Enqueue, WaitUntilIdle, snapshot, stats and Shutdown are thread-safe.
+#pragma once
+
+#include <condition_variable>
+#include <cstdint>
+#include <deque>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+
+#include "backend/map_builder.h"
+#include "backend/map_snapshot.h"
+#include "core/submap.h"
+
+namespace adit::server {
+
+class SubmapStore;
+
+struct GraphWorkerStats {
+  int64_t enqueued = 0;
+  int64_t processed = 0;    // AddSubmap returned (ok or not)
+  int64_t failed = 0;       // AddSubmap returned an error
+  std::string last_error;
+};
+
+class GraphWorker {
+ public:
+  // `store` (may be null) receives the back-end's constraints; it must outlive the worker.
+  GraphWorker(const backend::MapBuilderOptions& options, SubmapStore* store);
+  ~GraphWorker();  // Shutdown()
+  GraphWorker(const GraphWorker&) = delete;
+  GraphWorker& operator=(const GraphWorker&) = delete;
+
+  // Queues a submap (its id.robot already the dense robot id). Ignored after Shutdown().
+  void Enqueue(std::shared_ptr<const core::Submap> submap);
+
+  // Blocks until the queue is empty and the worker is not processing anything.
+  void WaitUntilIdle();
+
+  // Stops the thread after the submap in progress; drops what is still queued. Idempotent.
+  void Shutdown();
+
+  std::shared_ptr<const backend::MapSnapshot> snapshot() const { return builder_.snapshot(); }
+  GraphWorkerStats stats() const;
+
+ private:
+  void Run();
+  void PersistConstraints(const backend::MapSnapshot& snapshot);
+
+  backend::MapBuilder builder_;
+  SubmapStore* store_;
+  mutable std::mutex mutex_;
+  std::condition_variable wake_;
+  std::condition_variable idle_;
+  std::deque<std::shared_ptr<const core::Submap>> queue_;
+  bool busy_ = false;
+  bool stop_ = false;
+  GraphWorkerStats stats_;
+  // Worker thread only: what the store holds of each constraint (to write only changes).
+  std::map<int64_t, backend::Constraint> persisted_;
+  std::thread thread_;
+};
+
+}  // namespace adit::server

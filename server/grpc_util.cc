@@ -1,0 +1,27 @@
+#include "server/grpc_util.h"
+
+#include <string>
+
+namespace adit::server {
+
+grpc::StatusCode ToGrpcCode(absl::StatusCode code) {
+  // absl and gRPC share the canonical code numbers 0..16.
+  return static_cast<grpc::StatusCode>(static_cast<int>(code));
+}
+
+grpc::Status ToGrpc(const absl::Status& status) {
+  if (status.ok()) return grpc::Status::OK;
+  return grpc::Status(ToGrpcCode(status.code()), std::string(status.message()));
+}
+
+absl::StatusOr<Principal> AuthenticateCall(const Authenticator& authenticator,
+                                           const grpc::ServerContext& context) {
+  std::optional<std::string> authorization;
+  const auto& metadata = context.client_metadata();
+  if (auto it = metadata.find("authorization"); it != metadata.end()) {
+    authorization = std::string(it->second.data(), it->second.size());
+  }
+  return authenticator.Authenticate(authorization, context.peer());
+}
+
+}  // namespace adit::server

@@ -1,0 +1,21 @@
+// Small helpers shared by the gRPC handlers: absl::Status -> grpc::Status, and authenticating a
+// call from its metadata ("authorization: Bearer TOKEN") and peer address.
+// Thread-safety: pure functions.
+#pragma once
+
+#include <grpcpp/server_context.h>
+#include <grpcpp/support/status.h>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "server/auth.h"
+
+namespace adit::server {
+
+grpc::StatusCode ToGrpcCode(absl::StatusCode code);
+grpc::Status ToGrpc(const absl::Status& status);
+
+absl::StatusOr<Principal> AuthenticateCall(const Authenticator& authenticator,
+                                           const grpc::ServerContext& context);
+
+}  // namespace adit::server

@@ -1,0 +1,124 @@
+// adit-server: the map server executable (DESIGN.md "The command-line contract").
+//   adit-server --data DIR --listen HOST:PORT [--tokens FILE] [--tls-cert F --tls-key F]
+//   adit-server --health-check HOST:PORT   (exit 0 when the server reports SERVING)
+// SIGINT / SIGTERM shut down cleanly; a SIGKILL loses nothing acknowledged (server/submap_store.h).
+#include <pthread.h>
+#include <signal.h>
+
+#include <cstdlib>
+#include <iostream>
+#include <thread>
+
+#include <CLI/CLI.hpp>
+
+#include "server/health_probe.h"
+#include "server/map_server.h"
+
+int main(int argc, char** argv) {
+  adit::server::ServerOptions options;
+  CLI::App app{
+      "adit-server: the adit multi-robot SLAM map server. Robots stream submaps "
+      "(adit.v1.RobotService); operators query maps, trajectories and the graph "
+      "(adit.v1.MapService). Every acknowledged submap is durable in DATA/adit.sqlite3 "
+      "(SQLite, WAL, synchronous=FULL) and restored at start.",
+      "adit-server"};
+  std::string health_check;
+  std::string health_tls_ca, health_tls_name;
+  double max_receive_mb = options.max_receive_message_bytes / double(1 << 20);
+  double max_send_mb = options.max_send_message_bytes / double(1 << 20);
+  bool no_optimize = false, no_loop_closures = false;
+  app.add_option("--data", options.data_dir,
+                 "data directory (created if missing); holds adit.sqlite3");
+  app.add_option("--listen", options.listen_address,
+                 "HOST:PORT to listen on; port 0 picks a free port (printed at start)")
+      ->capture_default_str();
+  app.add_option("--tokens", options.tokens_file,
+                 "tokens file: one `TOKEN ROLE [ROBOT]` per line, ROLE robot|operator|admin, "
+                 "# comments. Without it only loopback clients are accepted")
+      ->check(CLI::ExistingFile);
+  app.add_option("--tls-cert", options.tls_cert_file, "TLS certificate chain (PEM); with --tls-key")
+      ->check(CLI::ExistingFile);
+  app.add_option("--tls-key", options.tls_key_file, "TLS private key (PEM); with --tls-cert")
+      ->check(CLI::ExistingFile);
+  app.add_option("--max-receive-mb", max_receive_mb, "largest accepted gRPC message, MiB")
+      ->capture_default_str()
+      ->check(CLI::Range(1.0, 2047.0));
+  app.add_option("--max-send-mb", max_send_mb, "largest sent gRPC message (maps), MiB")
+      ->capture_default_str()
+      ->check(CLI::Range(1.0, 2047.0));
+  app.add_option("--max-grid-cells", options.submap_limits.max_grid_cells,
+                 "largest submap grid (width*height) accepted")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  app.add_option("--max-points", options.submap_limits.max_points,
+                 "most points per submap accepted")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  app.add_option("--max-scan-poses", options.submap_limits.max_scan_poses,
+                 "most scan poses per submap accepted")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  app.add_option("--max-map-cells", options.map_query.max_map_cells,
+                 "largest global map (cells) GetMap builds")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  app.add_option("--max-threads", options.max_threads,
+                 "most gRPC threads (concurrent calls and upload streams)")
+      ->capture_default_str()
+      ->check(CLI::Range(4, 100000));
+  app.add_flag("--no-optimize", no_optimize, "chain submaps by their relative poses only");
+  app.add_flag("--no-loop-closures", no_loop_closures, "do not search loop closures");
+  app.add_option("--health-check", health_check,
+                 "probe the server at HOST:PORT (grpc.health.v1) and exit 0 if SERVING, 1 if not");
+  app.add_option("--health-tls-ca", health_tls_ca,
+                 "with --health-check: root certificate (PEM) to connect with TLS");
+  app.add_option("--health-tls-name", health_tls_name,
+                 "with --health-check and TLS: server name to verify (default: the host)");
+  CLI11_PARSE(app, argc, argv);
+
+  if (!health_check.empty()) {
+    adit::server::HealthProbeOptions probe;
+    probe.address = health_check;
+    probe.tls_ca_file = health_tls_ca;
+    probe.tls_target_name = health_tls_name;
+    const absl::Status s = adit::server::ProbeHealth(probe);
+    if (!s.ok()) {
+      std::cerr << "adit-server: " << s.message() << std::endl;
+      return 1;
+    }
+    std::cout << "SERVING" << std::endl;
+    return 0;
+  }
+  if (options.data_dir.empty()) {
+    std::cerr << "adit-server: --data DIR is required (run with --help)" << std::endl;
+    return 2;
+  }
+  options.max_receive_message_bytes = int(max_receive_mb * (1 << 20));
+  options.max_send_message_bytes = int(max_send_mb * (1 << 20));
+  options.map_builder.optimize = !no_optimize;
+  options.map_builder.search_loop_closures = !no_loop_closures;
+
+  // Block the shutdown signals in every thread; one thread waits for them.
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGINT);
+  sigaddset(&signals, SIGTERM);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+
+  auto server = adit::server::MapServer::Start(options);
+  if (!server.ok()) {
+    std::cerr << "adit-server: " << server.status().message() << std::endl;
+    return 1;
+  }
+  adit::server::MapServer* s = server->get();
+  std::thread waiter([s, signals] {
+    int sig = 0;
+    sigwait(&signals, &sig);
+    std::cerr << "adit-server: signal " << sig << ", shutting down" << std::endl;
+    s->Shutdown();
+  });
+  s->Wait();
+  waiter.join();
+  server->reset();
+  return 0;
+}

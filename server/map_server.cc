@@ -1,0 +1,199 @@
+#include "server/map_server.h"
+
+#include <chrono>
+#include <fstream>
+#include <iostream>
+#include <limits>
+#include <sstream>
+
+#include <grpcpp/health_check_service_interface.h>
+#include <grpcpp/resource_quota.h>
+#include <grpcpp/security/server_credentials.h>
+#include <grpcpp/server.h>
+#include <grpcpp/server_builder.h>
+
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "server/auth.h"
+#include "server/graph_worker.h"
+#include "server/map_service.h"
+#include "server/robot_service.h"
+#include "server/submap_store.h"
+
+namespace adit::server {
+namespace {
+
+absl::StatusOr<std::string> ReadFile(const std::string& path, const std::string& what) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return absl::NotFoundError(absl::StrCat(path, ": cannot read ", what));
+  std::ostringstream text;
+  text << in.rdbuf();
+  return text.str();
+}
+
+// Replays every stored submap into the worker, in arrival order.
+absl::StatusOr<int64_t> Replay(const SubmapStore& store, GraphWorker* worker) {
+  // The stored bytes passed validation when they arrived; limits may have been lowered since,
+  // so replay with the widest ones.
+  proto_convert::SubmapLimits wide;
+  wide.min_resolution_m = 0;
+  wide.max_resolution_m = std::numeric_limits<double>::max();
+  wide.max_grid_cells = std::numeric_limits<int64_t>::max();
+  wide.max_points = std::numeric_limits<int64_t>::max() / 4;
+  wide.max_scan_poses = std::numeric_limits<int64_t>::max();
+  wide.max_robot_name_length = std::numeric_limits<int>::max();
+  int64_t n = 0;
+  absl::Status s = store.ForEachSubmap(
+      [&](int32_t robot, int64_t index, const std::string& bytes) -> absl::Status {
+        adit::v1::Submap proto;
+        if (!proto.ParseFromString(bytes)) {
+          return absl::DataLossError(absl::StrCat(store.path(), ": stored submap ", robot, "/",
+                                                  index, " does not parse"));
+        }
+        absl::StatusOr<core::Submap> submap = proto_convert::FromProto(proto, wide);
+        if (!submap.ok()) {
+          return absl::DataLossError(absl::StrCat(store.path(), ": stored submap ", robot, "/",
+                                                  index, ": ", submap.status().message()));
+        }
+        submap->id.robot = robot;
+        worker->Enqueue(std::make_shared<const core::Submap>(std::move(*submap)));
+        ++n;
+        return absl::OkStatus();
+      });
+  if (!s.ok()) return s;
+  return n;
+}
+
+}  // namespace
+
+absl::StatusOr<std::unique_ptr<MapServer>> MapServer::Start(const ServerOptions& options) {
+  std::unique_ptr<MapServer> server(new MapServer());
+  server->options_ = options;
+
+  // Address.
+  const size_t colon = options.listen_address.rfind(':');
+  int port = -1;
+  if (colon == std::string::npos || colon == 0 ||
+      !absl::SimpleAtoi(options.listen_address.substr(colon + 1), &port) || port < 0 ||
+      port > 65535) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("--listen: expected HOST:PORT, got '", options.listen_address, "'"));
+  }
+  server->host_ = options.listen_address.substr(0, colon);
+  if (options.max_receive_message_bytes <= 0 || options.max_send_message_bytes <= 0) {
+    return absl::InvalidArgumentError("maximum message sizes must be positive");
+  }
+
+  // Auth.
+  std::optional<std::vector<TokenEntry>> tokens;
+  if (!options.tokens_file.empty()) {
+    auto loaded = LoadTokensFile(options.tokens_file);
+    if (!loaded.ok()) return loaded.status();
+    tokens = std::move(*loaded);
+  }
+  server->authenticator_ = std::make_unique<Authenticator>(std::move(tokens));
+  std::shared_ptr<grpc::ServerCredentials> credentials;
+  if (options.tls_cert_file.empty() != options.tls_key_file.empty()) {
+    return absl::InvalidArgumentError("--tls-cert and --tls-key must be given together");
+  }
+  if (!options.tls_cert_file.empty()) {
+    auto cert = ReadFile(options.tls_cert_file, "TLS certificate");
+    if (!cert.ok()) return cert.status();
+    auto key = ReadFile(options.tls_key_file, "TLS private key");
+    if (!key.ok()) return key.status();
+    grpc::SslServerCredentialsOptions ssl;
+    ssl.pem_key_cert_pairs.push_back({*key, *cert});
+    credentials = grpc::SslServerCredentials(ssl);
+  } else {
+    credentials = grpc::InsecureServerCredentials();
+  }
+
+  // Storage, graph worker, replay.
+  auto store = SubmapStore::Open(options.data_dir);
+  if (!store.ok()) return store.status();
+  server->store_ = std::move(*store);
+  server->worker_ = std::make_unique<GraphWorker>(options.map_builder, server->store_.get());
+  auto replayed = Replay(*server->store_, server->worker_.get());
+  if (!replayed.ok()) return replayed.status();
+  server->replayed_ = *replayed;
+
+  // Services.
+  server->robot_service_ = std::make_unique<RobotServiceImpl>(
+      server->store_.get(), server->worker_.get(), server->authenticator_.get(),
+      options.submap_limits);
+  server->map_service_ = std::make_unique<MapServiceImpl>(
+      server->store_.get(), server->worker_.get(), server->authenticator_.get(),
+      options.map_query);
+
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::ServerBuilder builder;
+  int selected_port = 0;
+  builder.AddListeningPort(options.listen_address, credentials, &selected_port);
+  builder.SetMaxReceiveMessageSize(options.max_receive_message_bytes);
+  builder.SetMaxSendMessageSize(options.max_send_message_bytes);
+  grpc::ResourceQuota quota("adit-server");
+  quota.SetMaxThreads(std::max(4, options.max_threads));
+  builder.SetResourceQuota(quota);
+  // Notice dead robot links: ping idle connections every 60 s, drop them after 20 s of silence;
+  // allow clients to ping every 10 s.
+  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIME_MS, 60000);
+  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 20000);
+  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);
+  builder.AddChannelArgument(GRPC_ARG_HTTP2_MIN_RECV_PING_INTERVAL_WITHOUT_DATA_MS, 10000);
+  builder.AddChannelArgument(GRPC_ARG_HTTP2_MAX_PING_STRIKES, 0);
+  builder.RegisterService(server->robot_service_.get());
+  builder.RegisterService(server->map_service_.get());
+  server->server_ = builder.BuildAndStart();
+  if (!server->server_ || selected_port == 0) {
+    server->worker_->Shutdown();
+    return absl::UnavailableError(
+        absl::StrCat("--listen: cannot listen on ", options.listen_address,
+                     " (address in use or not local?)"));
+  }
+  server->port_ = selected_port;
+  if (auto* health = server->server_->GetHealthCheckService()) {
+    health->SetServingStatus(true);
+  }
+  if (options.announce) {
+    if (!server->authenticator_->has_tokens()) {
+      std::cout << "adit-server: no tokens file: accepting loopback clients only\n";
+    }
+    if (server->replayed_ > 0) {
+      std::cout << "adit-server: restored " << server->replayed_ << " submaps of "
+                << server->store_->Robots().size() << " robots from " << server->store_->path()
+                << "\n";
+    }
+    std::cout << "adit-server listening on " << server->address() << std::endl;
+  }
+  return server;
+}
+
+MapServer::~MapServer() {
+  Shutdown();
+  Wait();
+}
+
+std::string MapServer::address() const { return absl::StrCat(host_, ":", port_); }
+
+void MapServer::Shutdown() {
+  std::lock_guard lock(shutdown_mutex_);
+  if (shut_down_) return;
+  shut_down_ = true;
+  if (server_) {
+    if (auto* health = server_->GetHealthCheckService()) health->SetServingStatus(false);
+    server_->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(1));
+  }
+  if (worker_) worker_->Shutdown();
+}
+
+void MapServer::Wait() {
+  if (server_) server_->Wait();
+}
+
+void MapServer::WaitUntilIdle() { worker_->WaitUntilIdle(); }
+
+std::shared_ptr<const backend::MapSnapshot> MapServer::snapshot() const {
+  return worker_->snapshot();
+}
+
+}  // namespace adit::server

@@ -1,0 +1,234 @@
+#include "server/map_service.h"
+
+#include <cmath>
+#include <set>
+
+#include "absl/strings/str_cat.h"
+#include "backend/global_map.h"
+#include "backend/map_snapshot.h"
+#include "core/map_io.h"
+#include "proto/convert.h"
+#include "server/graph_worker.h"
+#include "server/grpc_util.h"
+#include "server/submap_store.h"
+
+namespace adit::server {
+namespace {
+
+absl::Status Invalid(const std::string& field, const std::string& what) {
+  return absl::InvalidArgumentError(absl::StrCat(field, ": ", what));
+}
+
+}  // namespace
+
+MapServiceImpl::MapServiceImpl(SubmapStore* store, GraphWorker* worker,
+                               const Authenticator* authenticator, const MapQueryOptions& options)
+    : store_(store), worker_(worker), authenticator_(authenticator), options_(options) {}
+
+absl::Status MapServiceImpl::Authorize(const grpc::ServerContext& context) const {
+  auto principal = AuthenticateCall(*authenticator_, context);
+  if (!principal.ok()) return principal.status();
+  return CanRead(*principal);
+}
+
+std::string MapServiceImpl::RobotName(int32_t id) const {
+  auto name = store_->RobotName(id);
+  return name ? *name : absl::StrCat("robot-", id);
+}
+
+int64_t MapServiceImpl::map_builds() const {
+  std::lock_guard lock(cache_mutex_);
+  return map_builds_;
+}
+
+absl::StatusOr<std::shared_ptr<const adit::v1::GetMapResponse>> MapServiceImpl::BuildMap(
+    const adit::v1::GetMapRequest& request) {
+  // Validate the request.
+  const adit::v1::MapFormat format = request.format() == adit::v1::MAP_FORMAT_UNSPECIFIED
+                                         ? adit::v1::MAP_FORMAT_GRID
+                                         : request.format();
+  if (format != adit::v1::MAP_FORMAT_GRID && format != adit::v1::MAP_FORMAT_PNG &&
+      format != adit::v1::MAP_FORMAT_PGM) {
+    return Invalid("format", absl::StrCat("unknown map format ", int(request.format())));
+  }
+  double resolution_m = request.resolution_m();
+  if (resolution_m == 0) resolution_m = options_.default_resolution_m;
+  if (!std::isfinite(resolution_m) || resolution_m <= 0 ||
+      resolution_m > options_.max_resolution_m) {
+    return Invalid("resolution_m", absl::StrCat("must be in (0, ", options_.max_resolution_m,
+                                                "], got ", request.resolution_m()));
+  }
+  backend::GlobalMapOptions map_options;
+  map_options.resolution_m = resolution_m;
+  map_options.max_cells = options_.max_map_cells;
+  if (request.has_region()) {
+    const std::pair<const char*, double> values[] = {
+        {"region_min_x_m", request.region_min_x_m()},
+        {"region_min_y_m", request.region_min_y_m()},
+        {"region_max_x_m", request.region_max_x_m()},
+        {"region_max_y_m", request.region_max_y_m()}};
+    for (const auto& [name, v] : values) {
+      if (!std::isfinite(v)) return Invalid(name, "not finite");
+    }
+    if (!(request.region_max_x_m() > request.region_min_x_m())) {
+      return Invalid("region_max_x_m", "must be greater than region_min_x_m");
+    }
+    if (!(request.region_max_y_m() > request.region_min_y_m())) {
+      return Invalid("region_max_y_m", "must be greater than region_min_y_m");
+    }
+    map_options.region_min_m = Eigen::Vector2d(request.region_min_x_m(), request.region_min_y_m());
+    map_options.region_max_m = Eigen::Vector2d(request.region_max_x_m(), request.region_max_y_m());
+  }
+  if (!request.robot().empty()) {
+    auto id = store_->FindRobot(request.robot());
+    if (!id) return absl::NotFoundError(absl::StrCat("robot: unknown robot '", request.robot(), "'"));
+    map_options.robot = *id;
+  }
+
+  const std::shared_ptr<const backend::MapSnapshot> snapshot = worker_->snapshot();
+  // Cache key: snapshot version + the normalised request.
+  adit::v1::GetMapRequest normalised = request;
+  normalised.set_format(format);
+  normalised.set_resolution_m(resolution_m);
+  const std::string key = absl::StrCat(snapshot->version, "|", normalised.SerializeAsString());
+  {
+    std::lock_guard lock(cache_mutex_);
+    for (auto it = cache_.begin(); it != cache_.end(); ++it) {
+      if (it->first == key) {
+        cache_.splice(cache_.begin(), cache_, it);
+        return cache_.front().second;
+      }
+    }
+  }
+
+  absl::StatusOr<core::OccupancyGrid> grid = backend::AssembleGlobalMap(*snapshot, map_options);
+  if (!grid.ok()) return grid.status();
+  auto response = std::make_shared<adit::v1::GetMapResponse>();
+  response->set_version(snapshot->version);
+  proto_convert::ToProto(grid->geometry(), response->mutable_geometry());
+  if (format == adit::v1::MAP_FORMAT_GRID) {
+    proto_convert::ToProto(*grid, response->mutable_grid());
+  } else if (grid->width() > 0 && grid->height() > 0) {
+    const core::MapImage image = core::RenderMap(*grid);
+    if (format == adit::v1::MAP_FORMAT_PGM) {
+      response->set_image(core::EncodePgm(image));
+    } else {
+      absl::StatusOr<std::string> png = core::EncodePng(image);
+      if (!png.ok()) return png.status();
+      response->set_image(std::move(*png));
+    }
+  }  // an empty map (no submaps yet) has an empty image
+  std::shared_ptr<const adit::v1::GetMapResponse> frozen = std::move(response);
+  {
+    std::lock_guard lock(cache_mutex_);
+    ++map_builds_;
+    cache_.emplace_front(key, frozen);
+    while (int(cache_.size()) > std::max(0, options_.cache_entries)) cache_.pop_back();
+  }
+  return frozen;
+}
+
+grpc::Status MapServiceImpl::GetMap(grpc::ServerContext* context,
+                                    const adit::v1::GetMapRequest* request,
+                                    adit::v1::GetMapResponse* response) {
+  if (auto s = Authorize(*context); !s.ok()) return ToGrpc(s);
+  auto map = BuildMap(*request);
+  if (!map.ok()) return ToGrpc(map.status());
+  *response = **map;
+  return grpc::Status::OK;
+}
+
+grpc::Status MapServiceImpl::GetTrajectories(grpc::ServerContext* context,
+                                             const adit::v1::GetTrajectoriesRequest* request,
+                                             adit::v1::GetTrajectoriesResponse* response) {
+  if (auto s = Authorize(*context); !s.ok()) return ToGrpc(s);
+  std::vector<int32_t> robots;
+  if (request->robots().empty()) {
+    for (const StoredRobot& r : store_->Robots()) robots.push_back(r.id);
+  } else {
+    for (int i = 0; i < request->robots_size(); ++i) {
+      auto id = store_->FindRobot(request->robots(i));
+      if (!id) {
+        return ToGrpc(absl::NotFoundError(
+            absl::StrCat("robots[", i, "]: unknown robot '", request->robots(i), "'")));
+      }
+      robots.push_back(*id);
+    }
+  }
+  const std::shared_ptr<const backend::MapSnapshot> snapshot = worker_->snapshot();
+  response->set_version(snapshot->version);
+  for (int32_t robot : robots) {
+    adit::v1::Trajectory* t = response->add_trajectories();
+    t->set_robot(RobotName(robot));
+    for (const core::TimedPose2& p : backend::ScanTrajectory(*snapshot, robot)) {
+      proto_convert::ToProto(p, t->add_poses());
+    }
+    for (auto it = snapshot->submap_poses.lower_bound(core::SubmapId{robot, 0});
+         it != snapshot->submap_poses.end() && it->first.robot == robot; ++it) {
+      adit::v1::TimedPose2* p = t->add_submap_poses();
+      const auto submap = snapshot->submaps.find(it->first);
+      p->set_time_s(submap != snapshot->submaps.end() ? submap->second->first_scan_time_s : 0.0);
+      proto_convert::ToProto(it->second, p->mutable_pose());
+    }
+  }
+  return grpc::Status::OK;
+}
+
+grpc::Status MapServiceImpl::GetGraph(grpc::ServerContext* context,
+                                      const adit::v1::GetGraphRequest* request,
+                                      adit::v1::GetGraphResponse* response) {
+  if (auto s = Authorize(*context); !s.ok()) return ToGrpc(s);
+  const std::shared_ptr<const backend::MapSnapshot> snapshot = worker_->snapshot();
+  response->set_version(snapshot->version);
+  for (const auto& [id, pose] : snapshot->submap_poses) {
+    adit::v1::GraphNode* node = response->add_nodes();
+    node->set_robot(RobotName(id.robot));
+    node->set_index(id.index);
+    proto_convert::ToProto(pose, node->mutable_pose());
+  }
+  for (const backend::Constraint& c : snapshot->constraints) {
+    proto_convert::ToProto(c, RobotName(c.from.robot), RobotName(c.to.robot),
+                           response->add_constraints());
+  }
+  response->set_final_chi2(snapshot->stats.final_chi2);
+  response->set_last_update_s(snapshot->stats.last_update_s);
+  return grpc::Status::OK;
+}
+
+grpc::Status MapServiceImpl::ListRobots(grpc::ServerContext* context,
+                                        const adit::v1::ListRobotsRequest* request,
+                                        adit::v1::ListRobotsResponse* response) {
+  if (auto s = Authorize(*context); !s.ok()) return ToGrpc(s);
+  for (const StoredRobot& r : store_->Robots()) {
+    adit::v1::RobotInfo* info = response->add_robots();
+    info->set_robot(r.name);
+    info->set_robot_id(r.id);
+    info->set_submaps(r.submaps);
+  }
+  return grpc::Status::OK;
+}
+
+grpc::Status MapServiceImpl::GetSubmap(grpc::ServerContext* context,
+                                       const adit::v1::GetSubmapRequest* request,
+                                       adit::v1::GetSubmapResponse* response) {
+  if (auto s = Authorize(*context); !s.ok()) return ToGrpc(s);
+  auto id = store_->FindRobot(request->robot());
+  if (!id) {
+    return ToGrpc(absl::NotFoundError(absl::StrCat("robot: unknown robot '", request->robot(), "'")));
+  }
+  absl::StatusOr<std::string> bytes = store_->GetSubmapBytes(*id, request->index());
+  if (!bytes.ok()) {
+    if (absl::IsNotFound(bytes.status())) {
+      return ToGrpc(absl::NotFoundError(
+          absl::StrCat("index: robot '", request->robot(), "' has no submap ", request->index())));
+    }
+    return ToGrpc(bytes.status());
+  }
+  if (!response->mutable_submap()->ParseFromString(*bytes)) {
+    return ToGrpc(absl::DataLossError(absl::StrCat("stored submap ", request->robot(), "/",
+                                                   request->index(), " does not parse")));
+  }
+  return grpc::Status::OK;
+}
+
+}  // namespace adit::server

@@ -1,0 +1,68 @@
+// adit.v1.MapService: queries of the current map, trajectories, graph, robots and stored
+// submaps. Every query reads the latest immutable MapSnapshot (GraphWorker::snapshot()), so it
+// never waits for an optimisation. GetMap results are cached by (snapshot version, request).
+// Errors name the offending request field, e.g. "resolution_m: must be in (0, 10]".
+// Thread-safety: handlers run on many gRPC threads; the cache has its own mutex.
+#pragma once
+
+#include <cstdint>
+#include <list>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <utility>
+
+#include "absl/status/statusor.h"
+#include "adit/v1/map_service.grpc.pb.h"
+#include "server/auth.h"
+
+namespace adit::server {
+
+class GraphWorker;
+class SubmapStore;
+
+struct MapQueryOptions {
+  double default_resolution_m = 0.05;
+  double max_resolution_m = 10.0;
+  int64_t max_map_cells = int64_t{64} << 20;  // AssembleGlobalMap limit (ResourceExhausted)
+  int cache_entries = 8;                       // GetMap results kept (per snapshot version)
+};
+
+class MapServiceImpl final : public adit::v1::MapService::Service {
+ public:
+  MapServiceImpl(SubmapStore* store, GraphWorker* worker, const Authenticator* authenticator,
+                 const MapQueryOptions& options);
+
+  grpc::Status GetMap(grpc::ServerContext* context, const adit::v1::GetMapRequest* request,
+                      adit::v1::GetMapResponse* response) override;
+  grpc::Status GetTrajectories(grpc::ServerContext* context,
+                               const adit::v1::GetTrajectoriesRequest* request,
+                               adit::v1::GetTrajectoriesResponse* response) override;
+  grpc::Status GetGraph(grpc::ServerContext* context, const adit::v1::GetGraphRequest* request,
+                        adit::v1::GetGraphResponse* response) override;
+  grpc::Status ListRobots(grpc::ServerContext* context,
+                          const adit::v1::ListRobotsRequest* request,
+                          adit::v1::ListRobotsResponse* response) override;
+  grpc::Status GetSubmap(grpc::ServerContext* context, const adit::v1::GetSubmapRequest* request,
+                         adit::v1::GetSubmapResponse* response) override;
+
+  // The map for a request (no authentication), through the cache.
+  absl::StatusOr<std::shared_ptr<const adit::v1::GetMapResponse>> BuildMap(
+      const adit::v1::GetMapRequest& request);
+  int64_t map_builds() const;  // cache misses so far (for tests)
+
+ private:
+  absl::Status Authorize(const grpc::ServerContext& context) const;
+  std::string RobotName(int32_t id) const;
+
+  SubmapStore* store_;
+  GraphWorker* worker_;
+  const Authenticator* authenticator_;
+  MapQueryOptions options_;
+  mutable std::mutex cache_mutex_;
+  // Most recently used first: (key, response); the key includes the snapshot version.
+  std::list<std::pair<std::string, std::shared_ptr<const adit::v1::GetMapResponse>>> cache_;
+  int64_t map_builds_ = 0;
+};
+
+}  // namespace adit::server

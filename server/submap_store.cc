@@ -1,0 +1,391 @@
+#include "server/submap_store.h"
+
+#include <sqlite3.h>
+
+#include <chrono>
+#include <cstring>
+#include <filesystem>
+#include <system_error>
+
+#include "absl/strings/str_cat.h"
+
+namespace adit::server {
+namespace {
+
+constexpr int kBusyTimeoutMs = 10000;
+
+double NowUnixS() {
+  return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
+
+// RAII prepared statement.
+class Statement {
+ public:
+  Statement(sqlite3* db, const char* sql) : db_(db) {
+    rc_ = sqlite3_prepare_v2(db, sql, -1, &stmt_, nullptr);
+  }
+  ~Statement() { sqlite3_finalize(stmt_); }
+  Statement(const Statement&) = delete;
+  Statement& operator=(const Statement&) = delete;
+
+  bool ok() const { return rc_ == SQLITE_OK; }
+  sqlite3_stmt* get() { return stmt_; }
+  void Bind(int i, int64_t v) { sqlite3_bind_int64(stmt_, i, v); }
+  void Bind(int i, double v) { sqlite3_bind_double(stmt_, i, v); }
+  void Bind(int i, const std::string& text) {
+    sqlite3_bind_text(stmt_, i, text.data(), int(text.size()), SQLITE_TRANSIENT);
+  }
+  void BindBlob(int i, const void* data, size_t n) {
+    // A zero-length blob must still be a blob, not NULL.
+    sqlite3_bind_blob(stmt_, i, n ? data : "", int(n), SQLITE_TRANSIENT);
+  }
+  int Step() { return sqlite3_step(stmt_); }
+  int64_t Int(int col) { return sqlite3_column_int64(stmt_, col); }
+  double Double(int col) { return sqlite3_column_double(stmt_, col); }
+  std::string Text(int col) {
+    const auto* p = reinterpret_cast<const char*>(sqlite3_column_text(stmt_, col));
+    return p ? std::string(p, size_t(sqlite3_column_bytes(stmt_, col))) : std::string();
+  }
+  std::string Blob(int col) {
+    const void* p = sqlite3_column_blob(stmt_, col);
+    const int n = sqlite3_column_bytes(stmt_, col);
+    return p ? std::string(static_cast<const char*>(p), size_t(n)) : std::string();
+  }
+
+ private:
+  sqlite3* db_;
+  sqlite3_stmt* stmt_ = nullptr;
+  int rc_;
+};
+
+}  // namespace
+
+absl::StatusOr<std::unique_ptr<SubmapStore>> SubmapStore::Open(const std::string& data_dir) {
+  if (data_dir.empty()) return absl::InvalidArgumentError("data directory: empty path");
+  std::error_code ec;
+  std::filesystem::create_directories(data_dir, ec);
+  if (ec) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("data directory ", data_dir, ": cannot create: ", ec.message()));
+  }
+  const std::string path = (std::filesystem::path(data_dir) / kFileName).string();
+  sqlite3* db = nullptr;
+  const int rc = sqlite3_open_v2(path.c_str(), &db,
+                                 SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_NOMUTEX,
+                                 nullptr);
+  if (rc != SQLITE_OK) {
+    std::string msg = db ? sqlite3_errmsg(db) : sqlite3_errstr(rc);
+    sqlite3_close(db);
+    return absl::FailedPreconditionError(absl::StrCat(path, ": cannot open database: ", msg));
+  }
+  std::unique_ptr<SubmapStore> store(new SubmapStore(path, db));
+  if (absl::Status s = store->Init(); !s.ok()) return s;
+  return store;
+}
+
+SubmapStore::SubmapStore(std::string path, sqlite3* db) : path_(std::move(path)), db_(db) {}
+
+SubmapStore::~SubmapStore() { sqlite3_close_v2(db_); }
+
+absl::Status SubmapStore::Error(const std::string& what) const {
+  return absl::InternalError(absl::StrCat(path_, ": ", what, ": ", sqlite3_errmsg(db_)));
+}
+
+absl::Status SubmapStore::Exec(const char* sql) {
+  char* err = nullptr;
+  if (sqlite3_exec(db_, sql, nullptr, nullptr, &err) != SQLITE_OK) {
+    std::string msg = err ? err : "unknown error";
+    sqlite3_free(err);
+    return absl::InternalError(absl::StrCat(path_, ": ", msg));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status SubmapStore::Init() {
+  sqlite3_busy_timeout(db_, kBusyTimeoutMs);
+  // The first statement that reads the file: a non-database file fails here.
+  {
+    Statement check(db_, "PRAGMA quick_check");
+    if (!check.ok()) {
+      return absl::FailedPreconditionError(
+          absl::StrCat(path_, ": not a valid adit database: ", sqlite3_errmsg(db_)));
+    }
+    const int rc = check.Step();
+    if (rc != SQLITE_ROW) {
+      return absl::FailedPreconditionError(
+          absl::StrCat(path_, ": not a valid adit database: ", sqlite3_errmsg(db_)));
+    }
+    const std::string result = check.Text(0);
+    if (result != "ok") {
+      return absl::DataLossError(absl::StrCat(path_, ": database is corrupt: ", result));
+    }
+  }
+  {
+    Statement wal(db_, "PRAGMA journal_mode=WAL");
+    if (!wal.ok() || wal.Step() != SQLITE_ROW || wal.Text(0) != "wal") {
+      return Error("cannot switch to WAL journal mode");
+    }
+  }
+  if (auto s = Exec("PRAGMA synchronous=FULL"); !s.ok()) return s;
+  if (auto s = Exec("PRAGMA foreign_keys=ON"); !s.ok()) return s;
+
+  if (auto s = Exec("BEGIN IMMEDIATE"); !s.ok()) return s;
+  absl::Status s = Exec(
+      "CREATE TABLE IF NOT EXISTS schema_version(version INTEGER NOT NULL);"
+      "CREATE TABLE IF NOT EXISTS robots("
+      "  id INTEGER PRIMARY KEY, name TEXT UNIQUE NOT NULL, created_unix_s REAL NOT NULL);"
+      "CREATE TABLE IF NOT EXISTS submaps("
+      "  robot INTEGER NOT NULL REFERENCES robots(id), idx INTEGER NOT NULL,"
+      "  seq INTEGER NOT NULL UNIQUE, bytes BLOB NOT NULL, received_unix_s REAL NOT NULL,"
+      "  PRIMARY KEY(robot, idx));"
+      "CREATE TABLE IF NOT EXISTS constraints("
+      "  id INTEGER PRIMARY KEY, from_robot INTEGER NOT NULL, from_idx INTEGER NOT NULL,"
+      "  to_robot INTEGER NOT NULL, to_idx INTEGER NOT NULL, type INTEGER NOT NULL,"
+      "  status INTEGER NOT NULL, x_m REAL NOT NULL, y_m REAL NOT NULL, theta_rad REAL NOT NULL,"
+      "  information BLOB NOT NULL, updated_unix_s REAL NOT NULL);");
+  if (s.ok()) {
+    Statement version(db_, "SELECT version FROM schema_version");
+    if (!version.ok()) {
+      s = Error("reading schema_version");
+    } else if (version.Step() == SQLITE_ROW) {
+      const int64_t v = version.Int(0);
+      if (v != kSchemaVersion) {
+        s = absl::FailedPreconditionError(absl::StrCat(
+            path_, ": schema version ", v, ", this server supports version ", kSchemaVersion));
+      }
+    } else {
+      s = Exec(absl::StrCat("INSERT INTO schema_version(version) VALUES(", kSchemaVersion, ")")
+                   .c_str());
+    }
+  }
+  if (!s.ok()) {
+    Exec("ROLLBACK").IgnoreError();
+    return s;
+  }
+  if (auto c = Exec("COMMIT"); !c.ok()) return c;
+
+  // Load the caches.
+  {
+    Statement robots(db_, "SELECT id, name FROM robots ORDER BY id");
+    if (!robots.ok()) return Error("reading robots");
+    int rc;
+    while ((rc = robots.Step()) == SQLITE_ROW) {
+      const int64_t id = robots.Int(0);
+      if (id != int64_t(robot_names_.size())) {
+        return absl::DataLossError(absl::StrCat(path_, ": robot ids are not dense (id ", id,
+                                                " at position ", robot_names_.size(), ")"));
+      }
+      robot_names_.push_back(robots.Text(1));
+      robot_ids_[robot_names_.back()] = int32_t(id);
+    }
+    if (rc != SQLITE_DONE) return Error("reading robots");
+  }
+  next_index_.assign(robot_names_.size(), 0);
+  {
+    Statement counts(db_, "SELECT robot, COUNT(*), MAX(idx) FROM submaps GROUP BY robot");
+    if (!counts.ok()) return Error("reading submaps");
+    int rc;
+    while ((rc = counts.Step()) == SQLITE_ROW) {
+      const int64_t robot = counts.Int(0), n = counts.Int(1), max_idx = counts.Int(2);
+      if (robot < 0 || robot >= int64_t(next_index_.size()) || max_idx != n - 1) {
+        return absl::DataLossError(absl::StrCat(path_, ": submaps of robot ", robot,
+                                                " are not dense (", n, " rows, max index ",
+                                                max_idx, ")"));
+      }
+      next_index_[size_t(robot)] = n;
+      submap_count_ += n;
+    }
+    if (rc != SQLITE_DONE) return Error("reading submaps");
+  }
+  {
+    Statement seq(db_, "SELECT COALESCE(MAX(seq) + 1, 0) FROM submaps");
+    if (!seq.ok() || seq.Step() != SQLITE_ROW) return Error("reading submaps");
+    next_seq_ = seq.Int(0);
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<int32_t> SubmapStore::GetOrCreateRobot(const std::string& name) {
+  std::lock_guard lock(mutex_);
+  if (auto it = robot_ids_.find(name); it != robot_ids_.end()) return it->second;
+  const int32_t id = int32_t(robot_names_.size());
+  Statement insert(db_, "INSERT INTO robots(id, name, created_unix_s) VALUES(?, ?, ?)");
+  if (!insert.ok()) return Error("adding robot");
+  insert.Bind(1, int64_t{id});
+  insert.Bind(2, name);
+  insert.Bind(3, NowUnixS());
+  if (insert.Step() != SQLITE_DONE) return Error(absl::StrCat("adding robot ", name));
+  robot_names_.push_back(name);
+  robot_ids_[name] = id;
+  next_index_.push_back(0);
+  return id;
+}
+
+std::optional<int32_t> SubmapStore::FindRobot(const std::string& name) const {
+  std::lock_guard lock(mutex_);
+  if (auto it = robot_ids_.find(name); it != robot_ids_.end()) return it->second;
+  return std::nullopt;
+}
+
+std::optional<std::string> SubmapStore::RobotName(int32_t id) const {
+  std::lock_guard lock(mutex_);
+  if (id < 0 || id >= int32_t(robot_names_.size())) return std::nullopt;
+  return robot_names_[size_t(id)];
+}
+
+std::vector<StoredRobot> SubmapStore::Robots() const {
+  std::lock_guard lock(mutex_);
+  std::vector<StoredRobot> out;
+  for (size_t i = 0; i < robot_names_.size(); ++i) {
+    out.push_back({int32_t(i), robot_names_[i], next_index_[i]});
+  }
+  return out;
+}
+
+int64_t SubmapStore::NextIndex(int32_t robot) const {
+  std::lock_guard lock(mutex_);
+  if (robot < 0 || robot >= int32_t(next_index_.size())) return 0;
+  return next_index_[size_t(robot)];
+}
+
+int64_t SubmapStore::submap_count() const {
+  std::lock_guard lock(mutex_);
+  return submap_count_;
+}
+
+absl::StatusOr<PutResult> SubmapStore::PutSubmap(int32_t robot, int64_t index,
+                                                 const std::string& bytes) {
+  std::lock_guard lock(mutex_);
+  if (robot < 0 || robot >= int32_t(next_index_.size())) {
+    return absl::NotFoundError(absl::StrCat("robot id ", robot, ": unknown"));
+  }
+  int64_t& next = next_index_[size_t(robot)];
+  if (index < next) {
+    Statement get(db_, "SELECT bytes FROM submaps WHERE robot = ? AND idx = ?");
+    if (!get.ok()) return Error("reading submap");
+    get.Bind(1, int64_t{robot});
+    get.Bind(2, index);
+    if (get.Step() != SQLITE_ROW) return Error(absl::StrCat("reading submap ", robot, "/", index));
+    const bool same = get.Blob(0) == bytes;
+    return PutResult{same ? PutOutcome::kDuplicate : PutOutcome::kConflict, next};
+  }
+  if (index > next) return PutResult{PutOutcome::kOutOfOrder, next};
+
+  // One statement in autocommit mode is one transaction: committed (and, with WAL +
+  // synchronous=FULL, fsynced) when sqlite3_step returns SQLITE_DONE.
+  Statement insert(db_,
+                   "INSERT INTO submaps(robot, idx, seq, bytes, received_unix_s) "
+                   "VALUES(?, ?, ?, ?, ?)");
+  if (!insert.ok()) return Error("storing submap");
+  insert.Bind(1, int64_t{robot});
+  insert.Bind(2, index);
+  insert.Bind(3, next_seq_);
+  insert.BindBlob(4, bytes.data(), bytes.size());
+  insert.Bind(5, NowUnixS());
+  if (insert.Step() != SQLITE_DONE) {
+    return Error(absl::StrCat("storing submap ", robot, "/", index));
+  }
+  ++next_seq_;
+  ++next;
+  ++submap_count_;
+  return PutResult{PutOutcome::kStored, next};
+}
+
+absl::StatusOr<std::string> SubmapStore::GetSubmapBytes(int32_t robot, int64_t index) const {
+  std::lock_guard lock(mutex_);
+  Statement get(db_, "SELECT bytes FROM submaps WHERE robot = ? AND idx = ?");
+  if (!get.ok()) return Error("reading submap");
+  get.Bind(1, int64_t{robot});
+  get.Bind(2, index);
+  const int rc = get.Step();
+  if (rc == SQLITE_ROW) return get.Blob(0);
+  if (rc == SQLITE_DONE) {
+    return absl::NotFoundError(absl::StrCat("submap ", robot, "/", index, " is not stored"));
+  }
+  return Error("reading submap");
+}
+
+absl::Status SubmapStore::ForEachSubmap(
+    const std::function<absl::Status(int32_t, int64_t, const std::string&)>& fn) const {
+  std::lock_guard lock(mutex_);
+  Statement all(db_, "SELECT robot, idx, bytes FROM submaps ORDER BY seq");
+  if (!all.ok()) return Error("reading submaps");
+  int rc;
+  while ((rc = all.Step()) == SQLITE_ROW) {
+    if (absl::Status s = fn(int32_t(all.Int(0)), all.Int(1), all.Blob(2)); !s.ok()) return s;
+  }
+  if (rc != SQLITE_DONE) return Error("reading submaps");
+  return absl::OkStatus();
+}
+
+absl::Status SubmapStore::PutConstraints(const std::vector<backend::Constraint>& constraints) {
+  if (constraints.empty()) return absl::OkStatus();
+  std::lock_guard lock(mutex_);
+  if (auto s = Exec("BEGIN IMMEDIATE"); !s.ok()) return s;
+  absl::Status status;
+  {
+    Statement put(db_,
+                  "INSERT OR REPLACE INTO constraints(id, from_robot, from_idx, to_robot, to_idx,"
+                  " type, status, x_m, y_m, theta_rad, information, updated_unix_s)"
+                  " VALUES(?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)");
+    if (!put.ok()) status = Error("storing constraints");
+    const double now = NowUnixS();
+    for (size_t i = 0; status.ok() && i < constraints.size(); ++i) {
+      const backend::Constraint& c = constraints[i];
+      double info[9];
+      for (int k = 0; k < 9; ++k) info[k] = c.information(k / 3, k % 3);
+      sqlite3_reset(put.get());
+      put.Bind(1, c.id.value);
+      put.Bind(2, int64_t{c.from.robot});
+      put.Bind(3, c.from.index);
+      put.Bind(4, int64_t{c.to.robot});
+      put.Bind(5, c.to.index);
+      put.Bind(6, int64_t(c.type));
+      put.Bind(7, int64_t(c.status));
+      put.Bind(8, c.from_to.x());
+      put.Bind(9, c.from_to.y());
+      put.Bind(10, c.from_to.theta());
+      put.BindBlob(11, info, sizeof(info));
+      put.Bind(12, now);
+      if (put.Step() != SQLITE_DONE) status = Error("storing constraint");
+    }
+  }
+  if (!status.ok()) {
+    Exec("ROLLBACK").IgnoreError();
+    return status;
+  }
+  return Exec("COMMIT");
+}
+
+absl::StatusOr<std::vector<backend::Constraint>> SubmapStore::Constraints() const {
+  std::lock_guard lock(mutex_);
+  Statement all(db_,
+                "SELECT id, from_robot, from_idx, to_robot, to_idx, type, status, x_m, y_m,"
+                " theta_rad, information FROM constraints ORDER BY id");
+  if (!all.ok()) return Error("reading constraints");
+  std::vector<backend::Constraint> out;
+  int rc;
+  while ((rc = all.Step()) == SQLITE_ROW) {
+    backend::Constraint c;
+    c.id.value = all.Int(0);
+    c.from = {int32_t(all.Int(1)), all.Int(2)};
+    c.to = {int32_t(all.Int(3)), all.Int(4)};
+    c.type = backend::ConstraintType(all.Int(5));
+    c.status = backend::ConstraintStatus(all.Int(6));
+    c.from_to = core::Pose2(all.Double(7), all.Double(8), all.Double(9));
+    const std::string info = all.Blob(10);
+    if (info.size() != 9 * sizeof(double)) {
+      return absl::DataLossError(
+          absl::StrCat(path_, ": constraint ", c.id.value, ": bad information blob"));
+    }
+    double m[9];
+    std::memcpy(m, info.data(), sizeof(m));
+    for (int k = 0; k < 9; ++k) c.information(k / 3, k % 3) = m[k];
+    out.push_back(c);
+  }
+  if (rc != SQLITE_DONE) return Error("reading constraints");
+  return out;
+}
+
+}  // namespace adit::server

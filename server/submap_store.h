@@ -1,0 +1,107 @@
+// Durable storage of the server: an embedded SQLite database `DIR/adit.sqlite3` holding the
+// robots (name -> dense id), every accepted submap (the serialized adit.v1.Submap bytes, primary
+// key (robot, index), with a global arrival sequence for replay) and the back-end's constraints.
+// Journal mode WAL with synchronous=FULL: when PutSubmap returns kStored the submap's
+// transaction is committed and fsynced, so a SIGKILL or power loss right after cannot lose it.
+// Schema (version 1):
+//   schema_version(version INTEGER)
+//   robots(id INTEGER PRIMARY KEY, name TEXT UNIQUE NOT NULL, created_unix_s REAL)
+//   submaps(robot INTEGER, idx INTEGER, seq INTEGER UNIQUE, bytes BLOB, received_unix_s REAL,
+//           PRIMARY KEY(robot, idx))
+//   constraints(id INTEGER PRIMARY KEY, from_robot, from_idx, to_robot, to_idx, type, status,
+//               x_m, y_m, theta_rad, information BLOB (9 doubles, row-major), updated_unix_s)
+// Thread-safety: all methods are thread-safe (one connection behind a mutex); PutSubmap is
+// atomic, so the duplicate/next-index decision and the write cannot interleave.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "backend/map_snapshot.h"
+
+struct sqlite3;
+
+namespace adit::server {
+
+struct StoredRobot {
+  int32_t id = -1;
+  std::string name;
+  int64_t submaps = 0;  // == the next submap index of this robot
+};
+
+enum class PutOutcome {
+  kStored,      // new, committed durably
+  kDuplicate,   // (robot, index) already stored with the same bytes; nothing written
+  kConflict,    // (robot, index) already stored with different bytes; nothing written
+  kOutOfOrder,  // index != the robot's next index; nothing written
+};
+
+struct PutResult {
+  PutOutcome outcome = PutOutcome::kStored;
+  int64_t next_index = 0;  // the robot's next index after the call
+};
+
+class SubmapStore {
+ public:
+  static constexpr int kSchemaVersion = 1;
+  static constexpr const char* kFileName = "adit.sqlite3";
+
+  // Opens (creating DIR and the database if missing) and checks the database. A file that is
+  // not a database, corrupt, or from a newer schema is an error naming the file.
+  static absl::StatusOr<std::unique_ptr<SubmapStore>> Open(const std::string& data_dir);
+  ~SubmapStore();
+  SubmapStore(const SubmapStore&) = delete;
+  SubmapStore& operator=(const SubmapStore&) = delete;
+
+  const std::string& path() const { return path_; }
+
+  // The dense id of robot `name` (0, 1, 2, ... in order of creation), creating it (committed)
+  // when new. The name is not validated here (the caller does, at the edge).
+  absl::StatusOr<int32_t> GetOrCreateRobot(const std::string& name);
+  std::optional<int32_t> FindRobot(const std::string& name) const;
+  std::optional<std::string> RobotName(int32_t id) const;
+  std::vector<StoredRobot> Robots() const;  // by id
+  int64_t NextIndex(int32_t robot) const;   // 0 for an unknown robot
+  int64_t submap_count() const;
+
+  // Stores submap (robot, index) if index is the robot's next index; see PutOutcome.
+  absl::StatusOr<PutResult> PutSubmap(int32_t robot, int64_t index, const std::string& bytes);
+
+  // The stored bytes of (robot, index), or NotFound.
+  absl::StatusOr<std::string> GetSubmapBytes(int32_t robot, int64_t index) const;
+
+  // Calls fn for every stored submap in arrival order; stops at the first error.
+  absl::Status ForEachSubmap(
+      const std::function<absl::Status(int32_t robot, int64_t index, const std::string& bytes)>&
+          fn) const;
+
+  // Inserts or replaces the given constraints (one transaction).
+  absl::Status PutConstraints(const std::vector<backend::Constraint>& constraints);
+  absl::StatusOr<std::vector<backend::Constraint>> Constraints() const;
+
+ private:
+  SubmapStore(std::string path, sqlite3* db);
+  absl::Status Init();
+  absl::Status Exec(const char* sql);
+  absl::Status Error(const std::string& what) const;
+
+  const std::string path_;
+  sqlite3* db_;
+  mutable std::mutex mutex_;
+  // Caches of the robots table and per-robot counts (guarded by mutex_).
+  std::map<std::string, int32_t> robot_ids_;
+  std::vector<std::string> robot_names_;
+  std::vector<int64_t> next_index_;
+  int64_t next_seq_ = 0;
+  int64_t submap_count_ = 0;
+};
+
+}  // namespace adit::server
