@@ -1,21 +1,45 @@
 // The server-side map builder: owns the pose graph of every robot's submaps, adds each new
-// submap with its sequential constraint, searches loop closures and re-optimises
-// incrementally, and publishes immutable MapSnapshots.
-// Thread-safety: AddSubmap / Optimize are called only by the server's single graph worker
-// thread; snapshot() may be called from any thread at any time.
+// submap with its sequential constraint (information = covariance⁻¹), asks the optional
+// ConstraintFinder for loop-closure / inter-robot proposals, re-optimises incrementally over one
+// persistent CeresOptimizer, and publishes immutable MapSnapshots.
+//
+// Incremental policy (bounded work per update): a new node at the end of a chain with only its
+// sequential constraint does not move the optimum, so without new loop closures the update is
+// O(1) in the optimiser (pose = previous optimised pose ∘ relative pose, no solve). When a
+// proposal is accepted, or when the previous bounded solve did not converge, the optimiser runs
+// warm from the previous solution with at most `update_max_iterations` Levenberg-Marquardt steps.
+// Optimize() is a full solve. Each robot's first submap starts a new connected component whose
+// gauge is fixed at that submap, until an inter-robot constraint joins it to another.
+// Per-update wall time, optimiser time and iterations are in MapSnapshot::stats.
+// Thread-safety: AddSubmap / AddConstraint / RemoveConstraint / Optimize /
+// SetConstraintFinder are called only by the server's single graph worker thread; snapshot()
+// may be called from any thread at any time.
 #pragma once
 
 #include <atomic>
 #include <memory>
 
 #include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "backend/constraint_finder.h"
 #include "backend/map_snapshot.h"
+#include "backend/optimizer.h"
 
 namespace adit::backend {
 
 struct MapBuilderOptions {
   bool optimize = true;            // false: chain submaps by their relative poses only
   bool search_loop_closures = true;
+  // LM steps per incremental update (warm start); Optimize() uses full_max_iterations.
+  int update_max_iterations = 10;
+  int full_max_iterations = 100;
+  // Loss on accepted loop-closure / inter-robot proposals, in standard deviations of the
+  // whitened residual (so it scales with each proposal's information). Huber, not Cauchy, by
+  // default: after a long loop the first residual of a true closure is easily 100σ (drift is
+  // measured against the closure's own small σ), where Cauchy's weight 1/(1+(r/s)²) all but
+  // ignores it and the loop stays open; Huber keeps a bounded but steady pull (as Cartographer's
+  // loop-closure Huber loss does). Rejecting false closures is the data-association search's job.
+  RobustLoss proposal_loss{RobustLoss::Kind::kHuber, 3.0};
 };
 
 class MapBuilder {
@@ -25,10 +49,23 @@ class MapBuilder {
   MapBuilder(const MapBuilder&) = delete;
   MapBuilder& operator=(const MapBuilder&) = delete;
 
+  // Loop-closure search called after each added submap (when options.search_loop_closures).
+  void SetConstraintFinder(std::unique_ptr<ConstraintFinder> finder);
+
   // Adds submap (robot, index). Index 0 of a robot starts that robot's trajectory; index k>0
   // needs k-1 to be present (FailedPrecondition otherwise). Adding a submap that is already
-  // present is AlreadyExists (the server deduplicates before calling).
+  // present is AlreadyExists (the server deduplicates before calling). InvalidArgument for a
+  // non-finite relative pose or a covariance that is not SPD.
   absl::Status AddSubmap(std::shared_ptr<const core::Submap> submap);
+
+  // Adds a constraint between present submaps (e.g. restored from storage or given by an
+  // operator) with `loss`; a negative id gets a fresh one. Status other than kActive is kept in
+  // the snapshot without acting. Re-optimises (bounded) and publishes. Returns the id.
+  absl::StatusOr<core::ConstraintId> AddConstraint(Constraint constraint, const RobustLoss& loss = {});
+
+  // Marks a constraint kRejected (it stops acting), re-optimises (bounded) and publishes.
+  // NotFound for unknown ids.
+  absl::Status RemoveConstraint(const core::ConstraintId& id);
 
   // Full re-optimisation from the current estimate (on demand).
   absl::Status Optimize();

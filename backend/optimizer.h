@@ -33,7 +33,11 @@ struct SolveOptions {
   double gradient_tolerance = 1e-10;
   double parameter_tolerance = 1e-10;
   // Levenberg-Marquardt's initial trust-region radius: large = Gauss-Newton-like first steps
-  // (right from a good initial guess), small = cautious.
+  // (right from a good initial guess), small = cautious. Ceres damps the Jacobi-scaled normal
+  // equations by 1/radius; pose graphs have low-frequency modes (the whole chain bending) with
+  // eigenvalues far below 1e-4 after scaling, so a moderate radius such as 1e4 damps exactly the
+  // modes a loop closure must move: measured, 10-15 iterations instead of 3 on every graph of
+  // bench/posegraph_bench. The price of 1e12 is a few quickly-rejected steps after a large change.
   double initial_trust_region_radius = 1e12;
   int num_threads = 2;
   double max_time_s = 1e9;

@@ -1,2 +1,3 @@
 # Back-end tests (pose graph, optimiser, initialisation, map builder).
 adit_add_test(ceres_optimizer_test SOURCES ceres_optimizer_test.cc LIBS adit_backend)
+adit_add_test(map_builder_test SOURCES map_builder_test.cc LIBS adit_backend)

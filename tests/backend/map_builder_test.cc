@@ -1,0 +1,222 @@
+#include "backend/map_builder.h"
+
+#include <cmath>
+#include <map>
+#include <numbers>
+#include <random>
+
+#include <gtest/gtest.h>
+
+#include "backend/graph_optimize.h"
+#include "backend/pose_graph.h"
+#include "core/covariance.h"
+
+namespace adit::backend {
+namespace {
+
+using core::Pose2;
+using core::SubmapId;
+
+// Proposes the scripted constraints when the given submap is added.
+class ScriptedFinder : public ConstraintFinder {
+ public:
+  explicit ScriptedFinder(std::map<SubmapId, std::vector<Constraint>>* script) : script_(script) {}
+  std::vector<ConstraintProposal> FindConstraints(const SubmapId& new_submap,
+                                                  const MapSnapshot& estimate) override {
+    EXPECT_TRUE(estimate.submap_poses.count(new_submap));  // predicted pose present
+    std::vector<ConstraintProposal> out;
+    const auto it = script_->find(new_submap);
+    if (it == script_->end()) return out;
+    for (const Constraint& c : it->second) out.push_back({c, 0.9, -1.0});
+    return out;
+  }
+
+ private:
+  std::map<SubmapId, std::vector<Constraint>>* script_;
+};
+
+// A robot driving `laps` laps of a 10 m × 10 m square, one submap per 2.5 m, with odometry noise.
+struct Trajectory {
+  std::vector<Pose2> truth;
+  std::vector<Pose2> odometry;  // previous_from_this as measured
+  Eigen::Matrix3d covariance = core::DiagonalCovariance(0.05, 0.05, 0.02);
+};
+
+Trajectory MakeSquare(int laps, uint32_t seed) {
+  Trajectory t;
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> n(0, 1);
+  Pose2 x;
+  const int per_lap = 16;
+  t.truth.push_back(x);
+  t.odometry.push_back(Pose2());
+  for (int k = 1; k <= laps * per_lap; ++k) {
+    const bool corner = k % 4 == 0;
+    const Pose2 step(2.5, 0, corner ? std::numbers::pi / 2 : 0);
+    x = x * step;
+    t.truth.push_back(x);
+    // Biased heading noise so the chain drifts visibly.
+    t.odometry.push_back(step * Pose2(0.05 * n(rng), 0.05 * n(rng), 0.02 + 0.01 * n(rng)));
+  }
+  return t;
+}
+
+std::shared_ptr<core::Submap> MakeSubmap(int robot, int index, const Trajectory& t) {
+  auto s = std::make_shared<core::Submap>();
+  s->id = SubmapId{robot, index};
+  s->previous_from_this = t.odometry[index];
+  s->covariance = t.covariance;
+  return s;
+}
+
+Constraint TrueLoopClosure(const Trajectory& t, int robot, int from, int to) {
+  Constraint c;
+  c.from = SubmapId{robot, from};
+  c.to = SubmapId{robot, to};
+  c.from_to = t.truth[from].between(t.truth[to]);
+  c.information = core::InverseSpd(core::DiagonalCovariance(0.02, 0.02, 0.005));
+  c.type = ConstraintType::kLoopClosure;
+  c.status = ConstraintStatus::kCandidate;
+  return c;
+}
+
+std::vector<Pose2> ChainedOdometry(const Trajectory& t) {
+  std::vector<Pose2> out{t.odometry[0]};
+  for (size_t k = 1; k < t.odometry.size(); ++k) out.push_back(out.back() * t.odometry[k]);
+  return out;
+}
+
+double PositionError(const Pose2& a, const Pose2& b) { return std::hypot(a.x() - b.x(), a.y() - b.y()); }
+
+TEST(MapBuilderTest, ChainingWithoutLoopClosuresReproducesOdometryPoses) {
+  const Trajectory t = MakeSquare(1, 1);
+  MapBuilder builder;
+  for (int k = 0; k < static_cast<int>(t.odometry.size()); ++k) {
+    ASSERT_TRUE(builder.AddSubmap(MakeSubmap(0, k, t)).ok());
+    EXPECT_EQ(builder.snapshot()->stats.last_iterations, 0);  // nothing to optimise
+  }
+  const std::vector<Pose2> chained = ChainedOdometry(t);
+  const auto snap = builder.snapshot();
+  ASSERT_EQ(snap->submap_poses.size(), chained.size());
+  for (size_t k = 0; k < chained.size(); ++k) {
+    const Pose2& p = snap->submap_poses.at(SubmapId{0, static_cast<int64_t>(k)});
+    EXPECT_NEAR(PositionError(p, chained[k]), 0, 1e-9) << k;
+    EXPECT_NEAR(core::NormalizeAngle(p.theta() - chained[k].theta()), 0, 1e-9) << k;
+  }
+  EXPECT_EQ(snap->constraints.size(), chained.size() - 1);
+  EXPECT_NEAR(snap->stats.final_chi2, 0, 1e-12);
+  EXPECT_GT(snap->stats.last_update_s, 0);
+  ASSERT_TRUE(builder.Optimize().ok());  // a full solve does not move an exact chain
+  EXPECT_NEAR(PositionError(builder.snapshot()->submap_poses.at(SubmapId{0, 16}), chained[16]), 0, 1e-9);
+}
+
+TEST(MapBuilderTest, LoopClosurePullsDriftedChainBackAndRemovingItRestoresOdometry) {
+  const Trajectory t = MakeSquare(1, 2);
+  const int last = static_cast<int>(t.odometry.size()) - 1;  // back at the start
+  std::map<SubmapId, std::vector<Constraint>> script;
+  script[SubmapId{0, last}] = {TrueLoopClosure(t, 0, 0, last)};
+  MapBuilder builder;
+  builder.SetConstraintFinder(std::make_unique<ScriptedFinder>(&script));
+  const std::vector<Pose2> chained = ChainedOdometry(t);
+  for (int k = 0; k <= last; ++k) ASSERT_TRUE(builder.AddSubmap(MakeSubmap(0, k, t)).ok());
+  const auto closed = builder.snapshot();
+  const double drift = PositionError(chained[last], t.truth[last]);
+  const double corrected = PositionError(closed->submap_poses.at(SubmapId{0, last}), t.truth[last]);
+  EXPECT_GT(drift, 1.0);
+  EXPECT_LT(corrected, 0.1 * drift);
+  EXPECT_GT(closed->stats.last_iterations, 0);
+  // The accepted proposal is an active loop closure in the snapshot.
+  const Constraint* loop = nullptr;
+  for (const Constraint& c : closed->constraints) {
+    if (c.type == ConstraintType::kLoopClosure) loop = &c;
+  }
+  ASSERT_NE(loop, nullptr);
+  EXPECT_EQ(loop->status, ConstraintStatus::kActive);
+
+  ASSERT_TRUE(builder.RemoveConstraint(loop->id).ok());
+  EXPECT_LT(builder.snapshot()->stats.final_chi2, closed->stats.final_chi2);  // bounded work
+  ASSERT_TRUE(builder.Optimize().ok());
+  const auto open = builder.snapshot();
+  for (int k = 0; k <= last; ++k) {
+    const Pose2& p = open->submap_poses.at(SubmapId{0, k});
+    EXPECT_NEAR(PositionError(p, chained[k]), 0, 1e-6) << k;
+    EXPECT_NEAR(core::NormalizeAngle(p.theta() - chained[k].theta()), 0, 1e-7) << k;
+  }
+  // The earlier snapshot is immutable: it still holds the loop-closed solution.
+  EXPECT_NEAR(PositionError(closed->submap_poses.at(SubmapId{0, last}), t.truth[last]), corrected, 1e-12);
+  EXPECT_LT(closed->version, open->version);
+  for (const Constraint& c : open->constraints) {
+    if (c.id == loop->id) EXPECT_EQ(c.status, ConstraintStatus::kRejected);
+  }
+}
+
+TEST(MapBuilderTest, WarmStartNeedsFewerIterationsThanCold) {
+  const Trajectory t = MakeSquare(3, 3);
+  const int n = static_cast<int>(t.odometry.size());
+  std::map<SubmapId, std::vector<Constraint>> script;
+  for (int k = 16; k < n; ++k) {
+    if (k % 2 == 0) script[SubmapId{0, k}] = {TrueLoopClosure(t, 0, k - 16, k)};
+  }
+  MapBuilder builder;
+  builder.SetConstraintFinder(std::make_unique<ScriptedFinder>(&script));
+  for (int k = 0; k < n; ++k) ASSERT_TRUE(builder.AddSubmap(MakeSubmap(0, k, t)).ok());
+  const auto snap = builder.snapshot();
+  const int warm = snap->stats.last_iterations;
+  EXPECT_GT(warm, 0);
+
+  // Cold: the same graph solved from the odometry chain.
+  PoseGraph graph;
+  for (const auto& [id, pose] : snap->submap_poses) graph.nodes[id] = PoseGraphNode{};
+  graph.constraints = snap->constraints;
+  GraphOptimizeOptions options;
+  options.init = InitMethod::kOdometry;
+  absl::StatusOr<GraphOptimizeResult> cold = OptimizeGraph(graph, options);
+  ASSERT_TRUE(cold.ok()) << cold.status();
+  EXPECT_LT(warm, cold->iterations);
+  // Both reach the same optimum (the warm one within its bounded work).
+  EXPECT_NEAR(snap->stats.final_chi2, cold->final_chi2, 1e-3 * (1 + cold->final_chi2));
+}
+
+TEST(MapBuilderTest, EachRobotIsItsOwnComponentUntilAnInterRobotConstraintJoinsThem) {
+  const Trajectory a = MakeSquare(1, 4);
+  Trajectory b = MakeSquare(1, 5);
+  b.odometry[0] = Pose2(100, 50, 1.0);  // robot 1 starts in its own odometry frame
+  MapBuilder builder;
+  for (int k = 0; k < 6; ++k) {
+    ASSERT_TRUE(builder.AddSubmap(MakeSubmap(0, k, a)).ok());
+    ASSERT_TRUE(builder.AddSubmap(MakeSubmap(1, k, b)).ok());
+  }
+  EXPECT_NEAR(PositionError(builder.snapshot()->submap_poses.at(SubmapId{1, 0}), Pose2(100, 50, 1.0)), 0, 1e-12);
+  // Robot 1's first submap is 1 m to the left of robot 0's first submap.
+  Constraint join;
+  join.from = SubmapId{0, 0};
+  join.to = SubmapId{1, 0};
+  join.from_to = Pose2(0, 1, 0);
+  join.type = ConstraintType::kInterRobot;
+  absl::StatusOr<core::ConstraintId> id = builder.AddConstraint(join);
+  ASSERT_TRUE(id.ok()) << id.status();
+  ASSERT_TRUE(builder.Optimize().ok());
+  const auto snap = builder.snapshot();
+  const Pose2 r0 = snap->submap_poses.at(SubmapId{0, 0});
+  const Pose2 r1 = snap->submap_poses.at(SubmapId{1, 0});
+  EXPECT_NEAR(PositionError(r0, Pose2()), 0, 1e-9);  // gauge: robot 0's first submap
+  EXPECT_NEAR(PositionError(r0.between(r1), Pose2(0, 1, 0)), 0, 1e-6);
+  EXPECT_NEAR(core::NormalizeAngle(r1.theta() - r0.theta()), 0, 1e-6);
+}
+
+TEST(MapBuilderTest, RejectsOutOfOrderDuplicateAndBadSubmaps) {
+  const Trajectory t = MakeSquare(1, 6);
+  MapBuilder builder;
+  EXPECT_EQ(builder.AddSubmap(MakeSubmap(0, 1, t)).code(), absl::StatusCode::kFailedPrecondition);
+  ASSERT_TRUE(builder.AddSubmap(MakeSubmap(0, 0, t)).ok());
+  EXPECT_EQ(builder.AddSubmap(MakeSubmap(0, 0, t)).code(), absl::StatusCode::kAlreadyExists);
+  auto bad = MakeSubmap(0, 1, t);
+  bad->covariance = -Eigen::Matrix3d::Identity();
+  EXPECT_EQ(builder.AddSubmap(bad).code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(builder.snapshot()->submaps.size(), 1u);
+  EXPECT_TRUE(builder.AddSubmap(MakeSubmap(0, 1, t)).ok());
+  EXPECT_EQ(builder.RemoveConstraint(core::ConstraintId{12345}).code(), absl::StatusCode::kNotFound);
+}
+
+}  // namespace
+}  // namespace adit::backend
