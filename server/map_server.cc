@@ -113,9 +113,16 @@ absl::StatusOr<std::unique_ptr<MapServer>> MapServer::Start(const ServerOptions&
   if (!store.ok()) return store.status();
   server->store_ = std::move(*store);
   server->worker_ = std::make_unique<GraphWorker>(options.map_builder, server->store_.get());
+  if (options.announce && server->store_->submap_count() > 0) {
+    std::cout << "adit-server: restoring " << server->store_->submap_count() << " submaps from "
+              << server->store_->path() << std::endl;
+  }
   auto replayed = Replay(*server->store_, server->worker_.get());
   if (!replayed.ok()) return replayed.status();
   server->replayed_ = *replayed;
+  // Serve only once the graph is what it was: a client that sees "listening" sees the restored
+  // map (uploads would queue behind the replay anyway).
+  server->worker_->WaitUntilIdle();
 
   // Services.
   server->robot_service_ = std::make_unique<RobotServiceImpl>(
@@ -141,6 +148,9 @@ absl::StatusOr<std::unique_ptr<MapServer>> MapServer::Start(const ServerOptions&
   builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);
   builder.AddChannelArgument(GRPC_ARG_HTTP2_MIN_RECV_PING_INTERVAL_WITHOUT_DATA_MS, 10000);
   builder.AddChannelArgument(GRPC_ARG_HTTP2_MAX_PING_STRIKES, 0);
+  // A second server on the same port must fail, not share the port (gRPC's default is
+  // SO_REUSEPORT).
+  builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
   builder.RegisterService(server->robot_service_.get());
   builder.RegisterService(server->map_service_.get());
   server->server_ = builder.BuildAndStart();
@@ -159,9 +169,11 @@ absl::StatusOr<std::unique_ptr<MapServer>> MapServer::Start(const ServerOptions&
       std::cout << "adit-server: no tokens file: accepting loopback clients only\n";
     }
     if (server->replayed_ > 0) {
+      const GraphWorkerStats stats = server->worker_->stats();
       std::cout << "adit-server: restored " << server->replayed_ << " submaps of "
-                << server->store_->Robots().size() << " robots from " << server->store_->path()
-                << "\n";
+                << server->store_->Robots().size() << " robots";
+      if (stats.failed > 0) std::cout << " (" << stats.failed << " refused by the map builder)";
+      std::cout << "\n";
     }
     std::cout << "adit-server listening on " << server->address() << std::endl;
   }

@@ -2,8 +2,8 @@
 // the adit.v1 RobotService and MapService, and the gRPC health service, behind bearer-token
 // auth and optional TLS. Usable in-process (`adit run` embeds one on loopback; tests start one
 // on 127.0.0.1:0) and as the `adit-server` executable (server/main.cc).
-// On Start the stored submaps are replayed into the graph worker in arrival order before any
-// new submap, so the restored map is the one the server had; queries are served meanwhile.
+// On Start the stored submaps are replayed into the graph worker in arrival order, and the
+// server listens only once the replay is done: the restored map is the one the server had.
 // Limits (defaults): receive messages up to 32 MiB, send up to 128 MiB; submaps per
 // proto_convert::SubmapLimits (4 Mi grid cells, 1 Mi points, 100k scan poses); maps up to
 // 64 Mi cells; at most 256 gRPC threads (concurrent calls and streams).

@@ -1,6 +1,9 @@
 #include "server/submap_store.h"
 
+#include <fcntl.h>
 #include <sqlite3.h>
+#include <sys/file.h>
+#include <unistd.h>
 
 #include <chrono>
 #include <cstring>
@@ -69,6 +72,17 @@ absl::StatusOr<std::unique_ptr<SubmapStore>> SubmapStore::Open(const std::string
     return absl::FailedPreconditionError(
         absl::StrCat("data directory ", data_dir, ": cannot create: ", ec.message()));
   }
+  const std::string lock_path = (std::filesystem::path(data_dir) / "adit.lock").string();
+  const int lock_fd = ::open(lock_path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (lock_fd < 0) {
+    return absl::FailedPreconditionError(
+        absl::StrCat(lock_path, ": cannot create lock file: ", std::strerror(errno)));
+  }
+  if (::flock(lock_fd, LOCK_EX | LOCK_NB) != 0) {
+    ::close(lock_fd);
+    return absl::FailedPreconditionError(absl::StrCat(
+        "data directory ", data_dir, " is in use by another adit-server (", lock_path, ")"));
+  }
   const std::string path = (std::filesystem::path(data_dir) / kFileName).string();
   sqlite3* db = nullptr;
   const int rc = sqlite3_open_v2(path.c_str(), &db,
@@ -77,16 +91,21 @@ absl::StatusOr<std::unique_ptr<SubmapStore>> SubmapStore::Open(const std::string
   if (rc != SQLITE_OK) {
     std::string msg = db ? sqlite3_errmsg(db) : sqlite3_errstr(rc);
     sqlite3_close(db);
+    ::close(lock_fd);
     return absl::FailedPreconditionError(absl::StrCat(path, ": cannot open database: ", msg));
   }
-  std::unique_ptr<SubmapStore> store(new SubmapStore(path, db));
+  std::unique_ptr<SubmapStore> store(new SubmapStore(path, db, lock_fd));
   if (absl::Status s = store->Init(); !s.ok()) return s;
   return store;
 }
 
-SubmapStore::SubmapStore(std::string path, sqlite3* db) : path_(std::move(path)), db_(db) {}
+SubmapStore::SubmapStore(std::string path, sqlite3* db, int lock_fd)
+    : path_(std::move(path)), db_(db), lock_fd_(lock_fd) {}
 
-SubmapStore::~SubmapStore() { sqlite3_close_v2(db_); }
+SubmapStore::~SubmapStore() {
+  sqlite3_close_v2(db_);
+  ::close(lock_fd_);  // releases the flock
+}
 
 absl::Status SubmapStore::Error(const std::string& what) const {
   return absl::InternalError(absl::StrCat(path_, ": ", what, ": ", sqlite3_errmsg(db_)));

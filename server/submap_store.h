@@ -55,7 +55,9 @@ class SubmapStore {
   static constexpr const char* kFileName = "adit.sqlite3";
 
   // Opens (creating DIR and the database if missing) and checks the database. A file that is
-  // not a database, corrupt, or from a newer schema is an error naming the file.
+  // not a database, corrupt, or from a newer schema is an error naming the file. The directory
+  // is locked (DIR/adit.lock, flock) while the store is open: a second server on the same
+  // directory is refused; the kernel releases the lock when the process dies.
   static absl::StatusOr<std::unique_ptr<SubmapStore>> Open(const std::string& data_dir);
   ~SubmapStore();
   SubmapStore(const SubmapStore&) = delete;
@@ -88,13 +90,14 @@ class SubmapStore {
   absl::StatusOr<std::vector<backend::Constraint>> Constraints() const;
 
  private:
-  SubmapStore(std::string path, sqlite3* db);
+  SubmapStore(std::string path, sqlite3* db, int lock_fd);
   absl::Status Init();
   absl::Status Exec(const char* sql);
   absl::Status Error(const std::string& what) const;
 
   const std::string path_;
   sqlite3* db_;
+  int lock_fd_;  // flock on DIR/adit.lock: one server per data directory
   mutable std::mutex mutex_;
   // Caches of the robots table and per-robot counts (guarded by mutex_).
   std::map<std::string, int32_t> robot_ids_;

@@ -1,0 +1,655 @@
+// The real server on 127.0.0.1:0, in-process: validation, the auth matrix, idempotent
+// uploads, queries, TLS, health, message limits, restart.
+#include "server/map_server.h"
+
+#include <fstream>
+#include <limits>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "server/health_probe.h"
+#include "server/map_service.h"
+#include "server/submap_store.h"
+#include "tests/server/test_util.h"
+
+namespace adit::server {
+namespace {
+
+using ::testing::HasSubstr;
+using ::testing::StartsWith;
+using testing::Context;
+using testing::MakeSubmap;
+using testing::TempDir;
+using testing::Upload;
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+ServerOptions Options(const TempDir& dir) {
+  ServerOptions o;
+  o.data_dir = dir.file("data");
+  o.listen_address = "127.0.0.1:0";
+  o.announce = false;
+  return o;
+}
+
+std::unique_ptr<MapServer> StartServer(const ServerOptions& options) {
+  auto server = MapServer::Start(options);
+  EXPECT_TRUE(server.ok()) << server.status();
+  return server.ok() ? std::move(*server) : nullptr;
+}
+
+struct Clients {
+  explicit Clients(const std::string& address)
+      : channel(testing::InsecureChannel(address)),
+        robot(adit::v1::RobotService::NewStub(channel)),
+        map(adit::v1::MapService::NewStub(channel)) {}
+  std::shared_ptr<grpc::Channel> channel;
+  std::unique_ptr<adit::v1::RobotService::Stub> robot;
+  std::unique_ptr<adit::v1::MapService::Stub> map;
+};
+
+adit::v1::ListRobotsResponse ListRobots(Clients& c, const std::string& token = "") {
+  adit::v1::ListRobotsResponse r;
+  auto ctx = Context(token);
+  EXPECT_TRUE(c.map->ListRobots(ctx.get(), {}, &r).ok());
+  return r;
+}
+
+// --- validation ------------------------------------------------------------------------------
+
+TEST(MapServerTest, RefusesEveryKindOfMalformedSubmapNamingTheFieldAndKeepsTheStream) {
+  TempDir dir;
+  ServerOptions options = Options(dir);
+  options.submap_limits.max_grid_cells = 10000;
+  auto server = StartServer(options);
+  ASSERT_TRUE(server);
+  Clients c(server->address());
+
+  using Mutator = std::function<void(adit::v1::Submap*)>;
+  const std::vector<std::pair<std::string, Mutator>> cases = {
+      {"submap.robot", [](auto* s) { s->set_robot("no spaces"); }},
+      {"submap.robot", [](auto* s) { s->set_robot(""); }},
+      {"submap.index", [](auto* s) { s->set_index(-4); }},
+      {"submap.first_scan_time_s", [](auto* s) { s->set_first_scan_time_s(kNaN); }},
+      {"submap.last_scan_time_s", [](auto* s) { s->set_last_scan_time_s(1.0); }},
+      {"submap.grid.geometry", [](auto* s) { s->clear_grid(); }},
+      {"submap.grid.geometry.resolution_m",
+       [](auto* s) { s->mutable_grid()->mutable_geometry()->set_resolution_m(0.0); }},
+      {"submap.grid.geometry.origin_y_m",
+       [](auto* s) { s->mutable_grid()->mutable_geometry()->set_origin_y_m(kNaN); }},
+      {"submap.grid.geometry.width",
+       [](auto* s) { s->mutable_grid()->mutable_geometry()->set_width(0); }},
+      {"submap.grid.geometry", [](auto* s) {  // 200 x 150 = 30000 > limit 10000
+         s->mutable_grid()->mutable_geometry()->set_width(200);
+         s->mutable_grid()->mutable_geometry()->set_height(150);
+       }},
+      {"submap.grid.cells: 299 bytes for a 20x15 grid",
+       [](auto* s) { s->mutable_grid()->mutable_cells()->pop_back(); }},
+      {"submap.points_xy", [](auto* s) { s->add_points_xy(1.0f); }},
+      {"submap.points_xy[3]",
+       [](auto* s) { s->set_points_xy(3, std::numeric_limits<float>::infinity()); }},
+      {"submap.scan_poses", [](auto* s) { s->clear_scan_poses(); }},
+      {"submap.scan_poses[2].pose.x_m",
+       [](auto* s) { s->mutable_scan_poses(2)->mutable_pose()->set_x_m(kNaN); }},
+      {"submap.previous_from_this.theta_rad",
+       [](auto* s) { s->mutable_previous_from_this()->set_theta_rad(kNaN); }},
+      {"submap.local_pose.x_m", [](auto* s) { s->mutable_local_pose()->set_x_m(kNaN); }},
+      {"submap.covariance", [](auto* s) { s->mutable_covariance()->mutable_values()->RemoveLast(); }},
+      {"submap.covariance: not symmetric positive-definite",
+       [](auto* s) { s->mutable_covariance()->set_values(0, -1.0); }},
+      {"submap.covariance: not symmetric positive-definite",
+       [](auto* s) { s->mutable_covariance()->set_values(1, 0.5); }},
+  };
+
+  grpc::ClientContext ctx;
+  auto stream = c.robot->UploadSubmaps(&ctx);
+  for (const auto& [field, mutate] : cases) {
+    adit::v1::UploadSubmapsRequest request;
+    *request.mutable_submap() = MakeSubmap("alpha", 0);
+    mutate(request.mutable_submap());
+    ASSERT_TRUE(stream->Write(request)) << field;
+    adit::v1::UploadSubmapsResponse response;
+    ASSERT_TRUE(stream->Read(&response)) << field;
+    EXPECT_EQ(response.code(), grpc::StatusCode::INVALID_ARGUMENT) << field;
+    EXPECT_THAT(response.message(), StartsWith(field));
+    EXPECT_FALSE(response.duplicate());
+  }
+  {  // A request without a submap.
+    adit::v1::UploadSubmapsRequest empty;
+    ASSERT_TRUE(stream->Write(empty));
+    adit::v1::UploadSubmapsResponse response;
+    ASSERT_TRUE(stream->Read(&response));
+    EXPECT_EQ(response.code(), grpc::StatusCode::INVALID_ARGUMENT);
+    EXPECT_THAT(response.message(), StartsWith("submap"));
+  }
+  // Nothing was stored, not even the robot.
+  EXPECT_EQ(server->store().submap_count(), 0);
+  EXPECT_TRUE(server->store().Robots().empty());
+
+  // The same stream then accepts a good submap.
+  adit::v1::UploadSubmapsRequest good;
+  *good.mutable_submap() = MakeSubmap("alpha", 0);
+  ASSERT_TRUE(stream->Write(good));
+  adit::v1::UploadSubmapsResponse response;
+  ASSERT_TRUE(stream->Read(&response));
+  EXPECT_EQ(response.code(), grpc::StatusCode::OK) << response.message();
+  EXPECT_EQ(response.robot(), "alpha");
+  EXPECT_EQ(response.index(), 0);
+  stream->WritesDone();
+  EXPECT_TRUE(stream->Finish().ok());
+
+  // The server is still up and has exactly that submap.
+  EXPECT_EQ(server->store().submap_count(), 1);
+  const auto robots = ListRobots(c);
+  ASSERT_EQ(robots.robots_size(), 1);
+  EXPECT_EQ(robots.robots(0).submaps(), 1);
+}
+
+TEST(MapServerTest, OversizedMessageFailsOnlyItsStream) {
+  TempDir dir;
+  ServerOptions options = Options(dir);
+  options.max_receive_message_bytes = 64 << 10;
+  auto server = StartServer(options);
+  ASSERT_TRUE(server);
+  Clients c(server->address());
+  adit::v1::Submap big = MakeSubmap("alpha", 0);
+  for (int i = 0; i < 20000; ++i) big.add_points_xy(0.5f);  // 80 kB of points
+  auto result = Upload(*c.robot, "", {big});
+  EXPECT_EQ(result.status.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_EQ(server->store().submap_count(), 0);
+  auto ok = Upload(*c.robot, "", {MakeSubmap("alpha", 0)});
+  ASSERT_TRUE(ok.status.ok()) << ok.status.error_message();
+  ASSERT_EQ(ok.acks.size(), 1u);
+  EXPECT_EQ(ok.acks[0].code(), 0);
+}
+
+// --- idempotent upload -----------------------------------------------------------------------
+
+TEST(MapServerTest, ResentSubmapsAreDuplicatesAndConflictsAndGapsAreRefused) {
+  TempDir dir;
+  auto server = StartServer(Options(dir));
+  ASSERT_TRUE(server);
+  Clients c(server->address());
+  std::vector<adit::v1::Submap> first = {MakeSubmap("alpha", 0), MakeSubmap("alpha", 1),
+                                         MakeSubmap("beta", 0)};
+  auto r1 = Upload(*c.robot, "", first);
+  ASSERT_TRUE(r1.status.ok());
+  ASSERT_EQ(r1.acks.size(), 3u);
+  for (const auto& a : r1.acks) {
+    EXPECT_EQ(a.code(), 0) << a.message();
+    EXPECT_FALSE(a.duplicate());
+  }
+  // Resend (a dropped link): acknowledged as duplicates, nothing stored twice.
+  auto r2 = Upload(*c.robot, "", first);
+  ASSERT_EQ(r2.acks.size(), 3u);
+  for (const auto& a : r2.acks) {
+    EXPECT_EQ(a.code(), 0) << a.message();
+    EXPECT_TRUE(a.duplicate());
+  }
+  EXPECT_EQ(server->store().submap_count(), 3);
+
+  adit::v1::Submap changed = MakeSubmap("alpha", 1);
+  changed.set_last_scan_time_s(changed.last_scan_time_s() + 1);
+  adit::v1::Submap gap = MakeSubmap("alpha", 5);
+  adit::v1::Submap unknown_robot_gap = MakeSubmap("gamma", 1);
+  auto r3 = Upload(*c.robot, "", {changed, gap, unknown_robot_gap, MakeSubmap("alpha", 2)});
+  ASSERT_EQ(r3.acks.size(), 4u);
+  EXPECT_EQ(r3.acks[0].code(), grpc::StatusCode::ALREADY_EXISTS);
+  EXPECT_THAT(r3.acks[0].message(), StartsWith("submap.index"));
+  EXPECT_EQ(r3.acks[1].code(), grpc::StatusCode::FAILED_PRECONDITION);
+  EXPECT_THAT(r3.acks[1].message(), StartsWith("submap.index: expected 2"));
+  EXPECT_EQ(r3.acks[2].code(), grpc::StatusCode::FAILED_PRECONDITION);
+  EXPECT_THAT(r3.acks[2].message(), StartsWith("submap.index: expected 0"));
+  EXPECT_EQ(r3.acks[3].code(), 0);
+  EXPECT_EQ(server->store().submap_count(), 4);
+  EXPECT_FALSE(server->store().FindRobot("gamma").has_value());
+
+  // RegisterRobot tells a reconnecting robot where to resume.
+  adit::v1::RegisterRobotRequest reg;
+  reg.set_robot("alpha");
+  adit::v1::RegisterRobotResponse resp;
+  auto ctx = Context("");
+  ASSERT_TRUE(c.robot->RegisterRobot(ctx.get(), reg, &resp).ok());
+  EXPECT_EQ(resp.robot_id(), 0);
+  EXPECT_EQ(resp.next_submap_index(), 3);
+  reg.set_robot("bad name");
+  auto ctx2 = Context("");
+  auto bad = c.robot->RegisterRobot(ctx2.get(), reg, &resp);
+  EXPECT_EQ(bad.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(bad.error_message(), StartsWith("robot:"));
+}
+
+// --- the auth matrix -------------------------------------------------------------------------
+
+struct Expect {
+  grpc::StatusCode register_own, register_other;
+  grpc::StatusCode upload_stream;            // status of the upload stream
+  int upload_own_code, upload_other_code;    // per-submap codes when the stream is allowed
+  grpc::StatusCode reads;
+};
+
+class AuthMatrixTest : public ::testing::TestWithParam<std::pair<std::string, Expect>> {};
+
+TEST_P(AuthMatrixTest, EnforcesRolesOnEveryRpc) {
+  const std::string token = GetParam().first;
+  const Expect e = GetParam().second;
+  TempDir dir;
+  {
+    std::ofstream out(dir.file("tokens"));
+    out << "# test tokens\n"
+           "tok-alpha robot alpha\n"
+           "tok-beta robot beta\n"
+           "tok-operator operator\n"
+           "tok-admin admin\n";
+  }
+  ServerOptions options = Options(dir);
+  options.tokens_file = dir.file("tokens");
+  auto server = StartServer(options);
+  ASSERT_TRUE(server);
+  Clients c(server->address());
+
+  for (const auto& [robot, expected] :
+       {std::pair{"alpha", e.register_own}, std::pair{"beta", e.register_other}}) {
+    adit::v1::RegisterRobotRequest req;
+    req.set_robot(robot);
+    adit::v1::RegisterRobotResponse resp;
+    auto ctx = Context(token);
+    EXPECT_EQ(c.robot->RegisterRobot(ctx.get(), req, &resp).error_code(), expected)
+        << "RegisterRobot " << robot;
+  }
+  auto upload = Upload(*c.robot, token, {MakeSubmap("alpha", 0), MakeSubmap("beta", 0)});
+  EXPECT_EQ(upload.status.error_code(), e.upload_stream) << upload.status.error_message();
+  if (e.upload_stream == grpc::StatusCode::OK) {
+    ASSERT_EQ(upload.acks.size(), 2u);
+    EXPECT_EQ(upload.acks[0].code(), e.upload_own_code) << upload.acks[0].message();
+    EXPECT_EQ(upload.acks[1].code(), e.upload_other_code) << upload.acks[1].message();
+  } else {
+    EXPECT_TRUE(upload.acks.empty());
+  }
+  const int64_t stored = server->store().submap_count();
+  EXPECT_EQ(stored, (e.upload_stream == grpc::StatusCode::OK ? (e.upload_own_code == 0) +
+                                                                    (e.upload_other_code == 0)
+                                                              : 0));
+
+  {
+    auto ctx = Context(token);
+    adit::v1::GetMapRequest req;
+    adit::v1::GetMapResponse resp;
+    EXPECT_EQ(c.map->GetMap(ctx.get(), req, &resp).error_code(), e.reads) << "GetMap";
+  }
+  {
+    auto ctx = Context(token);
+    adit::v1::GetTrajectoriesResponse resp;
+    EXPECT_EQ(c.map->GetTrajectories(ctx.get(), {}, &resp).error_code(), e.reads);
+  }
+  {
+    auto ctx = Context(token);
+    adit::v1::GetGraphResponse resp;
+    EXPECT_EQ(c.map->GetGraph(ctx.get(), {}, &resp).error_code(), e.reads);
+  }
+  {
+    auto ctx = Context(token);
+    adit::v1::ListRobotsResponse resp;
+    EXPECT_EQ(c.map->ListRobots(ctx.get(), {}, &resp).error_code(), e.reads);
+  }
+  if (stored > 0) {
+    auto ctx = Context(token);
+    adit::v1::GetSubmapRequest req;
+    req.set_robot("alpha");
+    req.set_index(0);
+    adit::v1::GetSubmapResponse resp;
+    EXPECT_EQ(c.map->GetSubmap(ctx.get(), req, &resp).error_code(), e.reads);
+  }
+}
+
+constexpr auto OK = grpc::StatusCode::OK;
+constexpr auto UNAUTH = grpc::StatusCode::UNAUTHENTICATED;
+constexpr auto DENIED = grpc::StatusCode::PERMISSION_DENIED;
+INSTANTIATE_TEST_SUITE_P(
+    Roles, AuthMatrixTest,
+    ::testing::Values(
+        std::pair{std::string(""), Expect{UNAUTH, UNAUTH, UNAUTH, 0, 0, UNAUTH}},
+        std::pair{std::string("tok-unknown"), Expect{UNAUTH, UNAUTH, UNAUTH, 0, 0, UNAUTH}},
+        std::pair{std::string("tok-alpha"), Expect{OK, DENIED, OK, 0, DENIED, OK}},
+        std::pair{std::string("tok-operator"), Expect{DENIED, DENIED, DENIED, 0, 0, OK}},
+        std::pair{std::string("tok-admin"), Expect{OK, OK, OK, 0, 0, OK}}),
+    [](const auto& info) {
+      return info.param.first.empty() ? std::string("NoToken")
+                                      : std::string(info.param.first.substr(4));
+    });
+
+TEST(MapServerTest, MalformedTokensFileIsAStartError) {
+  TempDir dir;
+  { std::ofstream(dir.file("tokens")) << "a admin\nb wizard\n"; }
+  ServerOptions options = Options(dir);
+  options.tokens_file = dir.file("tokens");
+  auto server = MapServer::Start(options);
+  ASSERT_FALSE(server.ok());
+  EXPECT_THAT(std::string(server.status().message()), StartsWith(dir.file("tokens") + ":2:"));
+}
+
+// --- queries ---------------------------------------------------------------------------------
+
+TEST(MapServerTest, ServesMapTrajectoriesGraphAndStoredSubmaps) {
+  TempDir dir;
+  auto server = StartServer(Options(dir));
+  ASSERT_TRUE(server);
+  Clients c(server->address());
+  std::vector<adit::v1::Submap> submaps = {MakeSubmap("alpha", 0), MakeSubmap("alpha", 1),
+                                           MakeSubmap("alpha", 2), MakeSubmap("beta", 0)};
+  auto up = Upload(*c.robot, "", submaps);
+  ASSERT_EQ(up.acks.size(), 4u);
+  server->WaitUntilIdle();
+
+  // Graph: 4 nodes, 2 sequential constraints of alpha at least.
+  adit::v1::GetGraphResponse graph;
+  {
+    auto ctx = Context("");
+    ASSERT_TRUE(c.map->GetGraph(ctx.get(), {}, &graph).ok());
+  }
+  ASSERT_EQ(graph.nodes_size(), 4);
+  EXPECT_EQ(graph.nodes(0).robot(), "alpha");
+  EXPECT_EQ(graph.nodes(3).robot(), "beta");
+  int sequential = 0;
+  for (const auto& k : graph.constraints()) {
+    if (k.type() == adit::v1::CONSTRAINT_TYPE_SEQUENTIAL) {
+      ++sequential;
+      EXPECT_EQ(k.from_robot(), k.to_robot());
+      EXPECT_EQ(k.to_index(), k.from_index() + 1);
+      EXPECT_EQ(k.status(), adit::v1::CONSTRAINT_STATUS_ACTIVE);
+      EXPECT_EQ(k.information().values_size(), 9);
+    }
+  }
+  EXPECT_EQ(sequential, 2);
+  EXPECT_GT(graph.version(), 0u);
+
+  // Trajectories: one pose per scan (5 per submap) with the scans' timestamps.
+  adit::v1::GetTrajectoriesRequest treq;
+  treq.add_robots("alpha");
+  adit::v1::GetTrajectoriesResponse traj;
+  {
+    auto ctx = Context("");
+    ASSERT_TRUE(c.map->GetTrajectories(ctx.get(), treq, &traj).ok());
+  }
+  ASSERT_EQ(traj.trajectories_size(), 1);
+  ASSERT_EQ(traj.trajectories(0).poses_size(), 15);
+  EXPECT_EQ(traj.trajectories(0).poses(0).time_s(), 100.0);
+  EXPECT_EQ(traj.trajectories(0).poses(14).time_s(), 124.0);
+  ASSERT_EQ(traj.trajectories(0).submap_poses_size(), 3);
+  EXPECT_EQ(traj.trajectories(0).submap_poses(2).time_s(), 120.0);
+  treq.add_robots("nobody");
+  {
+    auto ctx = Context("");
+    auto s = c.map->GetTrajectories(ctx.get(), treq, &traj);
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::NOT_FOUND);
+    EXPECT_THAT(s.error_message(), StartsWith("robots[1]"));
+  }
+
+  // Stored submaps come back byte-identical.
+  for (const auto& s : submaps) {
+    adit::v1::GetSubmapRequest req;
+    req.set_robot(s.robot());
+    req.set_index(s.index());
+    adit::v1::GetSubmapResponse resp;
+    auto ctx = Context("");
+    ASSERT_TRUE(c.map->GetSubmap(ctx.get(), req, &resp).ok());
+    EXPECT_EQ(resp.submap().SerializeAsString(), s.SerializeAsString());
+  }
+  {
+    adit::v1::GetSubmapRequest req;
+    req.set_robot("alpha");
+    req.set_index(9);
+    adit::v1::GetSubmapResponse resp;
+    auto ctx = Context("");
+    EXPECT_EQ(c.map->GetSubmap(ctx.get(), req, &resp).error_code(), grpc::StatusCode::NOT_FOUND);
+  }
+
+  // ListRobots.
+  const auto robots = ListRobots(c);
+  ASSERT_EQ(robots.robots_size(), 2);
+  EXPECT_EQ(robots.robots(0).robot(), "alpha");
+  EXPECT_EQ(robots.robots(0).submaps(), 3);
+  EXPECT_EQ(robots.robots(1).robot_id(), 1);
+}
+
+TEST(MapServerTest, GetMapInEveryFormatWithValidationAndCache) {
+  TempDir dir;
+  auto server = StartServer(Options(dir));
+  ASSERT_TRUE(server);
+  Clients c(server->address());
+
+  // Before any submap: an empty map.
+  adit::v1::GetMapRequest req;
+  adit::v1::GetMapResponse resp;
+  {
+    auto ctx = Context("");
+    ASSERT_TRUE(c.map->GetMap(ctx.get(), req, &resp).ok());
+    EXPECT_EQ(resp.geometry().width() * resp.geometry().height(), 0);
+  }
+  ASSERT_EQ(Upload(*c.robot, "", {MakeSubmap("alpha", 0), MakeSubmap("alpha", 1)}).acks.size(),
+            2u);
+  server->WaitUntilIdle();
+
+  req.set_format(adit::v1::MAP_FORMAT_GRID);
+  req.set_resolution_m(0.1);
+  {
+    auto ctx = Context("");
+    ASSERT_TRUE(c.map->GetMap(ctx.get(), req, &resp).ok());
+  }
+  const auto& g = resp.grid().geometry();
+  EXPECT_EQ(g.resolution_m(), 0.1);
+  // Two 2 m x 1.5 m submaps 2 m apart cover about 4 m x 1.5 m.
+  EXPECT_NEAR(g.width() * 0.1, 4.0, 0.35);
+  EXPECT_NEAR(g.height() * 0.1, 1.5, 0.35);
+  EXPECT_EQ(int64_t(resp.grid().cells().size()), int64_t(g.width()) * g.height());
+  int occupied = 0, free_cells = 0;
+  for (char ch : resp.grid().cells()) {
+    const uint8_t b = uint8_t(ch);
+    if (b > 200) ++occupied;
+    if (b != 0 && b < 60) ++free_cells;
+  }
+  EXPECT_GT(occupied, 30);  // the wall row
+  EXPECT_GT(free_cells, 300);
+  const uint64_t version = resp.version();
+
+  // Same request again: served from the cache.
+  const int64_t builds = server->map_service().map_builds();
+  {
+    auto ctx = Context("");
+    ASSERT_TRUE(c.map->GetMap(ctx.get(), req, &resp).ok());
+  }
+  EXPECT_EQ(server->map_service().map_builds(), builds);
+  EXPECT_EQ(resp.version(), version);
+
+  req.set_format(adit::v1::MAP_FORMAT_PNG);
+  {
+    auto ctx = Context("");
+    ASSERT_TRUE(c.map->GetMap(ctx.get(), req, &resp).ok());
+    ASSERT_GT(resp.image().size(), 8u);
+    EXPECT_EQ(resp.image().substr(1, 3), "PNG");
+    EXPECT_EQ(resp.geometry().width(), g.width());
+  }
+  req.set_format(adit::v1::MAP_FORMAT_PGM);
+  {
+    auto ctx = Context("");
+    ASSERT_TRUE(c.map->GetMap(ctx.get(), req, &resp).ok());
+    EXPECT_EQ(resp.image().substr(0, 2), "P5");
+  }
+  // A region and a robot filter.
+  req.set_format(adit::v1::MAP_FORMAT_GRID);
+  req.set_has_region(true);
+  req.set_region_min_x_m(0.0);
+  req.set_region_min_y_m(-0.5);
+  req.set_region_max_x_m(1.0);
+  req.set_region_max_y_m(0.5);
+  req.set_robot("alpha");
+  {
+    auto ctx = Context("");
+    ASSERT_TRUE(c.map->GetMap(ctx.get(), req, &resp).ok());
+    EXPECT_LE(resp.grid().geometry().width(), 12);
+  }
+  // A new submap makes a new snapshot version: rebuilt, not the cached map.
+  ASSERT_EQ(Upload(*c.robot, "", {MakeSubmap("alpha", 2)}).acks.size(), 1u);
+  server->WaitUntilIdle();
+  req.set_has_region(false);
+  req.clear_robot();
+  {
+    auto ctx = Context("");
+    ASSERT_TRUE(c.map->GetMap(ctx.get(), req, &resp).ok());
+    EXPECT_GT(resp.version(), version);
+    EXPECT_NEAR(resp.grid().geometry().width() * 0.1, 6.0, 0.35);
+  }
+
+  // Refusals name the field.
+  const std::vector<std::pair<std::string, std::function<void(adit::v1::GetMapRequest*)>>> bad = {
+      {"resolution_m: must be in (0, 10]", [](auto* r) { r->set_resolution_m(-1); }},
+      {"resolution_m: must be in (0, 10]", [](auto* r) { r->set_resolution_m(11); }},
+      {"resolution_m: must be in (0, 10]", [](auto* r) { r->set_resolution_m(kNaN); }},
+      {"region_min_x_m: not finite",
+       [](auto* r) {
+         r->set_has_region(true);
+         r->set_region_min_x_m(kNaN);
+         r->set_region_max_x_m(1);
+         r->set_region_max_y_m(1);
+       }},
+      {"region_max_y_m: must be greater",
+       [](auto* r) {
+         r->set_has_region(true);
+         r->set_region_max_x_m(1);
+         r->set_region_max_y_m(-1);
+       }},
+      {"robot: unknown robot", [](auto* r) { r->set_robot("nobody"); }},
+      {"format", [](auto* r) { r->set_format(adit::v1::MapFormat(42)); }},
+  };
+  for (const auto& [message, mutate] : bad) {
+    adit::v1::GetMapRequest r;
+    mutate(&r);
+    auto ctx = Context("");
+    auto s = c.map->GetMap(ctx.get(), r, &resp);
+    EXPECT_NE(s.error_code(), grpc::StatusCode::OK) << message;
+    EXPECT_THAT(s.error_message(), StartsWith(message));
+  }
+}
+
+// --- durability across restarts (in-process) -------------------------------------------------
+
+TEST(MapServerTest, RestartRestoresGraphFromTheStore) {
+  TempDir dir;
+  std::string graph_before;
+  {
+    auto server = StartServer(Options(dir));
+    ASSERT_TRUE(server);
+    Clients c(server->address());
+    ASSERT_EQ(Upload(*c.robot, "", {MakeSubmap("alpha", 0), MakeSubmap("beta", 0),
+                                    MakeSubmap("alpha", 1)})
+                  .acks.size(),
+              3u);
+    server->WaitUntilIdle();
+    adit::v1::GetGraphResponse g;
+    auto ctx = Context("");
+    ASSERT_TRUE(c.map->GetGraph(ctx.get(), {}, &g).ok());
+    g.clear_version();
+    g.clear_last_update_s();
+    graph_before = g.SerializeAsString();
+  }
+  auto server = StartServer(Options(dir));
+  ASSERT_TRUE(server);
+  EXPECT_EQ(server->replayed_submaps(), 3);
+  Clients c(server->address());
+  adit::v1::GetGraphResponse g;
+  auto ctx = Context("");
+  ASSERT_TRUE(c.map->GetGraph(ctx.get(), {}, &g).ok());
+  EXPECT_EQ(g.nodes_size(), 3);
+  g.clear_version();
+  g.clear_last_update_s();
+  EXPECT_EQ(g.SerializeAsString(), graph_before);
+  // And it continues where it stopped.
+  auto up = Upload(*c.robot, "", {MakeSubmap("alpha", 2)});
+  ASSERT_EQ(up.acks.size(), 1u);
+  EXPECT_EQ(up.acks[0].code(), 0) << up.acks[0].message();
+}
+
+TEST(MapServerTest, CorruptDatabaseIsAStartErrorNamingTheFile) {
+  TempDir dir;
+  std::filesystem::create_directories(dir.file("data"));
+  { std::ofstream(dir.file("data/adit.sqlite3")) << std::string(4096, 'z'); }
+  auto server = MapServer::Start(Options(dir));
+  ASSERT_FALSE(server.ok());
+  EXPECT_THAT(std::string(server.status().message()), HasSubstr("adit.sqlite3"));
+}
+
+// --- TLS and health --------------------------------------------------------------------------
+
+std::string ReadText(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+TEST(MapServerTest, ServesOverTlsWhenGivenACertificate) {
+  TempDir dir;
+  ServerOptions options = Options(dir);
+  options.tls_cert_file = ADIT_SOURCE_DIR "/data/test/tls/server.crt";
+  options.tls_key_file = ADIT_SOURCE_DIR "/data/test/tls/server.key";
+  auto server = StartServer(options);
+  ASSERT_TRUE(server);
+
+  grpc::SslCredentialsOptions ssl;
+  ssl.pem_root_certs = ReadText(options.tls_cert_file);
+  grpc::ChannelArguments args;
+  args.SetSslTargetNameOverride("localhost");
+  auto channel = grpc::CreateCustomChannel(server->address(), grpc::SslCredentials(ssl), args);
+  auto stub = adit::v1::RobotService::NewStub(channel);
+  auto up = Upload(*stub, "", {MakeSubmap("alpha", 0)});
+  ASSERT_TRUE(up.status.ok()) << up.status.error_message();
+  ASSERT_EQ(up.acks.size(), 1u);
+  EXPECT_EQ(up.acks[0].code(), 0);
+
+  // A plaintext client cannot talk to it.
+  auto plain = adit::v1::MapService::NewStub(testing::InsecureChannel(server->address()));
+  auto ctx = Context("", 2.0);
+  adit::v1::ListRobotsResponse resp;
+  EXPECT_FALSE(plain->ListRobots(ctx.get(), {}, &resp).ok());
+
+  HealthProbeOptions probe;
+  probe.address = server->address();
+  probe.tls_ca_file = options.tls_cert_file;
+  probe.tls_target_name = "localhost";
+  EXPECT_TRUE(ProbeHealth(probe).ok());
+
+  ServerOptions half = Options(dir);
+  half.tls_cert_file = options.tls_cert_file;
+  EXPECT_FALSE(MapServer::Start(half).ok());  // cert without key
+}
+
+TEST(MapServerTest, HealthServiceReportsServingUntilShutdown) {
+  TempDir dir;
+  auto server = StartServer(Options(dir));
+  ASSERT_TRUE(server);
+  HealthProbeOptions probe;
+  probe.address = server->address();
+  EXPECT_TRUE(ProbeHealth(probe).ok());
+  server->Shutdown();
+  server->Wait();
+  probe.timeout_s = 2.0;
+  EXPECT_FALSE(ProbeHealth(probe).ok());
+}
+
+TEST(MapServerTest, ListeningOnABusyPortIsAStartError) {
+  TempDir dir;
+  auto first = StartServer(Options(dir));
+  ASSERT_TRUE(first);
+  TempDir dir2;
+  ServerOptions options = Options(dir2);
+  options.listen_address = first->address();
+  auto second = MapServer::Start(options);
+  ASSERT_FALSE(second.ok());
+  EXPECT_THAT(std::string(second.status().message()), HasSubstr(first->address()));
+  options.listen_address = "no-port";
+  EXPECT_FALSE(MapServer::Start(options).ok());
+}
+
+}  // namespace
+}  // namespace adit::server

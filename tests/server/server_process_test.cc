@@ -1,0 +1,226 @@
+// End-to-end: the real adit-server binary as a child process. Upload, acknowledge, SIGKILL,
+// restart on the same data directory: every acknowledged submap is there, byte-identical, and
+// a resend is acknowledged as duplicates without double storage.
+#include <fcntl.h>
+#include <poll.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <fstream>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "absl/strings/match.h"
+#include "server/submap_store.h"
+#include "tests/server/test_util.h"
+
+namespace adit::server {
+namespace {
+
+using testing::Context;
+using testing::MakeSubmap;
+using testing::TempDir;
+
+// A child adit-server; its stdout is read up to the "listening on" line.
+class ServerProcess {
+ public:
+  explicit ServerProcess(std::vector<std::string> args) {
+    int out[2];
+    if (pipe2(out, O_CLOEXEC) != 0) return;
+    pid_ = fork();
+    if (pid_ == 0) {
+      dup2(out[1], STDOUT_FILENO);
+      std::vector<char*> argv;
+      std::string binary = ADIT_SERVER_BINARY;
+      argv.push_back(binary.data());
+      for (auto& a : args) argv.push_back(a.data());
+      argv.push_back(nullptr);
+      execv(binary.c_str(), argv.data());
+      _exit(127);
+    }
+    close(out[1]);
+    stdout_fd_ = out[0];
+  }
+  ~ServerProcess() {
+    if (pid_ > 0) Kill(SIGKILL);
+    if (stdout_fd_ >= 0) close(stdout_fd_);
+  }
+
+  // Reads stdout lines until "adit-server listening on HOST:PORT" (deadline 20 s); returns
+  // HOST:PORT, or "" when the process exits first or the deadline passes.
+  std::string WaitForAddress() {
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+    std::string buffer;
+    const std::string marker = "adit-server listening on ";
+    for (;;) {
+      const size_t pos = buffer.find(marker);
+      if (pos != std::string::npos) {
+        const size_t end = buffer.find('\n', pos);
+        if (end != std::string::npos) {
+          output_ = buffer;
+          return buffer.substr(pos + marker.size(), end - pos - marker.size());
+        }
+      }
+      const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
+          deadline - std::chrono::steady_clock::now());
+      if (left.count() <= 0) return "";
+      pollfd p{stdout_fd_, POLLIN, 0};
+      if (poll(&p, 1, int(left.count())) <= 0) return "";
+      char chunk[512];
+      const ssize_t n = read(stdout_fd_, chunk, sizeof(chunk));
+      if (n <= 0) return "";  // the server exited
+      buffer.append(chunk, size_t(n));
+    }
+  }
+  const std::string& output() const { return output_; }
+
+  // Sends `signal` and reaps the process; returns its wait status.
+  int Kill(int signal) {
+    if (pid_ <= 0) return -1;
+    kill(pid_, signal);
+    int status = 0;
+    waitpid(pid_, &status, 0);
+    pid_ = -1;
+    return status;
+  }
+
+ private:
+  pid_t pid_ = -1;
+  int stdout_fd_ = -1;
+  std::string output_;
+};
+
+std::vector<std::string> ServerArgs(const TempDir& dir) {
+  return {"--data", dir.file("data"), "--listen", "127.0.0.1:0", "--tokens", dir.file("tokens")};
+}
+
+void WriteTokens(const TempDir& dir) {
+  std::ofstream(dir.file("tokens")) << "tok-alpha robot alpha\ntok-admin admin\n";
+}
+
+TEST(ServerProcessTest, EveryAcknowledgedSubmapSurvivesSigkill) {
+  TempDir dir;
+  WriteTokens(dir);
+  constexpr int kSubmaps = 30;
+  std::vector<adit::v1::Submap> sent;
+  for (int i = 0; i < kSubmaps; ++i) sent.push_back(MakeSubmap("alpha", i));
+
+  std::vector<int64_t> acked;
+  {
+    ServerProcess server(ServerArgs(dir));
+    const std::string address = server.WaitForAddress();
+    ASSERT_FALSE(address.empty()) << "adit-server did not start";
+    EXPECT_FALSE(absl::StrContains(server.output(), "loopback clients only"));
+    auto stub = adit::v1::RobotService::NewStub(testing::InsecureChannel(address));
+    auto context = Context("tok-alpha");
+    auto stream = stub->UploadSubmaps(context.get());
+    // Send everything without waiting, then read acknowledgements; kill in the middle.
+    for (const auto& s : sent) {
+      adit::v1::UploadSubmapsRequest request;
+      *request.mutable_submap() = s;
+      ASSERT_TRUE(stream->Write(request));
+    }
+    for (int i = 0; i < kSubmaps * 2 / 3; ++i) {
+      adit::v1::UploadSubmapsResponse response;
+      ASSERT_TRUE(stream->Read(&response));
+      ASSERT_EQ(response.code(), 0) << response.message();
+      EXPECT_FALSE(response.duplicate());
+      acked.push_back(response.index());
+    }
+    const int status = server.Kill(SIGKILL);
+    EXPECT_TRUE(WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL);
+    context->TryCancel();
+  }
+  ASSERT_EQ(acked.size(), size_t(kSubmaps * 2 / 3));
+  for (size_t i = 0; i < acked.size(); ++i) EXPECT_EQ(acked[i], int64_t(i));
+
+  // With the server dead, the store itself holds every acknowledged submap, byte-identical.
+  int64_t stored = 0;
+  {
+    auto store = SubmapStore::Open(dir.file("data"));
+    ASSERT_TRUE(store.ok()) << store.status();
+    stored = (*store)->submap_count();
+    EXPECT_GE(stored, int64_t(acked.size()));
+    for (int64_t index : acked) {
+      auto bytes = (*store)->GetSubmapBytes(0, index);
+      ASSERT_TRUE(bytes.ok()) << index;
+      EXPECT_EQ(*bytes, sent[size_t(index)].SerializeAsString()) << index;
+    }
+  }
+
+  // Restart on the same directory.
+  ServerProcess server(ServerArgs(dir));
+  const std::string address = server.WaitForAddress();
+  ASSERT_FALSE(address.empty());
+  EXPECT_TRUE(absl::StrContains(server.output(), "restored " + std::to_string(stored)))
+      << server.output();
+  auto channel = testing::InsecureChannel(address);
+  auto map = adit::v1::MapService::NewStub(channel);
+  auto robot = adit::v1::RobotService::NewStub(channel);
+  {
+    adit::v1::GetGraphResponse graph;
+    auto ctx = Context("tok-admin");
+    ASSERT_TRUE(map->GetGraph(ctx.get(), {}, &graph).ok());
+    EXPECT_EQ(graph.nodes_size(), stored);  // replayed before listening
+  }
+  for (int64_t index : acked) {
+    adit::v1::GetSubmapRequest req;
+    req.set_robot("alpha");
+    req.set_index(index);
+    adit::v1::GetSubmapResponse resp;
+    auto ctx = Context("tok-admin");
+    ASSERT_TRUE(map->GetSubmap(ctx.get(), req, &resp).ok()) << index;
+    EXPECT_EQ(resp.submap().SerializeAsString(), sent[size_t(index)].SerializeAsString());
+  }
+  {  // The robot asks where to resume.
+    adit::v1::RegisterRobotRequest req;
+    req.set_robot("alpha");
+    adit::v1::RegisterRobotResponse resp;
+    auto ctx = Context("tok-alpha");
+    ASSERT_TRUE(robot->RegisterRobot(ctx.get(), req, &resp).ok());
+    EXPECT_EQ(resp.next_submap_index(), stored);
+  }
+  // The client resends everything it has not seen acknowledged... and, to be safe, all of it:
+  // stored ones come back as duplicates, the rest is stored now.
+  auto up = testing::Upload(*robot, "tok-alpha", sent);
+  ASSERT_TRUE(up.status.ok()) << up.status.error_message();
+  ASSERT_EQ(up.acks.size(), size_t(kSubmaps));
+  for (int i = 0; i < kSubmaps; ++i) {
+    EXPECT_EQ(up.acks[size_t(i)].code(), 0) << up.acks[size_t(i)].message();
+    EXPECT_EQ(up.acks[size_t(i)].duplicate(), i < stored) << i;
+  }
+  adit::v1::ListRobotsResponse robots;
+  auto ctx = Context("tok-admin");
+  ASSERT_TRUE(map->ListRobots(ctx.get(), {}, &robots).ok());
+  ASSERT_EQ(robots.robots_size(), 1);
+  EXPECT_EQ(robots.robots(0).submaps(), kSubmaps);
+
+  // A clean shutdown on SIGTERM.
+  const int status = server.Kill(SIGTERM);
+  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << status;
+}
+
+TEST(ServerProcessTest, HealthCheckModeAndStartErrors) {
+  TempDir dir;
+  WriteTokens(dir);
+  ServerProcess server(ServerArgs(dir));
+  const std::string address = server.WaitForAddress();
+  ASSERT_FALSE(address.empty());
+  const std::string probe = std::string(ADIT_SERVER_BINARY) + " --health-check " + address +
+                            " > /dev/null 2>&1";
+  EXPECT_EQ(std::system(probe.c_str()), 0);
+  // A second server on the same data directory is refused with a clear error.
+  {
+    std::vector<std::string> args = ServerArgs(dir);
+    ServerProcess second(args);
+    EXPECT_EQ(second.WaitForAddress(), "");
+  }
+  server.Kill(SIGTERM);
+  EXPECT_NE(std::system(probe.c_str()), 0);
+}
+
+}  // namespace
+}  // namespace adit::server
