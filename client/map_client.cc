@@ -373,6 +373,23 @@ absl::StatusOr<std::vector<RobotInfo>> MapClient::ListRobots() const {
   return robots;
 }
 
+absl::StatusOr<core::Submap> MapClient::GetSubmap(const std::string& robot, int64_t index) const {
+  grpc::ClientContext context;
+  PrepareContext(&context, options_.rpc_timeout_s);
+  v1::GetSubmapRequest request;
+  request.set_robot(robot);
+  request.set_index(index);
+  v1::GetSubmapResponse response;
+  if (absl::Status s = ToAbslStatus(stubs_->map->GetSubmap(&context, request, &response));
+      !s.ok()) {
+    return s;
+  }
+  absl::StatusOr<core::Submap> submap =
+      proto_convert::FromProto(response.submap(), proto_convert::SubmapLimits());
+  if (!submap.ok()) return AnswerError(submap.status());
+  return submap;
+}
+
 absl::StatusOr<std::unique_ptr<SubmapUploader>> MapClient::OpenUploader(
     const std::string& robot, const UploaderOptions& options) const {
   return SubmapUploader::Open(channel_, options_, robot, options);

@@ -28,6 +28,7 @@
 #include "core/g2o_io.h"
 #include "core/occupancy_grid.h"
 #include "core/pose2.h"
+#include "core/submap.h"
 
 namespace grpc {
 class Channel;
@@ -162,6 +163,9 @@ class MapClient {
       const std::vector<std::string>& robots = {}) const;
   absl::StatusOr<GraphResult> GetGraph() const;
   absl::StatusOr<std::vector<RobotInfo>> ListRobots() const;
+  // One stored submap exactly as the server stored it (validated; id.robot is 0, the name is
+  // `robot`).
+  absl::StatusOr<core::Submap> GetSubmap(const std::string& robot, int64_t index) const;
 
   // Registers `robot` and opens its upload stream (client/submap_uploader.h). The uploader
   // shares this client's channel and does not need the MapClient to outlive it.

@@ -45,6 +45,12 @@ bool Retryable(const absl::Status& status) {
   }
 }
 
+// Per-submap ack codes that mean "not now" rather than "never": the submap is kept and resent.
+bool TransientAck(absl::StatusCode code) {
+  return code == absl::StatusCode::kUnavailable || code == absl::StatusCode::kAborted ||
+         code == absl::StatusCode::kDeadlineExceeded;
+}
+
 }  // namespace
 
 struct SubmapUploader::Entry {
@@ -60,6 +66,8 @@ struct SubmapUploader::Stream {
   // Guarded by mu_:
   bool reader_done = false;
   bool writer_stop = false;
+  bool poisoned = false;  // a transient refusal arrived: restart the stream
+  absl::Status poison;
   int64_t acks = 0;
 };
 
@@ -342,6 +350,7 @@ absl::Status SubmapUploader::RunStream(int64_t* acks) {
   stream_ = nullptr;
   *acks = stream.acks;
   if (!local_error.ok()) return local_error;
+  if (stream.poisoned) return stream.poison;
   return status;
 }
 
@@ -383,21 +392,34 @@ void SubmapUploader::ReadAcks(Stream* stream) {
     absl::Status refusal;
     {
       std::lock_guard<std::mutex> lock(mu_);
-      ++stream->acks;
-      outage_start_s_.reset();  // the server answers: the link works
       auto it = pending_.find(response.index());
       if (it == pending_.end() || it->second->written_generation != stream->generation) {
         continue;  // not ours, or not written on this stream: ignore
       }
-      if (response.code() == 0) {
+      const auto code = absl::StatusCode(response.code());
+      if (code != absl::StatusCode::kOk && (TransientAck(code) || stream->poisoned)) {
+        // The server could not store it now (e.g. "storage: ..."), or an earlier submap of this
+        // stream could not be: later refusals (out of order) are its consequence. Keep them all
+        // and restart the stream; they are resent in index order after the backoff.
+        if (!stream->poisoned) {
+          stream->poisoned = true;
+          stream->poison = absl::Status(code, absl::StrCat("submap ", response.index(),
+                                                           " not stored now: ", response.message()));
+          stream->context.TryCancel();
+          cv_.notify_all();
+        }
+        continue;
+      }
+      ++stream->acks;
+      outage_start_s_.reset();  // the server answers and decides: the link works
+      if (code == absl::StatusCode::kOk) {
         ++stats_.acked;
         if (response.duplicate()) ++stats_.duplicates;
         stats_.last_ack_latency_s = NowS() - it->second->write_time_s;
       } else {
         ++stats_.refused;
-        refusal = absl::Status(absl::StatusCode(response.code()),
-                               absl::StrCat("submap ", response.index(), " of robot '", robot_,
-                                            "' refused: ", response.message()));
+        refusal = absl::Status(code, absl::StrCat("submap ", response.index(), " of robot '",
+                                                  robot_, "' refused: ", response.message()));
         refusals_.emplace_back(response.index(), refusal);
         callback = options_.on_refused;
       }

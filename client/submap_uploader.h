@@ -10,7 +10,10 @@
 // - An ack with code 0 (duplicate = true included: the server already held it) drops the submap.
 //   An ack with another code is a refusal (e.g. INVALID_ARGUMENT naming the field): the submap
 //   is dropped, NOT resent, recorded as a permanent error, reported to `on_refused` and by every
-//   later Flush().
+//   later Flush(). Exception: UNAVAILABLE, ABORTED and DEADLINE_EXCEEDED acks mean "not stored
+//   now" (e.g. the server's storage failed): that submap and every later refusal on the same
+//   stream (out-of-order consequences) are kept, and the stream is restarted as for a dropped
+//   link.
 // - When the stream breaks (UNAVAILABLE, server gone, no ack within ack_timeout_s) the thread
 //   reconnects with exponential backoff (initial_backoff_s doubling up to max_backoff_s),
 //   registers the robot again, and resends every unacknowledged submap in index order. The

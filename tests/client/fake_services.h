@@ -40,6 +40,8 @@ enum class Action {
   kDrop,          // the stream fails with UNAVAILABLE, nothing stored
   kRefuse,        // acked with INVALID_ARGUMENT, nothing stored
   kHold,          // never acked
+  kTransient,     // acked with UNAVAILABLE "storage: ...", nothing stored
+  kOutOfOrder,    // acked with FAILED_PRECONDITION (as after a gap), nothing stored
 };
 
 // Durable state of the fake server; survives a restart.
@@ -114,6 +116,16 @@ class FakeRobotService final : public v1::RobotService::Service {
           stream->Write(ack);
           break;
         case Action::kHold:
+          break;
+        case Action::kTransient:
+          ack.set_code(int(grpc::StatusCode::UNAVAILABLE));
+          ack.set_message("storage: database is locked");
+          stream->Write(ack);
+          break;
+        case Action::kOutOfOrder:
+          ack.set_code(int(grpc::StatusCode::FAILED_PRECONDITION));
+          ack.set_message("submap.index: expected 4, got " + std::to_string(index));
+          stream->Write(ack);
           break;
       }
     }

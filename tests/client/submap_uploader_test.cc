@@ -197,6 +197,33 @@ TEST(SubmapUploaderTest, RefusalIsReportedOnceAndNeverResent) {
   EXPECT_EQ(store.received[3], 1);  // not resent after the reconnection
 }
 
+TEST(SubmapUploaderTest, TransientRefusalAndItsOutOfOrderConsequencesAreResentNotDropped) {
+  FakeStore store;
+  // Stream 0: the server cannot store 4 now; it then refuses 5, 6, ... as out of order.
+  FakeRobotService service(&store, [](int stream, int64_t index) {
+    if (stream == 0 && index == 4) return Action::kTransient;
+    if (stream == 0 && index > 4) return Action::kOutOfOrder;
+    return Action::kStoreAndAck;
+  });
+  FakeServer server({&service});
+  ASSERT_TRUE(server.ok());
+  auto uploader = OpenOrDie(server.address(), FastUploaderOptions());
+  ASSERT_NE(uploader, nullptr);
+  constexpr int kCount = 10;
+  for (int i = 0; i < kCount; ++i) ASSERT_TRUE(uploader->Send(MakeSubmap(i)).ok());
+  const absl::Status flushed = uploader->Flush(10);
+  ASSERT_TRUE(flushed.ok()) << flushed;
+  const UploaderStats stats = uploader->stats();
+  EXPECT_EQ(stats.refused, 0);
+  EXPECT_EQ(stats.acked, kCount);
+  EXPECT_EQ(stats.reconnects, 1);
+  EXPECT_TRUE(uploader->Refusals().empty());
+  ExpectStoredExactlyOnce(store, kCount);
+  std::lock_guard<std::mutex> lock(store.mu);
+  ASSERT_EQ(store.streams.size(), 2u);
+  EXPECT_EQ(store.streams[1].front(), 4);
+}
+
 TEST(SubmapUploaderTest, AbsentServerExhaustsPatienceAndFlushFailsUnavailable) {
   FakeStore store;
   FakeRobotService service(&store, nullptr);

@@ -1,0 +1,43 @@
+// `adit robots list --server HOST:PORT --token T`: the robots a server knows, with their dense
+// ids and how many submaps it holds of each. Prints one JSON object.
+#include <memory>
+#include <string>
+
+#include "absl/strings/str_cat.h"
+#include "client/cli/cli.h"
+#include "client/cli/server_flags.h"
+#include "client/map_client.h"
+
+namespace adit::cli {
+namespace {
+
+absl::Status RunRobotsList(const ServerFlags& flags) {
+  absl::StatusOr<client::ClientOptions> options = ToClientOptions(flags);
+  if (!options.ok()) return options.status();
+  absl::StatusOr<std::unique_ptr<client::MapClient>> client = client::MapClient::Connect(*options);
+  if (!client.ok()) return client.status();
+  absl::StatusOr<std::vector<client::RobotInfo>> robots = (*client)->ListRobots();
+  if (!robots.ok()) {
+    return absl::Status(robots.status().code(), absl::StrCat("ListRobots from ", flags.server, ": ",
+                                                             std::string(robots.status().message())));
+  }
+  nlohmann::json list = nlohmann::json::array();
+  int64_t submaps = 0;
+  for (const client::RobotInfo& r : *robots) {
+    list.push_back({{"robot", r.robot}, {"robot_id", r.robot_id}, {"submaps", r.submaps}});
+    submaps += r.submaps;
+  }
+  PrintJsonResult({{"robots", list}, {"count", robots->size()}, {"submaps", submaps}});
+  return absl::OkStatus();
+}
+
+ADIT_CLI_COMMAND([](CLI::App& root) {
+  CLI::App* robots = Subcommand(root, "robots", "Robots of a running server");
+  CLI::App* cmd = robots->add_subcommand("list", "List the server's robots and their submap counts");
+  auto flags = std::make_shared<ServerFlags>();
+  AddServerFlags(cmd, flags.get());
+  SetRunner(cmd, [flags]() { return RunRobotsList(*flags); });
+});
+
+}  // namespace
+}  // namespace adit::cli

@@ -1,0 +1,213 @@
+// The client library against the real in-process MapServer (server/map_server.h) on 127.0.0.1
+// port 0 with a temporary data directory: upload, flush, then the graph has every node, the map
+// is a non-empty grid, trajectories are per scan; a resend is a duplicate, not a second copy; a
+// malformed submap is refused naming the field; a restarted server (same port and data) ends with
+// every submap.
+#include <unistd.h>
+
+#include <filesystem>
+#include <set>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "client/map_client.h"
+#include "client/submap_uploader.h"
+#include "server/map_server.h"
+
+namespace adit::client {
+namespace {
+
+using ::testing::HasSubstr;
+
+constexpr char kRobot[] = "e2e-bot";
+constexpr int kScansPerSubmap = 3;
+
+// A 40 x 20 cell submap (2 m x 1 m at 5 cm) with a wall along its top row, free space below.
+core::Submap MakeSubmap(int64_t index) {
+  core::Submap s;
+  s.id.index = index;
+  s.first_scan_time_s = 10.0 * double(index);
+  s.last_scan_time_s = s.first_scan_time_s + 1.0;
+  s.grid_geometry.resolution_m = 0.05;
+  s.grid_geometry.origin_m = {-1.0, -0.5};
+  s.grid_geometry.width = 40;
+  s.grid_geometry.height = 20;
+  s.grid_cells.assign(40 * 20, 0);
+  for (int y = 0; y < 20; ++y) {
+    for (int x = 0; x < 40; ++x) s.grid_cells[y * 40 + x] = (y == 19) ? 250 : (y > 5 ? 20 : 0);
+  }
+  for (int x = 0; x < 40; ++x) s.points.push_back({float(-1.0 + 0.05 * x), 0.47f});
+  for (int k = 0; k < kScansPerSubmap; ++k) {
+    s.scan_poses.push_back({s.first_scan_time_s + 0.5 * k, core::Pose2(0.3 * k, 0, 0)});
+  }
+  s.previous_from_this = index == 0 ? core::Pose2() : core::Pose2(1.0, 0.0, 0.02);
+  s.covariance = Eigen::Matrix3d::Identity() * 0.01;
+  s.local_pose = core::Pose2(1.0 * double(index), 0, 0.02 * double(index));
+  return s;
+}
+
+class ClientServerTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    data_dir_ = std::filesystem::temp_directory_path() /
+                ("adit_client_e2e_" + std::to_string(getpid()) + "_" +
+                 ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    std::filesystem::remove_all(data_dir_);
+    StartServer("127.0.0.1:0");
+  }
+  void TearDown() override {
+    server_.reset();
+    std::filesystem::remove_all(data_dir_);
+  }
+  void StartServer(const std::string& listen) {
+    server::ServerOptions options;
+    options.data_dir = data_dir_.string();
+    options.listen_address = listen;
+    options.announce = false;
+    auto server = server::MapServer::Start(options);
+    ASSERT_TRUE(server.ok()) << server.status();
+    server_ = std::move(*server);
+  }
+  ClientOptions Options() const {
+    ClientOptions options;
+    options.server = server_->address();  // no tokens file: loopback clients, no token
+    options.rpc_timeout_s = 10;
+    options.min_reconnect_backoff_s = 0.01;
+    options.max_reconnect_backoff_s = 0.1;
+    return options;
+  }
+  static UploaderOptions Fast() {
+    UploaderOptions options;
+    options.initial_backoff_s = 0.01;
+    options.max_backoff_s = 0.1;
+    options.patience_s = 20;
+    return options;
+  }
+
+  std::filesystem::path data_dir_;
+  std::unique_ptr<server::MapServer> server_;
+};
+
+TEST_F(ClientServerTest, UploadedSubmapsAppearInGraphMapAndTrajectories) {
+  auto client = MapClient::Connect(Options());
+  ASSERT_TRUE(client.ok()) << client.status();
+  auto uploader = (*client)->OpenUploader(kRobot, Fast());
+  ASSERT_TRUE(uploader.ok()) << uploader.status();
+  EXPECT_EQ((*uploader)->registration().next_submap_index, 0);
+  constexpr int kCount = 8;
+  for (int i = 0; i < kCount; ++i) ASSERT_TRUE((*uploader)->Send(MakeSubmap(i)).ok());
+  const absl::Status flushed = (*uploader)->Flush(20);
+  ASSERT_TRUE(flushed.ok()) << flushed;
+  EXPECT_EQ((*uploader)->stats().acked, kCount);
+  server_->WaitUntilIdle();
+
+  absl::StatusOr<GraphResult> graph = (*client)->GetGraph();
+  ASSERT_TRUE(graph.ok()) << graph.status();
+  ASSERT_EQ(graph->nodes.size(), size_t(kCount));
+  std::set<int64_t> indices;
+  for (const GraphNode& node : graph->nodes) {
+    EXPECT_EQ(node.robot, kRobot);
+    indices.insert(node.index);
+  }
+  EXPECT_EQ(indices.size(), size_t(kCount));
+  int sequential = 0;
+  for (const GraphConstraint& c : graph->constraints) {
+    if (c.type == ConstraintType::kSequential && c.status == ConstraintStatus::kActive) ++sequential;
+  }
+  EXPECT_EQ(sequential, kCount - 1);
+  absl::StatusOr<core::PoseGraphFile> g2o = ToPoseGraphFile(*graph);
+  ASSERT_TRUE(g2o.ok()) << g2o.status();
+  EXPECT_EQ(g2o->vertices.size(), size_t(kCount));
+
+  MapQuery query;
+  query.format = MapFormat::kGrid;
+  absl::StatusOr<MapResult> map = (*client)->GetMap(query);
+  ASSERT_TRUE(map.ok()) << map.status();
+  absl::StatusOr<core::OccupancyGrid> grid = map->ToOccupancyGrid();
+  ASSERT_TRUE(grid.ok()) << grid.status();
+  EXPECT_GT(grid->width(), 40);  // the chain spans several metres
+  int known = 0, occupied = 0;
+  for (int y = 0; y < grid->height(); ++y) {
+    for (int x = 0; x < grid->width(); ++x) {
+      if (!grid->IsKnown(x, y)) continue;
+      ++known;
+      if (grid->Probability(x, y) > 0.65) ++occupied;
+    }
+  }
+  EXPECT_GT(known, 500);
+  EXPECT_GT(occupied, 40);
+
+  query.format = MapFormat::kPng;
+  absl::StatusOr<MapResult> png = (*client)->GetMap(query);
+  ASSERT_TRUE(png.ok()) << png.status();
+  EXPECT_EQ(png->image.substr(1, 3), "PNG");
+
+  absl::StatusOr<TrajectoriesResult> trajectories = (*client)->GetTrajectories({kRobot});
+  ASSERT_TRUE(trajectories.ok()) << trajectories.status();
+  ASSERT_EQ(trajectories->trajectories.size(), 1u);
+  EXPECT_EQ(trajectories->trajectories[0].scan_poses.size(), size_t(kCount * kScansPerSubmap));
+
+  absl::StatusOr<std::vector<RobotInfo>> robots = (*client)->ListRobots();
+  ASSERT_TRUE(robots.ok()) << robots.status();
+  ASSERT_EQ(robots->size(), 1u);
+  EXPECT_EQ((*robots)[0].submaps, kCount);
+
+  absl::StatusOr<core::Submap> stored = (*client)->GetSubmap(kRobot, 3);
+  ASSERT_TRUE(stored.ok()) << stored.status();
+  EXPECT_EQ(stored->grid_cells, MakeSubmap(3).grid_cells);
+  EXPECT_EQ(stored->scan_poses.size(), size_t(kScansPerSubmap));
+}
+
+TEST_F(ClientServerTest, ResendIsAcknowledgedAsDuplicateAndMalformedSubmapIsRefused) {
+  auto client = MapClient::Connect(Options());
+  ASSERT_TRUE(client.ok()) << client.status();
+  {
+    auto uploader = (*client)->OpenUploader(kRobot, Fast());
+    ASSERT_TRUE(uploader.ok()) << uploader.status();
+    for (int i = 0; i < 3; ++i) ASSERT_TRUE((*uploader)->Send(MakeSubmap(i)).ok());
+    ASSERT_TRUE((*uploader)->Flush(20).ok());
+  }
+  // A robot that restarts and resends its last submap: acknowledged, not stored twice.
+  auto uploader = (*client)->OpenUploader(kRobot, Fast());
+  ASSERT_TRUE(uploader.ok()) << uploader.status();
+  EXPECT_EQ((*uploader)->registration().next_submap_index, 3);
+  ASSERT_TRUE((*uploader)->Send(MakeSubmap(2)).ok());
+  ASSERT_TRUE((*uploader)->Flush(20).ok());
+  EXPECT_EQ((*uploader)->stats().duplicates, 1);
+
+  core::Submap bad = MakeSubmap(3);
+  bad.covariance(0, 1) = 5.0;  // not symmetric
+  ASSERT_TRUE((*uploader)->Send(bad).ok());
+  const absl::Status flushed = (*uploader)->Flush(20);
+  EXPECT_EQ(flushed.code(), absl::StatusCode::kInvalidArgument) << flushed;
+  EXPECT_THAT(std::string(flushed.message()), HasSubstr("covariance"));
+  absl::StatusOr<std::vector<RobotInfo>> robots = (*client)->ListRobots();
+  ASSERT_TRUE(robots.ok());
+  ASSERT_EQ(robots->size(), 1u);
+  EXPECT_EQ((*robots)[0].submaps, 3);
+}
+
+TEST_F(ClientServerTest, RestartedServerEndsWithEverySubmap) {
+  auto client = MapClient::Connect(Options());
+  ASSERT_TRUE(client.ok()) << client.status();
+  auto uploader = (*client)->OpenUploader(kRobot, Fast());
+  ASSERT_TRUE(uploader.ok()) << uploader.status();
+  for (int i = 0; i < 4; ++i) ASSERT_TRUE((*uploader)->Send(MakeSubmap(i)).ok());
+  ASSERT_TRUE((*uploader)->Flush(20).ok());
+  const std::string address = server_->address();
+  server_.reset();  // the server goes away
+  for (int i = 4; i < 8; ++i) ASSERT_TRUE((*uploader)->Send(MakeSubmap(i)).ok());
+  StartServer(address);  // and comes back on the same port with the same data
+  const absl::Status flushed = (*uploader)->Flush(20);
+  ASSERT_TRUE(flushed.ok()) << flushed;
+  EXPECT_GE((*uploader)->stats().reconnects, 1);
+  EXPECT_EQ((*uploader)->stats().server_next_index, 4);
+  server_->WaitUntilIdle();
+  absl::StatusOr<GraphResult> graph = (*client)->GetGraph();
+  ASSERT_TRUE(graph.ok()) << graph.status();
+  EXPECT_EQ(graph->nodes.size(), 8u);
+}
+
+}  // namespace
+}  // namespace adit::client
