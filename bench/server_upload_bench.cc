@@ -1,0 +1,201 @@
+// Server throughput: durable submap acknowledgements per second through a real in-process
+// adit-server on 127.0.0.1 (SQLite WAL + synchronous=FULL, so one fsync per submap), the ack
+// latency of one-at-a-time uploads, the graph worker's time to absorb them, and GetMap latency.
+// Synthetic submaps of a straight corridor (sizes set by flags). Prints one JSON object.
+//   server_upload_bench [--submaps N] [--cells-per-side C] [--points P] [--data DIR]
+#include <algorithm>
+#include <chrono>
+#include <filesystem>
+#include <iostream>
+#include <random>
+#include <thread>
+
+#include <unistd.h>
+
+#include <CLI/CLI.hpp>
+#include <grpcpp/create_channel.h>
+#include <nlohmann/json.hpp>
+
+#include "adit/v1/map_service.grpc.pb.h"
+#include "adit/v1/robot_service.grpc.pb.h"
+#include "server/map_server.h"
+#include "server/submap_store.h"
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double Seconds(Clock::time_point a, Clock::time_point b) {
+  return std::chrono::duration<double>(b - a).count();
+}
+
+adit::v1::Submap MakeSubmap(const std::string& robot, int64_t index, int side, int points,
+                            std::mt19937& rng) {
+  adit::v1::Submap s;
+  s.set_robot(robot);
+  s.set_index(index);
+  s.set_first_scan_time_s(10.0 * double(index));
+  s.set_last_scan_time_s(10.0 * double(index) + 9.0);
+  auto* g = s.mutable_grid()->mutable_geometry();
+  const double res = 0.05;
+  g->set_resolution_m(res);
+  g->set_origin_x_m(-side * res / 2);
+  g->set_origin_y_m(-side * res / 2);
+  g->set_width(side);
+  g->set_height(side);
+  std::string cells(size_t(side) * size_t(side), '\0');
+  std::uniform_int_distribution<int> noise(0, 9);
+  for (int iy = side / 4; iy < 3 * side / 4; ++iy) {
+    for (int ix = 0; ix < side; ++ix) {
+      const bool wall = iy == side / 4 || iy == 3 * side / 4 - 1 || (ix % 37 == 0 && noise(rng) < 3);
+      cells[size_t(iy) * size_t(side) + size_t(ix)] = char(wall ? 240 + noise(rng) : 10 + noise(rng));
+    }
+  }
+  s.mutable_grid()->set_cells(cells);
+  std::uniform_real_distribution<float> u(-float(side * res / 2), float(side * res / 2));
+  for (int i = 0; i < points; ++i) {
+    s.add_points_xy(u(rng));
+    s.add_points_xy(float(side * res / 4));
+  }
+  for (int i = 0; i < 25; ++i) {
+    auto* p = s.add_scan_poses();
+    p->set_time_s(10.0 * double(index) + 0.36 * i);
+    p->mutable_pose()->set_x_m(0.2 * i - 2.5);
+  }
+  s.mutable_previous_from_this()->set_x_m(index == 0 ? 0.0 : 5.0);
+  const double cov[9] = {0.01, 0, 0, 0, 0.01, 0, 0, 0, 0.002};
+  for (double v : cov) s.mutable_covariance()->add_values(v);
+  s.mutable_local_pose()->set_x_m(5.0 * double(index));
+  return s;
+}
+
+double Percentile(std::vector<double> v, double q) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  return v[std::min(v.size() - 1, size_t(q * double(v.size())))];
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"adit-server upload and query throughput (JSON on the last line)"};
+  int submaps = 200, side = 300, points = 4000;
+  std::string data_dir;
+  app.add_option("--submaps", submaps, "submaps per phase")->capture_default_str();
+  app.add_option("--cells-per-side", side, "submap grid side (cells, 0.05 m)")->capture_default_str();
+  app.add_option("--points", points, "points per submap")->capture_default_str();
+  app.add_option("--data", data_dir, "data directory (default: a fresh temp dir, removed)");
+  CLI11_PARSE(app, argc, argv);
+  const bool temp = data_dir.empty();
+  if (temp) {
+    data_dir = (std::filesystem::temp_directory_path() /
+                ("adit_server_bench_" + std::to_string(getpid())))
+                   .string();
+  }
+  std::filesystem::remove_all(data_dir);
+
+  adit::server::ServerOptions options;
+  options.data_dir = data_dir;
+  options.listen_address = "127.0.0.1:0";
+  options.announce = false;
+  auto server = adit::server::MapServer::Start(options);
+  if (!server.ok()) {
+    std::cerr << "server_upload_bench: " << server.status() << "\n";
+    return 1;
+  }
+  auto channel = grpc::CreateChannel((*server)->address(), grpc::InsecureChannelCredentials());
+  auto robot = adit::v1::RobotService::NewStub(channel);
+  auto map = adit::v1::MapService::NewStub(channel);
+  std::mt19937 rng(7);
+  std::vector<adit::v1::Submap> a, b;
+  for (int i = 0; i < submaps; ++i) a.push_back(MakeSubmap("alpha", i, side, points, rng));
+  for (int i = 0; i < submaps; ++i) b.push_back(MakeSubmap("beta", i, side, points, rng));
+  const size_t bytes = a[0].ByteSizeLong();
+
+  // Phase 1: pipelined (all sent, then acks read).
+  const auto t0 = Clock::now();
+  {
+    grpc::ClientContext ctx;
+    auto stream = robot->UploadSubmaps(&ctx);
+    std::thread writer([&] {
+      for (const auto& s : a) {
+        adit::v1::UploadSubmapsRequest r;
+        *r.mutable_submap() = s;
+        stream->Write(r);
+      }
+      stream->WritesDone();
+    });
+    adit::v1::UploadSubmapsResponse resp;
+    int ok = 0;
+    while (stream->Read(&resp)) ok += resp.code() == 0;
+    writer.join();
+    stream->Finish();
+    if (ok != submaps) {
+      std::cerr << "server_upload_bench: only " << ok << " acks\n";
+      return 1;
+    }
+  }
+  const auto t1 = Clock::now();
+  // Phase 2: one at a time (ack latency).
+  std::vector<double> latency_ms;
+  {
+    grpc::ClientContext ctx;
+    auto stream = robot->UploadSubmaps(&ctx);
+    for (const auto& s : b) {
+      adit::v1::UploadSubmapsRequest r;
+      *r.mutable_submap() = s;
+      const auto s0 = Clock::now();
+      stream->Write(r);
+      adit::v1::UploadSubmapsResponse resp;
+      stream->Read(&resp);
+      latency_ms.push_back(1e3 * Seconds(s0, Clock::now()));
+    }
+    stream->WritesDone();
+    stream->Finish();
+  }
+  const auto t2 = Clock::now();
+  (*server)->WaitUntilIdle();
+  const auto t3 = Clock::now();
+
+  auto get_map = [&](adit::v1::MapFormat format) {
+    adit::v1::GetMapRequest req;
+    req.set_format(format);
+    adit::v1::GetMapResponse resp;
+    grpc::ClientContext ctx;
+    const auto s0 = Clock::now();
+    const auto status = map->GetMap(&ctx, req, &resp);
+    const double ms = 1e3 * Seconds(s0, Clock::now());
+    return std::pair{status.ok() ? ms : -1.0,
+                     int64_t(resp.geometry().width()) * resp.geometry().height()};
+  };
+  const auto [grid_cold_ms, map_cells] = get_map(adit::v1::MAP_FORMAT_GRID);
+  const auto [grid_cached_ms, unused] = get_map(adit::v1::MAP_FORMAT_GRID);
+  const auto [png_ms, unused2] = get_map(adit::v1::MAP_FORMAT_PNG);
+  const double db_mb =
+      double(std::filesystem::file_size(std::filesystem::path(data_dir) / "adit.sqlite3")) / 1e6;
+  (*server)->Shutdown();
+  server->reset();
+  if (temp) std::filesystem::remove_all(data_dir);
+
+  char host[256] = {};
+  gethostname(host, sizeof(host) - 1);
+  nlohmann::json out = {
+      {"machine", host},
+      {"cpus", std::thread::hardware_concurrency()},
+      {"submaps_per_phase", submaps},
+      {"submap_bytes", bytes},
+      {"grid_cells_per_submap", side * side},
+      {"points_per_submap", points},
+      {"pipelined_acks_per_s", submaps / Seconds(t0, t1)},
+      {"lockstep_acks_per_s", submaps / Seconds(t1, t2)},
+      {"ack_latency_p50_ms", Percentile(latency_ms, 0.5)},
+      {"ack_latency_p99_ms", Percentile(latency_ms, 0.99)},
+      {"graph_worker_catch_up_s", Seconds(t2, t3)},
+      {"getmap_grid_cold_ms", grid_cold_ms},
+      {"getmap_grid_cached_ms", grid_cached_ms},
+      {"getmap_png_ms", png_ms},
+      {"map_cells", map_cells},
+      {"db_mb", db_mb},
+  };
+  std::cout << out.dump() << std::endl;
+  return 0;
+}
