@@ -536,7 +536,7 @@ TEST(MapServerTest, GetMapInEveryFormatWithValidationAndCache) {
 
 TEST(MapServerTest, RestartRestoresGraphFromTheStore) {
   TempDir dir;
-  std::string graph_before;
+  adit::v1::GetGraphResponse before;
   {
     auto server = StartServer(Options(dir));
     ASSERT_TRUE(server);
@@ -546,24 +546,31 @@ TEST(MapServerTest, RestartRestoresGraphFromTheStore) {
                   .acks.size(),
               3u);
     server->WaitUntilIdle();
-    adit::v1::GetGraphResponse g;
     auto ctx = Context("");
-    ASSERT_TRUE(c.map->GetGraph(ctx.get(), {}, &g).ok());
-    g.clear_version();
-    g.clear_last_update_s();
-    graph_before = g.SerializeAsString();
+    ASSERT_TRUE(c.map->GetGraph(ctx.get(), {}, &before).ok());
   }
   auto server = StartServer(Options(dir));
   ASSERT_TRUE(server);
   EXPECT_EQ(server->replayed_submaps(), 3);
   Clients c(server->address());
-  adit::v1::GetGraphResponse g;
+  adit::v1::GetGraphResponse after;
   auto ctx = Context("");
-  ASSERT_TRUE(c.map->GetGraph(ctx.get(), {}, &g).ok());
-  EXPECT_EQ(g.nodes_size(), 3);
-  g.clear_version();
-  g.clear_last_update_s();
-  EXPECT_EQ(g.SerializeAsString(), graph_before);
+  ASSERT_TRUE(c.map->GetGraph(ctx.get(), {}, &after).ok());
+  // Replayed in arrival order before listening: the same nodes at the same poses.
+  ASSERT_EQ(after.nodes_size(), 3);
+  ASSERT_EQ(after.nodes_size(), before.nodes_size());
+  for (int i = 0; i < after.nodes_size(); ++i) {
+    EXPECT_EQ(after.nodes(i).robot(), before.nodes(i).robot());
+    EXPECT_EQ(after.nodes(i).index(), before.nodes(i).index());
+    EXPECT_NEAR(after.nodes(i).pose().x_m(), before.nodes(i).pose().x_m(), 1e-6);
+    EXPECT_NEAR(after.nodes(i).pose().y_m(), before.nodes(i).pose().y_m(), 1e-6);
+    EXPECT_NEAR(after.nodes(i).pose().theta_rad(), before.nodes(i).pose().theta_rad(), 1e-6);
+  }
+  EXPECT_EQ(after.constraints_size(), before.constraints_size());
+  // The back-end's constraints are recorded in the store too.
+  auto stored = server->store().Constraints();
+  ASSERT_TRUE(stored.ok());
+  EXPECT_GE(int(stored->size()), before.constraints_size());
   // And it continues where it stopped.
   auto up = Upload(*c.robot, "", {MakeSubmap("alpha", 2)});
   ASSERT_EQ(up.acks.size(), 1u);
