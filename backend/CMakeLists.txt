@@ -9,3 +9,4 @@ add_library(adit_backend
   pose_graph.cc
 )
 target_link_libraries(adit_backend PUBLIC adit_core Ceres::ceres absl::status absl::strings)
+add_subdirectory(loop_closure)

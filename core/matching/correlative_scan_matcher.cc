@@ -30,8 +30,11 @@ void FastCorrelativeScanMatcher::Rebuild(const ProbabilityGrid& grid) {
   candidate_pool_.resize(size_t(depth_) + 1);
   const int w = grid.width(), h = grid.height();
   // Level 0: the quantised grid.
-  uint8_t table[1 << 15];
-  for (int v = 0; v <= kMaxCellValue; ++v) table[v] = Quantise(uint16_t(v));
+  static const std::vector<uint8_t> table = [] {
+    std::vector<uint8_t> t(size_t(kMaxCellValue) + 1);
+    for (int v = 0; v <= kMaxCellValue; ++v) t[size_t(v)] = Quantise(uint16_t(v));
+    return t;
+  }();
   Level& l0 = levels_[0];
   l0.offset = 0;
   l0.width = w;
@@ -39,7 +42,9 @@ void FastCorrelativeScanMatcher::Rebuild(const ProbabilityGrid& grid) {
   l0.cells.resize(size_t(w) * size_t(h));
   const std::vector<uint16_t>& src = grid.cells();
   for (size_t i = 0; i < l0.cells.size(); ++i) l0.cells[i] = table[src[i] & kMaxCellValue];
-  // Level k from level k-1: max over the 2x2 blocks of sub-blocks, s = 2^(k-1) apart.
+  // Level k from level k-1: max over the 2x2 blocks of sub-blocks s = 2^(k-1) apart, as a
+  // row pass then a column pass. Level k's cell (x, y) is fine cell (x - offset_k, y - offset_k).
+  std::vector<uint8_t>& tmp = row_max_;
   for (int k = 1; k < depth_; ++k) {
     const Level& prev = levels_[size_t(k - 1)];
     Level& cur = levels_[size_t(k)];
@@ -47,16 +52,34 @@ void FastCorrelativeScanMatcher::Rebuild(const ProbabilityGrid& grid) {
     cur.offset = (1 << k) - 1;
     cur.width = w + cur.offset;
     cur.height = h + cur.offset;
-    cur.cells.resize(size_t(cur.width) * size_t(cur.height));
-    // Horizontal pass into a temporary stored in cur, then vertical in place would alias;
-    // do both in one pass over four lookups (bounds-checked via prev.at).
-    for (int y = 0; y < cur.height; ++y) {
-      const int iy = y - cur.offset;
-      uint8_t* out = cur.cells.data() + size_t(y) * size_t(cur.width);
+    // Row pass: tmp has cur's width and prev's height (rows of prev).
+    // tmp(x, yp) = max(prev(xp, yp), prev(xp + s, yp)) with xp = x - cur.offset + prev.offset.
+    tmp.assign(size_t(cur.width) * size_t(prev.height), 0);
+    const int shift = cur.offset - prev.offset;  // = s
+    for (int yp = 0; yp < prev.height; ++yp) {
+      const uint8_t* in = prev.cells.data() + size_t(yp) * size_t(prev.width);
+      uint8_t* out = tmp.data() + size_t(yp) * size_t(cur.width);
       for (int x = 0; x < cur.width; ++x) {
-        const int ix = x - cur.offset;
-        out[x] = std::max(std::max(prev.at(ix, iy), prev.at(ix + s, iy)),
-                          std::max(prev.at(ix, iy + s), prev.at(ix + s, iy + s)));
+        const int xp = x - shift;
+        const uint8_t a = (xp >= 0 && xp < prev.width) ? in[xp] : 0;
+        const int xq = xp + s;
+        const uint8_t b = (xq >= 0 && xq < prev.width) ? in[xq] : 0;
+        out[x] = std::max(a, b);
+      }
+    }
+    // Column pass.
+    cur.cells.assign(size_t(cur.width) * size_t(cur.height), 0);
+    for (int y = 0; y < cur.height; ++y) {
+      const int yp = y - shift, yq = yp + s;
+      uint8_t* out = cur.cells.data() + size_t(y) * size_t(cur.width);
+      const bool has_a = yp >= 0 && yp < prev.height, has_b = yq >= 0 && yq < prev.height;
+      if (has_a && has_b) {
+        const uint8_t* a = tmp.data() + size_t(yp) * size_t(cur.width);
+        const uint8_t* b = tmp.data() + size_t(yq) * size_t(cur.width);
+        for (int x = 0; x < cur.width; ++x) out[x] = std::max(a[x], b[x]);
+      } else if (has_a || has_b) {
+        const uint8_t* a = tmp.data() + size_t(has_a ? yp : yq) * size_t(cur.width);
+        std::copy_n(a, cur.width, out);
       }
     }
   }
@@ -78,6 +101,9 @@ FastCorrelativeScanMatcher::SearchParams FastCorrelativeScanMatcher::MakeSearchP
   sp.num_angles = 2 * half + 1;
   sp.angle_step = step;
   sp.linear_cells = std::max(0, int(std::ceil(window.linear_window_m / res - 1e-9)));
+  const double per_prob = 255.0 / (kMaxProbability - kMinProbability) * double(points.size());
+  sp.penalty_t = window.translation_penalty_per_m2 * res * res * per_prob;
+  sp.penalty_r = window.rotation_penalty_per_rad2 * step * step * per_prob;
   return sp;
 }
 
@@ -116,15 +142,31 @@ int64_t FastCorrelativeScanMatcher::ScoreAt(int level, int angle_index, int x, i
   return sum;
 }
 
-void FastCorrelativeScanMatcher::ScoreCandidates(int level,
+double FastCorrelativeScanMatcher::Penalty(int level, const Candidate& c,
+                                           const SearchParams& sp) const {
+  if (sp.penalty_t == 0 && sp.penalty_r == 0) return 0;
+  // Closest offset to 0 within the candidate's block [x, x + 2^level - 1].
+  const int size = (1 << level) - 1;
+  auto closest = [size](int lo) {
+    const int hi = lo + size;
+    return (lo <= 0 && hi >= 0) ? 0 : std::min(std::abs(lo), std::abs(hi));
+  };
+  const double dx = closest(c.x), dy = closest(c.y);
+  const double da = double(c.angle_index - sp.num_angles / 2);
+  return sp.penalty_t * (dx * dx + dy * dy) + sp.penalty_r * da * da;
+}
+
+void FastCorrelativeScanMatcher::ScoreCandidates(int level, const SearchParams& sp,
                                                  std::vector<Candidate>* candidates) const {
-  for (Candidate& c : *candidates) c.score = ScoreAt(level, c.angle_index, c.x, c.y);
+  for (Candidate& c : *candidates) {
+    c.score = double(ScoreAt(level, c.angle_index, c.x, c.y)) - Penalty(level, c, sp);
+  }
   std::sort(candidates->begin(), candidates->end(),
             [](const Candidate& a, const Candidate& b) { return a.score > b.score; });
 }
 
 FastCorrelativeScanMatcher::Candidate FastCorrelativeScanMatcher::BranchAndBound(
-    int level, std::vector<Candidate>* candidates, int64_t min_score, const SearchParams& sp,
+    int level, std::vector<Candidate>* candidates, double min_score, const SearchParams& sp,
     int64_t* evaluated) {
   if (level == 0) return candidates->front();
   Candidate best;
@@ -142,7 +184,7 @@ FastCorrelativeScanMatcher::Candidate FastCorrelativeScanMatcher::BranchAndBound
         children.push_back(Candidate{parent.angle_index, parent.x + dx, parent.y + dy, 0});
       }
     }
-    ScoreCandidates(level - 1, &children);
+    ScoreCandidates(level - 1, sp, &children);
     *evaluated += int64_t(children.size());
     const Candidate c = BranchAndBound(level - 1, &children, best.score, sp, evaluated);
     if (c.score > best.score) best = c;
@@ -151,21 +193,22 @@ FastCorrelativeScanMatcher::Candidate FastCorrelativeScanMatcher::BranchAndBound
 }
 
 bool FastCorrelativeScanMatcher::Finish(const Pose2& initial, const SearchParams& sp,
-                                        const Candidate& best, int64_t min_score_q, size_t n,
+                                        const Candidate& best, double min_score_q, size_t n,
                                         CorrelativeMatch* result) const {
   if (best.score <= min_score_q) return false;
   const double res = geometry_.resolution_m;
   const int half = sp.num_angles / 2;
   result->pose = Pose2(initial.x() + best.x * res, initial.y() + best.y * res,
                        initial.theta() + double(best.angle_index - half) * sp.angle_step);
-  result->score = QuantisedToProbability(double(best.score) / double(n));
+  result->score =
+      QuantisedToProbability(double(ScoreAt(0, best.angle_index, best.x, best.y)) / double(n));
   return true;
 }
 
 namespace {
-int64_t MinScoreQuantised(double min_score, size_t n) {
+double MinScoreQuantised(double min_score, size_t n) {
   const double q = (min_score - kMinProbability) / (kMaxProbability - kMinProbability) * 255.0;
-  return int64_t(std::floor(std::max(-1.0, q) * double(n)));
+  return std::max(-1.0, q) * double(n);
 }
 }  // namespace
 
@@ -186,9 +229,9 @@ bool FastCorrelativeScanMatcher::Match(const Pose2& initial, const PointCloud2& 
       }
     }
   }
-  ScoreCandidates(top, &candidates);
+  ScoreCandidates(top, sp, &candidates);
   int64_t evaluated = int64_t(candidates.size());
-  const int64_t min_q = MinScoreQuantised(min_score, points.size());
+  const double min_q = MinScoreQuantised(min_score, points.size());
   Candidate best;
   best.score = min_q;
   if (top == 0) {
@@ -206,16 +249,17 @@ bool FastCorrelativeScanMatcher::MatchBruteForce(const Pose2& initial, const Poi
   if (!built() || points.empty()) return false;
   const SearchParams sp = MakeSearchParams(points, window);
   DiscretiseScans(initial, points, sp);
-  const int64_t min_q = MinScoreQuantised(min_score, points.size());
+  const double min_q = MinScoreQuantised(min_score, points.size());
   Candidate best;
   best.score = min_q;
   int64_t evaluated = 0;
   for (int a = 0; a < sp.num_angles; ++a) {
     for (int x = -sp.linear_cells; x <= sp.linear_cells; ++x) {
       for (int y = -sp.linear_cells; y <= sp.linear_cells; ++y) {
-        const int64_t s = ScoreAt(0, a, x, y);
+        Candidate c{a, x, y, 0};
+        c.score = double(ScoreAt(0, a, x, y)) - Penalty(0, c, sp);
         ++evaluated;
-        if (s > best.score) best = Candidate{a, x, y, s};
+        if (c.score > best.score) best = c;
       }
     }
   }

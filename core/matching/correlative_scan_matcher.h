@@ -26,11 +26,17 @@ struct CorrelativeSearchWindow {
   double angular_window_rad = 0.35;  // and theta within ± this
   // Angular step; 0 = automatic: the angle that moves the farthest point by one cell.
   double angular_step_rad = 0;
+  // Preference for poses near the initial one (breaks ties along a corridor toward the
+  // prediction): the score is reduced by these times the squared offset (probability units).
+  // The bound at a coarse level subtracts the penalty of the block's closest pose, so branch
+  // and bound stays exact.
+  double translation_penalty_per_m2 = 0;
+  double rotation_penalty_per_rad2 = 0;
 };
 
 struct CorrelativeMatch {
   Pose2 pose;              // grid_from_scan of the best candidate
-  double score = 0;        // mean probability of the points at `pose`
+  double score = 0;        // mean probability of the points at `pose` (without the penalty)
   int64_t evaluated = 0;   // candidates scored (all levels), for profiling
 };
 
@@ -62,7 +68,7 @@ class FastCorrelativeScanMatcher {
   struct Candidate {
     int angle_index = 0;
     int x = 0, y = 0;  // offsets in cells
-    int64_t score = 0;  // sum of quantised probabilities
+    double score = 0;  // sum of quantised probabilities minus the penalty
   };
   struct Level {
     int offset = 0;  // cells added on the low side (2^h - 1)
@@ -78,17 +84,20 @@ class FastCorrelativeScanMatcher {
     int num_angles = 0;  // angles = initial + (i - num_angles/2) * step, i in [0, num_angles)
     double angle_step = 0;
     int linear_cells = 0;
+    double penalty_t = 0;  // per squared cell, in quantised-sum units
+    double penalty_r = 0;  // per squared angle step
   };
 
   SearchParams MakeSearchParams(const PointCloud2& points,
                                 const CorrelativeSearchWindow& window) const;
   void DiscretiseScans(const Pose2& initial, const PointCloud2& points, const SearchParams& sp);
   int64_t ScoreAt(int level, int angle_index, int x, int y) const;
-  void ScoreCandidates(int level, std::vector<Candidate>* candidates) const;
-  Candidate BranchAndBound(int level, std::vector<Candidate>* candidates, int64_t min_score,
+  double Penalty(int level, const Candidate& c, const SearchParams& sp) const;
+  void ScoreCandidates(int level, const SearchParams& sp, std::vector<Candidate>* candidates) const;
+  Candidate BranchAndBound(int level, std::vector<Candidate>* candidates, double min_score,
                            const SearchParams& sp, int64_t* evaluated);
   bool Finish(const Pose2& initial, const SearchParams& sp, const Candidate& best,
-              int64_t min_score_q, size_t n, CorrelativeMatch* result) const;
+              double min_score_q, size_t n, CorrelativeMatch* result) const;
 
   int depth_;
   GridGeometry geometry_;
@@ -97,6 +106,7 @@ class FastCorrelativeScanMatcher {
   std::vector<Eigen::Array2i> discrete_;
   size_t points_per_angle_ = 0;
   std::vector<std::vector<Candidate>> candidate_pool_;
+  std::vector<uint8_t> row_max_;
 };
 
 // Quantisation of probabilities used by the grid stack: 0 = kMinProbability, 255 = max.

@@ -1,0 +1,95 @@
+// Server-side loop-closure search (DESIGN.md "Constraint graph"; Hess et al. 2016 §V): for a
+// newly added submap, candidates are older submaps (of any robot) whose estimated pose is near
+// enough given the accumulated uncertainty: always the immediately preceding submaps of the same
+// robot (they overlap), otherwise those within a distance bound that grows with the path length
+// along the chain since the candidate (a different robot's submaps within a fixed bound).
+// Matching a candidate = the new submap's points against the candidate's grid with the
+// branch-and-bound correlative search over a window that also grows with the path length, then
+// Ceres refinement; a match at or above the minimum score becomes a ConstraintProposal
+// (kLoopClosure within a robot, kInterRobot across robots; status kCandidate) with
+// information = covariance⁻¹ and the score. Accepting or rejecting proposals is the caller's job
+// (robust loss in MapBuilder, later the lazy data-association search).
+// Candidate grids and their branch-and-bound stacks are cached (LRU).
+// Thread-safety: not thread-safe; called from the graph worker thread only.
+#pragma once
+
+#include <cstdint>
+#include <list>
+#include <memory>
+#include <unordered_map>
+#include <vector>
+
+#include "backend/constraint_finder.h"
+#include "core/ids.h"
+
+namespace adit::backend {
+
+struct LoopClosureOptions {
+  // --- Candidate selection.
+  int always_match_previous = 3;           // the n preceding submaps of the same robot
+  double search_radius_base_m = 4.0;       // distance bound = base + per_m · path length
+  double search_radius_per_m = 0.1;
+  double max_search_radius_m = 15.0;
+  double inter_robot_search_radius_m = 15.0;
+  int max_candidates = 12;                 // besides the previous ones, nearest first
+  // --- Matching.
+  double search_points_voxel_m = 0.1;      // the new submap's points for the correlative search
+  double refine_points_voxel_m = 0.05;     // and for the refinement
+  int branch_and_bound_depth = 7;
+  double linear_window_base_m = 1.0;       // window = base + per_m · path length, capped
+  double linear_window_per_m = 0.05;
+  double max_linear_window_m = 7.0;
+  double previous_linear_window_m = 0.5;   // for the preceding submaps
+  double angular_window_base_rad = 0.2;
+  double angular_window_per_m = 0.01;
+  double max_angular_window_rad = 0.6;
+  double previous_angular_window_rad = 0.1;
+  double min_score = 0.55;                 // loop closures (Cartographer's default)
+  double min_score_previous = 0.35;        // preceding submaps (partial overlap)
+  // --- Covariance of a match (Σ = inflation · σ² H⁻¹, clamped).
+  double covariance_inflation = 200.0;
+  double min_sigma_translation_m = 0.01;
+  double min_sigma_rotation_rad = 0.002;
+  double ceres_translation_weight = 10.0;
+  double ceres_rotation_weight = 40.0;
+  // --- Cache of candidate grids with their search stacks.
+  int cache_capacity = 48;
+};
+
+struct LoopClosureStats {
+  int64_t searches = 0;      // FindConstraints calls
+  int64_t candidates = 0;    // matches attempted
+  int64_t proposals = 0;     // matches above the score
+  int64_t grids_built = 0;
+  double seconds = 0;
+};
+
+class LoopClosureFinder : public ConstraintFinder {
+ public:
+  explicit LoopClosureFinder(const LoopClosureOptions& options = {});
+  ~LoopClosureFinder() override;
+
+  std::vector<ConstraintProposal> FindConstraints(const core::SubmapId& new_submap,
+                                                  const MapSnapshot& estimate) override;
+
+  // One candidate pair, exposed for tests: matches `to`'s points against `from`'s grid
+  // around `from_to_guess` with the given window. Returns false when the score is below
+  // `min_score` (or a submap is unusable).
+  bool MatchPair(const core::Submap& from, const core::Submap& to, const core::Pose2& from_to_guess,
+                 double linear_window_m, double angular_window_rad, double min_score,
+                 ConstraintProposal* proposal);
+
+  const LoopClosureStats& stats() const { return stats_; }
+  const LoopClosureOptions& options() const { return options_; }
+
+ private:
+  struct CachedGrid;
+  CachedGrid* GridFor(const core::Submap& submap);
+
+  LoopClosureOptions options_;
+  LoopClosureStats stats_;
+  std::list<core::SubmapId> lru_;
+  std::unordered_map<core::SubmapId, std::unique_ptr<CachedGrid>> cache_;
+};
+
+}  // namespace adit::backend

@@ -1,0 +1,168 @@
+// slam_bench: a CARMEN log through the front-end (LocalSlam) and the map builder (with loop
+// closure, in process, no gRPC), the optimised per-scan trajectory scored with the relations
+// metric (Kümmerle et al. 2009). Prints one JSON object per dataset (the last line: a summary
+// of all). Defaults: ../shared/data/carmen/{intel,aces}.clf.gz with their .relations.
+// Usage: slam_bench [--log LOG --relations REL]... [--config FILE] [--no-loop-closure]
+//                   [--trajectory-out PREFIX]
+#include <sys/resource.h>
+
+#include <algorithm>
+#include <cmath>
+#include <chrono>
+#include <filesystem>
+#include <iostream>
+#include <string>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
+
+#include "backend/map_builder.h"
+#include "backend/map_snapshot.h"
+#include "core/carmen_reader.h"
+#include "core/relations.h"
+#include "core/trajectory_io.h"
+#include "frontend/frontend_options.h"
+#include "frontend/local_slam.h"
+#include "bench/slam_pipeline.h"
+
+namespace {
+
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+
+double PeakRssMb() {
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  return double(usage.ru_maxrss) / 1024.0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"SLAM accuracy and speed benchmark on CARMEN logs (prints JSON)"};
+  std::vector<std::string> logs, relations;
+  std::string config, trajectory_out;
+  bool no_loop_closure = false, print_config = false;
+  app.add_flag("--print-config", print_config, "print the front-end options as JSON and exit");
+  app.add_option("--log", logs, "CARMEN log(s); default ../shared/data/carmen/{intel,aces}.clf.gz");
+  app.add_option("--relations", relations, "relations file per log (same order)");
+  app.add_option("--config", config, "front-end JSON config (default: built-in defaults)");
+  app.add_flag("--no-loop-closure", no_loop_closure, "front-end + sequential chaining only");
+  app.add_option("--trajectory-out", trajectory_out, "write PREFIX<dataset>.txt trajectories");
+  CLI11_PARSE(app, argc, argv);
+
+  const fs::path data = fs::path(ADIT_SOURCE_DIR) / ".." / "shared" / "data" / "carmen";
+  if (logs.empty()) {
+    for (const char* name : {"intel", "aces"}) {
+      logs.push_back((data / (std::string(name) + ".clf.gz")).string());
+      relations.push_back((data / (std::string(name) + ".relations")).string());
+    }
+  }
+  if (relations.size() != logs.size()) {
+    std::cerr << "error: give one --relations per --log\n";
+    return 2;
+  }
+  adit::frontend::FrontendOptions options;
+  if (!config.empty()) {
+    auto loaded = adit::frontend::LoadFrontendOptions(config);
+    if (!loaded.ok()) {
+      std::cerr << "error: " << loaded.status().message() << "\n";
+      return 2;
+    }
+    options = *loaded;
+  }
+  if (print_config) {
+    std::cout << adit::frontend::FrontendOptionsToJson(options);
+    return 0;
+  }
+  nlohmann::ordered_json summary = nlohmann::ordered_json::array();
+  for (size_t i = 0; i < logs.size(); ++i) {
+    std::string dataset = fs::path(logs[i]).filename().string();
+    dataset = dataset.substr(0, dataset.find('.'));
+    const auto t0 = Clock::now();
+    auto log = adit::core::ReadCarmenLog(logs[i]);
+    if (!log.ok()) {
+      std::cerr << "error: " << log.status().message() << "\n";
+      return 1;
+    }
+    auto rel = adit::core::ReadRelations(relations[i]);
+    if (!rel.ok()) {
+      std::cerr << "error: " << rel.status().message() << "\n";
+      return 1;
+    }
+    const double read_s = std::chrono::duration<double>(Clock::now() - t0).count();
+    adit::bench::PipelineOptions pipeline_options;
+    pipeline_options.frontend = options;
+    pipeline_options.loop_closure = !no_loop_closure;
+    auto result = adit::bench::RunPipeline(log->scans, pipeline_options);
+    if (!result.ok()) {
+      std::cerr << "error: " << result.status().message() << "\n";
+      return 1;
+    }
+    const double total_s = std::chrono::duration<double>(Clock::now() - t0).count();
+    double t_min = 1e300, t_max = -1e300;
+    for (const auto& s : log->scans) {
+      t_min = std::min(t_min, s.time_s);
+      t_max = std::max(t_max, s.time_s);
+    }
+    const double duration = log->scans.empty() ? 0 : t_max - t_min;
+    const auto eval = adit::core::EvaluateRelations(result->trajectory, *rel);
+    const auto local_eval = adit::core::EvaluateRelations(result->local_trajectory, *rel);
+    // Relations between scans close in time (< 5 s) measure local accuracy alone.
+    std::vector<adit::core::Relation> short_rel;
+    for (const auto& r : *rel) {
+      if (std::abs(r.t2_s - r.t1_s) < 5.0) short_rel.push_back(r);
+    }
+    const auto short_local = adit::core::EvaluateRelations(result->local_trajectory, short_rel);
+    const auto short_eval = adit::core::EvaluateRelations(result->trajectory, short_rel);
+    if (!trajectory_out.empty()) {
+      (void)adit::core::WriteTrajectoryText(trajectory_out + dataset + ".txt", result->trajectory);
+    }
+    nlohmann::ordered_json j;
+    j["dataset"] = dataset;
+    j["scans"] = log->scans.size();
+    j["trajectory_poses"] = result->trajectory.size();
+    j["submaps"] = result->submaps;
+    j["loop_closures"] = result->loop_closures;
+    j["pairs"] = eval.pairs;
+    j["missing"] = eval.missing;
+    j["trans_mean_m"] = eval.trans_mean_m;
+    j["trans_std_m"] = eval.trans_std_m;
+    j["rot_mean_deg"] = eval.rot_mean_deg;
+    j["rot_std_deg"] = eval.rot_std_deg;
+    j["trans_max_m"] = eval.trans_max_m;
+    j["rot_max_deg"] = eval.rot_max_deg;
+    j["frontend_trans_mean_m"] = local_eval.trans_mean_m;
+    j["frontend_rot_mean_deg"] = local_eval.rot_mean_deg;
+    j["short_pairs"] = short_eval.pairs;
+    j["short_trans_mean_m"] = short_eval.trans_mean_m;
+    j["short_rot_mean_deg"] = short_eval.rot_mean_deg;
+    j["frontend_short_trans_mean_m"] = short_local.trans_mean_m;
+    j["frontend_short_rot_mean_deg"] = short_local.rot_mean_deg;
+    j["seconds_read"] = read_s;
+    j["seconds_frontend"] = result->seconds_frontend;
+    j["seconds_backend"] = result->seconds_backend;
+    j["seconds_total"] = total_s;
+    j["log_duration_s"] = duration;
+    j["realtime_factor"] = total_s > 0 ? duration / total_s : 0;
+    j["peak_rss_mb"] = PeakRssMb();
+    const auto& fs = result->frontend_stats;
+    j["frontend"] = {{"inserted", fs.inserted},
+                     {"correlative_searches", fs.correlative_searches},
+                     {"correlative_failures", fs.correlative_failures},
+                     {"grid_rebuilds", fs.grid_rebuilds},
+                     {"seconds_correlative", fs.seconds_correlative},
+                     {"seconds_refine", fs.seconds_refine},
+                     {"seconds_insert", fs.seconds_insert},
+                     {"seconds_rebuild", fs.seconds_rebuild},
+                     {"seconds_total", fs.seconds_total}};
+    j["proposals"] = result->proposals;
+    std::cout << j.dump() << std::endl;
+    summary.push_back(j);
+  }
+  nlohmann::ordered_json out;
+  out["results"] = summary;
+  if (logs.size() > 1) std::cout << out.dump() << std::endl;
+  return 0;
+}

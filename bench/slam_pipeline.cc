@@ -1,0 +1,57 @@
+#include "bench/slam_pipeline.h"
+
+#include <chrono>
+#include <memory>
+
+#include "backend/map_builder.h"
+#include "backend/map_snapshot.h"
+
+namespace adit::bench {
+
+absl::StatusOr<PipelineResult> RunPipeline(const std::vector<core::LaserScan>& scans,
+                                           const PipelineOptions& options) {
+  using Clock = std::chrono::steady_clock;
+  PipelineResult result;
+  backend::MapBuilderOptions builder_options;
+  builder_options.search_loop_closures = options.loop_closure;
+  backend::MapBuilder builder(builder_options);
+  if (options.loop_closure) {
+    builder.SetConstraintFinder(
+        std::make_unique<backend::LoopClosureFinder>(options.loop_closure_options));
+  }
+  absl::Status builder_status = absl::OkStatus();
+  double backend_s = 0;
+  auto local = frontend::LocalSlam::Create(
+      options.frontend, options.robot, [&](std::shared_ptr<const core::Submap> submap) {
+        const auto t0 = Clock::now();
+        if (builder_status.ok()) builder_status = builder.AddSubmap(std::move(submap));
+        backend_s += std::chrono::duration<double>(Clock::now() - t0).count();
+      });
+  if (!local.ok()) return local.status();
+  const auto t0 = Clock::now();
+  for (const core::LaserScan& scan : scans) {
+    if (absl::Status s = (*local)->AddScan(scan); !s.ok()) continue;  // unusable scan: skipped
+    if (!builder_status.ok()) return builder_status;
+  }
+  (*local)->Finish();
+  if (!builder_status.ok()) return builder_status;
+  const auto t1 = Clock::now();
+  if (absl::Status s = builder.Optimize(); !s.ok()) return s;
+  backend_s += std::chrono::duration<double>(Clock::now() - t1).count();
+  const double total_s = std::chrono::duration<double>(Clock::now() - t0).count();
+  const auto snapshot = builder.snapshot();
+  result.trajectory = backend::ScanTrajectory(*snapshot, options.robot);
+  result.local_trajectory = (*local)->local_trajectory();
+  result.submaps = int64_t(snapshot->submaps.size());
+  for (const backend::Constraint& c : snapshot->constraints) {
+    if (c.type == backend::ConstraintType::kSequential) continue;
+    ++result.proposals;
+    if (c.status == backend::ConstraintStatus::kActive) ++result.loop_closures;
+  }
+  result.seconds_backend = backend_s;
+  result.seconds_frontend = total_s - backend_s;
+  result.frontend_stats = (*local)->stats();
+  return result;
+}
+
+}  // namespace adit::bench

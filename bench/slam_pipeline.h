@@ -1,0 +1,41 @@
+// The in-process SLAM pipeline used by slam_bench and the end-to-end test: scans through the
+// front-end (frontend::LocalSlam), each finished submap into a backend::MapBuilder (with the
+// loop-closure finder), a final optimisation, and the per-scan trajectory
+// (backend::ScanTrajectory). `adit run` wires the same pipeline through the gRPC server.
+// Thread-safety: RunPipeline is reentrant.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "backend/loop_closure/loop_closure_finder.h"
+#include "core/laser_scan.h"
+#include "core/pose2.h"
+#include "frontend/frontend_options.h"
+#include "frontend/local_slam.h"
+
+namespace adit::bench {
+
+struct PipelineOptions {
+  frontend::FrontendOptions frontend;
+  backend::LoopClosureOptions loop_closure_options;
+  bool loop_closure = true;
+  int32_t robot = 0;
+};
+
+struct PipelineResult {
+  std::vector<core::TimedPose2> trajectory;        // optimised, one pose per scan
+  std::vector<core::TimedPose2> local_trajectory;  // front-end only
+  int64_t submaps = 0;
+  int64_t loop_closures = 0;  // active loop-closure constraints in the final graph
+  int64_t proposals = 0;
+  double seconds_frontend = 0;
+  double seconds_backend = 0;
+  frontend::LocalSlamStats frontend_stats;
+};
+
+absl::StatusOr<PipelineResult> RunPipeline(const std::vector<core::LaserScan>& scans,
+                                           const PipelineOptions& options);
+
+}  // namespace adit::bench

@@ -1,0 +1,278 @@
+#include "frontend/local_slam.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+
+#include "absl/strings/str_cat.h"
+#include "core/matching/ceres_scan_matcher.h"
+#include "core/matching/correlative_scan_matcher.h"
+#include "core/matching/point_cloud_filter.h"
+#include "core/matching/probability_grid.h"
+#include "core/matching/probability_grid_inserter.h"
+
+namespace adit::frontend {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double Since(Clock::time_point t0) {
+  return std::chrono::duration<double>(Clock::now() - t0).count();
+}
+
+}  // namespace
+
+struct LocalSlam::ActiveSubmap {
+  int64_t index = 0;
+  core::Pose2 local_pose;  // local_from_submap (translation only)
+  core::ProbabilityGrid grid;
+  core::PointCloud2 points;  // inserted returns, submap frame
+  std::vector<core::TimedPose2> scan_poses;  // owned scans, submap frame
+  int insertions = 0;
+  double travel_m = 0;
+  double first_time_s = 0, last_time_s = 0;
+  bool has_time = false;
+  core::FastCorrelativeScanMatcher matcher;
+  int insertions_at_rebuild = -1;
+  Eigen::Matrix3d origin_covariance = Eigen::Matrix3d::Zero();
+
+  ActiveSubmap(double resolution_m, int depth) : grid(resolution_m), matcher(depth) {}
+};
+
+struct LocalSlam::Impl {
+  explicit Impl(const FrontendOptions& o)
+      : inserter(core::ProbabilityGridInserterOptions{o.hit_probability, o.miss_probability, true}),
+        refiner([&] {
+          core::CeresScanMatcherOptions c;
+          c.occupied_space_weight = o.ceres_occupied_space_weight;
+          c.translation_weight = o.ceres_translation_weight;
+          c.rotation_weight = o.ceres_rotation_weight;
+          c.max_iterations = o.ceres_max_iterations;
+          c.covariance_inflation = o.match_covariance_inflation;
+          return c;
+        }()) {}
+  core::ProbabilityGridInserter inserter;
+  core::CeresScanMatcher refiner;
+  core::PointCloud2 returns, free_rays, insert_points, match_points, scratch;
+  Eigen::Matrix3d last_covariance = Eigen::Matrix3d::Identity() * 1e-4;
+};
+
+absl::StatusOr<std::unique_ptr<LocalSlam>> LocalSlam::Create(const FrontendOptions& options,
+                                                             int32_t robot,
+                                                             SubmapCallback on_submap) {
+  if (absl::Status s = options.Validate(); !s.ok()) return s;
+  if (!on_submap) return absl::InvalidArgumentError("LocalSlam needs a submap callback");
+  return std::unique_ptr<LocalSlam>(new LocalSlam(options, robot, std::move(on_submap)));
+}
+
+LocalSlam::LocalSlam(const FrontendOptions& options, int32_t robot, SubmapCallback on_submap)
+    : options_(options), robot_(robot), on_submap_(std::move(on_submap)),
+      impl_(std::make_unique<Impl>(options)) {}
+
+LocalSlam::~LocalSlam() = default;
+
+absl::Status LocalSlam::AddScan(const core::LaserScan& scan) {
+  if (finished_) return absl::FailedPreconditionError("LocalSlam::AddScan after Finish");
+  if (scan.ranges_m.empty()) {
+    return absl::InvalidArgumentError(absl::StrCat("scan ", scan.sequence, " has no beams"));
+  }
+  if (!std::isfinite(scan.angle_min_rad) || !std::isfinite(scan.angle_increment_rad) ||
+      !scan.laser_pose.IsFinite() || !std::isfinite(scan.time_s)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("scan ", scan.sequence, " has a non-finite pose, time or beam geometry"));
+  }
+  const auto t0 = Clock::now();
+  ++stats_.scans;
+  // Range filter: returns, and no-return beams as optional free rays.
+  Impl& im = *impl_;
+  im.returns.clear();
+  im.free_rays.clear();
+  const double sensor_max = scan.max_range_m > 0 ? scan.max_range_m : 1e9;
+  for (size_t i = 0; i < scan.ranges_m.size(); ++i) {
+    const double r = scan.ranges_m[i];
+    if (!std::isfinite(r) || r < options_.min_range_m) continue;
+    const double a = scan.angle(i);
+    if (r >= sensor_max || r > options_.max_range_m) {
+      if (options_.missing_data_ray_length_m > 0) {
+        const double l = std::min(options_.missing_data_ray_length_m, r);
+        im.free_rays.emplace_back(float(l * std::cos(a)), float(l * std::sin(a)));
+      }
+      continue;
+    }
+    im.returns.emplace_back(float(r * std::cos(a)), float(r * std::sin(a)));
+  }
+  core::VoxelFilter(im.returns, options_.voxel_filter_size_m, &im.insert_points);
+  core::AdaptiveVoxelFilter(
+      im.insert_points,
+      core::AdaptiveVoxelFilterOptions{options_.adaptive_max_length_m,
+                                       options_.adaptive_min_num_points,
+                                       options_.adaptive_max_range_m},
+      &im.match_points);
+
+  const core::Pose2 predicted =
+      have_last_ ? last_local_pose_ * last_laser_odom_.between(scan.laser_pose) : scan.laser_pose;
+  if (active_.empty()) {
+    auto submap = std::make_unique<ActiveSubmap>(options_.resolution_m, options_.correlative_depth);
+    submap->index = next_submap_index_++;
+    submap->local_pose = core::Pose2(predicted.x(), predicted.y(), 0.0);
+    active_.push_back(std::move(submap));
+  }
+  core::Pose2 pose = predicted;
+  Eigen::Matrix3d covariance = im.last_covariance;
+  if (active_.front()->insertions > 0 && !im.match_points.empty()) {
+    pose = MatchScan(predicted, &covariance);
+    im.last_covariance = covariance;
+  }
+  // Travel since the previous scan counts for every active submap.
+  if (have_last_) {
+    const double step = (pose.translation() - last_local_pose_.translation()).norm();
+    for (auto& s : active_) s->travel_m += step;
+  }
+  ActiveSubmap& owner = *active_.front();
+  owner.scan_poses.push_back({scan.time_s, owner.local_pose.inverse() * pose});
+  local_trajectory_.push_back({scan.time_s, pose});
+  have_last_ = true;
+  last_local_pose_ = pose;
+  last_laser_odom_ = scan.laser_pose;
+
+  // Motion filter.
+  bool insert = !have_inserted_;
+  if (!insert) {
+    const core::Pose2 d = last_inserted_pose_.between(pose);
+    insert = d.translation().norm() >= options_.motion_filter_distance_m ||
+             std::abs(d.theta()) >= options_.motion_filter_angle_rad ||
+             std::abs(scan.time_s - last_inserted_time_s_) >= options_.motion_filter_time_s;
+  }
+  if (insert && !im.insert_points.empty()) {
+    InsertScan(scan, pose);
+    // Keep the covariance of the match that placed a newly created submap's origin.
+  }
+  stats_.seconds_total += Since(t0);
+  return absl::OkStatus();
+}
+
+core::Pose2 LocalSlam::MatchScan(const core::Pose2& predicted_local, Eigen::Matrix3d* covariance) {
+  Impl& im = *impl_;
+  ActiveSubmap& front = *active_.front();
+  const core::Pose2 initial = front.local_pose.inverse() * predicted_local;
+  core::Pose2 candidate = initial;
+  if (options_.use_correlative_search) {
+    if (!front.matcher.built() ||
+        front.insertions - front.insertions_at_rebuild >= options_.correlative_rebuild_insertions) {
+      const auto tr = Clock::now();
+      front.matcher.Rebuild(front.grid);
+      front.insertions_at_rebuild = front.insertions;
+      ++stats_.grid_rebuilds;
+      stats_.seconds_rebuild += Since(tr);
+    }
+    const auto tc = Clock::now();
+    core::CorrelativeSearchWindow window;
+    window.linear_window_m = options_.correlative_linear_window_m;
+    window.angular_window_rad = options_.correlative_angular_window_rad;
+    window.angular_step_rad = options_.correlative_angular_step_rad;
+    window.translation_penalty_per_m2 = options_.correlative_translation_penalty;
+    window.rotation_penalty_per_rad2 = options_.correlative_rotation_penalty;
+    core::CorrelativeMatch match;
+    ++stats_.correlative_searches;
+    if (front.matcher.Match(initial, im.match_points, window, options_.correlative_min_score,
+                            &match)) {
+      candidate = match.pose;
+    } else {
+      ++stats_.correlative_failures;
+    }
+    stats_.seconds_correlative += Since(tc);
+  }
+  const auto tf = Clock::now();
+  core::ScanMatchResult result;
+  const Eigen::Vector2d prior_translation =
+      options_.prior_to_prediction ? initial.translation() : candidate.translation();
+  im.refiner.Match(front.grid, im.match_points, candidate, prior_translation, candidate.theta(),
+                   &result);
+  stats_.seconds_refine += Since(tf);
+  *covariance = result.covariance;  // submap frame = local frame orientation
+  return front.local_pose * result.pose;
+}
+
+void LocalSlam::InsertScan(const core::LaserScan& scan, const core::Pose2& local_pose) {
+  Impl& im = *impl_;
+  const auto ti = Clock::now();
+  const int half_insertions = std::max(1, options_.submap_insertions / 2);
+  const double half_travel = options_.submap_travel_m / 2;
+  const ActiveSubmap& back = *active_.back();
+  if (back.insertions >= half_insertions || back.travel_m >= half_travel) {
+    auto submap = std::make_unique<ActiveSubmap>(options_.resolution_m, options_.correlative_depth);
+    submap->index = next_submap_index_++;
+    submap->local_pose = core::Pose2(local_pose.x(), local_pose.y(), 0.0);
+    submap->origin_covariance = im.last_covariance;
+    active_.push_back(std::move(submap));
+  }
+  for (auto& s : active_) {
+    const core::Pose2 submap_from_scan = s->local_pose.inverse() * local_pose;
+    im.inserter.Insert(submap_from_scan, im.insert_points, im.free_rays, &s->grid);
+    for (const core::Point2& p : im.insert_points) {
+      s->points.push_back((submap_from_scan * p.cast<double>()).cast<float>());
+    }
+    ++s->insertions;
+    if (!s->has_time) {
+      s->first_time_s = scan.time_s;
+      s->has_time = true;
+    }
+    s->last_time_s = scan.time_s;
+  }
+  ++stats_.inserted;
+  have_inserted_ = true;
+  last_inserted_pose_ = local_pose;
+  last_inserted_time_s_ = scan.time_s;
+  stats_.seconds_insert += Since(ti);
+  const ActiveSubmap& front = *active_.front();
+  if (active_.size() >= 2 &&
+      (front.insertions >= options_.submap_insertions ||
+       front.travel_m >= options_.submap_travel_m) &&
+      (active_[1]->insertions >= std::max(1, half_insertions / 2) ||
+       active_[1]->travel_m >= half_travel / 2)) {
+    FinishFront();
+  }
+}
+
+void LocalSlam::FinishFront() {
+  std::unique_ptr<ActiveSubmap> s = std::move(active_.front());
+  active_.pop_front();
+  auto submap = std::make_shared<core::Submap>();
+  submap->id = core::SubmapId{robot_, s->index};
+  if (!s->scan_poses.empty()) {
+    submap->first_scan_time_s = s->scan_poses.front().time_s;
+    submap->last_scan_time_s = s->scan_poses.back().time_s;
+  } else {
+    submap->first_scan_time_s = s->first_time_s;
+    submap->last_scan_time_s = s->last_time_s;
+  }
+  const core::ProbabilityGrid cropped = s->grid.Cropped(1);
+  submap->grid_geometry = cropped.geometry();
+  submap->grid_cells = cropped.ToBytes();
+  core::VoxelFilter(s->points, options_.submap_points_voxel_m, &submap->points);
+  submap->scan_poses = std::move(s->scan_poses);
+  submap->local_pose = s->local_pose;
+  const core::Pose2 previous = have_finished_ ? last_finished_local_pose_ : core::Pose2();
+  submap->previous_from_this = have_finished_ ? previous.between(s->local_pose) : s->local_pose;
+  const double d = submap->previous_from_this.translation().norm();
+  const double st = options_.sequential_sigma_translation_m +
+                    options_.sequential_sigma_translation_per_m * d;
+  const double sr = options_.sequential_sigma_rotation_rad +
+                    options_.sequential_sigma_rotation_per_m * d;
+  Eigen::Matrix3d cov = Eigen::Vector3d(st * st, st * st, sr * sr).asDiagonal();
+  cov += s->origin_covariance;
+  submap->covariance = 0.5 * (cov + cov.transpose());
+  last_finished_local_pose_ = s->local_pose;
+  have_finished_ = true;
+  ++stats_.submaps_finished;
+  on_submap_(std::move(submap));
+}
+
+void LocalSlam::Finish() {
+  if (finished_) return;
+  finished_ = true;
+  if (!active_.empty()) FinishFront();
+  active_.clear();
+}
+
+}  // namespace adit::frontend

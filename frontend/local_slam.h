@@ -1,0 +1,97 @@
+// The robot-side local trajectory builder (DESIGN.md "Scan matching and submaps"; Hess et al.
+// 2016 §IV; Groundhog §3's local maps): consumes laser scans in file order and gives every scan
+// a pose in the robot's local frame by matching it against the older of two overlapping active
+// submaps: the odometry delta (of the laser pose, so a mount offset is respected) predicts the
+// pose, a branch-and-bound correlative search around the prediction makes the match robust to
+// large odometry errors, and a Ceres refinement against the bicubic-interpolated submap gives
+// the final pose and its covariance. Scans that moved enough (motion filter) are inserted into
+// both active submaps. A submap is finished after about 5 m of travel or a scan count and
+// handed to the callback at once as a core::Submap (grid bytes, points, the poses of the scans
+// it owns, the sequential constraint to the previous submap with its covariance).
+// Every scan belongs to exactly one submap's scan_poses: the one it was matched against.
+// The local frame is the odometry frame of the first scan (the first scan's pose is its laser
+// pose in the odometry frame).
+// Thread-safety: not thread-safe; one thread feeds scans and receives callbacks.
+#pragma once
+
+#include <cstdint>
+#include <deque>
+#include <functional>
+#include <memory>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "core/laser_scan.h"
+#include "core/pose2.h"
+#include "core/submap.h"
+#include "frontend/frontend_options.h"
+
+namespace adit::frontend {
+
+struct LocalSlamStats {
+  int64_t scans = 0;
+  int64_t inserted = 0;
+  int64_t submaps_finished = 0;
+  int64_t correlative_searches = 0;
+  int64_t correlative_failures = 0;  // no candidate above the min score: refined from prediction
+  int64_t grid_rebuilds = 0;
+  double seconds_correlative = 0;
+  double seconds_refine = 0;
+  double seconds_insert = 0;
+  double seconds_rebuild = 0;
+  double seconds_total = 0;
+};
+
+class LocalSlam {
+ public:
+  using SubmapCallback = std::function<void(std::shared_ptr<const core::Submap>)>;
+
+  // Options must be valid (FrontendOptions::Validate); Create checks them.
+  static absl::StatusOr<std::unique_ptr<LocalSlam>> Create(const FrontendOptions& options,
+                                                           int32_t robot,
+                                                           SubmapCallback on_submap);
+  ~LocalSlam();
+  LocalSlam(const LocalSlam&) = delete;
+  LocalSlam& operator=(const LocalSlam&) = delete;
+
+  // InvalidArgument for a scan that cannot be used (no beams, non-finite pose or geometry);
+  // the scan is then not part of the trajectory.
+  absl::Status AddScan(const core::LaserScan& scan);
+  // Finishes the current submap (the one that owns the last scans) and hands it over.
+  void Finish();
+
+  // Local pose (laser in the local frame) of the last scan.
+  const core::Pose2& last_local_pose() const { return last_local_pose_; }
+  // Local poses of every scan so far, in order (front-end-only trajectory).
+  const std::vector<core::TimedPose2>& local_trajectory() const { return local_trajectory_; }
+  const LocalSlamStats& stats() const { return stats_; }
+  const FrontendOptions& options() const { return options_; }
+
+ private:
+  struct ActiveSubmap;
+  LocalSlam(const FrontendOptions& options, int32_t robot, SubmapCallback on_submap);
+  core::Pose2 MatchScan(const core::Pose2& predicted_local, Eigen::Matrix3d* covariance);
+  void InsertScan(const core::LaserScan& scan, const core::Pose2& local_pose);
+  void FinishFront();
+
+  FrontendOptions options_;
+  int32_t robot_;
+  SubmapCallback on_submap_;
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+  std::deque<std::unique_ptr<ActiveSubmap>> active_;
+  int64_t next_submap_index_ = 0;
+  bool have_last_ = false;
+  bool finished_ = false;
+  core::Pose2 last_local_pose_;
+  core::Pose2 last_laser_odom_;
+  core::Pose2 last_inserted_pose_;
+  double last_inserted_time_s_ = 0;
+  bool have_inserted_ = false;
+  core::Pose2 last_finished_local_pose_;  // local pose of the last finished submap
+  bool have_finished_ = false;
+  std::vector<core::TimedPose2> local_trajectory_;
+  LocalSlamStats stats_;
+};
+
+}  // namespace adit::frontend

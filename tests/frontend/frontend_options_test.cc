@@ -1,0 +1,66 @@
+// Front-end configuration: JSON loading rejects unknown keys and bad values, every shipped
+// config in config/ loads, and the defaults round-trip.
+#include <filesystem>
+#include <fstream>
+
+#include <gtest/gtest.h>
+
+#include "frontend/frontend_options.h"
+
+namespace adit::frontend {
+namespace {
+
+TEST(FrontendOptionsTest, RejectsUnknownKeyNamingIt) {
+  const auto r = FrontendOptionsFromJson(R"({"resolution_m": 0.05, "resolutoin_m": 0.1})", "x.json");
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(r.status().message().find("resolutoin_m"), std::string::npos) << r.status();
+  EXPECT_NE(r.status().message().find("x.json"), std::string::npos);
+}
+
+TEST(FrontendOptionsTest, RejectsWrongTypesAndInvalidValues) {
+  EXPECT_FALSE(FrontendOptionsFromJson(R"({"resolution_m": "fine"})").ok());
+  EXPECT_FALSE(FrontendOptionsFromJson(R"({"submap_insertions": 2.5})").ok());
+  EXPECT_FALSE(FrontendOptionsFromJson(R"({"use_correlative_search": 1})").ok());
+  EXPECT_FALSE(FrontendOptionsFromJson(R"({"resolution_m": 0})").ok());
+  EXPECT_FALSE(FrontendOptionsFromJson(R"({"hit_probability": 0.4})").ok());
+  EXPECT_FALSE(FrontendOptionsFromJson(R"([1, 2])").ok());
+  EXPECT_FALSE(FrontendOptionsFromJson(R"({"resolution_m": )").ok());
+  EXPECT_FALSE(LoadFrontendOptions("/nonexistent/frontend.json").ok());
+}
+
+TEST(FrontendOptionsTest, PartialConfigKeepsDefaults) {
+  const auto r = FrontendOptionsFromJson(R"({"submap_travel_m": 3.0})");
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_EQ(r->submap_travel_m, 3.0);
+  EXPECT_EQ(r->resolution_m, FrontendOptions{}.resolution_m);
+}
+
+TEST(FrontendOptionsTest, DefaultsRoundTripThroughJson) {
+  FrontendOptions o;
+  o.submap_insertions = 77;
+  o.use_correlative_search = false;
+  const auto r = FrontendOptionsFromJson(FrontendOptionsToJson(o));
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_EQ(FrontendOptionsToJson(*r), FrontendOptionsToJson(o));
+}
+
+TEST(FrontendOptionsTest, EveryShippedConfigLoads) {
+  const std::filesystem::path dir = std::filesystem::path(ADIT_SOURCE_DIR) / "config";
+  int frontend_configs = 0;
+  for (const auto& entry : std::filesystem::directory_iterator(dir)) {
+    const std::string name = entry.path().filename().string();
+    if (!name.starts_with("frontend") || entry.path().extension() != ".json") continue;
+    const auto r = LoadFrontendOptions(entry.path().string());
+    EXPECT_TRUE(r.ok()) << name << ": " << r.status();
+    ++frontend_configs;
+  }
+  EXPECT_GE(frontend_configs, 1);
+  // The shipped default file is exactly the built-in defaults.
+  const auto shipped = LoadFrontendOptions((dir / "frontend.json").string());
+  ASSERT_TRUE(shipped.ok());
+  EXPECT_EQ(FrontendOptionsToJson(*shipped), FrontendOptionsToJson(FrontendOptions{}));
+}
+
+}  // namespace
+}  // namespace adit::frontend

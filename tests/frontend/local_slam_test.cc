@@ -1,0 +1,225 @@
+// LocalSlam on simulated scans with known ground truth: submap completion after ~5 m of travel
+// or the scan count, every scan in exactly one submap's scan_poses, the sequential constraint,
+// accuracy under noisy odometry with slips, and a laser mount offset taken from the scans.
+#include <cmath>
+#include <memory>
+#include <random>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "core/covariance.h"
+#include "frontend/frontend_options.h"
+#include "frontend/local_slam.h"
+#include "sim/laser_model.h"
+#include "sim/world.h"
+
+namespace adit::frontend {
+namespace {
+
+constexpr double kDeg = M_PI / 180.0;
+
+// Truth poses around the loop world's corridor centre line (x = ±8.5, y = ±5.5), `step_m` per
+// scan on straight parts, turning in place at the corners in 6° steps.
+std::vector<core::Pose2> LoopPath(double step_m, int laps = 1) {
+  const std::vector<Eigen::Vector2d> corners = {{-8.5, -5.5}, {8.5, -5.5}, {8.5, 5.5}, {-8.5, 5.5}};
+  std::vector<core::Pose2> out;
+  double heading = 0;
+  for (int lap = 0; lap < laps; ++lap) {
+    for (int c = 0; c < 4; ++c) {
+      const Eigen::Vector2d a = corners[size_t(c)], b = corners[size_t((c + 1) % 4)];
+      const double len = (b - a).norm();
+      for (double s = 0; s < len; s += step_m) {
+        const Eigen::Vector2d p = a + (b - a) * (s / len);
+        out.emplace_back(p.x(), p.y(), heading);
+      }
+      for (int k = 1; k <= 15; ++k) out.emplace_back(b.x(), b.y(), heading + k * 6 * kDeg);
+      heading += M_PI / 2;
+    }
+  }
+  return out;
+}
+
+struct SimulatedLog {
+  std::vector<core::LaserScan> scans;
+  std::vector<core::Pose2> truth;  // laser poses
+};
+
+// Odometry = truth deltas with seeded noise; `slip_at` adds one large error there.
+SimulatedLog Simulate(const std::vector<core::Pose2>& base_truth, uint64_t seed,
+                      const core::Pose2& base_from_laser = core::Pose2(), int slip_at = -1) {
+  const sim::World world = sim::MakeLoopWorld();
+  sim::LaserModelOptions lo;
+  lo.max_range_m = 20.0;
+  lo.seed = seed;
+  sim::LaserModel laser(lo);
+  std::mt19937_64 rng(seed + 1);
+  std::normal_distribution<double> n01(0.0, 1.0);
+  SimulatedLog log;
+  core::Pose2 odom = base_truth.front();
+  for (size_t i = 0; i < base_truth.size(); ++i) {
+    if (i > 0) {
+      const core::Pose2 d = base_truth[i - 1].between(base_truth[i]);
+      const double dist = d.translation().norm();
+      core::Pose2 noisy(d.x() * 1.03 + 0.01 * dist * n01(rng), d.y() + 0.01 * dist * n01(rng),
+                        d.theta() * 1.02 + 0.004 * n01(rng) + 0.002);
+      if (int(i) == slip_at) noisy = noisy * core::Pose2(0.15, -0.1, 12 * kDeg);
+      odom = odom * noisy;
+    }
+    const core::Pose2 laser_truth = base_truth[i] * base_from_laser;
+    core::LaserScan scan = laser.Scan(world, laser_truth, odom, 100.0 + 0.2 * double(i));
+    scan.odom_pose = odom;
+    scan.base_from_laser = base_from_laser;
+    scan.laser_pose = odom * base_from_laser;
+    log.scans.push_back(scan);
+    log.truth.push_back(laser_truth);
+  }
+  return log;
+}
+
+struct SlamRun {
+  std::vector<std::shared_ptr<const core::Submap>> submaps;
+  std::unique_ptr<LocalSlam> slam;
+};
+
+SlamRun RunLocalSlam(const SimulatedLog& log, const FrontendOptions& options) {
+  SlamRun run;
+  auto slam = LocalSlam::Create(options, 0, [&run](std::shared_ptr<const core::Submap> s) {
+    run.submaps.push_back(std::move(s));
+  });
+  EXPECT_TRUE(slam.ok()) << slam.status();
+  run.slam = std::move(*slam);
+  for (const auto& scan : log.scans) EXPECT_TRUE(run.slam->AddScan(scan).ok());
+  run.slam->Finish();
+  return run;
+}
+
+// Local frame = odometry frame of the first scan, which starts at the truth: poses comparable.
+double MaxRelativeError(const std::vector<core::TimedPose2>& est, const std::vector<core::Pose2>& truth,
+                        int gap, double* max_rot) {
+  double worst = 0;
+  *max_rot = 0;
+  for (size_t i = 0; i + size_t(gap) < est.size(); ++i) {
+    const core::Pose2 e = est[i].pose.between(est[i + size_t(gap)].pose);
+    const core::Pose2 t = truth[i].between(truth[i + size_t(gap)]);
+    const core::Pose2 err = t.between(e);
+    worst = std::max(worst, err.translation().norm());
+    *max_rot = std::max(*max_rot, std::abs(err.theta()));
+  }
+  return worst;
+}
+
+TEST(LocalSlamTest, EveryScanBelongsToExactlyOneSubmap) {
+  const SimulatedLog log = Simulate(LoopPath(0.1), 3);
+  const SlamRun run = RunLocalSlam(log, FrontendOptions{});
+  ASSERT_GE(run.submaps.size(), 10u);
+  std::vector<double> times;
+  for (size_t k = 0; k < run.submaps.size(); ++k) {
+    const core::Submap& s = *run.submaps[k];
+    EXPECT_EQ(s.id.index, int64_t(k));  // dense, in order, handed over as finished
+    EXPECT_FALSE(s.grid_cells.empty());
+    EXPECT_EQ(s.grid_cells.size(), size_t(s.grid_geometry.width) * size_t(s.grid_geometry.height));
+    EXPECT_FALSE(s.points.empty());
+    EXPECT_TRUE(core::IsSymmetricPositiveDefinite(s.covariance)) << s.covariance;
+    for (const auto& p : s.scan_poses) times.push_back(p.time_s);
+    if (k > 0) {
+      const core::Pose2 expected = run.submaps[k - 1]->local_pose.between(s.local_pose);
+      EXPECT_NEAR(expected.x(), s.previous_from_this.x(), 1e-9);
+      EXPECT_NEAR(expected.y(), s.previous_from_this.y(), 1e-9);
+    }
+  }
+  ASSERT_EQ(times.size(), log.scans.size());
+  for (size_t i = 0; i < times.size(); ++i) EXPECT_EQ(times[i], log.scans[i].time_s);
+  // Scan poses recomposed with the submap poses are the local trajectory.
+  const auto& local = run.slam->local_trajectory();
+  size_t i = 0;
+  for (const auto& s : run.submaps) {
+    for (const auto& p : s->scan_poses) {
+      const core::Pose2 recomposed = s->local_pose * p.pose;
+      EXPECT_NEAR(recomposed.x(), local[i].pose.x(), 1e-9);
+      EXPECT_NEAR(recomposed.theta(), local[i].pose.theta(), 1e-9);
+      ++i;
+    }
+  }
+}
+
+TEST(LocalSlamTest, SubmapsFinishAfterAboutFiveMetresOfTravel) {
+  FrontendOptions options;
+  options.submap_insertions = 1000;  // travel decides
+  const SimulatedLog log = Simulate(LoopPath(0.1), 4);
+  const SlamRun run = RunLocalSlam(log, options);
+  // A new submap starts every half of the travel: origins about 2.5 m apart along the path.
+  int near_half = 0;
+  for (size_t k = 1; k + 1 < run.submaps.size(); ++k) {
+    const double d = run.submaps[k]->previous_from_this.translation().norm();
+    EXPECT_LE(d, options.submap_travel_m / 2 + 0.2) << k;
+    if (d >= options.submap_travel_m / 2 - 0.3) ++near_half;
+  }
+  EXPECT_GE(near_half, int(run.submaps.size()) / 2);
+  // 56 m of path: about 22 submaps.
+  EXPECT_NEAR(double(run.submaps.size()), 56.0 / 2.5, 3.0);
+}
+
+TEST(LocalSlamTest, SubmapsFinishAfterScanCountWhenRotatingInPlace) {
+  FrontendOptions options;
+  options.submap_insertions = 20;
+  std::vector<core::Pose2> spin;
+  for (int i = 0; i < 120; ++i) spin.emplace_back(-8.5, -5.5, i * 3 * kDeg);
+  const SimulatedLog log = Simulate(spin, 5);
+  const SlamRun run = RunLocalSlam(log, options);
+  // Every scan is inserted (3° > the motion filter); submap k >= 1 is matched against for the
+  // second half of its 20 insertions.
+  ASSERT_GE(run.submaps.size(), 5u);
+  EXPECT_EQ(run.submaps[0]->scan_poses.size(), 20u);
+  for (size_t k = 1; k + 1 < run.submaps.size(); ++k) {
+    EXPECT_EQ(run.submaps[k]->scan_poses.size(), 10u) << k;
+  }
+}
+
+TEST(LocalSlamTest, TracksNoisyOdometryWithSlipsAccurately) {
+  const SimulatedLog log = Simulate(LoopPath(0.1), 6, core::Pose2(), 150);
+  const SlamRun run = RunLocalSlam(log, FrontendOptions{});
+  const auto& local = run.slam->local_trajectory();
+  ASSERT_EQ(local.size(), log.truth.size());
+  double max_rot = 0;
+  // Consecutive scans and 2 s apart: centimetre-level, despite the 12° slip.
+  const double e1 = MaxRelativeError(local, log.truth, 1, &max_rot);
+  EXPECT_LT(e1, 0.03);
+  EXPECT_LT(max_rot, 0.6 * kDeg);
+  const double e10 = MaxRelativeError(local, log.truth, 10, &max_rot);
+  EXPECT_LT(e10, 0.05);
+  EXPECT_LT(max_rot, 1.0 * kDeg);
+  // Accumulated drift over the 56 m loop stays small (odometry alone drifts metres).
+  const core::Pose2 err = log.truth.back().between(local.back().pose);
+  EXPECT_LT(err.translation().norm(), 0.5);
+  const core::Pose2 odom_err = log.truth.back().between(log.scans.back().laser_pose);
+  EXPECT_GT(odom_err.translation().norm(), 1.0);
+}
+
+TEST(LocalSlamTest, UsesTheLaserMountOffsetFromTheScan) {
+  const core::Pose2 base_from_laser(0.25, 0.0, 0.0);
+  const SimulatedLog log = Simulate(LoopPath(0.1), 7, base_from_laser);
+  const SlamRun run = RunLocalSlam(log, FrontendOptions{});
+  const auto& local = run.slam->local_trajectory();
+  double max_rot = 0;
+  EXPECT_LT(MaxRelativeError(local, log.truth, 5, &max_rot), 0.05);
+  EXPECT_LT(max_rot, 1.0 * kDeg);
+}
+
+TEST(LocalSlamTest, RejectsUnusableScans) {
+  auto slam = LocalSlam::Create(FrontendOptions{}, 0, [](std::shared_ptr<const core::Submap>) {});
+  ASSERT_TRUE(slam.ok());
+  core::LaserScan empty;
+  EXPECT_EQ((*slam)->AddScan(empty).code(), absl::StatusCode::kInvalidArgument);
+  core::LaserScan nan_pose;
+  nan_pose.ranges_m = {1.0f, 2.0f};
+  nan_pose.angle_increment_rad = 0.01;
+  nan_pose.laser_pose = core::Pose2(std::nan(""), 0, 0);
+  EXPECT_EQ((*slam)->AddScan(nan_pose).code(), absl::StatusCode::kInvalidArgument);
+  FrontendOptions bad;
+  bad.resolution_m = 0;
+  EXPECT_FALSE(LocalSlam::Create(bad, 0, [](std::shared_ptr<const core::Submap>) {}).ok());
+}
+
+}  // namespace
+}  // namespace adit::frontend
