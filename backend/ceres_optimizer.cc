@@ -1,5 +1,6 @@
 #include "backend/ceres_optimizer.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <numbers>
@@ -112,6 +113,22 @@ struct AutoDiffResidual {
   Eigen::Matrix3d u_;
 };
 
+// See SolveOptions::quadratic_stop_relative_decrease.
+class QuadraticRegimeStop final : public ceres::IterationCallback {
+ public:
+  explicit QuadraticRegimeStop(double relative_decrease) : relative_decrease_(relative_decrease) {}
+  ceres::CallbackReturnType operator()(const ceres::IterationSummary& s) override {
+    if (s.iteration > 0 && s.step_is_successful && std::abs(s.relative_decrease - 1.0) < 0.05 &&
+        s.cost_change >= 0 && s.cost_change < relative_decrease_ * s.cost) {
+      return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
+    }
+    return ceres::SOLVER_CONTINUE;
+  }
+
+ private:
+  double relative_decrease_;
+};
+
 }  // namespace
 
 ceres::CostFunction* CreatePoseGraph2dCostFunction(const core::Pose2& from_to,
@@ -146,6 +163,8 @@ struct CeresOptimizer::Impl {
     o.cost_function_ownership = ceres::TAKE_OWNERSHIP;
     o.loss_function_ownership = ceres::TAKE_OWNERSHIP;
     o.manifold_ownership = ceres::TAKE_OWNERSHIP;
+    // Inputs are validated by AddConstraint; Ceres' per-block checks cost time on big graphs.
+    o.disable_all_safety_checks = true;
     return o;
   }
 
@@ -307,6 +326,8 @@ absl::StatusOr<SolveSummary> CeresOptimizer::Solve(const SolveOptions& options) 
   o.num_threads = options.num_threads;
   o.minimizer_progress_to_stdout = false;
   o.logging_type = ceres::SILENT;
+  QuadraticRegimeStop quadratic_stop(options.quadratic_stop_relative_decrease);
+  if (options.quadratic_stop_relative_decrease > 0) o.callbacks.push_back(&quadratic_stop);
   ceres::Solver::Summary summary;
   ceres::Solve(o, &impl_->problem, &summary);
   if (summary.termination_type == ceres::FAILURE) {
@@ -314,8 +335,9 @@ absl::StatusOr<SolveSummary> CeresOptimizer::Solve(const SolveOptions& options) 
   }
   for (auto& [id, node] : impl_->nodes) node.x[2] = core::NormalizeAngle(node.x[2]);
   out.final_chi2 = impl_->Chi2();
-  out.iterations = summary.num_successful_steps + summary.num_unsuccessful_steps;
-  out.converged = summary.termination_type == ceres::CONVERGENCE;
+  out.iterations = std::max(0, static_cast<int>(summary.iterations.size()) - 1);
+  out.converged = summary.termination_type == ceres::CONVERGENCE ||
+                  summary.termination_type == ceres::USER_SUCCESS;
   out.message = summary.message;
   out.seconds = std::chrono::duration<double>(Clock::now() - start).count();
   return out;

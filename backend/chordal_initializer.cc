@@ -131,22 +131,27 @@ class NormalEquations {
       if (ua < 0 || ub < 0) continue;
       rows[std::min(ua, ub)].push_back(std::max(ua, ub));
     }
-    std::vector<Eigen::Triplet<double>> triplets;
+    // Compressed column storage built directly: column 2c+j holds, for each block row r of
+    // block column c, rows 2r and 2r+1 (only 2r+1 in the diagonal block's second column).
+    std::vector<int> outer(2 * n_ + 1, 0), inner;
     for (int c = 0; c < n_; ++c) {
       std::sort(rows[c].begin(), rows[c].end());
       rows[c].erase(std::unique(rows[c].begin(), rows[c].end()), rows[c].end());
-      for (int r : rows[c]) {
-        for (int j = 0; j < 2; ++j) {
+    }
+    for (int c = 0; c < n_; ++c) {
+      for (int j = 0; j < 2; ++j) {
+        for (int r : rows[c]) {
           for (int i = 0; i < 2; ++i) {
             if (r == c && i < j) continue;  // lower triangle of the diagonal block
-            triplets.emplace_back(2 * r + i, 2 * c + j, 0.0);
+            inner.push_back(2 * r + i);
           }
         }
+        outer[2 * c + j + 1] = static_cast<int>(inner.size());
       }
     }
-    a_.resize(2 * n_, 2 * n_);
-    a_.setFromTriplets(triplets.begin(), triplets.end());
-    a_.makeCompressed();
+    std::vector<double> zeros(inner.size(), 0.0);
+    a_ = Eigen::Map<const Eigen::SparseMatrix<double>>(2 * n_, 2 * n_, static_cast<int>(inner.size()),
+                                                       outer.data(), inner.data(), zeros.data());
     b_ = Eigen::VectorXd::Zero(2 * n_);
   }
 

@@ -31,6 +31,12 @@ struct SolveOptions {
   // Stop when the relative decrease of the cost in one step is below this.
   double function_tolerance = 1e-8;
   double gradient_tolerance = 1e-10;
+  // Gauss-Newton-regime stop: end after an accepted step whose actual/predicted decrease ratio is
+  // within 5% of 1 (the quadratic model is exact there) and whose relative decrease is below this;
+  // the next step would change the cost by about its square (measured ≤ 1e-8 relative on every
+  // graph of bench/posegraph_bench), so the factorisation that Ceres' function_tolerance needs
+  // to notice convergence is saved. 0 disables.
+  double quadratic_stop_relative_decrease = 1e-3;
   double parameter_tolerance = 1e-10;
   // Levenberg-Marquardt's initial trust-region radius: large = Gauss-Newton-like first steps
   // (right from a good initial guess), small = cautious. Ceres damps the Jacobi-scaled normal
@@ -51,7 +57,7 @@ struct SolveOptions {
 struct SolveSummary {
   double initial_chi2 = 0;   // Σ eᵀΩe (no robust loss) before the solve
   double final_chi2 = 0;     // and after
-  int iterations = 0;        // successful + unsuccessful LM steps
+  int iterations = 0;        // LM steps (accepted + rejected), not counting the initial state
   double seconds = 0;        // wall time of Solve
   bool converged = false;
   std::string message;
