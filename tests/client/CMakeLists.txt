@@ -19,5 +19,8 @@ add_dependencies(client_cli_test adit_client_commands)
 
 if(TARGET adit_server)
   adit_add_test(client_server_e2e_test SOURCES client_server_e2e_test.cc
-    LIBS adit_client adit_server)
+    LIBS adit_client adit_server nlohmann_json::nlohmann_json)
+  target_compile_definitions(client_server_e2e_test PRIVATE
+    ADIT_CLI_PATH="$<TARGET_FILE:adit_client_commands>")
+  add_dependencies(client_server_e2e_test adit_client_commands)
 endif()

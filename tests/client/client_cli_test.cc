@@ -1,14 +1,10 @@
-// The `adit map get`, `adit graph get` and `adit robots list` commands, run as the real binary
-// against an in-process fake MapService on 127.0.0.1 port 0: files written (PNG, PGM + ROS YAML,
+// The `adit map get`, `adit graph get` and `adit robots list` commands (their own sources, built
+// into adit_client_commands), run as a process against an in-process fake MapService on 127.0.0.1 port 0: files written (PNG, PGM + ROS YAML,
 // g2o), one JSON line printed, token from --token or ADIT_TOKEN, one-line errors with a non-zero
 // exit code.
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
-
-#include <cstdio>
-#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -20,12 +16,16 @@
 #include "core/g2o_io.h"
 #include "core/map_io.h"
 #include "tests/client/fake_services.h"
+#include "tests/client/run_command.h"
 
 namespace adit::client {
 namespace {
 
 using ::adit::client::testing::CheckAuth;
 using ::adit::client::testing::FakeServer;
+using ::adit::client::testing::LastJsonLine;
+using ::adit::client::testing::RunAdit;
+using ::adit::client::testing::RunResult;
 using ::testing::HasSubstr;
 
 core::MapImage TestImage() {
@@ -100,42 +100,6 @@ class CliMapService final : public v1::MapService::Service {
     return grpc::Status::OK;
   }
 };
-
-struct RunResult {
-  int exit_code = -1;
-  std::string out;  // stdout
-  std::string err;  // stderr
-};
-
-RunResult RunAdit(const std::string& args, const std::string& env = "") {
-  const std::filesystem::path err_file =
-      std::filesystem::temp_directory_path() / ("adit_cli_test_" + std::to_string(getpid()) + ".err");
-  const std::string command =
-      env + " " + std::string(ADIT_CLI_PATH) + " " + args + " 2>" + err_file.string();
-  RunResult result;
-  FILE* pipe = popen(command.c_str(), "r");
-  if (pipe == nullptr) return result;
-  char buffer[4096];
-  size_t n;
-  while ((n = fread(buffer, 1, sizeof(buffer), pipe)) > 0) result.out.append(buffer, n);
-  const int status = pclose(pipe);
-  result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  std::ifstream err(err_file);
-  std::stringstream ss;
-  ss << err.rdbuf();
-  result.err = ss.str();
-  std::filesystem::remove(err_file);
-  return result;
-}
-
-nlohmann::json LastJsonLine(const std::string& out) {
-  std::istringstream in(out);
-  std::string line, last;
-  while (std::getline(in, line)) {
-    if (!line.empty()) last = line;
-  }
-  return nlohmann::json::parse(last, nullptr, /*allow_exceptions=*/false);
-}
 
 std::string ReadAll(const std::filesystem::path& path) {
   std::ifstream in(path, std::ios::binary);

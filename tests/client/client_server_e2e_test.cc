@@ -2,7 +2,7 @@
 // port 0 with a temporary data directory: upload, flush, then the graph has every node, the map
 // is a non-empty grid, trajectories are per scan; a resend is a duplicate, not a second copy; a
 // malformed submap is refused naming the field; a restarted server (same port and data) ends with
-// every submap.
+// every submap; TLS with the test certificate; the map get / graph get commands on its answers.
 #include <unistd.h>
 
 #include <filesystem>
@@ -14,6 +14,7 @@
 #include "client/map_client.h"
 #include "client/submap_uploader.h"
 #include "server/map_server.h"
+#include "tests/client/run_command.h"
 
 namespace adit::client {
 namespace {
@@ -65,6 +66,17 @@ class ClientServerTest : public ::testing::Test {
     options.data_dir = data_dir_.string();
     options.listen_address = listen;
     options.announce = false;
+    auto server = server::MapServer::Start(options);
+    ASSERT_TRUE(server.ok()) << server.status();
+    server_ = std::move(*server);
+  }
+  void StartTlsServer() {
+    server::ServerOptions options;
+    options.data_dir = data_dir_.string();
+    options.listen_address = "127.0.0.1:0";
+    options.announce = false;
+    options.tls_cert_file = std::string(ADIT_SOURCE_DIR) + "/data/test/tls/server.crt";
+    options.tls_key_file = std::string(ADIT_SOURCE_DIR) + "/data/test/tls/server.key";
     auto server = server::MapServer::Start(options);
     ASSERT_TRUE(server.ok()) << server.status();
     server_ = std::move(*server);
@@ -157,6 +169,46 @@ TEST_F(ClientServerTest, UploadedSubmapsAppearInGraphMapAndTrajectories) {
   ASSERT_TRUE(stored.ok()) << stored.status();
   EXPECT_EQ(stored->grid_cells, MakeSubmap(3).grid_cells);
   EXPECT_EQ(stored->scan_poses.size(), size_t(kScansPerSubmap));
+
+  // The commands on the same server.
+  using ::adit::client::testing::LastJsonLine;
+  using ::adit::client::testing::RunAdit;
+  const std::string pgm = (data_dir_ / "map.pgm").string();
+  auto r = RunAdit("map get --server " + server_->address() + " --out " + pgm);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  nlohmann::json j = LastJsonLine(r.out);
+  EXPECT_EQ(j.value("width", 0), grid->width());
+  EXPECT_EQ(j.value("height", 0), grid->height());
+  EXPECT_TRUE(std::filesystem::exists(data_dir_ / "map.yaml"));
+  r = RunAdit("graph get --server " + server_->address() + " --out " +
+              (data_dir_ / "graph.g2o").string());
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  j = LastJsonLine(r.out);
+  EXPECT_EQ(j.value("vertices", 0), kCount);
+  EXPECT_EQ(j.value("edges", 0), int(g2o->edges.size()));
+}
+
+TEST_F(ClientServerTest, TlsClientTrustingTheCertificateUploadsAndPlainClientCannot) {
+  server_.reset();
+  StartTlsServer();
+  ClientOptions options = Options();
+  options.tls_root_cert_file = std::string(ADIT_SOURCE_DIR) + "/data/test/tls/server.crt";
+  auto client = MapClient::Connect(options);
+  ASSERT_TRUE(client.ok()) << client.status();
+  auto uploader = (*client)->OpenUploader(kRobot, Fast());
+  ASSERT_TRUE(uploader.ok()) << uploader.status();
+  for (int i = 0; i < 2; ++i) ASSERT_TRUE((*uploader)->Send(MakeSubmap(i)).ok());
+  ASSERT_TRUE((*uploader)->Flush(20).ok());
+  server_->WaitUntilIdle();
+  absl::StatusOr<GraphResult> graph = (*client)->GetGraph();
+  ASSERT_TRUE(graph.ok()) << graph.status();
+  EXPECT_EQ(graph->nodes.size(), 2u);
+
+  ClientOptions plain = Options();
+  plain.rpc_timeout_s = 2;
+  auto plain_client = MapClient::Connect(plain);
+  ASSERT_TRUE(plain_client.ok());
+  EXPECT_FALSE((*plain_client)->GetGraph().ok());
 }
 
 TEST_F(ClientServerTest, ResendIsAcknowledgedAsDuplicateAndMalformedSubmapIsRefused) {
