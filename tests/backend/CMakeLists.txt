@@ -1,3 +1,4 @@
 # Back-end tests (pose graph, optimiser, initialisation, map builder).
 adit_add_test(ceres_optimizer_test SOURCES ceres_optimizer_test.cc LIBS adit_backend)
 adit_add_test(map_builder_test SOURCES map_builder_test.cc LIBS adit_backend)
+adit_add_test(graph_optimize_test SOURCES graph_optimize_test.cc LIBS adit_backend)

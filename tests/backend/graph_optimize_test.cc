@@ -1,0 +1,133 @@
+#include "backend/graph_optimize.h"
+
+#include <cmath>
+#include <numbers>
+#include <random>
+
+#include <gtest/gtest.h>
+
+#include "backend/chordal_initializer.h"
+#include "core/covariance.h"
+#include "core/g2o_io.h"
+
+namespace adit::backend {
+namespace {
+
+std::string TestData(const std::string& name) { return std::string(ADIT_SOURCE_DIR) + "/data/test/" + name; }
+
+GraphOptimizeOptions WithInit(InitMethod init) {
+  GraphOptimizeOptions o;
+  o.init = init;
+  return o;
+}
+
+// data/test/manhattan300_rotnoise.g2o.gz: a 300-node slice of Olson's Manhattan world with
+// measurements redrawn from the ground truth with σ_θ = 0.5 rad (header of the file). Started from
+// the ground truth, LM reaches 367.689; chordal + LM reaches 367.840; the odometry spanning tree
+// + LM is stuck at 623.7.
+TEST(GraphOptimizeTest, ChordalInitReachesOptimumWhereOdometryInitGetsStuck) {
+  absl::StatusOr<GraphOptimizeResult> chordal =
+      OptimizeGraphFile(TestData("manhattan300_rotnoise.g2o.gz"), WithInit(InitMethod::kChordal));
+  ASSERT_TRUE(chordal.ok()) << chordal.status();
+  absl::StatusOr<GraphOptimizeResult> odometry =
+      OptimizeGraphFile(TestData("manhattan300_rotnoise.g2o.gz"), WithInit(InitMethod::kOdometry));
+  ASSERT_TRUE(odometry.ok()) << odometry.status();
+  EXPECT_EQ(chordal->vertices, 300);
+  EXPECT_EQ(chordal->edges, 432);
+  EXPECT_NEAR(chordal->final_chi2, 367.840, 0.01);
+  EXPECT_GT(odometry->final_chi2, 1.3 * chordal->final_chi2);
+  EXPECT_LT(chordal->initial_chi2, odometry->initial_chi2);
+}
+
+TEST(GraphOptimizeTest, EveryInitReachesTheKnownOptimumOfVertigoIntel) {
+  for (InitMethod init : {InitMethod::kChordal, InitMethod::kOdometry, InitMethod::kGiven}) {
+    absl::StatusOr<GraphOptimizeResult> r = OptimizeGraphFile(TestData("vertigo_intel.g2o.gz"), WithInit(init));
+    ASSERT_TRUE(r.ok()) << r.status();
+    EXPECT_EQ(r->vertices, 943);
+    EXPECT_EQ(r->edges, 1837);
+    EXPECT_NEAR(r->final_chi2, 546.4611, 1e-3) << ToString(init);
+    EXPECT_TRUE(r->converged);
+    EXPECT_GT(r->given_chi2, r->final_chi2);
+    if (init == InitMethod::kChordal) EXPECT_LE(r->iterations, 3);
+  }
+}
+
+TEST(GraphOptimizeTest, RingReachesItsOptimumFromChordal) {
+  absl::StatusOr<GraphOptimizeResult> r = OptimizeGraphFile(TestData("vertigo_ring.g2o.gz"), {});
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_EQ(r->vertices, 434);
+  EXPECT_NEAR(r->final_chi2, 11.1631, 1e-3);
+}
+
+TEST(GraphOptimizeTest, ChordalInitIsExactOnNoiseFreeGraphs) {
+  // A random walk with loop closures, noise-free measurements, no vertices.
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> u(-1, 1);
+  std::vector<core::Pose2> truth{core::Pose2()};
+  for (int i = 1; i < 200; ++i) truth.push_back(truth.back() * core::Pose2(1 + 0.3 * u(rng), 0.2 * u(rng), 1.2 * u(rng)));
+  core::PoseGraphFile file;
+  Eigen::Matrix3d omega;
+  omega << 30, 4, 2, 4, 20, -3, 2, -3, 50;
+  for (int i = 1; i < 200; ++i) file.edges.push_back({i - 1, i, truth[i - 1].between(truth[i]), omega});
+  for (int i = 10; i < 200; i += 7) file.edges.push_back({i - 10, i, truth[i - 10].between(truth[i]), omega});
+  absl::StatusOr<PoseGraph> graph = PoseGraphFromFile(file);
+  ASSERT_TRUE(graph.ok());
+  ASSERT_TRUE(ChordalInitialize(&*graph).ok());
+  EXPECT_LT(graph->Chi2(), 1e-16);
+  for (int i = 0; i < 200; ++i) {
+    const core::Pose2& p = graph->nodes.at(core::SubmapId{0, i}).pose;
+    EXPECT_NEAR(p.x(), truth[i].x(), 1e-9);
+    EXPECT_NEAR(p.y(), truth[i].y(), 1e-9);
+    EXPECT_NEAR(core::NormalizeAngle(p.theta() - truth[i].theta()), 0, 1e-10);
+  }
+}
+
+TEST(GraphOptimizeTest, WrittenResultReadsBackWithTheSameChi2) {
+  absl::StatusOr<GraphOptimizeResult> r = OptimizeGraphFile(TestData("vertigo_ring.g2o.gz"), {});
+  ASSERT_TRUE(r.ok());
+  const std::string path = ::testing::TempDir() + "/graph_optimize_test_out.g2o";
+  ASSERT_TRUE(core::WriteG2oFile(path, PoseGraphToFile(r->graph)).ok());
+  absl::StatusOr<core::PoseGraphFile> back = core::ReadPoseGraphFile(path);
+  ASSERT_TRUE(back.ok());
+  absl::StatusOr<PoseGraph> graph = PoseGraphFromFile(*back);
+  ASSERT_TRUE(graph.ok());
+  EXPECT_EQ(graph->Chi2(), r->graph.Chi2());  // 17 significant digits: exact
+  EXPECT_NEAR(graph->Chi2(), r->final_chi2, 1e-9);
+}
+
+TEST(GraphOptimizeTest, GivenInitNeedsVerticesAndLazyIsNotImplemented) {
+  core::PoseGraphFile file;
+  file.edges.push_back({0, 1, core::Pose2(1, 0, 0), Eigen::Matrix3d::Identity()});
+  absl::StatusOr<PoseGraph> graph = PoseGraphFromFile(file);
+  ASSERT_TRUE(graph.ok());
+  EXPECT_EQ(OptimizeGraph(*graph, WithInit(InitMethod::kGiven)).status().code(),
+            absl::StatusCode::kFailedPrecondition);
+  GraphOptimizeOptions lazy;
+  lazy.robust = RobustMode::kLazy;
+  EXPECT_EQ(OptimizeGraph(*graph, lazy).status().code(), absl::StatusCode::kUnimplemented);
+  EXPECT_FALSE(ParseInitMethod("spanning").ok());
+  EXPECT_EQ(*ParseRobustMode("cauchy"), RobustMode::kCauchy);
+}
+
+TEST(GraphOptimizeTest, ComponentsAreAnchoredSeparately) {
+  core::PoseGraphFile file;
+  file.edges.push_back({0, 1, core::Pose2(1, 0, 0), Eigen::Matrix3d::Identity()});
+  file.edges.push_back({5, 6, core::Pose2(0, 2, 0), Eigen::Matrix3d::Identity()});
+  file.vertices[5] = core::Pose2(10, 10, 0.5);
+  file.fixed.insert(5);
+  absl::StatusOr<PoseGraph> graph = PoseGraphFromFile(file);
+  ASSERT_TRUE(graph.ok());
+  EXPECT_EQ(graph->ConnectedComponents().size(), 2u);
+  absl::StatusOr<GraphOptimizeResult> r = OptimizeGraph(*graph, {});
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_LT(r->final_chi2, 1e-18);
+  const core::Pose2 p5 = r->graph.nodes.at(core::SubmapId{0, 5}).pose;
+  const core::Pose2 p6 = r->graph.nodes.at(core::SubmapId{0, 6}).pose;
+  EXPECT_NEAR(p5.x(), 10, 1e-12);  // the fixed vertex keeps its pose
+  EXPECT_NEAR(p6.x(), 10 - 2 * std::sin(0.5), 1e-9);
+  EXPECT_NEAR(p6.y(), 10 + 2 * std::cos(0.5), 1e-9);
+  EXPECT_NEAR(r->graph.nodes.at(core::SubmapId{0, 1}).pose.x(), 1, 1e-9);
+}
+
+}  // namespace
+}  // namespace adit::backend
