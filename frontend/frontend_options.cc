@@ -54,6 +54,8 @@ const std::vector<Field>& Fields() {
       {"ceres_translation_weight", &O::ceres_translation_weight},
       {"ceres_rotation_weight", &O::ceres_rotation_weight},
       {"ceres_max_iterations", &O::ceres_max_iterations},
+      {"startup_insertions", &O::startup_insertions},
+      {"startup_translation_weight_factor", &O::startup_translation_weight_factor},
       {"sequential_sigma_translation_m", &O::sequential_sigma_translation_m},
       {"sequential_sigma_translation_per_m", &O::sequential_sigma_translation_per_m},
       {"sequential_sigma_rotation_rad", &O::sequential_sigma_rotation_rad},

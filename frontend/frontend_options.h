@@ -54,8 +54,13 @@ struct FrontendOptions {
   // correlative result (the prediction when the search is off or found nothing).
   bool prior_to_prediction = true;  // translation prior toward the odometry prediction
   double ceres_occupied_space_weight = 1.0;
-  double ceres_translation_weight = 1.0;
+  double ceres_translation_weight = 3.0;
   double ceres_rotation_weight = 5.0;
+  // While the matched submap has fewer than `startup_insertions` scans (the very start of a
+  // run: a one-scan grid is too sparse to tell a 10 cm move from none), the translation prior
+  // weight is multiplied by `startup_translation_weight_factor`.
+  int startup_insertions = 5;
+  double startup_translation_weight_factor = 10.0;
   int ceres_max_iterations = 20;
   // --- Sequential constraint between consecutive submaps: σ = base + per_m · travel between
   // their origins (added to the covariance of the match that placed the new origin).

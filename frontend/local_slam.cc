@@ -50,9 +50,15 @@ struct LocalSlam::Impl {
           c.max_iterations = o.ceres_max_iterations;
           c.covariance_inflation = o.match_covariance_inflation;
           return c;
+        }()),
+        startup_refiner([&] {
+          core::CeresScanMatcherOptions c = refiner.options();
+          c.translation_weight *= o.startup_translation_weight_factor;
+          return c;
         }()) {}
   core::ProbabilityGridInserter inserter;
   core::CeresScanMatcher refiner;
+  core::CeresScanMatcher startup_refiner;
   core::PointCloud2 returns, free_rays, insert_points, match_points, scratch;
   Eigen::Matrix3d last_covariance = Eigen::Matrix3d::Identity() * 1e-4;
 };
@@ -186,8 +192,10 @@ core::Pose2 LocalSlam::MatchScan(const core::Pose2& predicted_local, Eigen::Matr
   core::ScanMatchResult result;
   const Eigen::Vector2d prior_translation =
       options_.prior_to_prediction ? initial.translation() : candidate.translation();
-  im.refiner.Match(front.grid, im.match_points, candidate, prior_translation, candidate.theta(),
-                   &result);
+  if (startup_ && front.insertions >= options_.startup_insertions) startup_ = false;
+  const core::CeresScanMatcher& refiner = startup_ ? im.startup_refiner : im.refiner;
+  refiner.Match(front.grid, im.match_points, candidate, prior_translation, candidate.theta(),
+                &result);
   stats_.seconds_refine += Since(tf);
   *covariance = result.covariance;  // submap frame = local frame orientation
   return front.local_pose * result.pose;

@@ -78,6 +78,7 @@ class LocalSlam {
   int32_t robot_;
   SubmapCallback on_submap_;
   struct Impl;
+  bool startup_ = true;  // no submap has reached startup_insertions yet
   std::unique_ptr<Impl> impl_;
   std::deque<std::unique_ptr<ActiveSubmap>> active_;
   int64_t next_submap_index_ = 0;

@@ -128,16 +128,16 @@ World MakeLoopWorld() {
   World world({-11, -8}, {11, 8}, 0.01);
   world.AddRectangleOutline({-10, -7}, {10, 7}, 0.05);
   world.AddFilledRectangle({-7, -4}, {7, 4});
-  // Features so that places differ.
-  world.AddFilledCircle({-8.5, 5.5}, 0.25);
-  world.AddFilledCircle({3.0, -5.8}, 0.2);
-  world.AddFilledRectangle({8.6, -2.0}, {10.0, -1.2});
+  // Features so that places differ, all at least 0.6 m off the corridors' centre lines.
+  world.AddFilledCircle({-9.3, 6.3}, 0.25);
+  world.AddFilledCircle({3.0, -6.5}, 0.2);
+  world.AddFilledRectangle({9.2, -2.0}, {10.0, -1.2});
   world.AddFilledRectangle({-1.0, 6.2}, {0.2, 7.0});
   world.AddFilledRectangle({-10.0, -1.0}, {-9.4, 0.5});
-  world.AddFilledCircle({-4.0, -5.5}, 0.3);
+  world.AddFilledCircle({-4.0, -6.6}, 0.25);
   world.AddFilledRectangle({5.0, 4.0}, {5.6, 4.6});
   world.AddFilledRectangle({-7.6, -3.0}, {-7.0, -2.0});
-  world.AddFilledCircle({8.0, 5.0}, 0.35);
+  world.AddFilledCircle({9.3, 6.3}, 0.35);
   world.AddFilledRectangle({1.5, -4.6}, {2.5, -4.0});
   return world;
 }
