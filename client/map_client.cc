@@ -238,6 +238,26 @@ absl::StatusOr<RobotRegistration> MapClient::RegisterRobot(const std::string& ro
   return registration;
 }
 
+absl::StatusOr<FinishResult> MapClient::FinishTrajectory(const std::string& robot,
+                                                         double timeout_s) const {
+  grpc::ClientContext context;
+  PrepareContext(&context, timeout_s);
+  v1::FinishTrajectoryRequest request;
+  request.set_robot(robot);
+  v1::FinishTrajectoryResponse response;
+  if (absl::Status s =
+          ToAbslStatus(stubs_->robot->FinishTrajectory(&context, request, &response));
+      !s.ok()) {
+    return s;
+  }
+  FinishResult result;
+  result.submaps = response.submaps();
+  result.version = response.version();
+  result.final_chi2 = response.final_chi2();
+  result.optimize_s = response.optimize_s();
+  return result;
+}
+
 absl::StatusOr<MapResult> MapClient::GetMap(const MapQuery& query) const {
   v1::GetMapRequest request;
   switch (query.format) {

@@ -59,6 +59,13 @@ struct RobotRegistration {
   int64_t next_submap_index = 0;  // number of submaps of this robot the server holds
 };
 
+struct FinishResult {
+  int64_t submaps = 0;      // submaps of the robot in the server's graph
+  uint64_t version = 0;     // snapshot version after the final optimisation
+  double final_chi2 = 0;
+  double optimize_s = 0;
+};
+
 struct RobotInfo {
   std::string robot;
   int32_t robot_id = -1;
@@ -157,6 +164,9 @@ class MapClient {
 
   // Creates the robot if it is new; tells a (re)connecting robot where to resume.
   absl::StatusOr<RobotRegistration> RegisterRobot(const std::string& robot) const;
+  // Waits until the server has every acknowledged submap of `robot` in its graph and has run a
+  // full optimisation; `timeout_s` bounds the wait (the optimisation of a large map takes time).
+  absl::StatusOr<FinishResult> FinishTrajectory(const std::string& robot, double timeout_s) const;
   absl::StatusOr<MapResult> GetMap(const MapQuery& query) const;
   // `robots` empty = every robot.
   absl::StatusOr<TrajectoriesResult> GetTrajectories(

@@ -33,7 +33,7 @@ void GraphWorker::Enqueue(std::shared_ptr<const core::Submap> submap) {
   {
     std::lock_guard lock(mutex_);
     if (stop_) return;
-    queue_.push_back(std::move(submap));
+    queue_.push_back(Task{std::move(submap), nullptr});
     ++stats_.enqueued;
   }
   wake_.notify_one();
@@ -44,10 +44,25 @@ void GraphWorker::WaitUntilIdle() {
   idle_.wait(lock, [this] { return (queue_.empty() && !busy_) || stop_; });
 }
 
+absl::Status GraphWorker::OptimizeAfterQueued() {
+  auto done = std::make_shared<std::promise<absl::Status>>();
+  std::future<absl::Status> result = done->get_future();
+  {
+    std::lock_guard lock(mutex_);
+    if (stop_) return absl::FailedPreconditionError("the graph worker is shut down");
+    queue_.push_back(Task{nullptr, done});
+  }
+  wake_.notify_one();
+  return result.get();
+}
+
 void GraphWorker::Shutdown() {
   {
     std::lock_guard lock(mutex_);
     stop_ = true;
+    for (Task& task : queue_) {
+      if (task.done) task.done->set_value(absl::UnavailableError("the server is shutting down"));
+    }
     queue_.clear();
   }
   wake_.notify_all();
@@ -62,15 +77,27 @@ GraphWorkerStats GraphWorker::stats() const {
 
 void GraphWorker::Run() {
   for (;;) {
-    std::shared_ptr<const core::Submap> submap;
+    Task task;
     {
       std::unique_lock lock(mutex_);
       wake_.wait(lock, [this] { return stop_ || !queue_.empty(); });
       if (stop_) break;
-      submap = std::move(queue_.front());
+      task = std::move(queue_.front());
       queue_.pop_front();
       busy_ = true;
     }
+    if (task.submap == nullptr) {
+      const absl::Status status = builder_.Optimize();
+      if (status.ok()) PersistConstraints(*builder_.snapshot());
+      {
+        std::lock_guard lock(mutex_);
+        busy_ = false;
+        if (queue_.empty()) idle_.notify_all();
+      }
+      task.done->set_value(status);
+      continue;
+    }
+    std::shared_ptr<const core::Submap> submap = std::move(task.submap);
     const core::SubmapId id = submap->id;
     const absl::Status status = builder_.AddSubmap(std::move(submap));
     if (status.ok()) {

@@ -10,12 +10,14 @@
 #include <condition_variable>
 #include <cstdint>
 #include <deque>
+#include <future>
 #include <map>
 #include <memory>
 #include <mutex>
 #include <string>
 #include <thread>
 
+#include "absl/status/status.h"
 #include "backend/map_builder.h"
 #include "backend/map_snapshot.h"
 #include "core/submap.h"
@@ -45,6 +47,10 @@ class GraphWorker {
   // Blocks until the queue is empty and the worker is not processing anything.
   void WaitUntilIdle();
 
+  // Queues a full optimisation behind every submap queued so far and blocks until it ran
+  // (FailedPrecondition after Shutdown()). Thread-safe.
+  absl::Status OptimizeAfterQueued();
+
   // Stops the thread after the submap in progress; drops what is still queued. Idempotent.
   void Shutdown();
 
@@ -60,7 +66,13 @@ class GraphWorker {
   mutable std::mutex mutex_;
   std::condition_variable wake_;
   std::condition_variable idle_;
-  std::deque<std::shared_ptr<const core::Submap>> queue_;
+  // A queued task: a submap to add, or (submap == nullptr) a full optimisation whose result
+  // goes to `done`.
+  struct Task {
+    std::shared_ptr<const core::Submap> submap;
+    std::shared_ptr<std::promise<absl::Status>> done;
+  };
+  std::deque<Task> queue_;
   bool busy_ = false;
   bool stop_ = false;
   GraphWorkerStats stats_;

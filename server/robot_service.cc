@@ -1,6 +1,8 @@
 #include "server/robot_service.h"
 
+#include <chrono>
 #include <memory>
+#include <optional>
 
 #include "absl/strings/str_cat.h"
 #include "server/graph_worker.h"
@@ -38,6 +40,39 @@ grpc::Status RobotServiceImpl::RegisterRobot(grpc::ServerContext* context,
   response->set_robot(request->robot());
   response->set_robot_id(*id);
   response->set_next_submap_index(store_->NextIndex(*id));
+  return grpc::Status::OK;
+}
+
+grpc::Status RobotServiceImpl::FinishTrajectory(grpc::ServerContext* context,
+                                                const adit::v1::FinishTrajectoryRequest* request,
+                                                adit::v1::FinishTrajectoryResponse* response) {
+  auto principal = AuthenticateCall(*authenticator_, *context);
+  if (!principal.ok()) return ToGrpc(principal.status());
+  if (auto s = proto_convert::ValidateRobotName(request->robot(), "robot",
+                                                limits_.max_robot_name_length);
+      !s.ok()) {
+    return ToGrpc(s);
+  }
+  if (auto s = CanWriteRobot(*principal, request->robot()); !s.ok()) return ToGrpc(s);
+  const std::optional<int32_t> id = store_->FindRobot(request->robot());
+  if (!id) return ToGrpc(absl::NotFoundError(absl::StrCat("robot: unknown robot '", request->robot(), "'")));
+  // Every acknowledged submap was queued before its ack, so the optimisation queued now runs
+  // after all of them.
+  const auto t0 = std::chrono::steady_clock::now();
+  if (absl::Status s = worker_->OptimizeAfterQueued(); !s.ok()) return ToGrpc(s);
+  const double optimize_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const auto snapshot = worker_->snapshot();
+  int64_t submaps = 0;
+  for (auto it = snapshot->submaps.lower_bound(core::SubmapId{*id, 0});
+       it != snapshot->submaps.end() && it->first.robot == *id; ++it) {
+    ++submaps;
+  }
+  response->set_robot(request->robot());
+  response->set_submaps(submaps);
+  response->set_version(snapshot->version);
+  response->set_final_chi2(snapshot->stats.final_chi2);
+  response->set_optimize_s(optimize_s);
   return grpc::Status::OK;
 }
 

@@ -35,6 +35,10 @@ class RobotServiceImpl final : public adit::v1::RobotService::Service {
       grpc::ServerReaderWriter<adit::v1::UploadSubmapsResponse, adit::v1::UploadSubmapsRequest>*
           stream) override;
 
+  grpc::Status FinishTrajectory(grpc::ServerContext* context,
+                                const adit::v1::FinishTrajectoryRequest* request,
+                                adit::v1::FinishTrajectoryResponse* response) override;
+
   // One upload request -> its response (exposed for tests of the decision logic).
   adit::v1::UploadSubmapsResponse HandleUpload(const Principal& principal,
                                                const adit::v1::UploadSubmapsRequest& request);

@@ -1,0 +1,214 @@
+#include "client/cli/run_pipeline.h"
+
+#include <sys/resource.h>
+
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <memory>
+
+#include "absl/strings/str_cat.h"
+#include "client/cli/cli.h"
+#include "client/map_client.h"
+#include "client/submap_uploader.h"
+#include "core/carmen_reader.h"
+#include "core/g2o_io.h"
+#include "core/line_reader.h"
+#include "core/map_io.h"
+#include "core/trajectory_io.h"
+#include "frontend/frontend_options.h"
+#include "frontend/local_slam.h"
+#include "server/map_server.h"
+
+namespace adit::cli {
+
+double PeakRssMb() {
+  struct rusage usage {};
+  getrusage(RUSAGE_SELF, &usage);
+  return double(usage.ru_maxrss) / 1024.0;  // ru_maxrss is in KiB on Linux
+}
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double SecondsSince(Clock::time_point t0) {
+  return std::chrono::duration<double>(Clock::now() - t0).count();
+}
+
+// A one-line progress bar on stderr (only on a terminal).
+class ProgressBar {
+ public:
+  ProgressBar(bool enabled, int64_t total, double data_seconds)
+      : enabled_(enabled), total_(total), data_seconds_(data_seconds), start_(Clock::now()) {}
+  void Update(int64_t done, int64_t submaps) {
+    if (!enabled_) return;
+    const auto now = Clock::now();
+    if (done != total_ && now - last_ < std::chrono::milliseconds(200)) return;
+    last_ = now;
+    const double elapsed = SecondsSince(start_);
+    const double rate = elapsed > 0 ? done / elapsed : 0;
+    const double eta = rate > 0 ? (total_ - done) / rate : 0;
+    const double realtime = elapsed > 0 && total_ > 0 ? data_seconds_ * done / total_ / elapsed : 0;
+    const int width = 30;
+    const int filled = total_ > 0 ? int(width * done / total_) : width;
+    std::fprintf(stderr, "\r[%-*s] %lld/%lld scans  %.0f scans/s  %.0fx real time  %lld submaps  ETA %.0f s ",
+                 width, std::string(filled, '#').c_str(), (long long)done, (long long)total_, rate,
+                 realtime, (long long)submaps, eta);
+    if (done == total_) std::fprintf(stderr, "\n");
+  }
+
+ private:
+  bool enabled_;
+  int64_t total_;
+  double data_seconds_;
+  Clock::time_point start_, last_;
+};
+
+}  // namespace
+
+absl::StatusOr<nlohmann::json> RunLog(const RunOptions& options) {
+  const auto t_start = Clock::now();
+  frontend::FrontendOptions frontend_options;
+  if (!options.config_path.empty()) {
+    auto loaded = frontend::LoadFrontendOptions(options.config_path);
+    if (!loaded.ok()) return loaded.status();
+    frontend_options = *loaded;
+  }
+  if (absl::Status s = frontend_options.Validate(); !s.ok()) return s;
+
+  // 1. The log (per-log facts such as beam count, field of view, max range and laser offset
+  //    come from the log itself).
+  auto log = core::ReadCarmenLog(options.log_path);
+  if (!log.ok()) return log.status();
+  if (log->scans.empty()) {
+    return absl::InvalidArgumentError(absl::StrCat(options.log_path, ": no laser scans (FLASER, ROBOTLASER1)"));
+  }
+  const double data_seconds = log->scans.back().time_s - log->scans.front().time_s;
+
+  std::error_code ec;
+  std::filesystem::create_directories(options.out_dir, ec);
+  if (ec) return absl::PermissionDeniedError(absl::StrCat(options.out_dir, ": cannot create: ", ec.message()));
+
+  // 2. The server: remote, or embedded on loopback.
+  std::unique_ptr<server::MapServer> embedded;
+  std::string address = options.server;
+  if (address.empty()) {
+    server::ServerOptions server_options;
+    server_options.data_dir =
+        options.data_dir.empty() ? (std::filesystem::path(options.out_dir) / "server-data").string()
+                                 : options.data_dir;
+    // A fresh map every run: the embedded store is this run's own.
+    if (options.data_dir.empty()) std::filesystem::remove_all(server_options.data_dir, ec);
+    server_options.listen_address = "127.0.0.1:0";
+    server_options.announce = false;
+    auto started = server::MapServer::Start(server_options);
+    if (!started.ok()) return started.status();
+    embedded = std::move(*started);
+    address = embedded->address();
+  }
+  client::ClientOptions client_options;
+  client_options.server = address;
+  client_options.token = options.token;
+  client_options.tls_root_cert_file = options.tls_ca_file;
+  auto client = client::MapClient::Connect(client_options);
+  if (!client.ok()) return client.status();
+  client::UploaderOptions uploader_options;
+  uploader_options.patience_s = options.patience_s;
+  auto uploader = (*client)->OpenUploader(options.robot, uploader_options);
+  if (!uploader.ok()) return uploader.status();
+
+  // 3. Front-end: every finished submap is streamed at once.
+  absl::Status send_status;
+  int64_t submaps = 0;
+  auto on_submap = [&](std::shared_ptr<const core::Submap> submap) {
+    ++submaps;
+    if (send_status.ok()) send_status = (*uploader)->Send(*submap);
+  };
+  auto slam = frontend::LocalSlam::Create(frontend_options, /*robot=*/0, on_submap);
+  if (!slam.ok()) return slam.status();
+  ProgressBar progress(options.progress && StderrIsTerminal(), int64_t(log->scans.size()), data_seconds);
+  int64_t rejected_scans = 0;
+  const auto t_frontend = Clock::now();
+  for (size_t i = 0; i < log->scans.size(); ++i) {
+    if (!(*slam)->AddScan(log->scans[i]).ok()) ++rejected_scans;
+    if (!send_status.ok()) return send_status;
+    progress.Update(int64_t(i + 1), submaps);
+  }
+  (*slam)->Finish();
+  if (!send_status.ok()) return send_status;
+  const double frontend_s = SecondsSince(t_frontend);
+  if (absl::Status s = (*uploader)->Flush(options.patience_s); !s.ok()) return s;
+  const client::UploaderStats upload_stats = (*uploader)->stats();
+
+  // 4. The server finishes the robot's trajectory: all its submaps processed, a final full
+  //    optimisation, then the results are read back through the public API.
+  auto finished = (*client)->FinishTrajectory(options.robot, options.patience_s);
+  if (!finished.ok()) return finished.status();
+
+  auto trajectories = (*client)->GetTrajectories({options.robot});
+  if (!trajectories.ok()) return trajectories.status();
+  std::vector<core::TimedPose2> trajectory;
+  for (const auto& t : trajectories->trajectories) {
+    if (t.robot == options.robot) trajectory = t.scan_poses;
+  }
+  auto graph = (*client)->GetGraph();
+  if (!graph.ok()) return graph.status();
+  client::MapQuery query;
+  query.format = client::MapFormat::kGrid;
+  query.resolution_m = options.map_resolution_m;
+  auto map = (*client)->GetMap(query);
+  if (!map.ok()) return map.status();
+  auto grid = map->ToOccupancyGrid();
+  if (!grid.ok()) return grid.status();
+
+  // 5. Outputs.
+  const std::filesystem::path out(options.out_dir);
+  const core::MapImage image = core::RenderMap(*grid);
+  if (absl::Status s = core::WritePng(image, (out / "map.png").string()); !s.ok()) return s;
+  if (absl::Status s = core::WriteRosMap(image, (out / "map.yaml").string()); !s.ok()) return s;
+  if (absl::Status s = core::WriteTrajectoryText((out / "trajectory.txt").string(), trajectory); !s.ok()) return s;
+  if (absl::Status s = core::WriteTrajectoryTum((out / "trajectory.tum").string(), trajectory); !s.ok()) return s;
+  auto g2o = client::ToPoseGraphFile(*graph);
+  if (!g2o.ok()) return g2o.status();
+  if (absl::Status s = core::WriteG2oFile((out / "graph.g2o").string(), *g2o); !s.ok()) return s;
+
+  int64_t loop_closures = 0, rejected = 0;
+  for (const auto& c : graph->constraints) {
+    if (c.type != client::ConstraintType::kLoopClosure && c.type != client::ConstraintType::kInterRobot) continue;
+    if (c.status == client::ConstraintStatus::kActive) ++loop_closures;
+    else if (c.status == client::ConstraintStatus::kRejected) ++rejected;
+  }
+  const double seconds_total = SecondsSince(t_start);
+  nlohmann::json report;
+  report["log"] = options.log_path;
+  report["robot"] = options.robot;
+  report["server"] = options.server.empty() ? "embedded" : options.server;
+  report["scans"] = int64_t(log->scans.size());
+  report["scans_rejected"] = rejected_scans;
+  report["trajectory_poses"] = int64_t(trajectory.size());
+  report["submaps"] = submaps;
+  report["loop_closures"] = loop_closures;
+  report["loop_closures_rejected"] = rejected;
+  report["log_warnings"] = log->stats.malformed;
+  report["max_range_m"] = log->scans.front().max_range_m;
+  report["beams"] = int64_t(log->scans.front().ranges_m.size());
+  report["data_seconds"] = data_seconds;
+  report["seconds_frontend"] = frontend_s;
+  report["seconds_total"] = seconds_total;
+  report["realtime_factor"] = seconds_total > 0 ? data_seconds / seconds_total : 0;
+  report["peak_rss_mb"] = PeakRssMb();
+  report["uploads"] = {{"sent", upload_stats.sent}, {"acked", upload_stats.acked},
+                       {"resent", upload_stats.resent}, {"duplicates", upload_stats.duplicates},
+                       {"reconnects", upload_stats.reconnects}};
+  report["final_chi2"] = graph->final_chi2;
+  report["map"] = {{"width", grid->width()}, {"height", grid->height()},
+                   {"resolution_m", grid->resolution_m()}};
+  report["out"] = options.out_dir;
+  if (absl::Status s = core::WriteFileAtomically((out / "report.json").string(), report.dump(2) + "\n"); !s.ok()) return s;
+  if (embedded) embedded->Shutdown();
+  return report;
+}
+
+}  // namespace adit::cli
