@@ -4,6 +4,7 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "backend/loop_closure/loop_closure_finder.h"
 #include "server/submap_store.h"
 
 namespace adit::server {
@@ -18,6 +19,11 @@ bool SameConstraint(const backend::Constraint& a, const backend::Constraint& b) 
 
 GraphWorker::GraphWorker(const backend::MapBuilderOptions& options, SubmapStore* store)
     : builder_(options), store_(store) {
+  // Loop closures within and between robots (backend/loop_closure), with the same defaults as
+  // the robot-side benchmarks.
+  if (options.search_loop_closures) {
+    builder_.SetConstraintFinder(std::make_unique<backend::LoopClosureFinder>());
+  }
   if (store_) {
     auto stored = store_->Constraints();
     if (stored.ok()) {
