@@ -158,6 +158,14 @@ int main(int argc, char** argv) {
                      {"seconds_rebuild", fs.seconds_rebuild},
                      {"seconds_total", fs.seconds_total}};
     j["proposals"] = result->proposals;
+    const auto& ls = result->loop_closure_stats;
+    j["backend"] = {{"seconds_optimize", result->seconds_optimize},
+                    {"seconds_loop_closure", ls.seconds},
+                    {"seconds_grids", ls.seconds_grids},
+                    {"seconds_search", ls.seconds_search},
+                    {"seconds_refine", ls.seconds_refine},
+                    {"candidates", ls.candidates},
+                    {"grids_built", ls.grids_built}};
     std::cout << j.dump() << std::endl;
     summary.push_back(j);
   }

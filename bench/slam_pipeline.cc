@@ -15,16 +15,20 @@ absl::StatusOr<PipelineResult> RunPipeline(const std::vector<core::LaserScan>& s
   backend::MapBuilderOptions builder_options;
   builder_options.search_loop_closures = options.loop_closure;
   backend::MapBuilder builder(builder_options);
+  backend::LoopClosureFinder* finder = nullptr;
   if (options.loop_closure) {
-    builder.SetConstraintFinder(
-        std::make_unique<backend::LoopClosureFinder>(options.loop_closure_options));
+    auto owned = std::make_unique<backend::LoopClosureFinder>(options.loop_closure_options);
+    finder = owned.get();
+    builder.SetConstraintFinder(std::move(owned));
   }
+  double optimize_s = 0;
   absl::Status builder_status = absl::OkStatus();
   double backend_s = 0;
   auto local = frontend::LocalSlam::Create(
       options.frontend, options.robot, [&](std::shared_ptr<const core::Submap> submap) {
         const auto t0 = Clock::now();
         if (builder_status.ok()) builder_status = builder.AddSubmap(std::move(submap));
+        optimize_s += builder.snapshot()->stats.last_optimize_s;
         backend_s += std::chrono::duration<double>(Clock::now() - t0).count();
       });
   if (!local.ok()) return local.status();
@@ -37,6 +41,7 @@ absl::StatusOr<PipelineResult> RunPipeline(const std::vector<core::LaserScan>& s
   if (!builder_status.ok()) return builder_status;
   const auto t1 = Clock::now();
   if (absl::Status s = builder.Optimize(); !s.ok()) return s;
+  optimize_s += builder.snapshot()->stats.last_optimize_s;
   backend_s += std::chrono::duration<double>(Clock::now() - t1).count();
   const double total_s = std::chrono::duration<double>(Clock::now() - t0).count();
   const auto snapshot = builder.snapshot();
@@ -51,6 +56,8 @@ absl::StatusOr<PipelineResult> RunPipeline(const std::vector<core::LaserScan>& s
   result.seconds_backend = backend_s;
   result.seconds_frontend = total_s - backend_s;
   result.frontend_stats = (*local)->stats();
+  result.seconds_optimize = optimize_s;
+  if (finder != nullptr) result.loop_closure_stats = finder->stats();
   return result;
 }
 

@@ -32,7 +32,9 @@ struct PipelineResult {
   int64_t proposals = 0;
   double seconds_frontend = 0;
   double seconds_backend = 0;
+  double seconds_optimize = 0;  // of the backend time, in the optimiser (updates + final)
   frontend::LocalSlamStats frontend_stats;
+  backend::LoopClosureStats loop_closure_stats;
 };
 
 absl::StatusOr<PipelineResult> RunPipeline(const std::vector<core::LaserScan>& scans,

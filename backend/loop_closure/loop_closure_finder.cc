@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <queue>
+#include <utility>
 
 #include "core/covariance.h"
 #include "core/matching/ceres_scan_matcher.h"
@@ -28,10 +30,13 @@ LoopClosureFinder::CachedGrid* LoopClosureFinder::GridFor(const core::Submap& su
     lru_.splice(lru_.begin(), lru_, it->second->lru_it);
     return it->second.get();
   }
+  const auto t0 = std::chrono::steady_clock::now();
   auto grid = core::ProbabilityGrid::FromBytes(submap.grid_geometry, submap.grid_cells);
   if (!grid.ok() || grid->empty()) return nullptr;
   auto cached = std::make_unique<CachedGrid>(std::move(*grid), options_.branch_and_bound_depth);
   ++stats_.grids_built;
+  stats_.seconds_grids +=
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   lru_.push_front(submap.id);
   cached->lru_it = lru_.begin();
   CachedGrid* out = cached.get();
@@ -51,17 +56,27 @@ bool LoopClosureFinder::MatchPair(const core::Submap& from, const core::Submap& 
   CachedGrid* cached = GridFor(from);
   if (cached == nullptr) return false;
   ++stats_.candidates;
-  const core::PointCloud2 search_points =
-      core::VoxelFiltered(to.points, options_.search_points_voxel_m);
+  if (points_for_ != to.id) {
+    points_for_ = to.id;
+    core::AdaptiveVoxelFilter(to.points,
+                              core::AdaptiveVoxelFilterOptions{options_.search_points_max_length_m,
+                                                               options_.search_points_min_num, 1e9},
+                              &search_points_);
+    core::VoxelFilter(to.points, options_.refine_points_voxel_m, &refine_points_);
+  }
+  const core::PointCloud2& search_points = search_points_;
+  const core::PointCloud2& refine_points = refine_points_;
   core::CorrelativeSearchWindow window;
   window.linear_window_m = linear_window_m;
   window.angular_window_rad = angular_window_rad;
+  window.angular_step_rad = options_.angular_step_rad;
   core::CorrelativeMatch coarse;
-  if (!cached->matcher.Match(from_to_guess, search_points, window, min_score, &coarse)) {
-    return false;
-  }
-  const core::PointCloud2 refine_points =
-      core::VoxelFiltered(to.points, options_.refine_points_voxel_m);
+  const auto ts = std::chrono::steady_clock::now();
+  const bool found = cached->matcher.Match(from_to_guess, search_points, window, min_score, &coarse);
+  stats_.seconds_search +=
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - ts).count();
+  if (!found) return false;
+  const auto tr = std::chrono::steady_clock::now();
   core::CeresScanMatcherOptions ceres_options;
   ceres_options.translation_weight = options_.ceres_translation_weight;
   ceres_options.rotation_weight = options_.ceres_rotation_weight;
@@ -74,9 +89,28 @@ bool LoopClosureFinder::MatchPair(const core::Submap& from, const core::Submap& 
                      coarse.pose.theta(), &fine)) {
     return false;
   }
+  stats_.seconds_refine +=
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - tr).count();
   // The refined pose must still explain the points (a refinement that ran off is dropped).
   const double fine_score = cached->matcher.ScorePose(fine.pose, search_points);
   if (fine_score < min_score) return false;
+  // Verification on the overlap.
+  {
+    const core::ProbabilityGrid& g = cached->grid;
+    int known = 0;
+    double sum = 0;
+    for (const core::Point2& p : refine_points) {
+      const Eigen::Array2i cell = g.CellOf(fine.pose * p.cast<double>());
+      if (!g.IsKnown(cell.x(), cell.y())) continue;
+      ++known;
+      sum += g.Probability(cell.x(), cell.y());
+    }
+    const double fraction = refine_points.empty() ? 0 : double(known) / double(refine_points.size());
+    const double mean = known > 0 ? sum / known : 0;
+    last_overlap_fraction_ = fraction;
+    last_overlap_mean_ = mean;
+    if (fraction < options_.min_overlap_fraction || mean < options_.min_overlap_mean) return false;
+  }
   if (!core::IsSymmetricPositiveDefinite(fine.covariance)) return false;
   proposal->constraint.from = from.id;
   proposal->constraint.to = to.id;
@@ -121,6 +155,44 @@ std::vector<ConstraintProposal> LoopClosureFinder::FindConstraints(const core::S
     }
   }
 
+  // Uncertain path to every submap: the shortest path over the active constraints (sequential
+  // and accepted closures alike), each edge weighing its length plus a small per-edge term, so
+  // drift is measured along the best-connected route (a closed loop is a shortcut).
+  std::unordered_map<core::SubmapId, double> graph_path;
+  {
+    std::unordered_map<core::SubmapId, std::vector<std::pair<core::SubmapId, double>>> adjacency;
+    for (const Constraint& c : estimate.constraints) {
+      if (c.status != ConstraintStatus::kActive || c.type == ConstraintType::kPrior) continue;
+      const double w = c.from_to.translation().norm() + options_.graph_edge_cost_m;
+      adjacency[c.from].push_back({c.to, w});
+      adjacency[c.to].push_back({c.from, w});
+    }
+    // The new submap's own sequential constraint may not be in the estimate yet.
+    const core::SubmapId prev{new_id.robot, new_id.index - 1};
+    if (new_id.index > 0 && estimate.submap_poses.count(prev)) {
+      const double w = (estimate.submap_poses.at(prev).translation() - map_from_new.translation())
+                           .norm() + options_.graph_edge_cost_m;
+      adjacency[new_id].push_back({prev, w});
+      adjacency[prev].push_back({new_id, w});
+    }
+    using Item = std::pair<double, core::SubmapId>;
+    std::priority_queue<Item, std::vector<Item>, std::greater<Item>> queue;
+    graph_path[new_id] = 0;
+    queue.push({0.0, new_id});
+    while (!queue.empty()) {
+      const auto [d, id] = queue.top();
+      queue.pop();
+      if (d > graph_path[id]) continue;
+      for (const auto& [next, w] : adjacency[id]) {
+        const auto it = graph_path.find(next);
+        if (it == graph_path.end() || d + w < it->second) {
+          graph_path[next] = d + w;
+          queue.push({d + w, next});
+        }
+      }
+    }
+  }
+
   struct Candidate {
     core::SubmapId id;
     double distance = 0;
@@ -151,7 +223,21 @@ std::vector<ConstraintProposal> LoopClosureFinder::FindConstraints(const core::S
   }
   std::sort(others.begin(), others.end(),
             [](const Candidate& a, const Candidate& b) { return a.distance < b.distance; });
-  if (int(others.size()) > options_.max_candidates) others.resize(size_t(options_.max_candidates));
+  {
+    // Few of the candidates that the graph already ties closely to the new submap, then the
+    // nearest others.
+    std::vector<Candidate> kept;
+    int near = 0;
+    for (const Candidate& c : others) {
+      if (int(kept.size()) >= options_.max_candidates) break;
+      const auto g = graph_path.find(c.id);
+      const bool is_near = g != graph_path.end() && g->second < options_.near_graph_path_m;
+      if (is_near && near >= options_.max_near_candidates) continue;
+      near += is_near;
+      kept.push_back(c);
+    }
+    others = std::move(kept);
+  }
 
   auto match = [&](const Candidate& c) {
     const core::Submap& from = *estimate.submaps.at(c.id);
@@ -162,7 +248,8 @@ std::vector<ConstraintProposal> LoopClosureFinder::FindConstraints(const core::S
       angular = options_.previous_angular_window_rad;
       min_score = options_.min_score_previous;
     } else {
-      const double path = std::min(c.path, 1e4);
+      const auto g = graph_path.find(c.id);
+      const double path = std::min({c.path, g == graph_path.end() ? 1e9 : g->second, 1e4});
       linear = std::min(options_.max_linear_window_m,
                         options_.linear_window_base_m + options_.linear_window_per_m * path);
       angular = std::min(options_.max_angular_window_rad,
@@ -174,7 +261,9 @@ std::vector<ConstraintProposal> LoopClosureFinder::FindConstraints(const core::S
       min_score = options_.min_score;
     }
     ConstraintProposal proposal;
-    if (MatchPair(from, new_submap, guess, linear, angular, min_score, &proposal)) {
+    const bool ok_dbg = MatchPair(from, new_submap, guess, linear, angular, min_score, &proposal);
+    if (getenv("LC_DEBUG")) fprintf(stderr, "new %ld (t %.0f) cand %ld (t %.0f) dist %.1f path %.1f win %.2f %.2f ok %d score %.3f ov %.2f %.2f\n", long(new_id.index), new_submap.first_scan_time_s, long(c.id.index), from.first_scan_time_s, c.distance, c.path, linear, angular, int(ok_dbg), proposal.match_score, last_overlap_fraction_, last_overlap_mean_);  last_overlap_fraction_ = last_overlap_mean_ = -1;
+    if (ok_dbg) {
       out.push_back(proposal);
       ++stats_.proposals;
     }

@@ -4,7 +4,9 @@
 // robot (they overlap), otherwise those within a distance bound that grows with the path length
 // along the chain since the candidate (a different robot's submaps within a fixed bound).
 // Matching a candidate = the new submap's points against the candidate's grid with the
-// branch-and-bound correlative search over a window that also grows with the path length, then
+// branch-and-bound correlative search over a window that also grows with the uncertain path
+// length: the shortest path to the candidate over the constraints accepted so far (a closed loop
+// is a shortcut), then
 // Ceres refinement; a match at or above the minimum score becomes a ConstraintProposal
 // (kLoopClosure within a robot, kInterRobot across robots; status kCandidate) with
 // information = covariance⁻¹ and the score. Accepting or rejecting proposals is the caller's job
@@ -21,6 +23,7 @@
 
 #include "backend/constraint_finder.h"
 #include "core/ids.h"
+#include "core/laser_scan.h"
 
 namespace adit::backend {
 
@@ -31,21 +34,34 @@ struct LoopClosureOptions {
   double search_radius_per_m = 0.1;
   double max_search_radius_m = 15.0;
   double inter_robot_search_radius_m = 15.0;
-  int max_candidates = 12;                 // besides the previous ones, nearest first
+  int max_candidates = 10;                 // besides the previous ones, nearest first
   // --- Matching.
-  double search_points_voxel_m = 0.1;      // the new submap's points for the correlative search
-  double refine_points_voxel_m = 0.05;     // and for the refinement
+  // The new submap's points: adaptively thinned for the correlative search, voxel-filtered for
+  // the refinement.
+  double search_points_max_length_m = 0.5;
+  int search_points_min_num = 600;
+  double refine_points_voxel_m = 0.1;
+  double angular_step_rad = 0.004;         // of the correlative search (the refinement is finer)
   int branch_and_bound_depth = 7;
   double linear_window_base_m = 1.0;       // window = base + per_m · path length, capped
-  double linear_window_per_m = 0.05;
-  double max_linear_window_m = 7.0;
+  double linear_window_per_m = 0.03;
+  double max_linear_window_m = 8.0;
+  double graph_edge_cost_m = 0.5;          // per constraint hop, on top of its length
   double previous_linear_window_m = 0.5;   // for the preceding submaps
-  double angular_window_base_rad = 0.2;
-  double angular_window_per_m = 0.01;
-  double max_angular_window_rad = 0.6;
+  double angular_window_base_rad = 0.1;
+  double angular_window_per_m = 0.003;
+  double max_angular_window_rad = 0.4;
   double previous_angular_window_rad = 0.1;
-  double min_score = 0.55;                 // loop closures (Cartographer's default)
-  double min_score_previous = 0.35;        // preceding submaps (partial overlap)
+  // Scores are mean probabilities over all points, so submaps that only partly overlap score
+  // low even when aligned: the search keeps poses above min_score, then a verification on the
+  // points that fall on known cells of the candidate (the overlap) requires them to be on
+  // obstacles (mean probability) and to be a large enough share of the points.
+  double min_score = 0.4;                  // loop closures
+  double min_score_previous = 0.3;         // preceding submaps
+  double min_overlap_mean = 0.6;           // mean probability of the points on known cells
+  double min_overlap_fraction = 0.3;       // share of the points on known cells
+  int max_near_candidates = 4;             // candidates already close over the graph
+  double near_graph_path_m = 15.0;         // "close": shortest constraint path below this
   // --- Covariance of a match (Σ = inflation · σ² H⁻¹, clamped).
   double covariance_inflation = 200.0;
   double min_sigma_translation_m = 0.01;
@@ -53,7 +69,7 @@ struct LoopClosureOptions {
   double ceres_translation_weight = 10.0;
   double ceres_rotation_weight = 40.0;
   // --- Cache of candidate grids with their search stacks.
-  int cache_capacity = 48;
+  int cache_capacity = 32;
 };
 
 struct LoopClosureStats {
@@ -62,6 +78,9 @@ struct LoopClosureStats {
   int64_t proposals = 0;     // matches above the score
   int64_t grids_built = 0;
   double seconds = 0;
+  double seconds_grids = 0;   // of which building grids and search stacks
+  double seconds_search = 0;  // correlative searches
+  double seconds_refine = 0;
 };
 
 class LoopClosureFinder : public ConstraintFinder {
@@ -90,6 +109,10 @@ class LoopClosureFinder : public ConstraintFinder {
   LoopClosureStats stats_;
   std::list<core::SubmapId> lru_;
   std::unordered_map<core::SubmapId, std::unique_ptr<CachedGrid>> cache_;
+  // Thinned points of the submap being matched (reused across its candidates).
+  core::SubmapId points_for_{-1, -1};
+  core::PointCloud2 search_points_, refine_points_;
+  double last_overlap_fraction_ = -1, last_overlap_mean_ = -1;
 };
 
 }  // namespace adit::backend
