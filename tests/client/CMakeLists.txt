@@ -3,24 +3,22 @@
 adit_add_test(submap_uploader_test SOURCES submap_uploader_test.cc LIBS adit_client adit_proto)
 adit_add_test(map_client_test SOURCES map_client_test.cc LIBS adit_client adit_proto adit_core)
 
-# The client commands (map get, graph get, robots list) in a small binary of their own, built from
-# the same sources as `adit`: the CLI test does not depend on every other module's commands.
-add_executable(adit_client_commands ${PROJECT_SOURCE_DIR}/client/cli/main.cc
-  ${PROJECT_SOURCE_DIR}/client/cli/cmd_map_get.cc
-  ${PROJECT_SOURCE_DIR}/client/cli/cmd_graph_get.cc
-  ${PROJECT_SOURCE_DIR}/client/cli/cmd_robots.cc)
-target_link_libraries(adit_client_commands PRIVATE adit_client adit_core CLI11::CLI11
-  nlohmann_json::nlohmann_json absl::status absl::strings)
+# The CLI tests run the real `adit` binary.
 adit_add_test(client_cli_test SOURCES client_cli_test.cc
   LIBS adit_client adit_proto adit_core nlohmann_json::nlohmann_json)
 target_compile_definitions(client_cli_test PRIVATE
-  ADIT_CLI_PATH="$<TARGET_FILE:adit_client_commands>")
-add_dependencies(client_cli_test adit_client_commands)
+  ADIT_CLI_PATH="$<TARGET_FILE:adit>")
+add_dependencies(client_cli_test adit)
 
 if(TARGET adit_server)
   adit_add_test(client_server_e2e_test SOURCES client_server_e2e_test.cc
     LIBS adit_client adit_server nlohmann_json::nlohmann_json)
   target_compile_definitions(client_server_e2e_test PRIVATE
-    ADIT_CLI_PATH="$<TARGET_FILE:adit_client_commands>")
-  add_dependencies(client_server_e2e_test adit_client_commands)
+    ADIT_CLI_PATH="$<TARGET_FILE:adit>")
+  add_dependencies(client_server_e2e_test adit)
 endif()
+
+# `adit run` / `eval relations` / `graph optimize` end to end on a slice of a real log.
+adit_add_test(adit_cli_test SOURCES adit_cli_test.cc LIBS adit_core nlohmann_json::nlohmann_json)
+target_compile_definitions(adit_cli_test PRIVATE ADIT_CLI_PATH="$<TARGET_FILE:adit>")
+add_dependencies(adit_cli_test adit)
