@@ -139,6 +139,13 @@ World MakeLoopWorld() {
   world.AddFilledRectangle({-7.6, -3.0}, {-7.0, -2.0});
   world.AddFilledCircle({9.3, 6.3}, 0.35);
   world.AddFilledRectangle({1.5, -4.6}, {2.5, -4.0});
+  // Door recesses and cabinets along the walls, irregularly spaced as in an office corridor.
+  for (double x : {-6.1, -2.7, 0.9, 4.6, 6.2}) world.AddFilledRectangle({x, -7.0}, {x + 0.4, -6.7});
+  for (double x : {-5.3, -1.4, 3.3}) world.AddFilledRectangle({x, 6.75}, {x + 0.7, 7.0});
+  for (double y : {-5.6, 1.7, 4.9}) world.AddFilledRectangle({9.7, y}, {10.0, y + 0.5});
+  for (double y : {-6.2, 2.6}) world.AddFilledRectangle({-10.0, y}, {-9.65, y + 0.9});
+  for (double x : {-3.4, 2.9}) world.AddFilledRectangle({x, -4.0}, {x + 0.3, -3.7});
+  world.AddFilledCircle({-1.5, 4.3}, 0.2);
   return world;
 }
 

@@ -70,6 +70,10 @@ bool LoopClosureFinder::MatchPair(const core::Submap& from, const core::Submap& 
   window.linear_window_m = linear_window_m;
   window.angular_window_rad = angular_window_rad;
   window.angular_step_rad = options_.angular_step_rad;
+  window.translation_penalty_per_m2 =
+      options_.guess_penalty / std::max(1e-3, linear_window_m * linear_window_m);
+  window.rotation_penalty_per_rad2 =
+      options_.guess_penalty / std::max(1e-4, angular_window_rad * angular_window_rad);
   core::CorrelativeMatch coarse;
   const auto ts = std::chrono::steady_clock::now();
   const bool found = cached->matcher.Match(from_to_guess, search_points, window, min_score, &coarse);
@@ -107,9 +111,10 @@ bool LoopClosureFinder::MatchPair(const core::Submap& from, const core::Submap& 
     }
     const double fraction = refine_points.empty() ? 0 : double(known) / double(refine_points.size());
     const double mean = known > 0 ? sum / known : 0;
-    last_overlap_fraction_ = fraction;
-    last_overlap_mean_ = mean;
-    if (fraction < options_.min_overlap_fraction || mean < options_.min_overlap_mean) return false;
+    if (fraction < options_.min_overlap_fraction || mean < options_.min_overlap_mean) {
+      ++stats_.rejected_overlap;
+      return false;
+    }
   }
   if (!core::IsSymmetricPositiveDefinite(fine.covariance)) return false;
   proposal->constraint.from = from.id;
@@ -261,9 +266,7 @@ std::vector<ConstraintProposal> LoopClosureFinder::FindConstraints(const core::S
       min_score = options_.min_score;
     }
     ConstraintProposal proposal;
-    const bool ok_dbg = MatchPair(from, new_submap, guess, linear, angular, min_score, &proposal);
-    if (getenv("LC_DEBUG")) fprintf(stderr, "new %ld (t %.0f) cand %ld (t %.0f) dist %.1f path %.1f win %.2f %.2f ok %d score %.3f ov %.2f %.2f\n", long(new_id.index), new_submap.first_scan_time_s, long(c.id.index), from.first_scan_time_s, c.distance, c.path, linear, angular, int(ok_dbg), proposal.match_score, last_overlap_fraction_, last_overlap_mean_);  last_overlap_fraction_ = last_overlap_mean_ = -1;
-    if (ok_dbg) {
+    if (MatchPair(from, new_submap, guess, linear, angular, min_score, &proposal)) {
       out.push_back(proposal);
       ++stats_.proposals;
     }

@@ -42,6 +42,9 @@ struct LoopClosureOptions {
   int search_points_min_num = 600;
   double refine_points_voxel_m = 0.1;
   double angular_step_rad = 0.004;         // of the correlative search (the refinement is finer)
+  // Mild preference for the estimate's guess inside the window (against aliasing along
+  // corridors): score penalty = factor · (offset / window)², in probability units.
+  double guess_penalty = 0.05;
   int branch_and_bound_depth = 7;
   double linear_window_base_m = 1.0;       // window = base + per_m · path length, capped
   double linear_window_per_m = 0.03;
@@ -56,14 +59,14 @@ struct LoopClosureOptions {
   // low even when aligned: the search keeps poses above min_score, then a verification on the
   // points that fall on known cells of the candidate (the overlap) requires them to be on
   // obstacles (mean probability) and to be a large enough share of the points.
-  double min_score = 0.4;                  // loop closures
+  double min_score = 0.3;                  // loop closures
   double min_score_previous = 0.3;         // preceding submaps
-  double min_overlap_mean = 0.6;           // mean probability of the points on known cells
+  double min_overlap_mean = 0.55;          // mean probability of the points on known cells
   double min_overlap_fraction = 0.3;       // share of the points on known cells
   int max_near_candidates = 4;             // candidates already close over the graph
   double near_graph_path_m = 15.0;         // "close": shortest constraint path below this
   // --- Covariance of a match (Σ = inflation · σ² H⁻¹, clamped).
-  double covariance_inflation = 200.0;
+  double covariance_inflation = 50.0;
   double min_sigma_translation_m = 0.01;
   double min_sigma_rotation_rad = 0.002;
   double ceres_translation_weight = 10.0;
@@ -76,6 +79,7 @@ struct LoopClosureStats {
   int64_t searches = 0;      // FindConstraints calls
   int64_t candidates = 0;    // matches attempted
   int64_t proposals = 0;     // matches above the score
+  int64_t rejected_overlap = 0;  // above the score but failed the overlap verification
   int64_t grids_built = 0;
   double seconds = 0;
   double seconds_grids = 0;   // of which building grids and search stacks
@@ -112,7 +116,6 @@ class LoopClosureFinder : public ConstraintFinder {
   // Thinned points of the submap being matched (reused across its candidates).
   core::SubmapId points_for_{-1, -1};
   core::PointCloud2 search_points_, refine_points_;
-  double last_overlap_fraction_ = -1, last_overlap_mean_ = -1;
 };
 
 }  // namespace adit::backend
