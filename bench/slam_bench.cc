@@ -46,7 +46,7 @@ int main(int argc, char** argv) {
   bool no_loop_closure = false, print_config = false;
   app.add_flag("--print-config", print_config, "print the front-end options as JSON and exit");
   app.add_option("--log", logs, "CARMEN log(s); default ../shared/data/carmen/{intel,aces}.clf.gz");
-  app.add_option("--relations", relations, "relations file per log (same order)");
+  app.add_option("--relations", relations, "relations file per log (same order); none: no accuracy figures");
   app.add_option("--config", config, "front-end JSON config (default: built-in defaults)");
   app.add_flag("--no-loop-closure", no_loop_closure, "front-end + sequential chaining only");
   app.add_option("--trajectory-out", trajectory_out, "write PREFIX<dataset>.txt trajectories");
@@ -59,8 +59,8 @@ int main(int argc, char** argv) {
       relations.push_back((data / (std::string(name) + ".relations")).string());
     }
   }
-  if (relations.size() != logs.size()) {
-    std::cerr << "error: give one --relations per --log\n";
+  if (!relations.empty() && relations.size() != logs.size()) {
+    std::cerr << "error: give one --relations per --log, or none (no accuracy figures)\n";
     return 2;
   }
   adit::frontend::FrontendOptions options;
@@ -86,7 +86,8 @@ int main(int argc, char** argv) {
       std::cerr << "error: " << log.status().message() << "\n";
       return 1;
     }
-    auto rel = adit::core::ReadRelations(relations[i]);
+    absl::StatusOr<std::vector<adit::core::Relation>> rel = std::vector<adit::core::Relation>{};
+    if (!relations.empty()) rel = adit::core::ReadRelations(relations[i]);
     if (!rel.ok()) {
       std::cerr << "error: " << rel.status().message() << "\n";
       return 1;
@@ -125,21 +126,23 @@ int main(int argc, char** argv) {
     j["trajectory_poses"] = result->trajectory.size();
     j["submaps"] = result->submaps;
     j["loop_closures"] = result->loop_closures;
-    j["pairs"] = eval.pairs;
-    j["missing"] = eval.missing;
-    j["trans_mean_m"] = eval.trans_mean_m;
-    j["trans_std_m"] = eval.trans_std_m;
-    j["rot_mean_deg"] = eval.rot_mean_deg;
-    j["rot_std_deg"] = eval.rot_std_deg;
-    j["trans_max_m"] = eval.trans_max_m;
-    j["rot_max_deg"] = eval.rot_max_deg;
-    j["frontend_trans_mean_m"] = local_eval.trans_mean_m;
-    j["frontend_rot_mean_deg"] = local_eval.rot_mean_deg;
-    j["short_pairs"] = short_eval.pairs;
-    j["short_trans_mean_m"] = short_eval.trans_mean_m;
-    j["short_rot_mean_deg"] = short_eval.rot_mean_deg;
-    j["frontend_short_trans_mean_m"] = short_local.trans_mean_m;
-    j["frontend_short_rot_mean_deg"] = short_local.rot_mean_deg;
+    if (!relations.empty()) {
+      j["pairs"] = eval.pairs;
+      j["missing"] = eval.missing;
+      j["trans_mean_m"] = eval.trans_mean_m;
+      j["trans_std_m"] = eval.trans_std_m;
+      j["rot_mean_deg"] = eval.rot_mean_deg;
+      j["rot_std_deg"] = eval.rot_std_deg;
+      j["trans_max_m"] = eval.trans_max_m;
+      j["rot_max_deg"] = eval.rot_max_deg;
+      j["frontend_trans_mean_m"] = local_eval.trans_mean_m;
+      j["frontend_rot_mean_deg"] = local_eval.rot_mean_deg;
+      j["short_pairs"] = short_eval.pairs;
+      j["short_trans_mean_m"] = short_eval.trans_mean_m;
+      j["short_rot_mean_deg"] = short_eval.rot_mean_deg;
+      j["frontend_short_trans_mean_m"] = short_local.trans_mean_m;
+      j["frontend_short_rot_mean_deg"] = short_local.rot_mean_deg;
+    }
     j["seconds_read"] = read_s;
     j["seconds_frontend"] = result->seconds_frontend;
     j["seconds_backend"] = result->seconds_backend;
@@ -165,6 +168,8 @@ int main(int argc, char** argv) {
                     {"seconds_search", ls.seconds_search},
                     {"seconds_refine", ls.seconds_refine},
                     {"candidates", ls.candidates},
+                    {"proposals", ls.proposals},
+                    {"rejected_overlap", ls.rejected_overlap},
                     {"grids_built", ls.grids_built}};
     std::cout << j.dump() << std::endl;
     summary.push_back(j);

@@ -184,6 +184,12 @@ absl::StatusOr<std::unique_ptr<MapClient>> MapClient::Connect(const ClientOption
   args.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, Milliseconds(options.min_reconnect_backoff_s));
   args.SetInt(GRPC_ARG_MIN_RECONNECT_BACKOFF_MS, Milliseconds(options.min_reconnect_backoff_s));
   args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, Milliseconds(options.max_reconnect_backoff_s));
+  // Keepalive pings during calls, so a call without a deadline (FinishTrajectory waits for the
+  // server's graph to catch up, which may take minutes) still fails when the server is gone.
+  // The server permits a ping every 10 s (server/map_server.cc).
+  args.SetInt(GRPC_ARG_KEEPALIVE_TIME_MS, 20000);
+  args.SetInt(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 10000);
+  args.SetInt(GRPC_ARG_HTTP2_MAX_PINGS_WITHOUT_DATA, 0);
   std::shared_ptr<grpc::ChannelCredentials> credentials;
   if (options.tls_root_cert_file.empty()) {
     credentials = grpc::InsecureChannelCredentials();

@@ -279,7 +279,10 @@ void LocalSlam::FinishFront() {
 void LocalSlam::Finish() {
   if (finished_) return;
   finished_ = true;
-  if (!active_.empty()) FinishFront();
+  // The front submap owns the scans since the previous one finished; when the log ends right
+  // after a submap finished it owns none, and everything inserted into it is also in the
+  // submap finished before: nothing to send (the server refuses a submap without scans).
+  if (!active_.empty() && !active_.front()->scan_poses.empty()) FinishFront();
   active_.clear();
 }
 

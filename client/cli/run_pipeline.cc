@@ -144,7 +144,9 @@ absl::StatusOr<nlohmann::json> RunLog(const RunOptions& options) {
 
   // 4. The server finishes the robot's trajectory: all its submaps processed, a final full
   //    optimisation, then the results are read back through the public API.
-  auto finished = (*client)->FinishTrajectory(options.robot, options.patience_s);
+  //    No deadline: the server may need minutes to catch up on a large log, and the channel's
+  //    keepalive notices a server that went away.
+  auto finished = (*client)->FinishTrajectory(options.robot, 0.0);
   if (!finished.ok()) return finished.status();
 
   auto trajectories = (*client)->GetTrajectories({options.robot});

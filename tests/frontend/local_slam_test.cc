@@ -145,6 +145,35 @@ TEST(LocalSlamTest, EveryScanBelongsToExactlyOneSubmap) {
   }
 }
 
+TEST(LocalSlamTest, LogEndingRightAfterASubmapFinishedSendsNoEmptySubmap) {
+  const SimulatedLog full = Simulate(LoopPath(0.1), 7);
+  // Find the scan whose insertion finished the second submap, then end the log there.
+  size_t cut = 0;
+  {
+    size_t finished = 0;
+    auto slam = LocalSlam::Create(FrontendOptions{}, 0, [&finished](std::shared_ptr<const core::Submap>) {
+      ++finished;
+    });
+    ASSERT_TRUE(slam.ok());
+    for (size_t i = 0; i < full.scans.size() && cut == 0; ++i) {
+      ASSERT_TRUE((*slam)->AddScan(full.scans[i]).ok());
+      if (finished == 2) cut = i + 1;
+    }
+  }
+  ASSERT_GT(cut, 0u);
+  SimulatedLog head;
+  head.scans.assign(full.scans.begin(), full.scans.begin() + long(cut));
+  head.truth.assign(full.truth.begin(), full.truth.begin() + long(cut));
+  const SlamRun run = RunLocalSlam(head, FrontendOptions{});
+  ASSERT_EQ(run.submaps.size(), 2u);
+  size_t owned = 0;
+  for (const auto& s : run.submaps) {
+    EXPECT_FALSE(s->scan_poses.empty());
+    owned += s->scan_poses.size();
+  }
+  EXPECT_EQ(owned, cut);  // every scan still in exactly one submap
+}
+
 TEST(LocalSlamTest, SubmapsFinishAfterAboutFiveMetresOfTravel) {
   FrontendOptions options;
   options.submap_insertions = 1000;  // travel decides
