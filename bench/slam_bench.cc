@@ -170,6 +170,7 @@ int main(int argc, char** argv) {
                     {"candidates", ls.candidates},
                     {"proposals", ls.proposals},
                     {"rejected_overlap", ls.rejected_overlap},
+                    {"budget_exhausted", ls.budget_exhausted},
                     {"grids_built", ls.grids_built}};
     std::cout << j.dump() << std::endl;
     summary.push_back(j);

@@ -70,6 +70,7 @@ bool LoopClosureFinder::MatchPair(const core::Submap& from, const core::Submap& 
   window.linear_window_m = linear_window_m;
   window.angular_window_rad = angular_window_rad;
   window.angular_step_rad = options_.angular_step_rad;
+  window.max_evaluated = options_.max_search_evaluated;
   window.translation_penalty_per_m2 =
       options_.guess_penalty / std::max(1e-3, linear_window_m * linear_window_m);
   window.rotation_penalty_per_rad2 =
@@ -79,6 +80,7 @@ bool LoopClosureFinder::MatchPair(const core::Submap& from, const core::Submap& 
   const bool found = cached->matcher.Match(from_to_guess, search_points, window, min_score, &coarse);
   stats_.seconds_search +=
       std::chrono::duration<double>(std::chrono::steady_clock::now() - ts).count();
+  if (coarse.budget_exhausted) ++stats_.budget_exhausted;
   if (!found) return false;
   const auto tr = std::chrono::steady_clock::now();
   core::CeresScanMatcherOptions ceres_options;

@@ -46,6 +46,10 @@ struct LoopClosureOptions {
   // corridors): score penalty = factor · (offset / window)², in probability units.
   double guess_penalty = 0.05;
   int branch_and_bound_depth = 7;
+  // Work bound of one match (candidates scored at all levels; ~1 µs each): on sparse or weakly
+  // structured submaps the bounds prune little and a wide window would take seconds. A search
+  // that reaches it proposes nothing. Dense logs (intel, aces) stay below 200 000.
+  int64_t max_search_evaluated = 300000;
   double linear_window_base_m = 1.0;       // window = base + per_m · path length, capped
   double linear_window_per_m = 0.03;
   double max_linear_window_m = 8.0;
@@ -80,6 +84,7 @@ struct LoopClosureStats {
   int64_t candidates = 0;    // matches attempted
   int64_t proposals = 0;     // matches above the score
   int64_t rejected_overlap = 0;  // above the score but failed the overlap verification
+  int64_t budget_exhausted = 0;  // searches stopped at max_search_evaluated
   int64_t grids_built = 0;
   double seconds = 0;
   double seconds_grids = 0;   // of which building grids and search stacks

@@ -104,6 +104,7 @@ FastCorrelativeScanMatcher::SearchParams FastCorrelativeScanMatcher::MakeSearchP
   const double per_prob = 255.0 / (kMaxProbability - kMinProbability) * double(points.size());
   sp.penalty_t = window.translation_penalty_per_m2 * res * res * per_prob;
   sp.penalty_r = window.rotation_penalty_per_rad2 * step * step * per_prob;
+  sp.max_evaluated = std::max<int64_t>(0, window.max_evaluated);
   return sp;
 }
 
@@ -176,6 +177,10 @@ FastCorrelativeScanMatcher::Candidate FastCorrelativeScanMatcher::BranchAndBound
   for (size_t i = 0; i < candidates->size(); ++i) {
     const Candidate parent = (*candidates)[i];
     if (parent.score <= best.score) break;
+    if (sp.max_evaluated > 0 && *evaluated >= sp.max_evaluated) {
+      budget_exhausted_ = true;
+      break;
+    }
     children.clear();
     for (int dx : {0, half}) {
       if (parent.x + dx > sp.linear_cells) break;
@@ -237,9 +242,15 @@ bool FastCorrelativeScanMatcher::Match(const Pose2& initial, const PointCloud2& 
   if (top == 0) {
     if (!candidates.empty() && candidates.front().score > min_q) best = candidates.front();
   } else {
+    budget_exhausted_ = false;
     best = BranchAndBound(top, &candidates, min_q, sp, &evaluated);
   }
   result->evaluated = evaluated;
+  result->budget_exhausted = budget_exhausted_;
+  if (budget_exhausted_) {
+    budget_exhausted_ = false;
+    return false;
+  }
   return Finish(initial, sp, best, min_q, points.size(), result);
 }
 

@@ -32,12 +32,17 @@ struct CorrelativeSearchWindow {
   // and bound stays exact.
   double translation_penalty_per_m2 = 0;
   double rotation_penalty_per_rad2 = 0;
+  // Work bound: at most this many candidates scored (all levels; 0 = no bound). A search that
+  // reaches it stops and reports no match (its best pose is not certified), so one call's
+  // latency is bounded even on weakly structured grids where the bounds prune little.
+  int64_t max_evaluated = 0;
 };
 
 struct CorrelativeMatch {
   Pose2 pose;              // grid_from_scan of the best candidate
   double score = 0;        // mean probability of the points at `pose` (without the penalty)
   int64_t evaluated = 0;   // candidates scored (all levels), for profiling
+  bool budget_exhausted = false;  // stopped at CorrelativeSearchWindow::max_evaluated
 };
 
 class FastCorrelativeScanMatcher {
@@ -86,6 +91,7 @@ class FastCorrelativeScanMatcher {
     int linear_cells = 0;
     double penalty_t = 0;  // per squared cell, in quantised-sum units
     double penalty_r = 0;  // per squared angle step
+    int64_t max_evaluated = 0;  // 0 = no bound
   };
 
   SearchParams MakeSearchParams(const PointCloud2& points,
@@ -107,6 +113,7 @@ class FastCorrelativeScanMatcher {
   size_t points_per_angle_ = 0;
   std::vector<std::vector<Candidate>> candidate_pool_;
   std::vector<uint8_t> row_max_;
+  bool budget_exhausted_ = false;  // of the current Match
 };
 
 // Quantisation of probabilities used by the grid stack: 0 = kMinProbability, 255 = max.

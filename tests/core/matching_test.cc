@@ -136,6 +136,38 @@ TEST(CorrelativeScanMatcherTest, BranchAndBoundMatchesBruteForce) {
   }
 }
 
+TEST(CorrelativeScanMatcherTest, WorkBoundStopsTheSearchWithoutAMatch) {
+  const std::vector<LaserScan> scans = IntelHead();
+  ASSERT_GT(scans.size(), 100u);
+  const PointCloud2 points = ScanToPoints(scans[80], 0.1, 30.0);
+  const ProbabilityGrid grid = GridFromScan(points);
+  FastCorrelativeScanMatcher matcher(grid, 5);
+  CorrelativeSearchWindow window;
+  window.linear_window_m = 1.0;
+  window.angular_window_rad = 20 * kDeg;
+  window.angular_step_rad = 1 * kDeg;
+  const Pose2 guess(0.3, -0.2, 5 * kDeg);
+  CorrelativeMatch unbounded;
+  ASSERT_TRUE(matcher.Match(guess, points, window, 0.3, &unbounded));
+  EXPECT_FALSE(unbounded.budget_exhausted);
+  // Enough work: the same answer; too little: no match, flagged.
+  window.max_evaluated = unbounded.evaluated + 1000;
+  CorrelativeMatch enough;
+  ASSERT_TRUE(matcher.Match(guess, points, window, 0.3, &enough));
+  EXPECT_FALSE(enough.budget_exhausted);
+  EXPECT_DOUBLE_EQ(enough.score, unbounded.score);
+  window.max_evaluated = unbounded.evaluated / 10;
+  CorrelativeMatch starved;
+  EXPECT_FALSE(matcher.Match(guess, points, window, 0.3, &starved));
+  EXPECT_TRUE(starved.budget_exhausted);
+  EXPECT_LT(starved.evaluated, unbounded.evaluated);
+  // The next unbounded search is not affected by the previous one's stop.
+  window.max_evaluated = 0;
+  CorrelativeMatch again;
+  ASSERT_TRUE(matcher.Match(guess, points, window, 0.3, &again));
+  EXPECT_DOUBLE_EQ(again.score, unbounded.score);
+}
+
 TEST(CeresScanMatcherTest, CovarianceIsLargerAlongCorridorAxis) {
   const sim::World world = sim::MakeCorridorWorld(40.0, 2.0);
   sim::LaserModelOptions laser_options;
