@@ -1,5 +1,5 @@
 // `adit graph optimize IN.g2o[.gz] [--out OUT.g2o] [--init chordal|odometry|given]
-//  [--robust none|huber|cauchy|lazy]`: batch pose-graph optimisation (backend/graph_optimize.h);
+//  [--robust none|huber|cauchy|lazy] [--sparse eigen|suitesparse]`: batch pose-graph optimisation (backend/graph_optimize.h);
 // prints one JSON line with vertices, edges, init, initial_chi2, final_chi2, iterations,
 // seconds_total (+ seconds_read, seconds_init, seconds_solve).
 #include <string>
@@ -17,6 +17,7 @@ struct GraphOptimizeArgs {
   std::string init = "chordal";
   std::string robust = "none";
   std::string format = "auto";
+  std::string sparse = "eigen";
   double robust_scale = 1.0;
   int max_iterations = 100;
 };
@@ -31,6 +32,9 @@ absl::Status RunGraphOptimize(const GraphOptimizeArgs& args) {
   options.robust = *robust;
   options.robust_scale = args.robust_scale;
   options.solve.max_iterations = args.max_iterations;
+  options.solve.sparse_library = args.sparse == "suitesparse"
+                                     ? backend::SolveOptions::SparseLibrary::kSuiteSparse
+                                     : backend::SolveOptions::SparseLibrary::kEigen;
   if (args.format == "g2o") options.format = core::PoseGraphFormat::kG2o;
   else if (args.format == "toro") options.format = core::PoseGraphFormat::kToro;
   else if (args.format == "isam") options.format = core::PoseGraphFormat::kIsam;
@@ -52,6 +56,7 @@ absl::Status RunGraphOptimize(const GraphOptimizeArgs& args) {
   j["edges"] = result->edges;
   j["init"] = backend::ToString(result->init);
   j["robust"] = backend::ToString(options.robust);
+  j["sparse"] = args.sparse;
   if (result->given_chi2 >= 0) j["given_chi2"] = result->given_chi2;
   j["initial_chi2"] = result->initial_chi2;
   j["final_chi2"] = result->final_chi2;
@@ -82,6 +87,9 @@ ADIT_CLI_COMMAND([](CLI::App& root) {
   cmd->add_option("--max-iterations", args->max_iterations, "solver iteration limit (default 100)");
   cmd->add_option("--format", args->format, "input format: auto (default), g2o, toro, isam")
       ->check(CLI::IsMember({"auto", "g2o", "toro", "isam"}));
+  cmd->add_option("--sparse", args->sparse,
+                  "sparse Cholesky: eigen (default, faster here) or suitesparse (CHOLMOD)")
+      ->check(CLI::IsMember({"eigen", "suitesparse"}));
   SetRunner(cmd, [args]() { return RunGraphOptimize(*args); });
 });
 

@@ -114,6 +114,19 @@ TEST(AditGraphOptimizeTest, PrintsContractKeysAndWritesFullPrecision) {
   std::filesystem::remove_all(out);
 }
 
+TEST(AditGraphOptimizeTest, SuiteSparseAndEigenReachTheSameOptimum) {
+  const std::string graph = std::string(ADIT_SOURCE_DIR) + "/data/test/vertigo_intel.g2o.gz";
+  const auto eigen = RunAdit("graph optimize " + graph + " --sparse eigen");
+  const auto cholmod = RunAdit("graph optimize " + graph + " --sparse suitesparse");
+  ASSERT_EQ(eigen.exit_code, 0) << eigen.err;
+  ASSERT_EQ(cholmod.exit_code, 0) << cholmod.err;
+  const double a = LastJsonLine(eigen.out)["final_chi2"].get<double>();
+  const double b = LastJsonLine(cholmod.out)["final_chi2"].get<double>();
+  EXPECT_NEAR(a, b, 1e-9 * a);
+  EXPECT_EQ(LastJsonLine(cholmod.out)["sparse"].get<std::string>(), "suitesparse");
+  EXPECT_NE(RunAdit("graph optimize " + graph + " --sparse nope").exit_code, 0);
+}
+
 TEST(AditCliTest, EveryCommandHasHelp) {
   for (const char* command : {"", "demo", "run", "eval relations", "graph optimize", "graph get",
                               "map get", "log odometry", "robots list"}) {
