@@ -31,6 +31,12 @@ namespace {
 namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
 
+double Percentile(std::vector<double> v, double q) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  return v[std::min(v.size() - 1, size_t(q * double(v.size())))];
+}
+
 double PeakRssMb() {
   rusage usage{};
   getrusage(RUSAGE_SELF, &usage);
@@ -172,6 +178,18 @@ int main(int argc, char** argv) {
                     {"rejected_overlap", ls.rejected_overlap},
                     {"budget_exhausted", ls.budget_exhausted},
                     {"grids_built", ls.grids_built}};
+    const int max_iterations =
+        result->update_iterations.empty()
+            ? 0
+            : *std::max_element(result->update_iterations.begin(), result->update_iterations.end());
+    j["updates"] = {{"count", result->update_seconds.size()},
+                    {"p50_ms", 1e3 * Percentile(result->update_seconds, 0.5)},
+                    {"p95_ms", 1e3 * Percentile(result->update_seconds, 0.95)},
+                    {"max_ms", 1e3 * Percentile(result->update_seconds, 1.0)},
+                    {"optimize_p50_ms", 1e3 * Percentile(result->update_optimize_seconds, 0.5)},
+                    {"optimize_max_ms", 1e3 * Percentile(result->update_optimize_seconds, 1.0)},
+                    {"max_iterations", max_iterations},
+                    {"final_optimize_ms", 1e3 * result->seconds_final_optimize}};
     std::cout << j.dump() << std::endl;
     summary.push_back(j);
   }

@@ -28,8 +28,13 @@ absl::StatusOr<PipelineResult> RunPipeline(const std::vector<core::LaserScan>& s
       options.frontend, options.robot, [&](std::shared_ptr<const core::Submap> submap) {
         const auto t0 = Clock::now();
         if (builder_status.ok()) builder_status = builder.AddSubmap(std::move(submap));
-        optimize_s += builder.snapshot()->stats.last_optimize_s;
-        backend_s += std::chrono::duration<double>(Clock::now() - t0).count();
+        const backend::UpdateStats& stats = builder.snapshot()->stats;
+        optimize_s += stats.last_optimize_s;
+        const double update_s = std::chrono::duration<double>(Clock::now() - t0).count();
+        backend_s += update_s;
+        result.update_seconds.push_back(update_s);
+        result.update_optimize_seconds.push_back(stats.last_optimize_s);
+        result.update_iterations.push_back(stats.last_iterations);
       });
   if (!local.ok()) return local.status();
   const auto t0 = Clock::now();
@@ -42,7 +47,8 @@ absl::StatusOr<PipelineResult> RunPipeline(const std::vector<core::LaserScan>& s
   const auto t1 = Clock::now();
   if (absl::Status s = builder.Optimize(); !s.ok()) return s;
   optimize_s += builder.snapshot()->stats.last_optimize_s;
-  backend_s += std::chrono::duration<double>(Clock::now() - t1).count();
+  result.seconds_final_optimize = std::chrono::duration<double>(Clock::now() - t1).count();
+  backend_s += result.seconds_final_optimize;
   const double total_s = std::chrono::duration<double>(Clock::now() - t0).count();
   const auto snapshot = builder.snapshot();
   result.trajectory = backend::ScanTrajectory(*snapshot, options.robot);

@@ -33,6 +33,10 @@ struct PipelineResult {
   double seconds_frontend = 0;
   double seconds_backend = 0;
   double seconds_optimize = 0;  // of the backend time, in the optimiser (updates + final)
+  // Per incremental update (one AddSubmap: loop-closure search + bounded optimisation).
+  std::vector<double> update_seconds, update_optimize_seconds;
+  std::vector<int> update_iterations;
+  double seconds_final_optimize = 0;
   frontend::LocalSlamStats frontend_stats;
   backend::LoopClosureStats loop_closure_stats;
 };
