@@ -1,5 +1,6 @@
 # Server-side SLAM back-end: no gRPC or protobuf here.
 add_library(adit_backend
+  backend_config.cc
   ceres_optimizer.cc
   chordal_initializer.cc
   global_map.cc
@@ -8,5 +9,6 @@ add_library(adit_backend
   map_snapshot.cc
   pose_graph.cc
 )
-target_link_libraries(adit_backend PUBLIC adit_core Ceres::ceres absl::status absl::strings)
+target_link_libraries(adit_backend PUBLIC adit_core Ceres::ceres absl::status absl::strings
+                      PRIVATE nlohmann_json::nlohmann_json)
 add_subdirectory(loop_closure)

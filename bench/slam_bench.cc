@@ -17,6 +17,7 @@
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
+#include "backend/backend_config.h"
 #include "backend/map_builder.h"
 #include "backend/map_snapshot.h"
 #include "core/carmen_reader.h"
@@ -54,6 +55,9 @@ int main(int argc, char** argv) {
   app.add_option("--log", logs, "CARMEN log(s); default ../shared/data/carmen/{intel,aces}.clf.gz");
   app.add_option("--relations", relations, "relations file per log (same order); none: no accuracy figures");
   app.add_option("--config", config, "front-end JSON config (default: built-in defaults)");
+  std::string server_config;
+  app.add_option("--server-config", server_config,
+                 "back-end JSON config: map_builder + loop_closure (default: built-in defaults)");
   app.add_flag("--no-loop-closure", no_loop_closure, "front-end + sequential chaining only");
   app.add_option("--trajectory-out", trajectory_out, "write PREFIX<dataset>.txt trajectories");
   CLI11_PARSE(app, argc, argv);
@@ -77,6 +81,15 @@ int main(int argc, char** argv) {
       return 2;
     }
     options = *loaded;
+  }
+  adit::backend::BackendConfig backend_config;
+  if (!server_config.empty()) {
+    auto loaded = adit::backend::LoadBackendConfig(server_config);
+    if (!loaded.ok()) {
+      std::cerr << "error: " << loaded.status().message() << "\n";
+      return 2;
+    }
+    backend_config = *loaded;
   }
   if (print_config) {
     std::cout << adit::frontend::FrontendOptionsToJson(options);
@@ -102,6 +115,8 @@ int main(int argc, char** argv) {
     adit::bench::PipelineOptions pipeline_options;
     pipeline_options.frontend = options;
     pipeline_options.loop_closure = !no_loop_closure;
+    pipeline_options.loop_closure_options = backend_config.loop_closure;
+    pipeline_options.map_builder = backend_config.map_builder;
     auto result = adit::bench::RunPipeline(log->scans, pipeline_options);
     if (!result.ok()) {
       std::cerr << "error: " << result.status().message() << "\n";

@@ -12,7 +12,7 @@ absl::StatusOr<PipelineResult> RunPipeline(const std::vector<core::LaserScan>& s
                                            const PipelineOptions& options) {
   using Clock = std::chrono::steady_clock;
   PipelineResult result;
-  backend::MapBuilderOptions builder_options;
+  backend::MapBuilderOptions builder_options = options.map_builder;
   builder_options.search_loop_closures = options.loop_closure;
   backend::MapBuilder builder(builder_options);
   backend::LoopClosureFinder* finder = nullptr;

@@ -10,6 +10,7 @@
 
 #include "absl/status/statusor.h"
 #include "backend/loop_closure/loop_closure_finder.h"
+#include "backend/map_builder.h"
 #include "core/laser_scan.h"
 #include "core/pose2.h"
 #include "frontend/frontend_options.h"
@@ -20,6 +21,7 @@ namespace adit::bench {
 struct PipelineOptions {
   frontend::FrontendOptions frontend;
   backend::LoopClosureOptions loop_closure_options;
+  backend::MapBuilderOptions map_builder;  // search_loop_closures is taken from loop_closure
   bool loop_closure = true;
   int32_t robot = 0;
 };

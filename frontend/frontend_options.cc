@@ -1,25 +1,16 @@
 #include "frontend/frontend_options.h"
 
 #include <cmath>
-#include <fstream>
-#include <sstream>
-#include <variant>
 #include <vector>
 
-#include <nlohmann/json.hpp>
-
 #include "absl/strings/str_cat.h"
+#include "core/options_json.h"
 
 namespace adit::frontend {
 
 namespace {
 
-using Member = std::variant<double FrontendOptions::*, int FrontendOptions::*,
-                            bool FrontendOptions::*>;
-struct Field {
-  const char* name;
-  Member member;
-};
+using Field = core::OptionField<FrontendOptions>;
 
 const std::vector<Field>& Fields() {
   using O = FrontendOptions;
@@ -72,14 +63,7 @@ absl::Status Bad(const char* field, const std::string& why) {
 }  // namespace
 
 absl::Status FrontendOptions::Validate() const {
-  for (const Field& f : Fields()) {
-    if (const auto* d = std::get_if<double FrontendOptions::*>(&f.member)) {
-      const double v = this->*(*d);
-      if (!std::isfinite(v) || v < 0) return Bad(f.name, "must be finite and >= 0");
-    } else if (const auto* i = std::get_if<int FrontendOptions::*>(&f.member)) {
-      if (this->*(*i) < 0) return Bad(f.name, "must be >= 0");
-    }
-  }
+  if (absl::Status s = core::CheckNonNegative(*this, Fields(), "frontend option "); !s.ok()) return s;
   if (!(resolution_m > 0)) return Bad("resolution_m", "must be > 0");
   if (!(max_range_m > min_range_m)) return Bad("max_range_m", "must exceed min_range_m");
   if (!(hit_probability > 0.5 && hit_probability < 1)) return Bad("hit_probability", "must be in (0.5, 1)");
@@ -98,43 +82,10 @@ absl::Status FrontendOptions::Validate() const {
 
 absl::StatusOr<FrontendOptions> FrontendOptionsFromJson(const std::string& json_text,
                                                         const std::string& source) {
-  nlohmann::json j;
-  try {
-    j = nlohmann::json::parse(json_text);
-  } catch (const nlohmann::json::exception& e) {
-    return absl::InvalidArgumentError(absl::StrCat(source, ": invalid JSON: ", e.what()));
-  }
-  if (!j.is_object()) return absl::InvalidArgumentError(absl::StrCat(source, ": not a JSON object"));
+  absl::StatusOr<nlohmann::json> j = core::ParseJsonConfig(json_text, source);
+  if (!j.ok()) return j.status();
   FrontendOptions options;
-  for (auto it = j.begin(); it != j.end(); ++it) {
-    const std::string& key = it.key();
-    const Field* field = nullptr;
-    for (const Field& f : Fields()) {
-      if (key == f.name) field = &f;
-    }
-    if (field == nullptr) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(source, ": unknown key \"", key, "\" (see frontend/frontend_options.h)"));
-    }
-    const nlohmann::json& v = it.value();
-    if (const auto* d = std::get_if<double FrontendOptions::*>(&field->member)) {
-      if (!v.is_number()) {
-        return absl::InvalidArgumentError(absl::StrCat(source, ": \"", key, "\" must be a number"));
-      }
-      options.*(*d) = v.get<double>();
-    } else if (const auto* i = std::get_if<int FrontendOptions::*>(&field->member)) {
-      if (!v.is_number_integer()) {
-        return absl::InvalidArgumentError(absl::StrCat(source, ": \"", key, "\" must be an integer"));
-      }
-      options.*(*i) = v.get<int>();
-    } else {
-      const auto b = std::get<bool FrontendOptions::*>(field->member);
-      if (!v.is_boolean()) {
-        return absl::InvalidArgumentError(absl::StrCat(source, ": \"", key, "\" must be true or false"));
-      }
-      options.*b = v.get<bool>();
-    }
-  }
+  if (absl::Status s = core::ApplyJsonOptions(*j, Fields(), source, &options); !s.ok()) return s;
   if (absl::Status s = options.Validate(); !s.ok()) {
     return absl::InvalidArgumentError(absl::StrCat(source, ": ", s.message()));
   }
@@ -142,25 +93,13 @@ absl::StatusOr<FrontendOptions> FrontendOptionsFromJson(const std::string& json_
 }
 
 absl::StatusOr<FrontendOptions> LoadFrontendOptions(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) return absl::NotFoundError(absl::StrCat("cannot open config ", path));
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return FrontendOptionsFromJson(ss.str(), path);
+  absl::StatusOr<std::string> text = core::ReadConfigFile(path);
+  if (!text.ok()) return text.status();
+  return FrontendOptionsFromJson(*text, path);
 }
 
 std::string FrontendOptionsToJson(const FrontendOptions& options) {
-  nlohmann::ordered_json j = nlohmann::ordered_json::object();
-  for (const Field& f : Fields()) {
-    if (const auto* d = std::get_if<double FrontendOptions::*>(&f.member)) {
-      j[f.name] = options.*(*d);
-    } else if (const auto* i = std::get_if<int FrontendOptions::*>(&f.member)) {
-      j[f.name] = options.*(*i);
-    } else {
-      j[f.name] = options.*std::get<bool FrontendOptions::*>(f.member);
-    }
-  }
-  return j.dump(2) + "\n";
+  return core::OptionsToJson(options, Fields()).dump(2) + "\n";
 }
 
 }  // namespace adit::frontend

@@ -17,12 +17,12 @@ bool SameConstraint(const backend::Constraint& a, const backend::Constraint& b) 
 
 }  // namespace
 
-GraphWorker::GraphWorker(const backend::MapBuilderOptions& options, SubmapStore* store)
+GraphWorker::GraphWorker(const backend::MapBuilderOptions& options,
+                         const backend::LoopClosureOptions& loop_closure, SubmapStore* store)
     : builder_(options), store_(store) {
-  // Loop closures within and between robots (backend/loop_closure), with the same defaults as
-  // the robot-side benchmarks.
+  // Loop closures within and between robots (backend/loop_closure).
   if (options.search_loop_closures) {
-    builder_.SetConstraintFinder(std::make_unique<backend::LoopClosureFinder>());
+    builder_.SetConstraintFinder(std::make_unique<backend::LoopClosureFinder>(loop_closure));
   }
   if (store_) {
     auto stored = store_->Constraints();

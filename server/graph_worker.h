@@ -18,6 +18,7 @@
 #include <thread>
 
 #include "absl/status/status.h"
+#include "backend/loop_closure/loop_closure_finder.h"
 #include "backend/map_builder.h"
 #include "backend/map_snapshot.h"
 #include "core/submap.h"
@@ -36,7 +37,8 @@ struct GraphWorkerStats {
 class GraphWorker {
  public:
   // `store` (may be null) receives the back-end's constraints; it must outlive the worker.
-  GraphWorker(const backend::MapBuilderOptions& options, SubmapStore* store);
+  GraphWorker(const backend::MapBuilderOptions& options,
+              const backend::LoopClosureOptions& loop_closure, SubmapStore* store);
   ~GraphWorker();  // Shutdown()
   GraphWorker(const GraphWorker&) = delete;
   GraphWorker& operator=(const GraphWorker&) = delete;

@@ -11,6 +11,7 @@
 
 #include <CLI/CLI.hpp>
 
+#include "backend/backend_config.h"
 #include "server/health_probe.h"
 #include "server/map_server.h"
 
@@ -27,6 +28,8 @@ int main(int argc, char** argv) {
   double max_receive_mb = options.max_receive_message_bytes / double(1 << 20);
   double max_send_mb = options.max_send_message_bytes / double(1 << 20);
   bool no_optimize = false, no_loop_closures = false;
+  std::string config_file;
+  bool print_config = false;
   app.add_option("--data", options.data_dir,
                  "data directory (created if missing); holds adit.sqlite3");
   app.add_option("--listen", options.listen_address,
@@ -66,6 +69,11 @@ int main(int argc, char** argv) {
                  "most gRPC threads (concurrent calls and upload streams)")
       ->capture_default_str()
       ->check(CLI::Range(4, 100000));
+  app.add_option("--config", config_file,
+                 "back-end JSON configuration: map_builder and loop_closure sections "
+                 "(config/server.json holds the defaults)");
+  app.add_flag("--print-config", print_config,
+               "print the back-end configuration in effect (defaults, or --config) as JSON and exit");
   app.add_flag("--no-optimize", no_optimize, "chain submaps by their relative poses only");
   app.add_flag("--no-loop-closures", no_loop_closures, "do not search loop closures");
   app.add_option("--health-check", health_check,
@@ -89,14 +97,29 @@ int main(int argc, char** argv) {
     std::cout << "SERVING" << std::endl;
     return 0;
   }
+  adit::backend::BackendConfig config;
+  if (!config_file.empty()) {
+    auto loaded = adit::backend::LoadBackendConfig(config_file);
+    if (!loaded.ok()) {
+      std::cerr << "adit-server: " << loaded.status().message() << std::endl;
+      return 2;
+    }
+    config = *loaded;
+  }
+  if (print_config) {
+    std::cout << adit::backend::BackendConfigToJson(config);
+    return 0;
+  }
   if (options.data_dir.empty()) {
     std::cerr << "adit-server: --data DIR is required (run with --help)" << std::endl;
     return 2;
   }
   options.max_receive_message_bytes = int(max_receive_mb * (1 << 20));
   options.max_send_message_bytes = int(max_send_mb * (1 << 20));
-  options.map_builder.optimize = !no_optimize;
-  options.map_builder.search_loop_closures = !no_loop_closures;
+  options.map_builder = config.map_builder;
+  options.loop_closure = config.loop_closure;
+  if (no_optimize) options.map_builder.optimize = false;
+  if (no_loop_closures) options.map_builder.search_loop_closures = false;
 
   // Block the shutdown signals in every thread; one thread waits for them.
   sigset_t signals;

@@ -112,7 +112,8 @@ absl::StatusOr<std::unique_ptr<MapServer>> MapServer::Start(const ServerOptions&
   auto store = SubmapStore::Open(options.data_dir);
   if (!store.ok()) return store.status();
   server->store_ = std::move(*store);
-  server->worker_ = std::make_unique<GraphWorker>(options.map_builder, server->store_.get());
+  server->worker_ = std::make_unique<GraphWorker>(options.map_builder, options.loop_closure,
+                                                 server->store_.get());
   if (options.announce && server->store_->submap_count() > 0) {
     std::cout << "adit-server: restoring " << server->store_->submap_count() << " submaps from "
               << server->store_->path() << std::endl;

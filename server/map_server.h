@@ -16,6 +16,7 @@
 #include <string>
 
 #include "absl/status/statusor.h"
+#include "backend/loop_closure/loop_closure_finder.h"
 #include "backend/map_builder.h"
 #include "backend/map_snapshot.h"
 #include "proto/convert.h"
@@ -44,7 +45,8 @@ struct ServerOptions {
   int max_threads = 256;
   proto_convert::SubmapLimits submap_limits;
   MapQueryOptions map_query;
-  backend::MapBuilderOptions map_builder;
+  backend::MapBuilderOptions map_builder;   // see backend/backend_config.h for the JSON form
+  backend::LoopClosureOptions loop_closure;
   bool announce = true;  // print "adit-server listening on HOST:PORT" (and notes) to stdout
 };
 

@@ -40,6 +40,8 @@ ADIT_CLI_COMMAND([](CLI::App& root) {
                   "ground-truth relations (default: bundled data/intel.relations)");
   cmd->add_option("--out", options->run.out_dir, "output folder")->capture_default_str();
   cmd->add_option("--config", options->run.config_path, "front-end JSON configuration");
+  cmd->add_option("--server-config", options->run.server_config_path,
+                  "back-end JSON configuration of the embedded server");
   SetRunner(cmd, [options]() -> absl::Status {
     DemoOptions o = *options;
     if (o.run.log_path.empty()) o.run.log_path = FindBundled("data/intel.clf.gz");

@@ -20,6 +20,8 @@ ADIT_CLI_COMMAND([](CLI::App& root) {
   cmd->add_option("--tls-ca", options->tls_ca_file, "PEM CA certificate of a TLS server");
   cmd->add_option("--robot", options->robot, "robot name on the server")->capture_default_str();
   cmd->add_option("--config", options->config_path, "front-end JSON configuration (config/frontend.json)");
+  cmd->add_option("--server-config", options->server_config_path,
+                  "back-end JSON configuration of the embedded server (config/server.json)");
   cmd->add_option("--data", options->data_dir,
                   "data directory of the embedded server (default OUT/server-data, fresh each run)");
   cmd->add_option("--patience", options->patience_s,

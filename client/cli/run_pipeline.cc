@@ -1,3 +1,4 @@
+#include "backend/backend_config.h"
 #include "client/cli/run_pipeline.h"
 
 #include <sys/resource.h>
@@ -77,6 +78,16 @@ absl::StatusOr<nlohmann::json> RunLog(const RunOptions& options) {
     frontend_options = *loaded;
   }
   if (absl::Status s = frontend_options.Validate(); !s.ok()) return s;
+  backend::BackendConfig backend_config;
+  if (!options.server_config_path.empty()) {
+    if (!options.server.empty()) {
+      return absl::InvalidArgumentError(
+          "--server-config configures the embedded server; a remote one takes adit-server --config");
+    }
+    auto loaded = backend::LoadBackendConfig(options.server_config_path);
+    if (!loaded.ok()) return loaded.status();
+    backend_config = *loaded;
+  }
 
   // 1. The log (per-log facts such as beam count, field of view, max range and laser offset
   //    come from the log itself).
@@ -103,6 +114,8 @@ absl::StatusOr<nlohmann::json> RunLog(const RunOptions& options) {
     if (options.data_dir.empty()) std::filesystem::remove_all(server_options.data_dir, ec);
     server_options.listen_address = "127.0.0.1:0";
     server_options.announce = false;
+    server_options.map_builder = backend_config.map_builder;
+    server_options.loop_closure = backend_config.loop_closure;
     auto started = server::MapServer::Start(server_options);
     if (!started.ok()) return started.status();
     embedded = std::move(*started);

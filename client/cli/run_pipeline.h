@@ -22,6 +22,7 @@ struct RunOptions {
   std::string tls_ca_file;   // remote server's CA (TLS)
   std::string robot = "robot0";
   std::string config_path;   // front-end JSON configuration; empty = defaults
+  std::string server_config_path;  // embedded server's back-end JSON configuration; empty = defaults
   std::string data_dir;      // embedded server's data directory; empty = OUT/server-data
   double patience_s = 120;   // how long to wait for a server that went away
   double map_resolution_m = 0.05;

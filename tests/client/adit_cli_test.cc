@@ -96,6 +96,21 @@ TEST(AditRunTest, UnknownConfigurationKeyIsRefused) {
   std::filesystem::remove_all(out);
 }
 
+TEST(AditRunTest, ServerConfigurationIsCheckedAndOnlyForTheEmbeddedServer) {
+  const auto out = TempDir("server-config");
+  std::ofstream(out / "bad.json") << "{\"loop_closure\": {\"max_candidatez\": 3}}\n";
+  const auto bad = RunAdit("run " + kSlice + " --out " + out.string() + " --server-config " +
+                           (out / "bad.json").string());
+  EXPECT_EQ(bad.exit_code, 1);
+  EXPECT_NE(bad.err.find("max_candidatez"), std::string::npos) << bad.err;
+  const auto remote = RunAdit("run " + kSlice + " --out " + out.string() +
+                              " --server 127.0.0.1:1 --server-config " +
+                              std::string(ADIT_SOURCE_DIR) + "/config/server.json");
+  EXPECT_EQ(remote.exit_code, 1);
+  EXPECT_NE(remote.err.find("adit-server --config"), std::string::npos) << remote.err;
+  std::filesystem::remove_all(out);
+}
+
 TEST(AditGraphOptimizeTest, PrintsContractKeysAndWritesFullPrecision) {
   const auto out = TempDir("graph");
   const auto result = RunAdit("graph optimize " + std::string(ADIT_SOURCE_DIR) +

@@ -1,0 +1,169 @@
+#include "backend/backend_config.h"
+
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "core/options_json.h"
+
+namespace adit::backend {
+
+namespace {
+
+// MapBuilderOptions as it appears in JSON (the loss kind stays Huber; its scale is a key).
+struct MapBuilderJson {
+  bool optimize = true;
+  bool search_loop_closures = true;
+  int update_max_iterations = 10;
+  int full_max_iterations = 100;
+  double proposal_loss_scale = 3.0;
+};
+
+const std::vector<core::OptionField<MapBuilderJson>>& MapBuilderFields() {
+  using O = MapBuilderJson;
+  static const std::vector<core::OptionField<MapBuilderJson>> fields = {
+      {"optimize", &O::optimize},
+      {"search_loop_closures", &O::search_loop_closures},
+      {"update_max_iterations", &O::update_max_iterations},
+      {"full_max_iterations", &O::full_max_iterations},
+      {"proposal_loss_scale", &O::proposal_loss_scale},
+  };
+  return fields;
+}
+
+const std::vector<core::OptionField<LoopClosureOptions>>& LoopClosureFields() {
+  using O = LoopClosureOptions;
+  static const std::vector<core::OptionField<LoopClosureOptions>> fields = {
+      {"always_match_previous", &O::always_match_previous},
+      {"search_radius_base_m", &O::search_radius_base_m},
+      {"search_radius_per_m", &O::search_radius_per_m},
+      {"max_search_radius_m", &O::max_search_radius_m},
+      {"inter_robot_search_radius_m", &O::inter_robot_search_radius_m},
+      {"max_candidates", &O::max_candidates},
+      {"search_points_max_length_m", &O::search_points_max_length_m},
+      {"search_points_min_num", &O::search_points_min_num},
+      {"refine_points_voxel_m", &O::refine_points_voxel_m},
+      {"angular_step_rad", &O::angular_step_rad},
+      {"guess_penalty", &O::guess_penalty},
+      {"branch_and_bound_depth", &O::branch_and_bound_depth},
+      {"max_search_evaluated", &O::max_search_evaluated},
+      {"linear_window_base_m", &O::linear_window_base_m},
+      {"linear_window_per_m", &O::linear_window_per_m},
+      {"max_linear_window_m", &O::max_linear_window_m},
+      {"graph_edge_cost_m", &O::graph_edge_cost_m},
+      {"previous_linear_window_m", &O::previous_linear_window_m},
+      {"angular_window_base_rad", &O::angular_window_base_rad},
+      {"angular_window_per_m", &O::angular_window_per_m},
+      {"max_angular_window_rad", &O::max_angular_window_rad},
+      {"previous_angular_window_rad", &O::previous_angular_window_rad},
+      {"min_score", &O::min_score},
+      {"min_score_previous", &O::min_score_previous},
+      {"min_overlap_mean", &O::min_overlap_mean},
+      {"min_overlap_fraction", &O::min_overlap_fraction},
+      {"max_near_candidates", &O::max_near_candidates},
+      {"near_graph_path_m", &O::near_graph_path_m},
+      {"covariance_inflation", &O::covariance_inflation},
+      {"min_sigma_translation_m", &O::min_sigma_translation_m},
+      {"min_sigma_rotation_rad", &O::min_sigma_rotation_rad},
+      {"ceres_translation_weight", &O::ceres_translation_weight},
+      {"ceres_rotation_weight", &O::ceres_rotation_weight},
+      {"cache_capacity", &O::cache_capacity},
+  };
+  return fields;
+}
+
+MapBuilderJson ToJsonView(const MapBuilderOptions& o) {
+  MapBuilderJson j;
+  j.optimize = o.optimize;
+  j.search_loop_closures = o.search_loop_closures;
+  j.update_max_iterations = o.update_max_iterations;
+  j.full_max_iterations = o.full_max_iterations;
+  j.proposal_loss_scale = o.proposal_loss.scale;
+  return j;
+}
+
+void FromJsonView(const MapBuilderJson& j, MapBuilderOptions* o) {
+  o->optimize = j.optimize;
+  o->search_loop_closures = j.search_loop_closures;
+  o->update_max_iterations = j.update_max_iterations;
+  o->full_max_iterations = j.full_max_iterations;
+  o->proposal_loss.scale = j.proposal_loss_scale;
+}
+
+absl::Status Bad(const char* section, const char* key, const char* why) {
+  return absl::InvalidArgumentError(absl::StrCat(section, ".", key, ": ", why));
+}
+
+}  // namespace
+
+absl::Status BackendConfig::Validate() const {
+  if (absl::Status s = core::CheckNonNegative(ToJsonView(map_builder), MapBuilderFields(), "map_builder.");
+      !s.ok()) {
+    return s;
+  }
+  if (absl::Status s = core::CheckNonNegative(loop_closure, LoopClosureFields(), "loop_closure.");
+      !s.ok()) {
+    return s;
+  }
+  const LoopClosureOptions& l = loop_closure;
+  if (!(map_builder.proposal_loss.scale > 0)) return Bad("map_builder", "proposal_loss_scale", "must be > 0");
+  if (map_builder.full_max_iterations < 1) return Bad("map_builder", "full_max_iterations", "must be >= 1");
+  if (l.branch_and_bound_depth < 1 || l.branch_and_bound_depth > 12) {
+    return Bad("loop_closure", "branch_and_bound_depth", "must be in [1, 12]");
+  }
+  if (!(l.angular_step_rad > 0)) return Bad("loop_closure", "angular_step_rad", "must be > 0");
+  if (!(l.refine_points_voxel_m > 0)) return Bad("loop_closure", "refine_points_voxel_m", "must be > 0");
+  if (!(l.search_points_max_length_m > 0)) {
+    return Bad("loop_closure", "search_points_max_length_m", "must be > 0");
+  }
+  if (l.min_score > 1) return Bad("loop_closure", "min_score", "must be <= 1");
+  if (l.min_score_previous > 1) return Bad("loop_closure", "min_score_previous", "must be <= 1");
+  if (l.min_overlap_mean > 1) return Bad("loop_closure", "min_overlap_mean", "must be <= 1");
+  if (l.min_overlap_fraction > 1) return Bad("loop_closure", "min_overlap_fraction", "must be <= 1");
+  if (!(l.covariance_inflation > 0)) return Bad("loop_closure", "covariance_inflation", "must be > 0");
+  if (!(l.min_sigma_translation_m > 0)) return Bad("loop_closure", "min_sigma_translation_m", "must be > 0");
+  if (!(l.min_sigma_rotation_rad > 0)) return Bad("loop_closure", "min_sigma_rotation_rad", "must be > 0");
+  if (l.cache_capacity < 1) return Bad("loop_closure", "cache_capacity", "must be >= 1");
+  return absl::OkStatus();
+}
+
+absl::StatusOr<BackendConfig> BackendConfigFromJson(const std::string& json_text,
+                                                    const std::string& source) {
+  absl::StatusOr<nlohmann::json> j = core::ParseJsonConfig(json_text, source);
+  if (!j.ok()) return j.status();
+  if (!j->is_object()) return absl::InvalidArgumentError(absl::StrCat(source, ": not a JSON object"));
+  BackendConfig config;
+  MapBuilderJson builder = ToJsonView(config.map_builder);
+  for (auto it = j->begin(); it != j->end(); ++it) {
+    absl::Status s;
+    if (it.key() == "map_builder") {
+      s = core::ApplyJsonOptions(it.value(), MapBuilderFields(), source + ": map_builder", &builder);
+    } else if (it.key() == "loop_closure") {
+      s = core::ApplyJsonOptions(it.value(), LoopClosureFields(), source + ": loop_closure",
+                                 &config.loop_closure);
+    } else {
+      s = absl::InvalidArgumentError(absl::StrCat(
+          source, ": unknown section \"", it.key(), "\" (expected map_builder, loop_closure)"));
+    }
+    if (!s.ok()) return s;
+  }
+  FromJsonView(builder, &config.map_builder);
+  if (absl::Status s = config.Validate(); !s.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat(source, ": ", s.message()));
+  }
+  return config;
+}
+
+absl::StatusOr<BackendConfig> LoadBackendConfig(const std::string& path) {
+  absl::StatusOr<std::string> text = core::ReadConfigFile(path);
+  if (!text.ok()) return text.status();
+  return BackendConfigFromJson(*text, path);
+}
+
+std::string BackendConfigToJson(const BackendConfig& config) {
+  nlohmann::ordered_json j;
+  j["map_builder"] = core::OptionsToJson(ToJsonView(config.map_builder), MapBuilderFields());
+  j["loop_closure"] = core::OptionsToJson(config.loop_closure, LoopClosureFields());
+  return j.dump(2) + "\n";
+}
+
+}  // namespace adit::backend

@@ -1,0 +1,32 @@
+// The server's back-end configuration in one JSON file (config/server.json holds the defaults,
+// which are the built-in ones): {"map_builder": {...}, "loop_closure": {...}} with the fields of
+// MapBuilderOptions and LoopClosureOptions under their C++ names (the Huber scale of accepted
+// proposals is "proposal_loss_scale"). Every key optional; unknown keys, wrong types and invalid
+// values are errors naming the file and the key. Loaded by `adit-server --config` and by the
+// embedded server of `adit run --server-config`.
+// Thread-safety: plain value type; the loaders are reentrant.
+#pragma once
+
+#include <string>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "backend/loop_closure/loop_closure_finder.h"
+#include "backend/map_builder.h"
+
+namespace adit::backend {
+
+struct BackendConfig {
+  MapBuilderOptions map_builder;
+  LoopClosureOptions loop_closure;
+
+  absl::Status Validate() const;
+};
+
+absl::StatusOr<BackendConfig> BackendConfigFromJson(const std::string& json_text,
+                                                    const std::string& source = "config");
+absl::StatusOr<BackendConfig> LoadBackendConfig(const std::string& path);
+// All fields (2-space indented JSON); BackendConfigFromJson reads it back.
+std::string BackendConfigToJson(const BackendConfig& config);
+
+}  // namespace adit::backend

@@ -1,0 +1,68 @@
+// Back-end configuration (backend/backend_config.h): sections and keys are checked and named in
+// errors, values are validated, partial files keep the defaults, the JSON form round-trips, and
+// the shipped config/server.json is exactly the built-in defaults.
+#include <filesystem>
+
+#include <gtest/gtest.h>
+
+#include "backend/backend_config.h"
+
+namespace adit::backend {
+namespace {
+
+void ExpectInvalidNaming(const std::string& json, const std::string& needle) {
+  const auto r = BackendConfigFromJson(json, "server.json");
+  ASSERT_FALSE(r.ok()) << json;
+  EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(r.status().message().find(needle), std::string::npos) << r.status();
+  EXPECT_NE(r.status().message().find("server.json"), std::string::npos) << r.status();
+}
+
+TEST(BackendConfigTest, UnknownSectionsKeysAndWrongTypesAreNamed) {
+  ExpectInvalidNaming(R"({"loop_closures": {}})", "loop_closures");
+  ExpectInvalidNaming(R"({"loop_closure": {"min_scroe": 0.5}})", "min_scroe");
+  ExpectInvalidNaming(R"({"loop_closure": {"min_score": "high"}})", "min_score");
+  ExpectInvalidNaming(R"({"loop_closure": {"max_candidates": 2.5}})", "max_candidates");
+  ExpectInvalidNaming(R"({"map_builder": {"optimize": 1}})", "optimize");
+  ExpectInvalidNaming(R"({"map_builder": []})", "map_builder");
+  ExpectInvalidNaming(R"({"loop_closure": )", "invalid JSON");
+  EXPECT_FALSE(BackendConfigFromJson("[1]").ok());
+  EXPECT_EQ(LoadBackendConfig("/nonexistent/server.json").status().code(), absl::StatusCode::kNotFound);
+}
+
+TEST(BackendConfigTest, InvalidValuesAreRefusedNamingTheKey) {
+  ExpectInvalidNaming(R"({"loop_closure": {"branch_and_bound_depth": 0}})", "branch_and_bound_depth");
+  ExpectInvalidNaming(R"({"loop_closure": {"min_score": 1.5}})", "min_score");
+  ExpectInvalidNaming(R"({"loop_closure": {"max_linear_window_m": -1}})", "max_linear_window_m");
+  ExpectInvalidNaming(R"({"loop_closure": {"max_search_evaluated": -5}})", "max_search_evaluated");
+  ExpectInvalidNaming(R"({"loop_closure": {"cache_capacity": 0}})", "cache_capacity");
+  ExpectInvalidNaming(R"({"map_builder": {"proposal_loss_scale": 0}})", "proposal_loss_scale");
+}
+
+TEST(BackendConfigTest, PartialConfigKeepsDefaults) {
+  const auto r = BackendConfigFromJson(
+      R"({"loop_closure": {"min_score": 0.45, "max_search_evaluated": 1000}, "map_builder": {"proposal_loss_scale": 2.0}})");
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_EQ(r->loop_closure.min_score, 0.45);
+  EXPECT_EQ(r->loop_closure.max_search_evaluated, 1000);
+  EXPECT_EQ(r->loop_closure.max_candidates, LoopClosureOptions{}.max_candidates);
+  EXPECT_EQ(r->map_builder.proposal_loss.scale, 2.0);
+  EXPECT_EQ(r->map_builder.proposal_loss.kind, RobustLoss::Kind::kHuber);
+  EXPECT_EQ(r->map_builder.update_max_iterations, MapBuilderOptions{}.update_max_iterations);
+}
+
+TEST(BackendConfigTest, RoundTripsAndShippedFileIsTheDefaults) {
+  BackendConfig c;
+  c.loop_closure.max_candidates = 7;
+  c.map_builder.search_loop_closures = false;
+  const auto back = BackendConfigFromJson(BackendConfigToJson(c));
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(BackendConfigToJson(*back), BackendConfigToJson(c));
+  const auto shipped =
+      LoadBackendConfig((std::filesystem::path(ADIT_SOURCE_DIR) / "config" / "server.json").string());
+  ASSERT_TRUE(shipped.ok()) << shipped.status();
+  EXPECT_EQ(BackendConfigToJson(*shipped), BackendConfigToJson(BackendConfig{}));
+}
+
+}  // namespace
+}  // namespace adit::backend
