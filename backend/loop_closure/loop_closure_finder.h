@@ -48,8 +48,9 @@ struct LoopClosureOptions {
   int branch_and_bound_depth = 7;
   // Work bound of one match (candidates scored at all levels; ~1 µs each): on sparse or weakly
   // structured submaps the bounds prune little and a wide window would take seconds. A search
-  // that reaches it proposes nothing. Dense logs (intel, aces) stay below 200 000.
-  int64_t max_search_evaluated = 300000;
+  // that reaches it proposes nothing. Intel needs at most 37 000; on aces 10 searches reach it
+  // and none of them would have become an accepted closure (same result down to 50 000).
+  int64_t max_search_evaluated = 100000;
   double linear_window_base_m = 1.0;       // window = base + per_m · path length, capped
   double linear_window_per_m = 0.03;
   double max_linear_window_m = 8.0;
