@@ -156,10 +156,10 @@ struct CeresOptimizer::Impl {
     ceres::ResidualBlockId block = nullptr;
   };
 
-  Impl() : problem(MakeProblemOptions()) {}
-  static ceres::Problem::Options MakeProblemOptions() {
+  explicit Impl(const CeresOptimizerOptions& options) : problem(MakeProblemOptions(options)) {}
+  static ceres::Problem::Options MakeProblemOptions(const CeresOptimizerOptions& options) {
     ceres::Problem::Options o;
-    o.enable_fast_removal = true;
+    o.enable_fast_removal = options.fast_removal;
     o.cost_function_ownership = ceres::TAKE_OWNERSHIP;
     o.loss_function_ownership = ceres::TAKE_OWNERSHIP;
     o.manifold_ownership = ceres::TAKE_OWNERSHIP;
@@ -223,7 +223,8 @@ struct CeresOptimizer::Impl {
   ceres::Problem problem;
 };
 
-CeresOptimizer::CeresOptimizer() : impl_(std::make_unique<Impl>()) {}
+CeresOptimizer::CeresOptimizer(const CeresOptimizerOptions& options)
+    : impl_(std::make_unique<Impl>(options)) {}
 CeresOptimizer::~CeresOptimizer() = default;
 
 void CeresOptimizer::SetPose(const core::SubmapId& id, const core::Pose2& pose) {

@@ -1,7 +1,8 @@
 // Optimizer over ONE persistent ceres::Problem (enable_fast_removal): a residual block per
 // constraint, kept in a map so constraints come and go between solves without rebuilding; poses
-// are 3-vectors (x, y, θ) with the angle error wrapped to [-π, π); sparse normal Cholesky on
-// SuiteSparse; Levenberg-Marquardt with a large initial trust region (Gauss-Newton-like from a good
+// are 3-vectors (x, y, θ) with the angle error wrapped to [-π, π); sparse normal Cholesky (Eigen's
+// simplicial LDLᵀ by default, SuiteSparse's CHOLMOD selectable: SolveOptions::sparse_library);
+// Levenberg-Marquardt with a large initial trust region (Gauss-Newton-like from a good
 // initial guess); the gauge of each connected component without a fixed node is fixed at its
 // smallest node id, recomputed before every solve (components join when a constraint links them).
 // Residual: g2o's e = t2v(Z⁻¹·(X_i⁻¹·X_j)) weighted by the UPPER Cholesky factor U of Ω
@@ -21,9 +22,16 @@ class CostFunction;
 
 namespace adit::backend {
 
+struct CeresOptimizerOptions {
+  // Ceres' enable_fast_removal: O(1) RemoveConstraint (the server's incremental graph). A
+  // one-shot batch solve that never removes turns it off: building and tearing down the
+  // problem is cheaper (no per-block hash sets).
+  bool fast_removal = true;
+};
+
 class CeresOptimizer : public Optimizer {
  public:
-  CeresOptimizer();
+  explicit CeresOptimizer(const CeresOptimizerOptions& options = {});
   ~CeresOptimizer() override;
   CeresOptimizer(const CeresOptimizer&) = delete;
   CeresOptimizer& operator=(const CeresOptimizer&) = delete;

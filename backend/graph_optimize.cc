@@ -88,7 +88,7 @@ absl::StatusOr<GraphOptimizeResult> OptimizeGraph(PoseGraph graph, const GraphOp
   result.seconds_init = SecondsSince(t0);
 
   t0 = Clock::now();
-  CeresOptimizer optimizer;
+  CeresOptimizer optimizer(CeresOptimizerOptions{.fast_removal = false});  // one-shot: nothing is removed
   for (const auto& [id, node] : graph.nodes) {
     optimizer.SetPose(id, node.pose);
     if (node.fixed) {
