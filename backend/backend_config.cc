@@ -67,6 +67,7 @@ const std::vector<core::OptionField<LoopClosureOptions>>& LoopClosureFields() {
       {"ceres_translation_weight", &O::ceres_translation_weight},
       {"ceres_rotation_weight", &O::ceres_rotation_weight},
       {"cache_capacity", &O::cache_capacity},
+      {"cache_max_mb", &O::cache_max_mb},
   };
   return fields;
 }
@@ -123,6 +124,7 @@ absl::Status BackendConfig::Validate() const {
   if (!(l.min_sigma_translation_m > 0)) return Bad("loop_closure", "min_sigma_translation_m", "must be > 0");
   if (!(l.min_sigma_rotation_rad > 0)) return Bad("loop_closure", "min_sigma_rotation_rad", "must be > 0");
   if (l.cache_capacity < 1) return Bad("loop_closure", "cache_capacity", "must be >= 1");
+  if (!(l.cache_max_mb > 0)) return Bad("loop_closure", "cache_max_mb", "must be > 0");
   return absl::OkStatus();
 }
 

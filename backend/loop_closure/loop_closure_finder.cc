@@ -18,7 +18,10 @@ struct LoopClosureFinder::CachedGrid {
   core::ProbabilityGrid grid;
   core::FastCorrelativeScanMatcher matcher;
   std::list<core::SubmapId>::iterator lru_it;
-  CachedGrid(core::ProbabilityGrid g, int depth) : grid(std::move(g)), matcher(grid, depth) {}
+  size_t bytes = 0;
+  CachedGrid(core::ProbabilityGrid g, int depth) : grid(std::move(g)), matcher(grid, depth) {
+    bytes = grid.cells().capacity() * sizeof(uint16_t) + matcher.memory_bytes();
+  }
 };
 
 LoopClosureFinder::LoopClosureFinder(const LoopClosureOptions& options) : options_(options) {}
@@ -40,9 +43,14 @@ LoopClosureFinder::CachedGrid* LoopClosureFinder::GridFor(const core::Submap& su
   lru_.push_front(submap.id);
   cached->lru_it = lru_.begin();
   CachedGrid* out = cached.get();
+  cache_bytes_ += cached->bytes;
   cache_[submap.id] = std::move(cached);
-  while (int(cache_.size()) > std::max(1, options_.cache_capacity)) {
-    cache_.erase(lru_.back());
+  const double max_bytes = options_.cache_max_mb * 1024.0 * 1024.0;
+  while (cache_.size() > 1 && (int(cache_.size()) > std::max(1, options_.cache_capacity) ||
+                               double(cache_bytes_) > max_bytes)) {
+    auto victim = cache_.find(lru_.back());
+    cache_bytes_ -= victim->second->bytes;
+    cache_.erase(victim);
     lru_.pop_back();
   }
   return out;

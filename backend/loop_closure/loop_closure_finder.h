@@ -78,6 +78,9 @@ struct LoopClosureOptions {
   double ceres_rotation_weight = 40.0;
   // --- Cache of candidate grids with their search stacks.
   int cache_capacity = 32;
+  // ... and at most this much memory (grids + search stacks; an outdoor submap with 40 m beams
+  // takes ~20 MB), so many robots or large submaps cannot exhaust the server.
+  double cache_max_mb = 512;
 };
 
 struct LoopClosureStats {
@@ -119,6 +122,7 @@ class LoopClosureFinder : public ConstraintFinder {
   LoopClosureStats stats_;
   std::list<core::SubmapId> lru_;
   std::unordered_map<core::SubmapId, std::unique_ptr<CachedGrid>> cache_;
+  size_t cache_bytes_ = 0;
   // Thinned points of the submap being matched (reused across its candidates).
   core::SubmapId points_for_{-1, -1};
   core::PointCloud2 search_points_, refine_points_;

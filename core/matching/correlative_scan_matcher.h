@@ -56,6 +56,12 @@ class FastCorrelativeScanMatcher {
   bool built() const { return !levels_.empty(); }
   int depth() const { return depth_; }
   const GridGeometry& geometry() const { return geometry_; }
+  // Bytes held by the grid stack (the precomputed levels).
+  size_t memory_bytes() const {
+    size_t bytes = 0;
+    for (const Level& l : levels_) bytes += l.cells.capacity();
+    return bytes;
+  }
 
   // Best pose within `window` around `initial` (grid_from_scan) with score > min_score;
   // false when there is none (or no points).

@@ -146,6 +146,28 @@ TEST(LoopClosureFinderTest, FindsPlantedLoopClosureInSimulatedLoop) {
   EXPECT_GT(chained_err.translation().norm(), 0.1);
 }
 
+TEST(LoopClosureFinderTest, MemoryBoundedCacheGivesTheSameProposals) {
+  const Simulated& run = LoopRun();
+  ASSERT_GE(run.submaps.size(), 30u);
+  LoopClosureOptions tiny;
+  tiny.cache_max_mb = 0.001;  // less than one grid: only the last one stays
+  LoopClosureFinder bounded(tiny), unbounded;
+  const size_t n = run.submaps.size();
+  const MapSnapshot snapshot = Chained(run, n);
+  const core::SubmapId new_id = run.submaps[n - 1]->id;
+  for (int repeat = 0; repeat < 2; ++repeat) {
+    const auto a = bounded.FindConstraints(new_id, snapshot);
+    const auto b = unbounded.FindConstraints(new_id, snapshot);
+    ASSERT_EQ(a.size(), b.size());
+    for (size_t i = 0; i < a.size(); ++i) {
+      EXPECT_EQ(a[i].constraint.from, b[i].constraint.from);
+      EXPECT_EQ(a[i].match_score, b[i].match_score);
+    }
+  }
+  // The bounded cache rebuilt its grids on the second search; the unbounded one did not.
+  EXPECT_EQ(unbounded.stats().grids_built * 2, bounded.stats().grids_built);
+}
+
 TEST(LoopClosureFinderTest, RejectsAPairingThatDoesNotOverlap) {
   const Simulated& run = LoopRun();
   ASSERT_GE(run.submaps.size(), 10u);
