@@ -102,7 +102,10 @@ int main(int argc, char** argv) {
     std::cerr << "server_upload_bench: " << server.status() << "\n";
     return 1;
   }
-  auto channel = grpc::CreateChannel((*server)->address(), grpc::InsecureChannelCredentials());
+  grpc::ChannelArguments channel_args;
+  channel_args.SetMaxReceiveMessageSize(options.max_send_message_bytes);  // whole maps come back
+  auto channel = grpc::CreateCustomChannel((*server)->address(), grpc::InsecureChannelCredentials(),
+                                           channel_args);
   auto robot = adit::v1::RobotService::NewStub(channel);
   auto map = adit::v1::MapService::NewStub(channel);
   std::mt19937 rng(7);
@@ -164,6 +167,7 @@ int main(int argc, char** argv) {
     const auto s0 = Clock::now();
     const auto status = map->GetMap(&ctx, req, &resp);
     const double ms = 1e3 * Seconds(s0, Clock::now());
+    if (!status.ok()) std::cerr << "server_upload_bench: GetMap: " << status.error_message() << "\n";
     return std::pair{status.ok() ? ms : -1.0,
                      int64_t(resp.geometry().width()) * resp.geometry().height()};
   };
