@@ -48,7 +48,9 @@ TEST(GraphOptimizeTest, EveryInitReachesTheKnownOptimumOfVertigoIntel) {
     EXPECT_NEAR(r->final_chi2, 546.4611, 1e-3) << ToString(init);
     EXPECT_TRUE(r->converged);
     EXPECT_GT(r->given_chi2, r->final_chi2);
-    if (init == InitMethod::kChordal) EXPECT_LE(r->iterations, 3);
+    if (init == InitMethod::kChordal) {
+      EXPECT_LE(r->iterations, 3);
+    }
   }
 }
 

@@ -146,7 +146,9 @@ TEST(MapBuilderTest, LoopClosurePullsDriftedChainBackAndRemovingItRestoresOdomet
   EXPECT_NEAR(PositionError(closed->submap_poses.at(SubmapId{0, last}), t.truth[last]), corrected, 1e-12);
   EXPECT_LT(closed->version, open->version);
   for (const Constraint& c : open->constraints) {
-    if (c.id == loop->id) EXPECT_EQ(c.status, ConstraintStatus::kRejected);
+    if (c.id == loop->id) {
+      EXPECT_EQ(c.status, ConstraintStatus::kRejected);
+    }
   }
 }
 

@@ -131,7 +131,9 @@ TEST(CorrelativeScanMatcherTest, BranchAndBoundMatchesBruteForce) {
       EXPECT_DOUBLE_EQ(bb.score, brute.score) << "trial " << trial << " depth " << depth;
       // Equal scores; the poses agree unless the maximum is tied.
       EXPECT_NEAR(matcher.ScorePose(bb.pose, points), brute.score, 1e-9);
-      if (depth == 5) EXPECT_LT(bb.evaluated, brute.evaluated);
+      if (depth == 5) {
+        EXPECT_LT(bb.evaluated, brute.evaluated);
+      }
     }
   }
 }
