@@ -59,6 +59,10 @@ class ProgressBar {
                  realtime, (long long)submaps, eta);
     if (done == total_) std::fprintf(stderr, "\n");
   }
+  // A one-line note for a phase without a bar (the server catching up).
+  void Note(const char* text) const {
+    if (enabled_) std::fprintf(stderr, "%s\n", text);
+  }
 
  private:
   bool enabled_;
@@ -159,6 +163,8 @@ absl::StatusOr<nlohmann::json> RunLog(const RunOptions& options) {
   //    optimisation, then the results are read back through the public API.
   //    No deadline: the server may need minutes to catch up on a large log, and the channel's
   //    keepalive notices a server that went away.
+  progress.Note("front-end done; waiting for the server to absorb the submaps (loop closures, "
+                "final optimisation)...");
   auto finished = (*client)->FinishTrajectory(options.robot, 0.0);
   if (!finished.ok()) return finished.status();
 
