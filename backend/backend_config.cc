@@ -10,12 +10,13 @@ namespace adit::backend {
 namespace {
 
 // MapBuilderOptions as it appears in JSON (the loss kind stays Huber; its scale is a key).
+// Always made by ToJsonView, so the defaults live in MapBuilderOptions alone.
 struct MapBuilderJson {
-  bool optimize = true;
-  bool search_loop_closures = true;
-  int update_max_iterations = 10;
-  int full_max_iterations = 100;
-  double proposal_loss_scale = 3.0;
+  bool optimize;
+  bool search_loop_closures;
+  int update_max_iterations;
+  int full_max_iterations;
+  double proposal_loss_scale;
 };
 
 const std::vector<core::OptionField<MapBuilderJson>>& MapBuilderFields() {
@@ -73,13 +74,8 @@ const std::vector<core::OptionField<LoopClosureOptions>>& LoopClosureFields() {
 }
 
 MapBuilderJson ToJsonView(const MapBuilderOptions& o) {
-  MapBuilderJson j;
-  j.optimize = o.optimize;
-  j.search_loop_closures = o.search_loop_closures;
-  j.update_max_iterations = o.update_max_iterations;
-  j.full_max_iterations = o.full_max_iterations;
-  j.proposal_loss_scale = o.proposal_loss.scale;
-  return j;
+  return MapBuilderJson{o.optimize, o.search_loop_closures, o.update_max_iterations,
+                        o.full_max_iterations, o.proposal_loss.scale};
 }
 
 void FromJsonView(const MapBuilderJson& j, MapBuilderOptions* o) {

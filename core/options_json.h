@@ -6,8 +6,10 @@
 // Thread-safety: stateless functions.
 #pragma once
 
+#include <cmath>
 #include <cstdint>
 #include <fstream>
+#include <limits>
 #include <sstream>
 #include <string>
 #include <variant>
@@ -68,7 +70,11 @@ absl::Status ApplyJsonOptions(const nlohmann::json& j, const std::vector<OptionF
       options->*(*d) = v.get<double>();
     } else if (const auto* i = std::get_if<int T::*>(&field->member)) {
       if (!v.is_number_integer()) return bad("an integer");
-      options->*(*i) = v.get<int>();
+      const int64_t value = v.get<int64_t>();
+      if (value < std::numeric_limits<int>::min() || value > std::numeric_limits<int>::max()) {
+        return bad("an integer within 32 bits");
+      }
+      options->*(*i) = int(value);
     } else if (const auto* l = std::get_if<int64_t T::*>(&field->member)) {
       if (!v.is_number_integer()) return bad("an integer");
       options->*(*l) = v.get<int64_t>();
@@ -98,7 +104,7 @@ absl::Status CheckNonNegative(const T& options, const std::vector<OptionField<T>
     bool ok = true;
     if (const auto* d = std::get_if<double T::*>(&f.member)) {
       const double v = options.*(*d);
-      ok = v >= 0 && v < 1e300;  // also false for NaN
+      ok = std::isfinite(v) && v >= 0;
     } else if (const auto* i = std::get_if<int T::*>(&f.member)) {
       ok = options.*(*i) >= 0;
     } else if (const auto* l = std::get_if<int64_t T::*>(&f.member)) {

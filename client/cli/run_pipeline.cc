@@ -1,4 +1,3 @@
-#include "backend/backend_config.h"
 #include "client/cli/run_pipeline.h"
 
 #include <sys/resource.h>
@@ -10,6 +9,7 @@
 #include <memory>
 
 #include "absl/strings/str_cat.h"
+#include "backend/backend_config.h"
 #include "client/cli/cli.h"
 #include "client/map_client.h"
 #include "client/submap_uploader.h"

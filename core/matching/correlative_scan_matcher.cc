@@ -239,18 +239,15 @@ bool FastCorrelativeScanMatcher::Match(const Pose2& initial, const PointCloud2& 
   const double min_q = MinScoreQuantised(min_score, points.size());
   Candidate best;
   best.score = min_q;
+  budget_exhausted_ = false;
   if (top == 0) {
     if (!candidates.empty() && candidates.front().score > min_q) best = candidates.front();
   } else {
-    budget_exhausted_ = false;
     best = BranchAndBound(top, &candidates, min_q, sp, &evaluated);
   }
   result->evaluated = evaluated;
   result->budget_exhausted = budget_exhausted_;
-  if (budget_exhausted_) {
-    budget_exhausted_ = false;
-    return false;
-  }
+  if (budget_exhausted_) return false;
   return Finish(initial, sp, best, min_q, points.size(), result);
 }
 

@@ -23,6 +23,7 @@ TEST(BackendConfigTest, UnknownSectionsKeysAndWrongTypesAreNamed) {
   ExpectInvalidNaming(R"({"loop_closure": {"min_scroe": 0.5}})", "min_scroe");
   ExpectInvalidNaming(R"({"loop_closure": {"min_score": "high"}})", "min_score");
   ExpectInvalidNaming(R"({"loop_closure": {"max_candidates": 2.5}})", "max_candidates");
+  ExpectInvalidNaming(R"({"loop_closure": {"max_candidates": 10000000000}})", "max_candidates");
   ExpectInvalidNaming(R"({"map_builder": {"optimize": 1}})", "optimize");
   ExpectInvalidNaming(R"({"map_builder": []})", "map_builder");
   ExpectInvalidNaming(R"({"loop_closure": )", "invalid JSON");
