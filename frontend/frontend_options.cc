@@ -52,6 +52,14 @@ const std::vector<Field>& Fields() {
       {"sequential_sigma_rotation_rad", &O::sequential_sigma_rotation_rad},
       {"sequential_sigma_rotation_per_m", &O::sequential_sigma_rotation_per_m},
       {"match_covariance_inflation", &O::match_covariance_inflation},
+      {"odometry_sigma_translation_m", &O::odometry_sigma_translation_m},
+      {"odometry_sigma_translation_per_m", &O::odometry_sigma_translation_per_m},
+      {"odometry_sigma_translation_per_rad", &O::odometry_sigma_translation_per_rad},
+      {"odometry_sigma_rotation_rad", &O::odometry_sigma_rotation_rad},
+      {"odometry_sigma_rotation_per_rad", &O::odometry_sigma_rotation_per_rad},
+      {"odometry_sigma_rotation_per_m", &O::odometry_sigma_rotation_per_m},
+      {"match_gate_chi2", &O::match_gate_chi2},
+      {"match_override_margin", &O::match_override_margin},
   };
   return fields;
 }
@@ -77,6 +85,8 @@ absl::Status FrontendOptions::Validate() const {
   if (!(sequential_sigma_translation_m > 0)) return Bad("sequential_sigma_translation_m", "must be > 0");
   if (!(sequential_sigma_rotation_rad > 0)) return Bad("sequential_sigma_rotation_rad", "must be > 0");
   if (!(match_covariance_inflation > 0)) return Bad("match_covariance_inflation", "must be > 0");
+  if (!(odometry_sigma_translation_m > 0)) return Bad("odometry_sigma_translation_m", "must be > 0");
+  if (!(odometry_sigma_rotation_rad > 0)) return Bad("odometry_sigma_rotation_rad", "must be > 0");
   return absl::OkStatus();
 }
 

@@ -70,6 +70,24 @@ struct FrontendOptions {
   double sequential_sigma_rotation_per_m = 0.002;
   // Match covariance model (see core/matching/ceres_scan_matcher.h).
   double match_covariance_inflation = 10.0;
+  // --- Every match checked against the odometry increment (the laser pose delta since the
+  // previous scan). Odometry uncertainty of an increment of d metres and a radians:
+  //   σ_t = odometry_sigma_translation_m + _per_m · d + _per_rad · |a|
+  //   σ_θ = odometry_sigma_rotation_rad + _per_rad · |a| + _per_m · d
+  // A match whose offset from the prediction has a squared Mahalanobis distance (under the sum
+  // of both covariances) above match_gate_chi2 disagrees with the odometry. Then a second
+  // search starts from the constant-velocity prediction of the matched poses (the odometry can
+  // be the one that is wrong), and the better of the two is kept only when its score beats the
+  // score of the odometry pose by match_override_margin (mean probability); otherwise the
+  // odometry pose is kept with the odometry covariance. match_gate_chi2 = 0 turns it off.
+  double odometry_sigma_translation_m = 0.02;
+  double odometry_sigma_translation_per_m = 0.1;
+  double odometry_sigma_translation_per_rad = 0.05;
+  double odometry_sigma_rotation_rad = 0.0175;  // 1°
+  double odometry_sigma_rotation_per_rad = 0.1;
+  double odometry_sigma_rotation_per_m = 0.05;
+  double match_gate_chi2 = 16.27;  // 3 degrees of freedom, 99.9 %
+  double match_override_margin = 0.02;
 
   // InvalidArgument naming the first bad field.
   absl::Status Validate() const;

@@ -4,6 +4,8 @@
 #include <chrono>
 #include <cmath>
 
+#include "Eigen/Cholesky"
+#include "Eigen/Eigenvalues"
 #include "absl/strings/str_cat.h"
 #include "core/matching/ceres_scan_matcher.h"
 #include "core/matching/correlative_scan_matcher.h"
@@ -94,6 +96,8 @@ absl::Status LocalSlam::AddScan(const core::LaserScan& scan) {
   im.returns.clear();
   im.free_rays.clear();
   const double sensor_max = scan.max_range_m > 0 ? scan.max_range_m : 1e9;
+  const core::Pose2 odometry_delta =
+      have_last_ ? last_laser_odom_.between(scan.laser_pose) : core::Pose2();
   for (size_t i = 0; i < scan.ranges_m.size(); ++i) {
     const double r = scan.ranges_m[i];
     if (!std::isfinite(r) || r < options_.min_range_m) continue;
@@ -115,8 +119,7 @@ absl::Status LocalSlam::AddScan(const core::LaserScan& scan) {
                                        options_.adaptive_max_range_m},
       &im.match_points);
 
-  const core::Pose2 predicted =
-      have_last_ ? last_local_pose_ * last_laser_odom_.between(scan.laser_pose) : scan.laser_pose;
+  const core::Pose2 predicted = have_last_ ? last_local_pose_ * odometry_delta : scan.laser_pose;
   if (active_.empty()) {
     auto submap = std::make_unique<ActiveSubmap>(options_.resolution_m, options_.correlative_depth);
     submap->index = next_submap_index_++;
@@ -126,7 +129,7 @@ absl::Status LocalSlam::AddScan(const core::LaserScan& scan) {
   core::Pose2 pose = predicted;
   Eigen::Matrix3d covariance = im.last_covariance;
   if (active_.front()->insertions > 0 && !im.match_points.empty()) {
-    pose = MatchScan(predicted, &covariance);
+    pose = MatchScan(predicted, odometry_delta, scan.time_s - last_time_s_, &covariance);
     im.last_covariance = covariance;
   }
   // Travel since the previous scan counts for every active submap.
@@ -137,7 +140,13 @@ absl::Status LocalSlam::AddScan(const core::LaserScan& scan) {
   ActiveSubmap& owner = *active_.front();
   owner.scan_poses.push_back({scan.time_s, owner.local_pose.inverse() * pose});
   local_trajectory_.push_back({scan.time_s, pose});
+  if (have_last_) {
+    velocity_ = last_local_pose_.between(pose);
+    velocity_dt_s_ = scan.time_s - last_time_s_;
+    have_velocity_ = true;
+  }
   have_last_ = true;
+  last_time_s_ = scan.time_s;
   last_local_pose_ = pose;
   last_laser_odom_ = scan.laser_pose;
 
@@ -157,10 +166,29 @@ absl::Status LocalSlam::AddScan(const core::LaserScan& scan) {
   return absl::OkStatus();
 }
 
-core::Pose2 LocalSlam::MatchScan(const core::Pose2& predicted_local, Eigen::Matrix3d* covariance) {
+Eigen::Matrix3d LocalSlam::OdometryCovariance(const core::Pose2& delta) const {
+  const double d = delta.translation().norm(), a = std::abs(delta.theta());
+  const FrontendOptions& o = options_;
+  const double st = o.odometry_sigma_translation_m + o.odometry_sigma_translation_per_m * d +
+                    o.odometry_sigma_translation_per_rad * a;
+  const double sr = o.odometry_sigma_rotation_rad + o.odometry_sigma_rotation_per_rad * a +
+                    o.odometry_sigma_rotation_per_m * d;
+  // Isotropic in translation, so the same in the previous pose's frame and the local frame.
+  return Eigen::Vector3d(st * st, st * st, sr * sr).asDiagonal();
+}
+
+namespace {
+
+// (x, y, θ) of b relative to a in the common frame (not a's frame), angle wrapped.
+Eigen::Vector3d Offset(const core::Pose2& a, const core::Pose2& b) {
+  return Eigen::Vector3d(b.x() - a.x(), b.y() - a.y(), core::NormalizeAngle(b.theta() - a.theta()));
+}
+
+}  // namespace
+
+core::ScanMatchResult LocalSlam::SearchAndRefine(const core::Pose2& initial) {
   Impl& im = *impl_;
   ActiveSubmap& front = *active_.front();
-  const core::Pose2 initial = front.local_pose.inverse() * predicted_local;
   core::Pose2 candidate = initial;
   if (options_.use_correlative_search) {
     if (!front.matcher.built() ||
@@ -197,7 +225,73 @@ core::Pose2 LocalSlam::MatchScan(const core::Pose2& predicted_local, Eigen::Matr
   refiner.Match(front.grid, im.match_points, candidate, prior_translation, candidate.theta(),
                 &result);
   stats_.seconds_refine += Since(tf);
-  *covariance = result.covariance;  // submap frame = local frame orientation
+  return result;
+}
+
+core::Pose2 LocalSlam::ConstantVelocityPrediction(double dt_s) const {
+  const double k = std::clamp(dt_s / velocity_dt_s_, 0.0, 2.0);
+  const core::Pose2 step(velocity_.x() * k, velocity_.y() * k, velocity_.theta() * k);
+  return active_.front()->local_pose.inverse() * (last_local_pose_ * step);
+}
+
+core::Pose2 LocalSlam::MatchScan(const core::Pose2& predicted_local,
+                                 const core::Pose2& odometry_delta, double dt_s,
+                                 Eigen::Matrix3d* covariance) {
+  Impl& im = *impl_;
+  ActiveSubmap& front = *active_.front();
+  // Poses in the submap frame, which has the local frame's orientation: offsets and
+  // covariances compare as they are.
+  const core::Pose2 initial = front.local_pose.inverse() * predicted_local;
+  core::ScanMatchResult result = SearchAndRefine(initial);
+  if (options_.match_gate_chi2 <= 0 || startup_) {
+    *covariance = result.covariance;
+    return front.local_pose * result.pose;
+  }
+  const Eigen::Matrix3d odometry_cov = OdometryCovariance(odometry_delta);
+  const Eigen::Vector3d offset = Offset(initial, result.pose);
+  if (offset.dot((odometry_cov + result.covariance).ldlt().solve(offset)) <=
+      options_.match_gate_chi2) {
+    if (odometry_suspect_ && have_velocity_ && velocity_dt_s_ > 0) {
+      // The previous match overrode the odometry: until the two agree again, the scans'
+      // own constant-velocity hypothesis competes on score.
+      core::ScanMatchResult other = SearchAndRefine(ConstantVelocityPrediction(dt_s));
+      const Eigen::Vector3d d = Offset(initial, other.pose);
+      if (other.score > result.score &&
+          d.dot((odometry_cov + other.covariance).ldlt().solve(d)) > options_.match_gate_chi2) {
+        ++stats_.matches_inconsistent;
+        ++stats_.matches_overriding_odometry;
+        *covariance = other.covariance;
+        return front.local_pose * other.pose;
+      }
+    }
+    odometry_suspect_ = false;
+    *covariance = result.covariance;
+    return front.local_pose * result.pose;
+  }
+  // The match disagrees with the odometry beyond both uncertainties: either the match is wrong
+  // (aliasing, clutter) or the odometry is (fr079 reports forward motion while the robot
+  // reverses). A second hypothesis comes from the scans alone: the last matched motion, at
+  // constant velocity. The winner must beat the odometry pose's own score by a margin;
+  // otherwise the odometry is kept.
+  ++stats_.matches_inconsistent;
+  const auto tf = Clock::now();
+  const core::CeresScanMatcher& refiner = im.refiner;
+  double odometry_score = 0;
+  refiner.Evaluate(front.grid, im.match_points, initial, &odometry_score, nullptr);
+  stats_.seconds_refine += Since(tf);
+  if (have_velocity_ && velocity_dt_s_ > 0) {
+    core::ScanMatchResult other = SearchAndRefine(ConstantVelocityPrediction(dt_s));
+    if (other.score > result.score) result = other;
+  }
+  if (result.score < odometry_score + options_.match_override_margin) {
+    ++stats_.matches_replaced_by_odometry;
+    odometry_suspect_ = false;
+    *covariance = odometry_cov;
+    return predicted_local;
+  }
+  ++stats_.matches_overriding_odometry;
+  odometry_suspect_ = true;
+  *covariance = result.covariance;
   return front.local_pose * result.pose;
 }
 

@@ -22,6 +22,7 @@
 
 #include "absl/status/status.h"
 #include "core/laser_scan.h"
+#include "core/matching/ceres_scan_matcher.h"
 #include "core/pose2.h"
 #include "core/submap.h"
 #include "frontend/frontend_options.h"
@@ -35,6 +36,12 @@ struct LocalSlamStats {
   int64_t correlative_searches = 0;
   int64_t correlative_failures = 0;  // no candidate above the min score: refined from prediction
   int64_t grid_rebuilds = 0;
+  // The odometry check (FrontendOptions::match_gate_chi2): matches that disagreed with the
+  // odometry increment; of those, the ones replaced by the odometry pose and the ones kept
+  // because the scans clearly preferred them (the odometry was wrong).
+  int64_t matches_inconsistent = 0;
+  int64_t matches_replaced_by_odometry = 0;
+  int64_t matches_overriding_odometry = 0;
   double seconds_correlative = 0;
   double seconds_refine = 0;
   double seconds_insert = 0;
@@ -70,7 +77,15 @@ class LocalSlam {
  private:
   struct ActiveSubmap;
   LocalSlam(const FrontendOptions& options, int32_t robot, SubmapCallback on_submap);
-  core::Pose2 MatchScan(const core::Pose2& predicted_local, Eigen::Matrix3d* covariance);
+  // `odometry_delta`: the laser-pose increment since the previous scan (for its uncertainty),
+  // `dt_s` the time since it.
+  core::Pose2 MatchScan(const core::Pose2& predicted_local, const core::Pose2& odometry_delta,
+                        double dt_s, Eigen::Matrix3d* covariance);
+  // Correlative search around `initial` (submap frame) and Ceres refinement.
+  core::ScanMatchResult SearchAndRefine(const core::Pose2& initial);
+  // The last matched motion continued for dt_s, in the front submap's frame.
+  core::Pose2 ConstantVelocityPrediction(double dt_s) const;
+  Eigen::Matrix3d OdometryCovariance(const core::Pose2& delta) const;
   void InsertScan(const core::LaserScan& scan, const core::Pose2& local_pose);
   void FinishFront();
 
@@ -86,6 +101,11 @@ class LocalSlam {
   bool finished_ = false;
   core::Pose2 last_local_pose_;
   core::Pose2 last_laser_odom_;
+  double last_time_s_ = 0;
+  core::Pose2 velocity_;  // last matched increment (local frame, relative) over velocity_dt_s_
+  double velocity_dt_s_ = 0;
+  bool have_velocity_ = false;
+  bool odometry_suspect_ = false;  // the last match overrode the odometry
   core::Pose2 last_inserted_pose_;
   double last_inserted_time_s_ = 0;
   bool have_inserted_ = false;

@@ -48,8 +48,11 @@ struct SimulatedLog {
 };
 
 // Odometry = truth deltas with seeded noise; `slip_at` adds one large error there.
+// `unsigned_odometry_from`: from that scan on the odometry reports reverse motion as forward
+// motion (as fr079's does).
 SimulatedLog Simulate(const std::vector<core::Pose2>& base_truth, uint64_t seed,
-                      const core::Pose2& base_from_laser = core::Pose2(), int slip_at = -1) {
+                      const core::Pose2& base_from_laser = core::Pose2(), int slip_at = -1,
+                      int unsigned_odometry_from = -1) {
   const sim::World world = sim::MakeLoopWorld();
   sim::LaserModelOptions lo;
   lo.max_range_m = 20.0;
@@ -66,6 +69,9 @@ SimulatedLog Simulate(const std::vector<core::Pose2>& base_truth, uint64_t seed,
       core::Pose2 noisy(d.x() * 1.03 + 0.01 * dist * n01(rng), d.y() + 0.01 * dist * n01(rng),
                         d.theta() * 1.02 + 0.004 * n01(rng) + 0.002);
       if (int(i) == slip_at) noisy = noisy * core::Pose2(0.15, -0.1, 12 * kDeg);
+      if (unsigned_odometry_from >= 0 && int(i) >= unsigned_odometry_from) {
+        noisy = core::Pose2(std::abs(noisy.x()), noisy.y(), noisy.theta());
+      }
       odom = odom * noisy;
     }
     const core::Pose2 laser_truth = base_truth[i] * base_from_laser;
@@ -225,6 +231,36 @@ TEST(LocalSlamTest, TracksNoisyOdometryWithSlipsAccurately) {
   EXPECT_LT(err.translation().norm(), 0.5);
   const core::Pose2 odom_err = log.truth.back().between(log.scans.back().laser_pose);
   EXPECT_GT(odom_err.translation().norm(), 1.0);
+}
+
+// Along the loop world's bottom corridor toward its end wall (in view, so the scans fix the
+// position along the corridor) 5 m forward, then 2.5 m in reverse while the odometry says
+// forward: the matches disagree with the odometry, the scans' constant-velocity
+// hypothesis wins on score, and the trajectory follows the truth. Without the check (gate 0)
+// the prediction runs the wrong way and the window cannot follow.
+TEST(LocalSlamTest, FollowsTheScansWhenTheOdometryReportsReverseAsForward) {
+  std::vector<core::Pose2> path(10, core::Pose2(2.5, -5.5, 0.0));
+  for (int k = 1; k <= 50; ++k) path.emplace_back(2.5 + 0.1 * k, -5.5, 0.0);
+  const int reverse_from = int(path.size());
+  for (int k = 1; k <= 25; ++k) path.emplace_back(7.5 - 0.1 * k, -5.5, 0.0);
+  const SimulatedLog log = Simulate(path, 11, core::Pose2(), -1, reverse_from);
+  const core::Pose2 odom_err = log.truth.back().between(log.scans.back().laser_pose);
+  ASSERT_GT(odom_err.translation().norm(), 4.0);  // the odometry is 5 m off at the end
+
+  const SlamRun run = RunLocalSlam(log, FrontendOptions{});
+  const auto& local = run.slam->local_trajectory();
+  ASSERT_EQ(local.size(), log.truth.size());
+  double max_rot = 0;
+  EXPECT_LT(MaxRelativeError(local, log.truth, 1, &max_rot), 0.05);
+  EXPECT_LT(log.truth.back().between(local.back().pose).translation().norm(), 0.15);
+  EXPECT_GT(run.slam->stats().matches_overriding_odometry, 20);
+  EXPECT_EQ(run.slam->stats().matches_replaced_by_odometry, 0);
+
+  FrontendOptions unchecked;
+  unchecked.match_gate_chi2 = 0;
+  const SlamRun blind = RunLocalSlam(log, unchecked);
+  EXPECT_GT(log.truth.back().between(blind.slam->local_trajectory().back().pose).translation().norm(),
+            0.5);
 }
 
 TEST(LocalSlamTest, UsesTheLaserMountOffsetFromTheScan) {
