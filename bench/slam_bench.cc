@@ -172,18 +172,7 @@ int main(int argc, char** argv) {
     j["realtime_factor"] = total_s > 0 ? duration / total_s : 0;
     j["peak_rss_mb"] = PeakRssMb();
     const auto& fs = result->frontend_stats;
-    j["frontend"] = {{"inserted", fs.inserted},
-                     {"correlative_searches", fs.correlative_searches},
-                     {"correlative_failures", fs.correlative_failures},
-                     {"grid_rebuilds", fs.grid_rebuilds},
-                     {"matches_inconsistent", fs.matches_inconsistent},
-                     {"matches_replaced_by_odometry", fs.matches_replaced_by_odometry},
-                     {"matches_overriding_odometry", fs.matches_overriding_odometry},
-                     {"seconds_correlative", fs.seconds_correlative},
-                     {"seconds_refine", fs.seconds_refine},
-                     {"seconds_insert", fs.seconds_insert},
-                     {"seconds_rebuild", fs.seconds_rebuild},
-                     {"seconds_total", fs.seconds_total}};
+    j["frontend"] = adit::frontend::LocalSlamStatsToJson(fs);
     j["proposals"] = result->proposals;
     const auto& ls = result->loop_closure_stats;
     j["backend"] = {{"seconds_optimize", result->seconds_optimize},

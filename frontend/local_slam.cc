@@ -7,6 +7,7 @@
 #include "Eigen/Cholesky"
 #include "Eigen/Eigenvalues"
 #include "absl/strings/str_cat.h"
+#include "nlohmann/json.hpp"
 #include "core/matching/ceres_scan_matcher.h"
 #include "core/matching/correlative_scan_matcher.h"
 #include "core/matching/point_cloud_filter.h"
@@ -23,6 +24,24 @@ double Since(Clock::time_point t0) {
 }
 
 }  // namespace
+
+nlohmann::json LocalSlamStatsToJson(const LocalSlamStats& s) {
+  return {{"scans", s.scans},
+          {"inserted", s.inserted},
+          {"submaps_finished", s.submaps_finished},
+          {"correlative_searches", s.correlative_searches},
+          {"correlative_failures", s.correlative_failures},
+          {"grid_rebuilds", s.grid_rebuilds},
+          {"matches_inconsistent", s.matches_inconsistent},
+          {"matches_overriding_odometry", s.matches_overriding_odometry},
+          {"matches_confined_to_odometry", s.matches_confined_to_odometry},
+          {"matches_replaced_by_odometry", s.matches_replaced_by_odometry},
+          {"seconds_correlative", s.seconds_correlative},
+          {"seconds_refine", s.seconds_refine},
+          {"seconds_insert", s.seconds_insert},
+          {"seconds_rebuild", s.seconds_rebuild},
+          {"seconds_total", s.seconds_total}};
+}
 
 struct LocalSlam::ActiveSubmap {
   int64_t index = 0;
@@ -186,7 +205,8 @@ Eigen::Vector3d Offset(const core::Pose2& a, const core::Pose2& b) {
 
 }  // namespace
 
-core::ScanMatchResult LocalSlam::SearchAndRefine(const core::Pose2& initial) {
+core::ScanMatchResult LocalSlam::SearchAndRefine(const core::Pose2& initial, double linear_window_m,
+                                                 double angular_window_rad) {
   Impl& im = *impl_;
   ActiveSubmap& front = *active_.front();
   core::Pose2 candidate = initial;
@@ -201,8 +221,8 @@ core::ScanMatchResult LocalSlam::SearchAndRefine(const core::Pose2& initial) {
     }
     const auto tc = Clock::now();
     core::CorrelativeSearchWindow window;
-    window.linear_window_m = options_.correlative_linear_window_m;
-    window.angular_window_rad = options_.correlative_angular_window_rad;
+    window.linear_window_m = std::min(linear_window_m, options_.correlative_linear_window_m);
+    window.angular_window_rad = std::min(angular_window_rad, options_.correlative_angular_window_rad);
     window.angular_step_rad = options_.correlative_angular_step_rad;
     window.translation_penalty_per_m2 = options_.correlative_translation_penalty;
     window.rotation_penalty_per_rad2 = options_.correlative_rotation_penalty;
@@ -270,29 +290,42 @@ core::Pose2 LocalSlam::MatchScan(const core::Pose2& predicted_local,
   }
   // The match disagrees with the odometry beyond both uncertainties: either the match is wrong
   // (aliasing, clutter) or the odometry is (fr079 reports forward motion while the robot
-  // reverses). A second hypothesis comes from the scans alone: the last matched motion, at
-  // constant velocity. The winner must beat the odometry pose's own score by a margin;
-  // otherwise the odometry is kept.
+  // reverses). Two more searches: one from the scans' own constant-velocity prediction (the
+  // odometry may be the one that is wrong), one confined to the odometry's 3σ window (the best
+  // pose the odometry allows). The unconstrained winner is kept only when its score beats the
+  // odometry-consistent one by match_override_margin; otherwise the consistent match is kept,
+  // or the odometry pose itself when no match inside its window passes the check.
   ++stats_.matches_inconsistent;
-  const auto tf = Clock::now();
-  const core::CeresScanMatcher& refiner = im.refiner;
-  double odometry_score = 0;
-  refiner.Evaluate(front.grid, im.match_points, initial, &odometry_score, nullptr);
-  stats_.seconds_refine += Since(tf);
   if (have_velocity_ && velocity_dt_s_ > 0) {
     core::ScanMatchResult other = SearchAndRefine(ConstantVelocityPrediction(dt_s));
     if (other.score > result.score) result = other;
   }
-  if (result.score < odometry_score + options_.match_override_margin) {
-    ++stats_.matches_replaced_by_odometry;
-    odometry_suspect_ = false;
-    *covariance = odometry_cov;
-    return predicted_local;
+  const double sigma_t = std::sqrt(odometry_cov(0, 0)), sigma_r = std::sqrt(odometry_cov(2, 2));
+  core::ScanMatchResult consistent = SearchAndRefine(initial, 3 * sigma_t, 3 * sigma_r);
+  const Eigen::Vector3d c = Offset(initial, consistent.pose);
+  const bool consistent_ok =
+      c.dot((odometry_cov + consistent.covariance).ldlt().solve(c)) <= options_.match_gate_chi2;
+  if (!consistent_ok) {
+    const auto tf = Clock::now();
+    consistent.pose = initial;
+    im.refiner.Evaluate(front.grid, im.match_points, initial, &consistent.score, nullptr);
+    consistent.covariance = odometry_cov;
+    stats_.seconds_refine += Since(tf);
   }
-  ++stats_.matches_overriding_odometry;
-  odometry_suspect_ = true;
-  *covariance = result.covariance;
-  return front.local_pose * result.pose;
+  if (result.score > consistent.score + options_.match_override_margin) {
+    ++stats_.matches_overriding_odometry;
+    odometry_suspect_ = true;
+    *covariance = result.covariance;
+    return front.local_pose * result.pose;
+  }
+  odometry_suspect_ = false;
+  if (consistent_ok) {
+    ++stats_.matches_confined_to_odometry;
+  } else {
+    ++stats_.matches_replaced_by_odometry;
+  }
+  *covariance = consistent.covariance;
+  return front.local_pose * consistent.pose;
 }
 
 void LocalSlam::InsertScan(const core::LaserScan& scan, const core::Pose2& local_pose) {

@@ -21,6 +21,7 @@
 #include <vector>
 
 #include "absl/status/status.h"
+#include "nlohmann/json_fwd.hpp"
 #include "core/laser_scan.h"
 #include "core/matching/ceres_scan_matcher.h"
 #include "core/pose2.h"
@@ -37,17 +38,23 @@ struct LocalSlamStats {
   int64_t correlative_failures = 0;  // no candidate above the min score: refined from prediction
   int64_t grid_rebuilds = 0;
   // The odometry check (FrontendOptions::match_gate_chi2): matches that disagreed with the
-  // odometry increment; of those, the ones replaced by the odometry pose and the ones kept
-  // because the scans clearly preferred them (the odometry was wrong).
+  // odometry increment; of those, the ones kept because the scans clearly preferred them (the
+  // odometry was wrong), the ones replaced by the best match inside the odometry's window, and
+  // the ones replaced by the odometry pose itself.
   int64_t matches_inconsistent = 0;
-  int64_t matches_replaced_by_odometry = 0;
   int64_t matches_overriding_odometry = 0;
+  int64_t matches_confined_to_odometry = 0;
+  int64_t matches_replaced_by_odometry = 0;
   double seconds_correlative = 0;
   double seconds_refine = 0;
   double seconds_insert = 0;
   double seconds_rebuild = 0;
   double seconds_total = 0;
 };
+
+// The counters and timings as one JSON object (keys = the field names), for report.json and
+// the benchmarks.
+nlohmann::json LocalSlamStatsToJson(const LocalSlamStats& stats);
 
 class LocalSlam {
  public:
@@ -81,8 +88,11 @@ class LocalSlam {
   // `dt_s` the time since it.
   core::Pose2 MatchScan(const core::Pose2& predicted_local, const core::Pose2& odometry_delta,
                         double dt_s, Eigen::Matrix3d* covariance);
-  // Correlative search around `initial` (submap frame) and Ceres refinement.
-  core::ScanMatchResult SearchAndRefine(const core::Pose2& initial);
+  // Correlative search around `initial` (submap frame; the window is the configured one, or
+  // smaller when given) and Ceres refinement.
+  core::ScanMatchResult SearchAndRefine(const core::Pose2& initial,
+                                        double linear_window_m = 1e9,
+                                        double angular_window_rad = 1e9);
   // The last matched motion continued for dt_s, in the front submap's frame.
   core::Pose2 ConstantVelocityPrediction(double dt_s) const;
   Eigen::Matrix3d OdometryCovariance(const core::Pose2& delta) const;

@@ -156,6 +156,7 @@ absl::StatusOr<nlohmann::json> RunLog(const RunOptions& options) {
   (*slam)->Finish();
   if (!send_status.ok()) return send_status;
   const double frontend_s = SecondsSince(t_frontend);
+  const frontend::LocalSlamStats frontend_stats = (*slam)->stats();
   if (absl::Status s = (*uploader)->Flush(options.patience_s); !s.ok()) return s;
   const client::UploaderStats upload_stats = (*uploader)->stats();
 
@@ -217,6 +218,8 @@ absl::StatusOr<nlohmann::json> RunLog(const RunOptions& options) {
   report["beams"] = int64_t(log->scans.front().ranges_m.size());
   report["data_seconds"] = data_seconds;
   report["seconds_frontend"] = frontend_s;
+  // How many matches were checked against the odometry and what became of them.
+  report["frontend"] = frontend::LocalSlamStatsToJson(frontend_stats);
   report["seconds_total"] = seconds_total;
   report["realtime_factor"] = seconds_total > 0 ? data_seconds / seconds_total : 0;
   report["peak_rss_mb"] = PeakRssMb();
