@@ -1,6 +1,7 @@
 #include "core/relations.h"
 
 #include <algorithm>
+#include <array>
 #include <charconv>
 #include <cmath>
 #include <numbers>
@@ -57,7 +58,36 @@ struct Accumulator {
   }
 };
 
+// The errors of a set of relations (the whole set, or one time-gap bin).
+struct ErrorAccumulator {
+  Accumulator trans, trans2, rot, rot2;
+  void Add(double trans_m, double rot_deg) {
+    trans.Add(trans_m);
+    trans2.Add(trans_m * trans_m);
+    rot.Add(rot_deg);
+    rot2.Add(rot_deg * rot_deg);
+  }
+  // The statistics of the absolute errors, into RelationsResult or RelationsGapStats.
+  template <typename Stats>
+  void FillAbsolute(Stats* out) const {
+    out->pairs = trans.n();
+    out->trans_mean_m = trans.Mean();
+    out->trans_std_m = trans.Std();
+    out->rot_mean_deg = rot.Mean();
+    out->rot_std_deg = rot.Std();
+    out->trans_max_m = trans.max;
+    out->rot_max_deg = rot.max;
+  }
+};
+
 }  // namespace
+
+int RelationGapBin(const Relation& relation) {
+  const double gap_s = std::round(std::abs(relation.t2_s - relation.t1_s) * 1e6) / 1e6;
+  int bin = 0;
+  while (bin < int(kRelationGapEdgesS.size()) && gap_s >= kRelationGapEdgesS[bin]) ++bin;
+  return bin;
+}
 
 absl::StatusOr<std::vector<Relation>> ReadRelations(const std::string& path) {
   auto reader = LineReader::Open(path);
@@ -109,7 +139,8 @@ RelationsResult EvaluateRelations(const std::vector<TimedPose2>& trajectory,
     return best;
   };
 
-  Accumulator trans, trans2, rot, rot2;
+  ErrorAccumulator all;
+  std::array<ErrorAccumulator, kRelationGapBins> by_gap;
   RelationsResult result;
   constexpr double kRadToDeg = 180.0 / std::numbers::pi;
   for (const Relation& r : relations) {
@@ -123,22 +154,15 @@ RelationsResult EvaluateRelations(const std::vector<TimedPose2>& trajectory,
     const Pose2 error = r.delta.inverse() * delta;
     const double t = error.translation().norm();
     const double a = std::abs(NormalizeAngle(error.theta())) * kRadToDeg;
-    trans.Add(t);
-    trans2.Add(t * t);
-    rot.Add(a);
-    rot2.Add(a * a);
+    all.Add(t, a);
+    by_gap[RelationGapBin(r)].Add(t, a);
   }
-  result.pairs = trans.n();
-  result.trans_mean_m = trans.Mean();
-  result.trans_std_m = trans.Std();
-  result.trans2_mean_m2 = trans2.Mean();
-  result.trans2_std_m2 = trans2.Std();
-  result.rot_mean_deg = rot.Mean();
-  result.rot_std_deg = rot.Std();
-  result.rot2_mean_deg2 = rot2.Mean();
-  result.rot2_std_deg2 = rot2.Std();
-  result.trans_max_m = trans.max;
-  result.rot_max_deg = rot.max;
+  all.FillAbsolute(&result);
+  result.trans2_mean_m2 = all.trans2.Mean();
+  result.trans2_std_m2 = all.trans2.Std();
+  result.rot2_mean_deg2 = all.rot2.Mean();
+  result.rot2_std_deg2 = all.rot2.Std();
+  for (int i = 0; i < kRelationGapBins; ++i) by_gap[i].FillAbsolute(&result.by_gap[i]);
   return result;
 }
 

@@ -7,10 +7,18 @@
 // and of the squared errors, over the relations whose two timestamps are both in the trajectory.
 // Timestamps are matched to the nearest trajectory time within a tolerance (1e-3 s by default:
 // the relations print 6 decimals); a relation with an unmatched timestamp counts as missing.
+// Per-time-gap diagnosis: the evaluated relations are also split by their time gap |t2 − t1|
+// (the file's timestamps, rounded to 1 µs) into the bins [0, 2 s), [2, 10 s), [10, 60 s) and
+// [60 s, ∞) (kRelationGapEdgesS, kRelationGapBinNames), each with the same statistics of the
+// absolute errors (mean, population std, max): a short-gap bin shows local (front-end) drift,
+// a long-gap bin global consistency (loop closures).
 // Thread-safety: pure functions.
 #pragma once
 
+#include <array>
+#include <cstdint>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "absl/status/statusor.h"
@@ -31,6 +39,26 @@ struct RelationsOptions {
   double time_tolerance_s = 1e-3;
 };
 
+// Time-gap bins: bin i holds the relations with kRelationGapEdgesS[i-1] <= gap <
+// kRelationGapEdgesS[i] (the first from 0, the last to ∞); a gap exactly on an edge goes to the
+// upper bin (2.0 s is in "lt_10s").
+inline constexpr std::array<double, 3> kRelationGapEdgesS = {2.0, 10.0, 60.0};
+inline constexpr int kRelationGapBins = int(kRelationGapEdgesS.size()) + 1;
+inline constexpr std::array<std::string_view, kRelationGapBins> kRelationGapBinNames = {
+    "lt_2s", "lt_10s", "lt_60s", "ge_60s"};
+
+// The bin index (0 .. kRelationGapBins-1) of a relation's gap |t2 − t1|, rounded to 1 µs so that
+// a gap printed as e.g. 2.000000 s lands on the edge despite the subtraction of large timestamps.
+int RelationGapBin(const Relation& relation);
+
+// Statistics of the absolute errors of one time-gap bin (definitions as in RelationsResult).
+struct RelationsGapStats {
+  int64_t pairs = 0;
+  double trans_mean_m = 0, trans_std_m = 0;
+  double rot_mean_deg = 0, rot_std_deg = 0;
+  double trans_max_m = 0, rot_max_deg = 0;
+};
+
 struct RelationsResult {
   int64_t pairs = 0;     // relations evaluated
   int64_t missing = 0;   // relations with a timestamp not found in the trajectory
@@ -39,6 +67,9 @@ struct RelationsResult {
   double rot_mean_deg = 0, rot_std_deg = 0;          // |rotational error|
   double rot2_mean_deg2 = 0, rot2_std_deg2 = 0;      // squared rotational error
   double trans_max_m = 0, rot_max_deg = 0;
+  // The evaluated relations split by time gap, indexed like kRelationGapBinNames (the bins' pairs
+  // sum to `pairs`; a bin without pairs has all statistics 0).
+  std::array<RelationsGapStats, kRelationGapBins> by_gap{};
 };
 
 // Evaluates `trajectory` (any order; times need not be monotonic) against `relations`.

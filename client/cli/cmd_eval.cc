@@ -1,11 +1,15 @@
-// `adit eval relations --trajectory FILE --relations FILE`: the Kümmerle et al. 2009 relations
-// metric (core/relations.h) of a per-scan trajectory (`timestamp x y theta`, or TUM) against a
-// benchmark's .relations file. Prints one JSON object.
+// `adit eval relations --trajectory FILE --relations FILE [--baseline FILE]`: the Kümmerle et al.
+// 2009 relations metric (core/relations.h) of a per-scan trajectory (`timestamp x y theta`, or
+// TUM) against a benchmark's .relations file, overall and per time-gap bin (`by_gap`). With
+// `--baseline` (e.g. the raw odometry of `adit log odometry`) that trajectory is evaluated the
+// same way (`baseline`) and `worse_than_baseline_bins` lists the gap bins where the trajectory's
+// mean translational or rotational error exceeds the baseline's. Prints one JSON object.
 #include <string>
 
 #include "absl/strings/str_cat.h"
 #include "client/cli/cli.h"
 #include "core/relations.h"
+#include "core/relations_json.h"
 #include "core/trajectory_io.h"
 
 namespace adit::cli {
@@ -14,41 +18,57 @@ namespace {
 struct EvalRelationsFlags {
   std::string trajectory;
   std::string relations;
+  std::string baseline;
   double tolerance_s = 1e-3;
 };
 
-absl::Status RunEvalRelations(const EvalRelationsFlags& flags) {
-  absl::StatusOr<std::vector<core::TimedPose2>> trajectory = core::ReadTrajectory(flags.trajectory);
+struct Evaluated {
+  core::RelationsResult result;
+  nlohmann::json json;
+};
+
+// Reads and evaluates one trajectory; the JSON holds every metric key of the output.
+absl::StatusOr<Evaluated> EvaluateTrajectoryFile(const std::string& path,
+                                                 const std::string& relations_path,
+                                                 const std::vector<core::Relation>& relations,
+                                                 double tolerance_s) {
+  absl::StatusOr<std::vector<core::TimedPose2>> trajectory = core::ReadTrajectory(path);
   if (!trajectory.ok()) return trajectory.status();
-  absl::StatusOr<std::vector<core::Relation>> relations = core::ReadRelations(flags.relations);
-  if (!relations.ok()) return relations.status();
-  if (trajectory->empty()) {
-    return absl::InvalidArgumentError(absl::StrCat(flags.trajectory, ": no poses"));
-  }
-  if (!(flags.tolerance_s >= 0)) return absl::InvalidArgumentError("--tolerance must be >= 0");
-  const core::RelationsResult r =
-      core::EvaluateRelations(*trajectory, *relations, {.time_tolerance_s = flags.tolerance_s});
+  if (trajectory->empty()) return absl::InvalidArgumentError(absl::StrCat(path, ": no poses"));
+  Evaluated e;
+  e.result = core::EvaluateRelations(*trajectory, relations, {.time_tolerance_s = tolerance_s});
+  const core::RelationsResult& r = e.result;
   if (r.pairs == 0) {
     return absl::FailedPreconditionError(absl::StrCat(
-        "no relation matched the trajectory (", r.missing, " relations, ", trajectory->size(),
-        " poses): are the timestamps the log's ipc_timestamps?"));
+        path, ": no relation matched the trajectory (", r.missing, " relations, ",
+        trajectory->size(), " poses): are the timestamps the log's ipc_timestamps?"));
   }
-  nlohmann::json out;
-  out["trajectory"] = flags.trajectory;
-  out["relations"] = flags.relations;
+  nlohmann::json& out = e.json;
+  out["trajectory"] = path;
+  out["relations"] = relations_path;
   out["poses"] = trajectory->size();
-  out["pairs"] = r.pairs;
-  out["missing"] = r.missing;
-  out["trans_mean_m"] = r.trans_mean_m;
-  out["trans_std_m"] = r.trans_std_m;
-  out["rot_mean_deg"] = r.rot_mean_deg;
-  out["rot_std_deg"] = r.rot_std_deg;
-  out["trans2_mean_m2"] = r.trans2_mean_m2;
-  out["trans2_std_m2"] = r.trans2_std_m2;
-  out["rot2_mean_deg2"] = r.rot2_mean_deg2;
-  out["rot2_std_deg2"] = r.rot2_std_deg2;
-  out["trans_max_m"] = r.trans_max_m;
-  out["rot_max_deg"] = r.rot_max_deg;
+  out.update(core::RelationsResultToJson(r));
+  return e;
+}
+
+absl::Status RunEvalRelations(const EvalRelationsFlags& flags) {
+  if (!(flags.tolerance_s >= 0)) return absl::InvalidArgumentError("--tolerance must be >= 0");
+  absl::StatusOr<std::vector<core::Relation>> relations = core::ReadRelations(flags.relations);
+  if (!relations.ok()) return relations.status();
+  absl::StatusOr<Evaluated> main =
+      EvaluateTrajectoryFile(flags.trajectory, flags.relations, *relations, flags.tolerance_s);
+  if (!main.ok()) return main.status();
+  nlohmann::json out = std::move(main->json);
+  if (!flags.baseline.empty()) {
+    absl::StatusOr<Evaluated> baseline =
+        EvaluateTrajectoryFile(flags.baseline, flags.relations, *relations, flags.tolerance_s);
+    if (!baseline.ok()) return baseline.status();
+    // "No worse than the baseline in any time-gap bin".
+    const std::vector<std::string> worse =
+        core::WorseThanBaselineBins(main->result, baseline->result);
+    out["baseline"] = std::move(baseline->json);
+    out["worse_than_baseline_bins"] = worse;
+  }
   PrintJsonResult(out);
   return absl::OkStatus();
 }
@@ -58,7 +78,8 @@ ADIT_CLI_COMMAND([](CLI::App& root) {
   CLI::App* cmd = eval->add_subcommand(
       "relations",
       "Kümmerle et al. 2009 relations metric: mean/std of translational (m) and rotational (deg) "
-      "errors of relative poses between scan timestamps");
+      "errors of relative poses between scan timestamps, overall and per time gap (by_gap: "
+      "lt_2s, lt_10s, lt_60s, ge_60s)");
   auto flags = std::make_shared<EvalRelationsFlags>();
   cmd->add_option("--trajectory", flags->trajectory,
                   "per-scan trajectory: 'timestamp x y theta' lines (or TUM, 8 columns)")
@@ -68,6 +89,10 @@ ADIT_CLI_COMMAND([](CLI::App& root) {
   cmd->add_option("--tolerance", flags->tolerance_s,
                   "timestamp matching tolerance in seconds (nearest trajectory time)")
       ->capture_default_str();
+  cmd->add_option("--baseline", flags->baseline,
+                  "second trajectory evaluated the same way (e.g. the raw odometry of 'adit log "
+                  "odometry'): adds 'baseline' and 'worse_than_baseline_bins' (time-gap bins where "
+                  "the trajectory's mean error is above the baseline's)");
   SetRunner(cmd, [flags]() { return RunEvalRelations(*flags); });
 });
 

@@ -118,6 +118,120 @@ TEST(RelationsTest, RotationalErrorWrapsAroundPi) {
   EXPECT_NEAR(r.rot_mean_deg, (2 * std::numbers::pi - 6.2 + 0.1) / kDeg, 1e-9);
 }
 
+TEST(RelationsTest, GapBinsHaveHalfOpenEdgesAndNames) {
+  ASSERT_EQ(kRelationGapBins, 4);
+  EXPECT_EQ(kRelationGapBinNames[0], "lt_2s");
+  EXPECT_EQ(kRelationGapBinNames[1], "lt_10s");
+  EXPECT_EQ(kRelationGapBinNames[2], "lt_60s");
+  EXPECT_EQ(kRelationGapBinNames[3], "ge_60s");
+  EXPECT_EQ(kRelationGapEdgesS[0], 2.0);
+  EXPECT_EQ(kRelationGapEdgesS[1], 10.0);
+  EXPECT_EQ(kRelationGapEdgesS[2], 60.0);
+  auto bin = [](double t1, double t2) { return RelationGapBin({t1, t2, Pose2()}); };
+  EXPECT_EQ(bin(100.0, 100.0), 0);
+  EXPECT_EQ(bin(100.0, 101.999999), 0);
+  EXPECT_EQ(bin(100.0, 102.0), 1);  // an edge belongs to the upper bin
+  EXPECT_EQ(bin(100.0, 109.999999), 1);
+  EXPECT_EQ(bin(100.0, 110.0), 2);
+  EXPECT_EQ(bin(100.0, 159.999999), 2);
+  EXPECT_EQ(bin(100.0, 160.0), 3);
+  EXPECT_EQ(bin(100.0, 5000.0), 3);
+  EXPECT_EQ(bin(102.0, 100.0), 1);  // reversed pair: the gap is |t2 - t1|
+  // Real timestamps with 6 decimals: the gap is exactly 2 s / 60 s despite the subtraction.
+  EXPECT_EQ(bin(976052905.167303, 976052907.167303), 1);
+  EXPECT_EQ(bin(976052905.167303, 976052907.167302), 0);
+  EXPECT_EQ(bin(976052905.167303, 976052965.167303), 3);
+}
+
+// The trajectory is exact except that every pose after t = 130 s (index 60) is rotated by 10°
+// about the origin, on which the truth circles at radius 3: each relation spanning the jump has
+// error p2⁻¹ · J · p2, i.e. rotation 10° and translation 2 · 3 · sin(5°); the others have none.
+TEST(RelationsTest, PerGapBinStatisticsOfATrajectoryWithAJump) {
+  const std::vector<TimedPose2> truth = Truth(140);
+  std::vector<TimedPose2> jumped = truth;
+  const Pose2 jump(0.0, 0.0, 10 * kDeg);
+  for (int i = 61; i < 140; ++i) jumped[i].pose = jump * truth[i].pose;
+  const double e = 6.0 * std::sin(5 * kDeg);
+  std::vector<Relation> relations;
+  auto add = [&](int i, int j) {
+    relations.push_back({truth[i].time_s, truth[j].time_s, truth[i].pose.between(truth[j].pose)});
+  };
+  // lt_2s: gaps 0.5, 0.5 (spans), 1.5 (spans), 1.5 -> trans [0, e, e, 0].
+  add(10, 11), add(60, 61), add(59, 62), add(0, 3);
+  // lt_10s: gaps exactly 2.0, 5, 4 (spans), 9.5 -> [0, 0, e, 0].
+  add(0, 4), add(20, 30), add(58, 66), add(100, 119);
+  // lt_60s: gaps exactly 10, 15 (both after the jump), 59 (spans) -> [0, 0, e].
+  add(0, 20), add(61, 91), add(2, 120);
+  // ge_60s: gaps exactly 60 (spans), 65 (spans) -> [e, e].
+  add(0, 120), add(5, 135);
+  relations.push_back({truth[0].time_s, 500.0, Pose2()});  // missing: in no bin
+  const RelationsResult r = EvaluateRelations(jumped, relations);
+  EXPECT_EQ(r.pairs, 13);
+  EXPECT_EQ(r.missing, 1);
+  EXPECT_NEAR(r.trans_mean_m, 6 * e / 13, 1e-12);
+  EXPECT_NEAR(r.rot_mean_deg, 60.0 / 13, 1e-9);
+  int64_t sum = 0;
+  for (const RelationsGapStats& b : r.by_gap) sum += b.pairs;
+  EXPECT_EQ(sum, r.pairs);
+
+  const RelationsGapStats& lt2 = r.by_gap[0];
+  EXPECT_EQ(lt2.pairs, 4);
+  EXPECT_NEAR(lt2.trans_mean_m, e / 2, 1e-12);
+  EXPECT_NEAR(lt2.trans_std_m, e / 2, 1e-12);
+  EXPECT_NEAR(lt2.trans_max_m, e, 1e-12);
+  EXPECT_NEAR(lt2.rot_mean_deg, 5.0, 1e-9);
+  EXPECT_NEAR(lt2.rot_std_deg, 5.0, 1e-9);
+  EXPECT_NEAR(lt2.rot_max_deg, 10.0, 1e-9);
+
+  const RelationsGapStats& lt10 = r.by_gap[1];
+  EXPECT_EQ(lt10.pairs, 4);
+  EXPECT_NEAR(lt10.trans_mean_m, e / 4, 1e-12);
+  EXPECT_NEAR(lt10.trans_std_m, e * std::sqrt(3.0) / 4, 1e-12);
+  EXPECT_NEAR(lt10.trans_max_m, e, 1e-12);
+  EXPECT_NEAR(lt10.rot_mean_deg, 2.5, 1e-9);
+  EXPECT_NEAR(lt10.rot_std_deg, 10 * std::sqrt(3.0) / 4, 1e-9);
+
+  const RelationsGapStats& lt60 = r.by_gap[2];
+  EXPECT_EQ(lt60.pairs, 3);
+  EXPECT_NEAR(lt60.trans_mean_m, e / 3, 1e-12);
+  EXPECT_NEAR(lt60.trans_std_m, e * std::sqrt(2.0) / 3, 1e-12);
+  EXPECT_NEAR(lt60.rot_mean_deg, 10.0 / 3, 1e-9);
+  EXPECT_NEAR(lt60.rot_max_deg, 10.0, 1e-9);
+
+  const RelationsGapStats& ge60 = r.by_gap[3];
+  EXPECT_EQ(ge60.pairs, 2);
+  EXPECT_NEAR(ge60.trans_mean_m, e, 1e-12);
+  EXPECT_NEAR(ge60.trans_std_m, 0.0, 1e-12);
+  EXPECT_NEAR(ge60.rot_mean_deg, 10.0, 1e-9);
+  EXPECT_NEAR(ge60.rot_std_deg, 0.0, 1e-9);
+  EXPECT_NEAR(ge60.rot_max_deg, 10.0, 1e-9);
+}
+
+TEST(RelationsTest, EmptyGapBinsAreAllZero) {
+  const std::vector<TimedPose2> truth = Truth(10);
+  // Only short gaps, each with a 0.5 m error.
+  std::vector<Relation> relations;
+  for (int i = 0; i + 1 < 10; ++i) {
+    relations.push_back({truth[i].time_s, truth[i + 1].time_s,
+                         truth[i].pose.between(truth[i + 1].pose) * Pose2(0.3, 0.4, 0.0).inverse()});
+  }
+  const RelationsResult r = EvaluateRelations(truth, relations);
+  EXPECT_EQ(r.by_gap[0].pairs, 9);
+  EXPECT_NEAR(r.by_gap[0].trans_mean_m, 0.5, 1e-12);
+  EXPECT_NEAR(r.by_gap[0].trans_mean_m, r.trans_mean_m, 1e-15);
+  EXPECT_NEAR(r.by_gap[0].trans_std_m, r.trans_std_m, 1e-15);
+  for (int b = 1; b < kRelationGapBins; ++b) {
+    const RelationsGapStats& s = r.by_gap[b];
+    EXPECT_EQ(s.pairs, 0) << b;
+    EXPECT_EQ(s.trans_mean_m, 0.0) << b;
+    EXPECT_EQ(s.trans_std_m, 0.0) << b;
+    EXPECT_EQ(s.rot_mean_deg, 0.0) << b;
+    EXPECT_EQ(s.rot_std_deg, 0.0) << b;
+    EXPECT_EQ(s.trans_max_m, 0.0) << b;
+    EXPECT_EQ(s.rot_max_deg, 0.0) << b;
+  }
+}
+
 // The benchmark check of issue 2: raw odometry on the Intel lab relations must be far off.
 TEST(RelationsTest, RawOdometryOnIntelHasLargeTranslationalError) {
   const auto start = std::chrono::steady_clock::now();
