@@ -21,7 +21,9 @@
 #include "backend/map_builder.h"
 #include "backend/map_snapshot.h"
 #include "core/carmen_reader.h"
+#include "core/odometry_perturb.h"
 #include "core/relations.h"
+#include "core/relations_json.h"
 #include "core/trajectory_io.h"
 #include "frontend/frontend_options.h"
 #include "frontend/local_slam.h"
@@ -52,7 +54,7 @@ int main(int argc, char** argv) {
   std::string config, trajectory_out;
   bool no_loop_closure = false, print_config = false;
   app.add_flag("--print-config", print_config, "print the front-end options as JSON and exit");
-  app.add_option("--log", logs, "CARMEN log(s); default ../shared/data/carmen/{intel,aces}.clf.gz");
+  app.add_option("--log", logs, "CARMEN log(s); default ../shared/data/carmen/{intel,aces,fr079}.clf.gz");
   app.add_option("--relations", relations, "relations file per log (same order); none: no accuracy figures");
   app.add_option("--config", config, "front-end JSON config (default: built-in defaults)");
   std::string server_config;
@@ -60,11 +62,31 @@ int main(int argc, char** argv) {
                  "back-end JSON config: map_builder + loop_closure (default: built-in defaults)");
   app.add_flag("--no-loop-closure", no_loop_closure, "front-end + sequential chaining only");
   app.add_option("--trajectory-out", trajectory_out, "write PREFIX<dataset>.txt trajectories");
+  // Perturbed odometry (core/odometry_perturb.h, as `adit log perturb`): with --perturb every
+  // log also runs with its odometry re-integrated with these errors (scans untouched).
+  bool perturb = false;
+  adit::core::OdometryPerturbation perturbation;
+  perturbation.rot_bias_deg_per_m = 2.0;
+  perturbation.rot_noise_deg_per_m = 1.0;
+  perturbation.seed = 1;
+  app.add_flag("--perturb", perturb, "also run every log with perturbed odometry");
+  app.add_option("--rot-bias", perturbation.rot_bias_deg_per_m, "perturbation: heading bias, deg per m")
+      ->capture_default_str();
+  app.add_option("--rot-noise", perturbation.rot_noise_deg_per_m,
+                 "perturbation: heading noise std, deg per m of each increment")
+      ->capture_default_str();
+  app.add_option("--trans-scale", perturbation.trans_scale, "perturbation: translation scale")
+      ->capture_default_str();
+  app.add_option("--seed", perturbation.seed, "perturbation: noise seed")->capture_default_str();
   CLI11_PARSE(app, argc, argv);
+  if (absl::Status s = perturbation.Validate(); !s.ok()) {
+    std::cerr << "error: " << s.message() << "\n";
+    return 2;
+  }
 
   const fs::path data = fs::path(ADIT_SOURCE_DIR) / ".." / "shared" / "data" / "carmen";
   if (logs.empty()) {
-    for (const char* name : {"intel", "aces"}) {
+    for (const char* name : {"intel", "aces", "fr079"}) {
       logs.push_back((data / (std::string(name) + ".clf.gz")).string());
       relations.push_back((data / (std::string(name) + ".relations")).string());
     }
@@ -96,11 +118,20 @@ int main(int argc, char** argv) {
     return 0;
   }
   nlohmann::ordered_json summary = nlohmann::ordered_json::array();
-  for (size_t i = 0; i < logs.size(); ++i) {
+  for (size_t run = 0; run < logs.size() * (perturb ? 2 : 1); ++run) {
+    const size_t i = perturb ? run / 2 : run;
+    const bool perturbed = perturb && run % 2 == 1;
     std::string dataset = fs::path(logs[i]).filename().string();
     dataset = dataset.substr(0, dataset.find('.'));
     const auto t0 = Clock::now();
-    auto log = adit::core::ReadCarmenLog(logs[i]);
+    absl::StatusOr<adit::core::CarmenLog> log;
+    if (perturbed) {
+      auto p = adit::core::PerturbCarmenLog(logs[i], perturbation);
+      if (p.ok()) log = std::move(p->perturbed);
+      else log = p.status();
+    } else {
+      log = adit::core::ReadCarmenLog(logs[i]);
+    }
     if (!log.ok()) {
       std::cerr << "error: " << log.status().message() << "\n";
       return 1;
@@ -139,10 +170,19 @@ int main(int argc, char** argv) {
     const auto short_local = adit::core::EvaluateRelations(result->local_trajectory, short_rel);
     const auto short_eval = adit::core::EvaluateRelations(result->trajectory, short_rel);
     if (!trajectory_out.empty()) {
-      (void)adit::core::WriteTrajectoryText(trajectory_out + dataset + ".txt", result->trajectory);
+      const std::string name = trajectory_out + dataset + (perturbed ? "_perturbed" : "");
+      (void)adit::core::WriteTrajectoryText(name + ".txt", result->trajectory);
+      (void)adit::core::WriteTrajectoryText(name + "_frontend.txt", result->local_trajectory);
     }
     nlohmann::ordered_json j;
     j["dataset"] = dataset;
+    j["odometry"] = perturbed ? "perturbed" : "plain";
+    if (perturbed) {
+      j["perturbation"] = {{"rot_bias_deg_per_m", perturbation.rot_bias_deg_per_m},
+                           {"rot_noise_deg_per_m", perturbation.rot_noise_deg_per_m},
+                           {"trans_scale", perturbation.trans_scale},
+                           {"seed", perturbation.seed}};
+    }
     j["scans"] = log->scans.size();
     j["trajectory_poses"] = result->trajectory.size();
     j["submaps"] = result->submaps;
@@ -163,6 +203,19 @@ int main(int argc, char** argv) {
       j["short_rot_mean_deg"] = short_eval.rot_mean_deg;
       j["frontend_short_trans_mean_m"] = short_local.trans_mean_m;
       j["frontend_short_rot_mean_deg"] = short_local.rot_mean_deg;
+      // Per time-gap bin: the whole pipeline, the front-end alone and the raw odometry (the
+      // laser pose as logged), and the bins where the front-end alone is worse than odometry.
+      std::vector<adit::core::TimedPose2> odometry;
+      odometry.reserve(log->scans.size());
+      for (const auto& s : log->scans) odometry.push_back({s.time_s, s.laser_pose});
+      const auto odometry_eval = adit::core::EvaluateRelations(odometry, *rel);
+      j["by_gap"] = adit::core::RelationsByGapToJson(eval);
+      j["frontend_by_gap"] = adit::core::RelationsByGapToJson(local_eval);
+      j["odometry_trans_mean_m"] = odometry_eval.trans_mean_m;
+      j["odometry_rot_mean_deg"] = odometry_eval.rot_mean_deg;
+      j["odometry_by_gap"] = adit::core::RelationsByGapToJson(odometry_eval);
+      j["frontend_worse_than_odometry_bins"] =
+          adit::core::WorseThanBaselineBins(local_eval, odometry_eval);
     }
     j["seconds_read"] = read_s;
     j["seconds_frontend"] = result->seconds_frontend;
@@ -202,6 +255,16 @@ int main(int argc, char** argv) {
   }
   nlohmann::ordered_json out;
   out["results"] = summary;
-  if (logs.size() > 1) std::cout << out.dump() << std::endl;
+  if (perturb && !relations.empty()) {
+    // Perturbed / plain translational error per log (goal: within 20 %).
+    nlohmann::ordered_json ratio = nlohmann::ordered_json::object();
+    for (size_t k = 0; k + 1 < summary.size(); k += 2) {
+      const double plain = summary[k]["trans_mean_m"].get<double>();
+      ratio[summary[k]["dataset"].get<std::string>()] =
+          plain > 0 ? summary[k + 1]["trans_mean_m"].get<double>() / plain : 0.0;
+    }
+    out["perturbed_over_plain_trans"] = ratio;
+  }
+  if (summary.size() > 1) std::cout << out.dump() << std::endl;
   return 0;
 }

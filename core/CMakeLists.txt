@@ -6,6 +6,7 @@ add_library(adit_core
   laser_scan.cc
   map_io.cc
   occupancy_grid.cc
+  odometry_perturb.cc
   pose2.cc
   relations.cc
   trajectory_io.cc

@@ -2,6 +2,11 @@
 // raw-odometry per-scan trajectory (the logged laser pose of every front-laser scan, with the
 // scan's own timestamp), the baseline for `adit eval relations`. Prints one JSON object with
 // what the reader found (scans, odometry readings, warnings, max range, beams, field of view).
+// `adit log perturb LOG --out OUT`: the same log with its odometry re-integrated with a heading
+// bias, a translation scale and heading noise (core/odometry_perturb.h for the exact model);
+// prints one JSON object with the parameters and the last scan's pose change.
+#include <cmath>
+#include <filesystem>
 #include <iostream>
 #include <numbers>
 #include <string>
@@ -10,6 +15,7 @@
 #include "absl/strings/str_cat.h"
 #include "client/cli/cli.h"
 #include "core/carmen_reader.h"
+#include "core/odometry_perturb.h"
 #include "core/trajectory_io.h"
 
 namespace adit::cli {
@@ -78,6 +84,42 @@ absl::Status RunLogOdometry(const LogOdometryFlags& flags) {
   return absl::OkStatus();
 }
 
+struct LogPerturbFlags {
+  std::string log;
+  std::string out;
+  core::OdometryPerturbation perturbation;
+};
+
+absl::Status RunLogPerturb(const LogPerturbFlags& flags) {
+  if (absl::Status s = flags.perturbation.Validate(); !s.ok()) return s;
+  std::error_code ec;
+  if (flags.out == flags.log || std::filesystem::equivalent(flags.log, flags.out, ec)) {
+    return absl::InvalidArgumentError(absl::StrCat(flags.out, ": --out must not be the input log"));
+  }
+  absl::StatusOr<core::PerturbedCarmenLog> perturbed =
+      core::PerturbCarmenLog(flags.log, flags.perturbation);
+  if (!perturbed.ok()) return perturbed.status();
+  if (absl::Status s = core::WritePerturbedCarmenLog(*perturbed, flags.out); !s.ok()) return s;
+  const core::Pose2& before = perturbed->original.scans.back().laser_pose;
+  const core::Pose2& after = perturbed->perturbed.scans.back().laser_pose;
+
+  nlohmann::json out;
+  out["log"] = flags.log;
+  out["out"] = flags.out;
+  out["scans"] = perturbed->perturbed.scans.size();
+  out["rear_scans"] = perturbed->perturbed.rear_scans.size();
+  out["odometry"] = perturbed->perturbed.odometry.size();
+  out["rot_bias_deg_per_m"] = flags.perturbation.rot_bias_deg_per_m;
+  out["trans_scale"] = flags.perturbation.trans_scale;
+  out["rot_noise_deg_per_m"] = flags.perturbation.rot_noise_deg_per_m;
+  out["seed"] = flags.perturbation.seed;
+  out["distance_m"] = perturbed->distance_m;
+  out["final_diff_m"] = (after.translation() - before.translation()).norm();
+  out["final_diff_deg"] = std::abs(core::NormalizeAngle(after.theta() - before.theta())) * kRadToDeg;
+  PrintJsonResult(out);
+  return absl::OkStatus();
+}
+
 ADIT_CLI_COMMAND([](CLI::App& root) {
   CLI::App* log = Subcommand(root, "log", "Inspect and convert robot logs");
   CLI::App* cmd = log->add_subcommand(
@@ -92,6 +134,31 @@ ADIT_CLI_COMMAND([](CLI::App& root) {
                   "laser max range in m (readings at/above are no-returns); default: message, "
                   "PARAM, or inferred from the log");
   SetRunner(cmd, [flags]() { return RunLogOdometry(*flags); });
+});
+
+ADIT_CLI_COMMAND([](CLI::App& root) {
+  CLI::App* log = Subcommand(root, "log", "Inspect and convert robot logs");
+  CLI::App* cmd = log->add_subcommand(
+      "perturb",
+      "Write a CARMEN log with perturbed odometry: each front-scan increment's translation scaled, "
+      "its heading biased and noised per metre travelled (other records follow; only pose fields "
+      "change)");
+  auto flags = std::make_shared<LogPerturbFlags>();
+  cmd->add_option("log", flags->log, "CARMEN log (.clf/.log, plain or .gz; read strictly)")->required();
+  cmd->add_option("--out", flags->out, "perturbed CARMEN log (gzip when it ends in .gz)")->required();
+  cmd->add_option("--rot-bias", flags->perturbation.rot_bias_deg_per_m,
+                  "heading bias in deg per metre of each increment, counter-clockwise positive")
+      ->default_val(0.0);
+  cmd->add_option("--trans-scale", flags->perturbation.trans_scale,
+                  "factor on each increment's translation (> 0)")
+      ->default_val(1.0);
+  cmd->add_option("--rot-noise", flags->perturbation.rot_noise_deg_per_m,
+                  "zero-mean Gaussian heading noise: std of an increment = this (deg/m) x its "
+                  "length in m")
+      ->default_val(0.0);
+  cmd->add_option("--seed", flags->perturbation.seed, "seed of the noise (std::mt19937_64)")
+      ->default_val(0);
+  SetRunner(cmd, [flags]() { return RunLogPerturb(*flags); });
 });
 
 }  // namespace

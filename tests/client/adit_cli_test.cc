@@ -7,6 +7,7 @@
 
 #include <gtest/gtest.h>
 
+#include "core/carmen_reader.h"
 #include "core/g2o_io.h"
 #include "core/map_io.h"
 #include "core/relations.h"
@@ -142,9 +143,166 @@ TEST(AditGraphOptimizeTest, SuiteSparseAndEigenReachTheSameOptimum) {
   EXPECT_NE(RunAdit("graph optimize " + graph + " --sparse nope").exit_code, 0);
 }
 
+const char* const kGapBins[] = {"lt_2s", "lt_10s", "lt_60s", "ge_60s"};
+const char* const kGapFields[] = {"pairs",       "trans_mean_m", "trans_std_m", "rot_mean_deg",
+                                  "rot_std_deg", "trans_max_m",  "rot_max_deg"};
+
+TEST(AditEvalRelationsTest, ByGapAndBaselineOnIntelOdometry) {
+  const auto out = TempDir("eval-gap");
+  const std::string odometry = (out / "odometry.txt").string();
+  const auto log = RunAdit("log odometry " + std::string(ADIT_SOURCE_DIR) +
+                           "/data/test/intel_1000.clf.gz --out " + odometry);
+  ASSERT_EQ(log.exit_code, 0) << log.err;
+
+  const auto plain = RunAdit("eval relations --trajectory " + odometry + " --relations " + kRelations);
+  ASSERT_EQ(plain.exit_code, 0) << plain.err;
+  const auto j = LastJsonLine(plain.out);
+  ASSERT_TRUE(j.contains("by_gap")) << plain.out;
+  EXPECT_FALSE(j.contains("baseline"));
+  EXPECT_FALSE(j.contains("worse_than_baseline_bins"));
+  ASSERT_EQ(j["by_gap"].size(), 4u);
+  int pairs = 0;
+  for (const char* bin : kGapBins) {
+    ASSERT_TRUE(j["by_gap"].contains(bin)) << bin;
+    EXPECT_EQ(j["by_gap"][bin].size(), 7u) << bin;
+    for (const char* field : kGapFields) EXPECT_TRUE(j["by_gap"][bin].contains(field)) << bin << field;
+    pairs += j["by_gap"][bin]["pairs"].get<int>();
+  }
+  EXPECT_EQ(pairs, j["pairs"].get<int>());
+  EXPECT_GT(j["by_gap"]["lt_2s"]["pairs"].get<int>(), 0);
+
+  // The trajectory against itself: the same numbers, and worse in no bin.
+  const auto self = RunAdit("eval relations --trajectory " + odometry + " --relations " + kRelations +
+                            " --baseline " + odometry);
+  ASSERT_EQ(self.exit_code, 0) << self.err;
+  const auto k = LastJsonLine(self.out);
+  ASSERT_TRUE(k.contains("baseline")) << self.out;
+  ASSERT_TRUE(k.contains("worse_than_baseline_bins")) << self.out;
+  EXPECT_TRUE(k["worse_than_baseline_bins"].is_array());
+  EXPECT_TRUE(k["worse_than_baseline_bins"].empty());
+  nlohmann::json top = k;
+  top.erase("baseline");
+  top.erase("worse_than_baseline_bins");
+  EXPECT_EQ(top, j);
+  EXPECT_EQ(k["baseline"], j);
+
+  const auto missing = RunAdit("eval relations --trajectory " + odometry + " --relations " + kRelations +
+                               " --baseline /nonexistent/odometry.txt");
+  EXPECT_EQ(missing.exit_code, 1);
+  EXPECT_NE(missing.err.find("/nonexistent/odometry.txt"), std::string::npos) << missing.err;
+  std::filesystem::remove_all(out);
+}
+
+TEST(AditEvalRelationsTest, WorseThanBaselineBinsComparesOnlyBinsWithPairsInBoth) {
+  const auto out = TempDir("eval-baseline");
+  // A straight line, one pose every 0.5 s from t = 100 s.
+  std::vector<core::TimedPose2> truth;
+  for (int i = 0; i < 140; ++i) truth.push_back({100.0 + 0.5 * i, core::Pose2(0.1 * i, 0.0, 0.0)});
+  {
+    std::ofstream rel(out / "line.relations");
+    rel.precision(17);
+    // Gaps 0.5 s, 5 s, 20 s and 65 s: one relation per bin, the exact relative poses.
+    for (int j : {1, 10, 40, 130}) {
+      const core::Pose2 d = truth[0].pose.between(truth[j].pose);
+      rel << truth[0].time_s << " " << truth[j].time_s << " " << d.x() << " " << d.y() << " 0 0 0 "
+          << d.theta() << "\n";
+    }
+  }
+  // The trajectory: exact up to index 20, then shifted by 0.5 m (errs in lt_60s and ge_60s).
+  std::vector<core::TimedPose2> trajectory = truth;
+  for (int i = 21; i < 140; ++i) trajectory[i].pose = core::Pose2(0.0, 0.5, 0.0) * truth[i].pose;
+  // The baseline: worse in lt_2s, exact in lt_10s and lt_60s, no pose for the ge_60s relation.
+  std::vector<core::TimedPose2> baseline = truth;
+  baseline[1].pose = core::Pose2(0.2, 0.0, 0.0) * truth[1].pose;
+  baseline.erase(baseline.begin() + 130);
+  ASSERT_TRUE(core::WriteTrajectoryText((out / "trajectory.txt").string(), trajectory).ok());
+  ASSERT_TRUE(core::WriteTrajectoryText((out / "baseline.txt").string(), baseline).ok());
+
+  const auto eval = RunAdit("eval relations --trajectory " + (out / "trajectory.txt").string() +
+                            " --relations " + (out / "line.relations").string() + " --baseline " +
+                            (out / "baseline.txt").string());
+  ASSERT_EQ(eval.exit_code, 0) << eval.err;
+  const auto j = LastJsonLine(eval.out);
+  ASSERT_TRUE(j.is_object()) << eval.out;
+  EXPECT_EQ(j["pairs"].get<int>(), 4);
+  for (const char* bin : kGapBins) EXPECT_EQ(j["by_gap"][bin]["pairs"].get<int>(), 1) << bin;
+  EXPECT_NEAR(j["by_gap"]["lt_60s"]["trans_mean_m"].get<double>(), 0.5, 1e-9);
+  EXPECT_NEAR(j["by_gap"]["lt_2s"]["trans_mean_m"].get<double>(), 0.0, 1e-9);
+  EXPECT_EQ(j["baseline"]["pairs"].get<int>(), 3);
+  EXPECT_EQ(j["baseline"]["missing"].get<int>(), 1);
+  EXPECT_EQ(j["baseline"]["by_gap"]["ge_60s"]["pairs"].get<int>(), 0);
+  EXPECT_EQ(j["baseline"]["by_gap"]["ge_60s"]["trans_mean_m"].get<double>(), 0.0);
+  EXPECT_NEAR(j["baseline"]["by_gap"]["lt_2s"]["trans_mean_m"].get<double>(), 0.2, 1e-9);
+  EXPECT_EQ(j["worse_than_baseline_bins"], nlohmann::json::array({"lt_60s"}));
+  std::filesystem::remove_all(out);
+}
+
+TEST(AditLogPerturbTest, WritesAReadablePerturbedLogAndPrintsContractKeys) {
+  const auto out = TempDir("perturb");
+  const std::string log = (out / "perturbed.clf.gz").string();
+  const std::string args = "log perturb " + kSlice + " --out " + log +
+                           " --rot-bias 2 --trans-scale 1.05 --rot-noise 0.5 --seed 3";
+  const auto result = RunAdit(args);
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  const auto j = LastJsonLine(result.out);
+  ASSERT_TRUE(j.is_object()) << result.out;
+  for (const char* key : {"log", "out", "scans", "odometry", "rot_bias_deg_per_m", "trans_scale",
+                          "rot_noise_deg_per_m", "seed", "final_diff_m", "final_diff_deg"}) {
+    EXPECT_TRUE(j.contains(key)) << key;
+  }
+  EXPECT_EQ(j["log"].get<std::string>(), kSlice);
+  EXPECT_EQ(j["out"].get<std::string>(), log);
+  EXPECT_EQ(j["scans"].get<int>(), 300);
+  EXPECT_EQ(j["odometry"].get<int>(), 586);
+  EXPECT_DOUBLE_EQ(j["rot_bias_deg_per_m"].get<double>(), 2.0);
+  EXPECT_DOUBLE_EQ(j["trans_scale"].get<double>(), 1.05);
+  EXPECT_DOUBLE_EQ(j["rot_noise_deg_per_m"].get<double>(), 0.5);
+  EXPECT_EQ(j["seed"].get<uint64_t>(), 3u);
+  EXPECT_GT(j["final_diff_m"].get<double>(), 0.01);
+  EXPECT_GT(j["final_diff_deg"].get<double>(), 0.1);
+
+  auto read = core::ReadCarmenLog(log, {.strict = true});
+  ASSERT_TRUE(read.ok()) << read.status();
+  EXPECT_EQ(read->scans.size(), 300u);
+  EXPECT_EQ(read->odometry.size(), 586u);
+
+  // Deterministic: the same seed prints the same result; zero perturbation moves nothing.
+  const auto again = RunAdit(args);
+  ASSERT_EQ(again.exit_code, 0) << again.err;
+  EXPECT_EQ(LastJsonLine(again.out)["final_diff_m"], j["final_diff_m"]);
+  const auto zero = RunAdit("log perturb " + kSlice + " --out " + (out / "zero.clf").string());
+  ASSERT_EQ(zero.exit_code, 0) << zero.err;
+  EXPECT_LT(LastJsonLine(zero.out)["final_diff_m"].get<double>(), 1e-9);
+  std::filesystem::remove_all(out);
+}
+
+TEST(AditLogPerturbTest, BadInputFailsWithOneLineError) {
+  const auto out = TempDir("perturb-bad");
+  const std::string log = (out / "p.clf").string();
+  const auto scale = RunAdit("log perturb " + kSlice + " --out " + log + " --trans-scale 0");
+  EXPECT_EQ(scale.exit_code, 1);
+  EXPECT_NE(scale.err.find("trans_scale"), std::string::npos) << scale.err;
+  EXPECT_EQ(std::count(scale.err.begin(), scale.err.end(), '\n'), 1) << scale.err;
+
+  std::ofstream(out / "bad.clf") << "# header\nFLASER 3 1 2 3 0 0 0 0 0 0 1.0 nohost 1\n"
+                                    "FLASER 3 1 2 0 0 0 0 0 0 2.0 nohost 2\n";
+  const std::string bad = (out / "bad.clf").string();
+  const auto malformed = RunAdit("log perturb " + bad + " --out " + log);
+  EXPECT_EQ(malformed.exit_code, 1);
+  EXPECT_NE(malformed.err.find(bad + ":3:"), std::string::npos) << malformed.err;
+  EXPECT_EQ(std::count(malformed.err.begin(), malformed.err.end(), '\n'), 1) << malformed.err;
+  EXPECT_FALSE(std::filesystem::exists(log));
+
+  const auto missing = RunAdit("log perturb /nonexistent/log.clf --out " + log);
+  EXPECT_EQ(missing.exit_code, 1);
+  EXPECT_NE(missing.err.find("/nonexistent/log.clf"), std::string::npos) << missing.err;
+  EXPECT_NE(RunAdit("log perturb " + kSlice).exit_code, 0);  // --out is required
+  std::filesystem::remove_all(out);
+}
+
 TEST(AditCliTest, EveryCommandHasHelp) {
   for (const char* command : {"", "demo", "run", "eval relations", "graph optimize", "graph get",
-                              "map get", "log odometry", "robots list"}) {
+                              "map get", "log odometry", "log perturb", "robots list"}) {
     const auto result = RunAdit(std::string(command) + " --help");
     EXPECT_EQ(result.exit_code, 0) << command;
     EXPECT_NE(result.out.find("Usage"), std::string::npos) << command;
