@@ -18,6 +18,7 @@ const std::vector<Field>& Fields() {
       {"min_range_m", &O::min_range_m},
       {"max_range_m", &O::max_range_m},
       {"missing_data_ray_length_m", &O::missing_data_ray_length_m},
+      {"drop_lone_far_returns", &O::drop_lone_far_returns},
       {"voxel_filter_size_m", &O::voxel_filter_size_m},
       {"adaptive_max_length_m", &O::adaptive_max_length_m},
       {"adaptive_min_num_points", &O::adaptive_min_num_points},

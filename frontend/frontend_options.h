@@ -20,6 +20,10 @@ struct FrontendOptions {
   double min_range_m = 0.05;
   double max_range_m = 40.0;            // returns farther than this are dropped
   double missing_data_ray_length_m = 0;  // > 0: no-return beams cleared as free space this far
+  // A lone return (neither adjacent beam has a return) farther than the 99.9th percentile of
+  // the log's ranges so far is dropped: a spurious long reading among no-returns. Decided from
+  // the data of each log, not by a range limit.
+  bool drop_lone_far_returns = true;
   // --- Point filters. Insertion uses the voxel filter, matching the adaptive one.
   double voxel_filter_size_m = 0.025;
   double adaptive_max_length_m = 0.5;

@@ -1,6 +1,8 @@
 #include "frontend/local_slam.h"
 
 #include <algorithm>
+#include <array>
+#include <limits>
 #include <chrono>
 #include <cmath>
 
@@ -19,6 +21,33 @@ namespace adit::frontend {
 namespace {
 
 using Clock = std::chrono::steady_clock;
+
+// Ranges seen so far in 0.25 m bins (up to 250 m), for the log's range distribution.
+class RangeHistogram {
+ public:
+  void Add(double r) {
+    ++counts_[size_t(std::clamp(r / kBin, 0.0, double(kBins - 1)))];
+    ++total_;
+  }
+  // Upper edge of the bin holding quantile q; +inf until enough ranges were seen.
+  double Quantile(double q) const {
+    if (total_ < kMinSamples) return std::numeric_limits<double>::infinity();
+    const double target = q * double(total_);
+    double seen = 0;
+    for (size_t b = 0; b < kBins; ++b) {
+      seen += double(counts_[b]);
+      if (seen >= target) return kBin * double(b + 1);
+    }
+    return std::numeric_limits<double>::infinity();
+  }
+
+ private:
+  static constexpr double kBin = 0.25;
+  static constexpr size_t kBins = 1000;
+  static constexpr int64_t kMinSamples = 10000;
+  std::array<int64_t, kBins> counts_{};
+  int64_t total_ = 0;
+};
 double Since(Clock::time_point t0) {
   return std::chrono::duration<double>(Clock::now() - t0).count();
 }
@@ -32,6 +61,7 @@ nlohmann::json LocalSlamStatsToJson(const LocalSlamStats& s) {
           {"correlative_searches", s.correlative_searches},
           {"correlative_failures", s.correlative_failures},
           {"grid_rebuilds", s.grid_rebuilds},
+          {"lone_far_returns", s.lone_far_returns},
           {"matches_inconsistent", s.matches_inconsistent},
           {"matches_overriding_odometry", s.matches_overriding_odometry},
           {"matches_confined_to_odometry", s.matches_confined_to_odometry},
@@ -82,6 +112,7 @@ struct LocalSlam::Impl {
   core::CeresScanMatcher startup_refiner;
   core::PointCloud2 returns, free_rays, insert_points, match_points, scratch;
   Eigen::Matrix3d last_covariance = Eigen::Matrix3d::Identity() * 1e-4;
+  RangeHistogram range_histogram;
 };
 
 absl::StatusOr<std::unique_ptr<LocalSlam>> LocalSlam::Create(const FrontendOptions& options,
@@ -117,10 +148,37 @@ absl::Status LocalSlam::AddScan(const core::LaserScan& scan) {
   const double sensor_max = scan.max_range_m > 0 ? scan.max_range_m : 1e9;
   const core::Pose2 odometry_delta =
       have_last_ ? last_laser_odom_.between(scan.laser_pose) : core::Pose2();
-  for (size_t i = 0; i < scan.ranges_m.size(); ++i) {
+  const size_t beams = scan.ranges_m.size();
+  auto is_return = [&](size_t i) {
+    const double r = scan.ranges_m[i];
+    return std::isfinite(r) && r >= options_.min_range_m && r < sensor_max;
+  };
+  // A lone return (both adjacent beams without a return) farther than nearly every return that
+  // has a neighbour (the 99.9th percentile of this log's ranges so far) is a spurious long
+  // reading (the hospital log's 40–66 m values among its 81.9 m no-returns), not a surface:
+  // decided from the log's own range distribution, so no per-log range limit is needed.
+  const double lone_limit = im.range_histogram.Quantile(0.999);
+  auto isolated = [&](size_t i) {
+    if (!options_.drop_lone_far_returns || beams < 3) return false;
+    for (size_t j : {i - 1, i + 1}) {
+      if (j < beams && is_return(j)) return false;
+    }
+    return true;
+  };
+  for (size_t i = 0; i < beams; ++i) {
     const double r = scan.ranges_m[i];
     if (!std::isfinite(r) || r < options_.min_range_m) continue;
     const double a = scan.angle(i);
+    if (r < sensor_max) {
+      if (isolated(i)) {
+        if (r > lone_limit) {
+          ++stats_.lone_far_returns;
+          continue;
+        }
+      } else {
+        im.range_histogram.Add(r);
+      }
+    }
     if (r >= sensor_max || r > options_.max_range_m) {
       if (options_.missing_data_ray_length_m > 0) {
         const double l = std::min(options_.missing_data_ray_length_m, r);

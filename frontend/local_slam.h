@@ -37,6 +37,7 @@ struct LocalSlamStats {
   int64_t correlative_searches = 0;
   int64_t correlative_failures = 0;  // no candidate above the min score: refined from prediction
   int64_t grid_rebuilds = 0;
+  int64_t lone_far_returns = 0;  // lone far returns dropped by the range filter
   // The odometry check (FrontendOptions::match_gate_chi2): matches that disagreed with the
   // odometry increment; of those, the ones kept because the scans clearly preferred them (the
   // odometry was wrong), the ones replaced by the best match inside the odometry's window, and

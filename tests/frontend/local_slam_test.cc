@@ -263,6 +263,45 @@ TEST(LocalSlamTest, FollowsTheScansWhenTheOdometryReportsReverseAsForward) {
             0.5);
 }
 
+// A laser with an 80 m no-return value that reports spurious far readings inside stretches of
+// no-returns (as the hospital log does, there at 40-66 m; here at 25-38 m, inside max_range_m,
+// in a world whose walls are all nearer than 20 m): the lone far readings never reach a
+// submap and the trajectory is unharmed; with the rule off they do reach the submaps.
+TEST(LocalSlamTest, DropsLoneFarReturnsAmongNoReturns) {
+  SimulatedLog log = Simulate(LoopPath(0.1), 12);
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<float> spurious(25.0f, 38.0f);
+  int injected = 0;
+  for (core::LaserScan& scan : log.scans) {
+    scan.max_range_m = 80.0;
+    // Beams 60..69 see no return (a glass door), one of them a spurious far reading.
+    for (size_t b = 60; b < 70; ++b) scan.ranges_m[b] = 80.0f;
+    scan.ranges_m[64 + size_t(scan.sequence % 3)] = spurious(rng);
+    ++injected;
+  }
+  // Farthest point of the submaps begun after the rule's warm-up (10 000 ranges: ~60 scans).
+  auto farthest = [](const SlamRun& run) {
+    double m = 0;
+    for (const auto& s : run.submaps) {
+      if (s->first_scan_time_s < 100.0 + 0.2 * 100) continue;
+      for (const core::Point2& p : s->points) m = std::max(m, double(p.norm()));
+    }
+    return m;
+  };
+  const SlamRun run = RunLocalSlam(log, FrontendOptions{});
+  EXPECT_GT(run.slam->stats().lone_far_returns, injected - 100);
+  EXPECT_LE(run.slam->stats().lone_far_returns, injected);
+  EXPECT_LT(farthest(run), 24.0);
+  double max_rot = 0;
+  EXPECT_LT(MaxRelativeError(run.slam->local_trajectory(), log.truth, 5, &max_rot), 0.08);
+
+  FrontendOptions keep;
+  keep.drop_lone_far_returns = false;
+  const SlamRun kept = RunLocalSlam(log, keep);
+  EXPECT_EQ(kept.slam->stats().lone_far_returns, 0);
+  EXPECT_GT(farthest(kept), 25.0);
+}
+
 TEST(LocalSlamTest, UsesTheLaserMountOffsetFromTheScan) {
   const core::Pose2 base_from_laser(0.25, 0.0, 0.0);
   const SimulatedLog log = Simulate(LoopPath(0.1), 7, base_from_laser);
