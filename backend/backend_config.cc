@@ -69,6 +69,22 @@ const std::vector<core::OptionField<LoopClosureOptions>>& LoopClosureFields() {
       {"ceres_rotation_weight", &O::ceres_rotation_weight},
       {"cache_capacity", &O::cache_capacity},
       {"cache_max_mb", &O::cache_max_mb},
+      {"global_search_every", &O::global_search_every},
+      {"global_preselect", &O::global_preselect},
+      {"global_alignments_per_candidate", &O::global_alignments_per_candidate},
+      {"global_max_candidates", &O::global_max_candidates},
+      {"global_min_similarity", &O::global_min_similarity},
+      {"global_linear_window_m", &O::global_linear_window_m},
+      {"global_angular_window_rad", &O::global_angular_window_rad},
+      {"global_min_score", &O::global_min_score},
+      {"global_min_overlap_mean", &O::global_min_overlap_mean},
+      {"global_consistency_m", &O::global_consistency_m},
+      {"global_consistency_rad", &O::global_consistency_rad},
+      {"global_ambiguity_margin", &O::global_ambiguity_margin},
+      {"global_support", &O::global_support},
+      {"descriptor_num_rings", &O::descriptor_num_rings},
+      {"descriptor_num_sectors", &O::descriptor_num_sectors},
+      {"descriptor_max_radius_m", &O::descriptor_max_radius_m},
   };
   return fields;
 }
@@ -121,6 +137,27 @@ absl::Status BackendConfig::Validate() const {
   if (!(l.min_sigma_rotation_rad > 0)) return Bad("loop_closure", "min_sigma_rotation_rad", "must be > 0");
   if (l.cache_capacity < 1) return Bad("loop_closure", "cache_capacity", "must be >= 1");
   if (!(l.cache_max_mb > 0)) return Bad("loop_closure", "cache_max_mb", "must be > 0");
+  if (l.global_search_every > 0) {
+    if (l.global_preselect < 1) return Bad("loop_closure", "global_preselect", "must be >= 1");
+    if (l.global_alignments_per_candidate < 1) {
+      return Bad("loop_closure", "global_alignments_per_candidate", "must be >= 1");
+    }
+    if (l.global_max_candidates < 1) return Bad("loop_closure", "global_max_candidates", "must be >= 1");
+  }
+  if (l.global_min_similarity > 1) return Bad("loop_closure", "global_min_similarity", "must be <= 1");
+  if (!(l.global_linear_window_m > 0)) return Bad("loop_closure", "global_linear_window_m", "must be > 0");
+  if (!(l.global_angular_window_rad > 0) || l.global_angular_window_rad > 3.15) {
+    return Bad("loop_closure", "global_angular_window_rad", "must be in (0, pi]");
+  }
+  if (l.global_min_score > 1) return Bad("loop_closure", "global_min_score", "must be <= 1");
+  if (l.global_min_overlap_mean > 1) return Bad("loop_closure", "global_min_overlap_mean", "must be <= 1");
+  if (l.descriptor_num_rings < 1 || l.descriptor_num_rings > 255) {
+    return Bad("loop_closure", "descriptor_num_rings", "must be in [1, 255]");
+  }
+  if (l.descriptor_num_sectors < 6 || l.descriptor_num_sectors > 720) {
+    return Bad("loop_closure", "descriptor_num_sectors", "must be in [6, 720]");
+  }
+  if (!(l.descriptor_max_radius_m > 0)) return Bad("loop_closure", "descriptor_max_radius_m", "must be > 0");
   return absl::OkStatus();
 }
 

@@ -237,7 +237,14 @@ int main(int argc, char** argv) {
                     {"proposals", ls.proposals},
                     {"rejected_overlap", ls.rejected_overlap},
                     {"budget_exhausted", ls.budget_exhausted},
-                    {"grids_built", ls.grids_built}};
+                    {"grids_built", ls.grids_built},
+                    {"global_searches", ls.global_searches},
+                    {"global_candidates", ls.global_candidates},
+                    {"global_proposals", ls.global_proposals},
+                    {"global_ambiguous", ls.global_ambiguous},
+                    {"global_unsupported", ls.global_unsupported},
+                    {"descriptors_built", ls.descriptors_built},
+                    {"seconds_global", ls.seconds_global}};
     const int max_iterations =
         result->update_iterations.empty()
             ? 0

@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <queue>
+#include <tuple>
 #include <utility>
 
 #include "core/covariance.h"
@@ -24,7 +25,11 @@ struct LoopClosureFinder::CachedGrid {
   }
 };
 
-LoopClosureFinder::LoopClosureFinder(const LoopClosureOptions& options) : options_(options) {}
+LoopClosureFinder::LoopClosureFinder(const LoopClosureOptions& options) : options_(options) {
+  descriptor_options_.num_rings = options_.descriptor_num_rings;
+  descriptor_options_.num_sectors = options_.descriptor_num_sectors;
+  descriptor_options_.max_radius_m = options_.descriptor_max_radius_m;
+}
 LoopClosureFinder::~LoopClosureFinder() = default;
 
 LoopClosureFinder::CachedGrid* LoopClosureFinder::GridFor(const core::Submap& submap) {
@@ -56,10 +61,27 @@ LoopClosureFinder::CachedGrid* LoopClosureFinder::GridFor(const core::Submap& su
   return out;
 }
 
+const SubmapDescriptor& LoopClosureFinder::DescriptorFor(const core::Submap& submap) {
+  auto it = descriptors_.find(submap.id);
+  if (it == descriptors_.end()) {
+    it = descriptors_.emplace(submap.id, SubmapDescriptor::Compute(submap, descriptor_options_)).first;
+    ++stats_.descriptors_built;
+  }
+  return it->second;
+}
+
 bool LoopClosureFinder::MatchPair(const core::Submap& from, const core::Submap& to,
                                   const core::Pose2& from_to_guess, double linear_window_m,
                                   double angular_window_rad, double min_score,
                                   ConstraintProposal* proposal) {
+  return Match(from, to, from_to_guess, linear_window_m, angular_window_rad, min_score,
+               options_.min_overlap_mean, proposal, nullptr);
+}
+
+bool LoopClosureFinder::Match(const core::Submap& from, const core::Submap& to,
+                              const core::Pose2& from_to_guess, double linear_window_m,
+                              double angular_window_rad, double min_score, double min_overlap_mean,
+                              ConstraintProposal* proposal, double* overlap_mean) {
   if (to.points.empty()) return false;
   CachedGrid* cached = GridFor(from);
   if (cached == nullptr) return false;
@@ -121,10 +143,11 @@ bool LoopClosureFinder::MatchPair(const core::Submap& from, const core::Submap& 
     }
     const double fraction = refine_points.empty() ? 0 : double(known) / double(refine_points.size());
     const double mean = known > 0 ? sum / known : 0;
-    if (fraction < options_.min_overlap_fraction || mean < options_.min_overlap_mean) {
+    if (fraction < options_.min_overlap_fraction || mean < min_overlap_mean) {
       ++stats_.rejected_overlap;
       return false;
     }
+    if (overlap_mean != nullptr) *overlap_mean = mean;
   }
   if (!core::IsSymmetricPositiveDefinite(fine.covariance)) return false;
   proposal->constraint.from = from.id;
@@ -254,6 +277,22 @@ std::vector<ConstraintProposal> LoopClosureFinder::FindConstraints(const core::S
     others = std::move(kept);
   }
 
+  // The search window around the estimate for an older submap (not a preceding one).
+  const auto local_window = [&](const core::SubmapId& id) {
+    if (id.robot != new_id.robot) {
+      return std::pair{options_.max_linear_window_m, options_.max_angular_window_rad};
+    }
+    const auto p = path_to_new.find(id.index);
+    const auto g = graph_path.find(id);
+    const double path = std::min(
+        {p == path_to_new.end() ? 1e9 : p->second, g == graph_path.end() ? 1e9 : g->second, 1e4});
+    return std::pair{
+        std::min(options_.max_linear_window_m,
+                 options_.linear_window_base_m + options_.linear_window_per_m * path),
+        std::min(options_.max_angular_window_rad,
+                 options_.angular_window_base_rad + options_.angular_window_per_m * path)};
+  };
+  std::unordered_map<core::SubmapId, LocalReach> reach;  // for the global search
   auto match = [&](const Candidate& c) {
     const core::Submap& from = *estimate.submaps.at(c.id);
     const core::Pose2 guess = estimate.submap_poses.at(c.id).between(map_from_new);
@@ -263,27 +302,249 @@ std::vector<ConstraintProposal> LoopClosureFinder::FindConstraints(const core::S
       angular = options_.previous_angular_window_rad;
       min_score = options_.min_score_previous;
     } else {
-      const auto g = graph_path.find(c.id);
-      const double path = std::min({c.path, g == graph_path.end() ? 1e9 : g->second, 1e4});
-      linear = std::min(options_.max_linear_window_m,
-                        options_.linear_window_base_m + options_.linear_window_per_m * path);
-      angular = std::min(options_.max_angular_window_rad,
-                         options_.angular_window_base_rad + options_.angular_window_per_m * path);
-      if (c.id.robot != new_id.robot) {
-        linear = options_.max_linear_window_m;
-        angular = options_.max_angular_window_rad;
-      }
+      std::tie(linear, angular) = local_window(c.id);
       min_score = options_.min_score;
     }
     ConstraintProposal proposal;
-    if (MatchPair(from, new_submap, guess, linear, angular, min_score, &proposal)) {
+    const bool proposed = MatchPair(from, new_submap, guess, linear, angular, min_score, &proposal);
+    if (proposed) {
       out.push_back(proposal);
       ++stats_.proposals;
     }
+    if (!c.previous) reach[c.id] = LocalReach{guess, linear, angular, true, proposed};
   };
   for (const Candidate& c : previous) match(c);
   for (const Candidate& c : others) match(c);
+  if (options_.global_search_every > 0 && new_id.index % options_.global_search_every == 0 &&
+      new_id.index >= options_.global_support) {
+    // The reach of the local search for every older submap it did not attempt, too.
+    for (const auto& [id, pose] : estimate.submap_poses) {
+      if (reach.count(id) || id == new_id || (id.robot == new_id.robot && id.index >= new_id.index)) {
+        continue;
+      }
+      const auto [linear, angular] = local_window(id);
+      reach[id] = LocalReach{pose.between(map_from_new), linear, angular, false, false};
+    }
+    std::vector<ConstraintProposal> global = GlobalSearch(new_submap, estimate, reach, out);
+    out.insert(out.end(), global.begin(), global.end());
+  }
   stats_.seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return out;
+}
+
+bool LoopClosureFinder::Supported(const core::Submap& new_submap, const MapSnapshot& estimate,
+                                  const ConstraintProposal& hypothesis) {
+  const core::SubmapId& new_id = new_submap.id;
+  const core::SubmapId& from_id = hypothesis.constraint.from;
+  const auto new_pose = estimate.submap_poses.find(new_id);
+  const auto from_pose = estimate.submap_poses.find(from_id);
+  if (new_pose == estimate.submap_poses.end() || from_pose == estimate.submap_poses.end()) {
+    return false;
+  }
+  for (int back = 1; back <= options_.global_support; ++back) {
+    // The preceding submap, placed in `from`'s frame by the hypothesis and the chain (accurate
+    // over a few submaps, however drifted the estimate is as a whole).
+    const core::SubmapId prev_id{new_id.robot, new_id.index - back};
+    const auto prev_it = estimate.submaps.find(prev_id);
+    const auto prev_pose = estimate.submap_poses.find(prev_id);
+    if (prev_it == estimate.submaps.end() || prev_it->second == nullptr ||
+        prev_pose == estimate.submap_poses.end()) {
+      return false;
+    }
+    const core::Submap& prev = *prev_it->second;
+    const core::Pose2 from_prev =
+        hypothesis.constraint.from_to * new_pose->second.between(prev_pose->second);
+    const Eigen::Vector2d prev_center = from_prev * DescriptorFor(prev).center();
+    // Against the old submap near `from` (its own chain) nearest to where it falls.
+    const core::Submap* best = nullptr;
+    core::Pose2 best_guess;
+    double best_distance = 1e18;
+    for (int64_t index = from_id.index - 2; index <= from_id.index + 2; ++index) {
+      const core::SubmapId id{from_id.robot, index};
+      if (id.robot == prev_id.robot && prev_id.index - id.index <= options_.always_match_previous) {
+        continue;  // not an old submap for `prev`
+      }
+      const auto it = estimate.submaps.find(id);
+      const auto pose = estimate.submap_poses.find(id);
+      if (it == estimate.submaps.end() || it->second == nullptr || pose == estimate.submap_poses.end()) {
+        continue;
+      }
+      const core::Pose2 from_old = from_pose->second.between(pose->second);
+      const double distance = (from_old * DescriptorFor(*it->second).center() - prev_center).norm();
+      if (distance < best_distance) {
+        best_distance = distance;
+        best = it->second.get();
+        best_guess = from_old.between(from_prev);
+      }
+    }
+    ConstraintProposal unused;
+    if (best == nullptr ||
+        !Match(*best, prev, best_guess, options_.previous_linear_window_m,
+               options_.previous_angular_window_rad, options_.min_score, options_.min_overlap_mean,
+               &unused, nullptr)) {
+      return false;
+    }
+  }
+  return true;
+}
+
+bool LoopClosureFinder::LocalReach::Contains(const core::Pose2& from_to) const {
+  const Eigen::Vector2d d = from_to.translation() - guess.translation();
+  return std::abs(d.x()) <= linear_window_m && std::abs(d.y()) <= linear_window_m &&
+         std::abs(core::NormalizeAngle(from_to.theta() - guess.theta())) <= angular_window_rad;
+}
+
+std::vector<ConstraintProposal> LoopClosureFinder::GlobalSearch(
+    const core::Submap& new_submap, const MapSnapshot& estimate,
+    const std::unordered_map<core::SubmapId, LocalReach>& reach,
+    const std::vector<ConstraintProposal>& local) {
+  const auto t0 = std::chrono::steady_clock::now();
+  ++stats_.global_searches;
+  std::vector<ConstraintProposal> out;
+  const core::SubmapId& new_id = new_submap.id;
+  const SubmapDescriptor& query = DescriptorFor(new_submap);
+  if (!query.valid()) {
+    stats_.seconds_global +=
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    return out;
+  }
+  // Pre-selection by the ring key (rotation-invariant), then the full comparison.
+  std::vector<std::pair<double, const core::Submap*>> ranked;
+  for (const auto& [id, submap] : estimate.submaps) {
+    if (submap == nullptr || id == new_id || !estimate.submap_poses.count(id)) continue;
+    if (id.robot == new_id.robot &&
+        (id.index >= new_id.index || new_id.index - id.index <= options_.always_match_previous)) {
+      continue;
+    }
+    const SubmapDescriptor& d = DescriptorFor(*submap);
+    if (!d.valid()) continue;
+    ranked.push_back({RingKeyDistance(d, query), submap.get()});
+  }
+  const size_t keep = std::min(ranked.size(), size_t(std::max(0, options_.global_preselect)));
+  std::partial_sort(ranked.begin(), ranked.begin() + keep, ranked.end(),
+                    [](const auto& a, const auto& b) {
+                      return a.first < b.first || (a.first == b.first && a.second->id < b.second->id);
+                    });
+  ranked.resize(keep);
+  struct Hypothesis {
+    const core::Submap* from;
+    DescriptorAlignment alignment;
+  };
+  std::vector<Hypothesis> hypotheses;
+  const int separation = std::max(1, options_.descriptor_num_sectors / 6);  // 60°
+  for (const auto& [distance, submap] : ranked) {
+    for (const DescriptorAlignment& a :
+         AlignDescriptors(DescriptorFor(*submap), query,
+                          std::max(1, options_.global_alignments_per_candidate), separation)) {
+      if (a.similarity >= options_.global_min_similarity) hypotheses.push_back({submap, a});
+    }
+  }
+  std::sort(hypotheses.begin(), hypotheses.end(), [](const Hypothesis& a, const Hypothesis& b) {
+    if (a.alignment.similarity != b.alignment.similarity) {
+      return a.alignment.similarity > b.alignment.similarity;
+    }
+    if (a.from->id != b.from->id) return a.from->id < b.from->id;
+    return a.alignment.from_to.theta() < b.alignment.from_to.theta();
+  });
+  if (int(hypotheses.size()) > options_.global_max_candidates) {
+    hypotheses.resize(size_t(std::max(0, options_.global_max_candidates)));
+  }
+
+  // Where a proposal puts the new submap in the map frame.
+  const auto implied = [&](const ConstraintProposal& p) {
+    return estimate.submap_poses.at(p.constraint.from) * p.constraint.from_to;
+  };
+  const auto consistent = [&](const core::Pose2& a, const core::Pose2& b) {
+    const core::Pose2 d = a.between(b);
+    return d.translation().norm() <= options_.global_consistency_m &&
+           std::abs(d.theta()) <= options_.global_consistency_rad;
+  };
+  // Loop closures of the local search (not the preceding submaps, which only restate the
+  // chain), and below the verified alignments within the local search's reach.
+  std::vector<core::Pose2> anchors;
+  for (const ConstraintProposal& p : local) {
+    const core::SubmapId& f = p.constraint.from;
+    if (f.robot == new_id.robot && new_id.index - f.index <= options_.always_match_previous) continue;
+    anchors.push_back(implied(p));
+  }
+
+  // Verification: every alignment with the ordinary overlap threshold and a score that could
+  // matter (a rival counts within the margin of a best one that passes global_min_score), so
+  // that the alternatives to the best one are known; the best one must then pass the strict
+  // thresholds. (The search is exact: a lower bound would find the same poses above it, only
+  // slower.)
+  const double verify_min_score = std::max(
+      options_.min_score, options_.global_min_score - options_.global_ambiguity_margin);
+  struct Verified {
+    ConstraintProposal proposal;
+    core::Pose2 pose;  // implied map_from_new
+    double overlap_mean = 0;
+  };
+  std::vector<Verified> verified;
+  for (const Hypothesis& h : hypotheses) {
+    const auto r = reach.find(h.from->id);
+    // The local search found this pair, or searched the window this guess falls in.
+    if (r != reach.end() && (r->second.proposed ||
+                             (r->second.attempted && r->second.Contains(h.alignment.from_to)))) {
+      continue;
+    }
+    ++stats_.global_candidates;
+    Verified v;
+    if (!Match(*h.from, new_submap, h.alignment.from_to, options_.global_linear_window_m,
+               options_.global_angular_window_rad, verify_min_score, options_.min_overlap_mean,
+               &v.proposal, &v.overlap_mean)) {
+      continue;
+    }
+    v.pose = implied(v.proposal);
+    if (r != reach.end() && r->second.Contains(v.proposal.constraint.from_to)) {
+      // Within the local search's reach around the estimate: its business (its candidate
+      // selection passed this one over); not a global proposal, but it tells where the new
+      // submap is.
+      anchors.push_back(v.pose);
+      continue;
+    }
+    verified.push_back(std::move(v));
+  }
+  verified.erase(std::remove_if(verified.begin(), verified.end(),
+                                [&](const Verified& v) {
+                                  return std::any_of(anchors.begin(), anchors.end(),
+                                                     [&](const core::Pose2& a) {
+                                                       return !consistent(a, v.pose);
+                                                     });
+                                }),
+                 verified.end());
+  std::stable_sort(verified.begin(), verified.end(), [](const Verified& a, const Verified& b) {
+    return a.proposal.match_score > b.proposal.match_score;
+  });
+  const auto strict = [&](const Verified& v) {
+    return v.proposal.match_score >= options_.global_min_score &&
+           v.overlap_mean >= options_.global_min_overlap_mean;
+  };
+  if (!verified.empty() && strict(verified.front())) {
+    const Verified& best = verified.front();
+    const bool ambiguous = std::any_of(verified.begin(), verified.end(), [&](const Verified& v) {
+      return !consistent(best.pose, v.pose) &&
+             v.proposal.match_score >= best.proposal.match_score - options_.global_ambiguity_margin;
+    });
+    if (ambiguous) {
+      ++stats_.global_ambiguous;
+    } else if (!Supported(new_submap, estimate, best.proposal)) {
+      ++stats_.global_unsupported;
+    } else {
+      std::vector<core::SubmapId> proposed;  // one proposal per pair
+      for (const Verified& v : verified) {
+        if (!strict(v) || !consistent(best.pose, v.pose)) continue;
+        const core::SubmapId& from_id = v.proposal.constraint.from;
+        if (std::find(proposed.begin(), proposed.end(), from_id) != proposed.end()) continue;
+        proposed.push_back(from_id);
+        out.push_back(v.proposal);
+        ++stats_.proposals;
+        ++stats_.global_proposals;
+      }
+    }
+  }
+  stats_.seconds_global +=
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return out;
 }
 

@@ -12,6 +12,45 @@
 // information = covariance⁻¹ and the score. Accepting or rejecting proposals is the caller's job
 // (robust loss in MapBuilder, later the lazy data-association search).
 // Candidate grids and their branch-and-bound stacks are cached (LRU).
+// Global search (issue "Loop closure under large drift"): the windows above cover a bounded
+// drift only; when the estimate is off by more (heading errors of tens of degrees, metres of
+// position) or two robots' frames are unrelated, a revisit lies outside every window. So for
+// every global_search_every-th new submap of a robot, every older submap of the same robot
+// (but the always_match_previous preceding ones) and every submap of other robots is ranked by
+// a rotation-invariant place descriptor (submap_descriptor.h: ring-key pre-selection, then the
+// full comparison over circular shifts, which also yields the relative rotation; the
+// translation aligns the descriptors' centres), independently of the estimate. The best few
+// alignments are verified like any candidate (MatchPair: branch-and-bound in a window around
+// the descriptor's guess, refinement, overlap verification, the same work bound). An alignment
+// the local search of the same call already covered (a proposal for that pair, or a guess
+// inside the window it searched for the pair) keeps its rank but is not verified again; one
+// that verifies within the window the local search would search for its candidate (around the
+// estimate) is not proposed either: that is the local search's business (its candidate
+// selection passed the candidate over), so the global search only adds what lies beyond the
+// local search's reach, and leaves the result unchanged where the estimate is good.
+// Nothing but the match supports a global alignment, and buildings alias: on aces, long
+// corridors and their 180° turns give sharp, well-scoring matches to the wrong place (score
+// 0.57, 90 % of the points on known cells), as do the symmetric corridors of the simulator's
+// loop world. So the verified alignments are hypotheses of where the new submap is (the
+// candidate's estimated pose times the match), decided together, in the spirit of a ratio
+// test and of geometric verification over a sequence:
+//   * one that contradicts a loop closure the local search just found, or a verified one
+//     within its reach, is dropped (those have the estimate's support);
+//   * the best-scoring one must pass stricter thresholds (global_min_score,
+//     global_min_overlap_mean);
+//   * no contradicting one may score within global_ambiguity_margin of it (an ambiguous place);
+//   * the new submap's global_support preceding submaps, placed by it and the chain (accurate
+//     over a few submaps however drifted the whole is), must match the old submaps around the
+//     candidate in the small windows of the preceding-submap matches.
+// Then it passes, with the verified ones consistent with it that pass the thresholds too, as
+// proposals like the local ones (kLoopClosure; kInterRobot across robots: the seed of merging
+// robots' maps). Measured on intel, aces and fr079 with the older submaps displaced by a rigid
+// motion (47 m, 74°) so that only the global search reaches them, and every submap searched
+// (five times the default rate; truth = the final estimate of a normal run): 48, 0 and 8
+// correct proposals (for 36 of 266, 0 of 133 and 7 of 153 submaps), no wrong one; 26, 21 and
+// 39 ms per search. Replaying the verified alignments offline, the rule without the support
+// check let one wrong one through on aces, and thresholds of (0.45, 0.55) without it eight.
+// Descriptors are computed once per submap and kept (~1 KB each).
 // Thread-safety: not thread-safe; called from the graph worker thread only.
 #pragma once
 
@@ -22,6 +61,7 @@
 #include <vector>
 
 #include "backend/constraint_finder.h"
+#include "backend/loop_closure/submap_descriptor.h"
 #include "core/ids.h"
 #include "core/laser_scan.h"
 
@@ -81,6 +121,31 @@ struct LoopClosureOptions {
   // ... and at most this much memory (grids + search stacks; an outdoor submap with 40 m beams
   // takes ~20 MB), so many robots or large submaps cannot exhaust the server.
   double cache_max_mb = 512;
+  // --- Global search (see above).
+  // Runs for new submaps whose index is a multiple of this (0 = off) and at least
+  // global_support. Its cost is at most global_max_candidates bounded matches per run (and the
+  // small support matches of the best one).
+  int global_search_every = 5;
+  int global_preselect = 50;          // candidates by ring-key distance, compared in full
+  int global_alignments_per_candidate = 2;  // rotation peaks kept per candidate (≥ 60° apart)
+  int global_max_candidates = 3;      // best alignments (by similarity) verified per run
+  double global_min_similarity = 0.5; // descriptor similarity in [0, 1]
+  double global_linear_window_m = 3.0;      // branch-and-bound window around the guess
+  double global_angular_window_rad = 0.35;
+  // Stricter than min_score / min_overlap_mean for the best alignment: a global match has no
+  // support from the estimate.
+  double global_min_score = 0.5;
+  double global_min_overlap_mean = 0.6;
+  // Two hypotheses agree when the poses of the new submap they imply (candidate's estimate ×
+  // match) are this close.
+  double global_consistency_m = 1.0;
+  double global_consistency_rad = 0.1;
+  double global_ambiguity_margin = 0.05;    // in score
+  int global_support = 2;             // preceding submaps that must confirm the best alignment
+  // Descriptor shape (submap_descriptor.h).
+  int descriptor_num_rings = 10;
+  int descriptor_num_sectors = 60;
+  double descriptor_max_radius_m = 12.0;
 };
 
 struct LoopClosureStats {
@@ -94,6 +159,14 @@ struct LoopClosureStats {
   double seconds_grids = 0;   // of which building grids and search stacks
   double seconds_search = 0;  // correlative searches
   double seconds_refine = 0;
+  // Global search (candidates and proposals above include these).
+  int64_t global_searches = 0;    // runs
+  int64_t global_candidates = 0;  // alignments verified (matches attempted)
+  int64_t global_proposals = 0;   // of which passed
+  int64_t global_ambiguous = 0;   // runs whose best alignment had a contradicting near rival
+  int64_t global_unsupported = 0; // runs whose best alignment the preceding submaps did not confirm
+  int64_t descriptors_built = 0;
+  double seconds_global = 0;      // of `seconds`: descriptors, ranking and verification
 };
 
 class LoopClosureFinder : public ConstraintFinder {
@@ -117,6 +190,29 @@ class LoopClosureFinder : public ConstraintFinder {
  private:
   struct CachedGrid;
   CachedGrid* GridFor(const core::Submap& submap);
+  // MatchPair with the overlap threshold as a parameter (MatchPair uses min_overlap_mean).
+  bool Match(const core::Submap& from, const core::Submap& to, const core::Pose2& from_to_guess,
+             double linear_window_m, double angular_window_rad, double min_score,
+             double min_overlap_mean, ConstraintProposal* proposal, double* overlap_mean);
+  // Whether the new submap's preceding submaps (global_support of them) also match the old
+  // map around `hypothesis.constraint.from` where the hypothesis and the chain put them.
+  bool Supported(const core::Submap& new_submap, const MapSnapshot& estimate,
+                 const ConstraintProposal& hypothesis);
+  const SubmapDescriptor& DescriptorFor(const core::Submap& submap);
+  // The local search's reach for an older submap: the window around the estimate's guess it
+  // searches (or would search, had it selected the candidate), and what it did.
+  struct LocalReach {
+    core::Pose2 guess;
+    double linear_window_m = 0, angular_window_rad = 0;
+    bool attempted = false, proposed = false;
+    bool Contains(const core::Pose2& from_to) const;
+  };
+  // The global search for `new_submap`, given the local search's reach per older submap and
+  // its proposals (`local`).
+  std::vector<ConstraintProposal> GlobalSearch(
+      const core::Submap& new_submap, const MapSnapshot& estimate,
+      const std::unordered_map<core::SubmapId, LocalReach>& reach,
+      const std::vector<ConstraintProposal>& local);
 
   LoopClosureOptions options_;
   LoopClosureStats stats_;
@@ -126,6 +222,8 @@ class LoopClosureFinder : public ConstraintFinder {
   // Thinned points of the submap being matched (reused across its candidates).
   core::SubmapId points_for_{-1, -1};
   core::PointCloud2 search_points_, refine_points_;
+  SubmapDescriptorOptions descriptor_options_;
+  std::unordered_map<core::SubmapId, SubmapDescriptor> descriptors_;
 };
 
 }  // namespace adit::backend

@@ -2,14 +2,20 @@
 // world with drifting odometry, chained by their relative poses (so the loop is open by the
 // drift); the finder must propose the planted closure between the end and the start with the
 // true relative pose, always match the preceding submaps, and reject a wrong pairing.
+// The global search: the submap descriptor recovers a known rotation and tells places apart; a
+// revisit whose estimate is off by metres and tens of degrees is found only with the global
+// search on; a second robot in an unrelated frame gets inter-robot proposals with the true
+// relative pose.
 #include <cmath>
 #include <memory>
 #include <random>
+#include <utility>
 #include <vector>
 
 #include <gtest/gtest.h>
 
 #include "backend/loop_closure/loop_closure_finder.h"
+#include "backend/loop_closure/submap_descriptor.h"
 #include "backend/map_snapshot.h"
 #include "core/covariance.h"
 #include "frontend/local_slam.h"
@@ -27,48 +33,54 @@ struct Simulated {
   std::vector<double> times;
 };
 
+// The front-end's submaps of a robot driving `legs` corridor legs counter-clockwise around the
+// loop world from corner `start_corner`, with drifting odometry.
+Simulated Simulate(int32_t robot, int start_corner, int legs, uint64_t seed) {
+  Simulated out;
+  const std::vector<Eigen::Vector2d> corners = {{-8.5, -5.5}, {8.5, -5.5}, {8.5, 5.5}, {-8.5, 5.5}};
+  double heading = start_corner * M_PI / 2;
+  const Eigen::Vector2d start = corners[size_t(start_corner % 4)];
+  std::vector<core::Pose2> path(10, core::Pose2(start.x(), start.y(), heading));
+  for (int leg = start_corner; leg < start_corner + legs; ++leg) {
+    const Eigen::Vector2d a = corners[size_t(leg % 4)], b = corners[size_t((leg + 1) % 4)];
+    const double len = (b - a).norm();
+    for (double s = 0; s < len; s += 0.1) {
+      const Eigen::Vector2d p = a + (b - a) * (s / len);
+      path.emplace_back(p.x(), p.y(), heading);
+    }
+    for (int k = 1; k <= 15; ++k) path.emplace_back(b.x(), b.y(), heading + k * 6 * kDeg);
+    heading += M_PI / 2;
+  }
+  const sim::World world = sim::MakeLoopWorld();
+  sim::LaserModelOptions lo;
+  lo.max_range_m = 20;
+  lo.seed = seed;
+  sim::LaserModel laser(lo);
+  std::mt19937_64 rng(seed + 1);
+  std::normal_distribution<double> n01(0, 1);
+  core::Pose2 odom = path.front();
+  frontend::FrontendOptions fo;
+  auto slam = frontend::LocalSlam::Create(fo, robot, [&out](std::shared_ptr<const core::Submap> s) {
+    out.submaps.push_back(std::move(s));
+  });
+  for (size_t i = 0; i < path.size(); ++i) {
+    if (i > 0) {
+      const core::Pose2 d = path[i - 1].between(path[i]);
+      odom = odom * core::Pose2(d.x() * 1.02 + 0.005 * n01(rng), d.y(),
+                                d.theta() * 1.03 + 0.003 * n01(rng) + 0.003);
+    }
+    const double t = 10.0 + 0.2 * double(i);
+    (void)(*slam)->AddScan(laser.Scan(world, path[i], odom, t));
+    out.truth.push_back(path[i]);
+    out.times.push_back(t);
+  }
+  (*slam)->Finish();
+  return out;
+}
+
+// 1.5 laps from the bottom-left corner (robot 0).
 const Simulated& LoopRun() {
-  static const Simulated run = [] {
-    Simulated out;
-    const std::vector<Eigen::Vector2d> corners = {{-8.5, -5.5}, {8.5, -5.5}, {8.5, 5.5}, {-8.5, 5.5}};
-    std::vector<core::Pose2> path(10, core::Pose2(-8.5, -5.5, 0));
-    double heading = 0;
-    for (int leg = 0; leg < 6; ++leg) {  // 1.5 laps
-      const Eigen::Vector2d a = corners[size_t(leg % 4)], b = corners[size_t((leg + 1) % 4)];
-      const double len = (b - a).norm();
-      for (double s = 0; s < len; s += 0.1) {
-        const Eigen::Vector2d p = a + (b - a) * (s / len);
-        path.emplace_back(p.x(), p.y(), heading);
-      }
-      for (int k = 1; k <= 15; ++k) path.emplace_back(b.x(), b.y(), heading + k * 6 * kDeg);
-      heading += M_PI / 2;
-    }
-    const sim::World world = sim::MakeLoopWorld();
-    sim::LaserModelOptions lo;
-    lo.max_range_m = 20;
-    lo.seed = 11;
-    sim::LaserModel laser(lo);
-    std::mt19937_64 rng(12);
-    std::normal_distribution<double> n01(0, 1);
-    core::Pose2 odom = path.front();
-    frontend::FrontendOptions fo;
-    auto slam = frontend::LocalSlam::Create(fo, 0, [&out](std::shared_ptr<const core::Submap> s) {
-      out.submaps.push_back(std::move(s));
-    });
-    for (size_t i = 0; i < path.size(); ++i) {
-      if (i > 0) {
-        const core::Pose2 d = path[i - 1].between(path[i]);
-        odom = odom * core::Pose2(d.x() * 1.02 + 0.005 * n01(rng), d.y(),
-                                  d.theta() * 1.03 + 0.003 * n01(rng) + 0.003);
-      }
-      const double t = 10.0 + 0.2 * double(i);
-      (void)(*slam)->AddScan(laser.Scan(world, path[i], odom, t));
-      out.truth.push_back(path[i]);
-      out.times.push_back(t);
-    }
-    (*slam)->Finish();
-    return out;
-  }();
+  static const Simulated run = Simulate(0, 0, 6, 11);
   return run;
 }
 
@@ -80,25 +92,38 @@ core::Pose2 TrueSubmapPose(const Simulated& run, const core::Submap& s) {
   return run.truth[i] * first.pose.inverse();
 }
 
-// Submaps 0..n-1 chained by their sequential constraints (the front-end's drifted estimate).
-MapSnapshot Chained(const Simulated& run, size_t n) {
-  MapSnapshot snapshot;
+// Submaps 0..n-1 chained by their sequential constraints (the front-end's drifted estimate),
+// added to `snapshot` in the frame `map_from_robot`.
+void AddChained(const Simulated& run, size_t n, const core::Pose2& map_from_robot,
+                MapSnapshot* snapshot_out) {
+  MapSnapshot& snapshot = *snapshot_out;
   core::Pose2 pose;
   for (size_t k = 0; k < n; ++k) {
     const auto& s = run.submaps[k];
     pose = k == 0 ? s->previous_from_this : pose * s->previous_from_this;
     snapshot.submaps[s->id] = s;
-    snapshot.submap_poses[s->id] = pose;
+    snapshot.submap_poses[s->id] = map_from_robot * pose;
     if (k > 0) {
       Constraint c;
-      c.id = core::ConstraintId{int64_t(k)};
+      c.id = core::ConstraintId{int64_t(snapshot.constraints.size())};
       c.from = run.submaps[k - 1]->id;
       c.to = s->id;
       c.from_to = s->previous_from_this;
       snapshot.constraints.push_back(c);
     }
   }
+}
+
+MapSnapshot Chained(const Simulated& run, size_t n) {
+  MapSnapshot snapshot;
+  AddChained(run, n, core::Pose2(), &snapshot);
   return snapshot;
+}
+
+// True pose of `to` in the frame of `from`, each submap from its own run.
+core::Pose2 TrueRelative(const Simulated& from_run, const core::Submap& from, const Simulated& to_run,
+                         const core::Submap& to) {
+  return TrueSubmapPose(from_run, from).between(TrueSubmapPose(to_run, to));
 }
 
 TEST(LoopClosureFinderTest, FindsPlantedLoopClosureInSimulatedLoop) {
@@ -179,6 +204,158 @@ TEST(LoopClosureFinderTest, RejectsAPairingThatDoesNotOverlap) {
   ConstraintProposal proposal;
   EXPECT_FALSE(finder.MatchPair(a, b, core::Pose2(), 1.0, 0.2, finder.options().min_score,
                                 &proposal));
+}
+
+// The second lap's submap whose true pose is nearest to one of the first quarter's, and that
+// one.
+std::pair<size_t, size_t> Revisit(const Simulated& run) {
+  std::pair<size_t, size_t> best{0, 0};
+  double best_d = 1e9;
+  for (size_t k = run.submaps.size() / 2; k < run.submaps.size(); ++k) {
+    for (size_t j = 0; j < run.submaps.size() / 4; ++j) {
+      const core::Pose2 rel = TrueRelative(run, *run.submaps[j], run, *run.submaps[k]);
+      const double d = rel.translation().norm() + 2.0 * std::abs(rel.theta());
+      if (d < best_d) best_d = d, best = {k, j};
+    }
+  }
+  return best;
+}
+
+// `s` seen from another frame: the same obstacles, with the copy's frame at `from_to` in `s`'s
+// frame (points and scan poses re-expressed; the grid is not used by the descriptor).
+core::Submap Reframed(const core::Submap& s, const core::Pose2& from_to) {
+  core::Submap out = s;
+  const core::Pose2 to_from = from_to.inverse();
+  for (core::Point2& p : out.points) p = (to_from * p.cast<double>()).cast<float>();
+  for (core::TimedPose2& p : out.scan_poses) p.pose = to_from * p.pose;
+  return out;
+}
+
+TEST(SubmapDescriptorTest, RecoversTheRotationAndTellsPlacesApart) {
+  const Simulated& run = LoopRun();
+  ASSERT_GE(run.submaps.size(), 30u);
+  const SubmapDescriptorOptions options;
+  const double sector = 360.0 / options.num_sectors * kDeg;
+  const core::Submap& a = *run.submaps[2];
+  const SubmapDescriptor da = SubmapDescriptor::Compute(a, options);
+  ASSERT_TRUE(da.valid());
+  double same_min = 1;
+  for (const double angle : {37.0, 90.0, -151.0, 178.0, -3.0}) {
+    const core::Pose2 from_to(4.2, -7.5, angle * kDeg);
+    const SubmapDescriptor db = SubmapDescriptor::Compute(Reframed(a, from_to), options);
+    ASSERT_TRUE(db.valid());
+    EXPECT_LT(RingKeyDistance(da, db), 0.01) << angle;
+    const std::vector<DescriptorAlignment> best = AlignDescriptors(da, db, 1, 10);
+    ASSERT_EQ(best.size(), 1u);
+    const core::Pose2 err = from_to.between(best[0].from_to);
+    EXPECT_LT(std::abs(err.theta()), sector) << angle;
+    EXPECT_LT((best[0].from_to.translation() - from_to.translation()).norm(), 0.5) << angle;
+    EXPECT_GT(best[0].similarity, 0.85) << angle;
+    same_min = std::min(same_min, best[0].similarity);
+  }
+  // A submap of the opposite corridor, in any rotation.
+  const SubmapDescriptor other =
+      SubmapDescriptor::Compute(*run.submaps[run.submaps.size() / 4 + 1], options);
+  ASSERT_TRUE(other.valid());
+  const std::vector<DescriptorAlignment> o = AlignDescriptors(da, other, 1, 10);
+  ASSERT_EQ(o.size(), 1u);
+  EXPECT_LT(o[0].similarity, same_min - 0.25);
+  // The second lap's visit of the place (its own scans, noise and odometry drift): the rotation
+  // within a sector, the translation within the verification's window, more similar than the
+  // other place.
+  const auto [k, j] = Revisit(run);
+  const SubmapDescriptor first = SubmapDescriptor::Compute(*run.submaps[j], options);
+  const SubmapDescriptor second = SubmapDescriptor::Compute(*run.submaps[k], options);
+  const std::vector<DescriptorAlignment> r = AlignDescriptors(first, second, 1, 10);
+  ASSERT_EQ(r.size(), 1u);
+  const core::Pose2 err =
+      TrueRelative(run, *run.submaps[j], run, *run.submaps[k]).between(r[0].from_to);
+  EXPECT_LT(std::abs(err.theta()), sector);
+  EXPECT_LT(err.translation().norm(), 3.0);
+  EXPECT_GT(r[0].similarity, o[0].similarity);
+}
+
+TEST(LoopClosureFinderTest, GlobalSearchFindsARevisitUnderLargeDrift) {
+  const Simulated& run = LoopRun();
+  ASSERT_GE(run.submaps.size(), 30u);
+  const auto [k, j] = Revisit(run);
+  ASSERT_GT(k, j + 10);
+  MapSnapshot snapshot = Chained(run, k + 1);
+  const core::SubmapId new_id = run.submaps[k]->id;
+  // The estimate drifted: from half-way on, every submap is off by the same rigid motion, which
+  // puts the revisiting one 12.4 m and 60° away from where it belongs (far outside the local
+  // windows) while the chain stays locally consistent.
+  const core::Pose2 at_new = snapshot.submap_poses.at(new_id);
+  const core::Pose2 drift = at_new * core::Pose2(8.5, -9.0, 60 * kDeg) * at_new.inverse();
+  for (size_t m = (j + k) / 2; m <= k; ++m) {
+    core::Pose2& pose = snapshot.submap_poses.at(run.submaps[m]->id);
+    pose = drift * pose;
+  }
+  LoopClosureOptions off;
+  off.global_search_every = 0;
+  LoopClosureOptions on;
+  on.global_search_every = 1;
+  const auto is_closure = [&](const ConstraintProposal& p) {
+    return new_id.index - p.constraint.from.index > on.always_match_previous;
+  };
+  LoopClosureFinder local_only(off);
+  for (const ConstraintProposal& p : local_only.FindConstraints(new_id, snapshot)) {
+    EXPECT_FALSE(is_closure(p)) << p.constraint.from.ToString();
+  }
+  EXPECT_EQ(local_only.stats().global_searches, 0);
+  LoopClosureFinder global(on);
+  int closures = 0;
+  for (const ConstraintProposal& p : global.FindConstraints(new_id, snapshot)) {
+    if (!is_closure(p)) continue;
+    EXPECT_EQ(p.constraint.type, ConstraintType::kLoopClosure);
+    EXPECT_EQ(p.constraint.status, ConstraintStatus::kCandidate);
+    EXPECT_TRUE(core::IsSymmetricPositiveDefinite(p.constraint.information));
+    EXPECT_GE(p.match_score, on.global_min_score);
+    const core::Pose2 err =
+        TrueRelative(run, *snapshot.submaps.at(p.constraint.from), run, *run.submaps[k])
+            .between(p.constraint.from_to);
+    EXPECT_LT(err.translation().norm(), 0.05) << p.constraint.from.ToString();
+    EXPECT_LT(std::abs(err.theta()), 1.0 * kDeg) << p.constraint.from.ToString();
+    ++closures;
+  }
+  EXPECT_GE(closures, 1);
+  EXPECT_EQ(global.stats().global_searches, 1);
+  EXPECT_EQ(global.stats().global_proposals, closures);
+  EXPECT_GE(global.stats().global_candidates, global.stats().global_proposals);
+  EXPECT_LE(global.stats().global_candidates, on.global_max_candidates);
+}
+
+TEST(LoopClosureFinderTest, GlobalSearchProposesInterRobotConstraintsBetweenUnrelatedFrames) {
+  const Simulated& run0 = LoopRun();
+  // Robot 1: half a lap from the top-right corner, its own sensor noise and odometry.
+  static const Simulated run1 = Simulate(1, 2, 2, 21);
+  ASSERT_GE(run1.submaps.size(), 6u);
+  ASSERT_EQ(run1.submaps.front()->id.robot, 1);
+  LoopClosureOptions options;
+  options.global_search_every = 1;
+  LoopClosureFinder finder(options);
+  int inter_robot = 0;
+  for (size_t m = 0; m < run1.submaps.size(); ++m) {
+    MapSnapshot snapshot = Chained(run0, run0.submaps.size());
+    // Robot 1's frame is unrelated to robot 0's: rotated by 90° and 30 m away.
+    AddChained(run1, m + 1, core::Pose2(30.0, 0.0, 90 * kDeg), &snapshot);
+    const core::Submap& to = *run1.submaps[m];
+    for (const ConstraintProposal& p : finder.FindConstraints(to.id, snapshot)) {
+      if (p.constraint.from.robot == to.id.robot) continue;
+      EXPECT_EQ(p.constraint.type, ConstraintType::kInterRobot);
+      EXPECT_EQ(p.constraint.to, to.id);
+      const core::Pose2 err = TrueRelative(run0, *snapshot.submaps.at(p.constraint.from), run1, to)
+                                  .between(p.constraint.from_to);
+      EXPECT_LT(err.translation().norm(), 0.05) << p.constraint.from.ToString() << " -> "
+                                                << to.id.ToString();
+      EXPECT_LT(std::abs(err.theta()), 1.0 * kDeg) << p.constraint.from.ToString() << " -> "
+                                                   << to.id.ToString();
+      ++inter_robot;
+    }
+  }
+  EXPECT_GE(inter_robot, 2);
+  // Every submap but the first global_support (no preceding submaps to confirm a match).
+  EXPECT_EQ(finder.stats().global_searches, int64_t(run1.submaps.size()) - options.global_support);
 }
 
 }  // namespace
