@@ -22,7 +22,9 @@ GraphWorker::GraphWorker(const backend::MapBuilderOptions& options,
     : builder_(options), store_(store) {
   // Loop closures within and between robots (backend/loop_closure).
   if (options.search_loop_closures) {
-    builder_.SetConstraintFinder(std::make_unique<backend::LoopClosureFinder>(loop_closure));
+    auto finder = std::make_unique<backend::LoopClosureFinder>(loop_closure);
+    finder_ = finder.get();
+    builder_.SetConstraintFinder(std::move(finder));
   }
   if (store_) {
     auto stored = store_->Constraints();
@@ -116,6 +118,7 @@ void GraphWorker::Run() {
       std::lock_guard lock(mutex_);
       busy_ = false;
       ++stats_.processed;
+      if (finder_ != nullptr) stats_.loop_closure = finder_->stats();
       if (!status.ok()) {
         ++stats_.failed;
         stats_.last_error = std::string(status.message());

@@ -32,6 +32,8 @@ struct GraphWorkerStats {
   int64_t processed = 0;    // AddSubmap returned (ok or not)
   int64_t failed = 0;       // AddSubmap returned an error
   std::string last_error;
+  // The loop-closure finder's counters (local and global searches), as of the last submap.
+  backend::LoopClosureStats loop_closure;
 };
 
 class GraphWorker {
@@ -64,6 +66,7 @@ class GraphWorker {
   void PersistConstraints(const backend::MapSnapshot& snapshot);
 
   backend::MapBuilder builder_;
+  const backend::LoopClosureFinder* finder_ = nullptr;  // owned by builder_; read by the worker
   SubmapStore* store_;
   mutable std::mutex mutex_;
   std::condition_variable wake_;

@@ -20,6 +20,7 @@
 #include "core/trajectory_io.h"
 #include "frontend/frontend_options.h"
 #include "frontend/local_slam.h"
+#include "server/graph_worker.h"
 #include "server/map_server.h"
 
 namespace adit::cli {
@@ -229,6 +230,20 @@ absl::StatusOr<nlohmann::json> RunLog(const RunOptions& options) {
   report["final_chi2"] = graph->final_chi2;
   report["map"] = {{"width", grid->width()}, {"height", grid->height()},
                    {"resolution_m", grid->resolution_m()}};
+  if (embedded) {
+    // The embedded server's loop-closure search (a remote server's is not part of the API).
+    const backend::LoopClosureStats ls = embedded->worker().stats().loop_closure;
+    report["loop_closure_search"] = {
+        {"searches", ls.searches},           {"candidates", ls.candidates},
+        {"proposals", ls.proposals},         {"rejected_overlap", ls.rejected_overlap},
+        {"budget_exhausted", ls.budget_exhausted},
+        {"global_searches", ls.global_searches},
+        {"global_candidates", ls.global_candidates},
+        {"global_proposals", ls.global_proposals},
+        {"global_ambiguous", ls.global_ambiguous},
+        {"global_unsupported", ls.global_unsupported},
+        {"seconds", ls.seconds},             {"seconds_global", ls.seconds_global}};
+  }
   report["out"] = options.out_dir;
   if (absl::Status s = core::WriteFileAtomically((out / "report.json").string(), report.dump(2) + "\n"); !s.ok()) return s;
   if (embedded) embedded->Shutdown();

@@ -43,6 +43,18 @@ TEST(AditRunTest, RunOnRealLogSliceWritesEveryOutputThroughTheEmbeddedServer) {
   EXPECT_EQ(report["scans"].get<int>(), 300);
   EXPECT_GE(report["submaps"].get<int>(), 1);
   EXPECT_EQ(report["uploads"]["acked"].get<int>(), report["submaps"].get<int>());
+  // What the front-end's odometry check and the loop-closure search did.
+  EXPECT_EQ(report["frontend"]["scans"].get<int>(), 300);
+  for (const char* key : {"matches_inconsistent", "matches_overriding_odometry",
+                          "matches_confined_to_odometry", "matches_replaced_by_odometry"}) {
+    EXPECT_GE(report["frontend"][key].get<int>(), 0) << key;
+  }
+  EXPECT_GE(report["frontend"]["matches_inconsistent"].get<int>(),
+            report["frontend"]["matches_overriding_odometry"].get<int>() +
+                report["frontend"]["matches_confined_to_odometry"].get<int>() +
+                report["frontend"]["matches_replaced_by_odometry"].get<int>());
+  EXPECT_EQ(report["loop_closure_search"]["searches"].get<int>(), report["submaps"].get<int>());
+  EXPECT_TRUE(report["loop_closure_search"].contains("global_searches"));
 
   // Every scan has an optimised pose, in scan order, with its own timestamp.
   auto trajectory = core::ReadTrajectoryText((out / "trajectory.txt").string());
