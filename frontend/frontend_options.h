@@ -79,11 +79,13 @@ struct FrontendOptions {
   //   σ_t = odometry_sigma_translation_m + _per_m · d + _per_rad · |a|
   //   σ_θ = odometry_sigma_rotation_rad + _per_rad · |a| + _per_m · d
   // A match whose offset from the prediction has a squared Mahalanobis distance (under the sum
-  // of both covariances) above match_gate_chi2 disagrees with the odometry. Then a second
-  // search starts from the constant-velocity prediction of the matched poses (the odometry can
-  // be the one that is wrong), and the better of the two is kept only when its score beats the
-  // score of the odometry pose by match_override_margin (mean probability); otherwise the
-  // odometry pose is kept with the odometry covariance. match_gate_chi2 = 0 turns it off.
+  // of both covariances) above match_gate_chi2 disagrees with the odometry. Then two more
+  // searches run: one from the constant-velocity prediction of the matched poses (the odometry
+  // can be the one that is wrong), one confined to the odometry's 3σ window. The better
+  // unconstrained match is kept only when its score beats the odometry-consistent one by
+  // match_override_margin (mean probability); otherwise the consistent match is kept, or the
+  // odometry pose with the odometry covariance when no match in that window agrees.
+  // match_gate_chi2 = 0 turns the check off.
   double odometry_sigma_translation_m = 0.02;
   double odometry_sigma_translation_per_m = 0.1;
   double odometry_sigma_translation_per_rad = 0.05;

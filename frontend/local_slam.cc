@@ -2,19 +2,18 @@
 
 #include <algorithm>
 #include <array>
-#include <limits>
 #include <chrono>
 #include <cmath>
+#include <limits>
 
 #include "Eigen/Cholesky"
-#include "Eigen/Eigenvalues"
 #include "absl/strings/str_cat.h"
-#include "nlohmann/json.hpp"
 #include "core/matching/ceres_scan_matcher.h"
 #include "core/matching/correlative_scan_matcher.h"
 #include "core/matching/point_cloud_filter.h"
 #include "core/matching/probability_grid.h"
 #include "core/matching/probability_grid_inserter.h"
+#include "nlohmann/json.hpp"
 
 namespace adit::frontend {
 
@@ -175,7 +174,7 @@ absl::Status LocalSlam::AddScan(const core::LaserScan& scan) {
           ++stats_.lone_far_returns;
           continue;
         }
-      } else {
+      } else if (options_.drop_lone_far_returns) {
         im.range_histogram.Add(r);
       }
     }
@@ -326,16 +325,17 @@ core::Pose2 LocalSlam::MatchScan(const core::Pose2& predicted_local,
     return front.local_pose * result.pose;
   }
   const Eigen::Matrix3d odometry_cov = OdometryCovariance(odometry_delta);
-  const Eigen::Vector3d offset = Offset(initial, result.pose);
-  if (offset.dot((odometry_cov + result.covariance).ldlt().solve(offset)) <=
-      options_.match_gate_chi2) {
+  // Does a match agree with the odometry, under both uncertainties?
+  const auto agrees = [&](const core::ScanMatchResult& r) {
+    const Eigen::Vector3d d = Offset(initial, r.pose);
+    return d.dot((odometry_cov + r.covariance).ldlt().solve(d)) <= options_.match_gate_chi2;
+  };
+  if (agrees(result)) {
     if (odometry_suspect_ && have_velocity_ && velocity_dt_s_ > 0) {
       // The previous match overrode the odometry: until the two agree again, the scans'
       // own constant-velocity hypothesis competes on score.
       core::ScanMatchResult other = SearchAndRefine(ConstantVelocityPrediction(dt_s));
-      const Eigen::Vector3d d = Offset(initial, other.pose);
-      if (other.score > result.score &&
-          d.dot((odometry_cov + other.covariance).ldlt().solve(d)) > options_.match_gate_chi2) {
+      if (other.score > result.score && !agrees(other)) {
         ++stats_.matches_inconsistent;
         ++stats_.matches_overriding_odometry;
         *covariance = other.covariance;
@@ -360,9 +360,7 @@ core::Pose2 LocalSlam::MatchScan(const core::Pose2& predicted_local,
   }
   const double sigma_t = std::sqrt(odometry_cov(0, 0)), sigma_r = std::sqrt(odometry_cov(2, 2));
   core::ScanMatchResult consistent = SearchAndRefine(initial, 3 * sigma_t, 3 * sigma_r);
-  const Eigen::Vector3d c = Offset(initial, consistent.pose);
-  const bool consistent_ok =
-      c.dot((odometry_cov + consistent.covariance).ldlt().solve(c)) <= options_.match_gate_chi2;
+  const bool consistent_ok = agrees(consistent);
   if (!consistent_ok) {
     const auto tf = Clock::now();
     consistent.pose = initial;

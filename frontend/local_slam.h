@@ -21,12 +21,15 @@
 #include <vector>
 
 #include "absl/status/status.h"
-#include "nlohmann/json_fwd.hpp"
 #include "core/laser_scan.h"
-#include "core/matching/ceres_scan_matcher.h"
 #include "core/pose2.h"
 #include "core/submap.h"
 #include "frontend/frontend_options.h"
+#include "nlohmann/json_fwd.hpp"
+
+namespace adit::core {
+struct ScanMatchResult;
+}  // namespace adit::core
 
 namespace adit::frontend {
 
