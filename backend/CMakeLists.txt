@@ -4,6 +4,7 @@ add_library(adit_backend
   ceres_optimizer.cc
   chordal_initializer.cc
   global_map.cc
+  graph_corrupt.cc
   graph_optimize.cc
   map_builder.cc
   map_snapshot.cc
