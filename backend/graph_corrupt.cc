@@ -255,6 +255,13 @@ absl::StatusOr<CorruptResult> CorruptGraph(const core::PoseGraphFile& in,
     return absl::InvalidArgumentError(absl::StrCat(
         "the graph has ", id_set.size(), " vertices; false loop closures need at least 4"));
   }
+  const uint64_t pairs = id_set.size() * (id_set.size() - 1) / 2;
+  if (static_cast<uint64_t>(options.outliers) > pairs) {
+    return absl::InvalidArgumentError(absl::StrCat(options.outliers,
+                                                   " false edges requested, but a graph of ",
+                                                   id_set.size(), " vertices has only ", pairs,
+                                                   " vertex pairs"));
+  }
   if (options.mode == OutlierMode::kGroup &&
       static_cast<size_t>(options.group_size) + 2 > id_set.size()) {
     return absl::InvalidArgumentError(absl::StrCat("group size ", options.group_size,

@@ -291,6 +291,8 @@ TEST(GraphCorruptTest, RejectsBadOptionsAndTinyGraphs) {
   o = Options(OutlierMode::kLocal, 10);
   o.local_window = 1;
   EXPECT_THAT(CorruptGraph(in, o).status().message(), HasSubstr("local window"));
+  EXPECT_THAT(CorruptGraph(in, Options(OutlierMode::kRandom, 2'000'000'000)).status().message(),
+              HasSubstr("has only 1770 vertex pairs"));
   core::PoseGraphFile tiny;
   tiny.edges.push_back({0, 1, core::Pose2(1, 0, 0), Diagonal(1, 1)});
   tiny.edges.push_back({1, 2, core::Pose2(1, 0, 0), Diagonal(1, 1)});
