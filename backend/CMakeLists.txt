@@ -3,6 +3,7 @@ add_library(adit_backend
   backend_config.cc
   ceres_optimizer.cc
   chordal_initializer.cc
+  data_association.cc
   global_map.cc
   graph_corrupt.cc
   graph_optimize.cc

@@ -1,6 +1,8 @@
 #include "backend/graph_optimize.h"
 
 #include <chrono>
+#include <map>
+#include <optional>
 
 #include "absl/strings/str_cat.h"
 #include "backend/ceres_optimizer.h"
@@ -68,11 +70,102 @@ absl::Status InitializeGraph(InitMethod method, PoseGraph* graph) {
   return absl::InvalidArgumentError("unknown init method");
 }
 
-absl::StatusOr<GraphOptimizeResult> OptimizeGraph(PoseGraph graph, const GraphOptimizeOptions& options) {
-  if (options.robust == RobustMode::kLazy) {
-    return absl::UnimplementedError(
-        "--robust lazy (data-association search over loop closures) is not implemented yet");
+namespace {
+
+// kLazy: the graph grown vertex by vertex as a robot would build it. Each vertex is placed by its
+// sequential edge from the previous one (or at its file pose), its sequential edges are added,
+// and the edges whose newer vertex it is are decided by the data-association search; at the end
+// a full solve from the incremental estimate.
+absl::StatusOr<GraphOptimizeResult> OptimizeGraphLazy(PoseGraph graph, const GraphOptimizeOptions& options) {
+  GraphOptimizeResult result;
+  result.init = options.init;
+  result.vertices = static_cast<int>(graph.nodes.size());
+  bool all_given = !graph.nodes.empty();
+  for (const auto& [id, node] : graph.nodes) all_given = all_given && node.has_pose;
+  if (all_given) result.given_chi2 = graph.Chi2();
+  const auto t0 = Clock::now();
+  // Edges by their newer vertex; sequential ones are always kept.
+  std::map<core::SubmapId, std::vector<size_t>> by_newer;
+  for (size_t k = 0; k < graph.constraints.size(); ++k) {
+    const Constraint& c = graph.constraints[k];
+    if (c.status != ConstraintStatus::kActive) continue;
+    by_newer[std::max(c.from, c.to)].push_back(k);
   }
+  CeresOptimizer optimizer;
+  DataAssociation search(&optimizer, options.association);
+  for (const auto& [id, node] : graph.nodes) {
+    if (node.fixed) {
+      search.AddNode(id, node.pose);
+      if (absl::Status s = optimizer.SetFixed(id, true); !s.ok()) return s;
+    }
+  }
+  std::optional<core::Pose2> previous_pose;
+  core::SubmapId previous;
+  for (const auto& [id, node] : graph.nodes) {
+    const auto edges = by_newer.find(id);
+    // Placement: chained from the previous vertex by a sequential edge, else the file's pose.
+    core::Pose2 pose = node.has_pose ? node.pose : core::Pose2();
+    if (previous_pose && edges != by_newer.end()) {
+      for (size_t k : edges->second) {
+        const Constraint& c = graph.constraints[k];
+        if (c.type != ConstraintType::kSequential) continue;
+        if (c.from == previous && c.to == id) { pose = *previous_pose * c.from_to; break; }
+        if (c.to == previous && c.from == id) { pose = *previous_pose * c.from_to.inverse(); break; }
+      }
+    }
+    search.AddNode(id, pose);
+    std::vector<std::vector<Hypothesis>> groups;
+    if (edges != by_newer.end()) {
+      for (size_t k : edges->second) {
+        const Constraint& c = graph.constraints[k];
+        if (c.type == ConstraintType::kSequential) {
+          if (absl::Status s = search.AddFixedConstraint(c); !s.ok()) return s;
+        } else {
+          groups.push_back({Hypothesis{c, 0.0}});
+        }
+      }
+    }
+    if (!groups.empty()) {
+      absl::StatusOr<DecideReport> report = search.Decide(std::move(groups));
+      if (!report.ok()) return report.status();
+    }
+    previous = id;
+    previous_pose = *optimizer.Pose(id);
+  }
+  result.seconds_search = SecondsSince(t0);
+  absl::StatusOr<SolveSummary> summary = optimizer.Solve(options.solve);
+  if (!summary.ok()) return summary.status();
+  for (const auto& [id, pose] : optimizer.Poses()) {
+    graph.nodes[id].pose = pose;
+    graph.nodes[id].has_pose = true;
+  }
+  const auto& hypotheses = search.hypotheses();
+  for (Constraint& c : graph.constraints) {
+    const auto it = hypotheses.find(c.id);
+    if (it == hypotheses.end()) continue;
+    c.status = it->second.constraint.status;
+    if (c.status == ConstraintStatus::kActive) ++result.loop_closures_accepted;
+    else ++result.loop_closures_rejected;
+  }
+  for (const Constraint& c : graph.constraints) {
+    if (c.status == ConstraintStatus::kActive) ++result.edges;
+  }
+  result.seconds_solve = SecondsSince(t0);
+  result.initial_chi2 = summary->initial_chi2;
+  result.final_chi2 = summary->final_chi2;
+  result.iterations = summary->iterations;
+  result.converged = summary->converged;
+  result.solver_message = summary->message;
+  result.association = search.stats();
+  result.seconds_total = result.seconds_solve;
+  result.graph = std::move(graph);
+  return result;
+}
+
+}  // namespace
+
+absl::StatusOr<GraphOptimizeResult> OptimizeGraph(PoseGraph graph, const GraphOptimizeOptions& options) {
+  if (options.robust == RobustMode::kLazy) return OptimizeGraphLazy(std::move(graph), options);
   GraphOptimizeResult result;
   result.init = options.init;
   result.vertices = static_cast<int>(graph.nodes.size());
@@ -120,10 +213,6 @@ absl::StatusOr<GraphOptimizeResult> OptimizeGraph(PoseGraph graph, const GraphOp
 
 absl::StatusOr<GraphOptimizeResult> OptimizeGraphFile(const std::string& path,
                                                       const GraphOptimizeOptions& options) {
-  if (options.robust == RobustMode::kLazy) {
-    return absl::UnimplementedError(
-        "--robust lazy (data-association search over loop closures) is not implemented yet");
-  }
   const auto t0 = Clock::now();
   absl::StatusOr<core::PoseGraphFile> file = core::ReadPoseGraphFile(path, options.format);
   if (!file.ok()) return file.status();

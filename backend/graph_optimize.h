@@ -8,6 +8,7 @@
 #include <string>
 
 #include "absl/status/statusor.h"
+#include "backend/data_association.h"
 #include "backend/optimizer.h"
 #include "backend/pose_graph.h"
 #include "core/g2o_io.h"
@@ -27,6 +28,9 @@ struct GraphOptimizeOptions {
   RobustMode robust = RobustMode::kNone;
   double robust_scale = 1.0;  // in standard deviations of the whitened residual
   SolveOptions solve;
+  // kLazy: every non-sequential edge (|from − to| ≠ 1) is a hypothesis of the data-association
+  // search, decided in the order a robot would meet it (by its newer vertex).
+  DataAssociationOptions association;
   core::PoseGraphFormat format = core::PoseGraphFormat::kAuto;
 
   GraphOptimizeOptions() {
@@ -49,7 +53,12 @@ struct GraphOptimizeResult {
   double seconds_init = 0;
   double seconds_solve = 0;
   double seconds_total = 0;
-  PoseGraph graph;           // with the optimised poses
+  PoseGraph graph;           // with the optimised poses; kLazy: rejected edges kRejected
+  // kLazy only.
+  int loop_closures_accepted = 0;
+  int loop_closures_rejected = 0;
+  AssociationStats association;
+  double seconds_search = 0;  // the incremental search (inside seconds_solve)
 };
 
 // Initial guess in place. kGiven: FailedPrecondition unless every node has a pose.

@@ -1,7 +1,10 @@
 // `adit graph optimize IN.g2o[.gz] [--out OUT.g2o] [--init chordal|odometry|given]
 //  [--robust none|huber|cauchy|lazy] [--sparse eigen|suitesparse]`: batch pose-graph optimisation (backend/graph_optimize.h);
 // prints one JSON line with vertices, edges, init, initial_chi2, final_chi2, iterations,
-// seconds_total (+ seconds_read, seconds_init, seconds_solve).
+// seconds_total (+ seconds_read, seconds_init, seconds_solve). With --robust lazy every
+// non-sequential edge is a loop-closure hypothesis of the data-association search
+// (backend/data_association.h): --out then holds only the accepted edges, and the JSON adds
+// loop_closures_accepted, loop_closures_rejected, seconds_search and the search's effort.
 #include <string>
 
 #include "backend/graph_optimize.h"
@@ -20,6 +23,8 @@ struct GraphOptimizeArgs {
   std::string sparse = "eigen";
   double robust_scale = 1.0;
   int max_iterations = 100;
+  double reject_cost = backend::DataAssociationOptions().reject_cost;
+  bool backtracking = true;
 };
 
 absl::Status RunGraphOptimize(const GraphOptimizeArgs& args) {
@@ -32,6 +37,8 @@ absl::Status RunGraphOptimize(const GraphOptimizeArgs& args) {
   options.robust = *robust;
   options.robust_scale = args.robust_scale;
   options.solve.max_iterations = args.max_iterations;
+  options.association.reject_cost = args.reject_cost;
+  options.association.backtracking = args.backtracking;
   options.solve.sparse_library = args.sparse == "suitesparse"
                                      ? backend::SolveOptions::SparseLibrary::kSuiteSparse
                                      : backend::SolveOptions::SparseLibrary::kEigen;
@@ -66,6 +73,24 @@ absl::Status RunGraphOptimize(const GraphOptimizeArgs& args) {
   j["seconds_init"] = result->seconds_init;
   j["seconds_solve"] = result->seconds_solve;
   j["seconds_total"] = result->seconds_total;
+  if (options.robust == backend::RobustMode::kLazy) {
+    const backend::AssociationStats& a = result->association;
+    j["loop_closures_accepted"] = result->loop_closures_accepted;
+    j["loop_closures_rejected"] = result->loop_closures_rejected;
+    j["seconds_search"] = result->seconds_search;
+    j["search"] = {{"levels", a.levels},
+                   {"accepted_by_upper_bound", a.accepted_by_upper_bound},
+                   {"rejected_by_lower_bound", a.rejected_by_lower_bound},
+                   {"exact_evaluations", a.exact_evaluations},
+                   {"solves", a.solves},
+                   {"conflicts", a.conflicts},
+                   {"expansions", a.expansions},
+                   {"switches", a.switches},
+                   {"reaccepted", a.reaccepted},
+                   {"bound_cuts", a.bound_cuts},
+                   {"reject_cost", options.association.reject_cost},
+                   {"leaf_score", a.leaf_score}};
+  }
   if (!args.output.empty()) j["out"] = args.output;
   PrintJsonResult(j);
   return absl::OkStatus();
@@ -84,6 +109,9 @@ ADIT_CLI_COMMAND([](CLI::App& root) {
       ->check(CLI::IsMember({"none", "huber", "cauchy", "lazy"}));
   cmd->add_option("--robust-scale", args->robust_scale,
                   "robust loss scale in standard deviations (default 1)");
+  cmd->add_option("--reject-cost", args->reject_cost,
+                  "lazy: -log prior of rejecting a loop closure (default 12.5 = half of chi2 25)");
+  cmd->add_flag("!--no-backtracking", args->backtracking, "lazy: greedy decisions only");
   cmd->add_option("--max-iterations", args->max_iterations, "solver iteration limit (default 100)");
   cmd->add_option("--format", args->format, "input format: auto (default), g2o, toro, isam")
       ->check(CLI::IsMember({"auto", "g2o", "toro", "isam"}));

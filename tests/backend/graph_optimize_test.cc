@@ -97,16 +97,13 @@ TEST(GraphOptimizeTest, WrittenResultReadsBackWithTheSameChi2) {
   EXPECT_NEAR(graph->Chi2(), r->final_chi2, 1e-9);
 }
 
-TEST(GraphOptimizeTest, GivenInitNeedsVerticesAndLazyIsNotImplemented) {
+TEST(GraphOptimizeTest, GivenInitNeedsVertices) {
   core::PoseGraphFile file;
   file.edges.push_back({0, 1, core::Pose2(1, 0, 0), Eigen::Matrix3d::Identity()});
   absl::StatusOr<PoseGraph> graph = PoseGraphFromFile(file);
   ASSERT_TRUE(graph.ok());
   EXPECT_EQ(OptimizeGraph(*graph, WithInit(InitMethod::kGiven)).status().code(),
             absl::StatusCode::kFailedPrecondition);
-  GraphOptimizeOptions lazy;
-  lazy.robust = RobustMode::kLazy;
-  EXPECT_EQ(OptimizeGraph(*graph, lazy).status().code(), absl::StatusCode::kUnimplemented);
   EXPECT_FALSE(ParseInitMethod("spanning").ok());
   EXPECT_EQ(*ParseRobustMode("cauchy"), RobustMode::kCauchy);
 }

@@ -1,0 +1,817 @@
+#include "backend/data_association.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <optional>
+#include <queue>
+#include <set>
+
+#include <Eigen/Cholesky>
+#include <Eigen/LU>
+
+#include "absl/strings/str_cat.h"
+#include "backend/pose_graph.h"
+#include "core/covariance.h"
+
+namespace adit::backend {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double SecondsSince(Clock::time_point t) {
+  return std::chrono::duration<double>(Clock::now() - t).count();
+}
+
+Eigen::Matrix3d RotationBlock(double theta) {
+  const double c = std::cos(theta), s = std::sin(theta);
+  Eigen::Matrix3d r;
+  r << c, -s, 0, s, c, 0, 0, 0, 1;
+  return r;
+}
+
+double Residual(const core::Pose2& a, const core::Pose2& b, const Constraint& c) {
+  const Eigen::Vector3d e = ConstraintError(a, b, c.from_to);
+  return e.dot(c.information * e);
+}
+
+}  // namespace
+
+struct DataAssociation::Impl {
+  // One edge of the graph as the path search sees it.
+  struct Edge {
+    int a = 0, b = 0;
+    Constraint constraint;
+    Eigen::Matrix3d vector_covariance;  // covariance of the measurement as an (x, y, θ) vector
+    double weight = 0;                  // its trace: the path search's length
+    bool active = false;
+  };
+  struct Conflict {
+    core::ConstraintId hypothesis;
+    double gain = 0;  // reject cost saved if it could be accepted at its lower-bound cost
+    std::vector<core::ConstraintId> suspects;
+    int64_t seq = 0;
+    bool resolved = false;
+  };
+  // Exact state of the problem, to put it back after a trial.
+  struct Saved {
+    std::map<core::SubmapId, core::Pose2> poses;
+    double chi2 = 0, chi2_optimum = 0;
+  };
+
+  Impl(Optimizer* o, const DataAssociationOptions& opt) : optimizer(o), options(opt) {}
+
+  Optimizer* optimizer;
+  DataAssociationOptions options;
+  AssociationStats stats;
+  std::unordered_map<core::SubmapId, int> node_index;
+  std::vector<core::SubmapId> node_ids;
+  std::vector<std::vector<int>> adjacency;  // edge indices per node
+  std::vector<Edge> edges;
+  std::unordered_map<core::ConstraintId, int> edge_of;  // hypotheses and fixed constraints
+  std::map<core::ConstraintId, HypothesisRecord> records;
+  std::vector<int> level_active;  // active hypotheses per level
+  int64_t rejected_levels = 0;
+  double ll_sum = 0;  // Σ log-likelihood of active hypotheses
+  // χ² at the estimate, and the optimum of the active set at the last solve (a lower bound of the
+  // current optimum, since only additions happened since): their difference is the slack.
+  double chi2 = 0, chi2_optimum = 0;
+  std::vector<Conflict> conflicts;
+  int64_t conflict_seq = 0;
+  std::map<std::vector<int64_t>, int64_t> expanded_up_to;  // frontier node → last conflict seen
+  // Per-update budget.
+  Clock::time_point update_start;
+  int update_solves = 0;
+
+  core::Pose2 Pose(int node) const { return *optimizer->Pose(node_ids[node]); }
+
+  double EdgeResidual(const Edge& e) const { return Residual(Pose(e.a), Pose(e.b), e.constraint); }
+
+  absl::StatusOr<int> AddEdge(const Constraint& c) {
+    const auto a = node_index.find(c.from), b = node_index.find(c.to);
+    if (a == node_index.end() || b == node_index.end()) {
+      return absl::NotFoundError(absl::StrCat("constraint ", c.id.value, ": node ",
+                                              (a == node_index.end() ? c.from : c.to).ToString(),
+                                              " not added"));
+    }
+    if (a->second == b->second) {
+      return absl::InvalidArgumentError(absl::StrCat("constraint ", c.id.value, ": self-loop"));
+    }
+    if (!core::IsSymmetricPositiveDefinite(c.information) || !c.from_to.IsFinite()) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "constraint ", c.id.value, ": information not SPD or measurement not finite"));
+    }
+    if (edge_of.count(c.id)) {
+      return absl::AlreadyExistsError(absl::StrCat("constraint ", c.id.value, " already present"));
+    }
+    Edge e;
+    e.a = a->second;
+    e.b = b->second;
+    e.constraint = c;
+    const Eigen::Matrix3d r = RotationBlock(c.from_to.theta());
+    e.vector_covariance = r * core::InverseSpd(c.information) * r.transpose();
+    e.weight = e.vector_covariance.trace();
+    edges.push_back(std::move(e));
+    const int index = static_cast<int>(edges.size()) - 1;
+    adjacency[a->second].push_back(index);
+    adjacency[b->second].push_back(index);
+    edge_of[c.id] = index;
+    return index;
+  }
+
+  absl::Status Activate(int edge) {
+    Edge& e = edges[edge];
+    if (e.active) return absl::OkStatus();
+    Constraint c = e.constraint;
+    c.status = ConstraintStatus::kActive;
+    if (absl::Status s = optimizer->AddConstraint(c); !s.ok()) return s;
+    e.active = true;
+    chi2 += EdgeResidual(e);
+    return absl::OkStatus();
+  }
+
+  absl::Status Deactivate(int edge) {
+    Edge& e = edges[edge];
+    if (!e.active) return absl::OkStatus();
+    chi2 -= EdgeResidual(e);
+    if (absl::Status s = optimizer->RemoveConstraint(e.constraint.id); !s.ok()) return s;
+    e.active = false;
+    return absl::OkStatus();
+  }
+
+  // Status bookkeeping of a hypothesis (its edge must already be (de)activated).
+  void SetActive(HypothesisRecord& r, bool active) {
+    const bool was = r.constraint.status == ConstraintStatus::kActive;
+    r.constraint.status = active ? ConstraintStatus::kActive : ConstraintStatus::kRejected;
+    if (was == active) return;
+    int& n = level_active[r.level];
+    if (active) {
+      if (n++ == 0) --rejected_levels;
+      ll_sum += r.log_likelihood;
+      ++stats.accepted;
+      --stats.rejected;
+    } else {
+      if (--n == 0) ++rejected_levels;
+      ll_sum -= r.log_likelihood;
+      --stats.accepted;
+      ++stats.rejected;
+    }
+  }
+
+  double slack() const { return std::max(0.0, chi2 - chi2_optimum); }
+  double LeafScore() const {
+    return -0.5 * chi2 + ll_sum - options.reject_cost * static_cast<double>(rejected_levels);
+  }
+
+  bool BudgetLeft() const {
+    return update_solves < options.max_solves_per_update &&
+           SecondsSince(update_start) < options.max_seconds_per_update;
+  }
+
+  absl::Status Solve(int max_iterations) {
+    SolveOptions o;
+    o.max_iterations = max_iterations;
+    o.function_tolerance = options.solve_function_tolerance;
+    o.sparse_library = options.sparse_library;
+    absl::StatusOr<SolveSummary> summary = optimizer->Solve(o);
+    if (!summary.ok()) return summary.status();
+    ++stats.solves;
+    ++update_solves;
+    chi2 = chi2_optimum = summary->final_chi2;
+    return absl::OkStatus();
+  }
+
+  absl::Status Settle(int max_iterations) {
+    if (slack() <= 1e-9 * std::max(1.0, chi2)) return absl::OkStatus();
+    return Solve(max_iterations);
+  }
+
+  Saved Save() const { return Saved{optimizer->Poses(), chi2, chi2_optimum}; }
+  void Restore(const Saved& s) {
+    for (const auto& [id, pose] : s.poses) optimizer->SetPose(id, pose);
+    chi2 = s.chi2;
+    chi2_optimum = s.chi2_optimum;
+  }
+
+  // Covariance of the relative pose X_from⁻¹·X_to composed along the cheapest path of active
+  // edges (Dijkstra on the covariance trace); nullopt when none within the search budget.
+  std::optional<Eigen::Matrix3d> PathCovariance(int from, int to) const {
+    std::unordered_map<int, std::pair<double, int>> best;  // node → (distance, edge reached by)
+    using Item = std::pair<double, int>;
+    std::priority_queue<Item, std::vector<Item>, std::greater<Item>> queue;
+    best[to] = {0.0, -1};
+    queue.push({0.0, to});
+    int settled = 0;
+    bool found = false;
+    while (!queue.empty()) {
+      const auto [d, u] = queue.top();
+      queue.pop();
+      if (d > best[u].first) continue;
+      if (u == from) {
+        found = true;
+        break;
+      }
+      if (++settled > options.path_search_max_nodes) break;
+      for (int ei : adjacency[u]) {
+        const Edge& e = edges[ei];
+        if (!e.active) continue;
+        const int v = e.a == u ? e.b : e.a;
+        const double nd = d + e.weight;
+        auto it = best.find(v);
+        if (it == best.end() || nd < it->second.first) {
+          best[v] = {nd, ei};
+          queue.push({nd, v});
+        }
+      }
+    }
+    if (!found) return std::nullopt;
+    // Walk from `from` back to `to` (the tree grew from `to`), composing from's frame onwards.
+    core::Pose2 t;
+    Eigen::Matrix3d c = Eigen::Matrix3d::Zero();
+    int u = from;
+    while (u != to) {
+      const Edge& e = edges[best[u].second];
+      const bool forward = e.a == u;
+      const core::Pose2& z = e.constraint.from_to;
+      core::Pose2 step = z;
+      Eigen::Matrix3d step_cov = e.vector_covariance;
+      if (!forward) {
+        step = z.inverse();
+        const double cz = std::cos(z.theta()), sz = std::sin(z.theta());
+        Eigen::Matrix3d j;
+        j << -cz, -sz, sz * z.x() - cz * z.y(), sz, -cz, cz * z.x() + sz * z.y(), 0, 0, -1;
+        step_cov = j * e.vector_covariance * j.transpose();
+      }
+      const double ct = std::cos(t.theta()), st = std::sin(t.theta());
+      Eigen::Matrix3d ja = Eigen::Matrix3d::Identity();
+      ja(0, 2) = -st * step.x() - ct * step.y();
+      ja(1, 2) = ct * step.x() - st * step.y();
+      const Eigen::Matrix3d jz = RotationBlock(t.theta());
+      c = ja * c * ja.transpose() + jz * step_cov * jz.transpose();
+      t = t * step;
+      u = forward ? e.b : e.a;
+    }
+    return c;
+  }
+
+  struct Local {
+    double delta_chi2 = std::numeric_limits<double>::infinity();
+    std::vector<std::pair<int, core::Pose2>> poses;
+  };
+
+  struct Bounds {
+    double upper = 0;  // accept cost ½Δχ² − ll, upper bound
+    double lower = 0;  // linearised lower bound
+    Local local;       // the local optimisation behind the upper bound
+  };
+
+  Bounds Evaluate(const Edge& e, double ll) const {
+    const core::Pose2 a = Pose(e.a), b = Pose(e.b);
+    const Eigen::Vector3d err = ConstraintError(a, b, e.constraint.from_to);
+    Bounds out;
+    out.lower = -ll;  // no path: the two nodes are free relative to each other
+    if (std::optional<Eigen::Matrix3d> c = PathCovariance(e.a, e.b)) {
+      const Eigen::Matrix3d bt = RotationBlock(e.constraint.from_to.theta()).transpose();
+      const Eigen::Matrix3d s = bt * *c * bt.transpose() + core::InverseSpd(e.constraint.information);
+      out.lower = std::max(0.0, 0.5 * err.dot(s.ldlt().solve(err))) - ll;
+    }
+    double delta = err.dot(e.constraint.information * err);
+    if (out.lower <= options.prune_factor * options.reject_cost) {
+      out.local = WindowRefine(edge_of.at(e.constraint.id));
+      delta = std::min(delta, out.local.delta_chi2);
+    }
+    out.upper = 0.5 * (delta + slack()) - ll;
+    return out;
+  }
+
+  // The whitened χ² of every active hypothesis (for suspects).
+  std::map<core::ConstraintId, double> ActiveResiduals() const {
+    std::map<core::ConstraintId, double> out;
+    for (const auto& [id, r] : records) {
+      if (r.constraint.status != ConstraintStatus::kActive) continue;
+      out[id] = EdgeResidual(edges[edge_of.at(id)]);
+    }
+    return out;
+  }
+
+  // Accept cost of hypothesis `id` by re-optimisation. One warm solve with it active bounds the
+  // cost from above (the optimum without it is at least the last solve's); when that bound
+  // accepts and `keep_if_cheaper`, it stays active. Otherwise the cost is made exact by a second
+  // solve without it (needed only when the estimate had slack), which leaves the problem settled
+  // without it. Suspects of a failure are returned through `suspects`.
+  absl::StatusOr<double> ExactCost(const core::ConstraintId& id, bool keep_if_cheaper,
+                                   std::vector<core::ConstraintId>* suspects) {
+    HypothesisRecord& r = records.at(id);
+    const int edge = edge_of.at(id);
+    const Saved saved = Save();
+    const double saved_slack = slack();
+    std::map<core::ConstraintId, double> before;
+    if (suspects != nullptr) before = ActiveResiduals();
+    if (absl::Status s = Activate(edge); !s.ok()) return s;
+    if (absl::Status s = Solve(options.solve_max_iterations); !s.ok()) return s;
+    ++stats.exact_evaluations;
+    const double with = chi2;
+    double cost = 0.5 * (with - saved.chi2_optimum) - r.log_likelihood;
+    if (keep_if_cheaper && cost < options.reject_cost) return cost;
+    if (suspects != nullptr) {
+      std::vector<std::pair<double, core::ConstraintId>> rises;
+      for (const auto& [other, value] : before) {
+        const double rise = EdgeResidual(edges[edge_of.at(other)]) - value;
+        if (rise >= options.suspect_min_rise) rises.push_back({rise, other});
+      }
+      std::sort(rises.begin(), rises.end(), std::greater<>());
+      for (size_t k = 0; k < rises.size() && k < size_t(options.suspects_per_conflict); ++k) {
+        suspects->push_back(rises[k].second);
+      }
+    }
+    if (absl::Status s = Deactivate(edge); !s.ok()) return s;
+    if (saved_slack > 1e-9 * std::max(1.0, saved.chi2)) {
+      chi2 = 0;  // re-optimise without it, warm from the trial's estimate
+      if (absl::Status s = Solve(options.solve_max_iterations); !s.ok()) return s;
+      cost = 0.5 * (with - chi2) - r.log_likelihood;
+      if (keep_if_cheaper && cost < options.reject_cost) {
+        if (absl::Status s = Activate(edge); !s.ok()) return s;
+        if (absl::Status s = Solve(options.solve_max_iterations); !s.ok()) return s;
+      }
+    } else {
+      Restore(saved);
+    }
+    return cost;
+  }
+
+  // Upper bound by a local optimisation: the newest `window` nodes around the hypothesis' newer
+  // endpoint re-optimised (Gauss-Newton, everything else held) with `extra` active. The χ² change
+  // of the edges they touch bounds the change of the optimum from above (the refined estimate is
+  // feasible). Returns that change and the refined poses.
+  Local WindowRefine(int extra) const {
+    static constexpr int kWindow = 24;
+    const int newest = std::max(edges[extra].a, edges[extra].b);
+    std::vector<int> nodes;  // window nodes, by dense index (the order they were added)
+    std::unordered_map<int, int> slot;
+    for (int n = newest; n >= 0 && static_cast<int>(nodes.size()) < kWindow; --n) {
+      if (node_ids[n].robot != node_ids[newest].robot) continue;
+      slot[n] = static_cast<int>(nodes.size());
+      nodes.push_back(n);
+    }
+    const int other = edges[extra].a == newest ? edges[extra].b : edges[extra].a;
+    if (!slot.count(other) && static_cast<int>(nodes.size()) < kWindow + 1) {
+      slot[other] = static_cast<int>(nodes.size());  // the older endpoint may move too
+      nodes.push_back(other);
+    }
+    std::set<int> touching = {extra};
+    for (int n : nodes) {
+      for (int ei : adjacency[n]) {
+        if (edges[ei].active) touching.insert(ei);
+      }
+    }
+    std::vector<core::Pose2> x(nodes.size());
+    for (size_t k = 0; k < nodes.size(); ++k) x[k] = Pose(nodes[k]);
+    auto pose_of = [&](int n) { const auto it = slot.find(n); return it == slot.end() ? Pose(n) : x[it->second]; };
+    auto cost = [&](bool with_extra) {
+      double sum = 0;
+      for (int ei : touching) {
+        if (ei == extra && !with_extra) continue;
+        sum += Residual(pose_of(edges[ei].a), pose_of(edges[ei].b), edges[ei].constraint);
+      }
+      return sum;
+    };
+    const double before = cost(false);
+    double current = cost(true);
+    const int dim = 3 * static_cast<int>(nodes.size());
+    for (int iteration = 0; iteration < 4; ++iteration) {
+      Eigen::MatrixXd h = Eigen::MatrixXd::Zero(dim, dim);
+      Eigen::VectorXd g = Eigen::VectorXd::Zero(dim);
+      for (int ei : touching) {
+        const Edge& e = edges[ei];
+        const auto sa = slot.find(e.a), sb = slot.find(e.b);
+        const core::Pose2 pa = pose_of(e.a), pb = pose_of(e.b);
+        const Eigen::Vector3d e0 = ConstraintError(pa, pb, e.constraint.from_to);
+        Eigen::Matrix<double, 3, 6> j = Eigen::Matrix<double, 3, 6>::Zero();
+        for (int k = 0; k < 6; ++k) {
+          Eigen::Vector3d va = pa.vector(), vb = pb.vector();
+          (k < 3 ? va[k] : vb[k - 3]) += 1e-7;
+          Eigen::Vector3d d =
+              ConstraintError(core::Pose2::FromVector(va), core::Pose2::FromVector(vb), e.constraint.from_to) - e0;
+          d[2] = core::NormalizeAngle(d[2]);
+          j.col(k) = d / 1e-7;
+        }
+        const Eigen::Matrix3d& info = e.constraint.information;
+        const int ia = sa == slot.end() ? -1 : 3 * sa->second, ib = sb == slot.end() ? -1 : 3 * sb->second;
+        const Eigen::Matrix3d ja = j.leftCols<3>(), jb = j.rightCols<3>();
+        if (ia >= 0) {
+          h.block<3, 3>(ia, ia) += ja.transpose() * info * ja;
+          g.segment<3>(ia) += ja.transpose() * info * e0;
+        }
+        if (ib >= 0) {
+          h.block<3, 3>(ib, ib) += jb.transpose() * info * jb;
+          g.segment<3>(ib) += jb.transpose() * info * e0;
+        }
+        if (ia >= 0 && ib >= 0) {
+          h.block<3, 3>(ia, ib) += ja.transpose() * info * jb;
+          h.block<3, 3>(ib, ia) += jb.transpose() * info * ja;
+        }
+      }
+      h.diagonal().array() += 1e-9 * (1.0 + h.diagonal().array());
+      const Eigen::VectorXd step = h.ldlt().solve(-g);
+      if (!step.allFinite()) break;
+      const std::vector<core::Pose2> keep = x;
+      for (size_t k = 0; k < nodes.size(); ++k) {
+        x[k] = core::Pose2::FromVector(x[k].vector() + step.segment<3>(3 * k));
+      }
+      const double c = cost(true);
+      if (!(c < current)) {
+        x = keep;
+        break;
+      }
+      const bool small = current - c < 1e-6 * current;
+      current = c;
+      if (small) break;
+    }
+    Local out;
+    out.delta_chi2 = current - before;
+    for (size_t k = 0; k < nodes.size(); ++k) out.poses.push_back({nodes[k], x[k]});
+    return out;
+  }
+
+  // One greedy level.
+  absl::Status DecideLevel(std::vector<core::ConstraintId> group, DecideReport* report) {
+    struct Option {
+      core::ConstraintId id;
+      Bounds bounds;
+    };
+    std::vector<Option> options_;
+    for (const core::ConstraintId& id : group) {
+      options_.push_back({id, Evaluate(edges[edge_of.at(id)], records.at(id).log_likelihood)});
+    }
+    const double c = options.reject_cost;
+    for (const Option& o : options_) {
+      HypothesisRecord& r = records.at(o.id);
+      r.accept_cost = o.bounds.lower;
+      r.cost_exact = false;
+    }
+    // 1. Accept by the upper bound when it also beats every alternative's lower bound.
+    std::sort(options_.begin(), options_.end(),
+              [](const Option& a, const Option& b) { return a.bounds.upper < b.bounds.upper; });
+    const Option& cheapest = options_.front();
+    bool dominates = cheapest.bounds.upper < c;
+    for (size_t k = 1; k < options_.size(); ++k) {
+      dominates = dominates && cheapest.bounds.upper <= options_[k].bounds.lower;
+    }
+    if (dominates) {
+      HypothesisRecord& r = records.at(cheapest.id);
+      const double before = chi2;
+      if (absl::Status s = Activate(edge_of.at(cheapest.id)); !s.ok()) return s;
+      SetActive(r, true);
+      r.accept_cost = cheapest.bounds.upper;
+      // The locally re-optimised poses when they beat the estimate (χ² only drops); the optimum's
+      // lower bound rises by the hypothesis' linearised lower bound (information only adds).
+      const Local& local = cheapest.bounds.local;
+      if (std::isfinite(local.delta_chi2) && before + local.delta_chi2 < chi2) {
+        for (const auto& [node, pose] : local.poses) optimizer->SetPose(node_ids[node], pose);
+        chi2 = before + local.delta_chi2;
+      }
+      chi2_optimum = std::min(chi2, chi2_optimum + 2.0 * std::max(0.0, cheapest.bounds.lower + r.log_likelihood));
+      ++stats.accepted_by_upper_bound;
+      ++report->accepted;
+      report->changed_active_set = true;
+      return absl::OkStatus();
+    }
+    // 2. Exact evaluation of every alternative the lower bound does not rule out.
+    std::sort(options_.begin(), options_.end(),
+              [](const Option& a, const Option& b) { return a.bounds.lower < b.bounds.lower; });
+    std::vector<std::pair<double, core::ConstraintId>> exact;
+    for (const Option& o : options_) {
+      if (o.bounds.lower > options.prune_factor * c) {
+        ++stats.rejected_by_lower_bound;
+        continue;
+      }
+      const bool only = options_.size() == 1;
+      std::vector<core::ConstraintId> suspects;
+      absl::StatusOr<double> cost = ExactCost(o.id, only, &suspects);
+      if (!cost.ok()) return cost.status();
+      HypothesisRecord& r = records.at(o.id);
+      r.accept_cost = *cost;
+      r.cost_exact = true;
+      if (only && *cost < c) {
+        SetActive(r, true);
+        ++report->accepted;
+        report->changed_active_set = true;
+        return absl::OkStatus();
+      }
+      if (*cost >= c) {
+        r.conflict = true;
+        ++stats.conflicts;
+        conflicts.push_back(Conflict{o.id, std::max(0.0, c - std::max(0.0, o.bounds.lower)),
+                                     std::move(suspects), ++conflict_seq, false});
+      }
+      exact.push_back({*cost, o.id});
+    }
+    std::sort(exact.begin(), exact.end());
+    if (!exact.empty() && exact.front().first < c) {
+      const core::ConstraintId id = exact.front().second;
+      if (absl::Status s = Activate(edge_of.at(id)); !s.ok()) return s;
+      if (absl::Status s = Solve(options.solve_max_iterations); !s.ok()) return s;
+      SetActive(records.at(id), true);
+      ++report->accepted;
+      report->changed_active_set = true;
+      return absl::OkStatus();
+    }
+    ++report->rejected;
+    return absl::OkStatus();
+  }
+
+  // Frontier node = a set of accepted suspects to reject; its optimistic score over the leaf.
+  struct Candidate {
+    std::vector<core::ConstraintId> reject;
+    std::vector<int> conflicts;  // unresolved conflicts it would re-try
+    double optimism = 0;         // optimistic score − leaf score
+  };
+
+  // Frontier nodes worth expanding, best first. Two kinds:
+  //  * rejecting accepted hypotheses whose residual is now large: χ²_opt without them is at most
+  //    the current χ² minus their residual, so rejecting s gains at least ½r_s − ll_s − c (a
+  //    guaranteed improvement when positive); a cluster of the largest residuals together, which
+  //    catches groups of mutually consistent false closures that share the load;
+  //  * rejecting the suspects of conflicts: optimistic gain = the reject cost the conflicts would
+  //    save (at their lower-bound cost) minus what rejecting the suspects costs now.
+  std::vector<Candidate> Candidates() const {
+    const double c = options.reject_cost;
+    std::map<core::ConstraintId, double> gain_of;  // ½r − ll − c of every active hypothesis
+    for (const auto& [id, r] : ActiveResiduals()) {
+      gain_of[id] = 0.5 * r - records.at(id).log_likelihood - c;
+    }
+    std::set<std::vector<core::ConstraintId>> sets;
+    std::vector<std::pair<double, core::ConstraintId>> large;
+    for (const auto& [id, g] : gain_of) {
+      if (g > 0) sets.insert({id});
+      if (g > -0.75 * c) large.push_back({g, id});
+    }
+    std::sort(large.begin(), large.end(), std::greater<>());
+    if (large.size() > 1) {
+      std::vector<core::ConstraintId> cluster;
+      double sum = 0;
+      for (size_t k = 0; k < large.size() && k < size_t(2 * options.suspects_per_conflict); ++k) {
+        cluster.push_back(large[k].second);
+        sum += large[k].first;
+      }
+      std::sort(cluster.begin(), cluster.end());
+      if (sum > 0) sets.insert(cluster);
+    }
+    for (const Conflict& k : conflicts) {
+      if (k.resolved) continue;
+      std::vector<core::ConstraintId> active;
+      for (const core::ConstraintId& s : k.suspects) {
+        if (gain_of.count(s)) active.push_back(s);
+      }
+      for (const core::ConstraintId& s : active) sets.insert({s});
+      if (active.size() > 1) {
+        std::sort(active.begin(), active.end());
+        sets.insert(active);
+      }
+    }
+    std::vector<Candidate> out;
+    for (const auto& set : sets) {
+      std::vector<int64_t> key;
+      for (const auto& id : set) key.push_back(id.value);
+      const auto memo = expanded_up_to.find(key);
+      if (memo != expanded_up_to.end() && memo->second == stats.levels + conflict_seq) continue;
+      Candidate cand;
+      cand.reject = set;
+      double gain = 0;
+      for (size_t k = 0; k < conflicts.size(); ++k) {
+        const Conflict& conflict = conflicts[k];
+        if (conflict.resolved) continue;
+        bool names = false;
+        for (const auto& s : conflict.suspects) {
+          names = names || std::binary_search(set.begin(), set.end(), s);
+        }
+        if (!names) continue;
+        gain += conflict.gain;
+        cand.conflicts.push_back(static_cast<int>(k));
+      }
+      for (const auto& s : set) gain += gain_of.at(s);
+      cand.optimism = gain;
+      if (cand.optimism > 0) out.push_back(std::move(cand));
+    }
+    std::sort(out.begin(), out.end(),
+              [](const Candidate& a, const Candidate& b) { return a.optimism > b.optimism; });
+    return out;
+  }
+
+  // Expands one frontier node; returns true when it switched to the new leaf.
+  absl::StatusOr<bool> Expand(const Candidate& cand) {
+    if (absl::Status s = Settle(options.solve_max_iterations); !s.ok()) return s;
+    const double old_leaf = LeafScore();
+    const Saved saved = Save();
+    std::vector<int64_t> key;
+    for (const auto& id : cand.reject) key.push_back(id.value);
+    expanded_up_to[key] = stats.levels + conflict_seq;
+    ++stats.expansions;
+    for (const auto& id : cand.reject) {
+      if (absl::Status s = Deactivate(edge_of.at(id)); !s.ok()) return s;
+      SetActive(records.at(id), false);
+    }
+    std::vector<core::ConstraintId> retried;
+    for (int k : cand.conflicts) {
+      const core::ConstraintId id = conflicts[k].hypothesis;
+      HypothesisRecord& r = records.at(id);
+      if (r.constraint.status == ConstraintStatus::kActive) continue;
+      if (level_active[r.level] > 0) continue;  // another alignment of its pair is active
+      if (absl::Status s = Activate(edge_of.at(id)); !s.ok()) return s;
+      SetActive(r, true);
+      retried.push_back(id);
+    }
+    if (absl::Status s = Solve(2 * options.solve_max_iterations); !s.ok()) return s;
+    // A re-tried hypothesis that still does not fit goes back out (the estimate stays feasible,
+    // so the χ² only drops by its residual).
+    for (auto it = retried.begin(); it != retried.end();) {
+      HypothesisRecord& r = records.at(*it);
+      if (0.5 * EdgeResidual(edges[edge_of.at(*it)]) - r.log_likelihood < options.reject_cost) {
+        ++it;
+        continue;
+      }
+      if (absl::Status s = Deactivate(edge_of.at(*it)); !s.ok()) return s;
+      SetActive(r, false);
+      it = retried.erase(it);
+    }
+    chi2_optimum = std::min(chi2_optimum, chi2);
+    const double new_leaf = LeafScore();
+    if (new_leaf > old_leaf + 1e-9) {
+      ++stats.switches;
+      for (int k : cand.conflicts) conflicts[k].resolved = true;
+      for (const auto& id : retried) {
+        HypothesisRecord& r = records.at(id);
+        r.accept_cost = 0.5 * EdgeResidual(edges[edge_of.at(id)]) - r.log_likelihood;
+        r.conflict = false;
+      }
+      return true;
+    }
+    for (const auto& id : retried) {
+      if (absl::Status s = Deactivate(edge_of.at(id)); !s.ok()) return s;
+      SetActive(records.at(id), false);
+    }
+    for (const auto& id : cand.reject) {
+      if (absl::Status s = Activate(edge_of.at(id)); !s.ok()) return s;
+      SetActive(records.at(id), true);
+    }
+    Restore(saved);
+    return false;
+  }
+
+  // Rejected hypotheses that fit the current estimate: accepting h gains at least
+  // c − (½r_h − ll_h) (the estimate stays feasible with χ² + r_h), so they are accepted at once.
+  absl::Status ReacceptFitting(DecideReport* report) {
+    for (auto& [id, r] : records) {
+      if (r.constraint.status == ConstraintStatus::kActive || level_active[r.level] > 0) continue;
+      const int edge = edge_of.at(id);
+      const double cost = 0.5 * EdgeResidual(edges[edge]) - r.log_likelihood;
+      if (cost >= options.reject_cost) continue;
+      if (absl::Status s = Activate(edge); !s.ok()) return s;
+      SetActive(r, true);
+      r.accept_cost = cost;
+      r.conflict = false;
+      ++stats.reaccepted;
+      ++report->accepted;
+      report->changed_active_set = true;
+    }
+    for (Conflict& k : conflicts) {
+      if (records.at(k.hypothesis).constraint.status == ConstraintStatus::kActive) k.resolved = true;
+    }
+    return absl::OkStatus();
+  }
+
+  absl::Status Backtrack(DecideReport* report, bool anything_moved) {
+    if (!anything_moved) return absl::OkStatus();
+    if (absl::Status s = ReacceptFitting(report); !s.ok()) return s;
+    for (;;) {
+      std::vector<Candidate> candidates = Candidates();
+      if (candidates.empty()) return absl::OkStatus();
+      if (report->expansions >= options.max_expansions_per_update || !BudgetLeft()) {
+        report->bound_cut = true;
+        ++stats.bound_cuts;
+        return absl::OkStatus();
+      }
+      absl::StatusOr<bool> switched = Expand(candidates.front());
+      if (!switched.ok()) return switched.status();
+      ++report->expansions;
+      if (*switched) {
+        ++report->switches;
+        report->changed_active_set = true;
+      }
+    }
+  }
+};
+
+DataAssociation::DataAssociation(Optimizer* optimizer, const DataAssociationOptions& options)
+    : impl_(std::make_unique<Impl>(optimizer, options)) {}
+DataAssociation::~DataAssociation() = default;
+
+void DataAssociation::AddNode(const core::SubmapId& id, const core::Pose2& map_from_node) {
+  impl_->optimizer->SetPose(id, map_from_node);
+  if (impl_->node_index.count(id)) return;
+  impl_->node_index[id] = static_cast<int>(impl_->node_ids.size());
+  impl_->node_ids.push_back(id);
+  impl_->adjacency.emplace_back();
+}
+
+absl::Status DataAssociation::AddFixedConstraint(const Constraint& constraint) {
+  absl::StatusOr<int> edge = impl_->AddEdge(constraint);
+  if (!edge.ok()) return edge.status();
+  const absl::Status s = impl_->Activate(*edge);
+  if (!s.ok()) {
+    impl_->edge_of.erase(constraint.id);  // keep the edge list consistent with the problem
+    impl_->edges[*edge].active = false;
+  }
+  return s;
+}
+
+absl::StatusOr<DecideReport> DataAssociation::Decide(std::vector<std::vector<Hypothesis>> groups) {
+  Impl& m = *impl_;
+  const auto start = Clock::now();
+  m.update_start = start;
+  m.update_solves = 0;
+  const int64_t conflicts_before = m.stats.conflicts;
+  DecideReport report;
+  for (std::vector<Hypothesis>& group : groups) {
+    if (group.empty()) continue;
+    const int64_t level = static_cast<int64_t>(m.level_active.size());
+    std::vector<core::ConstraintId> ids;
+    std::vector<int> added;
+    absl::Status bad;
+    for (Hypothesis& h : group) {
+      absl::StatusOr<int> edge = m.AddEdge(h.constraint);
+      if (!edge.ok()) {
+        bad = edge.status();
+        break;
+      }
+      added.push_back(*edge);
+      ids.push_back(h.constraint.id);
+    }
+    if (!bad.ok()) {  // nothing of a malformed group is kept
+      for (int e : added) m.edge_of.erase(m.edges[e].constraint.id);
+      return bad;
+    }
+    m.level_active.push_back(0);
+    ++m.rejected_levels;
+    ++m.stats.levels;
+    for (size_t k = 0; k < group.size(); ++k) {
+      HypothesisRecord r;
+      r.constraint = group[k].constraint;
+      r.constraint.status = ConstraintStatus::kRejected;
+      r.level = level;
+      r.log_likelihood = std::min(0.0, group[k].log_likelihood);
+      m.records[ids[k]] = r;
+      ++m.stats.hypotheses;
+      ++m.stats.rejected;
+    }
+    ++report.levels;
+    if (absl::Status s = m.DecideLevel(ids, &report); !s.ok()) return s;
+  }
+  if (m.options.backtracking) {
+    // Residuals change only when the estimate moved by a solve or a conflict appeared.
+    const bool moved = m.update_solves > 0 || m.stats.conflicts > conflicts_before;
+    if (absl::Status s = m.Backtrack(&report, moved); !s.ok()) return s;
+  }
+  report.solves = m.update_solves;
+  report.seconds = SecondsSince(start);
+  m.stats.seconds += report.seconds;
+  m.stats.leaf_score = m.LeafScore();
+  return report;
+}
+
+absl::Status DataAssociation::Restore(const HypothesisRecord& record) {
+  Impl& m = *impl_;
+  absl::StatusOr<int> edge = m.AddEdge(record.constraint);
+  if (!edge.ok()) return edge.status();
+  const int64_t level = record.level >= 0 ? record.level : static_cast<int64_t>(m.level_active.size());
+  while (static_cast<int64_t>(m.level_active.size()) <= level) {
+    m.level_active.push_back(0);
+    ++m.rejected_levels;
+    ++m.stats.levels;
+  }
+  HypothesisRecord r = record;
+  r.level = level;
+  const bool active = record.constraint.status == ConstraintStatus::kActive;
+  r.constraint.status = ConstraintStatus::kRejected;
+  m.records[r.constraint.id] = r;
+  ++m.stats.hypotheses;
+  ++m.stats.rejected;
+  if (active) {
+    if (absl::Status s = m.Activate(*edge); !s.ok()) return s;
+    m.SetActive(m.records[r.constraint.id], true);
+  }
+  return absl::OkStatus();
+}
+
+absl::Status DataAssociation::Settle(int max_iterations) { return impl_->Settle(max_iterations); }
+bool DataAssociation::settled() const {
+  return impl_->slack() <= 1e-9 * std::max(1.0, impl_->chi2);
+}
+
+const std::map<core::ConstraintId, HypothesisRecord>& DataAssociation::hypotheses() const {
+  return impl_->records;
+}
+const AssociationStats& DataAssociation::stats() const { return impl_->stats; }
+double DataAssociation::LeafScore() const { return impl_->LeafScore(); }
+
+}  // namespace adit::backend

@@ -1,0 +1,157 @@
+// Lazy data association over loop-closure hypotheses (Groundhog §4, Hähnel et al. 2003 "Towards
+// lazy data association in SLAM"), the server's decision maker for which loop closures are real.
+//
+// The tree: one level per decision (one hypothesis group: the alignments a, b, ... proposed for one
+// pair of submaps, or one edge of a g2o file), children "reject" and "accept alignment k". A leaf's
+// score is the map's log-likelihood under its decisions:
+//     score = −½ χ²(optimised) + Σ_accepted matching log-likelihood − reject_cost · #rejected
+// (matching log-likelihoods are relative to the best alignment of their group, so ≤ 0).
+//
+// Greedy step (every new level): each child is scored, cheaply when bounds decide it:
+//   * an UPPER bound on the accept cost ½Δχ²: the new optimum is at most the current cost plus the
+//     hypothesis' whitened residual at the current estimate, eᵀΩe, plus the slack the estimate has
+//     accumulated since the last solve (exact, not linearised);
+//   * a LOWER bound (linearised): Δχ² ≥ eᵀ(B C Bᵀ + Ω⁻¹)⁻¹e, where C is the covariance of the
+//     relative pose composed along the cheapest path of active constraints between the two nodes
+//     (a path uses a subset of the graph's information, so C ≥ the true marginal covariance);
+//   * otherwise exactly: add the constraint to the persistent problem and re-optimise warm with
+//     bounded iterations (one Ceres problem; constraints added and removed, never rebuilt).
+// The locally best child is followed.
+//
+// Backtracking: a hypothesis that passed the lower bound but whose exact accept cost exceeded the
+// reject cost is a CONFLICT: it looked consistent but the current decisions contradict it. Its
+// SUSPECTS are the accepted hypotheses whose residual rose most when it was tried. Each frontier
+// node (the "reject" sibling of an accepted suspect, alone or together with the conflict's other
+// suspects) gets an optimistic score: the current leaf's, plus the reject cost saved on every later
+// conflict it would resolve, minus its own step-cost gap. Raw partial-path scores (Groundhog's
+// frontier as written) are always above a deeper leaf's, since every decision only adds cost; the
+// carried score expands only the nodes that could beat the leaf. Frontier nodes whose optimistic
+// score beats the leaf are expanded best first: the suspects rejected, the conflicts re-tried,
+// re-optimised warm; the new leaf is kept when its exact score is higher, else the problem is put
+// back exactly. Work per update is bounded (expansions, solves, seconds) and a cut is reported.
+//
+// Thread-safety: none; one owner thread (the server's graph worker).
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <unordered_map>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "backend/map_snapshot.h"
+#include "backend/optimizer.h"
+
+namespace adit::backend {
+
+struct DataAssociationOptions {
+  // −log prior of rejecting a hypothesis, in log-likelihood units: a hypothesis is accepted when
+  // ½Δχ² − matching log-likelihood is below it. 12.5 = ½·25: a 3-dof residual this far out has
+  // probability ~1.5e-5 under the hypothesis' own covariance.
+  double reject_cost = 12.5;
+  // Reject without a solve when the linearised lower bound of ½Δχ² exceeds reject_cost by this
+  // factor (the bound is linearised at an estimate that may not be the optimum: keep a margin).
+  double prune_factor = 2.0;
+  // Iterations of each warm, bounded re-optimisation inside the search.
+  int solve_max_iterations = 10;
+  double solve_function_tolerance = 1e-6;
+  // Per update (one Decide call): frontier expansions, re-optimisations and wall time. The greedy
+  // decisions themselves are always made; the bounds cut only backtracking.
+  int max_expansions_per_update = 8;
+  int max_solves_per_update = 60;
+  double max_seconds_per_update = 2.0;
+  bool backtracking = true;
+  // Suspects kept per conflict (accepted hypotheses whose whitened χ² rose most when it was tried)
+  // and the least rise, in χ² units, that makes one a suspect.
+  int suspects_per_conflict = 4;
+  double suspect_min_rise = 4.0;
+  // The path search for the lower bound gives up (no pruning) after settling this many nodes.
+  int path_search_max_nodes = 50000;
+  SolveOptions::SparseLibrary sparse_library = SolveOptions::SparseLibrary::kEigen;
+};
+
+// A proposed alignment. The constraint's id must be fresh; its status is ignored.
+struct Hypothesis {
+  Constraint constraint;
+  double log_likelihood = 0;  // matching log-likelihood relative to the group's best (≤ 0)
+};
+
+// What the search knows about one hypothesis.
+struct HypothesisRecord {
+  Constraint constraint;    // status: kActive (accepted), kRejected, kCandidate (undecided)
+  int64_t level = -1;       // its decision's level in the tree (groups share one)
+  double log_likelihood = 0;
+  double accept_cost = 0;   // ½Δχ² − log-likelihood at its last evaluation (bound or exact)
+  bool cost_exact = false;  // accept_cost came from a re-optimisation, not a bound
+  bool conflict = false;    // passed the lower bound but was rejected by the exact evaluation
+};
+
+struct AssociationStats {
+  int64_t levels = 0;
+  int64_t hypotheses = 0;
+  int64_t accepted = 0;            // currently active
+  int64_t rejected = 0;            // currently rejected
+  int64_t accepted_by_upper_bound = 0;
+  int64_t rejected_by_lower_bound = 0;
+  int64_t exact_evaluations = 0;
+  int64_t solves = 0;
+  int64_t conflicts = 0;
+  int64_t expansions = 0;
+  int64_t switches = 0;            // expansions whose leaf beat the chosen one
+  int64_t reaccepted = 0;          // rejected hypotheses accepted later because they came to fit
+  int64_t bound_cuts = 0;          // updates whose backtracking the work bound cut short
+  double seconds = 0;
+  double leaf_score = 0;           // the chosen leaf's score after the last update
+};
+
+struct DecideReport {
+  int levels = 0;
+  int accepted = 0;
+  int rejected = 0;
+  int solves = 0;
+  int expansions = 0;
+  int switches = 0;
+  bool bound_cut = false;
+  bool changed_active_set = false;  // some constraint was added to or removed from the problem
+  double seconds = 0;
+};
+
+class DataAssociation {
+ public:
+  // `optimizer` holds the map's problem; the search adds and removes hypotheses in it. Nodes and
+  // always-active constraints (sequential, priors) go through AddNode / AddFixedConstraint so the
+  // search knows the graph.
+  DataAssociation(Optimizer* optimizer, const DataAssociationOptions& options = {});
+  ~DataAssociation();
+  DataAssociation(const DataAssociation&) = delete;
+  DataAssociation& operator=(const DataAssociation&) = delete;
+
+  void AddNode(const core::SubmapId& id, const core::Pose2& map_from_node);
+  // Always active (never a hypothesis). Errors of Optimizer::AddConstraint.
+  absl::Status AddFixedConstraint(const Constraint& constraint);
+
+  // New levels, one per group (a group's hypotheses are alternative alignments of one pair),
+  // decided greedily in order, then backtracking within the work bounds.
+  absl::StatusOr<DecideReport> Decide(std::vector<std::vector<Hypothesis>> groups);
+
+  // Restores a decided hypothesis (from storage) without searching: active ones join the problem.
+  absl::Status Restore(const HypothesisRecord& record);
+
+  // Re-optimises when the estimate is not at the optimum of the active set (after decisions taken
+  // by bounds, or restores); `max_iterations` bounds it.
+  absl::Status Settle(int max_iterations);
+  bool settled() const;
+
+  const std::map<core::ConstraintId, HypothesisRecord>& hypotheses() const;
+  const AssociationStats& stats() const;
+  // −½χ² + Σ ll − reject_cost · #rejected at the current estimate.
+  double LeafScore() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace adit::backend
