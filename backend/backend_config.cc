@@ -9,14 +9,18 @@ namespace adit::backend {
 
 namespace {
 
-// MapBuilderOptions as it appears in JSON (the loss kind stays Huber; its scale is a key).
+// MapBuilderOptions as it appears in JSON (the data-association search's main knobs are keys).
 // Always made by ToJsonView, so the defaults live in MapBuilderOptions alone.
 struct MapBuilderJson {
   bool optimize;
   bool search_loop_closures;
   int update_max_iterations;
   int full_max_iterations;
-  double proposal_loss_scale;
+  double reject_cost;
+  int max_expansions_per_update;
+  int max_solves_per_update;
+  double max_seconds_per_update;
+  bool backtracking;
 };
 
 const std::vector<core::OptionField<MapBuilderJson>>& MapBuilderFields() {
@@ -26,7 +30,11 @@ const std::vector<core::OptionField<MapBuilderJson>>& MapBuilderFields() {
       {"search_loop_closures", &O::search_loop_closures},
       {"update_max_iterations", &O::update_max_iterations},
       {"full_max_iterations", &O::full_max_iterations},
-      {"proposal_loss_scale", &O::proposal_loss_scale},
+      {"reject_cost", &O::reject_cost},
+      {"max_expansions_per_update", &O::max_expansions_per_update},
+      {"max_solves_per_update", &O::max_solves_per_update},
+      {"max_seconds_per_update", &O::max_seconds_per_update},
+      {"backtracking", &O::backtracking},
   };
   return fields;
 }
@@ -91,7 +99,10 @@ const std::vector<core::OptionField<LoopClosureOptions>>& LoopClosureFields() {
 
 MapBuilderJson ToJsonView(const MapBuilderOptions& o) {
   return MapBuilderJson{o.optimize, o.search_loop_closures, o.update_max_iterations,
-                        o.full_max_iterations, o.proposal_loss.scale};
+                        o.full_max_iterations, o.association.reject_cost,
+                        o.association.max_expansions_per_update,
+                        o.association.max_solves_per_update,
+                        o.association.max_seconds_per_update, o.association.backtracking};
 }
 
 void FromJsonView(const MapBuilderJson& j, MapBuilderOptions* o) {
@@ -99,7 +110,11 @@ void FromJsonView(const MapBuilderJson& j, MapBuilderOptions* o) {
   o->search_loop_closures = j.search_loop_closures;
   o->update_max_iterations = j.update_max_iterations;
   o->full_max_iterations = j.full_max_iterations;
-  o->proposal_loss.scale = j.proposal_loss_scale;
+  o->association.reject_cost = j.reject_cost;
+  o->association.max_expansions_per_update = j.max_expansions_per_update;
+  o->association.max_solves_per_update = j.max_solves_per_update;
+  o->association.max_seconds_per_update = j.max_seconds_per_update;
+  o->association.backtracking = j.backtracking;
 }
 
 absl::Status Bad(const char* section, const char* key, const char* why) {
@@ -118,7 +133,7 @@ absl::Status BackendConfig::Validate() const {
     return s;
   }
   const LoopClosureOptions& l = loop_closure;
-  if (!(map_builder.proposal_loss.scale > 0)) return Bad("map_builder", "proposal_loss_scale", "must be > 0");
+  if (!(map_builder.association.reject_cost > 0)) return Bad("map_builder", "reject_cost", "must be > 0");
   if (map_builder.full_max_iterations < 1) return Bad("map_builder", "full_max_iterations", "must be >= 1");
   if (l.branch_and_bound_depth < 1 || l.branch_and_bound_depth > 12) {
     return Bad("loop_closure", "branch_and_bound_depth", "must be in [1, 12]");

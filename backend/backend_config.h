@@ -1,7 +1,7 @@
 // The server's back-end configuration in one JSON file (config/server.json holds the defaults,
 // which are the built-in ones): {"map_builder": {...}, "loop_closure": {...}} with the fields of
 // MapBuilderOptions and LoopClosureOptions under their C++ names (the Huber scale of accepted
-// proposals is "proposal_loss_scale"). Every key optional; unknown keys, wrong types and invalid
+// proposals is decided by the search with "reject_cost"). Every key optional; unknown keys, wrong types and invalid
 // values are errors naming the file and the key. Loaded by `adit-server --config` and by the
 // embedded server of `adit run --server-config`.
 // Thread-safety: plain value type; the loaders are reentrant.

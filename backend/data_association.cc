@@ -57,6 +57,7 @@ struct DataAssociation::Impl {
   struct Saved {
     std::map<core::SubmapId, core::Pose2> poses;
     double chi2 = 0, chi2_optimum = 0;
+    bool dirty = false;
   };
 
   Impl(Optimizer* o, const DataAssociationOptions& opt) : optimizer(o), options(opt) {}
@@ -76,6 +77,9 @@ struct DataAssociation::Impl {
   // χ² at the estimate, and the optimum of the active set at the last solve (a lower bound of the
   // current optimum, since only additions happened since): their difference is the slack.
   double chi2 = 0, chi2_optimum = 0;
+  // The estimate is not known to be at the optimum of the active set (a decision by a bound, a
+  // restore, a constraint that did not fit the estimate): the next Settle solves.
+  bool dirty = false;
   std::vector<Conflict> conflicts;
   int64_t conflict_seq = 0;
   std::map<std::vector<int64_t>, int64_t> expanded_up_to;  // frontier node → last conflict seen
@@ -126,14 +130,18 @@ struct DataAssociation::Impl {
     c.status = ConstraintStatus::kActive;
     if (absl::Status s = optimizer->AddConstraint(c); !s.ok()) return s;
     e.active = true;
-    chi2 += EdgeResidual(e);
+    const double r = EdgeResidual(e);
+    chi2 += r;
+    if (r > 1e-12) dirty = true;
     return absl::OkStatus();
   }
 
   absl::Status Deactivate(int edge) {
     Edge& e = edges[edge];
     if (!e.active) return absl::OkStatus();
-    chi2 -= EdgeResidual(e);
+    const double r = EdgeResidual(e);
+    chi2 -= r;
+    if (r > 1e-12) dirty = true;  // the optimum moved
     if (absl::Status s = optimizer->RemoveConstraint(e.constraint.id); !s.ok()) return s;
     e.active = false;
     return absl::OkStatus();
@@ -178,19 +186,21 @@ struct DataAssociation::Impl {
     ++stats.solves;
     ++update_solves;
     chi2 = chi2_optimum = summary->final_chi2;
+    dirty = !summary->converged;
     return absl::OkStatus();
   }
 
   absl::Status Settle(int max_iterations) {
-    if (slack() <= 1e-9 * std::max(1.0, chi2)) return absl::OkStatus();
+    if (!dirty && slack() <= 1e-9 * std::max(1.0, chi2)) return absl::OkStatus();
     return Solve(max_iterations);
   }
 
-  Saved Save() const { return Saved{optimizer->Poses(), chi2, chi2_optimum}; }
+  Saved Save() const { return Saved{optimizer->Poses(), chi2, chi2_optimum, dirty}; }
   void Restore(const Saved& s) {
     for (const auto& [id, pose] : s.poses) optimizer->SetPose(id, pose);
     chi2 = s.chi2;
     chi2_optimum = s.chi2_optimum;
+    dirty = s.dirty;
   }
 
   // Covariance of the relative pose X_from⁻¹·X_to composed along the cheapest path of active
@@ -304,7 +314,7 @@ struct DataAssociation::Impl {
     HypothesisRecord& r = records.at(id);
     const int edge = edge_of.at(id);
     const Saved saved = Save();
-    const double saved_slack = slack();
+    const bool saved_unsettled = saved.dirty || slack() > 1e-9 * std::max(1.0, saved.chi2);
     std::map<core::ConstraintId, double> before;
     if (suspects != nullptr) before = ActiveResiduals();
     if (absl::Status s = Activate(edge); !s.ok()) return s;
@@ -325,7 +335,7 @@ struct DataAssociation::Impl {
       }
     }
     if (absl::Status s = Deactivate(edge); !s.ok()) return s;
-    if (saved_slack > 1e-9 * std::max(1.0, saved.chi2)) {
+    if (saved_unsettled) {
       chi2 = 0;  // re-optimise without it, warm from the trial's estimate
       if (absl::Status s = Solve(options.solve_max_iterations); !s.ok()) return s;
       cost = 0.5 * (with - chi2) - r.log_likelihood;
@@ -348,13 +358,15 @@ struct DataAssociation::Impl {
     const int newest = std::max(edges[extra].a, edges[extra].b);
     std::vector<int> nodes;  // window nodes, by dense index (the order they were added)
     std::unordered_map<int, int> slot;
+    // A robot's first node is never moved (it may hold its component's gauge).
     for (int n = newest; n >= 0 && static_cast<int>(nodes.size()) < kWindow; --n) {
-      if (node_ids[n].robot != node_ids[newest].robot) continue;
+      if (node_ids[n].robot != node_ids[newest].robot || node_ids[n].index == 0) continue;
       slot[n] = static_cast<int>(nodes.size());
       nodes.push_back(n);
     }
     const int other = edges[extra].a == newest ? edges[extra].b : edges[extra].a;
-    if (!slot.count(other) && static_cast<int>(nodes.size()) < kWindow + 1) {
+    if (!slot.count(other) && node_ids[other].index != 0 &&
+        static_cast<int>(nodes.size()) < kWindow + 1) {
       slot[other] = static_cast<int>(nodes.size());  // the older endpoint may move too
       nodes.push_back(other);
     }
@@ -470,7 +482,9 @@ struct DataAssociation::Impl {
         for (const auto& [node, pose] : local.poses) optimizer->SetPose(node_ids[node], pose);
         chi2 = before + local.delta_chi2;
       }
-      chi2_optimum = std::min(chi2, chi2_optimum + 2.0 * std::max(0.0, cheapest.bounds.lower + r.log_likelihood));
+      // Half the linearised bound: it is not a bound when the residual is far from linear.
+      chi2_optimum = std::min(chi2, chi2_optimum + std::max(0.0, cheapest.bounds.lower + r.log_likelihood));
+      dirty = true;
       ++stats.accepted_by_upper_bound;
       ++report->accepted;
       report->changed_active_set = true;
@@ -803,9 +817,19 @@ absl::Status DataAssociation::Restore(const HypothesisRecord& record) {
   return absl::OkStatus();
 }
 
+absl::Status DataAssociation::Override(const core::ConstraintId& id, bool active) {
+  Impl& m = *impl_;
+  const auto it = m.records.find(id);
+  if (it == m.records.end()) return absl::NotFoundError(absl::StrCat("no hypothesis ", id.value));
+  const int edge = m.edge_of.at(id);
+  if (absl::Status s = active ? m.Activate(edge) : m.Deactivate(edge); !s.ok()) return s;
+  m.SetActive(it->second, active);
+  return absl::OkStatus();
+}
+
 absl::Status DataAssociation::Settle(int max_iterations) { return impl_->Settle(max_iterations); }
 bool DataAssociation::settled() const {
-  return impl_->slack() <= 1e-9 * std::max(1.0, impl_->chi2);
+  return !impl_->dirty && impl_->slack() <= 1e-9 * std::max(1.0, impl_->chi2);
 }
 
 const std::map<core::ConstraintId, HypothesisRecord>& DataAssociation::hypotheses() const {

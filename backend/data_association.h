@@ -48,9 +48,10 @@ namespace adit::backend {
 
 struct DataAssociationOptions {
   // −log prior of rejecting a hypothesis, in log-likelihood units: a hypothesis is accepted when
-  // ½Δχ² − matching log-likelihood is below it. 12.5 = ½·25: a 3-dof residual this far out has
-  // probability ~1.5e-5 under the hypothesis' own covariance.
-  double reject_cost = 12.5;
+  // ½Δχ² − matching log-likelihood is below it. 20 = ½·40: measured on manhattan, the first
+  // closure of a loop costs up to ½Δχ² ≈ 15 (its covariances are optimistic), while a 3-dof
+  // residual of χ² 40 has probability ~1e-8 under the hypothesis' own covariance.
+  double reject_cost = 20.0;
   // Reject without a solve when the linearised lower bound of ½Δχ² exceeds reject_cost by this
   // factor (the bound is linearised at an estimate that may not be the optimum: keep a margin).
   double prune_factor = 2.0;
@@ -86,24 +87,6 @@ struct HypothesisRecord {
   double accept_cost = 0;   // ½Δχ² − log-likelihood at its last evaluation (bound or exact)
   bool cost_exact = false;  // accept_cost came from a re-optimisation, not a bound
   bool conflict = false;    // passed the lower bound but was rejected by the exact evaluation
-};
-
-struct AssociationStats {
-  int64_t levels = 0;
-  int64_t hypotheses = 0;
-  int64_t accepted = 0;            // currently active
-  int64_t rejected = 0;            // currently rejected
-  int64_t accepted_by_upper_bound = 0;
-  int64_t rejected_by_lower_bound = 0;
-  int64_t exact_evaluations = 0;
-  int64_t solves = 0;
-  int64_t conflicts = 0;
-  int64_t expansions = 0;
-  int64_t switches = 0;            // expansions whose leaf beat the chosen one
-  int64_t reaccepted = 0;          // rejected hypotheses accepted later because they came to fit
-  int64_t bound_cuts = 0;          // updates whose backtracking the work bound cut short
-  double seconds = 0;
-  double leaf_score = 0;           // the chosen leaf's score after the last update
 };
 
 struct DecideReport {
@@ -146,6 +129,9 @@ class DataAssociation {
 
   const std::map<core::ConstraintId, HypothesisRecord>& hypotheses() const;
   const AssociationStats& stats() const;
+  // An operator's (or a restore's) decision over the search: the hypothesis becomes active or
+  // rejected as asked. NotFound for unknown ids.
+  absl::Status Override(const core::ConstraintId& id, bool active);
   // −½χ² + Σ ll − reject_cost · #rejected at the current estimate.
   double LeafScore() const;
 

@@ -1,6 +1,6 @@
 #include "backend/map_builder.h"
 
-#include <chrono>
+#include <algorithm>
 #include <map>
 
 #include "absl/strings/str_cat.h"
@@ -15,68 +15,68 @@ double SecondsSince(Clock::time_point t) {
   return std::chrono::duration<double>(Clock::now() - t).count();
 }
 
+// Proposals of one pair of submaps are alternatives of one decision; their log-likelihoods are
+// made relative to the best of the pair.
+std::vector<std::vector<Hypothesis>> GroupByPair(std::vector<ConstraintProposal> proposals) {
+  std::map<std::pair<core::SubmapId, core::SubmapId>, std::vector<Hypothesis>> by_pair;
+  std::vector<std::pair<core::SubmapId, core::SubmapId>> order;
+  for (ConstraintProposal& p : proposals) {
+    const auto key = std::minmax(p.constraint.from, p.constraint.to);
+    auto [it, inserted] = by_pair.try_emplace(key);
+    if (inserted) order.push_back(key);
+    it->second.push_back(Hypothesis{std::move(p.constraint), p.match_log_likelihood});
+  }
+  std::vector<std::vector<Hypothesis>> groups;
+  for (const auto& key : order) {
+    std::vector<Hypothesis>& group = by_pair[key];
+    double best = -std::numeric_limits<double>::infinity();
+    for (const Hypothesis& h : group) best = std::max(best, h.log_likelihood);
+    for (Hypothesis& h : group) h.log_likelihood -= best;
+    groups.push_back(std::move(group));
+  }
+  return groups;
+}
+
 }  // namespace
 
 struct MapBuilder::State {
+  explicit State(const DataAssociationOptions& options) : search(&optimizer, options) {}
   CeresOptimizer optimizer;
+  DataAssociation search;
   std::unique_ptr<ConstraintFinder> finder;
-  std::map<core::ConstraintId, Constraint> constraints;  // every constraint, any status
+  std::map<core::ConstraintId, Constraint> fixed;  // sequential and operator constraints
   int64_t next_constraint_id = 0;
   bool converged = true;  // the last solve reached its tolerance (no pending work)
 
   core::ConstraintId NextId() { return core::ConstraintId{next_constraint_id++}; }
 
-  // Accept/reject step for proposals of the ConstraintFinder. Today: every well-formed proposal
-  // is accepted (status kActive) under the robust loss; malformed ones are recorded as kRejected.
-  // The lazy data-association search (Groundhog §4) replaces this function. Returns the number
-  // accepted.
-  int AcceptProposals(std::vector<ConstraintProposal> proposals, const RobustLoss& loss) {
-    int accepted = 0;
-    for (ConstraintProposal& proposal : proposals) {
-      Constraint c = std::move(proposal.constraint);
-      c.id = NextId();
-      c.status = ConstraintStatus::kRejected;
-      if (c.from != c.to && optimizer.Pose(c.from).ok() && optimizer.Pose(c.to).ok() &&
-          optimizer.AddConstraint(Constraint{c.id, c.from, c.to, c.from_to, c.information, c.type,
-                                             ConstraintStatus::kActive},
-                                  loss)
-              .ok()) {
-        c.status = ConstraintStatus::kActive;
-        ++accepted;
-      }
-      constraints.emplace(c.id, std::move(c));
-    }
-    return accepted;
-  }
-
-  // Runs the optimiser (when `enabled`) and records its figures in `stats`.
-  absl::Status Solve(bool enabled, int max_iterations, UpdateStats* stats) {
-    stats->last_optimize_s = 0;
-    stats->last_iterations = 0;
-    if (enabled) {
-      SolveOptions options;
-      options.max_iterations = max_iterations;
-      options.function_tolerance = 1e-7;
-      absl::StatusOr<SolveSummary> summary = optimizer.Solve(options);
-      if (!summary.ok()) return summary.status();
-      converged = summary->converged;
-      stats->last_optimize_s = summary->seconds;
-      stats->last_iterations = summary->iterations;
-    }
-    stats->final_chi2 = optimizer.Chi2();
-    return absl::OkStatus();
-  }
-
   void Fill(MapSnapshot* next) const {
     next->submap_poses = optimizer.Poses();
     next->constraints.clear();
-    next->constraints.reserve(constraints.size());
-    for (const auto& [id, c] : constraints) next->constraints.push_back(c);
+    const auto& hypotheses = search.hypotheses();
+    next->constraints.reserve(fixed.size() + hypotheses.size());
+    auto f = fixed.begin();
+    auto h = hypotheses.begin();
+    while (f != fixed.end() || h != hypotheses.end()) {  // merged in id order
+      if (h == hypotheses.end() || (f != fixed.end() && f->first < h->first)) {
+        next->constraints.push_back((f++)->second);
+      } else {
+        Constraint c = h->second.constraint;
+        c.level = h->second.level;
+        c.log_likelihood = h->second.log_likelihood;
+        c.accept_cost = h->second.accept_cost;
+        next->constraints.push_back(std::move(c));
+        ++h;
+      }
+    }
+    next->stats.association = search.stats();
   }
 };
 
 MapBuilder::MapBuilder(const MapBuilderOptions& options)
-    : options_(options), snapshot_(std::make_shared<MapSnapshot>()), state_(std::make_unique<State>()) {}
+    : options_(options),
+      snapshot_(std::make_shared<MapSnapshot>()),
+      state_(std::make_unique<State>(options.association)) {}
 
 MapBuilder::~MapBuilder() = default;
 
@@ -87,6 +87,38 @@ void MapBuilder::SetConstraintFinder(std::unique_ptr<ConstraintFinder> finder) {
 void MapBuilder::Publish(std::shared_ptr<MapSnapshot> next) {
   std::shared_ptr<const MapSnapshot> frozen = std::move(next);
   std::atomic_store(&snapshot_, frozen);
+}
+
+absl::Status MapBuilder::Commit(std::shared_ptr<MapSnapshot> next, bool solve, int max_iterations,
+                                Clock::time_point start) {
+  State& s = *state_;
+  UpdateStats& stats = next->stats;
+  stats.last_optimize_s = 0;
+  stats.last_iterations = 0;
+  stats.last_solve_failed = false;
+  absl::Status status;
+  if (solve && options_.optimize) {
+    const std::map<core::SubmapId, core::Pose2> before = s.optimizer.Poses();
+    SolveOptions o;
+    o.max_iterations = max_iterations;
+    o.function_tolerance = 1e-7;
+    absl::StatusOr<SolveSummary> summary = s.optimizer.Solve(o);
+    if (summary.ok()) {
+      s.converged = summary->converged;
+      stats.last_optimize_s = summary->seconds;
+      stats.last_iterations = summary->iterations;
+    } else {  // roll the estimate back: the snapshot shows the problem as it is
+      for (const auto& [id, pose] : before) s.optimizer.SetPose(id, pose);
+      s.converged = false;
+      stats.last_solve_failed = true;
+      status = summary.status();
+    }
+  }
+  stats.final_chi2 = s.optimizer.Chi2();
+  s.Fill(next.get());
+  stats.last_update_s = SecondsSince(start);
+  Publish(std::move(next));
+  return status;
 }
 
 absl::Status MapBuilder::AddSubmap(std::shared_ptr<const core::Submap> submap) {
@@ -116,7 +148,7 @@ absl::Status MapBuilder::AddSubmap(std::shared_ptr<const core::Submap> submap) {
   }
 
   State& s = *state_;
-  s.optimizer.SetPose(id, map_from_submap);
+  s.search.AddNode(id, map_from_submap);
   if (id.index > 0) {
     Constraint c;
     c.id = s.NextId();
@@ -126,27 +158,24 @@ absl::Status MapBuilder::AddSubmap(std::shared_ptr<const core::Submap> submap) {
     c.information = core::InverseSpd(submap->covariance);
     c.type = ConstraintType::kSequential;
     c.status = ConstraintStatus::kActive;
-    if (absl::Status st = s.optimizer.AddConstraint(c); !st.ok()) return st;
-    s.constraints.emplace(c.id, c);
+    if (absl::Status st = s.search.AddFixedConstraint(c); !st.ok()) return st;
+    s.fixed.emplace(c.id, c);
   }
 
   auto next = std::make_shared<MapSnapshot>(*current);
   next->version = current->version + 1;
   next->submaps[id] = std::move(submap);
   next->submap_poses[id] = map_from_submap;
-  int accepted = 0;
   if (s.finder != nullptr && options_.search_loop_closures) {
     s.Fill(next.get());  // the estimate with the new submap at its predicted pose
-    accepted = s.AcceptProposals(s.finder->FindConstraints(id, *next), options_.proposal_loss);
+    std::vector<ConstraintProposal> proposals = s.finder->FindConstraints(id, *next);
+    for (ConstraintProposal& p : proposals) p.constraint.id = s.NextId();
+    absl::StatusOr<DecideReport> report = s.search.Decide(GroupByPair(std::move(proposals)));
+    if (!report.ok()) return report.status();
   }
-  const bool need_solve = options_.optimize && (accepted > 0 || !s.converged);
-  if (absl::Status st = s.Solve(need_solve, options_.update_max_iterations, &next->stats); !st.ok()) {
-    return st;
-  }
-  s.Fill(next.get());
-  next->stats.last_update_s = SecondsSince(start);
-  Publish(std::move(next));
-  return absl::OkStatus();
+  // The search leaves decisions taken by bounds unsettled; settle them within the update's bound.
+  const bool need_solve = !s.search.settled() || !s.converged;
+  return Commit(std::move(next), need_solve, options_.update_max_iterations, start);
 }
 
 absl::StatusOr<core::ConstraintId> MapBuilder::AddConstraint(Constraint c, const RobustLoss& loss) {
@@ -154,7 +183,7 @@ absl::StatusOr<core::ConstraintId> MapBuilder::AddConstraint(Constraint c, const
   State& s = *state_;
   if (c.id.value < 0) {
     c.id = s.NextId();
-  } else if (s.constraints.count(c.id)) {
+  } else if (s.fixed.count(c.id) || s.search.hypotheses().count(c.id)) {
     return absl::AlreadyExistsError(absl::StrCat("constraint ", c.id.value, " already present"));
   }
   std::shared_ptr<const MapSnapshot> current = snapshot();
@@ -163,59 +192,140 @@ absl::StatusOr<core::ConstraintId> MapBuilder::AddConstraint(Constraint c, const
         "constraint ", c.id.value, ": submap ", (current->submaps.count(c.from) ? c.to : c.from).ToString(),
         " not present"));
   }
+  if (loss.kind != RobustLoss::Kind::kNone) {
+    return absl::InvalidArgumentError("constraints act with their plain χ² (no robust loss)");
+  }
   if (c.status == ConstraintStatus::kActive) {
-    if (absl::Status st = s.optimizer.AddConstraint(c, loss); !st.ok()) return st;
+    if (absl::Status st = s.search.AddFixedConstraint(c); !st.ok()) return st;
   }
   s.next_constraint_id = std::max(s.next_constraint_id, c.id.value + 1);
-  s.constraints.emplace(c.id, c);
+  s.fixed.emplace(c.id, c);
   auto next = std::make_shared<MapSnapshot>(*current);
   next->version = current->version + 1;
-  const bool need_solve = options_.optimize && (c.status == ConstraintStatus::kActive || !s.converged);
-  if (absl::Status st = s.Solve(need_solve, options_.update_max_iterations, &next->stats); !st.ok()) {
+  const bool need_solve = c.status == ConstraintStatus::kActive || !s.converged;
+  if (absl::Status st = Commit(std::move(next), need_solve, options_.update_max_iterations, start);
+      !st.ok()) {
     return st;
   }
-  s.Fill(next.get());
-  next->stats.last_update_s = SecondsSince(start);
-  Publish(std::move(next));
   return c.id;
 }
 
 absl::Status MapBuilder::RemoveConstraint(const core::ConstraintId& id) {
   const auto start = Clock::now();
   State& s = *state_;
-  const auto it = s.constraints.find(id);
-  if (it == s.constraints.end()) return absl::NotFoundError(absl::StrCat("no constraint ", id.value));
-  const bool was_active = it->second.status == ConstraintStatus::kActive;
-  if (was_active) {
-    if (absl::Status st = s.optimizer.RemoveConstraint(id); !st.ok()) return st;
+  if (s.search.hypotheses().count(id)) {
+    if (absl::Status st = s.search.Override(id, false); !st.ok()) return st;
+  } else {
+    const auto it = s.fixed.find(id);
+    if (it == s.fixed.end()) return absl::NotFoundError(absl::StrCat("no constraint ", id.value));
+    if (it->second.status == ConstraintStatus::kActive) {
+      if (absl::Status st = s.optimizer.RemoveConstraint(id); !st.ok()) return st;
+    }
+    it->second.status = ConstraintStatus::kRejected;
   }
-  it->second.status = ConstraintStatus::kRejected;
   std::shared_ptr<const MapSnapshot> current = snapshot();
   auto next = std::make_shared<MapSnapshot>(*current);
   next->version = current->version + 1;
-  const bool need_solve = options_.optimize && (was_active || !s.converged);
-  if (absl::Status st = s.Solve(need_solve, options_.update_max_iterations, &next->stats); !st.ok()) {
-    return st;
-  }
-  s.Fill(next.get());
-  next->stats.last_update_s = SecondsSince(start);
-  Publish(std::move(next));
-  return absl::OkStatus();
+  return Commit(std::move(next), true, options_.update_max_iterations, start);
 }
 
 absl::Status MapBuilder::Optimize() {
   const auto start = Clock::now();
-  State& s = *state_;
   std::shared_ptr<const MapSnapshot> current = snapshot();
   auto next = std::make_shared<MapSnapshot>(*current);
   next->version = current->version + 1;
-  if (absl::Status st = s.Solve(options_.optimize, options_.full_max_iterations, &next->stats); !st.ok()) {
-    return st;
+  return Commit(std::move(next), true, options_.full_max_iterations, start);
+}
+
+absl::Status MapBuilder::Restore(std::vector<std::shared_ptr<const core::Submap>> submaps,
+                                 std::vector<Constraint> constraints) {
+  const auto start = Clock::now();
+  State& s = *state_;
+  std::shared_ptr<const MapSnapshot> current = snapshot();
+  if (!current->submaps.empty() || !s.fixed.empty()) {
+    return absl::FailedPreconditionError("Restore needs an empty map builder");
   }
-  s.Fill(next.get());
-  next->stats.last_update_s = SecondsSince(start);
-  Publish(std::move(next));
-  return absl::OkStatus();
+  // Stored sequential constraints by their submap; hypotheses in id order.
+  std::map<core::SubmapId, Constraint> sequential;
+  std::vector<Constraint> others;
+  for (Constraint& c : constraints) {
+    s.next_constraint_id = std::max(s.next_constraint_id, c.id.value + 1);
+    if (c.type == ConstraintType::kSequential && c.to.robot == c.from.robot &&
+        c.to.index == c.from.index + 1) {
+      sequential[c.to] = std::move(c);
+    } else {
+      others.push_back(std::move(c));
+    }
+  }
+  auto next = std::make_shared<MapSnapshot>(*current);
+  next->version = current->version + 1;
+  for (std::shared_ptr<const core::Submap>& submap : submaps) {
+    if (submap == nullptr) return absl::InvalidArgumentError("null submap");
+    const core::SubmapId id = submap->id;
+    const core::SubmapId prev{id.robot, id.index - 1};
+    if (next->submaps.count(id)) {
+      return absl::InvalidArgumentError(absl::StrCat("restore: submap ", id.ToString(), " twice"));
+    }
+    core::Pose2 pose = submap->previous_from_this;
+    if (id.index > 0) {
+      const auto it = next->submap_poses.find(prev);
+      if (it == next->submap_poses.end()) {
+        return absl::InvalidArgumentError(
+            absl::StrCat("restore: submap ", id.ToString(), " before submap ", prev.ToString()));
+      }
+      pose = it->second * submap->previous_from_this;
+    }
+    s.search.AddNode(id, pose);
+    if (id.index > 0) {
+      Constraint c;
+      const auto stored = sequential.find(id);
+      if (stored != sequential.end()) {
+        c = stored->second;
+      } else {  // acknowledged but its constraint not yet stored: rebuilt as AddSubmap would
+        if (!core::IsSymmetricPositiveDefinite(submap->covariance)) {
+          return absl::InvalidArgumentError(absl::StrCat(
+              "restore: submap ", id.ToString(), ": covariance is not symmetric positive definite"));
+        }
+        c.id = s.NextId();
+        c.from = prev;
+        c.to = id;
+        c.from_to = submap->previous_from_this;
+        c.information = core::InverseSpd(submap->covariance);
+        c.type = ConstraintType::kSequential;
+      }
+      c.status = ConstraintStatus::kActive;
+      if (absl::Status st = s.search.AddFixedConstraint(c); !st.ok()) {
+        return absl::InvalidArgumentError(absl::StrCat("restore: ", st.message()));
+      }
+      s.fixed.emplace(c.id, c);
+    }
+    next->submap_poses[id] = pose;
+    next->submaps[id] = std::move(submap);
+  }
+  for (Constraint& c : others) {
+    if (!next->submaps.count(c.from) || !next->submaps.count(c.to)) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "restore: constraint ", c.id.value, " names a submap that is not stored"));
+    }
+    if (c.level >= 0) {  // a hypothesis with its decision
+      HypothesisRecord r;
+      r.constraint = c;
+      r.level = c.level;
+      r.log_likelihood = c.log_likelihood;
+      r.accept_cost = c.accept_cost;
+      if (absl::Status st = s.search.Restore(r); !st.ok()) {
+        return absl::InvalidArgumentError(absl::StrCat("restore: ", st.message()));
+      }
+    } else {  // an operator's constraint, or one stored before decisions were recorded
+      if (c.status == ConstraintStatus::kActive) {
+        if (absl::Status st = s.search.AddFixedConstraint(c); !st.ok()) {
+          return absl::InvalidArgumentError(absl::StrCat("restore: ", st.message()));
+        }
+      }
+      s.fixed.emplace(c.id, std::move(c));
+    }
+  }
+  return Commit(std::move(next), true, options_.full_max_iterations, start);
 }
 
 }  // namespace adit::backend

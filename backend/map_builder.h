@@ -3,12 +3,17 @@
 // ConstraintFinder for loop-closure / inter-robot proposals, re-optimises incrementally over one
 // persistent CeresOptimizer, and publishes immutable MapSnapshots.
 //
+// Which proposals become constraints is decided by the lazy data-association search
+// (backend/data_association.h): the proposals of one pair of submaps are one level of its tree
+// (reject, alignment a, b, ...); the search may later revise earlier decisions (backtracking).
 // Incremental policy (bounded work per update): a new node at the end of a chain with only its
 // sequential constraint does not move the optimum, so without new loop closures the update is
-// O(1) in the optimiser (pose = previous optimised pose ∘ relative pose, no solve). When a
-// proposal is accepted, or when the previous bounded solve did not converge, the optimiser runs
-// warm from the previous solution with at most `update_max_iterations` Levenberg-Marquardt steps.
-// Optimize() is a full solve. Each robot's first submap starts a new connected component whose
+// O(1) in the optimiser (pose = previous optimised pose ∘ relative pose, no solve). When the
+// search changed the active set without re-optimising, or the previous bounded solve did not
+// converge, the optimiser runs warm with at most `update_max_iterations` Levenberg-Marquardt steps.
+// Optimize() is a full solve. Every mutation goes through one commit path: apply the batch,
+// solve (bounded or full), fill and publish one snapshot; when the solve fails the poses are put
+// back to those before it, so the published snapshot always shows the problem as it is. Each robot's first submap starts a new connected component whose
 // gauge is fixed at that submap, until an inter-robot constraint joins it to another.
 // Per-update wall time, optimiser time and iterations are in MapSnapshot::stats.
 // Thread-safety: AddSubmap / AddConstraint / RemoveConstraint / Optimize /
@@ -17,11 +22,14 @@
 #pragma once
 
 #include <atomic>
+#include <chrono>
+#include <vector>
 #include <memory>
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "backend/constraint_finder.h"
+#include "backend/data_association.h"
 #include "backend/map_snapshot.h"
 #include "backend/optimizer.h"
 
@@ -33,13 +41,9 @@ struct MapBuilderOptions {
   // LM steps per incremental update (warm start); Optimize() uses full_max_iterations.
   int update_max_iterations = 10;
   int full_max_iterations = 100;
-  // Loss on accepted loop-closure / inter-robot proposals, in standard deviations of the
-  // whitened residual (so it scales with each proposal's information). Huber, not Cauchy, by
-  // default: after a long loop the first residual of a true closure is easily 100σ (drift is
-  // measured against the closure's own small σ), where Cauchy's weight 1/(1+(r/s)²) all but
-  // ignores it and the loop stays open; Huber keeps a bounded but steady pull (as Cartographer's
-  // loop-closure Huber loss does). Rejecting false closures is the data-association search's job.
-  RobustLoss proposal_loss{RobustLoss::Kind::kHuber, 3.0};
+  // The search deciding which proposals are real (accepted ones act with their plain χ²: the
+  // search's score is the map's likelihood, so no robust loss blurs it).
+  DataAssociationOptions association;
 };
 
 class MapBuilder {
@@ -70,10 +74,22 @@ class MapBuilder {
   // Full re-optimisation from the current estimate (on demand).
   absl::Status Optimize();
 
+  // Restores a stored map in one batch without searching: `submaps` in arrival order (each
+  // robot's indices dense from 0), `constraints` as stored (sequential ones keep their ids;
+  // hypotheses keep their ids, decisions and scores; a missing sequential constraint is rebuilt
+  // from its submap). One full solve at the end. Only on an empty builder (FailedPrecondition
+  // otherwise); InvalidArgument naming the submap or constraint that does not fit.
+  absl::Status Restore(std::vector<std::shared_ptr<const core::Submap>> submaps,
+                       std::vector<Constraint> constraints);
+
   std::shared_ptr<const MapSnapshot> snapshot() const { return std::atomic_load(&snapshot_); }
 
  private:
   void Publish(std::shared_ptr<MapSnapshot> next);
+  // The one commit path: solve (when `solve`, with at most `max_iterations`; the poses are put
+  // back when it fails), fill `next` from the problem and publish it.
+  absl::Status Commit(std::shared_ptr<MapSnapshot> next, bool solve, int max_iterations,
+                      std::chrono::steady_clock::time_point start);
 
   MapBuilderOptions options_;
   std::shared_ptr<const MapSnapshot> snapshot_;

@@ -33,6 +33,32 @@ struct Constraint {
   Eigen::Matrix3d information = Eigen::Matrix3d::Identity();
   ConstraintType type = ConstraintType::kSequential;
   ConstraintStatus status = ConstraintStatus::kActive;
+  // Loop-closure hypotheses of the data-association search (backend/data_association.h): the
+  // decision's level in the tree (−1: not a hypothesis), the matching log-likelihood relative to
+  // the best alignment of its pair (≤ 0), and the accept cost ½Δχ² − log-likelihood at its last
+  // evaluation (its score: accepted while below the reject cost).
+  int64_t level = -1;
+  double log_likelihood = 0;
+  double accept_cost = 0;
+};
+
+// The data-association search's effort and state (cumulative).
+struct AssociationStats {
+  int64_t levels = 0;
+  int64_t hypotheses = 0;
+  int64_t accepted = 0;            // currently active
+  int64_t rejected = 0;            // currently rejected
+  int64_t accepted_by_upper_bound = 0;
+  int64_t rejected_by_lower_bound = 0;
+  int64_t exact_evaluations = 0;
+  int64_t solves = 0;
+  int64_t conflicts = 0;
+  int64_t expansions = 0;
+  int64_t switches = 0;            // expansions whose leaf beat the chosen one
+  int64_t reaccepted = 0;          // rejected hypotheses accepted later because they came to fit
+  int64_t bound_cuts = 0;          // updates whose backtracking the work bound cut short
+  double seconds = 0;
+  double leaf_score = 0;           // the chosen leaf's score after the last update
 };
 
 struct UpdateStats {
@@ -40,6 +66,8 @@ struct UpdateStats {
   double last_optimize_s = 0;   // of which the optimiser
   int last_iterations = 0;
   double final_chi2 = 0;        // Σ eᵀΩe over active constraints after the last update
+  bool last_solve_failed = false;  // the optimiser failed; poses are those before the solve
+  AssociationStats association;
 };
 
 struct MapSnapshot {

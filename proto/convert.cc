@@ -288,6 +288,9 @@ void ToProto(const backend::Constraint& constraint, const std::string& from_robo
   ToProto(constraint.information, out->mutable_information());
   out->set_type(ToProto(constraint.type));
   out->set_status(ToProto(constraint.status));
+  out->set_level(constraint.level);
+  out->set_log_likelihood(constraint.log_likelihood);
+  out->set_accept_cost(constraint.accept_cost);
 }
 
 }  // namespace adit::proto_convert

@@ -1,5 +1,6 @@
 #include "server/graph_worker.h"
 
+#include <chrono>
 #include <iostream>
 #include <vector>
 
@@ -12,7 +13,9 @@ namespace {
 
 bool SameConstraint(const backend::Constraint& a, const backend::Constraint& b) {
   return a.from == b.from && a.to == b.to && a.type == b.type && a.status == b.status &&
-         a.from_to.vector() == b.from_to.vector() && a.information == b.information;
+         a.from_to.vector() == b.from_to.vector() && a.information == b.information &&
+         a.level == b.level && a.log_likelihood == b.log_likelihood &&
+         a.accept_cost == b.accept_cost;
 }
 
 }  // namespace
@@ -41,8 +44,20 @@ void GraphWorker::Enqueue(std::shared_ptr<const core::Submap> submap) {
   {
     std::lock_guard lock(mutex_);
     if (stop_) return;
-    queue_.push_back(Task{std::move(submap), nullptr});
+    queue_.push_back(Task{std::move(submap), nullptr, nullptr});
     ++stats_.enqueued;
+  }
+  wake_.notify_one();
+}
+
+void GraphWorker::EnqueueRestore(std::vector<std::shared_ptr<const core::Submap>> submaps,
+                                 std::vector<backend::Constraint> constraints) {
+  auto batch = std::make_shared<RestoreBatch>(RestoreBatch{std::move(submaps), std::move(constraints)});
+  {
+    std::lock_guard lock(mutex_);
+    if (stop_) return;
+    stats_.enqueued += static_cast<int64_t>(batch->submaps.size());
+    queue_.push_back(Task{nullptr, nullptr, std::move(batch)});
   }
   wake_.notify_one();
 }
@@ -58,7 +73,7 @@ absl::Status GraphWorker::OptimizeAfterQueued() {
   {
     std::lock_guard lock(mutex_);
     if (stop_) return absl::FailedPreconditionError("the graph worker is shut down");
-    queue_.push_back(Task{nullptr, done});
+    queue_.push_back(Task{nullptr, done, nullptr});
   }
   wake_.notify_one();
   return result.get();
@@ -94,6 +109,29 @@ void GraphWorker::Run() {
       queue_.pop_front();
       busy_ = true;
     }
+    if (task.restore != nullptr) {
+      const auto start = std::chrono::steady_clock::now();
+      const int64_t n = static_cast<int64_t>(task.restore->submaps.size());
+      const absl::Status status =
+          builder_.Restore(std::move(task.restore->submaps), std::move(task.restore->constraints));
+      if (status.ok()) {
+        PersistConstraints(*builder_.snapshot());
+      } else {
+        std::cerr << "adit-server: graph worker: restore: " << status << std::endl;
+      }
+      std::lock_guard lock(mutex_);
+      busy_ = false;
+      stats_.processed += n;
+      stats_.restored += status.ok() ? n : 0;
+      stats_.restore_seconds =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+      if (!status.ok()) {
+        stats_.failed += n;
+        stats_.last_error = std::string(status.message());
+      }
+      if (queue_.empty()) idle_.notify_all();
+      continue;
+    }
     if (task.submap == nullptr) {
       const absl::Status status = builder_.Optimize();
       if (status.ok()) PersistConstraints(*builder_.snapshot());
@@ -109,7 +147,8 @@ void GraphWorker::Run() {
     const core::SubmapId id = submap->id;
     const absl::Status status = builder_.AddSubmap(std::move(submap));
     if (status.ok()) {
-      PersistConstraints(*builder_.snapshot());
+      // Its decisions and "decided" together: a restart restores it without searching.
+      PersistConstraints(*builder_.snapshot(), std::make_pair(id.robot, id.index + 1));
     } else {
       std::cerr << "adit-server: graph worker: submap " << id.ToString() << ": " << status
                 << std::endl;
@@ -131,15 +170,16 @@ void GraphWorker::Run() {
   idle_.notify_all();
 }
 
-void GraphWorker::PersistConstraints(const backend::MapSnapshot& snapshot) {
+void GraphWorker::PersistConstraints(const backend::MapSnapshot& snapshot,
+                                     std::optional<std::pair<int32_t, int64_t>> decided) {
   if (!store_) return;
   std::vector<backend::Constraint> changed;
   for (const backend::Constraint& c : snapshot.constraints) {
     const auto it = persisted_.find(c.id.value);
     if (it == persisted_.end() || !SameConstraint(it->second, c)) changed.push_back(c);
   }
-  if (changed.empty()) return;
-  if (const absl::Status s = store_->PutConstraints(changed); !s.ok()) {
+  if (changed.empty() && !decided) return;
+  if (const absl::Status s = store_->PutConstraints(changed, decided); !s.ok()) {
     std::cerr << "adit-server: graph worker: " << s << std::endl;
     return;
   }

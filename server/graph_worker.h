@@ -14,6 +14,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <thread>
 
@@ -30,6 +31,8 @@ class SubmapStore;
 struct GraphWorkerStats {
   int64_t enqueued = 0;
   int64_t processed = 0;    // AddSubmap returned (ok or not)
+  int64_t restored = 0;     // submaps restored with their stored decisions (no search)
+  double restore_seconds = 0;
   int64_t failed = 0;       // AddSubmap returned an error
   std::string last_error;
   // The loop-closure finder's counters (local and global searches), as of the last submap.
@@ -48,6 +51,12 @@ class GraphWorker {
   // Queues a submap (its id.robot already the dense robot id). Ignored after Shutdown().
   void Enqueue(std::shared_ptr<const core::Submap> submap);
 
+  // Queues the restore of a stored map whose decisions are stored (MapBuilder::Restore: no
+  // loop-closure search, one solve). Must come before any Enqueue of the same robots' later
+  // submaps. A failure is counted in stats().failed with its message.
+  void EnqueueRestore(std::vector<std::shared_ptr<const core::Submap>> submaps,
+                      std::vector<backend::Constraint> constraints);
+
   // Blocks until the queue is empty and the worker is not processing anything.
   void WaitUntilIdle();
 
@@ -63,7 +72,8 @@ class GraphWorker {
 
  private:
   void Run();
-  void PersistConstraints(const backend::MapSnapshot& snapshot);
+  void PersistConstraints(const backend::MapSnapshot& snapshot,
+                          std::optional<std::pair<int32_t, int64_t>> decided = std::nullopt);
 
   backend::MapBuilder builder_;
   const backend::LoopClosureFinder* finder_ = nullptr;  // owned by builder_; read by the worker
@@ -71,11 +81,16 @@ class GraphWorker {
   mutable std::mutex mutex_;
   std::condition_variable wake_;
   std::condition_variable idle_;
-  // A queued task: a submap to add, or (submap == nullptr) a full optimisation whose result
-  // goes to `done`.
+  // A queued task: a submap to add, a stored map to restore, or (neither) a full optimisation
+  // whose result goes to `done`.
+  struct RestoreBatch {
+    std::vector<std::shared_ptr<const core::Submap>> submaps;
+    std::vector<backend::Constraint> constraints;
+  };
   struct Task {
     std::shared_ptr<const core::Submap> submap;
     std::shared_ptr<std::promise<absl::Status>> done;
+    std::shared_ptr<RestoreBatch> restore;
   };
   std::deque<Task> queue_;
   bool busy_ = false;

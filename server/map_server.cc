@@ -4,6 +4,8 @@
 #include <fstream>
 #include <iostream>
 #include <limits>
+#include <map>
+#include <vector>
 #include <sstream>
 
 #include <grpcpp/health_check_service_interface.h>
@@ -31,7 +33,9 @@ absl::StatusOr<std::string> ReadFile(const std::string& path, const std::string&
   return text.str();
 }
 
-// Replays every stored submap into the worker, in arrival order.
+// Restores the stored map: the submaps the graph had decided (a prefix of each robot's) go to
+// the worker as one batch with the stored constraints and decisions (no loop-closure search);
+// the rest are queued after it in arrival order and searched as new.
 absl::StatusOr<int64_t> Replay(const SubmapStore& store, GraphWorker* worker) {
   // The stored bytes passed validation when they arrived; limits may have been lowered since,
   // so replay with the widest ones.
@@ -42,6 +46,9 @@ absl::StatusOr<int64_t> Replay(const SubmapStore& store, GraphWorker* worker) {
   wide.max_points = std::numeric_limits<int64_t>::max() / 4;
   wide.max_scan_poses = std::numeric_limits<int64_t>::max();
   wide.max_robot_name_length = std::numeric_limits<int>::max();
+  const std::map<int32_t, int64_t> decided = store.DecidedNextIndex();
+  std::vector<std::shared_ptr<const core::Submap>> restored;
+  std::vector<std::shared_ptr<const core::Submap>> searched;
   int64_t n = 0;
   absl::Status s = store.ForEachSubmap(
       [&](int32_t robot, int64_t index, const std::string& bytes) -> absl::Status {
@@ -56,11 +63,19 @@ absl::StatusOr<int64_t> Replay(const SubmapStore& store, GraphWorker* worker) {
                                                   index, ": ", submap.status().message()));
         }
         submap->id.robot = robot;
-        worker->Enqueue(std::make_shared<const core::Submap>(std::move(*submap)));
+        auto shared = std::make_shared<const core::Submap>(std::move(*submap));
+        const auto it = decided.find(robot);
+        (it != decided.end() && index < it->second ? restored : searched).push_back(std::move(shared));
         ++n;
         return absl::OkStatus();
       });
   if (!s.ok()) return s;
+  if (!restored.empty()) {
+    absl::StatusOr<std::vector<backend::Constraint>> constraints = store.Constraints();
+    if (!constraints.ok()) return constraints.status();
+    worker->EnqueueRestore(std::move(restored), std::move(*constraints));
+  }
+  for (auto& submap : searched) worker->Enqueue(std::move(submap));
   return n;
 }
 
@@ -172,7 +187,9 @@ absl::StatusOr<std::unique_ptr<MapServer>> MapServer::Start(const ServerOptions&
     if (server->replayed_ > 0) {
       const GraphWorkerStats stats = server->worker_->stats();
       std::cout << "adit-server: restored " << server->replayed_ << " submaps of "
-                << server->store_->Robots().size() << " robots";
+                << server->store_->Robots().size() << " robots (" << stats.restored
+                << " with their stored decisions in " << stats.restore_seconds << " s, "
+                << server->replayed_ - stats.restored << " searched)";
       if (stats.failed > 0) std::cout << " (" << stats.failed << " refused by the map builder)";
       std::cout << "\n";
     }

@@ -15,6 +15,19 @@
 namespace adit::server {
 namespace {
 
+// Schema 1 → 2: the data-association search's per-hypothesis decision (level, matching
+// log-likelihood, accept cost) and, per robot, how many of its submaps the graph has decided
+// (a restart restores those without searching again).
+constexpr const char* kUpgradeFrom1 =
+    "ALTER TABLE constraints ADD COLUMN level INTEGER NOT NULL DEFAULT -1;"
+    "ALTER TABLE constraints ADD COLUMN log_likelihood REAL NOT NULL DEFAULT 0;"
+    "ALTER TABLE constraints ADD COLUMN accept_cost REAL NOT NULL DEFAULT 0;"
+    "CREATE TABLE IF NOT EXISTS decided(robot INTEGER PRIMARY KEY, next_index INTEGER NOT NULL);"
+    "UPDATE schema_version SET version = 2;";
+
+}  // namespace
+namespace {
+
 constexpr int kBusyTimeoutMs = 10000;
 
 double NowUnixS() {
@@ -163,19 +176,30 @@ absl::Status SubmapStore::Init() {
       "  to_robot INTEGER NOT NULL, to_idx INTEGER NOT NULL, type INTEGER NOT NULL,"
       "  status INTEGER NOT NULL, x_m REAL NOT NULL, y_m REAL NOT NULL, theta_rad REAL NOT NULL,"
       "  information BLOB NOT NULL, updated_unix_s REAL NOT NULL);");
+  bool fresh = false;
+  if (s.ok()) {
+    Statement count(db_, "SELECT COUNT(*) FROM schema_version");
+    fresh = count.ok() && count.Step() == SQLITE_ROW && count.Int(0) == 0;
+  }
   if (s.ok()) {
     Statement version(db_, "SELECT version FROM schema_version");
     if (!version.ok()) {
       s = Error("reading schema_version");
     } else if (version.Step() == SQLITE_ROW) {
       const int64_t v = version.Int(0);
-      if (v != kSchemaVersion) {
+      if (v == 1) {
+        s = Exec(kUpgradeFrom1);  // v1 → v2: decisions of the data-association search
+      } else if (v != kSchemaVersion) {
         s = absl::FailedPreconditionError(absl::StrCat(
-            path_, ": schema version ", v, ", this server supports version ", kSchemaVersion));
+            path_, ": schema version ", v, ", this server supports versions 1-", kSchemaVersion));
       }
-    } else {
-      s = Exec(absl::StrCat("INSERT INTO schema_version(version) VALUES(", kSchemaVersion, ")")
-                   .c_str());
+    } else if (fresh) {
+      s = Exec(kUpgradeFrom1);
+      if (s.ok()) s = Exec("DELETE FROM schema_version");
+      if (s.ok()) {
+        s = Exec(absl::StrCat("INSERT INTO schema_version(version) VALUES(", kSchemaVersion, ")")
+                     .c_str());
+      }
     }
   }
   if (!s.ok()) {
@@ -338,16 +362,18 @@ absl::Status SubmapStore::ForEachSubmap(
   return absl::OkStatus();
 }
 
-absl::Status SubmapStore::PutConstraints(const std::vector<backend::Constraint>& constraints) {
-  if (constraints.empty()) return absl::OkStatus();
+absl::Status SubmapStore::PutConstraints(const std::vector<backend::Constraint>& constraints,
+                                        std::optional<std::pair<int32_t, int64_t>> decided) {
+  if (constraints.empty() && !decided) return absl::OkStatus();
   std::lock_guard lock(mutex_);
   if (auto s = Exec("BEGIN IMMEDIATE"); !s.ok()) return s;
   absl::Status status;
   {
     Statement put(db_,
                   "INSERT OR REPLACE INTO constraints(id, from_robot, from_idx, to_robot, to_idx,"
-                  " type, status, x_m, y_m, theta_rad, information, updated_unix_s)"
-                  " VALUES(?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)");
+                  " type, status, x_m, y_m, theta_rad, information, updated_unix_s, level,"
+                  " log_likelihood, accept_cost)"
+                  " VALUES(?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)");
     if (!put.ok()) status = Error("storing constraints");
     const double now = NowUnixS();
     for (size_t i = 0; status.ok() && i < constraints.size(); ++i) {
@@ -367,7 +393,20 @@ absl::Status SubmapStore::PutConstraints(const std::vector<backend::Constraint>&
       put.Bind(10, c.from_to.theta());
       put.BindBlob(11, info, sizeof(info));
       put.Bind(12, now);
+      put.Bind(13, c.level);
+      put.Bind(14, c.log_likelihood);
+      put.Bind(15, c.accept_cost);
       if (put.Step() != SQLITE_DONE) status = Error("storing constraint");
+    }
+  }
+  if (status.ok() && decided) {
+    Statement mark(db_, "INSERT OR REPLACE INTO decided(robot, next_index) VALUES(?, ?)");
+    if (!mark.ok()) {
+      status = Error("storing the decided submaps");
+    } else {
+      mark.Bind(1, int64_t{decided->first});
+      mark.Bind(2, decided->second);
+      if (mark.Step() != SQLITE_DONE) status = Error("storing the decided submaps");
     }
   }
   if (!status.ok()) {
@@ -381,7 +420,8 @@ absl::StatusOr<std::vector<backend::Constraint>> SubmapStore::Constraints() cons
   std::lock_guard lock(mutex_);
   Statement all(db_,
                 "SELECT id, from_robot, from_idx, to_robot, to_idx, type, status, x_m, y_m,"
-                " theta_rad, information FROM constraints ORDER BY id");
+                " theta_rad, information, level, log_likelihood, accept_cost FROM constraints"
+                " ORDER BY id");
   if (!all.ok()) return Error("reading constraints");
   std::vector<backend::Constraint> out;
   int rc;
@@ -401,9 +441,21 @@ absl::StatusOr<std::vector<backend::Constraint>> SubmapStore::Constraints() cons
     double m[9];
     std::memcpy(m, info.data(), sizeof(m));
     for (int k = 0; k < 9; ++k) c.information(k / 3, k % 3) = m[k];
+    c.level = all.Int(11);
+    c.log_likelihood = all.Double(12);
+    c.accept_cost = all.Double(13);
     out.push_back(c);
   }
   if (rc != SQLITE_DONE) return Error("reading constraints");
+  return out;
+}
+
+std::map<int32_t, int64_t> SubmapStore::DecidedNextIndex() const {
+  std::lock_guard lock(mutex_);
+  std::map<int32_t, int64_t> out;
+  Statement all(db_, "SELECT robot, next_index FROM decided");
+  if (!all.ok()) return out;
+  while (all.Step() == SQLITE_ROW) out[int32_t(all.Int(0))] = all.Int(1);
   return out;
 }
 

@@ -3,13 +3,17 @@
 // key (robot, index), with a global arrival sequence for replay) and the back-end's constraints.
 // Journal mode WAL with synchronous=FULL: when PutSubmap returns kStored the submap's
 // transaction is committed and fsynced, so a SIGKILL or power loss right after cannot lose it.
-// Schema (version 1):
+// Schema (version 2):
 //   schema_version(version INTEGER)
 //   robots(id INTEGER PRIMARY KEY, name TEXT UNIQUE NOT NULL, created_unix_s REAL)
 //   submaps(robot INTEGER, idx INTEGER, seq INTEGER UNIQUE, bytes BLOB, received_unix_s REAL,
 //           PRIMARY KEY(robot, idx))
 //   constraints(id INTEGER PRIMARY KEY, from_robot, from_idx, to_robot, to_idx, type, status,
-//               x_m, y_m, theta_rad, information BLOB (9 doubles, row-major), updated_unix_s)
+//               x_m, y_m, theta_rad, information BLOB (9 doubles, row-major), updated_unix_s,
+//               level, log_likelihood, accept_cost)          -- the last three since version 2
+//   decided(robot INTEGER PRIMARY KEY, next_index)          -- since version 2
+// A version-1 store is upgraded in place when opened (its submaps count as undecided, so they
+// are searched once more and their decisions recorded).
 // Thread-safety: all methods are thread-safe (one connection behind a mutex); PutSubmap is
 // atomic, so the duplicate/next-index decision and the write cannot interleave.
 #pragma once
@@ -51,7 +55,7 @@ struct PutResult {
 
 class SubmapStore {
  public:
-  static constexpr int kSchemaVersion = 1;
+  static constexpr int kSchemaVersion = 2;
   static constexpr const char* kFileName = "adit.sqlite3";
 
   // Opens (creating DIR and the database if missing) and checks the database. A file that is
@@ -85,8 +89,13 @@ class SubmapStore {
       const std::function<absl::Status(int32_t robot, int64_t index, const std::string& bytes)>&
           fn) const;
 
-  // Inserts or replaces the given constraints (one transaction).
-  absl::Status PutConstraints(const std::vector<backend::Constraint>& constraints);
+  // Inserts or replaces the given constraints and, when `decided` = (robot, next_index) is
+  // given, records that the graph has decided that robot's submaps below next_index (one
+  // transaction: a decision and its constraints are durable together).
+  absl::Status PutConstraints(const std::vector<backend::Constraint>& constraints,
+                              std::optional<std::pair<int32_t, int64_t>> decided = std::nullopt);
+  // Per robot, how many of its submaps the graph had decided (their constraints are stored).
+  std::map<int32_t, int64_t> DecidedNextIndex() const;
   absl::StatusOr<std::vector<backend::Constraint>> Constraints() const;
 
  private:

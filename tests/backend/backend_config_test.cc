@@ -37,18 +37,17 @@ TEST(BackendConfigTest, InvalidValuesAreRefusedNamingTheKey) {
   ExpectInvalidNaming(R"({"loop_closure": {"max_linear_window_m": -1}})", "max_linear_window_m");
   ExpectInvalidNaming(R"({"loop_closure": {"max_search_evaluated": -5}})", "max_search_evaluated");
   ExpectInvalidNaming(R"({"loop_closure": {"cache_capacity": 0}})", "cache_capacity");
-  ExpectInvalidNaming(R"({"map_builder": {"proposal_loss_scale": 0}})", "proposal_loss_scale");
+  ExpectInvalidNaming(R"({"map_builder": {"reject_cost": 0}})", "reject_cost");
 }
 
 TEST(BackendConfigTest, PartialConfigKeepsDefaults) {
   const auto r = BackendConfigFromJson(
-      R"({"loop_closure": {"min_score": 0.45, "max_search_evaluated": 1000}, "map_builder": {"proposal_loss_scale": 2.0}})");
+      R"({"loop_closure": {"min_score": 0.45, "max_search_evaluated": 1000}, "map_builder": {"reject_cost": 2.0}})");
   ASSERT_TRUE(r.ok()) << r.status();
   EXPECT_EQ(r->loop_closure.min_score, 0.45);
   EXPECT_EQ(r->loop_closure.max_search_evaluated, 1000);
   EXPECT_EQ(r->loop_closure.max_candidates, LoopClosureOptions{}.max_candidates);
-  EXPECT_EQ(r->map_builder.proposal_loss.scale, 2.0);
-  EXPECT_EQ(r->map_builder.proposal_loss.kind, RobustLoss::Kind::kHuber);
+  EXPECT_EQ(r->map_builder.association.reject_cost, 2.0);
   EXPECT_EQ(r->map_builder.update_max_iterations, MapBuilderOptions{}.update_max_iterations);
 }
 

@@ -124,7 +124,7 @@ TEST(MapBuilderTest, LoopClosurePullsDriftedChainBackAndRemovingItRestoresOdomet
   const double corrected = PositionError(closed->submap_poses.at(SubmapId{0, last}), t.truth[last]);
   EXPECT_GT(drift, 1.0);
   EXPECT_LT(corrected, 0.1 * drift);
-  EXPECT_GT(closed->stats.last_iterations, 0);
+  EXPECT_EQ(closed->stats.association.accepted, 1);
   // The accepted proposal is an active loop closure in the snapshot.
   const Constraint* loop = nullptr;
   for (const Constraint& c : closed->constraints) {
@@ -218,6 +218,58 @@ TEST(MapBuilderTest, RejectsOutOfOrderDuplicateAndBadSubmaps) {
   EXPECT_EQ(builder.snapshot()->submaps.size(), 1u);
   EXPECT_TRUE(builder.AddSubmap(MakeSubmap(0, 1, t)).ok());
   EXPECT_EQ(builder.RemoveConstraint(core::ConstraintId{12345}).code(), absl::StatusCode::kNotFound);
+}
+
+TEST(MapBuilderTest, RestoreRebuildsTheDecisionsWithoutSearching) {
+  const Trajectory t = MakeSquare(2, 7);
+  const int n = static_cast<int>(t.odometry.size());
+  std::map<SubmapId, std::vector<Constraint>> script;
+  const int lap = n / 2;
+  for (int k = lap; k < n; k += 3) script[SubmapId{0, k}] = {TrueLoopClosure(t, 0, k - lap, k)};
+  // A false closure: "the same place" between two far-apart submaps.
+  Constraint wrong = TrueLoopClosure(t, 0, lap / 2, n - 2);
+  wrong.from_to = Pose2(0.1, 0, 0.05);
+  script[SubmapId{0, n - 2}].push_back(wrong);
+  MapBuilder builder;
+  builder.SetConstraintFinder(std::make_unique<ScriptedFinder>(&script));
+  std::vector<std::shared_ptr<const core::Submap>> submaps;
+  for (int k = 0; k < n; ++k) {
+    submaps.push_back(MakeSubmap(0, k, t));
+    ASSERT_TRUE(builder.AddSubmap(submaps.back()).ok());
+  }
+  ASSERT_TRUE(builder.Optimize().ok());
+  const auto original = builder.snapshot();
+  int active = 0, rejected = 0;
+  for (const Constraint& c : original->constraints) {
+    if (c.type != ConstraintType::kLoopClosure) continue;
+    EXPECT_GE(c.level, 0);
+    (c.status == ConstraintStatus::kActive ? active : rejected) += 1;
+  }
+  EXPECT_GT(active, 3);
+  EXPECT_EQ(rejected, 1);  // the false closure
+
+  MapBuilder restored;  // no finder at all: nothing can be searched again
+  ASSERT_TRUE(restored.Restore(submaps, original->constraints).ok());
+  const auto again = restored.snapshot();
+  EXPECT_EQ(again->stats.association.solves, 0);
+  EXPECT_EQ(again->stats.association.accepted, active);
+  EXPECT_EQ(again->stats.association.rejected, rejected);
+  ASSERT_EQ(again->constraints.size(), original->constraints.size());
+  for (size_t k = 0; k < again->constraints.size(); ++k) {
+    EXPECT_EQ(again->constraints[k].id, original->constraints[k].id);
+    EXPECT_EQ(again->constraints[k].status, original->constraints[k].status);
+    EXPECT_EQ(again->constraints[k].level, original->constraints[k].level);
+    EXPECT_DOUBLE_EQ(again->constraints[k].accept_cost, original->constraints[k].accept_cost);
+  }
+  for (const auto& [id, pose] : original->submap_poses) {
+    EXPECT_LT(PositionError(again->submap_poses.at(id), pose), 1e-4) << id.ToString();
+  }
+  EXPECT_NEAR(again->stats.final_chi2, original->stats.final_chi2, 1e-6 * (1 + original->stats.final_chi2));
+  // Restore is for an empty builder only; a stored constraint naming a missing submap is refused.
+  EXPECT_EQ(restored.Restore(submaps, {}).code(), absl::StatusCode::kFailedPrecondition);
+  MapBuilder partial;
+  std::vector<std::shared_ptr<const core::Submap>> half(submaps.begin(), submaps.begin() + lap);
+  EXPECT_EQ(partial.Restore(half, original->constraints).code(), absl::StatusCode::kInvalidArgument);
 }
 
 }  // namespace

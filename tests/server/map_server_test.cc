@@ -1,5 +1,6 @@
 // The real server on 127.0.0.1:0, in-process: validation, the auth matrix, idempotent
 // uploads, queries, TLS, health, message limits, restart.
+#include "server/graph_worker.h"
 #include "server/map_server.h"
 
 #include <fstream>
@@ -552,6 +553,8 @@ TEST(MapServerTest, RestartRestoresGraphFromTheStore) {
   auto server = StartServer(Options(dir));
   ASSERT_TRUE(server);
   EXPECT_EQ(server->replayed_submaps(), 3);
+  // Restored with their stored decisions, not searched again.
+  EXPECT_EQ(server->worker().stats().restored, 3);
   Clients c(server->address());
   adit::v1::GetGraphResponse after;
   auto ctx = Context("");
