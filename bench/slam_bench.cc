@@ -27,6 +27,7 @@
 #include "core/trajectory_io.h"
 #include "frontend/frontend_options.h"
 #include "frontend/local_slam.h"
+#include "backend/stats_json.h"
 #include "bench/slam_pipeline.h"
 
 namespace {
@@ -228,23 +229,10 @@ int main(int argc, char** argv) {
     j["frontend"] = adit::frontend::LocalSlamStatsToJson(fs);
     j["proposals"] = result->proposals;
     const auto& ls = result->loop_closure_stats;
-    j["backend"] = {{"seconds_optimize", result->seconds_optimize},
-                    {"seconds_loop_closure", ls.seconds},
-                    {"seconds_grids", ls.seconds_grids},
-                    {"seconds_search", ls.seconds_search},
-                    {"seconds_refine", ls.seconds_refine},
-                    {"candidates", ls.candidates},
-                    {"proposals", ls.proposals},
-                    {"rejected_overlap", ls.rejected_overlap},
-                    {"budget_exhausted", ls.budget_exhausted},
-                    {"grids_built", ls.grids_built},
-                    {"global_searches", ls.global_searches},
-                    {"global_candidates", ls.global_candidates},
-                    {"global_proposals", ls.global_proposals},
-                    {"global_ambiguous", ls.global_ambiguous},
-                    {"global_unsupported", ls.global_unsupported},
-                    {"descriptors_built", ls.descriptors_built},
-                    {"seconds_global", ls.seconds_global}};
+    j["backend"] = adit::backend::LoopClosureStatsToJson(ls);
+    j["backend"]["seconds_optimize"] = result->seconds_optimize;
+    j["backend"]["seconds_loop_closure"] = ls.seconds;
+    j["data_association"] = adit::backend::AssociationStatsToJson(result->association);
     const int max_iterations =
         result->update_iterations.empty()
             ? 0

@@ -54,6 +54,7 @@ absl::StatusOr<PipelineResult> RunPipeline(const std::vector<core::LaserScan>& s
   result.trajectory = backend::ScanTrajectory(*snapshot, options.robot);
   result.local_trajectory = (*local)->local_trajectory();
   result.submaps = int64_t(snapshot->submaps.size());
+  result.association = snapshot->stats.association;
   for (const backend::Constraint& c : snapshot->constraints) {
     if (c.type == backend::ConstraintType::kSequential) continue;
     ++result.proposals;

@@ -41,6 +41,7 @@ struct PipelineResult {
   double seconds_final_optimize = 0;
   frontend::LocalSlamStats frontend_stats;
   backend::LoopClosureStats loop_closure_stats;
+  backend::AssociationStats association;
 };
 
 absl::StatusOr<PipelineResult> RunPipeline(const std::vector<core::LaserScan>& scans,

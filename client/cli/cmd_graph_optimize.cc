@@ -8,6 +8,7 @@
 #include <string>
 
 #include "backend/graph_optimize.h"
+#include "backend/stats_json.h"
 #include "client/cli/cli.h"
 #include "core/g2o_io.h"
 
@@ -74,22 +75,11 @@ absl::Status RunGraphOptimize(const GraphOptimizeArgs& args) {
   j["seconds_solve"] = result->seconds_solve;
   j["seconds_total"] = result->seconds_total;
   if (options.robust == backend::RobustMode::kLazy) {
-    const backend::AssociationStats& a = result->association;
+    j["search"] = backend::AssociationStatsToJson(result->association);
+    j["search"]["reject_cost"] = options.association.reject_cost;
     j["loop_closures_accepted"] = result->loop_closures_accepted;
     j["loop_closures_rejected"] = result->loop_closures_rejected;
     j["seconds_search"] = result->seconds_search;
-    j["search"] = {{"levels", a.levels},
-                   {"accepted_by_upper_bound", a.accepted_by_upper_bound},
-                   {"rejected_by_lower_bound", a.rejected_by_lower_bound},
-                   {"exact_evaluations", a.exact_evaluations},
-                   {"solves", a.solves},
-                   {"conflicts", a.conflicts},
-                   {"expansions", a.expansions},
-                   {"switches", a.switches},
-                   {"reaccepted", a.reaccepted},
-                   {"bound_cuts", a.bound_cuts},
-                   {"reject_cost", options.association.reject_cost},
-                   {"leaf_score", a.leaf_score}};
   }
   if (!args.output.empty()) j["out"] = args.output;
   PrintJsonResult(j);

@@ -10,6 +10,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "backend/backend_config.h"
+#include "backend/stats_json.h"
 #include "client/cli/cli.h"
 #include "client/map_client.h"
 #include "client/submap_uploader.h"
@@ -233,16 +234,9 @@ absl::StatusOr<nlohmann::json> RunLog(const RunOptions& options) {
   if (embedded) {
     // The embedded server's loop-closure search (a remote server's is not part of the API).
     const backend::LoopClosureStats ls = embedded->worker().stats().loop_closure;
-    report["loop_closure_search"] = {
-        {"searches", ls.searches},           {"candidates", ls.candidates},
-        {"proposals", ls.proposals},         {"rejected_overlap", ls.rejected_overlap},
-        {"budget_exhausted", ls.budget_exhausted},
-        {"global_searches", ls.global_searches},
-        {"global_candidates", ls.global_candidates},
-        {"global_proposals", ls.global_proposals},
-        {"global_ambiguous", ls.global_ambiguous},
-        {"global_unsupported", ls.global_unsupported},
-        {"seconds", ls.seconds},             {"seconds_global", ls.seconds_global}};
+    report["loop_closure_search"] = backend::LoopClosureStatsToJson(ls);
+    report["data_association"] =
+        backend::AssociationStatsToJson(embedded->snapshot()->stats.association);
   }
   report["out"] = options.out_dir;
   if (absl::Status s = core::WriteFileAtomically((out / "report.json").string(), report.dump(2) + "\n"); !s.ok()) return s;
