@@ -7,3 +7,6 @@ target_link_libraries(slam_bench PRIVATE adit_frontend adit_backend CLI11::CLI11
 target_compile_definitions(slam_bench PRIVATE ADIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_executable(server_upload_bench server_upload_bench.cc)
 target_link_libraries(server_upload_bench PRIVATE adit_server CLI11::CLI11 nlohmann_json::nlohmann_json)
+add_executable(data_association_bench data_association_bench.cc)
+target_link_libraries(data_association_bench PRIVATE adit_backend CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_compile_definitions(data_association_bench PRIVATE ADIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
