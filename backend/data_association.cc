@@ -7,6 +7,7 @@
 #include <optional>
 #include <queue>
 #include <set>
+#include <unordered_set>
 
 #include <Eigen/Cholesky>
 #include <Eigen/LU>
@@ -58,6 +59,7 @@ struct DataAssociation::Impl {
     std::map<core::SubmapId, core::Pose2> poses;
     double chi2 = 0, chi2_optimum = 0;
     bool dirty = false;
+    double scale = 1;
   };
 
   Impl(Optimizer* o, const DataAssociationOptions& opt) : optimizer(o), options(opt) {}
@@ -80,8 +82,14 @@ struct DataAssociation::Impl {
   // The estimate is not known to be at the optimum of the active set (a decision by a bound, a
   // restore, a constraint that did not fit the estimate): the next Settle solves.
   bool dirty = false;
+  double scale = 1.0;         // the variance factor σ̂² (see Half)
+  int64_t active_edges = 0;
   std::vector<Conflict> conflicts;
   int64_t conflict_seq = 0;
+  std::set<int64_t> waiting;                       // levels waiting for support
+  std::map<int64_t, std::vector<core::ConstraintId>> level_members;
+  std::unordered_map<core::SubmapId, std::vector<core::ConstraintId>> by_to;  // hypotheses by `to`
+  std::unordered_set<int> fixed_nodes;  // held by the optimiser: never moved by a local step
   std::map<std::vector<int64_t>, int64_t> expanded_up_to;  // frontier node → last conflict seen
   // Per-update budget.
   Clock::time_point update_start;
@@ -130,6 +138,7 @@ struct DataAssociation::Impl {
     c.status = ConstraintStatus::kActive;
     if (absl::Status s = optimizer->AddConstraint(c); !s.ok()) return s;
     e.active = true;
+    ++active_edges;
     const double r = EdgeResidual(e);
     chi2 += r;
     if (r > 1e-12) dirty = true;
@@ -144,6 +153,7 @@ struct DataAssociation::Impl {
     if (r > 1e-12) dirty = true;  // the optimum moved
     if (absl::Status s = optimizer->RemoveConstraint(e.constraint.id); !s.ok()) return s;
     e.active = false;
+    --active_edges;
     return absl::OkStatus();
   }
 
@@ -167,8 +177,23 @@ struct DataAssociation::Impl {
   }
 
   double slack() const { return std::max(0.0, chi2 - chi2_optimum); }
+  // ½χ² in the graph's own noise scale: the information matrices of a graph are often off by a
+  // common factor (sesync's intel and city10000 end at χ²/redundancy ≈ 0.02, manhattan ≈ 0.6), so
+  // χ² is divided by the variance factor σ̂² estimated from the accepted graph after each solve:
+  // (χ²_opt + ν₀) / (redundant dof + ν₀), a prior of ν₀ dof at scale 1.
+  double Half(double chi2_value) const { return 0.5 * chi2_value / scale; }
+  void UpdateScale() {
+    std::set<int32_t> robots;
+    for (const core::SubmapId& id : node_ids) robots.insert(id.robot);
+    const double redundant =
+        3.0 * std::max<int64_t>(0, active_edges - (static_cast<int64_t>(node_ids.size()) -
+                                                    static_cast<int64_t>(robots.size())));
+    const double prior = options.scale_prior_dof;
+    scale = std::clamp((chi2_optimum + prior) / (redundant + prior), 1e-4, 1e4);
+    stats.variance_factor = scale;
+  }
   double LeafScore() const {
-    return -0.5 * chi2 + ll_sum - options.reject_cost * static_cast<double>(rejected_levels);
+    return -Half(chi2) + ll_sum - options.reject_cost * static_cast<double>(rejected_levels);
   }
 
   bool BudgetLeft() const {
@@ -187,6 +212,7 @@ struct DataAssociation::Impl {
     ++update_solves;
     chi2 = chi2_optimum = summary->final_chi2;
     dirty = !summary->converged;
+    if (options.estimate_scale) UpdateScale();
     return absl::OkStatus();
   }
 
@@ -195,12 +221,13 @@ struct DataAssociation::Impl {
     return Solve(max_iterations);
   }
 
-  Saved Save() const { return Saved{optimizer->Poses(), chi2, chi2_optimum, dirty}; }
+  Saved Save() const { return Saved{optimizer->Poses(), chi2, chi2_optimum, dirty, scale}; }
   void Restore(const Saved& s) {
     for (const auto& [id, pose] : s.poses) optimizer->SetPose(id, pose);
     chi2 = s.chi2;
     chi2_optimum = s.chi2_optimum;
     dirty = s.dirty;
+    scale = s.scale;
   }
 
   // Covariance of the relative pose X_from⁻¹·X_to composed along the cheapest path of active
@@ -272,6 +299,8 @@ struct DataAssociation::Impl {
   struct Bounds {
     double upper = 0;  // accept cost ½Δχ² − ll, upper bound
     double lower = 0;  // linearised lower bound
+    // √(det(map + own covariance) / det(own)): how much the map's uncertainty widens the gate.
+    double inflation = std::numeric_limits<double>::infinity();
     Local local;       // the local optimisation behind the upper bound
   };
 
@@ -283,14 +312,15 @@ struct DataAssociation::Impl {
     if (std::optional<Eigen::Matrix3d> c = PathCovariance(e.a, e.b)) {
       const Eigen::Matrix3d bt = RotationBlock(e.constraint.from_to.theta()).transpose();
       const Eigen::Matrix3d s = bt * *c * bt.transpose() + core::InverseSpd(e.constraint.information);
-      out.lower = std::max(0.0, 0.5 * err.dot(s.ldlt().solve(err))) - ll;
+      out.lower = std::max(0.0, Half(err.dot(s.ldlt().solve(err)))) - ll;
+      out.inflation = std::sqrt(s.determinant() * e.constraint.information.determinant());
     }
     double delta = err.dot(e.constraint.information * err);
     if (out.lower <= options.prune_factor * options.reject_cost) {
       out.local = WindowRefine(edge_of.at(e.constraint.id));
       delta = std::min(delta, out.local.delta_chi2);
     }
-    out.upper = 0.5 * (delta + slack()) - ll;
+    out.upper = Half(delta + slack()) - ll;
     return out;
   }
 
@@ -321,7 +351,7 @@ struct DataAssociation::Impl {
     if (absl::Status s = Solve(options.solve_max_iterations); !s.ok()) return s;
     ++stats.exact_evaluations;
     const double with = chi2;
-    double cost = 0.5 * (with - saved.chi2_optimum) - r.log_likelihood;
+    double cost = Half(with - saved.chi2_optimum) - r.log_likelihood;
     if (keep_if_cheaper && cost < options.reject_cost) return cost;
     if (suspects != nullptr) {
       std::vector<std::pair<double, core::ConstraintId>> rises;
@@ -338,7 +368,7 @@ struct DataAssociation::Impl {
     if (saved_unsettled) {
       chi2 = 0;  // re-optimise without it, warm from the trial's estimate
       if (absl::Status s = Solve(options.solve_max_iterations); !s.ok()) return s;
-      cost = 0.5 * (with - chi2) - r.log_likelihood;
+      cost = Half(with - chi2) - r.log_likelihood;
       if (keep_if_cheaper && cost < options.reject_cost) {
         if (absl::Status s = Activate(edge); !s.ok()) return s;
         if (absl::Status s = Solve(options.solve_max_iterations); !s.ok()) return s;
@@ -360,12 +390,15 @@ struct DataAssociation::Impl {
     std::unordered_map<int, int> slot;
     // A robot's first node is never moved (it may hold its component's gauge).
     for (int n = newest; n >= 0 && static_cast<int>(nodes.size()) < kWindow; --n) {
-      if (node_ids[n].robot != node_ids[newest].robot || node_ids[n].index == 0) continue;
+      if (node_ids[n].robot != node_ids[newest].robot || node_ids[n].index == 0 ||
+          fixed_nodes.count(n)) {
+        continue;
+      }
       slot[n] = static_cast<int>(nodes.size());
       nodes.push_back(n);
     }
     const int other = edges[extra].a == newest ? edges[extra].b : edges[extra].a;
-    if (!slot.count(other) && node_ids[other].index != 0 &&
+    if (!slot.count(other) && node_ids[other].index != 0 && !fixed_nodes.count(other) &&
         static_cast<int>(nodes.size()) < kWindow + 1) {
       slot[other] = static_cast<int>(nodes.size());  // the older endpoint may move too
       nodes.push_back(other);
@@ -445,8 +478,43 @@ struct DataAssociation::Impl {
     return out;
   }
 
+  // A consistent partner of hypothesis `id` among the active and waiting ones: both ends within
+  // the window on the same robots, and the cycle z⁻¹ · (x_i⁻¹x_i') · z' · (x_j'⁻¹x_j) closes
+  // under the two hypotheses' covariances (the short stretches of trajectory between their ends
+  // are taken from the estimate, whose local drift is small).
+  // `with_conflicts`: rejected conflicts count as partners too (corroborating each other).
+  bool HasPartner(const core::ConstraintId& id, bool with_conflicts = false) const {
+    const Constraint& h = records.at(id).constraint;
+    const int w = options.partner_window;
+    for (int64_t to = h.to.index - w; to <= h.to.index + w; ++to) {
+     const auto bucket = by_to.find(core::SubmapId{h.to.robot, to});
+     if (bucket == by_to.end()) continue;
+     for (const core::ConstraintId& other : bucket->second) {
+      const HypothesisRecord& r = records.at(other);
+      if (other == id) continue;
+      if (r.constraint.status == ConstraintStatus::kRejected && !(with_conflicts && r.conflict)) continue;
+      const Constraint& g = r.constraint;
+      if (r.level == records.at(id).level) continue;  // an alternative of the same pair
+      if (g.from.robot != h.from.robot || g.to.robot != h.to.robot) continue;
+      if (std::abs(g.from.index - h.from.index) > w || std::abs(g.to.index - h.to.index) > w) continue;
+      const core::Pose2 p = Pose(node_index.at(h.from)).between(Pose(node_index.at(g.from)));
+      const core::Pose2 q = Pose(node_index.at(g.to)).between(Pose(node_index.at(h.to)));
+      const core::Pose2 cycle = h.from_to.inverse() * p * g.from_to * q;
+      const Eigen::Vector3d e = cycle.vector();
+      // Covariance of the cycle error: h's own, and g's carried into h's `to` frame (rotation
+      // only: the stretch between the two `to` ends is short).
+      const Eigen::Matrix3d rg = RotationBlock((h.from_to.inverse() * p * g.from_to).theta());
+      const Eigen::Matrix3d cov = core::InverseSpd(h.information) +
+                                  rg * core::InverseSpd(g.information) * rg.transpose();
+      if (e.dot(cov.ldlt().solve(e)) < options.partner_chi2) return true;
+     }
+    }
+    return false;
+  }
+
   // One greedy level.
-  absl::Status DecideLevel(std::vector<core::ConstraintId> group, DecideReport* report) {
+  absl::Status DecideLevel(std::vector<core::ConstraintId> group, DecideReport* report,
+                           bool force_verified = false) {
     struct Option {
       core::ConstraintId id;
       Bounds bounds;
@@ -456,11 +524,27 @@ struct DataAssociation::Impl {
       options_.push_back({id, Evaluate(edges[edge_of.at(id)], records.at(id).log_likelihood)});
     }
     const double c = options.reject_cost;
+    bool verified = force_verified || !options.require_support;
+    bool plausible = false;
     for (const Option& o : options_) {
       HypothesisRecord& r = records.at(o.id);
       r.accept_cost = o.bounds.lower;
       r.cost_exact = false;
+      verified = verified || o.bounds.inflation <= options.verified_inflation;
+      plausible = plausible || o.bounds.lower <= options.prune_factor * c;
     }
+    if (!verified && plausible) {
+      for (const Option& o : options_) verified = verified || HasPartner(o.id);
+    }
+    if (!verified && plausible) {  // wait for support: a candidate, not acting
+      for (const Option& o : options_) {
+        records.at(o.id).constraint.status = ConstraintStatus::kCandidate;
+      }
+      waiting.insert(records.at(group.front()).level);
+      ++report->rejected;
+      return absl::OkStatus();
+    }
+    for (const Option& o : options_) records.at(o.id).verified = verified;
     // 1. Accept by the upper bound when it also beats every alternative's lower bound.
     std::sort(options_.begin(), options_.end(),
               [](const Option& a, const Option& b) { return a.bounds.upper < b.bounds.upper; });
@@ -515,8 +599,8 @@ struct DataAssociation::Impl {
       if (*cost >= c) {
         r.conflict = true;
         ++stats.conflicts;
-        conflicts.push_back(Conflict{o.id, std::max(0.0, c - std::max(0.0, o.bounds.lower)),
-                                     std::move(suspects), ++conflict_seq, false});
+        const double gain = std::max(0.0, c - std::max(0.0, o.bounds.lower));
+        conflicts.push_back(Conflict{o.id, gain, std::move(suspects), ++conflict_seq, false});
       }
       exact.push_back({*cost, o.id});
     }
@@ -531,6 +615,36 @@ struct DataAssociation::Impl {
       return absl::OkStatus();
     }
     ++report->rejected;
+    return absl::OkStatus();
+  }
+
+  // Waiting levels that have found a consistent partner are decided now (in level order).
+  // With `recheck_map`, also those the map can now check (it tightened: a solve happened); with
+  // `all`, every waiting level (the end of a batch: the map is as tight as it gets).
+  absl::Status DecideSupported(DecideReport* report, bool recheck_map = false, bool all = false) {
+    for (bool again = true; again;) {
+      again = false;
+      for (auto it = waiting.begin(); it != waiting.end(); ++it) {
+        const std::vector<core::ConstraintId>& ids = level_members.at(*it);
+        bool partner = all;
+        for (const auto& id : ids) partner = partner || HasPartner(id);
+        if (!partner && recheck_map) {
+          for (const auto& id : ids) {
+            const Bounds b = Evaluate(edges[edge_of.at(id)], records.at(id).log_likelihood);
+            partner = partner || b.inflation <= options.verified_inflation;
+          }
+        }
+        if (!partner) continue;
+        for (const auto& id : ids) records.at(id).constraint.status = ConstraintStatus::kRejected;
+        const std::vector<core::ConstraintId> group = ids;
+        waiting.erase(it);
+        ++stats.supported;
+        if (absl::Status s = DecideLevel(group, report, /*force_verified=*/true); !s.ok()) return s;
+        again = true;
+        break;
+      }
+    }
+    stats.waiting = static_cast<int64_t>(waiting.size());
     return absl::OkStatus();
   }
 
@@ -552,7 +666,7 @@ struct DataAssociation::Impl {
     const double c = options.reject_cost;
     std::map<core::ConstraintId, double> gain_of;  // ½r − ll − c of every active hypothesis
     for (const auto& [id, r] : ActiveResiduals()) {
-      gain_of[id] = 0.5 * r - records.at(id).log_likelihood - c;
+      gain_of[id] = Half(r) - records.at(id).log_likelihood - c;
     }
     std::set<std::vector<core::ConstraintId>> sets;
     std::vector<std::pair<double, core::ConstraintId>> large;
@@ -635,12 +749,28 @@ struct DataAssociation::Impl {
       SetActive(r, true);
       retried.push_back(id);
     }
+    // A level the rejection empties re-tries its best other alignment.
+    for (const auto& id : cand.reject) {
+      const int64_t level = records.at(id).level;
+      if (level_active[level] > 0) continue;
+      const core::ConstraintId* best = nullptr;
+      for (const core::ConstraintId& other : level_members.at(level)) {
+        if (std::find(cand.reject.begin(), cand.reject.end(), other) != cand.reject.end()) continue;
+        if (best == nullptr || records.at(other).log_likelihood > records.at(*best).log_likelihood) {
+          best = &other;
+        }
+      }
+      if (best == nullptr) continue;
+      if (absl::Status s = Activate(edge_of.at(*best)); !s.ok()) return s;
+      SetActive(records.at(*best), true);
+      retried.push_back(*best);
+    }
     if (absl::Status s = Solve(2 * options.solve_max_iterations); !s.ok()) return s;
     // A re-tried hypothesis that still does not fit goes back out (the estimate stays feasible,
     // so the χ² only drops by its residual).
     for (auto it = retried.begin(); it != retried.end();) {
       HypothesisRecord& r = records.at(*it);
-      if (0.5 * EdgeResidual(edges[edge_of.at(*it)]) - r.log_likelihood < options.reject_cost) {
+      if (Half(EdgeResidual(edges[edge_of.at(*it)])) - r.log_likelihood < options.reject_cost) {
         ++it;
         continue;
       }
@@ -655,7 +785,7 @@ struct DataAssociation::Impl {
       for (int k : cand.conflicts) conflicts[k].resolved = true;
       for (const auto& id : retried) {
         HypothesisRecord& r = records.at(id);
-        r.accept_cost = 0.5 * EdgeResidual(edges[edge_of.at(id)]) - r.log_likelihood;
+        r.accept_cost = Half(EdgeResidual(edges[edge_of.at(id)])) - r.log_likelihood;
         r.conflict = false;
       }
       return true;
@@ -676,9 +806,10 @@ struct DataAssociation::Impl {
   // c − (½r_h − ll_h) (the estimate stays feasible with χ² + r_h), so they are accepted at once.
   absl::Status ReacceptFitting(DecideReport* report) {
     for (auto& [id, r] : records) {
-      if (r.constraint.status == ConstraintStatus::kActive || level_active[r.level] > 0) continue;
+      if (r.constraint.status != ConstraintStatus::kRejected || level_active[r.level] > 0) continue;
+      if (!r.verified) continue;  // the map never checked it: it needs support first
       const int edge = edge_of.at(id);
-      const double cost = 0.5 * EdgeResidual(edges[edge]) - r.log_likelihood;
+      const double cost = Half(EdgeResidual(edges[edge])) - r.log_likelihood;
       if (cost >= options.reject_cost) continue;
       if (absl::Status s = Activate(edge); !s.ok()) return s;
       SetActive(r, true);
@@ -696,6 +827,9 @@ struct DataAssociation::Impl {
 
   absl::Status Backtrack(DecideReport* report, bool anything_moved) {
     if (!anything_moved) return absl::OkStatus();
+    if (update_solves > 0 && !waiting.empty()) {
+      if (absl::Status s = DecideSupported(report, /*recheck_map=*/true); !s.ok()) return s;
+    }
     if (absl::Status s = ReacceptFitting(report); !s.ok()) return s;
     for (;;) {
       std::vector<Candidate> candidates = Candidates();
@@ -726,6 +860,15 @@ void DataAssociation::AddNode(const core::SubmapId& id, const core::Pose2& map_f
   impl_->node_index[id] = static_cast<int>(impl_->node_ids.size());
   impl_->node_ids.push_back(id);
   impl_->adjacency.emplace_back();
+}
+
+absl::Status DataAssociation::SetFixed(const core::SubmapId& id, bool fixed) {
+  if (absl::Status s = impl_->optimizer->SetFixed(id, fixed); !s.ok()) return s;
+  const auto it = impl_->node_index.find(id);
+  if (it == impl_->node_index.end()) return absl::NotFoundError(absl::StrCat("no node ", id.ToString()));
+  if (fixed) impl_->fixed_nodes.insert(it->second);
+  else impl_->fixed_nodes.erase(it->second);
+  return absl::OkStatus();
 }
 
 absl::Status DataAssociation::AddFixedConstraint(const Constraint& constraint) {
@@ -775,11 +918,14 @@ absl::StatusOr<DecideReport> DataAssociation::Decide(std::vector<std::vector<Hyp
       r.level = level;
       r.log_likelihood = std::min(0.0, group[k].log_likelihood);
       m.records[ids[k]] = r;
+      m.by_to[r.constraint.to].push_back(ids[k]);
       ++m.stats.hypotheses;
       ++m.stats.rejected;
     }
     ++report.levels;
+    m.level_members[level] = ids;
     if (absl::Status s = m.DecideLevel(ids, &report); !s.ok()) return s;
+    if (absl::Status s = m.DecideSupported(&report); !s.ok()) return s;
   }
   if (m.options.backtracking) {
     // Residuals change only when the estimate moved by a solve or a conflict appeared.
@@ -808,6 +954,8 @@ absl::Status DataAssociation::Restore(const HypothesisRecord& record) {
   const bool active = record.constraint.status == ConstraintStatus::kActive;
   r.constraint.status = ConstraintStatus::kRejected;
   m.records[r.constraint.id] = r;
+  m.by_to[r.constraint.to].push_back(r.constraint.id);
+  m.level_members[level].push_back(r.constraint.id);
   ++m.stats.hypotheses;
   ++m.stats.rejected;
   if (active) {
@@ -828,6 +976,24 @@ absl::Status DataAssociation::Override(const core::ConstraintId& id, bool active
 }
 
 absl::Status DataAssociation::Settle(int max_iterations) { return impl_->Settle(max_iterations); }
+
+absl::StatusOr<DecideReport> DataAssociation::DecideWaiting() {
+  Impl& m = *impl_;
+  const auto start = Clock::now();
+  m.update_start = start;
+  m.update_solves = 0;
+  DecideReport report;
+  if (absl::Status s = m.Settle(m.options.solve_max_iterations); !s.ok()) return s;
+  if (absl::Status s = m.DecideSupported(&report, false, /*all=*/true); !s.ok()) return s;
+  if (m.options.backtracking) {
+    if (absl::Status s = m.Backtrack(&report, true); !s.ok()) return s;
+  }
+  report.solves = m.update_solves;
+  report.seconds = SecondsSince(start);
+  m.stats.seconds += report.seconds;
+  m.stats.leaf_score = m.LeafScore();
+  return report;
+}
 bool DataAssociation::settled() const {
   return !impl_->dirty && impl_->slack() <= 1e-9 * std::max(1.0, impl_->chi2);
 }

@@ -48,10 +48,12 @@ namespace adit::backend {
 
 struct DataAssociationOptions {
   // −log prior of rejecting a hypothesis, in log-likelihood units: a hypothesis is accepted when
-  // ½Δχ² − matching log-likelihood is below it. 20 = ½·40: measured on manhattan, the first
-  // closure of a loop costs up to ½Δχ² ≈ 15 (its covariances are optimistic), while a 3-dof
-  // residual of χ² 40 has probability ~1e-8 under the hypothesis' own covariance.
-  double reject_cost = 20.0;
+  // ½Δχ²/σ̂² − matching log-likelihood is below it (σ̂²: the graph's variance factor, below).
+  // 25 = ½·50: measured on manhattan, the first closure of a loop costs up to ≈ 20 in these units
+  // (its covariances are optimistic), while a 3-dof residual of χ² 50 has probability ~1e-10
+  // under the hypothesis' own covariance; 20 rejected true closures on manhattan, 30 let false
+  // ones through on intel (bench/data_association_bench).
+  double reject_cost = 25.0;
   // Reject without a solve when the linearised lower bound of ½Δχ² exceeds reject_cost by this
   // factor (the bound is linearised at an estimate that may not be the optimum: keep a margin).
   double prune_factor = 2.0;
@@ -68,6 +70,21 @@ struct DataAssociationOptions {
   // and the least rise, in χ² units, that makes one a suspect.
   int suspects_per_conflict = 4;
   double suspect_min_rise = 4.0;
+  // Support before commitment. A hypothesis is checked by the map when the map predicts its
+  // relative pose well: the χ² gate's volume under the map's uncertainty plus the hypothesis'
+  // own is at most `verified_inflation` times the volume under its own covariance alone. A
+  // hypothesis the map cannot check (the first closure of a long loop, where a false "same
+  // place" fits as well as a true one) waits as a candidate until a consistent partner arrives:
+  // another hypothesis between the same two stretches of trajectory (both ends within
+  // `partner_window` nodes) whose cycle with it closes (χ² below `partner_chi2`, 3 dof).
+  bool require_support = true;
+  double verified_inflation = 10.0;
+  int partner_window = 20;
+  double partner_chi2 = 16.27;
+  // Costs in the graph's own noise scale: χ² divided by the variance factor estimated from the
+  // accepted graph, with a prior of `scale_prior_dof` degrees of freedom at scale 1.
+  bool estimate_scale = true;
+  double scale_prior_dof = 30.0;
   // The path search for the lower bound gives up (no pruning) after settling this many nodes.
   int path_search_max_nodes = 50000;
   SolveOptions::SparseLibrary sparse_library = SolveOptions::SparseLibrary::kEigen;
@@ -87,6 +104,7 @@ struct HypothesisRecord {
   double accept_cost = 0;   // ½Δχ² − log-likelihood at its last evaluation (bound or exact)
   bool cost_exact = false;  // accept_cost came from a re-optimisation, not a bound
   bool conflict = false;    // passed the lower bound but was rejected by the exact evaluation
+  bool verified = false;    // the map could check it, or it had a consistent partner
 };
 
 struct DecideReport {
@@ -112,12 +130,19 @@ class DataAssociation {
   DataAssociation& operator=(const DataAssociation&) = delete;
 
   void AddNode(const core::SubmapId& id, const core::Pose2& map_from_node);
+  // Holds a node fixed in the optimiser; the search's local steps never move it either.
+  absl::Status SetFixed(const core::SubmapId& id, bool fixed);
   // Always active (never a hypothesis). Errors of Optimizer::AddConstraint.
   absl::Status AddFixedConstraint(const Constraint& constraint);
 
   // New levels, one per group (a group's hypotheses are alternative alignments of one pair),
   // decided greedily in order, then backtracking within the work bounds.
   absl::StatusOr<DecideReport> Decide(std::vector<std::vector<Hypothesis>> groups);
+
+  // Decides every hypothesis still waiting for support as if it had it (the end of a batch, or an
+  // operator's full optimisation: the map is as tight as it will get, so its χ² test is the
+  // strongest available), then backtracks.
+  absl::StatusOr<DecideReport> DecideWaiting();
 
   // Restores a decided hypothesis (from storage) without searching: active ones join the problem.
   absl::Status Restore(const HypothesisRecord& record);

@@ -96,7 +96,7 @@ absl::StatusOr<GraphOptimizeResult> OptimizeGraphLazy(PoseGraph graph, const Gra
   for (const auto& [id, node] : graph.nodes) {
     if (node.fixed) {
       search.AddNode(id, node.pose);
-      if (absl::Status s = optimizer.SetFixed(id, true); !s.ok()) return s;
+      if (absl::Status s = search.SetFixed(id, true); !s.ok()) return s;
     }
   }
   std::optional<core::Pose2> previous_pose;
@@ -131,6 +131,9 @@ absl::StatusOr<GraphOptimizeResult> OptimizeGraphLazy(PoseGraph graph, const Gra
     }
     previous = id;
     previous_pose = *optimizer.Pose(id);
+  }
+  if (absl::StatusOr<DecideReport> report = search.DecideWaiting(); !report.ok()) {
+    return report.status();
   }
   result.seconds_search = SecondsSince(t0);
   absl::StatusOr<SolveSummary> summary = optimizer.Solve(options.solve);

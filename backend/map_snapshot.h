@@ -56,9 +56,12 @@ struct AssociationStats {
   int64_t expansions = 0;
   int64_t switches = 0;            // expansions whose leaf beat the chosen one
   int64_t reaccepted = 0;          // rejected hypotheses accepted later because they came to fit
+  int64_t waiting = 0;             // candidates waiting for a consistent partner (not acting)
+  int64_t supported = 0;           // decided after a partner arrived
   int64_t bound_cuts = 0;          // updates whose backtracking the work bound cut short
   double seconds = 0;
   double leaf_score = 0;           // the chosen leaf's score after the last update
+  double variance_factor = 1;      // σ̂²: χ² per redundant dof of the accepted graph (with prior)
 };
 
 struct UpdateStats {

@@ -24,9 +24,12 @@ inline nlohmann::json AssociationStatsToJson(const AssociationStats& a) {
           {"expansions", a.expansions},
           {"switches", a.switches},
           {"reaccepted", a.reaccepted},
+          {"waiting", a.waiting},
+          {"supported", a.supported},
           {"bound_cuts", a.bound_cuts},
           {"seconds", a.seconds},
-          {"leaf_score", a.leaf_score}};
+          {"leaf_score", a.leaf_score},
+          {"variance_factor", a.variance_factor}};
 }
 
 inline nlohmann::json LoopClosureStatsToJson(const LoopClosureStats& ls) {
