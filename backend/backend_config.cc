@@ -21,6 +21,8 @@ struct MapBuilderJson {
   int max_solves_per_update;
   double max_seconds_per_update;
   bool backtracking;
+  bool require_support;
+  bool estimate_scale;
 };
 
 const std::vector<core::OptionField<MapBuilderJson>>& MapBuilderFields() {
@@ -35,6 +37,8 @@ const std::vector<core::OptionField<MapBuilderJson>>& MapBuilderFields() {
       {"max_solves_per_update", &O::max_solves_per_update},
       {"max_seconds_per_update", &O::max_seconds_per_update},
       {"backtracking", &O::backtracking},
+      {"require_support", &O::require_support},
+      {"estimate_scale", &O::estimate_scale},
   };
   return fields;
 }
@@ -102,7 +106,8 @@ MapBuilderJson ToJsonView(const MapBuilderOptions& o) {
                         o.full_max_iterations, o.association.reject_cost,
                         o.association.max_expansions_per_update,
                         o.association.max_solves_per_update,
-                        o.association.max_seconds_per_update, o.association.backtracking};
+                        o.association.max_seconds_per_update, o.association.backtracking,
+                        o.association.require_support, o.association.estimate_scale};
 }
 
 void FromJsonView(const MapBuilderJson& j, MapBuilderOptions* o) {
@@ -115,6 +120,8 @@ void FromJsonView(const MapBuilderJson& j, MapBuilderOptions* o) {
   o->association.max_solves_per_update = j.max_solves_per_update;
   o->association.max_seconds_per_update = j.max_seconds_per_update;
   o->association.backtracking = j.backtracking;
+  o->association.require_support = j.require_support;
+  o->association.estimate_scale = j.estimate_scale;
 }
 
 absl::Status Bad(const char* section, const char* key, const char* why) {

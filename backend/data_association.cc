@@ -622,13 +622,17 @@ struct DataAssociation::Impl {
   // With `recheck_map`, also those the map can now check (it tightened: a solve happened); with
   // `all`, every waiting level (the end of a batch: the map is as tight as it gets).
   absl::Status DecideSupported(DecideReport* report, bool recheck_map = false, bool all = false) {
+    // Re-checking costs a path search per waiting level: at most this many per update.
+    static constexpr int kMaxRechecks = 16;
+    int rechecks = 0;
     for (bool again = true; again;) {
       again = false;
       for (auto it = waiting.begin(); it != waiting.end(); ++it) {
         const std::vector<core::ConstraintId>& ids = level_members.at(*it);
         bool partner = all;
         for (const auto& id : ids) partner = partner || HasPartner(id);
-        if (!partner && recheck_map) {
+        if (!partner && recheck_map && rechecks < kMaxRechecks) {
+          ++rechecks;
           for (const auto& id : ids) {
             const Bounds b = Evaluate(edges[edge_of.at(id)], records.at(id).log_likelihood);
             partner = partner || b.inflation <= options.verified_inflation;
@@ -827,9 +831,6 @@ struct DataAssociation::Impl {
 
   absl::Status Backtrack(DecideReport* report, bool anything_moved) {
     if (!anything_moved) return absl::OkStatus();
-    if (update_solves > 0 && !waiting.empty()) {
-      if (absl::Status s = DecideSupported(report, /*recheck_map=*/true); !s.ok()) return s;
-    }
     if (absl::Status s = ReacceptFitting(report); !s.ok()) return s;
     for (;;) {
       std::vector<Candidate> candidates = Candidates();
@@ -929,6 +930,10 @@ absl::StatusOr<DecideReport> DataAssociation::Decide(std::vector<std::vector<Hyp
   }
   if (m.options.backtracking) {
     // Residuals change only when the estimate moved by a solve or a conflict appeared.
+    // Waiting levels may have become checkable when the map changed.
+    if ((m.update_solves > 0 || report.changed_active_set) && !m.waiting.empty()) {
+      if (absl::Status s = m.DecideSupported(&report, /*recheck_map=*/true); !s.ok()) return s;
+    }
     const bool moved = m.update_solves > 0 || m.stats.conflicts > conflicts_before;
     if (absl::Status s = m.Backtrack(&report, moved); !s.ok()) return s;
   }

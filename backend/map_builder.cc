@@ -231,6 +231,8 @@ absl::Status MapBuilder::RemoveConstraint(const core::ConstraintId& id) {
 
 absl::Status MapBuilder::Optimize() {
   const auto start = Clock::now();
+  // The map is as tight as it will get: what still waits for support is decided now.
+  if (absl::StatusOr<DecideReport> r = state_->search.DecideWaiting(); !r.ok()) return r.status();
   std::shared_ptr<const MapSnapshot> current = snapshot();
   auto next = std::make_shared<MapSnapshot>(*current);
   next->version = current->version + 1;

@@ -35,6 +35,13 @@
 
 namespace adit::backend {
 
+inline DataAssociationOptions ServerAssociationDefaults() {
+  DataAssociationOptions o;
+  o.require_support = false;
+  o.estimate_scale = false;
+  return o;
+}
+
 struct MapBuilderOptions {
   bool optimize = true;            // false: chain submaps by their relative poses only
   bool search_loop_closures = true;
@@ -42,8 +49,13 @@ struct MapBuilderOptions {
   int update_max_iterations = 10;
   int full_max_iterations = 100;
   // The search deciding which proposals are real (accepted ones act with their plain χ²: the
-  // search's score is the map's likelihood, so no robust loss blurs it).
-  DataAssociationOptions association;
+  // search's score is the map's likelihood, so no robust loss blurs it). The server's proposals
+  // are already verified by the matcher (score, overlap, ambiguity, support of the global
+  // search), so by default the search neither waits for a partner nor rescales χ² by the graph's
+  // variance factor: measured on intel, aces and fr079 (bench/slam_bench), support cost fr079
+  // 2.4 % (0.0454 → 0.0466 m) and the variance factor cost aces 2× (the scan matcher's
+  // covariances are conservative, σ̂² ≈ 0.1, so it makes the test ten times stricter).
+  DataAssociationOptions association = ServerAssociationDefaults();
 };
 
 class MapBuilder {

@@ -285,6 +285,16 @@ void RunClosures(Harness& h, const std::vector<Constraint>& closures, int nodes)
   }
 }
 
+// The search without support and without the variance factor (greedy decisions and
+// backtracking alone, at the costs these cases were built for): the machinery under test.
+DataAssociationOptions PureSearch() {
+  DataAssociationOptions o;
+  o.require_support = false;
+  o.estimate_scale = false;
+  o.reject_cost = 12.5;
+  return o;
+}
+
 TEST(DataAssociationTest, SquareLoopAcceptsEveryTrueClosureAndReachesThePlainOptimum) {
   const Trajectory t = SquareTrajectory();
   const std::vector<Constraint> closures = SquareTrueClosures(t);
@@ -438,20 +448,28 @@ TEST(DataAssociationTest, ParallelHallwaysBothAlignmentsFitAtTheRevisitAndGreedy
     EXPECT_GT(dead_reckoned.y(), 1.0);
     EXPECT_LT(dead_reckoned.y(), 2.5);
   }
-  const DataAssociationOptions defaults;
+  // The search without support (greedy + backtracking only): both fit, the alias is taken.
+  DataAssociationOptions defaults = PureSearch();
   for (const Hypothesis& alone : BothAlignments(w)) {
-    Harness h(w.trajectory);
+    Harness h(w.trajectory, defaults);
     h.AddUpTo(kRevisitB);
     ASSERT_TRUE(h.search().Decide({{alone}}).ok());
     const HypothesisRecord& r = h.search().hypotheses().at(alone.constraint.id);
     EXPECT_EQ(r.constraint.status, ConstraintStatus::kActive) << Describe(h.search());
     EXPECT_LT(r.accept_cost, defaults.reject_cost) << Describe(h.search());
   }
-  Harness h(w.trajectory);
+  Harness h(w.trajectory, defaults);
   h.AddUpTo(kRevisitB);
   ASSERT_TRUE(h.search().Decide({BothAlignments(w)}).ok());
   EXPECT_EQ(StatusOf(h.search(), w.aliased.id.value), ConstraintStatus::kActive) << Describe(h.search());
   EXPECT_EQ(StatusOf(h.search(), w.true_alignment.id.value), ConstraintStatus::kRejected);
+  // With support required (the default), the map cannot check the revisit and no partner exists
+  // yet: neither alignment acts; both wait as candidates.
+  Harness waiting(w.trajectory);
+  waiting.AddUpTo(kRevisitB);
+  ASSERT_TRUE(waiting.search().Decide({BothAlignments(w)}).ok());
+  EXPECT_EQ(StatusOf(waiting.search(), w.aliased.id.value), ConstraintStatus::kCandidate);
+  EXPECT_EQ(StatusOf(waiting.search(), w.true_alignment.id.value), ConstraintStatus::kCandidate);
   // With everything in, the true branch scores far better than the aliased one.
   std::vector<Constraint> aliased_branch = w.later, true_branch = w.later;
   aliased_branch.push_back(w.aliased);
@@ -465,6 +483,7 @@ struct HallwayCase {
   const char* name;
   double sigma_theta;
   int path_search_max_nodes;
+  bool require_support = true;
 };
 
 void PrintTo(const HallwayCase& c, std::ostream* os) {
@@ -478,26 +497,39 @@ class ParallelHallwaysTest : public ::testing::TestWithParam<HallwayCase> {};
 TEST_P(ParallelHallwaysTest, GroundhogFig7LaterClosuresRepairTheGreedyAlias) {
   const HallwayCase& param = GetParam();
   const Hallways w = MakeHallways(param.sigma_theta);
-  DataAssociationOptions options;
+  DataAssociationOptions options = param.require_support ? DataAssociationOptions() : PureSearch();
   options.path_search_max_nodes = param.path_search_max_nodes;
   Harness h(w.trajectory, options);
   HallwayRun run;
   RunHallways(h, w, BothAlignments(w), &run);
-  ASSERT_EQ(run.aliased_after_revisit, ConstraintStatus::kActive) << run.after_revisit;
-  ASSERT_EQ(run.true_after_revisit, ConstraintStatus::kRejected) << run.after_revisit;
+  if (!param.require_support) {  // greedy took the alias: the repair must be backtracking
+    ASSERT_EQ(run.aliased_after_revisit, ConstraintStatus::kActive) << run.after_revisit;
+    ASSERT_EQ(run.true_after_revisit, ConstraintStatus::kRejected) << run.after_revisit;
+  } else {  // the revisit waited: it is decided once the later closures made the map checkable
+    ASSERT_EQ(run.aliased_after_revisit, ConstraintStatus::kCandidate) << run.after_revisit;
+  }
 
   std::vector<Constraint> true_branch = w.later, aliased_branch = w.later;
   true_branch.push_back(w.true_alignment);
   aliased_branch.push_back(w.aliased);
   const Plain best = PlainOptimum(w.trajectory, kHallwayNodes, true_branch);
   const Plain aliased = PlainOptimum(w.trajectory, kHallwayNodes, aliased_branch);
+  if (param.require_support && StatusOf(h.search(), w.aliased.id.value) == ConstraintStatus::kCandidate) {
+    // Still waiting when the run ends (the noisy passage keeps the map from checking it): the
+    // end of the mission decides it with every later closure in.
+    ASSERT_TRUE(h.search().DecideWaiting().ok());
+  }
   ASSERT_TRUE(h.search().Settle(100).ok());
-  EXPECT_EQ(StatusOf(h.search(), w.aliased.id.value), ConstraintStatus::kRejected);
+  EXPECT_NE(StatusOf(h.search(), w.aliased.id.value), ConstraintStatus::kActive);
   EXPECT_EQ(StatusOf(h.search(), w.true_alignment.id.value), ConstraintStatus::kActive);
   int later_active = 0;
   for (const Constraint& c : w.later) later_active += StatusOf(h.search(), c.id.value) == ConstraintStatus::kActive;
   EXPECT_EQ(later_active, static_cast<int>(w.later.size()));
-  EXPECT_TRUE(h.search().stats().switches >= 1 || h.search().stats().expansions >= 1);
+  if (!param.require_support) {
+    EXPECT_TRUE(h.search().stats().switches >= 1 || h.search().stats().expansions >= 1);
+  } else {
+    EXPECT_GE(h.search().stats().supported, 1);  // decided when the map could check it
+  }
   EXPECT_GT(h.search().LeafScore(), -0.5 * best.chi2 - 2.0 - 0.1);
   EXPECT_LT(MaxPositionDifference(h.optimizer().Poses(), best.poses), 0.05);
   // The true branch's own optimum is 0.40 m from the truth at the east end (σ_θ = 0.02: the loop
@@ -514,8 +546,10 @@ TEST_P(ParallelHallwaysTest, GroundhogFig7LaterClosuresRepairTheGreedyAlias) {
 
 INSTANTIATE_TEST_SUITE_P(
     DataAssociation, ParallelHallwaysTest,
-    ::testing::Values(HallwayCase{"PreciseCorridors", 0.005, 50000}, HallwayCase{"NoisyCorridors", 0.02, 50000},
-                      HallwayCase{"NoisyCorridorsWithoutLowerBound", 0.02, 0}),
+    ::testing::Values(HallwayCase{"PreciseCorridors", 0.005, 50000, true},
+                      HallwayCase{"NoisyCorridors", 0.02, 50000, true},
+                      HallwayCase{"NoisyCorridorsWithoutLowerBound", 0.02, 0, true},
+                      HallwayCase{"NoisyCorridorsWithoutLowerBoundOrSupport", 0.02, 0, false}),
     [](const ::testing::TestParamInfo<HallwayCase>& info) { return std::string(info.param.name); });
 
 // Work bounds. The hallway case with the lower bound switched off (path_search_max_nodes = 0: every
@@ -525,7 +559,7 @@ INSTANTIATE_TEST_SUITE_P(
 // cut and nothing switches.
 TEST(DataAssociationTest, ExpansionBoundCutsBacktrackingAndNothingSwitches) {
   const Hallways w = MakeHallways(0.02);
-  DataAssociationOptions options;
+  DataAssociationOptions options = PureSearch();
   options.path_search_max_nodes = 0;
   {
     Harness h(w.trajectory, options);
@@ -556,9 +590,10 @@ TEST(DataAssociationTest, ExpansionBoundCutsBacktrackingAndNothingSwitches) {
 // Restore: the decided hypotheses of a finished run, restored into a fresh search over the same
 // nodes and fixed constraints, rebuild the same active set without a solve; Settle then reaches
 // the original's optimum.
-void ExpectRestoreRebuilds(const Trajectory& t, int nodes, Harness& original) {
+void ExpectRestoreRebuilds(const Trajectory& t, int nodes, Harness& original,
+                           const DataAssociationOptions& options = {}) {
   ASSERT_TRUE(original.search().Settle(100).ok());
-  Harness restored(t);
+  Harness restored(t, options);
   restored.AddUpTo(nodes - 1);
   for (const auto& [id, record] : original.search().hypotheses()) {
     ASSERT_TRUE(restored.search().Restore(record).ok()) << "h" << id.value;
@@ -598,19 +633,19 @@ TEST(DataAssociationTest, RestoreRebuildsTheActiveSetWithoutSolvingAndSettlesToT
 TEST(DataAssociationTest, RestoreKeepsAGroupOnOneLevel) {
   // The hallways: the revisit's two alignments share level 0, one of them active.
   const Hallways w = MakeHallways(0.02);
-  Harness original(w.trajectory);
+  Harness original(w.trajectory, PureSearch());
   HallwayRun run;
   RunHallways(original, w, BothAlignments(w), &run);
   ASSERT_EQ(original.search().hypotheses().at(w.aliased.id).level,
             original.search().hypotheses().at(w.true_alignment.id).level);
-  ExpectRestoreRebuilds(w.trajectory, kHallwayNodes, original);
+  ExpectRestoreRebuilds(w.trajectory, kHallwayNodes, original, PureSearch());
 }
 
 // Malformed input: a group whose constraint names a node not added is an error, and nothing of
 // that group is kept (not its valid members either); earlier groups of the same call stay decided.
 TEST(DataAssociationTest, MalformedGroupIsAnErrorAndNothingOfItIsKept) {
   const Trajectory t = SquareTrajectory();
-  Harness h(t);
+  Harness h(t, PureSearch());
   h.AddUpTo(30);
   const int constraints_before = h.optimizer().num_constraints();
   Rng rng(3);

@@ -88,6 +88,40 @@ std::vector<Pose2> ChainedOdometry(const Trajectory& t) {
 
 double PositionError(const Pose2& a, const Pose2& b) { return std::hypot(a.x() - b.x(), a.y() - b.y()); }
 
+// The builder's mechanics with scripted single closures: without the data-association search's
+// support rule (a lone closure in a loose map would wait for a partner; see
+// LoneClosureWaitsForSupportWhenSupportIsRequired) and without the variance factor (the
+// server's defaults, spelled out).
+MapBuilderOptions Mechanics() {
+  MapBuilderOptions o;
+  o.association.require_support = false;
+  o.association.estimate_scale = false;
+  return o;
+}
+
+TEST(MapBuilderTest, LoneClosureWaitsForSupportWhenSupportIsRequired) {
+  const Trajectory t = MakeSquare(1, 2);
+  const int last = static_cast<int>(t.odometry.size()) - 1;
+  std::map<SubmapId, std::vector<Constraint>> script;
+  script[SubmapId{0, last}] = {TrueLoopClosure(t, 0, 0, last)};
+  MapBuilderOptions options;
+  options.association.require_support = true;
+  MapBuilder builder(options);
+  builder.SetConstraintFinder(std::make_unique<ScriptedFinder>(&script));
+  for (int k = 0; k <= last; ++k) ASSERT_TRUE(builder.AddSubmap(MakeSubmap(0, k, t)).ok());
+  const auto snapshot = builder.snapshot();
+  int candidates = 0;
+  for (const Constraint& c : snapshot->constraints) {
+    if (c.type == ConstraintType::kLoopClosure) candidates += c.status == ConstraintStatus::kCandidate;
+  }
+  EXPECT_EQ(candidates, 1);
+  EXPECT_EQ(snapshot->stats.association.waiting, 1);
+  // An operator's full optimisation decides what still waits, with the map as it is.
+  ASSERT_TRUE(builder.Optimize().ok());
+  EXPECT_EQ(builder.snapshot()->stats.association.waiting, 0);
+  EXPECT_EQ(builder.snapshot()->stats.association.accepted, 1);
+}
+
 TEST(MapBuilderTest, ChainingWithoutLoopClosuresReproducesOdometryPoses) {
   const Trajectory t = MakeSquare(1, 1);
   MapBuilder builder;
@@ -115,7 +149,7 @@ TEST(MapBuilderTest, LoopClosurePullsDriftedChainBackAndRemovingItRestoresOdomet
   const int last = static_cast<int>(t.odometry.size()) - 1;  // back at the start
   std::map<SubmapId, std::vector<Constraint>> script;
   script[SubmapId{0, last}] = {TrueLoopClosure(t, 0, 0, last)};
-  MapBuilder builder;
+  MapBuilder builder(Mechanics());
   builder.SetConstraintFinder(std::make_unique<ScriptedFinder>(&script));
   const std::vector<Pose2> chained = ChainedOdometry(t);
   for (int k = 0; k <= last; ++k) ASSERT_TRUE(builder.AddSubmap(MakeSubmap(0, k, t)).ok());
@@ -159,7 +193,7 @@ TEST(MapBuilderTest, WarmStartNeedsFewerIterationsThanCold) {
   for (int k = 16; k < n; ++k) {
     if (k % 2 == 0) script[SubmapId{0, k}] = {TrueLoopClosure(t, 0, k - 16, k)};
   }
-  MapBuilder builder;
+  MapBuilder builder(Mechanics());
   builder.SetConstraintFinder(std::make_unique<ScriptedFinder>(&script));
   for (int k = 0; k < n; ++k) ASSERT_TRUE(builder.AddSubmap(MakeSubmap(0, k, t)).ok());
   const auto snap = builder.snapshot();
@@ -230,7 +264,7 @@ TEST(MapBuilderTest, RestoreRebuildsTheDecisionsWithoutSearching) {
   Constraint wrong = TrueLoopClosure(t, 0, lap / 2, n - 2);
   wrong.from_to = Pose2(0.1, 0, 0.05);
   script[SubmapId{0, n - 2}].push_back(wrong);
-  MapBuilder builder;
+  MapBuilder builder(Mechanics());
   builder.SetConstraintFinder(std::make_unique<ScriptedFinder>(&script));
   std::vector<std::shared_ptr<const core::Submap>> submaps;
   for (int k = 0; k < n; ++k) {
@@ -248,7 +282,7 @@ TEST(MapBuilderTest, RestoreRebuildsTheDecisionsWithoutSearching) {
   EXPECT_GT(active, 3);
   EXPECT_EQ(rejected, 1);  // the false closure
 
-  MapBuilder restored;  // no finder at all: nothing can be searched again
+  MapBuilder restored(Mechanics());  // no finder at all: nothing can be searched again
   ASSERT_TRUE(restored.Restore(submaps, original->constraints).ok());
   const auto again = restored.snapshot();
   EXPECT_EQ(again->stats.association.solves, 0);
@@ -267,7 +301,7 @@ TEST(MapBuilderTest, RestoreRebuildsTheDecisionsWithoutSearching) {
   EXPECT_NEAR(again->stats.final_chi2, original->stats.final_chi2, 1e-6 * (1 + original->stats.final_chi2));
   // Restore is for an empty builder only; a stored constraint naming a missing submap is refused.
   EXPECT_EQ(restored.Restore(submaps, {}).code(), absl::StatusCode::kFailedPrecondition);
-  MapBuilder partial;
+  MapBuilder partial(Mechanics());
   std::vector<std::shared_ptr<const core::Submap>> half(submaps.begin(), submaps.begin() + lap);
   EXPECT_EQ(partial.Restore(half, original->constraints).code(), absl::StatusCode::kInvalidArgument);
 }
