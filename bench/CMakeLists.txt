@@ -10,3 +10,5 @@ target_link_libraries(server_upload_bench PRIVATE adit_server CLI11::CLI11 nlohm
 add_executable(data_association_bench data_association_bench.cc)
 target_link_libraries(data_association_bench PRIVATE adit_backend CLI11::CLI11 nlohmann_json::nlohmann_json)
 target_compile_definitions(data_association_bench PRIVATE ADIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_executable(restore_bench restore_bench.cc)
+target_link_libraries(restore_bench PRIVATE adit_server CLI11::CLI11 nlohmann_json::nlohmann_json)

@@ -18,6 +18,7 @@
 
 #include "adit/v1/map_service.grpc.pb.h"
 #include "adit/v1/robot_service.grpc.pb.h"
+#include "bench/synthetic_submap.h"
 #include "server/map_server.h"
 #include "server/submap_store.h"
 
@@ -26,46 +27,6 @@ namespace {
 using Clock = std::chrono::steady_clock;
 double Seconds(Clock::time_point a, Clock::time_point b) {
   return std::chrono::duration<double>(b - a).count();
-}
-
-adit::v1::Submap MakeSubmap(const std::string& robot, int64_t index, int side, int points,
-                            std::mt19937& rng) {
-  adit::v1::Submap s;
-  s.set_robot(robot);
-  s.set_index(index);
-  s.set_first_scan_time_s(10.0 * double(index));
-  s.set_last_scan_time_s(10.0 * double(index) + 9.0);
-  auto* g = s.mutable_grid()->mutable_geometry();
-  const double res = 0.05;
-  g->set_resolution_m(res);
-  g->set_origin_x_m(-side * res / 2);
-  g->set_origin_y_m(-side * res / 2);
-  g->set_width(side);
-  g->set_height(side);
-  std::string cells(size_t(side) * size_t(side), '\0');
-  std::uniform_int_distribution<int> noise(0, 9);
-  for (int iy = side / 4; iy < 3 * side / 4; ++iy) {
-    for (int ix = 0; ix < side; ++ix) {
-      const bool wall = iy == side / 4 || iy == 3 * side / 4 - 1 || (ix % 37 == 0 && noise(rng) < 3);
-      cells[size_t(iy) * size_t(side) + size_t(ix)] = char(wall ? 240 + noise(rng) : 10 + noise(rng));
-    }
-  }
-  s.mutable_grid()->set_cells(cells);
-  std::uniform_real_distribution<float> u(-float(side * res / 2), float(side * res / 2));
-  for (int i = 0; i < points; ++i) {
-    s.add_points_xy(u(rng));
-    s.add_points_xy(float(side * res / 4));
-  }
-  for (int i = 0; i < 25; ++i) {
-    auto* p = s.add_scan_poses();
-    p->set_time_s(10.0 * double(index) + 0.36 * i);
-    p->mutable_pose()->set_x_m(0.2 * i - 2.5);
-  }
-  s.mutable_previous_from_this()->set_x_m(index == 0 ? 0.0 : 5.0);
-  const double cov[9] = {0.01, 0, 0, 0, 0.01, 0, 0, 0, 0.002};
-  for (double v : cov) s.mutable_covariance()->add_values(v);
-  s.mutable_local_pose()->set_x_m(5.0 * double(index));
-  return s;
 }
 
 double Percentile(std::vector<double> v, double q) {
@@ -110,8 +71,8 @@ int main(int argc, char** argv) {
   auto map = adit::v1::MapService::NewStub(channel);
   std::mt19937 rng(7);
   std::vector<adit::v1::Submap> a, b;
-  for (int i = 0; i < submaps; ++i) a.push_back(MakeSubmap("alpha", i, side, points, rng));
-  for (int i = 0; i < submaps; ++i) b.push_back(MakeSubmap("beta", i, side, points, rng));
+  for (int i = 0; i < submaps; ++i) a.push_back(adit::bench::MakeSubmap("alpha", i, side, points, rng));
+  for (int i = 0; i < submaps; ++i) b.push_back(adit::bench::MakeSubmap("beta", i, side, points, rng));
   const size_t bytes = a[0].ByteSizeLong();
 
   // Phase 1: pipelined (all sent, then acks read).
