@@ -87,6 +87,8 @@ struct DataAssociation::Impl {
   std::vector<Conflict> conflicts;
   int64_t conflict_seq = 0;
   std::set<int64_t> waiting;                       // levels waiting for support
+  std::map<int64_t, int64_t> last_checked;         // waiting level → active edges at its last check
+  std::vector<core::ConstraintId> touched;         // hypotheses added by the current update
   std::map<int64_t, std::vector<core::ConstraintId>> level_members;
   std::unordered_map<core::SubmapId, std::vector<core::ConstraintId>> by_to;  // hypotheses by `to`
   std::unordered_set<int> fixed_nodes;  // held by the optimiser: never moved by a local step
@@ -624,15 +626,30 @@ struct DataAssociation::Impl {
   absl::Status DecideSupported(DecideReport* report, bool recheck_map = false, bool all = false) {
     // Re-checking costs a path search per waiting level: at most this many per update.
     static constexpr int kMaxRechecks = 16;
+    static constexpr int64_t kRecheckAfterEdges = 8;
     int rechecks = 0;
     for (bool again = true; again;) {
       again = false;
       for (auto it = waiting.begin(); it != waiting.end(); ++it) {
         const std::vector<core::ConstraintId>& ids = level_members.at(*it);
         bool partner = all;
-        for (const auto& id : ids) partner = partner || HasPartner(id);
-        if (!partner && recheck_map && rechecks < kMaxRechecks) {
+        // A new partner can only be a hypothesis of this update near both ends.
+        bool near = all || recheck_map;
+        const Constraint& w = records.at(ids.front()).constraint;
+        for (const core::ConstraintId& t : touched) {
+          if (near) break;
+          const Constraint& n = records.at(t).constraint;
+          near = n.from.robot == w.from.robot && n.to.robot == w.to.robot &&
+                 std::abs(n.from.index - w.from.index) <= options.partner_window &&
+                 std::abs(n.to.index - w.to.index) <= options.partner_window;
+        }
+        for (const auto& id : ids) partner = partner || (near && HasPartner(id));
+        // Re-check a level only when the map gained constraints since its last check.
+        int64_t& checked_at = last_checked[*it];
+        if (!partner && recheck_map && rechecks < kMaxRechecks &&
+            active_edges >= checked_at + kRecheckAfterEdges) {
           ++rechecks;
+          checked_at = active_edges;
           for (const auto& id : ids) {
             const Bounds b = Evaluate(edges[edge_of.at(id)], records.at(id).log_likelihood);
             partner = partner || b.inflation <= options.verified_inflation;
@@ -889,6 +906,7 @@ absl::StatusOr<DecideReport> DataAssociation::Decide(std::vector<std::vector<Hyp
   m.update_start = start;
   m.update_solves = 0;
   const int64_t conflicts_before = m.stats.conflicts;
+  m.touched.clear();
   DecideReport report;
   for (std::vector<Hypothesis>& group : groups) {
     if (group.empty()) continue;
@@ -925,6 +943,7 @@ absl::StatusOr<DecideReport> DataAssociation::Decide(std::vector<std::vector<Hyp
     }
     ++report.levels;
     m.level_members[level] = ids;
+    m.touched.insert(m.touched.end(), ids.begin(), ids.end());
     if (absl::Status s = m.DecideLevel(ids, &report); !s.ok()) return s;
     if (absl::Status s = m.DecideSupported(&report); !s.ok()) return s;
   }
