@@ -198,6 +198,18 @@ struct DataAssociation::Impl {
     return -Half(chi2) + ll_sum - options.reject_cost * static_cast<double>(rejected_levels);
   }
 
+  // Per-update bookkeeping around Decide / DecideWaiting.
+  void BeginUpdate(Clock::time_point start) {
+    update_start = start;
+    update_solves = 0;
+  }
+  void EndUpdate(DecideReport* report, Clock::time_point start) {
+    report->solves = update_solves;
+    report->seconds = SecondsSince(start);
+    stats.seconds += report->seconds;
+    stats.leaf_score = LeafScore();
+  }
+
   bool BudgetLeft() const {
     return update_solves < options.max_solves_per_update &&
            SecondsSince(update_start) < options.max_seconds_per_update;
@@ -903,8 +915,7 @@ absl::Status DataAssociation::AddFixedConstraint(const Constraint& constraint) {
 absl::StatusOr<DecideReport> DataAssociation::Decide(std::vector<std::vector<Hypothesis>> groups) {
   Impl& m = *impl_;
   const auto start = Clock::now();
-  m.update_start = start;
-  m.update_solves = 0;
+  m.BeginUpdate(start);
   const int64_t conflicts_before = m.stats.conflicts;
   m.touched.clear();
   DecideReport report;
@@ -956,10 +967,7 @@ absl::StatusOr<DecideReport> DataAssociation::Decide(std::vector<std::vector<Hyp
     const bool moved = m.update_solves > 0 || m.stats.conflicts > conflicts_before;
     if (absl::Status s = m.Backtrack(&report, moved); !s.ok()) return s;
   }
-  report.solves = m.update_solves;
-  report.seconds = SecondsSince(start);
-  m.stats.seconds += report.seconds;
-  m.stats.leaf_score = m.LeafScore();
+  m.EndUpdate(&report, start);
   return report;
 }
 
@@ -1004,18 +1012,14 @@ absl::Status DataAssociation::Settle(int max_iterations) { return impl_->Settle(
 absl::StatusOr<DecideReport> DataAssociation::DecideWaiting() {
   Impl& m = *impl_;
   const auto start = Clock::now();
-  m.update_start = start;
-  m.update_solves = 0;
+  m.BeginUpdate(start);
   DecideReport report;
   if (absl::Status s = m.Settle(m.options.solve_max_iterations); !s.ok()) return s;
   if (absl::Status s = m.DecideSupported(&report, false, /*all=*/true); !s.ok()) return s;
   if (m.options.backtracking) {
     if (absl::Status s = m.Backtrack(&report, true); !s.ok()) return s;
   }
-  report.solves = m.update_solves;
-  report.seconds = SecondsSince(start);
-  m.stats.seconds += report.seconds;
-  m.stats.leaf_score = m.LeafScore();
+  m.EndUpdate(&report, start);
   return report;
 }
 bool DataAssociation::settled() const {

@@ -37,6 +37,19 @@ std::vector<std::vector<Hypothesis>> GroupByPair(std::vector<ConstraintProposal>
   return groups;
 }
 
+// The sequential constraint of submap `id` (index > 0) from its relative pose and covariance.
+Constraint SequentialConstraint(const core::Submap& submap, const core::ConstraintId& cid) {
+  Constraint c;
+  c.id = cid;
+  c.from = core::SubmapId{submap.id.robot, submap.id.index - 1};
+  c.to = submap.id;
+  c.from_to = submap.previous_from_this;
+  c.information = core::InverseSpd(submap.covariance);
+  c.type = ConstraintType::kSequential;
+  c.status = ConstraintStatus::kActive;
+  return c;
+}
+
 }  // namespace
 
 struct MapBuilder::State {
@@ -150,14 +163,7 @@ absl::Status MapBuilder::AddSubmap(std::shared_ptr<const core::Submap> submap) {
   State& s = *state_;
   s.search.AddNode(id, map_from_submap);
   if (id.index > 0) {
-    Constraint c;
-    c.id = s.NextId();
-    c.from = prev;
-    c.to = id;
-    c.from_to = submap->previous_from_this;
-    c.information = core::InverseSpd(submap->covariance);
-    c.type = ConstraintType::kSequential;
-    c.status = ConstraintStatus::kActive;
+    const Constraint c = SequentialConstraint(*submap, s.NextId());
     if (absl::Status st = s.search.AddFixedConstraint(c); !st.ok()) return st;
     s.fixed.emplace(c.id, c);
   }
@@ -288,12 +294,7 @@ absl::Status MapBuilder::Restore(std::vector<std::shared_ptr<const core::Submap>
           return absl::InvalidArgumentError(absl::StrCat(
               "restore: submap ", id.ToString(), ": covariance is not symmetric positive definite"));
         }
-        c.id = s.NextId();
-        c.from = prev;
-        c.to = id;
-        c.from_to = submap->previous_from_this;
-        c.information = core::InverseSpd(submap->covariance);
-        c.type = ConstraintType::kSequential;
+        c = SequentialConstraint(*submap, s.NextId());
       }
       c.status = ConstraintStatus::kActive;
       if (absl::Status st = s.search.AddFixedConstraint(c); !st.ok()) {

@@ -52,6 +52,7 @@
 
 #include "backend/graph_corrupt.h"
 #include "backend/graph_optimize.h"
+#include "backend/stats_json.h"
 #include "backend/pose_graph.h"
 #include "core/g2o_io.h"
 
@@ -158,23 +159,12 @@ Evaluation Evaluate(const PoseGraph& solved, size_t original_edges,
 }
 
 Json SearchJson(const GraphOptimizeResult& r, double reject_cost) {
-  const adit::backend::AssociationStats& a = r.association;
-  return Json{{"loop_closures_accepted", r.loop_closures_accepted},
-              {"loop_closures_rejected", r.loop_closures_rejected},
-              {"seconds_search", r.seconds_search},
-              {"levels", a.levels},
-              {"hypotheses", a.hypotheses},
-              {"accepted_by_upper_bound", a.accepted_by_upper_bound},
-              {"rejected_by_lower_bound", a.rejected_by_lower_bound},
-              {"exact_evaluations", a.exact_evaluations},
-              {"solves", a.solves},
-              {"conflicts", a.conflicts},
-              {"expansions", a.expansions},
-              {"switches", a.switches},
-              {"reaccepted", a.reaccepted},
-              {"bound_cuts", a.bound_cuts},
-              {"reject_cost", reject_cost},
-              {"leaf_score", a.leaf_score}};
+  Json j = adit::backend::AssociationStatsToJson(r.association);
+  j["loop_closures_accepted"] = r.loop_closures_accepted;
+  j["loop_closures_rejected"] = r.loop_closures_rejected;
+  j["seconds_search"] = r.seconds_search;
+  j["reject_cost"] = reject_cost;
+  return j;
 }
 
 // Per graph × outliers × mode × method: the runs of its seeds.
