@@ -270,8 +270,15 @@ TEST(ProtoConvertTest, ConstraintToGraphConstraint) {
   c.information = Eigen::Matrix3d::Identity() * 10.0;
   c.type = backend::ConstraintType::kInterRobot;
   c.status = backend::ConstraintStatus::kRejected;
+  c.level = 17;
+  c.log_likelihood = -2.5;
+  c.accept_cost = 31.25;
   adit::v1::GraphConstraint p;
   ToProto(c, "alpha", "beta", &p);
+  // The data-association decision travels with it.
+  EXPECT_EQ(p.level(), 17);
+  EXPECT_EQ(p.log_likelihood(), -2.5);
+  EXPECT_EQ(p.accept_cost(), 31.25);
   EXPECT_EQ(p.id(), 42);
   EXPECT_EQ(p.from_robot(), "alpha");
   EXPECT_EQ(p.from_index(), 4);

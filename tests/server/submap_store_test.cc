@@ -2,6 +2,8 @@
 
 #include <fstream>
 
+#include <sqlite3.h>
+
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
@@ -40,7 +42,12 @@ TEST(SubmapStoreTest, StoresAndRestoresRobotsSubmapsAndConstraintsAfterReopen) {
     c.information << 10, 1, 0, 1, 20, 0, 0, 0, 30;
     c.type = backend::ConstraintType::kInterRobot;
     c.status = backend::ConstraintStatus::kCandidate;
-    ASSERT_TRUE((*store)->PutConstraints({c}).ok());
+    c.level = 3;
+    c.log_likelihood = -1.5;
+    c.accept_cost = 12.25;
+    // The constraints and "robot 0 decided below index 3" in one transaction.
+    ASSERT_TRUE((*store)->PutConstraints({c}, std::make_pair(0, int64_t{3})).ok());
+    ASSERT_TRUE((*store)->PutConstraints({}, std::make_pair(1, int64_t{1})).ok());
   }  // closed without any explicit flush: every write was already committed
   auto store = SubmapStore::Open(dir.path());
   ASSERT_TRUE(store.ok()) << store.status();
@@ -81,6 +88,48 @@ TEST(SubmapStoreTest, StoresAndRestoresRobotsSubmapsAndConstraintsAfterReopen) {
   EXPECT_EQ(c.information(1, 1), 20);
   EXPECT_EQ(c.type, backend::ConstraintType::kInterRobot);
   EXPECT_EQ(c.status, backend::ConstraintStatus::kCandidate);
+  EXPECT_EQ(c.level, 3);
+  EXPECT_EQ(c.log_likelihood, -1.5);
+  EXPECT_EQ(c.accept_cost, 12.25);
+  EXPECT_THAT((*store)->DecidedNextIndex(),
+              ::testing::ElementsAre(::testing::Pair(0, 3), ::testing::Pair(1, 1)));
+}
+
+TEST(SubmapStoreTest, UpgradesAVersion1StoreInPlace) {
+  TempDir dir;
+  {  // a store as version 1 wrote it: no decision columns, no decided table
+    sqlite3* db = nullptr;
+    ASSERT_EQ(sqlite3_open(dir.file("adit.sqlite3").c_str(), &db), SQLITE_OK);
+    const char* v1 =
+        "CREATE TABLE schema_version(version INTEGER NOT NULL);"
+        "INSERT INTO schema_version(version) VALUES(1);"
+        "CREATE TABLE robots(id INTEGER PRIMARY KEY, name TEXT UNIQUE NOT NULL,"
+        " created_unix_s REAL NOT NULL);"
+        "CREATE TABLE submaps(robot INTEGER NOT NULL REFERENCES robots(id), idx INTEGER NOT NULL,"
+        " seq INTEGER NOT NULL UNIQUE, bytes BLOB NOT NULL, received_unix_s REAL NOT NULL,"
+        " PRIMARY KEY(robot, idx));"
+        "CREATE TABLE constraints(id INTEGER PRIMARY KEY, from_robot INTEGER NOT NULL,"
+        " from_idx INTEGER NOT NULL, to_robot INTEGER NOT NULL, to_idx INTEGER NOT NULL,"
+        " type INTEGER NOT NULL, status INTEGER NOT NULL, x_m REAL NOT NULL, y_m REAL NOT NULL,"
+        " theta_rad REAL NOT NULL, information BLOB NOT NULL, updated_unix_s REAL NOT NULL);"
+        "INSERT INTO robots VALUES(0, 'alpha', 0);"
+        "INSERT INTO submaps VALUES(0, 0, 0, x'00', 0);"
+        "INSERT INTO constraints VALUES(5, 0, 0, 0, 0, 1, 0, 1, 2, 0.5,"
+        " zeroblob(72), 0);";
+    ASSERT_EQ(sqlite3_exec(db, v1, nullptr, nullptr, nullptr), SQLITE_OK) << sqlite3_errmsg(db);
+    sqlite3_close(db);
+  }
+  for (int open = 0; open < 2; ++open) {  // upgraded once, then opened as version 2
+    auto store = SubmapStore::Open(dir.path());
+    ASSERT_TRUE(store.ok()) << store.status();
+    EXPECT_EQ((*store)->submap_count(), 1);
+    auto constraints = (*store)->Constraints();
+    ASSERT_TRUE(constraints.ok()) << constraints.status();
+    ASSERT_EQ(constraints->size(), 1u);
+    EXPECT_EQ((*constraints)[0].id.value, 5);
+    EXPECT_EQ((*constraints)[0].level, -1);  // not a recorded decision: searched again
+    EXPECT_TRUE((*store)->DecidedNextIndex().empty());
+  }
 }
 
 TEST(SubmapStoreTest, DeduplicatesAndRefusesConflictsAndGaps) {
