@@ -496,32 +496,29 @@ struct DataAssociation::Impl {
   // the window on the same robots, and the cycle z⁻¹ · (x_i⁻¹x_i') · z' · (x_j'⁻¹x_j) closes
   // under the two hypotheses' covariances (the short stretches of trajectory between their ends
   // are taken from the estimate, whose local drift is small).
-  // `with_conflicts`: rejected conflicts count as partners too (corroborating each other).
-  bool HasPartner(const core::ConstraintId& id, bool with_conflicts = false) const {
-    const Constraint& h = records.at(id).constraint;
+  bool HasPartner(const core::ConstraintId& id) const {
+    const HypothesisRecord& self = records.at(id);
+    const Constraint& h = self.constraint;
     const int w = options.partner_window;
     for (int64_t to = h.to.index - w; to <= h.to.index + w; ++to) {
-     const auto bucket = by_to.find(core::SubmapId{h.to.robot, to});
-     if (bucket == by_to.end()) continue;
-     for (const core::ConstraintId& other : bucket->second) {
-      const HypothesisRecord& r = records.at(other);
-      if (other == id) continue;
-      if (r.constraint.status == ConstraintStatus::kRejected && !(with_conflicts && r.conflict)) continue;
-      const Constraint& g = r.constraint;
-      if (r.level == records.at(id).level) continue;  // an alternative of the same pair
-      if (g.from.robot != h.from.robot || g.to.robot != h.to.robot) continue;
-      if (std::abs(g.from.index - h.from.index) > w || std::abs(g.to.index - h.to.index) > w) continue;
-      const core::Pose2 p = Pose(node_index.at(h.from)).between(Pose(node_index.at(g.from)));
-      const core::Pose2 q = Pose(node_index.at(g.to)).between(Pose(node_index.at(h.to)));
-      const core::Pose2 cycle = h.from_to.inverse() * p * g.from_to * q;
-      const Eigen::Vector3d e = cycle.vector();
-      // Covariance of the cycle error: h's own, and g's carried into h's `to` frame (rotation
-      // only: the stretch between the two `to` ends is short).
-      const Eigen::Matrix3d rg = RotationBlock((h.from_to.inverse() * p * g.from_to).theta());
-      const Eigen::Matrix3d cov = core::InverseSpd(h.information) +
-                                  rg * core::InverseSpd(g.information) * rg.transpose();
-      if (e.dot(cov.ldlt().solve(e)) < options.partner_chi2) return true;
-     }
+      const auto bucket = by_to.find(core::SubmapId{h.to.robot, to});
+      if (bucket == by_to.end()) continue;
+      for (const core::ConstraintId& other : bucket->second) {
+        const HypothesisRecord& r = records.at(other);
+        const Constraint& g = r.constraint;
+        if (other == id || g.status == ConstraintStatus::kRejected) continue;
+        if (r.level == self.level) continue;  // an alternative of the same pair
+        if (g.from.robot != h.from.robot || std::abs(g.from.index - h.from.index) > w) continue;
+        const core::Pose2 p = Pose(node_index.at(h.from)).between(Pose(node_index.at(g.from)));
+        const core::Pose2 q = Pose(node_index.at(g.to)).between(Pose(node_index.at(h.to)));
+        const Eigen::Vector3d e = (h.from_to.inverse() * p * g.from_to * q).vector();
+        // Covariance of the cycle error: h's own, and g's carried into h's `to` frame (rotation
+        // only: the stretch between the two `to` ends is short).
+        const Eigen::Matrix3d rg = RotationBlock((h.from_to.inverse() * p * g.from_to).theta());
+        const Eigen::Matrix3d cov = core::InverseSpd(h.information) +
+                                    rg * core::InverseSpd(g.information) * rg.transpose();
+        if (e.dot(cov.ldlt().solve(e)) < options.partner_chi2) return true;
+      }
     }
     return false;
   }

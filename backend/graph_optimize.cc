@@ -72,17 +72,37 @@ absl::Status InitializeGraph(InitMethod method, PoseGraph* graph) {
 
 namespace {
 
-// kLazy: the graph grown vertex by vertex as a robot would build it. Each vertex is placed by its
-// sequential edge from the previous one (or at its file pose), its sequential edges are added,
-// and the edges whose newer vertex it is are decided by the data-association search; at the end
-// a full solve from the incremental estimate.
-absl::StatusOr<GraphOptimizeResult> OptimizeGraphLazy(PoseGraph graph, const GraphOptimizeOptions& options) {
+// The fields every method reports the same way: before (vertices, χ² at the given poses) and
+// after the solve.
+GraphOptimizeResult StartResult(const PoseGraph& graph, const GraphOptimizeOptions& options) {
   GraphOptimizeResult result;
   result.init = options.init;
   result.vertices = static_cast<int>(graph.nodes.size());
   bool all_given = !graph.nodes.empty();
   for (const auto& [id, node] : graph.nodes) all_given = all_given && node.has_pose;
   if (all_given) result.given_chi2 = graph.Chi2();
+  return result;
+}
+
+void FinishResult(const SolveSummary& summary, PoseGraph graph, GraphOptimizeResult* result) {
+  for (const Constraint& c : graph.constraints) {
+    if (c.status == ConstraintStatus::kActive) ++result->edges;
+  }
+  result->initial_chi2 = summary.initial_chi2;
+  result->final_chi2 = summary.final_chi2;
+  result->iterations = summary.iterations;
+  result->converged = summary.converged;
+  result->solver_message = summary.message;
+  result->seconds_total = result->seconds_init + result->seconds_solve;
+  result->graph = std::move(graph);
+}
+
+// kLazy: the graph grown vertex by vertex as a robot would build it. Each vertex is placed by its
+// sequential edge from the previous one (or at its file pose), its sequential edges are added,
+// and the edges whose newer vertex it is are decided by the data-association search; at the end
+// a full solve from the incremental estimate.
+absl::StatusOr<GraphOptimizeResult> OptimizeGraphLazy(PoseGraph graph, const GraphOptimizeOptions& options) {
+  GraphOptimizeResult result = StartResult(graph, options);
   const auto t0 = Clock::now();
   // Edges by their newer vertex; sequential ones are always kept.
   std::map<core::SubmapId, std::vector<size_t>> by_newer;
@@ -150,18 +170,9 @@ absl::StatusOr<GraphOptimizeResult> OptimizeGraphLazy(PoseGraph graph, const Gra
     if (c.status == ConstraintStatus::kActive) ++result.loop_closures_accepted;
     else ++result.loop_closures_rejected;
   }
-  for (const Constraint& c : graph.constraints) {
-    if (c.status == ConstraintStatus::kActive) ++result.edges;
-  }
   result.seconds_solve = SecondsSince(t0);
-  result.initial_chi2 = summary->initial_chi2;
-  result.final_chi2 = summary->final_chi2;
-  result.iterations = summary->iterations;
-  result.converged = summary->converged;
-  result.solver_message = summary->message;
   result.association = search.stats();
-  result.seconds_total = result.seconds_solve;
-  result.graph = std::move(graph);
+  FinishResult(*summary, std::move(graph), &result);
   return result;
 }
 
@@ -169,16 +180,7 @@ absl::StatusOr<GraphOptimizeResult> OptimizeGraphLazy(PoseGraph graph, const Gra
 
 absl::StatusOr<GraphOptimizeResult> OptimizeGraph(PoseGraph graph, const GraphOptimizeOptions& options) {
   if (options.robust == RobustMode::kLazy) return OptimizeGraphLazy(std::move(graph), options);
-  GraphOptimizeResult result;
-  result.init = options.init;
-  result.vertices = static_cast<int>(graph.nodes.size());
-  for (const Constraint& c : graph.constraints) {
-    if (c.status == ConstraintStatus::kActive) ++result.edges;
-  }
-  bool all_given = !graph.nodes.empty();
-  for (const auto& [id, node] : graph.nodes) all_given = all_given && node.has_pose;
-  if (all_given) result.given_chi2 = graph.Chi2();
-
+  GraphOptimizeResult result = StartResult(graph, options);
   auto t0 = Clock::now();
   if (absl::Status s = InitializeGraph(options.init, &graph); !s.ok()) return s;
   result.seconds_init = SecondsSince(t0);
@@ -203,14 +205,7 @@ absl::StatusOr<GraphOptimizeResult> OptimizeGraph(PoseGraph graph, const GraphOp
   if (!summary.ok()) return summary.status();
   for (const auto& [id, pose] : optimizer.Poses()) graph.nodes[id].pose = pose;
   result.seconds_solve = SecondsSince(t0);
-
-  result.initial_chi2 = summary->initial_chi2;
-  result.final_chi2 = summary->final_chi2;
-  result.iterations = summary->iterations;
-  result.converged = summary->converged;
-  result.solver_message = summary->message;
-  result.seconds_total = result.seconds_init + result.seconds_solve;
-  result.graph = std::move(graph);
+  FinishResult(*summary, std::move(graph), &result);
   return result;
 }
 

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <map>
+#include <set>
 
 #include "absl/strings/str_cat.h"
 #include "backend/ceres_optimizer.h"
@@ -252,6 +253,36 @@ absl::Status MapBuilder::Restore(std::vector<std::shared_ptr<const core::Submap>
   std::shared_ptr<const MapSnapshot> current = snapshot();
   if (!current->submaps.empty() || !s.fixed.empty()) {
     return absl::FailedPreconditionError("Restore needs an empty map builder");
+  }
+  // Everything is checked before anything is applied: a refused restore leaves the builder empty
+  // (the caller can then add the submaps one by one, searching).
+  std::set<core::SubmapId> ids;
+  for (const std::shared_ptr<const core::Submap>& submap : submaps) {
+    if (submap == nullptr) return absl::InvalidArgumentError("restore: null submap");
+    const core::SubmapId id = submap->id;
+    if (ids.count(id)) {
+      return absl::InvalidArgumentError(absl::StrCat("restore: submap ", id.ToString(), " twice"));
+    }
+    if (id.index > 0 && !ids.count(core::SubmapId{id.robot, id.index - 1})) {
+      return absl::InvalidArgumentError(absl::StrCat("restore: submap ", id.ToString(),
+                                                     " before submap ", id.robot, "/", id.index - 1));
+    }
+    if (!submap->previous_from_this.IsFinite() ||
+        (id.index > 0 && !core::IsSymmetricPositiveDefinite(submap->covariance))) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "restore: submap ", id.ToString(), ": relative pose not finite or covariance not SPD"));
+    }
+    ids.insert(id);
+  }
+  for (const Constraint& c : constraints) {
+    if (!ids.count(c.from) || !ids.count(c.to) || c.from == c.to) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "restore: constraint ", c.id.value, " names a submap that is not stored"));
+    }
+    if (!c.from_to.IsFinite() || !core::IsSymmetricPositiveDefinite(c.information)) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "restore: constraint ", c.id.value, ": measurement not finite or information not SPD"));
+    }
   }
   // Stored sequential constraints by their submap; hypotheses in id order.
   std::map<core::SubmapId, Constraint> sequential;

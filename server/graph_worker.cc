@@ -112,12 +112,25 @@ void GraphWorker::Run() {
     if (task.restore != nullptr) {
       const auto start = std::chrono::steady_clock::now();
       const int64_t n = static_cast<int64_t>(task.restore->submaps.size());
+      std::vector<std::shared_ptr<const core::Submap>> submaps = task.restore->submaps;
+      int64_t fallback_failed = 0;
       const absl::Status status =
           builder_.Restore(std::move(task.restore->submaps), std::move(task.restore->constraints));
       if (status.ok()) {
         PersistConstraints(*builder_.snapshot());
       } else {
-        std::cerr << "adit-server: graph worker: restore: " << status << std::endl;
+        // A refused restore leaves the builder empty: nothing stored is lost, the submaps are
+        // searched again one by one (the slow path of a store without decisions).
+        std::cerr << "adit-server: graph worker: restore: " << status
+                  << "; searching the stored submaps again" << std::endl;
+        for (std::shared_ptr<const core::Submap>& submap : submaps) {
+          const core::SubmapId id = submap->id;
+          if (builder_.AddSubmap(std::move(submap)).ok()) {
+            PersistConstraints(*builder_.snapshot(), std::make_pair(id.robot, id.index + 1));
+          } else {
+            ++fallback_failed;
+          }
+        }
       }
       std::lock_guard lock(mutex_);
       busy_ = false;
@@ -125,10 +138,8 @@ void GraphWorker::Run() {
       stats_.restored += status.ok() ? n : 0;
       stats_.restore_seconds =
           std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-      if (!status.ok()) {
-        stats_.failed += n;
-        stats_.last_error = std::string(status.message());
-      }
+      stats_.failed += fallback_failed;
+      if (!status.ok()) stats_.last_error = std::string(status.message());
       if (queue_.empty()) idle_.notify_all();
       continue;
     }

@@ -53,7 +53,8 @@ class GraphWorker {
 
   // Queues the restore of a stored map whose decisions are stored (MapBuilder::Restore: no
   // loop-closure search, one solve). Must come before any Enqueue of the same robots' later
-  // submaps. A failure is counted in stats().failed with its message.
+  // submaps. A refused restore (stored constraints that do not fit) leaves nothing half-applied:
+  // its submaps are then added one by one with the search; its message is stats().last_error.
   void EnqueueRestore(std::vector<std::shared_ptr<const core::Submap>> submaps,
                       std::vector<backend::Constraint> constraints);
 

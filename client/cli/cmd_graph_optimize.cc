@@ -100,7 +100,8 @@ ADIT_CLI_COMMAND([](CLI::App& root) {
   cmd->add_option("--robust-scale", args->robust_scale,
                   "robust loss scale in standard deviations (default 1)");
   cmd->add_option("--reject-cost", args->reject_cost,
-                  "lazy: -log prior of rejecting a loop closure (default 25, in units of half the variance-scaled chi2)");
+                  "lazy: -log prior of rejecting a loop closure (default 25, in units of half the variance-scaled chi2)")
+      ->check(CLI::PositiveNumber);
   cmd->add_flag("!--no-backtracking", args->backtracking, "lazy: greedy decisions only");
   cmd->add_option("--max-iterations", args->max_iterations, "solver iteration limit (default 100)");
   cmd->add_option("--format", args->format, "input format: auto (default), g2o, toro, isam")

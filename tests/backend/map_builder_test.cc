@@ -304,6 +304,9 @@ TEST(MapBuilderTest, RestoreRebuildsTheDecisionsWithoutSearching) {
   MapBuilder partial(Mechanics());
   std::vector<std::shared_ptr<const core::Submap>> half(submaps.begin(), submaps.begin() + lap);
   EXPECT_EQ(partial.Restore(half, original->constraints).code(), absl::StatusCode::kInvalidArgument);
+  // Nothing of a refused restore is applied: the submaps can still be added one by one.
+  EXPECT_TRUE(partial.snapshot()->submaps.empty());
+  EXPECT_TRUE(partial.AddSubmap(submaps[0]).ok());
 }
 
 }  // namespace
