@@ -84,6 +84,7 @@ struct MapBuilder::State {
       }
     }
     next->stats.association = search.stats();
+    next->robot_component = RobotComponents(*next);
   }
 };
 

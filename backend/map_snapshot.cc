@@ -23,6 +23,24 @@ const char* ToString(ConstraintStatus status) {
   return "unknown";
 }
 
+std::map<int32_t, int32_t> RobotComponents(const MapSnapshot& snapshot) {
+  std::map<int32_t, int32_t> parent;
+  for (const auto& [id, submap] : snapshot.submaps) parent.try_emplace(id.robot, id.robot);
+  const auto find = [&](int32_t r) {
+    while (parent[r] != r) r = parent[r] = parent[parent[r]];
+    return r;
+  };
+  for (const Constraint& c : snapshot.constraints) {
+    if (c.status != ConstraintStatus::kActive || c.from.robot == c.to.robot) continue;
+    if (!parent.count(c.from.robot) || !parent.count(c.to.robot)) continue;
+    const int32_t a = find(c.from.robot), b = find(c.to.robot);
+    if (a != b) parent[std::max(a, b)] = std::min(a, b);  // the root is the smallest id
+  }
+  std::map<int32_t, int32_t> out;
+  for (const auto& [robot, unused] : parent) out[robot] = find(robot);
+  return out;
+}
+
 std::vector<core::TimedPose2> ScanTrajectory(const MapSnapshot& snapshot, int32_t robot) {
   std::vector<core::TimedPose2> out;
   const auto begin = snapshot.submaps.lower_bound(core::SubmapId{robot, 0});

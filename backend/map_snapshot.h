@@ -75,11 +75,30 @@ struct UpdateStats {
 
 struct MapSnapshot {
   uint64_t version = 0;  // increases with every published update
-  std::map<core::SubmapId, core::Pose2> submap_poses;  // map_from_submap
+  // map_from_submap. Each connected component of the graph (robots joined by active inter-robot
+  // constraints) has its own map frame: poses of different components are unrelated.
+  std::map<core::SubmapId, core::Pose2> submap_poses;
   std::map<core::SubmapId, std::shared_ptr<const core::Submap>> submaps;
   std::vector<Constraint> constraints;
+  // Every robot with a submap → its component: the smallest robot id among the robots joined to
+  // it by active constraints (a robot alone is its own component). Robots of one component share
+  // one map frame; a robot joined to none has the frame of its first submap (its odometry frame).
+  std::map<int32_t, int32_t> robot_component;
   UpdateStats stats;
+
+  // The component of `robot` (the robot itself when it has no submap yet).
+  int32_t ComponentOf(int32_t robot) const {
+    const auto it = robot_component.find(robot);
+    return it == robot_component.end() ? robot : it->second;
+  }
+  bool SameFrame(int32_t robot_a, int32_t robot_b) const {
+    return ComponentOf(robot_a) == ComponentOf(robot_b);
+  }
 };
+
+// robot → component (smallest robot id of its connected component) from the submaps present and
+// the active constraints.
+std::map<int32_t, int32_t> RobotComponents(const MapSnapshot& snapshot);
 
 // Per-scan trajectory of one robot: map_from_scan = map_from_submap * submap_from_scan,
 // in scan order. Each scan belongs to exactly one submap's `scan_poses` (core/submap.h).
