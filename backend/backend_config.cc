@@ -82,6 +82,7 @@ const std::vector<core::OptionField<LoopClosureOptions>>& LoopClosureFields() {
       {"cache_capacity", &O::cache_capacity},
       {"cache_max_mb", &O::cache_max_mb},
       {"global_search_every", &O::global_search_every},
+      {"join_search_every", &O::join_search_every},
       {"global_preselect", &O::global_preselect},
       {"global_alignments_per_candidate", &O::global_alignments_per_candidate},
       {"global_max_candidates", &O::global_max_candidates},
@@ -159,7 +160,8 @@ absl::Status BackendConfig::Validate() const {
   if (!(l.min_sigma_rotation_rad > 0)) return Bad("loop_closure", "min_sigma_rotation_rad", "must be > 0");
   if (l.cache_capacity < 1) return Bad("loop_closure", "cache_capacity", "must be >= 1");
   if (!(l.cache_max_mb > 0)) return Bad("loop_closure", "cache_max_mb", "must be > 0");
-  if (l.global_search_every > 0) {
+  if (l.join_search_every < 0) return Bad("loop_closure", "join_search_every", "must be >= 0");
+  if (l.global_search_every > 0 || l.join_search_every > 0) {
     if (l.global_preselect < 1) return Bad("loop_closure", "global_preselect", "must be >= 1");
     if (l.global_alignments_per_candidate < 1) {
       return Bad("loop_closure", "global_alignments_per_candidate", "must be >= 1");

@@ -87,11 +87,13 @@ struct DataAssociation::Impl {
   std::vector<Conflict> conflicts;
   int64_t conflict_seq = 0;
   std::set<int64_t> waiting;                       // levels waiting for support
+  std::set<int64_t> join_levels;                   // of which levels that would join components
   std::map<int64_t, int64_t> last_checked;         // waiting level → active edges at its last check
   std::vector<core::ConstraintId> touched;         // hypotheses added by the current update
   std::map<int64_t, std::vector<core::ConstraintId>> level_members;
   std::unordered_map<core::SubmapId, std::vector<core::ConstraintId>> by_to;  // hypotheses by `to`
   std::unordered_set<int> fixed_nodes;  // held by the optimiser: never moved by a local step
+  std::vector<int> cross_robot_edges;   // edges between two robots' nodes (joins)
   std::map<std::vector<int64_t>, int64_t> expanded_up_to;  // frontier node → last conflict seen
   // Per-update budget.
   Clock::time_point update_start;
@@ -130,7 +132,74 @@ struct DataAssociation::Impl {
     adjacency[a->second].push_back(index);
     adjacency[b->second].push_back(index);
     edge_of[c.id] = index;
+    if (c.from.robot != c.to.robot) cross_robot_edges.push_back(index);
     return index;
+  }
+
+  // Components at robot granularity (a robot's nodes are always tied by its sequential
+  // constraints): robot → the smallest robot id joined to it by active edges.
+  std::map<int32_t, int32_t> RobotRoots() const {
+    std::map<int32_t, int32_t> parent;
+    const auto find = [&](int32_t r) {
+      auto it = parent.try_emplace(r, r).first;
+      while (it->second != r) {
+        r = it->second;
+        it = parent.try_emplace(r, r).first;
+      }
+      return r;
+    };
+    for (int ei : cross_robot_edges) {
+      const Edge& e = edges[ei];
+      if (!e.active) continue;
+      const int32_t a = find(node_ids[e.a].robot), b = find(node_ids[e.b].robot);
+      if (a != b) parent[std::max(a, b)] = std::min(a, b);
+    }
+    for (auto& [robot, root] : parent) root = find(robot);
+    return parent;
+  }
+  bool SameComponent(int node_a, int node_b) const {
+    const int32_t ra = node_ids[node_a].robot, rb = node_ids[node_b].robot;
+    if (ra == rb) return true;
+    const std::map<int32_t, int32_t> roots = RobotRoots();
+    const auto root = [&](int32_t r) {
+      const auto it = roots.find(r);
+      return it == roots.end() ? r : it->second;
+    };
+    return root(ra) == root(rb);
+  }
+
+  // Activates an edge that joins two components: the component without the smaller root (its
+  // frame is about to give way: the optimiser's gauge is the smallest id) is first moved rigidly
+  // so that the edge holds exactly. Within a component every residual is unchanged, so the join
+  // costs no χ² and the solve starts at the joined optimum. A component holding a fixed node is
+  // not moved.
+  absl::Status ActivateJoining(int edge) {
+    const Edge& e = edges[edge];
+    if (!e.active && !SameComponent(e.a, e.b)) {
+      const std::map<int32_t, int32_t> roots = RobotRoots();
+      const auto root = [&](int32_t r) {
+        const auto it = roots.find(r);
+        return it == roots.end() ? r : it->second;
+      };
+      const int32_t root_a = root(node_ids[e.a].robot), root_b = root(node_ids[e.b].robot);
+      const auto holds_fixed = [&](int32_t r) {
+        return std::any_of(fixed_nodes.begin(), fixed_nodes.end(),
+                           [&](int n) { return root(node_ids[n].robot) == r; });
+      };
+      bool move_b = root_b > root_a;
+      if (holds_fixed(move_b ? root_b : root_a)) move_b = !move_b;
+      const int32_t moving = move_b ? root_b : root_a;
+      if (!holds_fixed(moving)) {
+        const core::Pose2& z = e.constraint.from_to;  // x_b = x_a · z
+        const core::Pose2 t = move_b ? Pose(e.a) * z * Pose(e.b).inverse()
+                                     : Pose(e.b) * z.inverse() * Pose(e.a).inverse();
+        for (size_t n = 0; n < node_ids.size(); ++n) {
+          if (root(node_ids[n].robot) == moving) optimizer->SetPose(node_ids[n], t * Pose(int(n)));
+        }
+        ++stats.joins;
+      }
+    }
+    return Activate(edge);
   }
 
   absl::Status Activate(int edge) {
@@ -523,6 +592,45 @@ struct DataAssociation::Impl {
     return false;
   }
 
+  // A level whose pair lies in two components (robots with unrelated frames): the riskiest
+  // decision (a wrong join destroys two maps) and one the map cannot check (no path: any
+  // alignment fits). So it is never taken on the match alone: it waits until a consistent partner
+  // exists (HasPartner: another alignment between the same two stretches of trajectory whose cycle
+  // closes), whatever require_support says. Then the best-matching alternative with a partner joins
+  // the components (ActivateJoining: χ²-free), and the partner, now a hypothesis within one
+  // component, is decided by the ordinary test. Backtracking may reject a join later: the
+  // components split again (their poses stay where they are).
+  absl::Status DecideJoin(const std::vector<core::ConstraintId>& group, DecideReport* report) {
+    std::optional<core::ConstraintId> best;
+    for (const core::ConstraintId& id : group) {
+      if (!HasPartner(id)) continue;
+      if (!best || records.at(id).log_likelihood > records.at(*best).log_likelihood) best = id;
+    }
+    const int64_t level = records.at(group.front()).level;
+    if (!best) {
+      for (const core::ConstraintId& id : group) {
+        HypothesisRecord& r = records.at(id);
+        r.constraint.status = ConstraintStatus::kCandidate;
+        r.accept_cost = -r.log_likelihood;
+        r.cost_exact = false;
+      }
+      waiting.insert(level);
+      join_levels.insert(level);
+      ++report->rejected;
+      return absl::OkStatus();
+    }
+    HypothesisRecord& r = records.at(*best);
+    if (absl::Status s = ActivateJoining(edge_of.at(*best)); !s.ok()) return s;
+    SetActive(r, true);
+    r.verified = true;
+    r.accept_cost = -r.log_likelihood;
+    r.cost_exact = false;
+    waiting.erase(level);
+    ++report->accepted;
+    report->changed_active_set = true;
+    return absl::OkStatus();
+  }
+
   // One greedy level.
   absl::Status DecideLevel(std::vector<core::ConstraintId> group, DecideReport* report,
                            bool force_verified = false) {
@@ -530,6 +638,10 @@ struct DataAssociation::Impl {
       core::ConstraintId id;
       Bounds bounds;
     };
+    {
+      const Edge& e = edges[edge_of.at(group.front())];
+      if (!SameComponent(e.a, e.b)) return DecideJoin(group, report);
+    }
     std::vector<Option> options_;
     for (const core::ConstraintId& id : group) {
       options_.push_back({id, Evaluate(edges[edge_of.at(id)], records.at(id).log_likelihood)});
@@ -641,7 +753,20 @@ struct DataAssociation::Impl {
       again = false;
       for (auto it = waiting.begin(); it != waiting.end(); ++it) {
         const std::vector<core::ConstraintId>& ids = level_members.at(*it);
-        bool partner = all;
+        bool join_ready = false;
+        if (join_levels.count(*it)) {
+          const Edge& e = edges[edge_of.at(ids.front())];
+          if (SameComponent(e.a, e.b)) {
+            join_levels.erase(*it);  // joined meanwhile: an ordinary waiting level now
+          } else {
+            // Still a join: only a real partner decides it (never the end of a batch).
+            bool partner = false;
+            for (const auto& id : ids) partner = partner || HasPartner(id);
+            if (!partner) continue;
+            join_ready = true;
+          }
+        }
+        bool partner = all || join_ready;
         // A new partner can only be a hypothesis of this update near both ends.
         bool near = all || recheck_map;
         const Constraint& w = records.at(ids.front()).constraint;
@@ -901,12 +1026,20 @@ absl::Status DataAssociation::SetFixed(const core::SubmapId& id, bool fixed) {
 absl::Status DataAssociation::AddFixedConstraint(const Constraint& constraint) {
   absl::StatusOr<int> edge = impl_->AddEdge(constraint);
   if (!edge.ok()) return edge.status();
-  const absl::Status s = impl_->Activate(*edge);
+  const absl::Status s = impl_->ActivateJoining(*edge);
   if (!s.ok()) {
     impl_->edge_of.erase(constraint.id);  // keep the edge list consistent with the problem
     impl_->edges[*edge].active = false;
   }
   return s;
+}
+
+absl::Status DataAssociation::RemoveFixedConstraint(const core::ConstraintId& id) {
+  const auto it = impl_->edge_of.find(id);
+  if (it == impl_->edge_of.end() || impl_->records.count(id)) {
+    return absl::NotFoundError(absl::StrCat("no fixed constraint ", id.value));
+  }
+  return impl_->Deactivate(it->second);
 }
 
 absl::StatusOr<DecideReport> DataAssociation::Decide(std::vector<std::vector<Hypothesis>> groups) {
@@ -988,7 +1121,7 @@ absl::Status DataAssociation::Restore(const HypothesisRecord& record) {
   ++m.stats.hypotheses;
   ++m.stats.rejected;
   if (active) {
-    if (absl::Status s = m.Activate(*edge); !s.ok()) return s;
+    if (absl::Status s = m.ActivateJoining(*edge); !s.ok()) return s;
     m.SetActive(m.records[r.constraint.id], true);
   }
   return absl::OkStatus();
@@ -999,7 +1132,7 @@ absl::Status DataAssociation::Override(const core::ConstraintId& id, bool active
   const auto it = m.records.find(id);
   if (it == m.records.end()) return absl::NotFoundError(absl::StrCat("no hypothesis ", id.value));
   const int edge = m.edge_of.at(id);
-  if (absl::Status s = active ? m.Activate(edge) : m.Deactivate(edge); !s.ok()) return s;
+  if (absl::Status s = active ? m.ActivateJoining(edge) : m.Deactivate(edge); !s.ok()) return s;
   m.SetActive(it->second, active);
   return absl::OkStatus();
 }

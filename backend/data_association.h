@@ -132,8 +132,11 @@ class DataAssociation {
   void AddNode(const core::SubmapId& id, const core::Pose2& map_from_node);
   // Holds a node fixed in the optimiser; the search's local steps never move it either.
   absl::Status SetFixed(const core::SubmapId& id, bool fixed);
-  // Always active (never a hypothesis). Errors of Optimizer::AddConstraint.
+  // Always active (never a hypothesis). Errors of Optimizer::AddConstraint. One between two
+  // components joins them (the one without the smaller root moved rigidly onto it).
   absl::Status AddFixedConstraint(const Constraint& constraint);
+  // Stops a fixed constraint acting (an operator's removal). NotFound for unknown ids.
+  absl::Status RemoveFixedConstraint(const core::ConstraintId& id);
 
   // New levels, one per group (a group's hypotheses are alternative alignments of one pair),
   // decided greedily in order, then backtracking within the work bounds.

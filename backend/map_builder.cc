@@ -227,7 +227,7 @@ absl::Status MapBuilder::RemoveConstraint(const core::ConstraintId& id) {
     const auto it = s.fixed.find(id);
     if (it == s.fixed.end()) return absl::NotFoundError(absl::StrCat("no constraint ", id.value));
     if (it->second.status == ConstraintStatus::kActive) {
-      if (absl::Status st = s.optimizer.RemoveConstraint(id); !st.ok()) return st;
+      if (absl::Status st = s.search.RemoveFixedConstraint(id); !st.ok()) return st;
     }
     it->second.status = ConstraintStatus::kRejected;
   }

@@ -59,6 +59,7 @@ struct AssociationStats {
   int64_t waiting = 0;             // candidates waiting for a consistent partner (not acting)
   int64_t supported = 0;           // decided after a partner arrived
   int64_t bound_cuts = 0;          // updates whose backtracking the work bound cut short
+  int64_t joins = 0;               // components joined (one moved rigidly onto the other)
   double seconds = 0;
   double leaf_score = 0;           // the chosen leaf's score after the last update
   double variance_factor = 1;      // σ̂²: χ² per redundant dof of the accepted graph (with prior)

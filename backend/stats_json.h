@@ -27,6 +27,7 @@ inline nlohmann::json AssociationStatsToJson(const AssociationStats& a) {
           {"waiting", a.waiting},
           {"supported", a.supported},
           {"bound_cuts", a.bound_cuts},
+          {"joins", a.joins},
           {"seconds", a.seconds},
           {"leaf_score", a.leaf_score},
           {"variance_factor", a.variance_factor}};
@@ -40,6 +41,7 @@ inline nlohmann::json LoopClosureStatsToJson(const LoopClosureStats& ls) {
           {"budget_exhausted", ls.budget_exhausted},
           {"grids_built", ls.grids_built},
           {"global_searches", ls.global_searches},
+          {"join_searches", ls.join_searches},
           {"global_candidates", ls.global_candidates},
           {"global_proposals", ls.global_proposals},
           {"global_ambiguous", ls.global_ambiguous},

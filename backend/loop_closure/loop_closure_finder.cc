@@ -255,7 +255,10 @@ std::vector<ConstraintProposal> LoopClosureFinder::FindConstraints(const core::S
                                      options_.search_radius_base_m +
                                          options_.search_radius_per_m * path);
       if (distance <= radius) others.push_back({id, distance, path, false});
-    } else if (distance <= options_.inter_robot_search_radius_m) {
+    } else if (estimate.SameFrame(id.robot, new_id.robot) &&
+               distance <= options_.inter_robot_search_radius_m) {
+      // Another robot of the same component (one map frame); the others' poses are in unrelated
+      // frames, reachable by the global search only.
       others.push_back({id, distance, 1e9, false});
     }
   }
@@ -317,16 +320,33 @@ std::vector<ConstraintProposal> LoopClosureFinder::FindConstraints(const core::S
   for (const Candidate& c : others) match(c);
   if (options_.global_search_every > 0 && new_id.index % options_.global_search_every == 0 &&
       new_id.index >= options_.global_support) {
-    // The reach of the local search for every older submap it did not attempt, too.
+    // The reach of the local search for every older submap of the same frame it did not
+    // attempt, too.
     for (const auto& [id, pose] : estimate.submap_poses) {
-      if (reach.count(id) || id == new_id || (id.robot == new_id.robot && id.index >= new_id.index)) {
+      if (reach.count(id) || id == new_id || (id.robot == new_id.robot && id.index >= new_id.index) ||
+          !estimate.SameFrame(id.robot, new_id.robot)) {
         continue;
       }
       const auto [linear, angular] = local_window(id);
       reach[id] = LocalReach{pose.between(map_from_new), linear, angular, false, false};
     }
-    std::vector<ConstraintProposal> global = GlobalSearch(new_submap, estimate, reach, out);
+    std::vector<ConstraintProposal> global =
+        GlobalSearch(new_submap, estimate, reach, out, /*other_frames=*/false);
     out.insert(out.end(), global.begin(), global.end());
+  }
+  // Robots of other components (unrelated frames, unknown relative start): only the global
+  // search can place the new submap among their submaps; it runs more often, since joining
+  // needs a consistent pair of matches (backend/data_association.h, joins).
+  bool others_apart = false;
+  for (auto it = estimate.submaps.begin(); it != estimate.submaps.end() && !others_apart;
+       it = estimate.submaps.lower_bound(core::SubmapId{it->first.robot + 1, 0})) {
+    others_apart = !estimate.SameFrame(it->first.robot, new_id.robot);
+  }
+  if (others_apart && options_.join_search_every > 0 &&
+      new_id.index % options_.join_search_every == 0 && new_id.index >= options_.global_support) {
+    std::vector<ConstraintProposal> join =
+        GlobalSearch(new_submap, estimate, {}, {}, /*other_frames=*/true);
+    out.insert(out.end(), join.begin(), join.end());
   }
   stats_.seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return out;
@@ -397,9 +417,9 @@ bool LoopClosureFinder::LocalReach::Contains(const core::Pose2& from_to) const {
 std::vector<ConstraintProposal> LoopClosureFinder::GlobalSearch(
     const core::Submap& new_submap, const MapSnapshot& estimate,
     const std::unordered_map<core::SubmapId, LocalReach>& reach,
-    const std::vector<ConstraintProposal>& local) {
+    const std::vector<ConstraintProposal>& local, bool other_frames) {
   const auto t0 = std::chrono::steady_clock::now();
-  ++stats_.global_searches;
+  ++(other_frames ? stats_.join_searches : stats_.global_searches);
   std::vector<ConstraintProposal> out;
   const core::SubmapId& new_id = new_submap.id;
   const SubmapDescriptor& query = DescriptorFor(new_submap);
@@ -416,6 +436,7 @@ std::vector<ConstraintProposal> LoopClosureFinder::GlobalSearch(
         (id.index >= new_id.index || new_id.index - id.index <= options_.always_match_previous)) {
       continue;
     }
+    if (estimate.SameFrame(id.robot, new_id.robot) == other_frames) continue;
     const SubmapDescriptor& d = DescriptorFor(*submap);
     if (!d.valid()) continue;
     ranked.push_back({RingKeyDistance(d, query), submap.get()});
@@ -454,10 +475,14 @@ std::vector<ConstraintProposal> LoopClosureFinder::GlobalSearch(
   const auto implied = [&](const ConstraintProposal& p) {
     return estimate.submap_poses.at(p.constraint.from) * p.constraint.from_to;
   };
-  const auto consistent = [&](const core::Pose2& a, const core::Pose2& b) {
+  // Implied poses of different components are in unrelated frames: never consistent.
+  const auto consistent_in = [&](const core::Pose2& a, const core::Pose2& b) {
     const core::Pose2 d = a.between(b);
     return d.translation().norm() <= options_.global_consistency_m &&
            std::abs(d.theta()) <= options_.global_consistency_rad;
+  };
+  const auto frame_of = [&](const ConstraintProposal& p) {
+    return estimate.ComponentOf(p.constraint.from.robot);
   };
   // Loop closures of the local search (not the preceding submaps, which only restate the
   // chain), and below the verified alignments within the local search's reach.
@@ -481,6 +506,9 @@ std::vector<ConstraintProposal> LoopClosureFinder::GlobalSearch(
     double overlap_mean = 0;
   };
   std::vector<Verified> verified;
+  const auto consistent = [&](const Verified& a, const Verified& b) {
+    return frame_of(a.proposal) == frame_of(b.proposal) && consistent_in(a.pose, b.pose);
+  };
   for (const Hypothesis& h : hypotheses) {
     const auto r = reach.find(h.from->id);
     // The local search found this pair, or searched the window this guess falls in.
@@ -509,7 +537,7 @@ std::vector<ConstraintProposal> LoopClosureFinder::GlobalSearch(
                                 [&](const Verified& v) {
                                   return std::any_of(anchors.begin(), anchors.end(),
                                                      [&](const core::Pose2& a) {
-                                                       return !consistent(a, v.pose);
+                                                       return !consistent_in(a, v.pose);
                                                      });
                                 }),
                  verified.end());
@@ -523,7 +551,7 @@ std::vector<ConstraintProposal> LoopClosureFinder::GlobalSearch(
   if (!verified.empty() && strict(verified.front())) {
     const Verified& best = verified.front();
     const bool ambiguous = std::any_of(verified.begin(), verified.end(), [&](const Verified& v) {
-      return !consistent(best.pose, v.pose) &&
+      return !consistent(best, v) &&
              v.proposal.match_score >= best.proposal.match_score - options_.global_ambiguity_margin;
     });
     if (ambiguous) {
@@ -533,7 +561,7 @@ std::vector<ConstraintProposal> LoopClosureFinder::GlobalSearch(
     } else {
       std::vector<core::SubmapId> proposed;  // one proposal per pair
       for (const Verified& v : verified) {
-        if (!strict(v) || !consistent(best.pose, v.pose)) continue;
+        if (!strict(v) || !consistent(best, v)) continue;
         const core::SubmapId& from_id = v.proposal.constraint.from;
         if (std::find(proposed.begin(), proposed.end(), from_id) != proposed.end()) continue;
         proposed.push_back(from_id);

@@ -142,6 +142,10 @@ struct LoopClosureOptions {
   double global_consistency_rad = 0.1;
   double global_ambiguity_margin = 0.05;    // in score
   int global_support = 2;             // preceding submaps that must confirm the best alignment
+  // Joining robots: while other robots' submaps are in other components (unrelated frames), the
+  // global search runs against them for every join_search_every-th new submap (0 = never: robots
+  // stay apart), with the same verification; a join needs a consistent pair of such matches.
+  int join_search_every = 1;
   // Descriptor shape (submap_descriptor.h).
   int descriptor_num_rings = 10;
   int descriptor_num_sectors = 60;
@@ -160,7 +164,8 @@ struct LoopClosureStats {
   double seconds_search = 0;  // correlative searches
   double seconds_refine = 0;
   // Global search (candidates and proposals above include these).
-  int64_t global_searches = 0;    // runs
+  int64_t global_searches = 0;    // runs within the new submap's component
+  int64_t join_searches = 0;      // runs against other components' submaps
   int64_t global_candidates = 0;  // alignments verified (matches attempted)
   int64_t global_proposals = 0;   // of which passed
   int64_t global_ambiguous = 0;   // runs whose best alignment had a contradicting near rival
@@ -212,7 +217,7 @@ class LoopClosureFinder : public ConstraintFinder {
   std::vector<ConstraintProposal> GlobalSearch(
       const core::Submap& new_submap, const MapSnapshot& estimate,
       const std::unordered_map<core::SubmapId, LocalReach>& reach,
-      const std::vector<ConstraintProposal>& local);
+      const std::vector<ConstraintProposal>& local, bool other_frames);
 
   LoopClosureOptions options_;
   LoopClosureStats stats_;

@@ -7,3 +7,4 @@ adit_add_test(slam_pipeline_test SOURCES slam_pipeline_test.cc ${PROJECT_SOURCE_
 adit_add_test(backend_config_test SOURCES backend_config_test.cc LIBS adit_backend)
 adit_add_test(graph_corrupt_test SOURCES graph_corrupt_test.cc LIBS adit_backend)
 adit_add_test(data_association_test SOURCES data_association_test.cc LIBS adit_backend)
+adit_add_test(join_test SOURCES join_test.cc LIBS adit_backend)

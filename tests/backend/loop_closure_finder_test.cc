@@ -355,7 +355,8 @@ TEST(LoopClosureFinderTest, GlobalSearchProposesInterRobotConstraintsBetweenUnre
   }
   EXPECT_GE(inter_robot, 2);
   // Every submap but the first global_support (no preceding submaps to confirm a match).
-  EXPECT_EQ(finder.stats().global_searches, int64_t(run1.submaps.size()) - options.global_support);
+  // (Against robot 0's submaps, in another component: the join search.)
+  EXPECT_EQ(finder.stats().join_searches, int64_t(run1.submaps.size()) - options.global_support);
 }
 
 }  // namespace
