@@ -346,11 +346,17 @@ absl::StatusOr<CarmenLog> ReadCarmenLog(const std::string& path, const CarmenRea
     if (!*more) break;
     switch (record.type) {
       case CarmenRecord::Type::kLaser:
-        (record.laser == CarmenLaser::kFront ? log.scans : log.rear_scans)
-            .push_back(std::move(record.scan));
+        if (record.laser == CarmenLaser::kFront) {
+          log.scans.push_back(std::move(record.scan));
+          log.scan_lines.push_back(record.line);
+        } else {
+          log.rear_scans.push_back(std::move(record.scan));
+          log.rear_scan_lines.push_back(record.line);
+        }
         break;
       case CarmenRecord::Type::kOdometry:
         log.odometry.push_back(record.odometry);
+        log.odometry_lines.push_back(record.line);
         break;
       case CarmenRecord::Type::kParam:
         break;

@@ -135,6 +135,9 @@ struct CarmenLog {
   std::vector<LaserScan> scans;        // front laser (FLASER, ROBOTLASER1), file order
   std::vector<LaserScan> rear_scans;   // rear laser (RLASER, ROBOTLASER2), file order
   std::vector<OdometryReading> odometry;
+  // 1-based line number of each record in the file, parallel to scans, rear_scans and odometry:
+  // the file order across the three streams (timestamps run backwards in some logs).
+  std::vector<int64_t> scan_lines, rear_scan_lines, odometry_lines;
   std::map<std::string, std::string> params;
   CarmenReadStats stats;
   double inferred_max_range_m = 0;     // front stream max range inferred from the data (0: none)

@@ -1,5 +1,6 @@
 #include "core/carmen_reader.h"
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <numbers>
@@ -79,6 +80,16 @@ TEST(CarmenReaderTest, ReadsRealIntelSliceWithRawOdometryAndInferredMaxRange) {
   EXPECT_DOUBLE_EQ(log->scans[26].time_s, 976052862.228180);
   EXPECT_DOUBLE_EQ(log->scans[27].time_s, 976052862.222313);
   EXPECT_EQ(log->scans[27].sequence, 27);
+
+  // Each record's line in the file: the order across the streams.
+  ASSERT_EQ(log->scan_lines.size(), log->scans.size());
+  ASSERT_EQ(log->odometry_lines.size(), log->odometry.size());
+  EXPECT_TRUE(log->rear_scan_lines.empty());
+  EXPECT_EQ(log->odometry_lines[0], 12);
+  EXPECT_EQ(log->scan_lines[0], 13);
+  EXPECT_EQ(log->odometry_lines[1], 14);
+  EXPECT_TRUE(std::is_sorted(log->scan_lines.begin(), log->scan_lines.end()));
+  EXPECT_EQ(log->scan_lines.back(), 897);  // the last line
 }
 
 TEST(CarmenReaderTest, StreamingReaderYieldsRecordsInFileOrderWithLineNumbers) {
