@@ -1,4 +1,5 @@
 add_library(adit_core
+  carmen_line.cc
   carmen_reader.cc
   covariance.cc
   g2o_io.cc

@@ -1,130 +1,19 @@
 #include "core/odometry_perturb.h"
 
 #include <algorithm>
-#include <cerrno>
-#include <charconv>
 #include <cmath>
-#include <cstdio>
-#include <cstring>
 #include <numbers>
 #include <random>
-#include <string_view>
 #include <vector>
 
-#include <zlib.h>
-
 #include "absl/strings/str_cat.h"
+#include "core/carmen_line.h"
 #include "core/line_reader.h"
 
 namespace adit::core {
 namespace {
 
 constexpr double kDegToRad = std::numbers::pi / 180.0;
-
-enum class Stream { kNone, kFront, kRear, kOdometry };
-
-Stream StreamOf(std::string_view message) {
-  if (message == "FLASER" || message == "ROBOTLASER1") return Stream::kFront;
-  if (message == "RLASER" || message == "ROBOTLASER2") return Stream::kRear;
-  if (message == "ODOM") return Stream::kOdometry;
-  return Stream::kNone;
-}
-
-struct Token {
-  size_t begin = 0, size = 0;
-};
-
-// The same separators as the CARMEN reader (space, tab, CR).
-std::vector<Token> Tokenize(std::string_view line) {
-  std::vector<Token> tokens;
-  auto separator = [](char c) { return c == ' ' || c == '\t' || c == '\r'; };
-  size_t i = 0;
-  while (i < line.size()) {
-    while (i < line.size() && separator(line[i])) ++i;
-    if (i >= line.size()) break;
-    size_t j = i;
-    while (j < line.size() && !separator(line[j])) ++j;
-    tokens.push_back({i, j - i});
-    i = j;
-  }
-  return tokens;
-}
-
-// The whole (decompressed) file; zlib reads plain files as they are.
-absl::StatusOr<std::string> ReadWholeFile(const std::string& path) {
-  gzFile gz = gzopen(path.c_str(), "rb");
-  if (gz == nullptr) {
-    return absl::NotFoundError(absl::StrCat(path, ": cannot open: ", std::strerror(errno)));
-  }
-  gzbuffer(gz, 1 << 17);
-  std::string text;
-  char chunk[1 << 16];
-  while (true) {
-    const int n = gzread(gz, chunk, sizeof(chunk));
-    if (n < 0) {
-      int err = 0;
-      const std::string message = gzerror(gz, &err);
-      gzclose(gz);
-      return absl::DataLossError(absl::StrCat(path, ": read error: ", message));
-    }
-    if (n == 0) break;
-    text.append(chunk, size_t(n));
-  }
-  gzclose(gz);
-  return text;
-}
-
-// Calls fn(line_number, line, has_newline) for every line, numbered as LineReader does.
-template <typename Fn>
-absl::Status ForEachLine(std::string_view text, Fn fn) {
-  size_t pos = 0;
-  int64_t number = 0;
-  while (pos < text.size()) {
-    const size_t nl = text.find('\n', pos);
-    const size_t end = nl == std::string_view::npos ? text.size() : nl;
-    if (absl::Status s = fn(++number, text.substr(pos, end - pos), nl != std::string_view::npos);
-        !s.ok()) {
-      return s;
-    }
-    pos = end + 1;
-  }
-  return absl::OkStatus();
-}
-
-absl::Status Changed(const std::string& path, int64_t line, std::string_view what) {
-  return absl::InternalError(absl::StrCat(path, ":", line, ": ", std::string(what),
-                                          " (the log changed since it was read?)"));
-}
-
-bool ParseDouble(std::string_view s, double* out) {
-  if (!s.empty() && s.front() == '+') s.remove_prefix(1);
-  const char* end = s.data() + s.size();
-  auto [ptr, ec] = std::from_chars(s.data(), end, *out);
-  return ec == std::errc() && ptr == end && std::isfinite(*out);
-}
-
-bool ParseIndex(std::string_view s, size_t* out) {
-  int64_t v = 0;
-  const char* end = s.data() + s.size();
-  auto [ptr, ec] = std::from_chars(s.data(), end, v);
-  if (ec != std::errc() || ptr != end || v < 0) return false;
-  *out = size_t(v);
-  return true;
-}
-
-bool SamePose(const Pose2& a, const Pose2& b) {
-  return std::abs(a.x() - b.x()) < 1e-9 && std::abs(a.y() - b.y()) < 1e-9 &&
-         std::abs(NormalizeAngle(a.theta() - b.theta())) < 1e-9;
-}
-
-// 6 decimals, the CARMEN convention; never "-0.000000".
-std::string FormatNumber(double v) {
-  char buffer[64];
-  std::snprintf(buffer, sizeof(buffer), "%.6f", v);
-  std::string s(buffer);
-  if (s == "-0.000000") s = "0.000000";
-  return s;
-}
 
 // One standard normal from the engine: Box–Muller on two 53-bit uniforms, u1 in (0, 1].
 double StandardNormal(std::mt19937_64& engine) {
@@ -166,26 +55,15 @@ absl::StatusOr<PerturbedCarmenLog> PerturbCarmenLog(const std::string& path,
         absl::StrCat(path, ": no front-laser scans (FLASER/ROBOTLASER1) to perturb"));
   }
 
-  // File order of the pose-carrying records. The log was read strictly, so every line whose
-  // message is one of them became a record of its stream, in order.
-  absl::StatusOr<std::string> text = ReadWholeFile(path);
-  if (!text.ok()) return text.status();
-  std::vector<Stream> order;
-  order.reserve(in.scans.size() + in.rear_scans.size() + in.odometry.size());
-  absl::Status scanned = ForEachLine(*text, [&](int64_t, std::string_view line, bool) {
-    const std::vector<Token> tok = Tokenize(line);
-    if (!tok.empty()) {
-      const Stream stream = StreamOf(line.substr(tok[0].begin, tok[0].size));
-      if (stream != Stream::kNone) order.push_back(stream);
-    }
-    return absl::OkStatus();
-  });
-  if (!scanned.ok()) return scanned;
-  const auto count = [&](Stream s) { return size_t(std::count(order.begin(), order.end(), s)); };
-  if (count(Stream::kFront) != in.scans.size() || count(Stream::kRear) != in.rear_scans.size() ||
-      count(Stream::kOdometry) != in.odometry.size()) {
-    return absl::InternalError(absl::StrCat(path, ": record counts differ between two reads"));
+  // File order: a record other than a front scan is anchored to the front scans before it.
+  if (in.scan_lines.size() != in.scans.size() || in.rear_scan_lines.size() != in.rear_scans.size() ||
+      in.odometry_lines.size() != in.odometry.size()) {
+    return absl::InternalError(absl::StrCat(path, ": the reader gave no line numbers"));
   }
+  const auto front_before = [&](int64_t line) {
+    return size_t(std::upper_bound(in.scan_lines.begin(), in.scan_lines.end(), line) -
+                  in.scan_lines.begin());
+  };
 
   const double k = perturbation.trans_scale;
   const double bias = perturbation.rot_bias_deg_per_m * kDegToRad;
@@ -222,142 +100,53 @@ absl::StatusOr<PerturbedCarmenLog> PerturbCarmenLog(const std::string& path,
 
   CarmenLog& out = result.perturbed;
   out = in;
-  size_t front = 0, rear = 0, odom = 0;
-  for (Stream stream : order) {
-    switch (stream) {
-      case Stream::kFront: {
-        LaserScan& s = out.scans[front];
-        s.odom_pose = chain[front];
-        s.laser_pose = s.odom_pose * s.base_from_laser;
-        ++front;
-        break;
-      }
-      case Stream::kRear: {
-        LaserScan& s = out.rear_scans[rear++];
-        s.odom_pose = anchored(s.odom_pose, front);
-        s.laser_pose = s.odom_pose * s.base_from_laser;
-        break;
-      }
-      case Stream::kOdometry: {
-        OdometryReading& o = out.odometry[odom++];
-        o.pose = anchored(o.pose, front);
-        break;
-      }
-      case Stream::kNone:
-        break;
-    }
+  for (size_t i = 0; i < n; ++i) {
+    LaserScan& s = out.scans[i];
+    s.odom_pose = chain[i];
+    s.laser_pose = s.odom_pose * s.base_from_laser;
+  }
+  for (size_t i = 0; i < out.rear_scans.size(); ++i) {
+    LaserScan& s = out.rear_scans[i];
+    s.odom_pose = anchored(s.odom_pose, front_before(in.rear_scan_lines[i]));
+    s.laser_pose = s.odom_pose * s.base_from_laser;
+  }
+  for (size_t i = 0; i < out.odometry.size(); ++i) {
+    OdometryReading& o = out.odometry[i];
+    o.pose = anchored(o.pose, front_before(in.odometry_lines[i]));
   }
   return result;
 }
 
 absl::Status WritePerturbedCarmenLog(const PerturbedCarmenLog& log, const std::string& out_path) {
-  const std::string& path = log.path;
-  absl::StatusOr<std::string> text = ReadWholeFile(path);
-  if (!text.ok()) return text.status();
   std::string output;
-  output.reserve(text->size() + text->size() / 8);
   size_t front = 0, rear = 0, odom = 0;
-  absl::Status rewritten = ForEachLine(*text, [&](int64_t number, std::string_view line,
-                                                  bool newline) -> absl::Status {
-    const std::vector<Token> tok = Tokenize(line);
-    const auto field = [&](size_t i) { return line.substr(tok[i].begin, tok[i].size); };
-    const Stream stream = tok.empty() ? Stream::kNone : StreamOf(field(0));
-    if (stream == Stream::kNone) {
-      output.append(line);
-      if (newline) output.push_back('\n');
-      return absl::OkStatus();
+  absl::Status rewritten = ForEachCarmenLine(log.path, [&](const CarmenLine& line) -> absl::Status {
+    const CarmenLog& out = log.perturbed;
+    switch (line.stream()) {
+      case CarmenStream::kNone:
+        line.AppendTo(&output);
+        return absl::OkStatus();
+      case CarmenStream::kFront:
+      case CarmenStream::kRear: {
+        const bool is_front = line.stream() == CarmenStream::kFront;
+        const std::vector<LaserScan>& scans = is_front ? out.scans : out.rear_scans;
+        size_t& index = is_front ? front : rear;
+        if (index >= scans.size()) return line.Changed("more scans than were read");
+        line.AppendWithPose(scans[index++].odom_pose, &output);
+        return absl::OkStatus();
+      }
+      case CarmenStream::kOdometry:
+        if (odom >= out.odometry.size()) return line.Changed("more ODOM messages than were read");
+        line.AppendWithPose(out.odometry[odom++].pose, &output);
+        return absl::OkStatus();
     }
-    const std::string_view message = field(0);
-    // Token indices of the laser pose (or none) and the odometry / robot pose.
-    size_t laser_at = 0, odom_at = 0;
-    bool has_laser = true;
-    if (message == "ODOM") {
-      if (tok.size() != 10) return Changed(path, number, "ODOM: unexpected field count");
-      has_laser = false;
-      odom_at = 1;
-    } else if (message == "FLASER" || message == "RLASER") {
-      size_t readings = 0;
-      if (tok.size() < 2 || !ParseIndex(field(1), &readings) || tok.size() != readings + 11) {
-        return Changed(path, number, absl::StrCat(std::string(message), ": unexpected field count"));
-      }
-      laser_at = 2 + readings;
-      odom_at = laser_at + 3;
-    } else {  // ROBOTLASER1/2
-      size_t readings = 0, remissions = 0;
-      if (tok.size() < 10 || !ParseIndex(field(8), &readings) || tok.size() <= 9 + readings ||
-          !ParseIndex(field(9 + readings), &remissions) ||
-          tok.size() != 9 + readings + 1 + remissions + 14) {
-        return Changed(path, number, absl::StrCat(std::string(message), ": unexpected field count"));
-      }
-      laser_at = 9 + readings + 1 + remissions;
-      odom_at = laser_at + 3;
-    }
-    auto logged_pose = [&](size_t at, Pose2* pose) {
-      double v[3];
-      for (int i = 0; i < 3; ++i) {
-        if (!ParseDouble(field(at + size_t(i)), &v[i])) return false;
-      }
-      *pose = Pose2(v[0], v[1], v[2]);
-      return true;
-    };
-    Pose2 new_odom, new_laser;
-    switch (stream) {
-      case Stream::kFront:
-      case Stream::kRear: {
-        const std::vector<LaserScan>& scans =
-            stream == Stream::kFront ? log.perturbed.scans : log.perturbed.rear_scans;
-        size_t& index = stream == Stream::kFront ? front : rear;
-        if (index >= scans.size()) return Changed(path, number, "more scans than were read");
-        new_odom = scans[index++].odom_pose;
-        break;
-      }
-      case Stream::kOdometry:
-        if (odom >= log.perturbed.odometry.size()) {
-          return Changed(path, number, "more ODOM messages than were read");
-        }
-        new_odom = log.perturbed.odometry[odom++].pose;
-        break;
-      case Stream::kNone:
-        break;
-    }
-    std::string replacement[6];  // laser x y theta, odometry x y theta
-    const std::string odom_fields[3] = {FormatNumber(new_odom.x()), FormatNumber(new_odom.y()),
-                                        FormatNumber(new_odom.theta())};
-    if (has_laser) {
-      Pose2 logged_laser, logged_odom;
-      if (!logged_pose(laser_at, &logged_laser) || !logged_pose(odom_at, &logged_odom)) {
-        return Changed(path, number, absl::StrCat(std::string(message), ": pose is not a number"));
-      }
-      if (SamePose(logged_laser, logged_odom)) {
-        for (int i = 0; i < 3; ++i) replacement[i] = odom_fields[i];
-      } else {
-        new_laser = new_odom * logged_odom.between(logged_laser);
-        replacement[0] = FormatNumber(new_laser.x());
-        replacement[1] = FormatNumber(new_laser.y());
-        replacement[2] = FormatNumber(new_laser.theta());
-      }
-    }
-    for (int i = 0; i < 3; ++i) replacement[3 + i] = odom_fields[i];
-
-    size_t copied = 0;  // bytes of `line` already in the output
-    for (size_t i = 0; i < tok.size(); ++i) {
-      const std::string* value = nullptr;
-      if (has_laser && i >= laser_at && i < laser_at + 3) value = &replacement[i - laser_at];
-      if (i >= odom_at && i < odom_at + 3) value = &replacement[3 + i - odom_at];
-      if (value == nullptr) continue;
-      output.append(line.substr(copied, tok[i].begin - copied));
-      output.append(*value);
-      copied = tok[i].begin + tok[i].size;
-    }
-    output.append(line.substr(copied));
-    if (newline) output.push_back('\n');
     return absl::OkStatus();
   });
   if (!rewritten.ok()) return rewritten;
   if (front != log.perturbed.scans.size() || rear != log.perturbed.rear_scans.size() ||
       odom != log.perturbed.odometry.size()) {
     return absl::InternalError(
-        absl::StrCat(path, ": fewer records than were read (the log changed since it was read?)"));
+        absl::StrCat(log.path, ": fewer records than were read (the log changed since it was read?)"));
   }
   return WriteFileAtomically(out_path, output);
 }

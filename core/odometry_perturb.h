@@ -28,12 +28,13 @@
 // e = P⁻¹ · F_0, P' = F_0 · (k·e.x, k·e.y, e.θ + b·‖e.xy‖)⁻¹ (no noise). Rear scans' laser poses
 // become P' · base_from_laser. ODOM velocities (tv, rv, accel) are not changed.
 //
-// Writing rewrites the ORIGINAL lines of the input, replacing only the pose fields (FLASER/RLASER
-// laser and odometry pose, ROBOTLASER1/2 laser and robot pose, ODOM x y theta) with 6-decimal
-// numbers (the CARMEN convention; 1 µm, 1 µrad); every other byte, including comments, PARAM
-// lines, unknown messages, range strings and line endings, is copied. The laser pose written is
-// P' · (logged odom⁻¹ · logged laser), and exactly the odometry pose when the two were logged
-// equal (so the reader applies PARAM robot_*laser_offset again). Gzip when the path ends in .gz.
+// Writing rewrites the ORIGINAL lines of the input (core/carmen_line.h), replacing only the pose
+// fields (FLASER/RLASER laser and odometry pose, ROBOTLASER1/2 laser and robot pose, ODOM x y
+// theta) with 6-decimal numbers (the CARMEN convention; 1 µm, 1 µrad); every other byte,
+// including comments, PARAM lines, unknown messages, range strings and line endings, is copied.
+// The laser pose written is P' · (logged odom⁻¹ · logged laser), and exactly the odometry pose
+// when the two were logged equal (so the reader applies PARAM robot_*laser_offset again). Gzip
+// when the path ends in .gz.
 //
 // Errors: the log is read strictly (a malformed line would not be rewritten): the first one is
 // InvalidArgument "PATH:LINE: reason" (core/carmen_reader.h); a log without front-laser scans and

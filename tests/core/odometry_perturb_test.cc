@@ -9,9 +9,9 @@
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
-#include <zlib.h>
 
 #include "core/carmen_reader.h"
+#include "tests/core/temp_files.h"
 
 namespace adit::core {
 namespace {
@@ -21,28 +21,13 @@ constexpr double kDeg = std::numbers::pi / 180.0;
 
 std::string Intel1000() { return std::string(ADIT_SOURCE_DIR) + "/data/test/intel_1000.clf.gz"; }
 
-std::string TempPath(const std::string& name) {
-  return ::testing::TempDir() + "/adit_perturb_" + name;
-}
+std::string TempPath(const std::string& name) { return testfiles::TempPath("perturb_" + name); }
 
 std::string WriteTemp(const std::string& name, const std::string& contents) {
-  const std::string path = TempPath(name);
-  std::ofstream out(path, std::ios::binary | std::ios::trunc);
-  out << contents;
-  return path;
+  return testfiles::WriteTemp("perturb_" + name, contents);
 }
 
-// Decompressed (or plain) file contents.
-std::string ReadText(const std::string& path) {
-  gzFile gz = gzopen(path.c_str(), "rb");
-  std::string text;
-  if (gz == nullptr) return text;
-  char chunk[1 << 15];
-  int n;
-  while ((n = gzread(gz, chunk, sizeof(chunk))) > 0) text.append(chunk, size_t(n));
-  gzclose(gz);
-  return text;
-}
+using testfiles::ReadText;
 
 std::vector<std::string> Lines(const std::string& text) {
   std::vector<std::string> lines;
