@@ -4,6 +4,7 @@ add_library(adit_core
   covariance.cc
   g2o_io.cc
   line_reader.cc
+  log_split.cc
   laser_scan.cc
   map_io.cc
   occupancy_grid.cc
