@@ -5,6 +5,11 @@
 // `adit log perturb LOG --out OUT`: the same log with its odometry re-integrated with a heading
 // bias, a translation scale and heading noise (core/odometry_perturb.h for the exact model);
 // prints one JSON object with the parameters and the last scan's pose change.
+// `adit log split LOG --parts N --out PREFIX [--overlap-scans K]`: the log cut into N consecutive
+// parts, each re-based to start its own odometry at (0, 0, 0) (core/log_split.h), written as
+// PREFIX0.clf.gz, PREFIX1.clf.gz, ...; prints one JSON object with each part's file, scans, first
+// and last scan timestamps and the re-basing transform.
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <iostream>
@@ -15,6 +20,7 @@
 #include "absl/strings/str_cat.h"
 #include "client/cli/cli.h"
 #include "core/carmen_reader.h"
+#include "core/log_split.h"
 #include "core/odometry_perturb.h"
 #include "core/trajectory_io.h"
 
@@ -120,6 +126,47 @@ absl::Status RunLogPerturb(const LogPerturbFlags& flags) {
   return absl::OkStatus();
 }
 
+struct LogSplitFlags {
+  std::string log;
+  std::string out;
+  core::LogSplitOptions options;
+};
+
+// [x, y, theta]; + 0.0 prints -0 as 0.
+nlohmann::json PoseJson(const core::Pose2& pose) {
+  return {pose.x() + 0.0, pose.y() + 0.0, pose.theta() + 0.0};
+}
+
+absl::Status RunLogSplit(const LogSplitFlags& flags) {
+  absl::StatusOr<std::vector<core::SplitLogFile>> files =
+      core::WriteSplitCarmenLog(flags.log, flags.options, flags.out);
+  if (!files.ok()) return files.status();
+  nlohmann::json parts = nlohmann::json::array();
+  int64_t scans = 0;
+  for (const core::SplitLogFile& f : *files) {
+    nlohmann::json part;
+    part["file"] = f.path;
+    part["first_scan"] = f.range.first_scan;
+    part["scans"] = f.range.scans;
+    part["rear_scans"] = f.rear_scans;
+    part["odometry"] = f.odometry;
+    part["first_time_s"] = f.first_time_s;
+    part["last_time_s"] = f.last_time_s;
+    part["odom_from_part"] = PoseJson(f.odom_from_part);
+    part["part_from_odom"] = PoseJson(f.odom_from_part.inverse());
+    parts.push_back(std::move(part));
+    scans = std::max(scans, f.range.first_scan + f.range.scans);
+  }
+  nlohmann::json out;
+  out["log"] = flags.log;
+  out["out"] = flags.out;
+  out["scans"] = scans;
+  out["overlap_scans"] = flags.options.overlap_scans;
+  out["parts"] = std::move(parts);
+  PrintJsonResult(out);
+  return absl::OkStatus();
+}
+
 ADIT_CLI_COMMAND([](CLI::App& root) {
   CLI::App* log = Subcommand(root, "log", "Inspect and convert robot logs");
   CLI::App* cmd = log->add_subcommand(
@@ -159,6 +206,31 @@ ADIT_CLI_COMMAND([](CLI::App& root) {
   cmd->add_option("--seed", flags->perturbation.seed, "seed of the noise (std::mt19937_64)")
       ->default_val(0);
   SetRunner(cmd, [flags]() { return RunLogPerturb(*flags); });
+});
+
+ADIT_CLI_COMMAND([](CLI::App& root) {
+  CLI::App* log = Subcommand(root, "log", "Inspect and convert robot logs");
+  CLI::App* cmd = log->add_subcommand(
+      "split",
+      "Cut a CARMEN log into N consecutive parts of near-equal front-scan count, each re-based so "
+      "its own odometry starts at (0, 0, 0) (robots with unknown relative starts); only pose "
+      "fields change, timestamps are kept. Prints each part's file, scans, first/last scan time "
+      "and odom_from_part (its first odometry pose in the log's frame; poses P became "
+      "part_from_odom * P)");
+  auto flags = std::make_shared<LogSplitFlags>();
+  cmd->add_option("log", flags->log, "CARMEN log (.clf/.log, plain or .gz; read strictly)")->required();
+  cmd->add_option("--parts", flags->options.parts, "number of parts (1 .. number of front scans)")
+      ->required();
+  cmd->add_option("--out", flags->out,
+                  "prefix of the part files: part i is PREFIX<i> plus PREFIX's extension (.clf, "
+                  ".log, .clf.gz, .log.gz, .gz), or plus .clf.gz when it has none; gzip when the "
+                  "name ends in .gz (out/robot -> out/robot0.clf.gz, out/robot1.clf.gz, ...)")
+      ->required();
+  cmd->add_option("--overlap-scans", flags->options.overlap_scans,
+                  "scans shared at each boundary: every part but the last also takes the next "
+                  "part's first K scans (0 <= K < the shortest part)")
+      ->default_val(0);
+  SetRunner(cmd, [flags]() { return RunLogSplit(*flags); });
 });
 
 }  // namespace

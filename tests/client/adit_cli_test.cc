@@ -1,9 +1,12 @@
 // The `adit` command-line contract end to end: `adit run` on a slice of the real Intel log
 // through an embedded server, its outputs read back with the core readers, `eval relations` on
 // the result, and one-line errors with non-zero exit codes for bad input.
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -312,9 +315,36 @@ TEST(AditLogPerturbTest, BadInputFailsWithOneLineError) {
   std::filesystem::remove_all(out);
 }
 
+const std::string kIntel1000 = std::string(ADIT_SOURCE_DIR) + "/data/test/intel_1000.clf.gz";
+
+TEST(AditLogSplitTest, BadInputFailsWithOneLineErrorNamingTheOptionOrLine) {
+  const auto out = TempDir("split-bad");
+  const std::string prefix = (out / "p").string();
+  for (const auto& [args, names] : std::vector<std::pair<std::string, std::string>>{
+           {" --parts 0", "parts must be >= 1"},
+           {" --parts 2000", "parts (2000)"},
+           {" --parts 2 --overlap-scans -1", "overlap_scans must be >= 0"}}) {
+    const auto r = RunAdit("log split " + kIntel1000 + " --out " + prefix + args);
+    EXPECT_EQ(r.exit_code, 1) << args;
+    EXPECT_NE(r.err.find(names), std::string::npos) << r.err;
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+  }
+  std::ofstream(out / "bad.clf") << "# header\nFLASER 3 1 2 3 0 0 0 0 0 0 1.0 nohost 1\n"
+                                    "FLASER 3 1 2 0 0 0 0 0 0 2.0 nohost 2\n";
+  const std::string bad = (out / "bad.clf").string();
+  const auto malformed = RunAdit("log split " + bad + " --parts 1 --out " + prefix);
+  EXPECT_EQ(malformed.exit_code, 1);
+  EXPECT_NE(malformed.err.find(bad + ":3:"), std::string::npos) << malformed.err;
+  EXPECT_FALSE(std::filesystem::exists(prefix + "0.clf.gz"));
+  EXPECT_NE(RunAdit("log split " + kIntel1000 + " --parts 2").exit_code, 0);  // --out is required
+  EXPECT_NE(RunAdit("log split " + kIntel1000 + " --out " + prefix).exit_code, 0);  // and --parts
+  std::filesystem::remove_all(out);
+}
+
 TEST(AditCliTest, EveryCommandHasHelp) {
   for (const char* command : {"", "demo", "run", "eval relations", "graph optimize", "graph get",
-                              "map get", "log odometry", "log perturb", "robots list"}) {
+                              "map get", "log odometry", "log perturb", "log split",
+                              "robots list"}) {
     const auto result = RunAdit(std::string(command) + " --help");
     EXPECT_EQ(result.exit_code, 0) << command;
     EXPECT_NE(result.out.find("Usage"), std::string::npos) << command;
