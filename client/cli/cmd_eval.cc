@@ -4,9 +4,17 @@
 // `--baseline` (e.g. the raw odometry of `adit log odometry`) that trajectory is evaluated the
 // same way (`baseline`) and `worse_than_baseline_bins` lists the gap bins where the trajectory's
 // mean translational or rotational error exceeds the baseline's. Prints one JSON object.
+// `--trajectory` given more than once (several robots, each trajectory in the map frame of one
+// merged map, e.g. the parts of `adit log split`): the trajectories are merged by timestamp into
+// one before scoring, so relations between the poses of different robots count too; a timestamp
+// already in an earlier-listed trajectory is dropped from later ones (`duplicate_times`), and
+// `trajectory` is then the array of paths, with `poses_per_trajectory`.
+#include <algorithm>
 #include <string>
+#include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
 #include "client/cli/cli.h"
 #include "core/relations.h"
 #include "core/relations_json.h"
@@ -16,7 +24,7 @@ namespace adit::cli {
 namespace {
 
 struct EvalRelationsFlags {
-  std::string trajectory;
+  std::vector<std::string> trajectories;
   std::string relations;
   std::string baseline;
   double tolerance_s = 1e-3;
@@ -27,26 +35,74 @@ struct Evaluated {
   nlohmann::json json;
 };
 
-// Reads and evaluates one trajectory; the JSON holds every metric key of the output.
-absl::StatusOr<Evaluated> EvaluateTrajectoryFile(const std::string& path,
-                                                 const std::string& relations_path,
-                                                 const std::vector<core::Relation>& relations,
-                                                 double tolerance_s) {
-  absl::StatusOr<std::vector<core::TimedPose2>> trajectory = core::ReadTrajectory(path);
+// One trajectory file, or several merged by timestamp.
+struct LoadedTrajectory {
+  std::vector<core::TimedPose2> poses;
+  std::vector<size_t> poses_per_file;
+  int64_t duplicate_times = 0;  // poses dropped: their timestamp is in an earlier-listed file
+};
+
+absl::StatusOr<LoadedTrajectory> LoadTrajectories(const std::vector<std::string>& paths) {
+  LoadedTrajectory loaded;
+  std::vector<double> earlier_times;  // sorted: the timestamps of the files read so far
+  for (const std::string& path : paths) {
+    absl::StatusOr<std::vector<core::TimedPose2>> trajectory = core::ReadTrajectory(path);
+    if (!trajectory.ok()) return trajectory.status();
+    if (trajectory->empty()) return absl::InvalidArgumentError(absl::StrCat(path, ": no poses"));
+    loaded.poses_per_file.push_back(trajectory->size());
+    const size_t kept_before = loaded.poses.size();
+    for (const core::TimedPose2& p : *trajectory) {
+      if (std::binary_search(earlier_times.begin(), earlier_times.end(), p.time_s)) {
+        ++loaded.duplicate_times;
+        continue;
+      }
+      loaded.poses.push_back(p);
+    }
+    for (size_t i = kept_before; i < loaded.poses.size(); ++i) {
+      earlier_times.push_back(loaded.poses[i].time_s);
+    }
+    std::sort(earlier_times.begin(), earlier_times.end());
+  }
+  // Merged by timestamp (stable: equal times within one file keep their order). One file is
+  // left as it is (EvaluateRelations sorts its own index the same way).
+  if (paths.size() > 1) {
+    std::stable_sort(loaded.poses.begin(), loaded.poses.end(),
+                     [](const core::TimedPose2& a, const core::TimedPose2& b) {
+                       return a.time_s < b.time_s;
+                     });
+  }
+  return loaded;
+}
+
+// Reads and evaluates one trajectory (several files: merged); the JSON holds every metric key of
+// the output.
+absl::StatusOr<Evaluated> EvaluateTrajectoryFiles(const std::vector<std::string>& paths,
+                                                  const std::string& relations_path,
+                                                  const std::vector<core::Relation>& relations,
+                                                  double tolerance_s) {
+  absl::StatusOr<LoadedTrajectory> trajectory = LoadTrajectories(paths);
   if (!trajectory.ok()) return trajectory.status();
-  if (trajectory->empty()) return absl::InvalidArgumentError(absl::StrCat(path, ": no poses"));
   Evaluated e;
-  e.result = core::EvaluateRelations(*trajectory, relations, {.time_tolerance_s = tolerance_s});
+  e.result = core::EvaluateRelations(trajectory->poses, relations, {.time_tolerance_s = tolerance_s});
   const core::RelationsResult& r = e.result;
   if (r.pairs == 0) {
     return absl::FailedPreconditionError(absl::StrCat(
-        path, ": no relation matched the trajectory (", r.missing, " relations, ",
-        trajectory->size(), " poses): are the timestamps the log's ipc_timestamps?"));
+        absl::StrJoin(paths, ", "), ": no relation matched the trajectory (", r.missing,
+        " relations, ", trajectory->poses.size(),
+        " poses): are the timestamps the log's ipc_timestamps?"));
   }
   nlohmann::json& out = e.json;
-  out["trajectory"] = path;
+  if (paths.size() == 1) {
+    out["trajectory"] = paths.front();
+  } else {
+    out["trajectory"] = paths;
+  }
   out["relations"] = relations_path;
-  out["poses"] = trajectory->size();
+  out["poses"] = trajectory->poses.size();
+  if (paths.size() > 1) {
+    out["poses_per_trajectory"] = trajectory->poses_per_file;
+    out["duplicate_times"] = trajectory->duplicate_times;
+  }
   out.update(core::RelationsResultToJson(r));
   return e;
 }
@@ -56,12 +112,12 @@ absl::Status RunEvalRelations(const EvalRelationsFlags& flags) {
   absl::StatusOr<std::vector<core::Relation>> relations = core::ReadRelations(flags.relations);
   if (!relations.ok()) return relations.status();
   absl::StatusOr<Evaluated> main =
-      EvaluateTrajectoryFile(flags.trajectory, flags.relations, *relations, flags.tolerance_s);
+      EvaluateTrajectoryFiles(flags.trajectories, flags.relations, *relations, flags.tolerance_s);
   if (!main.ok()) return main.status();
   nlohmann::json out = std::move(main->json);
   if (!flags.baseline.empty()) {
     absl::StatusOr<Evaluated> baseline =
-        EvaluateTrajectoryFile(flags.baseline, flags.relations, *relations, flags.tolerance_s);
+        EvaluateTrajectoryFiles({flags.baseline}, flags.relations, *relations, flags.tolerance_s);
     if (!baseline.ok()) return baseline.status();
     // "No worse than the baseline in any time-gap bin".
     const std::vector<std::string> worse =
@@ -81,8 +137,13 @@ ADIT_CLI_COMMAND([](CLI::App& root) {
       "errors of relative poses between scan timestamps, overall and per time gap (by_gap: "
       "lt_2s, lt_10s, lt_60s, ge_60s)");
   auto flags = std::make_shared<EvalRelationsFlags>();
-  cmd->add_option("--trajectory", flags->trajectory,
-                  "per-scan trajectory: 'timestamp x y theta' lines (or TUM, 8 columns)")
+  cmd->add_option("--trajectory", flags->trajectories,
+                  "per-scan trajectory: 'timestamp x y theta' lines (or TUM, 8 columns). Give it "
+                  "more than once for several robots whose trajectories are in one map frame "
+                  "(e.g. the parts of 'adit log split' in one merged map): they are merged by "
+                  "timestamp and scored as one, pairs across robots included; a timestamp already "
+                  "in an earlier-listed trajectory is dropped ('duplicate_times'), and the output's "
+                  "'trajectory' is then the list of paths, with 'poses_per_trajectory'")
       ->required();
   cmd->add_option("--relations", flags->relations, "benchmark .relations file (t1 t2 x y z roll pitch yaw)")
       ->required();

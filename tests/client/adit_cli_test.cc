@@ -2,6 +2,7 @@
 // through an embedded server, its outputs read back with the core readers, `eval relations` on
 // the result, and one-line errors with non-zero exit codes for bad input.
 #include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <string>
@@ -316,6 +317,149 @@ TEST(AditLogPerturbTest, BadInputFailsWithOneLineError) {
 }
 
 const std::string kIntel1000 = std::string(ADIT_SOURCE_DIR) + "/data/test/intel_1000.clf.gz";
+
+// Reads a trajectory file, maps every pose by `frame_from_file` and writes it to `out`.
+void WriteMovedTrajectory(const std::string& in, const core::Pose2& frame_from_file,
+                          const std::string& out) {
+  auto trajectory = core::ReadTrajectory(in);
+  ASSERT_TRUE(trajectory.ok()) << trajectory.status();
+  for (core::TimedPose2& p : *trajectory) p.pose = frame_from_file * p.pose;
+  ASSERT_TRUE(core::WriteTrajectoryText(out, *trajectory).ok());
+}
+
+// DIR/STEM<part>EXT.
+std::string PartFile(const std::filesystem::path& dir, const std::string& stem, int part,
+                     const std::string& ext) {
+  std::string name = stem;
+  name += std::to_string(part);
+  name += ext;
+  return (dir / name).string();
+}
+
+core::Pose2 PoseFromJson(const nlohmann::json& j) {
+  return core::Pose2(j[0].get<double>(), j[1].get<double>(), j[2].get<double>());
+}
+
+TEST(AditLogSplitTest, PartsAreRebasedLogsAndTheirAlignedOdometryScoresAsTheWholeLog) {
+  const auto out = TempDir("split");
+  const auto result = RunAdit("log split " + kIntel1000 + " --parts 2 --out " + (out / "robot").string());
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  const auto j = LastJsonLine(result.out);
+  ASSERT_TRUE(j.is_object()) << result.out;
+  EXPECT_EQ(j["log"].get<std::string>(), kIntel1000);
+  EXPECT_EQ(j["scans"].get<int>(), 1000);
+  EXPECT_EQ(j["overlap_scans"].get<int>(), 0);
+  ASSERT_EQ(j["parts"].size(), 2u);
+  auto whole = core::ReadCarmenLog(kIntel1000, {.strict = true});
+  ASSERT_TRUE(whole.ok()) << whole.status();
+  std::vector<core::Pose2> odom_from_part;
+  for (int p = 0; p < 2; ++p) {
+    const auto& part = j["parts"][p];
+    for (const char* key : {"file", "first_scan", "scans", "rear_scans", "odometry", "first_time_s",
+                            "last_time_s", "odom_from_part", "part_from_odom"}) {
+      EXPECT_TRUE(part.contains(key)) << key;
+    }
+    const std::string file = part["file"].get<std::string>();
+    EXPECT_EQ(file, PartFile(out, "robot", p, ".clf.gz"));
+    EXPECT_EQ(part["first_scan"].get<int>(), 500 * p);
+    EXPECT_EQ(part["scans"].get<int>(), 500);
+    EXPECT_EQ(part["first_time_s"].get<double>(), whole->scans[size_t(500 * p)].time_s);
+    EXPECT_EQ(part["last_time_s"].get<double>(), whole->scans[size_t(500 * p + 499)].time_s);
+    odom_from_part.push_back(PoseFromJson(part["odom_from_part"]));
+    const core::Pose2 back = odom_from_part.back() * PoseFromJson(part["part_from_odom"]);
+    EXPECT_NEAR(back.translation().norm() + std::abs(back.theta()), 0.0, 1e-9);
+    auto read = core::ReadCarmenLog(file, {.strict = true});
+    ASSERT_TRUE(read.ok()) << read.status();
+    ASSERT_EQ(read->scans.size(), 500u);
+    EXPECT_EQ(int(read->odometry.size()), part["odometry"].get<int>());
+    EXPECT_NEAR(read->scans[0].odom_pose.translation().norm(), 0.0, 1e-6);
+    EXPECT_NEAR(read->scans[0].odom_pose.theta(), 0.0, 1e-6);
+  }
+
+  // Each part's raw odometry, moved into one frame (part 0's) with the printed transforms, is
+  // the whole log's odometry: merged, it scores like it, pairs across the two parts included.
+  const std::string whole_odometry = (out / "whole.txt").string();
+  ASSERT_EQ(RunAdit("log odometry " + kIntel1000 + " --out " + whole_odometry).exit_code, 0);
+  std::vector<std::string> own, aligned;
+  for (int p = 0; p < 2; ++p) {
+    own.push_back(PartFile(out, "own", p, ".txt"));
+    aligned.push_back(PartFile(out, "aligned", p, ".txt"));
+    const auto odometry = RunAdit("log odometry " + PartFile(out, "robot", p, ".clf.gz") +
+                                  " --out " + own.back());
+    ASSERT_EQ(odometry.exit_code, 0) << odometry.err;
+    WriteMovedTrajectory(own.back(), odom_from_part[0].inverse() * odom_from_part[size_t(p)],
+                         aligned.back());
+  }
+  const auto single = RunAdit("eval relations --trajectory " + whole_odometry + " --relations " + kRelations);
+  ASSERT_EQ(single.exit_code, 0) << single.err;
+  const auto s = LastJsonLine(single.out);
+  EXPECT_TRUE(s["trajectory"].is_string());
+  EXPECT_FALSE(s.contains("poses_per_trajectory"));
+  const auto merged = RunAdit("eval relations --trajectory " + aligned[0] + " --trajectory " +
+                              aligned[1] + " --relations " + kRelations);
+  ASSERT_EQ(merged.exit_code, 0) << merged.err;
+  const auto m = LastJsonLine(merged.out);
+  ASSERT_TRUE(m.is_object()) << merged.out;
+  EXPECT_EQ(m["trajectory"], nlohmann::json::array({aligned[0], aligned[1]}));
+  EXPECT_EQ(m["poses"].get<int>(), 1000);
+  EXPECT_EQ(m["poses_per_trajectory"], nlohmann::json::array({500, 500}));
+  EXPECT_EQ(m["duplicate_times"].get<int>(), 0);
+  EXPECT_EQ(m["pairs"], s["pairs"]);
+  EXPECT_EQ(m["missing"], s["missing"]);
+  EXPECT_NEAR(m["trans_mean_m"].get<double>(), s["trans_mean_m"].get<double>(), 1e-5);
+  EXPECT_NEAR(m["rot_mean_deg"].get<double>(), s["rot_mean_deg"].get<double>(), 1e-4);
+  EXPECT_NEAR(m["trans_max_m"].get<double>(), s["trans_max_m"].get<double>(), 1e-5);
+  for (const char* bin : kGapBins) EXPECT_EQ(m["by_gap"][bin]["pairs"], s["by_gap"][bin]["pairs"]) << bin;
+
+  // Some relations span the two parts: each part alone has fewer pairs than the merged two.
+  int pairs_within_parts = 0;
+  for (const std::string& t : aligned) {
+    const auto one = RunAdit("eval relations --trajectory " + t + " --relations " + kRelations);
+    ASSERT_EQ(one.exit_code, 0) << one.err;
+    pairs_within_parts += LastJsonLine(one.out)["pairs"].get<int>();
+  }
+  EXPECT_LT(pairs_within_parts, m["pairs"].get<int>());
+
+  // Left in their own frames, the pairs across the parts are wrong: the same pairs, worse errors.
+  const auto unaligned = RunAdit("eval relations --trajectory " + own[0] + " --trajectory " + own[1] +
+                                 " --relations " + kRelations);
+  ASSERT_EQ(unaligned.exit_code, 0) << unaligned.err;
+  const auto u = LastJsonLine(unaligned.out);
+  EXPECT_EQ(u["pairs"], s["pairs"]);
+  EXPECT_GT(u["trans_max_m"].get<double>(), s["trans_max_m"].get<double>() + 0.5);
+  std::filesystem::remove_all(out);
+}
+
+TEST(AditLogSplitTest, OverlapSharesScansAndMergingDropsTheRepeatedTimestamps) {
+  const auto out = TempDir("split-overlap");
+  const auto result = RunAdit("log split " + kIntel1000 + " --parts 3 --overlap-scans 4 --out " +
+                              (out / "r.clf").string());
+  ASSERT_EQ(result.exit_code, 0) << result.err;
+  const auto j = LastJsonLine(result.out);
+  ASSERT_EQ(j["parts"].size(), 3u);
+  EXPECT_EQ(j["overlap_scans"].get<int>(), 4);
+  EXPECT_EQ(j["parts"][0]["scans"].get<int>(), 338);
+  EXPECT_EQ(j["parts"][1]["first_scan"].get<int>(), 334);
+  EXPECT_EQ(j["parts"][2]["scans"].get<int>(), 333);
+  EXPECT_EQ(j["parts"][2]["file"].get<std::string>(), (out / "r2.clf").string());
+  std::vector<std::string> trajectories;
+  for (int p = 0; p < 3; ++p) {
+    trajectories.push_back(PartFile(out, "t", p, ".txt"));
+    ASSERT_EQ(RunAdit("log odometry " + PartFile(out, "r", p, ".clf") +
+                      " --out " + trajectories.back())
+                  .exit_code,
+              0);
+  }
+  const auto merged = RunAdit("eval relations --trajectory " + trajectories[0] + " --trajectory " +
+                              trajectories[1] + " --trajectory " + trajectories[2] +
+                              " --relations " + kRelations);
+  ASSERT_EQ(merged.exit_code, 0) << merged.err;
+  const auto m = LastJsonLine(merged.out);
+  EXPECT_EQ(m["poses_per_trajectory"], nlohmann::json::array({338, 337, 333}));
+  EXPECT_EQ(m["duplicate_times"].get<int>(), 8);
+  EXPECT_EQ(m["poses"].get<int>(), 1000);
+  std::filesystem::remove_all(out);
+}
 
 TEST(AditLogSplitTest, BadInputFailsWithOneLineErrorNamingTheOptionOrLine) {
   const auto out = TempDir("split-bad");
