@@ -1,8 +1,10 @@
 add_library(adit_core
+  carmen_line.cc
   carmen_reader.cc
   covariance.cc
   g2o_io.cc
   line_reader.cc
+  log_split.cc
   laser_scan.cc
   map_io.cc
   occupancy_grid.cc
