@@ -255,11 +255,16 @@ std::vector<ConstraintProposal> LoopClosureFinder::FindConstraints(const core::S
                                      options_.search_radius_base_m +
                                          options_.search_radius_per_m * path);
       if (distance <= radius) others.push_back({id, distance, path, false});
-    } else if (estimate.SameFrame(id.robot, new_id.robot) &&
-               distance <= options_.inter_robot_search_radius_m) {
-      // Another robot of the same component (one map frame); the others' poses are in unrelated
-      // frames, reachable by the global search only.
-      others.push_back({id, distance, 1e9, false});
+    } else if (estimate.SameFrame(id.robot, new_id.robot)) {
+      // Another robot of the same component (one map frame; the others' poses are in unrelated
+      // frames, reachable by the global search only): the drift between the two is bounded by
+      // the path over the graph (through the joins), as for an older submap of the same robot.
+      const auto g = graph_path.find(id);
+      const double path = g == graph_path.end() ? 1e9 : g->second;
+      const double radius = std::min(options_.inter_robot_search_radius_m,
+                                     options_.search_radius_base_m +
+                                         options_.search_radius_per_m * path);
+      if (distance <= radius) others.push_back({id, distance, path, false});
     }
   }
   std::sort(others.begin(), others.end(),
@@ -282,10 +287,7 @@ std::vector<ConstraintProposal> LoopClosureFinder::FindConstraints(const core::S
 
   // The search window around the estimate for an older submap (not a preceding one).
   const auto local_window = [&](const core::SubmapId& id) {
-    if (id.robot != new_id.robot) {
-      return std::pair{options_.max_linear_window_m, options_.max_angular_window_rad};
-    }
-    const auto p = path_to_new.find(id.index);
+    const auto p = id.robot == new_id.robot ? path_to_new.find(id.index) : path_to_new.end();
     const auto g = graph_path.find(id);
     const double path = std::min(
         {p == path_to_new.end() ? 1e9 : p->second, g == graph_path.end() ? 1e9 : g->second, 1e4});
