@@ -8,6 +8,7 @@ add_library(adit_backend
   graph_corrupt.cc
   graph_optimize.cc
   map_builder.cc
+  map_builder_sink.cc
   map_snapshot.cc
   pose_graph.cc
 )

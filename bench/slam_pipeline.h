@@ -1,7 +1,8 @@
 // The in-process SLAM pipeline used by slam_bench and the end-to-end test: scans through the
-// front-end (frontend::LocalSlam), each finished submap into a backend::MapBuilder (with the
-// loop-closure finder), a final optimisation, and the per-scan trajectory
-// (backend::ScanTrajectory). `adit run` wires the same pipeline through the gRPC server.
+// front-end (frontend::RunLocalSlam), each finished submap into a backend::MapBuilder (with the
+// loop-closure finder) through a backend::MapBuilderSink, a final optimisation, and the
+// per-scan trajectory (backend::ScanTrajectory). `adit run` runs the same scan loop into a
+// client::UploaderSink (the gRPC server).
 // Thread-safety: RunPipeline is reentrant.
 #pragma once
 
