@@ -13,14 +13,14 @@
 #include "backend/stats_json.h"
 #include "client/cli/cli.h"
 #include "client/map_client.h"
-#include "client/submap_uploader.h"
+#include "client/uploader_sink.h"
 #include "core/carmen_reader.h"
 #include "core/g2o_io.h"
 #include "core/line_reader.h"
 #include "core/map_io.h"
 #include "core/trajectory_io.h"
 #include "frontend/frontend_options.h"
-#include "frontend/local_slam.h"
+#include "frontend/local_slam_driver.h"
 #include "server/graph_worker.h"
 #include "server/map_server.h"
 
@@ -135,32 +135,17 @@ absl::StatusOr<nlohmann::json> RunLog(const RunOptions& options) {
   if (!client.ok()) return client.status();
   client::UploaderOptions uploader_options;
   uploader_options.patience_s = options.patience_s;
-  auto uploader = (*client)->OpenUploader(options.robot, uploader_options);
-  if (!uploader.ok()) return uploader.status();
+  auto sink = client::UploaderSink::Open(**client, options.robot, uploader_options,
+                                         /*flush_timeout_s=*/options.patience_s);
+  if (!sink.ok()) return sink.status();
 
-  // 3. Front-end: every finished submap is streamed at once.
-  absl::Status send_status;
-  int64_t submaps = 0;
-  auto on_submap = [&](std::shared_ptr<const core::Submap> submap) {
-    ++submaps;
-    if (send_status.ok()) send_status = (*uploader)->Send(*submap);
-  };
-  auto slam = frontend::LocalSlam::Create(frontend_options, /*robot=*/0, on_submap);
-  if (!slam.ok()) return slam.status();
+  // 3. Front-end: every finished submap is streamed at once; then every one is acknowledged.
   ProgressBar progress(options.progress && StderrIsTerminal(), int64_t(log->scans.size()), data_seconds);
-  int64_t rejected_scans = 0;
-  const auto t_frontend = Clock::now();
-  for (size_t i = 0; i < log->scans.size(); ++i) {
-    if (!(*slam)->AddScan(log->scans[i]).ok()) ++rejected_scans;
-    if (!send_status.ok()) return send_status;
-    progress.Update(int64_t(i + 1), submaps);
-  }
-  (*slam)->Finish();
-  if (!send_status.ok()) return send_status;
-  const double frontend_s = SecondsSince(t_frontend);
-  const frontend::LocalSlamStats frontend_stats = (*slam)->stats();
-  if (absl::Status s = (*uploader)->Flush(options.patience_s); !s.ok()) return s;
-  const client::UploaderStats upload_stats = (*uploader)->stats();
+  auto run = frontend::RunLocalSlam(
+      log->scans, frontend_options, /*robot=*/0, **sink,
+      [&progress](int64_t done, int64_t submaps) { progress.Update(done, submaps); });
+  if (!run.ok()) return run.status();
+  const client::UploaderStats upload_stats = (*sink)->uploader().stats();
 
   // 4. The server finishes the robot's trajectory: all its submaps processed, a final full
   //    optimisation, then the results are read back through the public API.
@@ -210,18 +195,18 @@ absl::StatusOr<nlohmann::json> RunLog(const RunOptions& options) {
   report["robot"] = options.robot;
   report["server"] = options.server.empty() ? "embedded" : options.server;
   report["scans"] = int64_t(log->scans.size());
-  report["scans_rejected"] = rejected_scans;
+  report["scans_rejected"] = run->scans_rejected;
   report["trajectory_poses"] = int64_t(trajectory.size());
-  report["submaps"] = submaps;
+  report["submaps"] = run->submaps;
   report["loop_closures"] = loop_closures;
   report["loop_closures_rejected"] = rejected;
   report["log_warnings"] = log->stats.malformed;
   report["max_range_m"] = log->scans.front().max_range_m;
   report["beams"] = int64_t(log->scans.front().ranges_m.size());
   report["data_seconds"] = data_seconds;
-  report["seconds_frontend"] = frontend_s;
+  report["seconds_frontend"] = run->seconds_scans;
   // How many matches were checked against the odometry and what became of them.
-  report["frontend"] = frontend::LocalSlamStatsToJson(frontend_stats);
+  report["frontend"] = frontend::LocalSlamStatsToJson(run->stats);
   report["seconds_total"] = seconds_total;
   report["realtime_factor"] = seconds_total > 0 ? data_seconds / seconds_total : 0;
   report["peak_rss_mb"] = PeakRssMb();

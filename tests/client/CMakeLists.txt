@@ -2,6 +2,9 @@
 # 127.0.0.1 port 0).
 adit_add_test(submap_uploader_test SOURCES submap_uploader_test.cc LIBS adit_client adit_proto)
 adit_add_test(map_client_test SOURCES map_client_test.cc LIBS adit_client adit_proto adit_core)
+# The gRPC SubmapSink against the real server, and two robots streaming into it at once.
+adit_add_test(uploader_sink_test SOURCES uploader_sink_test.cc
+  LIBS adit_client adit_server adit_frontend)
 
 # The CLI tests run the real `adit` binary.
 adit_add_test(client_cli_test SOURCES client_cli_test.cc
