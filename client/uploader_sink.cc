@@ -2,6 +2,9 @@
 
 #include <utility>
 
+#include "client/map_client.h"
+#include "client/submap_uploader.h"
+
 namespace adit::client {
 
 absl::StatusOr<std::unique_ptr<UploaderSink>> UploaderSink::Open(const MapClient& client,
@@ -15,6 +18,10 @@ absl::StatusOr<std::unique_ptr<UploaderSink>> UploaderSink::Open(const MapClient
 
 UploaderSink::UploaderSink(std::unique_ptr<SubmapUploader> uploader, double flush_timeout_s)
     : uploader_(std::move(uploader)), flush_timeout_s_(flush_timeout_s) {}
+
+UploaderSink::~UploaderSink() = default;
+
+const std::string& UploaderSink::robot() const { return uploader_->registration().robot; }
 
 absl::Status UploaderSink::Add(std::shared_ptr<const core::Submap> submap) {
   return uploader_->Send(*submap);

@@ -12,10 +12,13 @@
 #include <string>
 
 #include "absl/status/statusor.h"
-#include "client/submap_uploader.h"
 #include "core/submap_sink.h"
 
 namespace adit::client {
+
+class MapClient;
+class SubmapUploader;
+struct UploaderOptions;
 
 class UploaderSink final : public core::SubmapSink {
  public:
@@ -25,11 +28,13 @@ class UploaderSink final : public core::SubmapSink {
                                                             const UploaderOptions& options,
                                                             double flush_timeout_s);
   UploaderSink(std::unique_ptr<SubmapUploader> uploader, double flush_timeout_s);
+  ~UploaderSink() override;  // closes the uploader (unacknowledged submaps are dropped)
 
   absl::Status Add(std::shared_ptr<const core::Submap> submap) override;
   absl::Status Flush() override;
-  const std::string& robot() const override { return uploader_->registration().robot; }
+  const std::string& robot() const override;
 
+  // The uploader (client/submap_uploader.h): its stats, Pending(), Refusals(), Close().
   SubmapUploader& uploader() { return *uploader_; }
 
  private:

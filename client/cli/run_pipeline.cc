@@ -13,6 +13,7 @@
 #include "backend/stats_json.h"
 #include "client/cli/cli.h"
 #include "client/map_client.h"
+#include "client/submap_uploader.h"
 #include "client/uploader_sink.h"
 #include "core/carmen_reader.h"
 #include "core/g2o_io.h"

@@ -14,6 +14,7 @@
 #include <gtest/gtest.h>
 
 #include "client/map_client.h"
+#include "client/submap_uploader.h"
 #include "core/carmen_reader.h"
 #include "frontend/local_slam_driver.h"
 #include "proto/convert.h"
