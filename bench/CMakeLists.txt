@@ -17,3 +17,10 @@ target_link_libraries(data_association_bench PRIVATE adit_backend CLI11::CLI11 n
 target_compile_definitions(data_association_bench PRIVATE ADIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_executable(restore_bench restore_bench.cc)
 target_link_libraries(restore_bench PRIVATE adit_server CLI11::CLI11 nlohmann_json::nlohmann_json)
+# Several robots through one embedded server (shared by multi_robot_bench and
+# tests/server/multi_robot_test).
+add_library(adit_multi_robot multi_robot.cc)
+target_link_libraries(adit_multi_robot PUBLIC adit_client adit_server adit_frontend adit_backend absl::statusor)
+add_executable(multi_robot_bench multi_robot_bench.cc)
+target_link_libraries(multi_robot_bench PRIVATE adit_multi_robot adit_core CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_compile_definitions(multi_robot_bench PRIVATE ADIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

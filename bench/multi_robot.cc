@@ -1,0 +1,172 @@
+#include "bench/multi_robot.h"
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <condition_variable>
+#include <filesystem>
+#include <fstream>
+#include <mutex>
+#include <set>
+#include <thread>
+
+#include "absl/strings/str_cat.h"
+#include "backend/map_snapshot.h"
+#include "client/map_client.h"
+#include "client/submap_uploader.h"
+#include "client/uploader_sink.h"
+#include "frontend/local_slam_driver.h"
+#include "server/graph_worker.h"
+#include "server/map_server.h"
+
+namespace adit::bench {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double SecondsSince(Clock::time_point t) {
+  return std::chrono::duration<double>(Clock::now() - t).count();
+}
+
+// Resident set size of this process now (VmRSS), MiB.
+double CurrentRssMb() {
+  std::ifstream status("/proc/self/status");
+  std::string key;
+  while (status >> key) {
+    if (key == "VmRSS:") {
+      double kb = 0;
+      status >> kb;
+      return kb / 1024.0;
+    }
+    status.ignore(1 << 12, '\n');
+  }
+  return 0;
+}
+
+int64_t Components(const backend::MapSnapshot& snapshot) {
+  std::set<int32_t> roots;
+  for (const auto& [robot, root] : snapshot.robot_component) roots.insert(root);
+  return static_cast<int64_t>(roots.size());
+}
+
+}  // namespace
+
+absl::StatusOr<MultiRobotResult> RunMultiRobot(const std::vector<core::CarmenLog>& parts,
+                                               const MultiRobotOptions& options) {
+  if (parts.empty()) return absl::InvalidArgumentError("no parts");
+  std::error_code ec;
+  std::filesystem::remove_all(options.data_dir, ec);
+  server::ServerOptions server_options;
+  server_options.data_dir = options.data_dir;
+  server_options.listen_address = "127.0.0.1:0";
+  server_options.announce = false;
+  server_options.map_builder = options.backend.map_builder;
+  server_options.loop_closure = options.backend.loop_closure;
+  auto server = server::MapServer::Start(server_options);
+  if (!server.ok()) return server.status();
+  client::ClientOptions client_options;
+  client_options.server = (*server)->address();
+  auto client = client::MapClient::Connect(client_options);
+  if (!client.ok()) return client.status();
+
+  std::vector<std::string> names;
+  std::vector<std::unique_ptr<client::UploaderSink>> sinks;
+  std::vector<frontend::RobotScans> robots;
+  for (size_t k = 0; k < parts.size(); ++k) {
+    names.push_back(absl::StrCat("r", k));
+    auto sink = client::UploaderSink::Open(**client, names.back(), client::UploaderOptions{},
+                                           /*flush_timeout_s=*/600);
+    if (!sink.ok()) return sink.status();
+    sinks.push_back(std::move(*sink));
+  }
+  for (size_t k = 0; k < parts.size(); ++k) {
+    robots.push_back({parts[k].scans, sinks[k].get(), /*robot=*/0});
+  }
+
+  MultiRobotResult result;
+  result.robots = static_cast<int64_t>(parts.size());
+  const auto start = Clock::now();
+  std::mutex mu;
+  std::condition_variable cv;
+  bool done = false;
+  std::thread sampler([&] {
+    std::unique_lock<std::mutex> lock(mu);
+    for (;;) {
+      const server::GraphWorkerStats stats = (*server)->worker().stats();
+      const std::shared_ptr<const backend::MapSnapshot> snapshot = (*server)->snapshot();
+      MultiRobotSample s;
+      s.t_s = SecondsSince(start);
+      s.queue = stats.enqueued - stats.processed;
+      s.rss_mb = CurrentRssMb();
+      s.components = Components(*snapshot);
+      if (result.seconds_to_join < 0 && s.components == 1 &&
+          static_cast<int64_t>(snapshot->robot_component.size()) == result.robots) {
+        result.seconds_to_join = s.t_s;
+      }
+      result.samples.push_back(s);
+      if (cv.wait_for(lock, std::chrono::duration<double>(options.sample_period_s),
+                      [&] { return done; })) {
+        return;
+      }
+    }
+  });
+  const auto stop_sampler = [&] {
+    {
+      std::lock_guard<std::mutex> lock(mu);
+      done = true;
+    }
+    cv.notify_all();
+    sampler.join();
+  };
+
+  std::vector<absl::StatusOr<frontend::LocalSlamRun>> runs =
+      frontend::RunRobotsConcurrently(robots, options.frontend);
+  result.seconds_frontends = SecondsSince(start);
+  absl::Status failed;
+  for (const auto& run : runs) {
+    if (!run.ok() && failed.ok()) failed = run.status();
+    if (run.ok()) result.submaps += run->submaps;
+  }
+  for (const std::string& name : names) {
+    if (!failed.ok()) break;
+    if (auto finished = (*client)->FinishTrajectory(name, 0.0); !finished.ok()) failed = finished.status();
+  }
+  result.seconds_total = SecondsSince(start);
+  stop_sampler();
+  if (!failed.ok()) return failed;
+
+  auto trajectories = (*client)->GetTrajectories();
+  if (!trajectories.ok()) return trajectories.status();
+  for (const client::RobotTrajectory& t : trajectories->trajectories) {
+    result.trajectory.insert(result.trajectory.end(), t.scan_poses.begin(), t.scan_poses.end());
+  }
+  std::stable_sort(result.trajectory.begin(), result.trajectory.end(),
+                   [](const core::TimedPose2& a, const core::TimedPose2& b) { return a.time_s < b.time_s; });
+  // A scan shared by two parts (overlap) keeps the pose of the first robot.
+  result.trajectory.erase(
+      std::unique(result.trajectory.begin(), result.trajectory.end(),
+                  [](const core::TimedPose2& a, const core::TimedPose2& b) { return a.time_s == b.time_s; }),
+      result.trajectory.end());
+  const std::shared_ptr<const backend::MapSnapshot> snapshot = (*server)->snapshot();
+  result.components = Components(*snapshot);
+  if (result.seconds_to_join < 0 && result.components == 1) result.seconds_to_join = result.seconds_total;
+  for (const backend::Constraint& c : snapshot->constraints) {
+    if (c.type == backend::ConstraintType::kInterRobot &&
+        c.status == backend::ConstraintStatus::kCandidate) {
+      ++result.inter_robot_waiting;
+    }
+    if (c.status != backend::ConstraintStatus::kActive) continue;
+    if (c.type == backend::ConstraintType::kInterRobot) ++result.inter_robot_constraints;
+    if (c.type == backend::ConstraintType::kLoopClosure) ++result.loop_closures;
+  }
+  result.loop_closure = (*server)->worker().stats().loop_closure;
+  result.association = snapshot->stats.association;
+  for (const MultiRobotSample& s : result.samples) {
+    result.max_queue = std::max(result.max_queue, s.queue);
+    result.max_rss_mb = std::max(result.max_rss_mb, s.rss_mb);
+  }
+  sinks.clear();
+  (*server)->Shutdown();
+  return result;
+}
+
+}  // namespace adit::bench
