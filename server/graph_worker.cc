@@ -44,7 +44,7 @@ void GraphWorker::Enqueue(std::shared_ptr<const core::Submap> submap) {
   {
     std::lock_guard lock(mutex_);
     if (stop_) return;
-    queue_.push_back(Task{std::move(submap), nullptr, nullptr});
+    queue_.push_back(Task{std::move(submap), nullptr, nullptr, nullptr});
     ++stats_.enqueued;
   }
   wake_.notify_one();
@@ -57,7 +57,7 @@ void GraphWorker::EnqueueRestore(std::vector<std::shared_ptr<const core::Submap>
     std::lock_guard lock(mutex_);
     if (stop_) return;
     stats_.enqueued += static_cast<int64_t>(batch->submaps.size());
-    queue_.push_back(Task{nullptr, nullptr, std::move(batch)});
+    queue_.push_back(Task{nullptr, nullptr, std::move(batch), nullptr});
   }
   wake_.notify_one();
 }
@@ -73,7 +73,21 @@ absl::Status GraphWorker::OptimizeAfterQueued() {
   {
     std::lock_guard lock(mutex_);
     if (stop_) return absl::FailedPreconditionError("the graph worker is shut down");
-    queue_.push_back(Task{nullptr, done, nullptr});
+    queue_.push_back(Task{nullptr, done, nullptr, nullptr});
+  }
+  wake_.notify_one();
+  return result.get();
+}
+
+absl::StatusOr<core::ConstraintId> GraphWorker::AddConstraintAfterQueued(
+    backend::Constraint constraint) {
+  auto task = std::make_shared<ConstraintTask>();
+  task->constraint = std::move(constraint);
+  std::future<absl::StatusOr<core::ConstraintId>> result = task->done.get_future();
+  {
+    std::lock_guard lock(mutex_);
+    if (stop_) return absl::FailedPreconditionError("the graph worker is shut down");
+    queue_.push_back(Task{nullptr, nullptr, nullptr, std::move(task)});
   }
   wake_.notify_one();
   return result.get();
@@ -85,6 +99,9 @@ void GraphWorker::Shutdown() {
     stop_ = true;
     for (Task& task : queue_) {
       if (task.done) task.done->set_value(absl::UnavailableError("the server is shutting down"));
+      if (task.constraint) {
+        task.constraint->done.set_value(absl::UnavailableError("the server is shutting down"));
+      }
     }
     queue_.clear();
   }
@@ -141,6 +158,17 @@ void GraphWorker::Run() {
       stats_.failed += fallback_failed;
       if (!status.ok()) stats_.last_error = std::string(status.message());
       if (queue_.empty()) idle_.notify_all();
+      continue;
+    }
+    if (task.constraint != nullptr) {
+      absl::StatusOr<core::ConstraintId> id = builder_.AddConstraint(task.constraint->constraint);
+      if (id.ok()) PersistConstraints(*builder_.snapshot());
+      {
+        std::lock_guard lock(mutex_);
+        busy_ = false;
+        if (queue_.empty()) idle_.notify_all();
+      }
+      task.constraint->done.set_value(std::move(id));
       continue;
     }
     if (task.submap == nullptr) {

@@ -4,7 +4,8 @@
 // update the worker records the back-end's constraints that changed in the SubmapStore.
 // Submaps in the queue are already durable, so Shutdown() may drop the ones not yet processed:
 // they are replayed from the store at the next start.
-// Thread-safety: Enqueue, WaitUntilIdle, snapshot, stats and Shutdown are thread-safe.
+// Thread-safety: Enqueue, WaitUntilIdle, OptimizeAfterQueued, AddConstraintAfterQueued, snapshot,
+// stats and Shutdown are thread-safe.
 #pragma once
 
 #include <condition_variable>
@@ -19,6 +20,7 @@
 #include <thread>
 
 #include "absl/status/status.h"
+#include "absl/status/statusor.h"
 #include "backend/loop_closure/loop_closure_finder.h"
 #include "backend/map_builder.h"
 #include "backend/map_snapshot.h"
@@ -65,6 +67,12 @@ class GraphWorker {
   // (FailedPrecondition after Shutdown()). Thread-safe.
   absl::Status OptimizeAfterQueued();
 
+  // Queues a constraint between present submaps (an operator's, or a test's: e.g. an active
+  // inter-robot constraint that joins two components) behind every submap queued so far and
+  // blocks until the builder added it (MapBuilder::AddConstraint: bounded re-optimisation, a new
+  // snapshot, recorded in the store). Returns its id; FailedPrecondition after Shutdown().
+  absl::StatusOr<core::ConstraintId> AddConstraintAfterQueued(backend::Constraint constraint);
+
   // Stops the thread after the submap in progress; drops what is still queued. Idempotent.
   void Shutdown();
 
@@ -82,16 +90,21 @@ class GraphWorker {
   mutable std::mutex mutex_;
   std::condition_variable wake_;
   std::condition_variable idle_;
-  // A queued task: a submap to add, a stored map to restore, or (neither) a full optimisation
-  // whose result goes to `done`.
+  // A queued task: a submap to add, a stored map to restore, a constraint to add, or (none of
+  // these) a full optimisation whose result goes to `done`.
   struct RestoreBatch {
     std::vector<std::shared_ptr<const core::Submap>> submaps;
     std::vector<backend::Constraint> constraints;
+  };
+  struct ConstraintTask {
+    backend::Constraint constraint;
+    std::promise<absl::StatusOr<core::ConstraintId>> done;
   };
   struct Task {
     std::shared_ptr<const core::Submap> submap;
     std::shared_ptr<std::promise<absl::Status>> done;
     std::shared_ptr<RestoreBatch> restore;
+    std::shared_ptr<ConstraintTask> constraint;
   };
   std::deque<Task> queue_;
   bool busy_ = false;
