@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <map>
 
 #include "absl/strings/str_cat.h"
 
@@ -28,6 +29,20 @@ Box SubmapBoxInMap(const core::Pose2& map_from_submap, const core::GridGeometry&
 
 }  // namespace
 
+int32_t LargestComponent(const MapSnapshot& snapshot) {
+  std::map<int32_t, int64_t> submaps;  // component → submaps
+  for (const auto& [id, submap] : snapshot.submaps) ++submaps[snapshot.ComponentOf(id.robot)];
+  int32_t best = -1;
+  int64_t most = 0;
+  for (const auto& [component, count] : submaps) {  // ascending id: the first of a tie wins
+    if (count > most) {
+      best = component;
+      most = count;
+    }
+  }
+  return best;
+}
+
 absl::StatusOr<core::OccupancyGrid> AssembleGlobalMap(const MapSnapshot& snapshot,
                                                       const GlobalMapOptions& options) {
   if (!(options.resolution_m > 0) || !std::isfinite(options.resolution_m)) {
@@ -37,10 +52,11 @@ absl::StatusOr<core::OccupancyGrid> AssembleGlobalMap(const MapSnapshot& snapsho
     core::Pose2 map_from_submap;
     const core::Submap* submap;
   };
+  const int32_t component = options.component >= 0 ? options.component : LargestComponent(snapshot);
   std::vector<Item> items;
   Box all;
   for (const auto& [id, submap] : snapshot.submaps) {
-    if (options.robot >= 0 && id.robot != options.robot) continue;
+    if (snapshot.ComponentOf(id.robot) != component) continue;
     const auto pose = snapshot.submap_poses.find(id);
     if (pose == snapshot.submap_poses.end()) continue;
     const core::GridGeometry& g = submap->grid_geometry;

@@ -17,6 +17,18 @@ absl::Status CheckFinite(double v, const std::string& field) {
   return absl::OkStatus();
 }
 
+// Sets the component fields of a Trajectory or a RobotInfo (the same two fields in both).
+template <typename Message>
+void SetComponentFields(const backend::MapSnapshot& snapshot, int32_t robot,
+                        const RobotNamer& name, Message* out) {
+  const int32_t component = snapshot.ComponentOf(robot);
+  out->set_component(name(component));
+  out->clear_joined_with();
+  for (int32_t other : RobotsOfComponent(snapshot, component)) {
+    if (other != robot) out->add_joined_with(name(other));
+  }
+}
+
 }  // namespace
 
 absl::Status ValidateRobotName(const std::string& name, const std::string& field,
@@ -291,6 +303,26 @@ void ToProto(const backend::Constraint& constraint, const std::string& from_robo
   out->set_level(constraint.level);
   out->set_log_likelihood(constraint.log_likelihood);
   out->set_accept_cost(constraint.accept_cost);
+}
+
+// --- Components ------------------------------------------------------------------------------
+
+std::vector<int32_t> RobotsOfComponent(const backend::MapSnapshot& snapshot, int32_t component) {
+  std::vector<int32_t> robots;
+  for (const auto& [robot, root] : snapshot.robot_component) {  // ascending robot id
+    if (root == component) robots.push_back(robot);
+  }
+  return robots;
+}
+
+void SetComponent(const backend::MapSnapshot& snapshot, int32_t robot, const RobotNamer& name,
+                  adit::v1::Trajectory* out) {
+  SetComponentFields(snapshot, robot, name, out);
+}
+
+void SetComponent(const backend::MapSnapshot& snapshot, int32_t robot, const RobotNamer& name,
+                  adit::v1::RobotInfo* out) {
+  SetComponentFields(snapshot, robot, name, out);
 }
 
 }  // namespace adit::proto_convert

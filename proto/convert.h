@@ -8,7 +8,9 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <string>
+#include <vector>
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
@@ -77,5 +79,24 @@ adit::v1::ConstraintStatus ToProto(backend::ConstraintStatus status);
 // `from_robot` / `to_robot` are the names of constraint.from.robot / constraint.to.robot.
 void ToProto(const backend::Constraint& constraint, const std::string& from_robot,
              const std::string& to_robot, adit::v1::GraphConstraint* out);
+
+// --- Components ------------------------------------------------------------------------------
+// A connected component of the pose graph (backend::MapSnapshot::robot_component): robots that
+// share one map frame, named after its root (the robot with the smallest id). Poses of different
+// components are in unrelated frames.
+
+// Robot id → name (the server's SubmapStore names).
+using RobotNamer = std::function<std::string(int32_t robot)>;
+
+// The robots of `component` in `snapshot`, ascending id (empty when no robot of it has a submap).
+std::vector<int32_t> RobotsOfComponent(const backend::MapSnapshot& snapshot, int32_t component);
+
+// `component` = the name of the root of `robot`'s component, `joined_with` = the names of the
+// other robots of that component (ascending id). A robot without a submap in `snapshot` is its own
+// component, joined with none.
+void SetComponent(const backend::MapSnapshot& snapshot, int32_t robot, const RobotNamer& name,
+                  adit::v1::Trajectory* out);
+void SetComponent(const backend::MapSnapshot& snapshot, int32_t robot, const RobotNamer& name,
+                  adit::v1::RobotInfo* out);
 
 }  // namespace adit::proto_convert

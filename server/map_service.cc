@@ -1,7 +1,9 @@
 #include "server/map_service.h"
 
 #include <cmath>
+#include <optional>
 #include <set>
+#include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "backend/global_map.h"
@@ -79,18 +81,23 @@ absl::StatusOr<std::shared_ptr<const adit::v1::GetMapResponse>> MapServiceImpl::
     map_options.region_min_m = Eigen::Vector2d(request.region_min_x_m(), request.region_min_y_m());
     map_options.region_max_m = Eigen::Vector2d(request.region_max_x_m(), request.region_max_y_m());
   }
+  std::optional<int32_t> robot;
   if (!request.robot().empty()) {
-    auto id = store_->FindRobot(request.robot());
-    if (!id) return absl::NotFoundError(absl::StrCat("robot: unknown robot '", request.robot(), "'"));
-    map_options.robot = *id;
+    robot = store_->FindRobot(request.robot());
+    if (!robot) return absl::NotFoundError(absl::StrCat("robot: unknown robot '", request.robot(), "'"));
   }
 
   const std::shared_ptr<const backend::MapSnapshot> snapshot = worker_->snapshot();
-  // Cache key: snapshot version + the normalised request.
+  // One component only: the robot's, or the largest (-1: no submaps yet).
+  map_options.component = robot ? snapshot->ComponentOf(*robot) : backend::LargestComponent(*snapshot);
+  // Cache key: snapshot version + the component drawn + the normalised request (robots of one
+  // component share the entry: they draw the same map).
   adit::v1::GetMapRequest normalised = request;
   normalised.set_format(format);
   normalised.set_resolution_m(resolution_m);
-  const std::string key = absl::StrCat(snapshot->version, "|", normalised.SerializeAsString());
+  normalised.clear_robot();
+  const std::string key = absl::StrCat(snapshot->version, "|", map_options.component, "|",
+                                       normalised.SerializeAsString());
   {
     std::lock_guard lock(cache_mutex_);
     for (auto it = cache_.begin(); it != cache_.end(); ++it) {
@@ -105,6 +112,9 @@ absl::StatusOr<std::shared_ptr<const adit::v1::GetMapResponse>> MapServiceImpl::
   if (!grid.ok()) return grid.status();
   auto response = std::make_shared<adit::v1::GetMapResponse>();
   response->set_version(snapshot->version);
+  const std::vector<int32_t> drawn = proto_convert::RobotsOfComponent(*snapshot, map_options.component);
+  for (int32_t r : drawn) response->add_robots(RobotName(r));
+  if (!drawn.empty()) response->set_component(RobotName(map_options.component));
   proto_convert::ToProto(grid->geometry(), response->mutable_geometry());
   if (format == adit::v1::MAP_FORMAT_GRID) {
     proto_convert::ToProto(*grid, response->mutable_grid());
@@ -157,9 +167,11 @@ grpc::Status MapServiceImpl::GetTrajectories(grpc::ServerContext* context,
   }
   const std::shared_ptr<const backend::MapSnapshot> snapshot = worker_->snapshot();
   response->set_version(snapshot->version);
+  const proto_convert::RobotNamer name = [this](int32_t id) { return RobotName(id); };
   for (int32_t robot : robots) {
     adit::v1::Trajectory* t = response->add_trajectories();
     t->set_robot(RobotName(robot));
+    proto_convert::SetComponent(*snapshot, robot, name, t);
     for (const core::TimedPose2& p : backend::ScanTrajectory(*snapshot, robot)) {
       proto_convert::ToProto(p, t->add_poses());
     }
@@ -185,6 +197,7 @@ grpc::Status MapServiceImpl::GetGraph(grpc::ServerContext* context,
     node->set_robot(RobotName(id.robot));
     node->set_index(id.index);
     proto_convert::ToProto(pose, node->mutable_pose());
+    node->set_component(RobotName(snapshot->ComponentOf(id.robot)));
   }
   for (const backend::Constraint& c : snapshot->constraints) {
     proto_convert::ToProto(c, RobotName(c.from.robot), RobotName(c.to.robot),
@@ -199,11 +212,14 @@ grpc::Status MapServiceImpl::ListRobots(grpc::ServerContext* context,
                                         const adit::v1::ListRobotsRequest* request,
                                         adit::v1::ListRobotsResponse* response) {
   if (auto s = Authorize(*context); !s.ok()) return ToGrpc(s);
+  const std::shared_ptr<const backend::MapSnapshot> snapshot = worker_->snapshot();
+  const proto_convert::RobotNamer name = [this](int32_t id) { return RobotName(id); };
   for (const StoredRobot& r : store_->Robots()) {
     adit::v1::RobotInfo* info = response->add_robots();
     info->set_robot(r.name);
     info->set_robot_id(r.id);
     info->set_submaps(r.submaps);
+    proto_convert::SetComponent(*snapshot, r.id, name, info);
   }
   return grpc::Status::OK;
 }

@@ -1,6 +1,8 @@
 // adit.v1.MapService: queries of the current map, trajectories, graph, robots and stored
 // submaps. Every query reads the latest immutable MapSnapshot (GraphWorker::snapshot()), so it
-// never waits for an optimisation. GetMap results are cached by (snapshot version, request).
+// never waits for an optimisation. GetMap draws one connected component of the graph (that of
+// the request's robot, else the one with the most submaps: backend::LargestComponent); its
+// results are cached by (snapshot version, component, request without the robot).
 // Errors name the offending request field, e.g. "resolution_m: must be in (0, 10]".
 // Thread-safety: handlers run on many gRPC threads; the cache has its own mutex.
 #pragma once

@@ -1,4 +1,4 @@
-# Back-end tests (pose graph, optimiser, initialisation, map builder).
+# Back-end tests (pose graph, optimiser, initialisation, map builder, global map).
 adit_add_test(ceres_optimizer_test SOURCES ceres_optimizer_test.cc LIBS adit_backend)
 adit_add_test(map_builder_test SOURCES map_builder_test.cc LIBS adit_backend)
 adit_add_test(map_builder_sink_test SOURCES map_builder_sink_test.cc LIBS adit_backend)
@@ -9,3 +9,4 @@ adit_add_test(backend_config_test SOURCES backend_config_test.cc LIBS adit_backe
 adit_add_test(graph_corrupt_test SOURCES graph_corrupt_test.cc LIBS adit_backend)
 adit_add_test(data_association_test SOURCES data_association_test.cc LIBS adit_backend)
 adit_add_test(join_test SOURCES join_test.cc LIBS adit_backend)
+adit_add_test(global_map_test SOURCES global_map_test.cc LIBS adit_backend)

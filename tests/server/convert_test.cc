@@ -297,5 +297,35 @@ TEST(ProtoConvertTest, ConstraintToGraphConstraint) {
             adit::v1::CONSTRAINT_STATUS_CANDIDATE);
 }
 
+// Robots 0 and 2 joined (robot_component as backend::RobotComponents fills it), 1 alone, 3 without
+// a submap in the snapshot.
+TEST(ProtoConvertTest, ComponentFieldsNameTheRootAndTheJoinedRobots) {
+  backend::MapSnapshot snapshot;
+  snapshot.robot_component = {{0, 0}, {1, 1}, {2, 0}};
+  const RobotNamer name = [](int32_t id) { return "r" + std::to_string(id); };
+  EXPECT_EQ(RobotsOfComponent(snapshot, 0), (std::vector<int32_t>{0, 2}));
+  EXPECT_EQ(RobotsOfComponent(snapshot, 1), (std::vector<int32_t>{1}));
+  EXPECT_TRUE(RobotsOfComponent(snapshot, 3).empty());
+
+  adit::v1::Trajectory t;
+  t.add_joined_with("stale");
+  SetComponent(snapshot, 2, name, &t);
+  EXPECT_EQ(t.component(), "r0");
+  ASSERT_EQ(t.joined_with_size(), 1);
+  EXPECT_EQ(t.joined_with(0), "r0");
+  SetComponent(snapshot, 0, name, &t);
+  EXPECT_EQ(t.component(), "r0");
+  ASSERT_EQ(t.joined_with_size(), 1);
+  EXPECT_EQ(t.joined_with(0), "r2");
+
+  adit::v1::RobotInfo info;
+  SetComponent(snapshot, 1, name, &info);
+  EXPECT_EQ(info.component(), "r1");
+  EXPECT_EQ(info.joined_with_size(), 0);
+  SetComponent(snapshot, 3, name, &info);  // no submap yet: its own component
+  EXPECT_EQ(info.component(), "r3");
+  EXPECT_EQ(info.joined_with_size(), 0);
+}
+
 }  // namespace
 }  // namespace adit::proto_convert

@@ -533,6 +533,126 @@ TEST(MapServerTest, GetMapInEveryFormatWithValidationAndCache) {
   }
 }
 
+// --- components ------------------------------------------------------------------------------
+
+adit::v1::GetMapResponse GetMap(Clients& c, const std::string& robot) {
+  adit::v1::GetMapRequest req;
+  req.set_format(adit::v1::MAP_FORMAT_GRID);
+  req.set_resolution_m(0.1);
+  req.set_robot(robot);
+  adit::v1::GetMapResponse resp;
+  auto ctx = Context("");
+  const grpc::Status s = c.map->GetMap(ctx.get(), req, &resp);
+  EXPECT_TRUE(s.ok()) << s.error_message();
+  return resp;
+}
+
+std::vector<std::string> Strings(const google::protobuf::RepeatedPtrField<std::string>& field) {
+  return {field.begin(), field.end()};
+}
+
+using Names = std::vector<std::string>;
+
+// Without the loop-closure search the robots join only by the constraint the test adds.
+TEST(MapServerTest, MapsDrawOneComponentAndAnswersNameItUntilAConstraintJoinsTheRobots) {
+  TempDir dir;
+  ServerOptions options = Options(dir);
+  options.map_builder.search_loop_closures = false;
+  auto server = StartServer(options);
+  ASSERT_TRUE(server);
+  Clients c(server->address());
+  // alpha: 3 submaps 2 m apart (6 m of map); beta: 2 submaps (4 m), each in its own frame.
+  ASSERT_EQ(Upload(*c.robot, "", {MakeSubmap("alpha", 0), MakeSubmap("alpha", 1),
+                                  MakeSubmap("alpha", 2), MakeSubmap("beta", 0),
+                                  MakeSubmap("beta", 1)})
+                .acks.size(),
+            5u);
+  server->WaitUntilIdle();
+  const int32_t alpha = *server->store().FindRobot("alpha");
+  const int32_t beta = *server->store().FindRobot("beta");
+  ASSERT_LT(alpha, beta);
+
+  // Two components: without a robot the bigger one (alpha's), with robot=beta beta's alone.
+  adit::v1::GetMapResponse map = GetMap(c, "");
+  EXPECT_EQ(Strings(map.robots()), Names{"alpha"});
+  EXPECT_EQ(map.component(), "alpha");
+  EXPECT_NEAR(map.grid().geometry().width() * 0.1, 6.0, 0.35);
+  map = GetMap(c, "beta");
+  EXPECT_EQ(Strings(map.robots()), Names{"beta"});
+  EXPECT_EQ(map.component(), "beta");
+  EXPECT_NEAR(map.grid().geometry().width() * 0.1, 4.0, 0.35);
+  map = GetMap(c, "alpha");  // the same map as without a robot: served from the cache
+  const int64_t builds = server->map_service().map_builds();
+  EXPECT_EQ(Strings(map.robots()), Names{"alpha"});
+  GetMap(c, "");
+  EXPECT_EQ(server->map_service().map_builds(), builds);
+
+  auto robots = ListRobots(c);
+  ASSERT_EQ(robots.robots_size(), 2);
+  EXPECT_EQ(robots.robots(0).component(), "alpha");
+  EXPECT_EQ(robots.robots(0).joined_with_size(), 0);
+  EXPECT_EQ(robots.robots(1).component(), "beta");
+  EXPECT_EQ(robots.robots(1).joined_with_size(), 0);
+  adit::v1::GetTrajectoriesResponse traj;
+  {
+    auto ctx = Context("");
+    ASSERT_TRUE(c.map->GetTrajectories(ctx.get(), {}, &traj).ok());
+  }
+  ASSERT_EQ(traj.trajectories_size(), 2);
+  EXPECT_EQ(traj.trajectories(1).robot(), "beta");
+  EXPECT_EQ(traj.trajectories(1).component(), "beta");
+  EXPECT_EQ(traj.trajectories(1).joined_with_size(), 0);
+  adit::v1::GetGraphResponse graph;
+  {
+    auto ctx = Context("");
+    ASSERT_TRUE(c.map->GetGraph(ctx.get(), {}, &graph).ok());
+  }
+  ASSERT_EQ(graph.nodes_size(), 5);
+  for (const auto& node : graph.nodes()) EXPECT_EQ(node.component(), node.robot());
+
+  // An active inter-robot constraint: beta's first submap 2 m beyond alpha's last one.
+  backend::Constraint join;
+  join.id.value = -1;
+  join.from = core::SubmapId{alpha, 2};
+  join.to = core::SubmapId{beta, 0};
+  join.from_to = core::Pose2(2.0, 0.0, 0.0);
+  join.information = Eigen::Matrix3d::Identity() * 100.0;
+  join.type = backend::ConstraintType::kInterRobot;
+  join.status = backend::ConstraintStatus::kActive;
+  absl::StatusOr<core::ConstraintId> id = server->worker().AddConstraintAfterQueued(join);
+  ASSERT_TRUE(id.ok()) << id.status();
+  ASSERT_TRUE(server->snapshot()->SameFrame(alpha, beta));
+
+  // One component: both robots drawn into one map, whichever robot is asked for.
+  map = GetMap(c, "beta");
+  EXPECT_EQ(Strings(map.robots()), (Names{"alpha", "beta"}));
+  EXPECT_EQ(map.component(), "alpha");
+  EXPECT_NEAR(map.grid().geometry().width() * 0.1, 10.0, 0.6);
+  map = GetMap(c, "");
+  EXPECT_EQ(Strings(map.robots()), (Names{"alpha", "beta"}));
+  robots = ListRobots(c);
+  ASSERT_EQ(robots.robots_size(), 2);
+  EXPECT_EQ(robots.robots(0).component(), "alpha");
+  EXPECT_EQ(Strings(robots.robots(0).joined_with()), Names{"beta"});
+  EXPECT_EQ(robots.robots(1).component(), "alpha");
+  EXPECT_EQ(Strings(robots.robots(1).joined_with()), Names{"alpha"});
+  {
+    auto ctx = Context("");
+    ASSERT_TRUE(c.map->GetTrajectories(ctx.get(), {}, &traj).ok());
+  }
+  ASSERT_EQ(traj.trajectories_size(), 2);
+  EXPECT_EQ(traj.trajectories(1).component(), "alpha");
+  EXPECT_EQ(Strings(traj.trajectories(1).joined_with()), Names{"alpha"});
+  // beta's poses are now in alpha's frame: its first scan 2 m beyond alpha's last submap.
+  ASSERT_GT(traj.trajectories(1).poses_size(), 0);
+  EXPECT_NEAR(traj.trajectories(1).poses(0).pose().x_m(), 6.0, 0.1);
+  {
+    auto ctx = Context("");
+    ASSERT_TRUE(c.map->GetGraph(ctx.get(), {}, &graph).ok());
+  }
+  for (const auto& node : graph.nodes()) EXPECT_EQ(node.component(), "alpha");
+}
+
 // --- durability across restarts (in-process) -------------------------------------------------
 
 TEST(MapServerTest, RestartRestoresGraphFromTheStore) {
