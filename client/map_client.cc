@@ -130,6 +130,37 @@ absl::StatusOr<core::OccupancyGrid> MapResult::ToOccupancyGrid() const {
   return core::OccupancyGrid::FromBytes(options, geometry, cells);
 }
 
+std::string LargestComponent(const TrajectoriesResult& result) {
+  std::vector<std::pair<std::string, size_t>> submaps;  // component → submaps, first-seen order
+  for (const RobotTrajectory& t : result.trajectories) {
+    auto it = std::find_if(submaps.begin(), submaps.end(),
+                           [&](const auto& c) { return c.first == t.component; });
+    if (it == submaps.end()) it = submaps.insert(submaps.end(), {t.component, 0});
+    it->second += t.submap_poses.size();
+  }
+  std::string best;
+  size_t most = 0;
+  for (const auto& [component, count] : submaps) {
+    if (count > most) {
+      best = component;
+      most = count;
+    }
+  }
+  return best;
+}
+
+ComponentTrajectory MergeComponent(const TrajectoriesResult& result, const std::string& component) {
+  ComponentTrajectory out;
+  for (const RobotTrajectory& t : result.trajectories) {
+    if (t.component != component) continue;
+    out.robots.push_back(t.robot);
+    out.scan_poses.insert(out.scan_poses.end(), t.scan_poses.begin(), t.scan_poses.end());
+  }
+  std::stable_sort(out.scan_poses.begin(), out.scan_poses.end(),
+                   [](const core::TimedPose2& a, const core::TimedPose2& b) { return a.time_s < b.time_s; });
+  return out;
+}
+
 absl::StatusOr<core::PoseGraphFile> ToPoseGraphFile(
     const GraphResult& graph, std::vector<std::pair<std::string, int64_t>>* first_vertex_of_robot) {
   std::vector<const GraphNode*> nodes;
@@ -288,6 +319,8 @@ absl::StatusOr<MapResult> MapClient::GetMap(const MapQuery& query) const {
   }
   MapResult result;
   result.version = response.version();
+  result.robots.assign(response.robots().begin(), response.robots().end());
+  result.component = response.component();
   const v1::GridGeometry& geometry =
       response.has_geometry() ? response.geometry() : response.grid().geometry();
   absl::StatusOr<core::GridGeometry> g = GeometryFromProto(geometry);
@@ -323,6 +356,8 @@ absl::StatusOr<TrajectoriesResult> MapClient::GetTrajectories(
   for (const v1::Trajectory& t : response.trajectories()) {
     RobotTrajectory& out = result.trajectories.emplace_back();
     out.robot = t.robot();
+    out.component = t.component();
+    out.joined_with.assign(t.joined_with().begin(), t.joined_with().end());
     out.scan_poses.reserve(t.poses_size());
     for (int i = 0; i < t.poses_size(); ++i) {
       auto pose = proto_convert::FromProto(t.poses(i), absl::StrCat("trajectories.poses[", i, "]"));
@@ -358,7 +393,7 @@ absl::StatusOr<GraphResult> MapClient::GetGraph() const {
     const v1::GraphNode& n = response.nodes(i);
     auto pose = proto_convert::FromProto(n.pose(), absl::StrCat("nodes[", i, "].pose"));
     if (!pose.ok()) return AnswerError(pose.status());
-    result.nodes.push_back(GraphNode{n.robot(), n.index(), *pose});
+    result.nodes.push_back(GraphNode{n.robot(), n.index(), *pose, n.component()});
   }
   result.constraints.reserve(response.constraints_size());
   for (int i = 0; i < response.constraints_size(); ++i) {
@@ -394,7 +429,8 @@ absl::StatusOr<std::vector<RobotInfo>> MapClient::ListRobots() const {
   }
   std::vector<RobotInfo> robots;
   for (const v1::RobotInfo& r : response.robots()) {
-    robots.push_back(RobotInfo{r.robot(), r.robot_id(), r.submaps()});
+    robots.push_back(RobotInfo{r.robot(), r.robot_id(), r.submaps(), r.component(),
+                               {r.joined_with().begin(), r.joined_with().end()}});
   }
   return robots;
 }

@@ -5,6 +5,10 @@
 // core::OccupancyGrid, core::TimedPose2, ...); errors come back as absl::Status carrying the
 // gRPC code (absl and gRPC codes are numerically equal) and the server's message.
 // Submaps are streamed with SubmapUploader (client/submap_uploader.h), opened from a MapClient.
+// Components: robots joined by active inter-robot constraints share one map frame (a connected
+// component of the graph, named after its robot with the smallest id); poses of different
+// components are in unrelated frames. Maps draw one component; trajectories, graph nodes and
+// robots say which component they belong to (adit/v1/map_service.proto).
 //
 // Typical use:
 //   ClientOptions options;  options.server = "127.0.0.1:50051";  options.token = "secret";
@@ -70,6 +74,8 @@ struct RobotInfo {
   std::string robot;
   int32_t robot_id = -1;
   int64_t submaps = 0;
+  std::string component;                 // root robot of its component (itself when alone)
+  std::vector<std::string> joined_with;  // the other robots of its component
 };
 
 enum class MapFormat { kGrid, kPng, kPgm };
@@ -83,7 +89,9 @@ struct MapQuery {
   MapFormat format = MapFormat::kGrid;
   double resolution_m = 0;        // 0 = the server's default
   std::optional<Region> region;   // absent = the whole map
-  std::string robot;              // empty = all robots
+  // The component to draw: empty = the one with the most submaps; else this robot's component
+  // (its submaps and those of the robots joined with it).
+  std::string robot;
 };
 
 struct MapResult {
@@ -91,21 +99,39 @@ struct MapResult {
   core::GridGeometry geometry;    // resolution, origin (lower-left corner), size
   std::vector<uint8_t> cells;     // kGrid: OccupancyGrid::ToBytes() encoding, row-major from the bottom
   std::string image;              // kPng / kPgm: the encoded file (ROS map_server values)
+  std::vector<std::string> robots;  // the robots drawn (the component's); empty: no submaps yet
+  std::string component;          // root robot of the component drawn
 
   // The grid of a kGrid result (InvalidArgument if the cells do not match the geometry).
   absl::StatusOr<core::OccupancyGrid> ToOccupancyGrid() const;
 };
 
+// In the map frame of the robot's component.
 struct RobotTrajectory {
   std::string robot;
   std::vector<core::TimedPose2> scan_poses;    // map_from_scan of every scan, in scan order
   std::vector<core::TimedPose2> submap_poses;  // map_from_submap (time = its first scan)
+  std::string component;                       // root robot of its component
+  std::vector<std::string> joined_with;        // the other robots of its component
 };
 
 struct TrajectoriesResult {
   uint64_t version = 0;
   std::vector<RobotTrajectory> trajectories;
 };
+
+// The component of `result` with the most submaps, ties to the one listed first: for the answer
+// about every robot (listed in robot id order) that is the component GetMap draws without a
+// robot. Empty when no trajectory has a submap.
+std::string LargestComponent(const TrajectoriesResult& result);
+
+// The robots of `component` in `result` (in its order) and their per-scan poses merged by
+// timestamp (a stable merge: equal times keep the robots' order).
+struct ComponentTrajectory {
+  std::vector<std::string> robots;
+  std::vector<core::TimedPose2> scan_poses;
+};
+ComponentTrajectory MergeComponent(const TrajectoriesResult& result, const std::string& component);
 
 enum class ConstraintType { kUnspecified, kSequential, kLoopClosure, kInterRobot, kPrior };
 enum class ConstraintStatus { kUnspecified, kActive, kRejected, kCandidate };
@@ -115,7 +141,8 @@ const char* ToString(ConstraintStatus status);
 struct GraphNode {
   std::string robot;
   int64_t index = 0;
-  core::Pose2 map_from_submap;
+  core::Pose2 map_from_submap;  // in the map frame of its component
+  std::string component;        // root robot of its component
 };
 
 struct GraphConstraint {

@@ -54,6 +54,9 @@ class FakeMapService final : public v1::MapService::Service {
       return grpc::Status(grpc::StatusCode::UNAVAILABLE, "too late");
     }
     response->set_version(42);
+    response->add_robots("a");
+    response->add_robots("b");
+    response->set_component("a");
     v1::GridGeometry* g = response->mutable_geometry();
     g->set_resolution_m(0.1);
     g->set_origin_x_m(-1.0);
@@ -78,6 +81,8 @@ class FakeMapService final : public v1::MapService::Service {
     for (const std::string& robot : request->robots()) {
       v1::Trajectory* t = response->add_trajectories();
       t->set_robot(robot);
+      t->set_component("a");
+      t->add_joined_with(robot == "a" ? "b" : "a");
       for (int i = 0; i < 3; ++i) {
         v1::TimedPose2* p = t->add_poses();
         p->set_time_s(10.0 + i);
@@ -102,6 +107,7 @@ class FakeMapService final : public v1::MapService::Service {
       v1::GraphNode* n = response->add_nodes();
       n->set_robot(robot);
       n->set_index(index);
+      n->set_component("a");
       SetPose(n->mutable_pose(), x, 0.5, 0.25);
     }
     auto add = [&](int64_t id, std::string fr, int64_t fi, std::string tr, int64_t ti,
@@ -131,6 +137,8 @@ class FakeMapService final : public v1::MapService::Service {
     r->set_robot("a");
     r->set_robot_id(0);
     r->set_submaps(2);
+    r->set_component("a");
+    r->add_joined_with("b");
     return grpc::Status::OK;
   }
 
@@ -176,6 +184,8 @@ TEST_F(MapClientTest, GridMapArrivesAsOccupancyGridWithQueryFieldsAndDeadline) {
   absl::StatusOr<MapResult> map = client_->GetMap(query);
   ASSERT_TRUE(map.ok()) << map.status();
   EXPECT_EQ(map->version, 42u);
+  EXPECT_EQ(map->robots, (std::vector<std::string>{"a", "b"}));
+  EXPECT_EQ(map->component, "a");
   EXPECT_EQ(map->geometry.width, 3);
   EXPECT_EQ(map->geometry.height, 2);
   EXPECT_DOUBLE_EQ(map->geometry.origin_m.y(), -2.0);
@@ -238,6 +248,8 @@ TEST_F(MapClientTest, TrajectoriesArePerScanTimedPoses) {
   EXPECT_EQ(result->version, 5u);
   ASSERT_EQ(result->trajectories.size(), 2u);
   EXPECT_EQ(result->trajectories[1].robot, "b");
+  EXPECT_EQ(result->trajectories[1].component, "a");
+  EXPECT_EQ(result->trajectories[1].joined_with, std::vector<std::string>{"a"});
   ASSERT_EQ(result->trajectories[0].scan_poses.size(), 3u);
   EXPECT_DOUBLE_EQ(result->trajectories[0].scan_poses[2].time_s, 12.0);
   EXPECT_DOUBLE_EQ(result->trajectories[0].scan_poses[2].pose.y(), 4.0);
@@ -249,6 +261,7 @@ TEST_F(MapClientTest, GraphConvertsToG2oWithDenseIdsAndActiveEdgesOnly) {
   ASSERT_TRUE(graph.ok()) << graph.status();
   EXPECT_EQ(graph->version, 9u);
   ASSERT_EQ(graph->nodes.size(), 3u);
+  EXPECT_EQ(graph->nodes[0].component, "a");
   ASSERT_EQ(graph->constraints.size(), 3u);
   EXPECT_EQ(graph->constraints[1].type, ConstraintType::kInterRobot);
   EXPECT_EQ(graph->constraints[2].status, ConstraintStatus::kRejected);
@@ -273,7 +286,7 @@ TEST_F(MapClientTest, GraphConvertsToG2oWithDenseIdsAndActiveEdgesOnly) {
 
 TEST(MapClientGraphTest, ActiveConstraintToMissingNodeIsAnError) {
   GraphResult graph;
-  graph.nodes.push_back({"a", 0, core::Pose2()});
+  graph.nodes.push_back({"a", 0, core::Pose2(), "a"});
   GraphConstraint c;
   c.from_robot = "a";
   c.to_robot = "a";
@@ -288,6 +301,36 @@ TEST_F(MapClientTest, RobotsAreListed) {
   ASSERT_TRUE(robots.ok()) << robots.status();
   ASSERT_EQ(robots->size(), 1u);
   EXPECT_EQ((*robots)[0].submaps, 2);
+  EXPECT_EQ((*robots)[0].component, "a");
+  EXPECT_EQ((*robots)[0].joined_with, std::vector<std::string>{"b"});
+}
+
+RobotTrajectory Trajectory(const std::string& robot, const std::string& component, int submaps,
+                           std::vector<double> times_s) {
+  RobotTrajectory t;
+  t.robot = robot;
+  t.component = component;
+  t.submap_poses.resize(size_t(submaps));
+  for (double time_s : times_s) t.scan_poses.push_back({time_s, core::Pose2(time_s, 0, 0)});
+  return t;
+}
+
+TEST(MapClientComponentTest, LargestComponentByItsSubmapsAndItsTrajectoriesMergedByTime) {
+  TrajectoriesResult result;
+  EXPECT_EQ(LargestComponent(result), "");
+  // Robot id order: a (alone, 3 submaps), b and d (joined, 2 + 2), c (alone, 0).
+  result.trajectories = {Trajectory("a", "a", 3, {1, 2, 3}), Trajectory("b", "b", 2, {2.5, 4}),
+                         Trajectory("c", "c", 0, {}), Trajectory("d", "b", 2, {0.5, 2.5, 5})};
+  EXPECT_EQ(LargestComponent(result), "b");
+  const ComponentTrajectory merged = MergeComponent(result, "b");
+  EXPECT_EQ(merged.robots, (std::vector<std::string>{"b", "d"}));
+  std::vector<double> times;
+  for (const core::TimedPose2& p : merged.scan_poses) times.push_back(p.time_s);
+  EXPECT_EQ(times, (std::vector<double>{0.5, 2.5, 2.5, 4, 5}));
+  EXPECT_TRUE(MergeComponent(result, "nobody").scan_poses.empty());
+  // A tie goes to the component listed first (the smaller root robot id).
+  result.trajectories[0].submap_poses.resize(4);
+  EXPECT_EQ(LargestComponent(result), "a");
 }
 
 TEST(MapClientOptionsTest, BadAddressAndMissingCertificateAreRefused) {
