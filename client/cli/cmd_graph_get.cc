@@ -1,7 +1,8 @@
 // `adit graph get --server HOST:PORT --token T --out GRAPH.g2o[.gz]`: writes the server's
 // current pose graph as g2o: one VERTEX_SE2 per submap node (map_from_submap) with dense ids in
 // (robot name, submap index) order, one EDGE_SE2 per active constraint with its information
-// upper triangle, 17 significant digits. The JSON line gives each robot's first vertex id.
+// upper triangle, 17 significant digits. The JSON line gives each robot's first vertex id and
+// component (vertices of different components are in unrelated map frames).
 #include <map>
 #include <memory>
 #include <string>
@@ -36,14 +37,21 @@ absl::Status RunGraphGet(const GraphGetFlags& flags) {
   if (absl::Status s = core::WriteG2oFile(flags.out, *file); !s.ok()) return s;
 
   std::map<std::string, int64_t> nodes_per_robot;
-  for (const client::GraphNode& node : graph->nodes) ++nodes_per_robot[node.robot];
+  std::map<std::string, std::string> component_of_robot;
+  for (const client::GraphNode& node : graph->nodes) {
+    ++nodes_per_robot[node.robot];
+    component_of_robot[node.robot] = node.component;
+  }
   std::map<std::string, int64_t> constraints_by_status;
   for (const client::GraphConstraint& c : graph->constraints) {
     ++constraints_by_status[client::ToString(c.status)];
   }
   nlohmann::json robots = nlohmann::json::array();
   for (const auto& [robot, first] : first_vertex) {
-    robots.push_back({{"robot", robot}, {"first_vertex", first}, {"nodes", nodes_per_robot[robot]}});
+    robots.push_back({{"robot", robot},
+                      {"first_vertex", first},
+                      {"nodes", nodes_per_robot[robot]},
+                      {"component", component_of_robot[robot]}});
   }
   nlohmann::json out;
   out["out"] = flags.out;

@@ -1,7 +1,9 @@
 // `adit map get --server HOST:PORT --token T --out FILE.png|FILE.pgm [--resolution M]
 // [--robot NAME] [--region X0,Y0,X1,Y1]`: fetches the server's current global map as an image
 // (ROS map_server values: 0 occupied, 254 free, 205 unknown) and writes it; for .pgm also the
-// map_server YAML beside it (same stem). Prints one JSON object.
+// map_server YAML beside it (same stem). The map is one component of the graph (robots sharing
+// a map frame): --robot's, else the one with the most submaps; the JSON object it prints names
+// the component and the robots drawn.
 #include <algorithm>
 #include <cctype>
 #include <cmath>
@@ -138,6 +140,8 @@ absl::Status RunMapGet(const MapGetFlags& flags) {
   out["version"] = map->version;
   out["bytes"] = map->image.size();
   if (!flags.robot.empty()) out["robot"] = flags.robot;
+  out["component"] = map->component;
+  out["robots"] = map->robots;
   PrintJsonResult(out);
   return absl::OkStatus();
 }
@@ -152,7 +156,9 @@ ADIT_CLI_COMMAND([](CLI::App& root) {
       ->required();
   cmd->add_option("--resolution", flags->resolution_m, "metres per pixel (0 = server default)")
       ->capture_default_str();
-  cmd->add_option("--robot", flags->robot, "only this robot's submaps (default: all robots)");
+  cmd->add_option("--robot", flags->robot,
+                  "draw this robot's component: its submaps and those of the robots joined with "
+                  "it (default: the component with the most submaps)");
   cmd->add_option("--region", flags->region,
                   "only this box of the map frame, X0,Y0,X1,Y1 in metres (write --region=-5,-5,5,5 "
                   "for negative values)");

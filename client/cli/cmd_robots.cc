@@ -1,6 +1,9 @@
 // `adit robots list --server HOST:PORT --token T`: the robots a server knows, with their dense
-// ids and how many submaps it holds of each. Prints one JSON object.
+// ids, how many submaps it holds of each and each one's component (the root robot of the robots
+// sharing its map frame) and the robots it is joined with. Prints one JSON object; `components`
+// counts the distinct components.
 #include <memory>
+#include <set>
 #include <string>
 
 #include "absl/strings/str_cat.h"
@@ -23,11 +26,20 @@ absl::Status RunRobotsList(const ServerFlags& flags) {
   }
   nlohmann::json list = nlohmann::json::array();
   int64_t submaps = 0;
+  std::set<std::string> components;
   for (const client::RobotInfo& r : *robots) {
-    list.push_back({{"robot", r.robot}, {"robot_id", r.robot_id}, {"submaps", r.submaps}});
+    list.push_back({{"robot", r.robot},
+                    {"robot_id", r.robot_id},
+                    {"submaps", r.submaps},
+                    {"component", r.component},
+                    {"joined_with", r.joined_with}});
     submaps += r.submaps;
+    components.insert(r.component);
   }
-  PrintJsonResult({{"robots", list}, {"count", robots->size()}, {"submaps", submaps}});
+  PrintJsonResult({{"robots", list},
+                   {"count", robots->size()},
+                   {"submaps", submaps},
+                   {"components", components.size()}});
   return absl::OkStatus();
 }
 

@@ -159,15 +159,23 @@ absl::StatusOr<nlohmann::json> RunLog(const RunOptions& options) {
 
   auto trajectories = (*client)->GetTrajectories({options.robot});
   if (!trajectories.ok()) return trajectories.status();
+  // The robot's trajectory and map are those of its component (the robots sharing its map
+  // frame on a shared server); other components' frames are unrelated to it.
   std::vector<core::TimedPose2> trajectory;
+  std::string component = options.robot;
+  std::vector<std::string> joined_with;
   for (const auto& t : trajectories->trajectories) {
-    if (t.robot == options.robot) trajectory = t.scan_poses;
+    if (t.robot != options.robot) continue;
+    trajectory = t.scan_poses;
+    component = t.component;
+    joined_with = t.joined_with;
   }
   auto graph = (*client)->GetGraph();
   if (!graph.ok()) return graph.status();
   client::MapQuery query;
   query.format = client::MapFormat::kGrid;
   query.resolution_m = options.map_resolution_m;
+  query.robot = options.robot;
   auto map = (*client)->GetMap(query);
   if (!map.ok()) return map.status();
   auto grid = map->ToOccupancyGrid();
@@ -194,6 +202,8 @@ absl::StatusOr<nlohmann::json> RunLog(const RunOptions& options) {
   nlohmann::json report;
   report["log"] = options.log_path;
   report["robot"] = options.robot;
+  report["component"] = component;
+  report["joined_with"] = joined_with;
   report["server"] = options.server.empty() ? "embedded" : options.server;
   report["scans"] = int64_t(log->scans.size());
   report["scans_rejected"] = run->scans_rejected;
@@ -216,7 +226,7 @@ absl::StatusOr<nlohmann::json> RunLog(const RunOptions& options) {
                        {"reconnects", upload_stats.reconnects}};
   report["final_chi2"] = graph->final_chi2;
   report["map"] = {{"width", grid->width()}, {"height", grid->height()},
-                   {"resolution_m", grid->resolution_m()}};
+                   {"resolution_m", grid->resolution_m()}, {"robots", map->robots}};
   if (embedded) {
     // The embedded server's loop-closure search (a remote server's is not part of the API).
     const backend::LoopClosureStats ls = embedded->worker().stats().loop_closure;

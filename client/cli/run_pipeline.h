@@ -2,7 +2,9 @@
 // front-end (frontend::LocalSlam), every finished submap is streamed to a map server through
 // gRPC (an embedded one on loopback when no server is given, so the path is the same as with a
 // remote server), and the server's optimised results (map, per-scan trajectory, graph) are
-// fetched back and written to the output folder.
+// fetched back and written to the output folder. The map and trajectory are those of the run's
+// robot's component (the robots sharing its map frame on a shared server: report.json fields
+// `component` and `joined_with`).
 // Thread-safety: RunLog is a blocking call; run one at a time per process.
 #pragma once
 

@@ -1,6 +1,6 @@
-// Flags shared by the `adit` commands that talk to a map server (map get, graph get, robots
-// list): --server HOST:PORT, --token T (default: the ADIT_TOKEN environment variable),
-// --tls-ca FILE, --timeout S.
+// Flags shared by the `adit` commands that talk to a map server (map get, trajectory get, graph
+// get, robots list): --server HOST:PORT, --token T (default: the ADIT_TOKEN environment
+// variable), --tls-ca FILE, --timeout S.
 // Thread-safety: plain functions, used from the CLI's main thread.
 #pragma once
 

@@ -45,6 +45,11 @@ TEST(AditRunTest, RunOnRealLogSliceWritesEveryOutputThroughTheEmbeddedServer) {
     EXPECT_TRUE(report.contains(key)) << key;
   }
   EXPECT_EQ(report["scans"].get<int>(), 300);
+  // Alone on its embedded server: its own component, joined with none, the map drawn from it.
+  EXPECT_EQ(report["robot"], "robot0");
+  EXPECT_EQ(report["component"], "robot0");
+  EXPECT_EQ(report["joined_with"], nlohmann::json::array());
+  EXPECT_EQ(report["map"]["robots"], nlohmann::json({"robot0"}));
   EXPECT_GE(report["submaps"].get<int>(), 1);
   EXPECT_EQ(report["uploads"]["acked"].get<int>(), report["submaps"].get<int>());
   // What the front-end's odometry check and the loop-closure search did.
@@ -487,8 +492,8 @@ TEST(AditLogSplitTest, BadInputFailsWithOneLineErrorNamingTheOptionOrLine) {
 
 TEST(AditCliTest, EveryCommandHasHelp) {
   for (const char* command : {"", "demo", "run", "eval relations", "graph optimize", "graph get",
-                              "map get", "log odometry", "log perturb", "log split",
-                              "robots list"}) {
+                              "map get", "trajectory get", "log odometry", "log perturb",
+                              "log split", "robots list"}) {
     const auto result = RunAdit(std::string(command) + " --help");
     EXPECT_EQ(result.exit_code, 0) << command;
     EXPECT_NE(result.out.find("Usage"), std::string::npos) << command;

@@ -45,6 +45,9 @@ class CliMapService final : public v1::MapService::Service {
     if (grpc::Status s = CheckAuth(context); !s.ok()) return s;
     const core::MapImage image = TestImage();
     response->set_version(17);
+    response->add_robots("r");
+    response->add_robots("s");
+    response->set_component("r");
     v1::GridGeometry* g = response->mutable_geometry();
     g->set_resolution_m(image.resolution_m);
     g->set_origin_x_m(image.origin_m.x());
@@ -97,6 +100,14 @@ class CliMapService final : public v1::MapService::Service {
     r->set_robot("r");
     r->set_robot_id(0);
     r->set_submaps(3);
+    r->set_component("r");
+    r->add_joined_with("s");
+    v1::RobotInfo* s = response->add_robots();
+    s->set_robot("s");
+    s->set_robot_id(1);
+    s->set_submaps(1);
+    s->set_component("r");
+    s->add_joined_with("r");
     return grpc::Status::OK;
   }
 };
@@ -138,6 +149,8 @@ TEST_F(ClientCliTest, MapGetWritesPgmAndRosYamlAndPrintsJson) {
   EXPECT_EQ(j.value("height", 0), 3);
   EXPECT_EQ(j.value("version", 0), 17);
   EXPECT_EQ(j.value("out", ""), pgm.string());
+  EXPECT_EQ(j.value("component", ""), "r");
+  EXPECT_EQ(j["robots"], nlohmann::json({"r", "s"}));
   ASSERT_TRUE(std::filesystem::exists(dir_ / "map.yaml"));
   absl::StatusOr<core::MapImage> read = core::ReadRosMap((dir_ / "map.yaml").string());
   ASSERT_TRUE(read.ok()) << read.status();
@@ -182,8 +195,12 @@ TEST_F(ClientCliTest, RobotsListPrintsTheRobots) {
   const RunResult r = RunAdit("robots list " + ServerFlags());
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const nlohmann::json j = LastJsonLine(r.out);
-  EXPECT_EQ(j.value("count", 0), 1);
-  EXPECT_EQ(j.value("submaps", 0), 3);
+  EXPECT_EQ(j.value("count", 0), 2);
+  EXPECT_EQ(j.value("submaps", 0), 4);
+  EXPECT_EQ(j.value("components", 0), 1);
+  ASSERT_EQ(j["robots"].size(), 2u);
+  EXPECT_EQ(j["robots"][1]["component"], "r");
+  EXPECT_EQ(j["robots"][1]["joined_with"], nlohmann::json({"r"}));
 }
 
 TEST_F(ClientCliTest, WrongTokenAndBadOutputFailWithOneLineErrors) {

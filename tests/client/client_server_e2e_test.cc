@@ -2,9 +2,11 @@
 // port 0 with a temporary data directory: upload, flush, then the graph has every node, the map
 // is a non-empty grid, trajectories are per scan; a resend is a duplicate, not a second copy; a
 // malformed submap is refused naming the field; a restarted server (same port and data) ends with
-// every submap; TLS with the test certificate; the map get / graph get commands on its answers.
+// every submap; TLS with the test certificate; the map get / graph get / trajectory get commands
+// on its answers, for one robot and for a component of two.
 #include <unistd.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <set>
 
@@ -13,7 +15,10 @@
 
 #include "client/map_client.h"
 #include "client/submap_uploader.h"
+#include "core/trajectory_io.h"
+#include "server/graph_worker.h"
 #include "server/map_server.h"
+#include "server/submap_store.h"
 #include "tests/client/run_command.h"
 
 namespace adit::client {
@@ -61,11 +66,13 @@ class ClientServerTest : public ::testing::Test {
     server_.reset();
     std::filesystem::remove_all(data_dir_);
   }
-  void StartServer(const std::string& listen) {
+  // Without the loop-closure search robots join only by a constraint the test adds.
+  void StartServer(const std::string& listen, bool search_loop_closures = true) {
     server::ServerOptions options;
     options.data_dir = data_dir_.string();
     options.listen_address = listen;
     options.announce = false;
+    options.map_builder.search_loop_closures = search_loop_closures;
     auto server = server::MapServer::Start(options);
     ASSERT_TRUE(server.ok()) << server.status();
     server_ = std::move(*server);
@@ -259,6 +266,98 @@ TEST_F(ClientServerTest, RestartedServerEndsWithEverySubmap) {
   absl::StatusOr<GraphResult> graph = (*client)->GetGraph();
   ASSERT_TRUE(graph.ok()) << graph.status();
   EXPECT_EQ(graph->nodes.size(), 8u);
+}
+
+TEST_F(ClientServerTest, TrajectoryGetWritesOneComponentOrOneRobotAndRefusesAnUnknownRobot) {
+  using ::adit::client::testing::LastJsonLine;
+  using ::adit::client::testing::RunAdit;
+  server_.reset();
+  StartServer("127.0.0.1:0", /*search_loop_closures=*/false);
+  auto client = MapClient::Connect(Options());
+  ASSERT_TRUE(client.ok()) << client.status();
+  // kRobot: 4 submaps; "other": 2, each in its own frame (two components).
+  for (const auto& [robot, count] : {std::pair{std::string(kRobot), 4}, std::pair{std::string("other"), 2}}) {
+    auto uploader = (*client)->OpenUploader(robot, Fast());
+    ASSERT_TRUE(uploader.ok()) << uploader.status();
+    for (int i = 0; i < count; ++i) ASSERT_TRUE((*uploader)->Send(MakeSubmap(i)).ok());
+    ASSERT_TRUE((*uploader)->Flush(20).ok());
+  }
+  server_->WaitUntilIdle();
+  const std::string server = "--server " + server_->address();
+
+  // Without --robot: the component with the most submaps, kRobot's alone.
+  const std::filesystem::path all = data_dir_ / "all.txt";
+  auto r = RunAdit("trajectory get " + server + " --out " + all.string());
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  nlohmann::json j = LastJsonLine(r.out);
+  EXPECT_EQ(j["robots"], nlohmann::json({kRobot}));
+  EXPECT_EQ(j.value("component", ""), kRobot);
+  EXPECT_EQ(j.value("poses", 0), 4 * kScansPerSubmap);
+  EXPECT_EQ(j.value("out", ""), all.string());
+  EXPECT_GT(j.value("version", 0), 0);
+  auto text = core::ReadTrajectoryText(all.string());
+  ASSERT_TRUE(text.ok()) << text.status();
+  EXPECT_EQ(text->size(), size_t(4 * kScansPerSubmap));
+
+  // --robot: that robot's trajectory; .tum writes TUM.
+  const std::filesystem::path other = data_dir_ / "other.tum";
+  r = RunAdit("trajectory get " + server + " --robot other --out " + other.string());
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  j = LastJsonLine(r.out);
+  EXPECT_EQ(j["robots"], nlohmann::json({"other"}));
+  EXPECT_EQ(j.value("component", ""), "other");
+  EXPECT_EQ(j["joined_with"], nlohmann::json::array());
+  EXPECT_EQ(j.value("format", ""), "tum");
+  auto tum = core::ReadTrajectoryTum(other.string());
+  ASSERT_TRUE(tum.ok()) << tum.status();
+  EXPECT_EQ(tum->size(), size_t(2 * kScansPerSubmap));
+
+  // An unknown robot: a one-line error naming the flag, no file.
+  const std::filesystem::path none = data_dir_ / "none.txt";
+  r = RunAdit("trajectory get " + server + " --robot nobody --out " + none.string());
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_THAT(r.err, HasSubstr("--robot"));
+  EXPECT_THAT(r.err, HasSubstr("'nobody'"));
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+  EXPECT_FALSE(std::filesystem::exists(none));
+
+  // An accepted inter-robot constraint joins them: one component, merged by timestamp.
+  backend::Constraint join;
+  join.from = core::SubmapId{*server_->store().FindRobot(kRobot), 3};
+  join.to = core::SubmapId{*server_->store().FindRobot("other"), 0};
+  join.from_to = core::Pose2(1.0, 0.0, 0.0);
+  join.information = Eigen::Matrix3d::Identity() * 100.0;
+  join.type = backend::ConstraintType::kInterRobot;
+  join.status = backend::ConstraintStatus::kActive;
+  ASSERT_TRUE(server_->worker().AddConstraintAfterQueued(join).ok());
+  r = RunAdit("trajectory get " + server + " --out " + all.string());
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  j = LastJsonLine(r.out);
+  EXPECT_EQ(j["robots"], nlohmann::json({kRobot, "other"}));
+  EXPECT_EQ(j.value("component", ""), kRobot);
+  EXPECT_EQ(j.value("poses", 0), 6 * kScansPerSubmap);
+  text = core::ReadTrajectoryText(all.string());
+  ASSERT_TRUE(text.ok()) << text.status();
+  ASSERT_EQ(text->size(), size_t(6 * kScansPerSubmap));
+  for (size_t i = 1; i < text->size(); ++i) EXPECT_LE((*text)[i - 1].time_s, (*text)[i].time_s);
+  r = RunAdit("trajectory get " + server + " --robot other --out " + other.string());
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  j = LastJsonLine(r.out);
+  EXPECT_EQ(j.value("component", ""), kRobot);
+  EXPECT_EQ(j["joined_with"], nlohmann::json({kRobot}));
+  EXPECT_EQ(j.value("poses", 0), 2 * kScansPerSubmap);
+
+  // map get draws the joined component whichever robot is asked for; robots list shows it.
+  r = RunAdit("map get " + server + " --robot other --out " + (data_dir_ / "map.png").string());
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  j = LastJsonLine(r.out);
+  EXPECT_EQ(j.value("component", ""), kRobot);
+  EXPECT_EQ(j["robots"], nlohmann::json({kRobot, "other"}));
+  r = RunAdit("robots list " + server);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  j = LastJsonLine(r.out);
+  EXPECT_EQ(j.value("components", 0), 1);
+  EXPECT_EQ(j["robots"][1]["joined_with"], nlohmann::json({kRobot}));
 }
 
 }  // namespace
