@@ -27,6 +27,15 @@ class ConstraintFinder {
   // `estimate` already contains `new_submap` with its predicted pose.
   virtual std::vector<ConstraintProposal> FindConstraints(const core::SubmapId& new_submap,
                                                           const MapSnapshot& estimate) = 0;
+  // After robots joined: an older submap against the other robots' submaps of its component
+  // that it has no hypothesis with yet (their frames were unrelated when it arrived). Default:
+  // nothing.
+  virtual std::vector<ConstraintProposal> FindJoinedConstraints(const core::SubmapId& submap,
+                                                                const MapSnapshot& estimate) {
+    (void)submap;
+    (void)estimate;
+    return {};
+  }
 };
 
 }  // namespace adit::backend

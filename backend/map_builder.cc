@@ -1,6 +1,7 @@
 #include "backend/map_builder.h"
 
 #include <algorithm>
+#include <deque>
 #include <map>
 #include <set>
 
@@ -61,6 +62,28 @@ struct MapBuilder::State {
   std::map<core::ConstraintId, Constraint> fixed;  // sequential and operator constraints
   int64_t next_constraint_id = 0;
   bool converged = true;  // the last solve reached its tolerance (no pending work)
+  // Robots' components as last published; submaps of robots that joined others since, to be
+  // searched again against them.
+  std::map<int32_t, int32_t> components;
+  std::deque<core::SubmapId> rematch;
+  bool restoring = false;
+
+  // Robots whose component changed to one shared with other robots: their submaps go to the
+  // re-search queue (a restore's decisions are already complete: nothing queued).
+  void NoteJoins(const MapSnapshot& next) {
+    std::map<int32_t, int> size;
+    for (const auto& [robot, root] : next.robot_component) ++size[root];
+    for (const auto& [robot, root] : next.robot_component) {
+      const auto before = components.find(robot);
+      const bool changed = before == components.end() ? root != robot : before->second != root;
+      if (!changed || size[root] < 2 || restoring) continue;
+      for (auto it = next.submaps.lower_bound(core::SubmapId{robot, 0});
+           it != next.submaps.end() && it->first.robot == robot; ++it) {
+        rematch.push_back(it->first);
+      }
+    }
+    components = next.robot_component;
+  }
 
   core::ConstraintId NextId() { return core::ConstraintId{next_constraint_id++}; }
 
@@ -131,6 +154,7 @@ absl::Status MapBuilder::Commit(std::shared_ptr<MapSnapshot> next, bool solve, i
   }
   stats.final_chi2 = s.optimizer.Chi2();
   s.Fill(next.get());
+  s.NoteJoins(*next);
   stats.last_update_s = SecondsSince(start);
   Publish(std::move(next));
   return status;
@@ -180,6 +204,7 @@ absl::Status MapBuilder::AddSubmap(std::shared_ptr<const core::Submap> submap) {
     for (ConstraintProposal& p : proposals) p.constraint.id = s.NextId();
     absl::StatusOr<DecideReport> report = s.search.Decide(GroupByPair(std::move(proposals)));
     if (!report.ok()) return report.status();
+    if (absl::Status st = Rematch(next.get(), options_.rematch_per_update); !st.ok()) return st;
   }
   // The search leaves decisions taken by bounds unsettled; settle them within the update's bound.
   const bool need_solve = !s.search.settled() || !s.converged;
@@ -237,8 +262,35 @@ absl::Status MapBuilder::RemoveConstraint(const core::ConstraintId& id) {
   return Commit(std::move(next), true, options_.update_max_iterations, start);
 }
 
+absl::Status MapBuilder::Rematch(MapSnapshot* next, size_t max_submaps) {
+  State& s = *state_;
+  for (size_t k = 0; k < max_submaps && !s.rematch.empty(); ++k) {
+    const core::SubmapId id = s.rematch.front();
+    s.rematch.pop_front();
+    s.Fill(next);
+    std::vector<ConstraintProposal> proposals = s.finder->FindJoinedConstraints(id, *next);
+    if (proposals.empty()) continue;
+    for (ConstraintProposal& p : proposals) p.constraint.id = s.NextId();
+    absl::StatusOr<DecideReport> report = s.search.Decide(GroupByPair(std::move(proposals)));
+    if (!report.ok()) return report.status();
+  }
+  return absl::OkStatus();
+}
+
+size_t MapBuilder::pending_rematches() const { return state_->rematch.size(); }
+
 absl::Status MapBuilder::Optimize() {
   const auto start = Clock::now();
+  if (state_->finder != nullptr && options_.search_loop_closures) {
+    std::shared_ptr<const MapSnapshot> current = snapshot();
+    auto next = std::make_shared<MapSnapshot>(*current);
+    // Joins found by the re-search queue more: until none remain.
+    while (!state_->rematch.empty()) {
+      if (absl::Status st = Rematch(next.get(), state_->rematch.size()); !st.ok()) return st;
+      state_->Fill(next.get());
+      state_->NoteJoins(*next);
+    }
+  }
   // The map is as tight as it will get: what still waits for support is decided now.
   if (absl::StatusOr<DecideReport> r = state_->search.DecideWaiting(); !r.ok()) return r.status();
   std::shared_ptr<const MapSnapshot> current = snapshot();
@@ -360,7 +412,10 @@ absl::Status MapBuilder::Restore(std::vector<std::shared_ptr<const core::Submap>
       s.fixed.emplace(c.id, std::move(c));
     }
   }
-  return Commit(std::move(next), true, options_.full_max_iterations, start);
+  s.restoring = true;
+  const absl::Status committed = Commit(std::move(next), true, options_.full_max_iterations, start);
+  s.restoring = false;
+  return committed;
 }
 
 }  // namespace adit::backend

@@ -56,6 +56,10 @@ struct MapBuilderOptions {
   // 2.4 % (0.0454 → 0.0466 m) and the variance factor cost aces 2× (the scan matcher's
   // covariances are conservative, σ̂² ≈ 0.1, so it makes the test ten times stricter).
   DataAssociationOptions association = ServerAssociationDefaults();
+  // After robots join, their older submaps are searched again against the other robots' submaps
+  // of the joined component (ConstraintFinder::FindJoinedConstraints: their frames were
+  // unrelated when they arrived): this many per AddSubmap; Optimize() does all that remain.
+  int rematch_per_update = 2;
 };
 
 class MapBuilder {
@@ -83,8 +87,12 @@ class MapBuilder {
   // NotFound for unknown ids.
   absl::Status RemoveConstraint(const core::ConstraintId& id);
 
-  // Full re-optimisation from the current estimate (on demand).
+  // Full re-optimisation from the current estimate (on demand), after every pending re-search
+  // of joined robots' submaps.
   absl::Status Optimize();
+
+  // Submaps of joined robots still to be searched again (see rematch_per_update).
+  size_t pending_rematches() const;
 
   // Restores a stored map in one batch without searching: `submaps` in arrival order (each
   // robot's indices dense from 0), `constraints` as stored (sequential ones keep their ids;
@@ -98,6 +106,8 @@ class MapBuilder {
 
  private:
   void Publish(std::shared_ptr<MapSnapshot> next);
+  // Up to `max_submaps` of the re-search queue into `next`'s search.
+  absl::Status Rematch(MapSnapshot* next, size_t max_submaps);
   // The one commit path: solve (when `solve`, with at most `max_iterations`; the poses are put
   // back when it fails), fill `next` from the problem and publish it.
   absl::Status Commit(std::shared_ptr<MapSnapshot> next, bool solve, int max_iterations,

@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <queue>
+#include <set>
 #include <tuple>
 #include <utility>
 
@@ -167,6 +168,17 @@ bool LoopClosureFinder::Match(const core::Submap& from, const core::Submap& to,
 
 std::vector<ConstraintProposal> LoopClosureFinder::FindConstraints(const core::SubmapId& new_id,
                                                                    const MapSnapshot& estimate) {
+  return Find(new_id, estimate, /*joined_only=*/false);
+}
+
+std::vector<ConstraintProposal> LoopClosureFinder::FindJoinedConstraints(
+    const core::SubmapId& id, const MapSnapshot& estimate) {
+  return Find(id, estimate, /*joined_only=*/true);
+}
+
+std::vector<ConstraintProposal> LoopClosureFinder::Find(const core::SubmapId& new_id,
+                                                        const MapSnapshot& estimate,
+                                                        bool joined_only) {
   const auto t0 = std::chrono::steady_clock::now();
   ++stats_.searches;
   std::vector<ConstraintProposal> out;
@@ -238,8 +250,17 @@ std::vector<ConstraintProposal> LoopClosureFinder::FindConstraints(const core::S
     bool previous = false;
   };
   std::vector<Candidate> previous, others;
+  // A re-search after a join skips the pairs that already have a hypothesis.
+  std::set<core::SubmapId> known;
+  if (joined_only) {
+    for (const Constraint& c : estimate.constraints) {
+      if (c.to == new_id) known.insert(c.from);
+      if (c.from == new_id) known.insert(c.to);
+    }
+  }
   for (const auto& [id, submap] : estimate.submaps) {
     if (id == new_id || submap == nullptr) continue;
+    if (joined_only && (id.robot == new_id.robot || known.count(id))) continue;
     const auto p = estimate.submap_poses.find(id);
     if (p == estimate.submap_poses.end()) continue;
     const double distance = (p->second.translation() - map_from_new.translation()).norm();
@@ -320,6 +341,10 @@ std::vector<ConstraintProposal> LoopClosureFinder::FindConstraints(const core::S
   };
   for (const Candidate& c : previous) match(c);
   for (const Candidate& c : others) match(c);
+  if (joined_only) {
+    stats_.seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    return out;
+  }
   if (options_.global_search_every > 0 && new_id.index % options_.global_search_every == 0 &&
       new_id.index >= options_.global_support) {
     // The reach of the local search for every older submap of the same frame it did not

@@ -181,6 +181,10 @@ class LoopClosureFinder : public ConstraintFinder {
 
   std::vector<ConstraintProposal> FindConstraints(const core::SubmapId& new_submap,
                                                   const MapSnapshot& estimate) override;
+  // The local search only, over other robots' submaps of the same component without a
+  // hypothesis with `submap` yet (no preceding submaps, no global search).
+  std::vector<ConstraintProposal> FindJoinedConstraints(const core::SubmapId& submap,
+                                                        const MapSnapshot& estimate) override;
 
   // One candidate pair, exposed for tests: matches `to`'s points against `from`'s grid
   // around `from_to_guess` with the given window. Returns false when the score is below
@@ -194,6 +198,8 @@ class LoopClosureFinder : public ConstraintFinder {
 
  private:
   struct CachedGrid;
+  std::vector<ConstraintProposal> Find(const core::SubmapId& new_submap, const MapSnapshot& estimate,
+                                       bool joined_only);
   CachedGrid* GridFor(const core::Submap& submap);
   // MatchPair with the overlap threshold as a parameter (MatchPair uses min_overlap_mean).
   bool Match(const core::Submap& from, const core::Submap& to, const core::Pose2& from_to_guess,
