@@ -18,7 +18,7 @@ namespace adit::core {
 
 struct Submap {
   SubmapId id;
-  double first_scan_time_s = 0;
+  double first_scan_time_s = 0;        // earliest and latest timestamp of its scans
   double last_scan_time_s = 0;
   GridGeometry grid_geometry;          // in the submap frame
   std::vector<uint8_t> grid_cells;     // OccupancyGrid::ToBytes() encoding, row-major

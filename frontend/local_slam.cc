@@ -431,8 +431,13 @@ void LocalSlam::FinishFront() {
   auto submap = std::make_shared<core::Submap>();
   submap->id = core::SubmapId{robot_, s->index};
   if (!s->scan_poses.empty()) {
-    submap->first_scan_time_s = s->scan_poses.front().time_s;
-    submap->last_scan_time_s = s->scan_poses.back().time_s;
+    // The time span of its scans (timestamps run backwards in some logs, e.g. intel: the first
+    // scan is not always the earliest).
+    const auto [earliest, latest] = std::minmax_element(
+        s->scan_poses.begin(), s->scan_poses.end(),
+        [](const core::TimedPose2& a, const core::TimedPose2& b) { return a.time_s < b.time_s; });
+    submap->first_scan_time_s = earliest->time_s;
+    submap->last_scan_time_s = latest->time_s;
   } else {
     submap->first_scan_time_s = s->first_time_s;
     submap->last_scan_time_s = s->last_time_s;
