@@ -27,7 +27,6 @@ FastCorrelativeScanMatcher::FastCorrelativeScanMatcher(const ProbabilityGrid& gr
 void FastCorrelativeScanMatcher::Rebuild(const ProbabilityGrid& grid) {
   geometry_ = grid.geometry();
   levels_.resize(size_t(depth_));
-  candidate_pool_.resize(size_t(depth_) + 1);
   const int w = grid.width(), h = grid.height();
   // Level 0: the quantised grid.
   static const std::vector<uint8_t> table = [] {
@@ -109,9 +108,9 @@ FastCorrelativeScanMatcher::SearchParams FastCorrelativeScanMatcher::MakeSearchP
 }
 
 void FastCorrelativeScanMatcher::DiscretiseScans(const Pose2& initial, const PointCloud2& points,
-                                                 const SearchParams& sp) {
-  points_per_angle_ = points.size();
-  discrete_.resize(size_t(sp.num_angles) * points.size());
+                                                 const SearchParams& sp, Scratch* scratch) const {
+  scratch->points_per_angle = points.size();
+  scratch->discrete.resize(size_t(sp.num_angles) * points.size());
   const double inv_res = 1.0 / geometry_.resolution_m;
   const double ox = (initial.x() - geometry_.origin_m.x()) * inv_res;
   const double oy = (initial.y() - geometry_.origin_m.y()) * inv_res;
@@ -119,7 +118,7 @@ void FastCorrelativeScanMatcher::DiscretiseScans(const Pose2& initial, const Poi
   for (int a = 0; a < sp.num_angles; ++a) {
     const double theta = initial.theta() + double(a - half) * sp.angle_step;
     const double c = std::cos(theta) * inv_res, s = std::sin(theta) * inv_res;
-    Eigen::Array2i* out = discrete_.data() + size_t(a) * points.size();
+    Eigen::Array2i* out = scratch->discrete.data() + size_t(a) * points.size();
     for (size_t i = 0; i < points.size(); ++i) {
       const double px = points[i].x(), py = points[i].y();
       out[i] = Eigen::Array2i(int(std::floor(ox + c * px - s * py)),
@@ -128,13 +127,15 @@ void FastCorrelativeScanMatcher::DiscretiseScans(const Pose2& initial, const Poi
   }
 }
 
-int64_t FastCorrelativeScanMatcher::ScoreAt(int level, int angle_index, int x, int y) const {
+int64_t FastCorrelativeScanMatcher::ScoreAt(int level, int angle_index, int x, int y,
+                                            const Scratch& scratch) const {
   const Level& l = levels_[size_t(level)];
-  const Eigen::Array2i* pts = discrete_.data() + size_t(angle_index) * points_per_angle_;
+  const size_t points_per_angle = scratch.points_per_angle;
+  const Eigen::Array2i* pts = scratch.discrete.data() + size_t(angle_index) * points_per_angle;
   int64_t sum = 0;
   const int dx = x + l.offset, dy = y + l.offset;
   const uint8_t* cells = l.cells.data();
-  for (size_t i = 0; i < points_per_angle_; ++i) {
+  for (size_t i = 0; i < points_per_angle; ++i) {
     const int cx = pts[i].x() + dx, cy = pts[i].y() + dy;
     if (unsigned(cx) < unsigned(l.width) && unsigned(cy) < unsigned(l.height)) {
       sum += cells[size_t(cy) * size_t(l.width) + size_t(cx)];
@@ -158,9 +159,10 @@ double FastCorrelativeScanMatcher::Penalty(int level, const Candidate& c,
 }
 
 void FastCorrelativeScanMatcher::ScoreCandidates(int level, const SearchParams& sp,
+                                                 const Scratch& scratch,
                                                  std::vector<Candidate>* candidates) const {
   for (Candidate& c : *candidates) {
-    c.score = double(ScoreAt(level, c.angle_index, c.x, c.y)) - Penalty(level, c, sp);
+    c.score = double(ScoreAt(level, c.angle_index, c.x, c.y, scratch)) - Penalty(level, c, sp);
   }
   std::sort(candidates->begin(), candidates->end(),
             [](const Candidate& a, const Candidate& b) { return a.score > b.score; });
@@ -168,17 +170,17 @@ void FastCorrelativeScanMatcher::ScoreCandidates(int level, const SearchParams& 
 
 FastCorrelativeScanMatcher::Candidate FastCorrelativeScanMatcher::BranchAndBound(
     int level, std::vector<Candidate>* candidates, double min_score, const SearchParams& sp,
-    int64_t* evaluated) {
+    int64_t* evaluated, Scratch* scratch) const {
   if (level == 0) return candidates->front();
   Candidate best;
   best.score = min_score;
   const int half = 1 << (level - 1);
-  std::vector<Candidate>& children = candidate_pool_[size_t(level - 1)];
+  std::vector<Candidate>& children = scratch->candidate_pool[size_t(level - 1)];
   for (size_t i = 0; i < candidates->size(); ++i) {
     const Candidate parent = (*candidates)[i];
     if (parent.score <= best.score) break;
     if (sp.max_evaluated > 0 && *evaluated >= sp.max_evaluated) {
-      budget_exhausted_ = true;
+      scratch->budget_exhausted = true;
       break;
     }
     children.clear();
@@ -189,9 +191,9 @@ FastCorrelativeScanMatcher::Candidate FastCorrelativeScanMatcher::BranchAndBound
         children.push_back(Candidate{parent.angle_index, parent.x + dx, parent.y + dy, 0});
       }
     }
-    ScoreCandidates(level - 1, sp, &children);
+    ScoreCandidates(level - 1, sp, *scratch, &children);
     *evaluated += int64_t(children.size());
-    const Candidate c = BranchAndBound(level - 1, &children, best.score, sp, evaluated);
+    const Candidate c = BranchAndBound(level - 1, &children, best.score, sp, evaluated, scratch);
     if (c.score > best.score) best = c;
   }
   return best;
@@ -199,14 +201,15 @@ FastCorrelativeScanMatcher::Candidate FastCorrelativeScanMatcher::BranchAndBound
 
 bool FastCorrelativeScanMatcher::Finish(const Pose2& initial, const SearchParams& sp,
                                         const Candidate& best, double min_score_q, size_t n,
-                                        CorrelativeMatch* result) const {
+                                        const Scratch& scratch, CorrelativeMatch* result) const {
   if (best.score <= min_score_q) return false;
   const double res = geometry_.resolution_m;
   const int half = sp.num_angles / 2;
   result->pose = Pose2(initial.x() + best.x * res, initial.y() + best.y * res,
                        initial.theta() + double(best.angle_index - half) * sp.angle_step);
   result->score =
-      QuantisedToProbability(double(ScoreAt(0, best.angle_index, best.x, best.y)) / double(n));
+      QuantisedToProbability(double(ScoreAt(0, best.angle_index, best.x, best.y, scratch)) /
+                             double(n));
   return true;
 }
 
@@ -219,13 +222,16 @@ double MinScoreQuantised(double min_score, size_t n) {
 
 bool FastCorrelativeScanMatcher::Match(const Pose2& initial, const PointCloud2& points,
                                        const CorrelativeSearchWindow& window, double min_score,
-                                       CorrelativeMatch* result) {
+                                       CorrelativeMatch* result, Scratch* scratch) const {
   if (!built() || points.empty()) return false;
   const SearchParams sp = MakeSearchParams(points, window);
-  DiscretiseScans(initial, points, sp);
+  DiscretiseScans(initial, points, sp, scratch);
+  if (scratch->candidate_pool.size() < size_t(depth_) + 1) {
+    scratch->candidate_pool.resize(size_t(depth_) + 1);
+  }
   const int top = depth_ - 1;
   const int step = 1 << top;
-  std::vector<Candidate>& candidates = candidate_pool_[size_t(depth_)];
+  std::vector<Candidate>& candidates = scratch->candidate_pool[size_t(depth_)];
   candidates.clear();
   for (int a = 0; a < sp.num_angles; ++a) {
     for (int x = -sp.linear_cells; x <= sp.linear_cells; x += step) {
@@ -234,29 +240,30 @@ bool FastCorrelativeScanMatcher::Match(const Pose2& initial, const PointCloud2& 
       }
     }
   }
-  ScoreCandidates(top, sp, &candidates);
+  ScoreCandidates(top, sp, *scratch, &candidates);
   int64_t evaluated = int64_t(candidates.size());
   const double min_q = MinScoreQuantised(min_score, points.size());
   Candidate best;
   best.score = min_q;
-  budget_exhausted_ = false;
+  scratch->budget_exhausted = false;
   if (top == 0) {
     if (!candidates.empty() && candidates.front().score > min_q) best = candidates.front();
   } else {
-    best = BranchAndBound(top, &candidates, min_q, sp, &evaluated);
+    best = BranchAndBound(top, &candidates, min_q, sp, &evaluated, scratch);
   }
   result->evaluated = evaluated;
-  result->budget_exhausted = budget_exhausted_;
-  if (budget_exhausted_) return false;
-  return Finish(initial, sp, best, min_q, points.size(), result);
+  result->budget_exhausted = scratch->budget_exhausted;
+  if (scratch->budget_exhausted) return false;
+  return Finish(initial, sp, best, min_q, points.size(), *scratch, result);
 }
 
 bool FastCorrelativeScanMatcher::MatchBruteForce(const Pose2& initial, const PointCloud2& points,
                                                  const CorrelativeSearchWindow& window,
-                                                 double min_score, CorrelativeMatch* result) {
+                                                 double min_score, CorrelativeMatch* result,
+                                                 Scratch* scratch) const {
   if (!built() || points.empty()) return false;
   const SearchParams sp = MakeSearchParams(points, window);
-  DiscretiseScans(initial, points, sp);
+  DiscretiseScans(initial, points, sp, scratch);
   const double min_q = MinScoreQuantised(min_score, points.size());
   Candidate best;
   best.score = min_q;
@@ -265,14 +272,14 @@ bool FastCorrelativeScanMatcher::MatchBruteForce(const Pose2& initial, const Poi
     for (int x = -sp.linear_cells; x <= sp.linear_cells; ++x) {
       for (int y = -sp.linear_cells; y <= sp.linear_cells; ++y) {
         Candidate c{a, x, y, 0};
-        c.score = double(ScoreAt(0, a, x, y)) - Penalty(0, c, sp);
+        c.score = double(ScoreAt(0, a, x, y, *scratch)) - Penalty(0, c, sp);
         ++evaluated;
         if (c.score > best.score) best = c;
       }
     }
   }
   result->evaluated = evaluated;
-  return Finish(initial, sp, best, min_q, points.size(), result);
+  return Finish(initial, sp, best, min_q, points.size(), *scratch, result);
 }
 
 double FastCorrelativeScanMatcher::ScorePose(const Pose2& pose, const PointCloud2& points) const {

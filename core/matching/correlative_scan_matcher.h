@@ -9,7 +9,11 @@
 // The search window (linear and angular) is chosen per call, so one class serves small
 // real-time windows (around an odometry prediction) and large loop-closure windows.
 // Score = mean probability of the points' cells (in [kMinProbability, kMaxProbability]).
-// Thread-safety: construction/Rebuild and Match use scratch buffers: one thread at a time.
+// Thread-safety: the grid stack is immutable between Rebuilds. The const Match/MatchBruteForce
+// overloads take the search's working memory (Scratch) from the caller, so any number of threads
+// may search one matcher concurrently, each with its own Scratch (the loop-closure search does).
+// The non-const overloads use a scratch of the matcher's own: one thread at a time, and never
+// concurrently with Rebuild.
 #pragma once
 
 #include <cstdint>
@@ -46,7 +50,23 @@ struct CorrelativeMatch {
 };
 
 class FastCorrelativeScanMatcher {
+ private:
+  struct Candidate {
+    int angle_index = 0;
+    int x = 0, y = 0;  // offsets in cells
+    double score = 0;  // sum of quantised probabilities minus the penalty
+  };
+
  public:
+  // Working memory of one search (discretised points, candidate lists). Reusing one across
+  // searches avoids reallocating; one per concurrent search.
+  struct Scratch {
+    std::vector<Eigen::Array2i> discrete;  // fine cell coordinates of the points per angle
+    size_t points_per_angle = 0;
+    std::vector<std::vector<Candidate>> candidate_pool;  // per level
+    bool budget_exhausted = false;                       // of the current search
+  };
+
   // `branch_and_bound_depth` >= 1 levels (1 = exhaustive search at full resolution).
   explicit FastCorrelativeScanMatcher(int branch_and_bound_depth = 5);
   FastCorrelativeScanMatcher(const ProbabilityGrid& grid, int branch_and_bound_depth);
@@ -66,21 +86,26 @@ class FastCorrelativeScanMatcher {
   // Best pose within `window` around `initial` (grid_from_scan) with score > min_score;
   // false when there is none (or no points).
   bool Match(const Pose2& initial, const PointCloud2& points,
-             const CorrelativeSearchWindow& window, double min_score, CorrelativeMatch* result);
+             const CorrelativeSearchWindow& window, double min_score, CorrelativeMatch* result) {
+    return Match(initial, points, window, min_score, result, &scratch_);
+  }
+  bool Match(const Pose2& initial, const PointCloud2& points,
+             const CorrelativeSearchWindow& window, double min_score, CorrelativeMatch* result,
+             Scratch* scratch) const;
   // Exhaustive search over the same discretisation (tests and profiling).
   bool MatchBruteForce(const Pose2& initial, const PointCloud2& points,
                        const CorrelativeSearchWindow& window, double min_score,
-                       CorrelativeMatch* result);
+                       CorrelativeMatch* result) {
+    return MatchBruteForce(initial, points, window, min_score, result, &scratch_);
+  }
+  bool MatchBruteForce(const Pose2& initial, const PointCloud2& points,
+                       const CorrelativeSearchWindow& window, double min_score,
+                       CorrelativeMatch* result, Scratch* scratch) const;
 
   // Score of one pose at full resolution (mean probability of the points' cells).
   double ScorePose(const Pose2& grid_from_scan, const PointCloud2& points) const;
 
  private:
-  struct Candidate {
-    int angle_index = 0;
-    int x = 0, y = 0;  // offsets in cells
-    double score = 0;  // sum of quantised probabilities minus the penalty
-  };
   struct Level {
     int offset = 0;  // cells added on the low side (2^h - 1)
     int width = 0, height = 0;
@@ -102,24 +127,23 @@ class FastCorrelativeScanMatcher {
 
   SearchParams MakeSearchParams(const PointCloud2& points,
                                 const CorrelativeSearchWindow& window) const;
-  void DiscretiseScans(const Pose2& initial, const PointCloud2& points, const SearchParams& sp);
-  int64_t ScoreAt(int level, int angle_index, int x, int y) const;
+  void DiscretiseScans(const Pose2& initial, const PointCloud2& points, const SearchParams& sp,
+                       Scratch* scratch) const;
+  int64_t ScoreAt(int level, int angle_index, int x, int y, const Scratch& scratch) const;
   double Penalty(int level, const Candidate& c, const SearchParams& sp) const;
-  void ScoreCandidates(int level, const SearchParams& sp, std::vector<Candidate>* candidates) const;
+  void ScoreCandidates(int level, const SearchParams& sp, const Scratch& scratch,
+                       std::vector<Candidate>* candidates) const;
   Candidate BranchAndBound(int level, std::vector<Candidate>* candidates, double min_score,
-                           const SearchParams& sp, int64_t* evaluated);
+                           const SearchParams& sp, int64_t* evaluated, Scratch* scratch) const;
   bool Finish(const Pose2& initial, const SearchParams& sp, const Candidate& best,
-              double min_score_q, size_t n, CorrelativeMatch* result) const;
+              double min_score_q, size_t n, const Scratch& scratch,
+              CorrelativeMatch* result) const;
 
   int depth_;
   GridGeometry geometry_;
   std::vector<Level> levels_;
-  // Scratch: the discretised points (fine cell coordinates) per angle, contiguous.
-  std::vector<Eigen::Array2i> discrete_;
-  size_t points_per_angle_ = 0;
-  std::vector<std::vector<Candidate>> candidate_pool_;
-  std::vector<uint8_t> row_max_;
-  bool budget_exhausted_ = false;  // of the current Match
+  Scratch scratch_;               // of the non-const Match / MatchBruteForce
+  std::vector<uint8_t> row_max_;  // of Rebuild
 };
 
 // Quantisation of probabilities used by the grid stack: 0 = kMinProbability, 255 = max.

@@ -1,7 +1,10 @@
 // Tests of the scan matching primitives (core/matching): probability grid, inserter,
-// branch-and-bound correlative matcher (against brute force), Ceres refinement and covariance.
+// branch-and-bound correlative matcher (against brute force; concurrent searches of one matcher
+// with their own scratch equal to serial ones), Ceres refinement and covariance.
 #include <cmath>
 #include <random>
+#include <thread>
+#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -168,6 +171,56 @@ TEST(CorrelativeScanMatcherTest, WorkBoundStopsTheSearchWithoutAMatch) {
   CorrelativeMatch again;
   ASSERT_TRUE(matcher.Match(guess, points, window, 0.3, &again));
   EXPECT_DOUBLE_EQ(again.score, unbounded.score);
+}
+
+TEST(CorrelativeScanMatcherTest, ConcurrentSearchesWithOwnScratchEqualSerialOnes) {
+  const std::vector<LaserScan> scans = IntelHead();
+  ASSERT_GT(scans.size(), 160u);
+  const ProbabilityGrid grid = GridFromScan(ScanToPoints(scans[100], 0.1, 30.0), 2);
+  const FastCorrelativeScanMatcher matcher(grid, 5);
+  CorrelativeSearchWindow window;
+  window.linear_window_m = 0.4;
+  window.angular_window_rad = 8 * kDeg;
+  window.angular_step_rad = 0.5 * kDeg;
+  window.max_evaluated = 700;  // some searches stop: the flag must stay per search
+  std::vector<PointCloud2> clouds;
+  std::vector<Pose2> guesses;
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> offset(-0.2, 0.2), angle(-4 * kDeg, 4 * kDeg);
+  for (size_t k = 0; k < 8; ++k) {
+    clouds.push_back(VoxelFiltered(ScanToPoints(scans[96 + k], 0.1, 30.0), 0.1));
+    guesses.emplace_back(offset(rng), offset(rng), angle(rng));
+  }
+  std::vector<CorrelativeMatch> serial(clouds.size());
+  std::vector<bool> serial_found(clouds.size());
+  FastCorrelativeScanMatcher::Scratch scratch;
+  for (size_t k = 0; k < clouds.size(); ++k) {
+    serial_found[k] = matcher.Match(guesses[k], clouds[k], window, 0.2, &serial[k], &scratch);
+  }
+  std::vector<CorrelativeMatch> parallel(clouds.size());
+  std::vector<char> parallel_found(clouds.size());
+  std::vector<std::thread> threads;
+  for (size_t t = 0; t < 3; ++t) {
+    threads.emplace_back([&, t] {
+      FastCorrelativeScanMatcher::Scratch own;
+      for (size_t k = t; k < clouds.size(); k += 3) {
+        parallel_found[k] = matcher.Match(guesses[k], clouds[k], window, 0.2, &parallel[k], &own);
+      }
+    });
+  }
+  for (std::thread& t : threads) t.join();
+  int found = 0, exhausted = 0;
+  for (size_t k = 0; k < clouds.size(); ++k) {
+    found += serial_found[k];
+    exhausted += serial[k].budget_exhausted;
+    EXPECT_EQ(bool(parallel_found[k]), serial_found[k]) << k;
+    EXPECT_EQ(parallel[k].budget_exhausted, serial[k].budget_exhausted) << k;
+    EXPECT_EQ(parallel[k].evaluated, serial[k].evaluated) << k;
+    EXPECT_EQ(parallel[k].score, serial[k].score) << k;
+    EXPECT_EQ(parallel[k].pose.vector(), serial[k].pose.vector()) << k;
+  }
+  EXPECT_GT(found, 0);
+  EXPECT_GT(exhausted, 0);
 }
 
 TEST(CeresScanMatcherTest, CovarianceIsLargerAlongCorridorAxis) {
