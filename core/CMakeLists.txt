@@ -9,8 +9,10 @@ add_library(adit_core
   odometry_perturb.cc
   pose2.cc
   relations.cc
+  thread_pool.cc
   trajectory_io.cc
 )
 target_include_directories(adit_core PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(adit_core PUBLIC Eigen3::Eigen absl::status absl::statusor absl::strings PRIVATE ZLIB::ZLIB PNG::PNG)
+target_link_libraries(adit_core PUBLIC Eigen3::Eigen absl::status absl::statusor absl::strings
+                      absl::core_headers Threads::Threads PRIVATE ZLIB::ZLIB PNG::PNG)
 add_subdirectory(matching)

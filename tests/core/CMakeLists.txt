@@ -6,3 +6,4 @@ adit_add_test(core_trajectory_io_test SOURCES trajectory_io_test.cc LIBS adit_co
 adit_add_test(core_map_io_test SOURCES map_io_test.cc LIBS adit_core)
 adit_add_test(core_g2o_io_test SOURCES g2o_io_test.cc LIBS adit_core)
 adit_add_test(core_odometry_perturb_test SOURCES odometry_perturb_test.cc LIBS adit_core ZLIB::ZLIB)
+adit_add_test(core_thread_pool_test SOURCES thread_pool_test.cc LIBS adit_core)
