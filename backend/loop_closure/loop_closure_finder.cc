@@ -12,53 +12,140 @@
 #include "core/matching/correlative_scan_matcher.h"
 #include "core/matching/point_cloud_filter.h"
 #include "core/matching/probability_grid.h"
+#include "core/thread_pool.h"
 
 namespace adit::backend {
 
+namespace {
+
+double SecondsSince(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+}  // namespace
+
 struct LoopClosureFinder::CachedGrid {
   core::ProbabilityGrid grid;
-  core::FastCorrelativeScanMatcher matcher;
-  std::list<core::SubmapId>::iterator lru_it;
+  core::FastCorrelativeScanMatcher matcher;  // searched with the const Match (own scratch)
   size_t bytes = 0;
   CachedGrid(core::ProbabilityGrid g, int depth) : grid(std::move(g)), matcher(grid, depth) {
     bytes = grid.cells().capacity() * sizeof(uint16_t) + matcher.memory_bytes();
   }
 };
 
-LoopClosureFinder::LoopClosureFinder(const LoopClosureOptions& options) : options_(options) {
+struct LoopClosureFinder::CacheEntry {
+  std::shared_ptr<const CachedGrid> grid;
+  std::list<core::SubmapId>::iterator lru_it;
+};
+
+struct LoopClosureFinder::MatchPoints {
+  core::PointCloud2 search;  // adaptively thinned, for the correlative search
+  core::PointCloud2 refine;  // voxel-filtered, for the refinement and the overlap
+};
+
+struct LoopClosureFinder::MatchTask {
+  // `to`'s points against `from`'s grid around `guess` (from_to), in the window.
+  const core::Submap* from = nullptr;
+  const core::Submap* to = nullptr;
+  const MatchPoints* points = nullptr;  // of `to`
+  core::Pose2 guess;
+  double linear_window_m = 0, angular_window_rad = 0;
+  double min_score = 0, min_overlap_mean = 0;
+  // Set by RunMatches.
+  std::shared_ptr<const CachedGrid> grid;  // held while the task lives; null: unusable submap
+  bool matched = false;
+  ConstraintProposal proposal;  // when matched
+  double overlap_mean = 0;      // when matched
+  // Counters and times of this match, merged into LoopClosureStats by CommitMatches.
+  struct Stats {
+    int64_t candidates = 0, rejected_overlap = 0, budget_exhausted = 0;
+    double seconds_search = 0, seconds_refine = 0;
+  } stats;
+};
+
+LoopClosureFinder::LoopClosureFinder(const LoopClosureOptions& options)
+    : options_(options), pool_(std::make_unique<core::ThreadPool>(options.matcher_threads)) {
   descriptor_options_.num_rings = options_.descriptor_num_rings;
   descriptor_options_.num_sectors = options_.descriptor_num_sectors;
   descriptor_options_.max_radius_m = options_.descriptor_max_radius_m;
 }
 LoopClosureFinder::~LoopClosureFinder() = default;
 
-LoopClosureFinder::CachedGrid* LoopClosureFinder::GridFor(const core::Submap& submap) {
-  auto it = cache_.find(submap.id);
+LoopClosureFinder::MatchPoints LoopClosureFinder::PointsFor(const core::Submap& submap) const {
+  MatchPoints out;
+  if (submap.points.empty()) return out;
+  core::AdaptiveVoxelFilter(submap.points,
+                            core::AdaptiveVoxelFilterOptions{options_.search_points_max_length_m,
+                                                             options_.search_points_min_num, 1e9},
+                            &out.search);
+  core::VoxelFilter(submap.points, options_.refine_points_voxel_m, &out.refine);
+  return out;
+}
+
+void LoopClosureFinder::TouchCache(const core::SubmapId& id,
+                                   const std::shared_ptr<const CachedGrid>& grid) {
+  const auto it = cache_.find(id);
   if (it != cache_.end()) {
-    lru_.splice(lru_.begin(), lru_, it->second->lru_it);
-    return it->second.get();
+    lru_.splice(lru_.begin(), lru_, it->second.lru_it);
+    return;
   }
-  const auto t0 = std::chrono::steady_clock::now();
-  auto grid = core::ProbabilityGrid::FromBytes(submap.grid_geometry, submap.grid_cells);
-  if (!grid.ok() || grid->empty()) return nullptr;
-  auto cached = std::make_unique<CachedGrid>(std::move(*grid), options_.branch_and_bound_depth);
+  if (grid == nullptr) return;
   ++stats_.grids_built;
-  stats_.seconds_grids +=
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  lru_.push_front(submap.id);
-  cached->lru_it = lru_.begin();
-  CachedGrid* out = cached.get();
-  cache_bytes_ += cached->bytes;
-  cache_[submap.id] = std::move(cached);
+  lru_.push_front(id);
+  cache_bytes_ += grid->bytes;
+  cache_[id] = CacheEntry{grid, lru_.begin()};
   const double max_bytes = options_.cache_max_mb * 1024.0 * 1024.0;
   while (cache_.size() > 1 && (int(cache_.size()) > std::max(1, options_.cache_capacity) ||
                                double(cache_bytes_) > max_bytes)) {
     auto victim = cache_.find(lru_.back());
-    cache_bytes_ -= victim->second->bytes;
+    cache_bytes_ -= victim->second.grid->bytes;
     cache_.erase(victim);
     lru_.pop_back();
   }
-  return out;
+}
+
+void LoopClosureFinder::RunMatches(std::vector<MatchTask>* tasks) {
+  // Grids: the cached ones as they are (the cache itself is left alone: CommitMatches replays
+  // the serial search's accesses); the missing ones, each once, built on the pool.
+  std::vector<const core::Submap*> missing;
+  std::unordered_map<core::SubmapId, size_t> missing_index;
+  for (MatchTask& t : *tasks) {
+    if (t.to->points.empty()) continue;  // Match stops before its grid
+    const auto it = cache_.find(t.from->id);
+    if (it != cache_.end()) {
+      t.grid = it->second.grid;
+    } else if (missing_index.emplace(t.from->id, missing.size()).second) {
+      missing.push_back(t.from);
+    }
+  }
+  std::vector<std::shared_ptr<const CachedGrid>> built(missing.size());
+  std::vector<double> build_seconds(missing.size(), 0.0);
+  pool_->ParallelFor(missing.size(), [&](size_t i) {
+    const auto t0 = std::chrono::steady_clock::now();
+    auto grid = core::ProbabilityGrid::FromBytes(missing[i]->grid_geometry, missing[i]->grid_cells);
+    if (!grid.ok() || grid->empty()) return;
+    built[i] = std::make_shared<const CachedGrid>(std::move(*grid), options_.branch_and_bound_depth);
+    build_seconds[i] = SecondsSince(t0);
+  });
+  for (const double s : build_seconds) stats_.seconds_grids += s;
+  for (MatchTask& t : *tasks) {
+    if (t.grid == nullptr && !t.to->points.empty()) t.grid = built[missing_index.at(t.from->id)];
+  }
+  pool_->ParallelFor(tasks->size(), [&](size_t i) { Match(&(*tasks)[i]); });
+}
+
+void LoopClosureFinder::CommitMatches(const std::vector<MatchTask>& tasks, size_t n) {
+  for (size_t i = 0; i < std::min(n, tasks.size()); ++i) {
+    const MatchTask& t = tasks[i];
+    if (t.to->points.empty()) continue;
+    TouchCache(t.from->id, t.grid);
+    if (t.grid == nullptr) continue;
+    stats_.candidates += t.stats.candidates;
+    stats_.rejected_overlap += t.stats.rejected_overlap;
+    stats_.budget_exhausted += t.stats.budget_exhausted;
+    stats_.seconds_search += t.stats.seconds_search;
+    stats_.seconds_refine += t.stats.seconds_refine;
+  }
 }
 
 const SubmapDescriptor& LoopClosureFinder::DescriptorFor(const core::Submap& submap) {
@@ -74,28 +161,35 @@ bool LoopClosureFinder::MatchPair(const core::Submap& from, const core::Submap& 
                                   const core::Pose2& from_to_guess, double linear_window_m,
                                   double angular_window_rad, double min_score,
                                   ConstraintProposal* proposal) {
-  return Match(from, to, from_to_guess, linear_window_m, angular_window_rad, min_score,
-               options_.min_overlap_mean, proposal, nullptr);
+  const MatchPoints points = PointsFor(to);
+  std::vector<MatchTask> tasks(1);
+  MatchTask& t = tasks[0];
+  t.from = &from;
+  t.to = &to;
+  t.points = &points;
+  t.guess = from_to_guess;
+  t.linear_window_m = linear_window_m;
+  t.angular_window_rad = angular_window_rad;
+  t.min_score = min_score;
+  t.min_overlap_mean = options_.min_overlap_mean;
+  RunMatches(&tasks);
+  CommitMatches(tasks, 1);
+  if (t.matched) *proposal = t.proposal;
+  return t.matched;
 }
 
-bool LoopClosureFinder::Match(const core::Submap& from, const core::Submap& to,
-                              const core::Pose2& from_to_guess, double linear_window_m,
-                              double angular_window_rad, double min_score, double min_overlap_mean,
-                              ConstraintProposal* proposal, double* overlap_mean) {
-  if (to.points.empty()) return false;
-  CachedGrid* cached = GridFor(from);
-  if (cached == nullptr) return false;
-  ++stats_.candidates;
-  if (points_for_ != to.id) {
-    points_for_ = to.id;
-    core::AdaptiveVoxelFilter(to.points,
-                              core::AdaptiveVoxelFilterOptions{options_.search_points_max_length_m,
-                                                               options_.search_points_min_num, 1e9},
-                              &search_points_);
-    core::VoxelFilter(to.points, options_.refine_points_voxel_m, &refine_points_);
-  }
-  const core::PointCloud2& search_points = search_points_;
-  const core::PointCloud2& refine_points = refine_points_;
+void LoopClosureFinder::Match(MatchTask* task) const {
+  const core::Submap& from = *task->from;
+  const core::Submap& to = *task->to;
+  if (to.points.empty() || task->grid == nullptr) return;
+  const CachedGrid& cached = *task->grid;
+  MatchTask::Stats& stats = task->stats;
+  ++stats.candidates;
+  const core::PointCloud2& search_points = task->points->search;
+  const core::PointCloud2& refine_points = task->points->refine;
+  const double linear_window_m = task->linear_window_m;
+  const double angular_window_rad = task->angular_window_rad;
+  const double min_score = task->min_score;
   core::CorrelativeSearchWindow window;
   window.linear_window_m = linear_window_m;
   window.angular_window_rad = angular_window_rad;
@@ -106,12 +200,14 @@ bool LoopClosureFinder::Match(const core::Submap& from, const core::Submap& to,
   window.rotation_penalty_per_rad2 =
       options_.guess_penalty / std::max(1e-4, angular_window_rad * angular_window_rad);
   core::CorrelativeMatch coarse;
+  // The search's working memory, per thread (kept between matches: no reallocation).
+  thread_local core::FastCorrelativeScanMatcher::Scratch scratch;
   const auto ts = std::chrono::steady_clock::now();
-  const bool found = cached->matcher.Match(from_to_guess, search_points, window, min_score, &coarse);
-  stats_.seconds_search +=
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - ts).count();
-  if (coarse.budget_exhausted) ++stats_.budget_exhausted;
-  if (!found) return false;
+  const bool found =
+      cached.matcher.Match(task->guess, search_points, window, min_score, &coarse, &scratch);
+  stats.seconds_search += SecondsSince(ts);
+  if (coarse.budget_exhausted) ++stats.budget_exhausted;
+  if (!found) return;
   const auto tr = std::chrono::steady_clock::now();
   core::CeresScanMatcherOptions ceres_options;
   ceres_options.translation_weight = options_.ceres_translation_weight;
@@ -121,18 +217,18 @@ bool LoopClosureFinder::Match(const core::Submap& from, const core::Submap& to,
   ceres_options.min_sigma_rotation_rad = options_.min_sigma_rotation_rad;
   const core::CeresScanMatcher refiner(ceres_options);
   core::ScanMatchResult fine;
-  if (!refiner.Match(cached->grid, refine_points, coarse.pose, coarse.pose.translation(),
+  if (!refiner.Match(cached.grid, refine_points, coarse.pose, coarse.pose.translation(),
                      coarse.pose.theta(), &fine)) {
-    return false;
+    return;
   }
-  stats_.seconds_refine +=
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - tr).count();
+  stats.seconds_refine += SecondsSince(tr);
   // The refined pose must still explain the points (a refinement that ran off is dropped).
-  const double fine_score = cached->matcher.ScorePose(fine.pose, search_points);
-  if (fine_score < min_score) return false;
+  const double fine_score = cached.matcher.ScorePose(fine.pose, search_points);
+  if (fine_score < min_score) return;
   // Verification on the overlap.
+  double overlap_mean = 0;
   {
-    const core::ProbabilityGrid& g = cached->grid;
+    const core::ProbabilityGrid& g = cached.grid;
     int known = 0;
     double sum = 0;
     for (const core::Point2& p : refine_points) {
@@ -143,13 +239,14 @@ bool LoopClosureFinder::Match(const core::Submap& from, const core::Submap& to,
     }
     const double fraction = refine_points.empty() ? 0 : double(known) / double(refine_points.size());
     const double mean = known > 0 ? sum / known : 0;
-    if (fraction < options_.min_overlap_fraction || mean < min_overlap_mean) {
-      ++stats_.rejected_overlap;
-      return false;
+    if (fraction < options_.min_overlap_fraction || mean < task->min_overlap_mean) {
+      ++stats.rejected_overlap;
+      return;
     }
-    if (overlap_mean != nullptr) *overlap_mean = mean;
+    overlap_mean = mean;
   }
-  if (!core::IsSymmetricPositiveDefinite(fine.covariance)) return false;
+  if (!core::IsSymmetricPositiveDefinite(fine.covariance)) return;
+  ConstraintProposal* proposal = &task->proposal;
   proposal->constraint.from = from.id;
   proposal->constraint.to = to.id;
   proposal->constraint.from_to = fine.pose;
@@ -162,7 +259,8 @@ bool LoopClosureFinder::Match(const core::Submap& from, const core::Submap& to,
   proposal->match_score = fine_score;
   // Log-likelihood of the points under the grid, up to a constant: N · log(mean probability).
   proposal->match_log_likelihood = double(search_points.size()) * std::log(std::max(fine_score, 1e-6));
-  return true;
+  task->overlap_mean = overlap_mean;
+  task->matched = true;
 }
 
 std::vector<ConstraintProposal> LoopClosureFinder::FindConstraints(const core::SubmapId& new_id,
@@ -295,29 +393,45 @@ std::vector<ConstraintProposal> LoopClosureFinder::FindConstraints(const core::S
         std::min(options_.max_angular_window_rad,
                  options_.angular_window_base_rad + options_.angular_window_per_m * path)};
   };
-  std::unordered_map<core::SubmapId, LocalReach> reach;  // for the global search
-  auto match = [&](const Candidate& c) {
-    const core::Submap& from = *estimate.submaps.at(c.id);
-    const core::Pose2 guess = estimate.submap_poses.at(c.id).between(map_from_new);
-    double linear, angular, min_score;
+  // The new submap's thinned points, for every match of this call that matches it.
+  const MatchPoints new_points = PointsFor(new_submap);
+  // The local search: the preceding submaps, then the others, matched together; proposals in
+  // that order.
+  std::vector<const Candidate*> selected;
+  for (const Candidate& c : previous) selected.push_back(&c);
+  for (const Candidate& c : others) selected.push_back(&c);
+  std::vector<MatchTask> tasks(selected.size());
+  for (size_t k = 0; k < selected.size(); ++k) {
+    const Candidate& c = *selected[k];
+    MatchTask& t = tasks[k];
+    t.from = estimate.submaps.at(c.id).get();
+    t.to = &new_submap;
+    t.points = &new_points;
+    t.guess = estimate.submap_poses.at(c.id).between(map_from_new);
     if (c.previous) {
-      linear = options_.previous_linear_window_m;
-      angular = options_.previous_angular_window_rad;
-      min_score = options_.min_score_previous;
+      t.linear_window_m = options_.previous_linear_window_m;
+      t.angular_window_rad = options_.previous_angular_window_rad;
+      t.min_score = options_.min_score_previous;
     } else {
-      std::tie(linear, angular) = local_window(c.id);
-      min_score = options_.min_score;
+      std::tie(t.linear_window_m, t.angular_window_rad) = local_window(c.id);
+      t.min_score = options_.min_score;
     }
-    ConstraintProposal proposal;
-    const bool proposed = MatchPair(from, new_submap, guess, linear, angular, min_score, &proposal);
-    if (proposed) {
-      out.push_back(proposal);
+    t.min_overlap_mean = options_.min_overlap_mean;
+  }
+  RunMatches(&tasks);
+  CommitMatches(tasks, tasks.size());
+  std::unordered_map<core::SubmapId, LocalReach> reach;  // for the global search
+  for (size_t k = 0; k < selected.size(); ++k) {
+    const MatchTask& t = tasks[k];
+    if (t.matched) {
+      out.push_back(t.proposal);
       ++stats_.proposals;
     }
-    if (!c.previous) reach[c.id] = LocalReach{guess, linear, angular, true, proposed};
-  };
-  for (const Candidate& c : previous) match(c);
-  for (const Candidate& c : others) match(c);
+    if (!selected[k]->previous) {
+      reach[selected[k]->id] =
+          LocalReach{t.guess, t.linear_window_m, t.angular_window_rad, true, t.matched};
+    }
+  }
   if (options_.global_search_every > 0 && new_id.index % options_.global_search_every == 0 &&
       new_id.index >= options_.global_support) {
     // The reach of the local search for every older submap of the same frame it did not
@@ -331,7 +445,7 @@ std::vector<ConstraintProposal> LoopClosureFinder::FindConstraints(const core::S
       reach[id] = LocalReach{pose.between(map_from_new), linear, angular, false, false};
     }
     std::vector<ConstraintProposal> global =
-        GlobalSearch(new_submap, estimate, reach, out, /*other_frames=*/false);
+        GlobalSearch(new_submap, new_points, estimate, reach, out, /*other_frames=*/false);
     out.insert(out.end(), global.begin(), global.end());
   }
   // Robots of other components (unrelated frames, unknown relative start): only the global
@@ -345,7 +459,7 @@ std::vector<ConstraintProposal> LoopClosureFinder::FindConstraints(const core::S
   if (others_apart && options_.join_search_every > 0 &&
       new_id.index % options_.join_search_every == 0 && new_id.index >= options_.global_support) {
     std::vector<ConstraintProposal> join =
-        GlobalSearch(new_submap, estimate, {}, {}, /*other_frames=*/true);
+        GlobalSearch(new_submap, new_points, estimate, {}, {}, /*other_frames=*/true);
     out.insert(out.end(), join.begin(), join.end());
   }
   stats_.seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -361,7 +475,28 @@ bool LoopClosureFinder::Supported(const core::Submap& new_submap, const MapSnaps
   if (new_pose == estimate.submap_poses.end() || from_pose == estimate.submap_poses.end()) {
     return false;
   }
-  for (int back = 1; back <= options_.global_support; ++back) {
+  // One step per preceding submap: choose the old submap and the guess, then match. The serial
+  // search takes the steps in order and stops at the first that fails; here every step is
+  // prepared, all matches run together, and then only the steps up to the first failure are
+  // accounted: their descriptors (computed aside until then), cache accesses and counters.
+  const int num_steps = std::max(0, options_.global_support);
+  std::unordered_map<core::SubmapId, SubmapDescriptor> aside;  // descriptors not yet kept
+  std::vector<std::vector<core::SubmapId>> step_descriptors;   // computed aside by each step
+  std::vector<MatchPoints> points;
+  points.reserve(size_t(num_steps));  // the tasks point into it
+  std::vector<MatchTask> tasks;       // one per step that got as far as its match
+  for (int back = 1; back <= num_steps; ++back) {
+    std::vector<core::SubmapId>& computed = step_descriptors.emplace_back();
+    const auto descriptor = [&](const core::Submap& s) -> const SubmapDescriptor& {
+      const auto kept = descriptors_.find(s.id);
+      if (kept != descriptors_.end()) return kept->second;
+      auto [it, inserted] = aside.try_emplace(s.id);
+      if (inserted) {
+        it->second = SubmapDescriptor::Compute(s, descriptor_options_);
+        computed.push_back(s.id);
+      }
+      return it->second;
+    };
     // The preceding submap, placed in `from`'s frame by the hypothesis and the chain (accurate
     // over a few submaps, however drifted the estimate is as a whole).
     const core::SubmapId prev_id{new_id.robot, new_id.index - back};
@@ -369,12 +504,12 @@ bool LoopClosureFinder::Supported(const core::Submap& new_submap, const MapSnaps
     const auto prev_pose = estimate.submap_poses.find(prev_id);
     if (prev_it == estimate.submaps.end() || prev_it->second == nullptr ||
         prev_pose == estimate.submap_poses.end()) {
-      return false;
+      break;
     }
     const core::Submap& prev = *prev_it->second;
     const core::Pose2 from_prev =
         hypothesis.constraint.from_to * new_pose->second.between(prev_pose->second);
-    const Eigen::Vector2d prev_center = from_prev * DescriptorFor(prev).center();
+    const Eigen::Vector2d prev_center = from_prev * descriptor(prev).center();
     // Against the old submap near `from` (its own chain) nearest to where it falls.
     const core::Submap* best = nullptr;
     core::Pose2 best_guess;
@@ -390,22 +525,41 @@ bool LoopClosureFinder::Supported(const core::Submap& new_submap, const MapSnaps
         continue;
       }
       const core::Pose2 from_old = from_pose->second.between(pose->second);
-      const double distance = (from_old * DescriptorFor(*it->second).center() - prev_center).norm();
+      const double distance = (from_old * descriptor(*it->second).center() - prev_center).norm();
       if (distance < best_distance) {
         best_distance = distance;
         best = it->second.get();
         best_guess = from_old.between(from_prev);
       }
     }
-    ConstraintProposal unused;
-    if (best == nullptr ||
-        !Match(*best, prev, best_guess, options_.previous_linear_window_m,
-               options_.previous_angular_window_rad, options_.min_score, options_.min_overlap_mean,
-               &unused, nullptr)) {
-      return false;
-    }
+    if (best == nullptr) break;
+    MatchTask& t = tasks.emplace_back();
+    t.from = best;
+    t.to = &prev;
+    t.points = &points.emplace_back(PointsFor(prev));
+    t.guess = best_guess;
+    t.linear_window_m = options_.previous_linear_window_m;
+    t.angular_window_rad = options_.previous_angular_window_rad;
+    t.min_score = options_.min_score;
+    t.min_overlap_mean = options_.min_overlap_mean;
   }
-  return true;
+  RunMatches(&tasks);
+  bool supported = true;
+  size_t accounted = 0;  // matches the serial search would have run
+  for (size_t step = 0; step < step_descriptors.size(); ++step) {
+    for (const core::SubmapId& id : step_descriptors[step]) {
+      descriptors_.emplace(id, std::move(aside.at(id)));
+      ++stats_.descriptors_built;
+    }
+    if (step >= tasks.size() || !tasks[step].matched) {
+      accounted = std::min(tasks.size(), step + 1);
+      supported = false;
+      break;
+    }
+    accounted = step + 1;
+  }
+  CommitMatches(tasks, accounted);
+  return supported;
 }
 
 bool LoopClosureFinder::LocalReach::Contains(const core::Pose2& from_to) const {
@@ -415,7 +569,7 @@ bool LoopClosureFinder::LocalReach::Contains(const core::Pose2& from_to) const {
 }
 
 std::vector<ConstraintProposal> LoopClosureFinder::GlobalSearch(
-    const core::Submap& new_submap, const MapSnapshot& estimate,
+    const core::Submap& new_submap, const MatchPoints& new_points, const MapSnapshot& estimate,
     const std::unordered_map<core::SubmapId, LocalReach>& reach,
     const std::vector<ConstraintProposal>& local, bool other_frames) {
   const auto t0 = std::chrono::steady_clock::now();
@@ -509,6 +663,9 @@ std::vector<ConstraintProposal> LoopClosureFinder::GlobalSearch(
   const auto consistent = [&](const Verified& a, const Verified& b) {
     return frame_of(a.proposal) == frame_of(b.proposal) && consistent_in(a.pose, b.pose);
   };
+  // The alignments to verify, matched together, then taken in rank order.
+  std::vector<MatchTask> tasks;
+  std::vector<const LocalReach*> task_reach;  // the local search's reach for each (or null)
   for (const Hypothesis& h : hypotheses) {
     const auto r = reach.find(h.from->id);
     // The local search found this pair, or searched the window this guess falls in.
@@ -517,14 +674,27 @@ std::vector<ConstraintProposal> LoopClosureFinder::GlobalSearch(
       continue;
     }
     ++stats_.global_candidates;
+    MatchTask& t = tasks.emplace_back();
+    t.from = h.from;
+    t.to = &new_submap;
+    t.points = &new_points;
+    t.guess = h.alignment.from_to;
+    t.linear_window_m = options_.global_linear_window_m;
+    t.angular_window_rad = options_.global_angular_window_rad;
+    t.min_score = verify_min_score;
+    t.min_overlap_mean = options_.min_overlap_mean;
+    task_reach.push_back(r != reach.end() ? &r->second : nullptr);
+  }
+  RunMatches(&tasks);
+  CommitMatches(tasks, tasks.size());
+  for (size_t k = 0; k < tasks.size(); ++k) {
+    if (!tasks[k].matched) continue;
     Verified v;
-    if (!Match(*h.from, new_submap, h.alignment.from_to, options_.global_linear_window_m,
-               options_.global_angular_window_rad, verify_min_score, options_.min_overlap_mean,
-               &v.proposal, &v.overlap_mean)) {
-      continue;
-    }
+    v.proposal = tasks[k].proposal;
+    v.overlap_mean = tasks[k].overlap_mean;
     v.pose = implied(v.proposal);
-    if (r != reach.end() && r->second.Contains(v.proposal.constraint.from_to)) {
+    const LocalReach* r = task_reach[k];
+    if (r != nullptr && r->Contains(v.proposal.constraint.from_to)) {
       // Within the local search's reach around the estimate: its business (its candidate
       // selection passed this one over); not a global proposal, but it tells where the new
       // submap is.

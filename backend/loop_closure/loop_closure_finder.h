@@ -51,7 +51,20 @@
 // 39 ms per search. Replaying the verified alignments offline, the rule without the support
 // check let one wrong one through on aces, and thresholds of (0.45, 0.55) without it eight.
 // Descriptors are computed once per submap and kept (~1 KB each).
-// Thread-safety: not thread-safe; called from the graph worker thread only.
+// Parallel matching (Cartographer's constraint builder runs its matchers on a thread pool and
+// feeds the single writer): the matches of one step of a call (the local candidates; the
+// verification of the global or join search's alignments; the support matches) run together on
+// a pool of matcher_threads threads, the calling thread included. Their grids are fetched first,
+// on the calling thread (the missing ones built on the pool), and held (shared_ptr) until the
+// step ends, so the cache's eviction cannot free a grid in use; the new submap's thinned points
+// are computed once per call; each match writes its own slot (result and counters), and the
+// slots are merged in candidate order, with the cache's lookups and insertions replayed in that
+// order too. So proposals, their order and every counter are exactly those of the serial search
+// (matcher_threads = 1), whatever the thread count. The support matches of one global search are
+// run together although the serial search stops at the first that fails: those after it are
+// discarded unaccounted (counters, cache, descriptors), as if never run.
+// Thread-safety: FindConstraints, MatchPair and stats() from one thread at a time (the graph
+// worker thread); the pool's threads only run matches over immutable grids and points.
 #pragma once
 
 #include <cstdint>
@@ -65,9 +78,21 @@
 #include "core/ids.h"
 #include "core/laser_scan.h"
 
+namespace adit::core {
+class ThreadPool;
+}  // namespace adit::core
+
 namespace adit::backend {
 
 struct LoopClosureOptions {
+  // --- Threads that run the matches of a call, the calling thread included (1 = serial, no
+  // thread started). Proposals and counters do not depend on it. Default 2 rather than the
+  // machine's core count: the server's target machine has two cores, on which the graph thread
+  // is the one that falls behind; a fixed value keeps config/server.json equal to the built-in
+  // defaults and the timings comparable across machines. A local search has at most
+  // always_match_previous + max_candidates (13) matches and a global one global_max_candidates
+  // (3), so more than a few threads gain little.
+  int matcher_threads = 2;
   // --- Candidate selection.
   int always_match_previous = 3;           // the n preceding submaps of the same robot
   double search_radius_base_m = 4.0;       // distance bound = base + per_m · path length
@@ -152,17 +177,23 @@ struct LoopClosureOptions {
   double descriptor_max_radius_m = 12.0;
 };
 
+// Counters are those of the serial search whatever matcher_threads is. `seconds` and
+// `seconds_global` are wall-clock time of the calling thread; seconds_grids, seconds_search and
+// seconds_refine are summed over the tasks that ran them, on whichever thread, so with
+// matcher_threads > 1 they may add up to more than `seconds` (thread-seconds, the work done).
 struct LoopClosureStats {
   int64_t searches = 0;      // FindConstraints calls
   int64_t candidates = 0;    // matches attempted
   int64_t proposals = 0;     // matches above the score
   int64_t rejected_overlap = 0;  // above the score but failed the overlap verification
   int64_t budget_exhausted = 0;  // searches stopped at max_search_evaluated
+  // Misses of the grid cache. (A grid evicted and needed again within one step of a call is
+  // still held, so it is reused rather than rebuilt, but it counts, as in the serial search.)
   int64_t grids_built = 0;
   double seconds = 0;
-  double seconds_grids = 0;   // of which building grids and search stacks
-  double seconds_search = 0;  // correlative searches
-  double seconds_refine = 0;
+  double seconds_grids = 0;   // building grids and search stacks (thread-seconds)
+  double seconds_search = 0;  // correlative searches (thread-seconds)
+  double seconds_refine = 0;  // refinements (thread-seconds)
   // Global search (candidates and proposals above include these).
   int64_t global_searches = 0;    // runs within the new submap's component
   int64_t join_searches = 0;      // runs against other components' submaps
@@ -193,12 +224,23 @@ class LoopClosureFinder : public ConstraintFinder {
   const LoopClosureOptions& options() const { return options_; }
 
  private:
-  struct CachedGrid;
-  CachedGrid* GridFor(const core::Submap& submap);
-  // MatchPair with the overlap threshold as a parameter (MatchPair uses min_overlap_mean).
-  bool Match(const core::Submap& from, const core::Submap& to, const core::Pose2& from_to_guess,
-             double linear_window_m, double angular_window_rad, double min_score,
-             double min_overlap_mean, ConstraintProposal* proposal, double* overlap_mean);
+  struct CachedGrid;   // a grid and its search stack: immutable, shared by concurrent matches
+  struct CacheEntry;
+  struct MatchPoints;  // a submap's points thinned for the search and for the refinement
+  struct MatchTask;    // one match: its inputs, its grid and its result slot
+  MatchPoints PointsFor(const core::Submap& submap) const;
+  // Runs the tasks' matches on the pool: fetches their grids from the cache without touching it
+  // (the missing ones built on the pool), then matches, each task into its own slot. Accounts
+  // nothing: CommitMatches does.
+  void RunMatches(std::vector<MatchTask>* tasks);
+  // Accounts the first `n` tasks as the serial search would have run them, in order: the grid
+  // cache's lookups and insertions (LRU, evictions), the counters.
+  void CommitMatches(const std::vector<MatchTask>& tasks, size_t n);
+  // The serial search's cache access for `id`: a hit moves it to the front; a miss inserts
+  // `grid` (if usable) and evicts the least recently used beyond the bounds.
+  void TouchCache(const core::SubmapId& id, const std::shared_ptr<const CachedGrid>& grid);
+  // One match, reading only the task, its grid and the options (so tasks can run concurrently).
+  void Match(MatchTask* task) const;
   // Whether the new submap's preceding submaps (global_support of them) also match the old
   // map around `hypothesis.constraint.from` where the hypothesis and the chain put them.
   bool Supported(const core::Submap& new_submap, const MapSnapshot& estimate,
@@ -215,18 +257,16 @@ class LoopClosureFinder : public ConstraintFinder {
   // The global search for `new_submap`, given the local search's reach per older submap and
   // its proposals (`local`).
   std::vector<ConstraintProposal> GlobalSearch(
-      const core::Submap& new_submap, const MapSnapshot& estimate,
+      const core::Submap& new_submap, const MatchPoints& new_points, const MapSnapshot& estimate,
       const std::unordered_map<core::SubmapId, LocalReach>& reach,
       const std::vector<ConstraintProposal>& local, bool other_frames);
 
   LoopClosureOptions options_;
   LoopClosureStats stats_;
+  std::unique_ptr<core::ThreadPool> pool_;
   std::list<core::SubmapId> lru_;
-  std::unordered_map<core::SubmapId, std::unique_ptr<CachedGrid>> cache_;
+  std::unordered_map<core::SubmapId, CacheEntry> cache_;
   size_t cache_bytes_ = 0;
-  // Thinned points of the submap being matched (reused across its candidates).
-  core::SubmapId points_for_{-1, -1};
-  core::PointCloud2 search_points_, refine_points_;
   SubmapDescriptorOptions descriptor_options_;
   std::unordered_map<core::SubmapId, SubmapDescriptor> descriptors_;
 };

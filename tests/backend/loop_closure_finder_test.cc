@@ -6,9 +6,13 @@
 // revisit whose estimate is off by metres and tens of degrees is found only with the global
 // search on; a second robot in an unrelated frame gets inter-robot proposals with the true
 // relative pose.
+// Parallel matching: any number of matcher threads gives bit-identical proposals, in the same
+// order, and identical counters, over local, global, support and join searches, with a roomy and
+// a tiny grid cache.
 #include <cmath>
 #include <memory>
 #include <random>
+#include <string>
 #include <utility>
 #include <vector>
 
@@ -357,6 +361,96 @@ TEST(LoopClosureFinderTest, GlobalSearchProposesInterRobotConstraintsBetweenUnre
   // Every submap but the first global_support (no preceding submaps to confirm a match).
   // (Against robot 0's submaps, in another component: the join search.)
   EXPECT_EQ(finder.stats().join_searches, int64_t(run1.submaps.size()) - options.global_support);
+}
+
+// Bit-exact equality of two calls' proposals, in order.
+void ExpectSameProposals(const std::vector<ConstraintProposal>& a,
+                         const std::vector<ConstraintProposal>& b, const std::string& where) {
+  ASSERT_EQ(a.size(), b.size()) << where;
+  for (size_t i = 0; i < a.size(); ++i) {
+    const Constraint& x = a[i].constraint;
+    const Constraint& y = b[i].constraint;
+    EXPECT_EQ(x.from, y.from) << where << " #" << i;
+    EXPECT_EQ(x.to, y.to) << where << " #" << i;
+    EXPECT_EQ(x.from_to.x(), y.from_to.x()) << where << " #" << i;
+    EXPECT_EQ(x.from_to.y(), y.from_to.y()) << where << " #" << i;
+    EXPECT_EQ(x.from_to.theta(), y.from_to.theta()) << where << " #" << i;
+    EXPECT_TRUE(x.information == y.information) << where << " #" << i;
+    EXPECT_EQ(x.type, y.type) << where << " #" << i;
+    EXPECT_EQ(x.status, y.status) << where << " #" << i;
+    EXPECT_EQ(a[i].match_score, b[i].match_score) << where << " #" << i;
+    EXPECT_EQ(a[i].match_log_likelihood, b[i].match_log_likelihood) << where << " #" << i;
+  }
+}
+
+void ExpectSameCounters(const LoopClosureStats& a, const LoopClosureStats& b) {
+  EXPECT_EQ(a.searches, b.searches);
+  EXPECT_EQ(a.candidates, b.candidates);
+  EXPECT_EQ(a.proposals, b.proposals);
+  EXPECT_EQ(a.rejected_overlap, b.rejected_overlap);
+  EXPECT_EQ(a.budget_exhausted, b.budget_exhausted);
+  EXPECT_EQ(a.grids_built, b.grids_built);
+  EXPECT_EQ(a.global_searches, b.global_searches);
+  EXPECT_EQ(a.join_searches, b.join_searches);
+  EXPECT_EQ(a.global_candidates, b.global_candidates);
+  EXPECT_EQ(a.global_proposals, b.global_proposals);
+  EXPECT_EQ(a.global_ambiguous, b.global_ambiguous);
+  EXPECT_EQ(a.global_unsupported, b.global_unsupported);
+  EXPECT_EQ(a.descriptors_built, b.descriptors_built);
+}
+
+TEST(LoopClosureFinderTest, MatcherThreadsGiveIdenticalProposalsAndCounters) {
+  const Simulated& run = LoopRun();
+  static const Simulated run1 = Simulate(1, 2, 2, 21);
+  ASSERT_GE(run.submaps.size(), 30u);
+  const auto [k, j] = Revisit(run);
+  // The sequence of calls: the second lap submap by submap (local searches, a global search on
+  // every one, with its verification and support matches); the revisit under a drift only the
+  // global search reaches; robot 1 in an unrelated frame (join searches).
+  std::vector<std::pair<core::SubmapId, MapSnapshot>> calls;
+  for (size_t n = run.submaps.size() / 2; n <= run.submaps.size(); ++n) {
+    calls.emplace_back(run.submaps[n - 1]->id, Chained(run, n));
+  }
+  {
+    MapSnapshot snapshot = Chained(run, k + 1);
+    const core::SubmapId new_id = run.submaps[k]->id;
+    const core::Pose2 at_new = snapshot.submap_poses.at(new_id);
+    const core::Pose2 drift = at_new * core::Pose2(8.5, -9.0, 60 * kDeg) * at_new.inverse();
+    for (size_t m = (j + k) / 2; m <= k; ++m) {
+      core::Pose2& pose = snapshot.submap_poses.at(run.submaps[m]->id);
+      pose = drift * pose;
+    }
+    calls.emplace_back(new_id, std::move(snapshot));
+  }
+  for (size_t m = 0; m < run1.submaps.size(); ++m) {
+    MapSnapshot snapshot = Chained(run, run.submaps.size());
+    AddChained(run1, m + 1, core::Pose2(30.0, 0.0, 90 * kDeg), &snapshot);
+    calls.emplace_back(run1.submaps[m]->id, std::move(snapshot));
+  }
+  for (const double cache_max_mb : {512.0, 0.001}) {  // roomy; only the last grid stays
+    SCOPED_TRACE(cache_max_mb);
+    LoopClosureOptions serial_options;
+    serial_options.global_search_every = 1;
+    serial_options.cache_max_mb = cache_max_mb;
+    serial_options.matcher_threads = 1;
+    LoopClosureOptions parallel_options = serial_options;
+    parallel_options.matcher_threads = 3;
+    LoopClosureFinder serial(serial_options), parallel(parallel_options);
+    int64_t proposals = 0;
+    for (const auto& [new_id, snapshot] : calls) {
+      const auto a = serial.FindConstraints(new_id, snapshot);
+      const auto b = parallel.FindConstraints(new_id, snapshot);
+      ExpectSameProposals(a, b, new_id.ToString());
+      proposals += int64_t(a.size());
+    }
+    ExpectSameCounters(serial.stats(), parallel.stats());
+    // The sequence exercised every kind of match.
+    EXPECT_GT(proposals, 0);
+    EXPECT_GT(serial.stats().global_candidates, 0);
+    EXPECT_GT(serial.stats().global_proposals, 0);
+    EXPECT_GT(serial.stats().join_searches, 0);
+    EXPECT_GT(serial.stats().rejected_overlap + serial.stats().global_unsupported, 0);
+  }
 }
 
 }  // namespace
