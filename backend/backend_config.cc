@@ -46,6 +46,7 @@ const std::vector<core::OptionField<MapBuilderJson>>& MapBuilderFields() {
 const std::vector<core::OptionField<LoopClosureOptions>>& LoopClosureFields() {
   using O = LoopClosureOptions;
   static const std::vector<core::OptionField<LoopClosureOptions>> fields = {
+      {"matcher_threads", &O::matcher_threads},
       {"always_match_previous", &O::always_match_previous},
       {"search_radius_base_m", &O::search_radius_base_m},
       {"search_radius_per_m", &O::search_radius_per_m},
@@ -143,6 +144,9 @@ absl::Status BackendConfig::Validate() const {
   const LoopClosureOptions& l = loop_closure;
   if (!(map_builder.association.reject_cost > 0)) return Bad("map_builder", "reject_cost", "must be > 0");
   if (map_builder.full_max_iterations < 1) return Bad("map_builder", "full_max_iterations", "must be >= 1");
+  if (l.matcher_threads < 1 || l.matcher_threads > 64) {
+    return Bad("loop_closure", "matcher_threads", "must be in [1, 64]");
+  }
   if (l.branch_and_bound_depth < 1 || l.branch_and_bound_depth > 12) {
     return Bad("loop_closure", "branch_and_bound_depth", "must be in [1, 12]");
   }

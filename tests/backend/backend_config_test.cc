@@ -37,6 +37,8 @@ TEST(BackendConfigTest, InvalidValuesAreRefusedNamingTheKey) {
   ExpectInvalidNaming(R"({"loop_closure": {"max_linear_window_m": -1}})", "max_linear_window_m");
   ExpectInvalidNaming(R"({"loop_closure": {"max_search_evaluated": -5}})", "max_search_evaluated");
   ExpectInvalidNaming(R"({"loop_closure": {"cache_capacity": 0}})", "cache_capacity");
+  ExpectInvalidNaming(R"({"loop_closure": {"matcher_threads": 0}})", "matcher_threads");
+  ExpectInvalidNaming(R"({"loop_closure": {"matcher_threads": 65}})", "matcher_threads");
   ExpectInvalidNaming(R"({"map_builder": {"reject_cost": 0}})", "reject_cost");
 }
 
