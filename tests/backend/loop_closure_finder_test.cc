@@ -399,57 +399,76 @@ void ExpectSameCounters(const LoopClosureStats& a, const LoopClosureStats& b) {
   EXPECT_EQ(a.descriptors_built, b.descriptors_built);
 }
 
+using Calls = std::vector<std::pair<core::SubmapId, MapSnapshot>>;
+
+// Runs `calls` through a finder with 1 matcher thread and one with 3 (fresh ones), expects
+// identical proposals call by call and identical counters; returns the serial one's counters.
+LoopClosureStats ExpectThreadCountIrrelevant(const Calls& calls, LoopClosureOptions options) {
+  options.matcher_threads = 1;
+  LoopClosureFinder serial(options);
+  options.matcher_threads = 3;
+  LoopClosureFinder parallel(options);
+  for (const auto& [new_id, snapshot] : calls) {
+    ExpectSameProposals(serial.FindConstraints(new_id, snapshot),
+                        parallel.FindConstraints(new_id, snapshot), new_id.ToString());
+  }
+  ExpectSameCounters(serial.stats(), parallel.stats());
+  return serial.stats();
+}
+
 TEST(LoopClosureFinderTest, MatcherThreadsGiveIdenticalProposalsAndCounters) {
   const Simulated& run = LoopRun();
   static const Simulated run1 = Simulate(1, 2, 2, 21);
   ASSERT_GE(run.submaps.size(), 30u);
   const auto [k, j] = Revisit(run);
-  // The sequence of calls: the second lap submap by submap (local searches, a global search on
-  // every one, with its verification and support matches); the revisit under a drift only the
-  // global search reaches; robot 1 in an unrelated frame (join searches).
-  std::vector<std::pair<core::SubmapId, MapSnapshot>> calls;
+  // Sequences of calls, each for fresh finders:
+  // the second lap submap by submap (local searches, a global search on every one, with its
+  // verification and support matches), then robot 1 in an unrelated frame (join searches);
+  Calls laps;
   for (size_t n = run.submaps.size() / 2; n <= run.submaps.size(); ++n) {
-    calls.emplace_back(run.submaps[n - 1]->id, Chained(run, n));
-  }
-  {
-    MapSnapshot snapshot = Chained(run, k + 1);
-    const core::SubmapId new_id = run.submaps[k]->id;
-    const core::Pose2 at_new = snapshot.submap_poses.at(new_id);
-    const core::Pose2 drift = at_new * core::Pose2(8.5, -9.0, 60 * kDeg) * at_new.inverse();
-    for (size_t m = (j + k) / 2; m <= k; ++m) {
-      core::Pose2& pose = snapshot.submap_poses.at(run.submaps[m]->id);
-      pose = drift * pose;
-    }
-    calls.emplace_back(new_id, std::move(snapshot));
+    laps.emplace_back(run.submaps[n - 1]->id, Chained(run, n));
   }
   for (size_t m = 0; m < run1.submaps.size(); ++m) {
     MapSnapshot snapshot = Chained(run, run.submaps.size());
     AddChained(run1, m + 1, core::Pose2(30.0, 0.0, 90 * kDeg), &snapshot);
-    calls.emplace_back(run1.submaps[m]->id, std::move(snapshot));
+    laps.emplace_back(run1.submaps[m]->id, std::move(snapshot));
   }
+  // the revisit under a drift only the global search reaches (a global proposal);
+  MapSnapshot drifted = Chained(run, k + 1);
+  const core::SubmapId new_id = run.submaps[k]->id;
+  const core::Pose2 at_new = drifted.submap_poses.at(new_id);
+  const core::Pose2 drift = at_new * core::Pose2(8.5, -9.0, 60 * kDeg) * at_new.inverse();
+  for (size_t m = (j + k) / 2; m <= k; ++m) {
+    core::Pose2& pose = drifted.submap_poses.at(run.submaps[m]->id);
+    pose = drift * pose;
+  }
+  // the same with the preceding submap's points turned by 90° (its grid kept): the best
+  // alignment fails its first support match, where the serial search stops (the second one,
+  // run alongside, must leave no trace, not even the descriptor it computed).
+  MapSnapshot unsupported = drifted;
+  unsupported.submaps[run.submaps[k - 1]->id] = std::make_shared<const core::Submap>(
+      Reframed(*run.submaps[k - 1], core::Pose2(0, 0, 90 * kDeg)));
+  Calls drifted_calls, unsupported_calls;
+  drifted_calls.emplace_back(new_id, drifted);
+  unsupported_calls.emplace_back(new_id, unsupported);
   for (const double cache_max_mb : {512.0, 0.001}) {  // roomy; only the last grid stays
     SCOPED_TRACE(cache_max_mb);
-    LoopClosureOptions serial_options;
-    serial_options.global_search_every = 1;
-    serial_options.cache_max_mb = cache_max_mb;
-    serial_options.matcher_threads = 1;
-    LoopClosureOptions parallel_options = serial_options;
-    parallel_options.matcher_threads = 3;
-    LoopClosureFinder serial(serial_options), parallel(parallel_options);
-    int64_t proposals = 0;
-    for (const auto& [new_id, snapshot] : calls) {
-      const auto a = serial.FindConstraints(new_id, snapshot);
-      const auto b = parallel.FindConstraints(new_id, snapshot);
-      ExpectSameProposals(a, b, new_id.ToString());
-      proposals += int64_t(a.size());
-    }
-    ExpectSameCounters(serial.stats(), parallel.stats());
-    // The sequence exercised every kind of match.
-    EXPECT_GT(proposals, 0);
-    EXPECT_GT(serial.stats().global_candidates, 0);
-    EXPECT_GT(serial.stats().global_proposals, 0);
-    EXPECT_GT(serial.stats().join_searches, 0);
-    EXPECT_GT(serial.stats().rejected_overlap + serial.stats().global_unsupported, 0);
+    LoopClosureOptions options;
+    options.global_search_every = 1;
+    options.cache_max_mb = cache_max_mb;
+    const LoopClosureStats a = ExpectThreadCountIrrelevant(laps, options);
+    EXPECT_GT(a.proposals, 0);
+    EXPECT_GT(a.rejected_overlap, 0);
+    EXPECT_GT(a.global_candidates, 0);
+    EXPECT_GT(a.join_searches, 0);
+    const LoopClosureStats b = ExpectThreadCountIrrelevant(drifted_calls, options);
+    EXPECT_GT(b.global_proposals, 0);
+    const LoopClosureStats c = ExpectThreadCountIrrelevant(unsupported_calls, options);
+    EXPECT_EQ(c.global_unsupported, 1);
+    // The serial search: the same as the supported run up to the first support match, which
+    // fails; so one match and one descriptor (the second preceding submap's) fewer.
+    EXPECT_EQ(c.candidates, b.candidates - 1);
+    EXPECT_EQ(c.descriptors_built, b.descriptors_built - 1);
   }
 }
 
