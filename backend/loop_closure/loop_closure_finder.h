@@ -91,7 +91,8 @@ struct LoopClosureOptions {
   // is the one that falls behind; a fixed value keeps config/server.json equal to the built-in
   // defaults and the timings comparable across machines. A local search has at most
   // always_match_previous + max_candidates (13) matches and a global one global_max_candidates
-  // (3), so more than a few threads gain little.
+  // (3), so more than a few threads gain little. On intel with both cores idle, 2 threads cut
+  // the search from 11 s to 7 s and the per-update p50 / p95 from 44 / 95 to 30 / 64 ms (README).
   int matcher_threads = 2;
   // --- Candidate selection.
   int always_match_previous = 3;           // the n preceding submaps of the same robot
