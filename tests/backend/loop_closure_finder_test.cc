@@ -6,9 +6,13 @@
 // revisit whose estimate is off by metres and tens of degrees is found only with the global
 // search on; a second robot in an unrelated frame gets inter-robot proposals with the true
 // relative pose.
+// Parallel matching: any number of matcher threads gives bit-identical proposals, in the same
+// order, and identical counters, over local, global, support and join searches, with a roomy and
+// a tiny grid cache.
 #include <cmath>
 #include <memory>
 #include <random>
+#include <string>
 #include <utility>
 #include <vector>
 
@@ -357,6 +361,115 @@ TEST(LoopClosureFinderTest, GlobalSearchProposesInterRobotConstraintsBetweenUnre
   // Every submap but the first global_support (no preceding submaps to confirm a match).
   // (Against robot 0's submaps, in another component: the join search.)
   EXPECT_EQ(finder.stats().join_searches, int64_t(run1.submaps.size()) - options.global_support);
+}
+
+// Bit-exact equality of two calls' proposals, in order.
+void ExpectSameProposals(const std::vector<ConstraintProposal>& a,
+                         const std::vector<ConstraintProposal>& b, const std::string& where) {
+  ASSERT_EQ(a.size(), b.size()) << where;
+  for (size_t i = 0; i < a.size(); ++i) {
+    const Constraint& x = a[i].constraint;
+    const Constraint& y = b[i].constraint;
+    EXPECT_EQ(x.from, y.from) << where << " #" << i;
+    EXPECT_EQ(x.to, y.to) << where << " #" << i;
+    EXPECT_EQ(x.from_to.x(), y.from_to.x()) << where << " #" << i;
+    EXPECT_EQ(x.from_to.y(), y.from_to.y()) << where << " #" << i;
+    EXPECT_EQ(x.from_to.theta(), y.from_to.theta()) << where << " #" << i;
+    EXPECT_TRUE(x.information == y.information) << where << " #" << i;
+    EXPECT_EQ(x.type, y.type) << where << " #" << i;
+    EXPECT_EQ(x.status, y.status) << where << " #" << i;
+    EXPECT_EQ(a[i].match_score, b[i].match_score) << where << " #" << i;
+    EXPECT_EQ(a[i].match_log_likelihood, b[i].match_log_likelihood) << where << " #" << i;
+  }
+}
+
+void ExpectSameCounters(const LoopClosureStats& a, const LoopClosureStats& b) {
+  EXPECT_EQ(a.searches, b.searches);
+  EXPECT_EQ(a.candidates, b.candidates);
+  EXPECT_EQ(a.proposals, b.proposals);
+  EXPECT_EQ(a.rejected_overlap, b.rejected_overlap);
+  EXPECT_EQ(a.budget_exhausted, b.budget_exhausted);
+  EXPECT_EQ(a.grids_built, b.grids_built);
+  EXPECT_EQ(a.global_searches, b.global_searches);
+  EXPECT_EQ(a.join_searches, b.join_searches);
+  EXPECT_EQ(a.global_candidates, b.global_candidates);
+  EXPECT_EQ(a.global_proposals, b.global_proposals);
+  EXPECT_EQ(a.global_ambiguous, b.global_ambiguous);
+  EXPECT_EQ(a.global_unsupported, b.global_unsupported);
+  EXPECT_EQ(a.descriptors_built, b.descriptors_built);
+}
+
+using Calls = std::vector<std::pair<core::SubmapId, MapSnapshot>>;
+
+// Runs `calls` through a finder with 1 matcher thread and one with 3 (fresh ones), expects
+// identical proposals call by call and identical counters; returns the serial one's counters.
+LoopClosureStats ExpectThreadCountIrrelevant(const Calls& calls, LoopClosureOptions options) {
+  options.matcher_threads = 1;
+  LoopClosureFinder serial(options);
+  options.matcher_threads = 3;
+  LoopClosureFinder parallel(options);
+  for (const auto& [new_id, snapshot] : calls) {
+    ExpectSameProposals(serial.FindConstraints(new_id, snapshot),
+                        parallel.FindConstraints(new_id, snapshot), new_id.ToString());
+  }
+  ExpectSameCounters(serial.stats(), parallel.stats());
+  return serial.stats();
+}
+
+TEST(LoopClosureFinderTest, MatcherThreadsGiveIdenticalProposalsAndCounters) {
+  const Simulated& run = LoopRun();
+  static const Simulated run1 = Simulate(1, 2, 2, 21);
+  ASSERT_GE(run.submaps.size(), 30u);
+  const auto [k, j] = Revisit(run);
+  // Sequences of calls, each for fresh finders:
+  // the second lap submap by submap (local searches, a global search on every one, with its
+  // verification and support matches), then robot 1 in an unrelated frame (join searches);
+  Calls laps;
+  for (size_t n = run.submaps.size() / 2; n <= run.submaps.size(); ++n) {
+    laps.emplace_back(run.submaps[n - 1]->id, Chained(run, n));
+  }
+  for (size_t m = 0; m < run1.submaps.size(); ++m) {
+    MapSnapshot snapshot = Chained(run, run.submaps.size());
+    AddChained(run1, m + 1, core::Pose2(30.0, 0.0, 90 * kDeg), &snapshot);
+    laps.emplace_back(run1.submaps[m]->id, std::move(snapshot));
+  }
+  // the revisit under a drift only the global search reaches (a global proposal);
+  MapSnapshot drifted = Chained(run, k + 1);
+  const core::SubmapId new_id = run.submaps[k]->id;
+  const core::Pose2 at_new = drifted.submap_poses.at(new_id);
+  const core::Pose2 drift = at_new * core::Pose2(8.5, -9.0, 60 * kDeg) * at_new.inverse();
+  for (size_t m = (j + k) / 2; m <= k; ++m) {
+    core::Pose2& pose = drifted.submap_poses.at(run.submaps[m]->id);
+    pose = drift * pose;
+  }
+  // the same with the preceding submap's points turned by 90° (its grid kept): the best
+  // alignment fails its first support match, where the serial search stops (the second one,
+  // run alongside, must leave no trace, not even the descriptor it computed).
+  MapSnapshot unsupported = drifted;
+  unsupported.submaps[run.submaps[k - 1]->id] = std::make_shared<const core::Submap>(
+      Reframed(*run.submaps[k - 1], core::Pose2(0, 0, 90 * kDeg)));
+  Calls drifted_calls, unsupported_calls;
+  drifted_calls.emplace_back(new_id, drifted);
+  unsupported_calls.emplace_back(new_id, unsupported);
+  for (const double cache_max_mb : {512.0, 0.001}) {  // roomy; only the last grid stays
+    SCOPED_TRACE(cache_max_mb);
+    LoopClosureOptions options;
+    options.global_search_every = 1;
+    options.cache_max_mb = cache_max_mb;
+    const LoopClosureStats a = ExpectThreadCountIrrelevant(laps, options);
+    EXPECT_GT(a.proposals, 0);
+    EXPECT_GT(a.rejected_overlap, 0);
+    EXPECT_GT(a.global_candidates, 0);
+    EXPECT_GT(a.join_searches, 0);
+    const LoopClosureStats b = ExpectThreadCountIrrelevant(drifted_calls, options);
+    EXPECT_GT(b.global_proposals, 0);
+    const LoopClosureStats c = ExpectThreadCountIrrelevant(unsupported_calls, options);
+    EXPECT_EQ(c.global_unsupported, 1);
+    // The serial search: the same as the supported run up to the first support match, which
+    // fails; so one match and one descriptor (the second preceding submap's) fewer.
+    EXPECT_EQ(c.candidates, b.candidates - 1);
+    EXPECT_EQ(c.descriptors_built, b.descriptors_built - 1);
+  }
 }
 
 }  // namespace
