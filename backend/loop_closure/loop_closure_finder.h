@@ -63,8 +63,9 @@
 // (matcher_threads = 1), whatever the thread count. The support matches of one global search are
 // run together although the serial search stops at the first that fails: those after it are
 // discarded unaccounted (counters, cache, descriptors), as if never run.
-// Thread-safety: FindConstraints, MatchPair and stats() from one thread at a time (the graph
-// worker thread); the pool's threads only run matches over immutable grids and points.
+// Thread-safety: FindConstraints, FindJoinedConstraints, MatchPair and stats() from one thread at
+// a time (the graph worker thread); the pool's threads only run matches over immutable grids and
+// points.
 #pragma once
 
 #include <cstdint>
