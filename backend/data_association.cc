@@ -157,15 +157,15 @@ struct DataAssociation::Impl {
     for (auto& [robot, root] : parent) root = find(robot);
     return parent;
   }
+  static int32_t RootOf(const std::map<int32_t, int32_t>& roots, int32_t robot) {
+    const auto it = roots.find(robot);
+    return it == roots.end() ? robot : it->second;
+  }
   bool SameComponent(int node_a, int node_b) const {
     const int32_t ra = node_ids[node_a].robot, rb = node_ids[node_b].robot;
     if (ra == rb) return true;
     const std::map<int32_t, int32_t> roots = RobotRoots();
-    const auto root = [&](int32_t r) {
-      const auto it = roots.find(r);
-      return it == roots.end() ? r : it->second;
-    };
-    return root(ra) == root(rb);
+    return RootOf(roots, ra) == RootOf(roots, rb);
   }
 
   // Activates an edge that joins two components: the component without the smaller root (its
@@ -175,28 +175,29 @@ struct DataAssociation::Impl {
   // not moved.
   absl::Status ActivateJoining(int edge) {
     const Edge& e = edges[edge];
-    if (!e.active && !SameComponent(e.a, e.b)) {
+    const int32_t robot_a = node_ids[e.a].robot, robot_b = node_ids[e.b].robot;
+    if (!e.active && robot_a != robot_b) {
       const std::map<int32_t, int32_t> roots = RobotRoots();
-      const auto root = [&](int32_t r) {
-        const auto it = roots.find(r);
-        return it == roots.end() ? r : it->second;
-      };
-      const int32_t root_a = root(node_ids[e.a].robot), root_b = root(node_ids[e.b].robot);
-      const auto holds_fixed = [&](int32_t r) {
-        return std::any_of(fixed_nodes.begin(), fixed_nodes.end(),
-                           [&](int n) { return root(node_ids[n].robot) == r; });
-      };
-      bool move_b = root_b > root_a;
-      if (holds_fixed(move_b ? root_b : root_a)) move_b = !move_b;
-      const int32_t moving = move_b ? root_b : root_a;
-      if (!holds_fixed(moving)) {
-        const core::Pose2& z = e.constraint.from_to;  // x_b = x_a · z
-        const core::Pose2 t = move_b ? Pose(e.a) * z * Pose(e.b).inverse()
-                                     : Pose(e.b) * z.inverse() * Pose(e.a).inverse();
-        for (size_t n = 0; n < node_ids.size(); ++n) {
-          if (root(node_ids[n].robot) == moving) optimizer->SetPose(node_ids[n], t * Pose(int(n)));
+      const int32_t root_a = RootOf(roots, robot_a), root_b = RootOf(roots, robot_b);
+      if (root_a != root_b) {
+        const auto holds_fixed = [&](int32_t r) {
+          return std::any_of(fixed_nodes.begin(), fixed_nodes.end(),
+                             [&](int n) { return RootOf(roots, node_ids[n].robot) == r; });
+        };
+        const bool fixed_a = holds_fixed(root_a), fixed_b = holds_fixed(root_b);
+        const bool move_b = fixed_b ? false : (fixed_a || root_b > root_a);
+        if (!(move_b ? fixed_b : fixed_a)) {
+          const int32_t moving = move_b ? root_b : root_a;
+          const core::Pose2& z = e.constraint.from_to;  // x_b = x_a · z
+          const core::Pose2 t = move_b ? Pose(e.a) * z * Pose(e.b).inverse()
+                                       : Pose(e.b) * z.inverse() * Pose(e.a).inverse();
+          for (size_t n = 0; n < node_ids.size(); ++n) {
+            if (RootOf(roots, node_ids[n].robot) == moving) {
+              optimizer->SetPose(node_ids[n], t * Pose(int(n)));
+            }
+          }
+          ++stats.joins;
         }
-        ++stats.joins;
       }
     }
     return Activate(edge);

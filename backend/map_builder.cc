@@ -281,7 +281,7 @@ size_t MapBuilder::pending_rematches() const { return state_->rematch.size(); }
 
 absl::Status MapBuilder::Optimize() {
   const auto start = Clock::now();
-  if (state_->finder != nullptr && options_.search_loop_closures) {
+  if (state_->finder != nullptr && options_.search_loop_closures && !state_->rematch.empty()) {
     std::shared_ptr<const MapSnapshot> current = snapshot();
     auto next = std::make_shared<MapSnapshot>(*current);
     // Joins found by the re-search queue more: until none remain.
