@@ -1,6 +1,7 @@
 #include "backend/global_map.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 #include <map>
@@ -87,12 +88,18 @@ absl::StatusOr<core::OccupancyGrid> AssembleGlobalMap(const MapSnapshot& snapsho
                                                      geometry.height, " cells exceeds the limit of ",
                                                      options.max_cells, " cells"));
   }
+  // The submaps' log-odds are summed in the map itself (unclamped, then clamped once): the map
+  // is the only full-size buffer, and each submap's cells are decoded one submap at a time.
   core::OccupancyGrid map(grid_options, geometry);
-  std::vector<float> sum(size_t(geometry.width) * geometry.height, 0.f);
-  std::vector<uint8_t> known(sum.size(), 0);
-
+  std::array<float, 256> log_odds_of_byte{};
+  for (int b = 1; b < 256; ++b) {
+    const double prob = std::clamp(core::OccupancyGrid::ByteToProbability(uint8_t(b)), 0.02, 0.98);
+    log_odds_of_byte[b] = float(std::log(prob / (1 - prob)));
+  }
+  std::vector<uint8_t> cells;
   for (const Item& item : items) {
     const core::GridGeometry& g = item.submap->grid_geometry;
+    item.submap->grid_cells.DecodeInto(&cells);
     const Box b = SubmapBoxInMap(item.map_from_submap, g);
     const core::Pose2 submap_from_map = item.map_from_submap.inverse();
     const Eigen::Matrix2d r = submap_from_map.rotation();
@@ -107,19 +114,15 @@ absl::StatusOr<core::OccupancyGrid> AssembleGlobalMap(const MapSnapshot& snapsho
         const Eigen::Vector2d c = (p - g.origin_m) / g.resolution_m;
         const int sx = int(std::floor(c.x())), sy = int(std::floor(c.y()));
         if (sx < 0 || sy < 0 || sx >= g.width || sy >= g.height) continue;
-        const uint8_t byte = item.submap->grid_cells[size_t(sy) * g.width + sx];
+        const uint8_t byte = cells[size_t(sy) * g.width + sx];
         if (byte == 0) continue;
-        const double prob = std::clamp(core::OccupancyGrid::ByteToProbability(byte), 0.02, 0.98);
-        const size_t i = size_t(y) * geometry.width + x;
-        sum[i] += float(std::log(prob / (1 - prob)));
-        known[i] = 1;
+        map.SetLogOdds(x, y, map.LogOdds(x, y) + log_odds_of_byte[byte]);
       }
     }
   }
   for (int y = 0; y < geometry.height; ++y)
     for (int x = 0; x < geometry.width; ++x) {
-      const size_t i = size_t(y) * geometry.width + x;
-      if (known[i]) map.SetLogOdds(x, y, std::clamp(sum[i], -50.f, 50.f));
+      if (map.IsKnown(x, y)) map.SetLogOdds(x, y, std::clamp(map.LogOdds(x, y), -50.f, 50.f));
     }
   return map;
 }

@@ -3,6 +3,7 @@ add_library(adit_core
   carmen_reader.cc
   covariance.cc
   g2o_io.cc
+  grid_cells.cc
   line_reader.cc
   log_split.cc
   laser_scan.cc

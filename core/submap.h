@@ -9,6 +9,7 @@
 
 #include <Eigen/Core>
 
+#include "core/grid_cells.h"
 #include "core/ids.h"
 #include "core/laser_scan.h"
 #include "core/occupancy_grid.h"
@@ -21,7 +22,7 @@ struct Submap {
   double first_scan_time_s = 0;        // earliest and latest timestamp of its scans
   double last_scan_time_s = 0;
   GridGeometry grid_geometry;          // in the submap frame
-  std::vector<uint8_t> grid_cells;     // OccupancyGrid::ToBytes() encoding, row-major
+  GridCells grid_cells;                // OccupancyGrid::ToBytes() encoding, row-major, compressed
   PointCloud2 points;                  // scan end points in the submap frame
   // submap_from_scan of each scan that belongs to this submap, in scan order, with its
   // timestamp. Every scan belongs to exactly one submap (even if the front-end also inserted

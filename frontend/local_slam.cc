@@ -444,7 +444,7 @@ void LocalSlam::FinishFront() {
   }
   const core::ProbabilityGrid cropped = s->grid.Cropped(1);
   submap->grid_geometry = cropped.geometry();
-  submap->grid_cells = cropped.ToBytes();
+  submap->grid_cells = core::GridCells(cropped.ToBytes());
   core::VoxelFilter(s->points, options_.submap_points_voxel_m, &submap->points);
   submap->scan_poses = std::move(s->scan_poses);
   submap->local_pose = s->local_pose;

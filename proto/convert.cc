@@ -171,7 +171,7 @@ void ToProto(const core::Submap& submap, const std::string& robot_name, adit::v1
   out->set_first_scan_time_s(submap.first_scan_time_s);
   out->set_last_scan_time_s(submap.last_scan_time_s);
   ToProto(submap.grid_geometry, out->mutable_grid()->mutable_geometry());
-  out->mutable_grid()->set_cells(std::string(submap.grid_cells.begin(), submap.grid_cells.end()));
+  out->mutable_grid()->set_cells(submap.grid_cells.DecodeToString());
   out->mutable_points_xy()->Reserve(int(2 * submap.points.size()));
   for (const core::Point2& p : submap.points) {
     out->add_points_xy(p.x());
@@ -219,7 +219,7 @@ absl::StatusOr<core::Submap> FromProto(const adit::v1::Submap& in, const SubmapL
                                                      " grid"));
   }
   out.grid_geometry = *geometry;
-  out.grid_cells.assign(in.grid().cells().begin(), in.grid().cells().end());
+  out.grid_cells = core::GridCells(in.grid().cells());
 
   // Points.
   if (in.points_xy_size() % 2 != 0) {

@@ -123,7 +123,8 @@ void LoopClosureFinder::RunMatches(std::vector<MatchTask>* tasks) {
   std::vector<double> build_seconds(missing.size(), 0.0);
   pool_->ParallelFor(missing.size(), [&](size_t i) {
     const auto t0 = std::chrono::steady_clock::now();
-    auto grid = core::ProbabilityGrid::FromBytes(missing[i]->grid_geometry, missing[i]->grid_cells);
+    auto grid = core::ProbabilityGrid::FromBytes(missing[i]->grid_geometry,
+                                                 missing[i]->grid_cells.Decode());
     if (!grid.ok() || grid->empty()) return;
     built[i] = std::make_shared<const CachedGrid>(std::move(*grid), options_.branch_and_bound_depth);
     build_seconds[i] = SecondsSince(t0);

@@ -16,7 +16,7 @@ void AddSubmap(MapSnapshot* snapshot, int32_t robot, int64_t index, double x_m) 
   submap->grid_geometry.origin_m = Eigen::Vector2d(0, 0);
   submap->grid_geometry.width = 10;
   submap->grid_geometry.height = 10;
-  submap->grid_cells.assign(100, 20);
+  submap->grid_cells = core::GridCells(std::vector<uint8_t>(100, 20));
   snapshot->submaps[submap->id] = submap;
   snapshot->submap_poses[submap->id] = core::Pose2(x_m, 0, 0);
 }

@@ -39,10 +39,11 @@ core::Submap MakeSubmap(int64_t index) {
   s.grid_geometry.origin_m = {-1.0, -0.5};
   s.grid_geometry.width = 40;
   s.grid_geometry.height = 20;
-  s.grid_cells.assign(40 * 20, 0);
+  std::vector<uint8_t> cells(40 * 20, 0);
   for (int y = 0; y < 20; ++y) {
-    for (int x = 0; x < 40; ++x) s.grid_cells[y * 40 + x] = (y == 19) ? 250 : (y > 5 ? 20 : 0);
+    for (int x = 0; x < 40; ++x) cells[y * 40 + x] = (y == 19) ? 250 : (y > 5 ? 20 : 0);
   }
+  s.grid_cells = core::GridCells(cells);
   for (int x = 0; x < 40; ++x) s.points.push_back({float(-1.0 + 0.05 * x), 0.47f});
   for (int k = 0; k < kScansPerSubmap; ++k) {
     s.scan_poses.push_back({s.first_scan_time_s + 0.5 * k, core::Pose2(0.3 * k, 0, 0)});
@@ -174,7 +175,7 @@ TEST_F(ClientServerTest, UploadedSubmapsAppearInGraphMapAndTrajectories) {
 
   absl::StatusOr<core::Submap> stored = (*client)->GetSubmap(kRobot, 3);
   ASSERT_TRUE(stored.ok()) << stored.status();
-  EXPECT_EQ(stored->grid_cells, MakeSubmap(3).grid_cells);
+  EXPECT_EQ(stored->grid_cells.Decode(), MakeSubmap(3).grid_cells.Decode());
   EXPECT_EQ(stored->scan_poses.size(), size_t(kScansPerSubmap));
 
   // The commands on the same server.

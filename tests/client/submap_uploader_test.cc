@@ -33,8 +33,9 @@ core::Submap MakeSubmap(int64_t index) {
   s.grid_geometry.origin_m = {-0.1 * double(index), 0.2};
   s.grid_geometry.width = 4;
   s.grid_geometry.height = 3;
-  s.grid_cells.assign(12, 0);
-  for (int i = 0; i < 12; ++i) s.grid_cells[i] = uint8_t((i * 17 + index) % 256);
+  std::vector<uint8_t> cells(12, 0);
+  for (int i = 0; i < 12; ++i) cells[i] = uint8_t((i * 17 + index) % 256);
+  s.grid_cells = core::GridCells(cells);
   s.points = {{1.0f, 2.0f}, {float(index), -1.0f}};
   s.scan_poses = {{100.0 + index, core::Pose2(0, 0, 0)}, {100.5 + index, core::Pose2(0.5, 0, 0.1)}};
   s.previous_from_this = core::Pose2(1.0, 0.1 * double(index), 0.05);

@@ -23,8 +23,9 @@ core::Submap MakeSubmap() {
   s.grid_geometry.origin_m = Eigen::Vector2d(-2.0, -1.5);
   s.grid_geometry.width = 40;
   s.grid_geometry.height = 30;
-  s.grid_cells.resize(40 * 30);
-  for (size_t i = 0; i < s.grid_cells.size(); ++i) s.grid_cells[i] = uint8_t(i % 256);
+  std::vector<uint8_t> cells(40 * 30);
+  for (size_t i = 0; i < cells.size(); ++i) cells[i] = uint8_t(i % 256);
+  s.grid_cells = core::GridCells(cells);
   for (int i = 0; i < 50; ++i) s.points.emplace_back(0.1f * i, -0.05f * i);
   s.scan_poses = {{10.0, core::Pose2(0, 0, 0)}, {11.0, core::Pose2(0.5, 0.1, 0.2)},
                   {12.5, core::Pose2(1.0, 0.3, -0.4)}};
@@ -63,7 +64,7 @@ TEST(ProtoConvertTest, SubmapRoundTripKeepsEveryField) {
   EXPECT_EQ(out->first_scan_time_s, in.first_scan_time_s);
   EXPECT_EQ(out->last_scan_time_s, in.last_scan_time_s);
   EXPECT_EQ(out->grid_geometry, in.grid_geometry);
-  EXPECT_EQ(out->grid_cells, in.grid_cells);
+  EXPECT_EQ(out->grid_cells.Decode(), in.grid_cells.Decode());
   ASSERT_EQ(out->points.size(), in.points.size());
   for (size_t i = 0; i < in.points.size(); ++i) EXPECT_EQ(out->points[i], in.points[i]);
   ASSERT_EQ(out->scan_poses.size(), in.scan_poses.size());

@@ -1,0 +1,90 @@
+#include "core/grid_cells.h"
+
+#include <zlib.h>
+
+#include <cstdlib>
+#include <cstdio>
+#include <limits>
+
+namespace adit::core {
+namespace {
+
+// Compression and decompression of bytes this process produced can only fail on memory
+// exhaustion or a programming error; neither is recoverable here.
+[[noreturn]] void Fail(const char* what, int code) {
+  std::fprintf(stderr, "adit: GridCells %s failed (zlib %d)\n", what, code);
+  std::abort();
+}
+
+std::shared_ptr<const std::string> Compress(const uint8_t* data, size_t size) {
+  // One deflate call: a grid has at most 4 Gi cells (far above any limit of the server).
+  if (size > std::numeric_limits<uInt>::max()) Fail("compress (more than 4 Gi cells)", Z_BUF_ERROR);
+  z_stream z{};
+  // Level 1 with Z_RLE: runs of unknown/free cells are what the grids hold; measured on
+  // fr-campus it compresses better (11x) and as fast as the default strategy at level 1 (9x).
+  int rc = deflateInit2(&z, 1, Z_DEFLATED, 15, 9, Z_RLE);
+  if (rc != Z_OK) Fail("deflateInit2", rc);
+  std::string out(deflateBound(&z, uLong(size)), '\0');
+  z.next_in = const_cast<Bytef*>(data);
+  z.avail_in = uInt(size);
+  z.next_out = reinterpret_cast<Bytef*>(out.data());
+  z.avail_out = uInt(out.size());
+  rc = deflate(&z, Z_FINISH);
+  if (rc != Z_STREAM_END) Fail("deflate", rc);
+  out.resize(z.total_out);
+  out.shrink_to_fit();
+  deflateEnd(&z);
+  return std::make_shared<const std::string>(std::move(out));
+}
+
+}  // namespace
+
+GridCells::GridCells(std::string_view cells)
+    : compressed_(cells.empty() ? nullptr
+                                : Compress(reinterpret_cast<const uint8_t*>(cells.data()), cells.size())),
+      cell_count_(cells.size()) {}
+
+GridCells::GridCells(const std::vector<uint8_t>& cells)
+    : compressed_(cells.empty() ? nullptr : Compress(cells.data(), cells.size())),
+      cell_count_(cells.size()) {}
+
+void GridCells::DecodeTo(uint8_t* out) const {
+  if (cell_count_ == 0) return;
+  z_stream z{};
+  int rc = inflateInit(&z);
+  if (rc != Z_OK) Fail("inflateInit", rc);
+  z.next_in = reinterpret_cast<Bytef*>(const_cast<char*>(compressed_->data()));
+  z.avail_in = uInt(compressed_->size());
+  z.next_out = out;
+  z.avail_out = uInt(cell_count_);
+  rc = inflate(&z, Z_FINISH);
+  if (rc != Z_STREAM_END || z.total_out != cell_count_) Fail("inflate", rc);
+  inflateEnd(&z);
+}
+
+std::vector<uint8_t> GridCells::Decode() const {
+  std::vector<uint8_t> cells;
+  DecodeInto(&cells);
+  return cells;
+}
+
+void GridCells::DecodeInto(std::vector<uint8_t>* cells) const {
+  cells->resize(cell_count_);
+  DecodeTo(cells->data());
+}
+
+std::string GridCells::DecodeToString() const {
+  std::string cells(cell_count_, '\0');
+  DecodeTo(reinterpret_cast<uint8_t*>(cells.data()));
+  return cells;
+}
+
+bool operator==(const GridCells& a, const GridCells& b) {
+  if (a.cell_count_ != b.cell_count_) return false;
+  if (a.compressed_ == b.compressed_) return true;
+  // The same cells compress to the same bytes (same zlib, same parameters); different
+  // compressed bytes can still only come from different cells for this one encoder.
+  return *a.compressed_ == *b.compressed_;
+}
+
+}  // namespace adit::core
