@@ -23,6 +23,7 @@ struct MapBuilderJson {
   bool backtracking;
   bool require_support;
   bool estimate_scale;
+  int rematch_per_update;
 };
 
 const std::vector<core::OptionField<MapBuilderJson>>& MapBuilderFields() {
@@ -39,6 +40,7 @@ const std::vector<core::OptionField<MapBuilderJson>>& MapBuilderFields() {
       {"backtracking", &O::backtracking},
       {"require_support", &O::require_support},
       {"estimate_scale", &O::estimate_scale},
+      {"rematch_per_update", &O::rematch_per_update},
   };
   return fields;
 }
@@ -109,7 +111,8 @@ MapBuilderJson ToJsonView(const MapBuilderOptions& o) {
                         o.association.max_expansions_per_update,
                         o.association.max_solves_per_update,
                         o.association.max_seconds_per_update, o.association.backtracking,
-                        o.association.require_support, o.association.estimate_scale};
+                        o.association.require_support, o.association.estimate_scale,
+                        o.rematch_per_update};
 }
 
 void FromJsonView(const MapBuilderJson& j, MapBuilderOptions* o) {
@@ -124,6 +127,7 @@ void FromJsonView(const MapBuilderJson& j, MapBuilderOptions* o) {
   o->association.backtracking = j.backtracking;
   o->association.require_support = j.require_support;
   o->association.estimate_scale = j.estimate_scale;
+  o->rematch_per_update = j.rematch_per_update;
 }
 
 absl::Status Bad(const char* section, const char* key, const char* why) {

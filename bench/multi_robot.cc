@@ -15,6 +15,7 @@
 #include "client/map_client.h"
 #include "client/submap_uploader.h"
 #include "client/uploader_sink.h"
+#include "core/process_memory.h"
 #include "frontend/local_slam_driver.h"
 #include "server/graph_worker.h"
 #include "server/map_server.h"
@@ -25,21 +26,6 @@ namespace {
 using Clock = std::chrono::steady_clock;
 double SecondsSince(Clock::time_point t) {
   return std::chrono::duration<double>(Clock::now() - t).count();
-}
-
-// Resident set size of this process now (VmRSS), MiB.
-double CurrentRssMb() {
-  std::ifstream status("/proc/self/status");
-  std::string key;
-  while (status >> key) {
-    if (key == "VmRSS:") {
-      double kb = 0;
-      status >> kb;
-      return kb / 1024.0;
-    }
-    status.ignore(1 << 12, '\n');
-  }
-  return 0;
 }
 
 int64_t Components(const backend::MapSnapshot& snapshot) {
@@ -96,7 +82,7 @@ absl::StatusOr<MultiRobotResult> RunMultiRobot(const std::vector<core::CarmenLog
       MultiRobotSample s;
       s.t_s = SecondsSince(start);
       s.queue = stats.enqueued - stats.processed;
-      s.rss_mb = CurrentRssMb();
+      s.rss_mb = core::CurrentRssMb();
       s.components = Components(*snapshot);
       if (result.seconds_to_join < 0 && s.components == 1 &&
           static_cast<int64_t>(snapshot->robot_component.size()) == result.robots) {

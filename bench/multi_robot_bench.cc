@@ -19,6 +19,7 @@
 #include "backend/backend_config.h"
 #include "backend/stats_json.h"
 #include "bench/multi_robot.h"
+#include "core/process_memory.h"
 #include "core/carmen_reader.h"
 #include "core/log_split.h"
 #include "core/relations.h"
@@ -61,6 +62,7 @@ nlohmann::json ToJson(const MultiRobotResult& r, const adit::core::RelationsResu
 }  // namespace
 
 int main(int argc, char** argv) {
+  adit::core::ReturnLargeAllocationsToSystem();  // as the server and `adit run` do
   CLI::App app{"Several robots with unknown relative starts through one map server"};
   std::vector<std::string> logs, relations;
   std::vector<int> parts_list;

@@ -22,6 +22,7 @@
 #include "backend/map_snapshot.h"
 #include "core/carmen_reader.h"
 #include "core/odometry_perturb.h"
+#include "core/process_memory.h"
 #include "core/relations.h"
 #include "core/relations_json.h"
 #include "core/trajectory_io.h"
@@ -41,15 +42,10 @@ double Percentile(std::vector<double> v, double q) {
   return v[std::min(v.size() - 1, size_t(q * double(v.size())))];
 }
 
-double PeakRssMb() {
-  rusage usage{};
-  getrusage(RUSAGE_SELF, &usage);
-  return double(usage.ru_maxrss) / 1024.0;
-}
-
 }  // namespace
 
 int main(int argc, char** argv) {
+  adit::core::ReturnLargeAllocationsToSystem();  // as the server and `adit run` do
   CLI::App app{"SLAM accuracy and speed benchmark on CARMEN logs (prints JSON)"};
   std::vector<std::string> logs, relations;
   std::string config, trajectory_out;
@@ -224,7 +220,7 @@ int main(int argc, char** argv) {
     j["seconds_total"] = total_s;
     j["log_duration_s"] = duration;
     j["realtime_factor"] = total_s > 0 ? duration / total_s : 0;
-    j["peak_rss_mb"] = PeakRssMb();
+    j["peak_rss_mb"] = adit::core::PeakRssMb();
     const auto& fs = result->frontend_stats;
     j["frontend"] = adit::frontend::LocalSlamStatsToJson(fs);
     j["proposals"] = result->proposals;

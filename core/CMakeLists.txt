@@ -11,6 +11,7 @@ add_library(adit_core
   occupancy_grid.cc
   odometry_perturb.cc
   pose2.cc
+  process_memory.cc
   relations.cc
   thread_pool.cc
   trajectory_io.cc

@@ -12,10 +12,12 @@
 #include <CLI/CLI.hpp>
 
 #include "backend/backend_config.h"
+#include "core/process_memory.h"
 #include "server/health_probe.h"
 #include "server/map_server.h"
 
 int main(int argc, char** argv) {
+  adit::core::ReturnLargeAllocationsToSystem();
   adit::server::ServerOptions options;
   CLI::App app{
       "adit-server: the adit multi-robot SLAM map server. Robots stream submaps "

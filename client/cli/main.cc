@@ -5,6 +5,7 @@
 #include <vector>
 
 #include "client/cli/cli.h"
+#include "core/process_memory.h"
 
 namespace adit::cli {
 namespace {
@@ -48,6 +49,7 @@ bool StderrIsTerminal() { return isatty(STDERR_FILENO) == 1; }
 }  // namespace adit::cli
 
 int main(int argc, char** argv) {
+  adit::core::ReturnLargeAllocationsToSystem();
   CLI::App app{"adit: multi-robot 2-D laser SLAM map server tools"};
   app.require_subcommand(1);
   app.set_version_flag("--version", "adit 0.1.0");

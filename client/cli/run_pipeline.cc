@@ -19,6 +19,7 @@
 #include "core/g2o_io.h"
 #include "core/line_reader.h"
 #include "core/map_io.h"
+#include "core/process_memory.h"
 #include "core/trajectory_io.h"
 #include "frontend/frontend_options.h"
 #include "frontend/local_slam_driver.h"
@@ -26,12 +27,6 @@
 #include "server/map_server.h"
 
 namespace adit::cli {
-
-double PeakRssMb() {
-  struct rusage usage {};
-  getrusage(RUSAGE_SELF, &usage);
-  return double(usage.ru_maxrss) / 1024.0;  // ru_maxrss is in KiB on Linux
-}
 
 namespace {
 
@@ -220,7 +215,7 @@ absl::StatusOr<nlohmann::json> RunLog(const RunOptions& options) {
   report["frontend"] = frontend::LocalSlamStatsToJson(run->stats);
   report["seconds_total"] = seconds_total;
   report["realtime_factor"] = seconds_total > 0 ? data_seconds / seconds_total : 0;
-  report["peak_rss_mb"] = PeakRssMb();
+  report["peak_rss_mb"] = core::PeakRssMb();
   report["uploads"] = {{"sent", upload_stats.sent}, {"acked", upload_stats.acked},
                        {"resent", upload_stats.resent}, {"duplicates", upload_stats.duplicates},
                        {"reconnects", upload_stats.reconnects}};

@@ -34,7 +34,4 @@ struct RunOptions {
 // Runs the pipeline; returns the report (also written to OUT/report.json).
 absl::StatusOr<nlohmann::json> RunLog(const RunOptions& options);
 
-// Peak resident set size of this process in MiB.
-double PeakRssMb();
-
 }  // namespace adit::cli

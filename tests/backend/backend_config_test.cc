@@ -40,6 +40,7 @@ TEST(BackendConfigTest, InvalidValuesAreRefusedNamingTheKey) {
   ExpectInvalidNaming(R"({"loop_closure": {"matcher_threads": 0}})", "matcher_threads");
   ExpectInvalidNaming(R"({"loop_closure": {"matcher_threads": 65}})", "matcher_threads");
   ExpectInvalidNaming(R"({"map_builder": {"reject_cost": 0}})", "reject_cost");
+  ExpectInvalidNaming(R"({"map_builder": {"rematch_per_update": -1}})", "rematch_per_update");
 }
 
 TEST(BackendConfigTest, PartialConfigKeepsDefaults) {
