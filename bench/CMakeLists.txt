@@ -24,3 +24,7 @@ target_link_libraries(adit_multi_robot PUBLIC adit_client adit_server adit_front
 add_executable(multi_robot_bench multi_robot_bench.cc)
 target_link_libraries(multi_robot_bench PRIVATE adit_multi_robot adit_core CLI11::CLI11 nlohmann_json::nlohmann_json)
 target_compile_definitions(multi_robot_bench PRIVATE ADIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+# The simulated worlds mapped by the in-process pipeline and scored against ground truth (ATE).
+add_executable(sim_bench sim_bench.cc)
+target_link_libraries(sim_bench PRIVATE adit_slam_pipeline adit_sim adit_core CLI11::CLI11
+                      nlohmann_json::nlohmann_json)

@@ -1,4 +1,5 @@
 add_library(adit_core
+  ate.cc
   carmen_line.cc
   carmen_reader.cc
   covariance.cc

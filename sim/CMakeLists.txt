@@ -1,3 +1,13 @@
-# sim module: 2-D worlds and a laser model with seeded noise, for tests and the simulator.
-add_library(adit_sim world.cc laser_model.cc)
+# sim module: 2-D worlds (procedural and from map images), laser and odometry models, a robot
+# following waypoints, and the CARMEN log + ground truth it writes (`adit sim`).
+add_library(adit_sim
+  builtin_worlds.cc
+  carmen_log_writer.cc
+  laser_model.cc
+  loop_world_path.cc
+  odometry_model.cc
+  robot_simulator.cc
+  waypoint_follower.cc
+  world.cc
+)
 target_link_libraries(adit_sim PUBLIC adit_core absl::status absl::statusor absl::strings)

@@ -5,6 +5,7 @@
 #include <limits>
 
 #include "absl/strings/str_cat.h"
+#include "core/map_io.h"
 
 namespace adit::sim {
 
@@ -30,6 +31,24 @@ absl::StatusOr<World> World::FromImage(const std::vector<uint8_t>& pixels, int w
         world.Set(x, height - 1 - row);
       }
     }
+  }
+  return world;
+}
+
+absl::StatusOr<World> World::FromRosMap(const std::string& yaml_path, double occupied_thresh) {
+  if (!(occupied_thresh > 0 && occupied_thresh < 1)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(yaml_path, ": occupied_thresh must be in (0, 1), got ", occupied_thresh));
+  }
+  absl::StatusOr<core::MapImage> image = core::ReadRosMap(yaml_path);
+  if (!image.ok()) return image.status();
+  // p = (255 - v) / 255 > thresh  <=>  v < 255 (1 - thresh).
+  const double below = 255.0 * (1.0 - occupied_thresh);
+  const uint8_t occupied_below = uint8_t(std::clamp(std::ceil(below), 1.0, 255.0));
+  absl::StatusOr<World> world = FromImage(image->pixels, image->width, image->height,
+                                          image->resolution_m, image->origin_m, occupied_below);
+  if (!world.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat(yaml_path, ": ", world.status().message()));
   }
   return world;
 }
@@ -60,14 +79,24 @@ void World::AddRectangleOutline(const Eigen::Vector2d& lo, const Eigen::Vector2d
   AddSegment({lo.x(), hi.y()}, {lo.x(), lo.y()}, thickness_m);
 }
 
-void World::AddFilledRectangle(const Eigen::Vector2d& lo, const Eigen::Vector2d& hi) {
+void World::SetRectangle(const Eigen::Vector2d& lo, const Eigen::Vector2d& hi, uint8_t value) {
   for (int iy = int(std::floor((lo.y() - origin_m_.y()) / resolution_m_));
        iy < int(std::ceil((hi.y() - origin_m_.y()) / resolution_m_)); ++iy) {
     for (int ix = int(std::floor((lo.x() - origin_m_.x()) / resolution_m_));
          ix < int(std::ceil((hi.x() - origin_m_.x()) / resolution_m_)); ++ix) {
-      Set(ix, iy);
+      Set(ix, iy, value);
     }
   }
+}
+
+void World::AddFilledRectangle(const Eigen::Vector2d& lo, const Eigen::Vector2d& hi) {
+  SetRectangle(lo, hi, 1);
+}
+
+void World::Fill() { std::fill(cells_.begin(), cells_.end(), uint8_t{1}); }
+
+void World::ClearRectangle(const Eigen::Vector2d& lo, const Eigen::Vector2d& hi) {
+  SetRectangle(lo, hi, 0);
 }
 
 void World::AddFilledCircle(const Eigen::Vector2d& center, double radius_m) {

@@ -1,11 +1,16 @@
 // A 2-D simulated world: a fine boolean occupancy raster (default 1 cm cells) built from simple
 // shapes (segments, rectangles, circles) or from an occupancy image, with exact ray casting
 // (grid traversal of Amanatides & Woo 1987: the distance to the first occupied cell's boundary).
-// Seed of the simulator (DESIGN.md "sim/").
+// Seed of the simulator (DESIGN.md "sim/"). Worlds are drawn either additively (walls as shapes in
+// free space) or subtractively (Fill, then ClearRectangle carves corridors and rooms out of rock).
+// 3-D extension (not built yet): this class stays the 2-D footprint that a planar laser sees; a
+// 3-D world adds floor and ceiling height rasters beside it (same origin/resolution) and casts
+// 3-D beams through the footprint, so the 2-D API and its users do not change.
 // Thread-safety: build from one thread; const ray casting from many.
 #pragma once
 
 #include <cstdint>
+#include <string>
 #include <vector>
 
 #include <Eigen/Core>
@@ -24,6 +29,11 @@ class World {
   static absl::StatusOr<World> FromImage(const std::vector<uint8_t>& pixels, int width, int height,
                                          double resolution_m, const Eigen::Vector2d& origin_m,
                                          uint8_t occupied_below = 128);
+  // From a ROS map_server YAML and its image (PGM or PNG, core/map_io.h), e.g. the map.yaml that
+  // `adit run` writes: occupied where the occupancy probability (255 - v) / 255 exceeds
+  // `occupied_thresh`; unknown (205) and free pixels are free space. Errors name the file.
+  static absl::StatusOr<World> FromRosMap(const std::string& yaml_path,
+                                          double occupied_thresh = 0.65);
 
   // Shapes are rasterised with the given wall thickness (at least one cell).
   void AddSegment(const Eigen::Vector2d& a_m, const Eigen::Vector2d& b_m, double thickness_m = 0.05);
@@ -31,6 +41,9 @@ class World {
                            double thickness_m = 0.05);
   void AddFilledRectangle(const Eigen::Vector2d& min_m, const Eigen::Vector2d& max_m);
   void AddFilledCircle(const Eigen::Vector2d& center_m, double radius_m);
+  // Every cell occupied (solid rock), to carve free space from with ClearRectangle.
+  void Fill();
+  void ClearRectangle(const Eigen::Vector2d& min_m, const Eigen::Vector2d& max_m);
 
   bool IsOccupied(const Eigen::Vector2d& p_m) const;
   // Distance along the ray from `origin` in direction `angle_rad` to the first occupied cell,
@@ -48,11 +61,12 @@ class World {
     return ix >= 0 && iy >= 0 && ix < width_ && iy < height_ &&
            cells_[size_t(iy) * size_t(width_) + size_t(ix)] != 0;
   }
-  void Set(int ix, int iy) {
+  void Set(int ix, int iy, uint8_t value = 1) {
     if (ix >= 0 && iy >= 0 && ix < width_ && iy < height_) {
-      cells_[size_t(iy) * size_t(width_) + size_t(ix)] = 1;
+      cells_[size_t(iy) * size_t(width_) + size_t(ix)] = value;
     }
   }
+  void SetRectangle(const Eigen::Vector2d& lo, const Eigen::Vector2d& hi, uint8_t value);
 
   Eigen::Vector2d origin_m_;
   double resolution_m_;

@@ -9,6 +9,10 @@
 // one before scoring, so relations between the poses of different robots count too; a timestamp
 // already in an earlier-listed trajectory is dropped from later ones (`duplicate_times`), and
 // `trajectory` is then the array of paths, with `poses_per_trajectory`.
+// `adit eval ate --trajectory FILE --truth LOG.truth`: absolute trajectory error after a rigid
+// alignment and the relative pose error (core/ate.h) against a simulator's ground truth, matched
+// by timestamp. Prints one JSON object: rmse_m, mean_m, median_m, max_m, rpe_trans_m,
+// rpe_rot_deg, matched, unmatched, rpe_pairs, alignment.
 #include <algorithm>
 #include <string>
 #include <vector>
@@ -16,6 +20,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "client/cli/cli.h"
+#include "core/ate.h"
 #include "core/relations.h"
 #include "core/relations_json.h"
 #include "core/trajectory_io.h"
@@ -155,6 +160,63 @@ ADIT_CLI_COMMAND([](CLI::App& root) {
                   "odometry'): adds 'baseline' and 'worse_than_baseline_bins' (time-gap bins where "
                   "the trajectory's mean error is above the baseline's)");
   SetRunner(cmd, [flags]() { return RunEvalRelations(*flags); });
+});
+
+struct EvalAteFlags {
+  std::string trajectory;
+  std::string truth;
+  core::AteOptions options;
+};
+
+absl::Status RunEvalAte(const EvalAteFlags& flags) {
+  absl::StatusOr<std::vector<core::TimedPose2>> trajectory = core::ReadTrajectory(flags.trajectory);
+  if (!trajectory.ok()) return trajectory.status();
+  absl::StatusOr<std::vector<core::TimedPose2>> truth = core::ReadTrajectory(flags.truth);
+  if (!truth.ok()) return truth.status();
+  absl::StatusOr<core::AteResult> r = core::EvaluateAte(*trajectory, *truth, flags.options);
+  if (!r.ok()) {
+    return absl::Status(r.status().code(), absl::StrCat(flags.trajectory, " vs ", flags.truth, ": ",
+                                                        r.status().message()));
+  }
+  nlohmann::json out;
+  out["trajectory"] = flags.trajectory;
+  out["truth"] = flags.truth;
+  out["poses"] = trajectory->size();
+  out["matched"] = r->matched;
+  out["unmatched"] = r->unmatched;
+  out["rmse_m"] = r->rmse_m;
+  out["mean_m"] = r->mean_m;
+  out["median_m"] = r->median_m;
+  out["max_m"] = r->max_m;
+  out["rpe_delta_s"] = flags.options.rpe_delta_s;
+  out["rpe_pairs"] = r->rpe_pairs;
+  out["rpe_trans_m"] = r->rpe_trans_m;
+  out["rpe_rot_deg"] = r->rpe_rot_deg;
+  const core::Pose2& a = r->truth_from_estimate;
+  out["alignment"] = {a.x() + 0.0, a.y() + 0.0, a.theta() + 0.0};
+  PrintJsonResult(out);
+  return absl::OkStatus();
+}
+
+ADIT_CLI_COMMAND([](CLI::App& root) {
+  CLI::App* eval = Subcommand(root, "eval", "Evaluate results against benchmark ground truth");
+  CLI::App* cmd = eval->add_subcommand(
+      "ate",
+      "Absolute trajectory error (rmse_m, mean_m after a rigid SE(2) alignment) and relative pose "
+      "error (rpe_trans_m, rpe_rot_deg) against ground truth, poses matched by timestamp");
+  auto flags = std::make_shared<EvalAteFlags>();
+  cmd->add_option("--trajectory", flags->trajectory,
+                  "estimated per-scan trajectory: 'timestamp x y theta' lines (or TUM)")
+      ->required();
+  cmd->add_option("--truth", flags->truth, "ground truth, same format (e.g. LOG.truth of 'adit sim run')")
+      ->required();
+  cmd->add_option("--tolerance", flags->options.time_tolerance_s,
+                  "timestamp matching tolerance in seconds (nearest truth time)")
+      ->capture_default_str();
+  cmd->add_option("--rpe-delta", flags->options.rpe_delta_s,
+                  "RPE pose pairs at least this many seconds apart (0: consecutive poses)")
+      ->capture_default_str();
+  SetRunner(cmd, [flags]() { return RunEvalAte(*flags); });
 });
 
 }  // namespace

@@ -1,0 +1,78 @@
+// A simulated robot run: a differential-drive robot follows a waypoint route through a World
+// (WaypointFollower, at control_rate_hz), its wheel odometry is sampled at odometry_rate_hz
+// (OdometryModel: true increment between readings in, noisy pose out) and its laser at
+// laser_rate_hz (LaserModel, mounted at base_from_laser). Every measurement carries its ground
+// truth. The robot first stands still for initial_wait_s (so the first submap has content), the
+// run ends when the route is done (after final_wait_s standing) or at max_duration_s.
+// Timestamps start at start_time_s and are rounded to microseconds (what a CARMEN log keeps), so
+// the truth file and a log's reader agree on them exactly. Seeds: the laser and the odometry
+// draw from their own options' seeds (SetSeed derives both from one).
+// A run fails with InvalidArgument when an option is invalid or the robot's true position enters
+// an occupied cell (the route crosses a wall).
+// Thread-safety: Simulate is reentrant.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "absl/status/statusor.h"
+#include "core/carmen_reader.h"
+#include "core/laser_scan.h"
+#include "core/pose2.h"
+#include "sim/laser_model.h"
+#include "sim/odometry_model.h"
+#include "sim/waypoint_follower.h"
+#include "sim/world.h"
+
+namespace adit::sim {
+
+struct RobotSimulatorOptions {
+  double control_rate_hz = 50.0;
+  double odometry_rate_hz = 20.0;   // ODOM messages
+  double laser_rate_hz = 5.0;       // laser scans (each also gets an odometry reading)
+  double initial_wait_s = 2.0;
+  double final_wait_s = 1.0;
+  double max_duration_s = 3600.0;
+  double start_time_s = 1000.0;
+  core::Pose2 base_from_laser;      // laser mount offset
+  LaserModelOptions laser;
+  OdometryModelOptions odometry;
+  WaypointFollowerOptions follower;
+
+  // laser.seed = seed, odometry.seed = a different stream derived from seed.
+  void SetSeed(uint64_t seed);
+  absl::Status Validate() const;
+};
+
+struct SimulatedScan {
+  core::LaserScan scan;          // ranges, noisy odometry (odom_pose, laser_pose), mount offset
+  core::Pose2 map_from_base;     // ground truth of the robot base
+  core::Pose2 map_from_laser;    // ground truth of the laser (map_from_base · base_from_laser)
+};
+
+struct SimulatedOdometry {
+  core::OdometryReading reading;  // noisy pose and the commanded velocities
+  core::Pose2 map_from_base;      // ground truth
+};
+
+struct SimulationResult {
+  std::vector<SimulatedScan> scans;
+  std::vector<SimulatedOdometry> odometry;
+  double distance_m = 0;          // true distance driven
+  double duration_s = 0;          // simulated time from the first to the last step
+  bool route_completed = false;
+  size_t waypoints_reached = 0;
+};
+
+// `start`: the robot's true initial pose, which is also the odometry frame's origin pose (the
+// odometry starts at the truth).
+absl::StatusOr<SimulationResult> SimulateRun(const World& world, const core::Pose2& start,
+                                             const std::vector<Eigen::Vector2d>& route,
+                                             const RobotSimulatorOptions& options);
+
+// The ground-truth laser poses of the scans, with their timestamps (LOG.truth's contents).
+std::vector<core::TimedPose2> LaserTruth(const SimulationResult& result);
+
+}  // namespace adit::sim

@@ -1,0 +1,141 @@
+// `adit sim worlds`, `adit sim run` and `adit eval ate` with the real binary: the worlds' JSON,
+// a short run whose log and truth the core readers read (and whose odometry is not the truth),
+// ATE of the truth against itself and against a rotated and shifted copy (0 after alignment) and
+// against a copy with a known error, and one-line errors for bad input.
+#include <unistd.h>
+
+#include <cmath>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "core/carmen_reader.h"
+#include "core/trajectory_io.h"
+#include "tests/client/run_command.h"
+
+namespace adit::sim {
+namespace {
+
+using client::testing::LastJsonLine;
+using client::testing::RunAdit;
+
+std::filesystem::path TempDir(const std::string& name) {
+  const auto dir = std::filesystem::temp_directory_path() /
+                   ("adit_sim_cli_" + name + "_" + std::to_string(getpid()));
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  return dir;
+}
+
+TEST(SimCliTest, WorldsListsTheBuiltinWorldsAsJson) {
+  const auto r = RunAdit("sim worlds");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto json = LastJsonLine(r.out);
+  ASSERT_TRUE(json.contains("worlds")) << r.out;
+  std::vector<std::string> names;
+  for (const auto& w : json["worlds"]) {
+    names.push_back(w["name"]);
+    EXPECT_GT(w["route_length_m"].get<double>(), 50.0);
+    EXPECT_EQ(w["size_m"].size(), 2u);
+  }
+  EXPECT_EQ(names, (std::vector<std::string>{"corridor_loop", "nested_loops", "parallel_hallways",
+                                             "mine_grid"}));
+}
+
+// A 12 s run of corridor_loop with a laser offset; returns the log path.
+std::string ShortRun(const std::filesystem::path& dir) {
+  const std::string log = (dir / "s.clf").string();
+  const auto r = RunAdit("sim run --world corridor_loop --seed 3 --duration-s 12 --laser-offset "
+                         "0.1,0,0 --p-dropout 0.01 --odom-drift 0.5 --out " + log);
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  const auto json = LastJsonLine(r.out);
+  EXPECT_EQ(json["scans"].get<int>(), 61) << r.out;  // 5 Hz over 0 .. 12 s
+  EXPECT_EQ(json["truth"], log + ".truth");
+  EXPECT_NEAR(json["seconds"].get<double>(), 12.0, 1e-9);
+  EXPECT_GT(json["distance_m"].get<double>(), 3.0);
+  EXPECT_FALSE(json["route_completed"].get<bool>());
+  return log;
+}
+
+TEST(SimCliTest, RunWritesALogAndTruthTheReadersRead) {
+  const auto dir = TempDir("run");
+  const std::string log = ShortRun(dir);
+  core::CarmenReaderOptions strict;
+  strict.strict = true;
+  absl::StatusOr<core::CarmenLog> read = core::ReadCarmenLog(log, strict);
+  ASSERT_TRUE(read.ok()) << read.status();
+  EXPECT_EQ(read->scans.size(), 61u);
+  EXPECT_NEAR(read->scans.front().base_from_laser.x(), 0.1, 1e-6);
+  absl::StatusOr<std::vector<core::TimedPose2>> truth = core::ReadTrajectoryText(log + ".truth");
+  ASSERT_TRUE(truth.ok()) << truth.status();
+  ASSERT_EQ(truth->size(), 61u);
+  EXPECT_EQ(truth->back().time_s, read->scans.back().time_s);
+  // The odometry drifts 0.5°/m: the last scan's odometry heading is off the truth.
+  EXPECT_GT(std::abs(core::NormalizeAngle(read->scans.back().laser_pose.theta() -
+                                          truth->back().pose.theta())),
+            0.01);
+}
+
+TEST(SimCliTest, EvalAteIsZeroForTheTruthAndRigidCopiesAndKnownForAKnownError) {
+  const auto dir = TempDir("ate");
+  const std::string truth_path = ShortRun(dir) + ".truth";
+  absl::StatusOr<std::vector<core::TimedPose2>> truth = core::ReadTrajectoryText(truth_path);
+  ASSERT_TRUE(truth.ok()) << truth.status();
+
+  auto ate = [&](const std::vector<core::TimedPose2>& trajectory, const std::string& name) {
+    const std::string path = (dir / name).string();
+    EXPECT_TRUE(core::WriteTrajectoryText(path, trajectory).ok());
+    const auto r = RunAdit("eval ate --trajectory " + path + " --truth " + truth_path);
+    EXPECT_EQ(r.exit_code, 0) << r.err;
+    return LastJsonLine(r.out);
+  };
+  const auto self = ate(*truth, "self.txt");
+  for (const char* key : {"rmse_m", "mean_m", "rpe_trans_m", "rpe_rot_deg"}) {
+    ASSERT_TRUE(self.contains(key)) << key;
+    EXPECT_NEAR(self[key].get<double>(), 0.0, 1e-9) << key;
+  }
+  EXPECT_EQ(self["matched"].get<int>(), 61);
+
+  // Rotated by 30° and shifted: the same after the alignment.
+  const core::Pose2 moved(5.0, -3.0, 30 * M_PI / 180);
+  std::vector<core::TimedPose2> rigid = *truth;
+  for (core::TimedPose2& p : rigid) p.pose = moved * p.pose;
+  const auto aligned = ate(rigid, "rigid.txt");
+  EXPECT_NEAR(aligned["rmse_m"].get<double>(), 0.0, 1e-9);
+  EXPECT_NEAR(aligned["rpe_trans_m"].get<double>(), 0.0, 1e-9);
+  EXPECT_NEAR(aligned["alignment"][2].get<double>(), -30 * M_PI / 180, 1e-9);
+
+  // Every other pose 5 cm to one side of the truth, the others 5 cm to the other side (an error
+  // no rigid motion removes, with zero mean): RMSE = mean = 5 cm.
+  std::vector<core::TimedPose2> noisy = *truth;
+  for (size_t i = 0; i < noisy.size(); ++i) {
+    noisy[i].pose = noisy[i].pose * core::Pose2(0, i % 2 == 0 ? 0.05 : -0.05, 0);
+  }
+  noisy.pop_back();  // an even count: the ±5 cm errors cancel in the mean
+  const auto known = ate(noisy, "known.txt");
+  EXPECT_NEAR(known["rmse_m"].get<double>(), 0.05, 0.002);
+  EXPECT_NEAR(known["mean_m"].get<double>(), 0.05, 0.002);
+}
+
+TEST(SimCliTest, BadInputGivesAOneLineErrorAndNonZeroExit) {
+  const auto dir = TempDir("errors");
+  const auto unknown = RunAdit("sim run --world atlantis --out " + (dir / "x.clf").string());
+  EXPECT_NE(unknown.exit_code, 0);
+  EXPECT_NE(unknown.err.find("unknown world 'atlantis'"), std::string::npos) << unknown.err;
+  const auto bad_offset = RunAdit("sim run --world mine_grid --laser-offset 1,2 --out " +
+                                  (dir / "x.clf").string());
+  EXPECT_NE(bad_offset.exit_code, 0);
+  EXPECT_NE(bad_offset.err.find("--laser-offset"), std::string::npos) << bad_offset.err;
+  const auto bad_p = RunAdit("sim run --world mine_grid --p-dropout 2 --out " + (dir / "x.clf").string());
+  EXPECT_NE(bad_p.exit_code, 0);
+  EXPECT_NE(bad_p.err.find("p_dropout"), std::string::npos) << bad_p.err;
+  const auto missing = RunAdit("eval ate --trajectory " + (dir / "none.txt").string() + " --truth " +
+                               (dir / "none.truth").string());
+  EXPECT_NE(missing.exit_code, 0);
+  EXPECT_NE(missing.err.find("none.txt"), std::string::npos) << missing.err;
+}
+
+}  // namespace
+}  // namespace adit::sim
