@@ -17,6 +17,7 @@
 #pragma once
 
 #include <cstdint>
+#include <numbers>
 #include <random>
 
 #include "absl/status/status.h"
@@ -25,14 +26,18 @@
 namespace adit::sim {
 
 struct OdometryModelOptions {
-  // Variances per squared unit (rad²/rad², rad²/m², m²/m², m²/rad²). The defaults are a
-  // well-calibrated indoor robot: about 1 % of distance and 2 % of rotation (1 σ).
-  double alpha1 = 0.0005;
-  double alpha2 = 0.0001;  // rad² per m²: ~0.6° per metre
-  double alpha3 = 0.0001;
+  // Variances per squared unit (rad²/rad², rad²/m², m²/m², m²/rad²), per odometry reading: the
+  // noise of a distance D driven in steps of d has variance ∝ D · d, so it depends on the
+  // reading rate (the defaults are for 20 Hz at 0.5 m/s, d = 2.5 cm: about 1.6 cm and 0.4° of
+  // random error per √m, 3.6° per 90° turn).
+  double alpha1 = 0.02;
+  double alpha2 = 0.002;
+  double alpha3 = 0.01;
   double alpha4 = 0.0001;
-  double trans_scale = 1.0;
-  double heading_drift_rad_per_m = 0.0;
+  // Systematic errors of a slightly miscalibrated robot: 1 % long, 0.2° per metre to the left
+  // (odometry alone is then metres off after a 140 m route, as on real logs).
+  double trans_scale = 1.01;
+  double heading_drift_rad_per_m = 0.2 * std::numbers::pi / 180;
   uint64_t seed = 1;
 
   // InvalidArgument naming the field.

@@ -45,8 +45,8 @@ struct SimRunFlags {
   std::string laser_offset = "0,0,0";  // x,y,theta_deg
   // Odometry.
   std::string odom_alpha;  // a1,a2,a3,a4
-  double odom_scale = 1.0;
-  double odom_drift_deg_per_m = 0;
+  double odom_scale = sim::OdometryModelOptions{}.trans_scale;
+  double odom_drift_deg_per_m = sim::OdometryModelOptions{}.heading_drift_rad_per_m / kDegToRad;
   // Robot.
   double speed_mps = 0.5;
   double max_turn_deg_s = 60;
@@ -246,7 +246,7 @@ ADIT_CLI_COMMAND([](CLI::App& root) {
       ->capture_default_str();
   cmd->add_option("--odom-alpha", f->odom_alpha,
                   "odometry motion-model noise 'a1,a2,a3,a4' (Thrun et al. Table 5.6, variances; "
-                  "default 0.0005,0.0001,0.0001,0.0001)");
+                  "default 0.02,0.002,0.01,0.0001 per reading at 20 Hz)");
   cmd->add_option("--odom-scale", f->odom_scale, "systematic odometry translation scale")
       ->capture_default_str();
   cmd->add_option("--odom-drift", f->odom_drift_deg_per_m,

@@ -11,7 +11,6 @@
 // a tiny grid cache.
 #include <cmath>
 #include <memory>
-#include <random>
 #include <string>
 #include <utility>
 #include <vector>
@@ -24,6 +23,8 @@
 #include "core/covariance.h"
 #include "frontend/local_slam.h"
 #include "sim/laser_model.h"
+#include "sim/loop_world_path.h"
+#include "sim/odometry_model.h"
 #include "sim/world.h"
 
 namespace adit::backend {
@@ -41,27 +42,23 @@ struct Simulated {
 // loop world from corner `start_corner`, with drifting odometry.
 Simulated Simulate(int32_t robot, int start_corner, int legs, uint64_t seed) {
   Simulated out;
-  const std::vector<Eigen::Vector2d> corners = {{-8.5, -5.5}, {8.5, -5.5}, {8.5, 5.5}, {-8.5, 5.5}};
-  double heading = start_corner * M_PI / 2;
-  const Eigen::Vector2d start = corners[size_t(start_corner % 4)];
-  std::vector<core::Pose2> path(10, core::Pose2(start.x(), start.y(), heading));
-  for (int leg = start_corner; leg < start_corner + legs; ++leg) {
-    const Eigen::Vector2d a = corners[size_t(leg % 4)], b = corners[size_t((leg + 1) % 4)];
-    const double len = (b - a).norm();
-    for (double s = 0; s < len; s += 0.1) {
-      const Eigen::Vector2d p = a + (b - a) * (s / len);
-      path.emplace_back(p.x(), p.y(), heading);
-    }
-    for (int k = 1; k <= 15; ++k) path.emplace_back(b.x(), b.y(), heading + k * 6 * kDeg);
-    heading += M_PI / 2;
-  }
+  sim::LoopWorldPathOptions po;
+  po.start_corner = start_corner;
+  po.legs = legs;
+  const std::vector<core::Pose2> path = sim::LoopWorldPath(po);
   const sim::World world = sim::MakeLoopWorld();
   sim::LaserModelOptions lo;
   lo.max_range_m = 20;
   lo.seed = seed;
   sim::LaserModel laser(lo);
-  std::mt19937_64 rng(seed + 1);
-  std::normal_distribution<double> n01(0, 1);
+  sim::AxisDriftOptions od;
+  od.scale_x = 1.02;
+  od.sigma_x_m = 0.005;
+  od.scale_theta = 1.03;
+  od.sigma_theta_rad = 0.003;
+  od.bias_theta_rad = 0.003;
+  od.seed = seed + 1;
+  sim::AxisDriftOdometry drift(od);
   core::Pose2 odom = path.front();
   frontend::FrontendOptions fo;
   auto slam = frontend::LocalSlam::Create(fo, robot, [&out](std::shared_ptr<const core::Submap> s) {
@@ -69,9 +66,7 @@ Simulated Simulate(int32_t robot, int start_corner, int legs, uint64_t seed) {
   });
   for (size_t i = 0; i < path.size(); ++i) {
     if (i > 0) {
-      const core::Pose2 d = path[i - 1].between(path[i]);
-      odom = odom * core::Pose2(d.x() * 1.02 + 0.005 * n01(rng), d.y(),
-                                d.theta() * 1.03 + 0.003 * n01(rng) + 0.003);
+      odom = odom * drift.NoisyIncrement(path[i - 1].between(path[i]));
     }
     const double t = 10.0 + 0.2 * double(i);
     (void)(*slam)->AddScan(laser.Scan(world, path[i], odom, t));

@@ -12,6 +12,8 @@
 #include "frontend/frontend_options.h"
 #include "frontend/local_slam.h"
 #include "sim/laser_model.h"
+#include "sim/loop_world_path.h"
+#include "sim/odometry_model.h"
 #include "sim/world.h"
 
 namespace adit::frontend {
@@ -19,27 +21,12 @@ namespace {
 
 constexpr double kDeg = M_PI / 180.0;
 
-// Truth poses around the loop world's corridor centre line (x = ±8.5, y = ±5.5), `step_m` per
-// scan on straight parts, turning in place at the corners in 6° steps.
-std::vector<core::Pose2> LoopPath(double step_m, int laps = 1) {
-  const std::vector<Eigen::Vector2d> corners = {{-8.5, -5.5}, {8.5, -5.5}, {8.5, 5.5}, {-8.5, 5.5}};
-  // The robot stands still for the first scans (as on the real logs), so the first submap has
-  // content before the robot moves.
-  std::vector<core::Pose2> out(10, core::Pose2(corners[0].x(), corners[0].y(), 0.0));
-  double heading = 0;
-  for (int lap = 0; lap < laps; ++lap) {
-    for (int c = 0; c < 4; ++c) {
-      const Eigen::Vector2d a = corners[size_t(c)], b = corners[size_t((c + 1) % 4)];
-      const double len = (b - a).norm();
-      for (double s = 0; s < len; s += step_m) {
-        const Eigen::Vector2d p = a + (b - a) * (s / len);
-        out.emplace_back(p.x(), p.y(), heading);
-      }
-      for (int k = 1; k <= 15; ++k) out.emplace_back(b.x(), b.y(), heading + k * 6 * kDeg);
-      heading += M_PI / 2;
-    }
-  }
-  return out;
+// Truth poses around the loop world's corridor centre line, `step_m` per scan on straight
+// parts, turning in place at the corners in 6° steps, after 10 standing scans.
+std::vector<core::Pose2> LoopPath(double step_m) {
+  sim::LoopWorldPathOptions path;
+  path.step_m = step_m;
+  return sim::LoopWorldPath(path);
 }
 
 struct SimulatedLog {
@@ -58,16 +45,20 @@ SimulatedLog Simulate(const std::vector<core::Pose2>& base_truth, uint64_t seed,
   lo.max_range_m = 20.0;
   lo.seed = seed;
   sim::LaserModel laser(lo);
-  std::mt19937_64 rng(seed + 1);
-  std::normal_distribution<double> n01(0.0, 1.0);
+  sim::AxisDriftOptions od;
+  od.scale_x = 1.03;
+  od.sigma_x_per_m = 0.01;
+  od.sigma_y_per_m = 0.01;
+  od.scale_theta = 1.02;
+  od.sigma_theta_rad = 0.004;
+  od.bias_theta_rad = 0.002;
+  od.seed = seed + 1;
+  sim::AxisDriftOdometry drift(od);
   SimulatedLog log;
   core::Pose2 odom = base_truth.front();
   for (size_t i = 0; i < base_truth.size(); ++i) {
     if (i > 0) {
-      const core::Pose2 d = base_truth[i - 1].between(base_truth[i]);
-      const double dist = d.translation().norm();
-      core::Pose2 noisy(d.x() * 1.03 + 0.01 * dist * n01(rng), d.y() + 0.01 * dist * n01(rng),
-                        d.theta() * 1.02 + 0.004 * n01(rng) + 0.002);
+      core::Pose2 noisy = drift.NoisyIncrement(base_truth[i - 1].between(base_truth[i]));
       if (int(i) == slip_at) noisy = noisy * core::Pose2(0.15, -0.1, 12 * kDeg);
       if (unsigned_odometry_from >= 0 && int(i) >= unsigned_odometry_from) {
         noisy = core::Pose2(std::abs(noisy.x()), noisy.y(), noisy.theta());
