@@ -3,6 +3,7 @@
 #include "sim/world.h"
 
 #include <cmath>
+#include <fstream>
 #include <string>
 
 #include <gtest/gtest.h>
@@ -61,6 +62,17 @@ TEST(WorldTest, WorldFromRosMapKeepsOriginResolutionAndOccupiedPixels) {
   EXPECT_FALSE(world->IsOccupied({0.05, 3.0}));  // unknown is free space
   // From x = -0.5 along +x: through the unknown column to the wall's face at x = 2.0.
   EXPECT_NEAR(world->CastRay({-0.5, 3.0}, 0, 20), 2.5, 1e-6);
+
+  // The same map as PNG (the YAML names the image).
+  const std::string png_yaml = ::testing::TempDir() + "/adit_sim_world_png.yaml";
+  ASSERT_TRUE(core::WritePng(image, ::testing::TempDir() + "/adit_sim_world.png").ok());
+  {
+    std::ofstream out(png_yaml);
+    out << core::MapYaml(image, "adit_sim_world.png");
+  }
+  absl::StatusOr<World> from_png = World::FromRosMap(png_yaml);
+  ASSERT_TRUE(from_png.ok()) << from_png.status();
+  EXPECT_NEAR(from_png->CastRay({-0.5, 3.0}, 0, 20), 2.5, 1e-6);
 
   const absl::StatusOr<World> missing = World::FromRosMap(::testing::TempDir() + "/adit_no.yaml");
   EXPECT_FALSE(missing.ok());
