@@ -16,6 +16,14 @@ int64_t PeriodSteps(double control_rate_hz, double rate_hz) {
 
 }  // namespace
 
+LaserModelOptions DefaultSimulatorLaser() {
+  LaserModelOptions o;
+  o.SetFieldOfView(181, M_PI);
+  o.max_range_m = 30.0;
+  o.range_noise_sigma_m = 0.01;
+  return o;
+}
+
 void RobotSimulatorOptions::SetSeed(uint64_t seed) {
   laser.seed = seed;
   odometry.seed = seed * 0x9E3779B97F4A7C15ull + 1;

@@ -28,8 +28,13 @@
 
 namespace adit::sim {
 
+// The simulator's laser: 181 beams over 180° (1° apart, end beams at ±90°, a SICK LMS 200 as on
+// the Freiburg robots), 30 m max range, 1 cm range noise.
+LaserModelOptions DefaultSimulatorLaser();
+
 struct RobotSimulatorOptions {
-  double control_rate_hz = 50.0;
+  // Rates are rounded to a whole number of control periods (100 Hz: 20 Hz = every 5th step).
+  double control_rate_hz = 100.0;
   double odometry_rate_hz = 20.0;   // ODOM messages
   double laser_rate_hz = 5.0;       // laser scans (each also gets an odometry reading)
   double initial_wait_s = 2.0;
@@ -37,7 +42,7 @@ struct RobotSimulatorOptions {
   double max_duration_s = 3600.0;
   double start_time_s = 1000.0;
   core::Pose2 base_from_laser;      // laser mount offset
-  LaserModelOptions laser;
+  LaserModelOptions laser = DefaultSimulatorLaser();
   OdometryModelOptions odometry;
   WaypointFollowerOptions follower;
 

@@ -27,6 +27,8 @@ namespace {
 
 constexpr double kDegToRad = std::numbers::pi / 180.0;
 
+const sim::RobotSimulatorOptions kDefaults;
+
 struct SimRunFlags {
   std::string world;
   uint64_t seed = 1;
@@ -36,20 +38,20 @@ struct SimRunFlags {
   std::string start;      // "x,y,theta_deg"
   std::string message = "robotlaser1";
   // Laser.
-  int beams = 181;
-  double fov_deg = 180;
-  double max_range_m = 30;
-  double laser_rate_hz = 5;
-  double range_noise_m = 0.01;
+  int beams = kDefaults.laser.num_beams;
+  double fov_deg = -2 * kDefaults.laser.angle_min_rad / kDegToRad;
+  double max_range_m = kDefaults.laser.max_range_m;
+  double laser_rate_hz = kDefaults.laser_rate_hz;
+  double range_noise_m = kDefaults.laser.range_noise_sigma_m;
   double p_dropout = 0, p_max_range = 0, p_spurious = 0;
   std::string laser_offset = "0,0,0";  // x,y,theta_deg
   // Odometry.
   std::string odom_alpha;  // a1,a2,a3,a4
-  double odom_scale = sim::OdometryModelOptions{}.trans_scale;
-  double odom_drift_deg_per_m = sim::OdometryModelOptions{}.heading_drift_rad_per_m / kDegToRad;
+  double odom_scale = kDefaults.odometry.trans_scale;
+  double odom_drift_deg_per_m = kDefaults.odometry.heading_drift_rad_per_m / kDegToRad;
   // Robot.
-  double speed_mps = 0.5;
-  double max_turn_deg_s = 60;
+  double speed_mps = kDefaults.follower.max_speed_mps;
+  double max_turn_deg_s = kDefaults.follower.max_angular_rad_s / kDegToRad;
 };
 
 // Comma-separated numbers, exactly `count` of them (0: any); names `flag` in errors.
