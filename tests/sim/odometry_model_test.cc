@@ -14,6 +14,8 @@ namespace {
 OdometryModelOptions Noiseless() {
   OdometryModelOptions o;
   o.alpha1 = o.alpha2 = o.alpha3 = o.alpha4 = 0;
+  o.trans_scale = 1;
+  o.heading_drift_rad_per_m = 0;
   return o;
 }
 
@@ -53,6 +55,8 @@ TEST(OdometryModelTest, IncrementNoiseVariancesFollowTheAlphas) {
   o.alpha2 = 0.002;
   o.alpha3 = 0.004;
   o.alpha4 = 0.0;
+  o.trans_scale = 1;
+  o.heading_drift_rad_per_m = 0;
   o.seed = 11;
   OdometryModel odometry(o, core::Pose2());
   // A straight 0.5 m increment: rot1 = rot2 = 0, so var(trans) = alpha3 · 0.25 and

@@ -137,5 +137,13 @@ TEST(SimCliTest, BadInputGivesAOneLineErrorAndNonZeroExit) {
   EXPECT_NE(missing.err.find("none.txt"), std::string::npos) << missing.err;
 }
 
+TEST(SimCliTest, SimAndEvalAteCommandsHaveHelp) {
+  for (const char* command : {"sim", "sim worlds", "sim run", "eval ate"}) {
+    const auto result = RunAdit(std::string(command) + " --help");
+    EXPECT_EQ(result.exit_code, 0) << command;
+    EXPECT_NE(result.out.find("Usage"), std::string::npos) << command;
+  }
+}
+
 }  // namespace
 }  // namespace adit::sim
