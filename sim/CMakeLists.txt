@@ -8,6 +8,7 @@ add_library(adit_sim
   odometry_model.cc
   robot_simulator.cc
   waypoint_follower.cc
+  world3d.cc
   world.cc
 )
 target_link_libraries(adit_sim PUBLIC adit_core absl::status absl::statusor absl::strings)

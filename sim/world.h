@@ -3,9 +3,9 @@
 // (grid traversal of Amanatides & Woo 1987: the distance to the first occupied cell's boundary).
 // Seed of the simulator (DESIGN.md "sim/"). Worlds are drawn either additively (walls as shapes in
 // free space) or subtractively (Fill, then ClearRectangle carves corridors and rooms out of rock).
-// 3-D extension (not built yet): this class stays the 2-D footprint that a planar laser sees; a
-// 3-D world adds floor and ceiling height rasters beside it (same origin/resolution) and casts
-// 3-D beams through the footprint, so the 2-D API and its users do not change.
+// 3-D: this class stays the 2-D footprint that a planar laser sees; sim/world3d.h's World3 adds
+// floor and ceiling heights beside it and casts 3-D beams through it, so the 2-D API and its
+// users do not change.
 // Thread-safety: build from one thread; const ray casting from many.
 #pragma once
 
