@@ -15,3 +15,12 @@ add_library(adit_backend
 target_link_libraries(adit_backend PUBLIC adit_core Ceres::ceres absl::status absl::strings
                       PRIVATE nlohmann_json::nlohmann_json)
 add_subdirectory(loop_closure)
+
+# Terrain, C-space and route planning (Groundhog §5-6).
+add_library(adit_planning
+  planning/cspace.cc
+  planning/planner.cc
+  planning/terrain.cc
+)
+target_link_libraries(adit_planning PUBLIC adit_core absl::status absl::statusor
+                      PRIVATE absl::flat_hash_map absl::strings absl::str_format)

@@ -24,3 +24,5 @@ target_link_libraries(adit_multi_robot PUBLIC adit_client adit_server adit_front
 add_executable(multi_robot_bench multi_robot_bench.cc)
 target_link_libraries(multi_robot_bench PRIVATE adit_multi_robot adit_core CLI11::CLI11 nlohmann_json::nlohmann_json)
 target_compile_definitions(multi_robot_bench PRIVATE ADIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_executable(plan_bench plan_bench.cc)
+target_link_libraries(plan_bench PRIVATE adit_planning adit_core CLI11::CLI11 nlohmann_json::nlohmann_json)

@@ -340,6 +340,41 @@ absl::StatusOr<MapResult> MapClient::GetMap(const MapQuery& query) const {
   return result;
 }
 
+absl::StatusOr<RouteResult> MapClient::PlanRoute(const RouteQuery& query) const {
+  v1::PlanRouteRequest request;
+  request.set_robot(query.robot);
+  if (query.start) {
+    request.set_has_start(true);
+    request.mutable_start()->set_x_m(query.start->x());
+    request.mutable_start()->set_y_m(query.start->y());
+    request.mutable_start()->set_theta_rad(query.start->theta());
+  }
+  request.set_goal_x_m(query.goal_x_m);
+  request.set_goal_y_m(query.goal_y_m);
+  if (query.goal_theta_rad) {
+    request.set_has_goal_theta(true);
+    request.set_goal_theta_rad(*query.goal_theta_rad);
+  }
+  grpc::ClientContext context;
+  PrepareContext(&context, options_.rpc_timeout_s);
+  v1::PlanRouteResponse response;
+  if (absl::Status s = ToAbslStatus(stubs_->map->PlanRoute(&context, request, &response)); !s.ok()) {
+    return s;
+  }
+  RouteResult result;
+  result.found = response.found();
+  result.reason = response.reason();
+  for (const v1::Pose2& p : response.path()) result.path.emplace_back(p.x_m(), p.y_m(), p.theta_rad());
+  result.reverse.assign(response.reverse().begin(), response.reverse().end());
+  result.length_m = response.length_m();
+  result.cost = response.cost();
+  result.seconds = response.seconds();
+  result.goal_radius_m = response.goal_radius_m();
+  result.version = response.version();
+  result.start = core::Pose2(response.start().x_m(), response.start().y_m(), response.start().theta_rad());
+  return result;
+}
+
 absl::StatusOr<TrajectoriesResult> MapClient::GetTrajectories(
     const std::vector<std::string>& robots) const {
   v1::GetTrajectoriesRequest request;

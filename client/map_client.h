@@ -165,6 +165,25 @@ struct GraphResult {
   double last_update_s = 0;
 };
 
+// A route request (MapService.PlanRoute): on `robot`'s component map, from `start` (default: the
+// robot's latest pose) to the goal (any heading when goal_theta_rad is absent).
+struct RouteQuery {
+  std::string robot;
+  std::optional<core::Pose2> start;
+  double goal_x_m = 0, goal_y_m = 0;
+  std::optional<double> goal_theta_rad;
+};
+
+struct RouteResult {
+  bool found = false;
+  std::string reason;               // when !found
+  std::vector<core::Pose2> path;    // start first, map frame of the robot's component
+  std::vector<bool> reverse;        // per pose: reached driving in reverse
+  double length_m = 0, cost = 0, seconds = 0, goal_radius_m = 0;
+  uint64_t version = 0;
+  core::Pose2 start;
+};
+
 // The g2o view of a graph: one vertex per node with dense ids 0, 1, ... in (robot name, index)
 // order, one edge per ACTIVE constraint (rejected and candidate ones are left out).
 // `first_vertex_of_robot` (optional) receives the id of each robot's first node.
@@ -203,6 +222,7 @@ class MapClient {
   // One stored submap exactly as the server stored it (validated; id.robot is 0, the name is
   // `robot`).
   absl::StatusOr<core::Submap> GetSubmap(const std::string& robot, int64_t index) const;
+  absl::StatusOr<RouteResult> PlanRoute(const RouteQuery& query) const;
 
   // Registers `robot` and opens its upload stream (client/submap_uploader.h). The uploader
   // shares this client's channel and does not need the MapClient to outlive it.

@@ -12,7 +12,7 @@ add_library(adit_server
 )
 target_include_directories(adit_server PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(adit_server
-  PUBLIC adit_proto adit_proto_convert adit_backend adit_core gRPC::grpc++ absl::status
+  PUBLIC adit_proto adit_proto_convert adit_backend adit_planning adit_core gRPC::grpc++ absl::status
          absl::statusor Threads::Threads
   PRIVATE SQLite::SQLite3 absl::strings)
 

@@ -1,5 +1,6 @@
 #include "server/map_service.h"
 
+#include <chrono>
 #include <cmath>
 #include <optional>
 #include <set>
@@ -8,6 +9,7 @@
 #include "absl/strings/str_cat.h"
 #include "backend/global_map.h"
 #include "backend/map_snapshot.h"
+#include "backend/planning/terrain.h"
 #include "core/map_io.h"
 #include "proto/convert.h"
 #include "server/graph_worker.h"
@@ -244,6 +246,102 @@ grpc::Status MapServiceImpl::GetSubmap(grpc::ServerContext* context,
     return ToGrpc(absl::DataLossError(absl::StrCat("stored submap ", request->robot(), "/",
                                                    request->index(), " does not parse")));
   }
+  return grpc::Status::OK;
+}
+
+struct MapServiceImpl::ComponentPlanner {
+  ComponentPlanner(const MapQueryOptions& options)
+      : cspace(options.footprint, options.heading_bins), planner(&cspace, options.planner) {}
+  std::mutex mutex;
+  uint64_t version = 0;
+  bool has_map = false;
+  backend::planning::CSpace cspace;
+  backend::planning::Planner planner;
+};
+
+absl::StatusOr<adit::v1::PlanRouteResponse> MapServiceImpl::Route(
+    const adit::v1::PlanRouteRequest& request) {
+  const auto t0 = std::chrono::steady_clock::now();
+  if (request.robot().empty()) return Invalid("robot", "required");
+  const std::optional<int32_t> robot = store_->FindRobot(request.robot());
+  if (!robot) return absl::NotFoundError(absl::StrCat("robot: unknown robot '", request.robot(), "'"));
+  const std::pair<const char*, double> values[] = {
+      {"goal_x_m", request.goal_x_m()},          {"goal_y_m", request.goal_y_m()},
+      {"goal_theta_rad", request.goal_theta_rad()}, {"start.x_m", request.start().x_m()},
+      {"start.y_m", request.start().y_m()},      {"start.theta_rad", request.start().theta_rad()}};
+  for (const auto& [name, v] : values) {
+    if (!std::isfinite(v)) return Invalid(name, "not finite");
+  }
+  const std::shared_ptr<const backend::MapSnapshot> snapshot = worker_->snapshot();
+  const int32_t component = snapshot->ComponentOf(*robot);
+  core::Pose2 start(request.start().x_m(), request.start().y_m(), request.start().theta_rad());
+  if (!request.has_start()) {
+    const std::vector<core::TimedPose2> poses = backend::ScanTrajectory(*snapshot, *robot);
+    if (poses.empty()) {
+      return absl::FailedPreconditionError(
+          absl::StrCat("robot: '", request.robot(), "' has no pose in the map yet (give start)"));
+    }
+    start = poses.back().pose;
+  }
+  std::shared_ptr<ComponentPlanner> planner;
+  {
+    std::lock_guard lock(planners_mutex_);
+    std::shared_ptr<ComponentPlanner>& slot = planners_[component];
+    if (!slot) slot = std::make_shared<ComponentPlanner>(options_);
+    planner = slot;
+  }
+  std::lock_guard lock(planner->mutex);
+  if (!planner->has_map || planner->version != snapshot->version) {
+    backend::GlobalMapOptions map_options;
+    map_options.resolution_m = options_.default_resolution_m;
+    map_options.max_cells = options_.max_map_cells;
+    map_options.component = component;
+    absl::StatusOr<core::OccupancyGrid> grid = backend::AssembleGlobalMap(*snapshot, map_options);
+    if (!grid.ok()) return grid.status();
+    planner->cspace.Update(
+        std::make_shared<backend::planning::CostGrid>(backend::planning::CostFromOccupancy(*grid)),
+        snapshot->version);
+    planner->version = snapshot->version;
+    planner->has_map = true;
+  }
+  backend::planning::PlanRequest plan{start, Eigen::Vector2d(request.goal_x_m(), request.goal_y_m()),
+                                      std::nullopt};
+  if (request.has_goal_theta()) plan.goal_theta_rad = request.goal_theta_rad();
+  absl::StatusOr<backend::planning::PlanResult> result = planner->planner.Plan(plan);
+  if (!result.ok()) return result.status();
+  adit::v1::PlanRouteResponse response;
+  response.set_found(result->found);
+  response.set_reason(result->reason);
+  for (const backend::planning::PathPose& p : result->path) {
+    adit::v1::Pose2* pose = response.add_path();
+    pose->set_x_m(p.x_m);
+    pose->set_y_m(p.y_m);
+    pose->set_theta_rad(p.theta_rad);
+    response.add_reverse(p.reverse);
+  }
+  response.set_length_m(result->length_m);
+  response.set_cost(result->cost);
+  response.set_goal_radius_m(result->goal_radius_m);
+  response.set_version(snapshot->version);
+  response.mutable_start()->set_x_m(start.x());
+  response.mutable_start()->set_y_m(start.y());
+  response.mutable_start()->set_theta_rad(start.theta());
+  response.set_seconds(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  return response;
+}
+
+grpc::Status MapServiceImpl::PlanRoute(grpc::ServerContext* context,
+                                       const adit::v1::PlanRouteRequest* request,
+                                       adit::v1::PlanRouteResponse* response) {
+  auto principal = AuthenticateCall(*authenticator_, *context);
+  if (!principal.ok()) return ToGrpc(principal.status());
+  if (principal->role == Role::kRobot && principal->robot != request->robot()) {
+    return ToGrpc(absl::PermissionDeniedError(
+        absl::StrCat("robot: a robot token may plan only for its own robot '", principal->robot, "'")));
+  }
+  auto route = Route(*request);
+  if (!route.ok()) return ToGrpc(route.status());
+  *response = std::move(*route);
   return grpc::Status::OK;
 }
 

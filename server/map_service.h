@@ -4,11 +4,15 @@
 // the request's robot, else the one with the most submaps: backend::LargestComponent); its
 // results are cached by (snapshot version, component, request without the robot).
 // Errors name the offending request field, e.g. "resolution_m: must be in (0, 10]".
+// PlanRoute keeps one planner per component (backend/planning): its C-space follows the map
+// versions, rebuilding only the tiles a new version changed; plans of one component are serialised
+// by that planner's mutex.
 // Thread-safety: handlers run on many gRPC threads; the cache has its own mutex.
 #pragma once
 
 #include <cstdint>
 #include <list>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -16,6 +20,7 @@
 
 #include "absl/status/statusor.h"
 #include "adit/v1/map_service.grpc.pb.h"
+#include "backend/planning/planner.h"
 #include "server/auth.h"
 
 namespace adit::server {
@@ -28,6 +33,11 @@ struct MapQueryOptions {
   double max_resolution_m = 10.0;
   int64_t max_map_cells = int64_t{64} << 20;  // AssembleGlobalMap limit (ResourceExhausted)
   int cache_entries = 8;                       // GetMap results kept (per snapshot version)
+  // PlanRoute: the robots' footprint and the planner (the map is planned on at
+  // default_resolution_m).
+  backend::planning::FootprintOptions footprint;
+  int heading_bins = 64;
+  backend::planning::PlannerOptions planner;
 };
 
 class MapServiceImpl final : public adit::v1::MapService::Service {
@@ -47,6 +57,11 @@ class MapServiceImpl final : public adit::v1::MapService::Service {
                           adit::v1::ListRobotsResponse* response) override;
   grpc::Status GetSubmap(grpc::ServerContext* context, const adit::v1::GetSubmapRequest* request,
                          adit::v1::GetSubmapResponse* response) override;
+  grpc::Status PlanRoute(grpc::ServerContext* context, const adit::v1::PlanRouteRequest* request,
+                         adit::v1::PlanRouteResponse* response) override;
+
+  // The route for a request (no authentication).
+  absl::StatusOr<adit::v1::PlanRouteResponse> Route(const adit::v1::PlanRouteRequest& request);
 
   // The map for a request (no authentication), through the cache.
   absl::StatusOr<std::shared_ptr<const adit::v1::GetMapResponse>> BuildMap(
@@ -65,6 +80,9 @@ class MapServiceImpl final : public adit::v1::MapService::Service {
   // Most recently used first: (key, response); the key includes the snapshot version.
   std::list<std::pair<std::string, std::shared_ptr<const adit::v1::GetMapResponse>>> cache_;
   int64_t map_builds_ = 0;
+  struct ComponentPlanner;
+  std::mutex planners_mutex_;
+  std::map<int32_t, std::shared_ptr<ComponentPlanner>> planners_;  // by component root
 };
 
 }  // namespace adit::server

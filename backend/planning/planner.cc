@@ -1,0 +1,501 @@
+#include "backend/planning/planner.h"
+
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <numbers>
+#include <queue>
+
+#include <Eigen/Eigenvalues>
+
+#include "absl/container/flat_hash_map.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+
+namespace adit::backend::planning {
+namespace {
+
+constexpr float kInf = std::numeric_limits<float>::infinity();
+
+double AngleDiff(double a, double b) { return std::remainder(a - b, 2.0 * std::numbers::pi); }
+
+uint8_t ThresholdByte(double cost_threshold) {
+  return cost_threshold >= 1.0 ? CSpace::kLethal
+                               : uint8_t(std::clamp(std::lround(cost_threshold * 254.0), 0L, 254L));
+}
+
+}  // namespace
+
+absl::Status PlannerOptions::Validate() const {
+  auto positive = [](double v) { return std::isfinite(v) && v > 0; };
+  if (!positive(step_m)) return absl::InvalidArgumentError("step_m: must be > 0");
+  if (!positive(state_cell_m)) return absl::InvalidArgumentError("state_cell_m: must be > 0");
+  if (!positive(min_turning_radius_m)) {
+    return absl::InvalidArgumentError("min_turning_radius_m: must be > 0");
+  }
+  if (!(reverse_factor >= 1)) return absl::InvalidArgumentError("reverse_factor: must be >= 1");
+  if (!(switch_penalty_m >= 0)) return absl::InvalidArgumentError("switch_penalty_m: must be >= 0");
+  if (!(cost_weight >= 0)) return absl::InvalidArgumentError("cost_weight: must be >= 0");
+  if (!(cost_threshold > 0 && cost_threshold <= 1)) {
+    return absl::InvalidArgumentError("cost_threshold: must be in (0, 1]");
+  }
+  if (!(heuristic_scale >= 0)) return absl::InvalidArgumentError("heuristic_scale: must be >= 0");
+  if (!(goal_radius_m >= 0) || !(max_goal_radius_m >= goal_radius_m)) {
+    return absl::InvalidArgumentError("goal_radius_m: need 0 <= goal_radius_m <= max_goal_radius_m");
+  }
+  if (!(goal_growth > 1)) return absl::InvalidArgumentError("goal_growth: must be > 1");
+  if (!(goal_heading_tolerance_rad >= 0)) {
+    return absl::InvalidArgumentError("goal_heading_tolerance_rad: must be >= 0");
+  }
+  if (max_expansions <= 0) return absl::InvalidArgumentError("max_expansions: must be > 0");
+  if (smoothing_iterations < 0) return absl::InvalidArgumentError("smoothing_iterations: must be >= 0");
+  return absl::OkStatus();
+}
+
+// Lazy Dijkstra from the goal region over the 2-D cells where some heading fits.
+struct Planner::Field {
+  uint64_t version = 0;
+  Eigen::Vector2d goal_m;
+  double radius_m = 0;
+  int seeds = 0;
+  int w = 0, h = 0;
+  std::vector<float> dist;
+  std::vector<uint8_t> settled;
+  using Entry = std::pair<float, int>;
+  std::priority_queue<Entry, std::vector<Entry>, std::greater<>> open;
+
+  // Distance of the cell (kInf when not connected), settling cells until it is known.
+  float Get(CSpace* cspace, int ix, int iy, double cost_weight, uint8_t threshold) {
+    if (ix < 0 || iy < 0 || ix >= w || iy >= h) return kInf;
+    const int target = iy * w + ix;
+    const double res = cspace->grid().geometry.resolution_m;
+    static constexpr int kDx[8] = {1, -1, 0, 0, 1, 1, -1, -1};
+    static constexpr int kDy[8] = {0, 0, 1, -1, 1, -1, 1, -1};
+    while (!settled[size_t(target)] && !open.empty()) {
+      const auto [d, c] = open.top();
+      open.pop();
+      if (settled[size_t(c)]) continue;
+      settled[size_t(c)] = 1;
+      const int cx = c % w, cy = c / w;
+      const double factor = 1.0 + cost_weight * cspace->MinCost(cx, cy) / 254.0;
+      for (int k = 0; k < 8; ++k) {
+        const int nx = cx + kDx[k], ny = cy + kDy[k];
+        if (nx < 0 || ny < 0 || nx >= w || ny >= h) continue;
+        const int n = ny * w + nx;
+        if (settled[size_t(n)] || cspace->MinCost(nx, ny) >= threshold) continue;
+        const float nd = d + float(res * (k < 4 ? 1.0 : std::numbers::sqrt2) * factor);
+        if (nd < dist[size_t(n)]) {
+          dist[size_t(n)] = nd;
+          open.emplace(nd, n);
+        }
+      }
+    }
+    return settled[size_t(target)] ? dist[size_t(target)] : kInf;
+  }
+};
+
+Planner::Planner(CSpace* cspace, const PlannerOptions& options) : cspace_(cspace), options_(options) {}
+
+Planner::Field* Planner::FieldFor(const Eigen::Vector2d& goal_m, double radius_m) {
+  if (field_ && field_->version == cspace_->version() && field_->goal_m == goal_m &&
+      field_->radius_m == radius_m) {
+    return field_.get();
+  }
+  auto field = std::make_shared<Field>();
+  field->version = cspace_->version();
+  field->goal_m = goal_m;
+  field->radius_m = radius_m;
+  const CostGrid& grid = cspace_->grid();
+  field->w = grid.width();
+  field->h = grid.height();
+  field->dist.assign(size_t(field->w) * field->h, kInf);
+  field->settled.assign(field->dist.size(), 0);
+  const uint8_t threshold = ThresholdByte(options_.cost_threshold);
+  const double res = grid.geometry.resolution_m;
+  const Eigen::Array2i g = grid.CellOf(goal_m);
+  const int r = int(std::ceil(radius_m / res)) + 1;
+  for (int iy = g.y() - r; iy <= g.y() + r; ++iy) {
+    for (int ix = g.x() - r; ix <= g.x() + r; ++ix) {
+      if (!grid.Contains(ix, iy)) continue;
+      if ((grid.CellCenter(ix, iy) - goal_m).norm() > std::max(radius_m, 0.5 * res)) continue;
+      if (cspace_->MinCost(ix, iy) >= threshold) continue;
+      const int c = iy * field->w + ix;
+      field->dist[size_t(c)] = 0;
+      field->open.emplace(0.0f, c);
+      ++field->seeds;
+    }
+  }
+  field_ = std::move(field);
+  return field_.get();
+}
+
+bool Planner::SegmentFree(const PathPose& a, const PathPose& b) {
+  const double res = cspace_->grid().geometry.resolution_m;
+  const double len = std::hypot(b.x_m - a.x_m, b.y_m - a.y_m);
+  const double turn = AngleDiff(b.theta_rad, a.theta_rad);
+  const double bin = 2.0 * std::numbers::pi / cspace_->heading_bins();
+  const int n = std::max(1, int(std::ceil(std::max(len / (0.5 * res), std::abs(turn) / bin))));
+  const uint8_t threshold = ThresholdByte(options_.cost_threshold);
+  for (int i = 0; i <= n; ++i) {
+    const double t = double(i) / n;
+    if (cspace_->CostAt(a.x_m + t * (b.x_m - a.x_m), a.y_m + t * (b.y_m - a.y_m),
+                        a.theta_rad + t * turn) >= threshold) {
+      return false;
+    }
+  }
+  return true;
+}
+
+double PathLength(const std::vector<PathPose>& path) {
+  double length = 0;
+  for (size_t i = 1; i < path.size(); ++i) {
+    length += std::hypot(path[i].x_m - path[i - 1].x_m, path[i].y_m - path[i - 1].y_m);
+  }
+  return length;
+}
+
+// Elastic smoothing: each free point moves halfway towards the midpoint of its neighbours, its
+// heading and its neighbours' becoming the local tangents, when the footprint stays clear on the
+// four segments around it. The start, the end and the cusps (direction changes) stay fixed.
+void Planner::Smooth(std::vector<PathPose>* path) {
+  std::vector<PathPose>& p = *path;
+  const size_t n = p.size();
+  if (n < 3 || options_.smoothing_iterations == 0) return;
+  std::vector<uint8_t> fixed(n, 0);
+  fixed[0] = fixed[n - 1] = 1;
+  for (size_t i = 1; i + 1 < n; ++i) fixed[i] = p[i].reverse != p[i + 1].reverse;
+  auto tangent = [&](const std::vector<PathPose>& q, size_t i) {
+    const double dx = q[i + 1].x_m - q[i - 1].x_m, dy = q[i + 1].y_m - q[i - 1].y_m;
+    const double forward = std::atan2(dy, dx);
+    return q[i + 1].reverse ? std::remainder(forward + std::numbers::pi, 2 * std::numbers::pi)
+                            : forward;
+  };
+  std::vector<PathPose> q = p;
+  for (size_t i = 1; i + 1 < n; ++i) {
+    if (!fixed[i]) q[i].theta_rad = tangent(q, i);
+  }
+  for (size_t i = 1; i < n; ++i) {
+    if (!SegmentFree(q[i - 1], q[i])) return;  // tangent headings do not fit: keep the raw path
+  }
+  for (int iter = 0; iter < options_.smoothing_iterations; ++iter) {
+    bool moved = false;
+    for (size_t i = 1; i + 1 < n; ++i) {
+      if (fixed[i]) continue;
+      std::vector<PathPose> local(q.begin() + long(std::max<size_t>(i, 2) - 2),
+                                  q.begin() + long(std::min(n, i + 3)));
+      const size_t c = i - (std::max<size_t>(i, 2) - 2);  // index of i in local
+      const double mx = 0.5 * (local[c - 1].x_m + local[c + 1].x_m);
+      const double my = 0.5 * (local[c - 1].y_m + local[c + 1].y_m);
+      const double dx = 0.5 * (mx - local[c].x_m), dy = 0.5 * (my - local[c].y_m);
+      if (std::hypot(dx, dy) < 1e-4) continue;
+      local[c].x_m += dx;
+      local[c].y_m += dy;
+      for (size_t j = std::max<size_t>(c, 1) - 1; j <= c + 1 && j < local.size(); ++j) {
+        const size_t global = j + (i - c);
+        if (global == 0 || global + 1 >= n || fixed[global]) continue;
+        if (j == 0 || j + 1 >= local.size()) continue;
+        local[j].theta_rad = tangent(local, j);
+      }
+      bool free = true;
+      for (size_t j = 1; j < local.size() && free; ++j) free = SegmentFree(local[j - 1], local[j]);
+      if (!free) continue;
+      std::copy(local.begin(), local.end(), q.begin() + long(i - c));
+      moved = true;
+    }
+    if (!moved) break;
+  }
+  p = std::move(q);
+}
+
+std::optional<PlanResult> Planner::Reuse(const PlanRequest& request) {
+  if (!previous_ || previous_->version != cspace_->version() ||
+      previous_->goal_m != request.goal_m || previous_->goal_theta_rad != request.goal_theta_rad) {
+    return std::nullopt;
+  }
+  const std::vector<PathPose>& path = previous_->result.path;
+  const double bin = 2.0 * std::numbers::pi / cspace_->heading_bins();
+  for (size_t i = 0; i + 1 < path.size(); ++i) {
+    if (std::hypot(path[i].x_m - request.start.x(), path[i].y_m - request.start.y()) >
+            0.5 * options_.step_m ||
+        std::abs(AngleDiff(path[i].theta_rad, request.start.theta())) > bin) {
+      continue;
+    }
+    PlanResult result = previous_->result;
+    result.path.assign(path.begin() + long(i), path.end());
+    result.path[0] = {request.start.x(), request.start.y(), request.start.theta(), false};
+    if (!SegmentFree(result.path[0], result.path[1])) return std::nullopt;
+    const double old_length = result.length_m;
+    result.length_m = PathLength(result.path);
+    result.cost *= old_length > 0 ? result.length_m / old_length : 1.0;
+    result.expansions = 0;
+    result.reused = true;
+    return result;
+  }
+  return std::nullopt;
+}
+
+absl::StatusOr<PlanResult> Planner::Plan(const PlanRequest& request) {
+  const auto t0 = std::chrono::steady_clock::now();
+  if (absl::Status s = options_.Validate(); !s.ok()) return s;
+  if (!std::isfinite(request.start.x()) || !std::isfinite(request.start.y()) ||
+      !std::isfinite(request.start.theta())) {
+    return absl::InvalidArgumentError("start: not finite");
+  }
+  if (!request.goal_m.allFinite()) return absl::InvalidArgumentError("goal: not finite");
+  if (request.goal_theta_rad && !std::isfinite(*request.goal_theta_rad)) {
+    return absl::InvalidArgumentError("goal_theta: not finite");
+  }
+  auto finish = [&](PlanResult r) {
+    r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    return r;
+  };
+  if (std::optional<PlanResult> reused = Reuse(request)) return finish(*reused);
+
+  const CostGrid& grid = cspace_->grid();
+  const double res = grid.geometry.resolution_m;
+  const int bins = cspace_->heading_bins();
+  const double bin_rad = 2.0 * std::numbers::pi / bins;
+  const uint8_t threshold = ThresholdByte(options_.cost_threshold);
+  PlanResult result;
+  const Eigen::Array2i start_cell = grid.CellOf(Eigen::Vector2d(request.start.x(), request.start.y()));
+  if (!grid.Contains(start_cell.x(), start_cell.y())) {
+    result.reason = absl::StrFormat("the start (%.2f, %.2f) is outside the map", request.start.x(),
+                                    request.start.y());
+    return finish(result);
+  }
+  const uint8_t start_cost = cspace_->CostAt(request.start.x(), request.start.y(), request.start.theta());
+  if (start_cost >= threshold) {
+    result.reason = absl::StrFormat(
+        "the start pose (%.2f, %.2f, %.2f rad) is in collision: the footprint with %.2f m "
+        "clearance overlaps an obstacle or unknown space",
+        request.start.x(), request.start.y(), request.start.theta(), cspace_->footprint().clearance_m);
+    return finish(result);
+  }
+
+  // Motion table: heading index k (θ = θ0 + k·bin) -> samples of each primitive.
+  const double theta0 = request.start.theta();
+  const int m = std::max(1, int(std::floor(options_.step_m / options_.min_turning_radius_m / bin_rad)));
+  const int samples = std::max(2, int(std::ceil(options_.step_m / (0.5 * res))));
+  struct Motion {
+    int dk = 0;
+    bool reverse = false;
+    std::vector<Eigen::Vector3d> offsets;  // dx, dy, θ at each sample (last = end)
+  };
+  std::vector<std::vector<Motion>> motions(static_cast<size_t>(bins));
+  for (int k = 0; k < bins; ++k) {
+    const double theta = theta0 + k * bin_rad;
+    for (int dir : {1, -1}) {
+      if (dir < 0 && !options_.allow_reverse) continue;
+      for (int dk = -m; dk <= m; ++dk) {
+        Motion motion;
+        motion.dk = dk;
+        motion.reverse = dir < 0;
+        const double s_total = dir * options_.step_m;
+        const double kappa = dk * bin_rad / s_total;  // signed curvature over the signed length
+        for (int i = 1; i <= samples; ++i) {
+          const double s = s_total * i / samples;
+          double dx, dy;
+          if (dk == 0) {
+            dx = s * std::cos(theta), dy = s * std::sin(theta);
+          } else {
+            dx = (std::sin(theta + kappa * s) - std::sin(theta)) / kappa;
+            dy = -(std::cos(theta + kappa * s) - std::cos(theta)) / kappa;
+          }
+          motion.offsets.emplace_back(dx, dy, theta + kappa * s);
+        }
+        motions[size_t(k)].push_back(std::move(motion));
+      }
+    }
+  }
+  const int stride = std::max(1, int(std::lround(options_.state_cell_m / res)));
+  const int64_t sw = grid.width() / stride + 1;
+  auto key_of = [&](double x, double y, int k) {
+    const Eigen::Array2i c = grid.CellOf(Eigen::Vector2d(x, y));
+    const int bin = cspace_->kernels().BinOf(theta0 + k * bin_rad);
+    return ((int64_t(c.y() / stride) * sw) + c.x() / stride) * bins + bin;
+  };
+
+  struct Node {
+    double x, y;
+    int k;
+    double g;
+    int parent;
+    bool reverse;
+  };
+  double radius = options_.goal_radius_m;
+  std::string reason;
+  while (true) {
+    Field* field = FieldFor(request.goal_m, radius);
+    const float h_start = field->seeds == 0
+                              ? kInf
+                              : field->Get(cspace_, start_cell.x(), start_cell.y(),
+                                           options_.cost_weight, threshold);
+    if (field->seeds == 0) {
+      reason = absl::StrFormat(
+          "no pose within %.2f m of the goal (%.2f, %.2f) fits the footprint: obstacles or unknown "
+          "space",
+          radius, request.goal_m.x(), request.goal_m.y());
+    } else if (!std::isfinite(h_start)) {
+      reason = absl::StrFormat(
+          "no corridor wide enough for the footprint joins the start to within %.2f m of the goal",
+          radius);
+    } else {
+      std::vector<Node> nodes;
+      absl::flat_hash_map<int64_t, int> best;
+      using Open = std::pair<double, int>;  // (f, node); ties: larger g first via tiny bias
+      std::priority_queue<Open, std::vector<Open>, std::greater<>> open;
+      nodes.push_back({request.start.x(), request.start.y(), 0, 0.0, -1, false});
+      best[key_of(request.start.x(), request.start.y(), 0)] = 0;
+      open.emplace(options_.heuristic_scale * h_start, 0);
+      int goal_node = -1;
+      int64_t expansions = 0;
+      while (!open.empty() && expansions < options_.max_expansions) {
+        const auto [f, ni] = open.top();
+        open.pop();
+        const Node node = nodes[size_t(ni)];
+        auto found = best.find(key_of(node.x, node.y, node.k));
+        if (found != best.end() && found->second != ni) continue;  // superseded
+        ++expansions;
+        const double theta = theta0 + node.k * bin_rad;
+        if (std::hypot(node.x - request.goal_m.x(), node.y - request.goal_m.y()) <= radius &&
+            (!request.goal_theta_rad ||
+             std::abs(AngleDiff(theta, *request.goal_theta_rad)) <= options_.goal_heading_tolerance_rad)) {
+          goal_node = ni;
+          break;
+        }
+        for (const Motion& motion : motions[size_t(node.k)]) {
+          double cost_sum = 0;
+          bool free = true;
+          for (const Eigen::Vector3d& o : motion.offsets) {
+            const uint8_t c = cspace_->CostAt(node.x + o.x(), node.y + o.y(), o.z());
+            if (c >= threshold) {
+              free = false;
+              break;
+            }
+            cost_sum += c;
+          }
+          if (!free) continue;
+          const Eigen::Vector3d& end = motion.offsets.back();
+          const double x = node.x + end.x(), y = node.y + end.y();
+          const int k = ((node.k + motion.dk) % bins + bins) % bins;
+          double g = node.g + options_.step_m *
+                                  (1.0 + options_.cost_weight * cost_sum / (254.0 * motion.offsets.size())) *
+                                  (motion.reverse ? options_.reverse_factor : 1.0);
+          if (node.parent >= 0 && motion.reverse != node.reverse) g += options_.switch_penalty_m;
+          const int64_t key = key_of(x, y, k);
+          auto it = best.find(key);
+          if (it != best.end() && nodes[size_t(it->second)].g <= g) continue;
+          const Eigen::Array2i cell = grid.CellOf(Eigen::Vector2d(x, y));
+          const float h = field->Get(cspace_, cell.x(), cell.y(), options_.cost_weight, threshold);
+          if (!std::isfinite(h)) continue;
+          const int index = int(nodes.size());
+          nodes.push_back({x, y, k, g, ni, motion.reverse});
+          best[key] = index;
+          // Slightly prefer deeper nodes among equal f (fewer plateau expansions).
+          open.emplace(g + options_.heuristic_scale * h - 1e-9 * g, index);
+        }
+      }
+      result.expansions += expansions;
+      if (goal_node >= 0) {
+        std::vector<PathPose> path;
+        for (int i = goal_node; i >= 0; i = nodes[size_t(i)].parent) {
+          const Node& n = nodes[size_t(i)];
+          path.push_back({n.x, n.y, std::remainder(theta0 + n.k * bin_rad, 2 * std::numbers::pi),
+                          n.reverse});
+        }
+        std::reverse(path.begin(), path.end());
+        path[0].theta_rad = request.start.theta();
+        result.cost = nodes[size_t(goal_node)].g;
+        Smooth(&path);
+        result.found = true;
+        result.path = std::move(path);
+        result.length_m = PathLength(result.path);
+        result.goal_radius_m = radius;
+        previous_ = Previous{cspace_->version(), request.goal_m, request.goal_theta_rad, result};
+        return finish(result);
+      }
+      reason = expansions >= options_.max_expansions
+                   ? absl::StrCat("the search limit of ", options_.max_expansions,
+                                  " expansions was reached")
+                   : absl::StrFormat(
+                         "no motion sequence fits the footprint through the corridor to within "
+                         "%.2f m of the goal (too narrow to pass or to turn%s)",
+                         radius, request.goal_theta_rad ? " to the goal heading" : "");
+    }
+    if (radius >= options_.max_goal_radius_m) break;
+    radius = std::min(options_.max_goal_radius_m, std::max(radius * options_.goal_growth, res));
+  }
+  result.reason = absl::StrCat("unnavigable: ", reason);
+  result.goal_radius_m = radius;
+  return finish(result);
+}
+
+double PathClearance(const CostGrid& grid, const FootprintOptions& footprint,
+                     const std::vector<PathPose>& path) {
+  const double res = grid.geometry.resolution_m;
+  const double hx = 0.5 * footprint.length_m, hy = 0.5 * footprint.width_m;
+  const double reach = footprint.circumscribed_radius_m() + res;
+  const int r = int(std::ceil(reach / res));
+  double best = std::numeric_limits<double>::infinity();
+  auto check = [&](double x, double y, double theta) {
+    const Eigen::Array2i c = grid.CellOf(Eigen::Vector2d(x, y));
+    const double cs = std::cos(theta), sn = std::sin(theta);
+    for (int iy = c.y() - r; iy <= c.y() + r; ++iy) {
+      for (int ix = c.x() - r; ix <= c.x() + r; ++ix) {
+        if (grid.At(ix, iy) < kLethalCost) continue;
+        const Eigen::Vector2d o = grid.CellCenter(ix, iy) - Eigen::Vector2d(x, y);
+        const Eigen::Vector2d u(cs * o.x() + sn * o.y(), -sn * o.x() + cs * o.y());
+        const double d = std::hypot(std::max(0.0, std::abs(u.x()) - hx),
+                                    std::max(0.0, std::abs(u.y()) - hy));
+        best = std::min(best, d);
+      }
+    }
+  };
+  for (size_t i = 0; i < path.size(); ++i) {
+    if (i == 0) {
+      check(path[0].x_m, path[0].y_m, path[0].theta_rad);
+      continue;
+    }
+    const PathPose& a = path[i - 1];
+    const PathPose& b = path[i];
+    const double len = std::hypot(b.x_m - a.x_m, b.y_m - a.y_m);
+    const double turn = AngleDiff(b.theta_rad, a.theta_rad);
+    const int n = std::max(1, int(std::ceil(len / (0.5 * res))));
+    for (int j = 1; j <= n; ++j) {
+      const double t = double(j) / n;
+      check(a.x_m + t * (b.x_m - a.x_m), a.y_m + t * (b.y_m - a.y_m), a.theta_rad + t * turn);
+    }
+  }
+  return best;
+}
+
+absl::StatusOr<core::Pose2> GoAheadGoal(const std::vector<Eigen::Vector2d>& recent_positions_m,
+                                        double distance_m) {
+  if (!std::isfinite(distance_m) || distance_m <= 0) {
+    return absl::InvalidArgumentError("distance_m: must be > 0");
+  }
+  if (recent_positions_m.size() < 2) {
+    return absl::InvalidArgumentError("recent_positions: need at least 2 positions");
+  }
+  Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+  for (const Eigen::Vector2d& p : recent_positions_m) {
+    if (!p.allFinite()) return absl::InvalidArgumentError("recent_positions: not finite");
+    mean += p;
+  }
+  mean /= double(recent_positions_m.size());
+  Eigen::Matrix2d scatter = Eigen::Matrix2d::Zero();
+  for (const Eigen::Vector2d& p : recent_positions_m) scatter += (p - mean) * (p - mean).transpose();
+  if (scatter.trace() < 1e-12) {
+    return absl::InvalidArgumentError("recent_positions: all positions are the same");
+  }
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eig(scatter);
+  Eigen::Vector2d direction = eig.eigenvectors().col(1);  // largest eigenvalue
+  if (direction.dot(recent_positions_m.back() - recent_positions_m.front()) < 0) direction = -direction;
+  // From the last position projected on the fitted line.
+  const Eigen::Vector2d last =
+      mean + direction * direction.dot(recent_positions_m.back() - mean);
+  const Eigen::Vector2d goal = last + distance_m * direction;
+  return core::Pose2(goal.x(), goal.y(), std::atan2(direction.y(), direction.x()));
+}
+
+}  // namespace adit::backend::planning

@@ -1,0 +1,124 @@
+// Route planning in the C-space (Groundhog §6): hybrid A* over (x, y, θ) with forward and
+// reverse arcs, a 2-D distance-field heuristic cached per goal, a goal region that grows when no
+// path below the cost threshold reaches it, an explicit "unnavigable" answer with its reason,
+// path smoothing that keeps the footprint clear, and the "go ahead" goal from recent poses.
+//
+// Search: states are continuous poses; the closed set is the lattice (state_cell_m cells × the
+// C-space heading bins). A motion is an arc of step_m with a heading change of −m..m bins
+// (m from min_turning_radius_m), driven forward or in reverse; every motion is checked at
+// half-cell intervals against the C-space (cost < cost_threshold). Cost of a motion: its length ×
+// (1 + cost_weight × C-space cost), × reverse_factor in reverse, + switch_penalty_m at a cusp.
+// Heuristic: Dijkstra from the goal region over the 2-D cells where some heading fits, 8-connected,
+// edge length × (1 + cost_weight × the cell's lowest cost over headings), computed lazily (the
+// search settles only the cells it asks for) and cached per (C-space version, goal, radius).
+// An 8-connected distance exceeds the Euclidean one by at most 8.24 %, so the heuristic is
+// scaled by heuristic_scale (default 1/1.0824: admissible up to the cell size).
+// Goal region: the cells within goal_radius_m of the goal (and, with a goal heading, poses within
+// goal_heading_tolerance_rad); when no path reaches it the radius grows by goal_growth up to
+// max_goal_radius_m; then the answer is "unnavigable" with the reason.
+// Replanning to the same goal on an unchanged C-space from a pose on the previous path returns
+// the rest of that path (checked again) without searching.
+// Thread-safety: none; one Plan() at a time (the server holds a mutex around it).
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "absl/status/statusor.h"
+#include "backend/planning/cspace.h"
+#include "core/pose2.h"
+
+namespace adit::backend::planning {
+
+struct PlannerOptions {
+  double step_m = 0.15;
+  double state_cell_m = 0.1;            // closed-set lattice (rounded to whole grid cells)
+  double min_turning_radius_m = 0.4;
+  bool allow_reverse = true;
+  double reverse_factor = 1.5;
+  double switch_penalty_m = 1.0;
+  double cost_weight = 2.0;
+  double cost_threshold = 1.0;          // C-space cost in [0, 1]; poses at or above are not entered
+  double heuristic_scale = 1.0 / 1.0824;
+  double goal_radius_m = 0.2;
+  double goal_heading_tolerance_rad = 0.25;
+  double goal_growth = 2.0;
+  double max_goal_radius_m = 2.0;
+  int64_t max_expansions = 2'000'000;
+  int smoothing_iterations = 60;
+  absl::Status Validate() const;
+};
+
+struct PathPose {
+  double x_m = 0, y_m = 0, theta_rad = 0;
+  bool reverse = false;  // the motion that reaches this pose is driven in reverse
+};
+
+struct PlanResult {
+  bool found = false;
+  std::string reason;              // why not, when !found
+  std::vector<PathPose> path;      // start first
+  double length_m = 0;
+  double cost = 0;                 // the search's path cost (metres, weighted)
+  double goal_radius_m = 0;        // the goal region that was reached
+  int64_t expansions = 0;
+  bool reused = false;             // the rest of the previous path, no search
+  double seconds = 0;
+};
+
+struct PlanRequest {
+  core::Pose2 start;
+  Eigen::Vector2d goal_m = Eigen::Vector2d::Zero();
+  std::optional<double> goal_theta_rad;
+};
+
+class Planner {
+ public:
+  // The C-space is borrowed; it may be Update()d between plans (the caches follow its version).
+  Planner(CSpace* cspace, const PlannerOptions& options);
+
+  // InvalidArgument for non-finite values; otherwise a result (found or unnavigable).
+  absl::StatusOr<PlanResult> Plan(const PlanRequest& request);
+
+  const PlannerOptions& options() const { return options_; }
+
+ private:
+  struct Field;
+  struct Search;
+  Field* FieldFor(const Eigen::Vector2d& goal_m, double radius_m);
+  bool SegmentFree(const PathPose& a, const PathPose& b);
+  void Smooth(std::vector<PathPose>* path);
+  std::optional<PlanResult> Reuse(const PlanRequest& request);
+
+  CSpace* cspace_;
+  PlannerOptions options_;
+  std::shared_ptr<Field> field_;   // the last goal's distance field
+  struct Previous {
+    uint64_t version = 0;
+    Eigen::Vector2d goal_m;
+    std::optional<double> goal_theta_rad;
+    PlanResult result;
+  };
+  std::optional<Previous> previous_;
+};
+
+// Path length (sum of the segment lengths).
+double PathLength(const std::vector<PathPose>& path);
+
+// Smallest distance (m) from the robot rectangle at any path pose (and at interpolated poses
+// every half cell) to the centre of an occupied or unknown cell (cost >= 1) of `grid`.
+double PathClearance(const CostGrid& grid, const FootprintOptions& footprint,
+                     const std::vector<PathPose>& path);
+
+// "Go ahead": the goal `distance_m` ahead along the direction of the recent positions (oldest
+// first), from a total-least-squares line fit oriented by the motion (Groundhog §6). The heading
+// of the result is that direction. InvalidArgument when fewer than 2 distinct positions.
+absl::StatusOr<core::Pose2> GoAheadGoal(const std::vector<Eigen::Vector2d>& recent_positions_m,
+                                        double distance_m);
+
+}  // namespace adit::backend::planning

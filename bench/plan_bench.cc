@@ -1,0 +1,266 @@
+// plan_bench: route planning on a map_server map (default: the intel map of `adit run`).
+//   build/bin/adit run /work/shared/data/carmen/intel.clf.gz --out /tmp/intel_run
+//   build/bin/plan_bench --map /tmp/intel_run/map.yaml [--pairs 20] [--seed 1] [--out FILE.json]
+// Draws `pairs` seeded start/goal pairs in free space (some heading fits the footprint there) at
+// least --min-distance apart and connected in 2-D; for each: the C-space hybrid A* search
+// (fresh planner: heuristic field included), a replan to the same goal from a pose 1 m along the
+// path (unchanged map), the path length against the 8-connected 2-D shortest path on the cells
+// where some heading fits (and on the raw free cells), the clearance of the path from occupied
+// and unknown cells, and the baseline: plain 2-D A* (8-connected, octile heuristic) on the grid
+// inflated by the footprint's inscribed radius. Prints one JSON object (and writes it to --out).
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <fstream>
+#include <iostream>
+#include <queue>
+#include <random>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
+
+#include "backend/planning/planner.h"
+#include "core/map_io.h"
+
+namespace {
+
+namespace planning = adit::backend::planning;
+
+double Seconds(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+// 8-connected A* over `free` cells (octile heuristic; 0 weight = Dijkstra). Path length in
+// metres, or -1 when the goal is not reachable.
+double GridAStar(const std::vector<uint8_t>& free, int w, int h, double res, int start, int goal,
+                 bool heuristic) {
+  if (!free[size_t(start)] || !free[size_t(goal)]) return -1;
+  const int gx = goal % w, gy = goal / w;
+  auto octile = [&](int c) {
+    if (!heuristic) return 0.0;
+    const double dx = std::abs(c % w - gx), dy = std::abs(c / w - gy);
+    return res * (std::max(dx, dy) + (std::sqrt(2.0) - 1) * std::min(dx, dy));
+  };
+  std::vector<double> g(free.size(), std::numeric_limits<double>::infinity());
+  std::vector<uint8_t> closed(free.size(), 0);
+  using Entry = std::pair<double, int>;
+  std::priority_queue<Entry, std::vector<Entry>, std::greater<>> open;
+  g[size_t(start)] = 0;
+  open.emplace(octile(start), start);
+  static constexpr int kDx[8] = {1, -1, 0, 0, 1, 1, -1, -1};
+  static constexpr int kDy[8] = {0, 0, 1, -1, 1, -1, 1, -1};
+  while (!open.empty()) {
+    const int c = open.top().second;
+    open.pop();
+    if (closed[size_t(c)]) continue;
+    if (c == goal) return g[size_t(c)];
+    closed[size_t(c)] = 1;
+    for (int k = 0; k < 8; ++k) {
+      const int nx = c % w + kDx[k], ny = c / w + kDy[k];
+      if (nx < 0 || ny < 0 || nx >= w || ny >= h) continue;
+      const int n = ny * w + nx;
+      if (!free[size_t(n)] || closed[size_t(n)]) continue;
+      const double ng = g[size_t(c)] + res * (k < 4 ? 1.0 : std::sqrt(2.0));
+      if (ng < g[size_t(n)]) {
+        g[size_t(n)] = ng;
+        open.emplace(ng + octile(n), n);
+      }
+    }
+  }
+  return -1;
+}
+
+double Percentile(std::vector<double> v, double q) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  const double pos = q * double(v.size() - 1);
+  const size_t lo = size_t(std::floor(pos)), hi = size_t(std::ceil(pos));
+  return v[lo] + (pos - double(lo)) * (v[hi] - v[lo]);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"Route planning benchmark (C-space hybrid A* vs 2-D A* on an inflated grid)"};
+  std::string map_path = "/tmp/intel_run/map.yaml";
+  std::string out_path;
+  int pairs = 20;
+  int seed = 1;
+  int headings = 64;
+  double min_distance_m = 10.0;
+  app.add_option("--map", map_path, "map_server YAML")->capture_default_str();
+  app.add_option("--pairs", pairs, "start/goal pairs")->capture_default_str();
+  app.add_option("--seed", seed, "random seed of the pairs")->capture_default_str();
+  app.add_option("--headings", headings, "heading bins")->capture_default_str();
+  app.add_option("--min-distance", min_distance_m, "metres between start and goal")->capture_default_str();
+  app.add_option("--out", out_path, "also write the JSON here");
+  CLI11_PARSE(app, argc, argv);
+
+  auto image = adit::core::ReadRosMap(map_path);
+  if (!image.ok()) {
+    std::cerr << "plan_bench: " << image.status().message() << "\n";
+    return 1;
+  }
+  auto grid = std::make_shared<planning::CostGrid>(planning::CostFromMapImage(*image));
+  const int w = grid->width(), h = grid->height();
+  const double res = grid->geometry.resolution_m;
+  const planning::FootprintOptions footprint;
+  const planning::PlannerOptions planner_options;
+  planning::CSpace cspace(footprint, headings);
+  auto t0 = std::chrono::steady_clock::now();
+  cspace.Update(grid, 1);
+  cspace.BuildAll();
+  const double cspace_build_s = Seconds(t0);
+
+  // Masks: cells where some heading fits (C-space), raw free cells, the inflated grid.
+  std::vector<uint8_t> fits(size_t(w) * h), raw(size_t(w) * h), inflated(size_t(w) * h, 1);
+  for (int iy = 0; iy < h; ++iy) {
+    for (int ix = 0; ix < w; ++ix) {
+      const size_t c = grid->Index(ix, iy);
+      fits[c] = cspace.MinCost(ix, iy) < planning::CSpace::kLethal;
+      raw[c] = grid->cost[c] < planning::kLethalCost;
+    }
+  }
+  t0 = std::chrono::steady_clock::now();
+  const double inflate_m = footprint.inscribed_radius_m();
+  const int r = int(std::ceil(inflate_m / res));
+  for (int iy = 0; iy < h; ++iy) {
+    for (int ix = 0; ix < w; ++ix) {
+      if (grid->cost[grid->Index(ix, iy)] < planning::kLethalCost) continue;
+      for (int dy = -r; dy <= r; ++dy) {
+        for (int dx = -r; dx <= r; ++dx) {
+          if (std::hypot(dx, dy) * res > inflate_m || !grid->Contains(ix + dx, iy + dy)) continue;
+          inflated[grid->Index(ix + dx, iy + dy)] = 0;
+        }
+      }
+    }
+  }
+  for (int iy = 0; iy < h; ++iy) {  // the border of the map counts as an obstacle
+    for (int ix = 0; ix < w; ++ix) {
+      if (ix < r || iy < r || ix >= w - r || iy >= h - r) inflated[grid->Index(ix, iy)] = 0;
+    }
+  }
+  const double inflate_s = Seconds(t0);
+
+  // Seeded pairs: both in free space, >= min_distance apart, connected in 2-D (C-space cells).
+  std::mt19937 rng(seed);
+  std::vector<int> free_cells;
+  for (int c = 0; c < w * h; ++c) {
+    if (fits[size_t(c)]) free_cells.push_back(c);
+  }
+  nlohmann::json runs = nlohmann::json::array();
+  std::vector<double> search_ms, replan_ms, ratios, ratios_raw, baseline_ms, baseline_ratios;
+  int found = 0, unreachable_reported = 0, baseline_found = 0, clearance_violations = 0;
+  double min_clearance = std::numeric_limits<double>::infinity();
+  int attempts = 0;
+  while (int(runs.size()) < pairs && attempts < 100000 && !free_cells.empty()) {
+    ++attempts;
+    const int s = free_cells[std::uniform_int_distribution<size_t>(0, free_cells.size() - 1)(rng)];
+    const int g = free_cells[std::uniform_int_distribution<size_t>(0, free_cells.size() - 1)(rng)];
+    const Eigen::Vector2d sp = grid->CellCenter(s % w, s / w), gp = grid->CellCenter(g % w, g / w);
+    if ((sp - gp).norm() < min_distance_m) continue;
+    std::vector<int> bins;
+    for (int b = 0; b < headings; ++b) {
+      if (cspace.Cost(s % w, s / w, b) < planning::CSpace::kLethal) bins.push_back(b);
+    }
+    const double shortest = GridAStar(fits, w, h, res, s, g, false);
+    if (shortest < 0 || bins.empty()) continue;  // not connected: not a reachable pair
+    const double theta = cspace.kernels().BinHeading(
+        bins[std::uniform_int_distribution<size_t>(0, bins.size() - 1)(rng)]);
+
+    planning::Planner planner(&cspace, planner_options);  // fresh: the heuristic is built too
+    auto result = planner.Plan({adit::core::Pose2(sp.x(), sp.y(), theta), gp, std::nullopt});
+    if (!result.ok()) {
+      std::cerr << "plan_bench: " << result.status().message() << "\n";
+      return 1;
+    }
+    nlohmann::json run;
+    run["start"] = {sp.x(), sp.y(), theta};
+    run["goal"] = {gp.x(), gp.y()};
+    run["found"] = result->found;
+    run["search_ms"] = 1e3 * result->seconds;
+    run["expansions"] = result->expansions;
+    run["shortest_2d_m"] = shortest;
+    search_ms.push_back(1e3 * result->seconds);
+    if (result->found) {
+      ++found;
+      run["length_m"] = result->length_m;
+      run["ratio_vs_2d"] = result->length_m / shortest;
+      ratios.push_back(result->length_m / shortest);
+      const double shortest_raw = GridAStar(raw, w, h, res, s, g, false);
+      if (shortest_raw > 0) ratios_raw.push_back(result->length_m / shortest_raw);
+      const double clearance = planning::PathClearance(*grid, footprint, result->path);
+      run["clearance_m"] = clearance;
+      min_clearance = std::min(min_clearance, clearance);
+      clearance_violations += clearance < footprint.clearance_m;
+      // Replan to the same goal, 1 m further along the path, unchanged map.
+      size_t k = 0;
+      for (double along = 0; k + 1 < result->path.size() && along < 1.0; ++k) {
+        along += std::hypot(result->path[k + 1].x_m - result->path[k].x_m,
+                            result->path[k + 1].y_m - result->path[k].y_m);
+      }
+      const planning::PathPose& p = result->path[k];
+      auto again = planner.Plan({adit::core::Pose2(p.x_m, p.y_m, p.theta_rad), gp, std::nullopt});
+      if (again.ok() && again->found) {
+        replan_ms.push_back(1e3 * again->seconds);
+        run["replan_ms"] = 1e3 * again->seconds;
+        run["replan_reused"] = again->reused;
+      }
+    } else {
+      ++unreachable_reported;  // the pair is connected in 2-D
+      run["reason"] = result->reason;
+    }
+    // Baseline: plain 2-D A* on the inflated grid.
+    t0 = std::chrono::steady_clock::now();
+    const double base = GridAStar(inflated, w, h, res, s, g, true);
+    const double base_ms = 1e3 * Seconds(t0);
+    run["baseline_ms"] = base_ms;
+    run["baseline_found"] = base > 0;
+    baseline_ms.push_back(base_ms);
+    if (base > 0) {
+      ++baseline_found;
+      run["baseline_length_m"] = base;
+      baseline_ratios.push_back(base / shortest);
+    }
+    runs.push_back(run);
+  }
+
+  nlohmann::json out;
+  out["map"] = map_path;
+  out["cells"] = {w, h};
+  out["resolution_m"] = res;
+  out["headings"] = headings;
+  out["footprint"] = {{"length_m", footprint.length_m}, {"width_m", footprint.width_m},
+                      {"wheel_bar_width_m", footprint.wheel_bar_width_m},
+                      {"clearance_m", footprint.clearance_m}};
+  out["pairs"] = int(runs.size());
+  out["seed"] = seed;
+  out["min_distance_m"] = min_distance_m;
+  out["cspace_build_s"] = cspace_build_s;
+  out["cspace_tiles"] = cspace.tiles_built();
+  out["found"] = found;
+  out["unreachable_reported"] = unreachable_reported;
+  out["search_ms_median"] = Percentile(search_ms, 0.5);
+  out["search_ms_p95"] = Percentile(search_ms, 0.95);
+  out["replan_ms_median"] = Percentile(replan_ms, 0.5);
+  out["replan_ms_p95"] = Percentile(replan_ms, 0.95);
+  out["length_ratio_vs_2d_median"] = Percentile(ratios, 0.5);
+  out["length_ratio_vs_2d_max"] = ratios.empty() ? 0.0 : *std::max_element(ratios.begin(), ratios.end());
+  out["length_ratio_vs_raw_2d_median"] = Percentile(ratios_raw, 0.5);
+  out["min_clearance_m"] = std::isfinite(min_clearance) ? min_clearance : -1.0;
+  out["clearance_violations"] = clearance_violations;
+  out["baseline"] = {{"method", "8-connected 2-D A* (octile) on the grid inflated by the inscribed radius"},
+                     {"inflate_m", inflate_m},
+                     {"inflate_s", inflate_s},
+                     {"found", baseline_found},
+                     {"search_ms_median", Percentile(baseline_ms, 0.5)},
+                     {"search_ms_p95", Percentile(baseline_ms, 0.95)},
+                     {"length_ratio_vs_2d_median", Percentile(baseline_ratios, 0.5)}};
+  out["runs"] = runs;
+  if (!out_path.empty()) std::ofstream(out_path) << out.dump(2) << "\n";
+  nlohmann::json summary = out;
+  summary.erase("runs");
+  std::cout << summary.dump() << std::endl;
+  return 0;
+}
