@@ -89,11 +89,17 @@ int main(int argc, char** argv) {
   int seed = 1;
   int headings = 64;
   double min_distance_m = 10.0;
+  double heuristic_weight = planning::PlannerOptions{}.heuristic_weight;
+  double step_m = planning::PlannerOptions{}.step_m;
+  double state_cell_m = planning::PlannerOptions{}.state_cell_m;
   app.add_option("--map", map_path, "map_server YAML")->capture_default_str();
   app.add_option("--pairs", pairs, "start/goal pairs")->capture_default_str();
   app.add_option("--seed", seed, "random seed of the pairs")->capture_default_str();
   app.add_option("--headings", headings, "heading bins")->capture_default_str();
   app.add_option("--min-distance", min_distance_m, "metres between start and goal")->capture_default_str();
+  app.add_option("--heuristic-weight", heuristic_weight, "weighted A* factor (1 = optimal)")->capture_default_str();
+  app.add_option("--step", step_m, "planner motion length, metres")->capture_default_str();
+  app.add_option("--state-cell", state_cell_m, "planner closed-set cell, metres")->capture_default_str();
   app.add_option("--out", out_path, "also write the JSON here");
   CLI11_PARSE(app, argc, argv);
 
@@ -106,7 +112,10 @@ int main(int argc, char** argv) {
   const int w = grid->width(), h = grid->height();
   const double res = grid->geometry.resolution_m;
   const planning::FootprintOptions footprint;
-  const planning::PlannerOptions planner_options;
+  planning::PlannerOptions planner_options;
+  planner_options.heuristic_weight = heuristic_weight;
+  planner_options.step_m = step_m;
+  planner_options.state_cell_m = state_cell_m;
   planning::CSpace cspace(footprint, headings);
   auto t0 = std::chrono::steady_clock::now();
   cspace.Update(grid, 1);
@@ -231,6 +240,9 @@ int main(int argc, char** argv) {
   out["cells"] = {w, h};
   out["resolution_m"] = res;
   out["headings"] = headings;
+  out["heuristic_weight"] = heuristic_weight;
+  out["step_m"] = step_m;
+  out["state_cell_m"] = state_cell_m;
   out["footprint"] = {{"length_m", footprint.length_m}, {"width_m", footprint.width_m},
                       {"wheel_bar_width_m", footprint.wheel_bar_width_m},
                       {"clearance_m", footprint.clearance_m}};

@@ -344,7 +344,6 @@ absl::StatusOr<RouteResult> MapClient::PlanRoute(const RouteQuery& query) const 
   v1::PlanRouteRequest request;
   request.set_robot(query.robot);
   if (query.start) {
-    request.set_has_start(true);
     request.mutable_start()->set_x_m(query.start->x());
     request.mutable_start()->set_y_m(query.start->y());
     request.mutable_start()->set_theta_rad(query.start->theta());

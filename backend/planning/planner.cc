@@ -16,6 +16,8 @@ namespace adit::backend::planning {
 namespace {
 
 constexpr float kInf = std::numeric_limits<float>::infinity();
+// A 16-connected grid distance exceeds the Euclidean one by at most 2.75 %.
+constexpr double kHeuristicScale = 1.0 / 1.0275;
 
 double AngleDiff(double a, double b) { return std::remainder(a - b, 2.0 * std::numbers::pi); }
 
@@ -34,12 +36,15 @@ absl::Status PlannerOptions::Validate() const {
     return absl::InvalidArgumentError("min_turning_radius_m: must be > 0");
   }
   if (!(reverse_factor >= 1)) return absl::InvalidArgumentError("reverse_factor: must be >= 1");
+  if (!(rotate_cost_m >= 0)) return absl::InvalidArgumentError("rotate_cost_m: must be >= 0");
   if (!(switch_penalty_m >= 0)) return absl::InvalidArgumentError("switch_penalty_m: must be >= 0");
   if (!(cost_weight >= 0)) return absl::InvalidArgumentError("cost_weight: must be >= 0");
   if (!(cost_threshold > 0 && cost_threshold <= 1)) {
     return absl::InvalidArgumentError("cost_threshold: must be in (0, 1]");
   }
-  if (!(heuristic_scale >= 0)) return absl::InvalidArgumentError("heuristic_scale: must be >= 0");
+  if (!(heuristic_weight >= 1) || !std::isfinite(heuristic_weight)) {
+    return absl::InvalidArgumentError("heuristic_weight: must be >= 1");
+  }
   if (!(goal_radius_m >= 0) || !(max_goal_radius_m >= goal_radius_m)) {
     return absl::InvalidArgumentError("goal_radius_m: need 0 <= goal_radius_m <= max_goal_radius_m");
   }
@@ -69,8 +74,14 @@ struct Planner::Field {
     if (ix < 0 || iy < 0 || ix >= w || iy >= h) return kInf;
     const int target = iy * w + ix;
     const double res = cspace->grid().geometry.resolution_m;
-    static constexpr int kDx[8] = {1, -1, 0, 0, 1, 1, -1, -1};
-    static constexpr int kDy[8] = {0, 0, 1, -1, 1, -1, 1, -1};
+    // 16-connected: the 8 neighbours and the 8 knight moves.
+    static constexpr int kDx[16] = {1, -1, 0, 0, 1, 1, -1, -1, 2, 2, -2, -2, 1, 1, -1, -1};
+    static constexpr int kDy[16] = {0, 0, 1, -1, 1, -1, 1, -1, 1, -1, 1, -1, 2, -2, 2, -2};
+    static const double kLength[16] = {1, 1, 1, 1, std::numbers::sqrt2, std::numbers::sqrt2,
+                                       std::numbers::sqrt2, std::numbers::sqrt2, std::sqrt(5.0),
+                                       std::sqrt(5.0), std::sqrt(5.0), std::sqrt(5.0),
+                                       std::sqrt(5.0), std::sqrt(5.0), std::sqrt(5.0),
+                                       std::sqrt(5.0)};
     while (!settled[size_t(target)] && !open.empty()) {
       const auto [d, c] = open.top();
       open.pop();
@@ -78,12 +89,12 @@ struct Planner::Field {
       settled[size_t(c)] = 1;
       const int cx = c % w, cy = c / w;
       const double factor = 1.0 + cost_weight * cspace->MinCost(cx, cy) / 254.0;
-      for (int k = 0; k < 8; ++k) {
+      for (int k = 0; k < 16; ++k) {
         const int nx = cx + kDx[k], ny = cy + kDy[k];
         if (nx < 0 || ny < 0 || nx >= w || ny >= h) continue;
         const int n = ny * w + nx;
         if (settled[size_t(n)] || cspace->MinCost(nx, ny) >= threshold) continue;
-        const float nd = d + float(res * (k < 4 ? 1.0 : std::numbers::sqrt2) * factor);
+        const float nd = d + float(res * kLength[k] * factor);
         if (nd < dist[size_t(n)]) {
           dist[size_t(n)] = nd;
           open.emplace(nd, n);
@@ -279,11 +290,21 @@ absl::StatusOr<PlanResult> Planner::Plan(const PlanRequest& request) {
   struct Motion {
     int dk = 0;
     bool reverse = false;
+    bool rotate = false;                   // turn in place by dk bins
     std::vector<Eigen::Vector3d> offsets;  // dx, dy, θ at each sample (last = end)
   };
   std::vector<std::vector<Motion>> motions(static_cast<size_t>(bins));
   for (int k = 0; k < bins; ++k) {
     const double theta = theta0 + k * bin_rad;
+    if (options_.turn_in_place) {
+      for (int dk : {-1, 1}) {
+        Motion motion;
+        motion.dk = dk;
+        motion.rotate = true;
+        motion.offsets.emplace_back(0.0, 0.0, theta + dk * bin_rad);
+        motions[size_t(k)].push_back(std::move(motion));
+      }
+    }
     for (int dir : {1, -1}) {
       if (dir < 0 && !options_.allow_reverse) continue;
       for (int dk = -m; dk <= m; ++dk) {
@@ -346,7 +367,7 @@ absl::StatusOr<PlanResult> Planner::Plan(const PlanRequest& request) {
       std::priority_queue<Open, std::vector<Open>, std::greater<>> open;
       nodes.push_back({request.start.x(), request.start.y(), 0, 0.0, -1, false});
       best[key_of(request.start.x(), request.start.y(), 0)] = 0;
-      open.emplace(options_.heuristic_scale * h_start, 0);
+      open.emplace(kHeuristicScale * options_.heuristic_weight * h_start, 0);
       int goal_node = -1;
       int64_t expansions = 0;
       while (!open.empty() && expansions < options_.max_expansions) {
@@ -378,10 +399,17 @@ absl::StatusOr<PlanResult> Planner::Plan(const PlanRequest& request) {
           const Eigen::Vector3d& end = motion.offsets.back();
           const double x = node.x + end.x(), y = node.y + end.y();
           const int k = ((node.k + motion.dk) % bins + bins) % bins;
-          double g = node.g + options_.step_m *
-                                  (1.0 + options_.cost_weight * cost_sum / (254.0 * motion.offsets.size())) *
-                                  (motion.reverse ? options_.reverse_factor : 1.0);
-          if (node.parent >= 0 && motion.reverse != node.reverse) g += options_.switch_penalty_m;
+          const double cost_factor =
+              1.0 + options_.cost_weight * cost_sum / (254.0 * double(motion.offsets.size()));
+          double g = node.g;
+          bool reverse = motion.reverse;
+          if (motion.rotate) {
+            g += options_.rotate_cost_m * cost_factor;
+            reverse = node.reverse;
+          } else {
+            g += options_.step_m * cost_factor * (motion.reverse ? options_.reverse_factor : 1.0);
+            if (node.parent >= 0 && motion.reverse != node.reverse) g += options_.switch_penalty_m;
+          }
           const int64_t key = key_of(x, y, k);
           auto it = best.find(key);
           if (it != best.end() && nodes[size_t(it->second)].g <= g) continue;
@@ -389,10 +417,10 @@ absl::StatusOr<PlanResult> Planner::Plan(const PlanRequest& request) {
           const float h = field->Get(cspace_, cell.x(), cell.y(), options_.cost_weight, threshold);
           if (!std::isfinite(h)) continue;
           const int index = int(nodes.size());
-          nodes.push_back({x, y, k, g, ni, motion.reverse});
+          nodes.push_back({x, y, k, g, ni, reverse});
           best[key] = index;
           // Slightly prefer deeper nodes among equal f (fewer plateau expansions).
-          open.emplace(g + options_.heuristic_scale * h - 1e-9 * g, index);
+          open.emplace(g + kHeuristicScale * options_.heuristic_weight * h - 1e-9 * g, index);
         }
       }
       result.expansions += expansions;

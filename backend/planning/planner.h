@@ -5,14 +5,18 @@
 //
 // Search: states are continuous poses; the closed set is the lattice (state_cell_m cells × the
 // C-space heading bins). A motion is an arc of step_m with a heading change of −m..m bins
-// (m from min_turning_radius_m), driven forward or in reverse; every motion is checked at
+// (m from min_turning_radius_m), driven forward or in reverse, and (turn_in_place) a turn in
+// place by one bin; every motion is checked at
 // half-cell intervals against the C-space (cost < cost_threshold). Cost of a motion: its length ×
 // (1 + cost_weight × C-space cost), × reverse_factor in reverse, + switch_penalty_m at a cusp.
-// Heuristic: Dijkstra from the goal region over the 2-D cells where some heading fits, 8-connected,
-// edge length × (1 + cost_weight × the cell's lowest cost over headings), computed lazily (the
-// search settles only the cells it asks for) and cached per (C-space version, goal, radius).
-// An 8-connected distance exceeds the Euclidean one by at most 8.24 %, so the heuristic is
-// scaled by heuristic_scale (default 1/1.0824: admissible up to the cell size).
+// Heuristic: Dijkstra from the goal region over the 2-D cells where some heading fits,
+// 16-connected (neighbours and knight moves), edge length × (1 + cost_weight × the cell's lowest
+// cost over headings), computed lazily (the search settles only the cells it asks for) and cached
+// per (C-space version, goal, radius). A 16-connected distance exceeds the Euclidean one by at
+// most 2.75 %, so the field scaled by 1/1.0275 is admissible (up to the cell size). The search is
+// weighted A*: f = g + heuristic_weight × h, so the path cost is at most heuristic_weight × the
+// optimum. Measured on intel (bench/plan_bench, 20 pairs): weight 1 expands ~10x more states
+// (median 350 ms) for paths 0.3 % shorter than weight 1.1 (median ~37 ms).
 // Goal region: the cells within goal_radius_m of the goal (and, with a goal heading, poses within
 // goal_heading_tolerance_rad); when no path reaches it the radius grows by goal_growth up to
 // max_goal_radius_m; then the answer is "unnavigable" with the reason.
@@ -40,11 +44,16 @@ struct PlannerOptions {
   double state_cell_m = 0.1;            // closed-set lattice (rounded to whole grid cells)
   double min_turning_radius_m = 0.4;
   bool allow_reverse = true;
+  // Skid-steer / differential drive: turning in place by one bin is a motion too (its footprint
+  // checked at the new heading; the kernels cover each bin's whole width). False for car-like
+  // robots (Groundhog), which must use arcs and reverse.
+  bool turn_in_place = true;
+  double rotate_cost_m = 0.05;          // cost of one bin turned in place (metres of driving)
   double reverse_factor = 1.5;
   double switch_penalty_m = 1.0;
   double cost_weight = 2.0;
   double cost_threshold = 1.0;          // C-space cost in [0, 1]; poses at or above are not entered
-  double heuristic_scale = 1.0 / 1.0824;
+  double heuristic_weight = 1.1;       // weighted A* (1 = optimal search)
   double goal_radius_m = 0.2;
   double goal_heading_tolerance_rad = 0.25;
   double goal_growth = 2.0;
