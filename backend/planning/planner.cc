@@ -165,9 +165,10 @@ double PathLength(const std::vector<PathPose>& path) {
   return length;
 }
 
-// Elastic smoothing: each free point moves halfway towards the midpoint of its neighbours, its
-// heading and its neighbours' becoming the local tangents, when the footprint stays clear on the
-// four segments around it. The start, the end and the cusps (direction changes) stay fixed.
+// Elastic smoothing: each free point moves halfway towards the midpoint of its neighbours and
+// takes the local tangent as its heading (or keeps its heading when the tangent does not fit),
+// when the footprint stays clear on the two segments around it. The start, the end and the cusps
+// (direction changes) stay fixed.
 void Planner::Smooth(std::vector<PathPose>* path) {
   std::vector<PathPose>& p = *path;
   const size_t n = p.size();
@@ -175,47 +176,28 @@ void Planner::Smooth(std::vector<PathPose>* path) {
   std::vector<uint8_t> fixed(n, 0);
   fixed[0] = fixed[n - 1] = 1;
   for (size_t i = 1; i + 1 < n; ++i) fixed[i] = p[i].reverse != p[i + 1].reverse;
-  auto tangent = [&](const std::vector<PathPose>& q, size_t i) {
-    const double dx = q[i + 1].x_m - q[i - 1].x_m, dy = q[i + 1].y_m - q[i - 1].y_m;
-    const double forward = std::atan2(dy, dx);
-    return q[i + 1].reverse ? std::remainder(forward + std::numbers::pi, 2 * std::numbers::pi)
-                            : forward;
-  };
-  std::vector<PathPose> q = p;
-  for (size_t i = 1; i + 1 < n; ++i) {
-    if (!fixed[i]) q[i].theta_rad = tangent(q, i);
-  }
-  for (size_t i = 1; i < n; ++i) {
-    if (!SegmentFree(q[i - 1], q[i])) return;  // tangent headings do not fit: keep the raw path
-  }
   for (int iter = 0; iter < options_.smoothing_iterations; ++iter) {
     bool moved = false;
     for (size_t i = 1; i + 1 < n; ++i) {
       if (fixed[i]) continue;
-      std::vector<PathPose> local(q.begin() + long(std::max<size_t>(i, 2) - 2),
-                                  q.begin() + long(std::min(n, i + 3)));
-      const size_t c = i - (std::max<size_t>(i, 2) - 2);  // index of i in local
-      const double mx = 0.5 * (local[c - 1].x_m + local[c + 1].x_m);
-      const double my = 0.5 * (local[c - 1].y_m + local[c + 1].y_m);
-      const double dx = 0.5 * (mx - local[c].x_m), dy = 0.5 * (my - local[c].y_m);
-      if (std::hypot(dx, dy) < 1e-4) continue;
-      local[c].x_m += dx;
-      local[c].y_m += dy;
-      for (size_t j = std::max<size_t>(c, 1) - 1; j <= c + 1 && j < local.size(); ++j) {
-        const size_t global = j + (i - c);
-        if (global == 0 || global + 1 >= n || fixed[global]) continue;
-        if (j == 0 || j + 1 >= local.size()) continue;
-        local[j].theta_rad = tangent(local, j);
+      PathPose candidate = p[i];
+      candidate.x_m += 0.25 * (p[i - 1].x_m + p[i + 1].x_m - 2 * p[i].x_m);
+      candidate.y_m += 0.25 * (p[i - 1].y_m + p[i + 1].y_m - 2 * p[i].y_m);
+      if (std::hypot(candidate.x_m - p[i].x_m, candidate.y_m - p[i].y_m) < 1e-4) continue;
+      const double forward = std::atan2(p[i + 1].y_m - p[i - 1].y_m, p[i + 1].x_m - p[i - 1].x_m);
+      const double tangent =
+          p[i + 1].reverse ? std::remainder(forward + std::numbers::pi, 2 * std::numbers::pi) : forward;
+      for (double theta : {tangent, p[i].theta_rad}) {
+        candidate.theta_rad = theta;
+        if (SegmentFree(p[i - 1], candidate) && SegmentFree(candidate, p[i + 1])) {
+          p[i] = candidate;
+          moved = true;
+          break;
+        }
       }
-      bool free = true;
-      for (size_t j = 1; j < local.size() && free; ++j) free = SegmentFree(local[j - 1], local[j]);
-      if (!free) continue;
-      std::copy(local.begin(), local.end(), q.begin() + long(i - c));
-      moved = true;
     }
     if (!moved) break;
   }
-  p = std::move(q);
 }
 
 std::optional<PlanResult> Planner::Reuse(const PlanRequest& request) {
