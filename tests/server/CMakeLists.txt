@@ -7,3 +7,4 @@ adit_add_test(server_process_test SOURCES server_process_test.cc LIBS adit_serve
 target_compile_definitions(server_process_test PRIVATE ADIT_SERVER_BINARY="$<TARGET_FILE:adit-server>")
 add_dependencies(server_process_test adit-server)
 adit_add_test(multi_robot_test SOURCES multi_robot_test.cc LIBS adit_multi_robot adit_core)
+adit_add_test(plan_route_test SOURCES plan_route_test.cc LIBS adit_server)

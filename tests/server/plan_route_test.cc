@@ -1,0 +1,150 @@
+// MapService.PlanRoute on the real server (127.0.0.1 port 0): a route on the global map of the
+// robot's component, the start defaulting to the robot's latest pose, the auth rules (operator
+// and admin for any robot, a robot token only for its own robot) and field validation.
+#include <cmath>
+#include <fstream>
+#include <limits>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "server/map_server.h"
+#include "tests/server/test_util.h"
+
+namespace adit::server {
+namespace {
+
+using ::testing::HasSubstr;
+using testing::Context;
+using testing::MakeSubmap;
+using testing::TempDir;
+using testing::Upload;
+
+class PlanRouteTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    {
+      std::ofstream out(dir_.file("tokens"));
+      out << "tok-alpha robot alpha\ntok-beta robot beta\ntok-operator operator\n";
+    }
+    ServerOptions options;
+    options.data_dir = dir_.file("data");
+    options.listen_address = "127.0.0.1:0";
+    options.announce = false;
+    options.tokens_file = dir_.file("tokens");
+    auto server = MapServer::Start(options);
+    ASSERT_TRUE(server.ok()) << server.status();
+    server_ = std::move(*server);
+    channel_ = testing::InsecureChannel(server_->address());
+    robots_ = adit::v1::RobotService::NewStub(channel_);
+    map_ = adit::v1::MapService::NewStub(channel_);
+    // Three submaps 2 m apart: a free band y in [-0.75, 0.25] below a wall, x in [-1, 5].
+    auto up = Upload(*robots_, "tok-alpha",
+                     {MakeSubmap("alpha", 0), MakeSubmap("alpha", 1), MakeSubmap("alpha", 2)});
+    ASSERT_EQ(up.acks.size(), 3u);
+    server_->WaitUntilIdle();
+  }
+
+  grpc::Status Plan(const std::string& token, const adit::v1::PlanRouteRequest& request,
+                    adit::v1::PlanRouteResponse* response) {
+    auto ctx = Context(token);
+    return map_->PlanRoute(ctx.get(), request, response);
+  }
+
+  static adit::v1::PlanRouteRequest Request() {
+    adit::v1::PlanRouteRequest r;
+    r.set_robot("alpha");
+    r.mutable_start()->set_x_m(0.0);
+    r.mutable_start()->set_y_m(-0.25);
+    r.set_goal_x_m(3.5);
+    r.set_goal_y_m(-0.25);
+    return r;
+  }
+
+  TempDir dir_;
+  std::unique_ptr<MapServer> server_;
+  std::shared_ptr<grpc::Channel> channel_;
+  std::unique_ptr<adit::v1::RobotService::Stub> robots_;
+  std::unique_ptr<adit::v1::MapService::Stub> map_;
+};
+
+TEST_F(PlanRouteTest, PlansARouteAlongTheGlobalMap) {
+  adit::v1::PlanRouteResponse r;
+  ASSERT_TRUE(Plan("tok-operator", Request(), &r).ok());
+  ASSERT_TRUE(r.found()) << r.reason();
+  ASSERT_GE(r.path_size(), 2);
+  EXPECT_EQ(r.path_size(), r.reverse_size());
+  EXPECT_NEAR(r.path(0).x_m(), 0.0, 1e-9);
+  const adit::v1::Pose2& end = r.path(r.path_size() - 1);
+  EXPECT_LE(std::hypot(end.x_m() - 3.5, end.y_m() + 0.25), r.goal_radius_m() + 1e-9);
+  EXPECT_GT(r.length_m(), 3.0);
+  EXPECT_LT(r.length_m(), 4.0);
+  EXPECT_GT(r.version(), 0u);
+  for (const adit::v1::Pose2& p : r.path()) {
+    EXPECT_GT(p.y_m(), -0.75 + 0.3);  // the footprint and its clearance stay in the band
+    EXPECT_LT(p.y_m(), 0.25 - 0.3);
+  }
+}
+
+TEST_F(PlanRouteTest, UnreachableGoalIsAnAnswerWithAReason) {
+  adit::v1::PlanRouteRequest request = Request();
+  request.set_goal_y_m(3.0);  // beyond the wall, unknown space
+  adit::v1::PlanRouteResponse r;
+  ASSERT_TRUE(Plan("tok-operator", request, &r).ok());
+  EXPECT_FALSE(r.found());
+  EXPECT_THAT(r.reason(), HasSubstr("unnavigable"));
+}
+
+TEST_F(PlanRouteTest, StartDefaultsToTheRobotsLatestPose) {
+  adit::v1::GetTrajectoriesResponse trajectories;
+  {
+    auto ctx = Context("tok-operator");
+    ASSERT_TRUE(map_->GetTrajectories(ctx.get(), {}, &trajectories).ok());
+  }
+  ASSERT_EQ(trajectories.trajectories_size(), 1);
+  const auto& poses = trajectories.trajectories(0).poses();
+  ASSERT_FALSE(poses.empty());
+  const adit::v1::Pose2& latest = poses[poses.size() - 1].pose();
+  adit::v1::PlanRouteRequest request = Request();
+  request.clear_start();
+  adit::v1::PlanRouteResponse r;
+  ASSERT_TRUE(Plan("tok-alpha", request, &r).ok());
+  EXPECT_NEAR(r.start().x_m(), latest.x_m(), 1e-9);
+  EXPECT_NEAR(r.start().y_m(), latest.y_m(), 1e-9);
+  EXPECT_NEAR(r.start().theta_rad(), latest.theta_rad(), 1e-9);
+}
+
+TEST_F(PlanRouteTest, RobotTokensPlanOnlyForTheirOwnRobot) {
+  adit::v1::PlanRouteResponse r;
+  EXPECT_TRUE(Plan("tok-alpha", Request(), &r).ok());
+  const grpc::Status other = Plan("tok-beta", Request(), &r);
+  EXPECT_EQ(other.error_code(), grpc::StatusCode::PERMISSION_DENIED);
+  EXPECT_THAT(other.error_message(), HasSubstr("own robot"));
+  EXPECT_EQ(Plan("", Request(), &r).error_code(), grpc::StatusCode::UNAUTHENTICATED);
+  EXPECT_EQ(Plan("tok-wrong", Request(), &r).error_code(), grpc::StatusCode::UNAUTHENTICATED);
+}
+
+TEST_F(PlanRouteTest, InvalidFieldsAreRefusedNamingTheField) {
+  adit::v1::PlanRouteResponse r;
+  adit::v1::PlanRouteRequest request = Request();
+  request.set_goal_x_m(std::numeric_limits<double>::quiet_NaN());
+  grpc::Status s = Plan("tok-operator", request, &r);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(s.error_message(), HasSubstr("goal_x_m"));
+  request = Request();
+  request.mutable_start()->set_theta_rad(std::numeric_limits<double>::infinity());
+  s = Plan("tok-operator", request, &r);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(s.error_message(), HasSubstr("start.theta_rad"));
+  request = Request();
+  request.set_robot("");
+  s = Plan("tok-operator", request, &r);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(s.error_message(), HasSubstr("robot"));
+  request = Request();
+  request.set_robot("nobody");
+  EXPECT_EQ(Plan("tok-operator", request, &r).error_code(), grpc::StatusCode::NOT_FOUND);
+}
+
+}  // namespace
+}  // namespace adit::server
