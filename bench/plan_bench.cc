@@ -7,7 +7,10 @@
 // path (unchanged map), the path length against the 8-connected 2-D shortest path on the cells
 // where some heading fits (and on the raw free cells), the clearance of the path from occupied
 // and unknown cells, and the baseline: plain 2-D A* (8-connected, octile heuristic) on the grid
-// inflated by the footprint's inscribed radius. Prints one JSON object (and writes it to --out).
+// inflated by the footprint's inscribed radius. With --server HOST:PORT --robot NAME (a server
+// holding the log the map was made from, e.g. `adit run LOG --server ...`), every pair is also
+// planned through PlanRoute on one channel: round-trip time against the server's own time.
+// Prints one JSON object (and writes it to --out).
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -21,6 +24,7 @@
 #include <nlohmann/json.hpp>
 
 #include "backend/planning/planner.h"
+#include "client/map_client.h"
 #include "core/map_io.h"
 
 namespace {
@@ -100,6 +104,9 @@ int main(int argc, char** argv) {
   app.add_option("--heuristic-weight", heuristic_weight, "weighted A* factor (1 = optimal)")->capture_default_str();
   app.add_option("--step", step_m, "planner motion length, metres")->capture_default_str();
   app.add_option("--state-cell", state_cell_m, "planner closed-set cell, metres")->capture_default_str();
+  std::string server, robot;
+  app.add_option("--server", server, "also plan every pair through PlanRoute on this server");
+  app.add_option("--robot", robot, "with --server: the robot whose map the pairs are on");
   app.add_option("--out", out_path, "also write the JSON here");
   CLI11_PARSE(app, argc, argv);
 
@@ -235,6 +242,49 @@ int main(int argc, char** argv) {
     runs.push_back(run);
   }
 
+  // PlanRoute through gRPC: one warm-up call (the server assembles its map and the C-space tiles
+  // lazily), then every pair; overhead = round trip - the server's own time.
+  nlohmann::json grpc_result;
+  if (!server.empty()) {
+    adit::client::ClientOptions options;
+    options.server = server;
+    auto client = adit::client::MapClient::Connect(options);
+    if (!client.ok()) {
+      std::cerr << "plan_bench: " << client.status().message() << "\n";
+      return 1;
+    }
+    std::vector<double> round_ms, server_ms, overhead_ms;
+    int grpc_found = 0;
+    for (int pass = 0; pass < 2; ++pass) {
+      for (const nlohmann::json& run : runs) {
+        adit::client::RouteQuery query;
+        query.robot = robot;
+        query.start = adit::core::Pose2(run["start"][0], run["start"][1], run["start"][2]);
+        query.goal_x_m = run["goal"][0];
+        query.goal_y_m = run["goal"][1];
+        t0 = std::chrono::steady_clock::now();
+        auto route = (*client)->PlanRoute(query);
+        const double ms = 1e3 * Seconds(t0);
+        if (!route.ok()) {
+          std::cerr << "plan_bench: PlanRoute: " << route.status().message() << "\n";
+          return 1;
+        }
+        if (pass == 0) continue;  // warm-up: map assembly and tiles
+        grpc_found += route->found;
+        round_ms.push_back(ms);
+        server_ms.push_back(1e3 * route->seconds);
+        overhead_ms.push_back(ms - 1e3 * route->seconds);
+      }
+    }
+    grpc_result = {{"server", server},
+                   {"found", grpc_found},
+                   {"note", "second pass over the pairs (tiles built; each pair searched again)"},
+                   {"round_trip_ms_median", Percentile(round_ms, 0.5)},
+                   {"server_ms_median", Percentile(server_ms, 0.5)},
+                   {"overhead_ms_median", Percentile(overhead_ms, 0.5)},
+                   {"overhead_ms_p95", Percentile(overhead_ms, 0.95)}};
+  }
+
   nlohmann::json out;
   out["map"] = map_path;
   out["cells"] = {w, h};
@@ -269,6 +319,7 @@ int main(int argc, char** argv) {
                      {"search_ms_median", Percentile(baseline_ms, 0.5)},
                      {"search_ms_p95", Percentile(baseline_ms, 0.95)},
                      {"length_ratio_vs_2d_median", Percentile(baseline_ratios, 0.5)}};
+  if (!grpc_result.is_null()) out["grpc"] = grpc_result;
   out["runs"] = runs;
   if (!out_path.empty()) std::ofstream(out_path) << out.dump(2) << "\n";
   nlohmann::json summary = out;

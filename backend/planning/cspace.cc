@@ -11,14 +11,13 @@ namespace {
 
 int FloorDiv(int a, int b) { return a >= 0 ? a / b : -((-a + b - 1) / b); }
 
-// Distance from point u to the axis-aligned rectangle [-hx, hx] x [-hy, hy] (0 inside).
+}  // namespace
+
 double DistanceToRectangle(const Eigen::Vector2d& u, double hx, double hy) {
   const double dx = std::max(0.0, std::abs(u.x()) - hx);
   const double dy = std::max(0.0, std::abs(u.y()) - hy);
   return std::hypot(dx, dy);
 }
-
-}  // namespace
 
 absl::Status FootprintOptions::Validate() const {
   if (!(length_m > 0) || !std::isfinite(length_m)) return absl::InvalidArgumentError("length_m: must be > 0");

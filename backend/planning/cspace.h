@@ -44,6 +44,9 @@ struct FootprintOptions {
   double circumscribed_radius_m() const;
 };
 
+// Distance from the point u (robot frame) to the rectangle [-hx, hx] x [-hy, hy] (0 inside).
+double DistanceToRectangle(const Eigen::Vector2d& u, double hx, double hy);
+
 struct KernelCell {
   int dx = 0, dy = 0;
   float weight = 1;

@@ -455,9 +455,7 @@ double PathClearance(const CostGrid& grid, const FootprintOptions& footprint,
         if (grid.At(ix, iy) < kLethalCost) continue;
         const Eigen::Vector2d o = grid.CellCenter(ix, iy) - Eigen::Vector2d(x, y);
         const Eigen::Vector2d u(cs * o.x() + sn * o.y(), -sn * o.x() + cs * o.y());
-        const double d = std::hypot(std::max(0.0, std::abs(u.x()) - hx),
-                                    std::max(0.0, std::abs(u.y()) - hy));
-        best = std::min(best, d);
+        best = std::min(best, DistanceToRectangle(u, hx, hy));
       }
     }
   };

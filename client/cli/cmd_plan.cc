@@ -3,7 +3,8 @@
 //   adit plan --server HOST:PORT --token T --robot NAME --to X,Y[,TH] [--from X,Y,TH]
 //                                                                          (PlanRoute on a server)
 // Prints one JSON object: found, length_m, cost, seconds, reason (when not found), path =
-// [[x, y, theta], ...] (map frame), plus goal_radius_m, expansions and, offline, cspace_seconds.
+// [[x, y, theta], ...] (map frame), plus goal_radius_m, expansions and, offline, setup_seconds
+// and search_seconds (the C-space tiles the search touches are built lazily inside it).
 // --out draws the path (dark grey, start and end marked) on the map image as a PNG.
 // Exit code 0 whether or not a route exists (the answer is the JSON); 1 on bad input.
 #include <chrono>
@@ -123,7 +124,7 @@ absl::Status RunOffline(const PlanFlags& flags, const std::vector<double>& from,
   out["cost"] = result->cost;
   out["seconds"] = total_s;
   out["search_seconds"] = result->seconds;
-  out["cspace_seconds"] = total_s - result->seconds;
+  out["setup_seconds"] = total_s - result->seconds;  // map read, cost grid (tiles: lazily, in the search)
   if (!result->found) out["reason"] = result->reason;
   out["goal_radius_m"] = result->goal_radius_m;
   out["expansions"] = result->expansions;
