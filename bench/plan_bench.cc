@@ -4,7 +4,8 @@
 // Draws `pairs` seeded start/goal pairs in free space (some heading fits the footprint there) at
 // least --min-distance apart and connected in 2-D; for each: the C-space hybrid A* search
 // (fresh planner: heuristic field included), a replan to the same goal from a pose 1 m along the
-// path (unchanged map), the path length against the 8-connected 2-D shortest path on the cells
+// path (unchanged map: the rest of the path is reused) and from 0.1 m beside that pose (a search
+// with the cached heuristic field), the path length against the 8-connected 2-D shortest path on the cells
 // where some heading fits (and on the raw free cells), the clearance of the path from occupied
 // and unknown cells, and the baseline: plain 2-D A* (8-connected, octile heuristic) on the grid
 // inflated by the footprint's inscribed radius. With --server HOST:PORT --robot NAME (a server
@@ -166,7 +167,7 @@ int main(int argc, char** argv) {
     if (fits[size_t(c)]) free_cells.push_back(c);
   }
   nlohmann::json runs = nlohmann::json::array();
-  std::vector<double> search_ms, replan_ms, ratios, ratios_raw, baseline_ms, baseline_ratios;
+  std::vector<double> search_ms, replan_ms, research_ms, ratios, ratios_raw, baseline_ms, baseline_ratios;
   int found = 0, unreachable_reported = 0, baseline_found = 0, clearance_violations = 0;
   double min_clearance = std::numeric_limits<double>::infinity();
   int attempts = 0;
@@ -222,6 +223,16 @@ int main(int argc, char** argv) {
         replan_ms.push_back(1e3 * again->seconds);
         run["replan_ms"] = 1e3 * again->seconds;
         run["replan_reused"] = again->reused;
+      }
+      // The same, 0.1 m off the path (sideways): no reuse, a search with the cached heuristic.
+      const adit::core::Pose2 off(p.x_m - 0.1 * std::sin(p.theta_rad), p.y_m + 0.1 * std::cos(p.theta_rad),
+                                  p.theta_rad);
+      if (cspace.CostAt(off.x(), off.y(), off.theta()) < planning::CSpace::kLethal) {
+        auto research = planner.Plan({off, gp, std::nullopt});
+        if (research.ok() && research->found && !research->reused) {
+          research_ms.push_back(1e3 * research->seconds);
+          run["replan_off_path_ms"] = 1e3 * research->seconds;
+        }
       }
     } else {
       ++unreachable_reported;  // the pair is connected in 2-D
@@ -307,6 +318,9 @@ int main(int argc, char** argv) {
   out["search_ms_p95"] = Percentile(search_ms, 0.95);
   out["replan_ms_median"] = Percentile(replan_ms, 0.5);
   out["replan_ms_p95"] = Percentile(replan_ms, 0.95);
+  out["replan_off_path_ms_median"] = Percentile(research_ms, 0.5);
+  out["replan_off_path_ms_p95"] = Percentile(research_ms, 0.95);
+  out["replan_off_path_pairs"] = int(research_ms.size());
   out["length_ratio_vs_2d_median"] = Percentile(ratios, 0.5);
   out["length_ratio_vs_2d_max"] = ratios.empty() ? 0.0 : *std::max_element(ratios.begin(), ratios.end());
   out["length_ratio_vs_raw_2d_median"] = Percentile(ratios_raw, 0.5);
