@@ -354,6 +354,7 @@ absl::StatusOr<RouteResult> MapClient::PlanRoute(const RouteQuery& query) const 
     request.set_has_goal_theta(true);
     request.set_goal_theta_rad(*query.goal_theta_rad);
   }
+  request.set_go_ahead_m(query.go_ahead_m);
   grpc::ClientContext context;
   PrepareContext(&context, options_.rpc_timeout_s);
   v1::PlanRouteResponse response;
@@ -371,6 +372,7 @@ absl::StatusOr<RouteResult> MapClient::PlanRoute(const RouteQuery& query) const 
   result.goal_radius_m = response.goal_radius_m();
   result.version = response.version();
   result.start = core::Pose2(response.start().x_m(), response.start().y_m(), response.start().theta_rad());
+  result.goal = core::Pose2(response.goal().x_m(), response.goal().y_m(), response.goal().theta_rad());
   return result;
 }
 

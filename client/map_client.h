@@ -172,6 +172,7 @@ struct RouteQuery {
   std::optional<core::Pose2> start;
   double goal_x_m = 0, goal_y_m = 0;
   std::optional<double> goal_theta_rad;
+  double go_ahead_m = 0;  // > 0: go ahead this far along the robot's recent direction instead
 };
 
 struct RouteResult {
@@ -181,7 +182,7 @@ struct RouteResult {
   std::vector<bool> reverse;        // per pose: reached driving in reverse
   double length_m = 0, cost = 0, seconds = 0, goal_radius_m = 0;
   uint64_t version = 0;
-  core::Pose2 start;
+  core::Pose2 start, goal;
 };
 
 // The g2o view of a graph: one vertex per node with dense ids 0, 1, ... in (robot name, index)

@@ -1,5 +1,6 @@
 #include "server/map_service.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <optional>
@@ -268,20 +269,45 @@ absl::StatusOr<adit::v1::PlanRouteResponse> MapServiceImpl::Route(
   const std::pair<const char*, double> values[] = {
       {"goal_x_m", request.goal_x_m()},          {"goal_y_m", request.goal_y_m()},
       {"goal_theta_rad", request.goal_theta_rad()}, {"start.x_m", request.start().x_m()},
-      {"start.y_m", request.start().y_m()},      {"start.theta_rad", request.start().theta_rad()}};
+      {"start.y_m", request.start().y_m()},      {"start.theta_rad", request.start().theta_rad()},
+      {"go_ahead_m", request.go_ahead_m()},      {"go_ahead_fit_m", request.go_ahead_fit_m()}};
   for (const auto& [name, v] : values) {
     if (!std::isfinite(v)) return Invalid(name, "not finite");
   }
   const std::shared_ptr<const backend::MapSnapshot> snapshot = worker_->snapshot();
   const int32_t component = snapshot->ComponentOf(*robot);
+  if (request.go_ahead_m() < 0) return Invalid("go_ahead_m", "must be >= 0");
+  if (request.go_ahead_fit_m() < 0) return Invalid("go_ahead_fit_m", "must be >= 0");
   core::Pose2 start(request.start().x_m(), request.start().y_m(), request.start().theta_rad());
-  if (!request.has_start()) {
-    const std::vector<core::TimedPose2> poses = backend::ScanTrajectory(*snapshot, *robot);
-    if (poses.empty()) {
-      return absl::FailedPreconditionError(
-          absl::StrCat("robot: '", request.robot(), "' has no pose in the map yet (give start)"));
+  const std::vector<core::TimedPose2> poses =
+      request.has_start() && request.go_ahead_m() == 0 ? std::vector<core::TimedPose2>{}
+                                                       : backend::ScanTrajectory(*snapshot, *robot);
+  if ((!request.has_start() || request.go_ahead_m() > 0) && poses.empty()) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("robot: '", request.robot(), "' has no pose in the map yet"));
+  }
+  if (!request.has_start()) start = poses.back().pose;
+  backend::planning::PlanRequest plan{start, Eigen::Vector2d(request.goal_x_m(), request.goal_y_m()),
+                                      std::nullopt};
+  if (request.has_goal_theta()) plan.goal_theta_rad = request.goal_theta_rad();
+  if (request.go_ahead_m() > 0) {
+    // The positions over the robot's last go_ahead_fit_m of travel, oldest first.
+    const double fit_m = request.go_ahead_fit_m() > 0 ? request.go_ahead_fit_m() : 3.0;
+    std::vector<Eigen::Vector2d> recent = {{poses.back().pose.x(), poses.back().pose.y()}};
+    double travelled = 0;
+    for (size_t i = poses.size() - 1; i > 0 && travelled < fit_m; --i) {
+      const Eigen::Vector2d p(poses[i - 1].pose.x(), poses[i - 1].pose.y());
+      travelled += (p - recent.back()).norm();
+      recent.push_back(p);
     }
-    start = poses.back().pose;
+    std::reverse(recent.begin(), recent.end());
+    absl::StatusOr<core::Pose2> goal = backend::planning::GoAheadGoal(recent, request.go_ahead_m());
+    if (!goal.ok()) {
+      return absl::FailedPreconditionError(absl::StrCat(
+          "go_ahead_m: no direction from the robot's recent poses: ", goal.status().message()));
+    }
+    plan.goal_m = Eigen::Vector2d(goal->x(), goal->y());
+    plan.goal_theta_rad = goal->theta();
   }
   std::shared_ptr<ComponentPlanner> planner;
   {
@@ -304,9 +330,6 @@ absl::StatusOr<adit::v1::PlanRouteResponse> MapServiceImpl::Route(
     planner->version = snapshot->version;
     planner->has_map = true;
   }
-  backend::planning::PlanRequest plan{start, Eigen::Vector2d(request.goal_x_m(), request.goal_y_m()),
-                                      std::nullopt};
-  if (request.has_goal_theta()) plan.goal_theta_rad = request.goal_theta_rad();
   absl::StatusOr<backend::planning::PlanResult> result = planner->planner.Plan(plan);
   if (!result.ok()) return result.status();
   adit::v1::PlanRouteResponse response;
@@ -326,6 +349,9 @@ absl::StatusOr<adit::v1::PlanRouteResponse> MapServiceImpl::Route(
   response.mutable_start()->set_x_m(start.x());
   response.mutable_start()->set_y_m(start.y());
   response.mutable_start()->set_theta_rad(start.theta());
+  response.mutable_goal()->set_x_m(plan.goal_m.x());
+  response.mutable_goal()->set_y_m(plan.goal_m.y());
+  response.mutable_goal()->set_theta_rad(plan.goal_theta_rad.value_or(0.0));
   response.set_seconds(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
   return response;
 }

@@ -1,6 +1,6 @@
 // `adit plan`: a route for the robot (DESIGN.md "The command-line contract").
 //   adit plan --map MAP.yaml --from X,Y,TH --to X,Y[,TH] [--out PATH.png]   (offline, in process)
-//   adit plan --server HOST:PORT --token T --robot NAME --to X,Y[,TH] [--from X,Y,TH]
+//   adit plan --server HOST:PORT --token T --robot NAME --to X,Y[,TH] | --ahead M [--from X,Y,TH]
 //                                                                          (PlanRoute on a server)
 // Prints one JSON object: found, length_m, cost, seconds, reason (when not found), path =
 // [[x, y, theta], ...] (map frame), plus goal_radius_m, expansions and, offline, setup_seconds
@@ -34,6 +34,7 @@ struct PlanFlags {
   std::string robot;
   std::string from;
   std::string to;
+  double ahead_m = 0;
   std::string out;
   int headings = 64;
   double length_m = planning::FootprintOptions{}.length_m;
@@ -150,9 +151,13 @@ absl::Status RunRemote(const PlanFlags& flags, const std::optional<std::vector<d
   client::RouteQuery query;
   query.robot = flags.robot;
   if (from) query.start = core::Pose2((*from)[0], (*from)[1], (*from)[2]);
-  query.goal_x_m = to[0];
-  query.goal_y_m = to[1];
-  if (to.size() == 3) query.goal_theta_rad = to[2];
+  if (flags.ahead_m > 0) {
+    query.go_ahead_m = flags.ahead_m;
+  } else {
+    query.goal_x_m = to[0];
+    query.goal_y_m = to[1];
+    if (to.size() == 3) query.goal_theta_rad = to[2];
+  }
   const auto t0 = std::chrono::steady_clock::now();
   absl::StatusOr<client::RouteResult> route = (*client)->PlanRoute(query);
   if (!route.ok()) {
@@ -169,6 +174,7 @@ absl::Status RunRemote(const PlanFlags& flags, const std::optional<std::vector<d
   out["goal_radius_m"] = route->goal_radius_m;
   out["version"] = route->version;
   out["start"] = {route->start.x(), route->start.y(), route->start.theta()};
+  out["goal"] = {route->goal.x(), route->goal.y(), route->goal.theta()};
   nlohmann::json path = nlohmann::json::array();
   for (const core::Pose2& p : route->path) path.push_back({p.x(), p.y(), p.theta()});
   out["path"] = path;
@@ -180,7 +186,15 @@ absl::Status RunPlan(const PlanFlags& flags) {
   if (flags.map.empty() == flags.server.server.empty()) {
     return absl::InvalidArgumentError("give exactly one of --map MAP.yaml or --server HOST:PORT");
   }
-  absl::StatusOr<std::vector<double>> to = ParseNumbers("--to", flags.to, true);
+  if (!(flags.ahead_m >= 0) || !std::isfinite(flags.ahead_m)) {
+    return absl::InvalidArgumentError("--ahead: must be a finite number >= 0");
+  }
+  if (flags.ahead_m > 0 && (!flags.to.empty() || !flags.map.empty())) {
+    return absl::InvalidArgumentError("--ahead: only with --server, instead of --to");
+  }
+  if (flags.ahead_m == 0 && flags.to.empty()) return absl::InvalidArgumentError("--to: required");
+  absl::StatusOr<std::vector<double>> to =
+      flags.ahead_m > 0 ? std::vector<double>{0, 0} : ParseNumbers("--to", flags.to, true);
   if (!to.ok()) return to.status();
   std::optional<std::vector<double>> from;
   if (!flags.from.empty()) {
@@ -212,7 +226,10 @@ ADIT_CLI_COMMAND([](CLI::App& root) {
   cmd->add_option("--from", flags->from,
                   "start X,Y,TH (metres, radians; write --from=-1,2,0 for negative values); "
                   "required with --map");
-  cmd->add_option("--to", flags->to, "goal X,Y or X,Y,TH")->required();
+  cmd->add_option("--to", flags->to, "goal X,Y or X,Y,TH");
+  cmd->add_option("--ahead", flags->ahead_m,
+                  "with --server, instead of --to: go ahead this many metres along the line of the "
+                  "robot's recent poses");
   cmd->add_option("--out", flags->out, "with --map: PNG of the map with the path drawn on it");
   cmd->add_option("--headings", flags->headings, "heading bins of the C-space (offline)")
       ->capture_default_str();

@@ -102,6 +102,15 @@ TEST(PlanCli, PlansOnAServer) {
   EXPECT_TRUE(j["found"].get<bool>()) << j;
   EXPECT_GT(j["path"].size(), 2u);
   EXPECT_GT(j["length_m"].get<double>(), 2.0);
+  // Go ahead 1 m along the robot's recent direction (+x), from a given start.
+  r = RunAdit("plan --server " + address + " --robot alpha --from=0,-0.25,0 --ahead 1");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  j = LastJsonLine(r.out);
+  ASSERT_EQ(j["goal"].size(), 3u) << j;
+  EXPECT_NEAR(j["goal"][2].get<double>(), 0.0, 0.1);
+  r = RunAdit("plan --server " + address + " --robot alpha --ahead 1 --to=1,1");
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_THAT(r.err, HasSubstr("--ahead"));
   r = RunAdit("plan --server " + address + " --robot nobody --to=2.5,-0.25");
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_THAT(r.err, HasSubstr("nobody"));

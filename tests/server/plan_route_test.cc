@@ -114,6 +114,31 @@ TEST_F(PlanRouteTest, StartDefaultsToTheRobotsLatestPose) {
   EXPECT_NEAR(r.start().theta_rad(), latest.theta_rad(), 1e-9);
 }
 
+TEST_F(PlanRouteTest, GoAheadGoalFollowsTheRobotsRecentDirection) {
+  adit::v1::PlanRouteRequest request;
+  request.set_robot("alpha");
+  request.mutable_start()->set_x_m(0.0);
+  request.mutable_start()->set_y_m(-0.25);
+  request.set_go_ahead_m(1.5);
+  adit::v1::PlanRouteResponse r;
+  ASSERT_TRUE(Plan("tok-operator", request, &r).ok());
+  adit::v1::GetTrajectoriesResponse trajectories;
+  {
+    auto ctx = Context("tok-operator");
+    ASSERT_TRUE(map_->GetTrajectories(ctx.get(), {}, &trajectories).ok());
+  }
+  const auto& poses = trajectories.trajectories(0).poses();
+  const adit::v1::Pose2& latest = poses[poses.size() - 1].pose();
+  // The robot drove along +x (up to the small heading drift of the test submaps).
+  EXPECT_NEAR(r.goal().x_m(), latest.x_m() + 1.5, 0.1);
+  EXPECT_NEAR(r.goal().y_m(), latest.y_m(), 0.1);
+  EXPECT_NEAR(r.goal().theta_rad(), 0.0, 0.1);
+  request.set_go_ahead_m(-1);
+  const grpc::Status s = Plan("tok-operator", request, &r);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(s.error_message(), HasSubstr("go_ahead_m"));
+}
+
 TEST_F(PlanRouteTest, RobotTokensPlanOnlyForTheirOwnRobot) {
   adit::v1::PlanRouteResponse r;
   EXPECT_TRUE(Plan("tok-alpha", Request(), &r).ok());
