@@ -28,3 +28,5 @@ target_compile_definitions(multi_robot_bench PRIVATE ADIT_SOURCE_DIR="${PROJECT_
 add_executable(sim_bench sim_bench.cc)
 target_link_libraries(sim_bench PRIVATE adit_slam_pipeline adit_sim adit_core CLI11::CLI11
                       nlohmann_json::nlohmann_json)
+add_executable(plan_bench plan_bench.cc)
+target_link_libraries(plan_bench PRIVATE adit_planning adit_client adit_core CLI11::CLI11 nlohmann_json::nlohmann_json)
