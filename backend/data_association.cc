@@ -563,31 +563,66 @@ struct DataAssociation::Impl {
   }
 
   // A consistent partner of hypothesis `id` among the active and waiting ones: both ends within
-  // the window on the same robots, and the cycle z⁻¹ · (x_i⁻¹x_i') · z' · (x_j'⁻¹x_j) closes
-  // under the two hypotheses' covariances (the short stretches of trajectory between their ends
-  // are taken from the estimate, whose local drift is small).
+  // the window on the same robots, in either orientation (robot a's submap seeing robot b's, or
+  // b's seeing a's: the join searches of both robots' new submaps propose both), and the cycle
+  // z⁻¹ · (x_i⁻¹x_i') · z' · (x_j'⁻¹x_j) closes under the two hypotheses' covariances (the short
+  // stretches of trajectory between their ends are taken from the estimate, whose local drift
+  // is small).
   bool HasPartner(const core::ConstraintId& id) const {
     const HypothesisRecord& self = records.at(id);
     const Constraint& h = self.constraint;
     const int w = options.partner_window;
+    const Eigen::Matrix3d h_cov = core::InverseSpd(h.information);
+    // Whether g, taken from `from` to `to` (g itself, or g reversed: z' = g⁻¹ with its
+    // covariance carried through the inverse), closes the cycle with h.
+    const auto closes = [&](const core::SubmapId& from, const core::SubmapId& to,
+                            const core::Pose2& from_to, const Eigen::Matrix3d& covariance) {
+      const core::Pose2 p = Pose(node_index.at(h.from)).between(Pose(node_index.at(from)));
+      const core::Pose2 q = Pose(node_index.at(to)).between(Pose(node_index.at(h.to)));
+      const Eigen::Vector3d e = (h.from_to.inverse() * p * from_to * q).vector();
+      // Covariance of the cycle error: h's own, and g's carried into h's `to` frame (rotation
+      // only: the stretch between the two `to` ends is short).
+      const Eigen::Matrix3d rg = RotationBlock((h.from_to.inverse() * p * from_to).theta());
+      const Eigen::Matrix3d cov = h_cov + rg * covariance * rg.transpose();
+      return e.dot(cov.ldlt().solve(e)) < options.partner_chi2;
+    };
+    const auto usable = [&](const core::ConstraintId& other) {
+      const HypothesisRecord& r = records.at(other);
+      return other != id && r.constraint.status != ConstraintStatus::kRejected &&
+             r.level != self.level;  // not an alternative of the same pair
+    };
+    // Same orientation: g.from near h.from, g.to near h.to.
     for (int64_t to = h.to.index - w; to <= h.to.index + w; ++to) {
       const auto bucket = by_to.find(core::SubmapId{h.to.robot, to});
       if (bucket == by_to.end()) continue;
       for (const core::ConstraintId& other : bucket->second) {
-        const HypothesisRecord& r = records.at(other);
-        const Constraint& g = r.constraint;
-        if (other == id || g.status == ConstraintStatus::kRejected) continue;
-        if (r.level == self.level) continue;  // an alternative of the same pair
+        if (!usable(other)) continue;
+        const Constraint& g = records.at(other).constraint;
         if (g.from.robot != h.from.robot || std::abs(g.from.index - h.from.index) > w) continue;
-        const core::Pose2 p = Pose(node_index.at(h.from)).between(Pose(node_index.at(g.from)));
-        const core::Pose2 q = Pose(node_index.at(g.to)).between(Pose(node_index.at(h.to)));
-        const Eigen::Vector3d e = (h.from_to.inverse() * p * g.from_to * q).vector();
-        // Covariance of the cycle error: h's own, and g's carried into h's `to` frame (rotation
-        // only: the stretch between the two `to` ends is short).
-        const Eigen::Matrix3d rg = RotationBlock((h.from_to.inverse() * p * g.from_to).theta());
-        const Eigen::Matrix3d cov = core::InverseSpd(h.information) +
-                                    rg * core::InverseSpd(g.information) * rg.transpose();
-        if (e.dot(cov.ldlt().solve(e)) < options.partner_chi2) return true;
+        if (closes(g.from, g.to, g.from_to, core::InverseSpd(g.information))) return true;
+      }
+    }
+    if (h.from.robot == h.to.robot) return false;
+    // The other orientation: g.to near h.from, g.from near h.to; z' = g⁻¹.
+    for (int64_t to = h.from.index - w; to <= h.from.index + w; ++to) {
+      const auto bucket = by_to.find(core::SubmapId{h.from.robot, to});
+      if (bucket == by_to.end()) continue;
+      for (const core::ConstraintId& other : bucket->second) {
+        if (!usable(other)) continue;
+        const Constraint& g = records.at(other).constraint;
+        if (g.from.robot != h.to.robot || std::abs(g.from.index - h.to.index) > w) continue;
+        // The covariance of g⁻¹: g's (in its own frame) as a vector covariance in g.from's
+        // frame, through the Jacobian of the inverse, back into the frame of g⁻¹.
+        const core::Pose2& z = g.from_to;
+        const double cz = std::cos(z.theta()), sz = std::sin(z.theta());
+        Eigen::Matrix3d j;
+        j << -cz, -sz, sz * z.x() - cz * z.y(), sz, -cz, cz * z.x() + sz * z.y(), 0, 0, -1;
+        const Eigen::Matrix3d r = RotationBlock(z.theta());
+        const Eigen::Matrix3d vector_cov =
+            j * r * core::InverseSpd(g.information) * r.transpose() * j.transpose();
+        const Eigen::Matrix3d r_inverse = RotationBlock(-z.theta());
+        const Eigen::Matrix3d cov = r_inverse.transpose() * vector_cov * r_inverse;
+        if (closes(g.to, g.from, z.inverse(), cov)) return true;
       }
     }
     return false;

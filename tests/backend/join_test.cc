@@ -73,6 +73,14 @@ class JoinTest : public ::testing::Test {
                         truth_[i].between(truth_[6 + j]) * error, ConstraintType::kInterRobot);
     return {h};
   }
+  // The other orientation: robot 1's node j sees robot 0's node i (as the join search of robot
+  // 0's new submaps proposes).
+  std::vector<Hypothesis> ReverseProposal(int j, int i, const Pose2& error = Pose2()) {
+    Hypothesis h;
+    h.constraint = Edge(next_id_++, SubmapId{1, j}, SubmapId{0, i},
+                        truth_[6 + j].between(truth_[i]) * error, ConstraintType::kInterRobot);
+    return {h};
+  }
   ConstraintStatus StatusOf(int64_t id) const {
     return search_.hypotheses().at(core::ConstraintId{id}).constraint.status;
   }
@@ -118,6 +126,26 @@ TEST_F(JoinTest, InconsistentPairDoesNotJoin) {
   ASSERT_TRUE(search_.Decide({Proposal(9, 3, Pose2(2.0, 0.5, 0.35))}).ok());
   EXPECT_EQ(StatusOf(first), ConstraintStatus::kCandidate);
   EXPECT_EQ(StatusOf(second), ConstraintStatus::kCandidate);
+  EXPECT_EQ(search_.stats().joins, 0);
+  EXPECT_EQ(search_.stats().accepted, 0);
+}
+
+TEST_F(JoinTest, APartnerInTheOtherOrientationJoins) {
+  const int64_t first = next_id_;
+  ASSERT_TRUE(search_.Decide({Proposal(8, 2)}).ok());
+  EXPECT_EQ(StatusOf(first), ConstraintStatus::kCandidate);
+  const int64_t second = next_id_;
+  ASSERT_TRUE(search_.Decide({ReverseProposal(3, 9)}).ok());
+  EXPECT_EQ(search_.stats().joins, 1);
+  EXPECT_EQ(StatusOf(second), ConstraintStatus::kActive);
+  EXPECT_EQ(StatusOf(first), ConstraintStatus::kActive);
+  ASSERT_TRUE(search_.Settle(20).ok());
+  ExpectJoined();
+}
+
+TEST_F(JoinTest, AnInconsistentPartnerInTheOtherOrientationDoesNotJoin) {
+  ASSERT_TRUE(search_.Decide({Proposal(8, 2)}).ok());
+  ASSERT_TRUE(search_.Decide({ReverseProposal(3, 9, Pose2(2.0, 0.5, 0.35))}).ok());
   EXPECT_EQ(search_.stats().joins, 0);
   EXPECT_EQ(search_.stats().accepted, 0);
 }
