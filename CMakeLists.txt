@@ -32,6 +32,15 @@ find_package(Threads REQUIRED)
 
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 
+# Sanitizer build (CI's second pass, .ci/run): -DADIT_SANITIZE=address,undefined. Every report
+# aborts the process (no recovery), so it fails the test that produced it.
+set(ADIT_SANITIZE "" CACHE STRING "comma-separated -fsanitize= list, e.g. address,undefined")
+if(ADIT_SANITIZE)
+  add_compile_options(-fsanitize=${ADIT_SANITIZE} -fno-omit-frame-pointer
+                      -fno-sanitize-recover=all)
+  add_link_options(-fsanitize=${ADIT_SANITIZE})
+endif()
+
 # Modules depend only downward: core <- frontend, backend <- server; client -> frontend.
 add_subdirectory(core)
 add_subdirectory(sim)

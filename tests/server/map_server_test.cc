@@ -438,7 +438,9 @@ TEST(MapServerTest, GetMapInEveryFormatWithValidationAndCache) {
     auto ctx = Context("");
     ASSERT_TRUE(c.map->GetMap(ctx.get(), req, &resp).ok());
   }
-  const auto& g = resp.grid().geometry();
+  // A copy: `resp` is overwritten by the PNG answer below, which has no grid (a reference
+  // into it dangled: the heap-use-after-free ASan found here was in this test, not the server).
+  const adit::v1::GridGeometry g = resp.grid().geometry();
   EXPECT_EQ(g.resolution_m(), 0.1);
   // Two 2 m x 1.5 m submaps 2 m apart cover about 4 m x 1.5 m.
   EXPECT_NEAR(g.width() * 0.1, 4.0, 0.35);
