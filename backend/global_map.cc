@@ -43,17 +43,21 @@ int32_t LargestComponent(const MapSnapshot& snapshot) {
   return best;
 }
 
-absl::StatusOr<core::OccupancyGrid> AssembleGlobalMap(const MapSnapshot& snapshot,
-                                                      const GlobalMapOptions& options) {
+namespace {
+
+struct Item {
+  core::Pose2 map_from_submap;
+  const core::Submap* submap;
+};
+
+// The submaps drawn and the geometry of the map (width = height = 0: nothing to draw).
+absl::StatusOr<core::GridGeometry> Layout(const MapSnapshot& snapshot,
+                                          const GlobalMapOptions& options,
+                                          std::vector<Item>* items) {
   if (!(options.resolution_m > 0) || !std::isfinite(options.resolution_m)) {
     return absl::InvalidArgumentError("resolution_m must be positive");
   }
-  struct Item {
-    core::Pose2 map_from_submap;
-    const core::Submap* submap;
-  };
   const int32_t component = options.component >= 0 ? options.component : LargestComponent(snapshot);
-  std::vector<Item> items;
   Box all;
   for (const auto& [id, submap] : snapshot.submaps) {
     if (snapshot.ComponentOf(id.robot) != component) continue;
@@ -62,31 +66,57 @@ absl::StatusOr<core::OccupancyGrid> AssembleGlobalMap(const MapSnapshot& snapsho
     const core::GridGeometry& g = submap->grid_geometry;
     if (g.width <= 0 || g.height <= 0) continue;
     if (submap->grid_cells.size() != size_t(g.width) * size_t(g.height)) continue;
-    items.push_back({pose->second, submap.get()});
+    items->push_back({pose->second, submap.get()});
     const Box b = SubmapBoxInMap(pose->second, g);
     all.Add(b.lo);
     all.Add(b.hi);
   }
-  core::OccupancyGridOptions grid_options;
-  grid_options.resolution_m = options.resolution_m;
-  grid_options.min_log_odds = -50;
-  grid_options.max_log_odds = 50;
   if (options.region_min_m && options.region_max_m) {
     all.lo = options.region_min_m->cwiseMax(all.lo);
     all.hi = options.region_max_m->cwiseMin(all.hi);
   }
-  if (items.empty() || all.Empty()) return core::OccupancyGrid(grid_options);
-
   core::GridGeometry geometry;
   geometry.resolution_m = options.resolution_m;
-  geometry.origin_m = (all.lo / options.resolution_m).array().floor().matrix() * options.resolution_m;
-  geometry.width = int(std::ceil((all.hi.x() - geometry.origin_m.x()) / options.resolution_m)) + 1;
-  geometry.height = int(std::ceil((all.hi.y() - geometry.origin_m.y()) / options.resolution_m)) + 1;
-  if (int64_t(geometry.width) * geometry.height > options.max_cells) {
-    return absl::ResourceExhaustedError(absl::StrCat("global map of ", geometry.width, "x",
-                                                     geometry.height, " cells exceeds the limit of ",
-                                                     options.max_cells, " cells"));
+  if (items->empty() || all.Empty()) {
+    items->clear();
+    return geometry;
   }
+  // Sizes in double first: a tiny resolution or a far-flung submap must be refused, not wrap
+  // around int (the map is at most max_cells, so its sides fit an int once checked).
+  geometry.origin_m = (all.lo / options.resolution_m).array().floor().matrix() * options.resolution_m;
+  const double width = std::ceil((all.hi.x() - geometry.origin_m.x()) / options.resolution_m) + 1;
+  const double height = std::ceil((all.hi.y() - geometry.origin_m.y()) / options.resolution_m) + 1;
+  if (!(width * height <= double(options.max_cells)) || !(width <= double(options.max_cells)) ||
+      !(height <= double(options.max_cells))) {
+    return absl::ResourceExhaustedError(absl::StrCat(
+        "global map of ", absl::SixDigits(width), "x", absl::SixDigits(height), " cells at ",
+        options.resolution_m, " m exceeds the limit of ", options.max_cells, " cells"));
+  }
+  geometry.width = int(width);
+  geometry.height = int(height);
+  return geometry;
+}
+
+}  // namespace
+
+absl::StatusOr<core::GridGeometry> GlobalMapGeometry(const MapSnapshot& snapshot,
+                                                     const GlobalMapOptions& options) {
+  std::vector<Item> items;
+  return Layout(snapshot, options, &items);
+}
+
+absl::StatusOr<core::OccupancyGrid> AssembleGlobalMap(const MapSnapshot& snapshot,
+                                                      const GlobalMapOptions& options) {
+  std::vector<Item> items;
+  absl::StatusOr<core::GridGeometry> layout = Layout(snapshot, options, &items);
+  if (!layout.ok()) return layout.status();
+  const core::GridGeometry& geometry = *layout;
+  core::OccupancyGridOptions grid_options;
+  grid_options.resolution_m = options.resolution_m;
+  grid_options.min_log_odds = -50;
+  grid_options.max_log_odds = 50;
+  if (items.empty()) return core::OccupancyGrid(grid_options);
+
   core::OccupancyGrid map(grid_options, geometry);
   std::vector<float> sum(size_t(geometry.width) * geometry.height, 0.f);
   std::vector<uint8_t> known(sum.size(), 0);
@@ -97,9 +127,20 @@ absl::StatusOr<core::OccupancyGrid> AssembleGlobalMap(const MapSnapshot& snapsho
     const core::Pose2 submap_from_map = item.map_from_submap.inverse();
     const Eigen::Matrix2d r = submap_from_map.rotation();
     const Eigen::Vector2d t = submap_from_map.translation();
-    const Eigen::Array2i lo = map.CellOf(b.lo), hi = map.CellOf(b.hi);
-    const int x0 = std::max(0, lo.x()), x1 = std::min(geometry.width - 1, hi.x());
-    const int y0 = std::max(0, lo.y()), y1 = std::min(geometry.height - 1, hi.y());
+    // The submap's cells in the map, clamped in double (a submap far outside the region would
+    // overflow an int cell index).
+    const Eigen::Vector2d lo =
+        ((b.lo - geometry.origin_m) / options.resolution_m).array().floor().matrix();
+    const Eigen::Vector2d hi =
+        ((b.hi - geometry.origin_m) / options.resolution_m).array().floor().matrix();
+    if (!(lo.x() <= geometry.width - 1 && lo.y() <= geometry.height - 1 && hi.x() >= 0 &&
+          hi.y() >= 0)) {
+      continue;  // outside the region drawn
+    }
+    const int x0 = int(std::max(0.0, lo.x()));
+    const int x1 = int(std::min(double(geometry.width - 1), hi.x()));
+    const int y0 = int(std::max(0.0, lo.y()));
+    const int y1 = int(std::min(double(geometry.height - 1), hi.y()));
     for (int y = y0; y <= y1; ++y) {
       for (int x = x0; x <= x1; ++x) {
         // Nearest submap cell under this map cell's centre.

@@ -34,4 +34,10 @@ int32_t LargestComponent(const MapSnapshot& snapshot);
 absl::StatusOr<core::OccupancyGrid> AssembleGlobalMap(const MapSnapshot& snapshot,
                                                       const GlobalMapOptions& options = {});
 
+// The geometry AssembleGlobalMap would draw (width = height = 0 for an empty map), with the
+// same refusals (ResourceExhausted beyond options.max_cells, computed in double: never an
+// overflowed size). Lets a caller budget the memory of a build before starting it.
+absl::StatusOr<core::GridGeometry> GlobalMapGeometry(const MapSnapshot& snapshot,
+                                                     const GlobalMapOptions& options = {});
+
 }  // namespace adit::backend

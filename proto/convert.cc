@@ -29,7 +29,57 @@ void SetComponentFields(const backend::MapSnapshot& snapshot, int32_t robot,
   }
 }
 
+absl::Status CheckBound(double v, double bound, const std::string& field, const char* frame) {
+  if (std::abs(v) <= bound) return absl::OkStatus();
+  return Invalid(field, absl::StrCat(v, " m is outside [-", bound, ", ", bound, "] m (", frame, ")"));
+}
+
 }  // namespace
+
+absl::Status CheckCoordinateBounds(const adit::v1::Submap& in, const SubmapLimits& limits) {
+  constexpr const char* kSubmapFrame = "bound of a submap's own frame";
+  const double extent = limits.max_submap_extent_m;
+  const adit::v1::GridGeometry& g = in.grid().geometry();
+  const std::pair<const char*, double> grid[] = {
+      {"submap.grid.geometry.origin_x_m", g.origin_x_m()},
+      {"submap.grid.geometry.origin_y_m", g.origin_y_m()},
+      {"submap.grid.geometry (far corner x)", g.origin_x_m() + double(g.width()) * g.resolution_m()},
+      {"submap.grid.geometry (far corner y)", g.origin_y_m() + double(g.height()) * g.resolution_m()}};
+  for (const auto& [field, v] : grid) {
+    if (auto s = CheckBound(v, extent, field, kSubmapFrame); !s.ok()) return s;
+  }
+  for (int i = 0; i < in.scan_poses_size(); ++i) {
+    const adit::v1::Pose2& p = in.scan_poses(i).pose();
+    const std::string field = absl::StrCat("submap.scan_poses[", i, "].pose");
+    if (auto s = CheckBound(p.x_m(), extent, field + ".x_m", kSubmapFrame); !s.ok()) return s;
+    if (auto s = CheckBound(p.y_m(), extent, field + ".y_m", kSubmapFrame); !s.ok()) return s;
+  }
+  for (int i = 0; i < in.points_xy_size(); ++i) {
+    if (auto s = CheckBound(in.points_xy(i), extent, absl::StrCat("submap.points_xy[", i, "]"),
+                            kSubmapFrame);
+        !s.ok()) {
+      return s;
+    }
+  }
+  const bool first = in.index() == 0;
+  const double step = first ? limits.max_abs_position_m : limits.max_step_m;
+  const char* step_frame = first ? "bound of a position in the map frame"
+                                 : "bound of the step from the previous submap";
+  const adit::v1::Pose2& prev = in.previous_from_this();
+  if (auto s = CheckBound(prev.x_m(), step, "submap.previous_from_this.x_m", step_frame); !s.ok()) {
+    return s;
+  }
+  if (auto s = CheckBound(prev.y_m(), step, "submap.previous_from_this.y_m", step_frame); !s.ok()) {
+    return s;
+  }
+  constexpr const char* kLocalFrame = "bound of a position in the robot's local frame";
+  const double position = limits.max_abs_position_m;
+  if (auto s = CheckBound(in.local_pose().x_m(), position, "submap.local_pose.x_m", kLocalFrame);
+      !s.ok()) {
+    return s;
+  }
+  return CheckBound(in.local_pose().y_m(), position, "submap.local_pose.y_m", kLocalFrame);
+}
 
 absl::Status ValidateRobotName(const std::string& name, const std::string& field,
                                int max_length) {
@@ -265,6 +315,7 @@ absl::StatusOr<core::Submap> FromProto(const adit::v1::Submap& in, const SubmapL
   auto local_pose = FromProto(in.local_pose(), "submap.local_pose");
   if (!local_pose.ok()) return local_pose.status();
   out.local_pose = *local_pose;
+  if (auto s = CheckCoordinateBounds(in, limits); !s.ok()) return s;
   return out;
 }
 

@@ -33,7 +33,19 @@ struct SubmapLimits {
   int64_t max_points = int64_t{1} << 20;       // points_xy holds 2 floats per point
   int64_t max_scan_poses = 100000;
   int max_robot_name_length = 64;
+  // Bounds on the coordinates a map is built from (finite is not enough: one submap 1e12 m
+  // away makes every map of its component too large to draw at any resolution). A global map
+  // at the coarsest resolution (10 m) within 64 Mi cells spans 80 km, so a submap's content
+  // and the step between consecutive submaps are bounded well below that:
+  double max_submap_extent_m = 1000;  // |x|, |y| in the submap frame: grid corners, scan poses, points
+  double max_step_m = 1000;           // |x|, |y| of previous_from_this for index > 0
+  double max_abs_position_m = 1e6;    // |x|, |y| of previous_from_this for index 0, local_pose
 };
+
+// The coordinate bounds above alone (FromProto checks them too): InvalidArgument naming the
+// field, e.g. "submap.grid.geometry.origin_x_m: 1e+12 m is outside [-1000, 1000] m (...)".
+// The server replays stored submaps through this to skip ones stored before the bounds existed.
+absl::Status CheckCoordinateBounds(const adit::v1::Submap& in, const SubmapLimits& limits);
 
 // Robot names: non-empty, at most `max_length` characters of [A-Za-z0-9_.-].
 // `field` names the field in the error ("submap.robot", "robot", ...).

@@ -2,6 +2,7 @@
 # adit-server executable.
 add_library(adit_server
   auth.cc
+  cell_budget.cc
   graph_worker.cc
   grpc_util.cc
   health_probe.cc

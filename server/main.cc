@@ -69,6 +69,19 @@ int main(int argc, char** argv) {
                  "most gRPC threads (concurrent calls and upload streams)")
       ->capture_default_str()
       ->check(CLI::Range(4, 100000));
+  app.add_option("--max-upload-streams", options.upload_streams.max_streams,
+                 "most upload streams open at once (at most 3/4 of --max-threads)")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  app.add_option("--max-upload-streams-per-token", options.upload_streams.max_streams_per_token,
+                 "most upload streams open at once per token (without --tokens: for all local "
+                 "clients together)")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  app.add_option("--upload-idle-timeout-s", options.upload_streams.idle_timeout_s,
+                 "an upload stream whose next request does not arrive within this is cancelled")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   app.add_option("--config", config_file,
                  "back-end JSON configuration: map_builder and loop_closure sections "
                  "(config/server.json holds the defaults)");

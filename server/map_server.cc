@@ -36,9 +36,17 @@ absl::StatusOr<std::string> ReadFile(const std::string& path, const std::string&
 // Restores the stored map: the submaps the graph had decided (a prefix of each robot's) go to
 // the worker as one batch with the stored constraints and decisions (no loop-closure search);
 // the rest are queued after it in arrival order and searched as new.
-absl::StatusOr<int64_t> Replay(const SubmapStore& store, GraphWorker* worker) {
+// A stored submap beyond `bounds`' coordinate bounds (stored before they existed) is skipped
+// with a warning: it would make every map of its component undrawable; the robot's later
+// submaps cannot chain to it and are refused by the map builder (counted as refused).
+struct ReplayResult {
+  int64_t replayed = 0;
+  int64_t skipped = 0;
+};
+absl::StatusOr<ReplayResult> Replay(const SubmapStore& store, GraphWorker* worker,
+                                    const proto_convert::SubmapLimits& bounds) {
   // The stored bytes passed validation when they arrived; limits may have been lowered since,
-  // so replay with the widest ones.
+  // so replay with the widest ones (the coordinate bounds apart, checked on their own).
   proto_convert::SubmapLimits wide;
   wide.min_resolution_m = 0;
   wide.max_resolution_m = std::numeric_limits<double>::max();
@@ -46,10 +54,12 @@ absl::StatusOr<int64_t> Replay(const SubmapStore& store, GraphWorker* worker) {
   wide.max_points = std::numeric_limits<int64_t>::max() / 4;
   wide.max_scan_poses = std::numeric_limits<int64_t>::max();
   wide.max_robot_name_length = std::numeric_limits<int>::max();
+  wide.max_submap_extent_m = wide.max_step_m = wide.max_abs_position_m =
+      std::numeric_limits<double>::infinity();
   const std::map<int32_t, int64_t> decided = store.DecidedNextIndex();
   std::vector<std::shared_ptr<const core::Submap>> restored;
   std::vector<std::shared_ptr<const core::Submap>> searched;
-  int64_t n = 0;
+  ReplayResult result;
   absl::Status s = store.ForEachSubmap(
       [&](int32_t robot, int64_t index, const std::string& bytes) -> absl::Status {
         adit::v1::Submap proto;
@@ -62,11 +72,18 @@ absl::StatusOr<int64_t> Replay(const SubmapStore& store, GraphWorker* worker) {
           return absl::DataLossError(absl::StrCat(store.path(), ": stored submap ", robot, "/",
                                                   index, ": ", submap.status().message()));
         }
+        if (absl::Status b = proto_convert::CheckCoordinateBounds(proto, bounds); !b.ok()) {
+          std::cerr << "adit-server: warning: " << store.path() << ": stored submap "
+                    << proto.robot() << "/" << index << " skipped: " << b.message()
+                    << " (the robot's later submaps cannot chain to it)" << std::endl;
+          ++result.skipped;
+          return absl::OkStatus();
+        }
         submap->id.robot = robot;
         auto shared = std::make_shared<const core::Submap>(std::move(*submap));
         const auto it = decided.find(robot);
         (it != decided.end() && index < it->second ? restored : searched).push_back(std::move(shared));
-        ++n;
+        ++result.replayed;
         return absl::OkStatus();
       });
   if (!s.ok()) return s;
@@ -76,7 +93,7 @@ absl::StatusOr<int64_t> Replay(const SubmapStore& store, GraphWorker* worker) {
     worker->EnqueueRestore(std::move(restored), std::move(*constraints));
   }
   for (auto& submap : searched) worker->Enqueue(std::move(submap));
-  return n;
+  return result;
 }
 
 }  // namespace
@@ -97,6 +114,11 @@ absl::StatusOr<std::unique_ptr<MapServer>> MapServer::Start(const ServerOptions&
   server->host_ = options.listen_address.substr(0, colon);
   if (options.max_receive_message_bytes <= 0 || options.max_send_message_bytes <= 0) {
     return absl::InvalidArgumentError("maximum message sizes must be positive");
+  }
+  const int max_threads = std::max(4, options.max_threads);
+  if (absl::Status s = options.upload_streams.Validate(max_threads, std::max(4, max_threads / 4));
+      !s.ok()) {
+    return s;
   }
 
   // Auth.
@@ -133,9 +155,10 @@ absl::StatusOr<std::unique_ptr<MapServer>> MapServer::Start(const ServerOptions&
     std::cout << "adit-server: restoring " << server->store_->submap_count() << " submaps from "
               << server->store_->path() << std::endl;
   }
-  auto replayed = Replay(*server->store_, server->worker_.get());
+  auto replayed = Replay(*server->store_, server->worker_.get(), options.submap_limits);
   if (!replayed.ok()) return replayed.status();
-  server->replayed_ = *replayed;
+  server->replayed_ = replayed->replayed;
+  server->skipped_ = replayed->skipped;
   // Serve only once the graph is what it was: a client that sees "listening" sees the restored
   // map (uploads would queue behind the replay anyway).
   server->worker_->WaitUntilIdle();
@@ -143,7 +166,7 @@ absl::StatusOr<std::unique_ptr<MapServer>> MapServer::Start(const ServerOptions&
   // Services.
   server->robot_service_ = std::make_unique<RobotServiceImpl>(
       server->store_.get(), server->worker_.get(), server->authenticator_.get(),
-      options.submap_limits);
+      options.submap_limits, options.upload_streams);
   server->map_service_ = std::make_unique<MapServiceImpl>(
       server->store_.get(), server->worker_.get(), server->authenticator_.get(),
       options.map_query);
@@ -155,7 +178,7 @@ absl::StatusOr<std::unique_ptr<MapServer>> MapServer::Start(const ServerOptions&
   builder.SetMaxReceiveMessageSize(options.max_receive_message_bytes);
   builder.SetMaxSendMessageSize(options.max_send_message_bytes);
   grpc::ResourceQuota quota("adit-server");
-  quota.SetMaxThreads(std::max(4, options.max_threads));
+  quota.SetMaxThreads(max_threads);
   builder.SetResourceQuota(quota);
   // Notice dead robot links: ping idle connections every 60 s, drop them after 20 s of silence;
   // allow clients to ping every 10 s.

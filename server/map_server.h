@@ -6,7 +6,9 @@
 // server listens only once the replay is done: the restored map is the one the server had.
 // Limits (defaults): receive messages up to 32 MiB, send up to 128 MiB; submaps per
 // proto_convert::SubmapLimits (4 Mi grid cells, 1 Mi points, 100k scan poses); maps up to
-// 64 Mi cells; at most 256 gRPC threads (concurrent calls and streams).
+// 64 Mi cells; at most 256 gRPC threads (concurrent calls and streams), of which upload streams
+// may hold at most 128 (16 per token; idle 30 s) so that a quarter or more stay for reads
+// and health (server/robot_service.h).
 // Thread-safety: Start, Shutdown and Wait may be called from different threads; Shutdown is
 // idempotent. The accessors are thread-safe.
 #pragma once
@@ -21,6 +23,7 @@
 #include "backend/map_snapshot.h"
 #include "proto/convert.h"
 #include "server/map_service.h"
+#include "server/robot_service.h"
 
 namespace grpc {
 class Server;
@@ -43,6 +46,7 @@ struct ServerOptions {
   int max_receive_message_bytes = 32 << 20;
   int max_send_message_bytes = 128 << 20;
   int max_threads = 256;
+  UploadStreamOptions upload_streams;  // must leave max(4, max_threads / 4) threads
   proto_convert::SubmapLimits submap_limits;
   MapQueryOptions map_query;
   backend::MapBuilderOptions map_builder;   // see backend/backend_config.h for the JSON form
@@ -73,6 +77,8 @@ class MapServer {
   GraphWorker& worker() { return *worker_; }
   MapServiceImpl& map_service() { return *map_service_; }
   int64_t replayed_submaps() const { return replayed_; }
+  // Stored submaps left out of the restore: beyond the coordinate bounds (warned on stderr).
+  int64_t skipped_submaps() const { return skipped_; }
 
  private:
   MapServer() = default;
@@ -87,6 +93,7 @@ class MapServer {
   std::string host_;
   int port_ = 0;
   int64_t replayed_ = 0;
+  int64_t skipped_ = 0;
   std::mutex shutdown_mutex_;
   bool shut_down_ = false;
 };

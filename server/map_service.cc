@@ -1,5 +1,6 @@
 #include "server/map_service.h"
 
+#include <algorithm>
 #include <cmath>
 #include <optional>
 #include <set>
@@ -25,7 +26,12 @@ absl::Status Invalid(const std::string& field, const std::string& what) {
 
 MapServiceImpl::MapServiceImpl(SubmapStore* store, GraphWorker* worker,
                                const Authenticator* authenticator, const MapQueryOptions& options)
-    : store_(store), worker_(worker), authenticator_(authenticator), options_(options) {}
+    : store_(store),
+      worker_(worker),
+      authenticator_(authenticator),
+      options_(options),
+      build_budget_(std::max(options.max_map_cells, options.max_map_cells_in_flight),
+                    options.map_build_wait_s) {}
 
 absl::Status MapServiceImpl::Authorize(const grpc::ServerContext& context) const {
   auto principal = AuthenticateCall(*authenticator_, context);
@@ -55,10 +61,11 @@ absl::StatusOr<std::shared_ptr<const adit::v1::GetMapResponse>> MapServiceImpl::
   }
   double resolution_m = request.resolution_m();
   if (resolution_m == 0) resolution_m = options_.default_resolution_m;
-  if (!std::isfinite(resolution_m) || resolution_m <= 0 ||
+  if (!std::isfinite(resolution_m) || !(resolution_m >= options_.min_resolution_m) ||
       resolution_m > options_.max_resolution_m) {
-    return Invalid("resolution_m", absl::StrCat("must be in (0, ", options_.max_resolution_m,
-                                                "], got ", request.resolution_m()));
+    return Invalid("resolution_m", absl::StrCat("must be in [", options_.min_resolution_m, ", ",
+                                                options_.max_resolution_m, "], got ",
+                                                request.resolution_m()));
   }
   backend::GlobalMapOptions map_options;
   map_options.resolution_m = resolution_m;
@@ -98,7 +105,7 @@ absl::StatusOr<std::shared_ptr<const adit::v1::GetMapResponse>> MapServiceImpl::
   normalised.clear_robot();
   const std::string key = absl::StrCat(snapshot->version, "|", map_options.component, "|",
                                        normalised.SerializeAsString());
-  {
+  const auto cached = [&]() -> std::shared_ptr<const adit::v1::GetMapResponse> {
     std::lock_guard lock(cache_mutex_);
     for (auto it = cache_.begin(); it != cache_.end(); ++it) {
       if (it->first == key) {
@@ -106,8 +113,16 @@ absl::StatusOr<std::shared_ptr<const adit::v1::GetMapResponse>> MapServiceImpl::
         return cache_.front().second;
       }
     }
-  }
+    return nullptr;
+  };
+  if (auto hit = cached()) return hit;
 
+  absl::StatusOr<core::GridGeometry> geometry = backend::GlobalMapGeometry(*snapshot, map_options);
+  if (!geometry.ok()) return geometry.status();
+  absl::StatusOr<CellBudget::Lease> lease =
+      build_budget_.Acquire(int64_t{geometry->width} * geometry->height);
+  if (!lease.ok()) return lease.status();
+  if (auto hit = cached()) return hit;  // built by a call that held the budget meanwhile
   absl::StatusOr<core::OccupancyGrid> grid = backend::AssembleGlobalMap(*snapshot, map_options);
   if (!grid.ok()) return grid.status();
   auto response = std::make_shared<adit::v1::GetMapResponse>();
@@ -156,13 +171,14 @@ grpc::Status MapServiceImpl::GetTrajectories(grpc::ServerContext* context,
   if (request->robots().empty()) {
     for (const StoredRobot& r : store_->Robots()) robots.push_back(r.id);
   } else {
+    std::set<int32_t> named;  // a robot named twice is answered once
     for (int i = 0; i < request->robots_size(); ++i) {
       auto id = store_->FindRobot(request->robots(i));
       if (!id) {
         return ToGrpc(absl::NotFoundError(
             absl::StrCat("robots[", i, "]: unknown robot '", request->robots(i), "'")));
       }
-      robots.push_back(*id);
+      if (named.insert(*id).second) robots.push_back(*id);
     }
   }
   const std::shared_ptr<const backend::MapSnapshot> snapshot = worker_->snapshot();

@@ -3,7 +3,9 @@
 // never waits for an optimisation. GetMap draws one connected component of the graph (that of
 // the request's robot, else the one with the most submaps: backend::LargestComponent); its
 // results are cached by (snapshot version, component, request without the robot).
-// Errors name the offending request field, e.g. "resolution_m: must be in (0, 10]".
+// Errors name the offending request field, e.g. "resolution_m: must be in [0.001, 10]".
+// Memory: GetMap builds share a budget of cells (CellBudget: a build that does not fit waits,
+// then RESOURCE_EXHAUSTED); GetTrajectories answers each robot once however often it is named.
 // Thread-safety: handlers run on many gRPC threads; the cache has its own mutex.
 #pragma once
 
@@ -17,6 +19,7 @@
 #include "absl/status/statusor.h"
 #include "adit/v1/map_service.grpc.pb.h"
 #include "server/auth.h"
+#include "server/cell_budget.h"
 
 namespace adit::server {
 
@@ -25,8 +28,13 @@ class SubmapStore;
 
 struct MapQueryOptions {
   double default_resolution_m = 0.05;
+  double min_resolution_m = 0.001;
   double max_resolution_m = 10.0;
   int64_t max_map_cells = int64_t{64} << 20;  // AssembleGlobalMap limit (ResourceExhausted)
+  // All GetMap builds together (about 14 B per cell: 64 Mi cells ~ 0.9 GB); a build waits up
+  // to map_build_wait_s for room.
+  int64_t max_map_cells_in_flight = int64_t{64} << 20;
+  double map_build_wait_s = 10.0;
   int cache_entries = 8;                       // GetMap results kept (per snapshot version)
 };
 
@@ -61,6 +69,7 @@ class MapServiceImpl final : public adit::v1::MapService::Service {
   GraphWorker* worker_;
   const Authenticator* authenticator_;
   MapQueryOptions options_;
+  CellBudget build_budget_;
   mutable std::mutex cache_mutex_;
   // Most recently used first: (key, response); the key includes the snapshot version.
   std::list<std::pair<std::string, std::shared_ptr<const adit::v1::GetMapResponse>>> cache_;

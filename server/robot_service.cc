@@ -4,6 +4,10 @@
 #include <memory>
 #include <optional>
 
+#include <grpcpp/support/method_handler.h>
+#include <grpcpp/support/proto_buffer_reader.h>
+#include <grpcpp/support/proto_buffer_writer.h>
+
 #include "absl/strings/str_cat.h"
 #include "server/graph_worker.h"
 #include "server/grpc_util.h"
@@ -17,12 +21,155 @@ void SetCode(adit::v1::UploadSubmapsResponse* r, absl::StatusCode code, const st
   r->set_message(msg);
 }
 
+// RobotService_method_names[1] in the generated code.
+constexpr int kUploadSubmapsMethod = 1;
+
+// The key a stream counts against in max_streams_per_token.
+std::string StreamKey(const grpc::ServerContext& context) {
+  const auto& metadata = context.client_metadata();
+  if (auto it = metadata.find("authorization"); it != metadata.end()) {
+    return std::string(it->second.data(), it->second.size());
+  }
+  return "";  // no token: every local client shares one key
+}
+
 }  // namespace
+
+absl::Status UploadStreamOptions::Validate(int max_threads, int reserved_threads) const {
+  if (max_streams <= 0 || max_streams_per_token <= 0) {
+    return absl::InvalidArgumentError("upload stream limits must be positive");
+  }
+  if (max_streams > max_threads - reserved_threads) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("--max-upload-streams ", max_streams, " leaves fewer than ",
+                     reserved_threads, " of the ", max_threads,
+                     " gRPC threads for reads and health"));
+  }
+  if (!(idle_timeout_s > 0) || !(write_timeout_s > 0)) {
+    return absl::InvalidArgumentError("upload stream timeouts must be positive");
+  }
+  return absl::OkStatus();
+}
+
+// Admits one stream (or says which limit refuses it) and registers it with the watchdog.
+class RobotServiceImpl::StreamSlot {
+ public:
+  StreamSlot(RobotServiceImpl* service, grpc::ServerContext* context)
+      : service_(service), key_(StreamKey(*context)) {
+    const UploadStreamOptions& o = service_->stream_options_;
+    std::lock_guard lock(service_->streams_mutex_);
+    int& for_key = service_->streams_per_key_[key_];
+    if (for_key >= o.max_streams_per_token) {
+      refusal_ = absl::ResourceExhaustedError(absl::StrCat(
+          "upload streams: at most ", o.max_streams_per_token,
+          " open at once per token (--max-upload-streams-per-token); close one and retry"));
+    } else if (int(service_->streams_.size()) >= o.max_streams) {
+      refusal_ = absl::ResourceExhaustedError(
+          absl::StrCat("upload streams: at most ", o.max_streams,
+                       " open at once on this server (--max-upload-streams); retry later"));
+    }
+    if (!refusal_.ok()) {
+      if (for_key == 0) service_->streams_per_key_.erase(key_);
+      return;
+    }
+    ++for_key;
+    id_ = service_->next_stream_++;
+    service_->streams_.emplace(id_, OpenStream{context, Clock::time_point::max(), "", false});
+  }
+  ~StreamSlot() {
+    if (!refusal_.ok()) return;
+    std::lock_guard lock(service_->streams_mutex_);
+    service_->streams_.erase(id_);
+    if (--service_->streams_per_key_[key_] == 0) service_->streams_per_key_.erase(key_);
+  }
+  const absl::Status& refusal() const { return refusal_; }
+
+  // The client has `timeout_s` to deliver the next request / accept the next ack; then the
+  // watchdog cancels the stream.
+  void Expect(const char* what, double timeout_s) {
+    std::lock_guard lock(service_->streams_mutex_);
+    OpenStream& s = service_->streams_.at(id_);
+    s.waiting_for = what;
+    s.deadline = Clock::now() + std::chrono::duration_cast<Clock::duration>(
+                                    std::chrono::duration<double>(timeout_s));
+    service_->streams_changed_.notify_all();
+  }
+  void Arrived() {
+    std::lock_guard lock(service_->streams_mutex_);
+    service_->streams_.at(id_).deadline = Clock::time_point::max();
+  }
+  // Why the watchdog cancelled the stream (OK if it did not).
+  absl::Status TimedOut() const {
+    std::lock_guard lock(service_->streams_mutex_);
+    const OpenStream& s = service_->streams_.at(id_);
+    if (!s.timed_out) return absl::OkStatus();
+    const double timeout_s = std::string(s.waiting_for) == "request"
+                                 ? service_->stream_options_.idle_timeout_s
+                                 : service_->stream_options_.write_timeout_s;
+    return absl::DeadlineExceededError(absl::StrCat("upload stream: no ", s.waiting_for,
+                                                    " within ", timeout_s, " s; cancelled"));
+  }
+
+ private:
+  RobotServiceImpl* service_;
+  std::string key_;
+  int64_t id_ = -1;
+  absl::Status refusal_;
+};
 
 RobotServiceImpl::RobotServiceImpl(SubmapStore* store, GraphWorker* worker,
                                    const Authenticator* authenticator,
-                                   const proto_convert::SubmapLimits& limits)
-    : store_(store), worker_(worker), authenticator_(authenticator), limits_(limits) {}
+                                   const proto_convert::SubmapLimits& limits,
+                                   const UploadStreamOptions& streams)
+    : store_(store),
+      worker_(worker),
+      authenticator_(authenticator),
+      limits_(limits),
+      stream_options_(streams) {
+  // Requests as raw bytes, so that one that does not parse can be answered with an error
+  // (the generated handler's Read() would just return false, like the end of the stream).
+  MarkMethodStreamed(
+      kUploadSubmapsMethod,
+      new grpc::internal::BidiStreamingHandler<RobotServiceImpl, grpc::ByteBuffer,
+                                               grpc::ByteBuffer>(
+          [](RobotServiceImpl* service, grpc::ServerContext* context,
+             grpc::ServerReaderWriter<grpc::ByteBuffer, grpc::ByteBuffer>* stream) {
+            return service->UploadSubmapsRaw(context, stream);
+          },
+          this));
+  watchdog_ = std::thread([this] { WatchStreams(); });
+}
+
+RobotServiceImpl::~RobotServiceImpl() {
+  {
+    std::lock_guard lock(streams_mutex_);
+    stopping_ = true;
+    streams_changed_.notify_all();
+  }
+  watchdog_.join();
+}
+
+void RobotServiceImpl::WatchStreams() {
+  std::unique_lock lock(streams_mutex_);
+  while (!stopping_) {
+    Clock::time_point next = Clock::time_point::max();
+    const Clock::time_point now = Clock::now();
+    for (auto& [id, s] : streams_) {
+      if (s.timed_out) continue;
+      if (s.deadline <= now) {
+        s.timed_out = true;
+        s.context->TryCancel();  // thread-safe; the blocked Read/Write returns false
+      } else {
+        next = std::min(next, s.deadline);
+      }
+    }
+    if (next == Clock::time_point::max()) {
+      streams_changed_.wait(lock);
+    } else {
+      streams_changed_.wait_until(lock, next);
+    }
+  }
+}
 
 grpc::Status RobotServiceImpl::RegisterRobot(grpc::ServerContext* context,
                                              const adit::v1::RegisterRobotRequest* request,
@@ -145,18 +292,43 @@ adit::v1::UploadSubmapsResponse RobotServiceImpl::HandleUpload(
   return response;
 }
 
-grpc::Status RobotServiceImpl::UploadSubmaps(
+grpc::Status RobotServiceImpl::UploadSubmapsRaw(
     grpc::ServerContext* context,
-    grpc::ServerReaderWriter<adit::v1::UploadSubmapsResponse, adit::v1::UploadSubmapsRequest>*
-        stream) {
+    grpc::ServerReaderWriter<grpc::ByteBuffer, grpc::ByteBuffer>* stream) {
   auto principal = AuthenticateCall(*authenticator_, *context);
   if (!principal.ok()) return ToGrpc(principal.status());
   if (auto s = CanWriteAny(*principal); !s.ok()) return ToGrpc(s);
+  StreamSlot slot(this, context);
+  if (!slot.refusal().ok()) return ToGrpc(slot.refusal());
+  grpc::ByteBuffer raw;
   adit::v1::UploadSubmapsRequest request;
-  while (stream->Read(&request)) {
+  for (int64_t n = 0;; ++n) {
+    slot.Expect("request", stream_options_.idle_timeout_s);
+    if (!stream->Read(&raw)) break;
+    slot.Arrived();
+    request.Clear();
+    grpc::ProtoBufferReader reader(&raw);
+    if (!request.ParseFromZeroCopyStream(&reader)) {
+      return ToGrpc(absl::InvalidArgumentError(absl::StrCat(
+          "request ", n, " of this stream does not parse as adit.v1.UploadSubmapsRequest (not "
+          "protobuf, or a string field such as submap.robot that is not UTF-8); the stream "
+          "ends here, the ",
+          n, " requests before it were answered")));
+    }
     const adit::v1::UploadSubmapsResponse response = HandleUpload(*principal, request);
-    if (!stream->Write(response)) break;  // the client went away; what is stored stays stored
+    grpc::ByteBuffer out;
+    bool own_buffer = false;
+    if (!grpc::SerializationTraits<adit::v1::UploadSubmapsResponse>::Serialize(response, &out,
+                                                                               &own_buffer)
+             .ok()) {
+      return ToGrpc(absl::InternalError("upload stream: cannot serialise an ack"));
+    }
+    slot.Expect("ack write", stream_options_.write_timeout_s);
+    const bool written = stream->Write(out);
+    slot.Arrived();
+    if (!written) break;  // the client went away; what is stored stays stored
   }
+  if (absl::Status timed_out = slot.TimedOut(); !timed_out.ok()) return ToGrpc(timed_out);
   return grpc::Status::OK;
 }
 

@@ -7,11 +7,27 @@
 //      ALREADY_EXISTS; index != the robot's next index -> FAILED_PRECONDITION
 //      "submap.index: expected N";
 //   4. commit to the store, queue to the graph worker, acknowledge OK.
+// A stream's requests are read as raw bytes and parsed here: a request that does not parse
+// (not protobuf, or a string field that is not UTF-8) ends the stream with INVALID_ARGUMENT
+// "request N of this stream does not parse ..." (what was acknowledged before stays stored).
+// Upload streams hold a gRPC thread each (sync API), so they are bounded (UploadStreamOptions):
+// a stream beyond max_streams_per_token or max_streams is refused at once with
+// RESOURCE_EXHAUSTED naming the limit, and a watchdog cancels a stream whose next request does
+// not arrive within idle_timeout_s or whose ack cannot be written within write_timeout_s; the
+// remaining threads serve reads and the health service.
 // Thread-safety: gRPC calls handlers from many threads; the store is thread-safe and one mutex
 // makes "store + enqueue" atomic, so the worker receives each robot's submaps in index order.
 #pragma once
 
+#include <chrono>
+#include <condition_variable>
+#include <cstdint>
+#include <map>
 #include <mutex>
+#include <string>
+#include <thread>
+
+#include "absl/status/status.h"
 
 #include "adit/v1/robot_service.grpc.pb.h"
 #include "proto/convert.h"
@@ -22,18 +38,28 @@ namespace adit::server {
 class GraphWorker;
 class SubmapStore;
 
+struct UploadStreamOptions {
+  int max_streams = 128;           // open upload streams, all clients together
+  int max_streams_per_token = 16;  // per bearer token (without a tokens file: all local clients)
+  double idle_timeout_s = 30;      // longest wait for a stream's next request (after its ack)
+  double write_timeout_s = 10;     // longest wait to hand one ack to a client that does not read
+  // OK if the limits are positive and leave at least `reserved_threads` of `max_threads`.
+  absl::Status Validate(int max_threads, int reserved_threads) const;
+};
+
 class RobotServiceImpl final : public adit::v1::RobotService::Service {
  public:
   RobotServiceImpl(SubmapStore* store, GraphWorker* worker, const Authenticator* authenticator,
-                   const proto_convert::SubmapLimits& limits);
+                   const proto_convert::SubmapLimits& limits,
+                   const UploadStreamOptions& streams = {});
+  ~RobotServiceImpl() override;
 
   grpc::Status RegisterRobot(grpc::ServerContext* context,
                              const adit::v1::RegisterRobotRequest* request,
                              adit::v1::RegisterRobotResponse* response) override;
-  grpc::Status UploadSubmaps(
-      grpc::ServerContext* context,
-      grpc::ServerReaderWriter<adit::v1::UploadSubmapsResponse, adit::v1::UploadSubmapsRequest>*
-          stream) override;
+  // The UploadSubmaps handler (installed in place of the generated one): raw requests.
+  grpc::Status UploadSubmapsRaw(grpc::ServerContext* context,
+                                grpc::ServerReaderWriter<grpc::ByteBuffer, grpc::ByteBuffer>* stream);
 
   grpc::Status FinishTrajectory(grpc::ServerContext* context,
                                 const adit::v1::FinishTrajectoryRequest* request,
@@ -47,8 +73,27 @@ class RobotServiceImpl final : public adit::v1::RobotService::Service {
   SubmapStore* store_;
   GraphWorker* worker_;
   const Authenticator* authenticator_;
+  using Clock = std::chrono::steady_clock;
+  struct OpenStream {
+    grpc::ServerContext* context;
+    Clock::time_point deadline;  // max(): not waiting on the client
+    const char* waiting_for;     // "request" or "ack write"
+    bool timed_out = false;
+  };
+  class StreamSlot;  // admission + deadline registration of one stream (RAII)
+  void WatchStreams();
+
   proto_convert::SubmapLimits limits_;
+  UploadStreamOptions stream_options_;
   std::mutex upload_mutex_;
+
+  std::mutex streams_mutex_;
+  std::condition_variable streams_changed_;
+  std::map<int64_t, OpenStream> streams_;      // by stream number
+  std::map<std::string, int> streams_per_key_;  // by bearer token
+  int64_t next_stream_ = 0;
+  bool stopping_ = false;
+  std::thread watchdog_;
 };
 
 }  // namespace adit::server

@@ -88,5 +88,32 @@ TEST(GlobalMapTest, AnActiveInterRobotConstraintJoinsTheRobotsIntoOneMap) {
   EXPECT_NEAR(WidthM(*map), 51.0, 1.0);
 }
 
+TEST(GlobalMapTest, SizesBeyondTheCellLimitAreRefusedNeverOverflowed) {
+  MapSnapshot snapshot;
+  AddSubmap(&snapshot, 0, 0, 0.0);
+  AddSubmap(&snapshot, 0, 1, 1.0);
+  snapshot.robot_component = RobotComponents(snapshot);
+  GlobalMapOptions options;
+  options.resolution_m = 1e-9;  // 2e9 x 1e9 cells: more than an int per side
+  absl::StatusOr<core::GridGeometry> geometry = GlobalMapGeometry(snapshot, options);
+  EXPECT_EQ(geometry.status().code(), absl::StatusCode::kResourceExhausted);
+  EXPECT_NE(std::string(geometry.status().message()).find("2e+09x1e+09 cells"), std::string::npos)
+      << geometry.status();  // not "-2147483647x-2147483647"
+  EXPECT_EQ(AssembleGlobalMap(snapshot, options).status().code(),
+            absl::StatusCode::kResourceExhausted);
+
+  // A thin region at a fine resolution: within the limit, the submaps mostly outside it.
+  options.resolution_m = 1e-5;
+  options.region_min_m = Eigen::Vector2d(0.5, 0.5);
+  options.region_max_m = Eigen::Vector2d(0.5 + 1e-3, 0.5 + 1e-3);
+  geometry = GlobalMapGeometry(snapshot, options);
+  ASSERT_TRUE(geometry.ok()) << geometry.status();
+  EXPECT_NEAR(geometry->width, 101, 1);
+  absl::StatusOr<core::OccupancyGrid> map = AssembleGlobalMap(snapshot, options);
+  ASSERT_TRUE(map.ok()) << map.status();
+  EXPECT_EQ(map->width(), geometry->width);
+  EXPECT_TRUE(map->IsKnown(50, 50));
+}
+
 }  // namespace
 }  // namespace adit::backend

@@ -188,6 +188,33 @@ TEST(ProtoConvertTest, RefusesNonFinitePoses) {
   ExpectRefused(p, "submap.local_pose.y_m", "not finite");
 }
 
+TEST(ProtoConvertTest, RefusesCoordinatesBeyondTheirBoundsNamingTheField) {
+  auto p = MakeProto();
+  p.mutable_grid()->mutable_geometry()->set_origin_x_m(1e12);
+  ExpectRefused(p, "submap.grid.geometry.origin_x_m", "outside [-1000, 1000] m");
+  p = MakeProto();
+  p.mutable_grid()->mutable_geometry()->set_origin_y_m(999.0);  // the far corner is beyond
+  ExpectRefused(p, "submap.grid.geometry (far corner y)");
+  p = MakeProto();
+  p.set_index(0);
+  p.mutable_previous_from_this()->set_x_m(1e300);
+  ExpectRefused(p, "submap.previous_from_this.x_m", "position in the map frame");
+  p.mutable_previous_from_this()->set_x_m(5e5);  // a first pose far out in the map frame is fine
+  EXPECT_TRUE(FromProto(p, SubmapLimits{}).ok());
+  p = MakeProto();
+  p.mutable_previous_from_this()->set_y_m(-1500);  // index 3: a step from the previous submap
+  ExpectRefused(p, "submap.previous_from_this.y_m", "step from the previous submap");
+  p = MakeProto();
+  p.mutable_scan_poses(1)->mutable_pose()->set_x_m(2e3);
+  ExpectRefused(p, "submap.scan_poses[1].pose.x_m");
+  p = MakeProto();
+  p.set_points_xy(7, 1e5f);
+  ExpectRefused(p, "submap.points_xy[7]");
+  p = MakeProto();
+  p.mutable_local_pose()->set_x_m(-2e6);
+  ExpectRefused(p, "submap.local_pose.x_m");
+}
+
 TEST(ProtoConvertTest, RefusesBadCovariance) {
   auto p = MakeProto();
   p.mutable_covariance()->clear_values();

@@ -506,9 +506,10 @@ TEST(MapServerTest, GetMapInEveryFormatWithValidationAndCache) {
 
   // Refusals name the field.
   const std::vector<std::pair<std::string, std::function<void(adit::v1::GetMapRequest*)>>> bad = {
-      {"resolution_m: must be in (0, 10]", [](auto* r) { r->set_resolution_m(-1); }},
-      {"resolution_m: must be in (0, 10]", [](auto* r) { r->set_resolution_m(11); }},
-      {"resolution_m: must be in (0, 10]", [](auto* r) { r->set_resolution_m(kNaN); }},
+      {"resolution_m: must be in [0.001, 10]", [](auto* r) { r->set_resolution_m(-1); }},
+      {"resolution_m: must be in [0.001, 10]", [](auto* r) { r->set_resolution_m(11); }},
+      {"resolution_m: must be in [0.001, 10]", [](auto* r) { r->set_resolution_m(kNaN); }},
+      {"resolution_m: must be in [0.001, 10]", [](auto* r) { r->set_resolution_m(1e-9); }},
       {"region_min_x_m: not finite",
        [](auto* r) {
          r->set_has_region(true);
@@ -781,6 +782,233 @@ TEST(MapServerTest, ListeningOnABusyPortIsAStartError) {
   EXPECT_THAT(std::string(second.status().message()), HasSubstr(first->address()));
   options.listen_address = "no-port";
   EXPECT_FALSE(MapServer::Start(options).ok());
+}
+
+// --- hostile clients (issue 13) ----------------------------------------------------------------
+
+using UploadStream =
+    grpc::ClientReaderWriter<adit::v1::UploadSubmapsRequest, adit::v1::UploadSubmapsResponse>;
+
+// One upload stream, opened and (if admitted) answered once: `ping` is a request refused by
+// validation, so the stream is known to be running on the server and nothing is stored.
+struct OpenStream {
+  std::unique_ptr<grpc::ClientContext> context;
+  std::unique_ptr<UploadStream> stream;
+  grpc::Status refused;  // the stream's status when it was refused, else OK
+};
+
+OpenStream OpenAndPing(adit::v1::RobotService::Stub& stub, const std::string& token) {
+  OpenStream s;
+  s.context = Context(token);
+  s.stream = stub.UploadSubmaps(s.context.get());
+  adit::v1::UploadSubmapsRequest ping;
+  *ping.mutable_submap() = MakeSubmap("alpha", 0);
+  ping.mutable_submap()->set_index(-1);
+  s.stream->Write(ping);
+  adit::v1::UploadSubmapsResponse ack;
+  if (s.stream->Read(&ack)) {
+    EXPECT_EQ(ack.code(), int(grpc::StatusCode::INVALID_ARGUMENT)) << ack.message();
+  } else {
+    s.refused = s.stream->Finish();
+    EXPECT_FALSE(s.refused.ok());
+  }
+  return s;
+}
+
+adit::v1::UploadSubmapsResponse Send(UploadStream& stream, const adit::v1::Submap& submap) {
+  adit::v1::UploadSubmapsRequest request;
+  *request.mutable_submap() = submap;
+  EXPECT_TRUE(stream.Write(request));
+  adit::v1::UploadSubmapsResponse ack;
+  EXPECT_TRUE(stream.Read(&ack));
+  return ack;
+}
+
+TEST(MapServerTest, UploadStreamsBeyondTheLimitsAreRefusedAndReadsAndHealthKeepWorking) {
+  TempDir dir;
+  {
+    std::ofstream out(dir.file("tokens"));
+    out << "ta robot alpha\ntb robot beta\ntc robot gamma\nop operator\n";
+  }
+  ServerOptions options = Options(dir);
+  options.tokens_file = dir.file("tokens");
+  options.max_threads = 8;
+  options.upload_streams.max_streams = 4;
+  options.upload_streams.max_streams_per_token = 2;
+  options.upload_streams.idle_timeout_s = 1.5;
+  auto server = StartServer(options);
+  ASSERT_TRUE(server);
+  Clients c(server->address());
+
+  // alpha: 2 of 3 admitted; beta: 2; gamma: none (4 open in total). Without the limits these 9
+  // idle streams would hold 9 of the 8 threads.
+  std::vector<OpenStream> alpha, beta, gamma;
+  for (int i = 0; i < 3; ++i) alpha.push_back(OpenAndPing(*c.robot, "ta"));
+  for (int i = 0; i < 2; ++i) beta.push_back(OpenAndPing(*c.robot, "tb"));
+  for (int i = 0; i < 4; ++i) gamma.push_back(OpenAndPing(*c.robot, "tc"));
+  EXPECT_TRUE(alpha[0].refused.ok());
+  EXPECT_TRUE(alpha[1].refused.ok());
+  EXPECT_EQ(alpha[2].refused.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_THAT(alpha[2].refused.error_message(), HasSubstr("at most 2 open at once per token"));
+  EXPECT_TRUE(beta[0].refused.ok());
+  EXPECT_TRUE(beta[1].refused.ok());
+  for (const OpenStream& s : gamma) {
+    EXPECT_EQ(s.refused.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+    EXPECT_THAT(s.refused.error_message(), HasSubstr("at most 4 open at once on this server"));
+  }
+
+  // Reads, health and the admitted streams keep working.
+  for (int i = 0; i < 6; ++i) {
+    adit::v1::ListRobotsResponse robots;
+    auto ctx = Context("op");
+    EXPECT_TRUE(c.map->ListRobots(ctx.get(), {}, &robots).ok());
+  }
+  HealthProbeOptions probe;
+  probe.address = server->address();
+  EXPECT_TRUE(ProbeHealth(probe).ok());
+  EXPECT_EQ(Send(*alpha[0].stream, MakeSubmap("alpha", 0)).code(), 0);
+  EXPECT_EQ(Send(*beta[0].stream, MakeSubmap("beta", 0)).code(), 0);
+
+  // An idle stream is cancelled after idle_timeout_s, which frees its slot.
+  adit::v1::UploadSubmapsResponse none;
+  EXPECT_FALSE(alpha[1].stream->Read(&none));
+  const grpc::Status idle = alpha[1].stream->Finish();
+  EXPECT_EQ(idle.error_code(), grpc::StatusCode::CANCELLED) << idle.error_message();
+  OpenStream again = OpenAndPing(*c.robot, "ta");
+  EXPECT_TRUE(again.refused.ok()) << again.refused.error_message();
+  for (OpenStream* s : {&alpha[0], &beta[0], &beta[1], &again}) {
+    s->stream->WritesDone();
+    while (s->stream->Read(&none)) {
+    }
+    s->stream->Finish();
+  }
+  EXPECT_EQ(server->store().submap_count(), 2);
+}
+
+TEST(MapServerTest, UploadStreamLimitsMustLeaveThreadsForReads) {
+  TempDir dir;
+  ServerOptions options = Options(dir);
+  options.max_threads = 16;
+  options.upload_streams.max_streams = 13;
+  auto server = MapServer::Start(options);
+  ASSERT_FALSE(server.ok());
+  EXPECT_THAT(std::string(server.status().message()), HasSubstr("--max-upload-streams 13"));
+}
+
+// Sends raw (already serialised) requests on one stream, reading one answer after each until
+// the stream ends.
+struct RawUploadResult {
+  std::vector<adit::v1::UploadSubmapsResponse> acks;
+  grpc::Status status;
+};
+
+RawUploadResult UploadRaw(grpc::Channel* channel, const std::vector<std::string>& requests) {
+  RawUploadResult result;
+  auto context = Context("");
+  // What the generated stub does, with bytes instead of messages.
+  std::unique_ptr<grpc::ClientReaderWriter<grpc::ByteBuffer, grpc::ByteBuffer>> stream(
+      grpc::internal::ClientReaderWriterFactory<grpc::ByteBuffer, grpc::ByteBuffer>::Create(
+          channel,
+          grpc::internal::RpcMethod("/adit.v1.RobotService/UploadSubmaps",
+                                    grpc::internal::RpcMethod::BIDI_STREAMING),
+          context.get()));
+  for (const std::string& bytes : requests) {
+    grpc::Slice slice(bytes);
+    if (!stream->Write(grpc::ByteBuffer(&slice, 1))) break;
+    grpc::ByteBuffer answer;
+    if (!stream->Read(&answer)) break;
+    std::vector<grpc::Slice> slices;
+    EXPECT_TRUE(answer.Dump(&slices).ok());
+    std::string text;
+    for (const grpc::Slice& s : slices) text.append(reinterpret_cast<const char*>(s.begin()), s.size());
+    result.acks.emplace_back().ParseFromString(text);
+  }
+  stream->WritesDone();
+  grpc::ByteBuffer extra;
+  while (stream->Read(&extra)) {
+  }
+  result.status = stream->Finish();
+  return result;
+}
+
+std::string Serialized(const adit::v1::Submap& submap) {
+  adit::v1::UploadSubmapsRequest request;
+  *request.mutable_submap() = submap;
+  return request.SerializeAsString();
+}
+
+TEST(MapServerTest, RequestThatDoesNotParseEndsTheStreamWithAnError) {
+  TempDir dir;
+  auto server = StartServer(Options(dir));
+  ASSERT_TRUE(server);
+  auto channel = testing::InsecureChannel(server->address());
+  // Robot name "Qz" replaced by the bytes ff fe: same length, not UTF-8.
+  std::string bad = Serialized(MakeSubmap("Qz", 1));
+  const size_t at = bad.find("Qz");
+  ASSERT_NE(at, std::string::npos);
+  ASSERT_EQ(at, bad.rfind("Qz"));
+  bad.replace(at, 2, "\xff\xfe");
+  const RawUploadResult r =
+      UploadRaw(channel.get(), {Serialized(MakeSubmap("alpha", 0)), bad,
+                                Serialized(MakeSubmap("alpha", 1)), Serialized(MakeSubmap("alpha", 2))});
+  ASSERT_EQ(r.acks.size(), 1u);
+  EXPECT_EQ(r.acks[0].code(), 0) << r.acks[0].message();
+  EXPECT_EQ(r.status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(r.status.error_message(), StartsWith("request 1 of this stream does not parse"));
+  EXPECT_EQ(server->store().submap_count(), 1);
+  // Not protobuf at all.
+  const RawUploadResult garbage = UploadRaw(channel.get(), {std::string("\x0a\xff\xff\xff", 4)});
+  EXPECT_EQ(garbage.status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+}
+
+TEST(MapServerTest, ARobotNamedManyTimesIsAnsweredOnce) {
+  TempDir dir;
+  auto server = StartServer(Options(dir));
+  ASSERT_TRUE(server);
+  Clients c(server->address());
+  ASSERT_EQ(Upload(*c.robot, "", {MakeSubmap("alpha", 0), MakeSubmap("beta", 0)}).acks.size(), 2u);
+  server->WaitUntilIdle();
+  adit::v1::GetTrajectoriesRequest request;
+  for (int i = 0; i < 20000; ++i) request.add_robots(i % 3 == 2 ? "beta" : "alpha");
+  adit::v1::GetTrajectoriesResponse response;
+  auto ctx = Context("");
+  ASSERT_TRUE(c.map->GetTrajectories(ctx.get(), request, &response).ok());
+  ASSERT_EQ(response.trajectories_size(), 2);
+  EXPECT_EQ(response.trajectories(0).robot(), "alpha");  // in the order first named
+  EXPECT_EQ(response.trajectories(1).robot(), "beta");
+}
+
+TEST(MapServerTest, AStoredSubmapBeyondTheBoundsIsSkippedAtRestoreAndMapsStayDrawable) {
+  TempDir dir;
+  {
+    // Stored as an older server (no coordinate bounds) acknowledged it.
+    auto store = SubmapStore::Open(dir.file("data"));
+    ASSERT_TRUE(store.ok()) << store.status();
+    const absl::StatusOr<int32_t> alpha = (*store)->GetOrCreateRobot("alpha");
+    ASSERT_TRUE(alpha.ok());
+    adit::v1::Submap far = MakeSubmap("alpha", 1);
+    far.mutable_grid()->mutable_geometry()->set_origin_x_m(1e12);
+    ASSERT_TRUE((*store)->PutSubmap(*alpha, 0, MakeSubmap("alpha", 0).SerializeAsString()).ok());
+    ASSERT_TRUE((*store)->PutSubmap(*alpha, 1, far.SerializeAsString()).ok());
+  }
+  auto server = StartServer(Options(dir));
+  ASSERT_TRUE(server);
+  EXPECT_EQ(server->replayed_submaps(), 1);
+  EXPECT_EQ(server->skipped_submaps(), 1);
+  Clients c(server->address());
+  adit::v1::GetMapResponse map;
+  auto ctx = Context("");
+  const grpc::Status s = c.map->GetMap(ctx.get(), {}, &map);
+  ASSERT_TRUE(s.ok()) << s.error_message();
+  EXPECT_GT(map.geometry().width(), 0);
+  EXPECT_LT(map.geometry().width(), 100);
+  // And a live upload of such a submap is refused, naming the field.
+  adit::v1::Submap far = MakeSubmap("beta", 0);
+  far.mutable_previous_from_this()->set_x_m(1e300);
+  const testing::UploadResult up = Upload(*c.robot, "", {far});
+  ASSERT_EQ(up.acks.size(), 1u);
+  EXPECT_EQ(up.acks[0].code(), int(grpc::StatusCode::INVALID_ARGUMENT));
+  EXPECT_THAT(up.acks[0].message(), StartsWith("submap.previous_from_this.x_m"));
 }
 
 }  // namespace

@@ -1,0 +1,41 @@
+#include "server/cell_budget.h"
+
+#include <chrono>
+
+#include "absl/strings/str_cat.h"
+
+namespace adit::server {
+
+CellBudget::CellBudget(int64_t capacity_cells, double wait_s)
+    : capacity_(capacity_cells), wait_s_(wait_s) {}
+
+CellBudget::Lease::~Lease() {
+  if (budget_ == nullptr) return;
+  std::lock_guard lock(budget_->mutex_);
+  budget_->in_use_ -= cells_;
+  budget_->released_.notify_all();
+}
+
+absl::StatusOr<CellBudget::Lease> CellBudget::Acquire(int64_t cells) {
+  if (cells > capacity_) {
+    return absl::ResourceExhaustedError(
+        absl::StrCat("map of ", cells, " cells exceeds the budget of ", capacity_,
+                     " cells for maps built at once (--max-map-cells-in-flight)"));
+  }
+  std::unique_lock lock(mutex_);
+  const auto fits = [&] { return in_use_ + cells <= capacity_; };
+  if (!released_.wait_for(lock, std::chrono::duration<double>(wait_s_), fits)) {
+    return absl::ResourceExhaustedError(absl::StrCat(
+        "maps of ", in_use_, " cells are being built, and ", cells, " more exceed the budget of ",
+        capacity_, " cells for maps built at once (--max-map-cells-in-flight); retry later"));
+  }
+  in_use_ += cells;
+  return Lease(this, cells);
+}
+
+int64_t CellBudget::in_use() const {
+  std::lock_guard lock(mutex_);
+  return in_use_;
+}
+
+}  // namespace adit::server

@@ -1,0 +1,50 @@
+// A budget of map cells shared by concurrent GetMap builds (the memory of a build is about
+// 14 bytes per cell: accumulators, the grid, its bytes and the response). A build of N cells
+// holds N cells of the budget while it runs; one that does not fit waits up to `wait_s` for
+// running builds to end, then is refused with RESOURCE_EXHAUSTED naming the budget. A build
+// larger than the whole budget is refused at once.
+// Thread-safety: all methods are thread-safe; a Lease is released by its destructor.
+#pragma once
+
+#include <condition_variable>
+#include <cstdint>
+#include <mutex>
+
+#include "absl/status/statusor.h"
+
+namespace adit::server {
+
+class CellBudget {
+ public:
+  CellBudget(int64_t capacity_cells, double wait_s);
+
+  class Lease {
+   public:
+    Lease(Lease&& other) noexcept : budget_(other.budget_), cells_(other.cells_) {
+      other.budget_ = nullptr;
+    }
+    Lease(const Lease&) = delete;
+    Lease& operator=(const Lease&) = delete;
+    Lease& operator=(Lease&&) = delete;
+    ~Lease();
+
+   private:
+    friend class CellBudget;
+    Lease(CellBudget* budget, int64_t cells) : budget_(budget), cells_(cells) {}
+    CellBudget* budget_;
+    int64_t cells_;
+  };
+
+  absl::StatusOr<Lease> Acquire(int64_t cells);
+  int64_t in_use() const;
+  int64_t capacity() const { return capacity_; }
+
+ private:
+  const int64_t capacity_;
+  const double wait_s_;
+  mutable std::mutex mutex_;
+  std::condition_variable released_;
+  int64_t in_use_ = 0;
+};
+
+}  // namespace adit::server
