@@ -1,5 +1,6 @@
 #include "proto/convert.h"
 
+#include <charconv>
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
@@ -31,10 +32,17 @@ void SetComponentFields(const backend::MapSnapshot& snapshot, int32_t robot,
 
 absl::Status CheckBound(double v, double bound, const std::string& field, const char* frame) {
   if (std::abs(v) <= bound) return absl::OkStatus();
-  return Invalid(field, absl::StrCat(v, " m is outside [-", bound, ", ", bound, "] m (", frame, ")"));
+  return Invalid(field, absl::StrCat(ExactNumber(v), " m is outside [-", bound, ", ", bound,
+                                     "] m (", frame, ")"));
 }
 
 }  // namespace
+
+std::string ExactNumber(double v) {
+  char text[32];
+  const std::to_chars_result r = std::to_chars(text, text + sizeof(text), v);
+  return std::string(text, r.ptr);
+}
 
 absl::Status CheckCoordinateBounds(const adit::v1::Submap& in, const SubmapLimits& limits) {
   constexpr const char* kSubmapFrame = "bound of a submap's own frame";
@@ -168,7 +176,7 @@ absl::StatusOr<core::GridGeometry> FromProto(const adit::v1::GridGeometry& in,
       res > limits.max_resolution_m) {
     return Invalid(field + ".resolution_m",
                    absl::StrCat("must be in [", limits.min_resolution_m, ", ",
-                                limits.max_resolution_m, "], got ", res));
+                                limits.max_resolution_m, "], got ", ExactNumber(res)));
   }
   if (auto s = CheckFinite(in.origin_x_m(), field + ".origin_x_m"); !s.ok()) return s;
   if (auto s = CheckFinite(in.origin_y_m(), field + ".origin_y_m"); !s.ok()) return s;
@@ -250,8 +258,8 @@ absl::StatusOr<core::Submap> FromProto(const adit::v1::Submap& in, const SubmapL
   if (auto s = CheckFinite(in.last_scan_time_s(), "submap.last_scan_time_s"); !s.ok()) return s;
   if (in.first_scan_time_s() > in.last_scan_time_s()) {
     return Invalid("submap.last_scan_time_s",
-                   absl::StrCat("before first_scan_time_s (", in.last_scan_time_s(), " < ",
-                                in.first_scan_time_s(), ")"));
+                   absl::StrCat("before first_scan_time_s (", ExactNumber(in.last_scan_time_s()),
+                                " < ", ExactNumber(in.first_scan_time_s()), ")"));
   }
   out.first_scan_time_s = in.first_scan_time_s();
   out.last_scan_time_s = in.last_scan_time_s();

@@ -47,6 +47,10 @@ struct SubmapLimits {
 // The server replays stored submaps through this to skip ones stored before the bounds existed.
 absl::Status CheckCoordinateBounds(const adit::v1::Submap& in, const SubmapLimits& limits);
 
+// The shortest text that reads back as exactly `v` ("10.0000001", not StrCat's "10"), for
+// error messages that quote a refused value.
+std::string ExactNumber(double v);
+
 // Robot names: non-empty, at most `max_length` characters of [A-Za-z0-9_.-].
 // `field` names the field in the error ("submap.robot", "robot", ...).
 absl::Status ValidateRobotName(const std::string& name, const std::string& field,

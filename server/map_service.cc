@@ -65,7 +65,7 @@ absl::StatusOr<std::shared_ptr<const adit::v1::GetMapResponse>> MapServiceImpl::
       resolution_m > options_.max_resolution_m) {
     return Invalid("resolution_m", absl::StrCat("must be in [", options_.min_resolution_m, ", ",
                                                 options_.max_resolution_m, "], got ",
-                                                request.resolution_m()));
+                                                proto_convert::ExactNumber(request.resolution_m())));
   }
   backend::GlobalMapOptions map_options;
   map_options.resolution_m = resolution_m;

@@ -233,36 +233,38 @@ adit::v1::UploadSubmapsResponse RobotServiceImpl::HandleUpload(
     SetCode(&response, absl::StatusCode::kInvalidArgument, "submap: missing");
     return response;
   }
-  // 1. Validate and convert.
+  // 1. Authorise (before validating: a robot learns nothing about another robot's submaps).
+  if (auto s = CanWriteRobot(principal, in.robot()); !s.ok()) {
+    SetCode(&response, s.code(), std::string(s.message()));
+    return response;
+  }
+  // 2. Validate and convert.
   absl::StatusOr<core::Submap> submap = proto_convert::FromProto(in, limits_);
   if (!submap.ok()) {
     SetCode(&response, submap.status().code(), std::string(submap.status().message()));
-    return response;
-  }
-  // 2. Authorise.
-  if (auto s = CanWriteRobot(principal, in.robot()); !s.ok()) {
-    SetCode(&response, s.code(), std::string(s.message()));
     return response;
   }
   // 3-4. Deduplicate, check the index, store, queue: atomically with respect to other streams.
   const std::string bytes = in.SerializeAsString();
   std::lock_guard lock(upload_mutex_);
   std::optional<int32_t> robot_id = store_->FindRobot(in.robot());
-  if (!robot_id) {
-    if (in.index() != 0) {
-      SetCode(&response, absl::StatusCode::kFailedPrecondition,
-              absl::StrCat("submap.index: expected 0 (robot '", in.robot(), "' has no submaps)"));
-      return response;
+  absl::StatusOr<PutResult> put;
+  if (robot_id) {
+    put = store_->PutSubmap(*robot_id, in.index(), bytes);
+  } else if (in.index() != 0) {
+    SetCode(&response, absl::StatusCode::kFailedPrecondition,
+            absl::StrCat("submap.index: expected 0 (robot '", in.robot(), "' has no submaps)"));
+    return response;
+  } else {
+    // The robot is created with its first submap (a refused write leaves no empty robot).
+    absl::StatusOr<std::pair<int32_t, PutResult>> first = store_->PutFirstSubmap(in.robot(), bytes);
+    if (first.ok()) {
+      robot_id = first->first;
+      put = first->second;
+    } else {
+      put = first.status();
     }
-    absl::StatusOr<int32_t> created = store_->GetOrCreateRobot(in.robot());
-    if (!created.ok()) {
-      SetCode(&response, absl::StatusCode::kUnavailable,
-              absl::StrCat("storage: ", created.status().message()));
-      return response;
-    }
-    robot_id = *created;
   }
-  absl::StatusOr<PutResult> put = store_->PutSubmap(*robot_id, in.index(), bytes);
   if (!put.ok()) {
     SetCode(&response, absl::StatusCode::kUnavailable,
             absl::StrCat("storage: ", put.status().message()));

@@ -1,8 +1,8 @@
 // adit.v1.RobotService: robots register and stream submaps. Thin handlers: authenticate,
 // validate and convert at the edge (proto/convert.h), store durably (SubmapStore), then hand the
 // submap to the graph worker. Per submap of an upload stream, in this order:
-//   1. validate: refusal INVALID_ARGUMENT naming the field, nothing stored, stream continues;
-//   2. authorise the robot: PERMISSION_DENIED;
+//   1. authorise the robot: PERMISSION_DENIED (also for another robot's malformed submap);
+//   2. validate: refusal INVALID_ARGUMENT naming the field, nothing stored, stream continues;
 //   3. (robot, index) already stored: same bytes -> OK with duplicate = true, other bytes ->
 //      ALREADY_EXISTS; index != the robot's next index -> FAILED_PRECONDITION
 //      "submap.index: expected N";

@@ -5,10 +5,13 @@
 #include <sys/file.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstring>
 #include <filesystem>
 #include <system_error>
+
+#include <zlib.h>
 
 #include "absl/strings/str_cat.h"
 
@@ -24,6 +27,23 @@ constexpr const char* kUpgradeFrom1 =
     "ALTER TABLE constraints ADD COLUMN accept_cost REAL NOT NULL DEFAULT 0;"
     "CREATE TABLE IF NOT EXISTS decided(robot INTEGER PRIMARY KEY, next_index INTEGER NOT NULL);"
     "UPDATE schema_version SET version = 2;";
+
+// Schema 2 → 3: a CRC-32 of each submap's bytes, checked on every read. Rows written before
+// (NULL) are read without a check.
+constexpr const char* kUpgradeFrom2 =
+    "ALTER TABLE submaps ADD COLUMN crc32 INTEGER;"
+    "UPDATE schema_version SET version = 3;";
+
+int64_t Crc32(const std::string& bytes) {
+  uLong crc = crc32(0L, Z_NULL, 0);
+  // zlib takes uInt lengths: feed large blobs in pieces.
+  for (size_t at = 0; at < bytes.size();) {
+    const size_t n = std::min<size_t>(bytes.size() - at, size_t{1} << 30);
+    crc = crc32(crc, reinterpret_cast<const Bytef*>(bytes.data() + at), uInt(n));
+    at += n;
+  }
+  return int64_t(crc);
+}
 
 }  // namespace
 namespace {
@@ -58,6 +78,7 @@ class Statement {
   }
   int Step() { return sqlite3_step(stmt_); }
   int64_t Int(int col) { return sqlite3_column_int64(stmt_, col); }
+  bool IsNull(int col) { return sqlite3_column_type(stmt_, col) == SQLITE_NULL; }
   double Double(int col) { return sqlite3_column_double(stmt_, col); }
   std::string Text(int col) {
     const auto* p = reinterpret_cast<const char*>(sqlite3_column_text(stmt_, col));
@@ -97,6 +118,15 @@ absl::StatusOr<std::unique_ptr<SubmapStore>> SubmapStore::Open(const std::string
         "data directory ", data_dir, " is in use by another adit-server (", lock_path, ")"));
   }
   const std::string path = (std::filesystem::path(data_dir) / kFileName).string();
+  // SQLite would open an empty file as an empty database: a store truncated to 0 bytes would
+  // silently start from nothing.
+  if (std::filesystem::is_regular_file(path, ec) && std::filesystem::file_size(path, ec) == 0 &&
+      !ec) {
+    ::close(lock_fd);
+    return absl::DataLossError(absl::StrCat(
+        path, ": empty file (0 bytes), not an adit store: truncated or never written? Move it "
+              "away to start with an empty store"));
+  }
   sqlite3* db = nullptr;
   const int rc = sqlite3_open_v2(path.c_str(), &db,
                                  SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_NOMUTEX,
@@ -189,12 +219,16 @@ absl::Status SubmapStore::Init() {
       const int64_t v = version.Int(0);
       if (v == 1) {
         s = Exec(kUpgradeFrom1);  // v1 → v2: decisions of the data-association search
+        if (s.ok()) s = Exec(kUpgradeFrom2);
+      } else if (v == 2) {
+        s = Exec(kUpgradeFrom2);  // v2 → v3: submap checksums
       } else if (v != kSchemaVersion) {
         s = absl::FailedPreconditionError(absl::StrCat(
             path_, ": schema version ", v, ", this server supports versions 1-", kSchemaVersion));
       }
     } else if (fresh) {
       s = Exec(kUpgradeFrom1);
+      if (s.ok()) s = Exec(kUpgradeFrom2);
       if (s.ok()) s = Exec("DELETE FROM schema_version");
       if (s.ok()) {
         s = Exec(absl::StrCat("INSERT INTO schema_version(version) VALUES(", kSchemaVersion, ")")
@@ -297,52 +331,120 @@ int64_t SubmapStore::submap_count() const {
   return submap_count_;
 }
 
+absl::Status SubmapStore::CheckBlob(int32_t robot, int64_t index, const std::string& bytes,
+                                     std::optional<int64_t> crc32) const {
+  if (!crc32 || *crc32 == Crc32(bytes)) return absl::OkStatus();
+  return absl::DataLossError(absl::StrCat(path_, ": stored submap ", robot, "/", index,
+                                          ": checksum mismatch (the stored bytes are damaged)"));
+}
+
 absl::StatusOr<PutResult> SubmapStore::PutSubmap(int32_t robot, int64_t index,
                                                  const std::string& bytes) {
   std::lock_guard lock(mutex_);
+  return PutSubmapLocked(robot, index, bytes);
+}
+
+absl::StatusOr<PutResult> SubmapStore::PutSubmapLocked(int32_t robot, int64_t index,
+                                                       const std::string& bytes) {
   if (robot < 0 || robot >= int32_t(next_index_.size())) {
     return absl::NotFoundError(absl::StrCat("robot id ", robot, ": unknown"));
   }
   int64_t& next = next_index_[size_t(robot)];
   if (index < next) {
-    Statement get(db_, "SELECT bytes FROM submaps WHERE robot = ? AND idx = ?");
+    Statement get(db_, "SELECT bytes, crc32 FROM submaps WHERE robot = ? AND idx = ?");
     if (!get.ok()) return Error("reading submap");
     get.Bind(1, int64_t{robot});
     get.Bind(2, index);
     if (get.Step() != SQLITE_ROW) return Error(absl::StrCat("reading submap ", robot, "/", index));
-    const bool same = get.Blob(0) == bytes;
-    return PutResult{same ? PutOutcome::kDuplicate : PutOutcome::kConflict, next};
+    const std::string stored = get.Blob(0);
+    if (absl::Status s = CheckBlob(robot, index, stored,
+                                   get.IsNull(1) ? std::nullopt : std::optional(get.Int(1)));
+        !s.ok()) {
+      return s;
+    }
+    return PutResult{stored == bytes ? PutOutcome::kDuplicate : PutOutcome::kConflict, next};
   }
   if (index > next) return PutResult{PutOutcome::kOutOfOrder, next};
-
-  // One statement in autocommit mode is one transaction: committed (and, with WAL +
-  // synchronous=FULL, fsynced) when sqlite3_step returns SQLITE_DONE.
-  Statement insert(db_,
-                   "INSERT INTO submaps(robot, idx, seq, bytes, received_unix_s) "
-                   "VALUES(?, ?, ?, ?, ?)");
-  if (!insert.ok()) return Error("storing submap");
-  insert.Bind(1, int64_t{robot});
-  insert.Bind(2, index);
-  insert.Bind(3, next_seq_);
-  insert.BindBlob(4, bytes.data(), bytes.size());
-  insert.Bind(5, NowUnixS());
-  if (insert.Step() != SQLITE_DONE) {
-    return Error(absl::StrCat("storing submap ", robot, "/", index));
-  }
+  if (absl::Status s = InsertSubmap(robot, index, bytes); !s.ok()) return s;
   ++next_seq_;
   ++next;
   ++submap_count_;
   return PutResult{PutOutcome::kStored, next};
 }
 
+absl::Status SubmapStore::InsertSubmap(int32_t robot, int64_t index, const std::string& bytes) {
+  // One statement in autocommit mode is one transaction: committed (and, with WAL +
+  // synchronous=FULL, fsynced) when sqlite3_step returns SQLITE_DONE.
+  Statement insert(db_,
+                   "INSERT INTO submaps(robot, idx, seq, bytes, received_unix_s, crc32) "
+                   "VALUES(?, ?, ?, ?, ?, ?)");
+  if (!insert.ok()) return Error("storing submap");
+  insert.Bind(1, int64_t{robot});
+  insert.Bind(2, index);
+  insert.Bind(3, next_seq_);
+  insert.BindBlob(4, bytes.data(), bytes.size());
+  insert.Bind(5, NowUnixS());
+  insert.Bind(6, Crc32(bytes));
+  if (insert.Step() != SQLITE_DONE) {
+    return Error(absl::StrCat("storing submap ", robot, "/", index));
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::pair<int32_t, PutResult>> SubmapStore::PutFirstSubmap(
+    const std::string& name, const std::string& bytes) {
+  std::lock_guard lock(mutex_);
+  if (auto it = robot_ids_.find(name); it != robot_ids_.end()) {
+    absl::StatusOr<PutResult> put = PutSubmapLocked(it->second, 0, bytes);
+    if (!put.ok()) return put.status();
+    return std::pair{it->second, *put};
+  }
+  // The robot and its first submap in one transaction: a refused write (a full disk) leaves
+  // no robot without submaps behind.
+  const int32_t id = int32_t(robot_names_.size());
+  if (auto s = Exec("BEGIN IMMEDIATE"); !s.ok()) return s;
+  absl::Status status;
+  {
+    Statement insert(db_, "INSERT INTO robots(id, name, created_unix_s) VALUES(?, ?, ?)");
+    if (!insert.ok()) {
+      status = Error("adding robot");
+    } else {
+      insert.Bind(1, int64_t{id});
+      insert.Bind(2, name);
+      insert.Bind(3, NowUnixS());
+      if (insert.Step() != SQLITE_DONE) status = Error(absl::StrCat("adding robot ", name));
+    }
+  }
+  if (status.ok()) status = InsertSubmap(id, 0, bytes);
+  if (status.ok()) status = Exec("COMMIT");
+  if (!status.ok()) {
+    Exec("ROLLBACK").IgnoreError();
+    return status;
+  }
+  robot_names_.push_back(name);
+  robot_ids_[name] = id;
+  next_index_.push_back(1);
+  ++next_seq_;
+  ++submap_count_;
+  return std::pair{id, PutResult{PutOutcome::kStored, 1}};
+}
+
 absl::StatusOr<std::string> SubmapStore::GetSubmapBytes(int32_t robot, int64_t index) const {
   std::lock_guard lock(mutex_);
-  Statement get(db_, "SELECT bytes FROM submaps WHERE robot = ? AND idx = ?");
+  Statement get(db_, "SELECT bytes, crc32 FROM submaps WHERE robot = ? AND idx = ?");
   if (!get.ok()) return Error("reading submap");
   get.Bind(1, int64_t{robot});
   get.Bind(2, index);
   const int rc = get.Step();
-  if (rc == SQLITE_ROW) return get.Blob(0);
+  if (rc == SQLITE_ROW) {
+    std::string bytes = get.Blob(0);
+    if (absl::Status s = CheckBlob(robot, index, bytes,
+                                   get.IsNull(1) ? std::nullopt : std::optional(get.Int(1)));
+        !s.ok()) {
+      return s;
+    }
+    return bytes;
+  }
   if (rc == SQLITE_DONE) {
     return absl::NotFoundError(absl::StrCat("submap ", robot, "/", index, " is not stored"));
   }
@@ -352,11 +454,19 @@ absl::StatusOr<std::string> SubmapStore::GetSubmapBytes(int32_t robot, int64_t i
 absl::Status SubmapStore::ForEachSubmap(
     const std::function<absl::Status(int32_t, int64_t, const std::string&)>& fn) const {
   std::lock_guard lock(mutex_);
-  Statement all(db_, "SELECT robot, idx, bytes FROM submaps ORDER BY seq");
+  Statement all(db_, "SELECT robot, idx, bytes, crc32 FROM submaps ORDER BY seq");
   if (!all.ok()) return Error("reading submaps");
   int rc;
   while ((rc = all.Step()) == SQLITE_ROW) {
-    if (absl::Status s = fn(int32_t(all.Int(0)), all.Int(1), all.Blob(2)); !s.ok()) return s;
+    const int32_t robot = int32_t(all.Int(0));
+    const int64_t index = all.Int(1);
+    const std::string bytes = all.Blob(2);
+    if (absl::Status s = CheckBlob(robot, index, bytes,
+                                   all.IsNull(3) ? std::nullopt : std::optional(all.Int(3)));
+        !s.ok()) {
+      return s;
+    }
+    if (absl::Status s = fn(robot, index, bytes); !s.ok()) return s;
   }
   if (rc != SQLITE_DONE) return Error("reading submaps");
   return absl::OkStatus();

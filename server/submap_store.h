@@ -3,17 +3,21 @@
 // key (robot, index), with a global arrival sequence for replay) and the back-end's constraints.
 // Journal mode WAL with synchronous=FULL: when PutSubmap returns kStored the submap's
 // transaction is committed and fsynced, so a SIGKILL or power loss right after cannot lose it.
-// Schema (version 2):
+// Schema (version 3):
 //   schema_version(version INTEGER)
 //   robots(id INTEGER PRIMARY KEY, name TEXT UNIQUE NOT NULL, created_unix_s REAL)
 //   submaps(robot INTEGER, idx INTEGER, seq INTEGER UNIQUE, bytes BLOB, received_unix_s REAL,
-//           PRIMARY KEY(robot, idx))
+//           PRIMARY KEY(robot, idx), crc32 INTEGER)   -- crc32 of bytes since version 3
+// Every read of a submap's bytes (GetSubmapBytes, ForEachSubmap, the duplicate check) checks
+// its CRC-32: a mismatch is DataLoss naming the file and the submap (rows of older versions,
+// crc32 NULL, are read unchecked). An empty (0-byte) database file is refused, not opened as
+// an empty store.
 //   constraints(id INTEGER PRIMARY KEY, from_robot, from_idx, to_robot, to_idx, type, status,
 //               x_m, y_m, theta_rad, information BLOB (9 doubles, row-major), updated_unix_s,
 //               level, log_likelihood, accept_cost)          -- the last three since version 2
 //   decided(robot INTEGER PRIMARY KEY, next_index)          -- since version 2
-// A version-1 store is upgraded in place when opened (its submaps count as undecided, so they
-// are searched once more and their decisions recorded).
+// A version-1 or -2 store is upgraded in place when opened (version 1's submaps count as
+// undecided, so they are searched once more and their decisions recorded).
 // Thread-safety: all methods are thread-safe (one connection behind a mutex); PutSubmap is
 // atomic, so the duplicate/next-index decision and the write cannot interleave.
 #pragma once
@@ -25,6 +29,7 @@
 #include <mutex>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "absl/status/status.h"
@@ -55,7 +60,7 @@ struct PutResult {
 
 class SubmapStore {
  public:
-  static constexpr int kSchemaVersion = 2;
+  static constexpr int kSchemaVersion = 3;
   static constexpr const char* kFileName = "adit.sqlite3";
 
   // Opens (creating DIR and the database if missing) and checks the database. A file that is
@@ -80,6 +85,10 @@ class SubmapStore {
 
   // Stores submap (robot, index) if index is the robot's next index; see PutOutcome.
   absl::StatusOr<PutResult> PutSubmap(int32_t robot, int64_t index, const std::string& bytes);
+  // Submap 0 of robot `name`, creating the robot in the same transaction when new (a refused
+  // write leaves no robot behind); for a known robot the same as PutSubmap(id, 0, bytes).
+  absl::StatusOr<std::pair<int32_t, PutResult>> PutFirstSubmap(const std::string& name,
+                                                               const std::string& bytes);
 
   // The stored bytes of (robot, index), or NotFound.
   absl::StatusOr<std::string> GetSubmapBytes(int32_t robot, int64_t index) const;
@@ -103,6 +112,11 @@ class SubmapStore {
   absl::Status Init();
   absl::Status Exec(const char* sql);
   absl::Status Error(const std::string& what) const;
+  absl::StatusOr<PutResult> PutSubmapLocked(int32_t robot, int64_t index,
+                                            const std::string& bytes);
+  absl::Status InsertSubmap(int32_t robot, int64_t index, const std::string& bytes);
+  absl::Status CheckBlob(int32_t robot, int64_t index, const std::string& bytes,
+                         std::optional<int64_t> crc32) const;
 
   const std::string path_;
   sqlite3* db_;

@@ -125,6 +125,8 @@ TEST(ProtoConvertTest, RefusesBadGridGeometry) {
   ExpectRefused(p, "submap.grid.geometry.resolution_m");
   p.mutable_grid()->mutable_geometry()->set_resolution_m(11.0);
   ExpectRefused(p, "submap.grid.geometry.resolution_m");
+  p.mutable_grid()->mutable_geometry()->set_resolution_m(10.0000001);  // quoted exactly
+  ExpectRefused(p, "submap.grid.geometry.resolution_m", "got 10.0000001");
   p = MakeProto();
   p.mutable_grid()->mutable_geometry()->set_origin_x_m(kNaN);
   ExpectRefused(p, "submap.grid.geometry.origin_x_m", "not finite");

@@ -6,6 +6,8 @@
 #include <fstream>
 #include <limits>
 
+#include <sqlite3.h>
+
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
@@ -510,6 +512,8 @@ TEST(MapServerTest, GetMapInEveryFormatWithValidationAndCache) {
       {"resolution_m: must be in [0.001, 10]", [](auto* r) { r->set_resolution_m(11); }},
       {"resolution_m: must be in [0.001, 10]", [](auto* r) { r->set_resolution_m(kNaN); }},
       {"resolution_m: must be in [0.001, 10]", [](auto* r) { r->set_resolution_m(1e-9); }},
+      {"resolution_m: must be in [0.001, 10], got 10.0000001",
+       [](auto* r) { r->set_resolution_m(10.0000001); }},
       {"region_min_x_m: not finite",
        [](auto* r) {
          r->set_has_region(true);
@@ -789,8 +793,9 @@ TEST(MapServerTest, ListeningOnABusyPortIsAStartError) {
 using UploadStream =
     grpc::ClientReaderWriter<adit::v1::UploadSubmapsRequest, adit::v1::UploadSubmapsResponse>;
 
-// One upload stream, opened and (if admitted) answered once: `ping` is a request refused by
-// validation, so the stream is known to be running on the server and nothing is stored.
+// One upload stream, opened and (if admitted) answered once: `ping` is a request refused
+// (by authorisation or validation), so the stream is known to be running on the server and
+// nothing is stored.
 struct OpenStream {
   std::unique_ptr<grpc::ClientContext> context;
   std::unique_ptr<UploadStream> stream;
@@ -807,7 +812,7 @@ OpenStream OpenAndPing(adit::v1::RobotService::Stub& stub, const std::string& to
   s.stream->Write(ping);
   adit::v1::UploadSubmapsResponse ack;
   if (s.stream->Read(&ack)) {
-    EXPECT_EQ(ack.code(), int(grpc::StatusCode::INVALID_ARGUMENT)) << ack.message();
+    EXPECT_NE(ack.code(), 0) << ack.message();  // refused (not the robot's, or invalid)
   } else {
     s.refused = s.stream->Finish();
     EXPECT_FALSE(s.refused.ok());
@@ -1009,6 +1014,47 @@ TEST(MapServerTest, AStoredSubmapBeyondTheBoundsIsSkippedAtRestoreAndMapsStayDra
   ASSERT_EQ(up.acks.size(), 1u);
   EXPECT_EQ(up.acks[0].code(), int(grpc::StatusCode::INVALID_ARGUMENT));
   EXPECT_THAT(up.acks[0].message(), StartsWith("submap.previous_from_this.x_m"));
+}
+
+TEST(MapServerTest, AuthorisationComesBeforeValidation) {
+  TempDir dir;
+  { std::ofstream(dir.file("tokens")) << "ta robot alpha\nadm admin\n"; }
+  ServerOptions options = Options(dir);
+  options.tokens_file = dir.file("tokens");
+  auto server = StartServer(options);
+  ASSERT_TRUE(server);
+  Clients c(server->address());
+  adit::v1::Submap malformed = MakeSubmap("beta", 0);
+  malformed.mutable_covariance()->clear_values();
+  const testing::UploadResult robot = Upload(*c.robot, "ta", {malformed});
+  ASSERT_EQ(robot.acks.size(), 1u);
+  EXPECT_EQ(robot.acks[0].code(), int(grpc::StatusCode::PERMISSION_DENIED)) << robot.acks[0].message();
+  const testing::UploadResult admin = Upload(*c.robot, "adm", {malformed});
+  ASSERT_EQ(admin.acks.size(), 1u);
+  EXPECT_EQ(admin.acks[0].code(), int(grpc::StatusCode::INVALID_ARGUMENT)) << admin.acks[0].message();
+}
+
+TEST(MapServerTest, AFirstSubmapRefusedByTheDiskLeavesNoRobot) {
+  TempDir dir;
+  { ASSERT_TRUE(SubmapStore::Open(dir.file("data")).ok()); }
+  {  // every submap insert fails as on a full disk
+    sqlite3* db = nullptr;
+    ASSERT_EQ(sqlite3_open((dir.file("data") + "/adit.sqlite3").c_str(), &db), SQLITE_OK);
+    EXPECT_EQ(sqlite3_exec(db,
+                           "CREATE TRIGGER full BEFORE INSERT ON submaps BEGIN"
+                           " SELECT RAISE(ABORT, 'database or disk is full'); END;",
+                           nullptr, nullptr, nullptr),
+              SQLITE_OK);
+    sqlite3_close(db);
+  }
+  auto server = StartServer(Options(dir));
+  ASSERT_TRUE(server);
+  Clients c(server->address());
+  const testing::UploadResult up = Upload(*c.robot, "", {MakeSubmap("alpha", 0)});
+  ASSERT_EQ(up.acks.size(), 1u);
+  EXPECT_EQ(up.acks[0].code(), int(grpc::StatusCode::UNAVAILABLE));
+  EXPECT_THAT(up.acks[0].message(), HasSubstr("disk is full"));
+  EXPECT_EQ(ListRobots(c).robots_size(), 0);
 }
 
 }  // namespace

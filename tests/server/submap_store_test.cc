@@ -188,5 +188,82 @@ TEST(SubmapStoreTest, UnwritableDataDirectoryIsAnError) {
   EXPECT_THAT(std::string(store.status().message()), HasSubstr("plainfile"));
 }
 
+TEST(SubmapStoreTest, AnEmptyDatabaseFileIsRefusedNotOpenedAsAnEmptyStore) {
+  TempDir dir;
+  { std::ofstream(dir.file("adit.sqlite3"), std::ios::binary); }  // 0 bytes
+  auto store = SubmapStore::Open(dir.path());
+  ASSERT_FALSE(store.ok());
+  EXPECT_EQ(store.status().code(), absl::StatusCode::kDataLoss);
+  EXPECT_THAT(std::string(store.status().message()),
+              HasSubstr(dir.file("adit.sqlite3") + ": empty file (0 bytes)"));
+}
+
+// Runs SQL on the store's file through a connection of its own (the store closed).
+void ExecSql(const std::string& path, const std::string& sql) {
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+  EXPECT_EQ(sqlite3_exec(db, sql.c_str(), nullptr, nullptr, nullptr), SQLITE_OK)
+      << sqlite3_errmsg(db);
+  sqlite3_close(db);
+}
+
+TEST(SubmapStoreTest, AByteFlippedInAStoredSubmapIsDataLossOnReadAndRestore) {
+  TempDir dir;
+  const std::string bytes = "0123456789abcdef";
+  {
+    auto store = SubmapStore::Open(dir.path());
+    ASSERT_TRUE(store.ok()) << store.status();
+    auto first = (*store)->PutFirstSubmap("alpha", bytes);
+    ASSERT_TRUE(first.ok()) << first.status();
+    ASSERT_TRUE((*store)->PutSubmap(first->first, 1, bytes + "!").ok());
+  }
+  // Submap 1's blob with one byte changed ('!' -> '?'), its checksum as it was.
+  ExecSql(dir.file("adit.sqlite3"),
+          "UPDATE submaps SET bytes = CAST('0123456789abcdef?' AS BLOB) WHERE idx = 1");
+  {
+    auto store = SubmapStore::Open(dir.path());
+    ASSERT_TRUE(store.ok()) << store.status();
+    EXPECT_TRUE((*store)->GetSubmapBytes(0, 0).ok());
+    const absl::StatusOr<std::string> damaged = (*store)->GetSubmapBytes(0, 1);
+    EXPECT_EQ(damaged.status().code(), absl::StatusCode::kDataLoss);
+    EXPECT_THAT(std::string(damaged.status().message()),
+                HasSubstr("stored submap 0/1: checksum mismatch"));
+    int seen = 0;
+    const absl::Status all = (*store)->ForEachSubmap(
+        [&](int32_t, int64_t, const std::string&) { ++seen; return absl::OkStatus(); });
+    EXPECT_EQ(all.code(), absl::StatusCode::kDataLoss);
+    EXPECT_EQ(seen, 1);
+    // The duplicate check does not compare against damaged bytes either.
+    EXPECT_EQ((*store)->PutSubmap(0, 1, bytes + "!").status().code(), absl::StatusCode::kDataLoss);
+  }
+  // Rows written before checksums existed (NULL) are read unchecked.
+  ExecSql(dir.file("adit.sqlite3"), "UPDATE submaps SET crc32 = NULL WHERE idx = 1");
+  auto store = SubmapStore::Open(dir.path());
+  ASSERT_TRUE(store.ok()) << store.status();
+  const absl::StatusOr<std::string> unchecked = (*store)->GetSubmapBytes(0, 1);
+  ASSERT_TRUE(unchecked.ok()) << unchecked.status();
+  EXPECT_EQ(*unchecked, bytes + "?");
+}
+
+TEST(SubmapStoreTest, ARefusedFirstSubmapLeavesNoRobotBehind) {
+  TempDir dir;
+  { ASSERT_TRUE(SubmapStore::Open(dir.path()).ok()); }
+  // Every submap insert fails as on a full disk.
+  ExecSql(dir.file("adit.sqlite3"),
+          "CREATE TRIGGER full BEFORE INSERT ON submaps BEGIN"
+          " SELECT RAISE(ABORT, 'database or disk is full'); END;");
+  for (int open = 0; open < 2; ++open) {
+    auto store = SubmapStore::Open(dir.path());
+    ASSERT_TRUE(store.ok()) << store.status();
+    if (open == 0) {
+      const auto first = (*store)->PutFirstSubmap("alpha", "bytes");
+      EXPECT_FALSE(first.ok());
+      EXPECT_THAT(std::string(first.status().message()), HasSubstr("disk is full"));
+    }
+    EXPECT_TRUE((*store)->Robots().empty());
+    EXPECT_FALSE((*store)->FindRobot("alpha").has_value());
+  }
+}
+
 }  // namespace
 }  // namespace adit::server
