@@ -24,6 +24,8 @@ CLI::App* Subcommand(CLI::App& parent, const std::string& name, const std::strin
 // Binds the command's body: its status becomes the exit code (0 or 1 with a one-line error).
 void SetRunner(CLI::App* command, std::function<absl::Status()> body);
 
+// JSON text of `value` (indent -1: one line) with bytes that are not UTF-8 replaced by U+FFFD.
+std::string DumpJson(const nlohmann::json& value, int indent = -1);
 // Prints `result` as one JSON line on stdout (the last line of the command's output).
 void PrintJsonResult(const nlohmann::json& result);
 

@@ -61,7 +61,7 @@ ADIT_CLI_COMMAND([](CLI::App& root) {
                            {"trans_mean_m", r.trans_mean_m}, {"trans_std_m", r.trans_std_m},
                            {"rot_mean_deg", r.rot_mean_deg}, {"rot_std_deg", r.rot_std_deg}};
     if (absl::Status s = core::WriteFileAtomically(
-            (std::filesystem::path(o.run.out_dir) / "report.json").string(), result.dump(2) + "\n");
+            (std::filesystem::path(o.run.out_dir) / "report.json").string(), DumpJson(result, 2) + "\n");
         !s.ok()) {
       return s;
     }

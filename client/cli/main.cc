@@ -39,8 +39,14 @@ void SetRunner(CLI::App* command, std::function<absl::Status()> body) {
   command->callback([body = std::move(body)]() { RunStatus() = body(); });
 }
 
+std::string DumpJson(const nlohmann::json& value, int indent) {
+  // Strings from input files (a log line in a warning) may hold bytes that are not UTF-8:
+  // written as U+FFFD instead of throwing type_error.316 after the output was produced.
+  return value.dump(indent, ' ', /*ensure_ascii=*/false, nlohmann::json::error_handler_t::replace);
+}
+
 void PrintJsonResult(const nlohmann::json& result) {
-  std::cout << result.dump() << std::endl;
+  std::cout << DumpJson(result) << std::endl;
 }
 
 bool StderrIsTerminal() { return isatty(STDERR_FILENO) == 1; }

@@ -235,7 +235,7 @@ absl::StatusOr<nlohmann::json> RunLog(const RunOptions& options) {
         backend::AssociationStatsToJson(embedded->snapshot()->stats.association);
   }
   report["out"] = options.out_dir;
-  if (absl::Status s = core::WriteFileAtomically((out / "report.json").string(), report.dump(2) + "\n"); !s.ok()) return s;
+  if (absl::Status s = core::WriteFileAtomically((out / "report.json").string(), DumpJson(report, 2) + "\n"); !s.ok()) return s;
   if (embedded) embedded->Shutdown();
   return report;
 }

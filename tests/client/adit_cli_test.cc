@@ -500,5 +500,23 @@ TEST(AditCliTest, EveryCommandHasHelp) {
   }
 }
 
+TEST(AditLogOdometryTest, BytesThatAreNotUtf8InAWarningAreReplacedNotAJsonError) {
+  const auto dir = TempDir("utf8");
+  const std::string log = (dir / "bad_bytes.clf").string();
+  {
+    std::ofstream out(log, std::ios::binary);
+    std::string scan = "FLASER 3 1.0 1.1 1.2 0 0 0 0 0 0 1.0 robot 1.0\n";
+    out << scan << "FLASER 3 1.0 \xff\xfe 1.2 0 0 0 0 0 0 2.0 robot 2.0\n" << scan;
+  }
+  const auto result = RunAdit("log odometry " + log);
+  EXPECT_EQ(result.exit_code, 0) << result.err;
+  EXPECT_EQ(result.err.find("json.exception"), std::string::npos) << result.err;
+  const nlohmann::json j = LastJsonLine(result.out);
+  ASSERT_TRUE(j.contains("warning_messages")) << result.out;
+  ASSERT_EQ(j["warning_messages"].size(), 1u) << result.out;
+  EXPECT_NE(j["warning_messages"][0].get<std::string>().find("\xef\xbf\xbd"), std::string::npos)
+      << "U+FFFD for the bytes ff fe";
+}
+
 }  // namespace
 }  // namespace adit::client
