@@ -7,6 +7,7 @@
 
 #include <cstdlib>
 #include <iostream>
+#include <mutex>
 #include <thread>
 
 #include <CLI/CLI.hpp>
@@ -134,25 +135,52 @@ int main(int argc, char** argv) {
   if (no_optimize) options.map_builder.optimize = false;
   if (no_loop_closures) options.map_builder.search_loop_closures = false;
 
-  // Block the shutdown signals in every thread; one thread waits for them.
+  // Block the shutdown signals in every thread; one thread waits for them, from before the
+  // store is opened: a signal before the server is ready (opening or restoring the store, health
+  // NOT_SERVING) ends the process at once with exit 0. Nothing is lost: the store is crash-safe
+  // (as for a SIGKILL) and the restore starts again at the next start.
   sigset_t signals;
   sigemptyset(&signals);
   sigaddset(&signals, SIGINT);
   sigaddset(&signals, SIGTERM);
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
-
-  auto server = adit::server::MapServer::Start(options);
-  if (!server.ok()) {
-    std::cerr << "adit-server: " << server.status().message() << std::endl;
-    return 1;
-  }
-  adit::server::MapServer* s = server->get();
-  std::thread waiter([s, signals] {
+  std::mutex mutex;
+  adit::server::MapServer* ready_server = nullptr;  // set once ready
+  bool exiting = false;
+  std::thread waiter([&mutex, &ready_server, &exiting, signals] {
     int sig = 0;
     sigwait(&signals, &sig);
+    std::lock_guard lock(mutex);
+    if (exiting) return;
+    if (ready_server == nullptr) {
+      std::cerr << "adit-server: signal " << sig
+                << " before the server was ready (opening or restoring the store); exiting"
+                << std::endl;
+      std::_Exit(0);
+    }
     std::cerr << "adit-server: signal " << sig << ", shutting down" << std::endl;
-    s->Shutdown();
+    ready_server->Shutdown();
   });
+  const auto fail = [&](const absl::Status& status) {
+    {
+      std::lock_guard lock(mutex);
+      exiting = true;
+    }
+    std::cerr << "adit-server: " << status.message() << std::endl;
+    std::_Exit(1);  // the waiter thread stays blocked in sigwait
+  };
+
+  if (options.announce) {
+    std::cout << "adit-server: opening the store in " << options.data_dir << std::endl;
+  }
+  auto server = adit::server::MapServer::Create(options);
+  if (!server.ok()) fail(server.status());
+  adit::server::MapServer* s = server->get();
+  if (absl::Status ready = s->WaitUntilReady(); !ready.ok()) fail(ready);
+  {
+    std::lock_guard lock(mutex);
+    ready_server = s;
+  }
   s->Wait();
   waiter.join();
   server->reset();

@@ -1,5 +1,6 @@
 #include "server/map_server.h"
 
+#include <atomic>
 #include <chrono>
 #include <fstream>
 #include <iostream>
@@ -44,7 +45,8 @@ struct ReplayResult {
   int64_t skipped = 0;
 };
 absl::StatusOr<ReplayResult> Replay(const SubmapStore& store, GraphWorker* worker,
-                                    const proto_convert::SubmapLimits& bounds) {
+                                    const proto_convert::SubmapLimits& bounds,
+                                    const std::atomic<bool>* stop) {
   // The stored bytes passed validation when they arrived; limits may have been lowered since,
   // so replay with the widest ones (the coordinate bounds apart, checked on their own).
   proto_convert::SubmapLimits wide;
@@ -62,6 +64,7 @@ absl::StatusOr<ReplayResult> Replay(const SubmapStore& store, GraphWorker* worke
   ReplayResult result;
   absl::Status s = store.ForEachSubmap(
       [&](int32_t robot, int64_t index, const std::string& bytes) -> absl::Status {
+        if (stop->load()) return absl::CancelledError("shut down while restoring");
         adit::v1::Submap proto;
         if (!proto.ParseFromString(bytes)) {
           return absl::DataLossError(absl::StrCat(store.path(), ": stored submap ", robot, "/",
@@ -99,6 +102,13 @@ absl::StatusOr<ReplayResult> Replay(const SubmapStore& store, GraphWorker* worke
 }  // namespace
 
 absl::StatusOr<std::unique_ptr<MapServer>> MapServer::Start(const ServerOptions& options) {
+  absl::StatusOr<std::unique_ptr<MapServer>> server = Create(options);
+  if (!server.ok()) return server.status();
+  if (absl::Status ready = (*server)->WaitUntilReady(); !ready.ok()) return ready;
+  return server;
+}
+
+absl::StatusOr<std::unique_ptr<MapServer>> MapServer::Create(const ServerOptions& options) {
   std::unique_ptr<MapServer> server(new MapServer());
   server->options_ = options;
 
@@ -151,25 +161,14 @@ absl::StatusOr<std::unique_ptr<MapServer>> MapServer::Start(const ServerOptions&
   server->store_ = std::move(*store);
   server->worker_ = std::make_unique<GraphWorker>(options.map_builder, options.loop_closure,
                                                  server->store_.get());
-  if (options.announce && server->store_->submap_count() > 0) {
-    std::cout << "adit-server: restoring " << server->store_->submap_count() << " submaps from "
-              << server->store_->path() << std::endl;
-  }
-  auto replayed = Replay(*server->store_, server->worker_.get(), options.submap_limits);
-  if (!replayed.ok()) return replayed.status();
-  server->replayed_ = replayed->replayed;
-  server->skipped_ = replayed->skipped;
-  // Serve only once the graph is what it was: a client that sees "listening" sees the restored
-  // map (uploads would queue behind the replay anyway).
-  server->worker_->WaitUntilIdle();
-
   // Services.
   server->robot_service_ = std::make_unique<RobotServiceImpl>(
       server->store_.get(), server->worker_.get(), server->authenticator_.get(),
-      options.submap_limits, options.upload_streams);
+      options.submap_limits, options.upload_streams, &server->gate_);
   server->map_service_ = std::make_unique<MapServiceImpl>(
       server->store_.get(), server->worker_.get(), server->authenticator_.get(),
-      options.map_query);
+      options.map_query, &server->gate_);
+  server->gate_.set_restoring(server->store_->submap_count());
 
   grpc::EnableDefaultHealthCheckService(true);
   grpc::ServerBuilder builder;
@@ -200,35 +199,78 @@ absl::StatusOr<std::unique_ptr<MapServer>> MapServer::Start(const ServerOptions&
                      " (address in use or not local?)"));
   }
   server->port_ = selected_port;
+  // gRPC's default health service starts SERVING: NOT_SERVING until the restore is done.
   if (auto* health = server->server_->GetHealthCheckService()) {
-    health->SetServingStatus(true);
+    health->SetServingStatus(false);
   }
-  if (options.announce) {
-    if (!server->authenticator_->has_tokens()) {
+  if (options.announce && server->store_->submap_count() > 0) {
+    std::cout << "adit-server: accepting connections on " << server->address()
+              << " (health NOT_SERVING) while restoring " << server->store_->submap_count()
+              << " submaps from " << server->store_->path() << std::endl;
+  }
+  MapServer* s = server.get();
+  server->restore_thread_ = std::thread([s] { s->Restore(); });
+  return server;
+}
+
+void MapServer::Restore() {
+  if (options_.before_restore) options_.before_restore();
+  absl::Status status;
+  auto replayed = Replay(*store_, worker_.get(), options_.submap_limits, &stopping_);
+  if (!replayed.ok()) {
+    status = replayed.status();
+  } else {
+    replayed_ = replayed->replayed;
+    skipped_ = replayed->skipped;
+    // Serve only once the graph is what it was: a client that sees SERVING sees the restored
+    // map (uploads would queue behind the replay anyway).
+    worker_->WaitUntilIdle();
+  }
+  {
+    std::lock_guard lock(shutdown_mutex_);
+    if (status.ok() && shut_down_) status = absl::CancelledError("shut down while restoring");
+    if (status.ok()) {
+      gate_.Open();
+      if (auto* health = server_->GetHealthCheckService()) health->SetServingStatus(true);
+    }
+  }
+  if (status.ok() && options_.announce) {
+    if (!authenticator_->has_tokens()) {
       std::cout << "adit-server: no tokens file: accepting loopback clients only\n";
     }
-    if (server->replayed_ > 0) {
-      const GraphWorkerStats stats = server->worker_->stats();
-      std::cout << "adit-server: restored " << server->replayed_ << " submaps of "
-                << server->store_->Robots().size() << " robots (" << stats.restored
+    if (replayed_ > 0 || skipped_ > 0) {
+      const GraphWorkerStats stats = worker_->stats();
+      std::cout << "adit-server: restored " << replayed_ << " submaps of "
+                << store_->Robots().size() << " robots (" << stats.restored
                 << " with their stored decisions in " << stats.restore_seconds << " s, "
-                << server->replayed_ - stats.restored << " searched)";
+                << replayed_ - stats.restored << " searched)";
       if (stats.failed > 0) std::cout << " (" << stats.failed << " refused by the map builder)";
+      if (skipped_ > 0) std::cout << " (" << skipped_ << " skipped: beyond the coordinate bounds)";
       std::cout << "\n";
     }
-    std::cout << "adit-server listening on " << server->address() << std::endl;
+    std::cout << "adit-server listening on " << address() << std::endl;
   }
-  return server;
+  std::lock_guard lock(ready_mutex_);
+  ready_ = status;
+  ready_changed_.notify_all();
+}
+
+absl::Status MapServer::WaitUntilReady() {
+  std::unique_lock lock(ready_mutex_);
+  ready_changed_.wait(lock, [this] { return ready_.has_value(); });
+  return *ready_;
 }
 
 MapServer::~MapServer() {
   Shutdown();
+  if (restore_thread_.joinable()) restore_thread_.join();
   Wait();
 }
 
 std::string MapServer::address() const { return absl::StrCat(host_, ":", port_); }
 
 void MapServer::Shutdown() {
+  stopping_.store(true);  // ends a replay in progress
   std::lock_guard lock(shutdown_mutex_);
   if (shut_down_) return;
   shut_down_ = true;

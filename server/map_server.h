@@ -2,8 +2,10 @@
 // the adit.v1 RobotService and MapService, and the gRPC health service, behind bearer-token
 // auth and optional TLS. Usable in-process (`adit run` embeds one on loopback; tests start one
 // on 127.0.0.1:0) and as the `adit-server` executable (server/main.cc).
-// On Start the stored submaps are replayed into the graph worker in arrival order, and the
-// server listens only once the replay is done: the restored map is the one the server had.
+// The server listens at once (Create) and replays the stored submaps into the graph worker in
+// arrival order on a thread of its own; until the replay is done the health service reports
+// NOT_SERVING and every adit RPC is answered UNAVAILABLE (server/serving_gate.h), then the
+// restored map is the one the server had. Start = Create + WaitUntilReady.
 // Limits (defaults): receive messages up to 32 MiB, send up to 128 MiB; submaps per
 // proto_convert::SubmapLimits (4 Mi grid cells, 1 Mi points, 100k scan poses); maps up to
 // 64 Mi cells; at most 256 gRPC threads (concurrent calls and streams), of which upload streams
@@ -13,9 +15,14 @@
 // idempotent. The accessors are thread-safe.
 #pragma once
 
+#include <atomic>
+#include <condition_variable>
+#include <functional>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
+#include <thread>
 
 #include "absl/status/statusor.h"
 #include "backend/loop_closure/loop_closure_finder.h"
@@ -24,6 +31,7 @@
 #include "proto/convert.h"
 #include "server/map_service.h"
 #include "server/robot_service.h"
+#include "server/serving_gate.h"
 
 namespace grpc {
 class Server;
@@ -52,11 +60,18 @@ struct ServerOptions {
   backend::MapBuilderOptions map_builder;   // see backend/backend_config.h for the JSON form
   backend::LoopClosureOptions loop_closure;
   bool announce = true;  // print "adit-server listening on HOST:PORT" (and notes) to stdout
+                         // once ready, i.e. after the restore
+  std::function<void()> before_restore;  // tests: runs on the restore thread before the replay
 };
 
 class MapServer {
  public:
+  // Listens and restores; returns once ready (the restore's error if it fails).
   static absl::StatusOr<std::unique_ptr<MapServer>> Start(const ServerOptions& options);
+  // Listens (health NOT_SERVING) and returns while the store is restored in the background.
+  static absl::StatusOr<std::unique_ptr<MapServer>> Create(const ServerOptions& options);
+  // Blocks until the restore ends: OK and SERVING, its error, or Cancelled after Shutdown().
+  absl::Status WaitUntilReady();
   ~MapServer();  // Shutdown() + Wait()
   MapServer(const MapServer&) = delete;
   MapServer& operator=(const MapServer&) = delete;
@@ -82,6 +97,7 @@ class MapServer {
 
  private:
   MapServer() = default;
+  void Restore();  // the restore thread
 
   ServerOptions options_;
   std::unique_ptr<SubmapStore> store_;
@@ -94,8 +110,14 @@ class MapServer {
   int port_ = 0;
   int64_t replayed_ = 0;
   int64_t skipped_ = 0;
+  ServingGate gate_;
+  std::atomic<bool> stopping_{false};
   std::mutex shutdown_mutex_;
   bool shut_down_ = false;
+  std::thread restore_thread_;
+  std::mutex ready_mutex_;
+  std::condition_variable ready_changed_;
+  std::optional<absl::Status> ready_;  // set when the restore ends
 };
 
 }  // namespace adit::server

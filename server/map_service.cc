@@ -25,18 +25,21 @@ absl::Status Invalid(const std::string& field, const std::string& what) {
 }  // namespace
 
 MapServiceImpl::MapServiceImpl(SubmapStore* store, GraphWorker* worker,
-                               const Authenticator* authenticator, const MapQueryOptions& options)
+                               const Authenticator* authenticator, const MapQueryOptions& options,
+                               const ServingGate* gate)
     : store_(store),
       worker_(worker),
       authenticator_(authenticator),
       options_(options),
+      gate_(gate),
       build_budget_(std::max(options.max_map_cells, options.max_map_cells_in_flight),
                     options.map_build_wait_s) {}
 
 absl::Status MapServiceImpl::Authorize(const grpc::ServerContext& context) const {
   auto principal = AuthenticateCall(*authenticator_, context);
   if (!principal.ok()) return principal.status();
-  return CanRead(*principal);
+  if (absl::Status s = CanRead(*principal); !s.ok()) return s;
+  return gate_ != nullptr ? gate_->Check() : absl::OkStatus();
 }
 
 std::string MapServiceImpl::RobotName(int32_t id) const {

@@ -20,6 +20,7 @@
 #include "adit/v1/map_service.grpc.pb.h"
 #include "server/auth.h"
 #include "server/cell_budget.h"
+#include "server/serving_gate.h"
 
 namespace adit::server {
 
@@ -40,8 +41,9 @@ struct MapQueryOptions {
 
 class MapServiceImpl final : public adit::v1::MapService::Service {
  public:
+  // `gate` (may be null: always open) answers UNAVAILABLE while the server restores.
   MapServiceImpl(SubmapStore* store, GraphWorker* worker, const Authenticator* authenticator,
-                 const MapQueryOptions& options);
+                 const MapQueryOptions& options, const ServingGate* gate = nullptr);
 
   grpc::Status GetMap(grpc::ServerContext* context, const adit::v1::GetMapRequest* request,
                       adit::v1::GetMapResponse* response) override;
@@ -69,6 +71,7 @@ class MapServiceImpl final : public adit::v1::MapService::Service {
   GraphWorker* worker_;
   const Authenticator* authenticator_;
   MapQueryOptions options_;
+  const ServingGate* gate_;
   CellBudget build_budget_;
   mutable std::mutex cache_mutex_;
   // Most recently used first: (key, response); the key includes the snapshot version.

@@ -120,12 +120,13 @@ class RobotServiceImpl::StreamSlot {
 RobotServiceImpl::RobotServiceImpl(SubmapStore* store, GraphWorker* worker,
                                    const Authenticator* authenticator,
                                    const proto_convert::SubmapLimits& limits,
-                                   const UploadStreamOptions& streams)
+                                   const UploadStreamOptions& streams, const ServingGate* gate)
     : store_(store),
       worker_(worker),
       authenticator_(authenticator),
       limits_(limits),
-      stream_options_(streams) {
+      stream_options_(streams),
+      gate_(gate) {
   // Requests as raw bytes, so that one that does not parse can be answered with an error
   // (the generated handler's Read() would just return false, like the end of the stream).
   MarkMethodStreamed(
@@ -182,6 +183,7 @@ grpc::Status RobotServiceImpl::RegisterRobot(grpc::ServerContext* context,
     return ToGrpc(s);
   }
   if (auto s = CanWriteRobot(*principal, request->robot()); !s.ok()) return ToGrpc(s);
+  if (auto s = CheckGate(); !s.ok()) return ToGrpc(s);
   auto id = store_->GetOrCreateRobot(request->robot());
   if (!id.ok()) return ToGrpc(absl::UnavailableError(absl::StrCat("storage: ", id.status().message())));
   response->set_robot(request->robot());
@@ -201,6 +203,7 @@ grpc::Status RobotServiceImpl::FinishTrajectory(grpc::ServerContext* context,
     return ToGrpc(s);
   }
   if (auto s = CanWriteRobot(*principal, request->robot()); !s.ok()) return ToGrpc(s);
+  if (auto s = CheckGate(); !s.ok()) return ToGrpc(s);
   const std::optional<int32_t> id = store_->FindRobot(request->robot());
   if (!id) return ToGrpc(absl::NotFoundError(absl::StrCat("robot: unknown robot '", request->robot(), "'")));
   // Every acknowledged submap was queued before its ack, so the optimisation queued now runs
@@ -300,6 +303,7 @@ grpc::Status RobotServiceImpl::UploadSubmapsRaw(
   auto principal = AuthenticateCall(*authenticator_, *context);
   if (!principal.ok()) return ToGrpc(principal.status());
   if (auto s = CanWriteAny(*principal); !s.ok()) return ToGrpc(s);
+  if (auto s = CheckGate(); !s.ok()) return ToGrpc(s);
   StreamSlot slot(this, context);
   if (!slot.refusal().ok()) return ToGrpc(slot.refusal());
   grpc::ByteBuffer raw;

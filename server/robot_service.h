@@ -32,6 +32,7 @@
 #include "adit/v1/robot_service.grpc.pb.h"
 #include "proto/convert.h"
 #include "server/auth.h"
+#include "server/serving_gate.h"
 
 namespace adit::server {
 
@@ -51,7 +52,7 @@ class RobotServiceImpl final : public adit::v1::RobotService::Service {
  public:
   RobotServiceImpl(SubmapStore* store, GraphWorker* worker, const Authenticator* authenticator,
                    const proto_convert::SubmapLimits& limits,
-                   const UploadStreamOptions& streams = {});
+                   const UploadStreamOptions& streams = {}, const ServingGate* gate = nullptr);
   ~RobotServiceImpl() override;
 
   grpc::Status RegisterRobot(grpc::ServerContext* context,
@@ -83,8 +84,11 @@ class RobotServiceImpl final : public adit::v1::RobotService::Service {
   class StreamSlot;  // admission + deadline registration of one stream (RAII)
   void WatchStreams();
 
+  absl::Status CheckGate() const { return gate_ != nullptr ? gate_->Check() : absl::OkStatus(); }
+
   proto_convert::SubmapLimits limits_;
   UploadStreamOptions stream_options_;
+  const ServingGate* gate_;
   std::mutex upload_mutex_;
 
   std::mutex streams_mutex_;

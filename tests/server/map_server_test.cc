@@ -4,6 +4,7 @@
 #include "server/map_server.h"
 
 #include <fstream>
+#include <future>
 #include <limits>
 
 #include <sqlite3.h>
@@ -1055,6 +1056,61 @@ TEST(MapServerTest, AFirstSubmapRefusedByTheDiskLeavesNoRobot) {
   EXPECT_EQ(up.acks[0].code(), int(grpc::StatusCode::UNAVAILABLE));
   EXPECT_THAT(up.acks[0].message(), HasSubstr("disk is full"));
   EXPECT_EQ(ListRobots(c).robots_size(), 0);
+}
+
+TEST(MapServerTest, ListensWhileRestoringWithHealthNotServingAndRpcsUnavailable) {
+  TempDir dir;
+  {
+    auto first = StartServer(Options(dir));
+    ASSERT_TRUE(first);
+    Clients c(first->address());
+    ASSERT_EQ(Upload(*c.robot, "", {MakeSubmap("alpha", 0), MakeSubmap("alpha", 1)}).acks.size(), 2u);
+  }
+  std::promise<void> release;
+  std::shared_future<void> released = release.get_future().share();
+  ServerOptions options = Options(dir);
+  options.before_restore = [released] { released.wait(); };  // the restore is held here
+  absl::StatusOr<std::unique_ptr<MapServer>> server = MapServer::Create(options);
+  ASSERT_TRUE(server.ok()) << server.status();
+  Clients c((*server)->address());
+  HealthProbeOptions probe;
+  probe.address = (*server)->address();
+  const absl::Status restoring = ProbeHealth(probe);
+  EXPECT_THAT(std::string(restoring.message()), HasSubstr("not serving (status 2)"));  // NOT_SERVING
+  {
+    adit::v1::ListRobotsResponse robots;
+    auto ctx = Context("");
+    const grpc::Status s = c.map->ListRobots(ctx.get(), {}, &robots);
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::UNAVAILABLE);
+    EXPECT_THAT(s.error_message(), HasSubstr("restoring its store (2 submaps)"));
+  }
+  const testing::UploadResult early = Upload(*c.robot, "", {MakeSubmap("alpha", 2)});
+  EXPECT_EQ(early.status.error_code(), grpc::StatusCode::UNAVAILABLE);
+  release.set_value();
+  ASSERT_TRUE((*server)->WaitUntilReady().ok());
+  EXPECT_TRUE(ProbeHealth(probe).ok());
+  EXPECT_EQ(ListRobots(c).robots(0).submaps(), 2);
+  EXPECT_EQ(Upload(*c.robot, "", {MakeSubmap("alpha", 2)}).acks.at(0).code(), 0);
+}
+
+TEST(MapServerTest, ShutdownDuringTheRestoreCancelsItAndNeverServes) {
+  TempDir dir;
+  {
+    auto first = StartServer(Options(dir));
+    ASSERT_TRUE(first);
+    Clients c(first->address());
+    ASSERT_EQ(Upload(*c.robot, "", {MakeSubmap("alpha", 0)}).acks.size(), 1u);
+  }
+  std::promise<void> release;
+  std::shared_future<void> released = release.get_future().share();
+  ServerOptions options = Options(dir);
+  options.before_restore = [released] { released.wait(); };
+  absl::StatusOr<std::unique_ptr<MapServer>> server = MapServer::Create(options);
+  ASSERT_TRUE(server.ok()) << server.status();
+  (*server)->Shutdown();
+  release.set_value();
+  EXPECT_EQ((*server)->WaitUntilReady().code(), absl::StatusCode::kCancelled);
+  EXPECT_EQ((*server)->replayed_submaps(), 0);
 }
 
 }  // namespace

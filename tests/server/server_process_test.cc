@@ -13,6 +13,8 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <sqlite3.h>
+
 #include "absl/strings/match.h"
 #include "server/submap_store.h"
 #include "tests/server/test_util.h"
@@ -52,27 +54,28 @@ class ServerProcess {
   // Reads stdout lines until "adit-server listening on HOST:PORT" (deadline 20 s); returns
   // HOST:PORT, or "" when the process exits first or the deadline passes.
   std::string WaitForAddress() {
-    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
-    std::string buffer;
     const std::string marker = "adit-server listening on ";
+    if (!WaitForLine(marker)) return "";
+    const size_t pos = output_.find(marker);
+    const size_t end = output_.find('\n', pos);
+    return output_.substr(pos + marker.size(), end - pos - marker.size());
+  }
+
+  // Reads stdout until a line containing `prefix` (deadline 20 s); false if none.
+  bool WaitForLine(const std::string& prefix) {
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
     for (;;) {
-      const size_t pos = buffer.find(marker);
-      if (pos != std::string::npos) {
-        const size_t end = buffer.find('\n', pos);
-        if (end != std::string::npos) {
-          output_ = buffer;
-          return buffer.substr(pos + marker.size(), end - pos - marker.size());
-        }
-      }
+      const size_t pos = output_.find(prefix);
+      if (pos != std::string::npos && output_.find('\n', pos) != std::string::npos) return true;
       const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
           deadline - std::chrono::steady_clock::now());
-      if (left.count() <= 0) return "";
+      if (left.count() <= 0) return false;
       pollfd p{stdout_fd_, POLLIN, 0};
-      if (poll(&p, 1, int(left.count())) <= 0) return "";
+      if (poll(&p, 1, int(left.count())) <= 0) return false;
       char chunk[512];
       const ssize_t n = read(stdout_fd_, chunk, sizeof(chunk));
-      if (n <= 0) return "";  // the server exited
-      buffer.append(chunk, size_t(n));
+      if (n <= 0) return false;  // the server exited
+      output_.append(chunk, size_t(n));
     }
   }
   const std::string& output() const { return output_; }
@@ -220,6 +223,27 @@ TEST(ServerProcessTest, HealthCheckModeAndStartErrors) {
   }
   server.Kill(SIGTERM);
   EXPECT_NE(std::system(probe.c_str()), 0);
+}
+
+TEST(ServerProcessTest, SigtermBeforeTheServerIsReadyExitsPromptlyWithZero) {
+  TempDir dir;
+  WriteTokens(dir);
+  { ASSERT_TRUE(SubmapStore::Open(dir.file("data")).ok()); }
+  // Another connection holds the database's write lock: the server's start waits for it (up
+  // to SQLite's busy timeout, 10 s), as it would in a long restore.
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open((dir.file("data") + "/adit.sqlite3").c_str(), &db), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(db, "BEGIN IMMEDIATE", nullptr, nullptr, nullptr), SQLITE_OK);
+  ServerProcess server(ServerArgs(dir));
+  ASSERT_TRUE(server.WaitForLine("adit-server: opening the store in "));
+  const auto t0 = std::chrono::steady_clock::now();
+  const int status = server.Kill(SIGTERM);
+  const double exit_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  sqlite3_close(db);
+  ASSERT_TRUE(WIFEXITED(status)) << status;
+  EXPECT_EQ(WEXITSTATUS(status), 0);
+  EXPECT_LT(exit_s, 5.0);  // not after the 10 s busy timeout
+  EXPECT_FALSE(absl::StrContains(server.output(), "listening on")) << server.output();
 }
 
 }  // namespace
