@@ -1058,19 +1058,28 @@ TEST(MapServerTest, AFirstSubmapRefusedByTheDiskLeavesNoRobot) {
   EXPECT_EQ(ListRobots(c).robots_size(), 0);
 }
 
+// Stores `submaps` through a server on `dir` that is then shut down.
+void StoreThroughAServer(const TempDir& dir, const std::vector<adit::v1::Submap>& submaps) {
+  auto server = StartServer(Options(dir));
+  ASSERT_TRUE(server);
+  Clients c(server->address());
+  ASSERT_EQ(Upload(*c.robot, "", submaps).acks.size(), submaps.size());
+}
+
+// A server on `dir` (listening) whose restore waits until `released` is ready.
+absl::StatusOr<std::unique_ptr<MapServer>> CreateWithHeldRestore(const TempDir& dir,
+                                                                 std::shared_future<void> released) {
+  ServerOptions options = Options(dir);
+  options.before_restore = [released] { released.wait(); };
+  return MapServer::Create(options);
+}
+
 TEST(MapServerTest, ListensWhileRestoringWithHealthNotServingAndRpcsUnavailable) {
   TempDir dir;
-  {
-    auto first = StartServer(Options(dir));
-    ASSERT_TRUE(first);
-    Clients c(first->address());
-    ASSERT_EQ(Upload(*c.robot, "", {MakeSubmap("alpha", 0), MakeSubmap("alpha", 1)}).acks.size(), 2u);
-  }
+  StoreThroughAServer(dir, {MakeSubmap("alpha", 0), MakeSubmap("alpha", 1)});
   std::promise<void> release;
-  std::shared_future<void> released = release.get_future().share();
-  ServerOptions options = Options(dir);
-  options.before_restore = [released] { released.wait(); };  // the restore is held here
-  absl::StatusOr<std::unique_ptr<MapServer>> server = MapServer::Create(options);
+  absl::StatusOr<std::unique_ptr<MapServer>> server =
+      CreateWithHeldRestore(dir, release.get_future().share());
   ASSERT_TRUE(server.ok()) << server.status();
   Clients c((*server)->address());
   HealthProbeOptions probe;
@@ -1095,17 +1104,10 @@ TEST(MapServerTest, ListensWhileRestoringWithHealthNotServingAndRpcsUnavailable)
 
 TEST(MapServerTest, ShutdownDuringTheRestoreCancelsItAndNeverServes) {
   TempDir dir;
-  {
-    auto first = StartServer(Options(dir));
-    ASSERT_TRUE(first);
-    Clients c(first->address());
-    ASSERT_EQ(Upload(*c.robot, "", {MakeSubmap("alpha", 0)}).acks.size(), 1u);
-  }
+  StoreThroughAServer(dir, {MakeSubmap("alpha", 0)});
   std::promise<void> release;
-  std::shared_future<void> released = release.get_future().share();
-  ServerOptions options = Options(dir);
-  options.before_restore = [released] { released.wait(); };
-  absl::StatusOr<std::unique_ptr<MapServer>> server = MapServer::Create(options);
+  absl::StatusOr<std::unique_ptr<MapServer>> server =
+      CreateWithHeldRestore(dir, release.get_future().share());
   ASSERT_TRUE(server.ok()) << server.status();
   (*server)->Shutdown();
   release.set_value();
