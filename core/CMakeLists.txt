@@ -1,8 +1,10 @@
 add_library(adit_core
+  ate.cc
   carmen_line.cc
   carmen_reader.cc
   covariance.cc
   g2o_io.cc
+  grid_cells.cc
   line_reader.cc
   log_split.cc
   laser_scan.cc
@@ -10,6 +12,7 @@ add_library(adit_core
   occupancy_grid.cc
   odometry_perturb.cc
   pose2.cc
+  process_memory.cc
   relations.cc
   thread_pool.cc
   trajectory_io.cc

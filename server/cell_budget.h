@@ -1,5 +1,5 @@
-// A budget of map cells shared by concurrent GetMap builds (the memory of a build is about
-// 14 bytes per cell: accumulators, the grid, its bytes and the response). A build of N cells
+// A budget of map cells shared by concurrent GetMap builds (a build holds about 8 bytes per
+// cell: the grid's log-odds and known flags, its bytes and the response). A build of N cells
 // holds N cells of the budget while it runs; one that does not fit waits up to `wait_s` for
 // running builds to end, then is refused with RESOURCE_EXHAUSTED naming the budget. A build
 // larger than the whole budget is refused at once.

@@ -32,7 +32,7 @@ struct MapQueryOptions {
   double min_resolution_m = 0.001;
   double max_resolution_m = 10.0;
   int64_t max_map_cells = int64_t{64} << 20;  // AssembleGlobalMap limit (ResourceExhausted)
-  // All GetMap builds together (about 14 B per cell: 64 Mi cells ~ 0.9 GB); a build waits up
+  // All GetMap builds together (about 8 B per cell: 64 Mi cells ~ 0.5 GB); a build waits up
   // to map_build_wait_s for room.
   int64_t max_map_cells_in_flight = int64_t{64} << 20;
   double map_build_wait_s = 10.0;
