@@ -39,6 +39,10 @@ if(ADIT_SANITIZE)
   add_compile_options(-fsanitize=${ADIT_SANITIZE} -fno-omit-frame-pointer
                       -fno-sanitize-recover=all)
   add_link_options(-fsanitize=${ADIT_SANITIZE})
+  # Eigen stops trusting glibc's 16-byte malloc alignment under __SANITIZE_ADDRESS__ and then
+  # frees with its own offset scheme; Debian's libceres.a (not sanitized) allocates with plain
+  # malloc: the same inline Eigen functions must agree on both sides.
+  add_compile_definitions(EIGEN_MALLOC_ALREADY_ALIGNED=1)
 endif()
 
 # Modules depend only downward: core <- frontend, backend <- server; client -> frontend.
