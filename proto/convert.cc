@@ -1,5 +1,6 @@
 #include "proto/convert.h"
 
+#include <charconv>
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
@@ -29,7 +30,64 @@ void SetComponentFields(const backend::MapSnapshot& snapshot, int32_t robot,
   }
 }
 
+absl::Status CheckBound(double v, double bound, const std::string& field, const char* frame) {
+  if (std::abs(v) <= bound) return absl::OkStatus();
+  return Invalid(field, absl::StrCat(ExactNumber(v), " m is outside [-", bound, ", ", bound,
+                                     "] m (", frame, ")"));
+}
+
 }  // namespace
+
+std::string ExactNumber(double v) {
+  char text[32];
+  const std::to_chars_result r = std::to_chars(text, text + sizeof(text), v);
+  return std::string(text, r.ptr);
+}
+
+absl::Status CheckCoordinateBounds(const adit::v1::Submap& in, const SubmapLimits& limits) {
+  constexpr const char* kSubmapFrame = "bound of a submap's own frame";
+  const double extent = limits.max_submap_extent_m;
+  const adit::v1::GridGeometry& g = in.grid().geometry();
+  const std::pair<const char*, double> grid[] = {
+      {"submap.grid.geometry.origin_x_m", g.origin_x_m()},
+      {"submap.grid.geometry.origin_y_m", g.origin_y_m()},
+      {"submap.grid.geometry (far corner x)", g.origin_x_m() + double(g.width()) * g.resolution_m()},
+      {"submap.grid.geometry (far corner y)", g.origin_y_m() + double(g.height()) * g.resolution_m()}};
+  for (const auto& [field, v] : grid) {
+    if (auto s = CheckBound(v, extent, field, kSubmapFrame); !s.ok()) return s;
+  }
+  for (int i = 0; i < in.scan_poses_size(); ++i) {
+    const adit::v1::Pose2& p = in.scan_poses(i).pose();
+    const std::string field = absl::StrCat("submap.scan_poses[", i, "].pose");
+    if (auto s = CheckBound(p.x_m(), extent, field + ".x_m", kSubmapFrame); !s.ok()) return s;
+    if (auto s = CheckBound(p.y_m(), extent, field + ".y_m", kSubmapFrame); !s.ok()) return s;
+  }
+  for (int i = 0; i < in.points_xy_size(); ++i) {
+    if (auto s = CheckBound(in.points_xy(i), extent, absl::StrCat("submap.points_xy[", i, "]"),
+                            kSubmapFrame);
+        !s.ok()) {
+      return s;
+    }
+  }
+  const bool first = in.index() == 0;
+  const double step = first ? limits.max_abs_position_m : limits.max_step_m;
+  const char* step_frame = first ? "bound of a position in the map frame"
+                                 : "bound of the step from the previous submap";
+  const adit::v1::Pose2& prev = in.previous_from_this();
+  if (auto s = CheckBound(prev.x_m(), step, "submap.previous_from_this.x_m", step_frame); !s.ok()) {
+    return s;
+  }
+  if (auto s = CheckBound(prev.y_m(), step, "submap.previous_from_this.y_m", step_frame); !s.ok()) {
+    return s;
+  }
+  constexpr const char* kLocalFrame = "bound of a position in the robot's local frame";
+  const double position = limits.max_abs_position_m;
+  if (auto s = CheckBound(in.local_pose().x_m(), position, "submap.local_pose.x_m", kLocalFrame);
+      !s.ok()) {
+    return s;
+  }
+  return CheckBound(in.local_pose().y_m(), position, "submap.local_pose.y_m", kLocalFrame);
+}
 
 absl::Status ValidateRobotName(const std::string& name, const std::string& field,
                                int max_length) {
@@ -118,7 +176,7 @@ absl::StatusOr<core::GridGeometry> FromProto(const adit::v1::GridGeometry& in,
       res > limits.max_resolution_m) {
     return Invalid(field + ".resolution_m",
                    absl::StrCat("must be in [", limits.min_resolution_m, ", ",
-                                limits.max_resolution_m, "], got ", res));
+                                limits.max_resolution_m, "], got ", ExactNumber(res)));
   }
   if (auto s = CheckFinite(in.origin_x_m(), field + ".origin_x_m"); !s.ok()) return s;
   if (auto s = CheckFinite(in.origin_y_m(), field + ".origin_y_m"); !s.ok()) return s;
@@ -200,8 +258,8 @@ absl::StatusOr<core::Submap> FromProto(const adit::v1::Submap& in, const SubmapL
   if (auto s = CheckFinite(in.last_scan_time_s(), "submap.last_scan_time_s"); !s.ok()) return s;
   if (in.first_scan_time_s() > in.last_scan_time_s()) {
     return Invalid("submap.last_scan_time_s",
-                   absl::StrCat("before first_scan_time_s (", in.last_scan_time_s(), " < ",
-                                in.first_scan_time_s(), ")"));
+                   absl::StrCat("before first_scan_time_s (", ExactNumber(in.last_scan_time_s()),
+                                " < ", ExactNumber(in.first_scan_time_s()), ")"));
   }
   out.first_scan_time_s = in.first_scan_time_s();
   out.last_scan_time_s = in.last_scan_time_s();
@@ -265,6 +323,7 @@ absl::StatusOr<core::Submap> FromProto(const adit::v1::Submap& in, const SubmapL
   auto local_pose = FromProto(in.local_pose(), "submap.local_pose");
   if (!local_pose.ok()) return local_pose.status();
   out.local_pose = *local_pose;
+  if (auto s = CheckCoordinateBounds(in, limits); !s.ok()) return s;
   return out;
 }
 

@@ -2,18 +2,27 @@
 // the adit.v1 RobotService and MapService, and the gRPC health service, behind bearer-token
 // auth and optional TLS. Usable in-process (`adit run` embeds one on loopback; tests start one
 // on 127.0.0.1:0) and as the `adit-server` executable (server/main.cc).
-// On Start the stored submaps are replayed into the graph worker in arrival order, and the
-// server listens only once the replay is done: the restored map is the one the server had.
+// The server listens at once (Create) and replays the stored submaps into the graph worker in
+// arrival order on a thread of its own; until the replay is done the health service reports
+// NOT_SERVING and every adit RPC is answered UNAVAILABLE (server/serving_gate.h), then the
+// restored map is the one the server had. Start = Create + WaitUntilReady.
 // Limits (defaults): receive messages up to 32 MiB, send up to 128 MiB; submaps per
 // proto_convert::SubmapLimits (4 Mi grid cells, 1 Mi points, 100k scan poses); maps up to
-// 64 Mi cells; at most 256 gRPC threads (concurrent calls and streams).
+// 64 Mi cells; at most 256 gRPC threads (concurrent calls and streams), of which upload streams
+// may hold at most 128 (16 per token; idle 30 s) so that a quarter or more stay for reads
+// and health (server/robot_service.h).
 // Thread-safety: Start, Shutdown and Wait may be called from different threads; Shutdown is
 // idempotent. The accessors are thread-safe.
 #pragma once
 
+#include <atomic>
+#include <condition_variable>
+#include <functional>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
+#include <thread>
 
 #include "absl/status/statusor.h"
 #include "backend/loop_closure/loop_closure_finder.h"
@@ -21,6 +30,8 @@
 #include "backend/map_snapshot.h"
 #include "proto/convert.h"
 #include "server/map_service.h"
+#include "server/robot_service.h"
+#include "server/serving_gate.h"
 
 namespace grpc {
 class Server;
@@ -43,16 +54,24 @@ struct ServerOptions {
   int max_receive_message_bytes = 32 << 20;
   int max_send_message_bytes = 128 << 20;
   int max_threads = 256;
+  UploadStreamOptions upload_streams;  // must leave max(4, max_threads / 4) threads
   proto_convert::SubmapLimits submap_limits;
   MapQueryOptions map_query;
   backend::MapBuilderOptions map_builder;   // see backend/backend_config.h for the JSON form
   backend::LoopClosureOptions loop_closure;
   bool announce = true;  // print "adit-server listening on HOST:PORT" (and notes) to stdout
+                         // once ready, i.e. after the restore
+  std::function<void()> before_restore;  // tests: runs on the restore thread before the replay
 };
 
 class MapServer {
  public:
+  // Listens and restores; returns once ready (the restore's error if it fails).
   static absl::StatusOr<std::unique_ptr<MapServer>> Start(const ServerOptions& options);
+  // Listens (health NOT_SERVING) and returns while the store is restored in the background.
+  static absl::StatusOr<std::unique_ptr<MapServer>> Create(const ServerOptions& options);
+  // Blocks until the restore ends: OK and SERVING, its error, or Cancelled after Shutdown().
+  absl::Status WaitUntilReady();
   ~MapServer();  // Shutdown() + Wait()
   MapServer(const MapServer&) = delete;
   MapServer& operator=(const MapServer&) = delete;
@@ -73,9 +92,12 @@ class MapServer {
   GraphWorker& worker() { return *worker_; }
   MapServiceImpl& map_service() { return *map_service_; }
   int64_t replayed_submaps() const { return replayed_; }
+  // Stored submaps left out of the restore: beyond the coordinate bounds (warned on stderr).
+  int64_t skipped_submaps() const { return skipped_; }
 
  private:
   MapServer() = default;
+  void Restore();  // the restore thread
 
   ServerOptions options_;
   std::unique_ptr<SubmapStore> store_;
@@ -87,8 +109,15 @@ class MapServer {
   std::string host_;
   int port_ = 0;
   int64_t replayed_ = 0;
+  int64_t skipped_ = 0;
+  ServingGate gate_;
+  std::atomic<bool> stopping_{false};
   std::mutex shutdown_mutex_;
   bool shut_down_ = false;
+  std::thread restore_thread_;
+  std::mutex ready_mutex_;
+  std::condition_variable ready_changed_;
+  std::optional<absl::Status> ready_;  // set when the restore ends
 };
 
 }  // namespace adit::server

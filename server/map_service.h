@@ -3,7 +3,9 @@
 // never waits for an optimisation. GetMap draws one connected component of the graph (that of
 // the request's robot, else the one with the most submaps: backend::LargestComponent); its
 // results are cached by (snapshot version, component, request without the robot).
-// Errors name the offending request field, e.g. "resolution_m: must be in (0, 10]".
+// Errors name the offending request field, e.g. "resolution_m: must be in [0.001, 10]".
+// Memory: GetMap builds share a budget of cells (CellBudget: a build that does not fit waits,
+// then RESOURCE_EXHAUSTED); GetTrajectories answers each robot once however often it is named.
 // PlanRoute keeps one planner per component (backend/planning): its C-space follows the map
 // versions, rebuilding only the tiles a new version changed; plans of one component are serialised
 // by that planner's mutex.
@@ -22,6 +24,8 @@
 #include "adit/v1/map_service.grpc.pb.h"
 #include "backend/planning/planner.h"
 #include "server/auth.h"
+#include "server/cell_budget.h"
+#include "server/serving_gate.h"
 
 namespace adit::server {
 
@@ -30,8 +34,13 @@ class SubmapStore;
 
 struct MapQueryOptions {
   double default_resolution_m = 0.05;
+  double min_resolution_m = 0.001;
   double max_resolution_m = 10.0;
   int64_t max_map_cells = int64_t{64} << 20;  // AssembleGlobalMap limit (ResourceExhausted)
+  // All GetMap builds together (about 8 B per cell: 64 Mi cells ~ 0.5 GB); a build waits up
+  // to map_build_wait_s for room.
+  int64_t max_map_cells_in_flight = int64_t{64} << 20;
+  double map_build_wait_s = 10.0;
   int cache_entries = 8;                       // GetMap results kept (per snapshot version)
   // PlanRoute: the robots' footprint and the planner (the map is planned on at
   // default_resolution_m).
@@ -42,8 +51,9 @@ struct MapQueryOptions {
 
 class MapServiceImpl final : public adit::v1::MapService::Service {
  public:
+  // `gate` (may be null: always open) answers UNAVAILABLE while the server restores.
   MapServiceImpl(SubmapStore* store, GraphWorker* worker, const Authenticator* authenticator,
-                 const MapQueryOptions& options);
+                 const MapQueryOptions& options, const ServingGate* gate = nullptr);
 
   grpc::Status GetMap(grpc::ServerContext* context, const adit::v1::GetMapRequest* request,
                       adit::v1::GetMapResponse* response) override;
@@ -76,6 +86,8 @@ class MapServiceImpl final : public adit::v1::MapService::Service {
   GraphWorker* worker_;
   const Authenticator* authenticator_;
   MapQueryOptions options_;
+  const ServingGate* gate_;
+  CellBudget build_budget_;
   mutable std::mutex cache_mutex_;
   // Most recently used first: (key, response); the key includes the snapshot version.
   std::list<std::pair<std::string, std::shared_ptr<const adit::v1::GetMapResponse>>> cache_;

@@ -4,7 +4,10 @@
 #include "server/map_server.h"
 
 #include <fstream>
+#include <future>
 #include <limits>
+
+#include <sqlite3.h>
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -438,7 +441,9 @@ TEST(MapServerTest, GetMapInEveryFormatWithValidationAndCache) {
     auto ctx = Context("");
     ASSERT_TRUE(c.map->GetMap(ctx.get(), req, &resp).ok());
   }
-  const auto& g = resp.grid().geometry();
+  // A copy: `resp` is overwritten by the PNG answer below, which has no grid (a reference
+  // into it dangled: the heap-use-after-free ASan found here was in this test, not the server).
+  const adit::v1::GridGeometry g = resp.grid().geometry();
   EXPECT_EQ(g.resolution_m(), 0.1);
   // Two 2 m x 1.5 m submaps 2 m apart cover about 4 m x 1.5 m.
   EXPECT_NEAR(g.width() * 0.1, 4.0, 0.35);
@@ -504,9 +509,12 @@ TEST(MapServerTest, GetMapInEveryFormatWithValidationAndCache) {
 
   // Refusals name the field.
   const std::vector<std::pair<std::string, std::function<void(adit::v1::GetMapRequest*)>>> bad = {
-      {"resolution_m: must be in (0, 10]", [](auto* r) { r->set_resolution_m(-1); }},
-      {"resolution_m: must be in (0, 10]", [](auto* r) { r->set_resolution_m(11); }},
-      {"resolution_m: must be in (0, 10]", [](auto* r) { r->set_resolution_m(kNaN); }},
+      {"resolution_m: must be in [0.001, 10]", [](auto* r) { r->set_resolution_m(-1); }},
+      {"resolution_m: must be in [0.001, 10]", [](auto* r) { r->set_resolution_m(11); }},
+      {"resolution_m: must be in [0.001, 10]", [](auto* r) { r->set_resolution_m(kNaN); }},
+      {"resolution_m: must be in [0.001, 10]", [](auto* r) { r->set_resolution_m(1e-9); }},
+      {"resolution_m: must be in [0.001, 10], got 10.0000001",
+       [](auto* r) { r->set_resolution_m(10.0000001); }},
       {"region_min_x_m: not finite",
        [](auto* r) {
          r->set_has_region(true);
@@ -779,6 +787,332 @@ TEST(MapServerTest, ListeningOnABusyPortIsAStartError) {
   EXPECT_THAT(std::string(second.status().message()), HasSubstr(first->address()));
   options.listen_address = "no-port";
   EXPECT_FALSE(MapServer::Start(options).ok());
+}
+
+// --- hostile clients (issue 13) ----------------------------------------------------------------
+
+using UploadStream =
+    grpc::ClientReaderWriter<adit::v1::UploadSubmapsRequest, adit::v1::UploadSubmapsResponse>;
+
+// One upload stream, opened and (if admitted) answered once: `ping` is a request refused
+// (by authorisation or validation), so the stream is known to be running on the server and
+// nothing is stored.
+struct OpenStream {
+  std::unique_ptr<grpc::ClientContext> context;
+  std::unique_ptr<UploadStream> stream;
+  grpc::Status refused;  // the stream's status when it was refused, else OK
+};
+
+OpenStream OpenAndPing(adit::v1::RobotService::Stub& stub, const std::string& token) {
+  OpenStream s;
+  s.context = Context(token);
+  s.stream = stub.UploadSubmaps(s.context.get());
+  adit::v1::UploadSubmapsRequest ping;
+  *ping.mutable_submap() = MakeSubmap("alpha", 0);
+  ping.mutable_submap()->set_index(-1);
+  s.stream->Write(ping);
+  adit::v1::UploadSubmapsResponse ack;
+  if (s.stream->Read(&ack)) {
+    EXPECT_NE(ack.code(), 0) << ack.message();  // refused (not the robot's, or invalid)
+  } else {
+    s.refused = s.stream->Finish();
+    EXPECT_FALSE(s.refused.ok());
+  }
+  return s;
+}
+
+adit::v1::UploadSubmapsResponse Send(UploadStream& stream, const adit::v1::Submap& submap) {
+  adit::v1::UploadSubmapsRequest request;
+  *request.mutable_submap() = submap;
+  EXPECT_TRUE(stream.Write(request));
+  adit::v1::UploadSubmapsResponse ack;
+  EXPECT_TRUE(stream.Read(&ack));
+  return ack;
+}
+
+TEST(MapServerTest, UploadStreamsBeyondTheLimitsAreRefusedAndReadsAndHealthKeepWorking) {
+  TempDir dir;
+  {
+    std::ofstream out(dir.file("tokens"));
+    out << "ta robot alpha\ntb robot beta\ntc robot gamma\nop operator\n";
+  }
+  ServerOptions options = Options(dir);
+  options.tokens_file = dir.file("tokens");
+  options.max_threads = 8;
+  options.upload_streams.max_streams = 4;
+  options.upload_streams.max_streams_per_token = 2;
+  options.upload_streams.idle_timeout_s = 1.5;
+  auto server = StartServer(options);
+  ASSERT_TRUE(server);
+  Clients c(server->address());
+
+  // alpha: 2 of 3 admitted; beta: 2; gamma: none (4 open in total). Without the limits these 9
+  // idle streams would hold 9 of the 8 threads.
+  std::vector<OpenStream> alpha, beta, gamma;
+  for (int i = 0; i < 3; ++i) alpha.push_back(OpenAndPing(*c.robot, "ta"));
+  for (int i = 0; i < 2; ++i) beta.push_back(OpenAndPing(*c.robot, "tb"));
+  for (int i = 0; i < 4; ++i) gamma.push_back(OpenAndPing(*c.robot, "tc"));
+  EXPECT_TRUE(alpha[0].refused.ok());
+  EXPECT_TRUE(alpha[1].refused.ok());
+  EXPECT_EQ(alpha[2].refused.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_THAT(alpha[2].refused.error_message(), HasSubstr("at most 2 open at once per token"));
+  EXPECT_TRUE(beta[0].refused.ok());
+  EXPECT_TRUE(beta[1].refused.ok());
+  for (const OpenStream& s : gamma) {
+    EXPECT_EQ(s.refused.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+    EXPECT_THAT(s.refused.error_message(), HasSubstr("at most 4 open at once on this server"));
+  }
+
+  // Reads, health and the admitted streams keep working.
+  for (int i = 0; i < 6; ++i) {
+    adit::v1::ListRobotsResponse robots;
+    auto ctx = Context("op");
+    EXPECT_TRUE(c.map->ListRobots(ctx.get(), {}, &robots).ok());
+  }
+  HealthProbeOptions probe;
+  probe.address = server->address();
+  EXPECT_TRUE(ProbeHealth(probe).ok());
+  EXPECT_EQ(Send(*alpha[0].stream, MakeSubmap("alpha", 0)).code(), 0);
+  EXPECT_EQ(Send(*beta[0].stream, MakeSubmap("beta", 0)).code(), 0);
+
+  // An idle stream is cancelled after idle_timeout_s, which frees its slot.
+  adit::v1::UploadSubmapsResponse none;
+  EXPECT_FALSE(alpha[1].stream->Read(&none));
+  const grpc::Status idle = alpha[1].stream->Finish();
+  EXPECT_EQ(idle.error_code(), grpc::StatusCode::CANCELLED) << idle.error_message();
+  OpenStream again = OpenAndPing(*c.robot, "ta");
+  EXPECT_TRUE(again.refused.ok()) << again.refused.error_message();
+  for (OpenStream* s : {&alpha[0], &beta[0], &beta[1], &again}) {
+    s->stream->WritesDone();
+    while (s->stream->Read(&none)) {
+    }
+    s->stream->Finish();
+  }
+  EXPECT_EQ(server->store().submap_count(), 2);
+}
+
+TEST(MapServerTest, UploadStreamLimitsMustLeaveThreadsForReads) {
+  TempDir dir;
+  ServerOptions options = Options(dir);
+  options.max_threads = 16;
+  options.upload_streams.max_streams = 13;
+  auto server = MapServer::Start(options);
+  ASSERT_FALSE(server.ok());
+  EXPECT_THAT(std::string(server.status().message()), HasSubstr("--max-upload-streams 13"));
+}
+
+// Sends raw (already serialised) requests on one stream, reading one answer after each until
+// the stream ends.
+struct RawUploadResult {
+  std::vector<adit::v1::UploadSubmapsResponse> acks;
+  grpc::Status status;
+};
+
+RawUploadResult UploadRaw(grpc::Channel* channel, const std::vector<std::string>& requests) {
+  RawUploadResult result;
+  auto context = Context("");
+  // What the generated stub does, with bytes instead of messages.
+  std::unique_ptr<grpc::ClientReaderWriter<grpc::ByteBuffer, grpc::ByteBuffer>> stream(
+      grpc::internal::ClientReaderWriterFactory<grpc::ByteBuffer, grpc::ByteBuffer>::Create(
+          channel,
+          grpc::internal::RpcMethod("/adit.v1.RobotService/UploadSubmaps",
+                                    grpc::internal::RpcMethod::BIDI_STREAMING),
+          context.get()));
+  for (const std::string& bytes : requests) {
+    grpc::Slice slice(bytes);
+    if (!stream->Write(grpc::ByteBuffer(&slice, 1))) break;
+    grpc::ByteBuffer answer;
+    if (!stream->Read(&answer)) break;
+    std::vector<grpc::Slice> slices;
+    EXPECT_TRUE(answer.Dump(&slices).ok());
+    std::string text;
+    for (const grpc::Slice& s : slices) text.append(reinterpret_cast<const char*>(s.begin()), s.size());
+    result.acks.emplace_back().ParseFromString(text);
+  }
+  stream->WritesDone();
+  grpc::ByteBuffer extra;
+  while (stream->Read(&extra)) {
+  }
+  result.status = stream->Finish();
+  return result;
+}
+
+std::string Serialized(const adit::v1::Submap& submap) {
+  adit::v1::UploadSubmapsRequest request;
+  *request.mutable_submap() = submap;
+  return request.SerializeAsString();
+}
+
+TEST(MapServerTest, RequestThatDoesNotParseEndsTheStreamWithAnError) {
+  TempDir dir;
+  auto server = StartServer(Options(dir));
+  ASSERT_TRUE(server);
+  auto channel = testing::InsecureChannel(server->address());
+  // Robot name "Qz" replaced by the bytes ff fe: same length, not UTF-8.
+  std::string bad = Serialized(MakeSubmap("Qz", 1));
+  const size_t at = bad.find("Qz");
+  ASSERT_NE(at, std::string::npos);
+  ASSERT_EQ(at, bad.rfind("Qz"));
+  bad.replace(at, 2, "\xff\xfe");
+  const RawUploadResult r =
+      UploadRaw(channel.get(), {Serialized(MakeSubmap("alpha", 0)), bad,
+                                Serialized(MakeSubmap("alpha", 1)), Serialized(MakeSubmap("alpha", 2))});
+  ASSERT_EQ(r.acks.size(), 1u);
+  EXPECT_EQ(r.acks[0].code(), 0) << r.acks[0].message();
+  EXPECT_EQ(r.status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(r.status.error_message(), StartsWith("request 1 of this stream does not parse"));
+  EXPECT_EQ(server->store().submap_count(), 1);
+  // Not protobuf at all.
+  const RawUploadResult garbage = UploadRaw(channel.get(), {std::string("\x0a\xff\xff\xff", 4)});
+  EXPECT_EQ(garbage.status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+}
+
+TEST(MapServerTest, ARobotNamedManyTimesIsAnsweredOnce) {
+  TempDir dir;
+  auto server = StartServer(Options(dir));
+  ASSERT_TRUE(server);
+  Clients c(server->address());
+  ASSERT_EQ(Upload(*c.robot, "", {MakeSubmap("alpha", 0), MakeSubmap("beta", 0)}).acks.size(), 2u);
+  server->WaitUntilIdle();
+  adit::v1::GetTrajectoriesRequest request;
+  for (int i = 0; i < 20000; ++i) request.add_robots(i % 3 == 2 ? "beta" : "alpha");
+  adit::v1::GetTrajectoriesResponse response;
+  auto ctx = Context("");
+  ASSERT_TRUE(c.map->GetTrajectories(ctx.get(), request, &response).ok());
+  ASSERT_EQ(response.trajectories_size(), 2);
+  EXPECT_EQ(response.trajectories(0).robot(), "alpha");  // in the order first named
+  EXPECT_EQ(response.trajectories(1).robot(), "beta");
+}
+
+TEST(MapServerTest, AStoredSubmapBeyondTheBoundsIsSkippedAtRestoreAndMapsStayDrawable) {
+  TempDir dir;
+  {
+    // Stored as an older server (no coordinate bounds) acknowledged it.
+    auto store = SubmapStore::Open(dir.file("data"));
+    ASSERT_TRUE(store.ok()) << store.status();
+    const absl::StatusOr<int32_t> alpha = (*store)->GetOrCreateRobot("alpha");
+    ASSERT_TRUE(alpha.ok());
+    adit::v1::Submap far = MakeSubmap("alpha", 1);
+    far.mutable_grid()->mutable_geometry()->set_origin_x_m(1e12);
+    ASSERT_TRUE((*store)->PutSubmap(*alpha, 0, MakeSubmap("alpha", 0).SerializeAsString()).ok());
+    ASSERT_TRUE((*store)->PutSubmap(*alpha, 1, far.SerializeAsString()).ok());
+  }
+  auto server = StartServer(Options(dir));
+  ASSERT_TRUE(server);
+  EXPECT_EQ(server->replayed_submaps(), 1);
+  EXPECT_EQ(server->skipped_submaps(), 1);
+  Clients c(server->address());
+  adit::v1::GetMapResponse map;
+  auto ctx = Context("");
+  const grpc::Status s = c.map->GetMap(ctx.get(), {}, &map);
+  ASSERT_TRUE(s.ok()) << s.error_message();
+  EXPECT_GT(map.geometry().width(), 0);
+  EXPECT_LT(map.geometry().width(), 100);
+  // And a live upload of such a submap is refused, naming the field.
+  adit::v1::Submap far = MakeSubmap("beta", 0);
+  far.mutable_previous_from_this()->set_x_m(1e300);
+  const testing::UploadResult up = Upload(*c.robot, "", {far});
+  ASSERT_EQ(up.acks.size(), 1u);
+  EXPECT_EQ(up.acks[0].code(), int(grpc::StatusCode::INVALID_ARGUMENT));
+  EXPECT_THAT(up.acks[0].message(), StartsWith("submap.previous_from_this.x_m"));
+}
+
+TEST(MapServerTest, AuthorisationComesBeforeValidation) {
+  TempDir dir;
+  { std::ofstream(dir.file("tokens")) << "ta robot alpha\nadm admin\n"; }
+  ServerOptions options = Options(dir);
+  options.tokens_file = dir.file("tokens");
+  auto server = StartServer(options);
+  ASSERT_TRUE(server);
+  Clients c(server->address());
+  adit::v1::Submap malformed = MakeSubmap("beta", 0);
+  malformed.mutable_covariance()->clear_values();
+  const testing::UploadResult robot = Upload(*c.robot, "ta", {malformed});
+  ASSERT_EQ(robot.acks.size(), 1u);
+  EXPECT_EQ(robot.acks[0].code(), int(grpc::StatusCode::PERMISSION_DENIED)) << robot.acks[0].message();
+  const testing::UploadResult admin = Upload(*c.robot, "adm", {malformed});
+  ASSERT_EQ(admin.acks.size(), 1u);
+  EXPECT_EQ(admin.acks[0].code(), int(grpc::StatusCode::INVALID_ARGUMENT)) << admin.acks[0].message();
+}
+
+TEST(MapServerTest, AFirstSubmapRefusedByTheDiskLeavesNoRobot) {
+  TempDir dir;
+  { ASSERT_TRUE(SubmapStore::Open(dir.file("data")).ok()); }
+  {  // every submap insert fails as on a full disk
+    sqlite3* db = nullptr;
+    ASSERT_EQ(sqlite3_open((dir.file("data") + "/adit.sqlite3").c_str(), &db), SQLITE_OK);
+    EXPECT_EQ(sqlite3_exec(db,
+                           "CREATE TRIGGER full BEFORE INSERT ON submaps BEGIN"
+                           " SELECT RAISE(ABORT, 'database or disk is full'); END;",
+                           nullptr, nullptr, nullptr),
+              SQLITE_OK);
+    sqlite3_close(db);
+  }
+  auto server = StartServer(Options(dir));
+  ASSERT_TRUE(server);
+  Clients c(server->address());
+  const testing::UploadResult up = Upload(*c.robot, "", {MakeSubmap("alpha", 0)});
+  ASSERT_EQ(up.acks.size(), 1u);
+  EXPECT_EQ(up.acks[0].code(), int(grpc::StatusCode::UNAVAILABLE));
+  EXPECT_THAT(up.acks[0].message(), HasSubstr("disk is full"));
+  EXPECT_EQ(ListRobots(c).robots_size(), 0);
+}
+
+// Stores `submaps` through a server on `dir` that is then shut down.
+void StoreThroughAServer(const TempDir& dir, const std::vector<adit::v1::Submap>& submaps) {
+  auto server = StartServer(Options(dir));
+  ASSERT_TRUE(server);
+  Clients c(server->address());
+  ASSERT_EQ(Upload(*c.robot, "", submaps).acks.size(), submaps.size());
+}
+
+// A server on `dir` (listening) whose restore waits until `released` is ready.
+absl::StatusOr<std::unique_ptr<MapServer>> CreateWithHeldRestore(const TempDir& dir,
+                                                                 std::shared_future<void> released) {
+  ServerOptions options = Options(dir);
+  options.before_restore = [released] { released.wait(); };
+  return MapServer::Create(options);
+}
+
+TEST(MapServerTest, ListensWhileRestoringWithHealthNotServingAndRpcsUnavailable) {
+  TempDir dir;
+  StoreThroughAServer(dir, {MakeSubmap("alpha", 0), MakeSubmap("alpha", 1)});
+  std::promise<void> release;
+  absl::StatusOr<std::unique_ptr<MapServer>> server =
+      CreateWithHeldRestore(dir, release.get_future().share());
+  ASSERT_TRUE(server.ok()) << server.status();
+  Clients c((*server)->address());
+  HealthProbeOptions probe;
+  probe.address = (*server)->address();
+  const absl::Status restoring = ProbeHealth(probe);
+  EXPECT_THAT(std::string(restoring.message()), HasSubstr("not serving (status 2)"));  // NOT_SERVING
+  {
+    adit::v1::ListRobotsResponse robots;
+    auto ctx = Context("");
+    const grpc::Status s = c.map->ListRobots(ctx.get(), {}, &robots);
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::UNAVAILABLE);
+    EXPECT_THAT(s.error_message(), HasSubstr("restoring its store (2 submaps)"));
+  }
+  const testing::UploadResult early = Upload(*c.robot, "", {MakeSubmap("alpha", 2)});
+  EXPECT_EQ(early.status.error_code(), grpc::StatusCode::UNAVAILABLE);
+  release.set_value();
+  ASSERT_TRUE((*server)->WaitUntilReady().ok());
+  EXPECT_TRUE(ProbeHealth(probe).ok());
+  EXPECT_EQ(ListRobots(c).robots(0).submaps(), 2);
+  EXPECT_EQ(Upload(*c.robot, "", {MakeSubmap("alpha", 2)}).acks.at(0).code(), 0);
+}
+
+TEST(MapServerTest, ShutdownDuringTheRestoreCancelsItAndNeverServes) {
+  TempDir dir;
+  StoreThroughAServer(dir, {MakeSubmap("alpha", 0)});
+  std::promise<void> release;
+  absl::StatusOr<std::unique_ptr<MapServer>> server =
+      CreateWithHeldRestore(dir, release.get_future().share());
+  ASSERT_TRUE(server.ok()) << server.status();
+  (*server)->Shutdown();
+  release.set_value();
+  EXPECT_EQ((*server)->WaitUntilReady().code(), absl::StatusCode::kCancelled);
+  EXPECT_EQ((*server)->replayed_submaps(), 0);
 }
 
 }  // namespace
