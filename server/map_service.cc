@@ -340,6 +340,12 @@ absl::StatusOr<adit::v1::PlanRouteResponse> MapServiceImpl::Route(
     map_options.resolution_m = options_.default_resolution_m;
     map_options.max_cells = options_.max_map_cells;
     map_options.component = component;
+    // The planner's map counts against the same budget as GetMap's builds.
+    absl::StatusOr<core::GridGeometry> geometry = backend::GlobalMapGeometry(*snapshot, map_options);
+    if (!geometry.ok()) return geometry.status();
+    absl::StatusOr<CellBudget::Lease> lease =
+        build_budget_.Acquire(int64_t{geometry->width} * geometry->height);
+    if (!lease.ok()) return lease.status();
     absl::StatusOr<core::OccupancyGrid> grid = backend::AssembleGlobalMap(*snapshot, map_options);
     if (!grid.ok()) return grid.status();
     planner->cspace.Update(
@@ -382,6 +388,9 @@ grpc::Status MapServiceImpl::PlanRoute(grpc::ServerContext* context,
   if (principal->role == Role::kRobot && principal->robot != request->robot()) {
     return ToGrpc(absl::PermissionDeniedError(
         absl::StrCat("robot: a robot token may plan only for its own robot '", principal->robot, "'")));
+  }
+  if (gate_ != nullptr) {
+    if (absl::Status s = gate_->Check(); !s.ok()) return ToGrpc(s);
   }
   auto route = Route(*request);
   if (!route.ok()) return ToGrpc(route.status());

@@ -63,7 +63,7 @@ class RobotServiceImpl::StreamSlot {
       refusal_ = absl::ResourceExhaustedError(absl::StrCat(
           "upload streams: at most ", o.max_streams_per_token,
           " open at once per token (--max-upload-streams-per-token); close one and retry"));
-    } else if (int(service_->streams_.size()) >= o.max_streams) {
+    } else if (service_->counted_streams_ >= o.max_streams) {
       refusal_ = absl::ResourceExhaustedError(
           absl::StrCat("upload streams: at most ", o.max_streams,
                        " open at once on this server (--max-upload-streams); retry later"));
@@ -73,14 +73,16 @@ class RobotServiceImpl::StreamSlot {
       return;
     }
     ++for_key;
+    ++service_->counted_streams_;
     id_ = service_->next_stream_++;
-    service_->streams_.emplace(id_, OpenStream{context, Clock::time_point::max(), "", false});
+    service_->streams_.emplace(id_, OpenStream{context, Clock::time_point::max(), "", false, key_});
   }
   ~StreamSlot() {
     if (!refusal_.ok()) return;
     std::lock_guard lock(service_->streams_mutex_);
-    service_->streams_.erase(id_);
-    if (--service_->streams_per_key_[key_] == 0) service_->streams_per_key_.erase(key_);
+    const auto it = service_->streams_.find(id_);
+    if (!it->second.timed_out) service_->Uncount(key_);
+    service_->streams_.erase(it);
   }
   const absl::Status& refusal() const { return refusal_; }
 
@@ -150,6 +152,11 @@ RobotServiceImpl::~RobotServiceImpl() {
   watchdog_.join();
 }
 
+void RobotServiceImpl::Uncount(const std::string& key) {
+  --counted_streams_;
+  if (--streams_per_key_[key] == 0) streams_per_key_.erase(key);
+}
+
 void RobotServiceImpl::WatchStreams() {
   std::unique_lock lock(streams_mutex_);
   while (!stopping_) {
@@ -159,6 +166,7 @@ void RobotServiceImpl::WatchStreams() {
       if (s.timed_out) continue;
       if (s.deadline <= now) {
         s.timed_out = true;
+        Uncount(s.key);  // the client may open another at once
         s.context->TryCancel();  // thread-safe; the blocked Read/Write returns false
       } else {
         next = std::min(next, s.deadline);

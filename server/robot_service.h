@@ -79,7 +79,8 @@ class RobotServiceImpl final : public adit::v1::RobotService::Service {
     grpc::ServerContext* context;
     Clock::time_point deadline;  // max(): not waiting on the client
     const char* waiting_for;     // "request" or "ack write"
-    bool timed_out = false;
+    bool timed_out = false;  // cancelled by the watchdog: no longer counted against the limits
+    std::string key;          // its token (the per-token limit)
   };
   class StreamSlot;  // admission + deadline registration of one stream (RAII)
   void WatchStreams();
@@ -94,7 +95,11 @@ class RobotServiceImpl final : public adit::v1::RobotService::Service {
   std::mutex streams_mutex_;
   std::condition_variable streams_changed_;
   std::map<int64_t, OpenStream> streams_;      // by stream number
-  std::map<std::string, int> streams_per_key_;  // by bearer token
+  std::map<std::string, int> streams_per_key_;  // by bearer token, streams not timed out
+  int counted_streams_ = 0;                     // streams not timed out (the total limit)
+  // One stream stops counting: at its end, or when the watchdog cancels it (its slot is free
+  // at once, before its handler has returned). Called with streams_mutex_ held.
+  void Uncount(const std::string& key);
   int64_t next_stream_ = 0;
   bool stopping_ = false;
   std::thread watchdog_;
