@@ -14,6 +14,7 @@ add_library(adit_core
   process_memory.cc
   relations.cc
   thread_pool.cc
+  tiled_occupancy_grid.cc
   trajectory_io.cc
 )
 target_include_directories(adit_core PUBLIC ${PROJECT_SOURCE_DIR})

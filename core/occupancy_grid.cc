@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "core/grid_line.h"
+
 namespace adit::core {
 
 namespace {
@@ -83,24 +85,6 @@ double OccupancyGrid::Probability(int ix, int iy) const {
   return 1.0 - 1.0 / (1.0 + std::exp(double(log_odds_[Index(ix, iy)])));
 }
 
-namespace {
-// Visits the cells of the segment a->b (Bresenham, both ends included).
-template <typename F>
-void TraceLine(Eigen::Array2i a, Eigen::Array2i b, F&& visit) {
-  int dx = std::abs(b.x() - a.x()), sx = a.x() < b.x() ? 1 : -1;
-  int dy = -std::abs(b.y() - a.y()), sy = a.y() < b.y() ? 1 : -1;
-  int err = dx + dy;
-  int x = a.x(), y = a.y();
-  while (true) {
-    const bool last = x == b.x() && y == b.y();
-    visit(x, y, last);
-    if (last) break;
-    const int e2 = 2 * err;
-    if (e2 >= dy) { err += dy; x += sx; }
-    if (e2 <= dx) { err += dx; y += sy; }
-  }
-}
-}  // namespace
 
 void OccupancyGrid::InsertScan(const Pose2& grid_from_scan, const PointCloud2& points) {
   if (points.empty()) return;

@@ -9,3 +9,4 @@ adit_add_test(core_odometry_perturb_test SOURCES odometry_perturb_test.cc LIBS a
 adit_add_test(core_log_split_test SOURCES log_split_test.cc LIBS adit_core ZLIB::ZLIB)
 adit_add_test(core_thread_pool_test SOURCES thread_pool_test.cc LIBS adit_core)
 adit_add_test(core_grid_cells_test SOURCES grid_cells_test.cc LIBS adit_core)
+adit_add_test(core_tiled_occupancy_grid_test SOURCES tiled_occupancy_grid_test.cc LIBS adit_core)
