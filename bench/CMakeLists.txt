@@ -24,3 +24,7 @@ target_link_libraries(adit_multi_robot PUBLIC adit_client adit_server adit_front
 add_executable(multi_robot_bench multi_robot_bench.cc)
 target_link_libraries(multi_robot_bench PRIVATE adit_multi_robot adit_core CLI11::CLI11 nlohmann_json::nlohmann_json)
 target_compile_definitions(multi_robot_bench PRIVATE ADIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+# The RBPF mapper on intel/aces/fr079 (seed 000 Fig. 6).
+add_executable(rbpf_bench rbpf_bench.cc)
+target_link_libraries(rbpf_bench PRIVATE adit_rbpf CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_compile_definitions(rbpf_bench PRIVATE ADIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -12,6 +12,7 @@
 #include "backend/backend_config.h"
 #include "backend/stats_json.h"
 #include "client/cli/cli.h"
+#include "client/cli/progress_bar.h"
 #include "client/map_client.h"
 #include "client/submap_uploader.h"
 #include "client/uploader_sink.h"
@@ -35,39 +36,6 @@ using Clock = std::chrono::steady_clock;
 double SecondsSince(Clock::time_point t0) {
   return std::chrono::duration<double>(Clock::now() - t0).count();
 }
-
-// A one-line progress bar on stderr (only on a terminal).
-class ProgressBar {
- public:
-  ProgressBar(bool enabled, int64_t total, double data_seconds)
-      : enabled_(enabled), total_(total), data_seconds_(data_seconds), start_(Clock::now()) {}
-  void Update(int64_t done, int64_t submaps) {
-    if (!enabled_) return;
-    const auto now = Clock::now();
-    if (done != total_ && now - last_ < std::chrono::milliseconds(200)) return;
-    last_ = now;
-    const double elapsed = SecondsSince(start_);
-    const double rate = elapsed > 0 ? done / elapsed : 0;
-    const double eta = rate > 0 ? (total_ - done) / rate : 0;
-    const double realtime = elapsed > 0 && total_ > 0 ? data_seconds_ * done / total_ / elapsed : 0;
-    const int width = 30;
-    const int filled = total_ > 0 ? int(width * done / total_) : width;
-    std::fprintf(stderr, "\r[%-*s] %lld/%lld scans  %.0f scans/s  %.0fx real time  %lld submaps  ETA %.0f s ",
-                 width, std::string(filled, '#').c_str(), (long long)done, (long long)total_, rate,
-                 realtime, (long long)submaps, eta);
-    if (done == total_) std::fprintf(stderr, "\n");
-  }
-  // A one-line note for a phase without a bar (the server catching up).
-  void Note(const char* text) const {
-    if (enabled_) std::fprintf(stderr, "%s\n", text);
-  }
-
- private:
-  bool enabled_;
-  int64_t total_;
-  double data_seconds_;
-  Clock::time_point start_, last_;
-};
 
 }  // namespace
 

@@ -1,0 +1,167 @@
+// The RBPF mapper on the benchmark logs (seed 000 Fig. 6): per log, the improved proposal with
+// adaptive resampling against the plain odometry proposal resampled every step, the same
+// particle count; relations error (Kümmerle et al. 2009), wall time, × real time, the run's
+// peak RSS (each run in its own forked process, so the peaks are per run), resamplings, map
+// memory (shared tiles vs N full copies). JSON on stdout (and --json FILE).
+// Defaults: ../shared/data/carmen/{intel,aces,fr079}.clf.gz with their .relations, 30 particles.
+// Usage: rbpf_bench [--log LOG --relations REL]... [--particles N] [--config FILE]
+//                   [--modes improved,odometry] [--maps DIR] [--json FILE]
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <string>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
+
+#include "core/carmen_reader.h"
+#include "core/map_io.h"
+#include "core/process_memory.h"
+#include "core/relations.h"
+#include "core/relations_json.h"
+#include "frontend/rbpf/rbpf_options.h"
+#include "frontend/rbpf/rbpf_run.h"
+
+namespace fs = std::filesystem;
+using adit::frontend::RbpfOptions;
+
+namespace {
+
+// One run (in the calling process): the log, the filter, the relations.
+nlohmann::json RunOne(const std::string& log_path, const std::string& relations_path, const RbpfOptions& options,
+                      const std::string& mode, const std::string& map_png) {
+  const auto t0 = std::chrono::steady_clock::now();
+  nlohmann::json j = {{"log", fs::path(log_path).filename().string()}, {"mode", mode},
+                      {"particles", options.particles}};
+  auto log = adit::core::ReadCarmenLog(log_path);
+  if (!log.ok()) return {{"error", std::string(log.status().message())}};
+  auto run = adit::frontend::RunRbpf(log->scans, options);
+  if (!run.ok()) return {{"error", std::string(run.status().message())}};
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const double data_seconds = log->scans.back().time_s - log->scans.front().time_s;
+  double min_neff = options.particles;
+  for (const auto& s : run->steps) min_neff = std::min(min_neff, s.neff);
+  j["scans"] = int64_t(log->scans.size());
+  j["scans_processed"] = int64_t(run->steps.size());
+  j["resamplings"] = run->resamplings;
+  j["proposal_fallbacks"] = run->fallbacks;
+  j["min_neff"] = min_neff;
+  j["seconds_filter"] = run->seconds;
+  j["seconds_total"] = seconds;
+  j["realtime_factor"] = data_seconds / seconds;
+  j["peak_rss_mb"] = adit::core::PeakRssMb();
+  j["map_held_mb"] = run->peak_map_bytes_held / 1048576.0;
+  j["map_full_copies_mb"] = run->map_bytes_full_copies / 1048576.0;
+  if (!relations_path.empty()) {
+    auto relations = adit::core::ReadRelations(relations_path);
+    if (!relations.ok()) return {{"error", std::string(relations.status().message())}};
+    j["relations"] = adit::core::RelationsResultToJson(adit::core::EvaluateRelations(run->trajectory, *relations));
+  }
+  if (!map_png.empty()) {
+    if (auto s = adit::core::WritePng(adit::core::RenderMap(run->map), map_png); !s.ok()) {
+      j["map_error"] = std::string(s.message());
+    }
+  }
+  return j;
+}
+
+// RunOne in a child process (its own peak RSS); the JSON comes back through a pipe.
+nlohmann::json RunForked(const std::string& log_path, const std::string& relations_path, const RbpfOptions& options,
+                         const std::string& mode, const std::string& map_png) {
+  int fds[2];
+  if (pipe(fds) != 0) return {{"error", "pipe failed"}};
+  const pid_t pid = fork();
+  if (pid == 0) {
+    close(fds[0]);
+    const std::string text = RunOne(log_path, relations_path, options, mode, map_png).dump();
+    size_t off = 0;
+    while (off < text.size()) {
+      const ssize_t n = write(fds[1], text.data() + off, text.size() - off);
+      if (n <= 0) break;
+      off += size_t(n);
+    }
+    close(fds[1]);
+    _exit(0);
+  }
+  close(fds[1]);
+  std::string text;
+  char buffer[4096];
+  ssize_t n;
+  while ((n = read(fds[0], buffer, sizeof(buffer))) > 0) text.append(buffer, size_t(n));
+  close(fds[0]);
+  int status = 0;
+  waitpid(pid, &status, 0);
+  return nlohmann::json::parse(text, nullptr, /*allow_exceptions=*/false);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  adit::core::ReturnLargeAllocationsToSystem();
+  CLI::App app{"RBPF mapper benchmark (seed 000 Fig. 6)"};
+  std::vector<std::string> logs, relations, modes = {"improved", "odometry"};
+  std::string config, maps_dir, json_path;
+  int particles = 30;
+  app.add_option("--log", logs, "CARMEN log(s); default ../shared/data/carmen/{intel,aces,fr079}.clf.gz");
+  app.add_option("--relations", relations, "relations file per log (same order)");
+  app.add_option("--particles", particles, "particles")->check(CLI::Range(1, 10000))->capture_default_str();
+  app.add_option("--config", config, "RBPF JSON configuration (config/rbpf.json)");
+  app.add_option("--modes", modes,
+                 "improved (improved proposal, adaptive resampling) and/or odometry (plain odometry "
+                 "proposal, resampling every step)")->delimiter(',');
+  app.add_option("--maps", maps_dir, "folder for the maps (LOG_MODE.png)");
+  app.add_option("--json", json_path, "also write the JSON here (docs/results/rbpf_bench.json)");
+  CLI11_PARSE(app, argc, argv);
+  const fs::path data = fs::path(ADIT_SOURCE_DIR) / ".." / "shared" / "data" / "carmen";
+  if (logs.empty()) {
+    for (const char* name : {"intel", "aces", "fr079"}) {
+      logs.push_back((data / (std::string(name) + ".clf.gz")).string());
+      relations.push_back((data / (std::string(name) + ".relations")).string());
+    }
+  }
+  if (!relations.empty() && relations.size() != logs.size()) {
+    std::cerr << "error: give one --relations per --log, or none\n";
+    return 2;
+  }
+  RbpfOptions base;
+  if (!config.empty()) {
+    auto loaded = adit::frontend::LoadRbpfOptions(config);
+    if (!loaded.ok()) {
+      std::cerr << "error: " << loaded.status().message() << "\n";
+      return 2;
+    }
+    base = *loaded;
+  }
+  base.particles = particles;
+  if (!maps_dir.empty()) fs::create_directories(maps_dir);
+  nlohmann::json runs = nlohmann::json::array();
+  for (size_t i = 0; i < logs.size(); ++i) {
+    for (const std::string& mode : modes) {
+      RbpfOptions options = base;
+      if (mode == "odometry") {
+        options.improved_proposal = false;
+        options.adaptive_resampling = false;
+      } else if (mode != "improved") {
+        std::cerr << "error: unknown mode " << mode << " (improved, odometry)\n";
+        return 2;
+      }
+      const std::string stem = fs::path(logs[i]).filename().string();
+      const std::string png = maps_dir.empty() ? "" : (fs::path(maps_dir) / (stem.substr(0, stem.find('.')) + "_" + mode + ".png")).string();
+      nlohmann::json j = RunForked(logs[i], relations.empty() ? "" : relations[i], options, mode, png);
+      std::cerr << j.dump() << "\n";
+      runs.push_back(j);
+    }
+  }
+  const nlohmann::json result = {{"bench", "rbpf"},
+                                 {"machine", "2-core VM"},
+                                 {"options", nlohmann::json::parse(adit::frontend::RbpfOptionsToJson(base))},
+                                 {"runs", runs}};
+  if (!json_path.empty()) std::ofstream(json_path) << result.dump(2) << "\n";
+  std::cout << result.dump() << "\n";
+  return 0;
+}

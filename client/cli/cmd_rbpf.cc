@@ -1,0 +1,169 @@
+// adit rbpf LOG [--particles N] [--out DIR] [--config FILE] [--seed S] [--threads T]
+// The Rao-Blackwellized particle-filter mapper (frontend/rbpf) on a CARMEN log; writes the
+// outputs of `run` for the best particle (DESIGN.md "The command-line contract"): map.png,
+// map.pgm + map.yaml, trajectory.txt / .tum (every laser scan), graph.g2o (the processed scans'
+// poses as a chain), report.json (scans, particles, resamplings, seconds_total, peak_rss_mb,
+// N_eff and the particle cloud's volume per processed scan).
+#include <chrono>
+#include <filesystem>
+
+#include "absl/strings/str_cat.h"
+#include "client/cli/cli.h"
+#include "client/cli/progress_bar.h"
+#include "core/carmen_reader.h"
+#include "core/g2o_io.h"
+#include "core/line_reader.h"
+#include "core/map_io.h"
+#include "core/process_memory.h"
+#include "core/trajectory_io.h"
+#include "frontend/rbpf/motion_model.h"
+#include "frontend/rbpf/rbpf_run.h"
+
+namespace adit::cli {
+namespace {
+
+struct RbpfCommandOptions {
+  std::string log_path;
+  std::string out_dir = "out/rbpf";
+  std::string config_path;
+  int particles = -1;   // -1: from the configuration
+  int64_t seed = -1;
+  int threads = -1;
+  bool progress = true;
+};
+
+// The processed scans' poses as a g2o chain (vertex id = scan index), each edge the relative
+// pose with the motion model's information.
+core::PoseGraphFile ChainGraph(const frontend::RbpfRunResult& result, const frontend::RbpfOptions& options) {
+  const frontend::MotionModel motion(options);
+  core::PoseGraphFile graph;
+  const std::vector<core::TimedPose2>& t = result.trajectory;
+  for (size_t k = 0; k < result.steps.size(); ++k) {
+    const int64_t id = result.steps[k].scan_index;
+    graph.vertices[id] = t[size_t(id)].pose;
+    if (k == 0) continue;
+    const int64_t prev = result.steps[k - 1].scan_index;
+    core::PoseGraphFile::Edge e;
+    e.from = prev;
+    e.to = id;
+    e.measurement = t[size_t(prev)].pose.between(t[size_t(id)].pose);
+    const Eigen::Vector3d sigma = motion.Sigma(e.measurement);
+    e.information = sigma.cwiseProduct(sigma).cwiseInverse().asDiagonal();
+    graph.edges.push_back(e);
+  }
+  if (!result.steps.empty()) graph.fixed.insert(result.steps.front().scan_index);
+  return graph;
+}
+
+absl::StatusOr<nlohmann::json> RunRbpfCommand(const RbpfCommandOptions& cmd) {
+  const auto t_start = std::chrono::steady_clock::now();
+  frontend::RbpfOptions options;
+  if (!cmd.config_path.empty()) {
+    auto loaded = frontend::LoadRbpfOptions(cmd.config_path);
+    if (!loaded.ok()) return loaded.status();
+    options = *loaded;
+  }
+  if (cmd.particles >= 0) options.particles = cmd.particles;
+  if (cmd.seed >= 0) options.seed = cmd.seed;
+  if (cmd.threads >= 0) options.threads = cmd.threads;
+  if (absl::Status s = options.Validate(); !s.ok()) return s;
+
+  auto log = core::ReadCarmenLog(cmd.log_path);
+  if (!log.ok()) return log.status();
+  if (log->scans.empty()) {
+    return absl::InvalidArgumentError(absl::StrCat(cmd.log_path, ": no laser scans (FLASER, ROBOTLASER1)"));
+  }
+  const double data_seconds = log->scans.back().time_s - log->scans.front().time_s;
+  std::error_code ec;
+  std::filesystem::create_directories(cmd.out_dir, ec);
+  if (ec) return absl::PermissionDeniedError(absl::StrCat(cmd.out_dir, ": cannot create: ", ec.message()));
+
+  ProgressBar progress(cmd.progress && StderrIsTerminal(), int64_t(log->scans.size()), data_seconds,
+                       "resamplings");
+  auto result = frontend::RunRbpf(log->scans, options,
+                                  [&progress](int64_t done, int64_t resamplings) { progress.Update(done, resamplings); });
+  if (!result.ok()) return result.status();
+
+  const std::filesystem::path out(cmd.out_dir);
+  const core::MapImage image = core::RenderMap(result->map);
+  if (absl::Status s = core::WritePng(image, (out / "map.png").string()); !s.ok()) return s;
+  if (absl::Status s = core::WriteRosMap(image, (out / "map.yaml").string()); !s.ok()) return s;
+  if (absl::Status s = core::WriteTrajectoryText((out / "trajectory.txt").string(), result->trajectory); !s.ok()) return s;
+  if (absl::Status s = core::WriteTrajectoryTum((out / "trajectory.tum").string(), result->trajectory); !s.ok()) return s;
+  if (absl::Status s = core::WriteG2oFile((out / "graph.g2o").string(), ChainGraph(*result, options)); !s.ok()) return s;
+
+  const double seconds_total =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+  nlohmann::json neff = nlohmann::json::array(), volume = nlohmann::json::array();
+  nlohmann::json processed = nlohmann::json::array(), resampled_at = nlohmann::json::array();
+  for (const frontend::RbpfStep& s : result->steps) {
+    processed.push_back(s.scan_index);
+    neff.push_back(s.neff);
+    volume.push_back(s.cloud_volume);
+    if (s.resampled) resampled_at.push_back(s.scan_index);
+  }
+  nlohmann::json report;
+  report["log"] = cmd.log_path;
+  report["scans"] = int64_t(log->scans.size());
+  report["scans_processed"] = int64_t(result->steps.size());
+  report["particles"] = options.particles;
+  report["resamplings"] = result->resamplings;
+  report["improved_proposal"] = options.improved_proposal;
+  report["adaptive_resampling"] = options.adaptive_resampling;
+  report["seed"] = options.seed;
+  report["threads"] = options.threads;
+  report["proposal_matched"] = result->matched;
+  report["proposal_fallbacks"] = result->fallbacks;
+  report["log_warnings"] = log->stats.malformed;
+  report["max_range_m"] = log->scans.front().max_range_m;
+  report["beams"] = int64_t(log->scans.front().ranges_m.size());
+  report["data_seconds"] = data_seconds;
+  report["seconds_filter"] = result->seconds;
+  report["seconds_total"] = seconds_total;
+  report["realtime_factor"] = seconds_total > 0 ? data_seconds / seconds_total : 0;
+  report["peak_rss_mb"] = core::PeakRssMb();
+  report["map"] = {{"width", result->map.width()}, {"height", result->map.height()},
+                   {"resolution_m", result->map.resolution_m()}};
+  report["map_memory"] = {{"held_mb", result->map_bytes_held / 1048576.0},
+                          {"full_copies_mb", result->map_bytes_full_copies / 1048576.0},
+                          {"peak_held_mb", result->peak_map_bytes_held / 1048576.0}};
+  // Per processed scan (index into the log's scans): N_eff before resampling and the volume of
+  // the PCA-oriented bounding box of the particle cloud (m² rad), the exploration's H(t).
+  report["processed_scans"] = processed;
+  report["neff"] = neff;
+  report["uncertainty_volume"] = volume;
+  report["resampled_at"] = resampled_at;
+  report["out"] = cmd.out_dir;
+  if (absl::Status s = core::WriteFileAtomically((out / "report.json").string(), report.dump(2) + "\n"); !s.ok()) return s;
+  // The printed line leaves the per-scan series out (they are in report.json).
+  for (const char* key : {"processed_scans", "neff", "uncertainty_volume", "resampled_at"}) report.erase(key);
+  return report;
+}
+
+ADIT_CLI_COMMAND([](CLI::App& root) {
+  auto options = std::make_shared<RbpfCommandOptions>();
+  CLI::App* cmd = root.add_subcommand(
+      "rbpf", "Map a CARMEN log with the Rao-Blackwellized particle filter (improved proposal, "
+              "adaptive resampling; seed 000) and write the best particle's map and trajectory");
+  cmd->add_option("log", options->log_path, "CARMEN log (.clf/.log, plain or .gz)")->required();
+  cmd->add_option("--out", options->out_dir,
+                  "output folder: map.png, map.pgm + map.yaml, trajectory.txt, trajectory.tum, "
+                  "graph.g2o, report.json")->capture_default_str();
+  cmd->add_option("--particles", options->particles, "number of particles (default 30, or the config's)")
+      ->check(CLI::Range(1, 100000));
+  cmd->add_option("--config", options->config_path, "RBPF JSON configuration (config/rbpf.json)");
+  cmd->add_option("--seed", options->seed, "random seed (default 1, or the config's)")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--threads", options->threads, "threads for the per-particle work (default 2)")
+      ->check(CLI::Range(1, 256));
+  cmd->add_flag("!--no-progress", options->progress, "no progress bar");
+  SetRunner(cmd, [options]() -> absl::Status {
+    auto report = RunRbpfCommand(*options);
+    if (!report.ok()) return report.status();
+    PrintJsonResult(*report);
+    return absl::OkStatus();
+  });
+});
+
+}  // namespace
+}  // namespace adit::cli

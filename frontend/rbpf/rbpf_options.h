@@ -1,0 +1,92 @@
+// Options of the Rao-Blackwellized particle-filter mapper (frontend/rbpf/rbpf_mapper.h), with
+// defaults, validation and JSON loading in the format of the front-end's configuration
+// (config/rbpf.json; unknown keys are rejected, absent keys keep their defaults). Per-log facts
+// (beam count, field of view, no-return value, laser mount offset) come from each scan.
+// Sources: seed 000 (Grisetti, Stachniss, Burgard, "Improved Techniques for Grid Mapping with
+// Rao-Blackwellized Particle Filters", T-RO 2007) and the defaults of its implementation,
+// GMapping (srr/srt/str/stt, linearUpdate/angularUpdate, the tempered likelihood "ogain").
+// Thread-safety: plain value type.
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+
+namespace adit::frontend {
+
+struct RbpfOptions {
+  // Filter.
+  int particles = 30;
+  int64_t seed = 1;        // the whole run is a deterministic function of the log and the seed
+  int threads = 2;         // per-particle work on a pool (results do not depend on it)
+  // Improved proposal (seed 000 eq. 7-8, scan matching + K samples around the mode); false =
+  // the plain odometry proposal (sample the motion model, weight by the scan likelihood).
+  bool improved_proposal = true;
+  // Resample only when N_eff < resample_threshold · N (seed 000 §4: N/2); false = every step.
+  bool adaptive_resampling = true;
+  double resample_threshold = 0.5;
+
+  // A scan is processed only after the robot moved >= linear_update_m or turned
+  // >= angular_update_rad since the last processed one (GMapping's linearUpdate/angularUpdate);
+  // the poses of the other scans follow from the odometry. The first scan is always processed.
+  double linear_update_m = 0.5;
+  double angular_update_rad = 0.25;
+
+  // Odometry motion model (GMapping's MotionModel): standard deviations of the relative motion
+  // (dx, dy, dθ) in the robot frame, linear in the commanded motion:
+  //   σ_x = srr |dx| + srt |dθ| + sxy |dy|,  σ_y = srr |dy| + srt |dθ| + sxy |dx|,
+  //   σ_θ = str ‖(dx, dy)‖ + stt |dθ|, each at least min_sigma_*.
+  double srr = 0.1;   // m per m
+  double srt = 0.2;   // m per rad
+  double str = 0.1;   // rad per m
+  double stt = 0.2;   // rad per rad
+  double sxy = 0.03;  // m per m (sideways)
+  double min_sigma_m = 0.005;
+  double min_sigma_rad = 0.002;
+
+  // Map (log-odds occupancy, copy-on-write tiles).
+  double resolution_m = 0.05;
+  double hit_probability = 0.7;   // p(occ | end point in cell)
+  double miss_probability = 0.4;  // p(occ | ray crosses cell)
+  double min_range_m = 0.1;
+  // Returns beyond it are cut there and insert free space only (GMapping's maxUrange).
+  double usable_range_m = 30;
+
+  // Scan likelihood (GMapping's likelihoodAndScore): per beam end point, the nearest occupied
+  // cell centre within ±kernel_cells cells at distance d gives log p = -d² / (2 σ²); no
+  // occupied cell gives -no_hit_penalty. Every beam_step-th return is used.
+  double likelihood_sigma_m = 0.05;
+  double no_hit_penalty = 1.5;
+  int kernel_cells = 1;
+  int beam_step = 1;
+  // The scan's log-likelihood is divided by this before it enters the proposal and the weights
+  // (GMapping divides by ogain = 3 times N): beams are not independent, and an untempered
+  // product of 180 beams makes one particle take all the weight in a few steps.
+  double likelihood_temperature = 20;
+
+  // Scan matcher (hill climbing on the likelihood, GMapping's ScanMatcher::optimize): moves of
+  // ±linear/±angular step, halved `match_refinements` times.
+  double match_linear_step_m = 0.05;
+  double match_angular_step_rad = 0.05;
+  int match_refinements = 5;
+  // Below this fraction of beams with an occupied cell in their kernel at the mode, matching
+  // failed and the particle falls back to the motion model.
+  double min_match_fraction = 0.3;
+
+  // K samples uniformly in ±(window) around the mode (seed 000 §4: K = 10).
+  int proposal_samples = 10;
+  double proposal_window_m = 0.05;
+  double proposal_window_rad = 0.02;
+
+  absl::Status Validate() const;
+};
+
+// Reads a JSON object of RbpfOptions fields; errors name `source` and the key.
+absl::StatusOr<RbpfOptions> RbpfOptionsFromJson(const std::string& json_text, const std::string& source);
+absl::StatusOr<RbpfOptions> LoadRbpfOptions(const std::string& path);
+// All fields as a JSON object (2-space indented); RbpfOptionsFromJson reads it back.
+std::string RbpfOptionsToJson(const RbpfOptions& options);
+
+}  // namespace adit::frontend

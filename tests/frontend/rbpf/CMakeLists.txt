@@ -1,0 +1,6 @@
+# The RBPF mapper (frontend/rbpf) and `adit rbpf` end to end on committed log slices.
+adit_add_test(rbpf_mapper_test SOURCES rbpf_mapper_test.cc LIBS adit_rbpf)
+adit_add_test(adit_rbpf_cli_test SOURCES adit_rbpf_cli_test.cc LIBS adit_core nlohmann_json::nlohmann_json)
+target_compile_definitions(adit_rbpf_cli_test PRIVATE ADIT_CLI_PATH="$<TARGET_FILE:adit>")
+target_include_directories(adit_rbpf_cli_test PRIVATE ${PROJECT_SOURCE_DIR})
+add_dependencies(adit_rbpf_cli_test adit)
