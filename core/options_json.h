@@ -86,6 +86,21 @@ absl::Status ApplyJsonOptions(const nlohmann::json& j, const std::vector<OptionF
   return absl::OkStatus();
 }
 
+// A flat options struct from JSON text: parsed, the keys applied to the defaults, then
+// T::Validate(); every error names `source`.
+template <typename T>
+absl::StatusOr<T> FlatOptionsFromJson(const std::string& text, const std::string& source,
+                                      const std::vector<OptionField<T>>& fields) {
+  absl::StatusOr<nlohmann::json> j = ParseJsonConfig(text, source);
+  if (!j.ok()) return j.status();
+  T options;
+  if (absl::Status s = ApplyJsonOptions(*j, fields, source, &options); !s.ok()) return s;
+  if (absl::Status s = options.Validate(); !s.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat(source, ": ", s.message()));
+  }
+  return options;
+}
+
 template <typename T>
 nlohmann::ordered_json OptionsToJson(const T& options, const std::vector<OptionField<T>>& fields) {
   nlohmann::ordered_json j = nlohmann::ordered_json::object();

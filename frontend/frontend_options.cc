@@ -93,14 +93,7 @@ absl::Status FrontendOptions::Validate() const {
 
 absl::StatusOr<FrontendOptions> FrontendOptionsFromJson(const std::string& json_text,
                                                         const std::string& source) {
-  absl::StatusOr<nlohmann::json> j = core::ParseJsonConfig(json_text, source);
-  if (!j.ok()) return j.status();
-  FrontendOptions options;
-  if (absl::Status s = core::ApplyJsonOptions(*j, Fields(), source, &options); !s.ok()) return s;
-  if (absl::Status s = options.Validate(); !s.ok()) {
-    return absl::InvalidArgumentError(absl::StrCat(source, ": ", s.message()));
-  }
-  return options;
+  return core::FlatOptionsFromJson(json_text, source, Fields());
 }
 
 absl::StatusOr<FrontendOptions> LoadFrontendOptions(const std::string& path) {

@@ -81,32 +81,45 @@ void RbpfMapper::UpdateParticle(size_t i, int64_t scan_index, const RbpfScan& sc
   Particle& p = particles_[i];
   std::mt19937_64 rng = Generator(options_.seed, steps_, int64_t(i));
   const double inv_t = 1.0 / options_.likelihood_temperature;
+  const double inv_tp = 1.0 / options_.proposal_temperature;
   bool used_proposal = false;
   if (steps_ == 0) {
     p.pose = scan.odom_pose;
   } else if (options_.improved_proposal) {
     const core::Pose2 predicted = p.pose * u;
     ScanScore mode_score;
-    const core::Pose2 mode = likelihood_.Match(p.map, predicted, scan.match_points, &mode_score);
+    core::Pose2 mode = likelihood_.Match(p.map, predicted, scan.match_points, &mode_score);
+    if (options_.match_from_previous_pose) {
+      // The odometry can be the one that is wrong (fr079 reports forward motion while the robot
+      // reverses): also climb from the previous pose and keep the likelier mode.
+      ScanScore still_score;
+      const core::Pose2 still = likelihood_.Match(p.map, p.pose, scan.match_points, &still_score);
+      if (still_score.log_likelihood > mode_score.log_likelihood) mode = still, mode_score = still_score;
+    }
     if (mode_score.hit_fraction >= options_.min_match_fraction) {
       used_proposal = true;
       const int k = options_.proposal_samples;
       std::uniform_real_distribution<double> ux(-options_.proposal_window_m, options_.proposal_window_m);
       std::uniform_real_distribution<double> ut(-options_.proposal_window_rad, options_.proposal_window_rad);
       std::vector<core::Pose2> samples(static_cast<size_t>(k));
-      std::vector<double> log_tau(static_cast<size_t>(k));
+      // τ_j with the proposal's temperature (the Gaussian) and with the weights' (η).
+      std::vector<double> log_tau(static_cast<size_t>(k)), log_tau_weight(static_cast<size_t>(k));
       for (int j = 0; j < k; ++j) {
         samples[j] = j == 0 ? mode : core::Pose2(mode.x() + ux(rng), mode.y() + ux(rng), mode.theta() + ut(rng));
         const ScanScore s = j == 0 ? mode_score : likelihood_.Evaluate(p.map, samples[j], scan.match_points);
-        log_tau[j] = s.log_likelihood * inv_t + motion_.LogDensity(samples[j], p.pose, u);
+        const double log_motion = motion_.LogDensity(samples[j], p.pose, u);
+        log_tau[j] = s.log_likelihood * inv_tp + log_motion;
+        log_tau_weight[j] = s.log_likelihood * inv_t + log_motion;
       }
       const double max_log = *std::max_element(log_tau.begin(), log_tau.end());
-      double eta = 0;
+      const double max_log_weight = *std::max_element(log_tau_weight.begin(), log_tau_weight.end());
+      double eta = 0, eta_weight = 0;
       Eigen::Vector3d mu = Eigen::Vector3d::Zero();
       std::vector<double> tau(static_cast<size_t>(k));
       for (int j = 0; j < k; ++j) {
         tau[j] = std::exp(log_tau[j] - max_log);
         eta += tau[j];
+        eta_weight += std::exp(log_tau_weight[j] - max_log_weight);
         mu += tau[j] * Relative(samples[j], mode);
       }
       mu /= eta;
@@ -125,7 +138,7 @@ void RbpfMapper::UpdateParticle(size_t i, int64_t scan_index, const RbpfScan& sc
                                                                       : Eigen::Vector3d(sigma.diagonal().cwiseSqrt().cwiseProduct(z)));
       p.pose = core::Pose2(mode.x() + draw.x(), mode.y() + draw.y(), mode.theta() + draw.z());
       const double volume = 8 * options_.proposal_window_m * options_.proposal_window_m * options_.proposal_window_rad;
-      p.log_weight += max_log + std::log(eta * volume / k);
+      p.log_weight += max_log_weight + std::log(eta_weight * volume / k);
     }
   }
   if (steps_ > 0 && !used_proposal) {

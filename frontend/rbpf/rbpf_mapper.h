@@ -13,7 +13,8 @@
 //     the beams explained at the mode) the particle falls back to the plain proposal:
 //   plain odometry proposal: x_t ~ p(x | x_{t-1}, u), w_t = w_{t-1} · p(z | m, x_t).
 //   Then the scan is inserted into the particle's map at x_t.
-// p(z | m, x) is tempered (RbpfOptions::likelihood_temperature). Then the weights are
+// p(z | m, x) is tempered: by likelihood_temperature in the weights, by proposal_temperature in
+// the Gaussian of the proposal (RbpfOptions). Then the weights are
 // normalised, N_eff = 1 / Σ w̃² (§4 eq. 10), and the particles are resampled (low variance)
 // when N_eff < resample_threshold · N (or every step without adaptive resampling).
 // Determinism: particle i at step t draws from its own generator seeded with (seed, t, i), the

@@ -39,9 +39,11 @@ const std::vector<Field>& Fields() {
       {"kernel_cells", &O::kernel_cells},
       {"beam_step", &O::beam_step},
       {"likelihood_temperature", &O::likelihood_temperature},
+      {"proposal_temperature", &O::proposal_temperature},
       {"match_linear_step_m", &O::match_linear_step_m},
       {"match_angular_step_rad", &O::match_angular_step_rad},
       {"match_refinements", &O::match_refinements},
+      {"match_from_previous_pose", &O::match_from_previous_pose},
       {"min_match_fraction", &O::min_match_fraction},
       {"proposal_samples", &O::proposal_samples},
       {"proposal_window_m", &O::proposal_window_m},
@@ -71,6 +73,7 @@ absl::Status RbpfOptions::Validate() const {
   if (kernel_cells > 5) return Bad("kernel_cells", "must be in [0, 5]");
   if (beam_step < 1) return Bad("beam_step", "must be >= 1");
   if (!(likelihood_temperature > 0)) return Bad("likelihood_temperature", "must be > 0");
+  if (!(proposal_temperature > 0)) return Bad("proposal_temperature", "must be > 0");
   if (!(match_linear_step_m > 0)) return Bad("match_linear_step_m", "must be > 0");
   if (!(match_angular_step_rad > 0)) return Bad("match_angular_step_rad", "must be > 0");
   if (match_refinements > 20) return Bad("match_refinements", "must be in [0, 20]");
@@ -82,14 +85,7 @@ absl::Status RbpfOptions::Validate() const {
 }
 
 absl::StatusOr<RbpfOptions> RbpfOptionsFromJson(const std::string& json_text, const std::string& source) {
-  absl::StatusOr<nlohmann::json> j = core::ParseJsonConfig(json_text, source);
-  if (!j.ok()) return j.status();
-  RbpfOptions options;
-  if (absl::Status s = core::ApplyJsonOptions(*j, Fields(), source, &options); !s.ok()) return s;
-  if (absl::Status s = options.Validate(); !s.ok()) {
-    return absl::InvalidArgumentError(absl::StrCat(source, ": ", s.message()));
-  }
-  return options;
+  return core::FlatOptionsFromJson(json_text, source, Fields());
 }
 
 absl::StatusOr<RbpfOptions> LoadRbpfOptions(const std::string& path) {

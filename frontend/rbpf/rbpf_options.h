@@ -65,12 +65,18 @@ struct RbpfOptions {
   // (GMapping divides by ogain = 3 times N): beams are not independent, and an untempered
   // product of 180 beams makes one particle take all the weight in a few steps.
   double likelihood_temperature = 20;
+  // The same for the likelihood inside the proposal's Gaussian (eq. 7-8); 1 = the scan's own
+  // likelihood (GMapping tempers the weights only).
+  double proposal_temperature = 1;
 
   // Scan matcher (hill climbing on the likelihood, GMapping's ScanMatcher::optimize): moves of
   // ±linear/±angular step, halved `match_refinements` times.
   double match_linear_step_m = 0.05;
   double match_angular_step_rad = 0.05;
   int match_refinements = 5;
+  // Also climb from the particle's previous pose (no motion) and keep the likelier mode:
+  // robust to odometry that is wrong, at twice the matching cost.
+  bool match_from_previous_pose = false;
   // Below this fraction of beams with an occupied cell in their kernel at the mode, matching
   // failed and the particle falls back to the motion model.
   double min_match_fraction = 0.3;

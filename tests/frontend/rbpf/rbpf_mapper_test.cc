@@ -213,6 +213,7 @@ TEST_F(RbpfLogTest, ResultIsDeterministicAndIndependentOfTheThreadCount) {
 TEST_F(RbpfLogTest, EveryScanGetsAPoseAndOnlyMovingScansAreProcessed) {
   RbpfOptions options;
   options.particles = 3;
+  options.adaptive_resampling = false;  // resampled copies share their maps' tiles
   const std::vector<core::LaserScan> head = Head(300);
   auto run = RunRbpf(head, options);
   ASSERT_TRUE(run.ok());
