@@ -4,7 +4,7 @@
 // peak RSS (each run in its own forked process, so the peaks are per run), resamplings, map
 // memory (shared tiles vs N full copies). JSON on stdout (and --json FILE).
 // Defaults: ../shared/data/carmen/{intel,aces,fr079}.clf.gz with their .relations, 30 particles.
-// Usage: rbpf_bench [--log LOG --relations REL]... [--particles N] [--config FILE]
+// Usage: rbpf_bench [--log LOG --relations REL]... [--particles N[,N...]] [--config FILE]
 //                   [--modes improved,odometry] [--maps DIR] [--json FILE]
 #include <sys/wait.h>
 #include <unistd.h>
@@ -106,10 +106,11 @@ int main(int argc, char** argv) {
   CLI::App app{"RBPF mapper benchmark (seed 000 Fig. 6)"};
   std::vector<std::string> logs, relations, modes = {"improved", "odometry"};
   std::string config, maps_dir, json_path;
-  int particles = 30;
+  std::vector<int> particle_counts = {30};
   app.add_option("--log", logs, "CARMEN log(s); default ../shared/data/carmen/{intel,aces,fr079}.clf.gz");
   app.add_option("--relations", relations, "relations file per log (same order)");
-  app.add_option("--particles", particles, "particles")->check(CLI::Range(1, 10000))->capture_default_str();
+  app.add_option("--particles", particle_counts, "particle count(s), e.g. 1,5,10,30,100 (default 30)")
+      ->check(CLI::Range(1, 10000))->delimiter(',');
   app.add_option("--config", config, "RBPF JSON configuration (config/rbpf.json)");
   app.add_option("--modes", modes,
                  "improved (improved proposal, adaptive resampling) and/or odometry (plain odometry "
@@ -137,24 +138,27 @@ int main(int argc, char** argv) {
     }
     base = *loaded;
   }
-  base.particles = particles;
   if (!maps_dir.empty()) fs::create_directories(maps_dir);
   nlohmann::json runs = nlohmann::json::array();
   for (size_t i = 0; i < logs.size(); ++i) {
-    for (const std::string& mode : modes) {
-      RbpfOptions options = base;
-      if (mode == "odometry") {
-        options.improved_proposal = false;
-        options.adaptive_resampling = false;
-      } else if (mode != "improved") {
-        std::cerr << "error: unknown mode " << mode << " (improved, odometry)\n";
-        return 2;
+    for (const int particles : particle_counts) {
+      for (const std::string& mode : modes) {
+        RbpfOptions options = base;
+        options.particles = particles;
+        if (mode == "odometry") {
+          options.improved_proposal = false;
+          options.adaptive_resampling = false;
+        } else if (mode != "improved") {
+          std::cerr << "error: unknown mode " << mode << " (improved, odometry)\n";
+          return 2;
+        }
+        const std::string stem = fs::path(logs[i]).filename().string();
+        const std::string suffix = particle_counts.size() > 1 ? "_" + std::to_string(particles) : "";
+        const std::string png = maps_dir.empty() ? "" : (fs::path(maps_dir) / (stem.substr(0, stem.find('.')) + "_" + mode + suffix + ".png")).string();
+        nlohmann::json j = RunForked(logs[i], relations.empty() ? "" : relations[i], options, mode, png);
+        std::cerr << j.dump() << "\n";
+        runs.push_back(j);
       }
-      const std::string stem = fs::path(logs[i]).filename().string();
-      const std::string png = maps_dir.empty() ? "" : (fs::path(maps_dir) / (stem.substr(0, stem.find('.')) + "_" + mode + ".png")).string();
-      nlohmann::json j = RunForked(logs[i], relations.empty() ? "" : relations[i], options, mode, png);
-      std::cerr << j.dump() << "\n";
-      runs.push_back(j);
     }
   }
   const nlohmann::json result = {{"bench", "rbpf"},

@@ -166,6 +166,30 @@ TEST_F(RbpfLogTest, ImprovedProposalBeatsThePlainOdometryProposal) {
   EXPECT_EQ(b->matched, 0);
 }
 
+TEST_F(RbpfLogTest, PlainProposalSpreadsTheCloudMoreThanTheImprovedOne) {
+  RbpfOptions improved;
+  improved.particles = 6;
+  improved.resample_threshold = 0;  // no resampling: the clouds' spread is the proposals'
+  RbpfOptions plain = improved;
+  plain.improved_proposal = false;
+  const std::vector<core::LaserScan> head = Head(300);
+  auto a = RunRbpf(head, improved);
+  auto b = RunRbpf(head, plain);
+  ASSERT_TRUE(a.ok() && b.ok());
+  ASSERT_EQ(a->steps.size(), b->steps.size());
+  EXPECT_LT(a->steps.back().cloud_volume * 10, b->steps.back().cloud_volume)
+      << a->steps.back().cloud_volume << " vs " << b->steps.back().cloud_volume;
+}
+
+TEST_F(RbpfLogTest, MatchingAlsoFromThePreviousPoseStillMapsTheSlice) {
+  RbpfOptions options;
+  options.particles = 4;
+  options.match_from_previous_pose = true;
+  auto run = RunRbpf(*scans_, options);
+  ASSERT_TRUE(run.ok());
+  EXPECT_LT(core::EvaluateRelations(run->trajectory, *relations_).trans_mean_m, 0.08);
+}
+
 TEST_F(RbpfLogTest, ResamplesOnlyBelowTheThresholdOrEveryStepWhenAsked) {
   RbpfOptions options;
   options.particles = 6;
@@ -236,6 +260,12 @@ TEST_F(RbpfLogTest, EveryScanGetsAPoseAndOnlyMovingScansAreProcessed) {
   }
   for (size_t i = 0; i < head.size(); ++i) EXPECT_EQ(t[i].time_s, head[i].time_s);
   EXPECT_LT(run->map_bytes_held, run->map_bytes_full_copies);
+  EXPECT_EQ(run->steps.front().cloud_volume, 0);  // every particle starts at the same pose
+  for (size_t k = 1; k < run->steps.size(); ++k) {
+    EXPECT_TRUE(std::isfinite(run->steps[k].cloud_volume));
+    EXPECT_GE(run->steps[k].neff, 1 - 1e-9);
+    EXPECT_LE(run->steps[k].neff, options.particles + 1e-9);
+  }
   EXPECT_GT(run->map.width(), 100);
 }
 
