@@ -19,6 +19,7 @@
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
+#include "bench/benchmark_logs.h"
 #include "core/carmen_reader.h"
 #include "core/map_io.h"
 #include "core/process_memory.h"
@@ -118,17 +119,7 @@ int main(int argc, char** argv) {
   app.add_option("--maps", maps_dir, "folder for the maps (LOG_MODE.png)");
   app.add_option("--json", json_path, "also write the JSON here (docs/results/rbpf_bench.json)");
   CLI11_PARSE(app, argc, argv);
-  const fs::path data = fs::path(ADIT_SOURCE_DIR) / ".." / "shared" / "data" / "carmen";
-  if (logs.empty()) {
-    for (const char* name : {"intel", "aces", "fr079"}) {
-      logs.push_back((data / (std::string(name) + ".clf.gz")).string());
-      relations.push_back((data / (std::string(name) + ".relations")).string());
-    }
-  }
-  if (!relations.empty() && relations.size() != logs.size()) {
-    std::cerr << "error: give one --relations per --log, or none\n";
-    return 2;
-  }
+  if (!adit::bench::ResolveBenchmarkLogs(&logs, &relations)) return 2;
   RbpfOptions base;
   if (!config.empty()) {
     auto loaded = adit::frontend::LoadRbpfOptions(config);

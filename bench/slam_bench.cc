@@ -20,6 +20,7 @@
 #include "backend/backend_config.h"
 #include "backend/map_builder.h"
 #include "backend/map_snapshot.h"
+#include "bench/benchmark_logs.h"
 #include "core/carmen_reader.h"
 #include "core/odometry_perturb.h"
 #include "core/process_memory.h"
@@ -81,17 +82,7 @@ int main(int argc, char** argv) {
     return 2;
   }
 
-  const fs::path data = fs::path(ADIT_SOURCE_DIR) / ".." / "shared" / "data" / "carmen";
-  if (logs.empty()) {
-    for (const char* name : {"intel", "aces", "fr079"}) {
-      logs.push_back((data / (std::string(name) + ".clf.gz")).string());
-      relations.push_back((data / (std::string(name) + ".relations")).string());
-    }
-  }
-  if (!relations.empty() && relations.size() != logs.size()) {
-    std::cerr << "error: give one --relations per --log, or none (no accuracy figures)\n";
-    return 2;
-  }
+  if (!adit::bench::ResolveBenchmarkLogs(&logs, &relations)) return 2;
   adit::frontend::FrontendOptions options;
   if (!config.empty()) {
     auto loaded = adit::frontend::LoadFrontendOptions(config);
