@@ -32,6 +32,19 @@ find_package(Threads REQUIRED)
 
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 
+# Sanitizer build (CI's second pass, .ci/run): -DADIT_SANITIZE=address,undefined. Every report
+# aborts the process (no recovery), so it fails the test that produced it.
+set(ADIT_SANITIZE "" CACHE STRING "comma-separated -fsanitize= list, e.g. address,undefined")
+if(ADIT_SANITIZE)
+  add_compile_options(-fsanitize=${ADIT_SANITIZE} -fno-omit-frame-pointer
+                      -fno-sanitize-recover=all)
+  add_link_options(-fsanitize=${ADIT_SANITIZE})
+  # Eigen stops trusting glibc's 16-byte malloc alignment under __SANITIZE_ADDRESS__ and then
+  # frees with its own offset scheme; Debian's libceres.a (not sanitized) allocates with plain
+  # malloc: the same inline Eigen functions must agree on both sides.
+  add_compile_definitions(EIGEN_MALLOC_ALREADY_ALIGNED=1)
+endif()
+
 # Modules depend only downward: core <- frontend, backend <- server; client -> frontend.
 add_subdirectory(core)
 add_subdirectory(sim)

@@ -1,3 +1,4 @@
+adit_add_test(core_ate_test SOURCES ate_test.cc LIBS adit_core)
 adit_add_test(core_pose2_test SOURCES pose2_test.cc LIBS adit_core)
 adit_add_test(core_occupancy_grid_test SOURCES occupancy_grid_test.cc LIBS adit_core)
 adit_add_test(core_carmen_reader_test SOURCES carmen_reader_test.cc LIBS adit_core)
