@@ -31,6 +31,6 @@ target_link_libraries(sim_bench PRIVATE adit_slam_pipeline adit_sim adit_core CL
 add_executable(plan_bench plan_bench.cc)
 target_link_libraries(plan_bench PRIVATE adit_planning adit_client adit_core CLI11::CLI11 nlohmann_json::nlohmann_json)
 # The RBPF mapper on intel/aces/fr079 (seed 000 Fig. 6).
-add_executable(rbpf_bench rbpf_bench.cc)
+add_executable(rbpf_bench rbpf_bench.cc neff_plot.cc)
 target_link_libraries(rbpf_bench PRIVATE adit_rbpf CLI11::CLI11 nlohmann_json::nlohmann_json)
 target_compile_definitions(rbpf_bench PRIVATE ADIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

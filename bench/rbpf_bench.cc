@@ -20,6 +20,7 @@
 #include <nlohmann/json.hpp>
 
 #include "bench/benchmark_logs.h"
+#include "bench/neff_plot.h"
 #include "core/carmen_reader.h"
 #include "core/map_io.h"
 #include "core/process_memory.h"
@@ -66,6 +67,19 @@ nlohmann::json RunOne(const std::string& log_path, const std::string& relations_
   if (!map_png.empty()) {
     if (auto s = adit::core::WritePng(adit::core::RenderMap(run->map), map_png); !s.ok()) {
       j["map_error"] = std::string(s.message());
+    }
+    // Seed 000 Fig. 7: N_eff / N over the run, beside the map (LOG_MODE_neff.png).
+    std::vector<double> neff_fraction;
+    std::vector<bool> resampled;
+    for (const auto& s : run->steps) {
+      neff_fraction.push_back(s.neff / options.particles);
+      resampled.push_back(s.resampled);
+    }
+    const std::string plot = map_png.substr(0, map_png.size() - 4) + "_neff.png";
+    const double threshold = options.adaptive_resampling ? options.resample_threshold : 1.0;
+    if (auto s = adit::core::WritePng(adit::bench::NeffPlot(neff_fraction, resampled, threshold), plot);
+        !s.ok()) {
+      j["plot_error"] = std::string(s.message());
     }
   }
   return j;
