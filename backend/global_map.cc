@@ -129,7 +129,6 @@ absl::StatusOr<core::OccupancyGrid> AssembleGlobalMap(const MapSnapshot& snapsho
   std::vector<uint8_t> cells;
   for (const Item& item : items) {
     const core::GridGeometry& g = item.submap->grid_geometry;
-    item.submap->grid_cells.DecodeInto(&cells);
     const Box b = SubmapBoxInMap(item.map_from_submap, g);
     const core::Pose2 submap_from_map = item.map_from_submap.inverse();
     const Eigen::Matrix2d r = submap_from_map.rotation();
@@ -144,6 +143,7 @@ absl::StatusOr<core::OccupancyGrid> AssembleGlobalMap(const MapSnapshot& snapsho
           hi.y() >= 0)) {
       continue;  // outside the region drawn
     }
+    item.submap->grid_cells.DecodeInto(&cells);  // only the submaps the region shows
     const int x0 = int(std::max(0.0, lo.x()));
     const int x1 = int(std::min(double(geometry.width - 1), hi.x()));
     const int y0 = int(std::max(0.0, lo.y()));

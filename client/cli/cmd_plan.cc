@@ -216,12 +216,7 @@ ADIT_CLI_COMMAND([](CLI::App& root) {
       "plan", "Plan a route: offline on a map_server map (--map), or PlanRoute on a server (--server)");
   auto flags = std::make_shared<PlanFlags>();
   cmd->add_option("--map", flags->map, "map_server YAML (as `adit run` writes) to plan on, offline");
-  cmd->add_option("--server", flags->server.server, "map server address HOST:PORT");
-  cmd->add_option("--token", flags->server.token,
-                  "bearer token (default: the ADIT_TOKEN environment variable)");
-  cmd->add_option("--tls-ca", flags->server.tls_ca, "PEM file of the server's CA (enables TLS)");
-  cmd->add_option("--timeout", flags->server.timeout_s, "deadline of the call, seconds")
-      ->capture_default_str();
+  AddServerFlags(cmd, &flags->server, /*server_required=*/false);
   cmd->add_option("--robot", flags->robot, "with --server: the robot (start = its latest pose)");
   cmd->add_option("--from", flags->from,
                   "start X,Y,TH (metres, radians; write --from=-1,2,0 for negative values); "

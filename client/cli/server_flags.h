@@ -21,8 +21,10 @@ struct ServerFlags {
   double timeout_s = 30;
 };
 
-inline void AddServerFlags(CLI::App* cmd, ServerFlags* flags) {
-  cmd->add_option("--server", flags->server, "map server address HOST:PORT")->required();
+// `server_required` false: a command that can also run without a server (`adit plan --map`).
+inline void AddServerFlags(CLI::App* cmd, ServerFlags* flags, bool server_required = true) {
+  cmd->add_option("--server", flags->server, "map server address HOST:PORT")
+      ->required(server_required);
   cmd->add_option("--token", flags->token,
                   "bearer token (default: the ADIT_TOKEN environment variable)");
   cmd->add_option("--tls-ca", flags->tls_ca,
