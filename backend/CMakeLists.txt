@@ -5,6 +5,7 @@ add_library(adit_backend
   chordal_initializer.cc
   data_association.cc
   global_map.cc
+  tiled_map.cc
   graph_corrupt.cc
   graph_optimize.cc
   map_builder.cc

@@ -7,28 +7,12 @@
 #include <map>
 
 #include "absl/strings/str_cat.h"
+#include "backend/map_draw.h"
 
 namespace adit::backend {
 
-namespace {
-
-struct Box {
-  Eigen::Vector2d lo = Eigen::Vector2d::Constant(std::numeric_limits<double>::infinity());
-  Eigen::Vector2d hi = Eigen::Vector2d::Constant(-std::numeric_limits<double>::infinity());
-  void Add(const Eigen::Vector2d& p) { lo = lo.cwiseMin(p); hi = hi.cwiseMax(p); }
-  bool Empty() const { return !(lo.x() <= hi.x() && lo.y() <= hi.y()); }
-};
-
-Box SubmapBoxInMap(const core::Pose2& map_from_submap, const core::GridGeometry& g) {
-  Box box;
-  const Eigen::Vector2d size(g.width * g.resolution_m, g.height * g.resolution_m);
-  for (int cx = 0; cx <= 1; ++cx)
-    for (int cy = 0; cy <= 1; ++cy)
-      box.Add(map_from_submap * (g.origin_m + Eigen::Vector2d(cx * size.x(), cy * size.y())));
-  return box;
-}
-
-}  // namespace
+using map_draw::Box;
+using map_draw::SubmapBoxInMap;
 
 int32_t LargestComponent(const MapSnapshot& snapshot) {
   std::map<int32_t, int64_t> submaps;  // component → submaps
@@ -121,49 +105,32 @@ absl::StatusOr<core::OccupancyGrid> AssembleGlobalMap(const MapSnapshot& snapsho
   // The submaps' log-odds are summed in the map itself (unclamped, then clamped once): the map
   // is the only full-size buffer, and each submap's cells are decoded one submap at a time.
   core::OccupancyGrid map(grid_options, geometry);
-  std::array<float, 256> log_odds_of_byte{};
-  for (int b = 1; b < 256; ++b) {
-    const double prob = std::clamp(core::OccupancyGrid::ByteToProbability(uint8_t(b)), 0.02, 0.98);
-    log_odds_of_byte[b] = float(std::log(prob / (1 - prob)));
-  }
+  // The map's cell (0, 0) on the lattice (its origin is a multiple of the resolution).
+  const int64_t x0 = std::llround(geometry.origin_m.x() / options.resolution_m);
+  const int64_t y0 = std::llround(geometry.origin_m.y() / options.resolution_m);
   std::vector<uint8_t> cells;
   for (const Item& item : items) {
     const core::GridGeometry& g = item.submap->grid_geometry;
     const Box b = SubmapBoxInMap(item.map_from_submap, g);
-    const core::Pose2 submap_from_map = item.map_from_submap.inverse();
-    const Eigen::Matrix2d r = submap_from_map.rotation();
-    const Eigen::Vector2d t = submap_from_map.translation();
-    // The submap's cells in the map, clamped in double (a submap far outside the region would
-    // overflow an int cell index).
-    const Eigen::Vector2d lo =
-        ((b.lo - geometry.origin_m) / options.resolution_m).array().floor().matrix();
-    const Eigen::Vector2d hi =
-        ((b.hi - geometry.origin_m) / options.resolution_m).array().floor().matrix();
-    if (!(lo.x() <= geometry.width - 1 && lo.y() <= geometry.height - 1 && hi.x() >= 0 &&
-          hi.y() >= 0)) {
+    const double lo_x = std::floor(b.lo.x() / options.resolution_m) - double(x0);
+    const double lo_y = std::floor(b.lo.y() / options.resolution_m) - double(y0);
+    const double hi_x = std::floor(b.hi.x() / options.resolution_m) - double(x0);
+    const double hi_y = std::floor(b.hi.y() / options.resolution_m) - double(y0);
+    if (!(lo_x <= geometry.width - 1 && lo_y <= geometry.height - 1 && hi_x >= 0 && hi_y >= 0)) {
       continue;  // outside the region drawn
     }
     item.submap->grid_cells.DecodeInto(&cells);  // only the submaps the region shows
-    const int x0 = int(std::max(0.0, lo.x()));
-    const int x1 = int(std::min(double(geometry.width - 1), hi.x()));
-    const int y0 = int(std::max(0.0, lo.y()));
-    const int y1 = int(std::min(double(geometry.height - 1), hi.y()));
-    for (int y = y0; y <= y1; ++y) {
-      for (int x = x0; x <= x1; ++x) {
-        // Nearest submap cell under this map cell's centre.
-        const Eigen::Vector2d p = r * map.CellCenter(x, y) + t;
-        const Eigen::Vector2d c = (p - g.origin_m) / g.resolution_m;
-        const int sx = int(std::floor(c.x())), sy = int(std::floor(c.y()));
-        if (sx < 0 || sy < 0 || sx >= g.width || sy >= g.height) continue;
-        const uint8_t byte = cells[size_t(sy) * g.width + sx];
-        if (byte == 0) continue;
-        map.SetLogOdds(x, y, map.LogOdds(x, y) + log_odds_of_byte[byte]);
-      }
-    }
+    map_draw::DrawSubmap(item.map_from_submap, g, cells.data(), options.resolution_m, x0, y0,
+                         x0 + geometry.width - 1, y0 + geometry.height - 1,
+                         [&](int64_t x, int64_t y, float log_odds) {
+                           const int ix = int(x - x0), iy = int(y - y0);
+                           map.SetLogOdds(ix, iy, map.LogOdds(ix, iy) + log_odds);
+                         });
   }
+  const float limit = map_draw::kMapLogOddsLimit;
   for (int y = 0; y < geometry.height; ++y)
     for (int x = 0; x < geometry.width; ++x) {
-      if (map.IsKnown(x, y)) map.SetLogOdds(x, y, std::clamp(map.LogOdds(x, y), -50.f, 50.f));
+      if (map.IsKnown(x, y)) map.SetLogOdds(x, y, std::clamp(map.LogOdds(x, y), -limit, limit));
     }
   return map;
 }

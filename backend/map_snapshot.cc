@@ -1,5 +1,6 @@
 #include "backend/map_snapshot.h"
 
+#include <limits>
 #include <set>
 
 namespace adit::backend {
@@ -53,6 +54,24 @@ std::vector<core::TimedPose2> ScanTrajectory(const MapSnapshot& snapshot, int32_
     }
   }
   return out;
+}
+
+std::vector<core::TimedPose2> ScanTrajectoryTail(const MapSnapshot& snapshot, int32_t robot,
+                                                 size_t max_poses) {
+  std::vector<core::TimedPose2> reversed;
+  if (max_poses == 0) return reversed;
+  auto it = snapshot.submaps.upper_bound(core::SubmapId{robot, std::numeric_limits<int64_t>::max()});
+  while (it != snapshot.submaps.begin() && reversed.size() < max_poses) {
+    --it;
+    if (it->first.robot != robot) break;
+    const auto pose_it = snapshot.submap_poses.find(it->first);
+    if (pose_it == snapshot.submap_poses.end()) continue;
+    const std::vector<core::TimedPose2>& scans = it->second->scan_poses;
+    for (auto scan = scans.rbegin(); scan != scans.rend() && reversed.size() < max_poses; ++scan) {
+      reversed.push_back({scan->time_s, pose_it->second * scan->pose});
+    }
+  }
+  return {reversed.rbegin(), reversed.rend()};
 }
 
 }  // namespace adit::backend

@@ -104,5 +104,8 @@ std::map<int32_t, int32_t> RobotComponents(const MapSnapshot& snapshot);
 // Per-scan trajectory of one robot: map_from_scan = map_from_submap * submap_from_scan,
 // in scan order. Each scan belongs to exactly one submap's `scan_poses` (core/submap.h).
 std::vector<core::TimedPose2> ScanTrajectory(const MapSnapshot& snapshot, int32_t robot);
+// The last `max_poses` poses of ScanTrajectory (oldest first), reading only the last submaps.
+std::vector<core::TimedPose2> ScanTrajectoryTail(const MapSnapshot& snapshot, int32_t robot,
+                                                 size_t max_poses);
 
 }  // namespace adit::backend

@@ -29,6 +29,10 @@ class GridCells {
   size_t size() const { return cell_count_; }  // number of cells
   bool empty() const { return cell_count_ == 0; }
   size_t compressed_bytes() const { return compressed_ ? compressed_->size() : 0; }
+  // The compressed bytes: a zlib stream (RFC 1950) of the cells; empty for no cells.
+  std::string_view zlib() const {
+    return compressed_ ? std::string_view(*compressed_) : std::string_view();
+  }
 
   friend bool operator==(const GridCells& a, const GridCells& b);
 

@@ -123,10 +123,14 @@ std::vector<uint8_t> OccupancyGrid::ToBytes() const {
       out[i] = 0;
       continue;
     }
-    const double p = 1.0 - 1.0 / (1.0 + std::exp(double(log_odds_[i])));
-    out[i] = uint8_t(std::lround(1.0 + 254.0 * p));
+    out[i] = LogOddsToByte(log_odds_[i]);
   }
   return out;
+}
+
+uint8_t OccupancyGrid::LogOddsToByte(float log_odds) {
+  const double p = 1.0 - 1.0 / (1.0 + std::exp(double(log_odds)));
+  return uint8_t(std::lround(1.0 + 254.0 * p));
 }
 
 OccupancyGrid OccupancyGrid::FromBytes(const OccupancyGridOptions& options,

@@ -69,6 +69,8 @@ class OccupancyGrid {
   static OccupancyGrid FromBytes(const OccupancyGridOptions& options, const GridGeometry& geometry,
                                  const std::vector<uint8_t>& cells);
   static double ByteToProbability(uint8_t b) { return b == 0 ? 0.5 : (b - 1) / 254.0; }
+  // The byte of a known cell with this log-odds (ToBytes's encoding).
+  static uint8_t LogOddsToByte(float log_odds);
 
  private:
   size_t Index(int ix, int iy) const { return size_t(iy) * size_t(geometry_.width) + size_t(ix); }

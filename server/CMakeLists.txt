@@ -6,6 +6,8 @@ add_library(adit_server
   graph_worker.cc
   grpc_util.cc
   health_probe.cc
+  live_map.cc
+  map_publisher.cc
   map_server.cc
   map_service.cc
   robot_service.cc

@@ -107,7 +107,16 @@ void GraphWorker::Shutdown() {
   }
   wake_.notify_all();
   idle_.notify_all();
+  published_.notify_all();
   if (thread_.joinable()) thread_.join();
+}
+
+std::shared_ptr<const backend::MapSnapshot> GraphWorker::WaitForSnapshotAfter(
+    uint64_t version, std::chrono::steady_clock::time_point deadline) const {
+  std::unique_lock lock(mutex_);
+  published_.wait_until(lock, deadline,
+                        [&] { return stop_ || builder_.snapshot()->version > version; });
+  return builder_.snapshot();
 }
 
 GraphWorkerStats GraphWorker::stats() const {
@@ -151,6 +160,7 @@ void GraphWorker::Run() {
       }
       std::lock_guard lock(mutex_);
       busy_ = false;
+      published_.notify_all();
       stats_.processed += n;
       stats_.restored += status.ok() ? n : 0;
       stats_.restore_seconds =
@@ -166,6 +176,7 @@ void GraphWorker::Run() {
       {
         std::lock_guard lock(mutex_);
         busy_ = false;
+        published_.notify_all();
         if (queue_.empty()) idle_.notify_all();
       }
       task.constraint->done.set_value(std::move(id));
@@ -177,6 +188,7 @@ void GraphWorker::Run() {
       {
         std::lock_guard lock(mutex_);
         busy_ = false;
+        published_.notify_all();
         if (queue_.empty()) idle_.notify_all();
       }
       task.done->set_value(status);
@@ -195,6 +207,7 @@ void GraphWorker::Run() {
     {
       std::lock_guard lock(mutex_);
       busy_ = false;
+      published_.notify_all();
       ++stats_.processed;
       if (finder_ != nullptr) stats_.loop_closure = finder_->stats();
       if (!status.ok()) {

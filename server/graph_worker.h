@@ -8,6 +8,7 @@
 // stats and Shutdown are thread-safe.
 #pragma once
 
+#include <chrono>
 #include <condition_variable>
 #include <cstdint>
 #include <deque>
@@ -77,6 +78,11 @@ class GraphWorker {
   void Shutdown();
 
   std::shared_ptr<const backend::MapSnapshot> snapshot() const { return builder_.snapshot(); }
+  // Blocks until a snapshot newer than `version` is published, `deadline` passes or the worker
+  // shuts down; returns the latest snapshot (newer or not). For followers of the map (the
+  // MapPublisher): they wait without polling and never block the worker.
+  std::shared_ptr<const backend::MapSnapshot> WaitForSnapshotAfter(
+      uint64_t version, std::chrono::steady_clock::time_point deadline) const;
   GraphWorkerStats stats() const;
 
  private:
@@ -90,6 +96,7 @@ class GraphWorker {
   mutable std::mutex mutex_;
   std::condition_variable wake_;
   std::condition_variable idle_;
+  mutable std::condition_variable published_;  // a task ended (a snapshot may be new)
   // A queued task: a submap to add, a stored map to restore, a constraint to add, or (none of
   // these) a full optimisation whose result goes to `done`.
   struct RestoreBatch {

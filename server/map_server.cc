@@ -161,13 +161,17 @@ absl::StatusOr<std::unique_ptr<MapServer>> MapServer::Create(const ServerOptions
   server->store_ = std::move(*store);
   server->worker_ = std::make_unique<GraphWorker>(options.map_builder, options.loop_closure,
                                                  server->store_.get());
+  server->publisher_ = std::make_unique<MapPublisher>(server->worker_.get(), options.map_tiles,
+                                                      options.map_tiles_idle_after_s);
   // Services.
   server->robot_service_ = std::make_unique<RobotServiceImpl>(
       server->store_.get(), server->worker_.get(), server->authenticator_.get(),
       options.submap_limits, options.upload_streams, &server->gate_);
   server->map_service_ = std::make_unique<MapServiceImpl>(
       server->store_.get(), server->worker_.get(), server->authenticator_.get(),
-      options.map_query, &server->gate_);
+      options.map_query, &server->gate_, server->publisher_.get());
+  server->map_service_->SetRobotActivity(
+      [robots = server->robot_service_.get()] { return robots->Activity(); });
   server->gate_.set_restoring(server->store_->submap_count());
 
   grpc::EnableDefaultHealthCheckService(true);
@@ -193,6 +197,7 @@ absl::StatusOr<std::unique_ptr<MapServer>> MapServer::Create(const ServerOptions
   builder.RegisterService(server->map_service_.get());
   server->server_ = builder.BuildAndStart();
   if (!server->server_ || selected_port == 0) {
+    server->publisher_->Stop();
     server->worker_->Shutdown();
     return absl::UnavailableError(
         absl::StrCat("--listen: cannot listen on ", options.listen_address,
@@ -278,6 +283,7 @@ void MapServer::Shutdown() {
     if (auto* health = server_->GetHealthCheckService()) health->SetServingStatus(false);
     server_->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(1));
   }
+  if (publisher_) publisher_->Stop();
   if (worker_) worker_->Shutdown();
 }
 

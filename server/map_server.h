@@ -29,6 +29,8 @@
 #include "backend/map_builder.h"
 #include "backend/map_snapshot.h"
 #include "proto/convert.h"
+#include "backend/tiled_map.h"
+#include "server/map_publisher.h"
 #include "server/map_service.h"
 #include "server/robot_service.h"
 #include "server/serving_gate.h"
@@ -57,6 +59,8 @@ struct ServerOptions {
   UploadStreamOptions upload_streams;  // must leave max(4, max_threads / 4) threads
   proto_convert::SubmapLimits submap_limits;
   MapQueryOptions map_query;
+  backend::TiledMapOptions map_tiles;       // the live view (server/map_publisher.h)
+  double map_tiles_idle_after_s = 10.0;     // the tiles follow the map this long after a read
   backend::MapBuilderOptions map_builder;   // see backend/backend_config.h for the JSON form
   backend::LoopClosureOptions loop_closure;
   bool announce = true;  // print "adit-server listening on HOST:PORT" (and notes) to stdout
@@ -91,6 +95,7 @@ class MapServer {
   const SubmapStore& store() const { return *store_; }
   GraphWorker& worker() { return *worker_; }
   MapServiceImpl& map_service() { return *map_service_; }
+  MapPublisher& publisher() { return *publisher_; }
   int64_t replayed_submaps() const { return replayed_; }
   // Stored submaps left out of the restore: beyond the coordinate bounds (warned on stderr).
   int64_t skipped_submaps() const { return skipped_; }
@@ -102,6 +107,7 @@ class MapServer {
   ServerOptions options_;
   std::unique_ptr<SubmapStore> store_;
   std::unique_ptr<GraphWorker> worker_;
+  std::unique_ptr<MapPublisher> publisher_;  // after worker_: destroyed before it
   std::unique_ptr<Authenticator> authenticator_;
   std::unique_ptr<RobotServiceImpl> robot_service_;
   std::unique_ptr<MapServiceImpl> map_service_;

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <optional>
 #include <set>
+#include <thread>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
@@ -15,6 +16,8 @@
 #include "proto/convert.h"
 #include "server/graph_worker.h"
 #include "server/grpc_util.h"
+#include "server/live_map.h"
+#include "server/map_publisher.h"
 #include "server/submap_store.h"
 
 namespace adit::server {
@@ -28,14 +31,15 @@ absl::Status Invalid(const std::string& field, const std::string& what) {
 
 MapServiceImpl::MapServiceImpl(SubmapStore* store, GraphWorker* worker,
                                const Authenticator* authenticator, const MapQueryOptions& options,
-                               const ServingGate* gate)
+                               const ServingGate* gate, MapPublisher* publisher)
     : store_(store),
       worker_(worker),
       authenticator_(authenticator),
       options_(options),
       gate_(gate),
       build_budget_(std::max(options.max_map_cells, options.max_map_cells_in_flight),
-                    options.map_build_wait_s) {}
+                    options.map_build_wait_s),
+      publisher_(publisher) {}
 
 absl::Status MapServiceImpl::Authorize(const grpc::ServerContext& context) const {
   auto principal = AuthenticateCall(*authenticator_, context);
@@ -52,6 +56,11 @@ std::string MapServiceImpl::RobotName(int32_t id) const {
 int64_t MapServiceImpl::map_builds() const {
   std::lock_guard lock(cache_mutex_);
   return map_builds_;
+}
+
+int64_t MapServiceImpl::maps_from_tiles() const {
+  std::lock_guard lock(cache_mutex_);
+  return maps_from_tiles_;
 }
 
 absl::StatusOr<std::shared_ptr<const adit::v1::GetMapResponse>> MapServiceImpl::BuildMap(
@@ -128,7 +137,18 @@ absl::StatusOr<std::shared_ptr<const adit::v1::GetMapResponse>> MapServiceImpl::
       build_budget_.Acquire(int64_t{geometry->width} * geometry->height);
   if (!lease.ok()) return lease.status();
   if (auto hit = cached()) return hit;  // built by a call that held the budget meanwhile
-  absl::StatusOr<core::OccupancyGrid> grid = backend::AssembleGlobalMap(*snapshot, map_options);
+  // At the tiles' resolution the live view's tiles are cut (when they show this snapshot): the
+  // same cells, costing what the region holds; else the map is drawn from the submaps.
+  std::shared_ptr<const backend::TiledMap> tiled;
+  if (publisher_ != nullptr && resolution_m == publisher_->options().resolution_m) {
+    if (std::shared_ptr<const MapView> view = publisher_->ViewAt(snapshot->version)) {
+      tiled = view->MapOf(map_options.component);
+    }
+  }
+  absl::StatusOr<core::OccupancyGrid> grid =
+      tiled != nullptr ? tiled->Assemble(map_options.region_min_m, map_options.region_max_m,
+                                         map_options.max_cells)
+                       : backend::AssembleGlobalMap(*snapshot, map_options);
   if (!grid.ok()) return grid.status();
   auto response = std::make_shared<adit::v1::GetMapResponse>();
   response->set_version(snapshot->version);
@@ -152,6 +172,7 @@ absl::StatusOr<std::shared_ptr<const adit::v1::GetMapResponse>> MapServiceImpl::
   {
     std::lock_guard lock(cache_mutex_);
     ++map_builds_;
+    if (tiled != nullptr) ++maps_from_tiles_;
     cache_.emplace_front(key, frozen);
     while (int(cache_.size()) > std::max(0, options_.cache_entries)) cache_.pop_back();
   }
@@ -165,6 +186,69 @@ grpc::Status MapServiceImpl::GetMap(grpc::ServerContext* context,
   auto map = BuildMap(*request);
   if (!map.ok()) return ToGrpc(map.status());
   *response = **map;
+  return grpc::Status::OK;
+}
+
+grpc::Status MapServiceImpl::WatchMap(grpc::ServerContext* context,
+                                      const adit::v1::WatchMapRequest* request,
+                                      grpc::ServerWriter<adit::v1::WatchMapUpdate>* writer) {
+  if (auto s = Authorize(*context); !s.ok()) return ToGrpc(s);
+  if (publisher_ == nullptr) return ToGrpc(absl::UnimplementedError("this server has no live view"));
+  WatchOptions watch;
+  if (request->trajectory_tail() < 0 || request->trajectory_tail() > 100000) {
+    return ToGrpc(Invalid("trajectory_tail", "must be in [0, 100000]"));
+  }
+  watch.trajectory_tail = request->trajectory_tail() == 0 ? 200 : request->trajectory_tail();
+  const double interval_s = request->min_interval_s() == 0 ? 0.2 : request->min_interval_s();
+  if (!(interval_s >= 0.01 && interval_s <= 60)) {
+    return ToGrpc(Invalid("min_interval_s", "must be 0 (0.2 s) or in [0.01, 60]"));
+  }
+  if (!request->robot().empty()) {
+    watch.robot = store_->FindRobot(request->robot());
+    if (!watch.robot) {
+      return ToGrpc(absl::NotFoundError(absl::StrCat("robot: unknown robot '", request->robot(), "'")));
+    }
+  }
+  watch.since_version = request->since_version();
+  // Admission: watchers hold a gRPC thread each.
+  struct Slot {
+    std::atomic<int>* count;
+    bool admitted;
+    ~Slot() {
+      if (admitted) count->fetch_sub(1);
+    }
+  } slot{&watchers_, watchers_.fetch_add(1) < options_.max_watchers};
+  if (!slot.admitted) {
+    watchers_.fetch_sub(1);
+    return ToGrpc(absl::ResourceExhaustedError(absl::StrCat(
+        "WatchMap: ", options_.max_watchers, " watchers are open already (the server's limit)")));
+  }
+
+  WatchSession session(watch, LiveMapSources{store_, activity_});
+  using Clock = std::chrono::steady_clock;
+  const auto slice = std::chrono::milliseconds(250);  // cancellation is noticed within one
+  const auto interval = std::chrono::duration_cast<Clock::duration>(
+      std::chrono::duration<double>(interval_s));
+  // The first update shows at least the graph's current snapshot (the publisher may have been
+  // idle until this watcher came).
+  const uint64_t current = worker_->snapshot()->version;
+  std::shared_ptr<const MapView> view = publisher_->WaitNewer(current == 0 ? 0 : current - 1,
+                                                              Clock::now() + slice);
+  while (view->version() + 1 <= current && !context->IsCancelled()) {
+    view = publisher_->WaitNewer(current - 1, Clock::now() + slice);
+  }
+  Clock::time_point last_sent{};
+  while (!context->IsCancelled()) {
+    if (std::optional<adit::v1::WatchMapUpdate> update = session.Next(*view)) {
+      if (!writer->Write(*update)) break;  // the client went away
+      last_sent = Clock::now();
+    }
+    // Rate limit, then the next version (whatever the newest is by then).
+    while (!context->IsCancelled() && Clock::now() < last_sent + interval) {
+      std::this_thread::sleep_for(std::min<Clock::duration>(last_sent + interval - Clock::now(), slice));
+    }
+    view = publisher_->WaitNewer(session.version(), Clock::now() + slice);
+  }
   return grpc::Status::OK;
 }
 

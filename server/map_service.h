@@ -12,7 +12,9 @@
 // Thread-safety: handlers run on many gRPC threads; the cache has its own mutex.
 #pragma once
 
+#include <atomic>
 #include <cstdint>
+#include <functional>
 #include <list>
 #include <map>
 #include <memory>
@@ -25,11 +27,13 @@
 #include "backend/planning/planner.h"
 #include "server/auth.h"
 #include "server/cell_budget.h"
+#include "server/robot_service.h"
 #include "server/serving_gate.h"
 
 namespace adit::server {
 
 class GraphWorker;
+class MapPublisher;
 class SubmapStore;
 
 struct MapQueryOptions {
@@ -42,6 +46,8 @@ struct MapQueryOptions {
   int64_t max_map_cells_in_flight = int64_t{64} << 20;
   double map_build_wait_s = 10.0;
   int cache_entries = 8;                       // GetMap results kept (per snapshot version)
+  // WatchMap streams open at once (each holds a gRPC thread); beyond: RESOURCE_EXHAUSTED.
+  int max_watchers = 32;
   // PlanRoute: the robots' footprint and the planner (the map is planned on at
   // default_resolution_m).
   backend::planning::FootprintOptions footprint;
@@ -51,9 +57,11 @@ struct MapQueryOptions {
 
 class MapServiceImpl final : public adit::v1::MapService::Service {
  public:
-  // `gate` (may be null: always open) answers UNAVAILABLE while the server restores.
+  // `gate` (may be null: always open) answers UNAVAILABLE while the server restores;
+  // `publisher` (may be null) holds the live view's tiles.
   MapServiceImpl(SubmapStore* store, GraphWorker* worker, const Authenticator* authenticator,
-                 const MapQueryOptions& options, const ServingGate* gate = nullptr);
+                 const MapQueryOptions& options, const ServingGate* gate = nullptr,
+                 MapPublisher* publisher = nullptr);
 
   grpc::Status GetMap(grpc::ServerContext* context, const adit::v1::GetMapRequest* request,
                       adit::v1::GetMapResponse* response) override;
@@ -69,6 +77,14 @@ class MapServiceImpl final : public adit::v1::MapService::Service {
                          adit::v1::GetSubmapResponse* response) override;
   grpc::Status PlanRoute(grpc::ServerContext* context, const adit::v1::PlanRouteRequest* request,
                          adit::v1::PlanRouteResponse* response) override;
+  grpc::Status WatchMap(grpc::ServerContext* context, const adit::v1::WatchMapRequest* request,
+                        grpc::ServerWriter<adit::v1::WatchMapUpdate>* writer) override;
+
+  // The robots' activity for the live view's status (set once, before serving).
+  void SetRobotActivity(std::function<std::map<int32_t, RobotActivity>()> activity) {
+    activity_ = std::move(activity);
+  }
+  int watchers() const { return watchers_.load(); }
 
   // The route for a request (no authentication).
   absl::StatusOr<adit::v1::PlanRouteResponse> Route(const adit::v1::PlanRouteRequest& request);
@@ -77,6 +93,7 @@ class MapServiceImpl final : public adit::v1::MapService::Service {
   absl::StatusOr<std::shared_ptr<const adit::v1::GetMapResponse>> BuildMap(
       const adit::v1::GetMapRequest& request);
   int64_t map_builds() const;  // cache misses so far (for tests)
+  int64_t maps_from_tiles() const;  // of which cut from the live view's tiles
 
  private:
   absl::Status Authorize(const grpc::ServerContext& context) const;
@@ -92,6 +109,10 @@ class MapServiceImpl final : public adit::v1::MapService::Service {
   // Most recently used first: (key, response); the key includes the snapshot version.
   std::list<std::pair<std::string, std::shared_ptr<const adit::v1::GetMapResponse>>> cache_;
   int64_t map_builds_ = 0;
+  int64_t maps_from_tiles_ = 0;
+  MapPublisher* publisher_;
+  std::function<std::map<int32_t, RobotActivity>()> activity_;
+  std::atomic<int> watchers_{0};
   struct ComponentPlanner;
   std::mutex planners_mutex_;
   std::map<int32_t, std::shared_ptr<ComponentPlanner>> planners_;  // by component root

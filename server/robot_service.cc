@@ -286,10 +286,12 @@ adit::v1::UploadSubmapsResponse RobotServiceImpl::HandleUpload(
       submap->id.robot = *robot_id;
       worker_->Enqueue(std::make_shared<const core::Submap>(std::move(*submap)));
       SetCode(&response, absl::StatusCode::kOk, "");
+      NoteAck(*robot_id);
       break;
     }
     case PutOutcome::kDuplicate:
       SetCode(&response, absl::StatusCode::kOk, "");
+      NoteAck(*robot_id);
       response.set_duplicate(true);
       break;
     case PutOutcome::kConflict:
@@ -305,6 +307,18 @@ adit::v1::UploadSubmapsResponse RobotServiceImpl::HandleUpload(
   return response;
 }
 
+void RobotServiceImpl::NoteAck(int32_t robot) {
+  std::lock_guard lock(activity_mutex_);
+  RobotActivity& activity = activity_[robot];
+  activity.last_ack = Clock::now();
+  ++activity.acks;
+}
+
+std::map<int32_t, RobotActivity> RobotServiceImpl::Activity() const {
+  std::lock_guard lock(activity_mutex_);
+  return activity_;
+}
+
 grpc::Status RobotServiceImpl::UploadSubmapsRaw(
     grpc::ServerContext* context,
     grpc::ServerReaderWriter<grpc::ByteBuffer, grpc::ByteBuffer>* stream) {
@@ -316,6 +330,21 @@ grpc::Status RobotServiceImpl::UploadSubmapsRaw(
   if (!slot.refusal().ok()) return ToGrpc(slot.refusal());
   grpc::ByteBuffer raw;
   adit::v1::UploadSubmapsRequest request;
+  // The robot this stream uploads for (its first acknowledged submap's): "connected" while open.
+  struct Connected {
+    RobotServiceImpl* service;
+    std::optional<int32_t> robot;
+    void Attach(int32_t id) {
+      std::lock_guard lock(service->activity_mutex_);
+      robot = id;
+      ++service->activity_[id].open_streams;
+    }
+    ~Connected() {
+      if (!robot) return;
+      std::lock_guard lock(service->activity_mutex_);
+      --service->activity_[*robot].open_streams;
+    }
+  } connected{this, std::nullopt};
   for (int64_t n = 0;; ++n) {
     slot.Expect("request", stream_options_.idle_timeout_s);
     if (!stream->Read(&raw)) break;
@@ -330,6 +359,9 @@ grpc::Status RobotServiceImpl::UploadSubmapsRaw(
           n, " requests before it were answered")));
     }
     const adit::v1::UploadSubmapsResponse response = HandleUpload(*principal, request);
+    if (!connected.robot && response.code() == 0) {
+      if (std::optional<int32_t> id = store_->FindRobot(response.robot())) connected.Attach(*id);
+    }
     grpc::ByteBuffer out;
     bool own_buffer = false;
     if (!grpc::SerializationTraits<adit::v1::UploadSubmapsResponse>::Serialize(response, &out,

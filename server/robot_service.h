@@ -24,6 +24,7 @@
 #include <cstdint>
 #include <map>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <thread>
 
@@ -48,6 +49,13 @@ struct UploadStreamOptions {
   absl::Status Validate(int max_threads, int reserved_threads) const;
 };
 
+// What the robot service saw of one robot since the server started (the live view's status).
+struct RobotActivity {
+  int open_streams = 0;  // upload streams that acknowledged a submap of this robot, still open
+  std::optional<std::chrono::steady_clock::time_point> last_ack;  // of a stored (or resent) submap
+  int64_t acks = 0;
+};
+
 class RobotServiceImpl final : public adit::v1::RobotService::Service {
  public:
   RobotServiceImpl(SubmapStore* store, GraphWorker* worker, const Authenticator* authenticator,
@@ -65,6 +73,9 @@ class RobotServiceImpl final : public adit::v1::RobotService::Service {
   grpc::Status FinishTrajectory(grpc::ServerContext* context,
                                 const adit::v1::FinishTrajectoryRequest* request,
                                 adit::v1::FinishTrajectoryResponse* response) override;
+
+  // Per robot id (thread-safe).
+  std::map<int32_t, RobotActivity> Activity() const;
 
   // One upload request -> its response (exposed for tests of the decision logic).
   adit::v1::UploadSubmapsResponse HandleUpload(const Principal& principal,
@@ -101,6 +112,9 @@ class RobotServiceImpl final : public adit::v1::RobotService::Service {
   // at once, before its handler has returned). Called with streams_mutex_ held.
   void Uncount(const std::string& key);
   int64_t next_stream_ = 0;
+  mutable std::mutex activity_mutex_;
+  std::map<int32_t, RobotActivity> activity_;
+  void NoteAck(int32_t robot);
   bool stopping_ = false;
   std::thread watchdog_;
 };

@@ -1,0 +1,86 @@
+// How a submap is drawn into the global map's cells: shared by AssembleGlobalMap (one map of a
+// region at any resolution) and the TiledMapBuilder (fixed tiles at one resolution), so both give
+// the same cells. The map's cells lie on a lattice anchored at the map frame's origin: cell
+// (ix, iy) covers [ix·res, (ix+1)·res) × [iy·res, (iy+1)·res); a map cell takes the log-odds of
+// the submap cell under its centre (nearest neighbour), summed over submaps.
+// Internal to the back-end. Thread-safety: pure functions.
+#pragma once
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstdint>
+#include <limits>
+
+#include <Eigen/Core>
+
+#include "core/occupancy_grid.h"
+#include "core/pose2.h"
+
+namespace adit::backend::map_draw {
+
+struct Box {
+  Eigen::Vector2d lo = Eigen::Vector2d::Constant(std::numeric_limits<double>::infinity());
+  Eigen::Vector2d hi = Eigen::Vector2d::Constant(-std::numeric_limits<double>::infinity());
+  void Add(const Eigen::Vector2d& p) { lo = lo.cwiseMin(p); hi = hi.cwiseMax(p); }
+  bool Empty() const { return !(lo.x() <= hi.x() && lo.y() <= hi.y()); }
+};
+
+// The map-frame box of a submap's grid at its pose.
+inline Box SubmapBoxInMap(const core::Pose2& map_from_submap, const core::GridGeometry& g) {
+  Box box;
+  const Eigen::Vector2d size(g.width * g.resolution_m, g.height * g.resolution_m);
+  for (int cx = 0; cx <= 1; ++cx)
+    for (int cy = 0; cy <= 1; ++cy)
+      box.Add(map_from_submap * (g.origin_m + Eigen::Vector2d(cx * size.x(), cy * size.y())));
+  return box;
+}
+
+// Log-odds of a submap cell's byte (probability clamped to [0.02, 0.98]); 0 for unknown.
+inline const std::array<float, 256>& LogOddsOfByte() {
+  static const std::array<float, 256> table = [] {
+    std::array<float, 256> t{};
+    for (int b = 1; b < 256; ++b) {
+      const double p = std::clamp(core::OccupancyGrid::ByteToProbability(uint8_t(b)), 0.02, 0.98);
+      t[b] = float(std::log(p / (1 - p)));
+    }
+    return t;
+  }();
+  return table;
+}
+
+// Calls add(ix, iy, log_odds) for every known submap cell under a lattice cell of
+// [x0, x1] × [y0, y1] (inclusive, lattice indices at resolution res), within the submap's box.
+// `cells` are the submap's decoded grid cells.
+template <typename Add>
+void DrawSubmap(const core::Pose2& map_from_submap, const core::GridGeometry& g,
+                const uint8_t* cells, double res, int64_t x0, int64_t y0, int64_t x1, int64_t y1,
+                Add&& add) {
+  const Box b = SubmapBoxInMap(map_from_submap, g);
+  // In double first: a far-flung submap must not overflow an index.
+  const double lo_x = std::max(double(x0), std::floor(b.lo.x() / res));
+  const double lo_y = std::max(double(y0), std::floor(b.lo.y() / res));
+  const double hi_x = std::min(double(x1), std::floor(b.hi.x() / res));
+  const double hi_y = std::min(double(y1), std::floor(b.hi.y() / res));
+  if (!(lo_x <= hi_x && lo_y <= hi_y)) return;
+  const core::Pose2 submap_from_map = map_from_submap.inverse();
+  const Eigen::Matrix2d r = submap_from_map.rotation();
+  const Eigen::Vector2d t = submap_from_map.translation();
+  const std::array<float, 256>& log_odds = LogOddsOfByte();
+  for (int64_t y = int64_t(lo_y); y <= int64_t(hi_y); ++y) {
+    for (int64_t x = int64_t(lo_x); x <= int64_t(hi_x); ++x) {
+      const Eigen::Vector2d centre((double(x) + 0.5) * res, (double(y) + 0.5) * res);
+      const Eigen::Vector2d c = (r * centre + t - g.origin_m) / g.resolution_m;
+      const int sx = int(std::floor(c.x())), sy = int(std::floor(c.y()));
+      if (sx < 0 || sy < 0 || sx >= g.width || sy >= g.height) continue;
+      const uint8_t byte = cells[size_t(sy) * size_t(g.width) + size_t(sx)];
+      if (byte == 0) continue;
+      add(x, y, log_odds[byte]);
+    }
+  }
+}
+
+// The clamp of the summed log-odds (the global map's OccupancyGridOptions).
+inline constexpr float kMapLogOddsLimit = 50.f;
+
+}  // namespace adit::backend::map_draw

@@ -1,0 +1,251 @@
+#include "backend/tiled_map.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <set>
+
+#include "absl/strings/str_cat.h"
+#include "backend/map_draw.h"
+
+namespace adit::backend {
+
+namespace {
+
+int64_t FloorDiv(int64_t a, int64_t b) { return a >= 0 ? a / b : -((-a + b - 1) / b); }
+
+// The tiles a submap's box covers (empty for a box beyond the int32 tile range).
+std::vector<TileKey> TilesOf(const map_draw::Box& box, double res, int size) {
+  std::vector<TileKey> tiles;
+  const double s = double(size) * res;
+  const double tx0 = std::floor(box.lo.x() / s), tx1 = std::floor(box.hi.x() / s);
+  const double ty0 = std::floor(box.lo.y() / s), ty1 = std::floor(box.hi.y() / s);
+  constexpr double kLimit = 1 << 30;
+  if (!(tx0 >= -kLimit && ty0 >= -kLimit && tx1 <= kLimit && ty1 <= kLimit)) return tiles;
+  if ((tx1 - tx0 + 1) * (ty1 - ty0 + 1) > 1 << 20) return tiles;  // no submap is that large
+  for (int32_t ty = int32_t(ty0); ty <= int32_t(ty1); ++ty)
+    for (int32_t tx = int32_t(tx0); tx <= int32_t(tx1); ++tx) tiles.emplace_back(tx, ty);
+  return tiles;
+}
+
+// Largest displacement of the submap grid's corners between two poses of it.
+double CornerMotion(const core::Pose2& a, const core::Pose2& b, const core::GridGeometry& g) {
+  const Eigen::Vector2d size(g.width * g.resolution_m, g.height * g.resolution_m);
+  double most = 0;
+  for (int cx = 0; cx <= 1; ++cx)
+    for (int cy = 0; cy <= 1; ++cy) {
+      const Eigen::Vector2d p = g.origin_m + Eigen::Vector2d(cx * size.x(), cy * size.y());
+      most = std::max(most, (a * p - b * p).norm());
+    }
+  return most;
+}
+
+bool Drawable(const core::Submap& submap) {
+  const core::GridGeometry& g = submap.grid_geometry;
+  return g.width > 0 && g.height > 0 &&
+         submap.grid_cells.size() == size_t(g.width) * size_t(g.height);
+}
+
+}  // namespace
+
+TiledMap::TiledMap(const TiledMapOptions& options, int32_t component, uint64_t version,
+                   std::map<TileKey, std::shared_ptr<const MapTile>> tiles,
+                   std::optional<std::pair<Eigen::Vector2d, Eigen::Vector2d>> bounds_m)
+    : options_(options),
+      component_(component),
+      version_(version),
+      tiles_(std::move(tiles)),
+      bounds_m_(std::move(bounds_m)) {}
+
+std::vector<std::shared_ptr<const MapTile>> TiledMap::ChangedSince(uint64_t since_version) const {
+  std::vector<std::shared_ptr<const MapTile>> changed;
+  for (const auto& [key, tile] : tiles_) {
+    if (since_version == 0 || tile->version > since_version) changed.push_back(tile);
+  }
+  return changed;
+}
+
+Eigen::Vector2d TiledMap::TileOrigin(int32_t tile_x, int32_t tile_y) const {
+  const double s = double(options_.tile_size_cells) * options_.resolution_m;
+  return Eigen::Vector2d(tile_x * s, tile_y * s);
+}
+
+absl::StatusOr<core::OccupancyGrid> TiledMap::Assemble(std::optional<Eigen::Vector2d> region_min_m,
+                                                       std::optional<Eigen::Vector2d> region_max_m,
+                                                       int64_t max_cells) const {
+  const double res = options_.resolution_m;
+  core::OccupancyGridOptions grid_options;
+  grid_options.resolution_m = res;
+  grid_options.min_log_odds = -map_draw::kMapLogOddsLimit;
+  grid_options.max_log_odds = map_draw::kMapLogOddsLimit;
+  // The geometry of AssembleGlobalMap's Layout: the submaps' boxes within the region.
+  if (!bounds_m_) return core::OccupancyGrid(grid_options);
+  Eigen::Vector2d lo = bounds_m_->first, hi = bounds_m_->second;
+  if (region_min_m && region_max_m) {
+    lo = region_min_m->cwiseMax(lo);
+    hi = region_max_m->cwiseMin(hi);
+  }
+  if (!(lo.x() <= hi.x() && lo.y() <= hi.y())) return core::OccupancyGrid(grid_options);
+  core::GridGeometry geometry;
+  geometry.resolution_m = res;
+  geometry.origin_m = (lo / res).array().floor().matrix() * res;
+  const double width = std::ceil((hi.x() - geometry.origin_m.x()) / res) + 1;
+  const double height = std::ceil((hi.y() - geometry.origin_m.y()) / res) + 1;
+  if (!(width * height <= double(max_cells)) || !(width <= double(max_cells)) ||
+      !(height <= double(max_cells))) {
+    return absl::ResourceExhaustedError(absl::StrCat(
+        "global map of ", absl::SixDigits(width), "x", absl::SixDigits(height), " cells at ", res,
+        " m exceeds the limit of ", max_cells, " cells"));
+  }
+  geometry.width = int(width);
+  geometry.height = int(height);
+  std::vector<uint8_t> bytes(size_t(geometry.width) * size_t(geometry.height), 0);
+  const int s = options_.tile_size_cells;
+  const int64_t x0 = std::llround(geometry.origin_m.x() / res);
+  const int64_t y0 = std::llround(geometry.origin_m.y() / res);
+  const int64_t x1 = x0 + geometry.width - 1, y1 = y0 + geometry.height - 1;
+  for (int64_t ty = FloorDiv(y0, s); ty <= FloorDiv(y1, s); ++ty) {
+    for (int64_t tx = FloorDiv(x0, s); tx <= FloorDiv(x1, s); ++tx) {
+      const auto it = tiles_.find(TileKey(int32_t(tx), int32_t(ty)));
+      if (it == tiles_.end() || it->second->cells.empty()) continue;
+      const uint8_t* cells = it->second->cells.data();
+      const int64_t cx0 = std::max(x0, tx * s), cx1 = std::min(x1, tx * s + s - 1);
+      const int64_t cy0 = std::max(y0, ty * s), cy1 = std::min(y1, ty * s + s - 1);
+      for (int64_t y = cy0; y <= cy1; ++y) {
+        const uint8_t* from = cells + size_t(y - ty * s) * s + size_t(cx0 - tx * s);
+        uint8_t* to = bytes.data() + size_t(y - y0) * geometry.width + size_t(cx0 - x0);
+        std::copy(from, from + (cx1 - cx0 + 1), to);
+      }
+    }
+  }
+  return core::OccupancyGrid::FromBytes(grid_options, geometry, bytes);
+}
+
+TiledMapBuilder::TiledMapBuilder(const TiledMapOptions& options, int32_t component)
+    : options_(options), component_(component) {
+  current_ = std::make_shared<TiledMap>(options_, component_, 0,
+                                        std::map<TileKey, std::shared_ptr<const MapTile>>{},
+                                        std::nullopt);
+}
+
+std::shared_ptr<const TiledMap> TiledMapBuilder::Update(const MapSnapshot& snapshot) {
+  if (snapshot.version == current_->version() && current_->version() != 0) return current_;
+  const auto start = std::chrono::steady_clock::now();
+  last_stats_ = {};
+  const double res = options_.resolution_m;
+  const int s = options_.tile_size_cells;
+  const double threshold_m = options_.redraw_fraction_of_cell * res;
+
+  // Which submaps changed: the tiles under their old and new boxes are redrawn.
+  std::set<TileKey> dirty;
+  std::map<core::SubmapId, Drawn> next;
+  for (const auto& [id, submap] : snapshot.submaps) {
+    if (snapshot.ComponentOf(id.robot) != component_ || !Drawable(*submap)) continue;
+    const auto pose = snapshot.submap_poses.find(id);
+    if (pose == snapshot.submap_poses.end()) continue;
+    const auto old = drawn_.find(id);
+    if (old != drawn_.end() && old->second.submap == submap &&
+        CornerMotion(old->second.map_from_submap, pose->second, submap->grid_geometry) <=
+            threshold_m) {
+      next.emplace(id, std::move(old->second));  // unchanged: keeps the pose it was drawn at
+      drawn_.erase(old);
+      continue;
+    }
+    ++last_stats_.submaps_changed;
+    Drawn drawn{pose->second, submap,
+                TilesOf(map_draw::SubmapBoxInMap(pose->second, submap->grid_geometry), res, s)};
+    dirty.insert(drawn.tiles.begin(), drawn.tiles.end());
+    if (old != drawn_.end()) {
+      dirty.insert(old->second.tiles.begin(), old->second.tiles.end());
+      drawn_.erase(old);
+    }
+    next.emplace(id, std::move(drawn));
+  }
+  for (const auto& [id, gone] : drawn_) {  // left the component (or the snapshot)
+    ++last_stats_.submaps_changed;
+    dirty.insert(gone.tiles.begin(), gone.tiles.end());
+  }
+  drawn_ = std::move(next);
+
+  std::map<TileKey, std::shared_ptr<const MapTile>> tiles = current_->tiles();
+  // Redraw the dirty tiles in batches (a bounded buffer of sums), each submap decoded once per
+  // batch and drawn, in submap-id order, into the batch's tiles it covers.
+  constexpr size_t kBatchTiles = 16;  // 5 MB of sums
+  const std::vector<TileKey> dirty_list(dirty.begin(), dirty.end());
+  std::vector<uint8_t> decoded;
+  for (size_t begin = 0; begin < dirty_list.size(); begin += kBatchTiles) {
+    const size_t end = std::min(dirty_list.size(), begin + kBatchTiles);
+    std::map<TileKey, size_t> slot;  // tile → index in the batch
+    for (size_t i = begin; i < end; ++i) slot.emplace(dirty_list[i], i - begin);
+    std::vector<std::vector<float>> sums(end - begin);
+    std::vector<std::vector<uint8_t>> known(end - begin);
+    for (const auto& [id, drawn] : drawn_) {
+      std::vector<size_t> covered;
+      for (const TileKey& key : drawn.tiles) {
+        if (const auto it = slot.find(key); it != slot.end()) covered.push_back(it->second);
+      }
+      if (covered.empty()) continue;
+      drawn.submap->grid_cells.DecodeInto(&decoded);
+      ++last_stats_.submaps_drawn;
+      for (size_t k : covered) {
+        const TileKey& key = dirty_list[begin + k];
+        if (sums[k].empty()) {
+          sums[k].assign(size_t(s) * s, 0.f);
+          known[k].assign(size_t(s) * s, 0);
+        }
+        const int64_t x0 = int64_t(key.first) * s, y0 = int64_t(key.second) * s;
+        float* sum = sums[k].data();
+        uint8_t* seen = known[k].data();
+        map_draw::DrawSubmap(drawn.map_from_submap, drawn.submap->grid_geometry, decoded.data(),
+                             res, x0, y0, x0 + s - 1, y0 + s - 1,
+                             [&](int64_t x, int64_t y, float log_odds) {
+                               const size_t i = size_t(y - y0) * s + size_t(x - x0);
+                               sum[i] += log_odds;
+                               seen[i] = 1;
+                             });
+      }
+    }
+    for (size_t k = 0; k < end - begin; ++k) {
+      const TileKey& key = dirty_list[begin + k];
+      auto tile = std::make_shared<MapTile>();
+      tile->tile_x = key.first;
+      tile->tile_y = key.second;
+      tile->version = snapshot.version;
+      if (!sums[k].empty()) {
+        tile->cells.assign(size_t(s) * s, 0);
+        const float limit = map_draw::kMapLogOddsLimit;
+        for (size_t i = 0; i < tile->cells.size(); ++i) {
+          if (!known[k][i]) continue;
+          tile->cells[i] = core::OccupancyGrid::LogOddsToByte(std::clamp(sums[k][i], -limit, limit));
+          ++tile->known_cells;
+        }
+      }
+      if (tile->known_cells > 0) tile->compressed = core::GridCells(tile->cells);
+      if (tile->known_cells == 0) {
+        tile->cells.clear();
+        const auto it = tiles.find(key);
+        if (it == tiles.end()) continue;  // never drawn: nothing to clear
+        if (it->second->cells.empty()) continue;  // already empty
+      }
+      ++last_stats_.tiles_redrawn;
+      tiles[key] = std::move(tile);
+    }
+  }
+  std::optional<std::pair<Eigen::Vector2d, Eigen::Vector2d>> bounds;
+  if (!drawn_.empty()) {
+    map_draw::Box all;
+    for (const auto& [id, drawn] : drawn_) {
+      const map_draw::Box b = map_draw::SubmapBoxInMap(drawn.map_from_submap, drawn.submap->grid_geometry);
+      all.Add(b.lo);
+      all.Add(b.hi);
+    }
+    bounds = std::make_pair(all.lo, all.hi);
+  }
+  current_ = std::make_shared<TiledMap>(options_, component_, snapshot.version, std::move(tiles),
+                                        std::move(bounds));
+  last_stats_.seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return current_;
+}
+
+}  // namespace adit::backend

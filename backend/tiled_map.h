@@ -1,0 +1,117 @@
+// The global map of one connected component in fixed-size tiles, kept current incrementally
+// (the operator's live view, issue 12). Tiles lie on one lattice anchored at the map frame's
+// origin: tile (tx, ty) holds cells [tx·S, (tx+1)·S) × [ty·S, (ty+1)·S) of size resolution_m, the
+// same cells AssembleGlobalMap draws (its origin is a multiple of the resolution too), drawn the
+// same way (the sum of the submaps' log-odds, nearest submap cell under each cell's centre).
+// An update redraws only the tiles under a submap that was added, removed (a component split) or
+// moved by more than `redraw_fraction_of_cell` of a cell at its farthest corner; every tile
+// carries the snapshot version it was drawn at, and unchanged tiles are shared between versions.
+// A tile that no submap covers any more stays, empty (no cells), with the version it emptied at,
+// so a watcher learns to clear it.
+// Thread-safety: a TiledMap is immutable (share freely); a TiledMapBuilder is used by one thread.
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <optional>
+#include <utility>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "absl/status/statusor.h"
+#include "backend/map_snapshot.h"
+#include "core/grid_cells.h"
+#include "core/occupancy_grid.h"
+
+namespace adit::backend {
+
+struct TiledMapOptions {
+  double resolution_m = 0.05;
+  int tile_size_cells = 256;
+  // A drawn submap whose farthest corner moved by more than this fraction of a cell is redrawn.
+  double redraw_fraction_of_cell = 0.25;
+};
+
+struct MapTile {
+  int32_t tile_x = 0;
+  int32_t tile_y = 0;
+  uint64_t version = 0;  // the snapshot version it was drawn at
+  // tile_size² bytes, row-major, row 0 at the bottom, in OccupancyGrid::ToBytes's encoding
+  // (0 = unknown, 1..255 = round(1 + 254 p)); empty when no submap covers the tile any more.
+  std::vector<uint8_t> cells;
+  core::GridCells compressed;  // the same cells as a zlib stream (what watchers are sent)
+  int64_t known_cells = 0;
+};
+
+using TileKey = std::pair<int32_t, int32_t>;  // (tile_x, tile_y)
+
+class TiledMap {
+ public:
+  // bounds_m: the box of the drawn submaps' grids (nullopt: none).
+  TiledMap(const TiledMapOptions& options, int32_t component, uint64_t version,
+           std::map<TileKey, std::shared_ptr<const MapTile>> tiles,
+           std::optional<std::pair<Eigen::Vector2d, Eigen::Vector2d>> bounds_m);
+
+  const TiledMapOptions& options() const { return options_; }
+  int32_t component() const { return component_; }
+  uint64_t version() const { return version_; }  // the snapshot version it shows
+  const std::map<TileKey, std::shared_ptr<const MapTile>>& tiles() const { return tiles_; }
+  // Tiles drawn (or emptied) after `since_version`, in key order; since 0 = every tile.
+  std::vector<std::shared_ptr<const MapTile>> ChangedSince(uint64_t since_version) const;
+  // World corner of a tile's cell (0, 0).
+  Eigen::Vector2d TileOrigin(int32_t tile_x, int32_t tile_y) const;
+  // Box [min, max] of the drawn submaps' grids in the map frame (nullopt: nothing drawn).
+  const std::optional<std::pair<Eigen::Vector2d, Eigen::Vector2d>>& Bounds() const {
+    return bounds_m_;
+  }
+
+  // The map of [region_min, region_max] (everything when absent) at options().resolution_m,
+  // cut from the tiles: the geometry and cells AssembleGlobalMap would give for the same
+  // snapshot, component and region (ResourceExhausted beyond max_cells, sizes in double).
+  absl::StatusOr<core::OccupancyGrid> Assemble(std::optional<Eigen::Vector2d> region_min_m,
+                                               std::optional<Eigen::Vector2d> region_max_m,
+                                               int64_t max_cells = int64_t{64} << 20) const;
+
+ private:
+  TiledMapOptions options_;
+  int32_t component_;
+  uint64_t version_;
+  std::map<TileKey, std::shared_ptr<const MapTile>> tiles_;
+  std::optional<std::pair<Eigen::Vector2d, Eigen::Vector2d>> bounds_m_;
+};
+
+struct TiledMapUpdateStats {
+  int64_t submaps_changed = 0;   // added, removed or moved beyond the threshold
+  int64_t tiles_redrawn = 0;
+  int64_t submaps_drawn = 0;     // submap draws into tiles (decodes)
+  double seconds = 0;
+};
+
+// Keeps one component's tiles current across snapshots.
+class TiledMapBuilder {
+ public:
+  TiledMapBuilder(const TiledMapOptions& options, int32_t component);
+
+  // Brings the tiles to `snapshot` (the component's submaps in it) and returns the new map;
+  // tiles not redrawn are shared with the previous one. An update to the same version returns
+  // the current map.
+  std::shared_ptr<const TiledMap> Update(const MapSnapshot& snapshot);
+  std::shared_ptr<const TiledMap> current() const { return current_; }
+  const TiledMapUpdateStats& last_stats() const { return last_stats_; }
+
+ private:
+  struct Drawn {
+    core::Pose2 map_from_submap;
+    std::shared_ptr<const core::Submap> submap;
+    std::vector<TileKey> tiles;  // the tiles its box covers
+  };
+  TiledMapOptions options_;
+  int32_t component_;
+  std::map<core::SubmapId, Drawn> drawn_;
+  std::shared_ptr<const TiledMap> current_;
+  TiledMapUpdateStats last_stats_;
+};
+
+}  // namespace adit::backend

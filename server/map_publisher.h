@@ -1,0 +1,89 @@
+// Follows the graph worker's snapshots and keeps every connected component's tiled global map
+// current (backend::TiledMapBuilder), on its own thread: the live view's source (WatchMap, the
+// web page, GetMap at the tiles' resolution). It always takes the latest snapshot, so a burst of
+// graph updates costs one redraw, and the graph worker never waits for it. Readers take the
+// latest immutable MapView, or wait for one newer than theirs.
+// It works only while someone reads: a reader calls Touch(), and the publisher follows the
+// snapshots until `idle_after_s` pass without one (a robot mapping alone pays nothing for it);
+// the first view after a pause redraws only what changed meanwhile.
+// Thread-safety: latest, WaitNewer and stats are thread-safe; Stop is idempotent.
+#pragma once
+
+#include <chrono>
+#include <condition_variable>
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <thread>
+
+#include "backend/map_snapshot.h"
+#include "backend/tiled_map.h"
+
+namespace adit::server {
+
+class GraphWorker;
+
+struct MapView {
+  std::shared_ptr<const backend::MapSnapshot> snapshot;  // never null
+  // Every component's tiled map, by component (its root robot id), all at snapshot->version.
+  std::map<int32_t, std::shared_ptr<const backend::TiledMap>> maps;
+  // When the publisher received the snapshot (within a few µs of its publication by the graph
+  // worker, unless the publisher was busy or idle) and when the tiles were ready.
+  std::chrono::steady_clock::time_point snapshot_seen_at{};
+  std::chrono::steady_clock::time_point drawn_at{};
+  uint64_t version() const { return snapshot->version; }
+  // The component's map (nullptr: no such component in this snapshot).
+  std::shared_ptr<const backend::TiledMap> MapOf(int32_t component) const {
+    const auto it = maps.find(component);
+    return it == maps.end() ? nullptr : it->second;
+  }
+};
+
+struct MapPublisherStats {
+  int64_t views = 0;            // views published
+  int64_t tiles_redrawn = 0;    // over all views
+  double last_update_s = 0;     // time to bring the tiles to the last view
+  double total_update_s = 0;
+  uint64_t version = 0;         // of the latest view
+};
+
+class MapPublisher {
+ public:
+  MapPublisher(GraphWorker* worker, const backend::TiledMapOptions& options,
+               double idle_after_s = 10.0);
+  ~MapPublisher();  // Stop()
+  MapPublisher(const MapPublisher&) = delete;
+  MapPublisher& operator=(const MapPublisher&) = delete;
+
+  const backend::TiledMapOptions& options() const { return options_; }
+  // Marks demand: the publisher follows the snapshots for the next idle_after_s.
+  void Touch();
+  // The latest view if it shows `snapshot_version` (else nullptr). Touches.
+  std::shared_ptr<const MapView> ViewAt(uint64_t snapshot_version);
+  std::shared_ptr<const MapView> latest() const;
+  // Blocks until a view newer than `version` is published, `deadline` passes or the publisher
+  // stops; returns the latest view (newer or not). Touches.
+  std::shared_ptr<const MapView> WaitNewer(uint64_t version,
+                                           std::chrono::steady_clock::time_point deadline);
+  MapPublisherStats stats() const;
+  void Stop();
+
+ private:
+  void Run();
+
+  GraphWorker* worker_;
+  backend::TiledMapOptions options_;
+  std::chrono::steady_clock::duration idle_after_;
+  std::map<int32_t, backend::TiledMapBuilder> builders_;  // publisher thread only
+  mutable std::mutex mutex_;
+  mutable std::condition_variable published_;
+  std::shared_ptr<const MapView> latest_;
+  MapPublisherStats stats_;
+  std::condition_variable touched_;
+  std::chrono::steady_clock::time_point last_touch_{};
+  bool stop_ = false;
+  std::thread thread_;
+};
+
+}  // namespace adit::server

@@ -1,0 +1,178 @@
+// The tiled global map gives the cells AssembleGlobalMap gives, redraws only the tiles that
+// changed (sharing the others with the previous version), and clears the tiles a component lost.
+#include "backend/tiled_map.h"
+
+#include <random>
+
+#include <gtest/gtest.h>
+
+#include "backend/global_map.h"
+
+namespace adit::backend {
+namespace {
+
+// A 2 m x 1.5 m submap (0.05 m cells) of seeded random cells, some unknown.
+void AddSubmap(MapSnapshot* snapshot, int32_t robot, int64_t index, const core::Pose2& pose,
+               uint32_t seed) {
+  auto submap = std::make_shared<core::Submap>();
+  submap->id = core::SubmapId{robot, index};
+  submap->grid_geometry.resolution_m = 0.05;
+  submap->grid_geometry.origin_m = Eigen::Vector2d(-1.0, -0.5);
+  submap->grid_geometry.width = 40;
+  submap->grid_geometry.height = 30;
+  std::mt19937 rng(seed);
+  std::vector<uint8_t> cells(40 * 30);
+  for (uint8_t& c : cells) c = (rng() % 4 == 0) ? 0 : uint8_t(1 + rng() % 255);
+  submap->grid_cells = core::GridCells(std::move(cells));
+  snapshot->submaps[submap->id] = submap;
+  snapshot->submap_poses[submap->id] = pose;
+}
+
+MapSnapshot Scene() {
+  MapSnapshot snapshot;
+  snapshot.version = 1;
+  AddSubmap(&snapshot, 0, 0, core::Pose2(0, 0, 0), 1);
+  AddSubmap(&snapshot, 0, 1, core::Pose2(1.3, 0.4, 0.3), 2);
+  AddSubmap(&snapshot, 0, 2, core::Pose2(-2.2, -1.1, -1.2), 3);  // negative tile indices
+  AddSubmap(&snapshot, 0, 3, core::Pose2(0.7, -0.9, 2.5), 4);
+  snapshot.robot_component = RobotComponents(snapshot);
+  return snapshot;
+}
+
+TiledMapOptions SmallTiles() {
+  TiledMapOptions options;
+  options.resolution_m = 0.05;
+  options.tile_size_cells = 16;  // many tiles on a small scene
+  options.redraw_fraction_of_cell = 0;
+  return options;
+}
+
+// The tiled map's cut equals AssembleGlobalMap's map: geometry and every cell's byte.
+void ExpectSameAsAssembled(const MapSnapshot& snapshot, const TiledMap& tiled,
+                           std::optional<Eigen::Vector2d> lo = std::nullopt,
+                           std::optional<Eigen::Vector2d> hi = std::nullopt) {
+  GlobalMapOptions options;
+  options.resolution_m = tiled.options().resolution_m;
+  options.component = tiled.component();
+  options.region_min_m = lo;
+  options.region_max_m = hi;
+  const absl::StatusOr<core::OccupancyGrid> expected = AssembleGlobalMap(snapshot, options);
+  ASSERT_TRUE(expected.ok()) << expected.status();
+  const absl::StatusOr<core::OccupancyGrid> cut = tiled.Assemble(lo, hi);
+  ASSERT_TRUE(cut.ok()) << cut.status();
+  EXPECT_EQ(cut->geometry(), expected->geometry());
+  const std::vector<uint8_t> a = cut->ToBytes(), b = expected->ToBytes();
+  ASSERT_EQ(a.size(), b.size());
+  int64_t known = 0;
+  for (size_t i = 0; i < a.size(); ++i) {
+    ASSERT_EQ(a[i], b[i]) << "cell " << i % cut->width() << "," << i / cut->width();
+    known += a[i] != 0;
+  }
+  if (!a.empty()) {
+    EXPECT_GT(known, 0);
+  }
+}
+
+TEST(TiledMapTest, CutsTheCellsAssembleGlobalMapDraws) {
+  const MapSnapshot snapshot = Scene();
+  TiledMapBuilder builder(SmallTiles(), 0);
+  const std::shared_ptr<const TiledMap> tiled = builder.Update(snapshot);
+  EXPECT_EQ(tiled->version(), 1u);
+  EXPECT_GT(tiled->tiles().size(), 20u);
+  EXPECT_TRUE(tiled->tiles().count(TileKey(-4, -3)));  // the submap at (-2.2, -1.1)
+  ExpectSameAsAssembled(snapshot, *tiled);
+  ExpectSameAsAssembled(snapshot, *tiled, Eigen::Vector2d(-1.23, -0.77), Eigen::Vector2d(0.91, 1.3));
+  // A region beyond the map: empty, like AssembleGlobalMap.
+  ExpectSameAsAssembled(snapshot, *tiled, Eigen::Vector2d(40, 40), Eigen::Vector2d(41, 41));
+  // The cell budget is checked before anything is cut.
+  EXPECT_EQ(tiled->Assemble(std::nullopt, std::nullopt, 100).status().code(),
+            absl::StatusCode::kResourceExhausted);
+}
+
+TEST(TiledMapTest, RedrawsOnlyTheTilesThatChanged) {
+  MapSnapshot snapshot = Scene();
+  TiledMapBuilder builder(SmallTiles(), 0);
+  const std::shared_ptr<const TiledMap> first = builder.Update(snapshot);
+  EXPECT_EQ(builder.last_stats().submaps_changed, 4);
+  EXPECT_EQ(builder.Update(snapshot), first);  // same version: nothing to do
+
+  // A new submap far away: only the tiles under it are drawn; the others are the same objects.
+  snapshot.version = 2;
+  AddSubmap(&snapshot, 0, 4, core::Pose2(10, 10, 0.1), 5);
+  const std::shared_ptr<const TiledMap> second = builder.Update(snapshot);
+  EXPECT_EQ(builder.last_stats().submaps_changed, 1);
+  EXPECT_EQ(builder.last_stats().submaps_drawn, 1);
+  EXPECT_LE(builder.last_stats().tiles_redrawn, 9);
+  int64_t shared = 0;
+  for (const auto& [key, tile] : first->tiles()) shared += second->tiles().at(key) == tile;
+  EXPECT_EQ(shared, int64_t(first->tiles().size()));
+  EXPECT_EQ(second->ChangedSince(1).size(), size_t(builder.last_stats().tiles_redrawn));
+  EXPECT_EQ(second->ChangedSince(0).size(), second->tiles().size());
+  for (const auto& tile : second->ChangedSince(1)) EXPECT_EQ(tile->version, 2u);
+  ExpectSameAsAssembled(snapshot, *second);
+
+  // One submap moved by 1 cm: its old and new tiles are redrawn, and the cut is still exact.
+  snapshot.version = 3;
+  snapshot.submap_poses[core::SubmapId{0, 1}] = core::Pose2(1.31, 0.4, 0.3);
+  const std::shared_ptr<const TiledMap> third = builder.Update(snapshot);
+  EXPECT_EQ(builder.last_stats().submaps_changed, 1);
+  EXPECT_GT(builder.last_stats().tiles_redrawn, 0);
+  EXPECT_LT(builder.last_stats().tiles_redrawn, int64_t(third->tiles().size()));
+  ExpectSameAsAssembled(snapshot, *third);
+}
+
+TEST(TiledMapTest, MotionBelowTheThresholdKeepsTheTiles) {
+  MapSnapshot snapshot = Scene();
+  TiledMapOptions options = SmallTiles();
+  options.redraw_fraction_of_cell = 0.25;  // 12.5 mm at 5 cm cells
+  TiledMapBuilder builder(options, 0);
+  const std::shared_ptr<const TiledMap> first = builder.Update(snapshot);
+  snapshot.version = 2;
+  snapshot.submap_poses[core::SubmapId{0, 1}] = core::Pose2(1.305, 0.4, 0.3);  // 5 mm
+  const std::shared_ptr<const TiledMap> second = builder.Update(snapshot);
+  EXPECT_EQ(builder.last_stats().submaps_changed, 0);
+  EXPECT_EQ(builder.last_stats().tiles_redrawn, 0);
+  EXPECT_EQ(second->version(), 2u);
+  EXPECT_TRUE(second->ChangedSince(1).empty());
+  snapshot.version = 3;
+  snapshot.submap_poses[core::SubmapId{0, 1}] = core::Pose2(1.32, 0.4, 0.3);  // 20 mm
+  builder.Update(snapshot);
+  EXPECT_EQ(builder.last_stats().submaps_changed, 1);
+}
+
+TEST(TiledMapTest, ClearsTheTilesOfSubmapsThatLeftTheComponent) {
+  // Robot 1's submap is drawn into robot 0's map while an active inter-robot constraint joins
+  // them; when the join is undone, its tiles are emptied (with the new version) or redrawn.
+  MapSnapshot snapshot = Scene();
+  AddSubmap(&snapshot, 1, 0, core::Pose2(6, 0, 0), 9);
+  Constraint join;
+  join.from = core::SubmapId{0, 0};
+  join.to = core::SubmapId{1, 0};
+  join.from_to = core::Pose2(6, 0, 0);
+  join.type = ConstraintType::kInterRobot;
+  snapshot.constraints.push_back(join);
+  snapshot.robot_component = RobotComponents(snapshot);
+  ASSERT_EQ(snapshot.ComponentOf(1), 0);
+  TiledMapBuilder builder(SmallTiles(), 0);
+  const std::shared_ptr<const TiledMap> joined = builder.Update(snapshot);
+  ExpectSameAsAssembled(snapshot, *joined);
+  const size_t tiles_joined = joined->tiles().size();
+
+  snapshot.version = 2;
+  snapshot.constraints.back().status = ConstraintStatus::kRejected;
+  snapshot.robot_component = RobotComponents(snapshot);
+  ASSERT_EQ(snapshot.ComponentOf(1), 1);
+  const std::shared_ptr<const TiledMap> split = builder.Update(snapshot);
+  EXPECT_EQ(builder.last_stats().submaps_changed, 1);
+  EXPECT_EQ(split->tiles().size(), tiles_joined);  // the emptied tiles stay, empty
+  int64_t emptied = 0;
+  for (const auto& tile : split->ChangedSince(1)) {
+    EXPECT_EQ(tile->version, 2u);
+    emptied += tile->cells.empty();
+  }
+  EXPECT_GT(emptied, 0);
+  ExpectSameAsAssembled(snapshot, *split);
+}
+
+}  // namespace
+}  // namespace adit::backend
