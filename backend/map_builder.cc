@@ -1,6 +1,7 @@
 #include "backend/map_builder.h"
 
 #include <algorithm>
+#include <chrono>
 #include <deque>
 #include <map>
 #include <set>
@@ -123,6 +124,7 @@ void MapBuilder::SetConstraintFinder(std::unique_ptr<ConstraintFinder> finder) {
 }
 
 void MapBuilder::Publish(std::shared_ptr<MapSnapshot> next) {
+  next->published_at = std::chrono::steady_clock::now();
   std::shared_ptr<const MapSnapshot> frozen = std::move(next);
   std::atomic_store(&snapshot_, frozen);
 }

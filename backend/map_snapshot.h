@@ -5,6 +5,7 @@
 // Thread-safety: immutable once published; share freely.
 #pragma once
 
+#include <chrono>
 #include <cstdint>
 #include <map>
 #include <memory>
@@ -76,6 +77,8 @@ struct UpdateStats {
 
 struct MapSnapshot {
   uint64_t version = 0;  // increases with every published update
+  // When the builder published it (the end of its optimisation); the live view's latency.
+  std::chrono::steady_clock::time_point published_at{};
   // map_from_submap. Each connected component of the graph (robots joined by active inter-robot
   // constraints) has its own map frame: poses of different components are unrelated.
   std::map<core::SubmapId, core::Pose2> submap_poses;

@@ -34,3 +34,8 @@ target_link_libraries(plan_bench PRIVATE adit_planning adit_client adit_core CLI
 add_executable(rbpf_bench rbpf_bench.cc neff_plot.cc)
 target_link_libraries(rbpf_bench PRIVATE adit_rbpf CLI11::CLI11 nlohmann_json::nlohmann_json)
 target_compile_definitions(rbpf_bench PRIVATE ADIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+# The live view (WatchMap, tiles, GetMap) while the intel log is mapped (issue 12).
+add_executable(watch_bench watch_bench.cc)
+target_link_libraries(watch_bench PRIVATE adit_client adit_server adit_frontend adit_backend adit_core
+                      CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_compile_definitions(watch_bench PRIVATE ADIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -4,6 +4,7 @@
 # Included by client/CMakeLists.txt.
 add_library(adit_client
   ${CMAKE_CURRENT_LIST_DIR}/map_client.cc
+  ${CMAKE_CURRENT_LIST_DIR}/map_watch.cc
   ${CMAKE_CURRENT_LIST_DIR}/submap_uploader.cc
   ${CMAKE_CURRENT_LIST_DIR}/uploader_sink.cc
 )

@@ -5,6 +5,9 @@
 #include <cstdlib>
 #include <cstdio>
 #include <limits>
+#include <string>
+
+#include "absl/strings/str_cat.h"
 
 namespace adit::core {
 namespace {
@@ -76,6 +79,35 @@ void GridCells::DecodeInto(std::vector<uint8_t>* cells) const {
 std::string GridCells::DecodeToString() const {
   std::string cells(cell_count_, '\0');
   DecodeTo(reinterpret_cast<uint8_t*>(cells.data()));
+  return cells;
+}
+
+absl::StatusOr<std::vector<uint8_t>> InflateCells(std::string_view zlib, size_t cell_count) {
+  if (zlib.size() > std::numeric_limits<uInt>::max() ||
+      cell_count >= std::numeric_limits<uInt>::max()) {
+    return absl::InvalidArgumentError("zlib cells: larger than 4 GiB");
+  }
+  std::vector<uint8_t> cells(cell_count + 1);  // one spare byte: a longer stream is noticed
+  z_stream z{};
+  if (inflateInit(&z) != Z_OK) return absl::ResourceExhaustedError("zlib cells: inflateInit");
+  z.next_in = reinterpret_cast<Bytef*>(const_cast<char*>(zlib.data()));
+  z.avail_in = uInt(zlib.size());
+  z.next_out = cells.data();
+  z.avail_out = uInt(cells.size());
+  const int rc = inflate(&z, Z_FINISH);
+  const size_t out = z.total_out;
+  const std::string message = z.msg != nullptr ? std::string(", ") + z.msg : "";
+  inflateEnd(&z);
+  if (rc != Z_STREAM_END) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "zlib cells: ", rc == Z_BUF_ERROR && out > cell_count ? "more than" : "not a complete stream of",
+        " ", cell_count, " cells (zlib ", rc, message, ")"));
+  }
+  if (out != cell_count) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("zlib cells: ", out, " cells, expected ", cell_count));
+  }
+  cells.resize(cell_count);
   return cells;
 }
 

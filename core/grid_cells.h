@@ -13,6 +13,8 @@
 #include <string_view>
 #include <vector>
 
+#include "absl/status/statusor.h"
+
 namespace adit::core {
 
 class GridCells {
@@ -41,5 +43,9 @@ class GridCells {
   std::shared_ptr<const std::string> compressed_;
   size_t cell_count_ = 0;
 };
+
+// Cells received as a zlib stream (GridCells::zlib() of a peer, e.g. a WatchMap tile): exactly
+// `cell_count` bytes, or InvalidArgument saying why not (corrupt, truncated or longer).
+absl::StatusOr<std::vector<uint8_t>> InflateCells(std::string_view zlib, size_t cell_count);
 
 }  // namespace adit::core

@@ -107,7 +107,7 @@ std::optional<adit::v1::WatchMapUpdate> WatchSession::Next(const MapView& view) 
   for (const auto& [robot, root] : snapshot.robot_component) components.insert(root);
   for (int32_t root : components) update.add_components(name(root));
   update.set_seconds_since_optimized(
-      std::chrono::duration<double>(now - view.snapshot_seen_at).count());
+      std::chrono::duration<double>(now - snapshot.published_at).count());
   version_ = view.version();
   component_ = component;
   return update;

@@ -492,7 +492,7 @@ TEST(AditLogSplitTest, BadInputFailsWithOneLineErrorNamingTheOptionOrLine) {
 
 TEST(AditCliTest, EveryCommandHasHelp) {
   for (const char* command : {"", "demo", "run", "eval relations", "graph optimize", "graph get",
-                              "map get", "trajectory get", "log odometry", "log perturb",
+                              "map get", "map watch", "trajectory get", "log odometry", "log perturb",
                               "log split", "robots list"}) {
     const auto result = RunAdit(std::string(command) + " --help");
     EXPECT_EQ(result.exit_code, 0) << command;

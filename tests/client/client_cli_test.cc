@@ -14,6 +14,7 @@
 #include <nlohmann/json.hpp>
 
 #include "core/g2o_io.h"
+#include "core/grid_cells.h"
 #include "core/map_io.h"
 #include "tests/client/fake_services.h"
 #include "tests/client/run_command.h"
@@ -93,6 +94,50 @@ class CliMapService final : public v1::MapService::Service {
     return grpc::Status::OK;
   }
 
+  // Two updates of a 4-cell-tile map at 0.1 m, then the end of the stream (or NOT_FOUND for the
+  // robot "nobody").
+  grpc::Status WatchMap(grpc::ServerContext* context, const v1::WatchMapRequest* request,
+                        grpc::ServerWriter<v1::WatchMapUpdate>* writer) override {
+    if (grpc::Status s = CheckAuth(context); !s.ok()) return s;
+    if (request->robot() == "nobody") {
+      return grpc::Status(grpc::StatusCode::NOT_FOUND, "robot: unknown robot 'nobody'");
+    }
+    const auto tile = [](v1::WatchMapUpdate* u, int x, uint8_t value) {
+      v1::MapTile* t = u->add_tiles();
+      t->set_tile_x(x);
+      t->set_version(u->version());
+      std::vector<uint8_t> cells(16, 0);
+      for (int i = 0; i < 8; ++i) cells[size_t(i)] = value;  // the bottom two rows known
+      const core::GridCells zlib(cells);
+      t->set_cells_zlib(std::string(zlib.zlib()));
+    };
+    v1::WatchMapUpdate first;
+    first.set_version(5);
+    first.set_component("r");
+    first.add_components("r");
+    first.set_resolution_m(0.1);
+    first.set_tile_size_cells(4);
+    first.set_full(true);
+    tile(&first, 0, 255);  // occupied
+    v1::RobotStatus* r = first.add_robots();
+    r->set_robot("r");
+    r->set_connected(true);
+    r->set_submaps_in_graph(2);
+    r->set_submaps_acknowledged(3);
+    r->mutable_pose()->set_x_m(0.2);
+    if (!writer->Write(first)) return grpc::Status::OK;
+    v1::WatchMapUpdate second = first;
+    second.clear_tiles();
+    second.set_version(6);
+    second.set_full(false);
+    tile(&second, 1, 1);  // free, beside it
+    second.mutable_robots(0)->set_submaps_in_graph(3);
+    v1::LoopClosure* c = second.add_loop_closures();
+    c->set_status(v1::CONSTRAINT_STATUS_REJECTED);
+    writer->Write(second);
+    return grpc::Status::OK;
+  }
+
   grpc::Status ListRobots(grpc::ServerContext* context, const v1::ListRobotsRequest*,
                           v1::ListRobotsResponse* response) override {
     if (grpc::Status s = CheckAuth(context); !s.ok()) return s;
@@ -139,6 +184,43 @@ class ClientCliTest : public ::testing::Test {
   std::unique_ptr<FakeServer> server_;
   std::filesystem::path dir_;
 };
+
+TEST_F(ClientCliTest, MapWatchKeepsThePngYamlAndStatusCurrentUntilTheStreamEnds) {
+  const std::filesystem::path out = dir_ / "live";
+  RunResult r = RunAdit("map watch " + ServerFlags() + " --out " + out.string());
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const nlohmann::json j = LastJsonLine(r.out);
+  EXPECT_EQ(j.value("updates", 0), 2);
+  EXPECT_EQ(j.value("version", 0), 6);
+  EXPECT_EQ(j.value("tiles", 0), 2);
+  EXPECT_EQ(j["loop_closures"]["rejected"], 1);
+  ASSERT_EQ(j["robots"].size(), 1u);
+  EXPECT_EQ(j["robots"][0]["lag_submaps"], 0);
+  absl::StatusOr<core::MapImage> map = core::ReadRosMap((out / "map.yaml").string());
+  ASSERT_TRUE(map.ok()) << map.status();
+  // Both tiles' known rows: 8 x 2 cells, occupied then free, at the lattice's origin.
+  EXPECT_EQ(map->width, 8);
+  EXPECT_EQ(map->height, 2);
+  EXPECT_DOUBLE_EQ(map->resolution_m, 0.1);
+  EXPECT_NEAR(map->origin_m.x(), 0.0, 1e-12);
+  EXPECT_EQ(map->pixels[0], 0);    // occupied
+  EXPECT_EQ(map->pixels[7], 254);  // free
+  const nlohmann::json status = nlohmann::json::parse(ReadAll(out / "status.json"));
+  EXPECT_EQ(status["version"], 6);
+  EXPECT_EQ(status["robots"][0]["submaps_in_graph"], 3);
+  EXPECT_EQ(status["robots"][0]["connected"], true);
+
+  r = RunAdit("map watch " + ServerFlags() + " --out " + out.string() + " --updates 1");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(LastJsonLine(r.out).value("updates", 0), 1);
+
+  r = RunAdit("map watch " + ServerFlags() + " --robot nobody --out " + out.string());
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_THAT(r.err, HasSubstr("robot: unknown robot 'nobody'"));
+  r = RunAdit("map watch " + ServerFlags() + " --out " + out.string() + " --min-interval 0");
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_THAT(r.err, HasSubstr("--min-interval"));
+}
 
 TEST_F(ClientCliTest, MapGetWritesPgmAndRosYamlAndPrintsJson) {
   const std::filesystem::path pgm = dir_ / "map.pgm";

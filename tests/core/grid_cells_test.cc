@@ -47,3 +47,27 @@ TEST(GridCellsTest, EmptyDecodesToEmpty) {
 
 }  // namespace
 }  // namespace adit::core
+
+namespace adit::core {
+namespace {
+
+TEST(InflateCellsTest, DecodesAPeersStreamAndRefusesWhatDoesNotFit) {
+  std::vector<uint8_t> cells(1000);
+  for (size_t i = 0; i < cells.size(); ++i) cells[i] = uint8_t(i % 7 == 0 ? 0 : 1 + i % 200);
+  const GridCells sent(cells);
+  const std::string zlib(sent.zlib());
+  absl::StatusOr<std::vector<uint8_t>> got = InflateCells(zlib, cells.size());
+  ASSERT_TRUE(got.ok()) << got.status();
+  EXPECT_EQ(*got, cells);
+  EXPECT_EQ(InflateCells(zlib, cells.size() + 1).status().code(),
+            absl::StatusCode::kInvalidArgument);  // shorter than announced
+  EXPECT_EQ(InflateCells(zlib, cells.size() - 1).status().code(),
+            absl::StatusCode::kInvalidArgument);  // longer than announced
+  EXPECT_EQ(InflateCells(zlib.substr(0, zlib.size() / 2), cells.size()).status().code(),
+            absl::StatusCode::kInvalidArgument);  // truncated
+  EXPECT_EQ(InflateCells("not zlib", 10).status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_TRUE(InflateCells("", 0).status().code() == absl::StatusCode::kInvalidArgument);
+}
+
+}  // namespace
+}  // namespace adit::core

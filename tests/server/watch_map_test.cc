@@ -1,0 +1,273 @@
+// WatchMap on the real server (127.0.0.1:0): a first update with every tile, then only what
+// changed; the tiles a client assembles are GetMap's cells; robots' status; the component a
+// watcher follows; a watcher that resumes from a version; validation and the watcher limit.
+// Also the WatchSession's coalescing (a slow watcher gets the union of changes, not a backlog).
+#include <future>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "client/map_client.h"
+#include "client/map_watch.h"
+#include "server/graph_worker.h"
+#include "server/live_map.h"
+#include "server/map_server.h"
+#include "tests/server/test_util.h"
+
+namespace adit::server {
+namespace {
+
+using ::testing::HasSubstr;
+using testing::Context;
+using testing::MakeSubmap;
+using testing::TempDir;
+using testing::Upload;
+
+std::unique_ptr<MapServer> StartServer(const TempDir& dir, int max_watchers = 32) {
+  ServerOptions o;
+  o.data_dir = dir.file("data");
+  o.listen_address = "127.0.0.1:0";
+  o.announce = false;
+  o.map_query.max_watchers = max_watchers;
+  auto server = MapServer::Start(o);
+  EXPECT_TRUE(server.ok()) << server.status();
+  return server.ok() ? std::move(*server) : nullptr;
+}
+
+std::unique_ptr<client::MapClient> ClientOf(const MapServer& server) {
+  client::ClientOptions options;
+  options.server = server.address();
+  auto c = client::MapClient::Connect(options);
+  EXPECT_TRUE(c.ok()) << c.status();
+  return c.ok() ? std::move(*c) : nullptr;
+}
+
+void UploadAndWait(MapServer& server, const std::vector<adit::v1::Submap>& submaps) {
+  auto channel = testing::InsecureChannel(server.address());
+  auto stub = adit::v1::RobotService::NewStub(channel);
+  const testing::UploadResult r = Upload(*stub, "", submaps);
+  ASSERT_TRUE(r.status.ok()) << r.status.error_message();
+  for (const auto& ack : r.acks) ASSERT_EQ(ack.code(), 0) << ack.message();
+  server.WaitUntilIdle();
+}
+
+// GetMap's cells at the tiles' resolution, over the box of its known cells.
+core::OccupancyGrid GetMapKnownBox(const client::MapClient& client, const std::string& robot = "") {
+  client::MapQuery query;
+  query.format = client::MapFormat::kGrid;
+  query.robot = robot;
+  absl::StatusOr<client::MapResult> map = client.GetMap(query);
+  EXPECT_TRUE(map.ok()) << map.status();
+  if (!map.ok()) return core::OccupancyGrid();
+  absl::StatusOr<core::OccupancyGrid> grid = map->ToOccupancyGrid();
+  EXPECT_TRUE(grid.ok()) << grid.status();
+  return grid.ok() ? std::move(*grid) : core::OccupancyGrid();
+}
+
+// Every known cell of `got` (the watcher's map) has GetMap's byte at the same world position,
+// and both know the same number of cells.
+void ExpectSameCells(const core::OccupancyGrid& got, const core::OccupancyGrid& expected) {
+  ASSERT_GT(got.width(), 0);
+  ASSERT_NEAR(got.resolution_m(), expected.resolution_m(), 1e-12);
+  const std::vector<uint8_t> a = got.ToBytes(), b = expected.ToBytes();
+  int64_t known_a = 0, known_b = 0;
+  for (uint8_t v : b) known_b += v != 0;
+  for (int y = 0; y < got.height(); ++y) {
+    for (int x = 0; x < got.width(); ++x) {
+      const uint8_t v = a[size_t(y) * got.width() + x];
+      if (v == 0) continue;
+      ++known_a;
+      const Eigen::Array2i c = expected.CellOf(got.CellCenter(x, y));
+      ASSERT_TRUE(expected.Contains(c.x(), c.y())) << x << "," << y;
+      ASSERT_EQ(v, b[size_t(c.y()) * expected.width() + c.x()]) << x << "," << y;
+    }
+  }
+  EXPECT_EQ(known_a, known_b);
+}
+
+TEST(WatchMapTest, FirstUpdateHasEveryTileThenOnlyWhatChangedAndTheTilesAreGetMapsCells) {
+  TempDir dir;
+  auto server = StartServer(dir);
+  ASSERT_TRUE(server);
+  UploadAndWait(*server, {MakeSubmap("alpha", 0), MakeSubmap("alpha", 1)});
+  auto client = ClientOf(*server);
+  ASSERT_TRUE(client);
+  auto watch = client::MapWatch::Open(*client, {.min_interval_s = 0.01});
+  ASSERT_TRUE(watch.ok()) << watch.status();
+  client::LiveMap live;
+  adit::v1::WatchMapUpdate update;
+  ASSERT_TRUE((*watch)->Next(&update));
+  EXPECT_TRUE(update.full());
+  EXPECT_EQ(update.version(), server->snapshot()->version);
+  EXPECT_EQ(update.component(), "alpha");
+  EXPECT_THAT(update.components(), ::testing::ElementsAre("alpha"));
+  EXPECT_EQ(update.tile_size_cells(), 256);
+  EXPECT_DOUBLE_EQ(update.resolution_m(), 0.05);
+  ASSERT_GT(update.tiles_size(), 0);
+  ASSERT_EQ(update.robots_size(), 1);
+  const adit::v1::RobotStatus& alpha = update.robots(0);
+  EXPECT_EQ(alpha.robot(), "alpha");
+  EXPECT_EQ(alpha.submaps_in_graph(), 2);
+  EXPECT_EQ(alpha.submaps_acknowledged(), 2);
+  EXPECT_FALSE(alpha.connected());  // its upload stream has ended
+  EXPECT_GE(alpha.last_ack_age_s(), 0);
+  ASSERT_TRUE(alpha.has_pose());
+  EXPECT_EQ(alpha.trajectory_tail_size(), 10);  // 5 scans per submap
+  EXPECT_DOUBLE_EQ(alpha.pose_time_s(), 114.0);
+  ASSERT_TRUE(live.Apply(update).ok());
+  ExpectSameCells(live.Render(), GetMapKnownBox(*client));
+  const uint64_t first = update.version();
+
+  // A third submap 2 m on: the next update holds only tiles drawn after the first version.
+  UploadAndWait(*server, {MakeSubmap("alpha", 2)});
+  do {
+    ASSERT_TRUE((*watch)->Next(&update));
+  } while (update.version() < server->snapshot()->version);
+  EXPECT_FALSE(update.full());
+  EXPECT_GT(update.version(), first);
+  EXPECT_GT(update.tiles_size(), 0);
+  for (const adit::v1::MapTile& tile : update.tiles()) EXPECT_GT(tile.version(), first);
+  EXPECT_EQ(update.robots(0).submaps_in_graph(), 3);
+  ASSERT_TRUE(live.Apply(update).ok());
+  ExpectSameCells(live.Render(), GetMapKnownBox(*client));
+  // GetMap at the tiles' resolution was cut from the tiles.
+  EXPECT_GT(server->map_service().maps_from_tiles(), 0);
+
+  (*watch)->Cancel();
+  while ((*watch)->Next(&update)) {
+  }
+  EXPECT_EQ((*watch)->Finish().code(), absl::StatusCode::kCancelled);
+}
+
+TEST(WatchMapTest, FollowsTheAskedRobotsComponentAndResumesFromAVersion) {
+  TempDir dir;
+  auto server = StartServer(dir);
+  ASSERT_TRUE(server);
+  UploadAndWait(*server, {MakeSubmap("alpha", 0), MakeSubmap("alpha", 1), MakeSubmap("beta", 0)});
+  auto client = ClientOf(*server);
+  ASSERT_TRUE(client);
+  adit::v1::WatchMapUpdate update;
+  {
+    auto watch = client::MapWatch::Open(*client, {.robot = "beta"});
+    ASSERT_TRUE(watch.ok());
+    ASSERT_TRUE((*watch)->Next(&update));
+    EXPECT_EQ(update.component(), "beta");
+    ASSERT_EQ(update.robots_size(), 1);  // the robots of beta's component only
+    EXPECT_EQ(update.robots(0).robot(), "beta");
+    EXPECT_THAT(update.components(), ::testing::ElementsAre("alpha", "beta"));
+    client::LiveMap live;
+    ASSERT_TRUE(live.Apply(update).ok());
+    ExpectSameCells(live.Render(), GetMapKnownBox(*client, "beta"));
+  }
+  // Resuming at the version held: nothing has changed since, so no tile is sent again.
+  const uint64_t held = server->snapshot()->version;
+  auto watch = client::MapWatch::Open(*client, {.since_version = held});
+  ASSERT_TRUE(watch.ok());
+  ASSERT_TRUE((*watch)->Next(&update));
+  EXPECT_FALSE(update.full());
+  EXPECT_EQ(update.version(), held);
+  EXPECT_EQ(update.tiles_size(), 0);
+  EXPECT_EQ(update.component(), "alpha");  // the largest
+}
+
+TEST(WatchMapTest, RefusesBadRequestsNamingTheFieldAndLimitsWatchers) {
+  TempDir dir;
+  auto server = StartServer(dir, /*max_watchers=*/1);
+  ASSERT_TRUE(server);
+  auto channel = testing::InsecureChannel(server->address());
+  auto stub = adit::v1::MapService::NewStub(channel);
+  const auto refusal = [&](const adit::v1::WatchMapRequest& request) {
+    auto context = Context("");
+    auto reader = stub->WatchMap(context.get(), request);
+    adit::v1::WatchMapUpdate update;
+    EXPECT_FALSE(reader->Read(&update));
+    return reader->Finish();
+  };
+  adit::v1::WatchMapRequest request;
+  request.set_robot("nobody");
+  grpc::Status s = refusal(request);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::NOT_FOUND);
+  EXPECT_THAT(s.error_message(), HasSubstr("robot:"));
+  request.Clear();
+  request.set_trajectory_tail(-1);
+  s = refusal(request);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(s.error_message(), HasSubstr("trajectory_tail"));
+  request.Clear();
+  request.set_min_interval_s(1000);
+  s = refusal(request);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(s.error_message(), HasSubstr("min_interval_s"));
+
+  // One watcher open (an empty map still answers); a second is refused while it is.
+  auto client = ClientOf(*server);
+  auto first = client::MapWatch::Open(*client, {});
+  ASSERT_TRUE(first.ok());
+  adit::v1::WatchMapUpdate update;
+  ASSERT_TRUE((*first)->Next(&update));
+  EXPECT_EQ(update.tiles_size(), 0);
+  EXPECT_EQ(update.robots_size(), 0);
+  s = refusal(adit::v1::WatchMapRequest());
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_THAT(s.error_message(), HasSubstr("watchers"));
+  (*first)->Cancel();
+  while ((*first)->Next(&update)) {
+  }
+  (*first)->Finish().IgnoreError();
+  // The slot is released when the handler returns; a new watcher gets in then.
+  for (;;) {
+    auto again = client::MapWatch::Open(*client, {});
+    ASSERT_TRUE(again.ok());
+    if ((*again)->Next(&update)) break;
+    const absl::Status finished = (*again)->Finish();
+    ASSERT_EQ(finished.code(), absl::StatusCode::kResourceExhausted) << finished;
+  }
+}
+
+// A slow watcher skips versions: its next update holds every tile changed since the version it
+// holds (the union), each once, at its latest version.
+TEST(WatchSessionTest, ASlowWatcherGetsTheUnionOfChangesAtTheirLatestVersion) {
+  backend::MapSnapshot snapshot;
+  backend::TiledMapOptions options;
+  options.tile_size_cells = 16;
+  backend::TiledMapBuilder builder(options, 0);
+  const auto add = [&](int64_t index, double x) {
+    auto submap = std::make_shared<core::Submap>();
+    submap->id = core::SubmapId{0, index};
+    submap->grid_geometry.resolution_m = 0.05;
+    submap->grid_geometry.width = 10;
+    submap->grid_geometry.height = 10;
+    submap->grid_cells = core::GridCells(std::vector<uint8_t>(100, 30));
+    submap->scan_poses = {{double(index), core::Pose2(0, 0, 0)}};
+    snapshot.submaps[submap->id] = submap;
+    snapshot.submap_poses[submap->id] = core::Pose2(x, 0, 0);
+    snapshot.robot_component = backend::RobotComponents(snapshot);
+    ++snapshot.version;
+    auto view = std::make_shared<MapView>();
+    view->snapshot = std::make_shared<backend::MapSnapshot>(snapshot);
+    view->maps[0] = builder.Update(*view->snapshot);
+    return view;
+  };
+  WatchSession session(WatchOptions{}, LiveMapSources{});
+  auto update = session.Next(*add(0, 0.0));
+  ASSERT_TRUE(update);
+  EXPECT_TRUE(update->full());
+  EXPECT_EQ(update->tiles_size(), 1);
+  add(1, 2.0);              // 2.0-2.5 m: tiles (2, 0) and (3, 0) (0.8 m each)
+  add(2, 4.0);              // 4.0-4.5 m: tile (5, 0)
+  auto view = add(3, 2.1);  // 2.1-2.6 m: tiles (2, 0) and (3, 0) again
+  update = session.Next(*view);
+  ASSERT_TRUE(update);
+  EXPECT_FALSE(update->full());
+  EXPECT_EQ(update->version(), 4u);
+  std::map<int32_t, uint64_t> versions;
+  for (const auto& tile : update->tiles()) versions[tile.tile_x()] = tile.version();
+  EXPECT_EQ(versions, (std::map<int32_t, uint64_t>{{2, 4}, {3, 4}, {5, 3}}));
+  EXPECT_FALSE(session.Next(*view));  // nothing new
+  ASSERT_EQ(update->robots_size(), 1);
+  EXPECT_EQ(update->robots(0).robot(), "0");  // no store: the id
+  EXPECT_EQ(update->robots(0).submaps_in_graph(), 4);
+}
+
+}  // namespace
+}  // namespace adit::server
