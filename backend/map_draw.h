@@ -63,17 +63,24 @@ void DrawSubmap(const core::Pose2& map_from_submap, const core::GridGeometry& g,
   const double hi_x = std::min(double(x1), std::floor(b.hi.x() / res));
   const double hi_y = std::min(double(y1), std::floor(b.hi.y() / res));
   if (!(lo_x <= hi_x && lo_y <= hi_y)) return;
+  // The submap cell (in cell units) under lattice cell (x, y)'s centre is affine in (x, y):
+  // c = k + x·ax + y·ay. Evaluated per cell from (x, y) alone, so every caller gets the same
+  // value for the same cell whatever range it draws (tiles and whole maps agree exactly).
   const core::Pose2 submap_from_map = map_from_submap.inverse();
   const Eigen::Matrix2d r = submap_from_map.rotation();
   const Eigen::Vector2d t = submap_from_map.translation();
+  const double inv = 1.0 / g.resolution_m;
+  const Eigen::Vector2d ax = r.col(0) * (res * inv);
+  const Eigen::Vector2d ay = r.col(1) * (res * inv);
+  const Eigen::Vector2d k = (r * Eigen::Vector2d(0.5 * res, 0.5 * res) + t - g.origin_m) * inv;
   const std::array<float, 256>& log_odds = LogOddsOfByte();
   for (int64_t y = int64_t(lo_y); y <= int64_t(hi_y); ++y) {
+    const Eigen::Vector2d row = k + double(y) * ay;
     for (int64_t x = int64_t(lo_x); x <= int64_t(hi_x); ++x) {
-      const Eigen::Vector2d centre((double(x) + 0.5) * res, (double(y) + 0.5) * res);
-      const Eigen::Vector2d c = (r * centre + t - g.origin_m) / g.resolution_m;
-      const int sx = int(std::floor(c.x())), sy = int(std::floor(c.y()));
-      if (sx < 0 || sy < 0 || sx >= g.width || sy >= g.height) continue;
-      const uint8_t byte = cells[size_t(sy) * size_t(g.width) + size_t(sx)];
+      const double cx = row.x() + double(x) * ax.x();
+      const double cy = row.y() + double(x) * ax.y();
+      if (!(cx >= 0 && cy >= 0 && cx < g.width && cy < g.height)) continue;
+      const uint8_t byte = cells[size_t(cy) * size_t(g.width) + size_t(cx)];
       if (byte == 0) continue;
       add(x, y, log_odds[byte]);
     }

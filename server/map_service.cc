@@ -108,7 +108,26 @@ absl::StatusOr<std::shared_ptr<const adit::v1::GetMapResponse>> MapServiceImpl::
     if (!robot) return absl::NotFoundError(absl::StrCat("robot: unknown robot '", request.robot(), "'"));
   }
 
-  const std::shared_ptr<const backend::MapSnapshot> snapshot = worker_->snapshot();
+  std::shared_ptr<const backend::MapSnapshot> snapshot = worker_->snapshot();
+  // At the tiles' resolution the live view's tiles are cut: the same cells, costing what the
+  // region holds. The view must show this snapshot or a newer one (read-your-writes); the
+  // publisher gets up to tile_wait_s to draw it (it is idle until someone reads), else the map
+  // is drawn from the submaps.
+  std::shared_ptr<const MapView> view;
+  if (publisher_ != nullptr && snapshot->version > 0 &&
+      resolution_m == publisher_->options().resolution_m) {
+    const uint64_t wanted = snapshot->version;
+    view = publisher_->WaitNewer(
+        wanted - 1,
+        std::chrono::steady_clock::now() +
+            std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                std::chrono::duration<double>(options_.tile_wait_s)));
+    if (view->version() >= wanted && view->snapshot->version == view->version()) {
+      snapshot = view->snapshot;  // the version the tiles show
+    } else {
+      view = nullptr;
+    }
+  }
   // One component only: the robot's, or the largest (-1: no submaps yet).
   map_options.component = robot ? snapshot->ComponentOf(*robot) : backend::LargestComponent(*snapshot);
   // Cache key: snapshot version + the component drawn + the normalised request (robots of one
@@ -137,14 +156,8 @@ absl::StatusOr<std::shared_ptr<const adit::v1::GetMapResponse>> MapServiceImpl::
       build_budget_.Acquire(int64_t{geometry->width} * geometry->height);
   if (!lease.ok()) return lease.status();
   if (auto hit = cached()) return hit;  // built by a call that held the budget meanwhile
-  // At the tiles' resolution the live view's tiles are cut (when they show this snapshot): the
-  // same cells, costing what the region holds; else the map is drawn from the submaps.
-  std::shared_ptr<const backend::TiledMap> tiled;
-  if (publisher_ != nullptr && resolution_m == publisher_->options().resolution_m) {
-    if (std::shared_ptr<const MapView> view = publisher_->ViewAt(snapshot->version)) {
-      tiled = view->MapOf(map_options.component);
-    }
-  }
+  const std::shared_ptr<const backend::TiledMap> tiled =
+      view != nullptr ? view->MapOf(map_options.component) : nullptr;
   absl::StatusOr<core::OccupancyGrid> grid =
       tiled != nullptr ? tiled->Assemble(map_options.region_min_m, map_options.region_max_m,
                                          map_options.max_cells)
