@@ -29,6 +29,10 @@ find_package(CLI11 CONFIG REQUIRED)
 find_package(nlohmann_json 3 CONFIG REQUIRED)
 find_package(GTest REQUIRED)
 find_package(Threads REQUIRED)
+find_package(PkgConfig REQUIRED)
+# cpp-httplib (libcpp-httplib-dev): a compiled library; its Cflags turn on OpenSSL (HTTPS), zlib
+# and brotli support, so they must reach every file that includes httplib.h.
+pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 

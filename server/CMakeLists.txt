@@ -1,5 +1,18 @@
 # The gRPC map server: library adit_server (used by `adit run` in-process and by tests) and the
 # adit-server executable.
+
+# The live view's page (server/web/) embedded into the binary: a generated header of byte arrays.
+set(ADIT_WEB_ASSETS ${CMAKE_CURRENT_SOURCE_DIR}/web/index.html ${CMAKE_CURRENT_SOURCE_DIR}/web/app.js
+    ${CMAKE_CURRENT_SOURCE_DIR}/web/style.css)
+add_custom_command(
+  OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/generated/adit_web_assets.h
+  COMMAND ${CMAKE_COMMAND} -DOUT=${CMAKE_CURRENT_BINARY_DIR}/generated/adit_web_assets.h
+          "-DINPUTS=kIndexHtml=${CMAKE_CURRENT_SOURCE_DIR}/web/index.html;kAppJs=${CMAKE_CURRENT_SOURCE_DIR}/web/app.js;kStyleCss=${CMAKE_CURRENT_SOURCE_DIR}/web/style.css"
+          -P ${PROJECT_SOURCE_DIR}/cmake/embed_files.cmake
+  DEPENDS ${ADIT_WEB_ASSETS} ${PROJECT_SOURCE_DIR}/cmake/embed_files.cmake
+  COMMENT "Embedding the live view's page (server/web/)"
+  VERBATIM)
+
 add_library(adit_server
   auth.cc
   cell_budget.cc
@@ -12,12 +25,15 @@ add_library(adit_server
   map_service.cc
   robot_service.cc
   submap_store.cc
+  web_server.cc
+  ${CMAKE_CURRENT_BINARY_DIR}/generated/adit_web_assets.h
 )
+target_include_directories(adit_server PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/generated)
 target_include_directories(adit_server PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(adit_server
   PUBLIC adit_proto adit_proto_convert adit_backend adit_planning adit_core gRPC::grpc++ absl::status
          absl::statusor Threads::Threads
-  PRIVATE SQLite::SQLite3 ZLIB::ZLIB absl::strings)
+  PRIVATE SQLite::SQLite3 ZLIB::ZLIB absl::strings PkgConfig::HTTPLIB)
 
 add_executable(adit-server main.cc)
 target_link_libraries(adit-server PRIVATE adit_server CLI11::CLI11)

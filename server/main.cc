@@ -1,5 +1,6 @@
 // adit-server: the map server executable (DESIGN.md "The command-line contract").
 //   adit-server --data DIR --listen HOST:PORT [--tokens FILE] [--tls-cert F --tls-key F]
+//               [--http-listen HOST:PORT]
 //   adit-server --health-check HOST:PORT   (exit 0 when the server reports SERVING)
 // SIGINT / SIGTERM shut down cleanly; a SIGKILL loses nothing acknowledged (server/submap_store.h).
 #include <pthread.h>
@@ -46,6 +47,10 @@ int main(int argc, char** argv) {
       ->check(CLI::ExistingFile);
   app.add_option("--tls-key", options.tls_key_file, "TLS private key (PEM); with --tls-cert")
       ->check(CLI::ExistingFile);
+  app.add_option("--http-listen", options.http_listen,
+                 "HOST:PORT of the operator's web page and HTTP API (/, /map.png, /api/watch); "
+                 "port 0 picks a free port (printed at start). Same tokens as gRPC (operator or "
+                 "admin); without --tokens only on a loopback address; HTTPS with --tls-cert");
   app.add_option("--max-receive-mb", max_receive_mb, "largest accepted gRPC message, MiB")
       ->capture_default_str()
       ->check(CLI::Range(1.0, 2047.0));

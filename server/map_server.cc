@@ -173,6 +173,27 @@ absl::StatusOr<std::unique_ptr<MapServer>> MapServer::Create(const ServerOptions
   server->map_service_->SetRobotActivity(
       [robots = server->robot_service_.get()] { return robots->Activity(); });
   server->gate_.set_restoring(server->store_->submap_count());
+  if (!options.http_listen.empty()) {
+    WebServerOptions web = options.web;
+    web.listen_address = options.http_listen;
+    web.tls_cert_file = options.tls_cert_file;
+    web.tls_key_file = options.tls_key_file;
+    WebSources sources;
+    sources.authenticator = server->authenticator_.get();
+    sources.gate = &server->gate_;
+    sources.maps = server->map_service_.get();
+    sources.publisher = server->publisher_.get();
+    sources.worker = server->worker_.get();
+    sources.live.store = server->store_.get();
+    sources.live.activity = [robots = server->robot_service_.get()] { return robots->Activity(); };
+    absl::StatusOr<std::unique_ptr<WebServer>> started = WebServer::Start(web, sources);
+    if (!started.ok()) {
+      server->publisher_->Stop();
+      server->worker_->Shutdown();
+      return started.status();
+    }
+    server->web_ = std::move(*started);
+  }
 
   grpc::EnableDefaultHealthCheckService(true);
   grpc::ServerBuilder builder;
@@ -197,6 +218,7 @@ absl::StatusOr<std::unique_ptr<MapServer>> MapServer::Create(const ServerOptions
   builder.RegisterService(server->map_service_.get());
   server->server_ = builder.BuildAndStart();
   if (!server->server_ || selected_port == 0) {
+    if (server->web_) server->web_->Stop();
     server->publisher_->Stop();
     server->worker_->Shutdown();
     return absl::UnavailableError(
@@ -253,6 +275,7 @@ void MapServer::Restore() {
       if (skipped_ > 0) std::cout << " (" << skipped_ << " skipped: beyond the coordinate bounds)";
       std::cout << "\n";
     }
+    if (web_) std::cout << "adit-server: web page on " << web_->url() << "\n";
     std::cout << "adit-server listening on " << address() << std::endl;
   }
   std::lock_guard lock(ready_mutex_);
@@ -283,6 +306,7 @@ void MapServer::Shutdown() {
     if (auto* health = server_->GetHealthCheckService()) health->SetServingStatus(false);
     server_->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(1));
   }
+  if (web_) web_->Stop();  // before the publisher: long-polls wait on it
   if (publisher_) publisher_->Stop();
   if (worker_) worker_->Shutdown();
 }

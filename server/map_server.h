@@ -11,6 +11,7 @@
 // 64 Mi cells; at most 256 gRPC threads (concurrent calls and streams), of which upload streams
 // may hold at most 128 (16 per token; idle 30 s) so that a quarter or more stay for reads
 // and health (server/robot_service.h).
+// With ServerOptions::http_listen it also serves the operator's web page (server/web_server.h).
 // Thread-safety: Start, Shutdown and Wait may be called from different threads; Shutdown is
 // idempotent. The accessors are thread-safe.
 #pragma once
@@ -34,6 +35,7 @@
 #include "server/map_service.h"
 #include "server/robot_service.h"
 #include "server/serving_gate.h"
+#include "server/web_server.h"
 
 namespace grpc {
 class Server;
@@ -63,6 +65,10 @@ struct ServerOptions {
   double map_tiles_idle_after_s = 10.0;     // the tiles follow the map this long after a read
   backend::MapBuilderOptions map_builder;   // see backend/backend_config.h for the JSON form
   backend::LoopClosureOptions loop_closure;
+  // The operator's web page and HTTP API (server/web_server.h), HOST:PORT (port 0 picks a free
+  // port); empty: none. It uses the tokens and the TLS files above.
+  std::string http_listen;
+  WebServerOptions web;  // its listen address and TLS files are the ones above
   bool announce = true;  // print "adit-server listening on HOST:PORT" (and notes) to stdout
                          // once ready, i.e. after the restore
   std::function<void()> before_restore;  // tests: runs on the restore thread before the replay
@@ -82,6 +88,8 @@ class MapServer {
 
   int port() const { return port_; }
   std::string address() const;  // HOST:PORT with the real port
+  // The web page's server (nullptr without http_listen): its port() and url().
+  WebServer* web() { return web_.get(); }
 
   // Stops accepting calls, cancels running ones after a short grace period (1 s), stops the
   // graph worker. Idempotent.
@@ -112,6 +120,7 @@ class MapServer {
   std::unique_ptr<RobotServiceImpl> robot_service_;
   std::unique_ptr<MapServiceImpl> map_service_;
   std::unique_ptr<grpc::Server> server_;
+  std::unique_ptr<WebServer> web_;  // after the services: stopped and destroyed before them
   std::string host_;
   int port_ = 0;
   int64_t replayed_ = 0;

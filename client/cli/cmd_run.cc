@@ -1,4 +1,5 @@
 // adit run LOG [--out DIR] [--server HOST:PORT --token T] [--robot NAME] [--config FILE]
+//          [--http-listen HOST:PORT [--http-linger S]]
 #include "client/cli/cli.h"
 #include "client/cli/run_pipeline.h"
 
@@ -26,6 +27,12 @@ ADIT_CLI_COMMAND([](CLI::App& root) {
                   "data directory of the embedded server (default OUT/server-data, fresh each run)");
   cmd->add_option("--patience", options->patience_s,
                   "seconds to keep retrying a server that went away")->capture_default_str();
+  cmd->add_option("--http-listen", options->http_listen,
+                  "HOST:PORT (loopback, port 0 = any) where the embedded server serves the live "
+                  "view to watch the run in a browser (URL printed on stderr)");
+  cmd->add_option("--http-linger", options->http_linger_s,
+                  "seconds the embedded server and its page stay up after the run")
+      ->check(CLI::NonNegativeNumber);
   cmd->add_flag("!--no-progress", options->progress, "no progress bar");
   SetRunner(cmd, [options]() -> absl::Status {
     auto report = RunLog(*options);

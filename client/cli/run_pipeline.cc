@@ -6,7 +6,9 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <iostream>
 #include <memory>
+#include <thread>
 
 #include "absl/strings/str_cat.h"
 #include "backend/backend_config.h"
@@ -49,6 +51,11 @@ absl::StatusOr<nlohmann::json> RunLog(const RunOptions& options) {
   }
   if (absl::Status s = frontend_options.Validate(); !s.ok()) return s;
   backend::BackendConfig backend_config;
+  if ((!options.http_listen.empty() || options.http_linger_s > 0) && !options.server.empty()) {
+    return absl::InvalidArgumentError(
+        "--http-listen serves the embedded server's page; a remote server takes adit-server "
+        "--http-listen");
+  }
   if (!options.server_config_path.empty()) {
     if (!options.server.empty()) {
       return absl::InvalidArgumentError(
@@ -86,10 +93,14 @@ absl::StatusOr<nlohmann::json> RunLog(const RunOptions& options) {
     server_options.announce = false;
     server_options.map_builder = backend_config.map_builder;
     server_options.loop_closure = backend_config.loop_closure;
+    server_options.http_listen = options.http_listen;
     auto started = server::MapServer::Start(server_options);
     if (!started.ok()) return started.status();
     embedded = std::move(*started);
     address = embedded->address();
+    if (embedded->web() != nullptr) {
+      std::cerr << "adit run: live view on " << embedded->web()->url() << std::endl;
+    }
   }
   client::ClientOptions client_options;
   client_options.server = address;
@@ -199,6 +210,11 @@ absl::StatusOr<nlohmann::json> RunLog(const RunOptions& options) {
   }
   report["out"] = options.out_dir;
   if (absl::Status s = core::WriteFileAtomically((out / "report.json").string(), DumpJson(report, 2) + "\n"); !s.ok()) return s;
+  if (embedded && embedded->web() != nullptr && options.http_linger_s > 0) {
+    std::cerr << "adit run: done; the live view stays on " << embedded->web()->url() << " for "
+              << options.http_linger_s << " s" << std::endl;
+    std::this_thread::sleep_for(std::chrono::duration<double>(options.http_linger_s));
+  }
   if (embedded) embedded->Shutdown();
   return report;
 }

@@ -27,6 +27,8 @@ struct RunOptions {
   std::string server_config_path;  // embedded server's back-end JSON configuration; empty = defaults
   std::string data_dir;      // embedded server's data directory; empty = OUT/server-data
   double patience_s = 120;   // how long to wait for a server that went away
+  std::string http_listen;   // embedded server's web page (HOST:PORT on loopback); empty = none
+  double http_linger_s = 0;  // keep the embedded server and its page this long after the run
   double map_resolution_m = 0.05;
   bool progress = true;      // progress bar on stderr when it is a terminal
 };

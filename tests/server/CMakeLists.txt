@@ -9,3 +9,12 @@ target_compile_definitions(server_process_test PRIVATE ADIT_SERVER_BINARY="$<TAR
 add_dependencies(server_process_test adit-server)
 adit_add_test(multi_robot_test SOURCES multi_robot_test.cc LIBS adit_multi_robot adit_core)
 adit_add_test(plan_route_test SOURCES plan_route_test.cc LIBS adit_server)
+adit_add_test(web_server_test SOURCES web_server_test.cc
+              LIBS adit_server PkgConfig::HTTPLIB nlohmann_json::nlohmann_json)
+# The page in a real browser: Debian's chromium-headless-shell (scripts/install-deps.sh); the
+# test fails naming the package when it is missing.
+find_program(ADIT_CHROMIUM NAMES chromium-headless-shell chromium
+             DOC "headless Chromium for tests/server/web_page_test")
+adit_add_test(web_page_test SOURCES web_page_test.cc headless_browser.cc
+              LIBS adit_server adit_frontend adit_core nlohmann_json::nlohmann_json)
+target_compile_definitions(web_page_test PRIVATE ADIT_CHROMIUM="${ADIT_CHROMIUM}")
