@@ -121,6 +121,9 @@ async function poll() {
         continue;
       }
       await apply(update, performance.now() - t0);
+      // An empty server answers version 0 at once (since=0 asks for a first answer): ask again
+      // in a second rather than at once.
+      if (state.version === 0) await delay(1000);
     }
   } finally {
     polling = false;
