@@ -3,10 +3,13 @@
 // with pan and zoom. Tiles arrive zlib-compressed (256 x 256 cells, row 0 at the bottom, one byte
 // a cell: 0 unknown, 1..255 = 1 + 254 p); each is decoded once into an offscreen canvas in ROS
 // map_server's greys (unknown 205, free 254, occupied 0, as /map.png). What a test needs is on
-// #status as data-* attributes.
+// #status as data-* attributes (pixels = canvas pixels other than the unknown grey: the known
+// map and what is drawn over it).
 'use strict';
 
-const BACKGROUND = [43, 48, 56];  // #2b3038, the canvas outside the map
+// Unknown cells (and those between the thresholds) stay transparent over this grey, which is
+// map_server's "unknown": the page looks like /map.png, and a tile's empty part shows no edge.
+const BACKGROUND = [205, 205, 205];
 const ROBOT_COLOURS = ['#e6194b', '#1f78d1', '#2e9e44', '#f58231', '#911eb4', '#0aa8b8',
                        '#d6338f', '#8c6d1f'];
 const LOOP_COLOURS = {
@@ -164,25 +167,32 @@ function base64Bytes(text) {
 }
 
 async function decodeTile(t) {
-  const tile = {tx: t.tile_x, ty: t.tile_y, version: Number(t.version), canvas: null};
+  const tile = {tx: t.tile_x, ty: t.tile_y, version: Number(t.version), canvas: null, known: null};
   if (!t.cells_zlib) return tile;  // cleared
   const n = state.tileSize;
   const stream = new Blob([base64Bytes(t.cells_zlib)]).stream()
       .pipeThrough(new DecompressionStream('deflate'));
   const cells = new Uint8Array(await new Response(stream).arrayBuffer());
   if (cells.length !== n * n) throw new Error(`tile ${tile.tx},${tile.ty}: ${cells.length} cells`);
-  const image = new ImageData(n, n);
+  const image = new ImageData(n, n);  // transparent black
   const px = image.data;
+  let i0 = n, j0 = n, i1 = -1, j1 = -1;  // cells drawn (free or occupied)
   for (let j = 0; j < n; ++j) {
     const src = j * n;
     const dst = (n - 1 - j) * n * 4;  // row 0 is the bottom one
     for (let i = 0; i < n; ++i) {
       const g = GREY[cells[src + i]];
+      if (g === 205) continue;
       const o = dst + 4 * i;
       px[o] = px[o + 1] = px[o + 2] = g;
       px[o + 3] = 255;
+      if (i < i0) i0 = i;
+      if (i > i1) i1 = i;
+      if (j < j0) j0 = j;
+      if (j > j1) j1 = j;
     }
   }
+  if (i1 >= 0) tile.known = [i0, j0, i1 + 1, j1 + 1];
   tile.canvas = document.createElement('canvas');
   tile.canvas.width = tile.canvas.height = n;
   tile.canvas.getContext('2d').putImageData(image, 0, 0);
@@ -212,12 +222,14 @@ function toWorld(px, py) {
 }
 
 function mapBounds() {
-  const m = state.tileSize * state.resolution;
+  const m = state.tileSize * state.resolution, r = state.resolution;
   let b = null;
   for (const t of state.tiles.values()) {
-    const x0 = t.tx * m, y0 = t.ty * m;
-    b = b ? [Math.min(b[0], x0), Math.min(b[1], y0), Math.max(b[2], x0 + m), Math.max(b[3], y0 + m)]
-          : [x0, y0, x0 + m, y0 + m];
+    if (!t.known) continue;
+    const x0 = t.tx * m + t.known[0] * r, y0 = t.ty * m + t.known[1] * r;
+    const x1 = t.tx * m + t.known[2] * r, y1 = t.ty * m + t.known[3] * r;
+    b = b ? [Math.min(b[0], x0), Math.min(b[1], y0), Math.max(b[2], x1), Math.max(b[3], y1)]
+          : [x0, y0, x1, y1];
   }
   for (const r of state.robots) {
     for (const p of r.trajectory_tail) {
@@ -273,7 +285,8 @@ function draw() {
   }
   // Loop closures: submap to submap.
   if (state.showLoops) {
-    ctx.lineWidth = 1.5;
+    ctx.lineWidth = 1;
+    ctx.globalAlpha = 0.6;
     for (const l of state.loops) {
       ctx.strokeStyle = LOOP_COLOURS[l.status] || '#888';
       const [ax, ay] = toScreen(l.from_pose.x_m, l.from_pose.y_m);
@@ -283,6 +296,7 @@ function draw() {
       ctx.lineTo(bx, by);
       ctx.stroke();
     }
+    ctx.globalAlpha = 1;
   }
   // Trajectory tails, then poses on top.
   for (const r of state.robots) {
@@ -358,7 +372,7 @@ function drawScaleBar() {
       .reduce((best, s) => (s <= target ? s : best), 10 ** Math.floor(Math.log10(target)));
   const w = step * state.scale;
   const x = canvas.width - w - 16, y = canvas.height - 16;
-  ctx.fillStyle = '#fff';
+  ctx.fillStyle = '#1d232b';
   ctx.fillRect(x, y, w, 3);
   ctx.font = '12px system-ui, sans-serif';
   ctx.fillText(step >= 1 ? `${step} m` : `${Math.round(step * 100)} cm`, x, y - 5);
@@ -383,8 +397,9 @@ function cell(row, text, cls) {
   return td;
 }
 
-function age(s) {
+function age(s, ms) {
   if (s < 0) return '–';
+  if (ms && s < 10) return (1000 * s).toFixed(0) + ' ms';
   if (s < 60) return s.toFixed(1) + ' s';
   if (s < 3600) return Math.floor(s / 60) + ' min';
   return (s / 3600).toFixed(1) + ' h';
@@ -424,7 +439,7 @@ function showPanel(u, rttMs) {
   $('loops-rejected').textContent = counts.CONSTRAINT_STATUS_REJECTED;
   $('loops-candidate').textContent = counts.CONSTRAINT_STATUS_CANDIDATE;
   $('info-version').textContent = `${u.version}${u.full ? ' (full)' : ''}`;
-  $('info-latency').textContent = `${(1000 * u.seconds_since_optimized).toFixed(0)} ms`;
+  $('info-latency').textContent = age(u.seconds_since_optimized, true);
   $('info-rtt').textContent = `${rttMs.toFixed(0)} ms`;
   $('info-tiles').textContent = `${state.tiles.size} held, ${u.tiles.length} in the last update`;
 
@@ -437,9 +452,11 @@ function showPanel(u, rttMs) {
   d.submaps = String(submaps);
   d.loops = String(u.loop_closures.length);
   d.updates = String(state.updates);
-  statusEl.textContent = `map ${state.component || '(empty)'} · version ${state.version} · ` +
-      `${u.robots.length} robot${u.robots.length === 1 ? '' : 's'} · ${submaps} submaps · ` +
-      `updated ${(1000 * u.seconds_since_optimized).toFixed(0)} ms after optimisation`;
+  statusEl.textContent = state.version === 0
+      ? 'no submaps yet: waiting for the robots'
+      : `map ${state.component} · version ${state.version} · ` +
+        `${u.robots.length} robot${u.robots.length === 1 ? '' : 's'} · ${submaps} submaps · ` +
+        `optimised ${age(u.seconds_since_optimized, true)} before this update`;
 }
 
 function setState(s, error) {
