@@ -134,6 +134,7 @@ async function poll() {
 }
 
 async function apply(u, rttMs) {
+  const t0 = performance.now();
   if (u.full) state.tiles.clear();
   if (u.resolution_m > 0) state.resolution = u.resolution_m;
   if (u.tile_size_cells > 0) state.tileSize = u.tile_size_cells;
@@ -156,6 +157,9 @@ async function apply(u, rttMs) {
   showPanel(u, rttMs);
   draw();
   countPixels();  // after updates only: a pan redraws without reading the canvas back
+  const ms = performance.now() - t0;
+  statusEl.dataset.applyMs = ms.toFixed(1);
+  $('info-drawn').textContent = `${ms.toFixed(0)} ms`;
   setState('live', '');
 }
 

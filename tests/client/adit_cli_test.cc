@@ -133,6 +133,26 @@ TEST(AditRunTest, ServerConfigurationIsCheckedAndOnlyForTheEmbeddedServer) {
   std::filesystem::remove_all(out);
 }
 
+// `adit run --http-listen`: the embedded server serves the live view (its URL on stderr); only on
+// loopback (the embedded server has no tokens) and not with a remote --server.
+TEST(AditRunTest, HttpListenServesTheEmbeddedServersPageOnLoopbackOnly) {
+  const auto out = TempDir("http");
+  const auto run = RunAdit("run " + kSlice + " --out " + out.string() +
+                           " --no-progress --http-listen 127.0.0.1:0");
+  ASSERT_EQ(run.exit_code, 0) << run.err;
+  EXPECT_NE(run.err.find("adit run: live view on http://127.0.0.1:"), std::string::npos) << run.err;
+  EXPECT_TRUE(LastJsonLine(run.out).is_object()) << run.out;
+  const auto open = RunAdit("run " + kSlice + " --out " + out.string() + " --http-listen 0.0.0.0:0");
+  EXPECT_EQ(open.exit_code, 1);
+  EXPECT_NE(open.err.find("--http-listen"), std::string::npos) << open.err;
+  EXPECT_NE(open.err.find("loopback"), std::string::npos) << open.err;
+  const auto remote = RunAdit("run " + kSlice + " --out " + out.string() +
+                              " --server 127.0.0.1:1 --http-listen 127.0.0.1:0");
+  EXPECT_EQ(remote.exit_code, 1);
+  EXPECT_NE(remote.err.find("adit-server --http-listen"), std::string::npos) << remote.err;
+  std::filesystem::remove_all(out);
+}
+
 TEST(AditGraphOptimizeTest, PrintsContractKeysAndWritesFullPrecision) {
   const auto out = TempDir("graph");
   const auto result = RunAdit("graph optimize " + std::string(ADIT_SOURCE_DIR) +

@@ -7,7 +7,9 @@
 // sees: the map canvas has drawn pixels, both robots are listed, and a submap uploaded while the
 // page is open shows up without a reload (version and submap count grow). Every wait polls the
 // DOM inside the page with a deadline.
+#include <chrono>
 #include <filesystem>
+#include <iostream>
 #include <fstream>
 #include <memory>
 #include <string>
@@ -137,7 +139,9 @@ TEST(WebPageTest, TwoRobotsBuildingOneMapShowLiveInTheBrowser) {
   ASSERT_TRUE(page.Evaluate("window.adit_test_marker = 1").ok());  // gone if the page reloads
 
   // A submap arrives while the page is open.
+  const auto sent = std::chrono::steady_clock::now();
   upload({bravo.submaps.back()});
+  const auto in_graph = std::chrono::steady_clock::now();
   const uint64_t version1 = (*server)->snapshot()->version;
   ASSERT_GT(version1, version0);
   absl::StatusOr<nlohmann::json> grown = page.Evaluate(
@@ -146,6 +150,16 @@ TEST(WebPageTest, TwoRobotsBuildingOneMapShowLiveInTheBrowser) {
       20);
   ASSERT_TRUE(grown.ok()) << grown.status();
   SCOPED_TRACE(grown->dump());
+  const auto shown_at = std::chrono::steady_clock::now();
+  const auto seconds = [](auto d) { return std::chrono::duration<double>(d).count(); };
+  RecordProperty("upload_to_graph_s", std::to_string(seconds(in_graph - sent)));
+  RecordProperty("graph_to_page_s", std::to_string(seconds(shown_at - in_graph)));
+  std::cout << "new submap: uploaded and in the graph after " << seconds(in_graph - sent)
+            << " s, on the page " << seconds(shown_at - in_graph) << " s later ("
+            << page.Evaluate("document.getElementById('info-latency').textContent + ' ' + "
+                             "document.getElementById('info-tiles').textContent + ', applied in ' + "
+                             "document.getElementById('status').dataset.applyMs + ' ms'")->dump()
+            << ")\n";
   EXPECT_FALSE(grown->contains("timeout"));
   EXPECT_GT(Int(*grown, "updates"), Int(*shown, "updates"));
   EXPECT_GT(Int(*grown, "pixels"), 0);
