@@ -10,3 +10,17 @@ add_dependencies(server_process_test adit-server)
 adit_add_test(multi_robot_test SOURCES multi_robot_test.cc LIBS adit_multi_robot adit_core)
 adit_add_test(plan_route_test SOURCES plan_route_test.cc LIBS adit_server)
 adit_add_test(watch_map_test SOURCES watch_map_test.cc LIBS adit_server adit_client)
+adit_add_test(web_server_test SOURCES web_server_test.cc
+              LIBS adit_server PkgConfig::HTTPLIB nlohmann_json::nlohmann_json)
+# The page in a real browser: Debian's chromium-headless-shell (scripts/install-deps.sh); the
+# test fails naming the package when it is missing.
+find_program(ADIT_CHROMIUM NAMES chromium-headless-shell chromium
+             DOC "headless Chromium for tests/server/web_page_test")
+adit_add_test(web_page_test SOURCES web_page_test.cc headless_browser.cc
+              LIBS adit_server adit_frontend adit_core nlohmann_json::nlohmann_json)
+target_compile_definitions(web_page_test PRIVATE ADIT_CHROMIUM="${ADIT_CHROMIUM}")
+# Not a test: the screenshot of the README's live view (tests/server/web_screenshot.cc).
+add_executable(web_screenshot web_screenshot.cc headless_browser.cc)
+target_link_libraries(web_screenshot PRIVATE adit_core nlohmann_json::nlohmann_json absl::strings absl::status absl::statusor)
+target_include_directories(web_screenshot PRIVATE ${PROJECT_SOURCE_DIR})
+target_compile_definitions(web_screenshot PRIVATE ADIT_CHROMIUM="${ADIT_CHROMIUM}")
