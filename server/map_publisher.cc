@@ -51,12 +51,6 @@ std::shared_ptr<const MapView> MapPublisher::WaitNewer(
   return latest_;
 }
 
-std::shared_ptr<const MapView> MapPublisher::ViewAt(uint64_t snapshot_version) {
-  Touch();
-  std::lock_guard lock(mutex_);
-  return latest_->version() == snapshot_version ? latest_ : nullptr;
-}
-
 MapPublisherStats MapPublisher::stats() const {
   std::lock_guard lock(mutex_);
   return stats_;

@@ -59,8 +59,6 @@ class MapPublisher {
   const backend::TiledMapOptions& options() const { return options_; }
   // Marks demand: the publisher follows the snapshots for the next idle_after_s.
   void Touch();
-  // The latest view if it shows `snapshot_version` (else nullptr). Touches.
-  std::shared_ptr<const MapView> ViewAt(uint64_t snapshot_version);
   std::shared_ptr<const MapView> latest() const;
   // Blocks until a view newer than `version` is published, `deadline` passes or the publisher
   // stops; returns the latest view (newer or not). Touches.
