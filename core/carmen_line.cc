@@ -6,9 +6,8 @@
 #include <cstdio>
 #include <cstring>
 
-#include <zlib.h>
-
 #include "absl/strings/str_cat.h"
+#include "core/line_reader.h"
 
 namespace adit::core {
 namespace {
@@ -41,30 +40,6 @@ std::string FormatNumber(double v) {
   std::string s(buffer);
   if (s == "-0.000000") s = "0.000000";
   return s;
-}
-
-// The whole (decompressed) file; zlib reads plain files as they are.
-absl::StatusOr<std::string> ReadWholeFile(const std::string& path) {
-  gzFile gz = gzopen(path.c_str(), "rb");
-  if (gz == nullptr) {
-    return absl::NotFoundError(absl::StrCat(path, ": cannot open: ", std::strerror(errno)));
-  }
-  gzbuffer(gz, 1 << 17);
-  std::string text;
-  char chunk[1 << 16];
-  while (true) {
-    const int n = gzread(gz, chunk, sizeof(chunk));
-    if (n < 0) {
-      int err = 0;
-      const std::string message = gzerror(gz, &err);
-      gzclose(gz);
-      return absl::DataLossError(absl::StrCat(path, ": read error: ", message));
-    }
-    if (n == 0) break;
-    text.append(chunk, size_t(n));
-  }
-  gzclose(gz);
-  return text;
 }
 
 }  // namespace
@@ -184,11 +159,10 @@ absl::Status CarmenLine::Changed(std::string_view what) const {
                                           " (the log changed since it was read?)"));
 }
 
-absl::Status ForEachCarmenLine(const std::string& path,
+namespace {
+
+absl::Status ForEachLineOfText(const std::string& path, std::string_view all,
                                const std::function<absl::Status(const CarmenLine&)>& fn) {
-  absl::StatusOr<std::string> text = ReadWholeFile(path);
-  if (!text.ok()) return text.status();
-  const std::string_view all = *text;
   size_t pos = 0;
   int64_t number = 0;
   while (pos < all.size()) {
@@ -201,6 +175,22 @@ absl::Status ForEachCarmenLine(const std::string& path,
     pos = end + 1;
   }
   return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::Status ForEachCarmenLine(const std::string& path,
+                               const std::function<absl::Status(const CarmenLine&)>& fn) {
+  absl::StatusOr<std::string> text = ReadTextFile(path);
+  if (!text.ok()) return text.status();
+  return ForEachLineOfText(path, *text, fn);
+}
+
+absl::Status ForEachCarmenLineOfBytes(const std::string& name, std::string bytes,
+                                      const std::function<absl::Status(const CarmenLine&)>& fn) {
+  absl::StatusOr<std::string> text = DecodeTextBytes(name, std::move(bytes));
+  if (!text.ok()) return text.status();
+  return ForEachLineOfText(name, *text, fn);
 }
 
 }  // namespace adit::core

@@ -79,5 +79,8 @@ class CarmenLine {
 // error) and calls fn for each line in file order; stops at and returns fn's first error.
 absl::Status ForEachCarmenLine(const std::string& path,
                                const std::function<absl::Status(const CarmenLine&)>& fn);
+// The same over the bytes of such a file in memory; `name` stands for the path in messages.
+absl::Status ForEachCarmenLineOfBytes(const std::string& name, std::string bytes,
+                                      const std::function<absl::Status(const CarmenLine&)>& fn);
 
 }  // namespace adit::core

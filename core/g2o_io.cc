@@ -84,10 +84,10 @@ std::string FormatDouble(double v) {
 
 }  // namespace
 
-absl::StatusOr<PoseGraphFile> ReadPoseGraphFile(const std::string& path, PoseGraphFormat format) {
-  absl::StatusOr<std::unique_ptr<LineReader>> opened = LineReader::Open(path);
-  if (!opened.ok()) return opened.status();
-  LineReader& reader = **opened;
+namespace {
+
+absl::StatusOr<PoseGraphFile> ReadPoseGraph(LineReader& reader, PoseGraphFormat format) {
+  const std::string& path = reader.path();
 
   PoseGraphFile graph;
   std::vector<PendingEdge> pending;  // EDGE2 / ODOMETRY, information layout not yet known
@@ -220,6 +220,20 @@ absl::StatusOr<PoseGraphFile> ReadPoseGraphFile(const std::string& path, PoseGra
     }
   }
   return graph;
+}
+
+}  // namespace
+
+absl::StatusOr<PoseGraphFile> ReadPoseGraphFile(const std::string& path, PoseGraphFormat format) {
+  absl::StatusOr<std::unique_ptr<LineReader>> opened = LineReader::Open(path);
+  if (!opened.ok()) return opened.status();
+  return ReadPoseGraph(**opened, format);
+}
+
+absl::StatusOr<PoseGraphFile> ReadPoseGraphBytes(std::string name, std::string bytes,
+                                                 PoseGraphFormat format) {
+  std::unique_ptr<LineReader> reader = LineReader::FromBytes(std::move(name), std::move(bytes));
+  return ReadPoseGraph(*reader, format);
 }
 
 std::string ToG2oString(const PoseGraphFile& graph) {

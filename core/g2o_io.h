@@ -52,6 +52,9 @@ enum class PoseGraphFormat { kAuto, kG2o, kToro, kIsam };
 // Reads `path` (plain or .gz).
 absl::StatusOr<PoseGraphFile> ReadPoseGraphFile(const std::string& path,
                                                 PoseGraphFormat format = PoseGraphFormat::kAuto);
+// The same over the bytes of such a file in memory; `name` stands for the path in messages.
+absl::StatusOr<PoseGraphFile> ReadPoseGraphBytes(std::string name, std::string bytes,
+                                                 PoseGraphFormat format = PoseGraphFormat::kAuto);
 
 // g2o text of `graph`: VERTEX_SE2 lines (id order), FIX lines, EDGE_SE2 lines (file order),
 // numbers with 17 significant digits.

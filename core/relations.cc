@@ -89,9 +89,9 @@ int RelationGapBin(const Relation& relation) {
   return bin;
 }
 
-absl::StatusOr<std::vector<Relation>> ReadRelations(const std::string& path) {
-  auto reader = LineReader::Open(path);
-  if (!reader.ok()) return reader.status();
+namespace {
+
+absl::StatusOr<std::vector<Relation>> ReadAllRelations(std::unique_ptr<LineReader>* reader) {
   std::vector<Relation> relations;
   std::string_view line;
   while ((*reader)->Next(&line)) {
@@ -111,6 +111,19 @@ absl::StatusOr<std::vector<Relation>> ReadRelations(const std::string& path) {
   }
   if (!(*reader)->status().ok()) return (*reader)->status();
   return relations;
+}
+
+}  // namespace
+
+absl::StatusOr<std::vector<Relation>> ReadRelations(const std::string& path) {
+  auto reader = LineReader::Open(path);
+  if (!reader.ok()) return reader.status();
+  return ReadAllRelations(&*reader);
+}
+
+absl::StatusOr<std::vector<Relation>> ReadRelationsBytes(std::string name, std::string bytes) {
+  std::unique_ptr<LineReader> reader = LineReader::FromBytes(std::move(name), std::move(bytes));
+  return ReadAllRelations(&reader);
 }
 
 RelationsResult EvaluateRelations(const std::vector<TimedPose2>& trajectory,

@@ -34,6 +34,8 @@ struct Relation {
 // Reads a .relations file (plain or .gz). Blank lines and '#' comments are skipped; any other
 // line must hold exactly 8 finite numbers, else InvalidArgument "PATH:LINE: reason".
 absl::StatusOr<std::vector<Relation>> ReadRelations(const std::string& path);
+// The same over the bytes of such a file in memory; `name` stands for the path in messages.
+absl::StatusOr<std::vector<Relation>> ReadRelationsBytes(std::string name, std::string bytes);
 
 struct RelationsOptions {
   double time_tolerance_s = 1e-3;
