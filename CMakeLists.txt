@@ -45,6 +45,19 @@ if(ADIT_SANITIZE)
   add_compile_definitions(EIGEN_MALLOC_ALREADY_ALIGNED=1)
 endif()
 
+# libFuzzer build (fuzz/CMakeLists.txt): clang only; every object gets the fuzzer's coverage
+# instrumentation and ASan + UBSan, the fuzz_* executables link libFuzzer.
+option(ADIT_FUZZ "build the libFuzzer targets of fuzz/ (clang)" OFF)
+if(ADIT_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "ADIT_FUZZ=ON needs clang (CC=clang CXX=clang++), not ${CMAKE_CXX_COMPILER_ID}")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer
+                      -fno-sanitize-recover=all)
+  add_link_options(-fsanitize=address,undefined)
+  add_compile_definitions(EIGEN_MALLOC_ALREADY_ALIGNED=1)
+endif()
+
 # Modules depend only downward: core <- frontend, backend <- server; client -> frontend.
 add_subdirectory(core)
 add_subdirectory(sim)
@@ -53,6 +66,7 @@ add_subdirectory(backend)
 add_subdirectory(proto)
 add_subdirectory(server)
 add_subdirectory(client)
+add_subdirectory(fuzz)
 
 enable_testing()
 add_subdirectory(tests)
