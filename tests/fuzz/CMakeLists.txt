@@ -1,0 +1,1 @@
+adit_add_test(fuzz_corpus_replay_test SOURCES corpus_replay_test.cc LIBS adit_fuzz_targets)
