@@ -11,12 +11,16 @@
 
 namespace adit::core {
 
-// Wraps an angle to [-pi, pi).
+// Wraps an angle to [-pi, pi) (NaN stays NaN). Idempotent: NormalizeAngle(NormalizeAngle(a)) ==
+// NormalizeAngle(a), so a pose written and read back keeps its angle.
 inline double NormalizeAngle(double a_rad) {
   if (a_rad >= -std::numbers::pi && a_rad < std::numbers::pi) return a_rad;
   double r = std::fmod(a_rad + std::numbers::pi, 2.0 * std::numbers::pi);
   if (r < 0) r += 2.0 * std::numbers::pi;
-  return r - std::numbers::pi;
+  const double wrapped = r - std::numbers::pi;
+  // r + 2 pi rounds up to 2 pi exactly for an angle just below -pi (or -pi - 2 pi k): pi, which
+  // the next normalisation would turn into -pi.
+  return wrapped >= std::numbers::pi ? -std::numbers::pi : wrapped;
 }
 
 class Pose2 {

@@ -18,6 +18,20 @@ void ExpectPoseNear(const Pose2& a, const Pose2& b, double tol = 1e-12) {
   EXPECT_NEAR(NormalizeAngle(a.theta() - b.theta()), 0.0, tol);
 }
 
+TEST(NormalizeAngleTest, JustBelowMinusPiStaysInRangeAndIsIdempotent) {
+  // Found by fuzz/fuzz_submap.cc (corpus crash_submap_theta_below_minus_pi): the angle one ulp
+  // below -pi wrapped to +pi (outside [-pi, pi)), and +pi normalises to -pi, so a submap's scan
+  // pose changed when the server's copy was sent back, and a g2o write/read round trip changed it.
+  for (const double a : {std::nextafter(-kPi, -4.0), std::nextafter(-3 * kPi, -10.0),
+                         std::nextafter(kPi, 4.0), 1e300, -1e300, 2 * kPi, -2 * kPi}) {
+    const double n = NormalizeAngle(a);
+    EXPECT_GE(n, -kPi) << a;
+    EXPECT_LT(n, kPi) << a;
+    EXPECT_EQ(NormalizeAngle(n), n) << a;
+  }
+  EXPECT_TRUE(std::isnan(NormalizeAngle(std::nan(""))));
+}
+
 TEST(NormalizeAngleTest, WrapsIntoHalfOpenRangeNearPlusMinusPi) {
   EXPECT_DOUBLE_EQ(NormalizeAngle(0.5), 0.5);
   EXPECT_DOUBLE_EQ(NormalizeAngle(-kPi), -kPi);          // -pi is inside [-pi, pi)
