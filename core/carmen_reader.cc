@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <charconv>
 #include <cmath>
+#include <limits>
 #include <numbers>
 #include <unordered_map>
 
@@ -55,6 +56,18 @@ absl::Status ParseNumbers(const std::vector<std::string_view>& tok, size_t first
   return absl::OkStatus();
 }
 
+// Ranges are kept as float: a reading beyond float's range (1e39) would become infinity.
+absl::Status CheckRange(const std::string& name, size_t beam, double range_m) {
+  if (range_m < 0) {
+    return absl::InvalidArgumentError(absl::StrCat(name, ": negative range at beam ", beam));
+  }
+  if (range_m > double(std::numeric_limits<float>::max())) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(name, ": range ", range_m, " at beam ", beam, " is beyond a float's range"));
+  }
+  return absl::OkStatus();
+}
+
 bool SamePose(const Pose2& a, const Pose2& b) {
   return std::abs(a.x() - b.x()) < 1e-9 && std::abs(a.y() - b.y()) < 1e-9 &&
          std::abs(NormalizeAngle(a.theta() - b.theta())) < 1e-9;
@@ -69,6 +82,12 @@ absl::StatusOr<std::unique_ptr<CarmenReader>> CarmenReader::Open(const std::stri
   auto lines = LineReader::Open(path);
   if (!lines.ok()) return lines.status();
   return std::unique_ptr<CarmenReader>(new CarmenReader(std::move(*lines), options));
+}
+
+std::unique_ptr<CarmenReader> CarmenReader::FromBytes(std::string name, std::string bytes,
+                                                      const CarmenReaderOptions& options) {
+  return std::unique_ptr<CarmenReader>(
+      new CarmenReader(LineReader::FromBytes(std::move(name), std::move(bytes)), options));
 }
 
 double CarmenReader::ParamDouble(const std::string& key, double fallback) const {
@@ -112,9 +131,7 @@ absl::Status CarmenReader::ParseFlaser(const std::vector<std::string_view>& tok,
   LaserScan& scan = record->scan;
   scan.ranges_m.resize(ranges.size());
   for (size_t i = 0; i < ranges.size(); ++i) {
-    if (ranges[i] < 0) {
-      return absl::InvalidArgumentError(absl::StrCat(name, ": negative range at beam ", i));
-    }
+    if (auto s = CheckRange(name, i, ranges[i]); !s.ok()) return s;
     scan.ranges_m[i] = float(ranges[i]);
   }
   scan.laser_pose = Pose2(pose[0], pose[1], pose[2]);
@@ -177,9 +194,7 @@ absl::Status CarmenReader::ParseRobotLaser(const std::vector<std::string_view>& 
   LaserScan& scan = record->scan;
   scan.ranges_m.resize(ranges.size());
   for (size_t i = 0; i < ranges.size(); ++i) {
-    if (ranges[i] < 0) {
-      return absl::InvalidArgumentError(absl::StrCat(name, ": negative range at beam ", i));
-    }
+    if (auto s = CheckRange(name, i, ranges[i]); !s.ok()) return s;
     scan.ranges_m[i] = float(ranges[i]);
   }
   const double start = header[1], fov = header[2], res = header[3], max_range = header[4];
@@ -311,6 +326,7 @@ double InferMaxRange(const std::vector<LaserScan>& scans) {
   int64_t top_count = 0, second_count = 0, beams = 0;
   for (const LaserScan& scan : scans) {
     for (float r : scan.ranges_m) {
+      if (!std::isfinite(r)) continue;  // not a reading the no-return value could be
       ++beams;
       if (r > top) {
         second = top;
@@ -335,13 +351,13 @@ double InferMaxRange(const std::vector<LaserScan>& scans) {
   return std::round((double(top) - 0.005) * 1e4) / 1e4;
 }
 
-absl::StatusOr<CarmenLog> ReadCarmenLog(const std::string& path, const CarmenReaderOptions& options) {
-  auto reader = CarmenReader::Open(path, options);
-  if (!reader.ok()) return reader.status();
+namespace {
+
+absl::StatusOr<CarmenLog> ReadWholeLog(CarmenReader* reader, const CarmenReaderOptions& options) {
   CarmenLog log;
   CarmenRecord record;
   while (true) {
-    absl::StatusOr<bool> more = (*reader)->Next(&record);
+    absl::StatusOr<bool> more = reader->Next(&record);
     if (!more.ok()) return more.status();
     if (!*more) break;
     switch (record.type) {
@@ -362,8 +378,8 @@ absl::StatusOr<CarmenLog> ReadCarmenLog(const std::string& path, const CarmenRea
         break;
     }
   }
-  log.params = (*reader)->params();
-  log.stats = (*reader)->stats();
+  log.params = reader->params();
+  log.stats = reader->stats();
   if (options.infer_max_range) {
     for (std::vector<LaserScan>* stream : {&log.scans, &log.rear_scans}) {
       const bool any_unknown = std::any_of(stream->begin(), stream->end(),
@@ -378,6 +394,21 @@ absl::StatusOr<CarmenLog> ReadCarmenLog(const std::string& path, const CarmenRea
     }
   }
   return log;
+}
+
+}  // namespace
+
+absl::StatusOr<CarmenLog> ReadCarmenLog(const std::string& path, const CarmenReaderOptions& options) {
+  auto reader = CarmenReader::Open(path, options);
+  if (!reader.ok()) return reader.status();
+  return ReadWholeLog(reader->get(), options);
+}
+
+absl::StatusOr<CarmenLog> ReadCarmenLogBytes(std::string name, std::string bytes,
+                                             const CarmenReaderOptions& options) {
+  std::unique_ptr<CarmenReader> reader =
+      CarmenReader::FromBytes(std::move(name), std::move(bytes), options);
+  return ReadWholeLog(reader.get(), options);
 }
 
 }  // namespace adit::core

@@ -34,9 +34,10 @@
 // run backwards 631 times); LaserScan::sequence is the scan's 0-based index in file order within
 // its stream (front or rear).
 //
-// Errors: a malformed line (wrong field count, non-number, NaN/inf, negative range, truncated) is
-// skipped with a warning "PATH:LINE: reason" (the first max_warnings kept, all counted); with
-// strict = true the first one is returned as InvalidArgument instead. A missing file is NotFound.
+// Errors: a malformed line (wrong field count, non-number, NaN/inf, negative range, a range
+// beyond a float's (ranges are kept as floats), truncated) is skipped with a warning
+// "PATH:LINE: reason" (the first max_warnings kept, all counted); with strict = true the first
+// one is returned as InvalidArgument instead. A missing file is NotFound.
 // Thread-safety: a CarmenReader is used by one thread; ReadCarmenLog is reentrant.
 #pragma once
 
@@ -102,6 +103,9 @@ class CarmenReader {
  public:
   static absl::StatusOr<std::unique_ptr<CarmenReader>> Open(const std::string& path,
                                                            const CarmenReaderOptions& options = {});
+  // The bytes of such a file in memory (plain or gzip); `name` stands for the path in messages.
+  static std::unique_ptr<CarmenReader> FromBytes(std::string name, std::string bytes,
+                                                 const CarmenReaderOptions& options = {});
 
   // Reads the next record. Returns false at end of file; an error for I/O failures and (strict)
   // malformed lines. Malformed lines in non-strict mode are skipped (see stats().warnings).
@@ -148,6 +152,9 @@ struct CarmenLog {
 // max_range_m stays 0 (unknown: every reading is a return).
 absl::StatusOr<CarmenLog> ReadCarmenLog(const std::string& path,
                                         const CarmenReaderOptions& options = {});
+// The same over the bytes of a log file in memory; `name` stands for the path in messages.
+absl::StatusOr<CarmenLog> ReadCarmenLogBytes(std::string name, std::string bytes,
+                                             const CarmenReaderOptions& options = {});
 
 // Finds the "no return" reading of a laser: the largest reading value v, when it repeats
 // exactly in at least max(5, 0.05 % of all beams) beams and at least 5 times as often as the

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <fstream>
+#include <limits>
 #include <numbers>
 #include <string>
 
@@ -242,6 +243,27 @@ TEST(CarmenReaderTest, MalformedLinesAreReportedWithLineNumberAndSkipped) {
   ASSERT_FALSE(strict.ok());
   EXPECT_EQ(strict.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_THAT(std::string(strict.status().message()), HasSubstr(path + ":2: "));
+}
+
+TEST(CarmenReaderTest, RangeBeyondAFloatIsMalformedNotInfinite) {
+  // Found by fuzz/fuzz_carmen.cc (corpus seed_edge_numbers.clf): 1e39 is a finite double but an
+  // infinite float; five such beams made ReadCarmenLog infer an infinite max range.
+  std::string log;
+  for (int i = 0; i < 6; ++i) log += "FLASER 3 1e39 1e39 1e39 0 0 0 0 0 0 5.0 h 5\n";
+  log += "ROBOTLASER1 0 -1.0 2.0 0.5 8.0 0.01 0 1 4e38 0 0 0 0 0 0 0 0 0 0 0 0 1 h 0\n";
+  log += "FLASER 3 1.0 3.4e38 2.0 0 0 0 0 0 0 6.0 h 6\n";
+  absl::StatusOr<CarmenLog> result = ReadCarmenLogBytes("huge.clf", log);
+  ASSERT_TRUE(result.ok()) << result.status();
+  EXPECT_EQ(result->stats.malformed, 7);
+  ASSERT_EQ(result->scans.size(), 1u);  // 3.4e38 is a float
+  EXPECT_TRUE(std::isfinite(result->inferred_max_range_m));
+  ASSERT_FALSE(result->stats.warnings.empty());
+  EXPECT_THAT(result->stats.warnings[0], HasSubstr("huge.clf:1: FLASER: range 1e+39 at beam 0 is beyond a float"));
+  // InferMaxRange itself skips readings that are not finite.
+  LaserScan scan;
+  scan.ranges_m.assign(10, std::numeric_limits<float>::infinity());
+  scan.ranges_m.push_back(5.0f);
+  EXPECT_EQ(InferMaxRange({scan}), 0.0);
 }
 
 TEST(CarmenReaderTest, MissingFileIsNotFoundNamingThePath) {
