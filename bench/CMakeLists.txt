@@ -34,3 +34,8 @@ target_link_libraries(plan_bench PRIVATE adit_planning adit_client adit_core CLI
 add_executable(rbpf_bench rbpf_bench.cc neff_plot.cc)
 target_link_libraries(rbpf_bench PRIVATE adit_rbpf CLI11::CLI11 nlohmann_json::nlohmann_json)
 target_compile_definitions(rbpf_bench PRIVATE ADIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+# Soak: robots streaming at a multiple of real time, readers querying; queue, RSS, ack latency.
+add_executable(soak_bench soak_bench.cc soak_plot.cc)
+target_link_libraries(soak_bench PRIVATE adit_server adit_frontend adit_proto_convert adit_core
+                      CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_compile_definitions(soak_bench PRIVATE ADIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
