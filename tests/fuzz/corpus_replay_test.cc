@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <filesystem>
 #include <fstream>
+#include <ostream>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -24,6 +25,9 @@ struct Target {
 
 const Target kTargets[] = {
     {"carmen", FuzzCarmen}, {"g2o", FuzzG2o}, {"relations", FuzzRelations}, {"submap", FuzzSubmap}};
+
+// The test names and messages show the target's name.
+void PrintTo(const Target& target, std::ostream* out) { *out << target.name; }
 
 class CorpusReplayTest : public ::testing::TestWithParam<Target> {};
 
