@@ -39,3 +39,8 @@ add_executable(watch_bench watch_bench.cc)
 target_link_libraries(watch_bench PRIVATE adit_client adit_server adit_frontend adit_backend adit_core
                       CLI11::CLI11 nlohmann_json::nlohmann_json)
 target_compile_definitions(watch_bench PRIVATE ADIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+# Soak: robots streaming at a multiple of real time, readers querying; queue, RSS, ack latency.
+add_executable(soak_bench soak_bench.cc soak_plot.cc)
+target_link_libraries(soak_bench PRIVATE adit_server adit_frontend adit_proto_convert adit_core
+                      CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_compile_definitions(soak_bench PRIVATE ADIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
