@@ -1,11 +1,12 @@
 // The RBPF mapper on the benchmark logs (seed 000 Fig. 6): per log, the improved proposal with
 // adaptive resampling against the plain odometry proposal resampled every step, the same
-// particle count; relations error (Kümmerle et al. 2009), wall time, × real time, the run's
+// particle count; relations error (Kümmerle et al. 2009), wall and CPU time, × real time, the run's
 // peak RSS (each run in its own forked process, so the peaks are per run), resamplings, map
 // memory (shared tiles vs N full copies). JSON on stdout (and --json FILE).
 // Defaults: ../shared/data/carmen/{intel,aces,fr079}.clf.gz with their .relations, 30 particles.
 // Usage: rbpf_bench [--log LOG --relations REL]... [--particles N[,N...]] [--config FILE]
-//                   [--modes improved,odometry] [--maps DIR] [--json FILE]
+//                   [--seed S] [--modes improved,odometry] [--maps DIR] [--json FILE]
+#include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -39,7 +40,7 @@ nlohmann::json RunOne(const std::string& log_path, const std::string& relations_
                       const std::string& mode, const std::string& map_png) {
   const auto t0 = std::chrono::steady_clock::now();
   nlohmann::json j = {{"log", fs::path(log_path).filename().string()}, {"mode", mode},
-                      {"particles", options.particles}};
+                      {"particles", options.particles}, {"seed", options.seed}};
   auto log = adit::core::ReadCarmenLog(log_path);
   if (!log.ok()) return {{"error", std::string(log.status().message())}};
   auto run = adit::frontend::RunRbpf(log->scans, options);
@@ -52,10 +53,18 @@ nlohmann::json RunOne(const std::string& log_path, const std::string& relations_
   j["scans_processed"] = int64_t(run->steps.size());
   j["resamplings"] = run->resamplings;
   j["proposal_fallbacks"] = run->fallbacks;
+  j["odometry_doubted"] = run->odometry_doubted;
   j["min_neff"] = min_neff;
   j["seconds_filter"] = run->seconds;
   j["seconds_total"] = seconds;
   j["realtime_factor"] = data_seconds / seconds;
+  // CPU time of the run (all threads): on a loaded machine wall time overstates the cost.
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  const double cpu_seconds = double(usage.ru_utime.tv_sec + usage.ru_stime.tv_sec) +
+                             1e-6 * double(usage.ru_utime.tv_usec + usage.ru_stime.tv_usec);
+  j["cpu_seconds"] = cpu_seconds;
+  j["realtime_factor_per_cpu_second"] = data_seconds / cpu_seconds;
   j["peak_rss_mb"] = adit::core::PeakRssMb();
   j["map_held_mb"] = run->peak_map_bytes_held / 1048576.0;
   j["map_full_copies_mb"] = run->map_bytes_full_copies / 1048576.0;
@@ -122,10 +131,12 @@ int main(int argc, char** argv) {
   std::vector<std::string> logs, relations, modes = {"improved", "odometry"};
   std::string config, maps_dir, json_path;
   std::vector<int> particle_counts = {30};
+  int64_t seed = -1;
   app.add_option("--log", logs, "CARMEN log(s); default ../shared/data/carmen/{intel,aces,fr079}.clf.gz");
   app.add_option("--relations", relations, "relations file per log (same order)");
   app.add_option("--particles", particle_counts, "particle count(s), e.g. 1,5,10,30,100 (default 30)")
       ->check(CLI::Range(1, 10000))->delimiter(',');
+  app.add_option("--seed", seed, "random seed (default: the config's)")->check(CLI::NonNegativeNumber);
   app.add_option("--config", config, "RBPF JSON configuration (config/rbpf.json)");
   app.add_option("--modes", modes,
                  "improved (improved proposal, adaptive resampling) and/or odometry (plain odometry "
@@ -143,6 +154,7 @@ int main(int argc, char** argv) {
     }
     base = *loaded;
   }
+  if (seed >= 0) base.seed = seed;
   if (!maps_dir.empty()) fs::create_directories(maps_dir);
   nlohmann::json runs = nlohmann::json::array();
   for (size_t i = 0; i < logs.size(); ++i) {

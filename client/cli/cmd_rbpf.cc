@@ -114,6 +114,7 @@ absl::StatusOr<nlohmann::json> RunRbpfCommand(const RbpfCommandOptions& cmd) {
   report["threads"] = options.threads;
   report["proposal_matched"] = result->matched;
   report["proposal_fallbacks"] = result->fallbacks;
+  report["odometry_doubted"] = result->odometry_doubted;
   report["log_warnings"] = log->stats.malformed;
   report["max_range_m"] = log->scans.front().max_range_m;
   report["beams"] = int64_t(log->scans.front().ranges_m.size());

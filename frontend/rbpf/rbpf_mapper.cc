@@ -55,6 +55,7 @@ RbpfScan PrepareScan(const core::LaserScan& scan, const RbpfOptions& options) {
       out.match_points.push_back((scan.base_from_laser * p.cast<double>()).cast<float>());
     }
   }
+  for (size_t k = 0; k < out.match_points.size(); k += 4) out.coarse_points.push_back(out.match_points[k]);
   return out;
 }
 
@@ -76,8 +77,56 @@ RbpfMapper::RbpfMapper(const RbpfOptions& options)
   }
 }
 
+void RbpfMapper::CheckOdometry(const Particle& p, const core::Pose2& u, const RbpfScan& scan, core::Pose2* mode,
+                               ScanScore* mode_score, char* doubted) const {
+  // Translation hypotheses: the odometry's, none (slip), reversed (a lost sign); for each, the
+  // rotation that explains the scan best in ±doubt_rotation_window_rad around the odometry's
+  // (a rotation under- or over-reported), on a subset of the beams.
+  const double window = options_.doubt_rotation_window_rad;
+  const double step = std::max(options_.doubt_rotation_step_rad, 1e-3);
+  const int steps = int(std::floor(window / step + 1e-9));
+  const double m = options_.odometry_override_margin * double(scan.match_points.size());
+  const double mc = options_.odometry_override_margin * double(scan.coarse_points.size());
+  const double mode_coarse = likelihood_.Evaluate(p.map, *mode, scan.coarse_points).log_likelihood;
+  const bool failed = mode_score->hit_fraction < options_.min_match_fraction;
+  bool doubt = p.odometry_suspect || failed ||
+               motion_.Mahalanobis2(*mode, p.pose, u) > options_.odometry_gate_chi2;
+  core::Pose2 starts[3];
+  double start_ll[3];
+  for (int h = 0; h < 3; ++h) {
+    const double s = h == 0 ? 1.0 : h == 1 ? 0.0 : -1.0;
+    start_ll[h] = -std::numeric_limits<double>::infinity();
+    for (int j = -steps; j <= steps; ++j) {
+      const core::Pose2 c = p.pose * core::Pose2(s * u.x(), s * u.y(), u.theta() + j * step);
+      const double ll = likelihood_.Evaluate(p.map, c, scan.coarse_points).log_likelihood;
+      if (ll > start_ll[h]) start_ll[h] = ll, starts[h] = c;
+    }
+    // An alternative start that already explains the scan better than the climbed mode.
+    if (start_ll[h] > mode_coarse + mc) doubt = true;
+  }
+  if (!doubt) return;
+  *doubted = 1;
+  // Climb from the alternatives; one replaces the mode only when its likelihood beats the
+  // odometry's by the margin (or the odometry's match failed), as the front-end's check does.
+  const double inv_tp = 1.0 / options_.proposal_temperature;
+  const auto rating = [&](const core::Pose2& x, const ScanScore& s) {
+    return s.log_likelihood * inv_tp + motion_.LogDensity(x, p.pose, u);
+  };
+  const ScanScore odometry_score = *mode_score;
+  double best = failed ? -std::numeric_limits<double>::infinity() : rating(*mode, *mode_score);
+  for (int h = 0; h < 3; ++h) {
+    ScanScore other_score;
+    const core::Pose2 other = likelihood_.Match(p.map, starts[h], scan.match_points, &other_score);
+    if (other_score.hit_fraction < options_.min_match_fraction) continue;
+    if (!failed && other_score.log_likelihood <= odometry_score.log_likelihood + m) continue;
+    const double r = rating(other, other_score);
+    if (r > best) *mode = other, *mode_score = other_score, best = r;
+  }
+}
+
 void RbpfMapper::UpdateParticle(size_t i, int64_t scan_index, const RbpfScan& scan,
-                                const core::Pose2& u, std::vector<char>* matched) {
+                                const core::Pose2& u, std::vector<char>* matched,
+                                std::vector<char>* doubted) {
   Particle& p = particles_[i];
   std::mt19937_64 rng = Generator(options_.seed, steps_, int64_t(i));
   const double inv_t = 1.0 / options_.likelihood_temperature;
@@ -96,6 +145,11 @@ void RbpfMapper::UpdateParticle(size_t i, int64_t scan_index, const RbpfScan& sc
       const core::Pose2 still = likelihood_.Match(p.map, p.pose, scan.match_points, &still_score);
       if (still_score.log_likelihood > mode_score.log_likelihood) mode = still, mode_score = still_score;
     }
+    if (options_.doubt_odometry) CheckOdometry(p, u, scan, &mode, &mode_score, &(*doubted)[i]);
+    // While the last mode overrode the odometry, the alternatives keep competing (as in the
+    // front-end): a reversing robot's odometry stays wrong for seconds.
+    p.odometry_suspect = mode_score.hit_fraction >= options_.min_match_fraction &&
+                         motion_.Mahalanobis2(mode, p.pose, u) > options_.odometry_gate_chi2;
     if (mode_score.hit_fraction >= options_.min_match_fraction) {
       used_proposal = true;
       const int k = options_.proposal_samples;
@@ -158,12 +212,13 @@ RbpfStep RbpfMapper::Process(int64_t scan_index, const RbpfScan& scan) {
   RbpfStep step;
   step.scan_index = scan_index;
   const core::Pose2 u = last_odom_.between(scan.odom_pose);
-  std::vector<char> matched(particles_.size(), 0);
+  std::vector<char> matched(particles_.size(), 0), doubted(particles_.size(), 0);
   pool_.ParallelFor(particles_.size(), [&](size_t i) {
-    UpdateParticle(i, scan_index, scan, u, &matched);
+    UpdateParticle(i, scan_index, scan, u, &matched, &doubted);
   });
   last_odom_ = scan.odom_pose;
   for (char m : matched) (m ? step.matched : step.fallbacks) += 1;
+  for (char d : doubted) step.odometry_doubted += d;
   if (steps_ == 0) step.fallbacks = 0;
 
   // Normalise (log-sum-exp).

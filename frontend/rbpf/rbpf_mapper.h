@@ -44,6 +44,7 @@ struct RbpfScan {
   core::PointCloud2 returns;      // laser frame, returns closer than usable_range_m (hits)
   core::PointCloud2 free_rays;    // laser frame, longer returns cut at usable_range_m (free only)
   core::PointCloud2 match_points; // robot frame, every beam_step-th of `returns`
+  core::PointCloud2 coarse_points; // every 4th of match_points (the odometry check's rotation sweep)
 };
 // Splits a scan's beams: no-return (>= the scan's max range) and too-short beams are dropped.
 RbpfScan PrepareScan(const core::LaserScan& scan, const RbpfOptions& options);
@@ -61,6 +62,7 @@ struct Particle {
   double log_weight = 0;  // log of the normalised weight
   core::TiledOccupancyGrid map;
   std::shared_ptr<TrajectoryNode> trajectory;
+  bool odometry_suspect = false;  // the last mode overrode the odometry (RbpfOptions::doubt_odometry)
 };
 
 struct RbpfStep {
@@ -70,6 +72,7 @@ struct RbpfStep {
   double cloud_volume = 0;     // ParticleCloudBoxVolume of the updated particles (m² rad)
   int matched = 0;             // particles that used the improved proposal
   int fallbacks = 0;           // particles that fell back to the motion model
+  int odometry_doubted = 0;    // particles whose match failed the odometry check (rematched)
 };
 
 class RbpfMapper {
@@ -90,7 +93,11 @@ class RbpfMapper {
 
  private:
   void UpdateParticle(size_t i, int64_t scan_index, const RbpfScan& scan, const core::Pose2& u,
-                      std::vector<char>* matched);
+                      std::vector<char>* matched, std::vector<char>* doubted);
+  // The odometry check (RbpfOptions::doubt_odometry): may replace *mode by a match from an
+  // alternative to the odometry; sets *doubted when it looked at the alternatives.
+  void CheckOdometry(const Particle& p, const core::Pose2& u, const RbpfScan& scan, core::Pose2* mode,
+                     ScanScore* mode_score, char* doubted) const;
   void Resample();
 
   RbpfOptions options_;

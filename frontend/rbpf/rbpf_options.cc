@@ -22,6 +22,7 @@ const std::vector<Field>& Fields() {
       {"resample_threshold", &O::resample_threshold},
       {"linear_update_m", &O::linear_update_m},
       {"angular_update_rad", &O::angular_update_rad},
+      {"interpolate_between_processed", &O::interpolate_between_processed},
       {"srr", &O::srr},
       {"srt", &O::srt},
       {"str", &O::str},
@@ -29,6 +30,8 @@ const std::vector<Field>& Fields() {
       {"sxy", &O::sxy},
       {"min_sigma_m", &O::min_sigma_m},
       {"min_sigma_rad", &O::min_sigma_rad},
+      {"odometry_outlier_probability", &O::odometry_outlier_probability},
+      {"odometry_outlier_sigma_scale", &O::odometry_outlier_sigma_scale},
       {"resolution_m", &O::resolution_m},
       {"hit_probability", &O::hit_probability},
       {"miss_probability", &O::miss_probability},
@@ -44,6 +47,11 @@ const std::vector<Field>& Fields() {
       {"match_angular_step_rad", &O::match_angular_step_rad},
       {"match_refinements", &O::match_refinements},
       {"match_from_previous_pose", &O::match_from_previous_pose},
+      {"doubt_odometry", &O::doubt_odometry},
+      {"odometry_gate_chi2", &O::odometry_gate_chi2},
+      {"doubt_rotation_window_rad", &O::doubt_rotation_window_rad},
+      {"doubt_rotation_step_rad", &O::doubt_rotation_step_rad},
+      {"odometry_override_margin", &O::odometry_override_margin},
       {"min_match_fraction", &O::min_match_fraction},
       {"proposal_samples", &O::proposal_samples},
       {"proposal_window_m", &O::proposal_window_m},
@@ -65,6 +73,10 @@ absl::Status RbpfOptions::Validate() const {
   if (resample_threshold > 1) return Bad("resample_threshold", "must be in [0, 1]");
   if (!(min_sigma_m > 0)) return Bad("min_sigma_m", "must be > 0");
   if (!(min_sigma_rad > 0)) return Bad("min_sigma_rad", "must be > 0");
+  if (odometry_outlier_probability >= 1) return Bad("odometry_outlier_probability", "must be in [0, 1)");
+  if (!(odometry_outlier_sigma_scale >= 1)) return Bad("odometry_outlier_sigma_scale", "must be >= 1");
+  if (!(doubt_rotation_step_rad > 0)) return Bad("doubt_rotation_step_rad", "must be > 0");
+  if (doubt_rotation_window_rad > 1.5) return Bad("doubt_rotation_window_rad", "must be in [0, 1.5]");
   if (!(resolution_m > 0)) return Bad("resolution_m", "must be > 0");
   if (!(hit_probability > 0.5 && hit_probability < 1)) return Bad("hit_probability", "must be in (0.5, 1)");
   if (!(miss_probability > 0 && miss_probability < 0.5)) return Bad("miss_probability", "must be in (0, 0.5)");

@@ -33,6 +33,9 @@ struct RbpfOptions {
   // the poses of the other scans follow from the odometry. The first scan is always processed.
   double linear_update_m = 0.5;
   double angular_update_rad = 0.25;
+  // A scan between two processed ones gets the blend of the odometry forward from the one before
+  // and back from the one after (weighted by the odometry path); false = forward only.
+  bool interpolate_between_processed = true;
 
   // Odometry motion model (GMapping's MotionModel): standard deviations of the relative motion
   // (dx, dy, dθ) in the robot frame, linear in the commanded motion:
@@ -45,6 +48,15 @@ struct RbpfOptions {
   double sxy = 0.03;  // m per m (sideways)
   double min_sigma_m = 0.005;
   double min_sigma_rad = 0.002;
+  // The odometry can be wrong by more than its noise: wheels slip, and some robots integrate the
+  // speed without its sign (fr079's odometry reports forward motion while the robot reverses).
+  // The motion density is a mixture: with probability 1 - odometry_outlier_probability the
+  // Gaussian above, otherwise the same Gaussian with its standard deviations times
+  // odometry_outlier_sigma_scale. Near the odometry the first term rules as before; a scan
+  // match several σ away is no longer pulled back (or its particle's weight crushed) by a
+  // density that falls as exp(-z²/2). 0 = the plain Gaussian.
+  double odometry_outlier_probability = 0.05;
+  double odometry_outlier_sigma_scale = 10;
 
   // Map (log-odds occupancy, copy-on-write tiles).
   double resolution_m = 0.05;
@@ -77,6 +89,25 @@ struct RbpfOptions {
   // Also climb from the particle's previous pose (no motion) and keep the likelier mode:
   // robust to odometry that is wrong, at twice the matching cost.
   bool match_from_previous_pose = false;
+  // The odometry check (as the front-end's, README "Every match checked against the odometry";
+  // fr079's odometry reports forward motion while the robot reverses and loses up to half of
+  // some turns). Per particle and processed scan, three alternatives to the odometry's motion:
+  // its translation, none (slip) and reversed (a lost sign), each with the rotation that
+  // explains the scan best within ±doubt_rotation_window_rad of the odometry's (a sweep in
+  // doubt_rotation_step_rad steps on every 4th beam). The odometry is doubted when the match
+  // from its prediction failed (min_match_fraction), lies beyond odometry_gate_chi2 of it
+  // (squared Mahalanobis distance under the motion model's Gaussian; 16.27 = 99.9 % for 3 DoF),
+  // the particle's previous mode overrode the odometry, or an alternative's start already
+  // explains the scan better than that match by the margin. Then the matcher also climbs from
+  // the alternatives, and one replaces the odometry's match only when its log-likelihood beats
+  // it by odometry_override_margin per beam (or the odometry's match failed); among those, the
+  // largest likelihood × motion density wins. Every log gets the same check: nothing in it
+  // depends on the laser, its beam count or the robot.
+  bool doubt_odometry = true;
+  double odometry_gate_chi2 = 16.27;
+  double doubt_rotation_window_rad = 0.35;
+  double doubt_rotation_step_rad = 0.025;
+  double odometry_override_margin = 0.2;  // nats per beam
   // Below this fraction of beams with an occupied cell in their kernel at the mode, matching
   // failed and the particle falls back to the motion model.
   double min_match_fraction = 0.3;

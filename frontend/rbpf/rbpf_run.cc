@@ -23,6 +23,7 @@ absl::StatusOr<RbpfRunResult> RunRbpf(const std::vector<core::LaserScan>& scans,
       result.steps.push_back(step);
       result.matched += step.matched;
       result.fallbacks += step.fallbacks;
+      result.odometry_doubted += step.odometry_doubted;
       processed[i] = 1;
       last_odom = scans[i].odom_pose;
       if (result.steps.size() % kMemorySampleSteps == 0) {
@@ -38,18 +39,36 @@ absl::StatusOr<RbpfRunResult> RunRbpf(const std::vector<core::LaserScan>& scans,
   const int best = mapper.BestParticle();
   result.map = mapper.particles()[size_t(best)].map.ToOccupancyGrid();
 
-  // Every scan's pose: processed scans their own, the others forward from the last processed one.
+  // Every scan's pose: processed scans their own; a scan between two processed ones the blend
+  // of the odometry forward from the one before and back from the one after, weighted by the
+  // odometry path travelled (so the correction the later scan's match made is spread over the
+  // interval, not put on its last step); after the last processed scan, forward only.
   const std::vector<std::pair<int64_t, core::Pose2>> best_poses = mapper.BestTrajectory();
   result.trajectory.resize(scans.size());
-  size_t next = 0;
-  core::Pose2 anchor_pose, anchor_odom;
-  for (size_t i = 0; i < scans.size(); ++i) {
-    if (next < best_poses.size() && best_poses[next].first == int64_t(i)) {
-      anchor_pose = best_poses[next].second;
-      anchor_odom = scans[i].odom_pose;
-      ++next;
+  // Path length along the odometry: metres plus radians at the update thresholds' ratio.
+  const double m_per_rad = options.angular_update_rad > 0 ? options.linear_update_m / options.angular_update_rad : 1;
+  std::vector<double> path(scans.size(), 0);
+  for (size_t i = 1; i < scans.size(); ++i) {
+    const core::Pose2 d = scans[i - 1].odom_pose.between(scans[i].odom_pose);
+    path[i] = path[i - 1] + d.translation().norm() + m_per_rad * std::abs(d.theta());
+  }
+  for (size_t k = 0; k < best_poses.size(); ++k) {
+    const size_t a = size_t(best_poses[k].first);
+    const core::Pose2& pose_a = best_poses[k].second;
+    const size_t end = k + 1 < best_poses.size() ? size_t(best_poses[k + 1].first) : scans.size();
+    const bool blend = options.interpolate_between_processed && k + 1 < best_poses.size();
+    for (size_t i = (k == 0 ? 0 : a); i < end; ++i) {
+      const core::Pose2 forward = pose_a * scans[a].odom_pose.between(scans[i].odom_pose);
+      core::Pose2 pose = forward;
+      if (blend && i > a) {
+        const core::Pose2 backward = best_poses[k + 1].second * scans[end].odom_pose.between(scans[i].odom_pose);
+        const double span = path[end] - path[a];
+        const double f = span > 0 ? (path[i] - path[a]) / span : double(i - a) / double(end - a);
+        pose = core::Pose2(forward.x() + f * (backward.x() - forward.x()), forward.y() + f * (backward.y() - forward.y()),
+                           forward.theta() + f * core::NormalizeAngle(backward.theta() - forward.theta()));
+      }
+      result.trajectory[i] = {scans[i].time_s, pose};
     }
-    result.trajectory[i] = {scans[i].time_s, anchor_pose * anchor_odom.between(scans[i].odom_pose)};
   }
   result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return result;

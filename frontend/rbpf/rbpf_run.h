@@ -25,6 +25,7 @@ struct RbpfRunResult {
   std::vector<RbpfStep> steps;               // one per processed scan
   int64_t resamplings = 0;
   int64_t matched = 0, fallbacks = 0;        // particle updates per proposal kind
+  int64_t odometry_doubted = 0;              // particle updates that failed the odometry check
   core::OccupancyGrid map;                   // the best particle's
   int64_t map_bytes_held = 0;                // at the end: distinct tiles + tables
   int64_t map_bytes_full_copies = 0;         // at the end: N independent grids

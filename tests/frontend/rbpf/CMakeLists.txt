@@ -4,3 +4,4 @@ adit_add_test(adit_rbpf_cli_test SOURCES adit_rbpf_cli_test.cc LIBS adit_core nl
 target_compile_definitions(adit_rbpf_cli_test PRIVATE ADIT_CLI_PATH="$<TARGET_FILE:adit>")
 target_include_directories(adit_rbpf_cli_test PRIVATE ${PROJECT_SOURCE_DIR})
 add_dependencies(adit_rbpf_cli_test adit)
+adit_add_test(rbpf_odometry_check_test SOURCES rbpf_odometry_check_test.cc LIBS adit_rbpf adit_sim)

@@ -18,7 +18,8 @@ namespace adit::frontend {
 namespace {
 
 TEST(RbpfMotionModelTest, SamplesHaveTheOdometryMeanAndTheModelsSpread) {
-  const RbpfOptions options;
+  RbpfOptions options;
+  options.odometry_outlier_probability = 0;  // the Gaussian alone
   const MotionModel motion(options);
   const core::Pose2 previous(2.0, -1.0, 0.7), u(0.5, 0.02, 0.2);
   const Eigen::Vector3d sigma = motion.Sigma(u);
@@ -42,7 +43,9 @@ TEST(RbpfMotionModelTest, SamplesHaveTheOdometryMeanAndTheModelsSpread) {
 }
 
 TEST(RbpfMotionModelTest, DensityPeaksAtTheOdometryAndIsANormalisedGaussian) {
-  const MotionModel motion(RbpfOptions{});
+  RbpfOptions gaussian;
+  gaussian.odometry_outlier_probability = 0;
+  const MotionModel motion(gaussian);
   const core::Pose2 previous(1.0, 1.0, -0.4), u(0.6, 0.0, -0.1);
   const Eigen::Vector3d sigma = motion.Sigma(u);
   const double peak = motion.LogDensity(previous * u, previous, u);
@@ -51,6 +54,37 @@ TEST(RbpfMotionModelTest, DensityPeaksAtTheOdometryAndIsANormalisedGaussian) {
   EXPECT_NEAR(motion.LogDensity(off, previous, u), peak - 0.5, 1e-9);
   // A still robot still gets the minimum spread (no zero variance).
   EXPECT_GT(motion.Sigma(core::Pose2()).minCoeff(), 0);
+  EXPECT_NEAR(motion.Mahalanobis2(off, previous, u), 1.0, 1e-9);
+}
+
+TEST(RbpfMotionModelTest, OutlierMixtureKeepsTheCoreAndFattensTheTails) {
+  const RbpfOptions options;  // the defaults: ε = 0.05, the outliers' σ × 10
+  ASSERT_GT(options.odometry_outlier_probability, 0);
+  RbpfOptions gaussian = options;
+  gaussian.odometry_outlier_probability = 0;
+  const MotionModel mixture(options), plain(gaussian);
+  const double eps = options.odometry_outlier_probability, k = options.odometry_outlier_sigma_scale;
+  const core::Pose2 previous(1.0, 1.0, -0.4), u(0.5, 0.0, 0.1);
+  const Eigen::Vector3d sigma = plain.Sigma(u);
+  EXPECT_EQ(mixture.Sigma(u), sigma);
+  // At the odometry: (1 − ε) N(0) + ε N(0) / k³.
+  EXPECT_NEAR(mixture.LogDensity(previous * u, previous, u),
+              plain.LogDensity(previous * u, previous, u) + std::log(1 - eps + eps / (k * k * k)), 1e-9);
+  // 1 m behind the odometry's 0.5 m forward (a lost sign, 20 σ): the Gaussian's density is
+  // -200 nats down, the mixture's is bounded by its wide part.
+  const core::Pose2 reversed = previous * core::Pose2(-0.5, 0.0, 0.1);
+  const double z2 = std::pow(1.0 / sigma.x(), 2);
+  EXPECT_NEAR(plain.LogDensity(reversed, previous, u) - plain.LogDensity(previous * u, previous, u), -0.5 * z2, 1e-9);
+  EXPECT_NEAR(mixture.LogDensity(reversed, previous, u),
+              plain.LogDensity(previous * u, previous, u) + std::log(eps) - 3 * std::log(k) - 0.5 * z2 / (k * k),
+              1e-6);
+  EXPECT_EQ(mixture.Mahalanobis2(reversed, previous, u), plain.Mahalanobis2(reversed, previous, u));
+  // Sampling: about ε of the draws come from the wide part (beyond 5 σ: almost only those).
+  std::mt19937_64 rng(11);
+  constexpr int kSamples = 20000;
+  int far = 0;
+  for (int i = 0; i < kSamples; ++i) far += mixture.Mahalanobis2(mixture.Sample(previous, u, &rng), previous, u) > 25;
+  EXPECT_NEAR(double(far) / kSamples, eps, 0.01);
 }
 
 TEST(RbpfWeightsTest, EffectiveSampleSizeIsNForUniformAndOneForASingleParticle) {
@@ -109,6 +143,9 @@ TEST(RbpfOptionsTest, ShippedConfigurationIsTheDefaults) {
 }
 
 TEST(RbpfOptionsTest, BadValuesAndUnknownKeysNameTheKey) {
+  auto eps = RbpfOptionsFromJson(R"({"odometry_outlier_probability": 1.0})", "cfg.json");
+  ASSERT_FALSE(eps.ok());
+  EXPECT_NE(eps.status().message().find("odometry_outlier_probability"), std::string::npos);
   auto unknown = RbpfOptionsFromJson(R"({"particle": 30})", "cfg.json");
   ASSERT_FALSE(unknown.ok());
   EXPECT_NE(unknown.status().message().find("cfg.json"), std::string::npos);
@@ -238,6 +275,7 @@ TEST_F(RbpfLogTest, EveryScanGetsAPoseAndOnlyMovingScansAreProcessed) {
   RbpfOptions options;
   options.particles = 3;
   options.adaptive_resampling = false;  // resampled copies share their maps' tiles
+  options.interpolate_between_processed = false;
   const std::vector<core::LaserScan> head = Head(300);
   auto run = RunRbpf(head, options);
   ASSERT_TRUE(run.ok());
@@ -267,6 +305,44 @@ TEST_F(RbpfLogTest, EveryScanGetsAPoseAndOnlyMovingScansAreProcessed) {
     EXPECT_LE(run->steps[k].neff, options.particles + 1e-9);
   }
   EXPECT_GT(run->map.width(), 100);
+}
+
+TEST_F(RbpfLogTest, UnprocessedScansBlendTheOdometryFromBothProcessedNeighbours) {
+  RbpfOptions options;
+  options.particles = 3;
+  const std::vector<core::LaserScan> head = Head(300);
+  auto blended = RunRbpf(head, options);
+  options.interpolate_between_processed = false;
+  auto forward = RunRbpf(head, options);
+  ASSERT_TRUE(blended.ok() && forward.ok());
+  const auto& b = blended->trajectory;
+  const auto& f = forward->trajectory;
+  // The processed scans' poses are the filter's, the same either way.
+  for (const RbpfStep& s : blended->steps) {
+    EXPECT_EQ(b[size_t(s.scan_index)].pose.vector(), f[size_t(s.scan_index)].pose.vector()) << s.scan_index;
+  }
+  // A scan between processed a and c: forward from a, back from c, weighted by the path.
+  int checked = 0;
+  for (size_t k = 0; k + 1 < blended->steps.size() && checked < 20; ++k) {
+    const size_t a = size_t(blended->steps[k].scan_index), c = size_t(blended->steps[k + 1].scan_index);
+    if (c < a + 2) continue;
+    const size_t i = (a + c) / 2;
+    const core::Pose2 from_a = b[a].pose * head[a].odom_pose.between(head[i].odom_pose);
+    const core::Pose2 from_c = b[c].pose * head[c].odom_pose.between(head[i].odom_pose);
+    EXPECT_NEAR((f[i].pose.translation() - from_a.translation()).norm(), 0, 1e-9);
+    // On the segment between the two (at a's end while the odometry has not moved since a).
+    const Eigen::Vector2d d = from_c.translation() - from_a.translation();
+    const Eigen::Vector2d e = b[i].pose.translation() - from_a.translation();
+    if (d.norm() < 1e-6) continue;
+    const double t = e.dot(d) / d.squaredNorm();
+    EXPECT_GE(t, -1e-9) << i;
+    EXPECT_LT(t, 1.0) << i;
+    EXPECT_NEAR((e - t * d).norm(), 0, 1e-9) << i;
+    checked += t > 0.05;
+  }
+  EXPECT_GT(checked, 5);
+  // After the last processed scan, forward only.
+  EXPECT_EQ(b.back().pose.vector(), f.back().pose.vector());
 }
 
 TEST_F(RbpfLogTest, InvalidOptionsAndEmptyInputAreErrors) {
