@@ -106,19 +106,22 @@ void RbpfMapper::CheckOdometry(const Particle& p, const core::Pose2& u, const Rb
   }
   if (!doubt) return;
   *doubted = 1;
-  // Climb from the alternatives; one replaces the mode only when its likelihood beats the
-  // odometry's by the margin (or the odometry's match failed), as the front-end's check does.
-  const double inv_tp = 1.0 / options_.proposal_temperature;
+  // Climb from the alternatives; one replaces the odometry's match only when its likelihood
+  // beats it by the margin (as the front-end's check does) and the particle's weight would
+  // prefer it: the tempered likelihood of the weights times the motion density (the odometry
+  // is not ignored, only outweighed: a match into the mapped area behind a robot entering an
+  // unmapped one does not win by a few beams).
+  const double inv_t = 1.0 / options_.likelihood_temperature;
   const auto rating = [&](const core::Pose2& x, const ScanScore& s) {
-    return s.log_likelihood * inv_tp + motion_.LogDensity(x, p.pose, u);
+    return s.log_likelihood * inv_t + motion_.LogDensity(x, p.pose, u);
   };
   const ScanScore odometry_score = *mode_score;
-  double best = failed ? -std::numeric_limits<double>::infinity() : rating(*mode, *mode_score);
+  double best = rating(*mode, *mode_score);
   for (int h = 0; h < 3; ++h) {
     ScanScore other_score;
     const core::Pose2 other = likelihood_.Match(p.map, starts[h], scan.match_points, &other_score);
     if (other_score.hit_fraction < options_.min_match_fraction) continue;
-    if (!failed && other_score.log_likelihood <= odometry_score.log_likelihood + m) continue;
+    if (other_score.log_likelihood <= odometry_score.log_likelihood + m) continue;
     const double r = rating(other, other_score);
     if (r > best) *mode = other, *mode_score = other_score, best = r;
   }

@@ -100,9 +100,10 @@ struct RbpfOptions {
   // the particle's previous mode overrode the odometry, or an alternative's start already
   // explains the scan better than that match by the margin. Then the matcher also climbs from
   // the alternatives, and one replaces the odometry's match only when its log-likelihood beats
-  // it by odometry_override_margin per beam (or the odometry's match failed); among those, the
-  // largest likelihood × motion density wins. Every log gets the same check: nothing in it
-  // depends on the laser, its beam count or the robot.
+  // it by odometry_override_margin per beam and the weight would prefer it (the likelihood
+  // tempered as in the weights × the motion density, outlier mixture included); among those,
+  // the largest such weight wins. Every log gets the same check: nothing in it depends on the
+  // laser, its beam count or the robot.
   bool doubt_odometry = true;
   double odometry_gate_chi2 = 16.27;
   double doubt_rotation_window_rad = 0.35;
