@@ -111,17 +111,20 @@ void RbpfMapper::CheckOdometry(const Particle& p, const core::Pose2& u, const Rb
   // prefer it: the tempered likelihood of the weights times the motion density (the odometry
   // is not ignored, only outweighed: a match into the mapped area behind a robot entering an
   // unmapped one does not win by a few beams).
-  const double inv_t = 1.0 / options_.likelihood_temperature;
+  // Without override_needs_weight: the margin alone, any passing alternative when the
+  // odometry's match failed, rated by the proposal's likelihood × motion density.
+  const bool weight = options_.override_needs_weight;
+  const double inv_t = 1.0 / (weight ? options_.likelihood_temperature : options_.proposal_temperature);
   const auto rating = [&](const core::Pose2& x, const ScanScore& s) {
     return s.log_likelihood * inv_t + motion_.LogDensity(x, p.pose, u);
   };
   const ScanScore odometry_score = *mode_score;
-  double best = rating(*mode, *mode_score);
+  double best = weight || !failed ? rating(*mode, *mode_score) : -std::numeric_limits<double>::infinity();
   for (int h = 0; h < 3; ++h) {
     ScanScore other_score;
     const core::Pose2 other = likelihood_.Match(p.map, starts[h], scan.match_points, &other_score);
     if (other_score.hit_fraction < options_.min_match_fraction) continue;
-    if (other_score.log_likelihood <= odometry_score.log_likelihood + m) continue;
+    if ((weight || !failed) && other_score.log_likelihood <= odometry_score.log_likelihood + m) continue;
     const double r = rating(other, other_score);
     if (r > best) *mode = other, *mode_score = other_score, best = r;
   }

@@ -52,6 +52,7 @@ const std::vector<Field>& Fields() {
       {"doubt_rotation_window_rad", &O::doubt_rotation_window_rad},
       {"doubt_rotation_step_rad", &O::doubt_rotation_step_rad},
       {"odometry_override_margin", &O::odometry_override_margin},
+      {"override_needs_weight", &O::override_needs_weight},
       {"min_match_fraction", &O::min_match_fraction},
       {"proposal_samples", &O::proposal_samples},
       {"proposal_window_m", &O::proposal_window_m},

@@ -54,8 +54,11 @@ struct RbpfOptions {
   // Gaussian above, otherwise the same Gaussian with its standard deviations times
   // odometry_outlier_sigma_scale. Near the odometry the first term rules as before; a scan
   // match several σ away is no longer pulled back (or its particle's weight crushed) by a
-  // density that falls as exp(-z²/2). 0 = the plain Gaussian.
-  double odometry_outlier_probability = 0.05;
+  // density that falls as exp(-z²/2). 0 = the plain Gaussian, the default: with 0.05 the
+  // odometry check below takes fr079 from 2.2 m to 0.05-0.55 m (seeds 1-3), but it folded the
+  // simulated corridor_loop's seed 1 (README "Particle-filter mapping"). Under the Gaussian an
+  // alternative 20 σ from the odometry never wins on the weight, so the check rarely overrides.
+  double odometry_outlier_probability = 0;
   double odometry_outlier_sigma_scale = 10;
 
   // Map (log-odds occupancy, copy-on-write tiles).
@@ -109,6 +112,10 @@ struct RbpfOptions {
   double doubt_rotation_window_rad = 0.35;
   double doubt_rotation_step_rad = 0.025;
   double odometry_override_margin = 0.2;  // nats per beam
+  // false: an alternative needs only the margin (and, when the odometry's match failed, only to
+  // pass min_match_fraction); with the outlier mixture this mapped fr079 seed 1 to 0.048 m but
+  // folded aces seed 1 (0.50 m). The simulated tests of the check use it.
+  bool override_needs_weight = true;
   // Below this fraction of beams with an occupied cell in their kernel at the mode, matching
   // failed and the particle falls back to the motion model.
   double min_match_fraction = 0.3;

@@ -58,8 +58,8 @@ TEST(RbpfMotionModelTest, DensityPeaksAtTheOdometryAndIsANormalisedGaussian) {
 }
 
 TEST(RbpfMotionModelTest, OutlierMixtureKeepsTheCoreAndFattensTheTails) {
-  const RbpfOptions options;  // the defaults: ε = 0.05, the outliers' σ × 10
-  ASSERT_GT(options.odometry_outlier_probability, 0);
+  RbpfOptions options;
+  options.odometry_outlier_probability = 0.05;  // the outliers' σ × 10 (the default scale)
   RbpfOptions gaussian = options;
   gaussian.odometry_outlier_probability = 0;
   const MotionModel mixture(options), plain(gaussian);

@@ -1,6 +1,8 @@
 // The RBPF mapper's odometry check (RbpfOptions::doubt_odometry) on simulated scans with known
 // ground truth: odometry that reports reverse motion as forward (as fr079's does) and odometry
-// that loses half of a turn in place. With the check the filter follows the scans; without it
+// that loses most of a turn in place. With the check and the motion model's outlier mixture
+// (odometry_outlier_probability; override_needs_weight false: not the defaults, README) the filter
+// follows the scans; without it
 // (the filter before the check: the plain Gaussian motion model, matching only from the
 // odometry's prediction) it follows the odometry and its map folds.
 #include <cmath>
@@ -84,6 +86,8 @@ TEST(RbpfOdometryCheckTest, FollowsTheScansWhenTheOdometryReportsReverseAsForwar
 
   RbpfOptions options;
   options.particles = 6;
+  options.odometry_outlier_probability = 0.05;  // the check as it maps fr079 seed 1 (not the default)
+  options.override_needs_weight = false;
   auto checked = RunRbpf(log.scans, options);
   auto unchecked = RunRbpf(log.scans, Unchecked(options));
   ASSERT_TRUE(checked.ok() && unchecked.ok());
@@ -107,6 +111,8 @@ TEST(RbpfOdometryCheckTest, FindsTheRotationTheOdometryLostInATurnInPlace) {
 
   RbpfOptions options;
   options.particles = 6;
+  options.odometry_outlier_probability = 0.05;  // the check as it maps fr079 seed 1 (not the default)
+  options.override_needs_weight = false;
   auto checked = RunRbpf(log.scans, options);
   auto unchecked = RunRbpf(log.scans, Unchecked(options));
   ASSERT_TRUE(checked.ok() && unchecked.ok());
