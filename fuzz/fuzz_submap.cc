@@ -208,15 +208,7 @@ void CheckAccepted(const adit::v1::Submap& in, const core::Submap& out,
 // What server/map_server.cc's Replay does with a stored submap.
 void CheckRestores(const adit::v1::Submap& in, const core::Submap& acknowledged,
                    const proto_convert::SubmapLimits& limits) {
-  proto_convert::SubmapLimits wide;
-  wide.min_resolution_m = 0;
-  wide.max_resolution_m = std::numeric_limits<double>::max();
-  wide.max_grid_cells = std::numeric_limits<int64_t>::max();
-  wide.max_points = std::numeric_limits<int64_t>::max() / 4;
-  wide.max_scan_poses = std::numeric_limits<int64_t>::max();
-  wide.max_robot_name_length = std::numeric_limits<int>::max();
-  wide.max_submap_extent_m = wide.max_step_m = wide.max_abs_position_m =
-      std::numeric_limits<double>::infinity();
+  const proto_convert::SubmapLimits wide = proto_convert::SubmapLimits::Unlimited();
   adit::v1::Submap stored;
   ADIT_FUZZ_CHECK(stored.ParseFromString(in.SerializeAsString()), "a stored submap does not parse");
   absl::StatusOr<core::Submap> restored = proto_convert::FromProto(stored, wide);

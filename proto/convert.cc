@@ -2,6 +2,7 @@
 
 #include <charconv>
 #include <cmath>
+#include <limits>
 
 #include "absl/strings/str_cat.h"
 #include "core/covariance.h"
@@ -42,6 +43,19 @@ std::string ExactNumber(double v) {
   char text[32];
   const std::to_chars_result r = std::to_chars(text, text + sizeof(text), v);
   return std::string(text, r.ptr);
+}
+
+SubmapLimits SubmapLimits::Unlimited() {
+  SubmapLimits wide;
+  wide.min_resolution_m = 0;
+  wide.max_resolution_m = std::numeric_limits<double>::max();
+  wide.max_grid_cells = std::numeric_limits<int64_t>::max();
+  wide.max_points = std::numeric_limits<int64_t>::max() / 4;
+  wide.max_scan_poses = std::numeric_limits<int64_t>::max();
+  wide.max_robot_name_length = std::numeric_limits<int>::max();
+  wide.max_submap_extent_m = wide.max_step_m = wide.max_abs_position_m =
+      std::numeric_limits<double>::infinity();
+  return wide;
 }
 
 absl::Status CheckCoordinateBounds(const adit::v1::Submap& in, const SubmapLimits& limits) {

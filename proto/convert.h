@@ -40,6 +40,10 @@ struct SubmapLimits {
   double max_submap_extent_m = 1000;  // |x|, |y| in the submap frame: grid corners, scan poses, points
   double max_step_m = 1000;           // |x|, |y| of previous_from_this for index > 0
   double max_abs_position_m = 1e6;    // |x|, |y| of previous_from_this for index 0, local_pose
+
+  // No limit at all: what the server restores stored submaps with (they passed validation when
+  // they arrived; the limits may have been lowered since).
+  static SubmapLimits Unlimited();
 };
 
 // The coordinate bounds above alone (FromProto checks them too): InvalidArgument naming the

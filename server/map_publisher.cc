@@ -82,15 +82,14 @@ void MapPublisher::Run() {
     }
     auto view = std::make_shared<MapView>();
     view->snapshot = snapshot;
-    view->snapshot_seen_at = start;
     int64_t redrawn = 0;
     for (int32_t component : components) {
       auto it = builders_.try_emplace(component, options_, component).first;
       view->maps[component] = it->second.Update(*snapshot);
       redrawn += it->second.last_stats().tiles_redrawn;
     }
-    view->drawn_at = std::chrono::steady_clock::now();
-    const double seconds = std::chrono::duration<double>(view->drawn_at - start).count();
+    const double seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     {
       std::lock_guard lock(mutex_);
       latest_ = std::move(view);

@@ -28,10 +28,6 @@ struct MapView {
   std::shared_ptr<const backend::MapSnapshot> snapshot;  // never null
   // Every component's tiled map, by component (its root robot id), all at snapshot->version.
   std::map<int32_t, std::shared_ptr<const backend::TiledMap>> maps;
-  // When the publisher received the snapshot (within a few µs of its publication by the graph
-  // worker, unless the publisher was busy or idle) and when the tiles were ready.
-  std::chrono::steady_clock::time_point snapshot_seen_at{};
-  std::chrono::steady_clock::time_point drawn_at{};
   uint64_t version() const { return snapshot->version; }
   // The component's map (nullptr: no such component in this snapshot).
   std::shared_ptr<const backend::TiledMap> MapOf(int32_t component) const {

@@ -49,15 +49,7 @@ absl::StatusOr<ReplayResult> Replay(const SubmapStore& store, GraphWorker* worke
                                     const std::atomic<bool>* stop) {
   // The stored bytes passed validation when they arrived; limits may have been lowered since,
   // so replay with the widest ones (the coordinate bounds apart, checked on their own).
-  proto_convert::SubmapLimits wide;
-  wide.min_resolution_m = 0;
-  wide.max_resolution_m = std::numeric_limits<double>::max();
-  wide.max_grid_cells = std::numeric_limits<int64_t>::max();
-  wide.max_points = std::numeric_limits<int64_t>::max() / 4;
-  wide.max_scan_poses = std::numeric_limits<int64_t>::max();
-  wide.max_robot_name_length = std::numeric_limits<int>::max();
-  wide.max_submap_extent_m = wide.max_step_m = wide.max_abs_position_m =
-      std::numeric_limits<double>::infinity();
+  const proto_convert::SubmapLimits wide = proto_convert::SubmapLimits::Unlimited();
   const std::map<int32_t, int64_t> decided = store.DecidedNextIndex();
   std::vector<std::shared_ptr<const core::Submap>> restored;
   std::vector<std::shared_ptr<const core::Submap>> searched;
