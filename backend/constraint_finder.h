@@ -19,6 +19,10 @@ struct ConstraintProposal {
   Constraint constraint;
   double match_score = 0;        // matcher's score in [0, 1] (fraction of points explained)
   double match_log_likelihood = 0;
+  // The verification on the overlap: the share of the new submap's (refinement) points that fall
+  // on known cells of the candidate's grid, and their mean probability there.
+  double overlap_fraction = 0;
+  double overlap_mean = 0;
 };
 
 class ConstraintFinder {

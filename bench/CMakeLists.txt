@@ -44,3 +44,8 @@ add_executable(soak_bench soak_bench.cc soak_plot.cc)
 target_link_libraries(soak_bench PRIVATE adit_server adit_frontend adit_proto_convert adit_core
                       CLI11::CLI11 nlohmann_json::nlohmann_json)
 target_compile_definitions(soak_bench PRIVATE ADIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+# Place recognition of the join search against the truth of a single-robot run.
+add_executable(place_recognition_bench place_recognition_bench.cc)
+target_link_libraries(place_recognition_bench PRIVATE adit_slam_pipeline adit_backend adit_core CLI11::CLI11
+                      nlohmann_json::nlohmann_json)
+target_compile_definitions(place_recognition_bench PRIVATE ADIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

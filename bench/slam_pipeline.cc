@@ -50,6 +50,7 @@ absl::StatusOr<PipelineResult> RunPipeline(const std::vector<core::LaserScan>& s
   result.frontend_stats = run->stats;
   result.seconds_optimize = updates.seconds_optimize + snapshot->stats.last_optimize_s;
   if (finder != nullptr) result.loop_closure_stats = finder->stats();
+  result.snapshot = snapshot;
   return result;
 }
 

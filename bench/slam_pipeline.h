@@ -7,6 +7,7 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <vector>
 
 #include "absl/status/statusor.h"
@@ -43,6 +44,7 @@ struct PipelineResult {
   frontend::LocalSlamStats frontend_stats;
   backend::LoopClosureStats loop_closure_stats;
   backend::AssociationStats association;
+  std::shared_ptr<const backend::MapSnapshot> snapshot;  // the final graph
 };
 
 absl::StatusOr<PipelineResult> RunPipeline(const std::vector<core::LaserScan>& scans,

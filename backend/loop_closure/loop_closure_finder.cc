@@ -228,7 +228,7 @@ void LoopClosureFinder::Match(MatchTask* task) const {
   const double fine_score = cached.matcher.ScorePose(fine.pose, search_points);
   if (fine_score < min_score) return;
   // Verification on the overlap.
-  double overlap_mean = 0;
+  double overlap_mean = 0, overlap_fraction = 0;
   {
     const core::ProbabilityGrid& g = cached.grid;
     int known = 0;
@@ -246,6 +246,7 @@ void LoopClosureFinder::Match(MatchTask* task) const {
       return;
     }
     overlap_mean = mean;
+    overlap_fraction = fraction;
   }
   if (!core::IsSymmetricPositiveDefinite(fine.covariance)) return;
   ConstraintProposal* proposal = &task->proposal;
@@ -261,6 +262,8 @@ void LoopClosureFinder::Match(MatchTask* task) const {
   proposal->match_score = fine_score;
   // Log-likelihood of the points under the grid, up to a constant: N · log(mean probability).
   proposal->match_log_likelihood = double(search_points.size()) * std::log(std::max(fine_score, 1e-6));
+  proposal->overlap_fraction = overlap_fraction;
+  proposal->overlap_mean = overlap_mean;
   task->overlap_mean = overlap_mean;
   task->matched = true;
 }
