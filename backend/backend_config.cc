@@ -24,6 +24,7 @@ struct MapBuilderJson {
   bool require_support;
   bool estimate_scale;
   int rematch_per_update;
+  int max_deferred_solves;
 };
 
 const std::vector<core::OptionField<MapBuilderJson>>& MapBuilderFields() {
@@ -41,6 +42,7 @@ const std::vector<core::OptionField<MapBuilderJson>>& MapBuilderFields() {
       {"require_support", &O::require_support},
       {"estimate_scale", &O::estimate_scale},
       {"rematch_per_update", &O::rematch_per_update},
+      {"max_deferred_solves", &O::max_deferred_solves},
   };
   return fields;
 }
@@ -112,7 +114,7 @@ MapBuilderJson ToJsonView(const MapBuilderOptions& o) {
                         o.association.max_solves_per_update,
                         o.association.max_seconds_per_update, o.association.backtracking,
                         o.association.require_support, o.association.estimate_scale,
-                        o.rematch_per_update};
+                        o.rematch_per_update, o.max_deferred_solves};
 }
 
 void FromJsonView(const MapBuilderJson& j, MapBuilderOptions* o) {
@@ -128,6 +130,7 @@ void FromJsonView(const MapBuilderJson& j, MapBuilderOptions* o) {
   o->association.require_support = j.require_support;
   o->association.estimate_scale = j.estimate_scale;
   o->rematch_per_update = j.rematch_per_update;
+  o->max_deferred_solves = j.max_deferred_solves;
 }
 
 absl::Status Bad(const char* section, const char* key, const char* why) {
@@ -148,6 +151,7 @@ absl::Status BackendConfig::Validate() const {
   const LoopClosureOptions& l = loop_closure;
   if (!(map_builder.association.reject_cost > 0)) return Bad("map_builder", "reject_cost", "must be > 0");
   if (map_builder.full_max_iterations < 1) return Bad("map_builder", "full_max_iterations", "must be >= 1");
+  if (map_builder.max_deferred_solves < 0) return Bad("map_builder", "max_deferred_solves", "must be >= 0");
   if (l.matcher_threads < 1 || l.matcher_threads > 64) {
     return Bad("loop_closure", "matcher_threads", "must be in [1, 64]");
   }

@@ -162,7 +162,7 @@ absl::Status MapBuilder::Commit(std::shared_ptr<MapSnapshot> next, bool solve, i
   return status;
 }
 
-absl::Status MapBuilder::AddSubmap(std::shared_ptr<const core::Submap> submap) {
+absl::Status MapBuilder::AddSubmap(std::shared_ptr<const core::Submap> submap, bool defer_solve) {
   const auto start = Clock::now();
   if (submap == nullptr) return absl::InvalidArgumentError("null submap");
   const core::SubmapId id = submap->id;
@@ -210,6 +210,10 @@ absl::Status MapBuilder::AddSubmap(std::shared_ptr<const core::Submap> submap) {
   }
   // The search leaves decisions taken by bounds unsettled; settle them within the update's bound.
   const bool need_solve = !s.search.settled() || !s.converged;
+  if (defer_solve && need_solve) {
+    s.converged = false;  // owed: the next update that does not defer solves
+    return Commit(std::move(next), false, 0, start);
+  }
   return Commit(std::move(next), need_solve, options_.update_max_iterations, start);
 }
 

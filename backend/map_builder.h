@@ -60,6 +60,11 @@ struct MapBuilderOptions {
   // of the joined component (ConstraintFinder::FindJoinedConstraints: their frames were
   // unrelated when they arrived): this many per AddSubmap; Optimize() does all that remain.
   int rematch_per_update = 2;
+  // The graph worker defers the bounded solve (AddSubmap's defer_solve) while submaps of other
+  // robots wait in its queue behind the one it adds, for at most this many submaps in a row
+  // (0 = never: one solve per submap). It changes nothing while the worker keeps up, nor for a
+  // lone robot (whose map then does not depend on the machine's speed).
+  int max_deferred_solves = 8;
 };
 
 class MapBuilder {
@@ -76,7 +81,12 @@ class MapBuilder {
   // needs k-1 to be present (FailedPrecondition otherwise). Adding a submap that is already
   // present is AlreadyExists (the server deduplicates before calling). InvalidArgument for a
   // non-finite relative pose or a covariance that is not SPD.
-  absl::Status AddSubmap(std::shared_ptr<const core::Submap> submap);
+  // defer_solve: search and decide as usual but publish without the bounded re-optimisation;
+  // the next update that does not defer (or Optimize) settles what this one changed. For a
+  // caller with more submaps waiting (the graph worker behind several robots): the solve over
+  // the whole graph is paid once per batch instead of once per submap, and the searches of the
+  // batch see the chained predictions (what the local search's windows are made for).
+  absl::Status AddSubmap(std::shared_ptr<const core::Submap> submap, bool defer_solve = false);
 
   // Adds a constraint between present submaps (e.g. restored from storage or given by an
   // operator) with `loss`; a negative id gets a fresh one. Status other than kActive is kept in

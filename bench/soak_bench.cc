@@ -35,6 +35,7 @@
 
 #include "adit/v1/map_service.grpc.pb.h"
 #include "adit/v1/robot_service.grpc.pb.h"
+#include "backend/backend_config.h"
 #include "bench/soak_plot.h"
 #include "core/carmen_reader.h"
 #include "core/map_io.h"
@@ -114,7 +115,7 @@ int main(int argc, char** argv) {
   std::string log_path = std::string(ADIT_SOURCE_DIR) + "/../shared/data/carmen/intel.clf.gz";
   int robots = 8, readers = 2;
   double speed = 10, duration_s = 1800, sample_s = 10, reader_period_s = 2;
-  std::string png_path, json_path, data_dir;
+  std::string png_path, json_path, data_dir, config_path;
   app.add_option("--log", log_path, "CARMEN log the robots' submaps come from")->capture_default_str();
   app.add_option("--robots", robots, "robots streaming at once")->capture_default_str();
   app.add_option("--speed", speed, "multiple of real time")->capture_default_str();
@@ -124,6 +125,7 @@ int main(int argc, char** argv) {
   app.add_option("--reader_period_s", reader_period_s, "pause between a reader's calls")->capture_default_str();
   app.add_option("--png", png_path, "write the samples as a PNG here");
   app.add_option("--json", json_path, "also write the JSON here");
+  app.add_option("--config", config_path, "server back-end JSON configuration (default: built-in)");
   app.add_option("--data", data_dir, "server data directory (default: a temp dir, removed)");
   CLI11_PARSE(app, argc, argv);
   if (robots < 1 || speed <= 0 || duration_s <= 0 || sample_s <= 0) {
@@ -157,6 +159,15 @@ int main(int argc, char** argv) {
   }
   std::filesystem::remove_all(data_dir);
   adit::server::ServerOptions options;
+  if (!config_path.empty()) {
+    auto config = adit::backend::LoadBackendConfig(config_path);
+    if (!config.ok()) {
+      std::cerr << "soak_bench: " << config.status().message() << "\n";
+      return 1;
+    }
+    options.map_builder = config->map_builder;
+    options.loop_closure = config->loop_closure;
+  }
   options.data_dir = data_dir;
   options.listen_address = "127.0.0.1:0";
   options.announce = false;
@@ -322,6 +333,8 @@ int main(int argc, char** argv) {
   out["speed"] = speed;
   out["duration_s"] = duration_s;
   out["sample_s"] = sample_s;
+  out["deferred_solves"] = stats.deferred_solves;
+  out["config"] = config_path;
   out["base_submaps"] = base.size();
   out["prepare_s"] = prepare_s;
   out["acked"] = shared.acked;

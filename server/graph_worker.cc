@@ -22,7 +22,7 @@ bool SameConstraint(const backend::Constraint& a, const backend::Constraint& b) 
 
 GraphWorker::GraphWorker(const backend::MapBuilderOptions& options,
                          const backend::LoopClosureOptions& loop_closure, SubmapStore* store)
-    : builder_(options), store_(store) {
+    : builder_(options), store_(store), max_deferred_solves_(std::max(0, options.max_deferred_solves)) {
   // Loop closures within and between robots (backend/loop_closure).
   if (options.search_loop_closures) {
     auto finder = std::make_unique<backend::LoopClosureFinder>(loop_closure);
@@ -127,12 +127,21 @@ GraphWorkerStats GraphWorker::stats() const {
 void GraphWorker::Run() {
   for (;;) {
     Task task;
+    bool more_submaps_waiting = false;
     {
       std::unique_lock lock(mutex_);
       wake_.wait(lock, [this] { return stop_ || !queue_.empty(); });
       if (stop_) break;
       task = std::move(queue_.front());
       queue_.pop_front();
+      // Deferral is for a backlog of several robots: a lone robot's submaps keep one solve
+      // each, so its map does not depend on how far the worker lags (the machine's speed).
+      if (task.submap != nullptr && !queue_.empty() && queue_.front().submap != nullptr) {
+        const size_t look = std::min<size_t>(queue_.size(), 64);
+        for (size_t k = 0; k < look && queue_[k].submap != nullptr && !more_submaps_waiting; ++k) {
+          more_submaps_waiting = queue_[k].submap->id.robot != task.submap->id.robot;
+        }
+      }
       busy_ = true;
     }
     if (task.restore != nullptr) {
@@ -196,7 +205,10 @@ void GraphWorker::Run() {
     }
     std::shared_ptr<const core::Submap> submap = std::move(task.submap);
     const core::SubmapId id = submap->id;
-    const absl::Status status = builder_.AddSubmap(std::move(submap));
+    // Behind several robots the queue holds more submaps: one solve per batch of them.
+    const bool defer = more_submaps_waiting && deferred_in_row_ < max_deferred_solves_;
+    deferred_in_row_ = defer ? deferred_in_row_ + 1 : 0;
+    const absl::Status status = builder_.AddSubmap(std::move(submap), defer);
     if (status.ok()) {
       // Its decisions and "decided" together: a restart restores it without searching.
       PersistConstraints(*builder_.snapshot(), std::make_pair(id.robot, id.index + 1));
@@ -209,6 +221,7 @@ void GraphWorker::Run() {
       busy_ = false;
       published_.notify_all();
       ++stats_.processed;
+      if (defer) ++stats_.deferred_solves;
       if (finder_ != nullptr) stats_.loop_closure = finder_->stats();
       if (!status.ok()) {
         ++stats_.failed;

@@ -2,6 +2,9 @@
 // mutation of the backend::MapBuilder and takes submaps from a FIFO queue; readers call
 // snapshot() and never wait for an optimisation (DESIGN.md data flow steps 4-5). After each
 // update the worker records the back-end's constraints that changed in the SubmapStore.
+// Behind several robots (submaps of other robots queued behind the one being added) the
+// bounded solve is deferred for up to MapBuilderOptions::max_deferred_solves submaps in a row,
+// so the solve over the whole graph is paid per batch (GraphWorkerStats::deferred_solves).
 // Submaps in the queue are already durable, so Shutdown() may drop the ones not yet processed:
 // they are replayed from the store at the next start.
 // Thread-safety: Enqueue, WaitUntilIdle, OptimizeAfterQueued, AddConstraintAfterQueued, snapshot,
@@ -37,6 +40,7 @@ struct GraphWorkerStats {
   int64_t restored = 0;     // submaps restored with their stored decisions (no search)
   double restore_seconds = 0;
   int64_t failed = 0;       // AddSubmap returned an error
+  int64_t deferred_solves = 0;  // submaps added without their solve, more waiting behind them
   std::string last_error;
   // The loop-closure finder's counters (local and global searches), as of the last submap.
   backend::LoopClosureStats loop_closure;
@@ -115,6 +119,8 @@ class GraphWorker {
   };
   std::deque<Task> queue_;
   bool busy_ = false;
+  const int max_deferred_solves_;  // MapBuilderOptions::max_deferred_solves
+  int deferred_in_row_ = 0;        // worker thread only
   bool stop_ = false;
   GraphWorkerStats stats_;
   // Worker thread only: what the store holds of each constraint (to write only changes).

@@ -309,5 +309,48 @@ TEST(MapBuilderTest, RestoreRebuildsTheDecisionsWithoutSearching) {
   EXPECT_TRUE(partial.AddSubmap(submaps[0]).ok());
 }
 
+
+// Deferred solves (the graph worker behind several robots): updates added with defer_solve run
+// no bounded solve; the next update that does not defer settles what they owe, and the graph
+// ends at the optimum of the per-submap path.
+TEST(MapBuilderTest, DeferredSolveIsSettledByTheNextUpdate) {
+  const Trajectory t = MakeSquare(2, 5);
+  const int per_lap = 16;
+  std::map<SubmapId, std::vector<Constraint>> script;
+  script[SubmapId{0, per_lap}] = {TrueLoopClosure(t, 0, 0, per_lap)};
+  // Then one per submap, each well predicted by the closed map (accepted by the search's bound,
+  // which leaves the solve to the update).
+  for (int k = per_lap + 1; k <= per_lap + 6; ++k) script[SubmapId{0, k}] = {TrueLoopClosure(t, 0, k - per_lap, k)};
+  const int last = static_cast<int>(t.odometry.size()) - 1;
+
+  MapBuilder plain(Mechanics());
+  plain.SetConstraintFinder(std::make_unique<ScriptedFinder>(&script));
+  MapBuilder deferring(Mechanics());
+  deferring.SetConstraintFinder(std::make_unique<ScriptedFinder>(&script));
+  int plain_solves_where_deferred = 0;
+  for (int k = 0; k <= last; ++k) {
+    ASSERT_TRUE(plain.AddSubmap(MakeSubmap(0, k, t)).ok());
+    // Defer every update of the second lap up to submap per_lap + 6.
+    const bool defer = k >= per_lap && k <= per_lap + 6;
+    if (defer && plain.snapshot()->stats.last_optimize_s > 0) ++plain_solves_where_deferred;
+    ASSERT_TRUE(deferring.AddSubmap(MakeSubmap(0, k, t), defer).ok());
+    // A deferred update runs no bounded solve of its own (the search's evaluations may solve).
+    if (defer) {
+      EXPECT_EQ(deferring.snapshot()->stats.last_optimize_s, 0) << k;
+    }
+  }
+  EXPECT_GE(plain_solves_where_deferred, 5);  // there were solves to defer
+  ASSERT_TRUE(plain.Optimize().ok());
+  ASSERT_TRUE(deferring.Optimize().ok());
+  const auto a = plain.snapshot();
+  const auto b = deferring.snapshot();
+  EXPECT_EQ(b->stats.association.accepted, 7);
+  EXPECT_EQ(a->stats.association.accepted, 7);
+  for (int k = 0; k <= last; ++k) {
+    EXPECT_NEAR(PositionError(a->submap_poses.at(SubmapId{0, k}), b->submap_poses.at(SubmapId{0, k})), 0, 1e-4)
+        << k;
+  }
+}
+
 }  // namespace
 }  // namespace adit::backend
