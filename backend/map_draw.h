@@ -11,6 +11,7 @@
 #include <cmath>
 #include <cstdint>
 #include <limits>
+#include <utility>
 
 #include <Eigen/Core>
 
@@ -76,7 +77,20 @@ void DrawSubmap(const core::Pose2& map_from_submap, const core::GridGeometry& g,
   const std::array<float, 256>& log_odds = LogOddsOfByte();
   for (int64_t y = int64_t(lo_y); y <= int64_t(hi_y); ++y) {
     const Eigen::Vector2d row = k + double(y) * ay;
-    for (int64_t x = int64_t(lo_x); x <= int64_t(hi_x); ++x) {
+    // The row's cells whose centre falls in the submap grid: c.x and c.y are affine in x, so
+    // the span is solved for, widened by a cell each side (the check below stays exact).
+    double from = lo_x, to = hi_x;
+    const auto clip = [&](double c0, double step, double size) {
+      if (std::abs(step) < 1e-12) return;  // constant along the row: the check decides
+      double a = (0.0 - c0) / step, b = (size - c0) / step;
+      if (a > b) std::swap(a, b);
+      from = std::max(from, std::floor(a) - 1);
+      to = std::min(to, std::ceil(b) + 1);
+    };
+    clip(row.x(), ax.x(), double(g.width));
+    clip(row.y(), ax.y(), double(g.height));
+    if (!(from <= to)) continue;
+    for (int64_t x = int64_t(from); x <= int64_t(to); ++x) {
       const double cx = row.x() + double(x) * ax.x();
       const double cy = row.y() + double(x) * ax.y();
       if (!(cx >= 0 && cy >= 0 && cx < g.width && cy < g.height)) continue;

@@ -12,6 +12,10 @@ namespace adit::backend {
 
 namespace {
 
+double Seconds(std::chrono::steady_clock::duration d) {
+  return std::chrono::duration<double>(d).count();
+}
+
 int64_t FloorDiv(int64_t a, int64_t b) { return a >= 0 ? a / b : -((-a + b - 1) / b); }
 
 // The tiles a submap's box covers (empty for a box beyond the int32 tile range).
@@ -47,6 +51,79 @@ bool Drawable(const core::Submap& submap) {
 }
 
 }  // namespace
+
+uint64_t DecodedCellsCache::BeginPass() {
+  std::lock_guard lock(mutex_);
+  return ++tick_;
+}
+
+std::shared_ptr<const std::vector<uint8_t>> DecodedCellsCache::Get(
+    const std::shared_ptr<const core::Submap>& submap, uint64_t pass) {
+  const core::SubmapId id = submap->id;
+  {
+    std::lock_guard lock(mutex_);
+    const auto it = entries_.find(id);
+    if (it != entries_.end() && it->second.source.lock() == submap) {
+      it->second.last_use = ++tick_;
+      ++stats_.hits;
+      return it->second.cells;
+    }
+  }
+  // Decoded outside the lock (two threads missing the same submap both decode it).
+  auto cells = std::make_shared<const std::vector<uint8_t>>(submap->grid_cells.Decode());
+  std::lock_guard lock(mutex_);
+  ++stats_.misses;
+  if (const auto it = entries_.find(id); it != entries_.end()) {  // stale, or decoded meanwhile
+    stats_.bytes -= it->second.cells->size();
+    entries_.erase(it);
+  }
+  const size_t need = cells->size();
+  if (stats_.bytes + need > max_bytes_) DropExpiredLocked();
+  while (stats_.bytes + need > max_bytes_) {
+    // The least recently used entry not used in this pass.
+    auto victim = entries_.end();
+    for (auto it = entries_.begin(); it != entries_.end(); ++it) {
+      if (it->second.last_use < pass &&
+          (victim == entries_.end() || it->second.last_use < victim->second.last_use)) {
+        victim = it;
+      }
+    }
+    if (victim == entries_.end()) {
+      ++stats_.not_kept;
+      stats_.entries = entries_.size();
+      return cells;
+    }
+    stats_.bytes -= victim->second.cells->size();
+    entries_.erase(victim);
+    ++stats_.evictions;
+  }
+  entries_[id] = Entry{submap, cells, ++tick_};
+  stats_.bytes += need;
+  stats_.entries = entries_.size();
+  return cells;
+}
+
+void DecodedCellsCache::DropExpired() {
+  std::lock_guard lock(mutex_);
+  DropExpiredLocked();
+}
+
+void DecodedCellsCache::DropExpiredLocked() {
+  for (auto it = entries_.begin(); it != entries_.end();) {
+    if (it->second.source.expired()) {
+      stats_.bytes -= it->second.cells->size();
+      it = entries_.erase(it);
+    } else {
+      ++it;
+    }
+  }
+  stats_.entries = entries_.size();
+}
+
+DecodedCellsCache::Stats DecodedCellsCache::stats() const {
+  std::lock_guard lock(mutex_);
+  return stats_;
+}
 
 TiledMap::TiledMap(const TiledMapOptions& options, int32_t component, uint64_t version,
                    std::map<TileKey, std::shared_ptr<const MapTile>> tiles,
@@ -121,8 +198,9 @@ absl::StatusOr<core::OccupancyGrid> TiledMap::Assemble(std::optional<Eigen::Vect
   return core::OccupancyGrid::FromBytes(grid_options, geometry, bytes);
 }
 
-TiledMapBuilder::TiledMapBuilder(const TiledMapOptions& options, int32_t component)
-    : options_(options), component_(component) {
+TiledMapBuilder::TiledMapBuilder(const TiledMapOptions& options, int32_t component,
+                                 DecodedCellsCache* cache)
+    : options_(options), component_(component), cache_(cache) {
   current_ = std::make_shared<TiledMap>(options_, component_, 0,
                                         std::map<TileKey, std::shared_ptr<const MapTile>>{},
                                         std::nullopt);
@@ -173,6 +251,7 @@ std::shared_ptr<const TiledMap> TiledMapBuilder::Update(const MapSnapshot& snaps
   constexpr size_t kBatchTiles = 16;  // 5 MB of sums
   const std::vector<TileKey> dirty_list(dirty.begin(), dirty.end());
   std::vector<uint8_t> decoded;
+  const uint64_t pass = cache_ != nullptr ? cache_->BeginPass() : 0;
   for (size_t begin = 0; begin < dirty_list.size(); begin += kBatchTiles) {
     const size_t end = std::min(dirty_list.size(), begin + kBatchTiles);
     std::map<TileKey, size_t> slot;  // tile → index in the batch
@@ -185,7 +264,18 @@ std::shared_ptr<const TiledMap> TiledMapBuilder::Update(const MapSnapshot& snaps
         if (const auto it = slot.find(key); it != slot.end()) covered.push_back(it->second);
       }
       if (covered.empty()) continue;
-      drawn.submap->grid_cells.DecodeInto(&decoded);
+      const auto t_decode = std::chrono::steady_clock::now();
+      const uint8_t* cells = nullptr;
+      std::shared_ptr<const std::vector<uint8_t>> held;
+      if (cache_ != nullptr) {
+        held = cache_->Get(drawn.submap, pass);
+        cells = held->data();
+      } else {
+        drawn.submap->grid_cells.DecodeInto(&decoded);
+        cells = decoded.data();
+      }
+      const auto t_draw = std::chrono::steady_clock::now();
+      last_stats_.decode_s += Seconds(t_draw - t_decode);
       ++last_stats_.submaps_drawn;
       for (size_t k : covered) {
         const TileKey& key = dirty_list[begin + k];
@@ -196,7 +286,7 @@ std::shared_ptr<const TiledMap> TiledMapBuilder::Update(const MapSnapshot& snaps
         const int64_t x0 = int64_t(key.first) * s, y0 = int64_t(key.second) * s;
         float* sum = sums[k].data();
         uint8_t* seen = known[k].data();
-        map_draw::DrawSubmap(drawn.map_from_submap, drawn.submap->grid_geometry, decoded.data(),
+        map_draw::DrawSubmap(drawn.map_from_submap, drawn.submap->grid_geometry, cells,
                              res, x0, y0, x0 + s - 1, y0 + s - 1,
                              [&](int64_t x, int64_t y, float log_odds) {
                                const size_t i = size_t(y - y0) * s + size_t(x - x0);
@@ -204,7 +294,9 @@ std::shared_ptr<const TiledMap> TiledMapBuilder::Update(const MapSnapshot& snaps
                                seen[i] = 1;
                              });
       }
+      last_stats_.draw_s += Seconds(std::chrono::steady_clock::now() - t_draw);
     }
+    const auto t_encode = std::chrono::steady_clock::now();
     for (size_t k = 0; k < end - begin; ++k) {
       const TileKey& key = dirty_list[begin + k];
       auto tile = std::make_shared<MapTile>();
@@ -230,6 +322,7 @@ std::shared_ptr<const TiledMap> TiledMapBuilder::Update(const MapSnapshot& snaps
       ++last_stats_.tiles_redrawn;
       tiles[key] = std::move(tile);
     }
+    last_stats_.encode_s += Seconds(std::chrono::steady_clock::now() - t_encode);
   }
   std::optional<std::pair<Eigen::Vector2d, Eigen::Vector2d>> bounds;
   if (!drawn_.empty()) {

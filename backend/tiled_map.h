@@ -8,12 +8,14 @@
 // carries the snapshot version it was drawn at, and unchanged tiles are shared between versions.
 // A tile that no submap covers any more stays, empty (no cells), with the version it emptied at,
 // so a watcher learns to clear it.
-// Thread-safety: a TiledMap is immutable (share freely); a TiledMapBuilder is used by one thread.
+// Thread-safety: a TiledMap is immutable (share freely); a TiledMapBuilder is used by one thread;
+// a DecodedCellsCache is thread-safe.
 #pragma once
 
 #include <cstdint>
 #include <map>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <utility>
 #include <vector>
@@ -24,6 +26,7 @@
 #include "backend/map_snapshot.h"
 #include "core/grid_cells.h"
 #include "core/occupancy_grid.h"
+#include "core/submap.h"
 
 namespace adit::backend {
 
@@ -82,17 +85,67 @@ class TiledMap {
   std::optional<std::pair<Eigen::Vector2d, Eigen::Vector2d>> bounds_m_;
 };
 
+// Submaps' decoded cells kept between redraws, so that a redraw (a loop closure moves every
+// submap: all tiles) does not inflate every submap again. Bounded by max_bytes of cells: on a
+// miss beyond it, the least recently used entries go, except those used since the `pass` the
+// caller started (a full redraw touches every submap in turn: a plain LRU smaller than the map
+// would evict each entry just before its next use); a miss that cannot make room is decoded
+// and not kept. An entry is valid for the very submap it was decoded from (compared by
+// identity; a submap replaced under the same id is decoded again).
+// Thread-safety: thread-safe; the cells handed out are immutable and stay valid while held.
+class DecodedCellsCache {
+ public:
+  explicit DecodedCellsCache(size_t max_bytes) : max_bytes_(max_bytes) {}
+  DecodedCellsCache(const DecodedCellsCache&) = delete;
+  DecodedCellsCache& operator=(const DecodedCellsCache&) = delete;
+
+  // Starts a pass: entries used from now on are not evicted for this pass's misses.
+  uint64_t BeginPass();
+  // The submap's cells (decoded on a miss).
+  std::shared_ptr<const std::vector<uint8_t>> Get(const std::shared_ptr<const core::Submap>& submap,
+                                                  uint64_t pass);
+  // Drops the entries of submaps that no longer exist.
+  void DropExpired();
+
+  struct Stats {
+    int64_t hits = 0, misses = 0, evictions = 0, not_kept = 0;
+    size_t bytes = 0, entries = 0;
+  };
+  Stats stats() const;
+  size_t max_bytes() const { return max_bytes_; }
+
+ private:
+  struct Entry {
+    std::weak_ptr<const core::Submap> source;
+    std::shared_ptr<const std::vector<uint8_t>> cells;
+    uint64_t last_use = 0;
+  };
+  void DropExpiredLocked();
+  const size_t max_bytes_;
+  mutable std::mutex mutex_;
+  std::map<core::SubmapId, Entry> entries_;
+  uint64_t tick_ = 0;
+  Stats stats_;
+};
+
 struct TiledMapUpdateStats {
   int64_t submaps_changed = 0;   // added, removed or moved beyond the threshold
   int64_t tiles_redrawn = 0;
-  int64_t submaps_drawn = 0;     // submap draws into tiles (decodes)
+  int64_t submaps_drawn = 0;     // submap draws into tiles (decodes, or cache look-ups)
   double seconds = 0;
+  // Where the time went (sums over the update; seconds also holds the bookkeeping):
+  double decode_s = 0;  // inflating submaps' cells
+  double draw_s = 0;    // summing submaps into the tiles' cells
+  double encode_s = 0;  // log-odds → bytes and the tiles' zlib streams
 };
 
 // Keeps one component's tiles current across snapshots.
 class TiledMapBuilder {
  public:
-  TiledMapBuilder(const TiledMapOptions& options, int32_t component);
+  // cache: decoded submap cells shared between updates (and builders); nullptr: decode anew
+  // every time. It must outlive the builder.
+  TiledMapBuilder(const TiledMapOptions& options, int32_t component,
+                  DecodedCellsCache* cache = nullptr);
 
   // Brings the tiles to `snapshot` (the component's submaps in it) and returns the new map;
   // tiles not redrawn are shared with the previous one. An update to the same version returns
@@ -109,6 +162,7 @@ class TiledMapBuilder {
   };
   TiledMapOptions options_;
   int32_t component_;
+  DecodedCellsCache* cache_;
   std::map<core::SubmapId, Drawn> drawn_;
   std::shared_ptr<const TiledMap> current_;
   TiledMapUpdateStats last_stats_;

@@ -1,5 +1,7 @@
 // The tiled global map gives the cells AssembleGlobalMap gives, redraws only the tiles that
 // changed (sharing the others with the previous version), and clears the tiles a component lost.
+// The decoded-cells cache is bounded, survives a full redraw and gives the same tiles; the
+// submap drawing's per-row span clipping finds every cell a brute-force scan finds.
 #include "backend/tiled_map.h"
 
 #include <random>
@@ -7,6 +9,7 @@
 #include <gtest/gtest.h>
 
 #include "backend/global_map.h"
+#include "backend/map_draw.h"
 
 namespace adit::backend {
 namespace {
@@ -172,6 +175,122 @@ TEST(TiledMapTest, ClearsTheTilesOfSubmapsThatLeftTheComponent) {
   }
   EXPECT_GT(emptied, 0);
   ExpectSameAsAssembled(snapshot, *split);
+}
+
+
+// Every submap moved beyond the threshold (a loop closure): all tiles are redrawn.
+void MoveAll(MapSnapshot* snapshot, double dx) {
+  ++snapshot->version;
+  for (auto& [id, pose] : snapshot->submap_poses) pose = core::Pose2(pose.x() + dx, pose.y(), pose.theta());
+}
+
+TEST(TiledMapTest, TheDecodedCellsCacheSurvivesAFullRedrawAndGivesTheSameTiles) {
+  MapSnapshot snapshot = Scene();
+  DecodedCellsCache cache(size_t{1} << 20);
+  TiledMapBuilder cached(SmallTiles(), 0, &cache), plain(SmallTiles(), 0);
+  for (int round = 0; round < 3; ++round) {
+    const std::shared_ptr<const TiledMap> a = cached.Update(snapshot);
+    const std::shared_ptr<const TiledMap> b = plain.Update(snapshot);
+    ASSERT_EQ(a->tiles().size(), b->tiles().size());
+    for (const auto& [key, tile] : a->tiles()) {
+      ASSERT_EQ(tile->cells, b->tiles().at(key)->cells) << key.first << "," << key.second;
+      EXPECT_EQ(tile->compressed, b->tiles().at(key)->compressed);
+    }
+    ExpectSameAsAssembled(snapshot, *a);
+    for (const auto& [key, tile] : a->tiles()) {  // every drawn tile is new
+      if (!tile->cells.empty()) EXPECT_EQ(tile->version, snapshot.version);
+    }
+    MoveAll(&snapshot, 0.3);
+  }
+  // Each of the 4 submaps was inflated once; every other draw of the 3 full redraws was a hit.
+  const DecodedCellsCache::Stats stats = cache.stats();
+  EXPECT_EQ(stats.misses, 4);
+  EXPECT_GT(stats.hits, 3 * 4 - 4);
+  EXPECT_EQ(stats.entries, 4u);
+  EXPECT_EQ(stats.bytes, 4u * 40 * 30);
+}
+
+TEST(DecodedCellsCacheTest, IsBoundedKeepsWhatAPassUsesAndDecodesAReplacedSubmapAgain) {
+  MapSnapshot snapshot = Scene();  // 4 submaps of 1200 cells
+  std::vector<std::shared_ptr<const core::Submap>> submaps;
+  for (const auto& [id, submap] : snapshot.submaps) submaps.push_back(submap);
+  DecodedCellsCache cache(2 * 1200 + 100);  // room for two
+  uint64_t pass = cache.BeginPass();
+  const auto first = cache.Get(submaps[0], pass);
+  EXPECT_EQ(*first, submaps[0]->grid_cells.Decode());
+  EXPECT_EQ(cache.Get(submaps[0], pass), first);  // a hit: the same cells
+  cache.Get(submaps[1], pass);
+  // A third in the same pass: both held entries were used in it, so it is decoded, not kept.
+  EXPECT_EQ(*cache.Get(submaps[2], pass), submaps[2]->grid_cells.Decode());
+  DecodedCellsCache::Stats stats = cache.stats();
+  EXPECT_EQ(stats.hits, 1);
+  EXPECT_EQ(stats.misses, 2 + 1);
+  EXPECT_EQ(stats.not_kept, 1);
+  EXPECT_EQ(stats.entries, 2u);
+  EXPECT_LE(stats.bytes, cache.max_bytes());
+  // A new pass may evict: the least recently used (submap 0's... used twice, last before 1's).
+  pass = cache.BeginPass();
+  cache.Get(submaps[1], pass);  // used in this pass: stays
+  cache.Get(submaps[3], pass);  // evicts submap 0
+  stats = cache.stats();
+  EXPECT_EQ(stats.evictions, 1);
+  EXPECT_EQ(stats.entries, 2u);
+  EXPECT_LE(stats.bytes, cache.max_bytes());
+  cache.Get(submaps[1], pass);
+  EXPECT_EQ(cache.stats().hits, 3);
+  // A submap replaced under the same id (other cells) is not answered from the old entry.
+  auto replaced = std::make_shared<core::Submap>(*submaps[3]);
+  replaced->grid_cells = core::GridCells(std::vector<uint8_t>(1200, 7));
+  EXPECT_EQ(*cache.Get(replaced, pass), std::vector<uint8_t>(1200, 7));
+  // Entries of submaps nobody holds any more are dropped.
+  submaps.clear();
+  snapshot.submaps.clear();
+  replaced.reset();
+  cache.DropExpired();
+  EXPECT_EQ(cache.stats().entries, 0u);
+  EXPECT_EQ(cache.stats().bytes, 0u);
+}
+
+TEST(MapDrawTest, TheRowSpanFindsEveryCellABruteForceScanFinds) {
+  // Random submap poses (every rotation, off-lattice positions) and lattice windows: the drawn
+  // cells and values equal those of a scan of every cell of the window.
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> pos(-3, 3), angle(-3.2, 3.2);
+  core::GridGeometry g;
+  g.resolution_m = 0.05;
+  g.origin_m = Eigen::Vector2d(-1.0, -0.5);
+  g.width = 40;
+  g.height = 30;
+  std::vector<uint8_t> cells(40 * 30);
+  for (uint8_t& c : cells) c = (rng() % 4 == 0) ? 0 : uint8_t(1 + rng() % 255);
+  const std::array<float, 256>& log_odds = map_draw::LogOddsOfByte();
+  for (int trial = 0; trial < 200; ++trial) {
+    const core::Pose2 pose(pos(rng), pos(rng), trial % 10 == 0 ? 0.0 : angle(rng));
+    const double res = trial % 3 == 0 ? 0.05 : 0.037;
+    const int64_t x0 = int64_t(rng() % 120) - 90, y0 = int64_t(rng() % 120) - 90;
+    const int64_t x1 = x0 + 80, y1 = y0 + 80;
+    std::map<std::pair<int64_t, int64_t>, float> drawn, expected;
+    map_draw::DrawSubmap(pose, g, cells.data(), res, x0, y0, x1, y1,
+                         [&](int64_t x, int64_t y, float v) { drawn[{x, y}] = v; });
+    const core::Pose2 inv = pose.inverse();
+    for (int64_t y = y0; y <= y1; ++y) {
+      for (int64_t x = x0; x <= x1; ++x) {
+        const Eigen::Vector2d c =
+            (inv * Eigen::Vector2d((double(x) + 0.5) * res, (double(y) + 0.5) * res) - g.origin_m) /
+            g.resolution_m;
+        // Cells within 1e-9 of a submap cell's edge may go either way in rounding: skipped.
+        const double fx = c.x() - std::floor(c.x()), fy = c.y() - std::floor(c.y());
+        if (fx < 1e-9 || fx > 1 - 1e-9 || fy < 1e-9 || fy > 1 - 1e-9) {
+          drawn.erase({x, y});
+          continue;
+        }
+        if (!(c.x() >= 0 && c.y() >= 0 && c.x() < g.width && c.y() < g.height)) continue;
+        const uint8_t byte = cells[size_t(c.y()) * g.width + size_t(c.x())];
+        if (byte != 0) expected[{x, y}] = log_odds[byte];
+      }
+    }
+    ASSERT_EQ(drawn, expected) << "trial " << trial;
+  }
 }
 
 }  // namespace
