@@ -22,8 +22,11 @@
 #include <iostream>
 #include <map>
 #include <mutex>
+#include <sstream>
 #include <thread>
 #include <vector>
+
+#include <unistd.h>
 
 #include <CLI/CLI.hpp>
 #include <grpcpp/create_channel.h>
@@ -48,6 +51,43 @@ using Clock = std::chrono::steady_clock;
 
 double Seconds(Clock::duration d) { return std::chrono::duration<double>(d).count(); }
 
+// CPU seconds (user + system) of this process's threads named `name` (/proc/self/task/*/comm;
+// the graph worker names its thread "adit-graph", the publisher "adit-publisher"), or of the
+// whole process for an empty name. Linux only; -1 when /proc cannot be read.
+double ThreadCpuSeconds(const std::string& name) {
+  const double tick = double(sysconf(_SC_CLK_TCK));
+  const auto cpu_of = [&](const std::filesystem::path& stat_path) {
+    std::ifstream in(stat_path);
+    std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    const size_t close = text.rfind(')');  // comm may hold spaces
+    if (close == std::string::npos) return -1.0;
+    std::istringstream fields(text.substr(close + 2));
+    std::string f;
+    double utime = 0, stime = 0;
+    for (int i = 3; i <= 15 && fields >> f; ++i) {  // field 3 = state; 14 utime, 15 stime
+      if (i == 14) utime = std::stod(f);
+      if (i == 15) stime = std::stod(f);
+    }
+    return (utime + stime) / tick;
+  };
+  if (name.empty()) return cpu_of("/proc/self/stat");
+  double total = 0;
+  bool found = false;
+  std::error_code error;
+  for (const auto& task : std::filesystem::directory_iterator("/proc/self/task", error)) {
+    std::ifstream comm(task.path() / "comm");
+    std::string line;
+    std::getline(comm, line);
+    if (line != name) continue;
+    const double s = cpu_of(task.path() / "stat");
+    if (s >= 0) {
+      total += s;
+      found = true;
+    }
+  }
+  return found ? total : -1.0;
+}
+
 double Percentile(std::vector<double> v, double q) {
   if (v.empty()) return -1;
   std::sort(v.begin(), v.end());
@@ -71,12 +111,14 @@ struct WatcherLog {
 };
 
 nlohmann::json RunOnce(const std::vector<adit::v1::Submap>& submaps, int watchers, double speed,
-                       const std::string& data_dir, double interval_s) {
+                       const std::string& data_dir, double interval_s,
+                       const adit::server::MapPublisherOptions& publisher_options) {
   std::filesystem::remove_all(data_dir);
   adit::server::ServerOptions options;
   options.data_dir = data_dir;
   options.listen_address = "127.0.0.1:0";
   options.announce = false;
+  options.map_publisher = publisher_options;
   const adit::backend::BackendConfig backend;
   options.map_builder = backend.map_builder;
   options.loop_closure = backend.loop_closure;
@@ -87,6 +129,7 @@ nlohmann::json RunOnce(const std::vector<adit::v1::Submap>& submaps, int watcher
   auto client = adit::client::MapClient::Connect(client_options);
   if (!client.ok()) throw std::runtime_error(std::string(client.status().message()));
 
+  const double process_cpu_before_s = ThreadCpuSeconds("");
   std::atomic<bool> stop{false};
   // Watchers.
   std::vector<WatcherLog> logs(static_cast<size_t>(watchers));
@@ -193,6 +236,9 @@ nlohmann::json RunOnce(const std::vector<adit::v1::Submap>& submaps, int watcher
   sampler.join();
   reader.join();
   const adit::server::MapPublisherStats publisher = (*server)->publisher().stats();
+  const double graph_cpu_s = ThreadCpuSeconds("adit-graph");
+  const double publisher_cpu_s = ThreadCpuSeconds("adit-publisher");
+  const double process_cpu_s = ThreadCpuSeconds("") - process_cpu_before_s;
 
   // ack → visible at watcher 0 (the others are alike).
   std::vector<double> visible_s;
@@ -220,6 +266,11 @@ nlohmann::json RunOnce(const std::vector<adit::v1::Submap>& submaps, int watcher
   out["stream_s"] = stream_s;
   out["drained_s"] = drained_s;
   out["graph_update_ms"] = Summary(update_s, 1e3);
+  // CPU seconds over the run (threads of this run's server; the process: everything, the
+  // watchers' and reader's clients included).
+  out["graph_cpu_s"] = graph_cpu_s;
+  out["publisher_cpu_s"] = publisher_cpu_s;
+  out["process_cpu_s"] = process_cpu_s;
   out["graph_busy_s"] = [&] { double s = 0; for (double x : update_s) s += x; return s; }();
   out["ack_to_visible_ms"] = Summary(visible_s, 1e3);
   out["optimized_to_sent_ms"] = Summary(latency, 1e3);
@@ -232,7 +283,19 @@ nlohmann::json RunOnce(const std::vector<adit::v1::Submap>& submaps, int watcher
   out["getmap_whole_png_submaps_ms"] = Summary(whole_submaps_s, 1e3);
   out["publisher"] = {{"views", publisher.views},
                       {"tiles_redrawn", publisher.tiles_redrawn},
-                      {"total_update_s", publisher.total_update_s}};
+                      {"total_update_s", publisher.total_update_s},
+                      {"total_decode_s", publisher.total_decode_s},
+                      {"total_draw_s", publisher.total_draw_s},
+                      {"total_encode_s", publisher.total_encode_s},
+                      {"update_ms", Summary(publisher.update_s, 1e3)}};
+  out["publisher"]["decoded_cache"] = {{"hits", publisher.decoded_cache.hits},
+                                       {"misses", publisher.decoded_cache.misses},
+                                       {"evictions", publisher.decoded_cache.evictions},
+                                       {"not_kept", publisher.decoded_cache.not_kept},
+                                       {"mb", double(publisher.decoded_cache.bytes) / (1 << 20)}};
+  out["publisher_options"] = {{"decoded_cache_mb", double(publisher_options.decoded_cache_bytes) / (1 << 20)},
+                              {"nice", publisher_options.nice},
+                              {"min_redraw_interval_s", publisher_options.min_redraw_interval_s}};
   out["rss_mb"] = adit::core::CurrentRssMb();
   (*server)->Shutdown();
   return out;
@@ -254,7 +317,17 @@ int main(int argc, char** argv) {
   app.add_option("--min-interval", interval_s, "watchers' min_interval_s")->capture_default_str();
   app.add_option("--data-dir", data_dir, "the server's store (emptied)")->capture_default_str();
   app.add_option("--out", out_path, "also write the JSON here");
+  adit::server::MapPublisherOptions publisher_options;
+  double cache_mb = double(publisher_options.decoded_cache_bytes) / (1 << 20);
+  app.add_option("--decoded-cache-mb", cache_mb, "publisher's decoded-cells cache (0: none)")
+      ->capture_default_str();
+  app.add_option("--publisher-nice", publisher_options.nice, "publisher thread's nice value")
+      ->capture_default_str();
+  app.add_option("--min-redraw-interval", publisher_options.min_redraw_interval_s,
+                 "publisher: at most one redraw per this many seconds")
+      ->capture_default_str();
   CLI11_PARSE(app, argc, argv);
+  publisher_options.decoded_cache_bytes = size_t(std::max(0.0, cache_mb) * (1 << 20));
 
   auto log = adit::core::ReadCarmenLog(log_path);
   if (!log.ok()) {
@@ -283,7 +356,7 @@ int main(int argc, char** argv) {
   result["runs"] = nlohmann::json::array();
   for (int w : watchers) {
     std::cerr << "watch_bench: " << w << " watchers ...\n";
-    result["runs"].push_back(RunOnce(submaps, w, speed, data_dir, interval_s));
+    result["runs"].push_back(RunOnce(submaps, w, speed, data_dir, interval_s, publisher_options));
   }
   const std::string text = result.dump(2);
   std::cout << text << "\n";

@@ -1,5 +1,7 @@
 #include "server/graph_worker.h"
 
+#include <pthread.h>
+
 #include <chrono>
 #include <iostream>
 #include <vector>
@@ -125,6 +127,8 @@ GraphWorkerStats GraphWorker::stats() const {
 }
 
 void GraphWorker::Run() {
+  // Named so that its CPU time can be told apart (/proc/self/task/*/comm; bench/watch_bench).
+  pthread_setname_np(pthread_self(), "adit-graph");
   for (;;) {
     Task task;
     {

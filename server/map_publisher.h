@@ -6,7 +6,10 @@
 // It works only while someone reads: a reader calls Touch(), and the publisher follows the
 // snapshots until `idle_after_s` pass without one (a robot mapping alone pays nothing for it);
 // the first view after a pause redraws only what changed meanwhile.
-// Thread-safety: latest, WaitNewer and stats are thread-safe; Stop is idempotent.
+// Its thread runs at a lower priority (MapPublisherOptions::nice) and keeps the submaps' decoded
+// cells between redraws (a bounded cache), so a loop closure's full redraw only draws.
+// Thread-safety: latest, WaitNewer, following, Touch and stats are thread-safe; Stop is
+// idempotent.
 #pragma once
 
 #include <chrono>
@@ -16,6 +19,7 @@
 #include <memory>
 #include <mutex>
 #include <thread>
+#include <vector>
 
 #include "backend/map_snapshot.h"
 #include "backend/tiled_map.h"
@@ -36,23 +40,42 @@ struct MapView {
   }
 };
 
+struct MapPublisherOptions {
+  // The publisher follows the snapshots this long after a read, then idles.
+  double idle_after_s = 10.0;
+  // Submaps' decoded cells kept between redraws (backend::DecodedCellsCache); 0: decode anew.
+  size_t decoded_cache_bytes = size_t{256} << 20;
+  // The publisher thread's nice value (Linux, that thread only): on a saturated machine the
+  // graph worker and the robots' streams go first. 0 leaves the process's priority.
+  int nice = 10;
+  // At most one redraw per interval (coalescing the snapshots meanwhile); 0: no pause.
+  double min_redraw_interval_s = 0;
+};
+
 struct MapPublisherStats {
   int64_t views = 0;            // views published
   int64_t tiles_redrawn = 0;    // over all views
   double last_update_s = 0;     // time to bring the tiles to the last view
   double total_update_s = 0;
+  // Of total_update_s: inflating submaps' cells, drawing them, encoding the tiles (all views).
+  double total_decode_s = 0, total_draw_s = 0, total_encode_s = 0;
+  backend::DecodedCellsCache::Stats decoded_cache;  // at the latest view
+  std::vector<double> update_s;  // every view's update time, in order (the first 10000)
   uint64_t version = 0;         // of the latest view
 };
 
 class MapPublisher {
  public:
   MapPublisher(GraphWorker* worker, const backend::TiledMapOptions& options,
-               double idle_after_s = 10.0);
+               const MapPublisherOptions& publisher_options = {});
   ~MapPublisher();  // Stop()
   MapPublisher(const MapPublisher&) = delete;
   MapPublisher& operator=(const MapPublisher&) = delete;
 
   const backend::TiledMapOptions& options() const { return options_; }
+  // True while it follows the snapshots (a read within idle_after_s): its latest view is then at
+  // most one redraw behind the graph; false when idle (the view may be old).
+  bool following() const;
   // Marks demand: the publisher follows the snapshots for the next idle_after_s.
   void Touch();
   std::shared_ptr<const MapView> latest() const;
@@ -68,7 +91,9 @@ class MapPublisher {
 
   GraphWorker* worker_;
   backend::TiledMapOptions options_;
+  MapPublisherOptions publisher_options_;
   std::chrono::steady_clock::duration idle_after_;
+  std::unique_ptr<backend::DecodedCellsCache> cache_;  // nullptr: none
   std::map<int32_t, backend::TiledMapBuilder> builders_;  // publisher thread only
   mutable std::mutex mutex_;
   mutable std::condition_variable published_;

@@ -154,7 +154,7 @@ absl::StatusOr<std::unique_ptr<MapServer>> MapServer::Create(const ServerOptions
   server->worker_ = std::make_unique<GraphWorker>(options.map_builder, options.loop_closure,
                                                  server->store_.get());
   server->publisher_ = std::make_unique<MapPublisher>(server->worker_.get(), options.map_tiles,
-                                                      options.map_tiles_idle_after_s);
+                                                      options.map_publisher);
   // Services.
   server->robot_service_ = std::make_unique<RobotServiceImpl>(
       server->store_.get(), server->worker_.get(), server->authenticator_.get(),

@@ -62,7 +62,7 @@ struct ServerOptions {
   proto_convert::SubmapLimits submap_limits;
   MapQueryOptions map_query;
   backend::TiledMapOptions map_tiles;       // the live view (server/map_publisher.h)
-  double map_tiles_idle_after_s = 10.0;     // the tiles follow the map this long after a read
+  MapPublisherOptions map_publisher;        // its idle time, cache, priority, coalescing
   backend::MapBuilderOptions map_builder;   // see backend/backend_config.h for the JSON form
   backend::LoopClosureOptions loop_closure;
   // The operator's web page and HTTP API (server/web_server.h), HOST:PORT (port 0 picks a free

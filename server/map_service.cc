@@ -110,22 +110,24 @@ absl::StatusOr<std::shared_ptr<const adit::v1::GetMapResponse>> MapServiceImpl::
 
   std::shared_ptr<const backend::MapSnapshot> snapshot = worker_->snapshot();
   // At the tiles' resolution the live view's tiles are cut: the same cells, costing what the
-  // region holds. The view must show this snapshot or a newer one (read-your-writes); the
-  // publisher gets up to tile_wait_s to draw it (it is idle until someone reads), else the map
-  // is drawn from the submaps.
+  // region holds, without waiting. While the publisher follows the graph its latest view is at
+  // most one redraw behind, and the answer is that view's (its version in the response); when it
+  // idles its view may be old, so this call wakes it (the next ones are cut from its tiles) and
+  // is drawn from the current snapshot's submaps, unless the view shows that snapshot already.
   std::shared_ptr<const MapView> view;
   if (publisher_ != nullptr && snapshot->version > 0 &&
       resolution_m == publisher_->options().resolution_m) {
-    const uint64_t wanted = snapshot->version;
-    view = publisher_->WaitNewer(
-        wanted - 1,
-        std::chrono::steady_clock::now() +
-            std::chrono::duration_cast<std::chrono::steady_clock::duration>(
-                std::chrono::duration<double>(options_.tile_wait_s)));
-    if (view->version() >= wanted && view->snapshot->version == view->version()) {
-      snapshot = view->snapshot;  // the version the tiles show
-    } else {
-      view = nullptr;
+    const bool following = publisher_->following();
+    publisher_->Touch();
+    std::shared_ptr<const MapView> latest = publisher_->latest();
+    if (latest->version() > 0 && (following || latest->version() == snapshot->version)) {
+      const int32_t component =
+          robot ? latest->snapshot->ComponentOf(*robot) : backend::LargestComponent(*latest->snapshot);
+      // A robot the view does not know yet (or no tiles of its component): the submaps.
+      if (latest->MapOf(component) != nullptr) {
+        view = std::move(latest);
+        snapshot = view->snapshot;  // the version the tiles show
+      }
     }
   }
   // One component only: the robot's, or the largest (-1: no submaps yet).

@@ -45,9 +45,6 @@ struct MapQueryOptions {
   // to map_build_wait_s for room.
   int64_t max_map_cells_in_flight = int64_t{64} << 20;
   double map_build_wait_s = 10.0;
-  // GetMap at the live view's resolution waits this long for its tiles to show the latest
-  // snapshot, then draws from the submaps instead.
-  double tile_wait_s = 1.0;
   int cache_entries = 8;                       // GetMap results kept (per snapshot version)
   // WatchMap streams open at once (each holds a gRPC thread); beyond: RESOURCE_EXHAUSTED.
   int max_watchers = 32;

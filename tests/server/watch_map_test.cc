@@ -1,7 +1,9 @@
 // WatchMap on the real server (127.0.0.1:0): a first update with every tile, then only what
 // changed; the tiles a client assembles are GetMap's cells; robots' status; the component a
 // watcher follows; a watcher that resumes from a version; validation and the watcher limit.
-// Also the WatchSession's coalescing (a slow watcher gets the union of changes, not a backlog).
+// Also the WatchSession's coalescing (a slow watcher gets the union of changes, not a backlog),
+// tiles encoded once per version and shared by every session, and GetMap answering from the
+// latest view at once while the publisher is behind the graph.
 #include <future>
 
 #include <gmock/gmock.h>
@@ -23,8 +25,10 @@ using testing::MakeSubmap;
 using testing::TempDir;
 using testing::Upload;
 
-std::unique_ptr<MapServer> StartServer(const TempDir& dir, int max_watchers = 32) {
+std::unique_ptr<MapServer> StartServer(const TempDir& dir, int max_watchers = 32,
+                                       double min_redraw_interval_s = 0) {
   ServerOptions o;
+  o.map_publisher.min_redraw_interval_s = min_redraw_interval_s;
   o.data_dir = dir.file("data");
   o.listen_address = "127.0.0.1:0";
   o.announce = false;
@@ -267,6 +271,99 @@ TEST(WatchSessionTest, ASlowWatcherGetsTheUnionOfChangesAtTheirLatestVersion) {
   ASSERT_EQ(update->robots_size(), 1);
   EXPECT_EQ(update->robots(0).robot(), "0");  // no store: the id
   EXPECT_EQ(update->robots(0).submaps_in_graph(), 4);
+}
+
+
+// While the publisher follows the graph, GetMap at the tiles' resolution is cut from its latest
+// view at once, naming that view's version, even when the graph is a version ahead; with the
+// publisher idle (nothing read yet) it is drawn from the current snapshot's submaps.
+TEST(WatchMapTest, GetMapAnswersFromTheLatestViewWithoutWaitingForThePublisher) {
+  TempDir dir;
+  // The publisher redraws at most once a minute: after its first view it stays behind.
+  auto server = StartServer(dir, 32, /*min_redraw_interval_s=*/60);
+  ASSERT_TRUE(server);
+  UploadAndWait(*server, {MakeSubmap("alpha", 0), MakeSubmap("alpha", 1)});
+  auto client = ClientOf(*server);
+  ASSERT_TRUE(client);
+  client::MapQuery query;
+  query.format = client::MapFormat::kGrid;
+  const uint64_t first = server->snapshot()->version;
+  absl::StatusOr<client::MapResult> idle = client->GetMap(query);
+  ASSERT_TRUE(idle.ok()) << idle.status();
+  EXPECT_EQ(idle->version, first);
+  EXPECT_EQ(server->map_service().maps_from_tiles(), 0);  // idle publisher: from the submaps
+  // That read woke the publisher; its first view shows `first`.
+  const auto view = server->publisher().WaitNewer(first - 1, std::chrono::steady_clock::now() +
+                                                                 std::chrono::seconds(20));
+  ASSERT_EQ(view->version(), first);
+
+  UploadAndWait(*server, {MakeSubmap("alpha", 2)});
+  ASSERT_GT(server->snapshot()->version, first);
+  // A region (not the cached whole map of version `first`): cut from the view's tiles.
+  query.region = client::Region{-1, -1, 1, 1};
+  const auto start = std::chrono::steady_clock::now();
+  absl::StatusOr<client::MapResult> cut = client->GetMap(query);
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  ASSERT_TRUE(cut.ok()) << cut.status();
+  EXPECT_EQ(cut->version, first);  // the view's version, honestly
+  EXPECT_EQ(server->map_service().maps_from_tiles(), 1);
+  int64_t known = 0;
+  for (uint8_t c : cut->cells) known += c != 0;
+  EXPECT_GT(known, 0);
+  EXPECT_LT(seconds, 0.9);  // the publisher is a minute away from its next view
+  // Off the tiles' resolution nothing changes: the current snapshot, drawn from the submaps.
+  query.resolution_m = 0.1;
+  absl::StatusOr<client::MapResult> drawn = client->GetMap(query);
+  ASSERT_TRUE(drawn.ok()) << drawn.status();
+  EXPECT_EQ(drawn->version, server->snapshot()->version);
+  EXPECT_EQ(server->map_service().maps_from_tiles(), 1);
+}
+
+// A tile's zlib bytes are made once, when it is drawn: every session sends those bytes, and a
+// tile not redrawn keeps its object (and bytes) in the next version.
+TEST(WatchSessionTest, TilesAreEncodedOncePerVersionAndSharedByEverySession) {
+  backend::MapSnapshot snapshot;
+  backend::TiledMapOptions options;
+  options.tile_size_cells = 16;
+  backend::TiledMapBuilder builder(options, 0);
+  const auto add = [&](int64_t index, double x) {
+    auto submap = std::make_shared<core::Submap>();
+    submap->id = core::SubmapId{0, index};
+    submap->grid_geometry.resolution_m = 0.05;
+    submap->grid_geometry.width = 10;
+    submap->grid_geometry.height = 10;
+    submap->grid_cells = core::GridCells(std::vector<uint8_t>(100, uint8_t(30 + index)));
+    submap->scan_poses = {{double(index), core::Pose2(0, 0, 0)}};
+    snapshot.submaps[submap->id] = submap;
+    snapshot.submap_poses[submap->id] = core::Pose2(x, 0, 0);
+    snapshot.robot_component = backend::RobotComponents(snapshot);
+    ++snapshot.version;
+    auto view = std::make_shared<MapView>();
+    view->snapshot = std::make_shared<backend::MapSnapshot>(snapshot);
+    view->maps[0] = builder.Update(*view->snapshot);
+    return view;
+  };
+  add(0, 0.0);
+  const auto v1 = add(1, 2.0);
+  const auto v2 = add(2, 4.0);  // only tile (5, 0) is drawn
+  const auto& before = v1->maps.at(0)->tiles();
+  const auto& after = v2->maps.at(0)->tiles();
+  ASSERT_EQ(after.size(), before.size() + 1);
+  for (const auto& [key, tile] : before) {
+    EXPECT_EQ(after.at(key), tile);  // the same object
+    EXPECT_EQ(after.at(key)->compressed.zlib().data(), tile->compressed.zlib().data());
+  }
+  WatchSession a(WatchOptions{}, LiveMapSources{}), b(WatchOptions{}, LiveMapSources{});
+  const auto ua = a.Next(*v2), ub = b.Next(*v2);
+  ASSERT_TRUE(ua && ub);
+  ASSERT_EQ(ua->tiles_size(), int(after.size()));
+  ASSERT_EQ(ub->tiles_size(), ua->tiles_size());
+  for (int i = 0; i < ua->tiles_size(); ++i) {
+    const auto& tile = after.at({ua->tiles(i).tile_x(), ua->tiles(i).tile_y()});
+    EXPECT_EQ(ua->tiles(i).cells_zlib(), tile->compressed.zlib());
+    EXPECT_EQ(ub->tiles(i).cells_zlib(), tile->compressed.zlib());
+  }
 }
 
 }  // namespace
