@@ -50,13 +50,13 @@ inline const std::array<float, 256>& LogOddsOfByte() {
   return table;
 }
 
-// Calls add(ix, iy, log_odds) for every known submap cell under a lattice cell of
-// [x0, x1] × [y0, y1] (inclusive, lattice indices at resolution res), within the submap's box.
-// `cells` are the submap's decoded grid cells.
-template <typename Add>
-void DrawSubmap(const core::Pose2& map_from_submap, const core::GridGeometry& g,
-                const uint8_t* cells, double res, int64_t x0, int64_t y0, int64_t x1, int64_t y1,
-                Add&& add) {
+// Calls visit(ix, iy, byte) for every lattice cell of [x0, x1] × [y0, y1] (inclusive, lattice
+// indices at resolution res) whose centre falls in the submap's grid, with the byte of the
+// submap cell under it (0: unknown). `cells` are the submap's decoded grid cells.
+template <typename Visit>
+void ForEachSubmapCell(const core::Pose2& map_from_submap, const core::GridGeometry& g,
+                       const uint8_t* cells, double res, int64_t x0, int64_t y0, int64_t x1,
+                       int64_t y1, Visit&& visit) {
   const Box b = SubmapBoxInMap(map_from_submap, g);
   // In double first: a far-flung submap must not overflow an index.
   const double lo_x = std::max(double(x0), std::floor(b.lo.x() / res));
@@ -74,7 +74,8 @@ void DrawSubmap(const core::Pose2& map_from_submap, const core::GridGeometry& g,
   const Eigen::Vector2d ax = r.col(0) * (res * inv);
   const Eigen::Vector2d ay = r.col(1) * (res * inv);
   const Eigen::Vector2d k = (r * Eigen::Vector2d(0.5 * res, 0.5 * res) + t - g.origin_m) * inv;
-  const std::array<float, 256>& log_odds = LogOddsOfByte();
+  const double width = g.width, height = g.height;
+  const int64_t stride = g.width;
   for (int64_t y = int64_t(lo_y); y <= int64_t(hi_y); ++y) {
     const Eigen::Vector2d row = k + double(y) * ay;
     // The row's cells whose centre falls in the submap grid: c.x and c.y are affine in x, so
@@ -87,18 +88,48 @@ void DrawSubmap(const core::Pose2& map_from_submap, const core::GridGeometry& g,
       from = std::max(from, std::floor(a) - 1);
       to = std::min(to, std::ceil(b) + 1);
     };
-    clip(row.x(), ax.x(), double(g.width));
-    clip(row.y(), ax.y(), double(g.height));
+    clip(row.x(), ax.x(), width);
+    clip(row.y(), ax.y(), height);
     if (!(from <= to)) continue;
+    const double rx = row.x(), ry = row.y(), sx = ax.x(), sy = ax.y();
     for (int64_t x = int64_t(from); x <= int64_t(to); ++x) {
-      const double cx = row.x() + double(x) * ax.x();
-      const double cy = row.y() + double(x) * ax.y();
-      if (!(cx >= 0 && cy >= 0 && cx < g.width && cy < g.height)) continue;
-      const uint8_t byte = cells[size_t(cy) * size_t(g.width) + size_t(cx)];
-      if (byte == 0) continue;
-      add(x, y, log_odds[byte]);
+      const double cx = rx + double(x) * sx;
+      const double cy = ry + double(x) * sy;
+      if (!(cx >= 0 && cy >= 0 && cx < width && cy < height)) continue;
+      // Non-negative and below the size: truncation to int64 is the floor.
+      visit(x, y, cells[int64_t(cy) * stride + int64_t(cx)]);
     }
   }
+}
+
+// Calls add(ix, iy, log_odds) for every known submap cell under a lattice cell of
+// [x0, x1] × [y0, y1] (inclusive, lattice indices at resolution res), within the submap's box.
+// `cells` are the submap's decoded grid cells.
+template <typename Add>
+void DrawSubmap(const core::Pose2& map_from_submap, const core::GridGeometry& g,
+                const uint8_t* cells, double res, int64_t x0, int64_t y0, int64_t x1, int64_t y1,
+                Add&& add) {
+  const std::array<float, 256>& log_odds = LogOddsOfByte();
+  ForEachSubmapCell(map_from_submap, g, cells, res, x0, y0, x1, y1,
+                    [&](int64_t x, int64_t y, uint8_t byte) {
+                      if (byte != 0) add(x, y, log_odds[byte]);
+                    });
+}
+
+// DrawSubmap into a window's buffers without a branch per cell (the tiles' redraw): for the
+// lattice cells [x0, x0 + size) × [y0, y0 + size), sum[i] += log-odds and known[i] |= known,
+// i = (y - y0)·size + (x - x0). The same cells and values as DrawSubmap (an unknown cell adds
+// 0 and marks nothing).
+inline void DrawSubmapSums(const core::Pose2& map_from_submap, const core::GridGeometry& g,
+                           const uint8_t* cells, double res, int64_t x0, int64_t y0, int size,
+                           float* sum, uint8_t* known) {
+  const std::array<float, 256>& log_odds = LogOddsOfByte();  // log_odds[0] == 0
+  ForEachSubmapCell(map_from_submap, g, cells, res, x0, y0, x0 + size - 1, y0 + size - 1,
+                    [&](int64_t x, int64_t y, uint8_t byte) {
+                      const int64_t i = (y - y0) * size + (x - x0);
+                      sum[i] += log_odds[byte];
+                      known[i] |= uint8_t(byte != 0);
+                    });
 }
 
 // The clamp of the summed log-odds (the global map's OccupancyGridOptions).

@@ -286,13 +286,8 @@ std::shared_ptr<const TiledMap> TiledMapBuilder::Update(const MapSnapshot& snaps
         const int64_t x0 = int64_t(key.first) * s, y0 = int64_t(key.second) * s;
         float* sum = sums[k].data();
         uint8_t* seen = known[k].data();
-        map_draw::DrawSubmap(drawn.map_from_submap, drawn.submap->grid_geometry, cells,
-                             res, x0, y0, x0 + s - 1, y0 + s - 1,
-                             [&](int64_t x, int64_t y, float log_odds) {
-                               const size_t i = size_t(y - y0) * s + size_t(x - x0);
-                               sum[i] += log_odds;
-                               seen[i] = 1;
-                             });
+        map_draw::DrawSubmapSums(drawn.map_from_submap, drawn.submap->grid_geometry, cells,
+                                 res, x0, y0, s, sum, seen);
       }
       last_stats_.draw_s += Seconds(std::chrono::steady_clock::now() - t_draw);
     }

@@ -11,8 +11,13 @@
 //     and drawn from the submaps (0.050001 m: the same work as before the tiles), in the runs
 //     with watchers (with 0 watchers nothing reads: the baseline of the graph worker's cost);
 //   - the graph worker's cost: its busy time per submap (MapSnapshot::stats.last_update_s of
-//     every version, read by a sampler) and the time to drain the log at --drain-speed (as fast
-//     as possible by default), so 0 and 20 watchers compare in one run.
+//     every version, read by a sampler: wall time, so it grows when the thread is preempted),
+//     its threads' CPU time (graph_cpu_s: the threads named "adit-graph", i.e. the worker and
+//     the solver threads it starts) and the time to drain the log, so 0 and 20 watchers compare
+//     in one run; the publisher's CPU time and the whole process's (clients included);
+//   - the publisher's time per view, split into decoding, drawing and encoding, and its
+//     decoded-cells cache (--decoded-cache-mb, --publisher-nice, --min-redraw-interval set its
+//     MapPublisherOptions; --watcher-nice lowers the in-process watchers' priority).
 // Prints one JSON object (and writes it to --out).
 #include <algorithm>
 #include <atomic>
@@ -26,6 +31,7 @@
 #include <thread>
 #include <vector>
 
+#include <sys/resource.h>
 #include <unistd.h>
 
 #include <CLI/CLI.hpp>
@@ -112,7 +118,8 @@ struct WatcherLog {
 
 nlohmann::json RunOnce(const std::vector<adit::v1::Submap>& submaps, int watchers, double speed,
                        const std::string& data_dir, double interval_s,
-                       const adit::server::MapPublisherOptions& publisher_options) {
+                       const adit::server::MapPublisherOptions& publisher_options,
+                       int watcher_nice) {
   std::filesystem::remove_all(data_dir);
   adit::server::ServerOptions options;
   options.data_dir = data_dir;
@@ -144,6 +151,9 @@ nlohmann::json RunOnce(const std::vector<adit::v1::Submap>& submaps, int watcher
   }
   for (int w = 0; w < watchers; ++w) {
     threads.emplace_back([&, w] {
+      // The watchers stand in for clients on other machines: --watcher-nice keeps their
+      // decoding off the server's share of the cores (this thread only).
+      if (watcher_nice != 0) setpriority(PRIO_PROCESS, static_cast<id_t>(gettid()), watcher_nice);
       adit::client::LiveMap live;
       adit::v1::WatchMapUpdate update;
       while (streams[size_t(w)]->Next(&update)) {
@@ -293,6 +303,7 @@ nlohmann::json RunOnce(const std::vector<adit::v1::Submap>& submaps, int watcher
                                        {"evictions", publisher.decoded_cache.evictions},
                                        {"not_kept", publisher.decoded_cache.not_kept},
                                        {"mb", double(publisher.decoded_cache.bytes) / (1 << 20)}};
+  out["watcher_nice"] = watcher_nice;
   out["publisher_options"] = {{"decoded_cache_mb", double(publisher_options.decoded_cache_bytes) / (1 << 20)},
                               {"nice", publisher_options.nice},
                               {"min_redraw_interval_s", publisher_options.min_redraw_interval_s}};
@@ -318,6 +329,10 @@ int main(int argc, char** argv) {
   app.add_option("--data-dir", data_dir, "the server's store (emptied)")->capture_default_str();
   app.add_option("--out", out_path, "also write the JSON here");
   adit::server::MapPublisherOptions publisher_options;
+  int watcher_nice = 0;
+  app.add_option("--watcher-nice", watcher_nice,
+                 "nice value of the watchers' client threads (19: as if on other machines)")
+      ->capture_default_str();
   double cache_mb = double(publisher_options.decoded_cache_bytes) / (1 << 20);
   app.add_option("--decoded-cache-mb", cache_mb, "publisher's decoded-cells cache (0: none)")
       ->capture_default_str();
@@ -356,7 +371,7 @@ int main(int argc, char** argv) {
   result["runs"] = nlohmann::json::array();
   for (int w : watchers) {
     std::cerr << "watch_bench: " << w << " watchers ...\n";
-    result["runs"].push_back(RunOnce(submaps, w, speed, data_dir, interval_s, publisher_options));
+    result["runs"].push_back(RunOnce(submaps, w, speed, data_dir, interval_s, publisher_options, watcher_nice));
   }
   const std::string text = result.dump(2);
   std::cout << text << "\n";
