@@ -119,7 +119,7 @@ struct WatcherLog {
 nlohmann::json RunOnce(const std::vector<adit::v1::Submap>& submaps, int watchers, double speed,
                        const std::string& data_dir, double interval_s,
                        const adit::server::MapPublisherOptions& publisher_options,
-                       int watcher_nice) {
+                       int watcher_nice, bool read_maps) {
   std::filesystem::remove_all(data_dir);
   adit::server::ServerOptions options;
   options.data_dir = data_dir;
@@ -184,7 +184,7 @@ nlohmann::json RunOnce(const std::vector<adit::v1::Submap>& submaps, int watcher
   // A reader: region and whole map, once per second.
   std::vector<double> region_tiles_s, whole_tiles_s, whole_submaps_s, region_submaps_s;
   std::thread reader([&] {
-    while (watchers > 0 && !stop.load()) {  // 0 watchers: the baseline, nothing reads
+    while (read_maps && watchers > 0 && !stop.load()) {  // 0 watchers: the baseline, nothing reads
       const auto snapshot = (*server)->snapshot();
       if (!snapshot->submaps.empty()) {
         for (double resolution : {0.05, 0.050001}) {
@@ -304,6 +304,7 @@ nlohmann::json RunOnce(const std::vector<adit::v1::Submap>& submaps, int watcher
                                        {"not_kept", publisher.decoded_cache.not_kept},
                                        {"mb", double(publisher.decoded_cache.bytes) / (1 << 20)}};
   out["watcher_nice"] = watcher_nice;
+  out["read_maps"] = read_maps;
   out["publisher_options"] = {{"decoded_cache_mb", double(publisher_options.decoded_cache_bytes) / (1 << 20)},
                               {"nice", publisher_options.nice},
                               {"min_redraw_interval_s", publisher_options.min_redraw_interval_s}};
@@ -330,6 +331,10 @@ int main(int argc, char** argv) {
   app.add_option("--out", out_path, "also write the JSON here");
   adit::server::MapPublisherOptions publisher_options;
   int watcher_nice = 0;
+  bool read_maps = true;
+  app.add_option("--read-maps", read_maps,
+                 "with watchers, also ask GetMap (region, whole map; tiles and submaps) once a second")
+      ->capture_default_str();
   app.add_option("--watcher-nice", watcher_nice,
                  "nice value of the watchers' client threads (19: as if on other machines)")
       ->capture_default_str();
@@ -371,7 +376,7 @@ int main(int argc, char** argv) {
   result["runs"] = nlohmann::json::array();
   for (int w : watchers) {
     std::cerr << "watch_bench: " << w << " watchers ...\n";
-    result["runs"].push_back(RunOnce(submaps, w, speed, data_dir, interval_s, publisher_options, watcher_nice));
+    result["runs"].push_back(RunOnce(submaps, w, speed, data_dir, interval_s, publisher_options, watcher_nice, read_maps));
   }
   const std::string text = result.dump(2);
   std::cout << text << "\n";
