@@ -22,6 +22,7 @@ add_library(adit_planning
   planning/cspace.cc
   planning/planner.cc
   planning/terrain.cc
+  planning/tiled_costs.cc
 )
-target_link_libraries(adit_planning PUBLIC adit_core absl::status absl::statusor
+target_link_libraries(adit_planning PUBLIC adit_core adit_backend absl::status absl::statusor
                       PRIVATE absl::flat_hash_map absl::strings absl::str_format)

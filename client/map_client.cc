@@ -371,6 +371,8 @@ absl::StatusOr<RouteResult> MapClient::PlanRoute(const RouteQuery& query) const 
   result.seconds = response.seconds();
   result.goal_radius_m = response.goal_radius_m();
   result.version = response.version();
+  result.map_update_s = response.map_update_s();
+  result.map_tiles_changed = response.map_tiles_changed();
   result.start = core::Pose2(response.start().x_m(), response.start().y_m(), response.start().theta_rad());
   result.goal = core::Pose2(response.goal().x_m(), response.goal().y_m(), response.goal().theta_rad());
   return result;

@@ -183,6 +183,8 @@ struct RouteResult {
   double length_m = 0, cost = 0, seconds = 0, goal_radius_m = 0;
   uint64_t version = 0;
   core::Pose2 start, goal;
+  double map_update_s = 0;        // part of `seconds` that brought the planner's map to `version`
+  int64_t map_tiles_changed = 0;  // live-view tiles rewritten (-1: drawn from the submaps)
 };
 
 // The g2o view of a graph: one vertex per node with dense ids 0, 1, ... in (robot name, index)

@@ -73,6 +73,10 @@ int main(int argc, char** argv) {
                  "largest global map (cells) GetMap builds")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
+  bool plan_from_submaps = false;
+  app.add_flag("--plan-from-submaps", plan_from_submaps,
+               "PlanRoute draws its map from the submaps at each new version instead of following "
+               "the live view's tiles (slower; for comparison)");
   app.add_option("--max-threads", options.max_threads,
                  "most gRPC threads (concurrent calls and upload streams)")
       ->capture_default_str()
@@ -104,6 +108,7 @@ int main(int argc, char** argv) {
   app.add_option("--health-tls-name", health_tls_name,
                  "with --health-check and TLS: server name to verify (default: the host)");
   CLI11_PARSE(app, argc, argv);
+  options.map_query.plan_on_tiles = !plan_from_submaps;
 
   if (!health_check.empty()) {
     adit::server::HealthProbeOptions probe;

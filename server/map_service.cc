@@ -12,6 +12,7 @@
 #include "backend/global_map.h"
 #include "backend/map_snapshot.h"
 #include "backend/planning/terrain.h"
+#include "backend/planning/tiled_costs.h"
 #include "core/map_io.h"
 #include "proto/convert.h"
 #include "server/graph_worker.h"
@@ -371,6 +372,8 @@ struct MapServiceImpl::ComponentPlanner {
   std::mutex mutex;
   uint64_t version = 0;
   bool has_map = false;
+  bool from_tiles = false;  // the C-space's grid is tiled_costs.grid()
+  backend::planning::TiledCostGrid tiled_costs;
   backend::planning::CSpace cspace;
   backend::planning::Planner planner;
 };
@@ -394,9 +397,11 @@ absl::StatusOr<adit::v1::PlanRouteResponse> MapServiceImpl::Route(
   if (request.go_ahead_m() < 0) return Invalid("go_ahead_m", "must be >= 0");
   if (request.go_ahead_fit_m() < 0) return Invalid("go_ahead_fit_m", "must be >= 0");
   core::Pose2 start(request.start().x_m(), request.start().y_m(), request.start().theta_rad());
+  // The robot's poses: its latest for the start, the whole trajectory for the go-ahead fit.
   const std::vector<core::TimedPose2> poses =
-      request.has_start() && request.go_ahead_m() == 0 ? std::vector<core::TimedPose2>{}
-                                                       : backend::ScanTrajectory(*snapshot, *robot);
+      request.go_ahead_m() > 0 ? backend::ScanTrajectory(*snapshot, *robot)
+      : request.has_start()    ? std::vector<core::TimedPose2>{}
+                               : backend::ScanTrajectoryTail(*snapshot, *robot, 1);
   if ((!request.has_start() || request.go_ahead_m() > 0) && poses.empty()) {
     return absl::FailedPreconditionError(
         absl::StrCat("robot: '", request.robot(), "' has no pose in the map yet"));
@@ -431,8 +436,54 @@ absl::StatusOr<adit::v1::PlanRouteResponse> MapServiceImpl::Route(
     if (!slot) slot = std::make_shared<ComponentPlanner>(options_);
     planner = slot;
   }
+  // The live view's tiles of the robot's component: the latest view, or the publisher's next one
+  // when the latest is older than the graph's snapshot (a paused publisher catches up; an active
+  // one is at most one redraw behind).
+  std::shared_ptr<const MapView> view;
+  std::shared_ptr<const backend::TiledMap> tiled;
+  if (options_.plan_on_tiles && publisher_ != nullptr && snapshot->version > 0 &&
+      options_.default_resolution_m == publisher_->options().resolution_m) {
+    publisher_->Touch();
+    view = publisher_->latest();
+    if (view->version() < snapshot->version) {
+      view = publisher_->WaitNewer(
+          view->version(), std::chrono::steady_clock::now() +
+                               std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                                   std::chrono::duration<double>(options_.tile_wait_s)));
+    }
+    // The same component in the view's snapshot (a join or split since: draw from the submaps).
+    if (view->version() > 0 && view->snapshot->ComponentOf(*robot) == component) {
+      tiled = view->MapOf(component);
+    }
+  }
+  double map_update_s = 0;
+  int64_t map_tiles_changed = 0;
+  bool updated = false;
   std::lock_guard lock(planner->mutex);
-  if (!planner->has_map || planner->version != snapshot->version) {
+  const auto t_map = std::chrono::steady_clock::now();
+  if (tiled != nullptr) {
+    if (!planner->has_map || planner->version < tiled->version()) {
+      absl::StatusOr<core::GridGeometry> geometry =
+          backend::planning::TiledCostGrid::GeometryOf(*tiled, options_.max_map_cells);
+      if (!geometry.ok()) return geometry.status();
+      absl::StatusOr<CellBudget::Lease> lease =
+          build_budget_.Acquire(int64_t{geometry->width} * geometry->height);
+      if (!lease.ok()) return lease.status();
+      absl::StatusOr<backend::planning::TiledCostUpdate> update =
+          planner->tiled_costs.Follow(*tiled, options_.max_map_cells);
+      if (!update.ok()) return update.status();
+      if (planner->has_map && planner->from_tiles && update->incremental) {
+        planner->cspace.Update(update->grid, tiled->version(), update->changed);
+      } else {
+        planner->cspace.Update(update->grid, tiled->version());  // compares the tiles' windows
+      }
+      map_tiles_changed = update->tiles_changed;
+      updated = true;
+      planner->version = tiled->version();
+      planner->has_map = true;
+      planner->from_tiles = true;
+    }
+  } else if (!planner->has_map || planner->version != snapshot->version) {
     backend::GlobalMapOptions map_options;
     map_options.resolution_m = options_.default_resolution_m;
     map_options.max_cells = options_.max_map_cells;
@@ -450,7 +501,14 @@ absl::StatusOr<adit::v1::PlanRouteResponse> MapServiceImpl::Route(
         snapshot->version);
     planner->version = snapshot->version;
     planner->has_map = true;
+    planner->from_tiles = false;
+    map_tiles_changed = -1;
+    updated = true;
   }
+  if (updated) {
+    map_update_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_map).count();
+  }
+  const uint64_t map_version = planner->version;
   absl::StatusOr<backend::planning::PlanResult> result = planner->planner.Plan(plan);
   if (!result.ok()) return result.status();
   adit::v1::PlanRouteResponse response;
@@ -466,7 +524,9 @@ absl::StatusOr<adit::v1::PlanRouteResponse> MapServiceImpl::Route(
   response.set_length_m(result->length_m);
   response.set_cost(result->cost);
   response.set_goal_radius_m(result->goal_radius_m);
-  response.set_version(snapshot->version);
+  response.set_version(map_version);
+  response.set_map_update_s(map_update_s);
+  response.set_map_tiles_changed(map_tiles_changed);
   response.mutable_start()->set_x_m(start.x());
   response.mutable_start()->set_y_m(start.y());
   response.mutable_start()->set_theta_rad(start.theta());

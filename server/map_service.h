@@ -8,7 +8,12 @@
 // then RESOURCE_EXHAUSTED); GetTrajectories answers each robot once however often it is named.
 // PlanRoute keeps one planner per component (backend/planning): its C-space follows the map
 // versions, rebuilding only the tiles a new version changed; plans of one component are serialised
-// by that planner's mutex.
+// by that planner's mutex. At the live view's resolution the planner's map comes from the
+// publisher's tiles (planning::TiledCostGrid: only the map tiles redrawn since the planner's
+// version are converted, and only the C-space tiles whose window meets them are rebuilt); it
+// plans on the latest view, waiting (up to tile_wait_s) only for the publisher's next view when
+// the latest is older than the graph's snapshot (one redraw; none when the view is current).
+// Without a view of the robot's component the map is drawn from the submaps (AssembleGlobalMap).
 // Thread-safety: handlers run on many gRPC threads; the cache has its own mutex.
 #pragma once
 
@@ -56,6 +61,8 @@ struct MapQueryOptions {
   backend::planning::FootprintOptions footprint;
   int heading_bins = 64;
   backend::planning::PlannerOptions planner;
+  // Plan on the live view's tiles when there is a publisher (false: always AssembleGlobalMap).
+  bool plan_on_tiles = true;
 };
 
 class MapServiceImpl final : public adit::v1::MapService::Service {

@@ -94,6 +94,23 @@ CSpace::CSpace(const FootprintOptions& footprint, int heading_bins, int tile_cel
       grid_(std::make_shared<CostGrid>()) {}
 
 void CSpace::Update(std::shared_ptr<const CostGrid> grid, uint64_t version) {
+  UpdateImpl(std::move(grid), version, nullptr);
+}
+
+void CSpace::Update(std::shared_ptr<const CostGrid> grid, uint64_t version,
+                    const std::vector<CellBox>& changed) {
+  UpdateImpl(std::move(grid), version, &changed);
+}
+
+CellBox CSpace::SourceWindow(int tx, int ty) const {
+  const int r = kernels_.radius_cells();
+  const int x0 = (tx + tile_x0_) * tile_cells_ - offset_x_ - r;
+  const int y0 = (ty + tile_y0_) * tile_cells_ - offset_y_ - r;
+  return {x0, y0, x0 + tile_cells_ + 2 * r - 1, y0 + tile_cells_ + 2 * r - 1};
+}
+
+void CSpace::UpdateImpl(std::shared_ptr<const CostGrid> grid, uint64_t version,
+                        const std::vector<CellBox>* changed) {
   const core::GridGeometry& g = grid->geometry;
   bool aligned = have_lattice_ && g.resolution_m == lattice_resolution_m_;
   Eigen::Vector2d cells = Eigen::Vector2d::Zero();
@@ -121,13 +138,23 @@ void CSpace::Update(std::shared_ptr<const CostGrid> grid, uint64_t version) {
   tiles_x_ = g.width == 0 ? 0 : FloorDiv(offset_x_ + g.width - 1, tile_cells_) - tile_x0_ + 1;
   tiles_y_ = g.height == 0 ? 0 : FloorDiv(offset_y_ + g.height - 1, tile_cells_) - tile_y0_ + 1;
   Precompute();
-  // Keep the tiles whose source window did not change; drop the rest.
+  // Keep the tiles whose source window did not change; drop the rest. With `changed`, the
+  // kept tiles' hashes stay those of their (unchanged) windows.
   dense_.assign(size_t(tiles_x_) * tiles_y_, nullptr);
   std::unordered_map<int64_t, std::unique_ptr<Tile>> kept;
-  for (int ty = 0; ty < tiles_y_; ++ty) {
+  for (int ty = 0; ty < tiles_y_ && !tiles_.empty(); ++ty) {
     for (int tx = 0; tx < tiles_x_; ++tx) {
       auto it = tiles_.find(WorldKey(tx, ty));
-      if (it == tiles_.end() || it->second->source_hash != SourceHash(tx, ty)) continue;
+      if (it == tiles_.end()) continue;
+      if (changed != nullptr) {
+        const CellBox window = SourceWindow(tx, ty);
+        if (std::any_of(changed->begin(), changed->end(),
+                        [&](const CellBox& box) { return box.Intersects(window); })) {
+          continue;
+        }
+      } else if (it->second->source_hash != SourceHash(tx, ty)) {
+        continue;
+      }
       dense_[size_t(ty) * tiles_x_ + tx] = it->second.get();
       kept.emplace(it->first, std::move(it->second));
     }
@@ -166,12 +193,10 @@ int64_t CSpace::Count(const std::vector<int32_t>& integral, int x0, int y0, int 
 }
 
 uint64_t CSpace::SourceHash(int tx, int ty) const {
-  const int r = kernels_.radius_cells();
-  const int x0 = (tx + tile_x0_) * tile_cells_ - offset_x_ - r;
-  const int y0 = (ty + tile_y0_) * tile_cells_ - offset_y_ - r;
+  const CellBox window = SourceWindow(tx, ty);
   uint64_t hash = 1469598103934665603ull;
-  for (int y = y0; y < y0 + tile_cells_ + 2 * r; ++y) {
-    for (int x = x0; x < x0 + tile_cells_ + 2 * r; ++x) {
+  for (int y = window.y0; y <= window.y1; ++y) {
+    for (int x = window.x0; x <= window.x1; ++x) {
       const float c = grid_->At(x, y);
       uint32_t bits;
       std::memcpy(&bits, &c, sizeof bits);

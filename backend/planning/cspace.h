@@ -16,7 +16,9 @@
 // CSpace stores costs as bytes (0..254 = cost × 254, kLethal = 255) in tiles of tile_cells ×
 // tile_cells cells × all heading bins, built lazily on first access. Update() replaces the cost
 // grid and keeps every tile whose source window (the tile grown by the kernel radius) has the
-// same costs as before, so a map update rebuilds only the changed tiles.
+// same costs as before, so a map update rebuilds only the changed tiles; the caller that knows
+// which cells changed (e.g. TiledCostGrid, from the map tiles' versions) names them instead and
+// the comparison of the windows is skipped.
 // Thread-safety: none (Cost() builds tiles); one user at a time, e.g. under the owner's mutex.
 #pragma once
 
@@ -46,6 +48,14 @@ struct FootprintOptions {
 
 // Distance from the point u (robot frame) to the rectangle [-hx, hx] x [-hy, hy] (0 inside).
 double DistanceToRectangle(const Eigen::Vector2d& u, double hx, double hy);
+
+// A box of grid cells [x0, x1] x [y0, y1] (inclusive; may reach outside the grid).
+struct CellBox {
+  int x0 = 0, y0 = 0, x1 = -1, y1 = -1;
+  bool Intersects(const CellBox& o) const {
+    return x0 <= o.x1 && o.x0 <= x1 && y0 <= o.y1 && o.y0 <= y1;
+  }
+};
 
 struct KernelCell {
   int dx = 0, dy = 0;
@@ -79,6 +89,12 @@ class CSpace {
   // every tile whose source window is unchanged; any other grid drops all tiles. version is the
   // caller's (e.g. the map snapshot's), reported by version().
   void Update(std::shared_ptr<const CostGrid> grid, uint64_t version);
+  // The same when the caller knows what changed: `changed` (cells of the new grid) holds every
+  // cell whose cost (CostGrid::At, so also a cell entering or leaving the grid) differs from the
+  // previous grid's at the same map position. A tile is kept unless its source window meets one
+  // of the boxes, without comparing windows. A grid off the lattice drops all tiles, as above.
+  void Update(std::shared_ptr<const CostGrid> grid, uint64_t version,
+              const std::vector<CellBox>& changed);
 
   const CostGrid& grid() const { return *grid_; }
   uint64_t version() const { return version_; }
@@ -105,6 +121,9 @@ class CSpace {
   };
   // tx, ty: dense tile index over the current grid (0 = the tile holding grid cell (0, 0));
   // returns the tile, building it first when needed.
+  void UpdateImpl(std::shared_ptr<const CostGrid> grid, uint64_t version,
+                  const std::vector<CellBox>* changed);
+  CellBox SourceWindow(int tx, int ty) const;  // in cells of the current grid
   Tile* TileFor(int tx, int ty);
   void BuildTile(int tx, int ty, Tile* tile) const;
   uint64_t SourceHash(int tx, int ty) const;

@@ -8,6 +8,10 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include "backend/map_draw.h"
+#include "backend/planning/planner.h"
+#include "backend/planning/terrain.h"
+#include "proto/convert.h"
 #include "server/map_server.h"
 #include "tests/server/test_util.h"
 
@@ -84,6 +88,65 @@ TEST_F(PlanRouteTest, PlansARouteAlongTheGlobalMap) {
     EXPECT_GT(p.y_m(), -0.75 + 0.3);  // the footprint and its clearance stay in the band
     EXPECT_LT(p.y_m(), 0.25 - 0.3);
   }
+}
+
+// The planner's map comes from the live view's tiles and follows a new version by rewriting only
+// the tiles that changed; the routes equal those planned on maps drawn from the submaps.
+TEST_F(PlanRouteTest, FollowsNewVersionsFromTheLiveViewsTiles) {
+  adit::v1::PlanRouteResponse first;
+  ASSERT_TRUE(Plan("tok-operator", Request(), &first).ok());
+  ASSERT_TRUE(first.found()) << first.reason();
+  EXPECT_GE(first.map_tiles_changed(), 1);  // from tiles (-1: drawn from the submaps)
+  adit::v1::PlanRouteResponse again;
+  ASSERT_TRUE(Plan("tok-operator", Request(), &again).ok());
+  EXPECT_EQ(again.version(), first.version());
+  EXPECT_EQ(again.map_update_s(), 0.0);
+  EXPECT_EQ(again.map_tiles_changed(), 0);
+
+  // A fourth submap extends the band to x = 7.
+  auto up = Upload(*robots_, "tok-alpha", {MakeSubmap("alpha", 3)});
+  ASSERT_EQ(up.acks.size(), 1u);
+  server_->WaitUntilIdle();
+  adit::v1::PlanRouteRequest farther = Request();
+  farther.set_goal_x_m(5.5);
+  adit::v1::PlanRouteResponse grown;
+  ASSERT_TRUE(Plan("tok-operator", farther, &grown).ok());
+  ASSERT_TRUE(grown.found()) << grown.reason();
+  EXPECT_GT(grown.version(), first.version());
+  EXPECT_GE(grown.map_tiles_changed(), 1);
+  EXPECT_GT(grown.length_m(), 5.0);
+
+  // The same plan in process on GetMap's grid of that version, with a C-space built from
+  // scratch: the same path (the server's C-space was updated tile by tile).
+  adit::v1::GetMapRequest get;
+  get.set_robot("alpha");
+  adit::v1::GetMapResponse got;
+  {
+    auto ctx = Context("tok-operator");
+    ASSERT_TRUE(map_->GetMap(ctx.get(), get, &got).ok());
+  }
+  ASSERT_EQ(got.version(), grown.version());
+  core::OccupancyGridOptions grid_options;
+  grid_options.min_log_odds = -backend::map_draw::kMapLogOddsLimit;
+  grid_options.max_log_odds = backend::map_draw::kMapLogOddsLimit;
+  auto grid = proto_convert::FromProto(got.grid(), "grid", proto_convert::SubmapLimits::Unlimited(),
+                                       grid_options);
+  ASSERT_TRUE(grid.ok()) << grid.status();
+  backend::planning::CSpace cspace(backend::planning::FootprintOptions{}, 64);
+  cspace.Update(std::make_shared<backend::planning::CostGrid>(
+                    backend::planning::CostFromOccupancy(*grid)),
+                1);
+  backend::planning::Planner planner(&cspace, backend::planning::PlannerOptions{});
+  auto local = planner.Plan({core::Pose2(0.0, -0.25, 0.0), Eigen::Vector2d(5.5, -0.25), std::nullopt});
+  ASSERT_TRUE(local.ok()) << local.status();
+  ASSERT_TRUE(local->found);
+  ASSERT_EQ(int(local->path.size()), grown.path_size());
+  for (int i = 0; i < grown.path_size(); ++i) {
+    EXPECT_EQ(local->path[size_t(i)].x_m, grown.path(i).x_m()) << i;
+    EXPECT_EQ(local->path[size_t(i)].y_m, grown.path(i).y_m()) << i;
+    EXPECT_EQ(local->path[size_t(i)].theta_rad, grown.path(i).theta_rad()) << i;
+  }
+  EXPECT_EQ(local->cost, grown.cost());
 }
 
 TEST_F(PlanRouteTest, UnreachableGoalIsAnAnswerWithAReason) {
