@@ -169,13 +169,15 @@ double PathLength(const std::vector<PathPose>& path) {
 // takes the local tangent as its heading (or keeps its heading when the tangent does not fit),
 // when the footprint stays clear on the two segments around it. The start, the end and the cusps
 // (direction changes) stay fixed.
-void Planner::Smooth(std::vector<PathPose>* path) {
+void Planner::Smooth(std::vector<PathPose>* path, size_t movable_end) {
   std::vector<PathPose>& p = *path;
   const size_t n = p.size();
   if (n < 3 || options_.smoothing_iterations == 0) return;
   std::vector<uint8_t> fixed(n, 0);
   fixed[0] = fixed[n - 1] = 1;
-  for (size_t i = 1; i + 1 < n; ++i) fixed[i] = p[i].reverse != p[i + 1].reverse;
+  for (size_t i = 1; i + 1 < n; ++i) {
+    fixed[i] = p[i].reverse != p[i + 1].reverse || i >= movable_end;
+  }
   for (int iter = 0; iter < options_.smoothing_iterations; ++iter) {
     bool moved = false;
     for (size_t i = 1; i + 1 < n; ++i) {
@@ -222,6 +224,7 @@ std::optional<PlanResult> Planner::Reuse(const PlanRequest& request) {
     result.cost *= old_length > 0 ? result.length_m / old_length : 1.0;
     result.expansions = 0;
     result.reused = true;
+    result.spliced = false;
     return result;
   }
   return std::nullopt;
@@ -310,7 +313,10 @@ absl::StatusOr<PlanResult> Planner::Plan(const PlanRequest& request) {
       }
     }
   }
-  const int stride = std::max(1, int(std::lround(options_.state_cell_m / res)));
+  auto stride_cells = [&](double resolution_m) {
+    return std::max(1, int(std::lround(options_.state_cell_m / resolution_m)));
+  };
+  const int stride = stride_cells(res);
   const int64_t sw = grid.width() / stride + 1;
   auto key_of = [&](double x, double y, int k) {
     const Eigen::Array2i c = grid.CellOf(Eigen::Vector2d(x, y));
@@ -324,6 +330,75 @@ absl::StatusOr<PlanResult> Planner::Plan(const PlanRequest& request) {
     double g;
     int parent;
     bool reverse;
+    int splice = -1;  // a terminal state: joins the previous path at this pose
+  };
+  // Splicing into the previous path (same goal, same C-space): its poses by closed-set cell,
+  // each registered in the cells within step_m of it.
+  const Previous* splice_into =
+      previous_ && previous_->version == cspace_->version() && previous_->goal_m == request.goal_m &&
+              previous_->goal_theta_rad == request.goal_theta_rad &&
+              previous_->g.size() == previous_->result.path.size() &&
+              previous_->result.path.size() >= 2
+          ? &*previous_
+          : nullptr;
+  const double join_m = options_.step_m;
+  absl::flat_hash_map<int64_t, std::vector<int>> splice_cells;
+  auto cell_key = [&](int64_t cx, int64_t cy) { return (cy << 32) ^ int64_t(uint32_t(cx)); };
+  const double stride_m = stride_cells(res) * res;
+  if (splice_into != nullptr) {
+    const std::vector<PathPose>& path = splice_into->result.path;
+    for (size_t j = 1; j < path.size(); ++j) {
+      const int64_t x0 = int64_t(std::floor((path[j].x_m - join_m) / stride_m));
+      const int64_t x1 = int64_t(std::floor((path[j].x_m + join_m) / stride_m));
+      const int64_t y0 = int64_t(std::floor((path[j].y_m - join_m) / stride_m));
+      const int64_t y1 = int64_t(std::floor((path[j].y_m + join_m) / stride_m));
+      for (int64_t cy = y0; cy <= y1; ++cy) {
+        for (int64_t cx = x0; cx <= x1; ++cx) splice_cells[cell_key(cx, cy)].push_back(int(j));
+      }
+    }
+  }
+  // The cheapest join of the state (x, y, heading index k) at cost g into the previous path:
+  // (total cost, pose index, reverse), or index -1.
+  struct Join {
+    double total = 0;
+    int index = -1;
+    bool reverse = false;
+  };
+  auto best_join = [&](double x, double y, int k, double g, bool node_reverse, bool first) {
+    Join join;
+    const auto it = splice_cells.find(
+        cell_key(int64_t(std::floor(x / stride_m)), int64_t(std::floor(y / stride_m))));
+    if (it == splice_cells.end()) return join;
+    const std::vector<PathPose>& path = splice_into->result.path;
+    const double theta = theta0 + k * bin_rad;
+    const double rest_base = splice_into->g.back();
+    for (int j : it->second) {
+      const PathPose& p = path[size_t(j)];
+      const double d = std::hypot(p.x_m - x, p.y_m - y);
+      if (d > join_m || std::abs(AngleDiff(p.theta_rad, theta)) > bin_rad) continue;
+      bool reverse = node_reverse;
+      if (d > 0.5 * res) {
+        const double direction = std::atan2(p.y_m - y, p.x_m - x);
+        if (std::abs(AngleDiff(direction, theta)) <= 2 * bin_rad) {
+          reverse = false;
+        } else if (std::abs(AngleDiff(direction, theta + std::numbers::pi)) <= 2 * bin_rad) {
+          reverse = true;
+        } else {
+          continue;  // not along the heading: a sideways jump
+        }
+      }
+      const uint8_t c = cspace_->CostAt(p.x_m, p.y_m, p.theta_rad);
+      double total = g + d * (1.0 + options_.cost_weight * c / 254.0) *
+                             (reverse ? options_.reverse_factor : 1.0);
+      if (!first && reverse != node_reverse && d > 0.5 * res) total += options_.switch_penalty_m;
+      const bool next_reverse = size_t(j) + 1 < path.size() ? path[size_t(j) + 1].reverse : reverse;
+      if (size_t(j) + 1 < path.size() && next_reverse != reverse) total += options_.switch_penalty_m;
+      total += rest_base - splice_into->g[size_t(j)];
+      if (join.index >= 0 && total >= join.total) continue;
+      if (!SegmentFree({x, y, theta, false}, p)) continue;
+      join = {total, j, reverse};
+    }
+    return join;
   };
   double radius = options_.goal_radius_m;
   std::string reason;
@@ -350,12 +425,27 @@ absl::StatusOr<PlanResult> Planner::Plan(const PlanRequest& request) {
       nodes.push_back({request.start.x(), request.start.y(), 0, 0.0, -1, false});
       best[key_of(request.start.x(), request.start.y(), 0)] = 0;
       open.emplace(kHeuristicScale * options_.heuristic_weight * h_start, 0);
+      const bool may_splice = splice_into != nullptr && radius >= splice_into->result.goal_radius_m;
+      auto push_join = [&](int ni, const Join& join) {
+        if (join.index < 0) return;
+        const PathPose& p = splice_into->result.path[size_t(join.index)];
+        Node terminal{p.x_m, p.y_m, nodes[size_t(ni)].k, join.total, ni, join.reverse, join.index};
+        nodes.push_back(terminal);
+        open.emplace(join.total, int(nodes.size()) - 1);  // exact cost to the goal: f = total
+      };
+      if (may_splice) {
+        push_join(0, best_join(request.start.x(), request.start.y(), 0, 0.0, false, true));
+      }
       int goal_node = -1;
       int64_t expansions = 0;
       while (!open.empty() && expansions < options_.max_expansions) {
         const auto [f, ni] = open.top();
         open.pop();
         const Node node = nodes[size_t(ni)];
+        if (node.splice >= 0) {
+          goal_node = ni;
+          break;
+        }
         auto found = best.find(key_of(node.x, node.y, node.k));
         if (found != best.end() && found->second != ni) continue;  // superseded
         ++expansions;
@@ -403,25 +493,47 @@ absl::StatusOr<PlanResult> Planner::Plan(const PlanRequest& request) {
           best[key] = index;
           // Slightly prefer deeper nodes among equal f (fewer plateau expansions).
           open.emplace(g + kHeuristicScale * options_.heuristic_weight * h - 1e-9 * g, index);
+          if (may_splice) push_join(index, best_join(x, y, k, g, reverse, false));
         }
       }
       result.expansions += expansions;
       if (goal_node >= 0) {
         std::vector<PathPose> path;
+        std::vector<double> g_along;
         for (int i = goal_node; i >= 0; i = nodes[size_t(i)].parent) {
           const Node& n = nodes[size_t(i)];
-          path.push_back({n.x, n.y, std::remainder(theta0 + n.k * bin_rad, 2 * std::numbers::pi),
-                          n.reverse});
+          const double theta = n.splice >= 0 ? splice_into->result.path[size_t(n.splice)].theta_rad
+                                             : theta0 + n.k * bin_rad;
+          path.push_back({n.x, n.y, std::remainder(theta, 2 * std::numbers::pi), n.reverse});
+          g_along.push_back(n.g);
         }
         std::reverse(path.begin(), path.end());
+        std::reverse(g_along.begin(), g_along.end());
         path[0].theta_rad = request.start.theta();
-        result.cost = nodes[size_t(goal_node)].g;
-        Smooth(&path);
+        const Node& last = nodes[size_t(goal_node)];
+        result.cost = last.g;
+        size_t movable_end = SIZE_MAX;
+        if (last.splice >= 0) {
+          // The joined pose's g is the total less the rest; then the rest of the previous path.
+          const std::vector<PathPose>& old_path = splice_into->result.path;
+          const std::vector<double>& old_g = splice_into->g;
+          const size_t joined_at = path.size() - 1;
+          g_along.back() = last.g - (old_g.back() - old_g[size_t(last.splice)]);
+          for (size_t j = size_t(last.splice) + 1; j < old_path.size(); ++j) {
+            path.push_back(old_path[j]);
+            g_along.push_back(last.g - (old_g.back() - old_g[j]));
+          }
+          // Smooth the new part and the joint; the rest was smoothed already.
+          movable_end = std::min(path.size(), joined_at + 8);
+          result.spliced = true;
+        }
+        Smooth(&path, movable_end);
         result.found = true;
         result.path = std::move(path);
         result.length_m = PathLength(result.path);
-        result.goal_radius_m = radius;
-        previous_ = Previous{cspace_->version(), request.goal_m, request.goal_theta_rad, result};
+        result.goal_radius_m = last.splice >= 0 ? splice_into->result.goal_radius_m : radius;
+        previous_ = Previous{cspace_->version(), request.goal_m, request.goal_theta_rad, result,
+                             std::move(g_along)};
         return finish(result);
       }
       reason = expansions >= options_.max_expansions

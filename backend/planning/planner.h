@@ -21,11 +21,19 @@
 // goal_heading_tolerance_rad); when no path reaches it the radius grows by goal_growth up to
 // max_goal_radius_m; then the answer is "unnavigable" with the reason.
 // Replanning to the same goal on an unchanged C-space from a pose on the previous path returns
-// the rest of that path (checked again) without searching.
+// the rest of that path (checked again) without searching. From anywhere else the search may
+// also end by joining the previous path (a splice): a state within step_m of a previous path
+// pose, heading within one bin of it and the joining segment along the heading (within two
+// bins, forward or reverse) and clear of the C-space threshold, becomes a terminal state of
+// cost g + the join + the rest of the previous path's search cost; it wins when it is popped
+// like any goal state, so a spliced path keeps the weighted A* bound (its cost is at most
+// heuristic_weight × the optimum) and every path check; a goal reachable only otherwise is
+// still found by the same search. The joint is smoothed with the new part of the path.
 // Thread-safety: none; one Plan() at a time (the server holds a mutex around it).
 #pragma once
 
 #include <cstdint>
+#include <cstddef>
 #include <memory>
 #include <optional>
 #include <string>
@@ -77,6 +85,7 @@ struct PlanResult {
   double goal_radius_m = 0;        // the goal region that was reached
   int64_t expansions = 0;
   bool reused = false;             // the rest of the previous path, no search
+  bool spliced = false;            // a search that joined the previous path
   double seconds = 0;
 };
 
@@ -101,7 +110,8 @@ class Planner {
   struct Search;
   Field* FieldFor(const Eigen::Vector2d& goal_m, double radius_m);
   bool SegmentFree(const PathPose& a, const PathPose& b);
-  void Smooth(std::vector<PathPose>* path);
+  // Poses at and after movable_end stay where they are (as do the ends and cusps).
+  void Smooth(std::vector<PathPose>* path, size_t movable_end = SIZE_MAX);
   std::optional<PlanResult> Reuse(const PlanRequest& request);
 
   CSpace* cspace_;
@@ -112,6 +122,7 @@ class Planner {
     Eigen::Vector2d goal_m;
     std::optional<double> goal_theta_rad;
     PlanResult result;
+    std::vector<double> g;  // the search's cost to reach each path pose (the last = result.cost)
   };
   std::optional<Previous> previous_;
 };

@@ -180,6 +180,49 @@ TEST(Planner, ReplanToTheSameGoalFromThePathReusesIt) {
   EXPECT_FALSE(after_update.reused);
 }
 
+// From beside the previous path (off it by 0.1 m) the search joins the path instead of searching
+// to the goal: far fewer expansions, the same clearance, a cost within the weighted A* bound of
+// a fresh search from there.
+TEST(Planner, ReplanBesideThePathSplicesIntoItKeepingClearance) {
+  World w(Maze());
+  const PlanResult first = w.Plan(1.0, 1.0, M_PI / 2, 5.0, 5.0);
+  ASSERT_TRUE(first.found);
+  EXPECT_FALSE(first.spliced);
+  int spliced = 0;
+  for (size_t i = 5; i + 10 < first.path.size(); i += 7) {
+    const PathPose& p = first.path[i];
+    const double side = (i % 2 == 0) ? 0.1 : -0.1;
+    const double x = p.x_m - side * std::sin(p.theta_rad), y = p.y_m + side * std::cos(p.theta_rad);
+    if (w.cspace.CostAt(x, y, p.theta_rad) == CSpace::kLethal) continue;
+    World fresh(Maze());
+    const PlanResult alone = fresh.Plan(x, y, p.theta_rad, 5.0, 5.0);
+    ASSERT_TRUE(alone.found);
+    const PlanResult r = w.Plan(x, y, p.theta_rad, 5.0, 5.0);
+    ASSERT_TRUE(r.found) << r.reason;
+    ExpectPathFree(w, r);
+    EXPECT_NEAR(r.path.front().x_m, x, 1e-9);
+    EXPECT_LE(std::hypot(r.path.back().x_m - 5.0, r.path.back().y_m - 5.0), 0.2 + 1e-9);
+    EXPECT_LE(r.cost, w.planner.options().heuristic_weight * alone.cost / 0.97 + 1e-6)
+        << "pose " << i;
+    EXPECT_NEAR(r.length_m, PathLength(r.path), 1e-9);
+    if (r.spliced) {
+      ++spliced;
+      EXPECT_LT(r.expansions, alone.expansions) << "pose " << i;
+    }
+  }
+  EXPECT_GE(spliced, 3);
+}
+
+// A start the previous path does not help (the far side of a wall) still finds its goal.
+TEST(Planner, SplicingNeverLosesAReachableGoal) {
+  World w(Maze());
+  ASSERT_TRUE(w.Plan(1.0, 1.0, M_PI / 2, 5.0, 5.0).found);
+  const PlanResult r = w.Plan(3.0, 1.0, 0.0, 5.0, 5.0);  // between the walls
+  ASSERT_TRUE(r.found) << r.reason;
+  ExpectPathFree(w, r);
+  EXPECT_LE(std::hypot(r.path.back().x_m - 5.0, r.path.back().y_m - 5.0), 0.2 + 1e-9);
+}
+
 TEST(Planner, GoalHeadingIsHonoured) {
   CostGrid g = FreeGrid(6, 6);
   Border(&g);
