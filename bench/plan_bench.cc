@@ -11,6 +11,11 @@
 // inflated by the footprint's inscribed radius. With --server HOST:PORT --robot NAME (a server
 // holding the log the map was made from, e.g. `adit run LOG --server ...`), every pair is also
 // planned through PlanRoute on one channel: round-trip time against the server's own time.
+// With --server --robot --follow-s S (no map needed), the map is followed while it is made
+// (e.g. during `adit run LOG --server ...`): for S seconds PlanRoute is called back to back from
+// the robot's latest pose to --follow-goal (every --follow-interval-s), and the calls that were the first on a new map
+// version (the server brought its planner's map and C-space to it) are summarised against the
+// others: server time, map update time, live-view tiles rewritten.
 // Prints one JSON object (and writes it to --out).
 #include <algorithm>
 #include <chrono>
@@ -19,6 +24,7 @@
 #include <iostream>
 #include <queue>
 #include <random>
+#include <thread>
 #include <vector>
 
 #include <CLI/CLI.hpp>
@@ -84,6 +90,97 @@ double Percentile(std::vector<double> v, double q) {
   return v[lo] + (pos - double(lo)) * (v[hi] - v[lo]);
 }
 
+// --follow-s: PlanRoute back to back while the server's map changes.
+int Follow(const std::string& server, const std::string& robot, double follow_s,
+           double interval_s, const std::vector<double>& goal, const std::string& out_path) {
+  if (server.empty() || robot.empty()) {
+    std::cerr << "plan_bench: --follow-s needs --server and --robot\n";
+    return 1;
+  }
+  adit::client::ClientOptions options;
+  options.server = server;
+  auto client = adit::client::MapClient::Connect(options);
+  if (!client.ok()) {
+    std::cerr << "plan_bench: " << client.status().message() << "\n";
+    return 1;
+  }
+  std::vector<double> new_server_ms, new_update_ms, new_tiles, same_server_ms, new_round_ms;
+  nlohmann::json calls = nlohmann::json::array();
+  uint64_t last_version = 0;
+  int found = 0, errors = 0, from_submaps = 0;
+  const auto t_end = std::chrono::steady_clock::now() +
+                     std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                         std::chrono::duration<double>(follow_s));
+  while (std::chrono::steady_clock::now() < t_end) {
+    adit::client::RouteQuery query;
+    query.robot = robot;
+    query.goal_x_m = goal[0];
+    query.goal_y_m = goal[1];
+    const auto t0 = std::chrono::steady_clock::now();
+    auto route = (*client)->PlanRoute(query);
+    const double ms = 1e3 * Seconds(t0);
+    if (!route.ok()) {  // e.g. no pose yet at the start of a run
+      ++errors;
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      continue;
+    }
+    found += route->found;
+    const bool new_version = route->version != last_version;
+    last_version = route->version;
+    calls.push_back({{"version", route->version}, {"round_trip_ms", ms},
+                     {"server_ms", 1e3 * route->seconds}, {"map_update_ms", 1e3 * route->map_update_s},
+                     {"map_tiles_changed", route->map_tiles_changed}, {"found", route->found},
+                     {"length_m", route->length_m}});
+    if (new_version) {
+      new_server_ms.push_back(1e3 * route->seconds);
+      new_round_ms.push_back(ms);
+      new_update_ms.push_back(1e3 * route->map_update_s);
+      new_tiles.push_back(double(route->map_tiles_changed));
+      from_submaps += route->map_tiles_changed < 0;
+    } else {
+      same_server_ms.push_back(1e3 * route->seconds);
+    }
+    std::this_thread::sleep_for(std::chrono::duration<double>(interval_s));
+  }
+  // The first call of a run builds the planner's whole map: summarised apart.
+  nlohmann::json first = calls.empty() ? nlohmann::json() : calls.front();
+  if (!new_server_ms.empty()) {
+    new_server_ms.erase(new_server_ms.begin());
+    new_round_ms.erase(new_round_ms.begin());
+    new_update_ms.erase(new_update_ms.begin());
+    new_tiles.erase(new_tiles.begin());
+  }
+  nlohmann::json out = {
+      {"server", server},
+      {"robot", robot},
+      {"follow_s", follow_s},
+      {"interval_s", interval_s},
+      {"goal", goal},
+      {"calls", int(calls.size())},
+      {"errors", errors},
+      {"found", found},
+      {"first_call", first},
+      {"new_version_calls", int(new_server_ms.size())},
+      {"new_version_from_submaps", from_submaps},
+      {"new_version_server_ms_median", Percentile(new_server_ms, 0.5)},
+      {"new_version_server_ms_p95", Percentile(new_server_ms, 0.95)},
+      {"new_version_server_ms_max", new_server_ms.empty() ? 0.0 : *std::max_element(new_server_ms.begin(), new_server_ms.end())},
+      {"new_version_round_trip_ms_median", Percentile(new_round_ms, 0.5)},
+      {"new_version_round_trip_ms_p95", Percentile(new_round_ms, 0.95)},
+      {"new_version_map_update_ms_median", Percentile(new_update_ms, 0.5)},
+      {"new_version_map_update_ms_p95", Percentile(new_update_ms, 0.95)},
+      {"new_version_tiles_changed_median", Percentile(new_tiles, 0.5)},
+      {"new_version_tiles_changed_max", new_tiles.empty() ? 0.0 : *std::max_element(new_tiles.begin(), new_tiles.end())},
+      {"same_version_calls", int(same_server_ms.size())},
+      {"same_version_server_ms_median", Percentile(same_server_ms, 0.5)},
+      {"same_version_server_ms_p95", Percentile(same_server_ms, 0.95)}};
+  nlohmann::json full = out;
+  full["per_call"] = calls;
+  if (!out_path.empty()) std::ofstream(out_path) << full.dump(2) << "\n";
+  std::cout << out.dump() << std::endl;
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -109,7 +206,17 @@ int main(int argc, char** argv) {
   app.add_option("--server", server, "also plan every pair through PlanRoute on this server");
   app.add_option("--robot", robot, "with --server: the robot whose map the pairs are on");
   app.add_option("--out", out_path, "also write the JSON here");
+  double follow_s = 0;
+  std::vector<double> follow_goal = {0.0, 0.0};
+  app.add_option("--follow-s", follow_s, "with --server: plan back to back for this long while the map changes");
+  double follow_interval_s = 0.2;
+  app.add_option("--follow-interval-s", follow_interval_s, "with --follow-s: pause between calls")
+      ->capture_default_str();
+  app.add_option("--follow-goal", follow_goal, "with --follow-s: the goal X,Y (map frame)")
+      ->delimiter(',')
+      ->expected(2);
   CLI11_PARSE(app, argc, argv);
+  if (follow_s > 0) return Follow(server, robot, follow_s, follow_interval_s, follow_goal, out_path);
 
   auto image = adit::core::ReadRosMap(map_path);
   if (!image.ok()) {
@@ -170,6 +277,8 @@ int main(int argc, char** argv) {
   std::vector<double> search_ms, replan_ms, research_ms, ratios, ratios_raw, baseline_ms, baseline_ratios;
   int found = 0, unreachable_reported = 0, baseline_found = 0, clearance_violations = 0;
   double min_clearance = std::numeric_limits<double>::infinity();
+  double replan_clearance = std::numeric_limits<double>::infinity();
+  int spliced = 0;
   int attempts = 0;
   while (int(runs.size()) < pairs && attempts < 100000 && !free_cells.empty()) {
     ++attempts;
@@ -232,6 +341,14 @@ int main(int argc, char** argv) {
         if (research.ok() && research->found && !research->reused) {
           research_ms.push_back(1e3 * research->seconds);
           run["replan_off_path_ms"] = 1e3 * research->seconds;
+          run["replan_off_path_spliced"] = research->spliced;
+          run["replan_off_path_expansions"] = research->expansions;
+          run["replan_off_path_length_m"] = research->length_m;
+          const double c = planning::PathClearance(*grid, footprint, research->path);
+          run["replan_off_path_clearance_m"] = c;
+          replan_clearance = std::min(replan_clearance, c);
+          spliced += research->spliced;
+          clearance_violations += c < footprint.clearance_m;
         }
       }
     } else {
@@ -321,6 +438,8 @@ int main(int argc, char** argv) {
   out["replan_off_path_ms_median"] = Percentile(research_ms, 0.5);
   out["replan_off_path_ms_p95"] = Percentile(research_ms, 0.95);
   out["replan_off_path_pairs"] = int(research_ms.size());
+  out["replan_off_path_spliced"] = spliced;
+  out["replan_off_path_min_clearance_m"] = std::isfinite(replan_clearance) ? replan_clearance : -1.0;
   out["length_ratio_vs_2d_median"] = Percentile(ratios, 0.5);
   out["length_ratio_vs_2d_max"] = ratios.empty() ? 0.0 : *std::max_element(ratios.begin(), ratios.end());
   out["length_ratio_vs_raw_2d_median"] = Percentile(ratios_raw, 0.5);
