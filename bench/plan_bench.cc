@@ -16,6 +16,12 @@
 // the robot's latest pose to --follow-goal (every --follow-interval-s), and the calls that were the first on a new map
 // version (the server brought its planner's map and C-space to it) are summarised against the
 // others: server time, map update time, live-view tiles rewritten.
+// With --server --robot --bumps N (after the run, on a static map): N times, the robot's last
+// submap is uploaded again as its next one (the same cells on top of it: the map tiles under it
+// are redrawn, and whatever the graph's loop closures and optimisation then move), and PlanRoute
+// (from --bump-start, else the robot's latest pose, to --follow-goal) is polled every 20 ms until it answers on the
+// new version: that first call's server time, map update time and tiles rewritten, then the
+// same request once more (search only).
 // Prints one JSON object (and writes it to --out).
 #include <algorithm>
 #include <chrono>
@@ -32,6 +38,7 @@
 
 #include "backend/planning/planner.h"
 #include "client/map_client.h"
+#include "client/submap_uploader.h"
 #include "core/map_io.h"
 
 namespace {
@@ -129,7 +136,9 @@ int Follow(const std::string& server, const std::string& robot, double follow_s,
     last_version = route->version;
     calls.push_back({{"version", route->version}, {"round_trip_ms", ms},
                      {"server_ms", 1e3 * route->seconds}, {"map_update_ms", 1e3 * route->map_update_s},
-                     {"map_tiles_changed", route->map_tiles_changed}, {"found", route->found},
+                     {"map_tiles_changed", route->map_tiles_changed},
+                     {"map_blocks_changed", route->map_blocks_changed},
+                     {"cspace_tiles_built", route->cspace_tiles_built}, {"found", route->found},
                      {"length_m", route->length_m}});
     if (new_version) {
       new_server_ms.push_back(1e3 * route->seconds);
@@ -181,6 +190,115 @@ int Follow(const std::string& server, const std::string& robot, double follow_s,
   return 0;
 }
 
+// --bumps: a few map tiles change, then the first PlanRoute on the new version.
+int Bumps(const std::string& server, const std::string& robot, int bumps,
+          const std::vector<double>& goal, const std::vector<double>& start,
+          const std::string& out_path) {
+  adit::client::ClientOptions options;
+  options.server = server;
+  auto client = adit::client::MapClient::Connect(options);
+  if (!client.ok()) {
+    std::cerr << "plan_bench: " << client.status().message() << "\n";
+    return 1;
+  }
+  auto uploader = (*client)->OpenUploader(robot, adit::client::UploaderOptions{});
+  if (!uploader.ok()) {
+    std::cerr << "plan_bench: " << uploader.status().message() << "\n";
+    return 1;
+  }
+  int64_t next = (*uploader)->registration().next_submap_index;
+  if (next == 0) {
+    std::cerr << "plan_bench: --bumps: robot " << robot << " has no submap\n";
+    return 1;
+  }
+  adit::client::RouteQuery query;
+  query.robot = robot;
+  query.goal_x_m = goal[0];
+  query.goal_y_m = goal[1];
+  if (start.size() == 3) query.start = adit::core::Pose2(start[0], start[1], start[2]);
+  auto warm = (*client)->PlanRoute(query);  // the planner's map at the current version
+  if (!warm.ok()) {
+    std::cerr << "plan_bench: PlanRoute: " << warm.status().message() << "\n";
+    return 1;
+  }
+  uint64_t version = warm->version;
+  nlohmann::json rows = nlohmann::json::array();
+  std::vector<double> server_ms, update_ms, tiles, search_ms, round_ms;
+  for (int b = 0; b < bumps; ++b) {
+    auto last = (*client)->GetSubmap(robot, next - 1);
+    if (!last.ok()) {
+      std::cerr << "plan_bench: GetSubmap: " << last.status().message() << "\n";
+      return 1;
+    }
+    adit::core::Submap copy = *last;
+    copy.id.index = next;
+    const double dt = copy.last_scan_time_s - copy.first_scan_time_s + 1.0;
+    copy.first_scan_time_s += dt;
+    copy.last_scan_time_s += dt;
+    for (adit::core::TimedPose2& p : copy.scan_poses) p.time_s += dt;
+    copy.previous_from_this = adit::core::Pose2();
+    if (absl::Status s = (*uploader)->Send(copy); !s.ok()) {
+      std::cerr << "plan_bench: upload: " << s.message() << "\n";
+      return 1;
+    }
+    if (absl::Status s = (*uploader)->Flush(60); !s.ok()) {
+      std::cerr << "plan_bench: upload: " << s.message() << "\n";
+      return 1;
+    }
+    ++next;
+    // The first answer on a newer version.
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+    absl::StatusOr<adit::client::RouteResult> route;
+    double ms = 0;
+    do {
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+      const auto t0 = std::chrono::steady_clock::now();
+      route = (*client)->PlanRoute(query);
+      ms = 1e3 * Seconds(t0);
+      if (!route.ok()) {
+        std::cerr << "plan_bench: PlanRoute: " << route.status().message() << "\n";
+        return 1;
+      }
+    } while (route->version == version && std::chrono::steady_clock::now() < deadline);
+    if (route->version == version) {
+      std::cerr << "plan_bench: --bumps: no new version within 30 s\n";
+      return 1;
+    }
+    version = route->version;
+    auto again = (*client)->PlanRoute(query);  // the same version again (the path reused)
+    rows.push_back({{"version", route->version}, {"round_trip_ms", ms},
+                    {"server_ms", 1e3 * route->seconds}, {"map_update_ms", 1e3 * route->map_update_s},
+                    {"map_tiles_changed", route->map_tiles_changed},
+                    {"map_blocks_changed", route->map_blocks_changed},
+                    {"cspace_tiles_built", route->cspace_tiles_built}, {"found", route->found},
+                    {"length_m", route->length_m},
+                    {"same_version_server_ms", again.ok() ? 1e3 * again->seconds : -1.0}});
+    server_ms.push_back(1e3 * route->seconds);
+    round_ms.push_back(ms);
+    update_ms.push_back(1e3 * route->map_update_s);
+    tiles.push_back(double(route->map_tiles_changed));
+    if (again.ok()) search_ms.push_back(1e3 * again->seconds);
+  }
+  nlohmann::json out = {{"server", server},
+                        {"robot", robot},
+                        {"bumps", bumps},
+                        {"goal", goal},
+                        {"start", start},
+                        {"first_call_server_ms_median", Percentile(server_ms, 0.5)},
+                        {"first_call_server_ms_max", server_ms.empty() ? 0.0 : *std::max_element(server_ms.begin(), server_ms.end())},
+                        {"first_call_round_trip_ms_median", Percentile(round_ms, 0.5)},
+                        {"map_update_ms_median", Percentile(update_ms, 0.5)},
+                        {"map_update_ms_max", update_ms.empty() ? 0.0 : *std::max_element(update_ms.begin(), update_ms.end())},
+                        {"tiles_changed_median", Percentile(tiles, 0.5)},
+                        {"tiles_changed_max", tiles.empty() ? 0.0 : *std::max_element(tiles.begin(), tiles.end())},
+                        {"same_version_server_ms_median", Percentile(search_ms, 0.5)}};
+  nlohmann::json full = out;
+  full["per_bump"] = rows;
+  if (!out_path.empty()) std::ofstream(out_path) << full.dump(2) << "\n";
+  std::cout << out.dump() << std::endl;
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -215,7 +333,14 @@ int main(int argc, char** argv) {
   app.add_option("--follow-goal", follow_goal, "with --follow-s: the goal X,Y (map frame)")
       ->delimiter(',')
       ->expected(2);
+  int bumps = 0;
+  std::vector<double> bump_start;
+  app.add_option("--bump-start", bump_start, "with --bumps: plan from X,Y,TH (default: the robot's latest pose)")
+      ->delimiter(',')
+      ->expected(3);
+  app.add_option("--bumps", bumps, "with --server: re-upload the robot's last submap N times, time the first PlanRoute on each new version");
   CLI11_PARSE(app, argc, argv);
+  if (bumps > 0) return Bumps(server, robot, bumps, follow_goal, bump_start, out_path);
   if (follow_s > 0) return Follow(server, robot, follow_s, follow_interval_s, follow_goal, out_path);
 
   auto image = adit::core::ReadRosMap(map_path);
@@ -384,7 +509,7 @@ int main(int argc, char** argv) {
     std::vector<double> round_ms, server_ms, overhead_ms;
     int grpc_found = 0;
     for (int pass = 0; pass < 2; ++pass) {
-      for (const nlohmann::json& run : runs) {
+      for (nlohmann::json& run : runs) {
         adit::client::RouteQuery query;
         query.robot = robot;
         query.start = adit::core::Pose2(run["start"][0], run["start"][1], run["start"][2]);
@@ -402,6 +527,9 @@ int main(int argc, char** argv) {
         round_ms.push_back(ms);
         server_ms.push_back(1e3 * route->seconds);
         overhead_ms.push_back(ms - 1e3 * route->seconds);
+        run["grpc_round_trip_ms"] = ms;
+        run["grpc_server_ms"] = 1e3 * route->seconds;
+        run["grpc_path_poses"] = route->path.size();
       }
     }
     grpc_result = {{"server", server},
@@ -410,7 +538,8 @@ int main(int argc, char** argv) {
                    {"round_trip_ms_median", Percentile(round_ms, 0.5)},
                    {"server_ms_median", Percentile(server_ms, 0.5)},
                    {"overhead_ms_median", Percentile(overhead_ms, 0.5)},
-                   {"overhead_ms_p95", Percentile(overhead_ms, 0.95)}};
+                   {"overhead_ms_p95", Percentile(overhead_ms, 0.95)},
+                   {"overhead_ms_max", overhead_ms.empty() ? 0.0 : *std::max_element(overhead_ms.begin(), overhead_ms.end())}};
   }
 
   nlohmann::json out;

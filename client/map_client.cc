@@ -373,6 +373,8 @@ absl::StatusOr<RouteResult> MapClient::PlanRoute(const RouteQuery& query) const 
   result.version = response.version();
   result.map_update_s = response.map_update_s();
   result.map_tiles_changed = response.map_tiles_changed();
+  result.map_blocks_changed = response.map_blocks_changed();
+  result.cspace_tiles_built = response.cspace_tiles_built();
   result.start = core::Pose2(response.start().x_m(), response.start().y_m(), response.start().theta_rad());
   result.goal = core::Pose2(response.goal().x_m(), response.goal().y_m(), response.goal().theta_rad());
   return result;

@@ -185,6 +185,8 @@ struct RouteResult {
   core::Pose2 start, goal;
   double map_update_s = 0;        // part of `seconds` that brought the planner's map to `version`
   int64_t map_tiles_changed = 0;  // live-view tiles rewritten (-1: drawn from the submaps)
+  int64_t map_blocks_changed = 0; // 16 x 16-cell blocks whose cost changed (-1: not known)
+  int64_t cspace_tiles_built = 0; // C-space tiles built by the call
 };
 
 // The g2o view of a graph: one vertex per node with dense ids 0, 1, ... in (robot name, index)

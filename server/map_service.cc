@@ -373,6 +373,7 @@ struct MapServiceImpl::ComponentPlanner {
   uint64_t version = 0;
   bool has_map = false;
   bool from_tiles = false;  // the C-space's grid is tiled_costs.grid()
+  std::atomic<int64_t> last_plan_ns{0};  // steady clock of the last PlanRoute (no mutex)
   backend::planning::TiledCostGrid tiled_costs;
   backend::planning::CSpace cspace;
   backend::planning::Planner planner;
@@ -436,28 +437,38 @@ absl::StatusOr<adit::v1::PlanRouteResponse> MapServiceImpl::Route(
     if (!slot) slot = std::make_shared<ComponentPlanner>(options_);
     planner = slot;
   }
-  // The live view's tiles of the robot's component: the latest view, or the publisher's next one
-  // when the latest is older than the graph's snapshot (a paused publisher catches up; an active
-  // one is at most one redraw behind).
+  // The live view's tiles of the robot's component. The latest view, without waiting, when this
+  // component was planned on within plan_follow_s (those calls touched the publisher, so it is
+  // following the snapshots and its latest view is at most one redraw behind); otherwise, when
+  // the latest view is older than the graph's snapshot or lacks the component, the publisher's
+  // next view (a paused publisher catches up), up to tile_wait_s.
   std::shared_ptr<const MapView> view;
   std::shared_ptr<const backend::TiledMap> tiled;
   if (options_.plan_on_tiles && publisher_ != nullptr && snapshot->version > 0 &&
       options_.default_resolution_m == publisher_->options().resolution_m) {
     publisher_->Touch();
     view = publisher_->latest();
-    if (view->version() < snapshot->version) {
+    const int64_t now_ns = std::chrono::duration_cast<std::chrono::nanoseconds>(
+                               std::chrono::steady_clock::now().time_since_epoch())
+                               .count();
+    const int64_t last_ns = planner->last_plan_ns.exchange(now_ns);
+    const bool followed = last_ns != 0 && double(now_ns - last_ns) * 1e-9 < options_.plan_follow_s;
+    auto usable = [&] {
+      return view->version() > 0 && view->snapshot->ComponentOf(*robot) == component &&
+             view->MapOf(component) != nullptr;
+    };
+    if (view->version() < snapshot->version && (!followed || !usable())) {
       view = publisher_->WaitNewer(
           view->version(), std::chrono::steady_clock::now() +
                                std::chrono::duration_cast<std::chrono::steady_clock::duration>(
                                    std::chrono::duration<double>(options_.tile_wait_s)));
     }
     // The same component in the view's snapshot (a join or split since: draw from the submaps).
-    if (view->version() > 0 && view->snapshot->ComponentOf(*robot) == component) {
-      tiled = view->MapOf(component);
-    }
+    if (usable()) tiled = view->MapOf(component);
   }
   double map_update_s = 0;
   int64_t map_tiles_changed = 0;
+  int64_t map_blocks_changed = 0;
   bool updated = false;
   std::lock_guard lock(planner->mutex);
   const auto t_map = std::chrono::steady_clock::now();
@@ -478,6 +489,7 @@ absl::StatusOr<adit::v1::PlanRouteResponse> MapServiceImpl::Route(
         planner->cspace.Update(update->grid, tiled->version());  // compares the tiles' windows
       }
       map_tiles_changed = update->tiles_changed;
+      map_blocks_changed = update->incremental ? update->blocks_changed : -1;
       updated = true;
       planner->version = tiled->version();
       planner->has_map = true;
@@ -503,12 +515,14 @@ absl::StatusOr<adit::v1::PlanRouteResponse> MapServiceImpl::Route(
     planner->has_map = true;
     planner->from_tiles = false;
     map_tiles_changed = -1;
+    map_blocks_changed = -1;
     updated = true;
   }
   if (updated) {
     map_update_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_map).count();
   }
   const uint64_t map_version = planner->version;
+  const int64_t tiles_before = planner->cspace.tiles_built();
   absl::StatusOr<backend::planning::PlanResult> result = planner->planner.Plan(plan);
   if (!result.ok()) return result.status();
   adit::v1::PlanRouteResponse response;
@@ -527,6 +541,8 @@ absl::StatusOr<adit::v1::PlanRouteResponse> MapServiceImpl::Route(
   response.set_version(map_version);
   response.set_map_update_s(map_update_s);
   response.set_map_tiles_changed(map_tiles_changed);
+  response.set_map_blocks_changed(map_blocks_changed);
+  response.set_cspace_tiles_built(planner->cspace.tiles_built() - tiles_before);
   response.mutable_start()->set_x_m(start.x());
   response.mutable_start()->set_y_m(start.y());
   response.mutable_start()->set_theta_rad(start.theta());

@@ -10,9 +10,12 @@
 // versions, rebuilding only the tiles a new version changed; plans of one component are serialised
 // by that planner's mutex. At the live view's resolution the planner's map comes from the
 // publisher's tiles (planning::TiledCostGrid: only the map tiles redrawn since the planner's
-// version are converted, and only the C-space tiles whose window meets them are rebuilt); it
-// plans on the latest view, waiting (up to tile_wait_s) only for the publisher's next view when
-// the latest is older than the graph's snapshot (one redraw; none when the view is current).
+// version are converted, and only the C-space tiles whose window meets the cells whose cost
+// changed are rebuilt). It plans on the latest view without waiting while the component is
+// being planned on (within plan_follow_s of the last PlanRoute: the publisher follows the
+// snapshots, its view at most one redraw behind); after a pause, or when the view lacks the
+// component, it waits up to tile_wait_s for the publisher's next view when the latest is older
+// than the graph's snapshot. The response's `version` is the map version planned on.
 // Without a view of the robot's component the map is drawn from the submaps (AssembleGlobalMap).
 // Thread-safety: handlers run on many gRPC threads; the cache has its own mutex.
 #pragma once
@@ -63,6 +66,9 @@ struct MapQueryOptions {
   backend::planning::PlannerOptions planner;
   // Plan on the live view's tiles when there is a publisher (false: always AssembleGlobalMap).
   bool plan_on_tiles = true;
+  // A component planned on within this long takes the latest view without waiting for a newer
+  // one (keep it below the publisher's idle time, ServerOptions::map_tiles_idle_after_s).
+  double plan_follow_s = 5.0;
 };
 
 class MapServiceImpl final : public adit::v1::MapService::Service {

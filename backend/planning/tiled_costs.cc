@@ -11,6 +11,8 @@
 namespace adit::backend::planning {
 namespace {
 
+constexpr int kBlockCells = 16;
+
 int64_t FloorDiv(int64_t a, int64_t b) { return a >= 0 ? a / b : -((-a + b - 1) / b); }
 
 // Map cells [x0, x1] x [y0, y1] (inclusive) on the map frame's lattice.
@@ -132,81 +134,101 @@ absl::StatusOr<TiledCostUpdate> TiledCostGrid::Follow(const backend::TiledMap& m
     return it != map.tiles().end() && !it->second->cells.empty() ? it->second->cells.data()
                                                                   : nullptr;
   };
-  // Writes the tile's cells inside `box` (map cells) into the new grid; true when one of them
-  // is not lethal (it differs from a cell outside the grid).
+  // Changes are named per block of a tile (kBlock² cells) whose costs changed: a redrawn tile
+  // whose free cells only changed their probability a little changes nothing for the C-space.
+  const int block = s % kBlockCells == 0 ? kBlockCells : s;
+  const int blocks = s / block;
+  std::vector<uint8_t> flagged(size_t(blocks) * blocks);
+  // Writes the tile's cells inside `box` (map cells) into the new grid, flagging the blocks
+  // where a cost differs from what the cell had (the copied old cost, or lethal outside the old
+  // grid: exactly the old CostGrid::At). Without a previous grid every block is flagged.
   auto write = [&](const backend::TileKey& key, const Box& box) {
     const int64_t ox = int64_t(key.first) * s, oy = int64_t(key.second) * s;
     const uint8_t* bytes = tile_bytes(key);
-    bool passable = false;
     for (int64_t y = box.y0; y <= box.y1; ++y) {
       const size_t row = size_t(y - extent.y0) * geometry->width;
+      uint8_t* flags = &flagged[size_t((y - oy) / block) * blocks];
       for (int64_t x = box.x0; x <= box.x1; ++x) {
         const uint8_t b = bytes != nullptr ? bytes[size_t(y - oy) * s + size_t(x - ox)] : 0;
         const size_t c = row + size_t(x - extent.x0);
-        grid->cost[c] = cost_of_byte_[b];
+        const float cost = cost_of_byte_[b];
+        if (grid->cost[c] != cost || !same_lattice) flags[(x - ox) / block] = 1;
+        grid->cost[c] = cost;
         grid->unknown[c] = b == 0;
-        passable |= cost_of_byte_[b] < kLethalCost;
       }
     }
-    return passable;
+  };
+  // Flags the blocks of the tile's cells that left the grid (in the old box, not in the new
+  // one) where the old cost was not lethal (lethal is what the outside of the grid costs).
+  auto left = [&](const backend::TileKey& key, const Box& in_old, const Box& in_new) {
+    const int64_t ox = int64_t(key.first) * s, oy = int64_t(key.second) * s;
+    for (int64_t y = in_old.y0; y <= in_old.y1 && !in_old.empty(); ++y) {
+      for (int64_t x = in_old.x0; x <= in_old.x1; ++x) {
+        if (x >= in_new.x0 && x <= in_new.x1 && y >= in_new.y0 && y <= in_new.y1) continue;
+        const size_t c = size_t(y - old_extent.y0) * grid_->width() + size_t(x - old_extent.x0);
+        if (grid_->cost[c] < kLethalCost) flagged[size_t((y - oy) / block) * blocks + (x - ox) / block] = 1;
+      }
+    }
   };
   auto report = [&](const backend::TileKey& key) {
     const int64_t ox = int64_t(key.first) * s, oy = int64_t(key.second) * s;
-    update.changed.push_back({int(ox - extent.x0), int(oy - extent.y0), int(ox + s - 1 - extent.x0),
-                              int(oy + s - 1 - extent.y0)});
-    ++update.tiles_changed;
-  };
-  for (const backend::TileKey& key : rewrite) {
-    const int64_t ox = int64_t(key.first) * s, oy = int64_t(key.second) * s;
-    const Box inside = Box{ox, oy, ox + s - 1, oy + s - 1}.Intersect(extent);
-    if (!inside.empty()) write(key, inside);
-    report(key);
-  }
-  // A grid that grew or shrank: the cells that entered it come from their (unchanged) tiles,
-  // and a tile changed for the C-space only where a cell that entered or left is not lethal
-  // (an unknown cell costs what the outside of the grid costs).
-  if (same_lattice && moved) {
-    const Box all{std::min(extent.empty() ? old_extent.x0 : extent.x0,
-                           old_extent.empty() ? extent.x0 : old_extent.x0),
-                  std::min(extent.empty() ? old_extent.y0 : extent.y0,
-                           old_extent.empty() ? extent.y0 : old_extent.y0),
-                  std::max(extent.x1, old_extent.x1), std::max(extent.y1, old_extent.y1)};
-    for (int64_t ty = FloorDiv(all.y0, s); ty <= FloorDiv(all.y1, s) && !all.empty(); ++ty) {
-      for (int64_t tx = FloorDiv(all.x0, s); tx <= FloorDiv(all.x1, s); ++tx) {
-        const backend::TileKey key{int32_t(tx), int32_t(ty)};
-        if (rewrite.count(key)) continue;
-        const Box cells{tx * s, ty * s, tx * s + s - 1, ty * s + s - 1};
-        const Box in_new = cells.Intersect(extent), in_old = cells.Intersect(old_extent);
-        if (in_new == in_old) continue;
-        bool changed = false;
-        // Entered: in the new box, outside the old one (at most four strips; written cell by
-        // cell through 1-row boxes for simplicity).
-        for (int64_t y = in_new.y0; y <= in_new.y1 && !in_new.empty(); ++y) {
-          for (int64_t x = in_new.x0; x <= in_new.x1; ++x) {
-            if (x >= in_old.x0 && x <= in_old.x1 && y >= in_old.y0 && y <= in_old.y1) {
-              x = in_old.x1;  // skip the overlap
-              continue;
-            }
-            changed |= write(key, Box{x, y, x, y});
-          }
-        }
-        // Left: in the old box, outside the new one.
-        for (int64_t y = in_old.y0; y <= in_old.y1 && !in_old.empty() && !changed; ++y) {
-          for (int64_t x = in_old.x0; x <= in_old.x1; ++x) {
-            if (x >= in_new.x0 && x <= in_new.x1 && y >= in_new.y0 && y <= in_new.y1) {
-              x = in_new.x1;
-              continue;
-            }
-            const size_t c = size_t(y - old_extent.y0) * grid_->width() + size_t(x - old_extent.x0);
-            if (grid_->cost[c] < kLethalCost) {
-              changed = true;
-              break;
-            }
-          }
-        }
-        if (changed) report(key);
+    for (int by = 0; by < blocks; ++by) {
+      for (int bx = 0; bx < blocks; ++bx) {
+        if (!flagged[size_t(by) * blocks + bx]) continue;
+        // Merge a run of flagged blocks along the row into one box.
+        int run = bx;
+        while (run + 1 < blocks && flagged[size_t(by) * blocks + run + 1]) ++run;
+        const int64_t x0 = ox + int64_t(bx) * block, y0 = oy + int64_t(by) * block;
+        update.changed.push_back({int(x0 - extent.x0), int(y0 - extent.y0),
+                                  int(ox + int64_t(run + 1) * block - 1 - extent.x0),
+                                  int(y0 + block - 1 - extent.y0)});
+        update.blocks_changed += run - bx + 1;
+        bx = run;
       }
     }
+  };
+  const Box all =
+      !same_lattice || old_extent.empty()
+          ? extent
+          : (extent.empty() ? old_extent
+                            : Box{std::min(extent.x0, old_extent.x0), std::min(extent.y0, old_extent.y0),
+                                  std::max(extent.x1, old_extent.x1), std::max(extent.y1, old_extent.y1)});
+  std::set<backend::TileKey> visit = rewrite;
+  if (same_lattice && moved && !all.empty()) {
+    // A grid that grew or shrank: the cells that entered it come from their (unchanged) tiles.
+    for (int64_t ty = FloorDiv(all.y0, s); ty <= FloorDiv(all.y1, s); ++ty) {
+      for (int64_t tx = FloorDiv(all.x0, s); tx <= FloorDiv(all.x1, s); ++tx) {
+        const Box cells{tx * s, ty * s, tx * s + s - 1, ty * s + s - 1};
+        if (!(cells.Intersect(extent) == cells.Intersect(old_extent))) {
+          visit.insert({int32_t(tx), int32_t(ty)});
+        }
+      }
+    }
+  }
+  for (const backend::TileKey& key : visit) {
+    const int64_t ox = int64_t(key.first) * s, oy = int64_t(key.second) * s;
+    const Box cells{ox, oy, ox + s - 1, oy + s - 1};
+    const Box in_new = cells.Intersect(extent);
+    const Box in_old = same_lattice ? cells.Intersect(old_extent) : Box{};
+    std::fill(flagged.begin(), flagged.end(), uint8_t{0});
+    if (rewrite.count(key)) {
+      ++update.tiles_changed;
+      if (!in_new.empty()) write(key, in_new);
+    } else if (!in_new.empty()) {
+      // Only the entered cells (outside the old box) are written: rows above and below it,
+      // and the parts left and right of it.
+      for (int64_t y = in_new.y0; y <= in_new.y1; ++y) {
+        const bool row_in_old = !in_old.empty() && y >= in_old.y0 && y <= in_old.y1;
+        if (!row_in_old) {
+          write(key, Box{in_new.x0, y, in_new.x1, y});
+          continue;
+        }
+        if (in_new.x0 < in_old.x0) write(key, Box{in_new.x0, y, std::min(in_new.x1, in_old.x0 - 1), y});
+        if (in_new.x1 > in_old.x1) write(key, Box{std::max(in_new.x0, in_old.x1 + 1), y, in_new.x1, y});
+      }
+    }
+    if (same_lattice && !(in_new == in_old)) left(key, in_old, in_new);
+    report(key);
   }
   grid_ = std::move(grid);
   resolution_m_ = map.options().resolution_m;

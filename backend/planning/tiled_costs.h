@@ -1,9 +1,10 @@
 // The planning cost grid of a tiled global map (backend::TiledMap, the live view's tiles), kept
 // current tile by tile: a new map version rewrites only the cells of the tiles that were redrawn
 // (the tiles are shared between versions, so an unchanged tile is the same object) and of the
-// tiles the map's box grew into or left, and names those cells so that CSpace::Update rebuilds
-// only the C-space tiles whose source window meets them (issue 10: the C-space follows map
-// updates without a full rebuild).
+// tiles the map's box grew into or left, and names the blocks of cells whose cost changed so
+// that CSpace::Update rebuilds only the C-space tiles whose source window meets them (issue 10:
+// the C-space follows map updates without a full rebuild). A redrawn tile where only the
+// probabilities of free cells moved a little changes no cost and no C-space tile.
 // The grid has the geometry TiledMap::Assemble (and AssembleGlobalMap) gives the whole
 // component, and the costs CostFromOccupancy gives that map: the same grid a full rebuild makes.
 // Thread-safety: none; one user at a time (the server's per-component planner mutex).
@@ -25,8 +26,11 @@ struct TiledCostUpdate {
   std::shared_ptr<const CostGrid> grid;
   // false: no previous grid on the same lattice (the C-space compares its windows instead).
   bool incremental = false;
-  std::vector<CellBox> changed;  // cells of `grid` that changed (one box per map tile)
-  int64_t tiles_changed = 0;     // map tiles rewritten
+  // Cells of `grid` whose cost changed (or that entered or left the grid not lethal), as
+  // boxes of whole 16 x 16-cell blocks of the map tiles (runs along a row merged).
+  std::vector<CellBox> changed;
+  int64_t tiles_changed = 0;     // map tiles rewritten (redrawn since the last grid)
+  int64_t blocks_changed = 0;    // 16 x 16-cell blocks in `changed`
   uint64_t version = 0;          // of the map followed
 };
 

@@ -12,6 +12,7 @@
 #include "backend/planning/planner.h"
 #include "backend/planning/terrain.h"
 #include "proto/convert.h"
+#include "server/graph_worker.h"
 #include "server/map_server.h"
 #include "tests/server/test_util.h"
 
@@ -107,6 +108,14 @@ TEST_F(PlanRouteTest, FollowsNewVersionsFromTheLiveViewsTiles) {
   auto up = Upload(*robots_, "tok-alpha", {MakeSubmap("alpha", 3)});
   ASSERT_EQ(up.acks.size(), 1u);
   server_->WaitUntilIdle();
+  // A component planned on a moment ago takes the latest view without waiting: let the
+  // publisher (following since the calls above) draw the new version first.
+  const uint64_t graph_version = server_->worker().snapshot()->version;
+  for (int i = 0; i < 10 && server_->publisher().latest()->version() < graph_version; ++i) {
+    server_->publisher().WaitNewer(server_->publisher().latest()->version(),
+                                   std::chrono::steady_clock::now() + std::chrono::seconds(5));
+  }
+  ASSERT_GE(server_->publisher().latest()->version(), graph_version);
   adit::v1::PlanRouteRequest farther = Request();
   farther.set_goal_x_m(5.5);
   adit::v1::PlanRouteResponse grown;
