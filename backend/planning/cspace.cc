@@ -147,9 +147,12 @@ void CSpace::UpdateImpl(std::shared_ptr<const CostGrid> grid, uint64_t version,
       auto it = tiles_.find(WorldKey(tx, ty));
       if (it == tiles_.end()) continue;
       if (changed != nullptr) {
+        // Untouched windows are kept unread; a window that meets a changed box is compared
+        // (the boxes are whole blocks: the cells that changed may lie outside the window).
         const CellBox window = SourceWindow(tx, ty);
         if (std::any_of(changed->begin(), changed->end(),
-                        [&](const CellBox& box) { return box.Intersects(window); })) {
+                        [&](const CellBox& box) { return box.Intersects(window); }) &&
+            it->second->source_hash != SourceHash(tx, ty)) {
           continue;
         }
       } else if (it->second->source_hash != SourceHash(tx, ty)) {

@@ -91,8 +91,9 @@ class CSpace {
   void Update(std::shared_ptr<const CostGrid> grid, uint64_t version);
   // The same when the caller knows what changed: `changed` (cells of the new grid) holds every
   // cell whose cost (CostGrid::At, so also a cell entering or leaving the grid) differs from the
-  // previous grid's at the same map position. A tile is kept unless its source window meets one
-  // of the boxes, without comparing windows. A grid off the lattice drops all tiles, as above.
+  // previous grid's at the same map position. A tile whose source window meets none of the boxes
+  // is kept without reading its window; the others are compared as above. A grid off the
+  // lattice drops all tiles, as above.
   void Update(std::shared_ptr<const CostGrid> grid, uint64_t version,
               const std::vector<CellBox>& changed);
 
