@@ -443,7 +443,7 @@ absl::StatusOr<adit::v1::PlanRouteResponse> MapServiceImpl::Route(
   // component was planned on within plan_follow_s (those calls touched the publisher, so it is
   // following the snapshots and its latest view is at most one redraw behind); otherwise, when
   // the latest view is older than the graph's snapshot or lacks the component, the publisher's
-  // next view (a paused publisher catches up), up to tile_wait_s.
+  // next view (a paused publisher catches up), up to plan_wait_s.
   std::shared_ptr<const MapView> view;
   std::shared_ptr<const backend::TiledMap> tiled;
   if (options_.plan_on_tiles && publisher_ != nullptr && snapshot->version > 0 &&
@@ -463,7 +463,7 @@ absl::StatusOr<adit::v1::PlanRouteResponse> MapServiceImpl::Route(
       view = publisher_->WaitNewer(
           view->version(), std::chrono::steady_clock::now() +
                                std::chrono::duration_cast<std::chrono::steady_clock::duration>(
-                                   std::chrono::duration<double>(options_.tile_wait_s)));
+                                   std::chrono::duration<double>(options_.plan_wait_s)));
     }
     // The same component in the view's snapshot (a join or split since: draw from the submaps).
     if (usable()) tiled = view->MapOf(component);

@@ -14,7 +14,7 @@
 // changed are rebuilt). It plans on the latest view without waiting while the component is
 // being planned on (within plan_follow_s of the last PlanRoute: the publisher follows the
 // snapshots, its view at most one redraw behind); after a pause, or when the view lacks the
-// component, it waits up to tile_wait_s for the publisher's next view when the latest is older
+// component, it waits up to plan_wait_s for the publisher's next view when the latest is older
 // than the graph's snapshot. The response's `version` is the map version planned on.
 // Without a view of the robot's component the map is drawn from the submaps (AssembleGlobalMap).
 // Thread-safety: handlers run on many gRPC threads; the cache has its own mutex.
@@ -64,8 +64,11 @@ struct MapQueryOptions {
   // Plan on the live view's tiles when there is a publisher (false: always AssembleGlobalMap).
   bool plan_on_tiles = true;
   // A component planned on within this long takes the latest view without waiting for a newer
-  // one (keep it below the publisher's idle time, ServerOptions::map_tiles_idle_after_s).
+  // one (keep it below the publisher's idle time, ServerOptions::map_publisher.idle_after_s).
   double plan_follow_s = 5.0;
+  // Otherwise, when the latest view is older than the graph's snapshot or lacks the component,
+  // PlanRoute waits up to this long for the publisher's next view (a paused one catches up).
+  double plan_wait_s = 1.0;
 };
 
 class MapServiceImpl final : public adit::v1::MapService::Service {
