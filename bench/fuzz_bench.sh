@@ -31,7 +31,10 @@ for target in "${targets[@]}"; do
   log="$work/$target/fuzz.log"
   start=$(date +%s.%N)
   set +e
-  nice "$exe" "$corpus" "${dict[@]}" -max_total_time="$seconds" -timeout=10 -rss_limit_mb=2048 \
+  runs=()
+  [ -n "${FUZZ_RUNS:-}" ] && runs=(-runs="$FUZZ_RUNS")
+  nice -n "${FUZZ_NICE:-10}" "$exe" "$corpus" "${dict[@]}" "${runs[@]}" -max_total_time="$seconds" \
+    -timeout=10 -rss_limit_mb=2048 \
     -max_len=8192 -print_final_stats=1 -artifact_prefix="$artifacts/" >"$log" 2>&1
   rc=$?
   set -e
