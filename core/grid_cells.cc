@@ -25,7 +25,17 @@ std::shared_ptr<const std::string> Compress(const uint8_t* data, size_t size) {
   z_stream z{};
   // Level 1 with Z_RLE: runs of unknown/free cells are what the grids hold; measured on
   // fr-campus it compresses better (11x) and as fast as the default strategy at level 1 (9x).
-  int rc = deflateInit2(&z, 1, Z_DEFLATED, 15, 9, Z_RLE);
+  // The window and zlib's internal buffers are sized to the grid (2^bits >= cells, up to zlib's
+  // largest, which every grid above 16 Ki cells gets): the largest take ~384 KiB to allocate and
+  // clear per call, far more than compressing a small grid (a 64-cell grid took ~0.1 ms under
+  // ASan, nearly all of it in deflateInit2/deflateReset). Z_RLE only looks one byte back, and the
+  // literal buffer (2^bits symbols) holds nearly the whole grid, so the compressed size is
+  // unchanged but for a block boundary now and then; the parameters depend only on the size, so
+  // equal cells still compress to equal bytes, and inflate reads any window size.
+  int bits = 9;  // zlib's smallest deflate window
+  while (bits < 15 && (size_t{1} << bits) < size) ++bits;
+  const int mem_level = bits - 6;  // 3 .. 9: literal buffer of 2^bits symbols
+  int rc = deflateInit2(&z, 1, Z_DEFLATED, bits, mem_level, Z_RLE);
   if (rc != Z_OK) Fail("deflateInit2", rc);
   std::string out(deflateBound(&z, uLong(size)), '\0');
   z.next_in = const_cast<Bytef*>(data);

@@ -37,6 +37,28 @@ TEST(GridCellsTest, FromStringEqualsFromVectorAndCopiesShare) {
   EXPECT_FALSE(GridCells(std::vector<uint8_t>(cells.begin(), cells.end() - 1)) == a);
 }
 
+TEST(GridCellsTest, EverySizeAroundTheWindowSteps) {
+  // The deflate window and buffers follow the size (powers of two from 512 to 32 Ki cells): each
+  // side of every step round-trips, random bytes (no runs) as well as runs, and compresses the
+  // same twice; a peer's InflateCells reads the stream.
+  std::mt19937 rng(11);
+  for (size_t size : {size_t{1}, size_t{2}, size_t{64}, size_t{511}, size_t{512}, size_t{513},
+                      size_t{4095}, size_t{4096}, size_t{4097}, size_t{16384}, size_t{16385},
+                      size_t{32768}, size_t{32769}, size_t{100000}}) {
+    for (bool runs : {false, true}) {
+      std::vector<uint8_t> cells(size);
+      for (size_t i = 0; i < size; ++i) cells[i] = runs ? uint8_t(i / 300 % 3 * 100) : uint8_t(rng());
+      const GridCells grid(cells);
+      ASSERT_EQ(grid.Decode(), cells) << size << " cells, runs " << runs;
+      EXPECT_EQ(grid.zlib(), GridCells(cells).zlib()) << size;
+      absl::StatusOr<std::vector<uint8_t>> inflated = InflateCells(grid.zlib(), size);
+      ASSERT_TRUE(inflated.ok()) << size << ": " << inflated.status();
+      EXPECT_EQ(*inflated, cells) << size;
+      if (runs && size >= 4096) EXPECT_LT(grid.compressed_bytes(), size / 20) << size;
+    }
+  }
+}
+
 TEST(GridCellsTest, EmptyDecodesToEmpty) {
   const GridCells empty;
   EXPECT_TRUE(empty.empty());
