@@ -14,8 +14,8 @@
 #            ADIT_IMAGE_PORT, default 50151), its HEALTHCHECK run until healthy, a small
 #            committed log (data/test/intel_1000.clf.gz) uploaded with the image's own `adit run`,
 #            the map, trajectory and robot list read back; then the container is stopped and
-#            started again on the same volume and the same trajectory and robot list must be
-#            served again.
+#            started again on the same volume, must be healthy again and serve the same submaps
+#            and trajectory (within 1e-3 m: the restore optimises again); the map PNG is compared.
 # Prints one JSON object (base and image build seconds, image size, checks) and writes it to
 # ADIT_IMAGE_JSON when set. Options: --skip-run (stop after step 3), --keep (leave the container
 # and volume), --rebuild-base (ignore the cached tarball). Must run as root (debootstrap, apt-get).
@@ -32,7 +32,7 @@ for arg in "$@"; do
     --skip-run) skip_run=1 ;;
     --keep) keep=1 ;;
     --rebuild-base) rebuild_base=1 ;;
-    -h|--help) sed -n '2,24p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,26p' "$0"; exit 0 ;;
     *) echo "build-image: unknown option $arg (see --help)" >&2; exit 2 ;;
   esac
 done
