@@ -56,7 +56,6 @@ struct LoopClosureFinder::MatchTask {
   std::shared_ptr<const CachedGrid> grid;  // held while the task lives; null: unusable submap
   bool matched = false;
   ConstraintProposal proposal;  // when matched
-  double overlap_mean = 0;      // when matched
   // Counters and times of this match, merged into LoopClosureStats by CommitMatches.
   struct Stats {
     int64_t candidates = 0, rejected_overlap = 0, budget_exhausted = 0;
@@ -264,7 +263,6 @@ void LoopClosureFinder::Match(MatchTask* task) const {
   proposal->match_log_likelihood = double(search_points.size()) * std::log(std::max(fine_score, 1e-6));
   proposal->overlap_fraction = overlap_fraction;
   proposal->overlap_mean = overlap_mean;
-  task->overlap_mean = overlap_mean;
   task->matched = true;
 }
 
@@ -688,7 +686,6 @@ std::vector<ConstraintProposal> LoopClosureFinder::GlobalSearch(
   struct Verified {
     ConstraintProposal proposal;
     core::Pose2 pose;  // implied map_from_new
-    double overlap_mean = 0;
   };
   std::vector<Verified> verified;
   const auto consistent = [&](const Verified& a, const Verified& b) {
@@ -722,7 +719,6 @@ std::vector<ConstraintProposal> LoopClosureFinder::GlobalSearch(
     if (!tasks[k].matched) continue;
     Verified v;
     v.proposal = tasks[k].proposal;
-    v.overlap_mean = tasks[k].overlap_mean;
     v.pose = implied(v.proposal);
     const LocalReach* r = task_reach[k];
     if (r != nullptr && r->Contains(v.proposal.constraint.from_to)) {
@@ -747,7 +743,7 @@ std::vector<ConstraintProposal> LoopClosureFinder::GlobalSearch(
   });
   const auto strict = [&](const Verified& v) {
     return v.proposal.match_score >= options_.global_min_score &&
-           v.overlap_mean >= options_.global_min_overlap_mean;
+           v.proposal.overlap_mean >= options_.global_min_overlap_mean;
   };
   if (!verified.empty() && strict(verified.front())) {
     const Verified& best = verified.front();
