@@ -88,6 +88,18 @@ const std::vector<core::OptionField<LoopClosureOptions>>& LoopClosureFields() {
       {"cache_max_mb", &O::cache_max_mb},
       {"global_search_every", &O::global_search_every},
       {"join_search_every", &O::join_search_every},
+      {"join_neighbourhood_preceding", &O::join_neighbourhood_preceding},
+      {"join_neighbourhood_radius_m", &O::join_neighbourhood_radius_m},
+      {"join_neighbourhood_max_submaps", &O::join_neighbourhood_max_submaps},
+      {"join_min_score", &O::join_min_score},
+      {"join_min_known_fraction", &O::join_min_known_fraction},
+      {"join_max_contradicted", &O::join_max_contradicted},
+      {"join_sharp_min_mean", &O::join_sharp_min_mean},
+      {"join_sharp_max_contradicted", &O::join_sharp_max_contradicted},
+      {"join_sharp_min_known_fraction", &O::join_sharp_min_known_fraction},
+      {"join_tolerance_cells", &O::join_tolerance_cells},
+      {"join_free_probability", &O::join_free_probability},
+      {"join_cells_cache_mb", &O::join_cells_cache_mb},
       {"global_preselect", &O::global_preselect},
       {"global_alignments_per_candidate", &O::global_alignments_per_candidate},
       {"global_max_candidates", &O::global_max_candidates},
@@ -173,6 +185,38 @@ absl::Status BackendConfig::Validate() const {
   if (l.cache_capacity < 1) return Bad("loop_closure", "cache_capacity", "must be >= 1");
   if (!(l.cache_max_mb > 0)) return Bad("loop_closure", "cache_max_mb", "must be > 0");
   if (l.join_search_every < 0) return Bad("loop_closure", "join_search_every", "must be >= 0");
+  if (l.join_neighbourhood_preceding < 0) {
+    return Bad("loop_closure", "join_neighbourhood_preceding", "must be >= 0");
+  }
+  if (!(l.join_neighbourhood_radius_m > 0)) {
+    return Bad("loop_closure", "join_neighbourhood_radius_m", "must be > 0");
+  }
+  if (l.join_neighbourhood_max_submaps < 1) {
+    return Bad("loop_closure", "join_neighbourhood_max_submaps", "must be >= 1");
+  }
+  if (l.join_min_score > 1) return Bad("loop_closure", "join_min_score", "must be <= 1");
+  if (!(l.join_min_known_fraction >= 0) || l.join_min_known_fraction > 1) {
+    return Bad("loop_closure", "join_min_known_fraction", "must be in [0, 1]");
+  }
+  if (!(l.join_max_contradicted >= 0) || l.join_max_contradicted > 1) {
+    return Bad("loop_closure", "join_max_contradicted", "must be in [0, 1]");
+  }
+  if (!(l.join_sharp_min_mean >= 0) || l.join_sharp_min_mean > 1) {
+    return Bad("loop_closure", "join_sharp_min_mean", "must be in [0, 1]");
+  }
+  if (!(l.join_sharp_max_contradicted >= 0) || l.join_sharp_max_contradicted > 1) {
+    return Bad("loop_closure", "join_sharp_max_contradicted", "must be in [0, 1]");
+  }
+  if (!(l.join_sharp_min_known_fraction >= 0) || l.join_sharp_min_known_fraction > 1) {
+    return Bad("loop_closure", "join_sharp_min_known_fraction", "must be in [0, 1]");
+  }
+  if (l.join_tolerance_cells < 0 || l.join_tolerance_cells > 20) {
+    return Bad("loop_closure", "join_tolerance_cells", "must be in [0, 20]");
+  }
+  if (!(l.join_free_probability > 0) || l.join_free_probability > 1) {
+    return Bad("loop_closure", "join_free_probability", "must be in (0, 1]");
+  }
+  if (!(l.join_cells_cache_mb >= 0)) return Bad("loop_closure", "join_cells_cache_mb", "must be >= 0");
   if (l.global_search_every > 0 || l.join_search_every > 0) {
     if (l.global_preselect < 1) return Bad("loop_closure", "global_preselect", "must be >= 1");
     if (l.global_alignments_per_candidate < 1) {

@@ -46,6 +46,7 @@ inline nlohmann::json LoopClosureStatsToJson(const LoopClosureStats& ls) {
           {"global_proposals", ls.global_proposals},
           {"global_ambiguous", ls.global_ambiguous},
           {"global_unsupported", ls.global_unsupported},
+          {"join_disagreed", ls.join_disagreed},
           {"descriptors_built", ls.descriptors_built},
           {"seconds", ls.seconds},
           {"seconds_grids", ls.seconds_grids},

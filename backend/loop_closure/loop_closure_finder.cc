@@ -8,6 +8,7 @@
 #include <tuple>
 #include <utility>
 
+#include "backend/loop_closure/map_agreement.h"
 #include "core/covariance.h"
 #include "core/matching/ceres_scan_matcher.h"
 #include "core/matching/correlative_scan_matcher.h"
@@ -51,7 +52,7 @@ struct LoopClosureFinder::MatchTask {
   const MatchPoints* points = nullptr;  // of `to`
   core::Pose2 guess;
   double linear_window_m = 0, angular_window_rad = 0;
-  double min_score = 0, min_overlap_mean = 0;
+  double min_score = 0, min_overlap_mean = 0, min_overlap_fraction = 0;
   // Set by RunMatches.
   std::shared_ptr<const CachedGrid> grid;  // held while the task lives; null: unusable submap
   bool matched = false;
@@ -62,6 +63,16 @@ struct LoopClosureFinder::MatchTask {
     double seconds_search = 0, seconds_refine = 0;
   } stats;
 };
+
+bool JoinAlignmentPasses(const LoopClosureOptions& o, double score, const MapAgreement& a) {
+  if (score < o.join_min_score) return false;
+  const bool clean = a.known_fraction() >= o.join_min_known_fraction &&
+                     a.contradicted_fraction() <= o.join_max_contradicted;
+  const bool sharp = a.known_fraction() >= o.join_sharp_min_known_fraction &&
+                     a.contradicted_fraction() <= o.join_sharp_max_contradicted &&
+                     a.mean() >= o.join_sharp_min_mean;
+  return clean || sharp;
+}
 
 LoopClosureFinder::LoopClosureFinder(const LoopClosureOptions& options)
     : options_(options), pool_(std::make_unique<core::ThreadPool>(options.matcher_threads)) {
@@ -173,6 +184,7 @@ bool LoopClosureFinder::MatchPair(const core::Submap& from, const core::Submap& 
   t.angular_window_rad = angular_window_rad;
   t.min_score = min_score;
   t.min_overlap_mean = options_.min_overlap_mean;
+  t.min_overlap_fraction = options_.min_overlap_fraction;
   RunMatches(&tasks);
   CommitMatches(tasks, 1);
   if (t.matched) *proposal = t.proposal;
@@ -240,7 +252,7 @@ void LoopClosureFinder::Match(MatchTask* task) const {
     }
     const double fraction = refine_points.empty() ? 0 : double(known) / double(refine_points.size());
     const double mean = known > 0 ? sum / known : 0;
-    if (fraction < options_.min_overlap_fraction || mean < task->min_overlap_mean) {
+    if (fraction < task->min_overlap_fraction || mean < task->min_overlap_mean) {
       ++stats.rejected_overlap;
       return;
     }
@@ -442,6 +454,7 @@ std::vector<ConstraintProposal> LoopClosureFinder::Find(const core::SubmapId& ne
       t.min_score = options_.min_score;
     }
     t.min_overlap_mean = options_.min_overlap_mean;
+    t.min_overlap_fraction = options_.min_overlap_fraction;
   }
   RunMatches(&tasks);
   CommitMatches(tasks, tasks.size());
@@ -496,7 +509,8 @@ std::vector<ConstraintProposal> LoopClosureFinder::Find(const core::SubmapId& ne
 }
 
 bool LoopClosureFinder::Supported(const core::Submap& new_submap, const MapSnapshot& estimate,
-                                  const ConstraintProposal& hypothesis) {
+                                  const ConstraintProposal& hypothesis,
+                                  std::vector<ConstraintProposal>* matched) {
   const core::SubmapId& new_id = new_submap.id;
   const core::SubmapId& from_id = hypothesis.constraint.from;
   const auto new_pose = estimate.submap_poses.find(new_id);
@@ -570,7 +584,10 @@ bool LoopClosureFinder::Supported(const core::Submap& new_submap, const MapSnaps
     t.linear_window_m = options_.previous_linear_window_m;
     t.angular_window_rad = options_.previous_angular_window_rad;
     t.min_score = options_.min_score;
-    t.min_overlap_mean = options_.min_overlap_mean;
+    // A join's (its neighbourhood already checked, map_agreement.h): the overlap mean of blurred
+    // maps is low for true pairs (aces); the fraction still applies.
+    t.min_overlap_mean = matched != nullptr ? 0.0 : options_.min_overlap_mean;
+    t.min_overlap_fraction = options_.min_overlap_fraction;
   }
   RunMatches(&tasks);
   bool supported = true;
@@ -583,12 +600,99 @@ bool LoopClosureFinder::Supported(const core::Submap& new_submap, const MapSnaps
     if (step >= tasks.size() || !tasks[step].matched) {
       accounted = std::min(tasks.size(), step + 1);
       supported = false;
-      break;
+      if (matched == nullptr) break;  // else every step runs: all matches are wanted
+      continue;
     }
     accounted = step + 1;
+    if (matched != nullptr) matched->push_back(tasks[step].proposal);
   }
+  if (matched != nullptr) accounted = tasks.size();
   CommitMatches(tasks, accounted);
   return supported;
+}
+
+MapAgreement LoopClosureFinder::NeighbourhoodAgreement(const core::Submap& new_submap,
+                                                       const MatchPoints& new_points,
+                                                       const MapSnapshot& estimate,
+                                                       const ConstraintProposal& alignment) {
+  const core::SubmapId& new_id = new_submap.id;
+  const core::SubmapId& from_id = alignment.constraint.from;
+  const auto new_pose = estimate.submap_poses.find(new_id);
+  const auto from_pose = estimate.submap_poses.find(from_id);
+  if (new_pose == estimate.submap_poses.end() || from_pose == estimate.submap_poses.end()) return {};
+  // The new side: the new submap and its preceding ones, in the new submap's frame.
+  std::vector<core::PointCloud2> preceding;
+  preceding.reserve(size_t(std::max(0, options_.join_neighbourhood_preceding)));
+  std::vector<PlacedPoints> news{{core::Pose2(), &new_points.refine}};
+  for (int back = 1; back <= options_.join_neighbourhood_preceding; ++back) {
+    const core::SubmapId id{new_id.robot, new_id.index - back};
+    const auto it = estimate.submaps.find(id);
+    const auto pose = estimate.submap_poses.find(id);
+    if (it == estimate.submaps.end() || it->second == nullptr || pose == estimate.submap_poses.end()) break;
+    core::VoxelFilter(it->second->points, options_.refine_points_voxel_m, &preceding.emplace_back());
+    news.push_back({new_pose->second.between(pose->second), &preceding.back()});
+  }
+  // The old side: the other component's submaps nearest to where the alignment puts the new
+  // submap's centre (by their descriptors' centres, all computed by the ranking of this search).
+  const core::Pose2 old_from_new = from_pose->second * alignment.constraint.from_to;
+  const Eigen::Vector2d centre = old_from_new * DescriptorFor(new_submap).center();
+  const int component = estimate.ComponentOf(from_id.robot);
+  std::vector<std::pair<double, const std::shared_ptr<const core::Submap>*>> near;
+  for (const auto& [id, submap] : estimate.submaps) {
+    if (submap == nullptr || estimate.ComponentOf(id.robot) != component) continue;
+    const auto d = descriptors_.find(id);
+    const auto pose = estimate.submap_poses.find(id);
+    if (d == descriptors_.end() || !d->second.valid() || pose == estimate.submap_poses.end()) continue;
+    const double distance = (pose->second * d->second.center() - centre).norm();
+    if (distance <= options_.join_neighbourhood_radius_m) near.push_back({distance, &submap});
+  }
+  std::sort(near.begin(), near.end(), [](const auto& a, const auto& b) {
+    return a.first < b.first || (a.first == b.first && (*a.second)->id < (*b.second)->id);
+  });
+  if (int(near.size()) > options_.join_neighbourhood_max_submaps) {
+    near.resize(size_t(std::max(0, options_.join_neighbourhood_max_submaps)));
+  }
+  std::vector<std::shared_ptr<const std::vector<uint8_t>>> held;  // the cells, while in use
+  std::vector<PlacedCells> olds;
+  for (const auto& [distance, submap] : near) {
+    auto cells = JoinCellsFor(*submap);
+    if (cells == nullptr || cells->size() != size_t((*submap)->grid_geometry.width) *
+                                                  size_t((*submap)->grid_geometry.height)) {
+      continue;
+    }
+    olds.push_back({estimate.submap_poses.at((*submap)->id), &(*submap)->grid_geometry, cells->data()});
+    held.push_back(std::move(cells));
+  }
+  return EvaluateMapAgreement(old_from_new, news, olds, options_.join_free_probability);
+}
+
+std::shared_ptr<const std::vector<uint8_t>> LoopClosureFinder::JoinCellsFor(
+    const std::shared_ptr<const core::Submap>& submap) {
+  const auto it = join_cells_.find(submap->id);
+  if (it != join_cells_.end() && it->second.source.lock() == submap) {
+    it->second.last_use = ++join_cells_tick_;
+    return it->second.cells;
+  }
+  if (it != join_cells_.end()) {
+    join_cells_bytes_ -= it->second.cells->size();
+    join_cells_.erase(it);
+  }
+  auto cells = std::make_shared<const std::vector<uint8_t>>(
+      DilateCells(submap->grid_geometry, submap->grid_cells.Decode(), options_.join_tolerance_cells));
+  const size_t max_bytes = size_t(std::max(0.0, options_.join_cells_cache_mb) * 1024.0 * 1024.0);
+  while (!join_cells_.empty() && join_cells_bytes_ + cells->size() > max_bytes) {
+    auto victim = join_cells_.begin();
+    for (auto e = join_cells_.begin(); e != join_cells_.end(); ++e) {
+      if (e->second.last_use < victim->second.last_use) victim = e;
+    }
+    join_cells_bytes_ -= victim->second.cells->size();
+    join_cells_.erase(victim);
+  }
+  if (cells->size() <= max_bytes) {
+    join_cells_bytes_ += cells->size();
+    join_cells_[submap->id] = JoinCells{submap, cells, ++join_cells_tick_};
+  }
+  return cells;
 }
 
 bool LoopClosureFinder::LocalReach::Contains(const core::Pose2& from_to) const {
@@ -709,8 +813,15 @@ std::vector<ConstraintProposal> LoopClosureFinder::GlobalSearch(
     t.guess = h.alignment.from_to;
     t.linear_window_m = options_.global_linear_window_m;
     t.angular_window_rad = options_.global_angular_window_rad;
-    t.min_score = verify_min_score;
-    t.min_overlap_mean = options_.min_overlap_mean;
+    if (other_frames) {  // decided on the neighbourhood (JoinDecision), not the pair
+      t.min_score = options_.min_score;
+      t.min_overlap_mean = 0;
+      t.min_overlap_fraction = 0;
+    } else {
+      t.min_score = verify_min_score;
+      t.min_overlap_mean = options_.min_overlap_mean;
+      t.min_overlap_fraction = options_.min_overlap_fraction;
+    }
     task_reach.push_back(r != reach.end() ? &r->second : nullptr);
   }
   RunMatches(&tasks);
@@ -741,6 +852,50 @@ std::vector<ConstraintProposal> LoopClosureFinder::GlobalSearch(
   std::stable_sort(verified.begin(), verified.end(), [](const Verified& a, const Verified& b) {
     return a.proposal.match_score > b.proposal.match_score;
   });
+  if (other_frames) {
+    // A join: the alignments whose neighbourhood lies on the other map (see the header).
+    std::vector<Verified> passing;
+    for (Verified& v : verified) {
+      if (v.proposal.match_score < options_.join_min_score) continue;
+      const MapAgreement a = NeighbourhoodAgreement(new_submap, new_points, estimate, v.proposal);
+      if (JoinAlignmentPasses(options_, v.proposal.match_score, a)) {
+        passing.push_back(std::move(v));
+      } else {
+        ++stats_.join_disagreed;
+      }
+    }
+    if (!passing.empty()) {
+      const Verified& best = passing.front();  // by score (verified is sorted)
+      const bool ambiguous = std::any_of(passing.begin(), passing.end(),
+                                         [&](const Verified& v) { return !consistent(best, v); });
+      if (ambiguous) {
+        ++stats_.global_ambiguous;
+      } else {
+        std::vector<core::SubmapId> proposed;  // one proposal per pair
+        for (const Verified& v : passing) {
+          const core::SubmapId& from_id = v.proposal.constraint.from;
+          if (std::find(proposed.begin(), proposed.end(), from_id) != proposed.end()) continue;
+          proposed.push_back(from_id);
+          out.push_back(v.proposal);
+          ++stats_.proposals;
+          ++stats_.global_proposals;
+        }
+        // The preceding submaps matched against the other map where the best alignment and the
+        // chain put them (small windows): independent scans of the same stretch, so the join's
+        // partner (data_association.h) when they match. Proposed as well.
+        std::vector<ConstraintProposal> support;
+        Supported(new_submap, estimate, best.proposal, &support);
+        for (ConstraintProposal& p : support) {
+          out.push_back(std::move(p));
+          ++stats_.proposals;
+          ++stats_.global_proposals;
+        }
+      }
+    }
+    stats_.seconds_global +=
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    return out;
+  }
   const auto strict = [&](const Verified& v) {
     return v.proposal.match_score >= options_.global_min_score &&
            v.proposal.overlap_mean >= options_.global_min_overlap_mean;

@@ -75,6 +75,7 @@
 #include <vector>
 
 #include "backend/constraint_finder.h"
+#include "backend/loop_closure/map_agreement.h"
 #include "backend/loop_closure/submap_descriptor.h"
 #include "core/ids.h"
 #include "core/laser_scan.h"
@@ -173,6 +174,42 @@ struct LoopClosureOptions {
   // global search runs against them for every join_search_every-th new submap (0 = never: robots
   // stay apart), with the same verification; a join needs a consistent pair of such matches.
   int join_search_every = 1;
+  // A join search verifies its alignments with the ordinary min_score and no overlap thresholds,
+  // and then decides on the neighbourhood, not the pair (map_agreement.h; measured by
+  // bench/place_recognition_bench on intel, aces and fr079 cut in halves, README): the new
+  // submap and its join_neighbourhood_preceding preceding submaps (as many as there are: the
+  // search runs from index global_support on; placed by the chain) against
+  // the other component's submaps whose centre lies within join_neighbourhood_radius_m of where
+  // the alignment puts the new submap (at most join_neighbourhood_max_submaps, nearest first).
+  // An alignment passes (JoinAlignmentPasses) when its pair scores at least join_min_score and
+  // its neighbourhood either lies on the other map almost without contradiction (at least
+  // join_min_known_fraction of the points on cells the other map knows, at most
+  // join_max_contradicted of those on cells it saw free, p < join_free_probability), or lies on
+  // its walls sharply (known points' mean probability at least join_sharp_min_mean, at most
+  // join_sharp_max_contradicted contradicted, at least join_sharp_min_known_fraction known): the
+  // first catches true alignments in blurred maps (aces: mean 0.58 right or wrong, contradicted
+  // 0.04 against 0.07 p50), the second true ones between visits that changed (people, doors:
+  // 5-10 % contradicted on intel's first 2 000 scans) in sharp maps, where no wrong alignment
+  // measured reached a mean of 0.68 (p90 0.56-0.64). The best passing one
+  // (by score) is proposed, with the passing ones consistent with it, unless a passing one
+  // contradicts it (ambiguous). (The pair thresholds global_min_score / global_min_overlap_mean
+  // and the support check stay for the global search within a component.) The join itself still
+  // needs a consistent partner (backend/data_association.h).
+  int join_neighbourhood_preceding = 8;
+  double join_neighbourhood_radius_m = 15.0;
+  int join_neighbourhood_max_submaps = 10;
+  double join_min_score = 0.35;
+  double join_min_known_fraction = 0.5;
+  double join_max_contradicted = 0.03;
+  double join_sharp_min_mean = 0.7;
+  double join_sharp_max_contradicted = 0.1;
+  double join_sharp_min_known_fraction = 0.3;
+  // The other map's cells are dilated by this many cells for that check (DilateCells).
+  int join_tolerance_cells = 0;
+  // A known cell below this probability is free (a point on it contradicts the alignment).
+  double join_free_probability = 0.35;
+  // Decoded cells of the other components' submaps for that check (bounded).
+  double join_cells_cache_mb = 64;
   // Descriptor shape (submap_descriptor.h).
   int descriptor_num_rings = 10;
   int descriptor_num_sectors = 60;
@@ -203,9 +240,14 @@ struct LoopClosureStats {
   int64_t global_proposals = 0;   // of which passed
   int64_t global_ambiguous = 0;   // runs whose best alignment had a contradicting near rival
   int64_t global_unsupported = 0; // runs whose best alignment the preceding submaps did not confirm
+  int64_t join_disagreed = 0;     // join alignments whose neighbourhood did not lie on the other map
   int64_t descriptors_built = 0;
   double seconds_global = 0;      // of `seconds`: descriptors, ranking and verification
 };
+
+// Whether a join alignment whose pair scored `score` and whose neighbourhood measured
+// `agreement` passes (the join rule above).
+bool JoinAlignmentPasses(const LoopClosureOptions& options, double score, const MapAgreement& agreement);
 
 class LoopClosureFinder : public ConstraintFinder {
  public:
@@ -251,9 +293,16 @@ class LoopClosureFinder : public ConstraintFinder {
   void Match(MatchTask* task) const;
   // Whether the new submap's preceding submaps (global_support of them) also match the old
   // map around `hypothesis.constraint.from` where the hypothesis and the chain put them.
+  // With `matched` (a join's): every step runs, without the overlap-mean threshold, and the
+  // matches found are appended to it.
   bool Supported(const core::Submap& new_submap, const MapSnapshot& estimate,
-                 const ConstraintProposal& hypothesis);
+                 const ConstraintProposal& hypothesis,
+                 std::vector<ConstraintProposal>* matched = nullptr);
   const SubmapDescriptor& DescriptorFor(const core::Submap& submap);
+  // How the new submap and its preceding ones lie on the other component's map under
+  // `alignment` (a verified join alignment; map_agreement.h).
+  MapAgreement NeighbourhoodAgreement(const core::Submap& new_submap, const MatchPoints& new_points,
+                                      const MapSnapshot& estimate, const ConstraintProposal& alignment);
   // The local search's reach for an older submap: the window around the estimate's guess it
   // searches (or would search, had it selected the candidate), and what it did.
   struct LocalReach {
@@ -277,6 +326,17 @@ class LoopClosureFinder : public ConstraintFinder {
   size_t cache_bytes_ = 0;
   SubmapDescriptorOptions descriptor_options_;
   std::unordered_map<core::SubmapId, SubmapDescriptor> descriptors_;
+  // The other components' submaps' cells, dilated for the join's neighbourhood check
+  // (join_tolerance_cells), least recently used evicted beyond join_cells_cache_mb.
+  std::shared_ptr<const std::vector<uint8_t>> JoinCellsFor(const std::shared_ptr<const core::Submap>& submap);
+  struct JoinCells {
+    std::weak_ptr<const core::Submap> source;  // a replaced submap is not served stale cells
+    std::shared_ptr<const std::vector<uint8_t>> cells;
+    uint64_t last_use = 0;
+  };
+  std::unordered_map<core::SubmapId, JoinCells> join_cells_;
+  size_t join_cells_bytes_ = 0;
+  uint64_t join_cells_tick_ = 0;
 };
 
 }  // namespace adit::backend

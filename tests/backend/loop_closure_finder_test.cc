@@ -342,8 +342,13 @@ TEST(LoopClosureFinderTest, GlobalSearchProposesInterRobotConstraintsBetweenUnre
     for (const ConstraintProposal& p : finder.FindConstraints(to.id, snapshot)) {
       if (p.constraint.from.robot == to.id.robot) continue;
       EXPECT_EQ(p.constraint.type, ConstraintType::kInterRobot);
-      EXPECT_EQ(p.constraint.to, to.id);
-      const core::Pose2 err = TrueRelative(run0, *snapshot.submaps.at(p.constraint.from), run1, to)
+      // The new submap, or one of the preceding ones matched where the join's alignment puts
+      // them (the join's partner).
+      EXPECT_EQ(p.constraint.to.robot, to.id.robot);
+      EXPECT_LE(p.constraint.to.index, to.id.index);
+      EXPECT_GE(p.constraint.to.index, to.id.index - options.global_support);
+      const core::Pose2 err = TrueRelative(run0, *snapshot.submaps.at(p.constraint.from), run1,
+                                           *snapshot.submaps.at(p.constraint.to))
                                   .between(p.constraint.from_to);
       EXPECT_LT(err.translation().norm(), 0.05) << p.constraint.from.ToString() << " -> "
                                                 << to.id.ToString();
