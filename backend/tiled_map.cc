@@ -147,24 +147,23 @@ Eigen::Vector2d TiledMap::TileOrigin(int32_t tile_x, int32_t tile_y) const {
   return Eigen::Vector2d(tile_x * s, tile_y * s);
 }
 
-absl::StatusOr<core::OccupancyGrid> TiledMap::Assemble(std::optional<Eigen::Vector2d> region_min_m,
-                                                       std::optional<Eigen::Vector2d> region_max_m,
-                                                       int64_t max_cells) const {
-  const double res = options_.resolution_m;
-  core::OccupancyGridOptions grid_options;
-  grid_options.resolution_m = res;
-  grid_options.min_log_odds = -map_draw::kMapLogOddsLimit;
-  grid_options.max_log_odds = map_draw::kMapLogOddsLimit;
-  // The geometry of AssembleGlobalMap's Layout: the submaps' boxes within the region.
-  if (!bounds_m_) return core::OccupancyGrid(grid_options);
-  Eigen::Vector2d lo = bounds_m_->first, hi = bounds_m_->second;
+namespace {
+
+// AssembleGlobalMap's layout over the drawn submaps' box `bounds` at `res`: the region's part of
+// it, origin on the lattice; width = height = 0 when nothing is to be drawn.
+absl::StatusOr<core::GridGeometry> CutGeometry(
+    const std::optional<std::pair<Eigen::Vector2d, Eigen::Vector2d>>& bounds, double res,
+    const std::optional<Eigen::Vector2d>& region_min_m,
+    const std::optional<Eigen::Vector2d>& region_max_m, int64_t max_cells) {
+  core::GridGeometry geometry;
+  geometry.resolution_m = res;
+  if (!bounds) return geometry;
+  Eigen::Vector2d lo = bounds->first, hi = bounds->second;
   if (region_min_m && region_max_m) {
     lo = region_min_m->cwiseMax(lo);
     hi = region_max_m->cwiseMin(hi);
   }
-  if (!(lo.x() <= hi.x() && lo.y() <= hi.y())) return core::OccupancyGrid(grid_options);
-  core::GridGeometry geometry;
-  geometry.resolution_m = res;
+  if (!(lo.x() <= hi.x() && lo.y() <= hi.y())) return geometry;
   geometry.origin_m = (lo / res).array().floor().matrix() * res;
   const double width = std::ceil((hi.x() - geometry.origin_m.x()) / res) + 1;
   const double height = std::ceil((hi.y() - geometry.origin_m.y()) / res) + 1;
@@ -176,6 +175,41 @@ absl::StatusOr<core::OccupancyGrid> TiledMap::Assemble(std::optional<Eigen::Vect
   }
   geometry.width = int(width);
   geometry.height = int(height);
+  return geometry;
+}
+
+core::OccupancyGridOptions MapGridOptions(double res) {
+  core::OccupancyGridOptions grid_options;
+  grid_options.resolution_m = res;
+  grid_options.min_log_odds = -map_draw::kMapLogOddsLimit;
+  grid_options.max_log_odds = map_draw::kMapLogOddsLimit;
+  return grid_options;
+}
+
+}  // namespace
+
+std::optional<int> TileResolutionFactor(double tile_resolution_m, double resolution_m) {
+  if (!(tile_resolution_m > 0) || !(resolution_m > 0) || !std::isfinite(resolution_m)) {
+    return std::nullopt;
+  }
+  const double ratio = resolution_m / tile_resolution_m;
+  if (!(ratio >= 1.5 && ratio <= 1 << 20)) return std::nullopt;
+  const int k = int(std::lround(ratio));
+  if (!(std::abs(resolution_m - k * tile_resolution_m) <= 1e-9 * resolution_m)) return std::nullopt;
+  return k;
+}
+
+absl::StatusOr<core::OccupancyGrid> TiledMap::Assemble(std::optional<Eigen::Vector2d> region_min_m,
+                                                       std::optional<Eigen::Vector2d> region_max_m,
+                                                       int64_t max_cells) const {
+  const double res = options_.resolution_m;
+  const core::OccupancyGridOptions grid_options = MapGridOptions(res);
+  // The geometry of AssembleGlobalMap's Layout: the submaps' boxes within the region.
+  absl::StatusOr<core::GridGeometry> layout =
+      CutGeometry(bounds_m_, res, region_min_m, region_max_m, max_cells);
+  if (!layout.ok()) return layout.status();
+  const core::GridGeometry& geometry = *layout;
+  if (geometry.width == 0) return core::OccupancyGrid(grid_options);
   std::vector<uint8_t> bytes(size_t(geometry.width) * size_t(geometry.height), 0);
   const int s = options_.tile_size_cells;
   const int64_t x0 = std::llround(geometry.origin_m.x() / res);
@@ -193,6 +227,51 @@ absl::StatusOr<core::OccupancyGrid> TiledMap::Assemble(std::optional<Eigen::Vect
         uint8_t* to = bytes.data() + size_t(y - y0) * geometry.width + size_t(cx0 - x0);
         std::copy(from, from + (cx1 - cx0 + 1), to);
       }
+    }
+  }
+  return core::OccupancyGrid::FromBytes(grid_options, geometry, bytes);
+}
+
+absl::StatusOr<core::OccupancyGrid> TiledMap::AssembleCoarse(
+    int factor, double resolution_m, std::optional<Eigen::Vector2d> region_min_m,
+    std::optional<Eigen::Vector2d> region_max_m, int64_t max_cells) const {
+  if (factor < 2 || TileResolutionFactor(options_.resolution_m, resolution_m) != factor) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "resolution ", resolution_m, " m is not ", factor, " x the tiles' ", options_.resolution_m, " m"));
+  }
+  const core::OccupancyGridOptions grid_options = MapGridOptions(resolution_m);
+  absl::StatusOr<core::GridGeometry> layout =
+      CutGeometry(bounds_m_, resolution_m, region_min_m, region_max_m, max_cells);
+  if (!layout.ok()) return layout.status();
+  const core::GridGeometry& geometry = *layout;
+  if (geometry.width == 0) return core::OccupancyGrid(grid_options);
+  std::vector<uint8_t> bytes(size_t(geometry.width) * size_t(geometry.height), 0);
+  const int64_t s = options_.tile_size_cells;
+  const int64_t k = factor, half = factor / 2;
+  // Coarse lattice cell X samples the tiles' lattice cell k·X + ⌊k/2⌋.
+  const int64_t x0 = std::llround(geometry.origin_m.x() / resolution_m);
+  const int64_t y0 = std::llround(geometry.origin_m.y() / resolution_m);
+  constexpr int64_t kTileLimit = int64_t{1} << 30;
+  for (int64_t y = 0; y < geometry.height; ++y) {
+    const int64_t fy = k * (y0 + y) + half;
+    const int64_t ty = FloorDiv(fy, s);
+    if (ty < -kTileLimit || ty > kTileLimit) continue;
+    uint8_t* row = bytes.data() + size_t(y) * size_t(geometry.width);
+    int64_t x = 0;
+    while (x < geometry.width) {
+      const int64_t fx = k * (x0 + x) + half;
+      const int64_t tx = FloorDiv(fx, s);
+      // The coarse cells of this row that fall in tile (tx, ty).
+      const int64_t last_fx = tx * s + s - 1;
+      const int64_t end = std::min<int64_t>(geometry.width, x + (last_fx - fx) / k + 1);
+      if (tx >= -kTileLimit && tx <= kTileLimit) {
+        const auto it = tiles_.find(TileKey(int32_t(tx), int32_t(ty)));
+        if (it != tiles_.end() && !it->second->cells.empty()) {
+          const uint8_t* cells = it->second->cells.data() + size_t(fy - ty * s) * size_t(s);
+          for (int64_t c = x; c < end; ++c) row[c] = cells[k * (x0 + c) + half - tx * s];
+        }
+      }
+      x = end;
     }
   }
   return core::OccupancyGrid::FromBytes(grid_options, geometry, bytes);

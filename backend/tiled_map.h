@@ -50,6 +50,11 @@ struct MapTile {
 
 using TileKey = std::pair<int32_t, int32_t>;  // (tile_x, tile_y)
 
+// k when resolution_m is an integer multiple k >= 2 of tile_resolution_m (within 1e-9
+// relative), i.e. a map TiledMap::AssembleCoarse can sample from the tiles; nullopt otherwise
+// (the tiles' own resolution included: TiledMap::Assemble cuts that one).
+std::optional<int> TileResolutionFactor(double tile_resolution_m, double resolution_m);
+
 class TiledMap {
  public:
   // bounds_m: the box of the drawn submaps' grids (nullopt: none).
@@ -76,6 +81,20 @@ class TiledMap {
   absl::StatusOr<core::OccupancyGrid> Assemble(std::optional<Eigen::Vector2d> region_min_m,
                                                std::optional<Eigen::Vector2d> region_max_m,
                                                int64_t max_cells = int64_t{64} << 20) const;
+
+  // The same at a coarser resolution_m = k · options().resolution_m (k >= 2, from
+  // TileResolutionFactor), sampled from the tiles: AssembleGlobalMap's geometry at resolution_m
+  // (origin, width, height, refusals), each coarse cell (X, Y) the tiles' cell
+  // (kX + ⌊k/2⌋, kY + ⌊k/2⌋). For odd k that cell's centre is the coarse cell's centre, where
+  // AssembleGlobalMap samples: the same cells. For even k no tile cell is centred there (the
+  // coarse centre is a corner of four), and the one taken is centred half a tile cell up and to
+  // the right of it: the cells AssembleGlobalMap gives at resolution_m for the snapshot with
+  // every submap moved by (−r/2, −r/2), r = options().resolution_m (0.025 m at 0.05 m tiles),
+  // in the unshifted geometry. The cost is the region's cells, not the submaps drawn.
+  absl::StatusOr<core::OccupancyGrid> AssembleCoarse(int factor, double resolution_m,
+                                                     std::optional<Eigen::Vector2d> region_min_m,
+                                                     std::optional<Eigen::Vector2d> region_max_m,
+                                                     int64_t max_cells = int64_t{64} << 20) const;
 
  private:
   TiledMapOptions options_;

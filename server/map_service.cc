@@ -13,6 +13,7 @@
 #include "backend/map_snapshot.h"
 #include "backend/planning/terrain.h"
 #include "backend/planning/tiled_costs.h"
+#include "backend/tiled_map.h"
 #include "core/map_io.h"
 #include "proto/convert.h"
 #include "server/graph_worker.h"
@@ -111,13 +112,20 @@ absl::StatusOr<std::shared_ptr<const adit::v1::GetMapResponse>> MapServiceImpl::
 
   std::shared_ptr<const backend::MapSnapshot> snapshot = worker_->snapshot();
   // At the tiles' resolution the live view's tiles are cut: the same cells, costing what the
-  // region holds, without waiting. While the publisher follows the graph its latest view is at
+  // region holds, without waiting; at an integer multiple of it (0.1 m from 0.05 m tiles) they
+  // are sampled (TiledMap::AssembleCoarse: AssembleGlobalMap's geometry, and its cells for an
+  // odd multiple; for an even one those of the map shifted by half a tile cell), instead of
+  // drawing every submap. While the publisher follows the graph its latest view is at
   // most one redraw behind, and the answer is that view's (its version in the response); when it
   // idles its view may be old, so this call wakes it (the next ones are cut from its tiles) and
   // is drawn from the current snapshot's submaps, unless the view shows that snapshot already.
   std::shared_ptr<const MapView> view;
+  const std::optional<int> coarse =
+      publisher_ != nullptr
+          ? backend::TileResolutionFactor(publisher_->options().resolution_m, resolution_m)
+          : std::nullopt;
   if (publisher_ != nullptr && snapshot->version > 0 &&
-      resolution_m == publisher_->options().resolution_m) {
+      (resolution_m == publisher_->options().resolution_m || coarse)) {
     const bool following = publisher_->following();
     publisher_->Touch();
     std::shared_ptr<const MapView> latest = publisher_->latest();
@@ -162,9 +170,11 @@ absl::StatusOr<std::shared_ptr<const adit::v1::GetMapResponse>> MapServiceImpl::
   const std::shared_ptr<const backend::TiledMap> tiled =
       view != nullptr ? view->MapOf(map_options.component) : nullptr;
   absl::StatusOr<core::OccupancyGrid> grid =
-      tiled != nullptr ? tiled->Assemble(map_options.region_min_m, map_options.region_max_m,
-                                         map_options.max_cells)
-                       : backend::AssembleGlobalMap(*snapshot, map_options);
+      tiled == nullptr ? backend::AssembleGlobalMap(*snapshot, map_options)
+      : coarse         ? tiled->AssembleCoarse(*coarse, resolution_m, map_options.region_min_m,
+                                               map_options.region_max_m, map_options.max_cells)
+                       : tiled->Assemble(map_options.region_min_m, map_options.region_max_m,
+                                         map_options.max_cells);
   if (!grid.ok()) return grid.status();
   auto response = std::make_shared<adit::v1::GetMapResponse>();
   response->set_version(snapshot->version);

@@ -92,6 +92,87 @@ TEST(TiledMapTest, CutsTheCellsAssembleGlobalMapDraws) {
             absl::StatusCode::kResourceExhausted);
 }
 
+// A coarse map sampled from the tiles against AssembleGlobalMap at that resolution: the same
+// geometry always; for an odd factor the same cells; for an even one the cells of the snapshot
+// with every submap moved by half a tile cell down and to the left (drawn in its own geometry
+// and compared cell by cell on the lattice; outside it the sampled map is unknown).
+void ExpectCoarseAsDocumented(const MapSnapshot& snapshot, const TiledMap& tiled, int factor,
+                              std::optional<Eigen::Vector2d> lo = std::nullopt,
+                              std::optional<Eigen::Vector2d> hi = std::nullopt) {
+  const double f = tiled.options().resolution_m, r = factor * f;
+  GlobalMapOptions options;
+  options.resolution_m = r;
+  options.component = tiled.component();
+  options.region_min_m = lo;
+  options.region_max_m = hi;
+  const absl::StatusOr<core::OccupancyGrid> plain = AssembleGlobalMap(snapshot, options);
+  ASSERT_TRUE(plain.ok()) << plain.status();
+  const absl::StatusOr<core::OccupancyGrid> coarse = tiled.AssembleCoarse(factor, r, lo, hi);
+  ASSERT_TRUE(coarse.ok()) << coarse.status();
+  EXPECT_EQ(coarse->geometry(), plain->geometry());
+  MapSnapshot moved = snapshot;
+  if (factor % 2 == 0) {
+    for (auto& [id, pose] : moved.submap_poses) pose = core::Pose2(-0.5 * f, -0.5 * f, 0) * pose;
+  }
+  const absl::StatusOr<core::OccupancyGrid> expected = AssembleGlobalMap(moved, options);
+  ASSERT_TRUE(expected.ok()) << expected.status();
+  const std::vector<uint8_t> a = coarse->ToBytes(), b = expected->ToBytes();
+  const auto lattice = [&](const core::OccupancyGrid& g) {
+    return std::make_pair(std::llround(g.geometry().origin_m.x() / r),
+                          std::llround(g.geometry().origin_m.y() / r));
+  };
+  const auto [ax, ay] = lattice(*coarse);
+  const auto [bx, by] = lattice(*expected);
+  int64_t known = 0, compared = 0;
+  for (int y = 0; y < coarse->height(); ++y) {
+    for (int x = 0; x < coarse->width(); ++x) {
+      const uint8_t got = a[size_t(y) * coarse->width() + x];
+      known += got != 0;
+      const int64_t ex = ax + x - bx, ey = ay + y - by;
+      if (ex < 0 || ey < 0 || ex >= expected->width() || ey >= expected->height()) {
+        ASSERT_EQ(got, 0) << "cell " << x << "," << y << " outside the moved map";
+        continue;
+      }
+      ++compared;
+      ASSERT_EQ(got, b[size_t(ey) * expected->width() + size_t(ex)]) << "cell " << x << "," << y;
+    }
+  }
+  if (!a.empty()) {
+    EXPECT_GT(known, 0);
+    EXPECT_GT(compared, int64_t(a.size()) * 9 / 10);
+  }
+}
+
+TEST(TiledMapTest, SamplesCoarserMapsFromTheTilesAsDocumented) {
+  const MapSnapshot snapshot = Scene();
+  TiledMapBuilder builder(SmallTiles(), 0);
+  const std::shared_ptr<const TiledMap> tiled = builder.Update(snapshot);
+  for (int factor : {2, 3, 4, 5}) {
+    SCOPED_TRACE(factor);
+    ExpectCoarseAsDocumented(snapshot, *tiled, factor);
+    ExpectCoarseAsDocumented(snapshot, *tiled, factor, Eigen::Vector2d(-1.23, -0.77),
+                             Eigen::Vector2d(0.91, 1.3));
+    ExpectCoarseAsDocumented(snapshot, *tiled, factor, Eigen::Vector2d(40, 40), Eigen::Vector2d(41, 41));
+  }
+  // An even factor is not the plain map: the half-cell shift shows in some cells.
+  GlobalMapOptions options;
+  options.resolution_m = 0.1;
+  const absl::StatusOr<core::OccupancyGrid> plain = AssembleGlobalMap(snapshot, options);
+  const absl::StatusOr<core::OccupancyGrid> coarse = tiled->AssembleCoarse(2, 0.1, std::nullopt, std::nullopt);
+  ASSERT_TRUE(plain.ok() && coarse.ok());
+  EXPECT_NE(plain->ToBytes(), coarse->ToBytes());
+  // Which resolutions qualify, and the refusals.
+  EXPECT_EQ(TileResolutionFactor(0.05, 0.1), 2);
+  EXPECT_EQ(TileResolutionFactor(0.05, 0.15), 3);
+  EXPECT_EQ(TileResolutionFactor(0.05, 0.05), std::nullopt);
+  EXPECT_EQ(TileResolutionFactor(0.05, 0.07), std::nullopt);
+  EXPECT_EQ(TileResolutionFactor(0.05, 0.025), std::nullopt);
+  EXPECT_EQ(tiled->AssembleCoarse(2, 0.15, std::nullopt, std::nullopt).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(tiled->AssembleCoarse(2, 0.1, std::nullopt, std::nullopt, 100).status().code(),
+            absl::StatusCode::kResourceExhausted);
+}
+
 TEST(TiledMapTest, RedrawsOnlyTheTilesThatChanged) {
   MapSnapshot snapshot = Scene();
   TiledMapBuilder builder(SmallTiles(), 0);

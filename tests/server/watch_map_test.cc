@@ -312,12 +312,18 @@ TEST(WatchMapTest, GetMapAnswersFromTheLatestViewWithoutWaitingForThePublisher) 
   for (uint8_t c : cut->cells) known += c != 0;
   EXPECT_GT(known, 0);
   EXPECT_LT(seconds, 0.9);  // the publisher is a minute away from its next view
-  // Off the tiles' resolution nothing changes: the current snapshot, drawn from the submaps.
+  // At a multiple of the tiles' resolution the same view's tiles are sampled.
   query.resolution_m = 0.1;
+  absl::StatusOr<client::MapResult> coarse = client->GetMap(query);
+  ASSERT_TRUE(coarse.ok()) << coarse.status();
+  EXPECT_EQ(coarse->version, first);
+  EXPECT_EQ(server->map_service().maps_from_tiles(), 2);
+  // Off them nothing changes: the current snapshot, drawn from the submaps.
+  query.resolution_m = 0.07;
   absl::StatusOr<client::MapResult> drawn = client->GetMap(query);
   ASSERT_TRUE(drawn.ok()) << drawn.status();
   EXPECT_EQ(drawn->version, server->snapshot()->version);
-  EXPECT_EQ(server->map_service().maps_from_tiles(), 1);
+  EXPECT_EQ(server->map_service().maps_from_tiles(), 2);
 }
 
 // A tile's zlib bytes are made once, when it is drawn: every session sends those bytes, and a
