@@ -25,6 +25,7 @@ struct MapBuilderJson {
   bool estimate_scale;
   int rematch_per_update;
   int max_deferred_solves;
+  int backlog_local_solve_nodes;
 };
 
 const std::vector<core::OptionField<MapBuilderJson>>& MapBuilderFields() {
@@ -43,6 +44,7 @@ const std::vector<core::OptionField<MapBuilderJson>>& MapBuilderFields() {
       {"estimate_scale", &O::estimate_scale},
       {"rematch_per_update", &O::rematch_per_update},
       {"max_deferred_solves", &O::max_deferred_solves},
+      {"backlog_local_solve_nodes", &O::backlog_local_solve_nodes},
   };
   return fields;
 }
@@ -114,7 +116,7 @@ MapBuilderJson ToJsonView(const MapBuilderOptions& o) {
                         o.association.max_solves_per_update,
                         o.association.max_seconds_per_update, o.association.backtracking,
                         o.association.require_support, o.association.estimate_scale,
-                        o.rematch_per_update, o.max_deferred_solves};
+                        o.rematch_per_update, o.max_deferred_solves, o.backlog_local_solve_nodes};
 }
 
 void FromJsonView(const MapBuilderJson& j, MapBuilderOptions* o) {
@@ -131,6 +133,7 @@ void FromJsonView(const MapBuilderJson& j, MapBuilderOptions* o) {
   o->association.estimate_scale = j.estimate_scale;
   o->rematch_per_update = j.rematch_per_update;
   o->max_deferred_solves = j.max_deferred_solves;
+  o->backlog_local_solve_nodes = j.backlog_local_solve_nodes;
 }
 
 absl::Status Bad(const char* section, const char* key, const char* why) {

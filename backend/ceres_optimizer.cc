@@ -148,6 +148,7 @@ struct CeresOptimizer::Impl {
     int index = 0;            // dense, in insertion order
     bool user_fixed = false;
     bool constant = false;    // current state in the problem
+    bool in_window = false;   // scratch of a local solve
   };
   struct Entry {
     Constraint constraint;
@@ -329,8 +330,38 @@ absl::StatusOr<SolveSummary> CeresOptimizer::Solve(const SolveOptions& options) 
   o.logging_type = ceres::SILENT;
   QuadraticRegimeStop quadratic_stop(options.quadratic_stop_relative_decrease);
   if (options.quadratic_stop_relative_decrease > 0) o.callbacks.push_back(&quadratic_stop);
+  // A local solve holds every node outside the window for this solve only.
+  std::vector<Impl::Node*> held;
+  if (!options.variable_nodes.empty()) {
+    for (const core::SubmapId& id : options.variable_nodes) {
+      if (const auto it = impl_->nodes.find(id); it != impl_->nodes.end()) it->second.in_window = true;
+    }
+    bool any_free = false;
+    for (auto& [id, node] : impl_->nodes) {
+      if (node.constant) continue;
+      if (node.in_window) {
+        any_free = true;
+      } else {
+        impl_->problem.SetParameterBlockConstant(node.x);
+        held.push_back(&node);
+      }
+      node.in_window = false;
+    }
+    for (const core::SubmapId& id : options.variable_nodes) {
+      if (const auto it = impl_->nodes.find(id); it != impl_->nodes.end()) it->second.in_window = false;
+    }
+    if (!any_free) {  // nothing in the window may move
+      for (Impl::Node* node : held) impl_->problem.SetParameterBlockVariable(node->x);
+      out.final_chi2 = out.initial_chi2;
+      out.converged = true;
+      out.message = "no free node in the window";
+      out.seconds = std::chrono::duration<double>(Clock::now() - start).count();
+      return out;
+    }
+  }
   ceres::Solver::Summary summary;
   ceres::Solve(o, &impl_->problem, &summary);
+  for (Impl::Node* node : held) impl_->problem.SetParameterBlockVariable(node->x);
   if (summary.termination_type == ceres::FAILURE) {
     return absl::InternalError(absl::StrCat("ceres: ", summary.message));
   }

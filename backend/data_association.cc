@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <deque>
 #include <limits>
 #include <optional>
 #include <queue>
@@ -90,6 +91,7 @@ struct DataAssociation::Impl {
   std::set<int64_t> join_levels;                   // of which levels that would join components
   std::map<int64_t, int64_t> last_checked;         // waiting level → active edges at its last check
   std::vector<core::ConstraintId> touched;         // hypotheses added by the current update
+  int local_solve_nodes = 0;  // set_local_solve_nodes: 0 = no local solves
   std::map<int64_t, std::vector<core::ConstraintId>> level_members;
   std::unordered_map<core::SubmapId, std::vector<core::ConstraintId>> by_to;  // hypotheses by `to`
   std::unordered_set<int> fixed_nodes;  // held by the optimiser: never moved by a local step
@@ -463,6 +465,65 @@ struct DataAssociation::Impl {
     return cost;
   }
 
+  // The nodes nearest the edge's two ends through active edges (breadth first from both, in
+  // turn), at most `max_nodes`, fixed nodes left out: the window of a local solve.
+  std::vector<core::SubmapId> LocalWindow(const Edge& e, int max_nodes) const {
+    std::vector<core::SubmapId> window;
+    std::unordered_set<int> seen = {e.a, e.b};
+    std::deque<int> queue = {e.a, e.b};
+    while (!queue.empty() && static_cast<int>(window.size()) < max_nodes) {
+      const int u = queue.front();
+      queue.pop_front();
+      if (!fixed_nodes.count(u)) window.push_back(node_ids[u]);
+      for (int ei : adjacency[u]) {
+        const Edge& next = edges[ei];
+        if (!next.active) continue;
+        const int v = next.a == u ? next.b : next.a;
+        if (seen.insert(v).second) queue.push_back(v);
+      }
+    }
+    return window;
+  }
+
+  // Accepts the option `id` of a level by a local solve when that proves it: with it active, a
+  // solve over LocalWindow (the rest of the graph held) reaches a feasible χ², so ½(χ² −
+  // χ²_opt) − ll bounds its accept cost from above, as WindowRefine's does, over a window large
+  // enough for a loop's correction to spread. It proves the accept when that bound is below the
+  // reject cost and below every alternative's lower bound (`rival_lower`); then the hypothesis
+  // stays active at the local solve's estimate (unsettled, like an accept by the upper bound).
+  // Otherwise the problem is put back exactly and false is returned.
+  absl::StatusOr<bool> AcceptByLocalSolve(const core::ConstraintId& id, double lower,
+                                          double rival_lower, DecideReport* report) {
+    HypothesisRecord& r = records.at(id);
+    const int edge = edge_of.at(id);
+    const Saved saved = Save();
+    if (absl::Status s = Activate(edge); !s.ok()) return s;
+    SolveOptions o;
+    o.max_iterations = options.solve_max_iterations;
+    o.function_tolerance = options.solve_function_tolerance;
+    o.sparse_library = options.sparse_library;
+    o.variable_nodes = LocalWindow(edges[edge], local_solve_nodes);
+    absl::StatusOr<SolveSummary> summary = optimizer->Solve(o);
+    if (!summary.ok()) return summary.status();
+    ++stats.local_solves;
+    const double with = summary->final_chi2;
+    const double cost = Half(with - saved.chi2_optimum) - r.log_likelihood;
+    if (cost < options.reject_cost && cost <= rival_lower) {
+      SetActive(r, true);
+      r.accept_cost = cost;
+      chi2 = with;
+      chi2_optimum = std::min(chi2, saved.chi2_optimum + std::max(0.0, lower + r.log_likelihood));
+      dirty = true;
+      ++stats.accepted_by_local_solve;
+      ++report->accepted;
+      report->changed_active_set = true;
+      return true;
+    }
+    if (absl::Status s = Deactivate(edge); !s.ok()) return s;
+    Restore(saved);
+    return false;
+  }
+
   // Upper bound by a local optimisation: the newest `window` nodes around the hypothesis' newer
   // endpoint re-optimised (Gauss-Newton, everything else held) with `extra` active. The χ² change
   // of the edges they touch bounds the change of the optimum from above (the refined estimate is
@@ -736,6 +797,17 @@ struct DataAssociation::Impl {
     // 2. Exact evaluation of every alternative the lower bound does not rule out.
     std::sort(options_.begin(), options_.end(),
               [](const Option& a, const Option& b) { return a.bounds.lower < b.bounds.lower; });
+    // 1b. Behind a backlog, first a local solve for the likeliest alternative (one per level).
+    if (local_solve_nodes > 0 && options_.front().bounds.lower <= options.prune_factor * c) {
+      double rival_lower = std::numeric_limits<double>::infinity();
+      for (size_t k = 1; k < options_.size(); ++k) {
+        rival_lower = std::min(rival_lower, options_[k].bounds.lower);
+      }
+      absl::StatusOr<bool> accepted = AcceptByLocalSolve(
+          options_.front().id, options_.front().bounds.lower, rival_lower, report);
+      if (!accepted.ok()) return accepted.status();
+      if (*accepted) return absl::OkStatus();
+    }
     std::vector<std::pair<double, core::ConstraintId>> exact;
     for (const Option& o : options_) {
       if (o.bounds.lower > options.prune_factor * c) {
@@ -1188,6 +1260,15 @@ absl::StatusOr<DecideReport> DataAssociation::DecideWaiting() {
   m.EndUpdate(&report, start);
   return report;
 }
+void DataAssociation::set_local_solve_nodes(int nodes) { impl_->local_solve_nodes = std::max(0, nodes); }
+
+void DataAssociation::NoteSolved(double final_chi2, bool converged) {
+  Impl& m = *impl_;
+  m.chi2 = m.chi2_optimum = final_chi2;
+  m.dirty = !converged;
+  if (m.options.estimate_scale) m.UpdateScale();
+}
+
 bool DataAssociation::settled() const {
   return !impl_->dirty && impl_->slack() <= 1e-9 * std::max(1.0, impl_->chi2);
 }

@@ -154,6 +154,15 @@ class DataAssociation {
   // by bounds, or restores); `max_iterations` bounds it.
   absl::Status Settle(int max_iterations);
   bool settled() const;
+  // Behind a backlog of submaps (the graph worker's): before exact evaluations, a level's
+  // likeliest alternative is tried by a solve over the `nodes` nearest its ends (the rest held),
+  // which accepts it when its bound proves the accept (and otherwise changes nothing), so a
+  // revisit costs a solve of its neighbourhood instead of one or two of the whole graph. 0
+  // (the default) turns it off.
+  void set_local_solve_nodes(int nodes);
+  // The owner solved the problem itself (the map builder's bounded solve of the same active
+  // set), ending at `final_chi2`: the estimate is that solve's, settled when it converged.
+  void NoteSolved(double final_chi2, bool converged);
 
   const std::map<core::ConstraintId, HypothesisRecord>& hypotheses() const;
   const AssociationStats& stats() const;

@@ -147,6 +147,10 @@ absl::Status MapBuilder::Commit(std::shared_ptr<MapSnapshot> next, bool solve, i
       s.converged = summary->converged;
       stats.last_optimize_s = summary->seconds;
       stats.last_iterations = summary->iterations;
+      // The search's own account of the estimate follows: without it the search took the
+      // estimate as unsettled until its own next solve, so every later update solved again
+      // (nothing changed) and every exact evaluation paid a second solve.
+      s.search.NoteSolved(summary->final_chi2, summary->converged);
     } else {  // roll the estimate back: the snapshot shows the problem as it is
       for (const auto& [id, pose] : before) s.optimizer.SetPose(id, pose);
       s.converged = false;
@@ -189,6 +193,7 @@ absl::Status MapBuilder::AddSubmap(std::shared_ptr<const core::Submap> submap, b
   }
 
   State& s = *state_;
+  s.search.set_local_solve_nodes(defer_solve ? options_.backlog_local_solve_nodes : 0);
   s.search.AddNode(id, map_from_submap);
   if (id.index > 0) {
     const Constraint c = SequentialConstraint(*submap, s.NextId());

@@ -65,6 +65,11 @@ struct MapBuilderOptions {
   // (0 = never: one solve per submap). It changes nothing while the worker keeps up, nor for a
   // lone robot (whose map then does not depend on the machine's speed).
   int max_deferred_solves = 8;
+  // Behind the same backlog (a deferred update) the data association first tries a level's
+  // likeliest alternative by a solve over this many nodes nearest its ends, the rest of the graph
+  // held (DataAssociation::set_local_solve_nodes; 0 = never): an accept it proves costs a solve
+  // of the neighbourhood instead of one or two over the whole graph. A lone robot never uses it.
+  int backlog_local_solve_nodes = 200;
 };
 
 class MapBuilder {

@@ -52,6 +52,8 @@ struct AssociationStats {
   int64_t accepted_by_upper_bound = 0;
   int64_t rejected_by_lower_bound = 0;
   int64_t exact_evaluations = 0;
+  int64_t local_solves = 0;            // solves over a window of the graph (backlog only)
+  int64_t accepted_by_local_solve = 0;
   int64_t solves = 0;
   int64_t conflicts = 0;
   int64_t expansions = 0;

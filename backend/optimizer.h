@@ -9,6 +9,7 @@
 
 #include <map>
 #include <string>
+#include <vector>
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
@@ -52,6 +53,9 @@ struct SolveOptions {
   // CHOLMOD's supernodal factorisation, so it is the default; SuiteSparse stays selectable.
   enum class SparseLibrary { kEigen, kSuiteSparse };
   SparseLibrary sparse_library = SparseLibrary::kEigen;
+  // Non-empty: a local solve, only these nodes move (every other node is held, as a fixed node
+  // is); the summary's χ² is still over every constraint. Unknown ids are ignored.
+  std::vector<core::SubmapId> variable_nodes;
 };
 
 struct SolveSummary {

@@ -19,6 +19,8 @@ inline nlohmann::json AssociationStatsToJson(const AssociationStats& a) {
           {"accepted_by_upper_bound", a.accepted_by_upper_bound},
           {"rejected_by_lower_bound", a.rejected_by_lower_bound},
           {"exact_evaluations", a.exact_evaluations},
+          {"local_solves", a.local_solves},
+          {"accepted_by_local_solve", a.accepted_by_local_solve},
           {"solves", a.solves},
           {"conflicts", a.conflicts},
           {"expansions", a.expansions},

@@ -36,6 +36,7 @@
 #include "adit/v1/map_service.grpc.pb.h"
 #include "adit/v1/robot_service.grpc.pb.h"
 #include "backend/backend_config.h"
+#include "backend/stats_json.h"
 #include "bench/soak_plot.h"
 #include "core/carmen_reader.h"
 #include "core/map_io.h"
@@ -44,6 +45,7 @@
 #include "frontend/local_slam_driver.h"
 #include "proto/convert.h"
 #include "server/graph_worker.h"
+#include "server/map_publisher.h"
 #include "server/map_server.h"
 
 namespace {
@@ -298,6 +300,17 @@ int main(int argc, char** argv) {
     s["rss_mb"] = adit::core::CurrentRssMb();
     s["acked"] = acked;
     s["in_graph"] = stats.processed;
+    // Where the graph's time went (cumulative seconds): all of AddSubmap, the loop-closure
+    // search, the data association (its solves included), the commit's bounded solve.
+    const std::shared_ptr<const adit::backend::MapSnapshot> snapshot = (*server)->worker().snapshot();
+    s["graph_add_s"] = stats.add_seconds;
+    s["graph_search_s"] = stats.loop_closure.seconds;
+    s["graph_association_s"] = snapshot->stats.association.seconds;
+    s["graph_association_solves"] = snapshot->stats.association.solves;
+    s["graph_commit_solve_s"] = stats.commit_solve_seconds;
+    s["graph_constraints"] = snapshot->constraints.size();
+    s["map_builds"] = (*server)->map_service().map_builds();
+    s["maps_from_tiles"] = (*server)->map_service().maps_from_tiles();
     s["ack_p50_ms"] = 1e3 * Percentile(acks, 0.5);
     s["ack_p95_ms"] = 1e3 * Percentile(acks, 0.95);
     s["acks"] = acks.size();
@@ -334,6 +347,15 @@ int main(int argc, char** argv) {
   out["duration_s"] = duration_s;
   out["sample_s"] = sample_s;
   out["deferred_solves"] = stats.deferred_solves;
+  {
+    const adit::server::MapPublisherStats publisher = (*server)->publisher().stats();
+    out["publisher_views"] = publisher.views;
+    out["publisher_update_s"] = publisher.total_update_s;
+    out["maps_from_tiles"] = (*server)->map_service().maps_from_tiles();
+    out["map_builds"] = (*server)->map_service().map_builds();
+    out["data_association"] =
+        adit::backend::AssociationStatsToJson((*server)->worker().snapshot()->stats.association);
+  }
   out["config"] = config_path;
   out["base_submaps"] = base.size();
   out["prepare_s"] = prepare_s;

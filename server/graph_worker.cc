@@ -226,6 +226,11 @@ void GraphWorker::Run() {
       published_.notify_all();
       ++stats_.processed;
       if (defer) ++stats_.deferred_solves;
+      if (status.ok()) {
+        const backend::UpdateStats& update = builder_.snapshot()->stats;
+        stats_.add_seconds += update.last_update_s;
+        stats_.commit_solve_seconds += update.last_optimize_s;
+      }
       if (finder_ != nullptr) stats_.loop_closure = finder_->stats();
       if (!status.ok()) {
         ++stats_.failed;

@@ -41,6 +41,11 @@ struct GraphWorkerStats {
   double restore_seconds = 0;
   int64_t failed = 0;       // AddSubmap returned an error
   int64_t deferred_solves = 0;  // submaps added without their solve, more waiting behind them
+  // Where the graph's time goes (sums over every AddSubmap): its wall time, of which the
+  // bounded solve of its commit (the loop-closure search's and the data association's time are
+  // in loop_closure.seconds and the snapshot's stats.association.seconds).
+  double add_seconds = 0;
+  double commit_solve_seconds = 0;
   std::string last_error;
   // The loop-closure finder's counters (local and global searches), as of the last submap.
   backend::LoopClosureStats loop_closure;

@@ -1,6 +1,7 @@
 #include "backend/ceres_optimizer.h"
 
 #include <cmath>
+#include <map>
 #include <memory>
 #include <numbers>
 #include <random>
@@ -148,6 +149,38 @@ TEST(CeresOptimizerTest, EachComponentKeepsItsFirstNodeUntilJoined) {
   EXPECT_NEAR(opt.Pose(SubmapId{0, 0})->x(), 0, 1e-12);  // gauge: smallest id of the component
   EXPECT_NEAR(opt.Pose(SubmapId{1, 0})->x(), 3, 1e-6);
   EXPECT_NEAR(opt.Pose(SubmapId{1, 0})->theta(), 0, 1e-6);
+}
+
+// A local solve moves only its window (the rest is held for that solve only), lowers the χ² it
+// reports over every constraint, and the next plain solve moves everything again.
+TEST(CeresOptimizerTest, LocalSolveMovesOnlyItsWindow) {
+  CeresOptimizer opt;
+  AddSquare(&opt, 0);
+  const std::map<SubmapId, Pose2> before = opt.Poses();
+  const double chi2_before = opt.Chi2();
+  SolveOptions local;
+  local.variable_nodes = {SubmapId{0, 1}, SubmapId{0, 2}, SubmapId{7, 7}};  // unknown ids ignored
+  absl::StatusOr<SolveSummary> s = opt.Solve(local);
+  ASSERT_TRUE(s.ok()) << s.status();
+  EXPECT_EQ(s->initial_chi2, chi2_before);
+  EXPECT_LT(s->final_chi2, chi2_before);
+  EXPECT_NEAR(s->final_chi2, opt.Chi2(), 1e-12 * (1 + s->final_chi2));
+  EXPECT_GT(s->final_chi2, 1e-6);  // node 3 held: the loop cannot close exactly
+  const std::map<SubmapId, Pose2> after = opt.Poses();
+  EXPECT_EQ(after.at(SubmapId{0, 3}).vector(), before.at(SubmapId{0, 3}).vector());
+  EXPECT_EQ(after.at(SubmapId{0, 0}).vector(), before.at(SubmapId{0, 0}).vector());
+  EXPECT_NE(after.at(SubmapId{0, 1}).vector(), before.at(SubmapId{0, 1}).vector());
+  EXPECT_NE(after.at(SubmapId{0, 2}).vector(), before.at(SubmapId{0, 2}).vector());
+  // A window of the gauge node alone has nothing to move.
+  local.variable_nodes = {SubmapId{0, 0}};
+  s = opt.Solve(local);
+  ASSERT_TRUE(s.ok());
+  EXPECT_EQ(s->iterations, 0);
+  EXPECT_EQ(opt.Poses().at(SubmapId{0, 3}).vector(), before.at(SubmapId{0, 3}).vector());
+  // Everything moves again afterwards.
+  s = opt.Solve();
+  ASSERT_TRUE(s.ok());
+  EXPECT_LT(s->final_chi2, 1e-12);
 }
 
 TEST(CeresOptimizerTest, RemovedConstraintNoLongerActs) {

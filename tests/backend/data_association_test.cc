@@ -703,5 +703,56 @@ TEST(DataAssociationTest, UpperBoundAcceptDoesNotMoveAFixedNode) {
   EXPECT_EQ(p.theta(), 0.0);
 }
 
+// Local solves (the graph worker's backlog mode) prove accepts over a window and otherwise leave
+// the decision to the exact evaluation. The first closure of the square comes with a rival
+// alignment 5 cm off (log-likelihood -10), so no bound decides its level: with a window of the
+// whole loop the local solve accepts the true alignment itself, with a window too small for the
+// loop's correction it falls back; either way every true closure is accepted, the rival and
+// every false closure rejected, and the settled optimum is the plain one.
+TEST(DataAssociationTest, LocalSolvesDecideAsTheExactEvaluationsDo) {
+  const Trajectory t = SquareTrajectory();
+  const std::vector<Constraint> good = SquareTrueClosures(t);
+  const std::vector<Constraint> bad = SquareFalseClosures(t, 12);
+  Constraint rival = good.front();
+  rival.id = core::ConstraintId{kFirstClosureId + 5000};
+  rival.from_to = Pose2(rival.from_to.x() + 0.05, rival.from_to.y(), rival.from_to.theta());
+  std::map<int, std::vector<std::vector<Hypothesis>>> by_newer;
+  for (const Constraint& c : good) {
+    std::vector<Hypothesis> group = {Hypothesis{c, 0.0}};
+    if (c.id == good.front().id) group.push_back(Hypothesis{rival, -10.0});
+    by_newer[static_cast<int>(c.to.index)].push_back(group);
+  }
+  for (const Constraint& c : bad) by_newer[static_cast<int>(c.to.index)].push_back({Hypothesis{c, 0.0}});
+  const Plain plain = PlainOptimum(t, kSquareNodes, good);
+  for (int window : {kSquareNodes, 6}) {
+    SCOPED_TRACE(window);
+    Harness h(t, PureSearch());
+    h.search().set_local_solve_nodes(window);
+    for (int k = 0; k < kSquareNodes; ++k) {
+      h.AddUpTo(k);
+      const auto it = by_newer.find(k);
+      if (it == by_newer.end()) continue;
+      ASSERT_TRUE(h.search().Decide(it->second).ok());
+    }
+    for (const Constraint& c : good) {
+      EXPECT_EQ(StatusOf(h.search(), c.id.value), ConstraintStatus::kActive)
+          << "true closure h" << c.id.value << "\n" << Describe(h.search());
+    }
+    EXPECT_EQ(StatusOf(h.search(), rival.id.value), ConstraintStatus::kRejected) << Describe(h.search());
+    for (const Constraint& c : bad) {
+      EXPECT_EQ(StatusOf(h.search(), c.id.value), ConstraintStatus::kRejected)
+          << "false closure h" << c.id.value << "\n" << Describe(h.search());
+    }
+    const AssociationStats& s = h.search().stats();
+    EXPECT_GT(s.local_solves, 0) << Describe(h.search());
+    if (window == kSquareNodes) {
+      EXPECT_GT(s.accepted_by_local_solve, 0) << Describe(h.search());
+    }
+    ASSERT_TRUE(h.search().Settle(100).ok());
+    EXPECT_NEAR(h.optimizer().Chi2(), plain.chi2, 1e-3 * plain.chi2);
+    EXPECT_LT(MaxPositionDifference(h.optimizer().Poses(), plain.poses), 0.01);
+  }
+}
+
 }  // namespace
 }  // namespace adit::backend

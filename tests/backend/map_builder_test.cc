@@ -352,5 +352,30 @@ TEST(MapBuilderTest, DeferredSolveIsSettledByTheNextUpdate) {
   }
 }
 
+// After an update's bounded solve the search knows the estimate is settled: the updates after
+// it that bring no constraint (a new node at the end of the chain) solve nothing. (Before, the
+// search kept counting the estimate as unsettled after a closure its bound had accepted, and
+// every later update solved the whole graph again.)
+TEST(MapBuilderTest, UpdatesWithoutNewConstraintsAfterASolveDoNotSolveAgain) {
+  const Trajectory t = MakeSquare(2, 5);
+  const int per_lap = 16;
+  std::map<SubmapId, std::vector<Constraint>> script;
+  script[SubmapId{0, per_lap}] = {TrueLoopClosure(t, 0, 0, per_lap)};
+  for (int k = per_lap + 1; k <= per_lap + 3; ++k) script[SubmapId{0, k}] = {TrueLoopClosure(t, 0, k - per_lap, k)};
+  const int last = static_cast<int>(t.odometry.size()) - 1;
+  ASSERT_GT(last, per_lap + 6);
+  MapBuilder builder(Mechanics());
+  builder.SetConstraintFinder(std::make_unique<ScriptedFinder>(&script));
+  for (int k = 0; k <= last; ++k) {
+    ASSERT_TRUE(builder.AddSubmap(MakeSubmap(0, k, t)).ok());
+    if (k > per_lap + 4) {
+      EXPECT_EQ(builder.snapshot()->stats.last_optimize_s, 0) << k;
+      EXPECT_EQ(builder.snapshot()->stats.last_iterations, 0) << k;
+    }
+  }
+  EXPECT_GE(builder.snapshot()->stats.association.accepted_by_upper_bound, 1);
+  EXPECT_EQ(builder.snapshot()->stats.association.accepted, 4);
+}
+
 }  // namespace
 }  // namespace adit::backend
