@@ -705,7 +705,8 @@ TEST(DataAssociationTest, UpperBoundAcceptDoesNotMoveAFixedNode) {
 
 // Local solves (the graph worker's backlog mode) prove accepts over a window and otherwise leave
 // the decision to the exact evaluation. The first closure of the square comes with a rival
-// alignment 5 cm off (log-likelihood -10), so no bound decides its level: with a window of the
+// alignment 5 cm off (log-likelihood -2.5), so no bound decides its level (the true one's bound
+// over the newest 24 nodes, 3.23, is above the rival's lower bound, 3.16): with a window of the
 // whole loop the local solve accepts the true alignment itself, with a window too small for the
 // loop's correction it falls back; either way every true closure is accepted, the rival and
 // every false closure rejected, and the settled optimum is the plain one.
@@ -719,7 +720,7 @@ TEST(DataAssociationTest, LocalSolvesDecideAsTheExactEvaluationsDo) {
   std::map<int, std::vector<std::vector<Hypothesis>>> by_newer;
   for (const Constraint& c : good) {
     std::vector<Hypothesis> group = {Hypothesis{c, 0.0}};
-    if (c.id == good.front().id) group.push_back(Hypothesis{rival, -10.0});
+    if (c.id == good.front().id) group.push_back(Hypothesis{rival, -2.5});
     by_newer[static_cast<int>(c.to.index)].push_back(group);
   }
   for (const Constraint& c : bad) by_newer[static_cast<int>(c.to.index)].push_back({Hypothesis{c, 0.0}});
