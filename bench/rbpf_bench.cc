@@ -54,6 +54,7 @@ nlohmann::json RunOne(const std::string& log_path, const std::string& relations_
   j["resamplings"] = run->resamplings;
   j["proposal_fallbacks"] = run->fallbacks;
   j["odometry_doubted"] = run->odometry_doubted;
+  j["odometry_replaced"] = run->odometry_replaced;
   j["min_neff"] = min_neff;
   j["seconds_filter"] = run->seconds;
   j["seconds_total"] = seconds;

@@ -7,15 +7,15 @@
 // the final pose and its covariance. Scans that moved enough (motion filter) are inserted into
 // both active submaps. A submap is finished after about 5 m of travel or a scan count and
 // handed to the callback at once as a core::Submap (grid bytes, points, the poses of the scans
-// it owns, the sequential constraint to the previous submap with its covariance).
-// Every scan belongs to exactly one submap's scan_poses: the one it was matched against.
+// it owns, the sequential constraint to the previous submap with its covariance); the submaps
+// are built by a SubmapBuilder (frontend/submap_builder.h), the beams filtered by a
+// ScanReturnFilter (frontend/scan_return_filter.h). Every scan belongs to exactly one submap's scan_poses: the one it was matched against.
 // The local frame is the odometry frame of the first scan (the first scan's pose is its laser
 // pose in the odometry frame).
 // Thread-safety: not thread-safe; one thread feeds scans and receives callbacks.
 #pragma once
 
 #include <cstdint>
-#include <deque>
 #include <functional>
 #include <memory>
 #include <vector>
@@ -25,6 +25,7 @@
 #include "core/pose2.h"
 #include "core/submap.h"
 #include "frontend/frontend_options.h"
+#include "frontend/submap_builder.h"
 #include "nlohmann/json_fwd.hpp"
 
 namespace adit::core {
@@ -86,7 +87,6 @@ class LocalSlam {
   const FrontendOptions& options() const { return options_; }
 
  private:
-  struct ActiveSubmap;
   LocalSlam(const FrontendOptions& options, int32_t robot, SubmapCallback on_submap);
   // `odometry_delta`: the laser-pose increment since the previous scan (for its uncertainty),
   // `dt_s` the time since it.
@@ -100,17 +100,13 @@ class LocalSlam {
   // The last matched motion continued for dt_s, in the front submap's frame.
   core::Pose2 ConstantVelocityPrediction(double dt_s) const;
   Eigen::Matrix3d OdometryCovariance(const core::Pose2& delta) const;
-  void InsertScan(const core::LaserScan& scan, const core::Pose2& local_pose);
-  void FinishFront();
 
   FrontendOptions options_;
   int32_t robot_;
-  SubmapCallback on_submap_;
   struct Impl;
   bool startup_ = true;  // no submap has reached startup_insertions yet
   std::unique_ptr<Impl> impl_;
-  std::deque<std::unique_ptr<ActiveSubmap>> active_;
-  int64_t next_submap_index_ = 0;
+  SubmapBuilder submaps_;  // the active submaps; scans are matched against submaps_.front()
   bool have_last_ = false;
   bool finished_ = false;
   core::Pose2 last_local_pose_;
@@ -120,11 +116,6 @@ class LocalSlam {
   double velocity_dt_s_ = 0;
   bool have_velocity_ = false;
   bool odometry_suspect_ = false;  // the last match overrode the odometry
-  core::Pose2 last_inserted_pose_;
-  double last_inserted_time_s_ = 0;
-  bool have_inserted_ = false;
-  core::Pose2 last_finished_local_pose_;  // local pose of the last finished submap
-  bool have_finished_ = false;
   std::vector<core::TimedPose2> local_trajectory_;
   LocalSlamStats stats_;
 };

@@ -1,15 +1,23 @@
 // adit rbpf LOG [--particles N] [--out DIR] [--config FILE] [--seed S] [--threads T]
+//           [--server HOST:PORT [--token T] [--tls-ca F] [--robot NAME] [--patience S]]
 // The Rao-Blackwellized particle-filter mapper (frontend/rbpf) on a CARMEN log; writes the
 // outputs of `run` for the best particle (DESIGN.md "The command-line contract"): map.png,
 // map.pgm + map.yaml, trajectory.txt / .tum (every laser scan), graph.g2o (the processed scans'
 // poses as a chain), report.json (scans, particles, resamplings, seconds_total, peak_rss_mb,
-// N_eff and the particle cloud's volume per processed scan).
+// N_eff and the particle cloud's volume per processed scan). With --server, the best particle's
+// trajectory is also streamed as submaps to that adit-server while the filter runs (the gRPC
+// sink of `adit run`, RbpfSubmapStreamer: a fixed lag, the front-end's submap builder with its
+// defaults), the robot's trajectory is finished there at the end, and the server's trajectory
+// of the robot is written to server_trajectory.txt.
 #include <chrono>
 #include <filesystem>
 
 #include "absl/strings/str_cat.h"
 #include "client/cli/cli.h"
 #include "client/cli/progress_bar.h"
+#include "client/map_client.h"
+#include "client/submap_uploader.h"
+#include "client/uploader_sink.h"
 #include "core/carmen_reader.h"
 #include "core/g2o_io.h"
 #include "core/line_reader.h"
@@ -30,6 +38,12 @@ struct RbpfCommandOptions {
   int64_t seed = -1;
   int threads = -1;
   bool progress = true;
+  // Streaming to a map server (as `adit run --server`); empty server = none.
+  std::string server;
+  std::string token;
+  std::string tls_ca_file;
+  std::string robot = "robot0";
+  double patience_s = 120;
 };
 
 // The processed scans' poses as a g2o chain (vertex id = scan index), each edge the relative
@@ -78,11 +92,65 @@ absl::StatusOr<nlohmann::json> RunRbpfCommand(const RbpfCommandOptions& cmd) {
   std::filesystem::create_directories(cmd.out_dir, ec);
   if (ec) return absl::PermissionDeniedError(absl::StrCat(cmd.out_dir, ": cannot create: ", ec.message()));
 
+  // The map server the best particle's submaps go to (optional).
+  std::unique_ptr<client::MapClient> client;
+  std::unique_ptr<client::UploaderSink> sink;
+  if (!cmd.server.empty()) {
+    client::ClientOptions client_options;
+    client_options.server = cmd.server;
+    client_options.token = cmd.token;
+    client_options.tls_root_cert_file = cmd.tls_ca_file;
+    auto connected = client::MapClient::Connect(client_options);
+    if (!connected.ok()) return connected.status();
+    client = std::move(*connected);
+    client::UploaderOptions uploader_options;
+    uploader_options.patience_s = cmd.patience_s;
+    auto opened = client::UploaderSink::Open(*client, cmd.robot, uploader_options,
+                                             /*flush_timeout_s=*/cmd.patience_s);
+    if (!opened.ok()) return opened.status();
+    sink = std::move(*opened);
+  }
+
   ProgressBar progress(cmd.progress && StderrIsTerminal(), int64_t(log->scans.size()), data_seconds,
                        "resamplings");
-  auto result = frontend::RunRbpf(log->scans, options,
-                                  [&progress](int64_t done, int64_t resamplings) { progress.Update(done, resamplings); });
+  auto result = frontend::RunRbpf(
+      log->scans, options, [&progress](int64_t done, int64_t resamplings) { progress.Update(done, resamplings); },
+      sink.get(), frontend::FrontendOptions{});
   if (!result.ok()) return result.status();
+  // The server finishes the robot's trajectory (all its submaps processed, a final
+  // optimisation), as after `adit run`; then its trajectory of the robot is read back.
+  nlohmann::json streamed;
+  if (client != nullptr) {
+    progress.Note("filter done; waiting for the server to absorb the submaps...");
+    auto finished = client->FinishTrajectory(cmd.robot, 0.0);
+    if (!finished.ok()) return finished.status();
+    auto trajectories = client->GetTrajectories({cmd.robot});
+    if (!trajectories.ok()) return trajectories.status();
+    std::vector<core::TimedPose2> server_trajectory;
+    for (const auto& t : trajectories->trajectories) {
+      if (t.robot == cmd.robot) server_trajectory = t.scan_poses;
+    }
+    if (absl::Status s = core::WriteTrajectoryText((std::filesystem::path(cmd.out_dir) / "server_trajectory.txt").string(),
+                                                   server_trajectory);
+        !s.ok()) {
+      return s;
+    }
+    const client::UploaderStats uploads = sink->uploader().stats();
+    streamed = {{"server", cmd.server},
+                {"robot", cmd.robot},
+                {"submaps", result->submaps},
+                {"lag_steps", options.submap_lag_steps},
+                {"scans_sent", int64_t(result->streamed_trajectory.size())},
+                {"server_trajectory_poses", int64_t(server_trajectory.size())},
+                {"server_submaps", finished->submaps},
+                {"final_chi2", finished->final_chi2},
+                // How far the final best trajectory moved from the poses sent.
+                {"rms_change_after_sent_m", result->streamed_rms_change_m},
+                {"max_change_after_sent_m", result->streamed_max_change_m},
+                {"rms_change_after_sent_rad", result->streamed_rms_change_rad},
+                {"uploads", {{"sent", uploads.sent}, {"acked", uploads.acked}, {"resent", uploads.resent},
+                             {"duplicates", uploads.duplicates}, {"reconnects", uploads.reconnects}}}};
+  }
 
   const std::filesystem::path out(cmd.out_dir);
   const core::MapImage image = core::RenderMap(result->map);
@@ -115,6 +183,7 @@ absl::StatusOr<nlohmann::json> RunRbpfCommand(const RbpfCommandOptions& cmd) {
   report["proposal_matched"] = result->matched;
   report["proposal_fallbacks"] = result->fallbacks;
   report["odometry_doubted"] = result->odometry_doubted;
+  report["odometry_replaced"] = result->odometry_replaced;
   report["log_warnings"] = log->stats.malformed;
   report["max_range_m"] = log->scans.front().max_range_m;
   report["beams"] = int64_t(log->scans.front().ranges_m.size());
@@ -134,6 +203,7 @@ absl::StatusOr<nlohmann::json> RunRbpfCommand(const RbpfCommandOptions& cmd) {
   report["neff"] = neff;
   report["uncertainty_volume"] = volume;
   report["resampled_at"] = resampled_at;
+  if (!streamed.is_null()) report["streamed"] = streamed;
   report["out"] = cmd.out_dir;
   if (absl::Status s = core::WriteFileAtomically((out / "report.json").string(), report.dump(2) + "\n"); !s.ok()) return s;
   // The printed line leaves the per-scan series out (they are in report.json).
@@ -157,6 +227,14 @@ ADIT_CLI_COMMAND([](CLI::App& root) {
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--threads", options->threads, "threads for the per-particle work (default 2)")
       ->check(CLI::Range(1, 256));
+  cmd->add_option("--server", options->server,
+                  "HOST:PORT of a running adit-server: stream the best particle's submaps to it");
+  cmd->add_option("--token", options->token, "bearer token for --server (or ADIT_TOKEN)")
+      ->envname("ADIT_TOKEN");
+  cmd->add_option("--tls-ca", options->tls_ca_file, "PEM CA certificate of a TLS server");
+  cmd->add_option("--robot", options->robot, "robot name on the server")->capture_default_str();
+  cmd->add_option("--patience", options->patience_s,
+                  "seconds to keep retrying a server that went away")->capture_default_str();
   cmd->add_flag("!--no-progress", options->progress, "no progress bar");
   SetRunner(cmd, [options]() -> absl::Status {
     auto report = RunRbpfCommand(*options);

@@ -68,7 +68,7 @@ TrajectoryNode::~TrajectoryNode() {
 }
 
 RbpfMapper::RbpfMapper(const RbpfOptions& options)
-    : options_(options), motion_(options), likelihood_(options), pool_(options.threads) {
+    : options_(options), motion_(options), likelihood_(options), pool_(options.threads), odometry_check_(options) {
   particles_.resize(size_t(options.particles));
   const core::TiledOccupancyGrid empty(GridOptions(options));
   for (Particle& p : particles_) {
@@ -217,12 +217,17 @@ void RbpfMapper::UpdateParticle(size_t i, int64_t scan_index, const RbpfScan& sc
 RbpfStep RbpfMapper::Process(int64_t scan_index, const RbpfScan& scan) {
   RbpfStep step;
   step.scan_index = scan_index;
-  const core::Pose2 u = last_odom_.between(scan.odom_pose);
+  core::Pose2 u = last_odom_.between(scan.odom_pose);
+  if (options_.match_odometry && steps_ > 0) {
+    const Particle& best = particles_[size_t(BestParticle())];
+    u = odometry_check_.Check(best.pose, best.trajectory.get(), scan, u, &step.odometry_replaced);
+  }
   std::vector<char> matched(particles_.size(), 0), doubted(particles_.size(), 0);
   pool_.ParallelFor(particles_.size(), [&](size_t i) {
     UpdateParticle(i, scan_index, scan, u, &matched, &doubted);
   });
   last_odom_ = scan.odom_pose;
+  if (options_.match_odometry) odometry_check_.Remember(scan_index, scan);
   for (char m : matched) (m ? step.matched : step.fallbacks) += 1;
   for (char d : doubted) step.odometry_doubted += d;
   if (steps_ == 0) step.fallbacks = 0;

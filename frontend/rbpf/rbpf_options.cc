@@ -57,6 +57,14 @@ const std::vector<Field>& Fields() {
       {"proposal_samples", &O::proposal_samples},
       {"proposal_window_m", &O::proposal_window_m},
       {"proposal_window_rad", &O::proposal_window_rad},
+      {"match_odometry", &O::match_odometry},
+      {"odometry_match_scans", &O::odometry_match_scans},
+      {"odometry_match_resolution_m", &O::odometry_match_resolution_m},
+      {"odometry_match_window_m", &O::odometry_match_window_m},
+      {"odometry_match_window_rad", &O::odometry_match_window_rad},
+      {"odometry_match_angular_step_rad", &O::odometry_match_angular_step_rad},
+      {"odometry_match_margin", &O::odometry_match_margin},
+      {"submap_lag_steps", &O::submap_lag_steps},
   };
   return fields;
 }
@@ -94,6 +102,9 @@ absl::Status RbpfOptions::Validate() const {
   if (proposal_samples < 1) return Bad("proposal_samples", "must be >= 1");
   if (!(proposal_window_m > 0)) return Bad("proposal_window_m", "must be > 0");
   if (!(proposal_window_rad > 0)) return Bad("proposal_window_rad", "must be > 0");
+  if (odometry_match_scans < 1) return Bad("odometry_match_scans", "must be >= 1");
+  if (!(odometry_match_resolution_m > 0)) return Bad("odometry_match_resolution_m", "must be > 0");
+  if (!(odometry_match_angular_step_rad > 0)) return Bad("odometry_match_angular_step_rad", "must be > 0");
   return absl::OkStatus();
 }
 

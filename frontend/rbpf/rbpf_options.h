@@ -125,6 +125,25 @@ struct RbpfOptions {
   double proposal_window_m = 0.05;
   double proposal_window_rad = 0.02;
 
+  // The once-per-scan odometry check (OdometryScanCheck, frontend/rbpf/odometry_scan_check.h):
+  // the scan matched once against a local map of the last odometry_match_scans processed scans
+  // (at the best particle's poses, cells of odometry_match_resolution_m) in ±window around the
+  // odometry's prediction; a match beyond odometry_gate_chi2 of the odometry whose score (mean
+  // cell probability) beats the best inside the odometry's 3 σ by odometry_match_margin
+  // replaces the odometry's motion for every particle.
+  bool match_odometry = false;
+  int odometry_match_scans = 5;
+  double odometry_match_resolution_m = 0.1;
+  double odometry_match_window_m = 1.2;
+  double odometry_match_window_rad = 0.5;
+  double odometry_match_angular_step_rad = 0.01;
+  double odometry_match_margin = 0.1;
+
+  // Submaps streamed to a map server (`adit rbpf --server`, RbpfSubmapStreamer): a scan is sent
+  // once this many processed scans followed it, with its pose on the best particle's path at
+  // that time (resampling may still revise younger poses; a sent submap is never revised).
+  int submap_lag_steps = 30;
+
   absl::Status Validate() const;
 };
 

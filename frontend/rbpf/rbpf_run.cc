@@ -2,16 +2,28 @@
 
 #include <chrono>
 #include <cmath>
+#include <memory>
+
+#include "frontend/rbpf/rbpf_submap_streamer.h"
+#include "frontend/rbpf/scan_pose_interpolator.h"
 
 namespace adit::frontend {
 
 absl::StatusOr<RbpfRunResult> RunRbpf(const std::vector<core::LaserScan>& scans, const RbpfOptions& options,
-                                      const std::function<void(int64_t, int64_t)>& progress) {
+                                      const std::function<void(int64_t, int64_t)>& progress,
+                                      core::SubmapSink* sink, const FrontendOptions& submap_options) {
   if (absl::Status s = options.Validate(); !s.ok()) return s;
   if (scans.empty()) return absl::InvalidArgumentError("rbpf: no laser scans");
+  if (sink != nullptr) {
+    if (absl::Status s = submap_options.Validate(); !s.ok()) return s;
+  }
   const auto t0 = std::chrono::steady_clock::now();
   RbpfRunResult result;
   RbpfMapper mapper(options);
+  std::unique_ptr<RbpfSubmapStreamer> streamer;
+  if (sink != nullptr) {
+    streamer = std::make_unique<RbpfSubmapStreamer>(scans, options, submap_options, /*robot=*/0, sink);
+  }
   std::vector<char> processed(scans.size(), 0);
   core::Pose2 last_odom;
   constexpr int kMemorySampleSteps = 25;
@@ -24,13 +36,22 @@ absl::StatusOr<RbpfRunResult> RunRbpf(const std::vector<core::LaserScan>& scans,
       result.matched += step.matched;
       result.fallbacks += step.fallbacks;
       result.odometry_doubted += step.odometry_doubted;
+      result.odometry_replaced += step.odometry_replaced ? 1 : 0;
       processed[i] = 1;
       last_odom = scans[i].odom_pose;
       if (result.steps.size() % kMemorySampleSteps == 0) {
         result.peak_map_bytes_held = std::max(result.peak_map_bytes_held, mapper.MapBytesHeld());
       }
+      if (streamer) {
+        if (absl::Status s = streamer->AfterStep(mapper); !s.ok()) return s;
+      }
     }
     if (progress) progress(int64_t(i + 1), mapper.resamplings());
+  }
+  if (streamer) {
+    if (absl::Status s = streamer->Finish(mapper); !s.ok()) return s;
+    result.submaps = streamer->submaps();
+    result.streamed_trajectory = streamer->committed();
   }
   result.resamplings = mapper.resamplings();
   result.map_bytes_held = mapper.MapBytesHeld();
@@ -39,36 +60,36 @@ absl::StatusOr<RbpfRunResult> RunRbpf(const std::vector<core::LaserScan>& scans,
   const int best = mapper.BestParticle();
   result.map = mapper.particles()[size_t(best)].map.ToOccupancyGrid();
 
-  // Every scan's pose: processed scans their own; a scan between two processed ones the blend
-  // of the odometry forward from the one before and back from the one after, weighted by the
-  // odometry path travelled (so the correction the later scan's match made is spread over the
-  // interval, not put on its last step); after the last processed scan, forward only.
-  const std::vector<std::pair<int64_t, core::Pose2>> best_poses = mapper.BestTrajectory();
+  // Every scan's pose: processed scans their own, the others from the processed ones around
+  // them (ScanPoseInterpolator).
+  const ProcessedPath best_poses = mapper.BestTrajectory();
+  const ScanPoseInterpolator interpolator(scans, options);
   result.trajectory.resize(scans.size());
-  // Path length along the odometry: metres plus radians at the update thresholds' ratio.
-  const double m_per_rad = options.angular_update_rad > 0 ? options.linear_update_m / options.angular_update_rad : 1;
-  std::vector<double> path(scans.size(), 0);
-  for (size_t i = 1; i < scans.size(); ++i) {
-    const core::Pose2 d = scans[i - 1].odom_pose.between(scans[i].odom_pose);
-    path[i] = path[i - 1] + d.translation().norm() + m_per_rad * std::abs(d.theta());
-  }
   for (size_t k = 0; k < best_poses.size(); ++k) {
     const size_t a = size_t(best_poses[k].first);
-    const core::Pose2& pose_a = best_poses[k].second;
-    const size_t end = k + 1 < best_poses.size() ? size_t(best_poses[k + 1].first) : scans.size();
-    const bool blend = options.interpolate_between_processed && k + 1 < best_poses.size();
+    const bool last = k + 1 == best_poses.size();
+    const size_t end = last ? scans.size() : size_t(best_poses[k + 1].first);
     for (size_t i = (k == 0 ? 0 : a); i < end; ++i) {
-      const core::Pose2 forward = pose_a * scans[a].odom_pose.between(scans[i].odom_pose);
-      core::Pose2 pose = forward;
-      if (blend && i > a) {
-        const core::Pose2 backward = best_poses[k + 1].second * scans[end].odom_pose.between(scans[i].odom_pose);
-        const double span = path[end] - path[a];
-        const double f = span > 0 ? (path[i] - path[a]) / span : double(i - a) / double(end - a);
-        pose = core::Pose2(forward.x() + f * (backward.x() - forward.x()), forward.y() + f * (backward.y() - forward.y()),
-                           forward.theta() + f * core::NormalizeAngle(backward.theta() - forward.theta()));
-      }
+      const core::Pose2 pose = last ? interpolator.Pose(i, a, best_poses[k].second, -1, core::Pose2())
+                                    : interpolator.Pose(i, a, best_poses[k].second, best_poses[k + 1].first,
+                                                        best_poses[k + 1].second);
       result.trajectory[i] = {scans[i].time_s, pose};
     }
+  }
+  if (streamer && !streamer->committed_scans().empty()) {
+    double sum_t = 0, sum_r = 0;
+    for (size_t k = 0; k < streamer->committed_scans().size(); ++k) {
+      const size_t i = size_t(streamer->committed_scans()[k]);
+      const core::Pose2 change =
+          streamer->committed()[k].pose.between(result.trajectory[i].pose * scans[i].base_from_laser);
+      const double t = change.translation().norm();
+      sum_t += t * t;
+      sum_r += change.theta() * change.theta();
+      result.streamed_max_change_m = std::max(result.streamed_max_change_m, t);
+    }
+    const double n = double(streamer->committed_scans().size());
+    result.streamed_rms_change_m = std::sqrt(sum_t / n);
+    result.streamed_rms_change_rad = std::sqrt(sum_r / n);
   }
   result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return result;
