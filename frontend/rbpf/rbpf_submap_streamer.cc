@@ -33,14 +33,18 @@ ProcessedPath RbpfSubmapStreamer::BestPathFrom(const RbpfMapper& mapper, int64_t
   return path;
 }
 
-absl::Status RbpfSubmapStreamer::AfterStep(const RbpfMapper& mapper) {
-  if (!sink_status_.ok()) return sink_status_;
-  // The path back to the oldest scan this commit may need: the first uncommitted one and the
-  // origins of the submaps a finished one is tied to (the last finished and the front active).
+int64_t RbpfSubmapStreamer::OldestNeededScan() const {
+  // The first uncommitted scan and the origins of the submaps a finished one is tied to (the
+  // last finished and the front active one).
   int64_t from = int64_t(next_scan_);
   if (builder_.started()) from = std::min(from, builder_.front().origin_key);
   if (have_previous_) from = std::min(from, previous_origin_scan_);
-  const ProcessedPath path = BestPathFrom(mapper, from);
+  return from;
+}
+
+absl::Status RbpfSubmapStreamer::AfterStep(const RbpfMapper& mapper) {
+  if (!sink_status_.ok()) return sink_status_;
+  const ProcessedPath path = BestPathFrom(mapper, OldestNeededScan());
   // The processed scan lag_steps back; the scans before it are committed.
   if (path.size() <= size_t(lag_steps_)) return absl::OkStatus();
   const int64_t anchor = path[path.size() - 1 - size_t(lag_steps_)].first;
@@ -50,10 +54,7 @@ absl::Status RbpfSubmapStreamer::AfterStep(const RbpfMapper& mapper) {
 
 absl::Status RbpfSubmapStreamer::Finish(const RbpfMapper& mapper) {
   if (!sink_status_.ok()) return sink_status_;
-  int64_t from = int64_t(next_scan_);
-  if (builder_.started()) from = std::min(from, builder_.front().origin_key);
-  if (have_previous_) from = std::min(from, previous_origin_scan_);
-  const ProcessedPath path = BestPathFrom(mapper, from);
+  const ProcessedPath path = BestPathFrom(mapper, OldestNeededScan());
   if (absl::Status s = Commit(path, scans_.size()); !s.ok()) return s;
   path_ = &path;
   builder_.Finish();

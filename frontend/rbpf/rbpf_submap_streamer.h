@@ -56,6 +56,8 @@ class RbpfSubmapStreamer {
  private:
   // The best particle's processed-scan poses from the one at or before `from_scan` on.
   static ProcessedPath BestPathFrom(const RbpfMapper& mapper, int64_t from_scan);
+  // The oldest scan a commit may need the path at.
+  int64_t OldestNeededScan() const;
   // Commits scans [next_scan_, end) with poses on `path`.
   absl::Status Commit(const ProcessedPath& path, size_t end);
   void OnSubmap(std::shared_ptr<core::Submap> submap, int64_t origin_scan);

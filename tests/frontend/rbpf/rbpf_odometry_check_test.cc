@@ -76,12 +76,29 @@ double FinalError(const RbpfRunResult& run, const SimulatedLog& log) {
 
 // Along the loop world's bottom corridor toward its end wall 5 m forward, then 2.5 m in reverse
 // while the odometry says forward (the setting of the front-end's test of the same name).
-TEST(RbpfOdometryCheckTest, FollowsTheScansWhenTheOdometryReportsReverseAsForward) {
+SimulatedLog ReverseReportedAsForward() {
   std::vector<core::Pose2> path(10, core::Pose2(2.5, -5.5, 0.0));
   for (int k = 1; k <= 50; ++k) path.emplace_back(2.5 + 0.1 * k, -5.5, 0.0);
   const int reverse_from = int(path.size());
   for (int k = 1; k <= 25; ++k) path.emplace_back(7.5 - 0.1 * k, -5.5, 0.0);
-  const SimulatedLog log = Simulate(path, reverse_from);
+  return Simulate(path, reverse_from);
+}
+
+// Up the bottom corridor, a 90° turn in place at its corner that the odometry reports as 36°,
+// then up the right corridor.
+SimulatedLog TurnReportedAsLess() {
+  std::vector<core::Pose2> path(10, core::Pose2(4.5, -5.5, 0.0));
+  for (int k = 1; k <= 40; ++k) path.emplace_back(4.5 + 0.1 * k, -5.5, 0.0);
+  const int turn_from = int(path.size());
+  for (int k = 1; k <= 15; ++k) path.emplace_back(8.5, -5.5, 6.0 * k * kDeg);
+  const int turn_to = int(path.size());
+  for (int k = 1; k <= 40; ++k) path.emplace_back(8.5, -5.5 + 0.1 * k, 90 * kDeg);
+  return Simulate(path, -1, turn_from, turn_to, 0.4);
+}
+
+// The check with the outlier mixture follows the scans where the odometry reports reverse as forward.
+TEST(RbpfOdometryCheckTest, FollowsTheScansWhenTheOdometryReportsReverseAsForward) {
+  const SimulatedLog log = ReverseReportedAsForward();
   ASSERT_GT(log.truth.back().between(log.scans.back().odom_pose).translation().norm(), 4.0);
 
   RbpfOptions options;
@@ -97,16 +114,9 @@ TEST(RbpfOdometryCheckTest, FollowsTheScansWhenTheOdometryReportsReverseAsForwar
   EXPECT_EQ(unchecked->odometry_doubted, 0);
 }
 
-// Up the bottom corridor, a 90° turn in place at its corner that the odometry reports as 45°,
-// then up the right corridor: the rotation sweep finds the turn the odometry lost.
+// The rotation sweep finds the turn the odometry lost.
 TEST(RbpfOdometryCheckTest, FindsTheRotationTheOdometryLostInATurnInPlace) {
-  std::vector<core::Pose2> path(10, core::Pose2(4.5, -5.5, 0.0));
-  for (int k = 1; k <= 40; ++k) path.emplace_back(4.5 + 0.1 * k, -5.5, 0.0);
-  const int turn_from = int(path.size());
-  for (int k = 1; k <= 15; ++k) path.emplace_back(8.5, -5.5, 6.0 * k * kDeg);
-  const int turn_to = int(path.size());
-  for (int k = 1; k <= 40; ++k) path.emplace_back(8.5, -5.5 + 0.1 * k, 90 * kDeg);
-  const SimulatedLog log = Simulate(path, -1, turn_from, turn_to, 0.4);
+  const SimulatedLog log = TurnReportedAsLess();
   ASSERT_GT(std::abs(core::NormalizeAngle(log.truth.back().theta() - log.scans.back().odom_pose.theta())), 40 * kDeg);
 
   RbpfOptions options;
@@ -122,6 +132,28 @@ TEST(RbpfOdometryCheckTest, FindsTheRotationTheOdometryLostInATurnInPlace) {
   EXPECT_LT(heading_error(*checked), 2 * kDeg) << heading_error(*checked) / kDeg;
   EXPECT_LT(FinalError(*checked, log), 0.15) << FinalError(*checked, log);
   EXPECT_GT(heading_error(*unchecked), 10 * kDeg) << heading_error(*unchecked) / kDeg;
+}
+
+// The once-per-scan check (match_odometry) under the shipped Gaussian motion model (no outlier
+// mixture, override_needs_weight): the same reverse-as-forward corridor and the lost turn.
+TEST(RbpfOdometryCheckTest, TheOncePerScanMatchFollowsTheScansWhereTheOdometryLostItsSignOrATurn) {
+  const SimulatedLog reversed = ReverseReportedAsForward();
+  const SimulatedLog turned = TurnReportedAsLess();
+  RbpfOptions options;
+  options.particles = 6;
+  RbpfOptions matched = options;
+  matched.match_odometry = true;
+  for (const SimulatedLog* log : {&reversed, &turned}) {
+    auto with = RunRbpf(log->scans, matched);
+    auto without = RunRbpf(log->scans, options);
+    ASSERT_TRUE(with.ok() && without.ok());
+    EXPECT_GT(with->odometry_replaced, 0);
+    EXPECT_EQ(without->odometry_replaced, 0);
+    EXPECT_LT(FinalError(*with, *log), 0.15) << FinalError(*with, *log);
+    EXPECT_GT(FinalError(*without, *log), 0.5) << FinalError(*without, *log);
+    const double heading = std::abs(core::NormalizeAngle(with->trajectory.back().pose.theta() - log->truth.back().theta()));
+    EXPECT_LT(heading, 2 * kDeg) << heading / kDeg;
+  }
 }
 
 }  // namespace
