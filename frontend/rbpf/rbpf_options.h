@@ -130,14 +130,17 @@ struct RbpfOptions {
   // (at the best particle's poses, cells of odometry_match_resolution_m) in ±window around the
   // odometry's prediction; a match beyond odometry_gate_chi2 of the odometry whose score (mean
   // cell probability) beats the best inside the odometry's 3 σ by odometry_match_margin
-  // replaces the odometry's motion for every particle.
-  bool match_odometry = false;
+  // replaces the odometry's motion for every particle. Measured (README "Particle-filter
+  // mapping"): fr079 2.34 / 1.87 / 2.32 m -> 0.101 / 0.096 / 0.045 m (seeds 1-3); intel and aces
+  // seeds 1-3 and the simulated worlds measured replace nothing (the runs of the check off). A
+  // margin of 0.1 also fixed fr079 but folded intel seeds 2 and 3.
+  bool match_odometry = true;
   int odometry_match_scans = 5;
   double odometry_match_resolution_m = 0.1;
   double odometry_match_window_m = 1.2;
   double odometry_match_window_rad = 0.5;
   double odometry_match_angular_step_rad = 0.01;
-  double odometry_match_margin = 0.1;
+  double odometry_match_margin = 0.2;
 
   // Submaps streamed to a map server (`adit rbpf --server`, RbpfSubmapStreamer): a scan is sent
   // once this many processed scans followed it, with its pose on the best particle's path at

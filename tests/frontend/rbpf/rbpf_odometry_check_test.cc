@@ -66,6 +66,7 @@ SimulatedLog Simulate(const std::vector<core::Pose2>& truth, int unsigned_from, 
 // The filter before the odometry check.
 RbpfOptions Unchecked(RbpfOptions options) {
   options.doubt_odometry = false;
+  options.match_odometry = false;
   options.odometry_outlier_probability = 0;
   return options;
 }
@@ -105,6 +106,7 @@ TEST(RbpfOdometryCheckTest, FollowsTheScansWhenTheOdometryReportsReverseAsForwar
   options.particles = 6;
   options.odometry_outlier_probability = 0.05;  // the check as it maps fr079 seed 1 (not the default)
   options.override_needs_weight = false;
+  options.match_odometry = false;  // the per-particle check alone
   auto checked = RunRbpf(log.scans, options);
   auto unchecked = RunRbpf(log.scans, Unchecked(options));
   ASSERT_TRUE(checked.ok() && unchecked.ok());
@@ -123,6 +125,7 @@ TEST(RbpfOdometryCheckTest, FindsTheRotationTheOdometryLostInATurnInPlace) {
   options.particles = 6;
   options.odometry_outlier_probability = 0.05;  // the check as it maps fr079 seed 1 (not the default)
   options.override_needs_weight = false;
+  options.match_odometry = false;  // the per-particle check alone
   auto checked = RunRbpf(log.scans, options);
   auto unchecked = RunRbpf(log.scans, Unchecked(options));
   ASSERT_TRUE(checked.ok() && unchecked.ok());
@@ -134,15 +137,16 @@ TEST(RbpfOdometryCheckTest, FindsTheRotationTheOdometryLostInATurnInPlace) {
   EXPECT_GT(heading_error(*unchecked), 10 * kDeg) << heading_error(*unchecked) / kDeg;
 }
 
-// The once-per-scan check (match_odometry) under the shipped Gaussian motion model (no outlier
-// mixture, override_needs_weight): the same reverse-as-forward corridor and the lost turn.
+// The once-per-scan check (match_odometry, the default) under the shipped Gaussian motion model
+// (no outlier mixture, override_needs_weight): the same reverse-as-forward corridor and the lost
+// turn; without it (the per-particle check alone) the filter follows the odometry.
 TEST(RbpfOdometryCheckTest, TheOncePerScanMatchFollowsTheScansWhereTheOdometryLostItsSignOrATurn) {
   const SimulatedLog reversed = ReverseReportedAsForward();
   const SimulatedLog turned = TurnReportedAsLess();
-  RbpfOptions options;
-  options.particles = 6;
-  RbpfOptions matched = options;
-  matched.match_odometry = true;
+  RbpfOptions matched;
+  matched.particles = 6;
+  RbpfOptions options = matched;
+  options.match_odometry = false;
   for (const SimulatedLog* log : {&reversed, &turned}) {
     auto with = RunRbpf(log->scans, matched);
     auto without = RunRbpf(log->scans, options);
