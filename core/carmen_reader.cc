@@ -14,18 +14,18 @@ namespace {
 
 constexpr double kDegToRad = std::numbers::pi / 180.0;
 
-std::vector<std::string_view> Tokenize(std::string_view line) {
-  std::vector<std::string_view> tokens;
+// The fields of `line` into `tokens` (cleared first; its capacity is kept for the next line).
+void Tokenize(std::string_view line, std::vector<std::string_view>* tokens) {
+  tokens->clear();
   size_t i = 0;
   while (i < line.size()) {
     while (i < line.size() && (line[i] == ' ' || line[i] == '\t' || line[i] == '\r')) ++i;
     if (i >= line.size()) break;
     size_t j = i;
     while (j < line.size() && line[j] != ' ' && line[j] != '\t' && line[j] != '\r') ++j;
-    tokens.push_back(line.substr(i, j - i));
+    tokens->push_back(line.substr(i, j - i));
     i = j;
   }
-  return tokens;
 }
 
 // Parses a finite double; false for anything else (including nan / inf / trailing junk).
@@ -235,13 +235,14 @@ absl::Status CarmenReader::ParseOdom(const std::vector<std::string_view>& tok,
 }
 
 absl::StatusOr<bool> CarmenReader::ParseLine(std::string_view line, CarmenRecord* record) {
-  const std::vector<std::string_view> tok = Tokenize(line);
+  Tokenize(line, &tokens_);
+  const std::vector<std::string_view>& tok = tokens_;
   if (tok.empty() || tok[0].front() == '#') {
     ++stats_.skipped;
     return false;
   }
-  const std::string name(tok[0]);
-  record->message = name;
+  const std::string_view name = tok[0];
+  record->message.assign(name);
   record->line = lines_->line_number();
   if (name == "FLASER" || name == "RLASER") {
     record->type = CarmenRecord::Type::kLaser;
@@ -280,7 +281,7 @@ absl::StatusOr<bool> CarmenReader::ParseLine(std::string_view line, CarmenRecord
     return false;
   }
   ++stats_.unknown;
-  ++stats_.unknown_types[name];
+  ++stats_.unknown_types[std::string(name)];
   return false;
 }
 

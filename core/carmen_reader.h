@@ -45,6 +45,7 @@
 #include <map>
 #include <memory>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "absl/status/status.h"
@@ -132,6 +133,7 @@ class CarmenReader {
   CarmenReaderOptions options_;
   CarmenReadStats stats_;
   std::map<std::string, std::string> params_;
+  std::vector<std::string_view> tokens_;  // ParseLine's fields of the current line (reused)
 };
 
 // The whole log in memory.
