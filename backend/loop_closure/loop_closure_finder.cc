@@ -611,27 +611,34 @@ bool LoopClosureFinder::Supported(const core::Submap& new_submap, const MapSnaps
   return supported;
 }
 
-MapAgreement LoopClosureFinder::NeighbourhoodAgreement(const core::Submap& new_submap,
-                                                       const MatchPoints& new_points,
-                                                       const MapSnapshot& estimate,
-                                                       const ConstraintProposal& alignment) {
+std::vector<PlacedPoints> LoopClosureFinder::NewNeighbourhood(const core::Submap& new_submap,
+                                                               const MatchPoints& new_points,
+                                                               const MapSnapshot& estimate,
+                                                               std::vector<core::PointCloud2>* clouds) const {
   const core::SubmapId& new_id = new_submap.id;
-  const core::SubmapId& from_id = alignment.constraint.from;
   const auto new_pose = estimate.submap_poses.find(new_id);
-  const auto from_pose = estimate.submap_poses.find(from_id);
-  if (new_pose == estimate.submap_poses.end() || from_pose == estimate.submap_poses.end()) return {};
-  // The new side: the new submap and its preceding ones, in the new submap's frame.
-  std::vector<core::PointCloud2> preceding;
-  preceding.reserve(size_t(std::max(0, options_.join_neighbourhood_preceding)));
+  if (new_pose == estimate.submap_poses.end()) return {};
+  clouds->clear();
+  clouds->reserve(size_t(std::max(0, options_.join_neighbourhood_preceding)));  // `news` points into it
   std::vector<PlacedPoints> news{{core::Pose2(), &new_points.refine}};
   for (int back = 1; back <= options_.join_neighbourhood_preceding; ++back) {
     const core::SubmapId id{new_id.robot, new_id.index - back};
     const auto it = estimate.submaps.find(id);
     const auto pose = estimate.submap_poses.find(id);
     if (it == estimate.submaps.end() || it->second == nullptr || pose == estimate.submap_poses.end()) break;
-    core::VoxelFilter(it->second->points, options_.refine_points_voxel_m, &preceding.emplace_back());
-    news.push_back({new_pose->second.between(pose->second), &preceding.back()});
+    core::VoxelFilter(it->second->points, options_.refine_points_voxel_m, &clouds->emplace_back());
+    news.push_back({new_pose->second.between(pose->second), &clouds->back()});
   }
+  return news;
+}
+
+MapAgreement LoopClosureFinder::NeighbourhoodAgreement(const core::Submap& new_submap,
+                                                       const std::vector<PlacedPoints>& news,
+                                                       const MapSnapshot& estimate,
+                                                       const ConstraintProposal& alignment) {
+  const core::SubmapId& from_id = alignment.constraint.from;
+  const auto from_pose = estimate.submap_poses.find(from_id);
+  if (news.empty() || from_pose == estimate.submap_poses.end()) return {};
   // The old side: the other component's submaps nearest to where the alignment puts the new
   // submap's centre (by their descriptors' centres, all computed by the ranking of this search).
   const core::Pose2 old_from_new = from_pose->second * alignment.constraint.from_to;
@@ -852,12 +859,23 @@ std::vector<ConstraintProposal> LoopClosureFinder::GlobalSearch(
   std::stable_sort(verified.begin(), verified.end(), [](const Verified& a, const Verified& b) {
     return a.proposal.match_score > b.proposal.match_score;
   });
+  std::vector<core::SubmapId> proposed;  // one proposal per pair (the new submap and `from`)
+  const auto propose = [&](const ConstraintProposal& p) {
+    if (std::find(proposed.begin(), proposed.end(), p.constraint.from) != proposed.end()) return;
+    proposed.push_back(p.constraint.from);
+    out.push_back(p);
+    ++stats_.proposals;
+    ++stats_.global_proposals;
+  };
   if (other_frames) {
     // A join: the alignments whose neighbourhood lies on the other map (see the header).
     std::vector<Verified> passing;
+    std::vector<core::PointCloud2> clouds;  // the new side, placed once for every alignment
+    std::vector<PlacedPoints> news;
     for (Verified& v : verified) {
       if (v.proposal.match_score < options_.join_min_score) continue;
-      const MapAgreement a = NeighbourhoodAgreement(new_submap, new_points, estimate, v.proposal);
+      if (news.empty()) news = NewNeighbourhood(new_submap, new_points, estimate, &clouds);
+      const MapAgreement a = NeighbourhoodAgreement(new_submap, news, estimate, v.proposal);
       if (JoinAlignmentPasses(options_, v.proposal.match_score, a)) {
         passing.push_back(std::move(v));
       } else {
@@ -871,15 +889,7 @@ std::vector<ConstraintProposal> LoopClosureFinder::GlobalSearch(
       if (ambiguous) {
         ++stats_.global_ambiguous;
       } else {
-        std::vector<core::SubmapId> proposed;  // one proposal per pair
-        for (const Verified& v : passing) {
-          const core::SubmapId& from_id = v.proposal.constraint.from;
-          if (std::find(proposed.begin(), proposed.end(), from_id) != proposed.end()) continue;
-          proposed.push_back(from_id);
-          out.push_back(v.proposal);
-          ++stats_.proposals;
-          ++stats_.global_proposals;
-        }
+        for (const Verified& v : passing) propose(v.proposal);
         // The preceding submaps matched against the other map where the best alignment and the
         // chain put them (small windows): independent scans of the same stretch, so the join's
         // partner (data_association.h) when they match. Proposed as well.
@@ -911,15 +921,8 @@ std::vector<ConstraintProposal> LoopClosureFinder::GlobalSearch(
     } else if (!Supported(new_submap, estimate, best.proposal)) {
       ++stats_.global_unsupported;
     } else {
-      std::vector<core::SubmapId> proposed;  // one proposal per pair
       for (const Verified& v : verified) {
-        if (!strict(v) || !consistent(best, v)) continue;
-        const core::SubmapId& from_id = v.proposal.constraint.from;
-        if (std::find(proposed.begin(), proposed.end(), from_id) != proposed.end()) continue;
-        proposed.push_back(from_id);
-        out.push_back(v.proposal);
-        ++stats_.proposals;
-        ++stats_.global_proposals;
+        if (strict(v) && consistent(best, v)) propose(v.proposal);
       }
     }
   }

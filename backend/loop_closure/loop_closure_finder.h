@@ -299,9 +299,14 @@ class LoopClosureFinder : public ConstraintFinder {
                  const ConstraintProposal& hypothesis,
                  std::vector<ConstraintProposal>* matched = nullptr);
   const SubmapDescriptor& DescriptorFor(const core::Submap& submap);
-  // How the new submap and its preceding ones lie on the other component's map under
-  // `alignment` (a verified join alignment; map_agreement.h).
-  MapAgreement NeighbourhoodAgreement(const core::Submap& new_submap, const MatchPoints& new_points,
+  // The new side of the join's check: the new submap and its preceding ones (their voxel-filtered
+  // points kept in `clouds`), in the new submap's frame; empty when the new submap has no pose.
+  std::vector<PlacedPoints> NewNeighbourhood(const core::Submap& new_submap, const MatchPoints& new_points,
+                                             const MapSnapshot& estimate,
+                                             std::vector<core::PointCloud2>* clouds) const;
+  // How the new side `news` lies on the other component's map under `alignment` (a verified
+  // join alignment; map_agreement.h).
+  MapAgreement NeighbourhoodAgreement(const core::Submap& new_submap, const std::vector<PlacedPoints>& news,
                                       const MapSnapshot& estimate, const ConstraintProposal& alignment);
   // The local search's reach for an older submap: the window around the estimate's guess it
   // searches (or would search, had it selected the candidate), and what it did.
