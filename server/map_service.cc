@@ -115,7 +115,7 @@ absl::StatusOr<std::shared_ptr<const adit::v1::GetMapResponse>> MapServiceImpl::
   // region holds, without waiting; at an integer multiple of it (0.1 m from 0.05 m tiles) they
   // are sampled (TiledMap::AssembleCoarse: AssembleGlobalMap's geometry, and its cells for an
   // odd multiple; for an even one those of the map shifted by half a tile cell), instead of
-  // drawing every submap. While the publisher follows the graph its latest view is at
+  // drawing every submap, when the view shows the current snapshot. While the publisher follows the graph its latest view is at
   // most one redraw behind, and the answer is that view's (its version in the response); when it
   // idles its view may be old, so this call wakes it (the next ones are cut from its tiles) and
   // is drawn from the current snapshot's submaps, unless the view shows that snapshot already.
@@ -129,7 +129,10 @@ absl::StatusOr<std::shared_ptr<const adit::v1::GetMapResponse>> MapServiceImpl::
     const bool following = publisher_->following();
     publisher_->Touch();
     std::shared_ptr<const MapView> latest = publisher_->latest();
-    if (latest->version() > 0 && (following || latest->version() == snapshot->version)) {
+    // A coarser resolution is sampled from a view of the current snapshot only: such reads were
+    // always of the latest version (drawn from the submaps), and stay so.
+    if (latest->version() > 0 &&
+        ((following && !coarse) || latest->version() == snapshot->version)) {
       const int32_t component =
           robot ? latest->snapshot->ComponentOf(*robot) : backend::LargestComponent(*latest->snapshot);
       // A robot the view does not know yet (or no tiles of its component): the submaps.

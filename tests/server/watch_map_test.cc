@@ -312,18 +312,16 @@ TEST(WatchMapTest, GetMapAnswersFromTheLatestViewWithoutWaitingForThePublisher) 
   for (uint8_t c : cut->cells) known += c != 0;
   EXPECT_GT(known, 0);
   EXPECT_LT(seconds, 0.9);  // the publisher is a minute away from its next view
-  // At a multiple of the tiles' resolution the same view's tiles are sampled.
-  query.resolution_m = 0.1;
-  absl::StatusOr<client::MapResult> coarse = client->GetMap(query);
-  ASSERT_TRUE(coarse.ok()) << coarse.status();
-  EXPECT_EQ(coarse->version, first);
-  EXPECT_EQ(server->map_service().maps_from_tiles(), 2);
-  // Off them nothing changes: the current snapshot, drawn from the submaps.
-  query.resolution_m = 0.07;
-  absl::StatusOr<client::MapResult> drawn = client->GetMap(query);
-  ASSERT_TRUE(drawn.ok()) << drawn.status();
-  EXPECT_EQ(drawn->version, server->snapshot()->version);
-  EXPECT_EQ(server->map_service().maps_from_tiles(), 2);
+  // At a multiple of the tiles' resolution the tiles are sampled only from a view of the current
+  // snapshot; this view is behind, so the current snapshot is drawn from the submaps, as off the
+  // tiles' resolution.
+  for (const double resolution_m : {0.1, 0.07}) {
+    query.resolution_m = resolution_m;
+    absl::StatusOr<client::MapResult> drawn = client->GetMap(query);
+    ASSERT_TRUE(drawn.ok()) << drawn.status();
+    EXPECT_EQ(drawn->version, server->snapshot()->version) << resolution_m;
+    EXPECT_EQ(server->map_service().maps_from_tiles(), 1) << resolution_m;
+  }
 }
 
 // A tile's zlib bytes are made once, when it is drawn: every session sends those bytes, and a
