@@ -55,6 +55,10 @@ nlohmann::json RunOne(const std::string& log_path, const std::string& relations_
   j["proposal_fallbacks"] = run->fallbacks;
   j["odometry_doubted"] = run->odometry_doubted;
   j["odometry_replaced"] = run->odometry_replaced;
+  j["motion"] = {{"source", options.motion_source},
+                 {"steps_replaced", run->motion_steps_replaced},
+                 {"front_end_rejected_scans", run->front_end_rejected_scans},
+                 {"seconds_front_end", run->seconds_front_end}};
   j["min_neff"] = min_neff;
   j["seconds_filter"] = run->seconds;
   j["seconds_total"] = seconds;

@@ -43,7 +43,7 @@ inline absl::StatusOr<std::string> ReadConfigFile(const std::string& path) {
 template <typename T>
 struct OptionField {
   const char* name;
-  std::variant<double T::*, int T::*, int64_t T::*, bool T::*> member;
+  std::variant<double T::*, int T::*, int64_t T::*, bool T::*, std::string T::*> member;
 };
 
 // Applies the keys of the JSON object `j` to `options`. `where` prefixes every error
@@ -78,6 +78,9 @@ absl::Status ApplyJsonOptions(const nlohmann::json& j, const std::vector<OptionF
     } else if (const auto* l = std::get_if<int64_t T::*>(&field->member)) {
       if (!v.is_number_integer()) return bad("an integer");
       options->*(*l) = v.get<int64_t>();
+    } else if (const auto* str = std::get_if<std::string T::*>(&field->member)) {
+      if (!v.is_string()) return bad("a string");
+      options->*(*str) = v.get<std::string>();
     } else {
       if (!v.is_boolean()) return bad("true or false");
       options->*std::get<bool T::*>(field->member) = v.get<bool>();

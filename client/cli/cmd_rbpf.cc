@@ -184,6 +184,10 @@ absl::StatusOr<nlohmann::json> RunRbpfCommand(const RbpfCommandOptions& cmd) {
   report["proposal_fallbacks"] = result->fallbacks;
   report["odometry_doubted"] = result->odometry_doubted;
   report["odometry_replaced"] = result->odometry_replaced;
+  report["motion"] = {{"source", options.motion_source},
+                      {"steps_replaced", result->motion_steps_replaced},
+                      {"front_end_rejected_scans", result->front_end_rejected_scans},
+                      {"seconds_front_end", result->seconds_front_end}};
   report["log_warnings"] = log->stats.malformed;
   report["max_range_m"] = log->scans.front().max_range_m;
   report["beams"] = int64_t(log->scans.front().ranges_m.size());

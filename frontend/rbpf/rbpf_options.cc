@@ -57,6 +57,8 @@ const std::vector<Field>& Fields() {
       {"proposal_samples", &O::proposal_samples},
       {"proposal_window_m", &O::proposal_window_m},
       {"proposal_window_rad", &O::proposal_window_rad},
+      {"motion_source", &O::motion_source},
+      {"front_end_gate_chi2", &O::front_end_gate_chi2},
       {"match_odometry", &O::match_odometry},
       {"odometry_match_scans", &O::odometry_match_scans},
       {"odometry_match_resolution_m", &O::odometry_match_resolution_m},
@@ -102,6 +104,9 @@ absl::Status RbpfOptions::Validate() const {
   if (proposal_samples < 1) return Bad("proposal_samples", "must be >= 1");
   if (!(proposal_window_m > 0)) return Bad("proposal_window_m", "must be > 0");
   if (!(proposal_window_rad > 0)) return Bad("proposal_window_rad", "must be > 0");
+  if (motion_source != "odometry" && motion_source != "front_end" && motion_source != "checked") {
+    return Bad("motion_source", "must be \"odometry\", \"front_end\" or \"checked\" (got \"" + motion_source + "\")");
+  }
   if (odometry_match_scans < 1) return Bad("odometry_match_scans", "must be >= 1");
   if (!(odometry_match_resolution_m > 0)) return Bad("odometry_match_resolution_m", "must be > 0");
   if (!(odometry_match_angular_step_rad > 0)) return Bad("odometry_match_angular_step_rad", "must be > 0");

@@ -125,6 +125,21 @@ struct RbpfOptions {
   double proposal_window_m = 0.05;
   double proposal_window_rad = 0.02;
 
+  // Where a processed scan's motion input comes from (ComputeMotionInput,
+  // frontend/rbpf/motion_input.h). "odometry": the log's odometry (GMapping's input).
+  // "front_end": the front-end's local trajectory (LocalSlam, the scan-to-submap matching of
+  // `adit run`, run over every scan before the filter; processed scans are then chosen by its
+  // motion, so a log without odometry works too). "checked" (the default): the odometry, except
+  // for a step between two processed scans whose front-end motion lies beyond
+  // front_end_gate_chi2 of the odometry's (squared Mahalanobis distance under the motion
+  // model's Gaussian; 4.0 ≈ 2 σ in 3 DoF): that step's motion, and the poses of the scans
+  // within it, are the front-end's. Measured (README "Particle-filter mapping", seeds 1-3):
+  // fr079 0.101 / 0.096 / 0.045 m (odometry with match_odometry) -> 0.045 / 0.045 / 0.045 m
+  // (checked) and 0.033-0.034 m (front_end); intel 0.021-0.029 m unchanged with checked,
+  // 0.034-0.060 m with front_end (a corridor's rotation drift the filter then follows).
+  std::string motion_source = "checked";
+  double front_end_gate_chi2 = 4.0;
+
   // The once-per-scan odometry check (OdometryScanCheck, frontend/rbpf/odometry_scan_check.h):
   // the scan matched once against a local map of the last odometry_match_scans processed scans
   // (at the best particle's poses, cells of odometry_match_resolution_m) in ±window around the
@@ -134,7 +149,8 @@ struct RbpfOptions {
   // mapping"): fr079 2.34 / 1.87 / 2.32 m -> 0.101 / 0.096 / 0.045 m (seeds 1-3); intel and aces
   // seeds 1-3 and the simulated worlds measured replace nothing (the runs of the check off). A
   // margin of 0.1 also fixed fr079 but folded intel seeds 2 and 3.
-  bool match_odometry = true;
+  // Off by default since motion_source "checked" (which fixes fr079 alone, 0.045 m).
+  bool match_odometry = false;
   int odometry_match_scans = 5;
   double odometry_match_resolution_m = 0.1;
   double odometry_match_window_m = 1.2;

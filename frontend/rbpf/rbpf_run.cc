@@ -4,41 +4,52 @@
 #include <cmath>
 #include <memory>
 
+#include "frontend/rbpf/motion_input.h"
 #include "frontend/rbpf/rbpf_submap_streamer.h"
 #include "frontend/rbpf/scan_pose_interpolator.h"
 
 namespace adit::frontend {
 
-absl::StatusOr<RbpfRunResult> RunRbpf(const std::vector<core::LaserScan>& scans, const RbpfOptions& options,
+absl::StatusOr<RbpfRunResult> RunRbpf(const std::vector<core::LaserScan>& log_scans, const RbpfOptions& options,
                                       const std::function<void(int64_t, int64_t)>& progress,
-                                      core::SubmapSink* sink, const FrontendOptions& submap_options) {
+                                      core::SubmapSink* sink, const FrontendOptions& frontend_options) {
   if (absl::Status s = options.Validate(); !s.ok()) return s;
-  if (scans.empty()) return absl::InvalidArgumentError("rbpf: no laser scans");
-  if (sink != nullptr) {
-    if (absl::Status s = submap_options.Validate(); !s.ok()) return s;
+  if (log_scans.empty()) return absl::InvalidArgumentError("rbpf: no laser scans");
+  if (sink != nullptr || options.motion_source != "odometry") {
+    if (absl::Status s = frontend_options.Validate(); !s.ok()) return s;
   }
   const auto t0 = std::chrono::steady_clock::now();
   RbpfRunResult result;
+  // The motion input; unless it is the log's odometry, the filter, the interpolation and the
+  // streamer see the scans with their odometry poses replaced by it.
+  absl::StatusOr<MotionInput> motion = ComputeMotionInput(log_scans, options, frontend_options);
+  if (!motion.ok()) return motion.status();
+  result.motion_steps_replaced = motion->steps_replaced;
+  result.front_end_rejected_scans = motion->front_end_rejected_scans;
+  result.seconds_front_end = motion->seconds_front_end;
+  std::vector<core::LaserScan> moved_scans;
+  if (options.motion_source != "odometry") {
+    moved_scans = log_scans;
+    for (size_t i = 0; i < moved_scans.size(); ++i) {
+      moved_scans[i].odom_pose = motion->odom_poses[i];
+      moved_scans[i].laser_pose = motion->odom_poses[i] * moved_scans[i].base_from_laser;
+    }
+  }
+  const std::vector<core::LaserScan>& scans = moved_scans.empty() ? log_scans : moved_scans;
   RbpfMapper mapper(options);
   std::unique_ptr<RbpfSubmapStreamer> streamer;
   if (sink != nullptr) {
-    streamer = std::make_unique<RbpfSubmapStreamer>(scans, options, submap_options, /*robot=*/0, sink);
+    streamer = std::make_unique<RbpfSubmapStreamer>(scans, options, frontend_options, /*robot=*/0, sink);
   }
-  std::vector<char> processed(scans.size(), 0);
-  core::Pose2 last_odom;
   constexpr int kMemorySampleSteps = 25;
   for (size_t i = 0; i < scans.size(); ++i) {
-    const core::Pose2 moved = last_odom.between(scans[i].odom_pose);
-    if (i == 0 || moved.translation().norm() >= options.linear_update_m ||
-        std::abs(moved.theta()) >= options.angular_update_rad) {
+    if (motion->processed[i]) {
       const RbpfStep step = mapper.Process(int64_t(i), PrepareScan(scans[i], options));
       result.steps.push_back(step);
       result.matched += step.matched;
       result.fallbacks += step.fallbacks;
       result.odometry_doubted += step.odometry_doubted;
       result.odometry_replaced += step.odometry_replaced ? 1 : 0;
-      processed[i] = 1;
-      last_odom = scans[i].odom_pose;
       if (result.steps.size() % kMemorySampleSteps == 0) {
         result.peak_map_bytes_held = std::max(result.peak_map_bytes_held, mapper.MapBytesHeld());
       }

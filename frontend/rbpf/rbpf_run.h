@@ -1,12 +1,14 @@
-// Runs the RBPF mapper (rbpf_mapper.h) over the laser scans of a log: a scan is processed when
-// the odometry moved >= linear_update_m or turned >= angular_update_rad since the last processed
-// one; afterwards every scan of the log gets a pose from the best particle: a processed scan its
-// own, any other scan the pose of the last processed scan before it composed with the odometry
-// between the two. Also records N_eff, resampling and the particle-cloud volume per processed
+// Runs the RBPF mapper (rbpf_mapper.h) over the laser scans of a log: the motion input and the
+// processed scans come from ComputeMotionInput (motion_input.h: the odometry, the front-end's
+// local trajectory, or the odometry checked by it; a scan is processed when that motion moved
+// >= linear_update_m or turned >= angular_update_rad since the last processed one); afterwards
+// every scan of the log gets a pose from the best particle: a processed scan its own, any other
+// scan from the processed ones around it and the motion input between them. Also records N_eff, resampling and the particle-cloud volume per processed
 // scan, and the particles' map memory (shared tiles vs N full copies). With a sink, the best
 // particle's trajectory also goes to it as submaps while the filter runs (RbpfSubmapStreamer:
 // a fixed lag of submap_lag_steps processed scans, the front-end's submap builder with
-// `submap_options`), finished and flushed at the end.
+// `frontend_options`, which also configure the front-end of the motion input), finished and
+// flushed at the end.
 // Thread-safety: a blocking call; the progress callback runs on the calling thread.
 #pragma once
 
@@ -32,6 +34,9 @@ struct RbpfRunResult {
   int64_t matched = 0, fallbacks = 0;        // particle updates per proposal kind
   int64_t odometry_doubted = 0;              // particle updates that failed the odometry check
   int64_t odometry_replaced = 0;             // steps whose motion the once-per-scan check replaced
+  int64_t motion_steps_replaced = 0;         // motion_source "checked": steps moved by the front-end
+  int64_t front_end_rejected_scans = 0;      // scans the motion input's front-end could not use
+  double seconds_front_end = 0;              // the motion input's front-end (part of `seconds`)
   core::OccupancyGrid map;                   // the best particle's
   int64_t map_bytes_held = 0;                // at the end: distinct tiles + tables
   int64_t map_bytes_full_copies = 0;         // at the end: N independent grids
@@ -50,6 +55,6 @@ struct RbpfRunResult {
 // or no scans; the sink's first error (Add or Flush) as it is.
 absl::StatusOr<RbpfRunResult> RunRbpf(const std::vector<core::LaserScan>& scans, const RbpfOptions& options,
                                       const std::function<void(int64_t, int64_t)>& progress = {},
-                                      core::SubmapSink* sink = nullptr, const FrontendOptions& submap_options = {});
+                                      core::SubmapSink* sink = nullptr, const FrontendOptions& frontend_options = {});
 
 }  // namespace adit::frontend

@@ -10,6 +10,7 @@
 
 #include "core/carmen_reader.h"
 #include "core/relations.h"
+#include "frontend/rbpf/motion_input.h"
 #include "frontend/rbpf/motion_model.h"
 #include "frontend/rbpf/rbpf_options.h"
 #include "frontend/rbpf/rbpf_run.h"
@@ -156,6 +157,13 @@ TEST(RbpfOptionsTest, BadValuesAndUnknownKeysNameTheKey) {
   auto threshold = RbpfOptionsFromJson(R"({"resample_threshold": 1.5})", "cfg.json");
   ASSERT_FALSE(threshold.ok());
   EXPECT_NE(threshold.status().message().find("resample_threshold"), std::string::npos);
+  auto source = RbpfOptionsFromJson(R"({"motion_source": "laser"})", "cfg.json");
+  ASSERT_FALSE(source.ok());
+  EXPECT_NE(source.status().message().find("motion_source"), std::string::npos);
+  EXPECT_NE(source.status().message().find("\"laser\""), std::string::npos);
+  auto not_string = RbpfOptionsFromJson(R"({"motion_source": 1})", "cfg.json");
+  ASSERT_FALSE(not_string.ok());
+  EXPECT_NE(not_string.status().message().find("must be a string"), std::string::npos);
 }
 
 // The committed Intel slice: 2000 scans (~6 min of data) and its relations.
@@ -307,7 +315,7 @@ TEST_F(RbpfLogTest, EveryScanGetsAPoseAndOnlyMovingScansAreProcessed) {
   EXPECT_GT(run->map.width(), 100);
 }
 
-TEST_F(RbpfLogTest, UnprocessedScansBlendTheOdometryFromBothProcessedNeighbours) {
+TEST_F(RbpfLogTest, UnprocessedScansBlendTheMotionFromBothProcessedNeighbours) {
   RbpfOptions options;
   options.particles = 3;
   const std::vector<core::LaserScan> head = Head(300);
@@ -317,6 +325,10 @@ TEST_F(RbpfLogTest, UnprocessedScansBlendTheOdometryFromBothProcessedNeighbours)
   ASSERT_TRUE(blended.ok() && forward.ok());
   const auto& b = blended->trajectory;
   const auto& f = forward->trajectory;
+  // The motion input between the scans (the odometry, where the front-end did not replace it).
+  auto motion = ComputeMotionInput(head, options, FrontendOptions{});
+  ASSERT_TRUE(motion.ok());
+  const std::vector<core::Pose2>& odom = motion->odom_poses;
   // The processed scans' poses are the filter's, the same either way.
   for (const RbpfStep& s : blended->steps) {
     EXPECT_EQ(b[size_t(s.scan_index)].pose.vector(), f[size_t(s.scan_index)].pose.vector()) << s.scan_index;
@@ -327,8 +339,8 @@ TEST_F(RbpfLogTest, UnprocessedScansBlendTheOdometryFromBothProcessedNeighbours)
     const size_t a = size_t(blended->steps[k].scan_index), c = size_t(blended->steps[k + 1].scan_index);
     if (c < a + 2) continue;
     const size_t i = (a + c) / 2;
-    const core::Pose2 from_a = b[a].pose * head[a].odom_pose.between(head[i].odom_pose);
-    const core::Pose2 from_c = b[c].pose * head[c].odom_pose.between(head[i].odom_pose);
+    const core::Pose2 from_a = b[a].pose * odom[a].between(odom[i]);
+    const core::Pose2 from_c = b[c].pose * odom[c].between(odom[i]);
     EXPECT_NEAR((f[i].pose.translation() - from_a.translation()).norm(), 0, 1e-9);
     // On the segment between the two (at a's end while the odometry has not moved since a).
     const Eigen::Vector2d d = from_c.translation() - from_a.translation();

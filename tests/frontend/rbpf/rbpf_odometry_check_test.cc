@@ -1,5 +1,6 @@
-// The RBPF mapper's odometry check (RbpfOptions::doubt_odometry) on simulated scans with known
-// ground truth: odometry that reports reverse motion as forward (as fr079's does) and odometry
+// The RBPF mapper's odometry checks on simulated scans with known ground truth: the motion input
+// checked by the front-end (motion_source "checked", the default; motion_input.h), the
+// per-particle check (doubt_odometry) and the once-per-scan match (match_odometry). The settings: odometry that reports reverse motion as forward (as fr079's does) and odometry
 // that loses most of a turn in place. With the check and the motion model's outlier mixture
 // (odometry_outlier_probability; override_needs_weight false: not the defaults, README) the filter
 // follows the scans; without it
@@ -12,6 +13,7 @@
 
 #include "core/laser_scan.h"
 #include "core/pose2.h"
+#include "frontend/rbpf/motion_input.h"
 #include "frontend/rbpf/rbpf_options.h"
 #include "frontend/rbpf/rbpf_run.h"
 #include "sim/laser_model.h"
@@ -63,8 +65,16 @@ SimulatedLog Simulate(const std::vector<core::Pose2>& truth, int unsigned_from, 
   return log;
 }
 
-// The filter before the odometry check.
+// The filter on the log's odometry (the per-particle and once-per-scan checks as set).
+RbpfOptions OnOdometry() {
+  RbpfOptions options;
+  options.motion_source = "odometry";
+  return options;
+}
+
+// The filter before the odometry checks.
 RbpfOptions Unchecked(RbpfOptions options) {
+  options.motion_source = "odometry";
   options.doubt_odometry = false;
   options.match_odometry = false;
   options.odometry_outlier_probability = 0;
@@ -97,12 +107,31 @@ SimulatedLog TurnReportedAsLess() {
   return Simulate(path, -1, turn_from, turn_to, 0.4);
 }
 
+// On the reverse-as-forward corridor and the lost turn: the filter with `with` follows the scans
+// (final pose within 0.15 m and 2°, `replaced` > 0), with `without` it follows the odometry.
+void ExpectFollowsTheScans(const RbpfOptions& with_options, const RbpfOptions& without_options,
+                           int64_t RbpfRunResult::*replaced) {
+  const SimulatedLog reversed = ReverseReportedAsForward();
+  const SimulatedLog turned = TurnReportedAsLess();
+  for (const SimulatedLog* log : {&reversed, &turned}) {
+    auto with = RunRbpf(log->scans, with_options);
+    auto without = RunRbpf(log->scans, without_options);
+    ASSERT_TRUE(with.ok() && without.ok());
+    EXPECT_GT((*with).*replaced, 0);
+    EXPECT_EQ((*without).*replaced, 0);
+    EXPECT_LT(FinalError(*with, *log), 0.15) << FinalError(*with, *log);
+    EXPECT_GT(FinalError(*without, *log), 0.5) << FinalError(*without, *log);
+    const double heading = std::abs(core::NormalizeAngle(with->trajectory.back().pose.theta() - log->truth.back().theta()));
+    EXPECT_LT(heading, 2 * kDeg) << heading / kDeg;
+  }
+}
+
 // The check with the outlier mixture follows the scans where the odometry reports reverse as forward.
 TEST(RbpfOdometryCheckTest, FollowsTheScansWhenTheOdometryReportsReverseAsForward) {
   const SimulatedLog log = ReverseReportedAsForward();
   ASSERT_GT(log.truth.back().between(log.scans.back().odom_pose).translation().norm(), 4.0);
 
-  RbpfOptions options;
+  RbpfOptions options = OnOdometry();
   options.particles = 6;
   options.odometry_outlier_probability = 0.05;  // the check as it maps fr079 seed 1 (not the default)
   options.override_needs_weight = false;
@@ -121,7 +150,7 @@ TEST(RbpfOdometryCheckTest, FindsTheRotationTheOdometryLostInATurnInPlace) {
   const SimulatedLog log = TurnReportedAsLess();
   ASSERT_GT(std::abs(core::NormalizeAngle(log.truth.back().theta() - log.scans.back().odom_pose.theta())), 40 * kDeg);
 
-  RbpfOptions options;
+  RbpfOptions options = OnOdometry();
   options.particles = 6;
   options.odometry_outlier_probability = 0.05;  // the check as it maps fr079 seed 1 (not the default)
   options.override_needs_weight = false;
@@ -137,27 +166,83 @@ TEST(RbpfOdometryCheckTest, FindsTheRotationTheOdometryLostInATurnInPlace) {
   EXPECT_GT(heading_error(*unchecked), 10 * kDeg) << heading_error(*unchecked) / kDeg;
 }
 
-// The once-per-scan check (match_odometry, the default) under the shipped Gaussian motion model
-// (no outlier mixture, override_needs_weight): the same reverse-as-forward corridor and the lost
+// The once-per-scan check (match_odometry, the default before motion_source "checked") under the
+// shipped Gaussian motion model (no outlier mixture, override_needs_weight): the same reverse-as-forward corridor and the lost
 // turn; without it (the per-particle check alone) the filter follows the odometry.
 TEST(RbpfOdometryCheckTest, TheOncePerScanMatchFollowsTheScansWhereTheOdometryLostItsSignOrATurn) {
-  const SimulatedLog reversed = ReverseReportedAsForward();
-  const SimulatedLog turned = TurnReportedAsLess();
-  RbpfOptions matched;
+  RbpfOptions matched = OnOdometry();
   matched.particles = 6;
+  matched.match_odometry = true;
   RbpfOptions options = matched;
   options.match_odometry = false;
+  ExpectFollowsTheScans(matched, options, &RbpfRunResult::odometry_replaced);
+}
+
+// The motion input checked by the front-end: the steps where the odometry reports reversing as
+// forward, or loses most of a turn, take the front-end's motion, and the chain of poses follows
+// the truth; the others keep the odometry's increments exactly.
+TEST(RbpfMotionInputTest, CheckedMotionTakesTheFrontEndsStepsWhereTheOdometryIsWrong) {
+  const SimulatedLog reversed = ReverseReportedAsForward();
+  const SimulatedLog turned = TurnReportedAsLess();
+  const RbpfOptions options;  // motion_source "checked"
   for (const SimulatedLog* log : {&reversed, &turned}) {
-    auto with = RunRbpf(log->scans, matched);
-    auto without = RunRbpf(log->scans, options);
-    ASSERT_TRUE(with.ok() && without.ok());
-    EXPECT_GT(with->odometry_replaced, 0);
-    EXPECT_EQ(without->odometry_replaced, 0);
-    EXPECT_LT(FinalError(*with, *log), 0.15) << FinalError(*with, *log);
-    EXPECT_GT(FinalError(*without, *log), 0.5) << FinalError(*without, *log);
-    const double heading = std::abs(core::NormalizeAngle(with->trajectory.back().pose.theta() - log->truth.back().theta()));
-    EXPECT_LT(heading, 2 * kDeg) << heading / kDeg;
+    auto in = ComputeMotionInput(log->scans, options, FrontendOptions{});
+    ASSERT_TRUE(in.ok()) << in.status();
+    ASSERT_EQ(in->odom_poses.size(), log->scans.size());
+    EXPECT_GT(in->steps_replaced, 0);
+    EXPECT_LT(in->steps_replaced, in->steps);
+    EXPECT_EQ(in->front_end_rejected_scans, 0);
+    // Against the truth, relative to the first pose: the chain ends near it, the odometry far.
+    const auto end_error = [&](const core::Pose2& first, const core::Pose2& last) {
+      return (log->truth.front().between(log->truth.back())).between(first.between(last)).translation().norm();
+    };
+    const double checked = end_error(in->odom_poses.front(), in->odom_poses.back());
+    const double odometry = end_error(log->scans.front().odom_pose, log->scans.back().odom_pose);
+    EXPECT_LT(checked, 0.15) << checked;
+    EXPECT_GT(odometry, 0.5) << odometry;
+    // A step kept from the odometry has the odometry's increments to the bit.
+    int kept = 0;
+    size_t from = 0;
+    for (size_t i = 1; i < log->scans.size(); ++i) {
+      if (!in->processed[i]) continue;
+      const core::Pose2 a = in->odom_poses[from].between(in->odom_poses[i]);
+      const core::Pose2 b = log->scans[from].odom_pose.between(log->scans[i].odom_pose);
+      if ((a.translation() - b.translation()).norm() < 1e-9 && std::abs(a.theta() - b.theta()) < 1e-9) ++kept;
+      from = i;
+    }
+    EXPECT_EQ(kept + in->steps_replaced, in->steps);
   }
+}
+
+// With the log's odometry nothing is replaced and the input is the odometry; "front_end" chooses
+// the processed scans by the front-end's motion, so it follows the truth in the reversing
+// corridor where the odometry never stops moving forward.
+TEST(RbpfMotionInputTest, OdometryAndFrontEndSources) {
+  const SimulatedLog log = ReverseReportedAsForward();
+  RbpfOptions options;
+  options.motion_source = "odometry";
+  auto odometry = ComputeMotionInput(log.scans, options, FrontendOptions{});
+  ASSERT_TRUE(odometry.ok());
+  EXPECT_EQ(odometry->steps_replaced, 0);
+  EXPECT_EQ(odometry->seconds_front_end, 0);
+  for (size_t i = 0; i < log.scans.size(); ++i) {
+    EXPECT_EQ(odometry->odom_poses[i].x(), log.scans[i].odom_pose.x());
+  }
+  options.motion_source = "front_end";
+  auto front_end = ComputeMotionInput(log.scans, options, FrontendOptions{});
+  ASSERT_TRUE(front_end.ok());
+  const core::Pose2 moved = front_end->odom_poses.front().between(front_end->odom_poses.back());
+  const core::Pose2 truth = log.truth.front().between(log.truth.back());
+  EXPECT_LT((moved.translation() - truth.translation()).norm(), 0.15);
+  EXPECT_EQ(front_end->processed, SelectProcessedScans(front_end->odom_poses, options));
+}
+
+// The filter with the default motion input maps both corridors; on the odometry alone (all its
+// checks off) it folds.
+TEST(RbpfMotionInputTest, TheFilterOnTheCheckedMotionFollowsTheScans) {
+  RbpfOptions options;
+  options.particles = 6;
+  ExpectFollowsTheScans(options, Unchecked(options), &RbpfRunResult::motion_steps_replaced);
 }
 
 }  // namespace
