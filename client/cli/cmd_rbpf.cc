@@ -34,6 +34,7 @@ struct RbpfCommandOptions {
   std::string log_path;
   std::string out_dir = "out/rbpf";
   std::string config_path;
+  std::string frontend_config_path;  // front-end JSON (the motion input's check, the streamed submaps)
   int particles = -1;   // -1: from the configuration
   int64_t seed = -1;
   int threads = -1;
@@ -77,6 +78,12 @@ absl::StatusOr<nlohmann::json> RunRbpfCommand(const RbpfCommandOptions& cmd) {
     if (!loaded.ok()) return loaded.status();
     options = *loaded;
   }
+  frontend::FrontendOptions frontend_options;
+  if (!cmd.frontend_config_path.empty()) {
+    auto loaded = frontend::LoadFrontendOptions(cmd.frontend_config_path);
+    if (!loaded.ok()) return loaded.status();
+    frontend_options = *loaded;
+  }
   if (cmd.particles >= 0) options.particles = cmd.particles;
   if (cmd.seed >= 0) options.seed = cmd.seed;
   if (cmd.threads >= 0) options.threads = cmd.threads;
@@ -115,7 +122,7 @@ absl::StatusOr<nlohmann::json> RunRbpfCommand(const RbpfCommandOptions& cmd) {
                        "resamplings");
   auto result = frontend::RunRbpf(
       log->scans, options, [&progress](int64_t done, int64_t resamplings) { progress.Update(done, resamplings); },
-      sink.get(), frontend::FrontendOptions{});
+      sink.get(), frontend_options);
   if (!result.ok()) return result.status();
   // The server finishes the robot's trajectory (all its submaps processed, a final
   // optimisation), as after `adit run`; then its trajectory of the robot is read back.
@@ -227,6 +234,9 @@ ADIT_CLI_COMMAND([](CLI::App& root) {
   cmd->add_option("--particles", options->particles, "number of particles (default 30, or the config's)")
       ->check(CLI::Range(1, 100000));
   cmd->add_option("--config", options->config_path, "RBPF JSON configuration (config/rbpf.json)");
+  cmd->add_option("--frontend-config", options->frontend_config_path,
+                  "front-end JSON configuration (config/frontend.json): the front-end that checks the motion "
+                  "input (motion_source) and builds the streamed submaps");
   cmd->add_option("--seed", options->seed, "random seed (default 1, or the config's)")
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--threads", options->threads, "threads for the per-particle work (default 2)")

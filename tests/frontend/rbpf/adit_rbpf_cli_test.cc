@@ -49,6 +49,10 @@ TEST(AditRbpfTest, WritesEveryOutputAndTheContractKeys) {
   EXPECT_EQ(report["neff"].size(), size_t(processed));
   EXPECT_EQ(report["uncertainty_volume"].size(), size_t(processed));
   EXPECT_EQ(report["resampled_at"].size(), size_t(report["resamplings"].get<int64_t>()));
+  EXPECT_EQ(report["motion"]["source"], "checked");
+  EXPECT_GE(report["motion"]["steps_replaced"].get<int64_t>(), 0);
+  EXPECT_LE(report["motion"]["steps_replaced"].get<int64_t>(), processed - 1);
+  EXPECT_GT(report["motion"]["seconds_front_end"].get<double>(), 0);
   auto trajectory = core::ReadTrajectoryText((out / "trajectory.txt").string());
   ASSERT_TRUE(trajectory.ok()) << trajectory.status();
   EXPECT_EQ(trajectory->size(), 1000u);
@@ -70,6 +74,14 @@ TEST(AditRbpfTest, MissingLogAndBadConfigurationFailWithOneLineErrors) {
               config.string() + " --out " + out.string());
   EXPECT_NE(r.exit_code, 0);
   EXPECT_NE(r.err.find("\"proposal\""), std::string::npos) << r.err;
+  // The front-end configuration of the motion input's check: a bad key is named with its file.
+  const auto frontend = out / "bad_frontend.json";
+  std::ofstream(frontend) << R"({"voxel_filter_size": 0.05})";
+  r = RunAdit("rbpf " + std::string(ADIT_SOURCE_DIR) + "/data/test/intel_1000.clf.gz --no-progress --frontend-config " +
+              frontend.string() + " --out " + out.string());
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.err.find("bad_frontend.json"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("\"voxel_filter_size\""), std::string::npos) << r.err;
   std::filesystem::remove_all(out);
 }
 
