@@ -8,33 +8,14 @@
 #include <unordered_map>
 
 #include "absl/strings/str_cat.h"
+#include "core/text_fields.h"
 
 namespace adit::core {
 namespace {
 
 constexpr double kDegToRad = std::numbers::pi / 180.0;
 
-// The fields of `line` into `tokens` (cleared first; its capacity is kept for the next line).
-void Tokenize(std::string_view line, std::vector<std::string_view>* tokens) {
-  tokens->clear();
-  size_t i = 0;
-  while (i < line.size()) {
-    while (i < line.size() && (line[i] == ' ' || line[i] == '\t' || line[i] == '\r')) ++i;
-    if (i >= line.size()) break;
-    size_t j = i;
-    while (j < line.size() && line[j] != ' ' && line[j] != '\t' && line[j] != '\r') ++j;
-    tokens->push_back(line.substr(i, j - i));
-    i = j;
-  }
-}
 
-// Parses a finite double; false for anything else (including nan / inf / trailing junk).
-bool ParseFinite(std::string_view s, double* out) {
-  if (!s.empty() && s.front() == '+') s.remove_prefix(1);
-  const char* end = s.data() + s.size();
-  auto [ptr, ec] = std::from_chars(s.data(), end, *out);
-  return ec == std::errc() && ptr == end && std::isfinite(*out);
-}
 
 bool ParseCount(std::string_view s, int64_t* out) {
   const char* end = s.data() + s.size();
@@ -47,7 +28,7 @@ absl::Status ParseNumbers(const std::vector<std::string_view>& tok, size_t first
                           const char* what, std::vector<double>* out) {
   out->resize(n);
   for (size_t i = 0; i < n; ++i) {
-    if (!ParseFinite(tok[first + i], &(*out)[i])) {
+    if (!ParseFiniteDouble(tok[first + i], &(*out)[i])) {
       return absl::InvalidArgumentError(absl::StrCat(what, ": field ", first + i, " '",
                                                      std::string(tok[first + i]),
                                                      "' is not a finite number"));
@@ -94,7 +75,7 @@ double CarmenReader::ParamDouble(const std::string& key, double fallback) const 
   auto it = params_.find(key);
   if (it == params_.end()) return fallback;
   double v = 0;
-  return ParseFinite(it->second, &v) ? v : fallback;
+  return ParseFiniteDouble(it->second, &v) ? v : fallback;
 }
 
 void CarmenReader::ApplyMountOffset(CarmenLaser laser, LaserScan* scan) const {
@@ -125,7 +106,7 @@ absl::Status CarmenReader::ParseFlaser(const std::vector<std::string_view>& tok,
   if (auto s = ParseNumbers(tok, 2, size_t(n), name.c_str(), &ranges); !s.ok()) return s;
   if (auto s = ParseNumbers(tok, 2 + size_t(n), 7, name.c_str(), &pose); !s.ok()) return s;
   double logger_ts = 0;
-  if (!ParseFinite(tok[expected - 1], &logger_ts)) {
+  if (!ParseFiniteDouble(tok[expected - 1], &logger_ts)) {
     return absl::InvalidArgumentError(absl::StrCat(name, ": bad logger timestamp"));
   }
   LaserScan& scan = record->scan;
@@ -188,7 +169,7 @@ absl::Status CarmenReader::ParseRobotLaser(const std::vector<std::string_view>& 
   if (auto s = ParseNumbers(tok, rem_index + 1, size_t(m), name.c_str(), &remissions); !s.ok()) return s;
   if (auto s = ParseNumbers(tok, tail, 12, name.c_str(), &rest); !s.ok()) return s;
   double logger_ts = 0;
-  if (!ParseFinite(tok[expected - 1], &logger_ts)) {
+  if (!ParseFiniteDouble(tok[expected - 1], &logger_ts)) {
     return absl::InvalidArgumentError(absl::StrCat(name, ": bad logger timestamp"));
   }
   LaserScan& scan = record->scan;
@@ -222,7 +203,7 @@ absl::Status CarmenReader::ParseOdom(const std::vector<std::string_view>& tok,
   std::vector<double> v;
   if (auto s = ParseNumbers(tok, 1, 7, "ODOM", &v); !s.ok()) return s;
   double logger_ts = 0;
-  if (!ParseFinite(tok[9], &logger_ts)) {
+  if (!ParseFiniteDouble(tok[9], &logger_ts)) {
     return absl::InvalidArgumentError("ODOM: bad logger timestamp");
   }
   OdometryReading& o = record->odometry;
@@ -235,7 +216,7 @@ absl::Status CarmenReader::ParseOdom(const std::vector<std::string_view>& tok,
 }
 
 absl::StatusOr<bool> CarmenReader::ParseLine(std::string_view line, CarmenRecord* record) {
-  Tokenize(line, &tokens_);
+  SplitFields(line, &tokens_);
   const std::vector<std::string_view>& tok = tokens_;
   if (tok.empty() || tok[0].front() == '#') {
     ++stats_.skipped;

@@ -8,6 +8,7 @@
 #include "absl/strings/str_cat.h"
 #include "core/covariance.h"
 #include "core/line_reader.h"
+#include "core/text_fields.h"
 
 namespace adit::core {
 namespace {
@@ -28,12 +29,6 @@ int Tokenize(std::string_view line, std::string_view* tokens, int max) {
     i = j;
   }
   return n;
-}
-
-bool ParseDouble(std::string_view s, double* out) {
-  if (!s.empty() && s.front() == '+') s.remove_prefix(1);
-  const auto [ptr, ec] = std::from_chars(s.data(), s.data() + s.size(), *out);
-  return ec == std::errc() && ptr == s.data() + s.size() && std::isfinite(*out);
 }
 
 bool ParseInt(std::string_view s, int64_t* out) {
@@ -131,7 +126,7 @@ absl::StatusOr<PoseGraphFile> ReadPoseGraph(LineReader& reader, PoseGraphFormat 
       double v[3];
       if (!ParseInt(tok[1], &id)) return error(absl::StrCat("bad vertex id '", std::string(tok[1]), "'"));
       for (int k = 0; k < 3; ++k) {
-        if (!ParseDouble(tok[2 + k], &v[k])) {
+        if (!ParseFiniteDouble(tok[2 + k], &v[k])) {
           return error(absl::StrCat("bad number '", std::string(tok[2 + k]), "' in field ", 2 + k));
         }
       }
@@ -147,7 +142,7 @@ absl::StatusOr<PoseGraphFile> ReadPoseGraph(LineReader& reader, PoseGraphFormat 
       if (from == to) return error(absl::StrCat("self-loop on vertex ", from));
       double v[9];
       for (int k = 0; k < 9; ++k) {
-        if (!ParseDouble(tok[3 + k], &v[k])) {
+        if (!ParseFiniteDouble(tok[3 + k], &v[k])) {
           return error(absl::StrCat("bad number '", std::string(tok[3 + k]), "' in field ", 3 + k));
         }
       }

@@ -9,30 +9,12 @@
 
 #include "absl/strings/str_cat.h"
 #include "core/line_reader.h"
+#include "core/text_fields.h"
 
 namespace adit::core {
 namespace {
 
-bool ParseFinite(std::string_view s, double* out) {
-  if (!s.empty() && s.front() == '+') s.remove_prefix(1);
-  const char* end = s.data() + s.size();
-  auto [ptr, ec] = std::from_chars(s.data(), end, *out);
-  return ec == std::errc() && ptr == end && std::isfinite(*out);
-}
 
-std::vector<std::string_view> Split(std::string_view line) {
-  std::vector<std::string_view> out;
-  size_t i = 0;
-  while (i < line.size()) {
-    while (i < line.size() && (line[i] == ' ' || line[i] == '\t' || line[i] == '\r')) ++i;
-    if (i >= line.size()) break;
-    size_t j = i;
-    while (j < line.size() && line[j] != ' ' && line[j] != '\t' && line[j] != '\r') ++j;
-    out.push_back(line.substr(i, j - i));
-    i = j;
-  }
-  return out;
-}
 
 // Two-pass mean / population standard deviation (exact enough for squared errors too).
 struct Accumulator {
@@ -95,14 +77,14 @@ absl::StatusOr<std::vector<Relation>> ReadAllRelations(std::unique_ptr<LineReade
   std::vector<Relation> relations;
   std::string_view line;
   while ((*reader)->Next(&line)) {
-    const auto tok = Split(line);
+    const auto tok = SplitFields(line);
     if (tok.empty() || tok[0].front() == '#') continue;
     if (tok.size() != 8) {
       return (*reader)->Error(absl::StrCat("relation: expected 8 numbers, got ", tok.size()));
     }
     double v[8];
     for (int i = 0; i < 8; ++i) {
-      if (!ParseFinite(tok[i], &v[i])) {
+      if (!ParseFiniteDouble(tok[i], &v[i])) {
         return (*reader)->Error(absl::StrCat("relation: field ", i + 1, " '", std::string(tok[i]),
                                              "' is not a finite number"));
       }

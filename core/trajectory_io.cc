@@ -6,30 +6,12 @@
 
 #include "absl/strings/str_cat.h"
 #include "core/line_reader.h"
+#include "core/text_fields.h"
 
 namespace adit::core {
 namespace {
 
-bool ParseFinite(std::string_view s, double* out) {
-  if (!s.empty() && s.front() == '+') s.remove_prefix(1);
-  const char* end = s.data() + s.size();
-  auto [ptr, ec] = std::from_chars(s.data(), end, *out);
-  return ec == std::errc() && ptr == end && std::isfinite(*out);
-}
 
-std::vector<std::string_view> Split(std::string_view line) {
-  std::vector<std::string_view> out;
-  size_t i = 0;
-  while (i < line.size()) {
-    while (i < line.size() && (line[i] == ' ' || line[i] == '\t' || line[i] == '\r')) ++i;
-    if (i >= line.size()) break;
-    size_t j = i;
-    while (j < line.size() && line[j] != ' ' && line[j] != '\t' && line[j] != '\r') ++j;
-    out.push_back(line.substr(i, j - i));
-    i = j;
-  }
-  return out;
-}
 
 void AppendNumber(std::string* out, double v) {
   char buf[32];
@@ -44,7 +26,7 @@ absl::StatusOr<std::vector<TimedPose2>> ReadColumns(const std::string& path, siz
   std::vector<TimedPose2> out;
   std::string_view line;
   while ((*reader)->Next(&line)) {
-    const auto tok = Split(line);
+    const auto tok = SplitFields(line);
     if (tok.empty() || tok[0].front() == '#') continue;
     if (fields == 0) {
       if (tok.size() != 4 && tok.size() != 8) {
@@ -58,7 +40,7 @@ absl::StatusOr<std::vector<TimedPose2>> ReadColumns(const std::string& path, siz
     }
     double v[8];
     for (size_t i = 0; i < fields; ++i) {
-      if (!ParseFinite(tok[i], &v[i])) {
+      if (!ParseFiniteDouble(tok[i], &v[i])) {
         return (*reader)->Error(absl::StrCat("trajectory: field ", i + 1, " '", std::string(tok[i]),
                                              "' is not a finite number"));
       }
