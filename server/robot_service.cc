@@ -180,18 +180,20 @@ void RobotServiceImpl::WatchStreams() {
   }
 }
 
+absl::Status RobotServiceImpl::AuthorizeRobotWrite(const grpc::ServerContext& context, const std::string& robot) const {
+  auto principal = AuthenticateCall(*authenticator_, context);
+  if (!principal.ok()) return principal.status();
+  if (absl::Status s = proto_convert::ValidateRobotName(robot, "robot", limits_.max_robot_name_length); !s.ok()) {
+    return s;
+  }
+  if (absl::Status s = CanWriteRobot(*principal, robot); !s.ok()) return s;
+  return CheckGate();
+}
+
 grpc::Status RobotServiceImpl::RegisterRobot(grpc::ServerContext* context,
                                              const adit::v1::RegisterRobotRequest* request,
                                              adit::v1::RegisterRobotResponse* response) {
-  auto principal = AuthenticateCall(*authenticator_, *context);
-  if (!principal.ok()) return ToGrpc(principal.status());
-  if (auto s = proto_convert::ValidateRobotName(request->robot(), "robot",
-                                                limits_.max_robot_name_length);
-      !s.ok()) {
-    return ToGrpc(s);
-  }
-  if (auto s = CanWriteRobot(*principal, request->robot()); !s.ok()) return ToGrpc(s);
-  if (auto s = CheckGate(); !s.ok()) return ToGrpc(s);
+  if (absl::Status s = AuthorizeRobotWrite(*context, request->robot()); !s.ok()) return ToGrpc(s);
   auto id = store_->GetOrCreateRobot(request->robot());
   if (!id.ok()) return ToGrpc(absl::UnavailableError(absl::StrCat("storage: ", id.status().message())));
   response->set_robot(request->robot());
@@ -203,15 +205,7 @@ grpc::Status RobotServiceImpl::RegisterRobot(grpc::ServerContext* context,
 grpc::Status RobotServiceImpl::FinishTrajectory(grpc::ServerContext* context,
                                                 const adit::v1::FinishTrajectoryRequest* request,
                                                 adit::v1::FinishTrajectoryResponse* response) {
-  auto principal = AuthenticateCall(*authenticator_, *context);
-  if (!principal.ok()) return ToGrpc(principal.status());
-  if (auto s = proto_convert::ValidateRobotName(request->robot(), "robot",
-                                                limits_.max_robot_name_length);
-      !s.ok()) {
-    return ToGrpc(s);
-  }
-  if (auto s = CanWriteRobot(*principal, request->robot()); !s.ok()) return ToGrpc(s);
-  if (auto s = CheckGate(); !s.ok()) return ToGrpc(s);
+  if (absl::Status s = AuthorizeRobotWrite(*context, request->robot()); !s.ok()) return ToGrpc(s);
   const std::optional<int32_t> id = store_->FindRobot(request->robot());
   if (!id) return ToGrpc(absl::NotFoundError(absl::StrCat("robot: unknown robot '", request->robot(), "'")));
   // Every acknowledged submap was queued before its ack, so the optimisation queued now runs

@@ -96,6 +96,9 @@ class RobotServiceImpl final : public adit::v1::RobotService::Service {
   class StreamSlot;  // admission + deadline registration of one stream (RAII)
   void WatchStreams();
 
+  // The caller is authenticated, `robot` is a valid name it may write, and the server takes
+  // writes (CheckGate): the preamble of the RPCs that change one robot's state.
+  absl::Status AuthorizeRobotWrite(const grpc::ServerContext& context, const std::string& robot) const;
   absl::Status CheckGate() const { return gate_ != nullptr ? gate_->Check() : absl::OkStatus(); }
 
   proto_convert::SubmapLimits limits_;
