@@ -133,10 +133,10 @@ struct RbpfOptions {
   // for a step between two processed scans whose front-end motion lies beyond
   // front_end_gate_chi2 of the odometry's (squared Mahalanobis distance under the motion
   // model's Gaussian; 4.0 ≈ 2 σ in 3 DoF): that step's motion, and the poses of the scans
-  // within it, are the front-end's. Measured (README "Particle-filter mapping", seeds 1-3):
-  // fr079 0.101 / 0.096 / 0.045 m (odometry with match_odometry) -> 0.045 / 0.045 / 0.045 m
-  // (checked) and 0.033-0.034 m (front_end); intel 0.021-0.029 m unchanged with checked,
-  // 0.034-0.060 m with front_end (a corridor's rotation drift the filter then follows).
+  // within it, are the front-end's. Measured (README "Particle-filter mapping", 6-seed means,
+  // odometry with match_odometry -> checked): fr079 0.209 -> 0.040 m, intel 0.031 -> 0.025 m,
+  // aces 0.068 -> 0.058 m. "front_end" (seeds 1-3): fr079 0.034 m, aces 0.041 m, but intel
+  // 0.049 m (the front-end's slow rotation drift, which the filter then follows).
   std::string motion_source = "checked";
   double front_end_gate_chi2 = 4.0;
 
