@@ -52,6 +52,7 @@ absl::StatusOr<MotionInput> ComputeMotionInput(std::span<const core::LaserScan> 
       }
     }
     in.seconds_front_end = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    in.front_end_poses = front_end;
     if (options.motion_source == "front_end") {
       in.odom_poses = std::move(front_end);
       in.processed = SelectProcessedScans(in.odom_poses, options);

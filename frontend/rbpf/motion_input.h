@@ -27,6 +27,8 @@ namespace adit::frontend {
 struct MotionInput {
   std::vector<core::Pose2> odom_poses;  // per scan: the robot base in the motion frame
   std::vector<char> processed;          // per scan: the filter processes it
+  std::vector<core::Pose2> front_end_poses;  // per scan: the front-end's local trajectory (robot
+                                             // base; empty for "odometry")
   int64_t steps = 0;                    // processed scans after the first
   int64_t steps_replaced = 0;           // "checked": steps whose motion is the front-end's
   int64_t front_end_rejected_scans = 0; // scans the front-end could not use (odometry increments there)

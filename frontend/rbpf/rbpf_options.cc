@@ -23,6 +23,7 @@ const std::vector<Field>& Fields() {
       {"linear_update_m", &O::linear_update_m},
       {"angular_update_rad", &O::angular_update_rad},
       {"interpolate_between_processed", &O::interpolate_between_processed},
+      {"interpolate_with_front_end", &O::interpolate_with_front_end},
       {"srr", &O::srr},
       {"srt", &O::srt},
       {"str", &O::str},

@@ -36,6 +36,12 @@ struct RbpfOptions {
   // A scan between two processed ones gets the blend of the odometry forward from the one before
   // and back from the one after (weighted by the odometry path); false = forward only.
   bool interpolate_between_processed = true;
+  // The shape of the path between two processed scans (the increments the blend composes):
+  // the front-end's local trajectory when one ran (motion_source "checked" or "front_end"), else
+  // the motion input. It moves no particle, only the poses of the scans in between. Measured
+  // (seed 1): intel 0.0260 -> 0.0238 m, aces 0.0548 -> 0.0486 m, fr079 0.0407 -> 0.0341 m;
+  // rotation 0.69-1.05° -> 0.31-0.45° (README "Particle-filter mapping").
+  bool interpolate_with_front_end = true;
 
   // Odometry motion model (GMapping's MotionModel): standard deviations of the relative motion
   // (dx, dy, dθ) in the robot frame, linear in the commanded motion:

@@ -20,22 +20,27 @@ absl::StatusOr<RbpfRunResult> RunRbpf(const std::vector<core::LaserScan>& log_sc
   }
   const auto t0 = std::chrono::steady_clock::now();
   RbpfRunResult result;
-  // The motion input; unless it is the log's odometry, the filter, the interpolation and the
-  // streamer see the scans with their odometry poses replaced by it.
+  // The motion input. The filter takes its poses at the processed scans; the scans in between,
+  // the interpolation and the streamer follow `path` (the front-end's local trajectory with
+  // interpolate_with_front_end, else the motion input): a copy of the scans with those poses as
+  // their odometry, unless it is the log's.
   absl::StatusOr<MotionInput> motion = ComputeMotionInput(log_scans, options, frontend_options);
   if (!motion.ok()) return motion.status();
   result.motion_steps_replaced = motion->steps_replaced;
   result.front_end_rejected_scans = motion->front_end_rejected_scans;
   result.seconds_front_end = motion->seconds_front_end;
-  std::vector<core::LaserScan> moved_scans;
+  const std::vector<core::Pose2>& path = options.interpolate_with_front_end && !motion->front_end_poses.empty()
+                                             ? motion->front_end_poses
+                                             : motion->odom_poses;
+  std::vector<core::LaserScan> path_scans;
   if (options.motion_source != "odometry") {
-    moved_scans = log_scans;
-    for (size_t i = 0; i < moved_scans.size(); ++i) {
-      moved_scans[i].odom_pose = motion->odom_poses[i];
-      moved_scans[i].laser_pose = motion->odom_poses[i] * moved_scans[i].base_from_laser;
+    path_scans = log_scans;
+    for (size_t i = 0; i < path_scans.size(); ++i) {
+      path_scans[i].odom_pose = path[i];
+      path_scans[i].laser_pose = path[i] * path_scans[i].base_from_laser;
     }
   }
-  const std::vector<core::LaserScan>& scans = moved_scans.empty() ? log_scans : moved_scans;
+  const std::vector<core::LaserScan>& scans = path_scans.empty() ? log_scans : path_scans;
   RbpfMapper mapper(options);
   std::unique_ptr<RbpfSubmapStreamer> streamer;
   if (sink != nullptr) {
@@ -44,7 +49,9 @@ absl::StatusOr<RbpfRunResult> RunRbpf(const std::vector<core::LaserScan>& log_sc
   constexpr int kMemorySampleSteps = 25;
   for (size_t i = 0; i < scans.size(); ++i) {
     if (motion->processed[i]) {
-      const RbpfStep step = mapper.Process(int64_t(i), PrepareScan(scans[i], options));
+      RbpfScan prepared = PrepareScan(log_scans[i], options);
+      prepared.odom_pose = motion->odom_poses[i];
+      const RbpfStep step = mapper.Process(int64_t(i), prepared);
       result.steps.push_back(step);
       result.matched += step.matched;
       result.fallbacks += step.fallbacks;

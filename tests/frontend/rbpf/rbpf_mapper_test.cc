@@ -297,10 +297,15 @@ TEST_F(RbpfLogTest, EveryScanGetsAPoseAndOnlyMovingScansAreProcessed) {
     EXPECT_TRUE(moved.translation().norm() >= options.linear_update_m ||
                 std::abs(moved.theta()) >= options.angular_update_rad) << k;
   }
-  // An unprocessed scan's pose is its processed predecessor's plus the odometry between them.
+  // An unprocessed scan's pose is its processed predecessor's plus the path between them (the
+  // front-end's local trajectory, interpolate_with_front_end).
+  auto motion = ComputeMotionInput(head, options, FrontendOptions{});
+  ASSERT_TRUE(motion.ok());
+  const std::vector<core::Pose2>& path = motion->front_end_poses;
+  ASSERT_EQ(path.size(), head.size());
   const int64_t p = run->steps[3].scan_index;
   const auto& t = run->trajectory;
-  const core::Pose2 expected = t[size_t(p)].pose * head[size_t(p)].odom_pose.between(head[size_t(p) + 1].odom_pose);
+  const core::Pose2 expected = t[size_t(p)].pose * path[size_t(p)].between(path[size_t(p) + 1]);
   if (run->steps[4].scan_index != p + 1) {
     EXPECT_NEAR((t[size_t(p) + 1].pose.translation() - expected.translation()).norm(), 0, 1e-9);
   }
@@ -325,10 +330,11 @@ TEST_F(RbpfLogTest, UnprocessedScansBlendTheMotionFromBothProcessedNeighbours) {
   ASSERT_TRUE(blended.ok() && forward.ok());
   const auto& b = blended->trajectory;
   const auto& f = forward->trajectory;
-  // The motion input between the scans (the odometry, where the front-end did not replace it).
+  // The path between the scans: the front-end's local trajectory (interpolate_with_front_end).
   auto motion = ComputeMotionInput(head, options, FrontendOptions{});
   ASSERT_TRUE(motion.ok());
-  const std::vector<core::Pose2>& odom = motion->odom_poses;
+  ASSERT_EQ(motion->front_end_poses.size(), head.size());
+  const std::vector<core::Pose2>& odom = motion->front_end_poses;
   // The processed scans' poses are the filter's, the same either way.
   for (const RbpfStep& s : blended->steps) {
     EXPECT_EQ(b[size_t(s.scan_index)].pose.vector(), f[size_t(s.scan_index)].pose.vector()) << s.scan_index;
