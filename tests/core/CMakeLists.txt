@@ -12,3 +12,4 @@ adit_add_test(core_line_reader_test SOURCES line_reader_test.cc LIBS adit_core Z
 adit_add_test(core_thread_pool_test SOURCES thread_pool_test.cc LIBS adit_core)
 adit_add_test(core_grid_cells_test SOURCES grid_cells_test.cc LIBS adit_core)
 adit_add_test(core_tiled_occupancy_grid_test SOURCES tiled_occupancy_grid_test.cc LIBS adit_core)
+adit_add_test(core_tile_table_test SOURCES tile_table_test.cc LIBS adit_core)
