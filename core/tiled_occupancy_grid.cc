@@ -1,17 +1,11 @@
 #include "core/tiled_occupancy_grid.h"
 
 #include <algorithm>
-#include <atomic>
 #include <cmath>
-#include <unordered_set>
 
 #include "core/grid_line.h"
 
 namespace adit::core {
-
-namespace {
-constexpr int kGrowMarginTiles = 2;  // extra tiles on each side when the table grows
-}  // namespace
 
 TiledOccupancyGrid::TiledOccupancyGrid(const OccupancyGridOptions& options)
     : options_(options), inv_resolution_(1.0 / options.resolution_m) {}
@@ -19,39 +13,6 @@ TiledOccupancyGrid::TiledOccupancyGrid(const OccupancyGridOptions& options)
 double TiledOccupancyGrid::Probability(int ix, int iy) const {
   if (!IsKnown(ix, iy)) return 0.5;
   return 1.0 - 1.0 / (1.0 + std::exp(double(LogOdds(ix, iy))));
-}
-
-TiledOccupancyGrid::Tile* TiledOccupancyGrid::MutableTile(int tx, int ty) {
-  int cx = tx - tile_x0_, cy = ty - tile_y0_;
-  if (cx < 0 || cy < 0 || cx >= tiles_x_ || cy >= tiles_y_) {
-    const int x0 = tiles_x_ == 0 ? tx - kGrowMarginTiles : std::min(tile_x0_, tx - kGrowMarginTiles);
-    const int y0 = tiles_y_ == 0 ? ty - kGrowMarginTiles : std::min(tile_y0_, ty - kGrowMarginTiles);
-    const int x1 = tiles_x_ == 0 ? tx + kGrowMarginTiles + 1
-                                 : std::max(tile_x0_ + tiles_x_, tx + kGrowMarginTiles + 1);
-    const int y1 = tiles_y_ == 0 ? ty + kGrowMarginTiles + 1
-                                 : std::max(tile_y0_ + tiles_y_, ty + kGrowMarginTiles + 1);
-    std::vector<std::shared_ptr<Tile>> grown(size_t(x1 - x0) * size_t(y1 - y0));
-    for (int y = 0; y < tiles_y_; ++y) {
-      for (int x = 0; x < tiles_x_; ++x) {
-        grown[size_t(y + tile_y0_ - y0) * size_t(x1 - x0) + size_t(x + tile_x0_ - x0)] =
-            std::move(tiles_[size_t(y) * size_t(tiles_x_) + size_t(x)]);
-      }
-    }
-    tiles_ = std::move(grown);
-    tile_x0_ = x0, tile_y0_ = y0, tiles_x_ = x1 - x0, tiles_y_ = y1 - y0;
-    cx = tx - tile_x0_, cy = ty - tile_y0_;
-  }
-  std::shared_ptr<Tile>& slot = tiles_[size_t(cy) * size_t(tiles_x_) + size_t(cx)];
-  if (slot == nullptr) {
-    slot = std::make_shared<Tile>();
-  } else if (slot.use_count() != 1) {
-    slot = std::make_shared<Tile>(*slot);  // copy on write: the other holders keep the original
-  } else {
-    // Sole holder: pairs with the release of the other holders' reference drops, so their reads
-    // of this tile happen before our writes.
-    std::atomic_thread_fence(std::memory_order_acquire);
-  }
-  return slot.get();
 }
 
 void TiledOccupancyGrid::Update(int ix, int iy, float delta) {
@@ -99,20 +60,16 @@ void TiledOccupancyGrid::InsertScan(const Pose2& grid_from_sensor, const PointCl
 OccupancyGrid TiledOccupancyGrid::ToOccupancyGrid(int margin_cells) const {
   int min_x = 0, min_y = 0, max_x = -1, max_y = -1;
   bool any = false;
-  for (int cy = 0; cy < tiles_y_; ++cy) {
-    for (int cx = 0; cx < tiles_x_; ++cx) {
-      const Tile* t = tiles_[size_t(cy) * size_t(tiles_x_) + size_t(cx)].get();
-      if (t == nullptr) continue;
-      for (int i = 0; i < kTileCells; ++i) {
-        if (!((t->known[i >> 6] >> (i & 63)) & 1u)) continue;
-        const int x = (cx + tile_x0_) * kTileSize + (i & (kTileSize - 1));
-        const int y = (cy + tile_y0_) * kTileSize + (i >> kTileBits);
-        if (!any) {
-          min_x = max_x = x, min_y = max_y = y, any = true;
-        } else {
-          min_x = std::min(min_x, x), max_x = std::max(max_x, x);
-          min_y = std::min(min_y, y), max_y = std::max(max_y, y);
-        }
+  for (const auto& [key, t] : tiles_) {
+    for (int i = 0; i < kTileCells; ++i) {
+      if (!((t->known[i >> 6] >> (i & 63)) & 1u)) continue;
+      const int x = key.first * kTileSize + (i & (kTileSize - 1));
+      const int y = key.second * kTileSize + (i >> kTileBits);
+      if (!any) {
+        min_x = max_x = x, min_y = max_y = y, any = true;
+      } else {
+        min_x = std::min(min_x, x), max_x = std::max(max_x, x);
+        min_y = std::min(min_y, y), max_y = std::max(max_y, y);
       }
     }
   }
@@ -132,24 +89,17 @@ OccupancyGrid TiledOccupancyGrid::ToOccupancyGrid(int margin_cells) const {
   return grid;
 }
 
-int64_t TiledOccupancyGrid::tile_count() const {
-  return std::count_if(tiles_.begin(), tiles_.end(), [](const auto& t) { return t != nullptr; });
-}
+int64_t TiledOccupancyGrid::tile_count() const { return int64_t(tiles_.size()); }
 
 int64_t TiledOccupancyGrid::FullCopyBytes() const {
-  return tile_count() * int64_t(sizeof(Tile)) + int64_t(tiles_.size() * sizeof(tiles_[0]));
+  return tile_count() * int64_t(sizeof(Tile)) + tiles_.TableBytes();
 }
 
 int64_t TiledOccupancyGrid::SharedBytes(const std::vector<const TiledOccupancyGrid*>& grids) {
-  std::unordered_set<const Tile*> distinct;
-  int64_t bytes = 0;
-  for (const TiledOccupancyGrid* g : grids) {
-    bytes += int64_t(g->tiles_.size() * sizeof(g->tiles_[0]));
-    for (const auto& t : g->tiles_) {
-      if (t != nullptr) distinct.insert(t.get());
-    }
-  }
-  return bytes + int64_t(distinct.size()) * int64_t(sizeof(Tile));
+  std::vector<const TileTable<Tile>*> tables;
+  tables.reserve(grids.size());
+  for (const TiledOccupancyGrid* g : grids) tables.push_back(&g->tiles_);
+  return TileTable<Tile>::SharedBytes(tables);
 }
 
 }  // namespace adit::core

@@ -1,6 +1,6 @@
 // A copy-on-write tiled occupancy grid in log-odds (the particle maps of the RBPF mapper,
 // seed 000 §4: "particle maps must share unchanged parts"). The plane is cut into 64 × 64-cell
-// tiles held behind shared_ptr; copying a grid copies only its table of tile pointers, so two
+// tiles in a core::TileTable; copying a grid copies only its table of tile pointers, so two
 // copies share every tile, and the first write to a tile that is shared copies that tile alone
 // (16.5 KiB). Cells are addressed in a fixed world lattice: cell (ix, iy) covers
 // [ix*res, (ix+1)*res) × [iy*res, (iy+1)*res), indices may be negative, and the grid grows to
@@ -22,6 +22,7 @@
 #include "core/laser_scan.h"
 #include "core/occupancy_grid.h"
 #include "core/pose2.h"
+#include "core/tile_table.h"
 
 namespace adit::core {
 
@@ -84,19 +85,13 @@ class TiledOccupancyGrid {
   static int LocalIndex(int ix, int iy) {
     return ((iy & (kTileSize - 1)) << kTileBits) | (ix & (kTileSize - 1));
   }
-  const Tile* TileAt(int tx, int ty) const {
-    const int cx = tx - tile_x0_, cy = ty - tile_y0_;
-    if (cx < 0 || cy < 0 || cx >= tiles_x_ || cy >= tiles_y_) return nullptr;
-    return tiles_[size_t(cy) * size_t(tiles_x_) + size_t(cx)].get();
-  }
+  const Tile* TileAt(int tx, int ty) const { return tiles_.Find(tx, ty); }
   // The tile, created or grown into the table if needed, and unshared (copied) if shared.
-  Tile* MutableTile(int tx, int ty);
+  Tile* MutableTile(int tx, int ty) { return tiles_.Mutable(tx, ty); }
 
   OccupancyGridOptions options_;
   double inv_resolution_;
-  // Dense table of tiles over [tile_x0_, tile_x0_ + tiles_x_) × [tile_y0_, tile_y0_ + tiles_y_).
-  int tile_x0_ = 0, tile_y0_ = 0, tiles_x_ = 0, tiles_y_ = 0;
-  std::vector<std::shared_ptr<Tile>> tiles_;
+  TileTable<Tile> tiles_;
 };
 
 }  // namespace adit::core
