@@ -126,8 +126,7 @@ DecodedCellsCache::Stats DecodedCellsCache::stats() const {
 }
 
 TiledMap::TiledMap(const TiledMapOptions& options, int32_t component, uint64_t version,
-                   std::map<TileKey, std::shared_ptr<const MapTile>> tiles,
-                   std::optional<std::pair<Eigen::Vector2d, Eigen::Vector2d>> bounds_m)
+                   MapTiles tiles, std::optional<std::pair<Eigen::Vector2d, Eigen::Vector2d>> bounds_m)
     : options_(options),
       component_(component),
       version_(version),
@@ -217,9 +216,9 @@ absl::StatusOr<core::OccupancyGrid> TiledMap::Assemble(std::optional<Eigen::Vect
   const int64_t x1 = x0 + geometry.width - 1, y1 = y0 + geometry.height - 1;
   for (int64_t ty = FloorDiv(y0, s); ty <= FloorDiv(y1, s); ++ty) {
     for (int64_t tx = FloorDiv(x0, s); tx <= FloorDiv(x1, s); ++tx) {
-      const auto it = tiles_.find(TileKey(int32_t(tx), int32_t(ty)));
-      if (it == tiles_.end() || it->second->cells.empty()) continue;
-      const uint8_t* cells = it->second->cells.data();
+      const MapTile* tile = tiles_.Find(int32_t(tx), int32_t(ty));
+      if (tile == nullptr || tile->cells.empty()) continue;
+      const uint8_t* cells = tile->cells.data();
       const int64_t cx0 = std::max(x0, tx * s), cx1 = std::min(x1, tx * s + s - 1);
       const int64_t cy0 = std::max(y0, ty * s), cy1 = std::min(y1, ty * s + s - 1);
       for (int64_t y = cy0; y <= cy1; ++y) {
@@ -265,9 +264,9 @@ absl::StatusOr<core::OccupancyGrid> TiledMap::AssembleCoarse(
       const int64_t last_fx = tx * s + s - 1;
       const int64_t end = std::min<int64_t>(geometry.width, x + (last_fx - fx) / k + 1);
       if (tx >= -kTileLimit && tx <= kTileLimit) {
-        const auto it = tiles_.find(TileKey(int32_t(tx), int32_t(ty)));
-        if (it != tiles_.end() && !it->second->cells.empty()) {
-          const uint8_t* cells = it->second->cells.data() + size_t(fy - ty * s) * size_t(s);
+        const MapTile* tile = tiles_.Find(int32_t(tx), int32_t(ty));
+        if (tile != nullptr && !tile->cells.empty()) {
+          const uint8_t* cells = tile->cells.data() + size_t(fy - ty * s) * size_t(s);
           for (int64_t c = x; c < end; ++c) row[c] = cells[k * (x0 + c) + half - tx * s];
         }
       }
@@ -280,9 +279,7 @@ absl::StatusOr<core::OccupancyGrid> TiledMap::AssembleCoarse(
 TiledMapBuilder::TiledMapBuilder(const TiledMapOptions& options, int32_t component,
                                  DecodedCellsCache* cache)
     : options_(options), component_(component), cache_(cache) {
-  current_ = std::make_shared<TiledMap>(options_, component_, 0,
-                                        std::map<TileKey, std::shared_ptr<const MapTile>>{},
-                                        std::nullopt);
+  current_ = std::make_shared<TiledMap>(options_, component_, 0, MapTiles{}, std::nullopt);
 }
 
 std::shared_ptr<const TiledMap> TiledMapBuilder::Update(const MapSnapshot& snapshot) {
@@ -324,7 +321,7 @@ std::shared_ptr<const TiledMap> TiledMapBuilder::Update(const MapSnapshot& snaps
   }
   drawn_ = std::move(next);
 
-  std::map<TileKey, std::shared_ptr<const MapTile>> tiles = current_->tiles();
+  MapTiles tiles = current_->tiles();
   // Redraw the dirty tiles in batches (a bounded buffer of sums), each submap decoded once per
   // batch and drawn, in submap-id order, into the batch's tiles it covers.
   constexpr size_t kBatchTiles = 16;  // 5 MB of sums
@@ -389,12 +386,12 @@ std::shared_ptr<const TiledMap> TiledMapBuilder::Update(const MapSnapshot& snaps
       if (tile->known_cells > 0) tile->compressed = core::GridCells(tile->cells);
       if (tile->known_cells == 0) {
         tile->cells.clear();
-        const auto it = tiles.find(key);
-        if (it == tiles.end()) continue;  // never drawn: nothing to clear
-        if (it->second->cells.empty()) continue;  // already empty
+        const MapTile* drawn = tiles.Find(key.first, key.second);
+        if (drawn == nullptr) continue;  // never drawn: nothing to clear
+        if (drawn->cells.empty()) continue;  // already empty
       }
       ++last_stats_.tiles_redrawn;
-      tiles[key] = std::move(tile);
+      tiles.Set(key, std::move(tile));
     }
     last_stats_.encode_s += Seconds(std::chrono::steady_clock::now() - t_encode);
   }

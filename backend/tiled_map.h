@@ -5,7 +5,9 @@
 // same way (the sum of the submaps' log-odds, nearest submap cell under each cell's centre).
 // An update redraws only the tiles under a submap that was added, removed (a component split) or
 // moved by more than `redraw_fraction_of_cell` of a cell at its farthest corner; every tile
-// carries the snapshot version it was drawn at, and unchanged tiles are shared between versions.
+// carries the snapshot version it was drawn at, and unchanged tiles are shared between versions
+// (the tiles sit in a core::TileTable, the particles' maps' container: a new version's table is a
+// copy of the previous one's pointers with the redrawn tiles replaced).
 // A tile that no submap covers any more stays, empty (no cells), with the version it emptied at,
 // so a watcher learns to clear it.
 // Thread-safety: a TiledMap is immutable (share freely); a TiledMapBuilder is used by one thread;
@@ -27,6 +29,7 @@
 #include "core/grid_cells.h"
 #include "core/occupancy_grid.h"
 #include "core/submap.h"
+#include "core/tile_table.h"
 
 namespace adit::backend {
 
@@ -48,7 +51,8 @@ struct MapTile {
   int64_t known_cells = 0;
 };
 
-using TileKey = std::pair<int32_t, int32_t>;  // (tile_x, tile_y)
+using TileKey = core::TileKey;  // (tile_x, tile_y)
+using MapTiles = core::TileTable<MapTile>;
 
 // k when resolution_m is an integer multiple k >= 2 of tile_resolution_m (within 1e-9
 // relative), i.e. a map TiledMap::AssembleCoarse can sample from the tiles; nullopt otherwise
@@ -59,13 +63,13 @@ class TiledMap {
  public:
   // bounds_m: the box of the drawn submaps' grids (nullopt: none).
   TiledMap(const TiledMapOptions& options, int32_t component, uint64_t version,
-           std::map<TileKey, std::shared_ptr<const MapTile>> tiles,
-           std::optional<std::pair<Eigen::Vector2d, Eigen::Vector2d>> bounds_m);
+           MapTiles tiles, std::optional<std::pair<Eigen::Vector2d, Eigen::Vector2d>> bounds_m);
 
   const TiledMapOptions& options() const { return options_; }
   int32_t component() const { return component_; }
   uint64_t version() const { return version_; }  // the snapshot version it shows
-  const std::map<TileKey, std::shared_ptr<const MapTile>>& tiles() const { return tiles_; }
+  // Every tile, in key order; tiles().Find(tx, ty) is O(1).
+  const MapTiles& tiles() const { return tiles_; }
   // Tiles drawn (or emptied) after `since_version`, in key order; since 0 = every tile.
   std::vector<std::shared_ptr<const MapTile>> ChangedSince(uint64_t since_version) const;
   // World corner of a tile's cell (0, 0).
@@ -100,7 +104,7 @@ class TiledMap {
   TiledMapOptions options_;
   int32_t component_;
   uint64_t version_;
-  std::map<TileKey, std::shared_ptr<const MapTile>> tiles_;
+  MapTiles tiles_;
   std::optional<std::pair<Eigen::Vector2d, Eigen::Vector2d>> bounds_m_;
 };
 

@@ -88,8 +88,7 @@ absl::StatusOr<TiledCostUpdate> TiledCostGrid::Follow(const backend::TiledMap& m
   // The tiles to rewrite: redrawn (another object than the one drawn, or gone).
   std::set<backend::TileKey> rewrite;
   for (const auto& [key, tile] : map.tiles()) {
-    const auto it = applied_.find(key);
-    if (it == applied_.end() || it->second != tile) rewrite.insert(key);
+    if (applied_.Get(key) != tile) rewrite.insert(key);
   }
   for (const auto& [key, tile] : applied_) {
     if (!map.tiles().count(key)) rewrite.insert(key);
@@ -130,9 +129,8 @@ absl::StatusOr<TiledCostUpdate> TiledCostGrid::Follow(const backend::TiledMap& m
     }
   }
   auto tile_bytes = [&](const backend::TileKey& key) -> const uint8_t* {
-    const auto it = map.tiles().find(key);
-    return it != map.tiles().end() && !it->second->cells.empty() ? it->second->cells.data()
-                                                                  : nullptr;
+    const backend::MapTile* tile = map.tiles().Find(key.first, key.second);
+    return tile != nullptr && !tile->cells.empty() ? tile->cells.data() : nullptr;
   };
   // Changes are named per block of a tile (kBlock² cells) whose costs changed: a redrawn tile
   // whose free cells only changed their probability a little changes nothing for the C-space.

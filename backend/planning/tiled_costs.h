@@ -52,7 +52,7 @@ class TiledCostGrid {
   std::shared_ptr<const CostGrid> grid_;
   double resolution_m_ = 0;
   int tile_size_ = 0;
-  std::map<backend::TileKey, std::shared_ptr<const backend::MapTile>> applied_;  // what grid_ shows
+  backend::MapTiles applied_;  // what grid_ shows
 };
 
 }  // namespace adit::backend::planning
