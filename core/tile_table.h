@@ -36,18 +36,19 @@ class TileTable {
 
   // The tile at (tx, ty); nullptr when absent.
   const Tile* Find(int32_t tx, int32_t ty) const {
-    // One unsigned compare per axis tests 0 <= c < n (a negative c wraps beyond any n).
-    const uint64_t cx = uint64_t(int64_t(tx) - x0_), cy = uint64_t(int64_t(ty) - y0_);
-    if (cx >= uint64_t(nx_) || cy >= uint64_t(ny_)) {
+    // One unsigned compare per axis tests x0 <= t < x0 + n: the difference is taken modulo 2^32,
+    // exact because the dense box lies within ±kMaxDenseTile (< 2^30), so n < 2^31.
+    const uint32_t cx = uint32_t(tx) - uint32_t(x0_), cy = uint32_t(ty) - uint32_t(y0_);
+    if (cx >= uint32_t(nx_) || cy >= uint32_t(ny_)) {
       return sparse_mode_ ? FindSparse(tx, ty).get() : nullptr;
     }
     return dense_[size_t(cy) * size_t(nx_) + size_t(cx)].get();
   }
   // The pointer held at (tx, ty); an empty pointer when absent.
   const Ptr& Get(int32_t tx, int32_t ty) const {
-    const int64_t cx = int64_t(tx) - x0_, cy = int64_t(ty) - y0_;
-    if (cx < 0 || cy < 0 || cx >= nx_ || cy >= ny_) return sparse_mode_ ? FindSparse(tx, ty) : kNone();
-    return dense_[size_t(cy) * size_t(nx_) + size_t(cx)];
+    const int64_t i = DenseIndex(tx, ty);
+    if (i < 0) return sparse_mode_ ? FindSparse(tx, ty) : kNone();
+    return dense_[size_t(i)];
   }
   const Ptr& Get(const TileKey& key) const { return Get(key.first, key.second); }
 
@@ -82,9 +83,9 @@ class TileTable {
       size_ -= sparse_.erase(TileKey(tx, ty));
       return;
     }
-    const int64_t cx = int64_t(tx) - x0_, cy = int64_t(ty) - y0_;
-    if (cx < 0 || cy < 0 || cx >= nx_ || cy >= ny_) return;
-    Ptr& slot = dense_[size_t(cy) * size_t(nx_) + size_t(cx)];
+    const int64_t i = DenseIndex(tx, ty);
+    if (i < 0) return;
+    Ptr& slot = dense_[size_t(i)];
     size_ -= slot != nullptr;
     slot.reset();
   }
@@ -104,7 +105,7 @@ class TileTable {
   // Bytes of the table itself (slots or map nodes), without the tiles.
   int64_t TableBytes() const {
     return sparse_mode_ ? int64_t(sparse_.size()) * kSparseNodeBytes
-                   : int64_t(dense_.size() * sizeof(Ptr));
+                        : int64_t(dense_.size() * sizeof(Ptr));
   }
   // Bytes held by a set of tables: every table, plus each distinct tile once (tile_bytes(tile)).
   template <class TileBytes>
@@ -129,7 +130,7 @@ class TileTable {
     using value_type = std::pair<TileKey, const Ptr&>;
     using reference = value_type;
     using difference_type = std::ptrdiff_t;
-    using iterator_category = std::forward_iterator_tag;
+    using iterator_category = std::input_iterator_tag;  // *it is a value, not a reference
     const_iterator() = default;
     value_type operator*() const {
       if (table_->sparse_mode_) return {map_it_->first, map_it_->second};
@@ -169,26 +170,8 @@ class TileTable {
     int64_t cx_ = 0, cy_ = 0;  // dense: the slot; end is (nx_, 0)
     typename std::map<TileKey, Ptr>::const_iterator map_it_{};
   };
-  const_iterator begin() const {
-    const_iterator it;
-    it.table_ = this;
-    if (sparse_mode_) {
-      it.map_it_ = sparse_.begin();
-    } else {
-      it.SkipEmpty();
-    }
-    return it;
-  }
-  const_iterator end() const {
-    const_iterator it;
-    it.table_ = this;
-    if (sparse_mode_) {
-      it.map_it_ = sparse_.end();
-    } else {
-      it.cx_ = nx_;
-    }
-    return it;
-  }
+  const_iterator begin() const { return Iterator(/*at_end=*/false); }
+  const_iterator end() const { return Iterator(/*at_end=*/true); }
 
   // Extra tiles on each side when the dense table grows.
   static constexpr int kGrowMarginTiles = 2;
@@ -196,17 +179,39 @@ class TileTable {
   static constexpr int64_t kDenseMinSlots = int64_t{1} << 16;
   // ... and beyond it at most this many slots per present tile; a growth past both goes sparse.
   static constexpr int64_t kDenseSlotsPerTile = 64;
+  // The dense box stays within [-kMaxDenseTile, kMaxDenseTile]²; a tile beyond goes sparse.
+  static constexpr int64_t kMaxDenseTile = (int64_t{1} << 30) - 1;
 
  private:
   static constexpr int64_t kSparseNodeBytes = 64;  // a std::map node of (key, pointer), roughly
 
+  const_iterator Iterator(bool at_end) const {
+    const_iterator it;
+    it.table_ = this;
+    if (sparse_mode_) {
+      it.map_it_ = at_end ? sparse_.end() : sparse_.begin();
+    } else if (at_end) {
+      it.cx_ = nx_;
+    } else {
+      it.SkipEmpty();
+    }
+    return it;
+  }
   static const Ptr& kNone() {
     static const Ptr none;
     return none;
   }
-  const Ptr& FindSparse(int32_t tx, int32_t ty) const {
+  // Out of line and cold: inlined, the map's look-up costs the dense look-up's callers
+  // registers (the RBPF's likelihood loop spilled and ran 4 % more instructions).
+  [[gnu::noinline, gnu::cold]] const Ptr& FindSparse(int32_t tx, int32_t ty) const {
     const auto it = sparse_.find(TileKey(tx, ty));
     return it == sparse_.end() ? kNone() : it->second;
+  }
+  // The index of (tx, ty) in the dense table; -1 outside it.
+  int64_t DenseIndex(int32_t tx, int32_t ty) const {
+    const int64_t cx = int64_t(tx) - x0_, cy = int64_t(ty) - y0_;
+    if (cx < 0 || cy < 0 || cx >= nx_ || cy >= ny_) return -1;
+    return cy * int64_t(nx_) + cx;
   }
   const Ptr& DenseSlot(int64_t cx, int64_t cy) const {
     return dense_[size_t(cy) * size_t(nx_) + size_t(cx)];
@@ -214,19 +219,18 @@ class TileTable {
   // The slot of (tx, ty), the dense table grown (or the table made sparse) to hold it.
   Ptr& Slot(int32_t tx, int32_t ty) {
     if (sparse_mode_) return sparse_[TileKey(tx, ty)];
-    int64_t cx = int64_t(tx) - x0_, cy = int64_t(ty) - y0_;
-    if (cx < 0 || cy < 0 || cx >= nx_ || cy >= ny_) {
+    int64_t i = DenseIndex(tx, ty);
+    if (i < 0) {
       const int64_t m = kGrowMarginTiles;
       const bool none = nx_ == 0;
-      const int64_t x0 = none ? tx - m : std::min(x0_, tx - m);
-      const int64_t y0 = none ? ty - m : std::min(y0_, ty - m);
-      const int64_t x1 = none ? tx + m + 1 : std::max(x0_ + nx_, tx + m + 1);
-      const int64_t y1 = none ? ty + m + 1 : std::max(y0_ + ny_, ty + m + 1);
-      // Sides below 2^31 keep the product in int64 (int32 keys allow sides up to 2^32 + 5).
-      constexpr int64_t kMaxSide = int64_t{1} << 31;
-      const bool huge = x1 - x0 > kMaxSide || y1 - y0 > kMaxSide;
-      const int64_t slots = huge ? 0 : (x1 - x0) * (y1 - y0);
-      if (huge || (slots > kDenseMinSlots && slots > kDenseSlotsPerTile * int64_t(size_ + 1))) {
+      const int64_t x0 = none ? tx - m : std::min<int64_t>(x0_, tx - m);
+      const int64_t y0 = none ? ty - m : std::min<int64_t>(y0_, ty - m);
+      const int64_t x1 = none ? tx + m + 1 : std::max<int64_t>(int64_t(x0_) + nx_, tx + m + 1);
+      const int64_t y1 = none ? ty + m + 1 : std::max<int64_t>(int64_t(y0_) + ny_, ty + m + 1);
+      const bool beyond = x0 < -kMaxDenseTile || y0 < -kMaxDenseTile || x1 > kMaxDenseTile ||
+                          y1 > kMaxDenseTile;
+      const int64_t slots = beyond ? 0 : (x1 - x0) * (y1 - y0);  // < 2^62
+      if (beyond || (slots > kDenseMinSlots && slots > kDenseSlotsPerTile * int64_t(size_ + 1))) {
         MakeSparse();
         return sparse_[TileKey(tx, ty)];
       }
@@ -238,10 +242,10 @@ class TileTable {
         }
       }
       dense_ = std::move(grown);
-      x0_ = x0, y0_ = y0, nx_ = x1 - x0, ny_ = y1 - y0;
-      cx = tx - x0_, cy = ty - y0_;
+      x0_ = int32_t(x0), y0_ = int32_t(y0), nx_ = int32_t(x1 - x0), ny_ = int32_t(y1 - y0);
+      i = DenseIndex(tx, ty);
     }
-    return dense_[size_t(cy) * size_t(nx_) + size_t(cx)];
+    return dense_[size_t(i)];
   }
   void MakeSparse() {
     for (int64_t y = 0; y < ny_; ++y) {
@@ -257,7 +261,7 @@ class TileTable {
   }
 
   // Dense table over [x0_, x0_ + nx_) × [y0_, y0_ + ny_), row-major (a row per ty).
-  int64_t x0_ = 0, y0_ = 0, nx_ = 0, ny_ = 0;
+  int32_t x0_ = 0, y0_ = 0, nx_ = 0, ny_ = 0;
   std::vector<Ptr> dense_;
   // Sparse mode (the dense table is then empty).
   bool sparse_mode_ = false;
