@@ -36,10 +36,11 @@ class TileTable {
 
   // The tile at (tx, ty); nullptr when absent.
   const Tile* Find(int32_t tx, int32_t ty) const {
-    // One unsigned compare per axis tests x0 <= t < x0 + n: the difference is taken modulo 2^32,
-    // exact because the dense box lies within ±kMaxDenseTile (< 2^30), so n < 2^31.
-    const uint32_t cx = uint32_t(tx) - uint32_t(x0_), cy = uint32_t(ty) - uint32_t(y0_);
-    if (cx >= uint32_t(nx_) || cy >= uint32_t(ny_)) {
+    // The differences modulo 2^32 (no overflow), exact because the dense box lies within
+    // ±kMaxDenseTile (< 2^30): 0 <= c < n only for a tile inside it.
+    const int32_t cx = int32_t(uint32_t(tx) - uint32_t(x0_));
+    const int32_t cy = int32_t(uint32_t(ty) - uint32_t(y0_));
+    if (cx < 0 || cy < 0 || cx >= nx_ || cy >= ny_) {
       return sparse_mode_ ? FindSparse(tx, ty).get() : nullptr;
     }
     return dense_[size_t(cy) * size_t(nx_) + size_t(cx)].get();
@@ -201,9 +202,10 @@ class TileTable {
     static const Ptr none;
     return none;
   }
-  // Out of line and cold: inlined, the map's look-up costs the dense look-up's callers
-  // registers (the RBPF's likelihood loop spilled and ran 4 % more instructions).
-  [[gnu::noinline, gnu::cold]] const Ptr& FindSparse(int32_t tx, int32_t ty) const {
+  // Out of line, cold and pure: inlined, the map's look-up costs the dense look-up's callers
+  // registers (the RBPF's likelihood loop spilled and ran 4 % more instructions); as a call
+  // not known to leave memory alone, it keeps them from hoisting the table's fields.
+  [[gnu::noinline, gnu::cold, gnu::pure]] const Ptr& FindSparse(int32_t tx, int32_t ty) const {
     const auto it = sparse_.find(TileKey(tx, ty));
     return it == sparse_.end() ? kNone() : it->second;
   }
