@@ -72,6 +72,8 @@ add_subdirectory(server)
 add_subdirectory(client)
 add_subdirectory(fuzz)
 
+# Shared by the tests and the benchmarks only.
+add_subdirectory(testing)
 enable_testing()
 add_subdirectory(tests)
 add_subdirectory(bench)

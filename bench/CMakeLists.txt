@@ -1,11 +1,8 @@
-# bench module
+# Benchmarks: executables that print JSON; never part of the test suite. The code they share
+# with the tests is in testing/.
 add_executable(posegraph_bench posegraph_bench.cc)
 target_link_libraries(posegraph_bench PRIVATE adit_backend CLI11::CLI11 nlohmann_json::nlohmann_json)
 target_compile_definitions(posegraph_bench PRIVATE ADIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-# The in-process pipeline (front-end -> MapBuilderSink), shared by slam_bench and
-# tests/backend/slam_pipeline_test.
-add_library(adit_slam_pipeline slam_pipeline.cc)
-target_link_libraries(adit_slam_pipeline PUBLIC adit_frontend adit_backend absl::statusor)
 add_executable(slam_bench slam_bench.cc)
 target_link_libraries(slam_bench PRIVATE adit_slam_pipeline adit_frontend adit_backend CLI11::CLI11
                       nlohmann_json::nlohmann_json)
@@ -17,10 +14,6 @@ target_link_libraries(data_association_bench PRIVATE adit_backend CLI11::CLI11 n
 target_compile_definitions(data_association_bench PRIVATE ADIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_executable(restore_bench restore_bench.cc)
 target_link_libraries(restore_bench PRIVATE adit_server CLI11::CLI11 nlohmann_json::nlohmann_json)
-# Several robots through one embedded server (shared by multi_robot_bench and
-# tests/server/multi_robot_test).
-add_library(adit_multi_robot multi_robot.cc)
-target_link_libraries(adit_multi_robot PUBLIC adit_client adit_server adit_frontend adit_backend absl::statusor)
 add_executable(multi_robot_bench multi_robot_bench.cc)
 target_link_libraries(multi_robot_bench PRIVATE adit_multi_robot adit_core CLI11::CLI11 nlohmann_json::nlohmann_json)
 target_compile_definitions(multi_robot_bench PRIVATE ADIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -1,6 +1,6 @@
 // multi_robot_bench: one log cut into N parts (core/log_split.h: each re-based to its own
 // odometry frame, so the robots' relative starts are unknown), the parts streamed concurrently
-// by N robots (front-end + gRPC sink each) into one embedded map server (bench/multi_robot.h),
+// by N robots (front-end + gRPC sink each) into one embedded map server (testing/multi_robot.h),
 // against the same log as one robot through the same path. Per run: the merged trajectory's
 // relations error (pairs across robots included), components at the end, time to join, wall
 // time, the graph worker's queue and the process's resident memory over the run (sampled).
@@ -18,7 +18,7 @@
 
 #include "backend/backend_config.h"
 #include "backend/stats_json.h"
-#include "bench/multi_robot.h"
+#include "testing/multi_robot.h"
 #include "core/process_memory.h"
 #include "core/carmen_reader.h"
 #include "core/log_split.h"

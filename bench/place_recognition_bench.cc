@@ -1,6 +1,6 @@
 // place_recognition_bench: how well the global search's place recognition finds where two
 // robots' maps overlap (the join of the several-robots issue), measured on real logs with a
-// ground truth. Each log is mapped once by the in-process pipeline (bench/slam_pipeline.h); its
+// ground truth. Each log is mapped once by the in-process pipeline (testing/slam_pipeline.h); its
 // final graph is the truth (relations error 0.016-0.045 m on the shared logs). The submaps are
 // cut into a first and a second half, as two robots that mapped one half each would hold; for
 // every submap of the second half that has a partner in the first (a first-half submap whose
@@ -34,7 +34,7 @@
 #include "backend/loop_closure/map_agreement.h"
 #include "backend/loop_closure/submap_descriptor.h"
 #include "bench/benchmark_logs.h"
-#include "bench/slam_pipeline.h"
+#include "testing/slam_pipeline.h"
 #include "core/carmen_reader.h"
 #include "core/matching/point_cloud_filter.h"
 #include "core/process_memory.h"

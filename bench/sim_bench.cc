@@ -1,7 +1,7 @@
 // sim_bench: every built-in simulated world (sim/builtin_worlds.h) over seeds 1..N: the robot's
 // run simulated (`adit sim run` defaults), written as a CARMEN log and read back with
 // core::ReadCarmenLog (so the scans are exactly what `adit run` reads), mapped in process by the
-// SLAM pipeline (bench/slam_pipeline.h: front-end + map builder with loop closure, default
+// SLAM pipeline (testing/slam_pipeline.h: front-end + map builder with loop closure, default
 // options as `adit run`), and scored against the simulator's ground truth with the aligned ATE
 // and RPE of core/ate.h; the raw odometry is scored the same way as the baseline. Prints one JSON
 // object per world (ATE mean ± std over the seeds) and a last line with all of them.
@@ -18,7 +18,7 @@
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
-#include "bench/slam_pipeline.h"
+#include "testing/slam_pipeline.h"
 #include "core/ate.h"
 #include "core/carmen_reader.h"
 #include "sim/builtin_worlds.h"

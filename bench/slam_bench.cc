@@ -30,7 +30,7 @@
 #include "frontend/frontend_options.h"
 #include "frontend/local_slam.h"
 #include "backend/stats_json.h"
-#include "bench/slam_pipeline.h"
+#include "testing/slam_pipeline.h"
 
 namespace {
 

@@ -11,7 +11,7 @@
 
 #include <gtest/gtest.h>
 
-#include "bench/slam_pipeline.h"
+#include "testing/slam_pipeline.h"
 #include "core/carmen_reader.h"
 #include "core/relations.h"
 

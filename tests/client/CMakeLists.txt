@@ -13,13 +13,10 @@ target_compile_definitions(client_cli_test PRIVATE
   ADIT_CLI_PATH="$<TARGET_FILE:adit>")
 add_dependencies(client_cli_test adit)
 
-if(TARGET adit_server)
-  adit_add_test(client_server_e2e_test SOURCES client_server_e2e_test.cc
-    LIBS adit_client adit_server nlohmann_json::nlohmann_json)
-  target_compile_definitions(client_server_e2e_test PRIVATE
-    ADIT_CLI_PATH="$<TARGET_FILE:adit>")
-  add_dependencies(client_server_e2e_test adit)
-endif()
+adit_add_test(client_server_e2e_test SOURCES client_server_e2e_test.cc
+  LIBS adit_client adit_server nlohmann_json::nlohmann_json)
+target_compile_definitions(client_server_e2e_test PRIVATE ADIT_CLI_PATH="$<TARGET_FILE:adit>")
+add_dependencies(client_server_e2e_test adit)
 
 # `adit run` / `eval relations` / `graph optimize` end to end on a slice of a real log.
 adit_add_test(adit_cli_test SOURCES adit_cli_test.cc LIBS adit_core nlohmann_json::nlohmann_json)

@@ -13,3 +13,5 @@ adit_add_test(core_thread_pool_test SOURCES thread_pool_test.cc LIBS adit_core)
 adit_add_test(core_grid_cells_test SOURCES grid_cells_test.cc LIBS adit_core)
 adit_add_test(core_tiled_occupancy_grid_test SOURCES tiled_occupancy_grid_test.cc LIBS adit_core)
 adit_add_test(core_tile_table_test SOURCES tile_table_test.cc LIBS adit_core)
+# Scan matching (core/matching), on simulated scans.
+adit_add_test(matching_test SOURCES matching_test.cc LIBS adit_matching adit_sim)

@@ -1,4 +1,4 @@
-// Robots with unknown relative starts through one server, end to end (bench/multi_robot.h): the
+// Robots with unknown relative starts through one server, end to end (testing/multi_robot.h): the
 // first 2 000 scans of the Intel log cut into two halves, each re-based to its own odometry
 // frame (core/log_split.h), streamed concurrently by two robots (front-end + gRPC sink each)
 // into one server. They must end as one component, and the merged trajectory (pairs across the
@@ -12,7 +12,7 @@
 
 #include <gtest/gtest.h>
 
-#include "bench/multi_robot.h"
+#include "testing/multi_robot.h"
 #include "core/carmen_reader.h"
 #include "core/log_split.h"
 #include "core/relations.h"

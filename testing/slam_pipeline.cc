@@ -1,4 +1,4 @@
-#include "bench/slam_pipeline.h"
+#include "testing/slam_pipeline.h"
 
 #include <chrono>
 #include <memory>

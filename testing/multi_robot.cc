@@ -1,4 +1,4 @@
-#include "bench/multi_robot.h"
+#include "testing/multi_robot.h"
 
 #include <algorithm>
 #include <atomic>
