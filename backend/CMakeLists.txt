@@ -13,8 +13,10 @@ add_library(adit_backend
   map_snapshot.cc
   pose_graph.cc
 )
-target_link_libraries(adit_backend PUBLIC adit_core Ceres::ceres absl::status absl::strings
-                      PRIVATE nlohmann_json::nlohmann_json)
+# adit_loop_closure is a layer below (it only uses the header-only graph types and
+# constraint_finder.h); the back-end's config and stats carry its options and counters.
+target_link_libraries(adit_backend PUBLIC adit_core adit_loop_closure Ceres::ceres absl::status
+                      absl::strings PRIVATE nlohmann_json::nlohmann_json)
 add_subdirectory(loop_closure)
 
 # Terrain, C-space and route planning (Groundhog §5-6).

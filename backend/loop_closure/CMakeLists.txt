@@ -1,6 +1,16 @@
-# Loop-closure search (candidate selection + matching, global search by submap descriptors),
-# compiled into adit_backend.
-target_sources(adit_backend PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/loop_closure_finder.cc
-                                    ${CMAKE_CURRENT_SOURCE_DIR}/map_agreement.cc
-                                    ${CMAKE_CURRENT_SOURCE_DIR}/submap_descriptor.cc)
-target_link_libraries(adit_backend PUBLIC adit_matching)
+# Loop-closure search: the LoopClosureFinder facade (loop_closure_finder.h) over the grid cache,
+# the match runner, the local, global and join searches, the submap descriptors and the map
+# agreement of joins. Below adit_backend: it implements backend/constraint_finder.h and uses the
+# graph types of backend/map_snapshot.h, both header-only, and links no back-end code; adit_backend
+# (backend_config, stats_json) links it for LoopClosureOptions / LoopClosureStats.
+add_library(adit_loop_closure
+  global_search.cc
+  grid_cache.cc
+  join_search.cc
+  local_search.cc
+  loop_closure_finder.cc
+  map_agreement.cc
+  match_runner.cc
+  submap_descriptor.cc
+)
+target_link_libraries(adit_loop_closure PUBLIC adit_core adit_matching)
