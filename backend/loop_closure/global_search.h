@@ -21,18 +21,9 @@
 #include <utility>
 #include <vector>
 
-#include "backend/constraint_finder.h"
 #include "backend/loop_closure/local_search.h"
+#include "backend/loop_closure/loop_closure_finder.h"
 #include "backend/loop_closure/submap_descriptor.h"
-#include "backend/map_snapshot.h"
-#include "core/ids.h"
-#include "core/pose2.h"
-#include "core/submap.h"
-
-namespace adit::backend {
-struct LoopClosureOptions;
-struct LoopClosureStats;
-}  // namespace adit::backend
 
 namespace adit::backend::loop_closure {
 

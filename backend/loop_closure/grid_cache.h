@@ -12,15 +12,9 @@
 #include <memory>
 #include <unordered_map>
 
-#include "core/ids.h"
+#include "backend/loop_closure/loop_closure_finder.h"
 #include "core/matching/correlative_scan_matcher.h"
 #include "core/matching/probability_grid.h"
-#include "core/submap.h"
-
-namespace adit::backend {
-struct LoopClosureOptions;
-struct LoopClosureStats;
-}  // namespace adit::backend
 
 namespace adit::backend::loop_closure {
 

@@ -21,17 +21,9 @@
 #include <unordered_map>
 #include <vector>
 
-#include "backend/constraint_finder.h"
+#include "backend/loop_closure/loop_closure_finder.h"
 #include "backend/loop_closure/map_agreement.h"
-#include "backend/map_snapshot.h"
-#include "core/ids.h"
 #include "core/laser_scan.h"
-#include "core/submap.h"
-
-namespace adit::backend {
-struct LoopClosureOptions;
-struct LoopClosureStats;
-}  // namespace adit::backend
 
 namespace adit::backend::loop_closure {
 

@@ -19,21 +19,14 @@
 #include <memory>
 #include <vector>
 
-#include "backend/constraint_finder.h"
+#include "backend/loop_closure/loop_closure_finder.h"
 #include "core/laser_scan.h"
-#include "core/pose2.h"
-#include "core/submap.h"
 
 namespace adit::core {
 struct CorrelativeMatch;
 struct ScanMatchResult;
 class ThreadPool;
 }  // namespace adit::core
-
-namespace adit::backend {
-struct LoopClosureOptions;
-struct LoopClosureStats;
-}  // namespace adit::backend
 
 namespace adit::backend::loop_closure {
 
