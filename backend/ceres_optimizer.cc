@@ -208,15 +208,34 @@ struct CeresOptimizer::Impl {
     }
   }
 
+  static double Chi2Term(const Entry& entry) {
+    const core::Pose2 a(entry.from->x[0], entry.from->x[1], entry.from->x[2]);
+    const core::Pose2 b(entry.to->x[0], entry.to->x[1], entry.to->x[2]);
+    const Eigen::Vector3d e = ConstraintError(a, b, entry.constraint.from_to);
+    return e.dot(entry.constraint.information * e);
+  }
+
   double Chi2() const {
     double chi2 = 0;
-    for (const auto& [id, entry] : constraints) {
-      const core::Pose2 a(entry.from->x[0], entry.from->x[1], entry.from->x[2]);
-      const core::Pose2 b(entry.to->x[0], entry.to->x[1], entry.to->x[2]);
-      const Eigen::Vector3d e = ConstraintError(a, b, entry.constraint.from_to);
-      chi2 += e.dot(entry.constraint.information * e);
-    }
+    for (const auto& [id, entry] : constraints) chi2 += Chi2Term(entry);
     return chi2;
+  }
+
+  // What makes χ² not finite: the first node whose pose is not, else the first constraint whose
+  // term is not ("" when χ² is finite after all).
+  std::string NonFinite() const {
+    for (const auto& [id, node] : nodes) {
+      if (!std::isfinite(node.x[0]) || !std::isfinite(node.x[1]) || !std::isfinite(node.x[2])) {
+        return absl::StrCat("the pose of node ", id.ToString());
+      }
+    }
+    for (const auto& [id, entry] : constraints) {
+      if (!std::isfinite(Chi2Term(entry))) {
+        return absl::StrCat("the χ² of constraint ", id.value, " (", entry.constraint.from.ToString(),
+                            " -> ", entry.constraint.to.ToString(), ")");
+      }
+    }
+    return "";
   }
 
   std::map<core::SubmapId, Node> nodes;  // std::map: stable addresses for Ceres
@@ -304,6 +323,11 @@ absl::StatusOr<SolveSummary> CeresOptimizer::Solve(const SolveOptions& options) 
   SolveSummary out;
   impl_->UpdateGauge();
   out.initial_chi2 = impl_->Chi2();
+  if (!std::isfinite(out.initial_chi2)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "solve: ", impl_->NonFinite(),
+        " is not finite before the solve (a pose, measurement or information too large?)"));
+  }
   if (impl_->constraints.empty() || options.max_iterations == 0) {
     out.final_chi2 = out.initial_chi2;
     out.converged = impl_->constraints.empty();
@@ -367,6 +391,10 @@ absl::StatusOr<SolveSummary> CeresOptimizer::Solve(const SolveOptions& options) 
   }
   for (auto& [id, node] : impl_->nodes) node.x[2] = core::NormalizeAngle(node.x[2]);
   out.final_chi2 = impl_->Chi2();
+  if (!std::isfinite(out.final_chi2)) {  // never "converged"
+    return absl::InternalError(absl::StrCat("solve: ", impl_->NonFinite(),
+                                            " became non-finite (ceres: ", summary.message, ")"));
+  }
   out.iterations = std::max(0, static_cast<int>(summary.iterations.size()) - 1);
   out.converged = summary.termination_type == ceres::CONVERGENCE ||
                   summary.termination_type == ceres::USER_SUCCESS;

@@ -9,6 +9,10 @@
 // (Ω = UᵀU, so ‖U e‖² = eᵀΩe), with analytic Jacobians (tested against automatic
 // differentiation). Ceres' examples/slam/pose_graph_2d uses the lower factor and expresses the
 // translation error in the wrong frame; this does neither.
+// Solve never reports a non-finite result: χ² not finite before the solve is InvalidArgument
+// naming the node or constraint ("solve: the χ² of constraint 3 (0/0 -> 0/1) is not finite
+// before the solve ..."), and after it InternalError ("... became non-finite"); the estimate
+// then holds what Ceres left (MapBuilder rolls it back).
 // Thread-safety: none; one owner thread.
 #pragma once
 

@@ -207,6 +207,19 @@ class NormalEquations {
   Eigen::VectorXd b_;
 };
 
+// InvalidArgument naming the first node whose pose is not finite after `method`: measurements
+// or information too large for it (the file readers bound them; an in-memory graph may not be).
+absl::Status CheckFinitePoses(const PoseGraph& graph, const char* method) {
+  for (const auto& [id, node] : graph.nodes) {
+    if (!node.pose.IsFinite()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(method, ": the pose of node ", id.ToString(),
+                       " is not finite (a measurement or information too large?)"));
+    }
+  }
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 absl::Status ChordalInitialize(PoseGraph* graph) {
@@ -279,7 +292,7 @@ absl::Status ChordalInitialize(PoseGraph* graph) {
     if (u >= 0) node->pose = core::Pose2(t(2 * u), t(2 * u + 1), node->pose.theta());
     node->has_pose = true;
   }
-  return absl::OkStatus();
+  return CheckFinitePoses(*graph, "chordal initialisation");
 }
 
 absl::Status SpanningTreeInitialize(PoseGraph* graph) {
@@ -313,7 +326,7 @@ absl::Status SpanningTreeInitialize(PoseGraph* graph) {
     }
   }
   for (PoseGraphNode* node : ix.nodes) node->has_pose = true;
-  return absl::OkStatus();
+  return CheckFinitePoses(*graph, "odometry initialisation");
 }
 
 }  // namespace adit::backend

@@ -20,6 +20,9 @@
 // Gauge (both): in each connected component, nodes marked fixed that have a pose keep it; a
 // component without one is anchored at its smallest node id, which keeps its pose if it has one
 // and is the identity otherwise. Every node has a pose afterwards.
+// Errors (both): InvalidArgument naming the first node whose pose is not finite afterwards
+// (measurements or information too large for the arithmetic: 1e308 m is finite, its square is
+// not); the chordal solve's InternalError when a linear system is singular.
 // Thread-safety: pure functions on the caller's graph.
 #pragma once
 

@@ -218,7 +218,10 @@ absl::StatusOr<GraphOptimizeResult> OptimizeGraphFile(const std::string& path,
   if (!graph.ok()) return graph.status();
   const double seconds_read = SecondsSince(t0);
   absl::StatusOr<GraphOptimizeResult> result = OptimizeGraph(std::move(*graph), options);
-  if (!result.ok()) return result.status();
+  if (!result.ok()) {  // e.g. a χ² that is not finite: named with the file it came from
+    return absl::Status(result.status().code(),
+                        absl::StrCat(path, ": ", result.status().message()));
+  }
   result->seconds_read = seconds_read;
   result->seconds_total += seconds_read;
   return result;

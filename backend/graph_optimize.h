@@ -64,6 +64,9 @@ struct GraphOptimizeResult {
 // Initial guess in place. kGiven: FailedPrecondition unless every node has a pose.
 absl::Status InitializeGraph(InitMethod method, PoseGraph* graph);
 
+// An optimisation that would end (or start) with a χ² or a pose that is not finite is an error
+// naming it, never a result (see CeresOptimizer::Solve, ChordalInitialize); OptimizeGraphFile
+// prefixes errors after the read with the path.
 absl::StatusOr<GraphOptimizeResult> OptimizeGraph(PoseGraph graph, const GraphOptimizeOptions& options);
 absl::StatusOr<GraphOptimizeResult> OptimizeGraphFile(const std::string& path,
                                                       const GraphOptimizeOptions& options);

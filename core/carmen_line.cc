@@ -8,16 +8,10 @@
 
 #include "absl/strings/str_cat.h"
 #include "core/line_reader.h"
+#include "core/text_fields.h"
 
 namespace adit::core {
 namespace {
-
-bool ParseDouble(std::string_view s, double* out) {
-  if (!s.empty() && s.front() == '+') s.remove_prefix(1);
-  const char* end = s.data() + s.size();
-  auto [ptr, ec] = std::from_chars(s.data(), end, *out);
-  return ec == std::errc() && ptr == end && std::isfinite(*out);
-}
 
 bool ParseIndex(std::string_view s, size_t* out) {
   int64_t v = 0;
@@ -98,17 +92,21 @@ absl::StatusOr<CarmenLine> CarmenLine::Parse(std::string_view text, int64_t numb
     line.laser_at_ = 9 + readings + 1 + remissions;
   }
   line.odom_at_ = line.laser_at_ + 3;
+  // Within the ranges the reader takes (core/carmen_reader.h).
   auto logged_pose = [&](size_t at, Pose2* pose) {
     double v[3];
     for (size_t k = 0; k < 3; ++k) {
-      if (!ParseDouble(field(at + k), &v[k])) return false;
+      if (!ParseFiniteDouble(field(at + k), &v[k]) ||
+          !InFieldRange(v[k], k < 2 ? kPositionRange : kHeadingRange)) {
+        return false;
+      }
     }
     *pose = Pose2(v[0], v[1], v[2]);
     return true;
   };
   Pose2 logged_laser, logged_odom;
   if (!logged_pose(line.laser_at_, &logged_laser) || !logged_pose(line.odom_at_, &logged_odom)) {
-    return line.Changed(absl::StrCat(message, ": pose is not a number"));
+    return line.Changed(absl::StrCat(message, ": pose is not a number within its range"));
   }
   line.laser_is_odom_ = SamePose(logged_laser, logged_odom);
   line.odom_from_laser_ = logged_odom.between(logged_laser);

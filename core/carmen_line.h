@@ -12,7 +12,8 @@
 // AppendTo.
 //
 // Lines are numbered like LineReader (1-based). The callers read the log strictly with
-// ReadCarmenLog first, so a pose-carrying line with a wrong field count or a non-number pose is
+// ReadCarmenLog first, so a pose-carrying line with a wrong field count or a pose that is not a
+// number within the reader's ranges (core/carmen_reader.h) is
 // InternalError "PATH:LINE: reason (the log changed since it was read?)" (Changed()).
 // Thread-safety: a CarmenLine is a view of the text it was parsed from (valid while that text
 // is); ForEachCarmenLine is reentrant.

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <limits>
 #include <numbers>
+#include <span>
 #include <unordered_map>
 
 #include "absl/strings/str_cat.h"
@@ -15,7 +16,60 @@ namespace {
 
 constexpr double kDegToRad = std::numbers::pi / 180.0;
 
+// The ranges of the CARMEN fields (besides kPositionRange, kHeadingRange and kTimeRange of
+// core/text_fields.h; see the header comment).
+constexpr FieldRange kBeamRange{0, 1e4, "m"};          // a laser reading
+constexpr FieldRange kMaxRangeRange{-1e4, 1e4, "m"};   // a laser's max range; <= 0: unknown
+constexpr FieldRange kMountOffsetRange{-10, 10, "m"};  // PARAM robot_*laser_offset
+constexpr FieldRange kBeamAngleRange{-4 * std::numbers::pi, 4 * std::numbers::pi, "rad"};
+constexpr FieldRange kParamAngleRange{-720, 720, "deg"};  // PARAM laser_*_laser_fov, _resolution
+constexpr FieldRange kAuxiliaryRange{-1e9, 1e9, ""};   // numbers the reader does not use
+constexpr FieldRange kAnyFinite{-std::numeric_limits<double>::max(),
+                                std::numeric_limits<double>::max(), ""};
 
+// A number field of a message: its name in errors and its range.
+struct NumberField {
+  const char* name;
+  FieldRange range;
+};
+
+constexpr NumberField kReading[] = {{"range", kAnyFinite}};  // CheckRange bounds each beam
+constexpr NumberField kRemission[] = {{"remission", kAuxiliaryRange}};
+// FLASER/RLASER after the readings.
+constexpr NumberField kFlaserPoses[] = {
+    {"laser_x", kPositionRange}, {"laser_y", kPositionRange}, {"laser_theta", kHeadingRange},
+    {"odom_x", kPositionRange},  {"odom_y", kPositionRange},  {"odom_theta", kHeadingRange},
+    {"ipc_timestamp", kTimeRange}};
+// ROBOTLASER1/2 fields 1..7 and the 12 numbers after the remissions.
+constexpr NumberField kRobotLaserHeader[] = {
+    {"laser_type", kAuxiliaryRange},      {"start_angle", kBeamAngleRange},
+    {"field_of_view", kBeamAngleRange},   {"angular_resolution", kBeamAngleRange},
+    {"maximum_range", kMaxRangeRange},    {"accuracy", kAuxiliaryRange},
+    {"remission_mode", kAuxiliaryRange}};
+constexpr NumberField kRobotLaserPoses[] = {
+    {"laser_x", kPositionRange},          {"laser_y", kPositionRange},
+    {"laser_theta", kHeadingRange},       {"robot_x", kPositionRange},
+    {"robot_y", kPositionRange},          {"robot_theta", kHeadingRange},
+    {"laser_tv", kAuxiliaryRange},        {"laser_rv", kAuxiliaryRange},
+    {"forward_safety_dist", kAuxiliaryRange}, {"side_safety_dist", kAuxiliaryRange},
+    {"turn_axis", kAuxiliaryRange},       {"ipc_timestamp", kTimeRange}};
+constexpr NumberField kOdomFields[] = {
+    {"x", kPositionRange},   {"y", kPositionRange},     {"theta", kHeadingRange},
+    {"tv", kAuxiliaryRange}, {"rv", kAuxiliaryRange},   {"accel", kAuxiliaryRange},
+    {"ipc_timestamp", kTimeRange}};
+
+// The PARAM keys the reader reads as numbers, with their ranges.
+const FieldRange* NumericParamRange(std::string_view key) {
+  static const std::unordered_map<std::string_view, FieldRange> kParams = {
+      {"robot_frontlaser_offset", kMountOffsetRange},  {"robot_rearlaser_offset", kMountOffsetRange},
+      {"laser_front_laser_fov", kParamAngleRange},     {"laser_rear_laser_fov", kParamAngleRange},
+      {"laser_front_laser_resolution", kParamAngleRange},
+      {"laser_rear_laser_resolution", kParamAngleRange},
+      {"laser_front_laser_max_range", kMaxRangeRange}, {"laser_rear_laser_max_range", kMaxRangeRange},
+      {"robot_front_laser_max", kMaxRangeRange},       {"robot_rear_laser_max", kMaxRangeRange}};
+  const auto it = kParams.find(key);
+  return it == kParams.end() ? nullptr : &it->second;
+}
 
 bool ParseCount(std::string_view s, int64_t* out) {
   const char* end = s.data() + s.size();
@@ -23,21 +77,42 @@ bool ParseCount(std::string_view s, int64_t* out) {
   return ec == std::errc() && ptr == end;
 }
 
-// Reads tokens [first, first + n) as finite numbers.
+// Reads tokens [first, first + n) as finite numbers within their fields' ranges: fields[i] for
+// token first + i, or fields[0] for all when there is one.
 absl::Status ParseNumbers(const std::vector<std::string_view>& tok, size_t first, size_t n,
-                          const char* what, std::vector<double>* out) {
+                          const char* what, std::span<const NumberField> fields,
+                          std::vector<double>* out) {
   out->resize(n);
   for (size_t i = 0; i < n; ++i) {
-    if (!ParseFiniteDouble(tok[first + i], &(*out)[i])) {
+    const std::string_view text = tok[first + i];
+    double& v = (*out)[i];
+    if (!ParseFiniteDouble(text, &v)) {
       return absl::InvalidArgumentError(absl::StrCat(what, ": field ", first + i, " '",
-                                                     std::string(tok[first + i]),
-                                                     "' is not a finite number"));
+                                                     std::string(text), "' is not a finite number"));
+    }
+    const NumberField& field = fields[fields.size() == 1 ? 0 : i];
+    if (!InFieldRange(v, field.range)) {
+      const absl::Status s = CheckFieldRange(
+          v, text, absl::StrCat("field ", first + i, " (", field.name, ")"), field.range);
+      return absl::InvalidArgumentError(absl::StrCat(what, ": ", s.message()));
     }
   }
   return absl::OkStatus();
 }
 
-// Ranges are kept as float: a reading beyond float's range (1e39) would become infinity.
+// The logger timestamp, the last field of every message.
+absl::Status ParseLoggerTimestamp(const std::string& name, std::string_view text) {
+  double logger_ts = 0;
+  if (!ParseFiniteDouble(text, &logger_ts)) {
+    return absl::InvalidArgumentError(absl::StrCat(name, ": bad logger timestamp"));
+  }
+  const absl::Status s = CheckFieldRange(logger_ts, text, "logger_timestamp", kTimeRange);
+  if (!s.ok()) return absl::InvalidArgumentError(absl::StrCat(name, ": ", s.message()));
+  return absl::OkStatus();
+}
+
+// Ranges are kept as float: a reading beyond float's range (1e39) would become infinity; and a
+// reading must be one a laser can return (kBeamRange).
 absl::Status CheckRange(const std::string& name, size_t beam, double range_m) {
   if (range_m < 0) {
     return absl::InvalidArgumentError(absl::StrCat(name, ": negative range at beam ", beam));
@@ -45,6 +120,11 @@ absl::Status CheckRange(const std::string& name, size_t beam, double range_m) {
   if (range_m > double(std::numeric_limits<float>::max())) {
     return absl::InvalidArgumentError(
         absl::StrCat(name, ": range ", range_m, " at beam ", beam, " is beyond a float's range"));
+  }
+  if (!InFieldRange(range_m, kBeamRange)) {
+    const absl::Status s =
+        CheckFieldRange(range_m, absl::StrCat("range at beam ", beam), kBeamRange);
+    return absl::InvalidArgumentError(absl::StrCat(name, ": ", s.message()));
   }
   return absl::OkStatus();
 }
@@ -103,12 +183,11 @@ absl::Status CarmenReader::ParseFlaser(const std::vector<std::string_view>& tok,
                                                    " readings, got ", tok.size()));
   }
   std::vector<double> ranges, pose;
-  if (auto s = ParseNumbers(tok, 2, size_t(n), name.c_str(), &ranges); !s.ok()) return s;
-  if (auto s = ParseNumbers(tok, 2 + size_t(n), 7, name.c_str(), &pose); !s.ok()) return s;
-  double logger_ts = 0;
-  if (!ParseFiniteDouble(tok[expected - 1], &logger_ts)) {
-    return absl::InvalidArgumentError(absl::StrCat(name, ": bad logger timestamp"));
+  if (auto s = ParseNumbers(tok, 2, size_t(n), name.c_str(), kReading, &ranges); !s.ok()) return s;
+  if (auto s = ParseNumbers(tok, 2 + size_t(n), 7, name.c_str(), kFlaserPoses, &pose); !s.ok()) {
+    return s;
   }
+  if (auto s = ParseLoggerTimestamp(name, tok[expected - 1]); !s.ok()) return s;
   LaserScan& scan = record->scan;
   scan.ranges_m.resize(ranges.size());
   for (size_t i = 0; i < ranges.size(); ++i) {
@@ -164,14 +243,15 @@ absl::Status CarmenReader::ParseRobotLaser(const std::vector<std::string_view>& 
                                                    tok.size()));
   }
   std::vector<double> header, ranges, remissions, rest;
-  if (auto s = ParseNumbers(tok, 1, 7, name.c_str(), &header); !s.ok()) return s;
-  if (auto s = ParseNumbers(tok, 9, size_t(n), name.c_str(), &ranges); !s.ok()) return s;
-  if (auto s = ParseNumbers(tok, rem_index + 1, size_t(m), name.c_str(), &remissions); !s.ok()) return s;
-  if (auto s = ParseNumbers(tok, tail, 12, name.c_str(), &rest); !s.ok()) return s;
-  double logger_ts = 0;
-  if (!ParseFiniteDouble(tok[expected - 1], &logger_ts)) {
-    return absl::InvalidArgumentError(absl::StrCat(name, ": bad logger timestamp"));
+  const char* what = name.c_str();
+  if (auto s = ParseNumbers(tok, 1, 7, what, kRobotLaserHeader, &header); !s.ok()) return s;
+  if (auto s = ParseNumbers(tok, 9, size_t(n), what, kReading, &ranges); !s.ok()) return s;
+  if (auto s = ParseNumbers(tok, rem_index + 1, size_t(m), what, kRemission, &remissions);
+      !s.ok()) {
+    return s;
   }
+  if (auto s = ParseNumbers(tok, tail, 12, what, kRobotLaserPoses, &rest); !s.ok()) return s;
+  if (auto s = ParseLoggerTimestamp(name, tok[expected - 1]); !s.ok()) return s;
   LaserScan& scan = record->scan;
   scan.ranges_m.resize(ranges.size());
   for (size_t i = 0; i < ranges.size(); ++i) {
@@ -201,11 +281,8 @@ absl::Status CarmenReader::ParseOdom(const std::vector<std::string_view>& tok,
     return absl::InvalidArgumentError(absl::StrCat("ODOM: expected 10 fields, got ", tok.size()));
   }
   std::vector<double> v;
-  if (auto s = ParseNumbers(tok, 1, 7, "ODOM", &v); !s.ok()) return s;
-  double logger_ts = 0;
-  if (!ParseFiniteDouble(tok[9], &logger_ts)) {
-    return absl::InvalidArgumentError("ODOM: bad logger timestamp");
-  }
+  if (auto s = ParseNumbers(tok, 1, 7, "ODOM", kOdomFields, &v); !s.ok()) return s;
+  if (auto s = ParseLoggerTimestamp("ODOM", tok[9]); !s.ok()) return s;
   OdometryReading& o = record->odometry;
   o.pose = Pose2(v[0], v[1], v[2]);
   o.tv_mps = v[3];
@@ -252,6 +329,15 @@ absl::StatusOr<bool> CarmenReader::ParseLine(std::string_view line, CarmenRecord
     for (size_t i = 2; i < value_end; ++i) {
       if (i > 2) value += ' ';
       value.append(tok[i].data(), tok[i].size());
+    }
+    // A key read as a number must hold one within its range (else it would fall back to the
+    // default silently, or pass 1e308 on as a mount offset).
+    if (const FieldRange* range = NumericParamRange(record->param_key)) {
+      double v = 0;
+      if (auto s = ParseFieldInRange(value, absl::StrCat("PARAM ", record->param_key), *range, &v);
+          !s.ok()) {
+        return s;
+      }
     }
     record->param_value = value;
     params_[record->param_key] = value;

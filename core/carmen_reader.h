@@ -34,10 +34,29 @@
 // run backwards 631 times); LaserScan::sequence is the scan's 0-based index in file order within
 // its stream (front or rear).
 //
-// Errors: a malformed line (wrong field count, non-number, NaN/inf, negative range, a range
-// beyond a float's (ranges are kept as floats), truncated) is skipped with a warning
-// "PATH:LINE: reason" (the first max_warnings kept, all counted); with strict = true the first
-// one is returned as InvalidArgument instead. A missing file is NotFound.
+// Ranges (core/text_fields.h; finite is not enough: a 1e308 m mount offset made the scan
+// matcher's grid interpolation NaN and `adit run` die with std::bad_alloc). Every number read is
+// within the range a real robot logs, else its line is malformed with the field named:
+//   poses x, y (laser, odometry, robot)   |v| <= 1e6 m (the server's max_abs_position_m)
+//   headings theta                        |v| <= 1e6 rad
+//   timestamps (ipc, logger)              |v| <= 1e10 s
+//   readings                              0 <= r <= 1e4 m (and within a float)
+//   ROBOTLASER start_angle, field_of_view, angular_resolution   |v| <= 4π rad
+//   ROBOTLASER maximum_range              |v| <= 1e4 m (<= 0: unknown)
+//   readings and remissions per message   1..100000 and 0..100000
+//   numbers the reader does not use (laser_type, accuracy, remission_mode, remissions, tv, rv,
+//   accel, laser_tv/rv, safety distances, turn_axis)   |v| <= 1e9
+//   PARAM robot_{front,rear}laser_offset  |v| <= 10 m
+//   PARAM laser_{front,rear}_laser_fov, _resolution    |v| <= 720 deg
+//   PARAM laser_{front,rear}_laser_max_range, robot_{front,rear}_laser_max   |v| <= 1e4 m
+// (a PARAM line of those keys must hold a number; other PARAM values are kept as text).
+//
+// Errors: a malformed line (wrong field count, non-number, NaN/inf, a number outside its range,
+// a negative range, truncated) is skipped with a warning "PATH:LINE: reason" (the first
+// max_warnings kept, all counted), e.g. "log.clf:3: PARAM robot_frontlaser_offset '-1e308' is
+// outside [-10, 10] m" or "log.clf:9: FLASER: field 185 (odom_x) '1e308' is outside [-1000000,
+// 1000000] m"; with strict = true the first one is returned as InvalidArgument instead. A
+// malformed PARAM line is not applied. A missing file is NotFound.
 // Thread-safety: a CarmenReader is used by one thread; ReadCarmenLog is reentrant.
 #pragma once
 

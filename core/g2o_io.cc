@@ -71,6 +71,45 @@ bool IsamInformation(const double* v, Eigen::Matrix3d* info) {
   return true;
 }
 
+// An information entry (g2o, TORO) or an entry of its square root (iSAM), and every entry of the
+// information iSAM's RᵀR gives. With |x|, |y| <= 1e6 m and |θ| <= 1e6 rad (kPositionRange,
+// kHeadingRange) the squares and products χ² is made of stay finite: e² Ω <= (1e6)² 1e12 per term.
+constexpr FieldRange kInformationRange{-1e12, 1e12, ""};
+
+// tok[first, first + count) into v: a pose x y θ, then information entries; each finite and
+// within its range, else InvalidArgument naming the field ("bad number 'x' in field 3", "field 3
+// (x) '1e308' is outside [-1000000, 1000000] m").
+absl::Status ParseNumbers(const std::string_view* tok, int first, int count, double* v) {
+  static constexpr const char* kPoseNames[] = {"x", "y", "theta"};
+  for (int k = 0; k < count; ++k) {
+    const std::string_view text = tok[first + k];
+    if (!ParseFiniteDouble(text, &v[k])) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("bad number '", std::string(text), "' in field ", first + k));
+    }
+    const FieldRange& range = k < 2 ? kPositionRange : k == 2 ? kHeadingRange : kInformationRange;
+    if (!InFieldRange(v[k], range)) {
+      const std::string name = k < 3 ? kPoseNames[k] : absl::StrCat("information ", k - 2);
+      return CheckFieldRange(v[k], text, absl::StrCat("field ", first + k, " (", name, ")"), range);
+    }
+  }
+  return absl::OkStatus();
+}
+
+// An information matrix computed from the file's entries (iSAM's RᵀR): every entry within
+// kInformationRange, else InvalidArgument naming it.
+absl::Status CheckInformation(const Eigen::Matrix3d& info, std::string_view what) {
+  for (int r = 0; r < 3; ++r) {
+    for (int c = r; c < 3; ++c) {
+      const absl::Status s = CheckFieldRange(
+          info(r, c), absl::StrCat(std::string(what), " information entry (", r, ", ", c, ")"),
+          kInformationRange);
+      if (!s.ok()) return s;
+    }
+  }
+  return absl::OkStatus();
+}
+
 std::string FormatDouble(double v) {
   char buf[32];
   const int n = std::snprintf(buf, sizeof(buf), "%.17g", v);
@@ -125,10 +164,8 @@ absl::StatusOr<PoseGraphFile> ReadPoseGraph(LineReader& reader, PoseGraphFormat 
       int64_t id;
       double v[3];
       if (!ParseInt(tok[1], &id)) return error(absl::StrCat("bad vertex id '", std::string(tok[1]), "'"));
-      for (int k = 0; k < 3; ++k) {
-        if (!ParseFiniteDouble(tok[2 + k], &v[k])) {
-          return error(absl::StrCat("bad number '", std::string(tok[2 + k]), "' in field ", 2 + k));
-        }
+      if (absl::Status s = ParseNumbers(tok, 2, 3, v); !s.ok()) {
+        return error(std::string(s.message()));
       }
       if (!graph.vertices.emplace(id, Pose2(v[0], v[1], v[2])).second) {
         return error(absl::StrCat("duplicate vertex ", id));
@@ -141,10 +178,8 @@ absl::StatusOr<PoseGraphFile> ReadPoseGraph(LineReader& reader, PoseGraphFormat 
       if (!ParseInt(tok[2], &to)) return error(absl::StrCat("bad vertex id '", std::string(tok[2]), "'"));
       if (from == to) return error(absl::StrCat("self-loop on vertex ", from));
       double v[9];
-      for (int k = 0; k < 9; ++k) {
-        if (!ParseFiniteDouble(tok[3 + k], &v[k])) {
-          return error(absl::StrCat("bad number '", std::string(tok[3 + k]), "' in field ", 3 + k));
-        }
+      if (absl::Status s = ParseNumbers(tok, 3, 9, v); !s.ok()) {
+        return error(std::string(s.message()));
       }
       PoseGraphFile::Edge edge;
       edge.from = from;
@@ -206,10 +241,13 @@ absl::StatusOr<PoseGraphFile> ReadPoseGraph(LineReader& reader, PoseGraphFormat 
         info = ToroInformation(p.v);
         ok = IsSymmetricPositiveDefinite(info);
       }
+      const char* what = layout == PoseGraphFormat::kIsam ? "iSAM" : "TORO";
       if (!ok) {
         return absl::InvalidArgumentError(absl::StrCat(
-            path, ":", p.line, ": ", layout == PoseGraphFormat::kIsam ? "iSAM" : "TORO",
-            " information matrix is not symmetric positive definite"));
+            path, ":", p.line, ": ", what, " information matrix is not symmetric positive definite"));
+      }
+      if (absl::Status s = CheckInformation(info, what); !s.ok()) {
+        return absl::InvalidArgumentError(absl::StrCat(path, ":", p.line, ": ", s.message()));
       }
       graph.edges[p.edge_index].information = info;
     }

@@ -17,6 +17,10 @@
 // silently dropping part of a graph would give a wrong optimum, so nothing is skipped.
 // Malformed or non-finite numbers, self-loops, duplicate vertices and information matrices that
 // are not symmetric positive definite are InvalidArgument "file:line: reason" too.
+// Ranges (core/text_fields.h): vertex and measurement x, y within ±1e6 m (the server's
+// max_abs_position_m), θ within ±1e6 rad, each information entry (iSAM: each entry of R and of
+// the RᵀR it gives) within ±1e12, so that every square and product of χ² = Σ eᵀΩe stays finite.
+// Beyond them: "file:line: EDGE_SE2: field 3 (x) '1e308' is outside [-1000000, 1000000] m".
 // Files may have edges only (no vertex lines).
 // Thread-safety: pure functions.
 #pragma once

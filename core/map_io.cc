@@ -13,6 +13,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "core/line_reader.h"
+#include "core/text_fields.h"
 
 namespace adit::core {
 namespace {
@@ -45,6 +46,12 @@ std::string Trim(std::string_view s) {
   while (b > a && std::isspace(static_cast<unsigned char>(s[b - 1]))) --b;
   return std::string(s.substr(a, b - a));
 }
+
+// A map's cell size: 1 mm to 1 km (the server draws between SubmapLimits' 0.001 and 10 m).
+constexpr FieldRange kResolutionRange{1e-3, 1e3, "m"};
+// Its lower-left corner: ten times the submap position bound (core/text_fields.h), so a map the
+// server draws (a component spans at most 80 km from a first submap within ±1e6 m) reads back.
+constexpr FieldRange kOriginRange{-1e7, 1e7, "m"};
 
 bool ParseDouble(std::string_view s, double* out) {
   std::string t = Trim(s);
@@ -249,6 +256,10 @@ absl::StatusOr<MapImage> ReadRosMap(const std::string& yaml_path) {
       if (!ParseDouble(value, &resolution) || resolution <= 0) {
         return (*reader)->Error("yaml: resolution must be a positive number");
       }
+      if (absl::Status s = CheckFieldRange(resolution, value, "yaml: resolution", kResolutionRange);
+          !s.ok()) {
+        return (*reader)->Error(std::string(s.message()));
+      }
       have_resolution = true;
     } else if (key == "origin") {
       if (value.size() < 2 || value.front() != '[' || value.back() != ']') {
@@ -263,6 +274,13 @@ absl::StatusOr<MapImage> ReadRosMap(const std::string& yaml_path) {
         v.push_back(d);
       }
       if (v.size() != 3) return (*reader)->Error("yaml: origin must be [x, y, yaw]");
+      for (int k = 0; k < 2; ++k) {
+        if (absl::Status s = CheckFieldRange(v[k], k == 0 ? "yaml: origin x" : "yaml: origin y",
+                                             kOriginRange);
+            !s.ok()) {
+          return (*reader)->Error(std::string(s.message()));
+        }
+      }
       if (std::abs(v[2]) > 1e-9) return (*reader)->Error("yaml: a rotated origin (yaw != 0) is not supported");
       origin = {v[0], v[1]};
       have_origin = true;

@@ -56,7 +56,8 @@ absl::Status WritePng(const MapImage& image, const std::string& png_path);
 
 // Reads a map_server YAML and its image (P5 PGM or PNG, path relative to the YAML's folder).
 // Pixels are returned in the negate-0 convention above (a negate: 1 image is inverted); the
-// origin yaw must be 0. Errors name the file (and line for YAML).
+// origin yaw must be 0, the resolution within [0.001, 1000] m and the origin's x, y within ±1e7 m.
+// Errors name the file (and line for YAML).
 absl::StatusOr<MapImage> ReadRosMap(const std::string& yaml_path);
 absl::StatusOr<MapImage> DecodePgm(const std::string& bytes);
 // Any PNG, converted to 8-bit grey.

@@ -73,6 +73,16 @@ int RelationGapBin(const Relation& relation) {
 
 namespace {
 
+// The fields of a relation line and their ranges (core/text_fields.h).
+struct RelationField {
+  const char* name;
+  FieldRange range;
+};
+constexpr RelationField kFields[8] = {
+    {"t1", kTimeRange},       {"t2", kTimeRange},        {"x", kPositionRange},
+    {"y", kPositionRange},    {"z", kPositionRange},     {"roll", kHeadingRange},
+    {"pitch", kHeadingRange}, {"yaw", kHeadingRange}};
+
 absl::StatusOr<std::vector<Relation>> ReadAllRelations(std::unique_ptr<LineReader>* reader) {
   std::vector<Relation> relations;
   std::string_view line;
@@ -84,10 +94,10 @@ absl::StatusOr<std::vector<Relation>> ReadAllRelations(std::unique_ptr<LineReade
     }
     double v[8];
     for (int i = 0; i < 8; ++i) {
-      if (!ParseFiniteDouble(tok[i], &v[i])) {
-        return (*reader)->Error(absl::StrCat("relation: field ", i + 1, " '", std::string(tok[i]),
-                                             "' is not a finite number"));
-      }
+      if (ParseFiniteDouble(tok[i], &v[i]) && InFieldRange(v[i], kFields[i].range)) continue;
+      const absl::Status s = ParseFieldInRange(
+          tok[i], absl::StrCat("relation: field ", i + 1, " (", kFields[i].name, ")"), kFields[i].range, &v[i]);
+      return (*reader)->Error(std::string(s.message()));
     }
     relations.push_back(Relation{v[0], v[1], Pose2(v[2], v[3], v[7])});
   }

@@ -32,7 +32,9 @@ struct Relation {
 };
 
 // Reads a .relations file (plain or .gz). Blank lines and '#' comments are skipped; any other
-// line must hold exactly 8 finite numbers, else InvalidArgument "PATH:LINE: reason".
+// line must hold exactly 8 finite numbers within their ranges (core/text_fields.h: t1, t2 within
+// ±1e10 s, x, y, z within ±1e6 m, roll, pitch, yaw within ±1e6 rad), else InvalidArgument
+// "PATH:LINE: reason" naming the field.
 absl::StatusOr<std::vector<Relation>> ReadRelations(const std::string& path);
 // The same over the bytes of such a file in memory; `name` stands for the path in messages.
 absl::StatusOr<std::vector<Relation>> ReadRelationsBytes(std::string name, std::string bytes);

@@ -19,6 +19,20 @@ void AppendNumber(std::string* out, double v) {
   out->append(buf, size_t(n));
 }
 
+// The columns of the two layouts and their ranges (core/text_fields.h). A TUM quaternion is
+// normalised by the reader; its components are bounded so that their squares stay finite.
+struct TrajectoryField {
+  const char* name;
+  FieldRange range;
+};
+constexpr FieldRange kQuaternionRange{-1e6, 1e6, ""};
+constexpr TrajectoryField kTextFields[4] = {
+    {"timestamp", kTimeRange}, {"x", kPositionRange}, {"y", kPositionRange}, {"theta", kHeadingRange}};
+constexpr TrajectoryField kTumFields[8] = {
+    {"timestamp", kTimeRange}, {"x", kPositionRange},   {"y", kPositionRange},
+    {"z", kPositionRange},     {"qx", kQuaternionRange}, {"qy", kQuaternionRange},
+    {"qz", kQuaternionRange},  {"qw", kQuaternionRange}};
+
 // fields = 0: detect from the first data line (4 or 8).
 absl::StatusOr<std::vector<TimedPose2>> ReadColumns(const std::string& path, size_t fields) {
   auto reader = LineReader::Open(path);
@@ -39,11 +53,12 @@ absl::StatusOr<std::vector<TimedPose2>> ReadColumns(const std::string& path, siz
       return (*reader)->Error(absl::StrCat("trajectory: expected ", fields, " fields, got ", tok.size()));
     }
     double v[8];
+    const TrajectoryField* names = fields == 4 ? kTextFields : kTumFields;
     for (size_t i = 0; i < fields; ++i) {
-      if (!ParseFiniteDouble(tok[i], &v[i])) {
-        return (*reader)->Error(absl::StrCat("trajectory: field ", i + 1, " '", std::string(tok[i]),
-                                             "' is not a finite number"));
-      }
+      if (ParseFiniteDouble(tok[i], &v[i]) && InFieldRange(v[i], names[i].range)) continue;
+      const absl::Status s = ParseFieldInRange(
+          tok[i], absl::StrCat("trajectory: field ", i + 1, " (", names[i].name, ")"), names[i].range, &v[i]);
+      return (*reader)->Error(std::string(s.message()));
     }
     TimedPose2 p;
     p.time_s = v[0];

@@ -3,7 +3,9 @@
 //   TUM            `timestamp x y z qx qy qz qw`        (z = 0, rotation about +z only)
 // Numbers are written with 17 significant digits (lossless for doubles). Readers accept plain
 // or .gz files, skip blank lines and '#' comments, and report a malformed line as
-// InvalidArgument "PATH:LINE: reason". The TUM reader keeps the yaw only.
+// InvalidArgument "PATH:LINE: reason", a number outside its range included (core/text_fields.h:
+// timestamp within ±1e10 s, x, y, z within ±1e6 m, theta within ±1e6 rad, quaternion components
+// within ±1e6). The TUM reader keeps the yaw only.
 // Thread-safety: pure functions.
 #pragma once
 

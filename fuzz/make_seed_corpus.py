@@ -98,6 +98,32 @@ write("relations", "gap_edges.relations",
 write("relations", "huge.relations", "1e308 -1e308 1e308 1e308 0 0 0 1e308\n")
 write("relations", "bad.relations", "1 2 3 4 5 6 7\n1 2 3 4 5 6 7 nan\n")
 
+# Numbers at the edges of the readers' ranges (core/text_fields.h) and just beyond (issue 27).
+write("carmen", "ranges.clf",
+      'PARAM robot_frontlaser_offset -1e308 nohost 0\n'
+      'PARAM robot_rearlaser_offset 10 nohost 0\n'
+      'PARAM laser_front_laser_fov 720 h 0\n'
+      'PARAM robot_front_laser_max 1e4 h 0\n'
+      'FLASER 3 0 10000 3.4 1e6 -1e6 1e6 -1e6 1e6 -1e6 1e10 h -1e10\n'
+      'FLASER 3 1 1 1 0 0 0 1000000.0000001 0 0 5 h 5\n'
+      'FLASER 3 1 10000.001 1 0 0 0 0 0 0 5 h 5\n'
+      'ODOM 1e6 -1e6 -1e6 1e9 -1e9 1e9 -1e10 h 1e10\n'
+      'ODOM 0 0 1e300 0 0 0 1 h 1\n'
+      'RLASER 3 1 1 1 0 0 0 0 0 0 1e11 h 1\n'
+      'ROBOTLASER1 0 -1.5 3.14 0.0175 1e4 0.01 0 1 1.0 1 1e9 1e6 -1e6 1e6 -1e6 1e6 -1e6 0 0 0 0 0 1 h 0\n'
+      'ROBOTLASER2 0 -100 2.0 0.5 8.0 0.01 0 1 1.0 0 0 0 0 0 0 0 0 0 0 0 0 1 h 0\n')
+write("g2o", "ranges_edge.g2o",
+      'VERTEX_SE2 0 1e6 -1e6 0.5\n'
+      'VERTEX_SE2 1 -1e6 1e6 -1e6\n'
+      'EDGE_SE2 0 1 -1e6 1e6 1e6 1e12 0 0 1e12 0 1e12\n')
+write("g2o", "ranges_beyond.g2o",
+      'EDGE_SE2 0 1 1 0 0 1 0 0 1 0 1\n'
+      'EDGE_SE2 1 2 1 0 0 1 0 0 1 0 1\n'
+      'EDGE_SE2 0 2 1.7976931348623157e308 0 0 1 0 0 1 0 1\n'
+      'EDGE_SE2 0 1 1e308 1e308 1e308 1 0 0 1 0 1\n')
+write("g2o", "ranges_isam.txt", 'ODOMETRY 0 1 1 0 0 1e6 0 0 1 0 1\nEDGE2 1 2 1 0 0 1e7 0 0 1 0 1\n')
+write("relations", "ranges.relations", '1e10 -1e10 1e6 -1e6 1e6 1e6 -1e6 1e6\n0 1 1e7 0 0 0 0 0\n')
+
 # --- submaps (adit.v1.UploadSubmapsRequest wire bytes; first byte 0 = raw, 1 = structured) ----
 def varint(v):
     v &= (1 << 64) - 1

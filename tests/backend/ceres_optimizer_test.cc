@@ -244,5 +244,37 @@ TEST(CeresOptimizerTest, RobustLossLimitsAnOutliersPull) {
   EXPECT_LT(cauchy, 0.1);
 }
 
+// Issue 27, item 10: a χ² that is not finite is an error naming the constraint, never a summary
+// with "converged".
+TEST(CeresOptimizerTest, SolveRefusesAChi2ThatIsNotFinite) {
+  CeresOptimizer opt;
+  opt.SetPose(SubmapId{0, 0}, Pose2());
+  opt.SetPose(SubmapId{0, 1}, Pose2(1, 0, 0));
+  Constraint c;
+  c.id = core::ConstraintId{7};
+  c.from = SubmapId{0, 0};
+  c.to = SubmapId{0, 1};
+  c.from_to = Pose2(1e300, 0, 0);
+  c.information = 1e20 * Eigen::Matrix3d::Identity();
+  ASSERT_TRUE(opt.AddConstraint(c).ok());
+  for (int iterations : {0, 50}) {
+    SolveOptions o;
+    o.max_iterations = iterations;
+    absl::StatusOr<SolveSummary> s = opt.Solve(o);
+    ASSERT_FALSE(s.ok()) << "converged " << s->converged << " final_chi2 " << s->final_chi2;
+    EXPECT_EQ(s.status().code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_NE(s.status().message().find("the χ² of constraint 7 (0/0 -> 0/1) is not finite"),
+              std::string::npos)
+        << s.status();
+  }
+  // A node whose pose is not finite is named first.
+  opt.SetPose(SubmapId{0, 1}, Pose2(std::nan(""), 0, 0));
+  EXPECT_NE(opt.Solve().status().message().find("the pose of node 0/1"), std::string::npos);
+  // Once the constraint is gone and the pose finite, the solve is fine again.
+  ASSERT_TRUE(opt.RemoveConstraint(c.id).ok());
+  opt.SetPose(SubmapId{0, 1}, Pose2(1, 0, 0));
+  EXPECT_TRUE(opt.Solve().ok());
+}
+
 }  // namespace
 }  // namespace adit::backend

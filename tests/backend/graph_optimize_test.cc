@@ -1,6 +1,7 @@
 #include "backend/graph_optimize.h"
 
 #include <cmath>
+#include <fstream>
 #include <numbers>
 #include <random>
 
@@ -126,6 +127,53 @@ TEST(GraphOptimizeTest, ComponentsAreAnchoredSeparately) {
   EXPECT_NEAR(p6.x(), 10 - 2 * std::sin(0.5), 1e-9);
   EXPECT_NEAR(p6.y(), 10 + 2 * std::cos(0.5), 1e-9);
   EXPECT_NEAR(r->graph.nodes.at(core::SubmapId{0, 1}).pose.x(), 1, 1e-9);
+}
+
+// Issue 27, item 10: an optimisation that starts or ends with a χ² or a pose that is not finite is
+// an error naming it, never "converged". The graphs are built in memory (the file readers refuse
+// such numbers: tests/core/field_ranges_test.cc); before, the first optimised to "final_chi2":
+// null, "converged": true, the second ended in Ceres' own message.
+TEST(GraphOptimizeTest, NonFiniteChi2IsAnErrorNeverConverged) {
+  core::PoseGraphFile far;
+  far.edges.push_back({0, 1, core::Pose2(1e308, 1e308, 1e308), Eigen::Matrix3d::Identity()});
+  core::PoseGraphFile triangle;
+  triangle.edges.push_back({0, 1, core::Pose2(1, 0, 0), Eigen::Matrix3d::Identity()});
+  triangle.edges.push_back({1, 2, core::Pose2(1, 0, 0), Eigen::Matrix3d::Identity()});
+  triangle.edges.push_back(
+      {0, 2, core::Pose2(1.7976931348623157e308, 0, 0), Eigen::Matrix3d::Identity()});
+  for (const core::PoseGraphFile* file : {&far, &triangle}) {
+    for (InitMethod init : {InitMethod::kChordal, InitMethod::kOdometry}) {
+      absl::StatusOr<PoseGraph> graph = PoseGraphFromFile(*file);
+      ASSERT_TRUE(graph.ok());
+      if (file == &far && init == InitMethod::kOdometry) continue;  // exact: χ² = 0, finite
+      absl::StatusOr<GraphOptimizeResult> r = OptimizeGraph(*graph, WithInit(init));
+      ASSERT_FALSE(r.ok()) << ToString(init) << " final_chi2 " << r->final_chi2;
+      EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument) << r.status();
+      EXPECT_NE(r.status().message().find("not finite"), std::string::npos) << r.status();
+    }
+  }
+  // Odometry init of the triangle: node 2 lands at 1.8e308 m, so the closing edge's term is
+  // named.
+  absl::StatusOr<PoseGraph> graph = PoseGraphFromFile(triangle);
+  ASSERT_TRUE(graph.ok());
+  const absl::Status s = OptimizeGraph(*graph, WithInit(InitMethod::kOdometry)).status();
+  EXPECT_NE(s.message().find("solve: the χ² of constraint 1 (0/1 -> 0/2) is not finite before the "
+                             "solve"),
+            std::string::npos)
+      << s;
+}
+
+TEST(GraphOptimizeTest, FileWithAMeasurementBeyondItsRangeIsRefusedWithFileAndLine) {
+  const std::string path = ::testing::TempDir() + "/adit_graph_far.g2o";
+  std::ofstream(path) << "EDGE_SE2 0 1 1 0 0 1 0 0 1 0 1\nEDGE_SE2 1 2 1 0 0 1 0 0 1 0 1\n"
+                         "EDGE_SE2 0 2 1.7976931348623157e308 0 0 1 0 0 1 0 1\n";
+  for (InitMethod init : {InitMethod::kChordal, InitMethod::kOdometry}) {
+    absl::StatusOr<GraphOptimizeResult> r = OptimizeGraphFile(path, WithInit(init));
+    ASSERT_FALSE(r.ok());
+    EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_NE(r.status().message().find(path + ":3: EDGE_SE2: field 3 (x)"), std::string::npos)
+        << r.status();
+  }
 }
 
 }  // namespace

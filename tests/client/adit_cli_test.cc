@@ -184,6 +184,23 @@ TEST(AditGraphOptimizeTest, SuiteSparseAndEigenReachTheSameOptimum) {
   EXPECT_NE(RunAdit("graph optimize " + graph + " --sparse nope").exit_code, 0);
 }
 
+// Issue 27, item 10: a measurement at the edge of `double` used to exit 0 with "final_chi2":
+// null and "converged": true; now the file, the line and the field are named, exit 1.
+TEST(AditGraphOptimizeTest, AMeasurementBeyondItsRangeExitsNonZeroNamingFileLineAndField) {
+  const auto dir = TempDir("graph_far");
+  const std::string path = (dir / "far.g2o").string();
+  std::ofstream(path) << "EDGE_SE2 0 1 1e308 1e308 1e308 1 0 0 1 0 1\n";
+  for (const char* init : {"chordal", "odometry"}) {
+    const auto result = RunAdit("graph optimize " + path + " --init " + init);
+    EXPECT_EQ(result.exit_code, 1) << result.out;
+    EXPECT_EQ(result.out.find("converged"), std::string::npos) << result.out;
+    EXPECT_NE(result.err.find(path + ":1: EDGE_SE2: field 3 (x) '1e308' is outside"),
+              std::string::npos)
+        << result.err;
+  }
+  std::filesystem::remove_all(dir);
+}
+
 const char* const kGapBins[] = {"lt_2s", "lt_10s", "lt_60s", "ge_60s"};
 const char* const kGapFields[] = {"pairs",       "trans_mean_m", "trans_std_m", "rot_mean_deg",
                                   "rot_std_deg", "trans_max_m",  "rot_max_deg"};

@@ -251,11 +251,13 @@ TEST(CarmenReaderTest, RangeBeyondAFloatIsMalformedNotInfinite) {
   std::string log;
   for (int i = 0; i < 6; ++i) log += "FLASER 3 1e39 1e39 1e39 0 0 0 0 0 0 5.0 h 5\n";
   log += "ROBOTLASER1 0 -1.0 2.0 0.5 8.0 0.01 0 1 4e38 0 0 0 0 0 0 0 0 0 0 0 0 1 h 0\n";
+  // 3.4e38 is a float, but no laser's reading (issue 27: readings are within [0, 1e4] m).
   log += "FLASER 3 1.0 3.4e38 2.0 0 0 0 0 0 0 6.0 h 6\n";
+  log += "FLASER 3 1.0 1e4 2.0 0 0 0 0 0 0 7.0 h 7\n";
   absl::StatusOr<CarmenLog> result = ReadCarmenLogBytes("huge.clf", log);
   ASSERT_TRUE(result.ok()) << result.status();
-  EXPECT_EQ(result->stats.malformed, 7);
-  ASSERT_EQ(result->scans.size(), 1u);  // 3.4e38 is a float
+  EXPECT_EQ(result->stats.malformed, 8);
+  ASSERT_EQ(result->scans.size(), 1u);  // 1e4 m is a reading
   EXPECT_TRUE(std::isfinite(result->inferred_max_range_m));
   ASSERT_FALSE(result->stats.warnings.empty());
   EXPECT_THAT(result->stats.warnings[0], HasSubstr("huge.clf:1: FLASER: range 1e+39 at beam 0 is beyond a float"));
