@@ -231,8 +231,9 @@ struct CeresOptimizer::Impl {
     }
     for (const auto& [id, entry] : constraints) {
       if (!std::isfinite(Chi2Term(entry))) {
-        return absl::StrCat("the χ² of constraint ", id.value, " (", entry.constraint.from.ToString(),
-                            " -> ", entry.constraint.to.ToString(), ")");
+        return absl::StrCat("the χ² of constraint ", id.value, " (",
+                            entry.constraint.from.ToString(), " -> ",
+                            entry.constraint.to.ToString(), ")");
       }
     }
     return "";

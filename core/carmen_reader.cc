@@ -61,12 +61,16 @@ constexpr NumberField kOdomFields[] = {
 // The PARAM keys the reader reads as numbers, with their ranges.
 const FieldRange* NumericParamRange(std::string_view key) {
   static const std::unordered_map<std::string_view, FieldRange> kParams = {
-      {"robot_frontlaser_offset", kMountOffsetRange},  {"robot_rearlaser_offset", kMountOffsetRange},
-      {"laser_front_laser_fov", kParamAngleRange},     {"laser_rear_laser_fov", kParamAngleRange},
+      {"robot_frontlaser_offset", kMountOffsetRange},
+      {"robot_rearlaser_offset", kMountOffsetRange},
+      {"laser_front_laser_fov", kParamAngleRange},
+      {"laser_rear_laser_fov", kParamAngleRange},
       {"laser_front_laser_resolution", kParamAngleRange},
       {"laser_rear_laser_resolution", kParamAngleRange},
-      {"laser_front_laser_max_range", kMaxRangeRange}, {"laser_rear_laser_max_range", kMaxRangeRange},
-      {"robot_front_laser_max", kMaxRangeRange},       {"robot_rear_laser_max", kMaxRangeRange}};
+      {"laser_front_laser_max_range", kMaxRangeRange},
+      {"laser_rear_laser_max_range", kMaxRangeRange},
+      {"robot_front_laser_max", kMaxRangeRange},
+      {"robot_rear_laser_max", kMaxRangeRange}};
   const auto it = kParams.find(key);
   return it == kParams.end() ? nullptr : &it->second;
 }
@@ -87,8 +91,8 @@ absl::Status ParseNumbers(const std::vector<std::string_view>& tok, size_t first
     const std::string_view text = tok[first + i];
     double& v = (*out)[i];
     if (!ParseFiniteDouble(text, &v)) {
-      return absl::InvalidArgumentError(absl::StrCat(what, ": field ", first + i, " '",
-                                                     std::string(text), "' is not a finite number"));
+      return absl::InvalidArgumentError(absl::StrCat(
+          what, ": field ", first + i, " '", std::string(text), "' is not a finite number"));
     }
     const NumberField& field = fields[fields.size() == 1 ? 0 : i];
     if (!InFieldRange(v, field.range)) {

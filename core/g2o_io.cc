@@ -243,8 +243,9 @@ absl::StatusOr<PoseGraphFile> ReadPoseGraph(LineReader& reader, PoseGraphFormat 
       }
       const char* what = layout == PoseGraphFormat::kIsam ? "iSAM" : "TORO";
       if (!ok) {
-        return absl::InvalidArgumentError(absl::StrCat(
-            path, ":", p.line, ": ", what, " information matrix is not symmetric positive definite"));
+        return absl::InvalidArgumentError(
+            absl::StrCat(path, ":", p.line, ": ", what,
+                         " information matrix is not symmetric positive definite"));
       }
       if (absl::Status s = CheckInformation(info, what); !s.ok()) {
         return absl::InvalidArgumentError(absl::StrCat(path, ":", p.line, ": ", s.message()));

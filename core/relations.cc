@@ -96,7 +96,8 @@ absl::StatusOr<std::vector<Relation>> ReadAllRelations(std::unique_ptr<LineReade
     for (int i = 0; i < 8; ++i) {
       if (ParseFiniteDouble(tok[i], &v[i]) && InFieldRange(v[i], kFields[i].range)) continue;
       const absl::Status s = ParseFieldInRange(
-          tok[i], absl::StrCat("relation: field ", i + 1, " (", kFields[i].name, ")"), kFields[i].range, &v[i]);
+          tok[i], absl::StrCat("relation: field ", i + 1, " (", kFields[i].name, ")"),
+          kFields[i].range, &v[i]);
       return (*reader)->Error(std::string(s.message()));
     }
     relations.push_back(Relation{v[0], v[1], Pose2(v[2], v[3], v[7])});

@@ -26,8 +26,10 @@ struct TrajectoryField {
   FieldRange range;
 };
 constexpr FieldRange kQuaternionRange{-1e6, 1e6, ""};
-constexpr TrajectoryField kTextFields[4] = {
-    {"timestamp", kTimeRange}, {"x", kPositionRange}, {"y", kPositionRange}, {"theta", kHeadingRange}};
+constexpr TrajectoryField kTextFields[4] = {{"timestamp", kTimeRange},
+                                            {"x", kPositionRange},
+                                            {"y", kPositionRange},
+                                            {"theta", kHeadingRange}};
 constexpr TrajectoryField kTumFields[8] = {
     {"timestamp", kTimeRange}, {"x", kPositionRange},   {"y", kPositionRange},
     {"z", kPositionRange},     {"qx", kQuaternionRange}, {"qy", kQuaternionRange},
@@ -57,7 +59,8 @@ absl::StatusOr<std::vector<TimedPose2>> ReadColumns(const std::string& path, siz
     for (size_t i = 0; i < fields; ++i) {
       if (ParseFiniteDouble(tok[i], &v[i]) && InFieldRange(v[i], names[i].range)) continue;
       const absl::Status s = ParseFieldInRange(
-          tok[i], absl::StrCat("trajectory: field ", i + 1, " (", names[i].name, ")"), names[i].range, &v[i]);
+          tok[i], absl::StrCat("trajectory: field ", i + 1, " (", names[i].name, ")"),
+          names[i].range, &v[i]);
       return (*reader)->Error(std::string(s.message()));
     }
     TimedPose2 p;

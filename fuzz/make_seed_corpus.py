@@ -110,7 +110,8 @@ write("carmen", "ranges.clf",
       'ODOM 1e6 -1e6 -1e6 1e9 -1e9 1e9 -1e10 h 1e10\n'
       'ODOM 0 0 1e300 0 0 0 1 h 1\n'
       'RLASER 3 1 1 1 0 0 0 0 0 0 1e11 h 1\n'
-      'ROBOTLASER1 0 -1.5 3.14 0.0175 1e4 0.01 0 1 1.0 1 1e9 1e6 -1e6 1e6 -1e6 1e6 -1e6 0 0 0 0 0 1 h 0\n'
+      'ROBOTLASER1 0 -1.5 3.14 0.0175 1e4 0.01 0 1 1.0 1 1e9 '
+      '1e6 -1e6 1e6 -1e6 1e6 -1e6 0 0 0 0 0 1 h 0\n'
       'ROBOTLASER2 0 -100 2.0 0.5 8.0 0.01 0 1 1.0 0 0 0 0 0 0 0 0 0 0 0 0 1 h 0\n')
 write("g2o", "ranges_edge.g2o",
       'VERTEX_SE2 0 1e6 -1e6 0.5\n'

@@ -46,7 +46,8 @@ TEST(FieldRangesTest, SharedCheckNamesTheFieldTheValueAndTheRange) {
   const absl::Status far = ParseFieldInRange("-1e308", "odom_x", kPositionRange, &v);
   EXPECT_EQ(far.code(), absl::StatusCode::kInvalidArgument);
   EXPECT_EQ(far.message(), "odom_x '-1e308' is outside [-1000000, 1000000] m");
-  EXPECT_EQ(ParseFieldInRange("nan", "t", kTimeRange, &v).message(), "t 'nan' is not a finite number");
+  EXPECT_EQ(ParseFieldInRange("nan", "t", kTimeRange, &v).message(),
+            "t 'nan' is not a finite number");
   EXPECT_EQ(CheckFieldRange(1e13, "information", FieldRange{-1e12, 1e12, ""}).message(),
             "information '10000000000000' is outside [-1000000000000, 1000000000000]");
   EXPECT_FALSE(InFieldRange(std::nan(""), kHeadingRange));
@@ -59,8 +60,9 @@ TEST(FieldRangesTest, CarmenMountOffsetBeyondTenMetresIsRefusedWithFileLineAndFi
   absl::StatusOr<CarmenLog> strict = ReadCarmenLog(path, {.strict = true});
   ASSERT_FALSE(strict.ok());
   EXPECT_EQ(strict.status().code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_THAT(std::string(strict.status().message()),
-              HasSubstr(path + ":1: PARAM robot_frontlaser_offset '-1e308' is outside [-10, 10] m"));
+  EXPECT_THAT(
+      std::string(strict.status().message()),
+      HasSubstr(path + ":1: PARAM robot_frontlaser_offset '-1e308' is outside [-10, 10] m"));
   // Leniently the line is a warning and is not applied: the scan keeps a zero offset.
   absl::StatusOr<CarmenLog> lenient = ReadCarmenLog(path);
   ASSERT_TRUE(lenient.ok()) << lenient.status();
@@ -80,7 +82,8 @@ TEST(FieldRangesTest, CarmenMountOffsetBeyondTenMetresIsRefusedWithFileLineAndFi
   EXPECT_THAT(StrictError("max.clf", "PARAM robot_front_laser_max 2e4 h 0\n"),
               HasSubstr(":1: PARAM robot_front_laser_max '2e4' is outside [-10000, 10000] m"));
   // Other PARAM values stay text.
-  EXPECT_EQ(StrictError("text.clf", "PARAM robot_use_laser on nohost 0\n" + kGoodFlaser), "accepted");
+  EXPECT_EQ(StrictError("text.clf", "PARAM robot_use_laser on nohost 0\n" + kGoodFlaser),
+            "accepted");
 }
 
 TEST(FieldRangesTest, CarmenPosesRangesAndTimestampsOutsideTheirRangesAreRefused) {
@@ -89,17 +92,24 @@ TEST(FieldRangesTest, CarmenPosesRangesAndTimestampsOutsideTheirRangesAreRefused
     std::string expected;
   };
   const std::vector<Case> cases = {
-      {Flaser("1 1 1", "0 0 0", "1e308 0 0"), "FLASER: field 8 (odom_x) '1e308' is outside [-1000000, 1000000] m"},
+      {Flaser("1 1 1", "0 0 0", "1e308 0 0"),
+       "FLASER: field 8 (odom_x) '1e308' is outside [-1000000, 1000000] m"},
       {Flaser("1 1 1", "0 -1000001 0", "0 0 0"), "FLASER: field 6 (laser_y) '-1000001' is outside"},
-      {Flaser("1 1 1", "0 0 0", "0 0 2e6"), "FLASER: field 10 (odom_theta) '2e6' is outside [-1000000, 1000000] rad"},
-      {Flaser("1 1 1", "0 0 0", "0 0 0", "1e11"), "FLASER: field 11 (ipc_timestamp) '1e11' is outside [-10000000000, 10000000000] s"},
-      {Flaser("1 1 1", "0 0 0", "0 0 0", "5", "-1e300"), "FLASER: logger_timestamp '-1e300' is outside"},
-      {Flaser("1 10001 1", "0 0 0", "0 0 0"), "FLASER: range at beam 1 '10001' is outside [0, 10000] m"},
+      {Flaser("1 1 1", "0 0 0", "0 0 2e6"),
+       "FLASER: field 10 (odom_theta) '2e6' is outside [-1000000, 1000000] rad"},
+      {Flaser("1 1 1", "0 0 0", "0 0 0", "1e11"),
+       "FLASER: field 11 (ipc_timestamp) '1e11' is outside [-10000000000, 10000000000] s"},
+      {Flaser("1 1 1", "0 0 0", "0 0 0", "5", "-1e300"),
+       "FLASER: logger_timestamp '-1e300' is outside"},
+      {Flaser("1 10001 1", "0 0 0", "0 0 0"),
+       "FLASER: range at beam 1 '10001' is outside [0, 10000] m"},
       {"ODOM 0 0 0 0 0 0 1e12 h 1\n", "ODOM: field 7 (ipc_timestamp) '1e12' is outside"},
-      {"ODOM 0 0 0 1e10 0 0 1 h 1\n", "ODOM: field 4 (tv) '1e10' is outside [-1000000000, 1000000000]"},
+      {"ODOM 0 0 0 1e10 0 0 1 h 1\n",
+       "ODOM: field 4 (tv) '1e10' is outside [-1000000000, 1000000000]"},
       {"ODOM 0 -1e7 0 0 0 0 1 h 1\n", "ODOM: field 2 (y) '-1e7' is outside"},
       {"ROBOTLASER1 0 -100 2.0 0.5 8.0 0.01 0 1 1.0 0 0 0 0 0 0 0 0 0 0 0 0 1 h 0\n",
-       "ROBOTLASER1: field 2 (start_angle) '-100' is outside [-12.566370614359172, 12.566370614359172] rad"},
+       "ROBOTLASER1: field 2 (start_angle) '-100' is outside [-12.566370614359172, "
+       "12.566370614359172] rad"},
       {"ROBOTLASER1 0 -1.0 2.0 0.5 1e5 0.01 0 1 1.0 0 0 0 0 0 0 0 0 0 0 0 0 1 h 0\n",
        "ROBOTLASER1: field 5 (maximum_range) '1e5' is outside"},
       {"ROBOTLASER1 0 -1.0 2.0 0.5 8.0 0.01 0 1 1.0 1 2e9 0 0 0 0 0 0 0 0 0 0 0 1 h 0\n",
@@ -136,12 +146,11 @@ TEST(FieldRangesTest, CarmenPosesRangesAndTimestampsOutsideTheirRangesAreRefused
 }
 
 TEST(FieldRangesTest, CarmenReadingsOfTheRealLogsAreWithinRange) {
-  absl::StatusOr<CarmenLog> log =
-      ReadCarmenLog(std::string(ADIT_SOURCE_DIR) + "/data/test/intel_head.clf.gz", {.strict = true});
+  const std::string data = std::string(ADIT_SOURCE_DIR) + "/data/test/";
+  absl::StatusOr<CarmenLog> log = ReadCarmenLog(data + "intel_head.clf.gz", {.strict = true});
   ASSERT_TRUE(log.ok()) << log.status();
   EXPECT_EQ(log->stats.malformed, 0);
-  absl::StatusOr<CarmenLog> aces =
-      ReadCarmenLog(std::string(ADIT_SOURCE_DIR) + "/data/test/aces_700.clf.gz", {.strict = true});
+  absl::StatusOr<CarmenLog> aces = ReadCarmenLog(data + "aces_700.clf.gz", {.strict = true});
   ASSERT_TRUE(aces.ok()) << aces.status();
 }
 
@@ -174,12 +183,14 @@ TEST(FieldRangesTest, PoseGraphMeasurementsVerticesAndInformationOutsideTheirRan
           {"EDGE_SE2 0 1 0 0 -1e7 1 0 0 1 0 1\n",
            "1: EDGE_SE2: field 5 (theta) '-1e7' is outside [-1000000, 1000000] rad"},
           {"EDGE_SE2 0 1 1 0 0 1e13 0 0 1 0 1\n",
-           "1: EDGE_SE2: field 6 (information 1) '1e13' is outside [-1000000000000, 1000000000000]"},
+           "1: EDGE_SE2: field 6 (information 1) '1e13' is outside [-1000000000000, "
+           "1000000000000]"},
           {"EDGE_SE2 0 1 1 0 0 1 0 0 1 0 1e300\n", "1: EDGE_SE2: field 11 (information 6) '1e300'"},
           {"VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1.7976931348623157e308 0 0\n",
            "2: VERTEX_SE2: field 2 (x) '1.7976931348623157e308' is outside"},
           {"VERTEX_SE2 0 0 0 1e300\n", "1: VERTEX_SE2: field 4 (theta) '1e300' is outside"},
-          {"VERTEX2 0 0 0 0\nEDGE2 0 1 1 0 0 1 0 1 1 1e20 0\n", "2: EDGE2: field 10 (information 5)"},
+          {"VERTEX2 0 0 0 0\nEDGE2 0 1 1 0 0 1 0 1 1 1e20 0\n",
+           "2: EDGE2: field 10 (information 5)"},
           {"VERTEX2 0 -3e6 0 0\n", "1: VERTEX2: field 2 (x) '-3e6' is outside"},
           {"ODOMETRY 0 1 1e9 0 0 1 0 0 1 0 1\n", "1: ODOMETRY: field 3 (x) '1e9' is outside"},
           // iSAM's square root within range, its RᵀR not.
