@@ -126,7 +126,7 @@ void MapBuilder::SetConstraintFinder(std::unique_ptr<ConstraintFinder> finder) {
 void MapBuilder::Publish(std::shared_ptr<MapSnapshot> next) {
   next->published_at = std::chrono::steady_clock::now();
   std::shared_ptr<const MapSnapshot> frozen = std::move(next);
-  std::atomic_store(&snapshot_, frozen);
+  snapshot_.store(frozen);
 }
 
 absl::Status MapBuilder::Commit(std::shared_ptr<MapSnapshot> next, bool solve, int max_iterations,

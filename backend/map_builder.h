@@ -117,7 +117,7 @@ class MapBuilder {
   absl::Status Restore(std::vector<std::shared_ptr<const core::Submap>> submaps,
                        std::vector<Constraint> constraints);
 
-  std::shared_ptr<const MapSnapshot> snapshot() const { return std::atomic_load(&snapshot_); }
+  std::shared_ptr<const MapSnapshot> snapshot() const { return snapshot_.load(); }
 
  private:
   void Publish(std::shared_ptr<MapSnapshot> next);
@@ -129,7 +129,7 @@ class MapBuilder {
                       std::chrono::steady_clock::time_point start);
 
   MapBuilderOptions options_;
-  std::shared_ptr<const MapSnapshot> snapshot_;
+  std::atomic<std::shared_ptr<const MapSnapshot>> snapshot_;  // readers take it without a lock
   struct State;
   std::unique_ptr<State> state_;
 };

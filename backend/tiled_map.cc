@@ -53,7 +53,7 @@ bool Drawable(const core::Submap& submap) {
 }  // namespace
 
 uint64_t DecodedCellsCache::BeginPass() {
-  std::lock_guard lock(mutex_);
+  absl::MutexLock lock(&mutex_);
   return ++tick_;
 }
 
@@ -61,7 +61,7 @@ std::shared_ptr<const std::vector<uint8_t>> DecodedCellsCache::Get(
     const std::shared_ptr<const core::Submap>& submap, uint64_t pass) {
   const core::SubmapId id = submap->id;
   {
-    std::lock_guard lock(mutex_);
+    absl::MutexLock lock(&mutex_);
     const auto it = entries_.find(id);
     if (it != entries_.end() && it->second.source.lock() == submap) {
       it->second.last_use = ++tick_;
@@ -71,7 +71,7 @@ std::shared_ptr<const std::vector<uint8_t>> DecodedCellsCache::Get(
   }
   // Decoded outside the lock (two threads missing the same submap both decode it).
   auto cells = std::make_shared<const std::vector<uint8_t>>(submap->grid_cells.Decode());
-  std::lock_guard lock(mutex_);
+  absl::MutexLock lock(&mutex_);
   ++stats_.misses;
   if (const auto it = entries_.find(id); it != entries_.end()) {  // stale, or decoded meanwhile
     stats_.bytes -= it->second.cells->size();
@@ -104,7 +104,7 @@ std::shared_ptr<const std::vector<uint8_t>> DecodedCellsCache::Get(
 }
 
 void DecodedCellsCache::DropExpired() {
-  std::lock_guard lock(mutex_);
+  absl::MutexLock lock(&mutex_);
   DropExpiredLocked();
 }
 
@@ -121,7 +121,7 @@ void DecodedCellsCache::DropExpiredLocked() {
 }
 
 DecodedCellsCache::Stats DecodedCellsCache::stats() const {
-  std::lock_guard lock(mutex_);
+  absl::MutexLock lock(&mutex_);
   return stats_;
 }
 

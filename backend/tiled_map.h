@@ -11,13 +11,13 @@
 // A tile that no submap covers any more stays, empty (no cells), with the version it emptied at,
 // so a watcher learns to clear it.
 // Thread-safety: a TiledMap is immutable (share freely); a TiledMapBuilder is used by one thread;
-// a DecodedCellsCache is thread-safe.
+// a DecodedCellsCache is thread-safe (its entries guarded by its mutex, checked by clang's
+// -Wthread-safety).
 #pragma once
 
 #include <cstdint>
 #include <map>
 #include <memory>
-#include <mutex>
 #include <optional>
 #include <utility>
 #include <vector>
@@ -25,6 +25,7 @@
 #include <Eigen/Core>
 
 #include "absl/status/statusor.h"
+#include "absl/synchronization/mutex.h"
 #include "backend/map_snapshot.h"
 #include "core/grid_cells.h"
 #include "core/occupancy_grid.h"
@@ -123,18 +124,18 @@ class DecodedCellsCache {
   DecodedCellsCache& operator=(const DecodedCellsCache&) = delete;
 
   // Starts a pass: entries used from now on are not evicted for this pass's misses.
-  uint64_t BeginPass();
+  uint64_t BeginPass() ABSL_LOCKS_EXCLUDED(mutex_);
   // The submap's cells (decoded on a miss).
   std::shared_ptr<const std::vector<uint8_t>> Get(const std::shared_ptr<const core::Submap>& submap,
-                                                  uint64_t pass);
+                                                  uint64_t pass) ABSL_LOCKS_EXCLUDED(mutex_);
   // Drops the entries of submaps that no longer exist.
-  void DropExpired();
+  void DropExpired() ABSL_LOCKS_EXCLUDED(mutex_);
 
   struct Stats {
     int64_t hits = 0, misses = 0, evictions = 0, not_kept = 0;
     size_t bytes = 0, entries = 0;
   };
-  Stats stats() const;
+  Stats stats() const ABSL_LOCKS_EXCLUDED(mutex_);
   size_t max_bytes() const { return max_bytes_; }
 
  private:
@@ -143,12 +144,12 @@ class DecodedCellsCache {
     std::shared_ptr<const std::vector<uint8_t>> cells;
     uint64_t last_use = 0;
   };
-  void DropExpiredLocked();
+  void DropExpiredLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mutex_);
   const size_t max_bytes_;
-  mutable std::mutex mutex_;
-  std::map<core::SubmapId, Entry> entries_;
-  uint64_t tick_ = 0;
-  Stats stats_;
+  mutable absl::Mutex mutex_;
+  std::map<core::SubmapId, Entry> entries_ ABSL_GUARDED_BY(mutex_);
+  uint64_t tick_ ABSL_GUARDED_BY(mutex_) = 0;
+  Stats stats_ ABSL_GUARDED_BY(mutex_);
 };
 
 struct TiledMapUpdateStats {

@@ -9,6 +9,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "adit/v1/robot_service.grpc.pb.h"
+#include "core/steady_deadline.h"
 #include "proto/convert.h"
 
 namespace adit::client {
@@ -53,6 +54,7 @@ bool TransientAck(absl::StatusCode code) {
 
 }  // namespace
 
+// Reached through pending_ only, so guarded by mu_ with it.
 struct SubmapUploader::Entry {
   std::shared_ptr<const Request> request;
   int64_t written_generation = 0;  // stream that last wrote it; 0 = never written
@@ -62,13 +64,7 @@ struct SubmapUploader::Entry {
 struct SubmapUploader::Stream {
   grpc::ClientContext context;
   std::unique_ptr<grpc::ClientReaderWriter<Request, Response>> rw;
-  int64_t generation = 0;
-  // Guarded by mu_:
-  bool reader_done = false;
-  bool writer_stop = false;
-  bool poisoned = false;  // a transient refusal arrived: restart the stream
-  absl::Status poison;
-  int64_t acks = 0;
+  int64_t generation = 0;  // set before its reader and writer start; its flags: stream_state_
 };
 
 absl::StatusOr<std::unique_ptr<SubmapUploader>> SubmapUploader::Open(
@@ -112,7 +108,7 @@ SubmapUploader::~SubmapUploader() { Close(); }
 
 absl::Status SubmapUploader::Send(const core::Submap& submap) {
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    absl::MutexLock lock(&mu_);
     if (closing_) return absl::FailedPreconditionError("uploader is closed");
     if (!fatal_.ok()) return fatal_;
   }
@@ -128,7 +124,7 @@ absl::Status SubmapUploader::Send(const core::Submap& submap) {
                                                      " bytes exceed max_message_bytes ",
                                                      options_.max_message_bytes));
   }
-  std::lock_guard<std::mutex> lock(mu_);
+  absl::MutexLock lock(&mu_);
   if (closing_) return absl::FailedPreconditionError("uploader is closed");
   if (!fatal_.ok()) return fatal_;
   auto entry = std::make_unique<Entry>();
@@ -138,7 +134,7 @@ absl::Status SubmapUploader::Send(const core::Submap& submap) {
         "submap.index: ", submap.id.index, " is already queued and not yet acknowledged"));
   }
   ++stats_.queued;
-  cv_.notify_all();
+  cv_.SignalAll();
   return absl::OkStatus();
 }
 
@@ -146,8 +142,10 @@ absl::Status SubmapUploader::Flush(double timeout_s) {
   const auto deadline = std::chrono::steady_clock::now() +
                         std::chrono::duration_cast<std::chrono::steady_clock::duration>(
                             std::chrono::duration<double>(std::max(0.0, timeout_s)));
-  std::unique_lock<std::mutex> lock(mu_);
-  cv_.wait_until(lock, deadline, [&] { return pending_.empty() || !fatal_.ok() || closing_; });
+  absl::MutexLock lock(&mu_);
+  const absl::Time until = core::SteadyDeadline(deadline);
+  while (!(pending_.empty() || !fatal_.ok() || closing_) && !cv_.WaitWithDeadline(&mu_, until)) {
+  }
   if (pending_.empty()) {
     if (refusals_.empty()) return absl::OkStatus();
     const absl::Status& first = refusals_.front().second;
@@ -164,37 +162,37 @@ absl::Status SubmapUploader::Flush(double timeout_s) {
 
 void SubmapUploader::Close() {
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    absl::MutexLock lock(&mu_);
     closing_ = true;
     if (stream_ != nullptr) stream_->context.TryCancel();
     if (register_context_ != nullptr) register_context_->TryCancel();
-    cv_.notify_all();
+    cv_.SignalAll();
   }
   if (thread_.joinable() && thread_.get_id() != std::this_thread::get_id()) thread_.join();
 }
 
 UploaderStats SubmapUploader::stats() const {
-  std::lock_guard<std::mutex> lock(mu_);
+  absl::MutexLock lock(&mu_);
   UploaderStats stats = stats_;
   stats.pending = int64_t(pending_.size());
   return stats;
 }
 
 std::vector<int64_t> SubmapUploader::Pending() const {
-  std::lock_guard<std::mutex> lock(mu_);
+  absl::MutexLock lock(&mu_);
   std::vector<int64_t> indices;
   for (const auto& [index, entry] : pending_) indices.push_back(index);
   return indices;
 }
 
 std::vector<std::pair<int64_t, absl::Status>> SubmapUploader::Refusals() const {
-  std::lock_guard<std::mutex> lock(mu_);
+  absl::MutexLock lock(&mu_);
   return refusals_;
 }
 
 void SubmapUploader::Fail(absl::Status status) {
   if (fatal_.ok()) fatal_ = std::move(status);
-  cv_.notify_all();
+  cv_.SignalAll();
 }
 
 bool SubmapUploader::PatienceExhausted() {
@@ -208,12 +206,14 @@ bool SubmapUploader::PatienceExhausted() {
 }
 
 bool SubmapUploader::WaitBackoff(double seconds) {
-  std::unique_lock<std::mutex> lock(mu_);
+  absl::MutexLock lock(&mu_);
   if (outage_start_s_.has_value()) {
     const double remaining_s = *outage_start_s_ + options_.patience_s - NowS();
     seconds = std::min(seconds, std::max(0.0, remaining_s));
   }
-  cv_.wait_until(lock, SteadyAt(NowS() + seconds), [&] { return closing_; });
+  const absl::Time until = core::SteadyDeadline(SteadyAt(NowS() + seconds));
+  while (!closing_ && !cv_.WaitWithDeadline(&mu_, until)) {
+  }
   return !closing_;
 }
 
@@ -222,7 +222,7 @@ absl::StatusOr<RobotRegistration> SubmapUploader::Reregister() {
   grpc::ClientContext context;
   client_.PrepareContext(&context, client_options_.rpc_timeout_s);
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    absl::MutexLock lock(&mu_);
     if (closing_) return absl::CancelledError("uploader is closing");
     register_context_ = &context;
   }
@@ -231,7 +231,7 @@ absl::StatusOr<RobotRegistration> SubmapUploader::Reregister() {
   v1::RegisterRobotResponse response;
   const absl::Status status = ToAbslStatus(stub->RegisterRobot(&context, request, &response));
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    absl::MutexLock lock(&mu_);
     register_context_ = nullptr;
   }
   if (!status.ok()) return status;
@@ -248,13 +248,13 @@ void SubmapUploader::Run() {
   while (true) {
     if (!first) {
       {
-        std::unique_lock<std::mutex> lock(mu_);
+        absl::MutexLock lock(&mu_);
         // Idle: reconnect only when there is something to send.
-        cv_.wait(lock, [&] { return closing_ || !pending_.empty(); });
+        while (!(closing_ || !pending_.empty())) cv_.Wait(&mu_);
         if (closing_ || PatienceExhausted()) return;
       }
       absl::StatusOr<RobotRegistration> registration = Reregister();
-      std::unique_lock<std::mutex> lock(mu_);
+      absl::ReleasableMutexLock lock(&mu_);
       if (closing_) return;
       if (!registration.ok()) {
         if (!Retryable(registration.status())) {
@@ -264,7 +264,7 @@ void SubmapUploader::Run() {
           return;
         }
         if (!outage_start_s_.has_value()) outage_start_s_ = NowS();
-        lock.unlock();
+        lock.Release();
         if (!WaitBackoff(backoff_s)) return;
         backoff_s = std::min(2 * backoff_s, options_.max_backoff_s);
         continue;
@@ -275,7 +275,7 @@ void SubmapUploader::Run() {
     first = false;
     int64_t acks = 0;
     const absl::Status status = RunStream(&acks);
-    std::unique_lock<std::mutex> lock(mu_);
+    absl::ReleasableMutexLock lock(&mu_);
     if (closing_) return;
     if (acks > 0) backoff_s = options_.initial_backoff_s;
     if (!Retryable(status)) {
@@ -289,7 +289,7 @@ void SubmapUploader::Run() {
     }
     if (!outage_start_s_.has_value()) outage_start_s_ = NowS();
     if (PatienceExhausted()) return;
-    lock.unlock();
+    lock.Release();
     if (!WaitBackoff(backoff_s)) return;
     backoff_s = std::min(2 * backoff_s, options_.max_backoff_s);
   }
@@ -300,10 +300,11 @@ absl::Status SubmapUploader::RunStream(int64_t* acks) {
   Stream stream;
   client_.PrepareContext(&stream.context, /*timeout_s=*/0);  // long-lived: no deadline
   {
-    std::lock_guard<std::mutex> lock(mu_);
+    absl::MutexLock lock(&mu_);
     if (closing_) return absl::CancelledError("uploader is closing");
     stream.generation = ++stream_generation_;
     stream_ = &stream;
+    stream_state_ = StreamState{};
   }
   stream.rw = stub->UploadSubmaps(&stream.context);
   std::thread reader([&] { ReadAcks(&stream); });
@@ -314,8 +315,8 @@ absl::Status SubmapUploader::RunStream(int64_t* acks) {
   // writes may even block on flow control, so this thread, not the writer, watches the time).
   absl::Status local_error;
   {
-    std::unique_lock<std::mutex> lock(mu_);
-    while (!stream.reader_done) {
+    absl::MutexLock lock(&mu_);
+    while (!stream_state_.reader_done) {
       if (closing_) {
         stream.context.TryCancel();
         break;
@@ -335,22 +336,22 @@ absl::Status SubmapUploader::RunStream(int64_t* acks) {
           stream.context.TryCancel();
           break;
         }
-        cv_.wait_until(lock, SteadyAt(ack_deadline_s));
+        cv_.WaitWithDeadline(&mu_, core::SteadyDeadline(SteadyAt(ack_deadline_s)));
       } else {
-        cv_.wait(lock);
+        cv_.Wait(&mu_);
       }
     }
-    stream.writer_stop = true;
-    cv_.notify_all();
+    stream_state_.writer_stop = true;
+    cv_.SignalAll();
   }
   reader.join();
   writer.join();
   const absl::Status status = ToAbslStatus(stream.rw->Finish());
-  std::lock_guard<std::mutex> lock(mu_);
+  absl::MutexLock lock(&mu_);
   stream_ = nullptr;
-  *acks = stream.acks;
+  *acks = stream_state_.acks;
   if (!local_error.ok()) return local_error;
-  if (stream.poisoned) return stream.poison;
+  if (stream_state_.poisoned) return stream_state_.poison;
   return status;
 }
 
@@ -358,18 +359,18 @@ void SubmapUploader::WriteSubmaps(Stream* stream) {
   while (true) {
     std::shared_ptr<const Request> request;
     {
-      std::unique_lock<std::mutex> lock(mu_);
+      absl::MutexLock lock(&mu_);
       Entry* next = nullptr;
-      cv_.wait(lock, [&] {
-        if (stream->writer_stop || stream->reader_done || closing_) return true;
+      while (!(stream_state_.writer_stop || stream_state_.reader_done || closing_)) {
         for (auto& [index, entry] : pending_) {  // lowest unwritten index first
           if (entry->written_generation != stream->generation) {
             next = entry.get();
-            return true;
+            break;
           }
         }
-        return false;
-      });
+        if (next != nullptr) break;
+        cv_.Wait(&mu_);
+      }
       if (next == nullptr) return;
       if (next->written_generation == 0) {
         ++stats_.sent;
@@ -379,7 +380,7 @@ void SubmapUploader::WriteSubmaps(Stream* stream) {
       next->written_generation = stream->generation;
       next->write_time_s = NowS();
       request = next->request;
-      cv_.notify_all();  // the supervisor watches the ack deadline of this write
+      cv_.SignalAll();  // the supervisor watches the ack deadline of this write
     }
     if (!stream->rw->Write(*request)) return;  // the call is over; the reader sees its end
   }
@@ -391,26 +392,26 @@ void SubmapUploader::ReadAcks(Stream* stream) {
     std::function<void(int64_t, const absl::Status&)> callback;
     absl::Status refusal;
     {
-      std::lock_guard<std::mutex> lock(mu_);
+      absl::MutexLock lock(&mu_);
       auto it = pending_.find(response.index());
       if (it == pending_.end() || it->second->written_generation != stream->generation) {
         continue;  // not ours, or not written on this stream: ignore
       }
       const auto code = absl::StatusCode(response.code());
-      if (code != absl::StatusCode::kOk && (TransientAck(code) || stream->poisoned)) {
+      if (code != absl::StatusCode::kOk && (TransientAck(code) || stream_state_.poisoned)) {
         // The server could not store it now (e.g. "storage: ..."), or an earlier submap of this
         // stream could not be: later refusals (out of order) are its consequence. Keep them all
         // and restart the stream; they are resent in index order after the backoff.
-        if (!stream->poisoned) {
-          stream->poisoned = true;
-          stream->poison = absl::Status(code, absl::StrCat("submap ", response.index(),
-                                                           " not stored now: ", response.message()));
+        if (!stream_state_.poisoned) {
+          stream_state_.poisoned = true;
+          stream_state_.poison = absl::Status(
+              code, absl::StrCat("submap ", response.index(), " not stored now: ", response.message()));
           stream->context.TryCancel();
-          cv_.notify_all();
+          cv_.SignalAll();
         }
         continue;
       }
-      ++stream->acks;
+      ++stream_state_.acks;
       outage_start_s_.reset();  // the server answers and decides: the link works
       if (code == absl::StatusCode::kOk) {
         ++stats_.acked;
@@ -424,13 +425,13 @@ void SubmapUploader::ReadAcks(Stream* stream) {
         callback = options_.on_refused;
       }
       pending_.erase(it);
-      cv_.notify_all();
+      cv_.SignalAll();
     }
     if (callback) callback(response.index(), refusal);
   }
-  std::lock_guard<std::mutex> lock(mu_);
-  stream->reader_done = true;
-  cv_.notify_all();
+  absl::MutexLock lock(&mu_);
+  stream_state_.reader_done = true;
+  cv_.SignalAll();
 }
 
 }  // namespace adit::client

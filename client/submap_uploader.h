@@ -27,15 +27,15 @@
 //
 // Thread-safety: every public method may be called from any thread, concurrently. `on_refused`
 // runs on the uploader's internal thread with no lock held; it must not call Close() or Flush().
+// The state is guarded by mu_ (checked by clang's -Wthread-safety): the queue (its entries are
+// reached through it only), the stats, the refusals and the open stream's state.
 #pragma once
 
-#include <condition_variable>
 #include <cstdint>
 #include <functional>
 #include <limits>
 #include <map>
 #include <memory>
-#include <mutex>
 #include <optional>
 #include <string>
 #include <thread>
@@ -43,6 +43,7 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "absl/synchronization/mutex.h"
 #include "client/map_client.h"
 #include "core/submap.h"
 
@@ -97,21 +98,22 @@ class SubmapUploader {
   // FAILED_PRECONDITION after Close(), with the uploader's permanent error once it gave up,
   // INVALID_ARGUMENT for a negative index or an index already queued and not yet acknowledged,
   // RESOURCE_EXHAUSTED when the message exceeds max_message_bytes.
-  absl::Status Send(const core::Submap& submap);
+  absl::Status Send(const core::Submap& submap) ABSL_LOCKS_EXCLUDED(mu_);
 
   // Blocks until every queued submap is acknowledged (or refused). Returns OK when all were
   // stored; the first refusal (its code, naming the submap) if any submap was ever refused;
   // DEADLINE_EXCEEDED after timeout_s, or the permanent error (UNAVAILABLE when patience ran
   // out), both naming how many submaps are still pending.
-  absl::Status Flush(double timeout_s);
+  absl::Status Flush(double timeout_s) ABSL_LOCKS_EXCLUDED(mu_);
 
   // Stops the stream and the thread; unacknowledged submaps are dropped. Idempotent.
-  void Close();
+  void Close() ABSL_LOCKS_EXCLUDED(mu_);
 
-  UploaderStats stats() const;
-  std::vector<int64_t> Pending() const;  // unacknowledged indices, ascending
+  UploaderStats stats() const ABSL_LOCKS_EXCLUDED(mu_);
+  // Unacknowledged indices, ascending.
+  std::vector<int64_t> Pending() const ABSL_LOCKS_EXCLUDED(mu_);
   // Every refusal so far: (index, status).
-  std::vector<std::pair<int64_t, absl::Status>> Refusals() const;
+  std::vector<std::pair<int64_t, absl::Status>> Refusals() const ABSL_LOCKS_EXCLUDED(mu_);
 
  private:
   struct Entry;
@@ -119,19 +121,30 @@ class SubmapUploader {
   SubmapUploader(std::shared_ptr<grpc::Channel> channel, ClientOptions client_options,
                  std::string robot, UploaderOptions options, RobotRegistration registration);
 
-  void Run();
+  // The open stream's state (one stream at a time: RunStream resets it when it opens one).
+  struct StreamState {
+    bool reader_done = false;
+    bool writer_stop = false;
+    bool poisoned = false;  // a transient refusal arrived: restart the stream
+    absl::Status poison;
+    int64_t acks = 0;
+  };
+
+  void Run() ABSL_LOCKS_EXCLUDED(mu_);
   // Registers the robot again before a new stream (cancellable by Close()).
-  absl::StatusOr<RobotRegistration> Reregister();
+  absl::StatusOr<RobotRegistration> Reregister() ABSL_LOCKS_EXCLUDED(mu_);
   // One stream's life: open, write and read until it breaks or Close(). Returns its final
   // status; *acks receives how many acknowledgements it brought.
-  absl::Status RunStream(int64_t* acks);
-  void ReadAcks(Stream* stream);
-  void WriteSubmaps(Stream* stream);  // writes unwritten submaps in index order
+  absl::Status RunStream(int64_t* acks) ABSL_LOCKS_EXCLUDED(mu_);
+  void ReadAcks(Stream* stream) ABSL_LOCKS_EXCLUDED(mu_);
+  // Writes unwritten submaps in index order.
+  void WriteSubmaps(Stream* stream) ABSL_LOCKS_EXCLUDED(mu_);
   // Waits up to `seconds` (bounded by the remaining patience) unless closing; false if closing.
-  bool WaitBackoff(double seconds);
-  // True (and the uploader failed with UNAVAILABLE) when the patience ran out. mu_ held.
-  bool PatienceExhausted();
-  void Fail(absl::Status status);  // permanent error; wakes everyone. mu_ held.
+  bool WaitBackoff(double seconds) ABSL_LOCKS_EXCLUDED(mu_);
+  // True (and the uploader failed with UNAVAILABLE) when the patience ran out.
+  bool PatienceExhausted() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Permanent error; wakes everyone.
+  void Fail(absl::Status status) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 
   const std::shared_ptr<grpc::Channel> channel_;
   const ClientOptions client_options_;
@@ -140,17 +153,22 @@ class SubmapUploader {
   const RobotRegistration registration_;
   MapClient client_;  // authorization metadata and registration
 
-  mutable std::mutex mu_;
-  std::condition_variable cv_;  // state changes: queue, acks, stream end, failure, closing
-  std::map<int64_t, std::unique_ptr<Entry>> pending_;  // unacknowledged, by index
-  UploaderStats stats_;
-  std::vector<std::pair<int64_t, absl::Status>> refusals_;
-  absl::Status fatal_;                      // permanent error (the uploader gave up)
-  bool closing_ = false;
-  int64_t stream_generation_ = 0;           // increases with every opened stream
-  Stream* stream_ = nullptr;                // the open stream (owned by RunStream), for Close()
-  grpc::ClientContext* register_context_ = nullptr;  // a running Reregister(), for Close()
-  std::optional<double> outage_start_s_;    // link broken with submaps pending, since (steady s)
+  mutable absl::Mutex mu_;
+  absl::CondVar cv_;  // state changes: queue, acks, stream end, failure, closing
+  // Unacknowledged, by index.
+  std::map<int64_t, std::unique_ptr<Entry>> pending_ ABSL_GUARDED_BY(mu_);
+  UploaderStats stats_ ABSL_GUARDED_BY(mu_);
+  std::vector<std::pair<int64_t, absl::Status>> refusals_ ABSL_GUARDED_BY(mu_);
+  absl::Status fatal_ ABSL_GUARDED_BY(mu_);  // permanent error (the uploader gave up)
+  bool closing_ ABSL_GUARDED_BY(mu_) = false;
+  int64_t stream_generation_ ABSL_GUARDED_BY(mu_) = 0;  // increases with every opened stream
+  // The open stream (owned by RunStream), for Close(), and its state.
+  Stream* stream_ ABSL_GUARDED_BY(mu_) = nullptr;
+  StreamState stream_state_ ABSL_GUARDED_BY(mu_);
+  // A running Reregister(), for Close().
+  grpc::ClientContext* register_context_ ABSL_GUARDED_BY(mu_) = nullptr;
+  // Link broken with submaps pending, since (steady s).
+  std::optional<double> outage_start_s_ ABSL_GUARDED_BY(mu_);
   std::thread thread_;
 };
 

@@ -23,10 +23,10 @@ ThreadPool::ThreadPool(int num_threads) {
 
 ThreadPool::~ThreadPool() {
   {
-    std::lock_guard lock(mutex_);
+    absl::MutexLock lock(&mutex_);
     stop_ = true;
   }
-  loop_started_.notify_all();
+  loop_started_.SignalAll();
   for (std::thread& t : workers_) t.join();
 }
 
@@ -35,38 +35,36 @@ void ThreadPool::ParallelFor(size_t n, const std::function<void(size_t)>& fn) {
     for (size_t i = 0; i < n; ++i) fn(i);
     return;
   }
-  std::lock_guard call_lock(call_mutex_);
+  absl::MutexLock call_lock(&call_mutex_);
   Loop loop;
   loop.fn = &fn;
   loop.n = n;
   {
-    std::lock_guard lock(mutex_);
+    absl::MutexLock lock(&mutex_);
     loop_ = &loop;
     ++generation_;
   }
-  loop_started_.notify_all();
+  loop_started_.SignalAll();
   loop.Run();
   // Every index is handed out; no worker may join any more, and those inside finish theirs.
-  std::unique_lock lock(mutex_);
+  absl::MutexLock lock(&mutex_);
   loop_ = nullptr;
-  workers_left_.wait(lock, [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mutex_) { return busy_ == 0; });
+  while (busy_ != 0) workers_left_.Wait(&mutex_);
 }
 
 void ThreadPool::WorkerMain() {
   uint64_t seen = 0;  // the last loop this worker joined
-  std::unique_lock lock(mutex_);
+  absl::MutexLock lock(&mutex_);
   for (;;) {
-    loop_started_.wait(lock, [&]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mutex_) {
-      return stop_ || (loop_ != nullptr && generation_ != seen);
-    });
+    while (!(stop_ || (loop_ != nullptr && generation_ != seen))) loop_started_.Wait(&mutex_);
     if (stop_) return;
     seen = generation_;
     Loop* loop = loop_;
     ++busy_;
-    lock.unlock();
+    mutex_.Unlock();
     loop->Run();
-    lock.lock();
-    if (--busy_ == 0) workers_left_.notify_all();
+    mutex_.Lock();
+    if (--busy_ == 0) workers_left_.SignalAll();
   }
 }
 

@@ -9,18 +9,18 @@
 // fn(0), fn(1), ... inline, in order.
 // Thread-safety: ParallelFor may be called from any thread; concurrent calls run one after the
 // other. fn must not call ParallelFor on the same pool (it would wait for itself) and must not
-// throw. The destructor must not run concurrently with ParallelFor.
+// throw. The destructor must not run concurrently with ParallelFor. The pool's state is guarded
+// by mutex_ (checked by clang's -Wthread-safety, scripts/check-thread-safety.sh).
 #pragma once
 
-#include <condition_variable>
 #include <cstddef>
 #include <cstdint>
 #include <functional>
-#include <mutex>
 #include <thread>
 #include <vector>
 
 #include "absl/base/thread_annotations.h"
+#include "absl/synchronization/mutex.h"
 
 namespace adit::core {
 
@@ -35,16 +35,17 @@ class ThreadPool {
   // Threads that run a loop, the caller included.
   int num_threads() const { return int(workers_.size()) + 1; }
 
-  void ParallelFor(size_t n, const std::function<void(size_t)>& fn);
+  void ParallelFor(size_t n, const std::function<void(size_t)>& fn)
+      ABSL_LOCKS_EXCLUDED(call_mutex_, mutex_);
 
  private:
   struct Loop;
-  void WorkerMain();
+  void WorkerMain() ABSL_LOCKS_EXCLUDED(mutex_);
 
-  std::mutex call_mutex_;  // one loop at a time
-  std::mutex mutex_;
-  std::condition_variable loop_started_;  // workers wait for a loop (or stop_)
-  std::condition_variable workers_left_;  // the caller waits for busy_ == 0
+  absl::Mutex call_mutex_ ABSL_ACQUIRED_BEFORE(mutex_);  // one loop at a time
+  absl::Mutex mutex_;
+  absl::CondVar loop_started_;  // workers wait for a loop (or stop_)
+  absl::CondVar workers_left_;  // the caller waits for busy_ == 0
   Loop* loop_ ABSL_GUARDED_BY(mutex_) = nullptr;  // the running loop, null between loops
   uint64_t generation_ ABSL_GUARDED_BY(mutex_) = 0;  // loops started so far
   int busy_ ABSL_GUARDED_BY(mutex_) = 0;             // workers inside loop_

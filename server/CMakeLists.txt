@@ -23,6 +23,7 @@ add_library(adit_server
   map_publisher.cc
   map_server.cc
   map_service.cc
+  plan_route.cc
   robot_service.cc
   submap_store.cc
   web_server.cc

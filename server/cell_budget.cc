@@ -1,8 +1,7 @@
 #include "server/cell_budget.h"
 
-#include <chrono>
-
 #include "absl/strings/str_cat.h"
+#include "absl/time/clock.h"
 
 namespace adit::server {
 
@@ -11,9 +10,9 @@ CellBudget::CellBudget(int64_t capacity_cells, double wait_s)
 
 CellBudget::Lease::~Lease() {
   if (budget_ == nullptr) return;
-  std::lock_guard lock(budget_->mutex_);
+  absl::MutexLock lock(&budget_->mutex_);
   budget_->in_use_ -= cells_;
-  budget_->released_.notify_all();
+  budget_->released_.SignalAll();
 }
 
 absl::StatusOr<CellBudget::Lease> CellBudget::Acquire(int64_t cells) {
@@ -22,9 +21,14 @@ absl::StatusOr<CellBudget::Lease> CellBudget::Acquire(int64_t cells) {
         absl::StrCat("map of ", cells, " cells exceeds the budget of ", capacity_,
                      " cells for maps built at once (--max-map-cells-in-flight)"));
   }
-  std::unique_lock lock(mutex_);
-  const auto fits = [&] { return in_use_ + cells <= capacity_; };
-  if (!released_.wait_for(lock, std::chrono::duration<double>(wait_s_), fits)) {
+  absl::MutexLock lock(&mutex_);
+  const absl::Time until = absl::Now() + absl::Seconds(wait_s_);
+  const auto fits = [&]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mutex_) {
+    return in_use_ + cells <= capacity_;
+  };
+  while (!fits() && !released_.WaitWithDeadline(&mutex_, until)) {
+  }
+  if (!fits()) {
     return absl::ResourceExhaustedError(absl::StrCat(
         "maps of ", in_use_, " cells are being built, and ", cells, " more exceed the budget of ",
         capacity_, " cells for maps built at once (--max-map-cells-in-flight); retry later"));
@@ -34,7 +38,7 @@ absl::StatusOr<CellBudget::Lease> CellBudget::Acquire(int64_t cells) {
 }
 
 int64_t CellBudget::in_use() const {
-  std::lock_guard lock(mutex_);
+  absl::MutexLock lock(&mutex_);
   return in_use_;
 }
 

@@ -3,14 +3,14 @@
 // holds N cells of the budget while it runs; one that does not fit waits up to `wait_s` for
 // running builds to end, then is refused with RESOURCE_EXHAUSTED naming the budget. A build
 // larger than the whole budget is refused at once.
-// Thread-safety: all methods are thread-safe; a Lease is released by its destructor.
+// Thread-safety: all methods are thread-safe (in_use_ is guarded by mutex_, checked by clang's
+// -Wthread-safety); a Lease is released by its destructor.
 #pragma once
 
-#include <condition_variable>
 #include <cstdint>
-#include <mutex>
 
 #include "absl/status/statusor.h"
+#include "absl/synchronization/mutex.h"
 
 namespace adit::server {
 
@@ -35,16 +35,16 @@ class CellBudget {
     int64_t cells_;
   };
 
-  absl::StatusOr<Lease> Acquire(int64_t cells);
-  int64_t in_use() const;
+  absl::StatusOr<Lease> Acquire(int64_t cells) ABSL_LOCKS_EXCLUDED(mutex_);
+  int64_t in_use() const ABSL_LOCKS_EXCLUDED(mutex_);
   int64_t capacity() const { return capacity_; }
 
  private:
   const int64_t capacity_;
   const double wait_s_;
-  mutable std::mutex mutex_;
-  std::condition_variable released_;
-  int64_t in_use_ = 0;
+  mutable absl::Mutex mutex_;
+  absl::CondVar released_;
+  int64_t in_use_ ABSL_GUARDED_BY(mutex_) = 0;
 };
 
 }  // namespace adit::server

@@ -8,6 +8,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "backend/loop_closure/loop_closure_finder.h"
+#include "core/steady_deadline.h"
 #include "server/submap_store.h"
 
 namespace adit::server {
@@ -42,87 +43,79 @@ GraphWorker::GraphWorker(const backend::MapBuilderOptions& options,
 
 GraphWorker::~GraphWorker() { Shutdown(); }
 
-void GraphWorker::Enqueue(std::shared_ptr<const core::Submap> submap) {
+bool GraphWorker::Push(Task task, int64_t submaps) {
   {
-    std::lock_guard lock(mutex_);
-    if (stop_) return;
-    queue_.push_back(Task{std::move(submap), nullptr, nullptr, nullptr});
-    ++stats_.enqueued;
+    absl::MutexLock lock(&mutex_);
+    if (stop_) return false;
+    queue_.push_back(std::move(task));
+    stats_.enqueued += submaps;
   }
-  wake_.notify_one();
+  wake_.Signal();
+  return true;
+}
+
+void GraphWorker::Enqueue(std::shared_ptr<const core::Submap> submap) {
+  Push(AddSubmapTask{std::move(submap)}, 1);
 }
 
 void GraphWorker::EnqueueRestore(std::vector<std::shared_ptr<const core::Submap>> submaps,
                                  std::vector<backend::Constraint> constraints) {
-  auto batch = std::make_shared<RestoreBatch>(RestoreBatch{std::move(submaps), std::move(constraints)});
-  {
-    std::lock_guard lock(mutex_);
-    if (stop_) return;
-    stats_.enqueued += static_cast<int64_t>(batch->submaps.size());
-    queue_.push_back(Task{nullptr, nullptr, std::move(batch), nullptr});
-  }
-  wake_.notify_one();
+  const int64_t n = static_cast<int64_t>(submaps.size());
+  Push(RestoreTask{std::move(submaps), std::move(constraints)}, n);
 }
 
 void GraphWorker::WaitUntilIdle() {
-  std::unique_lock lock(mutex_);
-  idle_.wait(lock, [this] { return (queue_.empty() && !busy_) || stop_; });
+  absl::MutexLock lock(&mutex_);
+  while (!((queue_.empty() && !busy_) || stop_)) idle_.Wait(&mutex_);
 }
 
 absl::Status GraphWorker::OptimizeAfterQueued() {
-  auto done = std::make_shared<std::promise<absl::Status>>();
-  std::future<absl::Status> result = done->get_future();
-  {
-    std::lock_guard lock(mutex_);
-    if (stop_) return absl::FailedPreconditionError("the graph worker is shut down");
-    queue_.push_back(Task{nullptr, done, nullptr, nullptr});
-  }
-  wake_.notify_one();
+  OptimizeTask task;
+  std::future<absl::Status> result = task.done.get_future();
+  if (!Push(std::move(task), 0)) return absl::FailedPreconditionError("the graph worker is shut down");
   return result.get();
 }
 
 absl::StatusOr<core::ConstraintId> GraphWorker::AddConstraintAfterQueued(
     backend::Constraint constraint) {
-  auto task = std::make_shared<ConstraintTask>();
-  task->constraint = std::move(constraint);
-  std::future<absl::StatusOr<core::ConstraintId>> result = task->done.get_future();
-  {
-    std::lock_guard lock(mutex_);
-    if (stop_) return absl::FailedPreconditionError("the graph worker is shut down");
-    queue_.push_back(Task{nullptr, nullptr, nullptr, std::move(task)});
-  }
-  wake_.notify_one();
+  ConstraintTask task{std::move(constraint), {}};
+  std::future<absl::StatusOr<core::ConstraintId>> result = task.done.get_future();
+  if (!Push(std::move(task), 0)) return absl::FailedPreconditionError("the graph worker is shut down");
   return result.get();
 }
 
 void GraphWorker::Shutdown() {
   {
-    std::lock_guard lock(mutex_);
+    absl::MutexLock lock(&mutex_);
     stop_ = true;
     for (Task& task : queue_) {
-      if (task.done) task.done->set_value(absl::UnavailableError("the server is shutting down"));
-      if (task.constraint) {
-        task.constraint->done.set_value(absl::UnavailableError("the server is shutting down"));
+      if (auto* optimize = std::get_if<OptimizeTask>(&task)) {
+        optimize->done.set_value(absl::UnavailableError("the server is shutting down"));
+      }
+      if (auto* constraint = std::get_if<ConstraintTask>(&task)) {
+        constraint->done.set_value(absl::UnavailableError("the server is shutting down"));
       }
     }
     queue_.clear();
   }
-  wake_.notify_all();
-  idle_.notify_all();
-  published_.notify_all();
+  wake_.SignalAll();
+  idle_.SignalAll();
+  published_.SignalAll();
   if (thread_.joinable()) thread_.join();
 }
 
 std::shared_ptr<const backend::MapSnapshot> GraphWorker::WaitForSnapshotAfter(
     uint64_t version, std::chrono::steady_clock::time_point deadline) const {
-  std::unique_lock lock(mutex_);
-  published_.wait_until(lock, deadline,
-                        [&] { return stop_ || builder_.snapshot()->version > version; });
+  absl::MutexLock lock(&mutex_);
+  const absl::Time until = core::SteadyDeadline(deadline);
+  while (!(stop_ || builder_.snapshot()->version > version) &&
+         !published_.WaitWithDeadline(&mutex_, until)) {
+  }
   return builder_.snapshot();
 }
 
 GraphWorkerStats GraphWorker::stats() const {
-  std::lock_guard lock(mutex_);
+  absl::MutexLock lock(&mutex_);
   return stats_;
 }
 
@@ -133,115 +126,114 @@ void GraphWorker::Run() {
     Task task;
     bool more_submaps_waiting = false;
     {
-      std::unique_lock lock(mutex_);
-      wake_.wait(lock, [this] { return stop_ || !queue_.empty(); });
+      absl::MutexLock lock(&mutex_);
+      while (!stop_ && queue_.empty()) wake_.Wait(&mutex_);
       if (stop_) break;
       task = std::move(queue_.front());
       queue_.pop_front();
       // Deferral is for a backlog of several robots: a lone robot's submaps keep one solve
       // each, so its map does not depend on how far the worker lags (the machine's speed).
-      if (task.submap != nullptr && !queue_.empty() && queue_.front().submap != nullptr) {
+      const auto* add = std::get_if<AddSubmapTask>(&task);
+      if (add != nullptr && !queue_.empty() && std::holds_alternative<AddSubmapTask>(queue_.front())) {
         const size_t look = std::min<size_t>(queue_.size(), 64);
-        for (size_t k = 0; k < look && queue_[k].submap != nullptr && !more_submaps_waiting; ++k) {
-          more_submaps_waiting = queue_[k].submap->id.robot != task.submap->id.robot;
+        for (size_t k = 0; k < look && !more_submaps_waiting; ++k) {
+          const auto* next = std::get_if<AddSubmapTask>(&queue_[k]);
+          if (next == nullptr) break;
+          more_submaps_waiting = next->submap->id.robot != add->submap->id.robot;
         }
       }
       busy_ = true;
     }
-    if (task.restore != nullptr) {
-      const auto start = std::chrono::steady_clock::now();
-      const int64_t n = static_cast<int64_t>(task.restore->submaps.size());
-      std::vector<std::shared_ptr<const core::Submap>> submaps = task.restore->submaps;
-      int64_t fallback_failed = 0;
-      const absl::Status status =
-          builder_.Restore(std::move(task.restore->submaps), std::move(task.restore->constraints));
-      if (status.ok()) {
-        PersistConstraints(*builder_.snapshot());
-      } else {
-        // A refused restore leaves the builder empty: nothing stored is lost, the submaps are
-        // searched again one by one (the slow path of a store without decisions).
-        std::cerr << "adit-server: graph worker: restore: " << status
-                  << "; searching the stored submaps again" << std::endl;
-        for (std::shared_ptr<const core::Submap>& submap : submaps) {
-          const core::SubmapId id = submap->id;
-          if (builder_.AddSubmap(std::move(submap)).ok()) {
-            PersistConstraints(*builder_.snapshot(), std::make_pair(id.robot, id.index + 1));
-          } else {
-            ++fallback_failed;
-          }
-        }
-      }
-      std::lock_guard lock(mutex_);
-      busy_ = false;
-      published_.notify_all();
-      stats_.processed += n;
-      stats_.restored += status.ok() ? n : 0;
-      stats_.restore_seconds =
-          std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-      stats_.failed += fallback_failed;
-      if (!status.ok()) stats_.last_error = std::string(status.message());
-      if (queue_.empty()) idle_.notify_all();
-      continue;
-    }
-    if (task.constraint != nullptr) {
-      absl::StatusOr<core::ConstraintId> id = builder_.AddConstraint(task.constraint->constraint);
-      if (id.ok()) PersistConstraints(*builder_.snapshot());
-      {
-        std::lock_guard lock(mutex_);
-        busy_ = false;
-        published_.notify_all();
-        if (queue_.empty()) idle_.notify_all();
-      }
-      task.constraint->done.set_value(std::move(id));
-      continue;
-    }
-    if (task.submap == nullptr) {
-      const absl::Status status = builder_.Optimize();
-      if (status.ok()) PersistConstraints(*builder_.snapshot());
-      {
-        std::lock_guard lock(mutex_);
-        busy_ = false;
-        published_.notify_all();
-        if (queue_.empty()) idle_.notify_all();
-      }
-      task.done->set_value(status);
-      continue;
-    }
-    std::shared_ptr<const core::Submap> submap = std::move(task.submap);
-    const core::SubmapId id = submap->id;
-    // Behind several robots the queue holds more submaps: one solve per batch of them.
-    const bool defer = more_submaps_waiting && deferred_in_row_ < max_deferred_solves_;
-    deferred_in_row_ = defer ? deferred_in_row_ + 1 : 0;
-    const absl::Status status = builder_.AddSubmap(std::move(submap), defer);
+    std::visit([&](auto& t) { Process(t, more_submaps_waiting); }, task);
+  }
+  absl::MutexLock lock(&mutex_);
+  busy_ = false;
+  idle_.SignalAll();
+}
+
+void GraphWorker::Commit(const std::function<void(GraphWorkerStats&)>& record) {
+  absl::MutexLock lock(&mutex_);
+  busy_ = false;
+  record(stats_);
+  published_.SignalAll();
+  if (queue_.empty()) idle_.SignalAll();
+}
+
+void GraphWorker::Process(AddSubmapTask& task, bool more_submaps_waiting) {
+  std::shared_ptr<const core::Submap> submap = std::move(task.submap);
+  const core::SubmapId id = submap->id;
+  // Behind several robots the queue holds more submaps: one solve per batch of them.
+  const bool defer = more_submaps_waiting && deferred_in_row_ < max_deferred_solves_;
+  deferred_in_row_ = defer ? deferred_in_row_ + 1 : 0;
+  const absl::Status status = builder_.AddSubmap(std::move(submap), defer);
+  if (status.ok()) {
+    // Its decisions and "decided" together: a restart restores it without searching.
+    PersistConstraints(*builder_.snapshot(), std::make_pair(id.robot, id.index + 1));
+  } else {
+    std::cerr << "adit-server: graph worker: submap " << id.ToString() << ": " << status
+              << std::endl;
+  }
+  Commit([&](GraphWorkerStats& stats) {
+    ++stats.processed;
+    if (defer) ++stats.deferred_solves;
     if (status.ok()) {
-      // Its decisions and "decided" together: a restart restores it without searching.
-      PersistConstraints(*builder_.snapshot(), std::make_pair(id.robot, id.index + 1));
-    } else {
-      std::cerr << "adit-server: graph worker: submap " << id.ToString() << ": " << status
-                << std::endl;
+      const backend::UpdateStats& update = builder_.snapshot()->stats;
+      stats.add_seconds += update.last_update_s;
+      stats.commit_solve_seconds += update.last_optimize_s;
     }
-    {
-      std::lock_guard lock(mutex_);
-      busy_ = false;
-      published_.notify_all();
-      ++stats_.processed;
-      if (defer) ++stats_.deferred_solves;
-      if (status.ok()) {
-        const backend::UpdateStats& update = builder_.snapshot()->stats;
-        stats_.add_seconds += update.last_update_s;
-        stats_.commit_solve_seconds += update.last_optimize_s;
+    if (finder_ != nullptr) stats.loop_closure = finder_->stats();
+    if (!status.ok()) {
+      ++stats.failed;
+      stats.last_error = std::string(status.message());
+    }
+  });
+}
+
+void GraphWorker::Process(RestoreTask& task, bool /*more_submaps_waiting*/) {
+  const auto start = std::chrono::steady_clock::now();
+  const int64_t n = static_cast<int64_t>(task.submaps.size());
+  std::vector<std::shared_ptr<const core::Submap>> submaps = task.submaps;
+  int64_t fallback_failed = 0;
+  const absl::Status status =
+      builder_.Restore(std::move(task.submaps), std::move(task.constraints));
+  if (status.ok()) {
+    PersistConstraints(*builder_.snapshot());
+  } else {
+    // A refused restore leaves the builder empty: nothing stored is lost, the submaps are
+    // searched again one by one (the slow path of a store without decisions).
+    std::cerr << "adit-server: graph worker: restore: " << status
+              << "; searching the stored submaps again" << std::endl;
+    for (std::shared_ptr<const core::Submap>& submap : submaps) {
+      const core::SubmapId id = submap->id;
+      if (builder_.AddSubmap(std::move(submap)).ok()) {
+        PersistConstraints(*builder_.snapshot(), std::make_pair(id.robot, id.index + 1));
+      } else {
+        ++fallback_failed;
       }
-      if (finder_ != nullptr) stats_.loop_closure = finder_->stats();
-      if (!status.ok()) {
-        ++stats_.failed;
-        stats_.last_error = std::string(status.message());
-      }
-      if (queue_.empty()) idle_.notify_all();
     }
   }
-  std::lock_guard lock(mutex_);
-  busy_ = false;
-  idle_.notify_all();
+  Commit([&](GraphWorkerStats& stats) {
+    stats.processed += n;
+    stats.restored += status.ok() ? n : 0;
+    stats.restore_seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    stats.failed += fallback_failed;
+    if (!status.ok()) stats.last_error = std::string(status.message());
+  });
+}
+
+void GraphWorker::Process(ConstraintTask& task, bool /*more_submaps_waiting*/) {
+  absl::StatusOr<core::ConstraintId> id = builder_.AddConstraint(task.constraint);
+  if (id.ok()) PersistConstraints(*builder_.snapshot());
+  Commit([](GraphWorkerStats&) {});
+  task.done.set_value(std::move(id));
+}
+
+void GraphWorker::Process(OptimizeTask& task, bool /*more_submaps_waiting*/) {
+  const absl::Status status = builder_.Optimize();
+  if (status.ok()) PersistConstraints(*builder_.snapshot());
+  Commit([](GraphWorkerStats&) {});
+  task.done.set_value(status);
 }
 
 void GraphWorker::PersistConstraints(const backend::MapSnapshot& snapshot,

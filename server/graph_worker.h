@@ -7,24 +7,30 @@
 // so the solve over the whole graph is paid per batch (GraphWorkerStats::deferred_solves).
 // Submaps in the queue are already durable, so Shutdown() may drop the ones not yet processed:
 // they are replayed from the store at the next start.
+// A queued task is one of four kinds (a std::variant): a submap to add, a stored map to restore,
+// a constraint to add, a full optimisation; each runs on the builder, then one epilogue commits
+// its outcome (busy_, stats, the waiters' wake-ups) under the lock and answers its caller.
 // Thread-safety: Enqueue, WaitUntilIdle, OptimizeAfterQueued, AddConstraintAfterQueued, snapshot,
-// stats and Shutdown are thread-safe.
+// stats and Shutdown are thread-safe. The queue and the stats are guarded by mutex_ (checked by
+// clang's -Wthread-safety); the builder and persisted_ belong to the worker thread.
 #pragma once
 
 #include <chrono>
-#include <condition_variable>
 #include <cstdint>
 #include <deque>
+#include <functional>
 #include <future>
 #include <map>
 #include <memory>
-#include <mutex>
 #include <optional>
 #include <string>
 #include <thread>
+#include <variant>
+#include <vector>
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "absl/synchronization/mutex.h"
 #include "backend/loop_closure/loop_closure_finder.h"
 #include "backend/map_builder.h"
 #include "backend/map_snapshot.h"
@@ -61,54 +67,47 @@ class GraphWorker {
   GraphWorker& operator=(const GraphWorker&) = delete;
 
   // Queues a submap (its id.robot already the dense robot id). Ignored after Shutdown().
-  void Enqueue(std::shared_ptr<const core::Submap> submap);
+  void Enqueue(std::shared_ptr<const core::Submap> submap) ABSL_LOCKS_EXCLUDED(mutex_);
 
   // Queues the restore of a stored map whose decisions are stored (MapBuilder::Restore: no
   // loop-closure search, one solve). Must come before any Enqueue of the same robots' later
   // submaps. A refused restore (stored constraints that do not fit) leaves nothing half-applied:
   // its submaps are then added one by one with the search; its message is stats().last_error.
   void EnqueueRestore(std::vector<std::shared_ptr<const core::Submap>> submaps,
-                      std::vector<backend::Constraint> constraints);
+                      std::vector<backend::Constraint> constraints) ABSL_LOCKS_EXCLUDED(mutex_);
 
   // Blocks until the queue is empty and the worker is not processing anything.
-  void WaitUntilIdle();
+  void WaitUntilIdle() ABSL_LOCKS_EXCLUDED(mutex_);
 
   // Queues a full optimisation behind every submap queued so far and blocks until it ran
   // (FailedPrecondition after Shutdown()). Thread-safe.
-  absl::Status OptimizeAfterQueued();
+  absl::Status OptimizeAfterQueued() ABSL_LOCKS_EXCLUDED(mutex_);
 
   // Queues a constraint between present submaps (an operator's, or a test's: e.g. an active
   // inter-robot constraint that joins two components) behind every submap queued so far and
   // blocks until the builder added it (MapBuilder::AddConstraint: bounded re-optimisation, a new
   // snapshot, recorded in the store). Returns its id; FailedPrecondition after Shutdown().
-  absl::StatusOr<core::ConstraintId> AddConstraintAfterQueued(backend::Constraint constraint);
+  absl::StatusOr<core::ConstraintId> AddConstraintAfterQueued(backend::Constraint constraint)
+      ABSL_LOCKS_EXCLUDED(mutex_);
 
   // Stops the thread after the submap in progress; drops what is still queued. Idempotent.
-  void Shutdown();
+  void Shutdown() ABSL_LOCKS_EXCLUDED(mutex_);
 
   std::shared_ptr<const backend::MapSnapshot> snapshot() const { return builder_.snapshot(); }
   // Blocks until a snapshot newer than `version` is published, `deadline` passes or the worker
   // shuts down; returns the latest snapshot (newer or not). For followers of the map (the
   // MapPublisher): they wait without polling and never block the worker.
   std::shared_ptr<const backend::MapSnapshot> WaitForSnapshotAfter(
-      uint64_t version, std::chrono::steady_clock::time_point deadline) const;
-  GraphWorkerStats stats() const;
+      uint64_t version, std::chrono::steady_clock::time_point deadline) const
+      ABSL_LOCKS_EXCLUDED(mutex_);
+  GraphWorkerStats stats() const ABSL_LOCKS_EXCLUDED(mutex_);
 
  private:
-  void Run();
-  void PersistConstraints(const backend::MapSnapshot& snapshot,
-                          std::optional<std::pair<int32_t, int64_t>> decided = std::nullopt);
-
-  backend::MapBuilder builder_;
-  const backend::LoopClosureFinder* finder_ = nullptr;  // owned by builder_; read by the worker
-  SubmapStore* store_;
-  mutable std::mutex mutex_;
-  std::condition_variable wake_;
-  std::condition_variable idle_;
-  mutable std::condition_variable published_;  // a task ended (a snapshot may be new)
-  // A queued task: a submap to add, a stored map to restore, a constraint to add, or (none of
-  // these) a full optimisation whose result goes to `done`.
-  struct RestoreBatch {
+  // The queued tasks.
+  struct AddSubmapTask {
+    std::shared_ptr<const core::Submap> submap;
+  };
+  struct RestoreTask {  // a stored map with its decisions (MapBuilder::Restore)
     std::vector<std::shared_ptr<const core::Submap>> submaps;
     std::vector<backend::Constraint> constraints;
   };
@@ -116,18 +115,38 @@ class GraphWorker {
     backend::Constraint constraint;
     std::promise<absl::StatusOr<core::ConstraintId>> done;
   };
-  struct Task {
-    std::shared_ptr<const core::Submap> submap;
-    std::shared_ptr<std::promise<absl::Status>> done;
-    std::shared_ptr<RestoreBatch> restore;
-    std::shared_ptr<ConstraintTask> constraint;
+  struct OptimizeTask {  // a full optimisation
+    std::promise<absl::Status> done;
   };
-  std::deque<Task> queue_;
-  bool busy_ = false;
+  using Task = std::variant<AddSubmapTask, RestoreTask, ConstraintTask, OptimizeTask>;
+
+  void Run() ABSL_LOCKS_EXCLUDED(mutex_);
+  // Queues a task (false after Shutdown(): it is dropped) and wakes the worker.
+  bool Push(Task task, int64_t submaps) ABSL_LOCKS_EXCLUDED(mutex_);
+  // Each task's work on the builder, then Commit().
+  void Process(AddSubmapTask& task, bool more_submaps_waiting);
+  void Process(RestoreTask& task, bool more_submaps_waiting);
+  void Process(ConstraintTask& task, bool more_submaps_waiting);
+  void Process(OptimizeTask& task, bool more_submaps_waiting);
+  // The shared epilogue of every task: not busy any more, `record` its stats, wake the
+  // snapshot's followers (and WaitUntilIdle's callers when the queue is empty).
+  void Commit(const std::function<void(GraphWorkerStats&)>& record) ABSL_LOCKS_EXCLUDED(mutex_);
+  void PersistConstraints(const backend::MapSnapshot& snapshot,
+                          std::optional<std::pair<int32_t, int64_t>> decided = std::nullopt);
+
+  backend::MapBuilder builder_;
+  const backend::LoopClosureFinder* finder_ = nullptr;  // owned by builder_; read by the worker
+  SubmapStore* store_;
+  mutable absl::Mutex mutex_;
+  absl::CondVar wake_;
+  absl::CondVar idle_;
+  mutable absl::CondVar published_;  // a task ended (a snapshot may be new)
+  std::deque<Task> queue_ ABSL_GUARDED_BY(mutex_);
+  bool busy_ ABSL_GUARDED_BY(mutex_) = false;
   const int max_deferred_solves_;  // MapBuilderOptions::max_deferred_solves
   int deferred_in_row_ = 0;        // worker thread only
-  bool stop_ = false;
-  GraphWorkerStats stats_;
+  bool stop_ ABSL_GUARDED_BY(mutex_) = false;
+  GraphWorkerStats stats_ ABSL_GUARDED_BY(mutex_);
   // Worker thread only: what the store holds of each constraint (to write only changes).
   std::map<int64_t, backend::Constraint> persisted_;
   std::thread thread_;

@@ -10,10 +10,8 @@
 #include <grpcpp/support/byte_buffer.h>
 #include <grpcpp/support/channel_arguments.h>
 
-#include <condition_variable>
-#include <mutex>
-
 #include "absl/strings/str_cat.h"
+#include "absl/synchronization/mutex.h"
 #include "server/grpc_util.h"
 
 namespace adit::server {
@@ -96,20 +94,25 @@ absl::Status ProbeHealth(const HealthProbeOptions& options) {
   grpc::ByteBuffer request(&slice, 1);
   grpc::ByteBuffer response;
 
-  std::mutex mutex;
-  std::condition_variable done_cv;
-  bool done = false;
-  grpc::Status status;
+  // The call's end, from gRPC's callback thread.
+  struct Reply {
+    absl::Mutex mutex;
+    absl::CondVar done_cv;
+    bool done ABSL_GUARDED_BY(mutex) = false;
+    grpc::Status status ABSL_GUARDED_BY(mutex);
+  } reply;
   stub.UnaryCall(&context, "/grpc.health.v1.Health/Check", grpc::StubOptions(), &request,
-                 &response, [&](grpc::Status s) {
-                   std::lock_guard lock(mutex);
-                   status = std::move(s);
-                   done = true;
-                   done_cv.notify_one();
+                 &response, [&reply](grpc::Status s) {
+                   absl::MutexLock lock(&reply.mutex);
+                   reply.status = std::move(s);
+                   reply.done = true;
+                   reply.done_cv.Signal();
                  });
+  grpc::Status status;
   {
-    std::unique_lock lock(mutex);
-    done_cv.wait(lock, [&] { return done; });
+    absl::MutexLock lock(&reply.mutex);
+    while (!reply.done) reply.done_cv.Wait(&reply.mutex);
+    status = std::move(reply.status);
   }
   if (!status.ok()) {
     return absl::Status(static_cast<absl::StatusCode>(status.error_code()),

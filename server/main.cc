@@ -8,32 +8,37 @@
 
 #include <cstdlib>
 #include <iostream>
-#include <mutex>
+#include <string>
 #include <thread>
 
 #include <CLI/CLI.hpp>
 
+#include "absl/synchronization/mutex.h"
 #include "backend/backend_config.h"
 #include "core/process_memory.h"
 #include "server/health_probe.h"
 #include "server/map_server.h"
 
-int main(int argc, char** argv) {
-  adit::core::ReturnLargeAllocationsToSystem();
-  adit::server::ServerOptions options;
-  CLI::App app{
-      "adit-server: the adit multi-robot SLAM map server. Robots stream submaps "
-      "(adit.v1.RobotService); operators query maps, trajectories and the graph "
-      "(adit.v1.MapService). Every acknowledged submap is durable in DATA/adit.sqlite3 "
-      "(SQLite, WAL, synchronous=FULL) and restored at start.",
-      "adit-server"};
+namespace {
+
+using adit::server::MapServer;
+using adit::server::ServerOptions;
+
+// What the command line sets besides ServerOptions.
+struct CommandLine {
+  ServerOptions options;
   std::string health_check;
   std::string health_tls_ca, health_tls_name;
-  double max_receive_mb = options.max_receive_message_bytes / double(1 << 20);
-  double max_send_mb = options.max_send_message_bytes / double(1 << 20);
+  double max_receive_mb = 0, max_send_mb = 0;
   bool no_optimize = false, no_loop_closures = false;
   std::string config_file;
   bool print_config = false;
+  bool plan_from_submaps = false;
+};
+
+// --data, --listen, the tokens and TLS files, --http-listen.
+void AddServiceOptions(CLI::App& app, CommandLine* line) {
+  ServerOptions& options = line->options;
   app.add_option("--data", options.data_dir,
                  "data directory (created if missing); holds adit.sqlite3");
   app.add_option("--listen", options.listen_address,
@@ -51,10 +56,15 @@ int main(int argc, char** argv) {
                  "HOST:PORT of the operator's web page and HTTP API (/, /map.png, /api/watch); "
                  "port 0 picks a free port (printed at start). Same tokens as gRPC (operator or "
                  "admin); without --tokens only on a loopback address; HTTPS with --tls-cert");
-  app.add_option("--max-receive-mb", max_receive_mb, "largest accepted gRPC message, MiB")
+}
+
+// The message, submap, map, thread and upload-stream limits, and --plan-from-submaps.
+void AddLimitOptions(CLI::App& app, CommandLine* line) {
+  ServerOptions& options = line->options;
+  app.add_option("--max-receive-mb", line->max_receive_mb, "largest accepted gRPC message, MiB")
       ->capture_default_str()
       ->check(CLI::Range(1.0, 2047.0));
-  app.add_option("--max-send-mb", max_send_mb, "largest sent gRPC message (maps), MiB")
+  app.add_option("--max-send-mb", line->max_send_mb, "largest sent gRPC message (maps), MiB")
       ->capture_default_str()
       ->check(CLI::Range(1.0, 2047.0));
   app.add_option("--max-grid-cells", options.submap_limits.max_grid_cells,
@@ -73,8 +83,7 @@ int main(int argc, char** argv) {
                  "largest global map (cells) GetMap builds")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
-  bool plan_from_submaps = false;
-  app.add_flag("--plan-from-submaps", plan_from_submaps,
+  app.add_flag("--plan-from-submaps", line->plan_from_submaps,
                "PlanRoute draws its map from the submaps at each new version instead of following "
                "the live view's tiles (slower; for comparison)");
   app.add_option("--max-threads", options.max_threads,
@@ -94,107 +103,159 @@ int main(int argc, char** argv) {
                  "an upload stream whose next request does not arrive within this is cancelled")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
-  app.add_option("--config", config_file,
+}
+
+// The back-end's configuration and the health probe.
+void AddConfigAndProbeOptions(CLI::App& app, CommandLine* line) {
+  app.add_option("--config", line->config_file,
                  "back-end JSON configuration: map_builder and loop_closure sections "
                  "(config/server.json holds the defaults)");
-  app.add_flag("--print-config", print_config,
+  app.add_flag("--print-config", line->print_config,
                "print the back-end configuration in effect (defaults, or --config) as JSON and exit");
-  app.add_flag("--no-optimize", no_optimize, "chain submaps by their relative poses only");
-  app.add_flag("--no-loop-closures", no_loop_closures, "do not search loop closures");
-  app.add_option("--health-check", health_check,
+  app.add_flag("--no-optimize", line->no_optimize, "chain submaps by their relative poses only");
+  app.add_flag("--no-loop-closures", line->no_loop_closures, "do not search loop closures");
+  app.add_option("--health-check", line->health_check,
                  "probe the server at HOST:PORT (grpc.health.v1) and exit 0 if SERVING, 1 if not");
-  app.add_option("--health-tls-ca", health_tls_ca,
+  app.add_option("--health-tls-ca", line->health_tls_ca,
                  "with --health-check: root certificate (PEM) to connect with TLS");
-  app.add_option("--health-tls-name", health_tls_name,
+  app.add_option("--health-tls-name", line->health_tls_name,
                  "with --health-check and TLS: server name to verify (default: the host)");
-  CLI11_PARSE(app, argc, argv);
-  options.map_query.plan_on_tiles = !plan_from_submaps;
+}
 
-  if (!health_check.empty()) {
-    adit::server::HealthProbeOptions probe;
-    probe.address = health_check;
-    probe.tls_ca_file = health_tls_ca;
-    probe.tls_target_name = health_tls_name;
-    const absl::Status s = adit::server::ProbeHealth(probe);
-    if (!s.ok()) {
-      std::cerr << "adit-server: " << s.message() << std::endl;
-      return 1;
-    }
-    std::cout << "SERVING" << std::endl;
-    return 0;
+// --health-check: the process's exit code.
+int ProbeHealth(const CommandLine& line) {
+  adit::server::HealthProbeOptions probe;
+  probe.address = line.health_check;
+  probe.tls_ca_file = line.health_tls_ca;
+  probe.tls_target_name = line.health_tls_name;
+  const absl::Status s = adit::server::ProbeHealth(probe);
+  if (!s.ok()) {
+    std::cerr << "adit-server: " << s.message() << std::endl;
+    return 1;
   }
+  std::cout << "SERVING" << std::endl;
+  return 0;
+}
+
+// The back-end configuration (--config, the defaults) and the flags into line->options;
+// an exit code when the process ends here (--print-config, an error), else nullopt.
+std::optional<int> Configure(CommandLine* line) {
   adit::backend::BackendConfig config;
-  if (!config_file.empty()) {
-    auto loaded = adit::backend::LoadBackendConfig(config_file);
+  if (!line->config_file.empty()) {
+    auto loaded = adit::backend::LoadBackendConfig(line->config_file);
     if (!loaded.ok()) {
       std::cerr << "adit-server: " << loaded.status().message() << std::endl;
       return 2;
     }
     config = *loaded;
   }
-  if (print_config) {
+  if (line->print_config) {
     std::cout << adit::backend::BackendConfigToJson(config);
     return 0;
   }
+  ServerOptions& options = line->options;
   if (options.data_dir.empty()) {
     std::cerr << "adit-server: --data DIR is required (run with --help)" << std::endl;
     return 2;
   }
-  options.max_receive_message_bytes = int(max_receive_mb * (1 << 20));
-  options.max_send_message_bytes = int(max_send_mb * (1 << 20));
+  options.max_receive_message_bytes = int(line->max_receive_mb * (1 << 20));
+  options.max_send_message_bytes = int(line->max_send_mb * (1 << 20));
   options.map_builder = config.map_builder;
   options.loop_closure = config.loop_closure;
-  if (no_optimize) options.map_builder.optimize = false;
-  if (no_loop_closures) options.map_builder.search_loop_closures = false;
+  if (line->no_optimize) options.map_builder.optimize = false;
+  if (line->no_loop_closures) options.map_builder.search_loop_closures = false;
+  return std::nullopt;
+}
 
-  // Block the shutdown signals in every thread; one thread waits for them, from before the
-  // store is opened: a signal before the server is ready (opening or restoring the store, health
-  // NOT_SERVING) ends the process at once with exit 0. Nothing is lost: the store is crash-safe
-  // (as for a SIGKILL) and the restore starts again at the next start.
-  sigset_t signals;
-  sigemptyset(&signals);
-  sigaddset(&signals, SIGINT);
-  sigaddset(&signals, SIGTERM);
-  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
-  std::mutex mutex;
-  adit::server::MapServer* ready_server = nullptr;  // set once ready
-  bool exiting = false;
-  std::thread waiter([&mutex, &ready_server, &exiting, signals] {
+// Blocks the shutdown signals in every thread; one thread waits for them, from before the
+// store is opened: a signal before the server is ready (opening or restoring the store, health
+// NOT_SERVING) ends the process at once with exit 0. Nothing is lost: the store is crash-safe
+// (as for a SIGKILL) and the restore starts again at the next start.
+// Thread-safety: Ready and Fail may race with the signal; the state is guarded by mutex_.
+class ShutdownSignals {
+ public:
+  ShutdownSignals() {
+    sigset_t signals;
+    sigemptyset(&signals);
+    sigaddset(&signals, SIGINT);
+    sigaddset(&signals, SIGTERM);
+    pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+    waiter_ = std::thread([this, signals] { Wait(signals); });
+  }
+  // A signal from now on shuts `server` down.
+  void Ready(MapServer* server) ABSL_LOCKS_EXCLUDED(mutex_) {
+    absl::MutexLock lock(&mutex_);
+    ready_server_ = server;
+  }
+  // Ends the process with exit 1 (the waiter thread stays blocked in sigwait).
+  [[noreturn]] void Fail(const absl::Status& status) ABSL_LOCKS_EXCLUDED(mutex_) {
+    {
+      absl::MutexLock lock(&mutex_);
+      exiting_ = true;
+    }
+    std::cerr << "adit-server: " << status.message() << std::endl;
+    std::_Exit(1);
+  }
+  void Join() { waiter_.join(); }
+
+ private:
+  void Wait(sigset_t signals) ABSL_LOCKS_EXCLUDED(mutex_) {
     int sig = 0;
     sigwait(&signals, &sig);
-    std::lock_guard lock(mutex);
-    if (exiting) return;
-    if (ready_server == nullptr) {
+    absl::MutexLock lock(&mutex_);
+    if (exiting_) return;
+    if (ready_server_ == nullptr) {
       std::cerr << "adit-server: signal " << sig
                 << " before the server was ready (opening or restoring the store); exiting"
                 << std::endl;
       std::_Exit(0);
     }
     std::cerr << "adit-server: signal " << sig << ", shutting down" << std::endl;
-    ready_server->Shutdown();
-  });
-  const auto fail = [&](const absl::Status& status) {
-    {
-      std::lock_guard lock(mutex);
-      exiting = true;
-    }
-    std::cerr << "adit-server: " << status.message() << std::endl;
-    std::_Exit(1);  // the waiter thread stays blocked in sigwait
-  };
+    ready_server_->Shutdown();
+  }
 
+  absl::Mutex mutex_;
+  MapServer* ready_server_ ABSL_GUARDED_BY(mutex_) = nullptr;  // set once ready
+  bool exiting_ ABSL_GUARDED_BY(mutex_) = false;
+  std::thread waiter_;
+};
+
+// Opens the store, restores it, serves until a signal shuts the server down.
+int Serve(const ServerOptions& options) {
+  ShutdownSignals signals;
   if (options.announce) {
     std::cout << "adit-server: opening the store in " << options.data_dir << std::endl;
   }
-  auto server = adit::server::MapServer::Create(options);
-  if (!server.ok()) fail(server.status());
-  adit::server::MapServer* s = server->get();
-  if (absl::Status ready = s->WaitUntilReady(); !ready.ok()) fail(ready);
-  {
-    std::lock_guard lock(mutex);
-    ready_server = s;
-  }
+  auto server = MapServer::Create(options);
+  if (!server.ok()) signals.Fail(server.status());
+  MapServer* s = server->get();
+  if (absl::Status ready = s->WaitUntilReady(); !ready.ok()) signals.Fail(ready);
+  signals.Ready(s);
   s->Wait();
-  waiter.join();
+  signals.Join();
   server->reset();
   return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  adit::core::ReturnLargeAllocationsToSystem();
+  CLI::App app{
+      "adit-server: the adit multi-robot SLAM map server. Robots stream submaps "
+      "(adit.v1.RobotService); operators query maps, trajectories and the graph "
+      "(adit.v1.MapService). Every acknowledged submap is durable in DATA/adit.sqlite3 "
+      "(SQLite, WAL, synchronous=FULL) and restored at start.",
+      "adit-server"};
+  CommandLine line;
+  line.max_receive_mb = line.options.max_receive_message_bytes / double(1 << 20);
+  line.max_send_mb = line.options.max_send_message_bytes / double(1 << 20);
+  AddServiceOptions(app, &line);
+  AddLimitOptions(app, &line);
+  AddConfigAndProbeOptions(app, &line);
+  CLI11_PARSE(app, argc, argv);
+  line.options.map_query.plan_on_tiles = !line.plan_from_submaps;
+  if (!line.health_check.empty()) return ProbeHealth(line);
+  if (std::optional<int> exit_code = Configure(&line)) return *exit_code;
+  return Serve(line.options);
 }

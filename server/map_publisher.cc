@@ -6,6 +6,7 @@
 
 #include <set>
 
+#include "core/steady_deadline.h"
 #include "server/graph_worker.h"
 
 namespace adit::server {
@@ -30,43 +31,45 @@ MapPublisher::~MapPublisher() { Stop(); }
 
 void MapPublisher::Stop() {
   {
-    std::lock_guard lock(mutex_);
+    absl::MutexLock lock(&mutex_);
     stop_ = true;
   }
-  published_.notify_all();
-  touched_.notify_all();
+  published_.SignalAll();
+  touched_.SignalAll();
   if (thread_.joinable()) thread_.join();
 }
 
 void MapPublisher::Touch() {
   {
-    std::lock_guard lock(mutex_);
+    absl::MutexLock lock(&mutex_);
     last_touch_ = std::chrono::steady_clock::now();
   }
-  touched_.notify_all();
+  touched_.SignalAll();
 }
 
 bool MapPublisher::following() const {
-  std::lock_guard lock(mutex_);
+  absl::MutexLock lock(&mutex_);
   return !stop_ && last_touch_ != std::chrono::steady_clock::time_point{} &&
          std::chrono::steady_clock::now() - last_touch_ < idle_after_;
 }
 
 std::shared_ptr<const MapView> MapPublisher::latest() const {
-  std::lock_guard lock(mutex_);
+  absl::MutexLock lock(&mutex_);
   return latest_;
 }
 
 std::shared_ptr<const MapView> MapPublisher::WaitNewer(
     uint64_t version, std::chrono::steady_clock::time_point deadline) {
   Touch();  // a waiter is a reader
-  std::unique_lock lock(mutex_);
-  published_.wait_until(lock, deadline, [&] { return stop_ || latest_->version() > version; });
+  absl::MutexLock lock(&mutex_);
+  const absl::Time until = core::SteadyDeadline(deadline);
+  while (!(stop_ || latest_->version() > version) && !published_.WaitWithDeadline(&mutex_, until)) {
+  }
   return latest_;
 }
 
 MapPublisherStats MapPublisher::stats() const {
-  std::lock_guard lock(mutex_);
+  absl::MutexLock lock(&mutex_);
   return stats_;
 }
 
@@ -85,10 +88,10 @@ void MapPublisher::Run() {
   for (;;) {
     {
       // Idle until a reader wants views.
-      std::unique_lock lock(mutex_);
-      touched_.wait(lock, [&] {
-        return stop_ || std::chrono::steady_clock::now() - last_touch_ < idle_after_;
-      });
+      absl::MutexLock lock(&mutex_);
+      while (!(stop_ || std::chrono::steady_clock::now() - last_touch_ < idle_after_)) {
+        touched_.Wait(&mutex_);
+      }
       if (stop_) return;
     }
     // Short waits: Stop() is noticed within one of them.
@@ -97,9 +100,13 @@ void MapPublisher::Run() {
     if (snapshot->version <= version && !first) continue;
     if (min_interval.count() > 0 && !first) {
       // Coalesce: wait out the interval since the last redraw, then take the newest snapshot.
-      std::unique_lock lock(mutex_);
-      if (published_.wait_until(lock, last_redraw + min_interval, [&] { return stop_; })) return;
-      lock.unlock();
+      {
+        absl::MutexLock lock(&mutex_);
+        const absl::Time until = core::SteadyDeadline(last_redraw + min_interval);
+        while (!stop_ && !published_.WaitWithDeadline(&mutex_, until)) {
+        }
+        if (stop_) return;
+      }
       snapshot = worker_->snapshot();
     }
     first = false;
@@ -128,7 +135,7 @@ void MapPublisher::Run() {
     const double seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     {
-      std::lock_guard lock(mutex_);
+      absl::MutexLock lock(&mutex_);
       latest_ = std::move(view);
       ++stats_.views;
       stats_.tiles_redrawn += redrawn;
@@ -141,7 +148,7 @@ void MapPublisher::Run() {
       if (stats_.update_s.size() < 10000) stats_.update_s.push_back(seconds);
       stats_.version = version;
     }
-    published_.notify_all();
+    published_.SignalAll();
   }
 }
 

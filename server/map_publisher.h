@@ -9,18 +9,18 @@
 // Its thread runs at a lower priority (MapPublisherOptions::nice) and keeps the submaps' decoded
 // cells between redraws (a bounded cache), so a loop closure's full redraw only draws.
 // Thread-safety: latest, WaitNewer, following, Touch and stats are thread-safe; Stop is
-// idempotent.
+// idempotent. The latest view, the stats and the demand are guarded by mutex_ (checked by
+// clang's -Wthread-safety); the builders belong to the publisher thread.
 #pragma once
 
 #include <chrono>
-#include <condition_variable>
 #include <cstdint>
 #include <map>
 #include <memory>
-#include <mutex>
 #include <thread>
 #include <vector>
 
+#include "absl/synchronization/mutex.h"
 #include "backend/map_snapshot.h"
 #include "backend/tiled_map.h"
 
@@ -75,19 +75,20 @@ class MapPublisher {
   const backend::TiledMapOptions& options() const { return options_; }
   // True while it follows the snapshots (a read within idle_after_s): its latest view is then at
   // most one redraw behind the graph; false when idle (the view may be old).
-  bool following() const;
+  bool following() const ABSL_LOCKS_EXCLUDED(mutex_);
   // Marks demand: the publisher follows the snapshots for the next idle_after_s.
-  void Touch();
-  std::shared_ptr<const MapView> latest() const;
+  void Touch() ABSL_LOCKS_EXCLUDED(mutex_);
+  std::shared_ptr<const MapView> latest() const ABSL_LOCKS_EXCLUDED(mutex_);
   // Blocks until a view newer than `version` is published, `deadline` passes or the publisher
   // stops; returns the latest view (newer or not). Touches.
   std::shared_ptr<const MapView> WaitNewer(uint64_t version,
-                                           std::chrono::steady_clock::time_point deadline);
-  MapPublisherStats stats() const;
-  void Stop();
+                                           std::chrono::steady_clock::time_point deadline)
+      ABSL_LOCKS_EXCLUDED(mutex_);
+  MapPublisherStats stats() const ABSL_LOCKS_EXCLUDED(mutex_);
+  void Stop() ABSL_LOCKS_EXCLUDED(mutex_);
 
  private:
-  void Run();
+  void Run() ABSL_LOCKS_EXCLUDED(mutex_);
 
   GraphWorker* worker_;
   backend::TiledMapOptions options_;
@@ -95,13 +96,13 @@ class MapPublisher {
   std::chrono::steady_clock::duration idle_after_;
   std::unique_ptr<backend::DecodedCellsCache> cache_;  // nullptr: none
   std::map<int32_t, backend::TiledMapBuilder> builders_;  // publisher thread only
-  mutable std::mutex mutex_;
-  mutable std::condition_variable published_;
-  std::shared_ptr<const MapView> latest_;
-  MapPublisherStats stats_;
-  std::condition_variable touched_;
-  std::chrono::steady_clock::time_point last_touch_{};
-  bool stop_ = false;
+  mutable absl::Mutex mutex_;
+  mutable absl::CondVar published_;
+  std::shared_ptr<const MapView> latest_ ABSL_GUARDED_BY(mutex_);
+  MapPublisherStats stats_ ABSL_GUARDED_BY(mutex_);
+  absl::CondVar touched_;
+  std::chrono::steady_clock::time_point last_touch_ ABSL_GUARDED_BY(mutex_){};
+  bool stop_ ABSL_GUARDED_BY(mutex_) = false;
   std::thread thread_;
 };
 

@@ -246,7 +246,7 @@ void MapServer::Restore() {
     worker_->WaitUntilIdle();
   }
   {
-    std::lock_guard lock(shutdown_mutex_);
+    absl::MutexLock lock(&shutdown_mutex_);
     if (status.ok() && shut_down_) status = absl::CancelledError("shut down while restoring");
     if (status.ok()) {
       gate_.Open();
@@ -270,14 +270,14 @@ void MapServer::Restore() {
     if (web_) std::cout << "adit-server: web page on " << web_->url() << "\n";
     std::cout << "adit-server listening on " << address() << std::endl;
   }
-  std::lock_guard lock(ready_mutex_);
+  absl::MutexLock lock(&ready_mutex_);
   ready_ = status;
-  ready_changed_.notify_all();
+  ready_changed_.SignalAll();
 }
 
 absl::Status MapServer::WaitUntilReady() {
-  std::unique_lock lock(ready_mutex_);
-  ready_changed_.wait(lock, [this] { return ready_.has_value(); });
+  absl::MutexLock lock(&ready_mutex_);
+  while (!ready_.has_value()) ready_changed_.Wait(&ready_mutex_);
   return *ready_;
 }
 
@@ -291,7 +291,7 @@ std::string MapServer::address() const { return absl::StrCat(host_, ":", port_);
 
 void MapServer::Shutdown() {
   stopping_.store(true);  // ends a replay in progress
-  std::lock_guard lock(shutdown_mutex_);
+  absl::MutexLock lock(&shutdown_mutex_);
   if (shut_down_) return;
   shut_down_ = true;
   if (server_) {

@@ -13,19 +13,19 @@
 // and health (server/robot_service.h).
 // With ServerOptions::http_listen it also serves the operator's web page (server/web_server.h).
 // Thread-safety: Start, Shutdown and Wait may be called from different threads; Shutdown is
-// idempotent. The accessors are thread-safe.
+// idempotent. The accessors are thread-safe. shut_down_ is guarded by shutdown_mutex_, the
+// restore's outcome by ready_mutex_ (checked by clang's -Wthread-safety).
 #pragma once
 
 #include <atomic>
-#include <condition_variable>
 #include <functional>
 #include <memory>
-#include <mutex>
 #include <optional>
 #include <string>
 #include <thread>
 
 #include "absl/status/statusor.h"
+#include "absl/synchronization/mutex.h"
 #include "backend/loop_closure/loop_closure_finder.h"
 #include "backend/map_builder.h"
 #include "backend/map_snapshot.h"
@@ -81,7 +81,7 @@ class MapServer {
   // Listens (health NOT_SERVING) and returns while the store is restored in the background.
   static absl::StatusOr<std::unique_ptr<MapServer>> Create(const ServerOptions& options);
   // Blocks until the restore ends: OK and SERVING, its error, or Cancelled after Shutdown().
-  absl::Status WaitUntilReady();
+  absl::Status WaitUntilReady() ABSL_LOCKS_EXCLUDED(ready_mutex_);
   ~MapServer();  // Shutdown() + Wait()
   MapServer(const MapServer&) = delete;
   MapServer& operator=(const MapServer&) = delete;
@@ -93,7 +93,7 @@ class MapServer {
 
   // Stops accepting calls, cancels running ones after a short grace period (1 s), stops the
   // graph worker. Idempotent.
-  void Shutdown();
+  void Shutdown() ABSL_LOCKS_EXCLUDED(shutdown_mutex_);
   // Blocks until the server has shut down.
   void Wait();
 
@@ -110,7 +110,7 @@ class MapServer {
 
  private:
   MapServer() = default;
-  void Restore();  // the restore thread
+  void Restore() ABSL_LOCKS_EXCLUDED(shutdown_mutex_, ready_mutex_);  // the restore thread
 
   ServerOptions options_;
   std::unique_ptr<SubmapStore> store_;
@@ -127,12 +127,12 @@ class MapServer {
   int64_t skipped_ = 0;
   ServingGate gate_;
   std::atomic<bool> stopping_{false};
-  std::mutex shutdown_mutex_;
-  bool shut_down_ = false;
+  absl::Mutex shutdown_mutex_;
+  bool shut_down_ ABSL_GUARDED_BY(shutdown_mutex_) = false;
   std::thread restore_thread_;
-  std::mutex ready_mutex_;
-  std::condition_variable ready_changed_;
-  std::optional<absl::Status> ready_;  // set when the restore ends
+  absl::Mutex ready_mutex_;
+  absl::CondVar ready_changed_;
+  std::optional<absl::Status> ready_ ABSL_GUARDED_BY(ready_mutex_);  // set when the restore ends
 };
 
 }  // namespace adit::server

@@ -11,8 +11,6 @@
 #include "absl/strings/str_cat.h"
 #include "backend/global_map.h"
 #include "backend/map_snapshot.h"
-#include "backend/planning/terrain.h"
-#include "backend/planning/tiled_costs.h"
 #include "backend/tiled_map.h"
 #include "core/map_io.h"
 #include "proto/convert.h"
@@ -56,12 +54,12 @@ std::string MapServiceImpl::RobotName(int32_t id) const {
 }
 
 int64_t MapServiceImpl::map_builds() const {
-  std::lock_guard lock(cache_mutex_);
+  absl::MutexLock lock(&cache_mutex_);
   return map_builds_;
 }
 
 int64_t MapServiceImpl::maps_from_tiles() const {
-  std::lock_guard lock(cache_mutex_);
+  absl::MutexLock lock(&cache_mutex_);
   return maps_from_tiles_;
 }
 
@@ -153,7 +151,7 @@ absl::StatusOr<std::shared_ptr<const adit::v1::GetMapResponse>> MapServiceImpl::
   const std::string key = absl::StrCat(snapshot->version, "|", map_options.component, "|",
                                        normalised.SerializeAsString());
   const auto cached = [&]() -> std::shared_ptr<const adit::v1::GetMapResponse> {
-    std::lock_guard lock(cache_mutex_);
+    absl::MutexLock lock(&cache_mutex_);
     for (auto it = cache_.begin(); it != cache_.end(); ++it) {
       if (it->first == key) {
         cache_.splice(cache_.begin(), cache_, it);
@@ -199,7 +197,7 @@ absl::StatusOr<std::shared_ptr<const adit::v1::GetMapResponse>> MapServiceImpl::
   }  // an empty map (no submaps yet) has an empty image
   std::shared_ptr<const adit::v1::GetMapResponse> frozen = std::move(response);
   {
-    std::lock_guard lock(cache_mutex_);
+    absl::MutexLock lock(&cache_mutex_);
     ++map_builds_;
     if (tiled != nullptr) ++maps_from_tiles_;
     cache_.emplace_front(key, frozen);
@@ -378,211 +376,6 @@ grpc::Status MapServiceImpl::GetSubmap(grpc::ServerContext* context,
     return ToGrpc(absl::DataLossError(absl::StrCat("stored submap ", request->robot(), "/",
                                                    request->index(), " does not parse")));
   }
-  return grpc::Status::OK;
-}
-
-struct MapServiceImpl::ComponentPlanner {
-  ComponentPlanner(const MapQueryOptions& options)
-      : cspace(options.footprint, options.heading_bins), planner(&cspace, options.planner) {}
-  std::mutex mutex;
-  uint64_t version = 0;
-  bool has_map = false;
-  bool from_tiles = false;  // the C-space's grid is tiled_costs.grid()
-  std::atomic<int64_t> last_plan_ns{0};  // steady clock of the last PlanRoute (no mutex)
-  backend::planning::TiledCostGrid tiled_costs;
-  backend::planning::CSpace cspace;
-  backend::planning::Planner planner;
-};
-
-absl::StatusOr<adit::v1::PlanRouteResponse> MapServiceImpl::Route(
-    const adit::v1::PlanRouteRequest& request) {
-  const auto t0 = std::chrono::steady_clock::now();
-  if (request.robot().empty()) return Invalid("robot", "required");
-  const std::optional<int32_t> robot = store_->FindRobot(request.robot());
-  if (!robot) return absl::NotFoundError(absl::StrCat("robot: unknown robot '", request.robot(), "'"));
-  const std::pair<const char*, double> values[] = {
-      {"goal_x_m", request.goal_x_m()},          {"goal_y_m", request.goal_y_m()},
-      {"goal_theta_rad", request.goal_theta_rad()}, {"start.x_m", request.start().x_m()},
-      {"start.y_m", request.start().y_m()},      {"start.theta_rad", request.start().theta_rad()},
-      {"go_ahead_m", request.go_ahead_m()},      {"go_ahead_fit_m", request.go_ahead_fit_m()}};
-  for (const auto& [name, v] : values) {
-    if (!std::isfinite(v)) return Invalid(name, "not finite");
-  }
-  const std::shared_ptr<const backend::MapSnapshot> snapshot = worker_->snapshot();
-  const int32_t component = snapshot->ComponentOf(*robot);
-  if (request.go_ahead_m() < 0) return Invalid("go_ahead_m", "must be >= 0");
-  if (request.go_ahead_fit_m() < 0) return Invalid("go_ahead_fit_m", "must be >= 0");
-  core::Pose2 start(request.start().x_m(), request.start().y_m(), request.start().theta_rad());
-  // The robot's poses: its latest for the start, the whole trajectory for the go-ahead fit.
-  const std::vector<core::TimedPose2> poses =
-      request.go_ahead_m() > 0 ? backend::ScanTrajectory(*snapshot, *robot)
-      : request.has_start()    ? std::vector<core::TimedPose2>{}
-                               : backend::ScanTrajectoryTail(*snapshot, *robot, 1);
-  if ((!request.has_start() || request.go_ahead_m() > 0) && poses.empty()) {
-    return absl::FailedPreconditionError(
-        absl::StrCat("robot: '", request.robot(), "' has no pose in the map yet"));
-  }
-  if (!request.has_start()) start = poses.back().pose;
-  backend::planning::PlanRequest plan{start, Eigen::Vector2d(request.goal_x_m(), request.goal_y_m()),
-                                      std::nullopt};
-  if (request.has_goal_theta()) plan.goal_theta_rad = request.goal_theta_rad();
-  if (request.go_ahead_m() > 0) {
-    // The positions over the robot's last go_ahead_fit_m of travel, oldest first.
-    const double fit_m = request.go_ahead_fit_m() > 0 ? request.go_ahead_fit_m() : 3.0;
-    std::vector<Eigen::Vector2d> recent = {{poses.back().pose.x(), poses.back().pose.y()}};
-    double travelled = 0;
-    for (size_t i = poses.size() - 1; i > 0 && travelled < fit_m; --i) {
-      const Eigen::Vector2d p(poses[i - 1].pose.x(), poses[i - 1].pose.y());
-      travelled += (p - recent.back()).norm();
-      recent.push_back(p);
-    }
-    std::reverse(recent.begin(), recent.end());
-    absl::StatusOr<core::Pose2> goal = backend::planning::GoAheadGoal(recent, request.go_ahead_m());
-    if (!goal.ok()) {
-      return absl::FailedPreconditionError(absl::StrCat(
-          "go_ahead_m: no direction from the robot's recent poses: ", goal.status().message()));
-    }
-    plan.goal_m = Eigen::Vector2d(goal->x(), goal->y());
-    plan.goal_theta_rad = goal->theta();
-  }
-  std::shared_ptr<ComponentPlanner> planner;
-  {
-    std::lock_guard lock(planners_mutex_);
-    std::shared_ptr<ComponentPlanner>& slot = planners_[component];
-    if (!slot) slot = std::make_shared<ComponentPlanner>(options_);
-    planner = slot;
-  }
-  // The live view's tiles of the robot's component. The latest view, without waiting, when this
-  // component was planned on within plan_follow_s (those calls touched the publisher, so it is
-  // following the snapshots and its latest view is at most one redraw behind); otherwise, when
-  // the latest view is older than the graph's snapshot or lacks the component, the publisher's
-  // next view (a paused publisher catches up), up to plan_wait_s.
-  std::shared_ptr<const MapView> view;
-  std::shared_ptr<const backend::TiledMap> tiled;
-  if (options_.plan_on_tiles && publisher_ != nullptr && snapshot->version > 0 &&
-      options_.default_resolution_m == publisher_->options().resolution_m) {
-    publisher_->Touch();
-    view = publisher_->latest();
-    const int64_t now_ns = std::chrono::duration_cast<std::chrono::nanoseconds>(
-                               std::chrono::steady_clock::now().time_since_epoch())
-                               .count();
-    const int64_t last_ns = planner->last_plan_ns.exchange(now_ns);
-    const bool followed = last_ns != 0 && double(now_ns - last_ns) * 1e-9 < options_.plan_follow_s;
-    auto usable = [&] {
-      return view->version() > 0 && view->snapshot->ComponentOf(*robot) == component &&
-             view->MapOf(component) != nullptr;
-    };
-    if (view->version() < snapshot->version && (!followed || !usable())) {
-      view = publisher_->WaitNewer(
-          view->version(), std::chrono::steady_clock::now() +
-                               std::chrono::duration_cast<std::chrono::steady_clock::duration>(
-                                   std::chrono::duration<double>(options_.plan_wait_s)));
-    }
-    // The same component in the view's snapshot (a join or split since: draw from the submaps).
-    if (usable()) tiled = view->MapOf(component);
-  }
-  double map_update_s = 0;
-  int64_t map_tiles_changed = 0;
-  int64_t map_blocks_changed = 0;
-  bool updated = false;
-  std::lock_guard lock(planner->mutex);
-  const auto t_map = std::chrono::steady_clock::now();
-  if (tiled != nullptr) {
-    if (!planner->has_map || planner->version < tiled->version()) {
-      absl::StatusOr<core::GridGeometry> geometry =
-          backend::planning::TiledCostGrid::GeometryOf(*tiled, options_.max_map_cells);
-      if (!geometry.ok()) return geometry.status();
-      absl::StatusOr<CellBudget::Lease> lease =
-          build_budget_.Acquire(int64_t{geometry->width} * geometry->height);
-      if (!lease.ok()) return lease.status();
-      absl::StatusOr<backend::planning::TiledCostUpdate> update =
-          planner->tiled_costs.Follow(*tiled, options_.max_map_cells);
-      if (!update.ok()) return update.status();
-      if (planner->has_map && planner->from_tiles && update->incremental) {
-        planner->cspace.Update(update->grid, tiled->version(), update->changed);
-      } else {
-        planner->cspace.Update(update->grid, tiled->version());  // compares the tiles' windows
-      }
-      map_tiles_changed = update->tiles_changed;
-      map_blocks_changed = update->incremental ? update->blocks_changed : -1;
-      updated = true;
-      planner->version = tiled->version();
-      planner->has_map = true;
-      planner->from_tiles = true;
-    }
-  } else if (!planner->has_map || planner->version != snapshot->version) {
-    backend::GlobalMapOptions map_options;
-    map_options.resolution_m = options_.default_resolution_m;
-    map_options.max_cells = options_.max_map_cells;
-    map_options.component = component;
-    // The planner's map counts against the same budget as GetMap's builds.
-    absl::StatusOr<core::GridGeometry> geometry = backend::GlobalMapGeometry(*snapshot, map_options);
-    if (!geometry.ok()) return geometry.status();
-    absl::StatusOr<CellBudget::Lease> lease =
-        build_budget_.Acquire(int64_t{geometry->width} * geometry->height);
-    if (!lease.ok()) return lease.status();
-    absl::StatusOr<core::OccupancyGrid> grid = backend::AssembleGlobalMap(*snapshot, map_options);
-    if (!grid.ok()) return grid.status();
-    planner->cspace.Update(
-        std::make_shared<backend::planning::CostGrid>(backend::planning::CostFromOccupancy(*grid)),
-        snapshot->version);
-    planner->version = snapshot->version;
-    planner->has_map = true;
-    planner->from_tiles = false;
-    map_tiles_changed = -1;
-    map_blocks_changed = -1;
-    updated = true;
-  }
-  if (updated) {
-    map_update_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_map).count();
-  }
-  const uint64_t map_version = planner->version;
-  const int64_t tiles_before = planner->cspace.tiles_built();
-  absl::StatusOr<backend::planning::PlanResult> result = planner->planner.Plan(plan);
-  if (!result.ok()) return result.status();
-  adit::v1::PlanRouteResponse response;
-  response.set_found(result->found);
-  response.set_reason(result->reason);
-  for (const backend::planning::PathPose& p : result->path) {
-    adit::v1::Pose2* pose = response.add_path();
-    pose->set_x_m(p.x_m);
-    pose->set_y_m(p.y_m);
-    pose->set_theta_rad(p.theta_rad);
-    response.add_reverse(p.reverse);
-  }
-  response.set_length_m(result->length_m);
-  response.set_cost(result->cost);
-  response.set_goal_radius_m(result->goal_radius_m);
-  response.set_version(map_version);
-  response.set_map_update_s(map_update_s);
-  response.set_map_tiles_changed(map_tiles_changed);
-  response.set_map_blocks_changed(map_blocks_changed);
-  response.set_cspace_tiles_built(planner->cspace.tiles_built() - tiles_before);
-  response.mutable_start()->set_x_m(start.x());
-  response.mutable_start()->set_y_m(start.y());
-  response.mutable_start()->set_theta_rad(start.theta());
-  response.mutable_goal()->set_x_m(plan.goal_m.x());
-  response.mutable_goal()->set_y_m(plan.goal_m.y());
-  response.mutable_goal()->set_theta_rad(plan.goal_theta_rad.value_or(0.0));
-  response.set_seconds(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
-  return response;
-}
-
-grpc::Status MapServiceImpl::PlanRoute(grpc::ServerContext* context,
-                                       const adit::v1::PlanRouteRequest* request,
-                                       adit::v1::PlanRouteResponse* response) {
-  auto principal = AuthenticateCall(*authenticator_, *context);
-  if (!principal.ok()) return ToGrpc(principal.status());
-  if (principal->role == Role::kRobot && principal->robot != request->robot()) {
-    return ToGrpc(absl::PermissionDeniedError(
-        absl::StrCat("robot: a robot token may plan only for its own robot '", principal->robot, "'")));
-  }
-  if (gate_ != nullptr) {
-    if (absl::Status s = gate_->Check(); !s.ok()) return ToGrpc(s);
-  }
-  auto route = Route(*request);
-  if (!route.ok()) return ToGrpc(route.status());
-  *response = std::move(*route);
   return grpc::Status::OK;
 }
 

@@ -17,7 +17,9 @@
 // component, it waits up to plan_wait_s for the publisher's next view when the latest is older
 // than the graph's snapshot. The response's `version` is the map version planned on.
 // Without a view of the robot's component the map is drawn from the submaps (AssembleGlobalMap).
-// Thread-safety: handlers run on many gRPC threads; the cache has its own mutex.
+// PlanRoute and its planner cache are in server/plan_route.cc.
+// Thread-safety: handlers run on many gRPC threads; the cache has its own mutex, the planner
+// cache too (each planner one more); the guarded fields are checked by clang's -Wthread-safety.
 #pragma once
 
 #include <atomic>
@@ -26,17 +28,21 @@
 #include <list>
 #include <map>
 #include <memory>
-#include <mutex>
 #include <string>
 #include <utility>
 
 #include "absl/status/statusor.h"
+#include "absl/synchronization/mutex.h"
 #include "adit/v1/map_service.grpc.pb.h"
 #include "backend/planning/planner.h"
 #include "server/auth.h"
 #include "server/cell_budget.h"
 #include "server/robot_service.h"
 #include "server/serving_gate.h"
+
+namespace adit::backend {
+class TiledMap;
+}  // namespace adit::backend
 
 namespace adit::server {
 
@@ -103,17 +109,27 @@ class MapServiceImpl final : public adit::v1::MapService::Service {
   int watchers() const { return watchers_.load(); }
 
   // The route for a request (no authentication).
-  absl::StatusOr<adit::v1::PlanRouteResponse> Route(const adit::v1::PlanRouteRequest& request);
+  absl::StatusOr<adit::v1::PlanRouteResponse> Route(const adit::v1::PlanRouteRequest& request)
+      ABSL_LOCKS_EXCLUDED(planners_mutex_);
 
   // The map for a request (no authentication), through the cache.
   absl::StatusOr<std::shared_ptr<const adit::v1::GetMapResponse>> BuildMap(
-      const adit::v1::GetMapRequest& request);
-  int64_t map_builds() const;  // cache misses so far (for tests)
-  int64_t maps_from_tiles() const;  // of which cut from the live view's tiles
+      const adit::v1::GetMapRequest& request) ABSL_LOCKS_EXCLUDED(cache_mutex_);
+  int64_t map_builds() const ABSL_LOCKS_EXCLUDED(cache_mutex_);  // cache misses so far (tests)
+  // Of which cut from the live view's tiles.
+  int64_t maps_from_tiles() const ABSL_LOCKS_EXCLUDED(cache_mutex_);
 
  private:
+  struct ComponentPlanner;  // server/plan_route.cc
   absl::Status Authorize(const grpc::ServerContext& context) const;
   std::string RobotName(int32_t id) const;
+  // The component's planner (created on first use).
+  std::shared_ptr<ComponentPlanner> PlannerOf(int32_t component)
+      ABSL_LOCKS_EXCLUDED(planners_mutex_);
+  // The live view's tiles to plan on (nullptr: draw from the submaps).
+  std::shared_ptr<const backend::TiledMap> PlanningTiles(int32_t robot, int32_t component,
+                                                         uint64_t snapshot_version,
+                                                         ComponentPlanner& planner);
 
   SubmapStore* store_;
   GraphWorker* worker_;
@@ -121,17 +137,18 @@ class MapServiceImpl final : public adit::v1::MapService::Service {
   MapQueryOptions options_;
   const ServingGate* gate_;
   CellBudget build_budget_;
-  mutable std::mutex cache_mutex_;
+  mutable absl::Mutex cache_mutex_;
   // Most recently used first: (key, response); the key includes the snapshot version.
-  std::list<std::pair<std::string, std::shared_ptr<const adit::v1::GetMapResponse>>> cache_;
-  int64_t map_builds_ = 0;
-  int64_t maps_from_tiles_ = 0;
+  std::list<std::pair<std::string, std::shared_ptr<const adit::v1::GetMapResponse>>> cache_
+      ABSL_GUARDED_BY(cache_mutex_);
+  int64_t map_builds_ ABSL_GUARDED_BY(cache_mutex_) = 0;
+  int64_t maps_from_tiles_ ABSL_GUARDED_BY(cache_mutex_) = 0;
   MapPublisher* publisher_;
   std::function<std::map<int32_t, RobotActivity>()> activity_;
   std::atomic<int> watchers_{0};
-  struct ComponentPlanner;
-  std::mutex planners_mutex_;
-  std::map<int32_t, std::shared_ptr<ComponentPlanner>> planners_;  // by component root
+  absl::Mutex planners_mutex_;
+  // By component root.
+  std::map<int32_t, std::shared_ptr<ComponentPlanner>> planners_ ABSL_GUARDED_BY(planners_mutex_);
 };
 
 }  // namespace adit::server

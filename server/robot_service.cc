@@ -9,6 +9,7 @@
 #include <grpcpp/support/proto_buffer_writer.h>
 
 #include "absl/strings/str_cat.h"
+#include "core/steady_deadline.h"
 #include "server/graph_worker.h"
 #include "server/grpc_util.h"
 #include "server/submap_store.h"
@@ -57,7 +58,7 @@ class RobotServiceImpl::StreamSlot {
   StreamSlot(RobotServiceImpl* service, grpc::ServerContext* context)
       : service_(service), key_(StreamKey(*context)) {
     const UploadStreamOptions& o = service_->stream_options_;
-    std::lock_guard lock(service_->streams_mutex_);
+    absl::MutexLock lock(&service_->streams_mutex_);
     int& for_key = service_->streams_per_key_[key_];
     if (for_key >= o.max_streams_per_token) {
       refusal_ = absl::ResourceExhaustedError(absl::StrCat(
@@ -79,7 +80,7 @@ class RobotServiceImpl::StreamSlot {
   }
   ~StreamSlot() {
     if (!refusal_.ok()) return;
-    std::lock_guard lock(service_->streams_mutex_);
+    absl::MutexLock lock(&service_->streams_mutex_);
     const auto it = service_->streams_.find(id_);
     if (!it->second.timed_out) service_->Uncount(key_);
     service_->streams_.erase(it);
@@ -89,20 +90,20 @@ class RobotServiceImpl::StreamSlot {
   // The client has `timeout_s` to deliver the next request / accept the next ack; then the
   // watchdog cancels the stream.
   void Expect(const char* what, double timeout_s) {
-    std::lock_guard lock(service_->streams_mutex_);
+    absl::MutexLock lock(&service_->streams_mutex_);
     OpenStream& s = service_->streams_.at(id_);
     s.waiting_for = what;
     s.deadline = Clock::now() + std::chrono::duration_cast<Clock::duration>(
                                     std::chrono::duration<double>(timeout_s));
-    service_->streams_changed_.notify_all();
+    service_->streams_changed_.SignalAll();
   }
   void Arrived() {
-    std::lock_guard lock(service_->streams_mutex_);
+    absl::MutexLock lock(&service_->streams_mutex_);
     service_->streams_.at(id_).deadline = Clock::time_point::max();
   }
   // Why the watchdog cancelled the stream (OK if it did not).
   absl::Status TimedOut() const {
-    std::lock_guard lock(service_->streams_mutex_);
+    absl::MutexLock lock(&service_->streams_mutex_);
     const OpenStream& s = service_->streams_.at(id_);
     if (!s.timed_out) return absl::OkStatus();
     const double timeout_s = std::string(s.waiting_for) == "request"
@@ -145,9 +146,9 @@ RobotServiceImpl::RobotServiceImpl(SubmapStore* store, GraphWorker* worker,
 
 RobotServiceImpl::~RobotServiceImpl() {
   {
-    std::lock_guard lock(streams_mutex_);
+    absl::MutexLock lock(&streams_mutex_);
     stopping_ = true;
-    streams_changed_.notify_all();
+    streams_changed_.SignalAll();
   }
   watchdog_.join();
 }
@@ -158,7 +159,7 @@ void RobotServiceImpl::Uncount(const std::string& key) {
 }
 
 void RobotServiceImpl::WatchStreams() {
-  std::unique_lock lock(streams_mutex_);
+  absl::MutexLock lock(&streams_mutex_);
   while (!stopping_) {
     Clock::time_point next = Clock::time_point::max();
     const Clock::time_point now = Clock::now();
@@ -173,9 +174,9 @@ void RobotServiceImpl::WatchStreams() {
       }
     }
     if (next == Clock::time_point::max()) {
-      streams_changed_.wait(lock);
+      streams_changed_.Wait(&streams_mutex_);
     } else {
-      streams_changed_.wait_until(lock, next);
+      streams_changed_.WaitWithDeadline(&streams_mutex_, core::SteadyDeadline(next));
     }
   }
 }
@@ -251,7 +252,7 @@ adit::v1::UploadSubmapsResponse RobotServiceImpl::HandleUpload(
   }
   // 3-4. Deduplicate, check the index, store, queue: atomically with respect to other streams.
   const std::string bytes = in.SerializeAsString();
-  std::lock_guard lock(upload_mutex_);
+  absl::MutexLock lock(&upload_mutex_);
   std::optional<int32_t> robot_id = store_->FindRobot(in.robot());
   absl::StatusOr<PutResult> put;
   if (robot_id) {
@@ -302,14 +303,14 @@ adit::v1::UploadSubmapsResponse RobotServiceImpl::HandleUpload(
 }
 
 void RobotServiceImpl::NoteAck(int32_t robot) {
-  std::lock_guard lock(activity_mutex_);
+  absl::MutexLock lock(&activity_mutex_);
   RobotActivity& activity = activity_[robot];
   activity.last_ack = Clock::now();
   ++activity.acks;
 }
 
 std::map<int32_t, RobotActivity> RobotServiceImpl::Activity() const {
-  std::lock_guard lock(activity_mutex_);
+  absl::MutexLock lock(&activity_mutex_);
   return activity_;
 }
 
@@ -329,13 +330,13 @@ grpc::Status RobotServiceImpl::UploadSubmapsRaw(
     RobotServiceImpl* service;
     std::optional<int32_t> robot;
     void Attach(int32_t id) {
-      std::lock_guard lock(service->activity_mutex_);
+      absl::MutexLock lock(&service->activity_mutex_);
       robot = id;
       ++service->activity_[id].open_streams;
     }
     ~Connected() {
       if (!robot) return;
-      std::lock_guard lock(service->activity_mutex_);
+      absl::MutexLock lock(&service->activity_mutex_);
       --service->activity_[*robot].open_streams;
     }
   } connected{this, std::nullopt};

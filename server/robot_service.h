@@ -17,18 +17,19 @@
 // remaining threads serve reads and the health service.
 // Thread-safety: gRPC calls handlers from many threads; the store is thread-safe and one mutex
 // makes "store + enqueue" atomic, so the worker receives each robot's submaps in index order.
+// The open streams are guarded by streams_mutex_, the robots' activity by activity_mutex_
+// (checked by clang's -Wthread-safety).
 #pragma once
 
 #include <chrono>
-#include <condition_variable>
 #include <cstdint>
 #include <map>
-#include <mutex>
 #include <optional>
 #include <string>
 #include <thread>
 
 #include "absl/status/status.h"
+#include "absl/synchronization/mutex.h"
 
 #include "adit/v1/robot_service.grpc.pb.h"
 #include "proto/convert.h"
@@ -75,11 +76,12 @@ class RobotServiceImpl final : public adit::v1::RobotService::Service {
                                 adit::v1::FinishTrajectoryResponse* response) override;
 
   // Per robot id (thread-safe).
-  std::map<int32_t, RobotActivity> Activity() const;
+  std::map<int32_t, RobotActivity> Activity() const ABSL_LOCKS_EXCLUDED(activity_mutex_);
 
   // One upload request -> its response (exposed for tests of the decision logic).
   adit::v1::UploadSubmapsResponse HandleUpload(const Principal& principal,
-                                               const adit::v1::UploadSubmapsRequest& request);
+                                               const adit::v1::UploadSubmapsRequest& request)
+      ABSL_LOCKS_EXCLUDED(upload_mutex_, activity_mutex_);
 
  private:
   SubmapStore* store_;
@@ -94,7 +96,7 @@ class RobotServiceImpl final : public adit::v1::RobotService::Service {
     std::string key;          // its token (the per-token limit)
   };
   class StreamSlot;  // admission + deadline registration of one stream (RAII)
-  void WatchStreams();
+  void WatchStreams() ABSL_LOCKS_EXCLUDED(streams_mutex_);
 
   // The caller is authenticated, `robot` is a valid name it may write, and the server takes
   // writes (CheckGate): the preamble of the RPCs that change one robot's state.
@@ -104,21 +106,23 @@ class RobotServiceImpl final : public adit::v1::RobotService::Service {
   proto_convert::SubmapLimits limits_;
   UploadStreamOptions stream_options_;
   const ServingGate* gate_;
-  std::mutex upload_mutex_;
+  absl::Mutex upload_mutex_ ABSL_ACQUIRED_BEFORE(activity_mutex_);  // store + enqueue, atomic
 
-  std::mutex streams_mutex_;
-  std::condition_variable streams_changed_;
-  std::map<int64_t, OpenStream> streams_;      // by stream number
-  std::map<std::string, int> streams_per_key_;  // by bearer token, streams not timed out
-  int counted_streams_ = 0;                     // streams not timed out (the total limit)
+  mutable absl::Mutex streams_mutex_;
+  absl::CondVar streams_changed_;
+  std::map<int64_t, OpenStream> streams_ ABSL_GUARDED_BY(streams_mutex_);  // by stream number
+  // By bearer token, streams not timed out.
+  std::map<std::string, int> streams_per_key_ ABSL_GUARDED_BY(streams_mutex_);
+  // Streams not timed out (the total limit).
+  int counted_streams_ ABSL_GUARDED_BY(streams_mutex_) = 0;
   // One stream stops counting: at its end, or when the watchdog cancels it (its slot is free
-  // at once, before its handler has returned). Called with streams_mutex_ held.
-  void Uncount(const std::string& key);
-  int64_t next_stream_ = 0;
-  mutable std::mutex activity_mutex_;
-  std::map<int32_t, RobotActivity> activity_;
-  void NoteAck(int32_t robot);
-  bool stopping_ = false;
+  // at once, before its handler has returned).
+  void Uncount(const std::string& key) ABSL_EXCLUSIVE_LOCKS_REQUIRED(streams_mutex_);
+  int64_t next_stream_ ABSL_GUARDED_BY(streams_mutex_) = 0;
+  mutable absl::Mutex activity_mutex_;
+  std::map<int32_t, RobotActivity> activity_ ABSL_GUARDED_BY(activity_mutex_);
+  void NoteAck(int32_t robot) ABSL_LOCKS_EXCLUDED(activity_mutex_);
+  bool stopping_ ABSL_GUARDED_BY(streams_mutex_) = false;
   std::thread watchdog_;
 };
 

@@ -284,7 +284,7 @@ absl::Status SubmapStore::Init() {
 }
 
 absl::StatusOr<int32_t> SubmapStore::GetOrCreateRobot(const std::string& name) {
-  std::lock_guard lock(mutex_);
+  absl::MutexLock lock(&mutex_);
   if (auto it = robot_ids_.find(name); it != robot_ids_.end()) return it->second;
   const int32_t id = int32_t(robot_names_.size());
   Statement insert(db_, "INSERT INTO robots(id, name, created_unix_s) VALUES(?, ?, ?)");
@@ -300,19 +300,19 @@ absl::StatusOr<int32_t> SubmapStore::GetOrCreateRobot(const std::string& name) {
 }
 
 std::optional<int32_t> SubmapStore::FindRobot(const std::string& name) const {
-  std::lock_guard lock(mutex_);
+  absl::MutexLock lock(&mutex_);
   if (auto it = robot_ids_.find(name); it != robot_ids_.end()) return it->second;
   return std::nullopt;
 }
 
 std::optional<std::string> SubmapStore::RobotName(int32_t id) const {
-  std::lock_guard lock(mutex_);
+  absl::MutexLock lock(&mutex_);
   if (id < 0 || id >= int32_t(robot_names_.size())) return std::nullopt;
   return robot_names_[size_t(id)];
 }
 
 std::vector<StoredRobot> SubmapStore::Robots() const {
-  std::lock_guard lock(mutex_);
+  absl::MutexLock lock(&mutex_);
   std::vector<StoredRobot> out;
   for (size_t i = 0; i < robot_names_.size(); ++i) {
     out.push_back({int32_t(i), robot_names_[i], next_index_[i]});
@@ -321,13 +321,13 @@ std::vector<StoredRobot> SubmapStore::Robots() const {
 }
 
 int64_t SubmapStore::NextIndex(int32_t robot) const {
-  std::lock_guard lock(mutex_);
+  absl::MutexLock lock(&mutex_);
   if (robot < 0 || robot >= int32_t(next_index_.size())) return 0;
   return next_index_[size_t(robot)];
 }
 
 int64_t SubmapStore::submap_count() const {
-  std::lock_guard lock(mutex_);
+  absl::MutexLock lock(&mutex_);
   return submap_count_;
 }
 
@@ -340,7 +340,7 @@ absl::Status SubmapStore::CheckBlob(int32_t robot, int64_t index, const std::str
 
 absl::StatusOr<PutResult> SubmapStore::PutSubmap(int32_t robot, int64_t index,
                                                  const std::string& bytes) {
-  std::lock_guard lock(mutex_);
+  absl::MutexLock lock(&mutex_);
   return PutSubmapLocked(robot, index, bytes);
 }
 
@@ -393,7 +393,7 @@ absl::Status SubmapStore::InsertSubmap(int32_t robot, int64_t index, const std::
 
 absl::StatusOr<std::pair<int32_t, PutResult>> SubmapStore::PutFirstSubmap(
     const std::string& name, const std::string& bytes) {
-  std::lock_guard lock(mutex_);
+  absl::MutexLock lock(&mutex_);
   if (auto it = robot_ids_.find(name); it != robot_ids_.end()) {
     absl::StatusOr<PutResult> put = PutSubmapLocked(it->second, 0, bytes);
     if (!put.ok()) return put.status();
@@ -430,7 +430,7 @@ absl::StatusOr<std::pair<int32_t, PutResult>> SubmapStore::PutFirstSubmap(
 }
 
 absl::StatusOr<std::string> SubmapStore::GetSubmapBytes(int32_t robot, int64_t index) const {
-  std::lock_guard lock(mutex_);
+  absl::MutexLock lock(&mutex_);
   Statement get(db_, "SELECT bytes, crc32 FROM submaps WHERE robot = ? AND idx = ?");
   if (!get.ok()) return Error("reading submap");
   get.Bind(1, int64_t{robot});
@@ -453,7 +453,7 @@ absl::StatusOr<std::string> SubmapStore::GetSubmapBytes(int32_t robot, int64_t i
 
 absl::Status SubmapStore::ForEachSubmap(
     const std::function<absl::Status(int32_t, int64_t, const std::string&)>& fn) const {
-  std::lock_guard lock(mutex_);
+  absl::MutexLock lock(&mutex_);
   Statement all(db_, "SELECT robot, idx, bytes, crc32 FROM submaps ORDER BY seq");
   if (!all.ok()) return Error("reading submaps");
   int rc;
@@ -475,7 +475,7 @@ absl::Status SubmapStore::ForEachSubmap(
 absl::Status SubmapStore::PutConstraints(const std::vector<backend::Constraint>& constraints,
                                         std::optional<std::pair<int32_t, int64_t>> decided) {
   if (constraints.empty() && !decided) return absl::OkStatus();
-  std::lock_guard lock(mutex_);
+  absl::MutexLock lock(&mutex_);
   if (auto s = Exec("BEGIN IMMEDIATE"); !s.ok()) return s;
   absl::Status status;
   {
@@ -527,7 +527,7 @@ absl::Status SubmapStore::PutConstraints(const std::vector<backend::Constraint>&
 }
 
 absl::StatusOr<std::vector<backend::Constraint>> SubmapStore::Constraints() const {
-  std::lock_guard lock(mutex_);
+  absl::MutexLock lock(&mutex_);
   Statement all(db_,
                 "SELECT id, from_robot, from_idx, to_robot, to_idx, type, status, x_m, y_m,"
                 " theta_rad, information, level, log_likelihood, accept_cost FROM constraints"
@@ -561,7 +561,7 @@ absl::StatusOr<std::vector<backend::Constraint>> SubmapStore::Constraints() cons
 }
 
 std::map<int32_t, int64_t> SubmapStore::DecidedNextIndex() const {
-  std::lock_guard lock(mutex_);
+  absl::MutexLock lock(&mutex_);
   std::map<int32_t, int64_t> out;
   Statement all(db_, "SELECT robot, next_index FROM decided");
   if (!all.ok()) return out;

@@ -19,14 +19,15 @@
 // A version-1 or -2 store is upgraded in place when opened (version 1's submaps count as
 // undecided, so they are searched once more and their decisions recorded).
 // Thread-safety: all methods are thread-safe (one connection behind a mutex); PutSubmap is
-// atomic, so the duplicate/next-index decision and the write cannot interleave.
+// atomic, so the duplicate/next-index decision and the write cannot interleave. The caches are
+// guarded by mutex_ and the helpers that use the connection require it (checked by clang's
+// -Wthread-safety); Init runs in Open, before the store is shared.
 #pragma once
 
 #include <cstdint>
 #include <functional>
 #include <map>
 #include <memory>
-#include <mutex>
 #include <optional>
 #include <string>
 #include <utility>
@@ -34,6 +35,7 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "absl/synchronization/mutex.h"
 #include "backend/map_snapshot.h"
 
 struct sqlite3;
@@ -76,58 +78,67 @@ class SubmapStore {
 
   // The dense id of robot `name` (0, 1, 2, ... in order of creation), creating it (committed)
   // when new. The name is not validated here (the caller does, at the edge).
-  absl::StatusOr<int32_t> GetOrCreateRobot(const std::string& name);
-  std::optional<int32_t> FindRobot(const std::string& name) const;
-  std::optional<std::string> RobotName(int32_t id) const;
-  std::vector<StoredRobot> Robots() const;  // by id
-  int64_t NextIndex(int32_t robot) const;   // 0 for an unknown robot
-  int64_t submap_count() const;
+  absl::StatusOr<int32_t> GetOrCreateRobot(const std::string& name) ABSL_LOCKS_EXCLUDED(mutex_);
+  std::optional<int32_t> FindRobot(const std::string& name) const ABSL_LOCKS_EXCLUDED(mutex_);
+  std::optional<std::string> RobotName(int32_t id) const ABSL_LOCKS_EXCLUDED(mutex_);
+  std::vector<StoredRobot> Robots() const ABSL_LOCKS_EXCLUDED(mutex_);  // by id
+  // 0 for an unknown robot.
+  int64_t NextIndex(int32_t robot) const ABSL_LOCKS_EXCLUDED(mutex_);
+  int64_t submap_count() const ABSL_LOCKS_EXCLUDED(mutex_);
 
   // Stores submap (robot, index) if index is the robot's next index; see PutOutcome.
-  absl::StatusOr<PutResult> PutSubmap(int32_t robot, int64_t index, const std::string& bytes);
+  absl::StatusOr<PutResult> PutSubmap(int32_t robot, int64_t index, const std::string& bytes)
+      ABSL_LOCKS_EXCLUDED(mutex_);
   // Submap 0 of robot `name`, creating the robot in the same transaction when new (a refused
   // write leaves no robot behind); for a known robot the same as PutSubmap(id, 0, bytes).
   absl::StatusOr<std::pair<int32_t, PutResult>> PutFirstSubmap(const std::string& name,
-                                                               const std::string& bytes);
+                                                               const std::string& bytes)
+      ABSL_LOCKS_EXCLUDED(mutex_);
 
   // The stored bytes of (robot, index), or NotFound.
-  absl::StatusOr<std::string> GetSubmapBytes(int32_t robot, int64_t index) const;
+  absl::StatusOr<std::string> GetSubmapBytes(int32_t robot, int64_t index) const
+      ABSL_LOCKS_EXCLUDED(mutex_);
 
   // Calls fn for every stored submap in arrival order; stops at the first error.
   absl::Status ForEachSubmap(
       const std::function<absl::Status(int32_t robot, int64_t index, const std::string& bytes)>&
-          fn) const;
+          fn) const ABSL_LOCKS_EXCLUDED(mutex_);
 
   // Inserts or replaces the given constraints and, when `decided` = (robot, next_index) is
   // given, records that the graph has decided that robot's submaps below next_index (one
   // transaction: a decision and its constraints are durable together).
   absl::Status PutConstraints(const std::vector<backend::Constraint>& constraints,
-                              std::optional<std::pair<int32_t, int64_t>> decided = std::nullopt);
+                              std::optional<std::pair<int32_t, int64_t>> decided = std::nullopt)
+      ABSL_LOCKS_EXCLUDED(mutex_);
   // Per robot, how many of its submaps the graph had decided (their constraints are stored).
-  std::map<int32_t, int64_t> DecidedNextIndex() const;
-  absl::StatusOr<std::vector<backend::Constraint>> Constraints() const;
+  std::map<int32_t, int64_t> DecidedNextIndex() const ABSL_LOCKS_EXCLUDED(mutex_);
+  absl::StatusOr<std::vector<backend::Constraint>> Constraints() const ABSL_LOCKS_EXCLUDED(mutex_);
 
  private:
   SubmapStore(std::string path, sqlite3* db, int lock_fd);
-  absl::Status Init();
-  absl::Status Exec(const char* sql);
-  absl::Status Error(const std::string& what) const;
+  // Checks the schema and loads the caches; in Open, before any other thread sees the store
+  // (so without the lock).
+  absl::Status Init() ABSL_NO_THREAD_SAFETY_ANALYSIS;
+  absl::Status Exec(const char* sql) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mutex_);
+  absl::Status Error(const std::string& what) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mutex_);
   absl::StatusOr<PutResult> PutSubmapLocked(int32_t robot, int64_t index,
-                                            const std::string& bytes);
-  absl::Status InsertSubmap(int32_t robot, int64_t index, const std::string& bytes);
+                                            const std::string& bytes)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mutex_);
+  absl::Status InsertSubmap(int32_t robot, int64_t index, const std::string& bytes)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mutex_);
   absl::Status CheckBlob(int32_t robot, int64_t index, const std::string& bytes,
                          std::optional<int64_t> crc32) const;
 
   const std::string path_;
   sqlite3* db_;
   int lock_fd_;  // flock on DIR/adit.lock: one server per data directory
-  mutable std::mutex mutex_;
-  // Caches of the robots table and per-robot counts (guarded by mutex_).
-  std::map<std::string, int32_t> robot_ids_;
-  std::vector<std::string> robot_names_;
-  std::vector<int64_t> next_index_;
-  int64_t next_seq_ = 0;
-  int64_t submap_count_ = 0;
+  mutable absl::Mutex mutex_;  // the connection db_ (its users require it) and the caches
+  // Caches of the robots table and per-robot counts.
+  std::map<std::string, int32_t> robot_ids_ ABSL_GUARDED_BY(mutex_);
+  std::vector<std::string> robot_names_ ABSL_GUARDED_BY(mutex_);
+  std::vector<int64_t> next_index_ ABSL_GUARDED_BY(mutex_);
+  int64_t next_seq_ ABSL_GUARDED_BY(mutex_) = 0;
+  int64_t submap_count_ ABSL_GUARDED_BY(mutex_) = 0;
 };
 
 }  // namespace adit::server
