@@ -21,13 +21,6 @@
 #include "server/submap_store.h"
 
 namespace adit::server {
-namespace {
-
-absl::Status Invalid(const std::string& field, const std::string& what) {
-  return absl::InvalidArgumentError(absl::StrCat(field, ": ", what));
-}
-
-}  // namespace
 
 MapServiceImpl::MapServiceImpl(SubmapStore* store, GraphWorker* worker,
                                const Authenticator* authenticator, const MapQueryOptions& options,

@@ -29,10 +29,6 @@
 namespace adit::server {
 namespace {
 
-absl::Status Invalid(const std::string& field, const std::string& what) {
-  return absl::InvalidArgumentError(absl::StrCat(field, ": ", what));
-}
-
 // A validated request: the robot, the snapshot it was read against and what to plan.
 struct RouteQuery {
   int32_t robot = -1;

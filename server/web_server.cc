@@ -131,6 +131,198 @@ absl::Status ParseRegion(const std::string& text, adit::v1::GetMapRequest* reque
   return absl::OkStatus();
 }
 
+// Operators and admins (or any loopback client without a tokens file), once restored.
+absl::Status AuthorizeViewer(const WebSources& sources, const httplib::Request& request) {
+  std::optional<std::string> authorization;
+  if (request.has_header("Authorization")) {
+    authorization = request.get_header_value("Authorization");
+  }
+  absl::StatusOr<Principal> principal =
+      sources.authenticator->Authenticate(authorization, PeerString(request));
+  if (!principal.ok()) return principal.status();
+  if (principal->role == Role::kRobot) {
+    return absl::PermissionDeniedError(
+        "a robot token may not read the live view: use an operator or admin token");
+  }
+  return sources.gate != nullptr ? sources.gate->Check() : absl::OkStatus();
+}
+
+// GET path: an embedded asset of the page.
+void ServeAsset(httplib::Server& http, const char* path, std::string_view body, const char* type) {
+  http.Get(path, [body, type](const httplib::Request&, httplib::Response& response) {
+    response.set_header("Cache-Control", "no-cache");
+    response.set_header("X-Content-Type-Options", "nosniff");
+    response.set_header("Content-Security-Policy",
+                        "default-src 'self'; img-src 'self' blob: data:; style-src 'self'; "
+                        "script-src 'self'; connect-src 'self'; frame-ancestors 'none'");
+    response.set_content(body.data(), body.size(), type);
+  });
+}
+
+// GET /map.png.
+void ServeMapPng(const WebSources& sources, const httplib::Request& request,
+                 httplib::Response& response) {
+  if (absl::Status s = AuthorizeViewer(sources, request); !s.ok()) return Fail(response, s);
+  adit::v1::GetMapRequest query;
+  query.set_format(adit::v1::MAP_FORMAT_PNG);
+  if (auto region = Param(request, "region")) {
+    if (absl::Status s = ParseRegion(*region, &query); !s.ok()) return Fail(response, s);
+  }
+  if (auto robot = Param(request, "robot")) query.set_robot(*robot);
+  if (auto resolution = Param(request, "resolution")) {
+    double r = 0;
+    if (!absl::SimpleAtod(*resolution, &r) || !std::isfinite(r) || r <= 0) {
+      return Fail(response, BadParam("resolution", absl::StrCat("expected metres per cell > 0, got '",
+                                                                *resolution, "'")));
+    }
+    query.set_resolution_m(r);
+  }
+  absl::StatusOr<std::shared_ptr<const adit::v1::GetMapResponse>> map =
+      sources.maps->BuildMap(query);
+  if (!map.ok()) {
+    // BuildMap names its request's fields; the URL's are region, robot and resolution.
+    absl::Status s = map.status();
+    const std::string message(s.message());
+    if (message.rfind("region_", 0) == 0) s = absl::Status(s.code(), absl::StrCat("region: ", message));
+    if (message.rfind("resolution_m", 0) == 0) {
+      s = absl::Status(s.code(), absl::StrCat("resolution: ", message));
+    }
+    return Fail(response, s);
+  }
+  const adit::v1::GetMapResponse& m = **map;
+  response.set_header("Cache-Control", "no-store");
+  response.set_header("X-Adit-Version", std::to_string(m.version()));
+  response.set_header("X-Adit-Component", m.component());
+  response.set_header("X-Adit-Resolution-M", absl::StrCat(m.geometry().resolution_m()));
+  response.set_header("X-Adit-Origin-M",
+                      absl::StrCat(m.geometry().origin_x_m(), ",", m.geometry().origin_y_m()));
+  if (m.image().empty()) {
+    response.status = 204;  // no submaps yet: no image
+    return;
+  }
+  response.set_content(m.image(), "image/png");
+}
+
+// /api/watch's since, tail and robot parameters.
+absl::Status ParseWatch(const httplib::Request& request, const SubmapStore& store,
+                        WatchOptions* watch) {
+  if (auto since = Param(request, "since")) {
+    if (!absl::SimpleAtoi(*since, &watch->since_version)) {
+      return BadParam("since", absl::StrCat("expected a version (an unsigned integer), got '",
+                                            *since, "'"));
+    }
+  }
+  if (auto tail = Param(request, "tail")) {
+    if (!absl::SimpleAtoi(*tail, &watch->trajectory_tail) || watch->trajectory_tail < 1 ||
+        watch->trajectory_tail > 100000) {
+      return BadParam("tail", absl::StrCat("expected poses per robot in [1, 100000], got '",
+                                           *tail, "'"));
+    }
+  }
+  if (auto robot = Param(request, "robot"); robot && !robot->empty()) {
+    watch->robot = store.FindRobot(*robot);
+    if (!watch->robot) {
+      return absl::NotFoundError(absl::StrCat("robot: unknown robot '", *robot, "'"));
+    }
+  }
+  return absl::OkStatus();
+}
+
+// The live view at version `wanted` or newer, waiting until `end` (or Stop()) at most.
+std::shared_ptr<const MapView> WaitForView(MapPublisher& publisher, uint64_t wanted,
+                                           Clock::time_point end,
+                                           const std::atomic<bool>& stopping) {
+  const auto slice = std::chrono::milliseconds(250);  // Stop() is noticed within one
+  std::shared_ptr<const MapView> view =
+      publisher.WaitNewer(wanted == 0 ? 0 : wanted - 1, std::min(end, Clock::now() + slice));
+  while (view->version() < wanted && !stopping.load() && Clock::now() < end) {
+    view = publisher.WaitNewer(wanted - 1, std::min(end, Clock::now() + slice));
+  }
+  return view;
+}
+
+// GET /api/watch: the long-poll.
+void ServeWatch(const WebSources& sources, const WebServerOptions& options,
+                std::atomic<int>* long_polls, const std::atomic<bool>* stopping,
+                const httplib::Request& request, httplib::Response& response) {
+  if (absl::Status s = AuthorizeViewer(sources, request); !s.ok()) return Fail(response, s);
+  WatchOptions watch;
+  watch.trajectory_tail = options.default_trajectory_tail;
+  if (absl::Status s = ParseWatch(request, *sources.live.store, &watch); !s.ok()) {
+    return Fail(response, s);
+  }
+  const std::optional<std::string> held_component = Param(request, "component");
+  // Admission: a long-poll holds a worker thread.
+  struct Slot {
+    std::atomic<int>* count;
+    ~Slot() { count->fetch_sub(1); }
+  } slot{long_polls};
+  if (long_polls->fetch_add(1) >= options.max_long_polls) {
+    return Fail(response, absl::UnavailableError(absl::StrCat(
+                              "/api/watch: ", options.max_long_polls,
+                              " long-polls are waiting already (the server's limit); retry")));
+  }
+  // The name of the component the update would show.
+  const auto shown = [&](const backend::MapSnapshot& snapshot) -> std::string {
+    const int32_t component = watch.robot ? snapshot.ComponentOf(*watch.robot)
+                                          : backend::LargestComponent(snapshot);
+    if (component < 0) return "";
+    std::optional<std::string> name = sources.live.store->RobotName(component);
+    return name ? *name : std::to_string(component);
+  };
+  // A client that holds another component than the one shown gets every tile, at once.
+  const std::shared_ptr<const backend::MapSnapshot> graph = sources.worker->snapshot();
+  const uint64_t since = watch.since_version;
+  bool other_component = since != 0 && held_component && shown(*graph) != *held_component;
+  // Wanted: the graph's current version for a newcomer (the publisher may have been idle), a
+  // version newer than the client's otherwise; nothing to wait for when the client holds a
+  // version this server never had (it restarted): it gets every tile at once.
+  const uint64_t current = graph->version;
+  const uint64_t wanted =
+      since == 0 || other_component ? current : (since > current ? 0 : since + 1);
+  const auto end = Clock::now() + std::chrono::duration_cast<Clock::duration>(
+                                      std::chrono::duration<double>(options.long_poll_s));
+  std::shared_ptr<const MapView> view = WaitForView(*sources.publisher, wanted, end, *stopping);
+  if (stopping->load()) return Fail(response, absl::UnavailableError("the server is shutting down"));
+  if (since != 0 && held_component && shown(*view->snapshot) != *held_component) {
+    other_component = true;  // (also when it changed while waiting)
+  }
+  if (other_component) watch.since_version = 0;
+  WatchSession session(watch, sources.live);
+  std::optional<adit::v1::WatchMapUpdate> update = session.Next(*view);  // the first always answers
+  std::string json;
+  google::protobuf::util::JsonPrintOptions print;
+  print.preserve_proto_field_names = true;
+  print.always_print_primitive_fields = true;
+  if (auto s = google::protobuf::util::MessageToJsonString(*update, &json, print); !s.ok()) {
+    return Fail(response, absl::InternalError(absl::StrCat("WatchMapUpdate to JSON: ", s.ToString())));
+  }
+  response.set_header("Cache-Control", "no-store");
+  response.set_content(json, "application/json");
+}
+
+// 404s name the routes; an exception in a handler is a 500 naming it.
+void HandleErrors(httplib::Server& http) {
+  http.set_error_handler([](const httplib::Request& request, httplib::Response& response) {
+    if (response.status == 404 && response.body.empty()) {
+      response.set_content(absl::StrCat("no such page: ", request.path,
+                                        " (try /, /map.png or /api/watch)\n"),
+                           "text/plain; charset=utf-8");
+    }
+  });
+  http.set_exception_handler(
+      [](const httplib::Request&, httplib::Response& response, std::exception_ptr error) {
+        std::string what = "unknown error";
+        try {
+          if (error) std::rethrow_exception(error);
+        } catch (const std::exception& e) {
+          what = e.what();
+        } catch (...) {
+        }
+        Fail(response, absl::InternalError(absl::StrCat("internal error: ", what)));
+      });
+}
+
 }  // namespace
 
 absl::StatusOr<std::unique_ptr<WebServer>> WebServer::Start(const WebServerOptions& options,
@@ -220,181 +412,24 @@ void WebServer::Stop() {
 
 void WebServer::Route() {
   httplib::Server& http = *http_;
+  ServeAsset(http, "/", Asset(embedded::kIndexHtml, embedded::kIndexHtml_size),
+             "text/html; charset=utf-8");
+  ServeAsset(http, "/app.js", Asset(embedded::kAppJs, embedded::kAppJs_size),
+             "text/javascript; charset=utf-8");
+  ServeAsset(http, "/style.css", Asset(embedded::kStyleCss, embedded::kStyleCss_size),
+             "text/css; charset=utf-8");
   const WebSources sources = sources_;
-  // Operators and admins (or any loopback client without a tokens file), once restored.
-  const auto authorize = [sources](const httplib::Request& request) -> absl::Status {
-    std::optional<std::string> authorization;
-    if (request.has_header("Authorization")) {
-      authorization = request.get_header_value("Authorization");
-    }
-    absl::StatusOr<Principal> principal =
-        sources.authenticator->Authenticate(authorization, PeerString(request));
-    if (!principal.ok()) return principal.status();
-    if (principal->role == Role::kRobot) {
-      return absl::PermissionDeniedError(
-          "a robot token may not read the live view: use an operator or admin token");
-    }
-    return sources.gate != nullptr ? sources.gate->Check() : absl::OkStatus();
-  };
-
-  const auto page = [&http](const char* path, std::string_view body, const char* type) {
-    http.Get(path, [body, type](const httplib::Request&, httplib::Response& response) {
-      response.set_header("Cache-Control", "no-cache");
-      response.set_header("X-Content-Type-Options", "nosniff");
-      response.set_header("Content-Security-Policy",
-                          "default-src 'self'; img-src 'self' blob: data:; style-src 'self'; "
-                          "script-src 'self'; connect-src 'self'; frame-ancestors 'none'");
-      response.set_content(body.data(), body.size(), type);
-    });
-  };
-  page("/", Asset(embedded::kIndexHtml, embedded::kIndexHtml_size), "text/html; charset=utf-8");
-  page("/app.js", Asset(embedded::kAppJs, embedded::kAppJs_size),
-       "text/javascript; charset=utf-8");
-  page("/style.css", Asset(embedded::kStyleCss, embedded::kStyleCss_size), "text/css; charset=utf-8");
-
-  http.Get("/map.png", [sources, authorize](const httplib::Request& request,
-                                           httplib::Response& response) {
-    if (absl::Status s = authorize(request); !s.ok()) return Fail(response, s);
-    adit::v1::GetMapRequest query;
-    query.set_format(adit::v1::MAP_FORMAT_PNG);
-    if (auto region = Param(request, "region")) {
-      if (absl::Status s = ParseRegion(*region, &query); !s.ok()) return Fail(response, s);
-    }
-    if (auto robot = Param(request, "robot")) query.set_robot(*robot);
-    if (auto resolution = Param(request, "resolution")) {
-      double r = 0;
-      if (!absl::SimpleAtod(*resolution, &r) || !std::isfinite(r) || r <= 0) {
-        return Fail(response, BadParam("resolution", absl::StrCat("expected metres per cell > 0, got '",
-                                                                  *resolution, "'")));
-      }
-      query.set_resolution_m(r);
-    }
-    absl::StatusOr<std::shared_ptr<const adit::v1::GetMapResponse>> map =
-        sources.maps->BuildMap(query);
-    if (!map.ok()) {
-      // BuildMap names its request's fields; the URL's are region, robot and resolution.
-      absl::Status s = map.status();
-      const std::string message(s.message());
-      if (message.rfind("region_", 0) == 0) s = absl::Status(s.code(), absl::StrCat("region: ", message));
-      if (message.rfind("resolution_m", 0) == 0) {
-        s = absl::Status(s.code(), absl::StrCat("resolution: ", message));
-      }
-      return Fail(response, s);
-    }
-    const adit::v1::GetMapResponse& m = **map;
-    response.set_header("Cache-Control", "no-store");
-    response.set_header("X-Adit-Version", std::to_string(m.version()));
-    response.set_header("X-Adit-Component", m.component());
-    response.set_header("X-Adit-Resolution-M", absl::StrCat(m.geometry().resolution_m()));
-    response.set_header("X-Adit-Origin-M",
-                        absl::StrCat(m.geometry().origin_x_m(), ",", m.geometry().origin_y_m()));
-    if (m.image().empty()) {
-      response.status = 204;  // no submaps yet: no image
-      return;
-    }
-    response.set_content(m.image(), "image/png");
+  http.Get("/map.png", [sources](const httplib::Request& request, httplib::Response& response) {
+    ServeMapPng(sources, request, response);
   });
-
   const WebServerOptions options = options_;
   std::atomic<int>* long_polls = &long_polls_;
   const std::atomic<bool>* stopping = &stopping_;
-  http.Get("/api/watch", [sources, authorize, options, long_polls, stopping](
-                             const httplib::Request& request, httplib::Response& response) {
-    if (absl::Status s = authorize(request); !s.ok()) return Fail(response, s);
-    WatchOptions watch;
-    watch.trajectory_tail = options.default_trajectory_tail;
-    if (auto since = Param(request, "since")) {
-      if (!absl::SimpleAtoi(*since, &watch.since_version)) {
-        return Fail(response, BadParam("since", absl::StrCat("expected a version (an unsigned integer), got '",
-                                                             *since, "'")));
-      }
-    }
-    if (auto tail = Param(request, "tail")) {
-      if (!absl::SimpleAtoi(*tail, &watch.trajectory_tail) || watch.trajectory_tail < 1 ||
-          watch.trajectory_tail > 100000) {
-        return Fail(response, BadParam("tail", absl::StrCat("expected poses per robot in [1, 100000], got '",
-                                                            *tail, "'")));
-      }
-    }
-    if (auto robot = Param(request, "robot"); robot && !robot->empty()) {
-      watch.robot = sources.live.store->FindRobot(*robot);
-      if (!watch.robot) {
-        return Fail(response, absl::NotFoundError(absl::StrCat("robot: unknown robot '", *robot, "'")));
-      }
-    }
-    const std::optional<std::string> held_component = Param(request, "component");
-    // Admission: a long-poll holds a worker thread.
-    struct Slot {
-      std::atomic<int>* count;
-      ~Slot() { count->fetch_sub(1); }
-    } slot{long_polls};
-    if (long_polls->fetch_add(1) >= options.max_long_polls) {
-      return Fail(response, absl::UnavailableError(absl::StrCat(
-                                "/api/watch: ", options.max_long_polls,
-                                " long-polls are waiting already (the server's limit); retry")));
-    }
-    // The name of the component the update would show.
-    const auto shown = [&](const backend::MapSnapshot& snapshot) -> std::string {
-      const int32_t component = watch.robot ? snapshot.ComponentOf(*watch.robot)
-                                            : backend::LargestComponent(snapshot);
-      if (component < 0) return "";
-      std::optional<std::string> name = sources.live.store->RobotName(component);
-      return name ? *name : std::to_string(component);
-    };
-    // A client that holds another component than the one shown gets every tile, at once.
-    const std::shared_ptr<const backend::MapSnapshot> graph = sources.worker->snapshot();
-    const uint64_t since = watch.since_version;
-    bool other_component = since != 0 && held_component && shown(*graph) != *held_component;
-    // Wanted: the graph's current version for a newcomer (the publisher may have been idle), a
-    // version newer than the client's otherwise; nothing to wait for when the client holds a
-    // version this server never had (it restarted): it gets every tile at once.
-    const uint64_t current = graph->version;
-    const uint64_t wanted =
-        since == 0 || other_component ? current : (since > current ? 0 : since + 1);
-    const auto end = Clock::now() + std::chrono::duration_cast<Clock::duration>(
-                                        std::chrono::duration<double>(options.long_poll_s));
-    const auto slice = std::chrono::milliseconds(250);  // Stop() is noticed within one
-    std::shared_ptr<const MapView> view = sources.publisher->WaitNewer(
-        wanted == 0 ? 0 : wanted - 1, std::min(end, Clock::now() + slice));
-    while (view->version() < wanted && !stopping->load() && Clock::now() < end) {
-      view = sources.publisher->WaitNewer(wanted - 1, std::min(end, Clock::now() + slice));
-    }
-    if (stopping->load()) return Fail(response, absl::UnavailableError("the server is shutting down"));
-    if (since != 0 && held_component && shown(*view->snapshot) != *held_component) {
-      other_component = true;  // (also when it changed while waiting)
-    }
-    if (other_component) watch.since_version = 0;
-    WatchSession session(watch, sources.live);
-    std::optional<adit::v1::WatchMapUpdate> update = session.Next(*view);  // the first always answers
-    std::string json;
-    google::protobuf::util::JsonPrintOptions print;
-    print.preserve_proto_field_names = true;
-    print.always_print_primitive_fields = true;
-    if (auto s = google::protobuf::util::MessageToJsonString(*update, &json, print); !s.ok()) {
-      return Fail(response, absl::InternalError(absl::StrCat("WatchMapUpdate to JSON: ", s.ToString())));
-    }
-    response.set_header("Cache-Control", "no-store");
-    response.set_content(json, "application/json");
+  http.Get("/api/watch", [sources, options, long_polls, stopping](const httplib::Request& request,
+                                                                  httplib::Response& response) {
+    ServeWatch(sources, options, long_polls, stopping, request, response);
   });
-
-  http.set_error_handler([](const httplib::Request& request, httplib::Response& response) {
-    if (response.status == 404 && response.body.empty()) {
-      response.set_content(absl::StrCat("no such page: ", request.path,
-                                        " (try /, /map.png or /api/watch)\n"),
-                           "text/plain; charset=utf-8");
-    }
-  });
-  http.set_exception_handler(
-      [](const httplib::Request&, httplib::Response& response, std::exception_ptr error) {
-        std::string what = "unknown error";
-        try {
-          if (error) std::rethrow_exception(error);
-        } catch (const std::exception& e) {
-          what = e.what();
-        } catch (...) {
-        }
-        Fail(response, absl::InternalError(absl::StrCat("internal error: ", what)));
-      });
+  HandleErrors(http);
 }
 
 }  // namespace adit::server
