@@ -7,7 +7,7 @@
 # without a required lock, a lock held twice or not released fails the check. No object is
 # built (about a tenth of a build's time). The build's own warning flags are left out (the g++
 # build checks those), as are the flags clang does not take. Tests, benches and fuzzers are not
-# checked. Installs clang-14 (Debian 12) when missing, as scripts/install-deps.sh does.
+# checked. Installs clang-14 (Debian 12) when missing (scripts/install-deps.sh).
 #   usage: scripts/check-thread-safety.sh BUILD_DIR [SOURCE...]   (SOURCE: only these files)
 set -euo pipefail
 build=${1:?usage: scripts/check-thread-safety.sh BUILD_DIR}
@@ -16,19 +16,8 @@ if [ ! -f "$db" ]; then
   echo "check-thread-safety: $db is missing: build first (./quickstart build)" >&2
   exit 2
 fi
-missing=()
-for p in clang-14 python3; do
-  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
-done
-if [ ${#missing[@]} -gt 0 ]; then
-  echo "check-thread-safety: installing ${missing[*]}"
-  SUDO=""
-  if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
-  export DEBIAN_FRONTEND=noninteractive
-  $SUDO apt-get update -qq
-  $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
-fi
 root=$(cd "$(dirname "$0")/.." && pwd)
+"$root/scripts/install-deps.sh" clang-14 python3
 exec python3 - "$db" "$root" "$(nproc)" "${@:2}" <<'PYTHON'
 import concurrent.futures, json, os, shlex, subprocess, sys, time
 

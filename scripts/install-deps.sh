@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Installs adit's build and run dependencies from Debian 12 packages, only what is missing.
-# Used by ./quickstart, the Dockerfile and CI alike.
+# Used by ./quickstart, the Dockerfile and CI alike. With arguments it installs those packages
+# instead, only what is missing (scripts/check-thread-safety.sh: clang-14).
 set -euo pipefail
 packages=(
   build-essential cmake ninja-build ccache pkg-config
@@ -10,6 +11,7 @@ packages=(
   libgtest-dev libgmock-dev
   libcpp-httplib-dev libssl-dev chromium-headless-shell
 )
+if [ $# -gt 0 ]; then packages=("$@"); fi
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
