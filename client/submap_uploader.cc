@@ -404,8 +404,9 @@ void SubmapUploader::ReadAcks(Stream* stream) {
         // and restart the stream; they are resent in index order after the backoff.
         if (!stream_state_.poisoned) {
           stream_state_.poisoned = true;
-          stream_state_.poison = absl::Status(
-              code, absl::StrCat("submap ", response.index(), " not stored now: ", response.message()));
+          stream_state_.poison =
+              absl::Status(code, absl::StrCat("submap ", response.index(),
+                                              " not stored now: ", response.message()));
           stream->context.TryCancel();
           cv_.SignalAll();
         }

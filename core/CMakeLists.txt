@@ -20,5 +20,6 @@ add_library(adit_core
 )
 target_include_directories(adit_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(adit_core PUBLIC Eigen3::Eigen absl::status absl::statusor absl::strings
-                      absl::core_headers absl::synchronization Threads::Threads PRIVATE ZLIB::ZLIB PNG::PNG)
+                      absl::core_headers absl::synchronization Threads::Threads
+                      PRIVATE ZLIB::ZLIB PNG::PNG)
 add_subdirectory(matching)

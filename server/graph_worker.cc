@@ -72,7 +72,9 @@ void GraphWorker::WaitUntilIdle() {
 absl::Status GraphWorker::OptimizeAfterQueued() {
   OptimizeTask task;
   std::future<absl::Status> result = task.done.get_future();
-  if (!Push(std::move(task), 0)) return absl::FailedPreconditionError("the graph worker is shut down");
+  if (!Push(std::move(task), 0)) {
+    return absl::FailedPreconditionError("the graph worker is shut down");
+  }
   return result.get();
 }
 
@@ -80,7 +82,9 @@ absl::StatusOr<core::ConstraintId> GraphWorker::AddConstraintAfterQueued(
     backend::Constraint constraint) {
   ConstraintTask task{std::move(constraint), {}};
   std::future<absl::StatusOr<core::ConstraintId>> result = task.done.get_future();
-  if (!Push(std::move(task), 0)) return absl::FailedPreconditionError("the graph worker is shut down");
+  if (!Push(std::move(task), 0)) {
+    return absl::FailedPreconditionError("the graph worker is shut down");
+  }
   return result.get();
 }
 
@@ -134,7 +138,8 @@ void GraphWorker::Run() {
       // Deferral is for a backlog of several robots: a lone robot's submaps keep one solve
       // each, so its map does not depend on how far the worker lags (the machine's speed).
       const auto* add = std::get_if<AddSubmapTask>(&task);
-      if (add != nullptr && !queue_.empty() && std::holds_alternative<AddSubmapTask>(queue_.front())) {
+      if (add != nullptr && !queue_.empty() &&
+          std::holds_alternative<AddSubmapTask>(queue_.front())) {
         const size_t look = std::min<size_t>(queue_.size(), 64);
         for (size_t k = 0; k < look && !more_submaps_waiting; ++k) {
           const auto* next = std::get_if<AddSubmapTask>(&queue_[k]);
