@@ -4,11 +4,13 @@ add_library(adit_backend
   ceres_optimizer.cc
   chordal_initializer.cc
   data_association.cc
+  data_association_options.cc
   global_map.cc
   tiled_map.cc
   graph_corrupt.cc
   graph_optimize.cc
   map_builder.cc
+  map_builder_options.cc
   map_builder_sink.cc
   map_snapshot.cc
   pose_graph.cc

@@ -14,14 +14,24 @@
 #include "backend/loop_closure/loop_closure_finder.h"
 #include "backend/map_builder.h"
 
+namespace adit::core {
+template <typename T>
+class OptionTable;
+}  // namespace adit::core
+
 namespace adit::backend {
 
 struct BackendConfig {
   MapBuilderOptions map_builder;
   LoopClosureOptions loop_closure;
 
+  // Every option's range and the cross-field checks (MapBuilderOptions::Validate,
+  // LoopClosureOptions::Validate); the error names the full path ("loop_closure.min_score: ...").
   absl::Status Validate() const;
 };
+
+// The table of the sections (core/options_table.h).
+const core::OptionTable<BackendConfig>& BackendConfigTable();
 
 absl::StatusOr<BackendConfig> BackendConfigFromJson(const std::string& json_text,
                                                     const std::string& source = "config");

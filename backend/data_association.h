@@ -44,6 +44,11 @@
 #include "backend/map_snapshot.h"
 #include "backend/optimizer.h"
 
+namespace adit::core {
+template <typename T>
+class OptionTable;
+}  // namespace adit::core
+
 namespace adit::backend {
 
 struct DataAssociationOptions {
@@ -88,7 +93,13 @@ struct DataAssociationOptions {
   // The path search for the lower bound gives up (no pruning) after settling this many nodes.
   int path_search_max_nodes = 50000;
   SolveOptions::SparseLibrary sparse_library = SolveOptions::SparseLibrary::kEigen;
+
+  // InvalidArgument naming the first bad field (data_association_options.cc).
+  absl::Status Validate() const;
 };
+
+// The table of the keys, units, ranges and explanations (core/options_table.h).
+const core::OptionTable<DataAssociationOptions>& DataAssociationOptionsTable();
 
 // A proposed alignment. The constraint's id must be fresh; its status is ignored.
 struct Hypothesis {

@@ -70,7 +70,13 @@ struct MapBuilderOptions {
   // held (DataAssociation::set_local_solve_nodes; 0 = never): an accept it proves costs a solve
   // of the neighbourhood instead of one or two over the whole graph. A lone robot never uses it.
   int backlog_local_solve_nodes = 200;
+
+  // InvalidArgument naming the first bad field, nested ones by path ("association.reject_cost").
+  absl::Status Validate() const;
 };
+
+// The table of the keys, units, ranges and explanations (core/options_table.h).
+const core::OptionTable<MapBuilderOptions>& MapBuilderOptionsTable();
 
 class MapBuilder {
  public:

@@ -12,6 +12,11 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 
+namespace adit::core {
+template <typename T>
+class OptionTable;
+}  // namespace adit::core
+
 namespace adit::frontend {
 
 struct FrontendOptions {
@@ -98,6 +103,9 @@ struct FrontendOptions {
   // InvalidArgument naming the first bad field.
   absl::Status Validate() const;
 };
+
+// The table of the keys, units, ranges and explanations (core/options_table.h).
+const core::OptionTable<FrontendOptions>& FrontendOptionsTable();
 
 // From a JSON object (missing keys keep their defaults). `source` names the input in errors.
 absl::StatusOr<FrontendOptions> FrontendOptionsFromJson(const std::string& json_text,

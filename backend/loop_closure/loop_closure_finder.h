@@ -82,6 +82,8 @@
 
 namespace adit::core {
 class ThreadPool;
+template <typename T>
+class OptionTable;
 }  // namespace adit::core
 
 namespace adit::backend {
@@ -214,7 +216,13 @@ struct LoopClosureOptions {
   int descriptor_num_rings = 10;
   int descriptor_num_sectors = 60;
   double descriptor_max_radius_m = 12.0;
+
+  // InvalidArgument naming the first bad field (loop_closure_options.cc).
+  absl::Status Validate() const;
 };
+
+// The table of the keys, units, ranges and explanations (core/options_table.h).
+const core::OptionTable<LoopClosureOptions>& LoopClosureOptionsTable();
 
 // Counters are those of the serial search whatever matcher_threads is. `seconds` and
 // `seconds_global` are wall-clock time of the calling thread; seconds_grids, seconds_search and

@@ -14,6 +14,11 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 
+namespace adit::core {
+template <typename T>
+class OptionTable;
+}  // namespace adit::core
+
 namespace adit::frontend {
 
 struct RbpfOptions {
@@ -171,6 +176,9 @@ struct RbpfOptions {
 
   absl::Status Validate() const;
 };
+
+// The table of the keys, units, ranges and explanations (core/options_table.h).
+const core::OptionTable<RbpfOptions>& RbpfOptionsTable();
 
 // Reads a JSON object of RbpfOptions fields; errors name `source` and the key.
 absl::StatusOr<RbpfOptions> RbpfOptionsFromJson(const std::string& json_text, const std::string& source);

@@ -39,13 +39,29 @@ TEST(BackendConfigTest, InvalidValuesAreRefusedNamingTheKey) {
   ExpectInvalidNaming(R"({"loop_closure": {"cache_capacity": 0}})", "cache_capacity");
   ExpectInvalidNaming(R"({"loop_closure": {"matcher_threads": 0}})", "matcher_threads");
   ExpectInvalidNaming(R"({"loop_closure": {"matcher_threads": 65}})", "matcher_threads");
-  ExpectInvalidNaming(R"({"map_builder": {"reject_cost": 0}})", "reject_cost");
+  ExpectInvalidNaming(R"({"map_builder": {"association": {"reject_cost": 0}}})", "map_builder.association.reject_cost");
   ExpectInvalidNaming(R"({"map_builder": {"rematch_per_update": -1}})", "rematch_per_update");
+}
+
+TEST(BackendConfigTest, ErrorsNameTheSourceAndTheFullPath) {
+  auto message = [](const std::string& json) {
+    return std::string(BackendConfigFromJson(json, "config/server.json").status().message());
+  };
+  EXPECT_EQ(message(R"({"loop_closure": {"min_score": 1.5}})"),
+            "config/server.json: loop_closure.min_score: must be in [0, 1]");
+  EXPECT_EQ(message(R"({"map_builder": {"association": {"rejectcost": 1}}})"),
+            "config/server.json: map_builder.association: unknown key \"rejectcost\"");
+  EXPECT_EQ(message(R"({"map_builder": {"association": {"backtracking": 1}}})"),
+            "config/server.json: map_builder.association.backtracking: must be true or false");
+  EXPECT_EQ(message(R"({"map_builder": {"association": {"sparse_library": "cholmod"}}})"),
+            "config/server.json: map_builder.association.sparse_library: must be one of \"eigen\", "
+            "\"suite_sparse\" (got \"cholmod\")");
+  EXPECT_EQ(message(R"({"loop_closures": {}})"), "config/server.json: unknown key \"loop_closures\"");
 }
 
 TEST(BackendConfigTest, PartialConfigKeepsDefaults) {
   const auto r = BackendConfigFromJson(
-      R"({"loop_closure": {"min_score": 0.45, "max_search_evaluated": 1000}, "map_builder": {"reject_cost": 2.0}})");
+      R"({"loop_closure": {"min_score": 0.45, "max_search_evaluated": 1000}, "map_builder": {"association": {"reject_cost": 2.0}}})");
   ASSERT_TRUE(r.ok()) << r.status();
   EXPECT_EQ(r->loop_closure.min_score, 0.45);
   EXPECT_EQ(r->loop_closure.max_search_evaluated, 1000);

@@ -1,0 +1,40 @@
+// DataAssociationOptions' table (keys, units, ranges, explanations) and Validate().
+// Thread-safety: the table is a function-local static, immutable once built.
+#include "backend/data_association.h"
+#include "core/options_table.h"
+
+namespace adit::backend {
+
+const core::OptionTable<DataAssociationOptions>& DataAssociationOptionsTable() {
+  using O = DataAssociationOptions;
+  using L = SolveOptions::SparseLibrary;
+  using core::Above, core::AtLeast, core::Number, core::Value;
+  static const core::OptionTable<O> table = {
+      Number("reject_cost", &O::reject_cost, "", Above(0), "−log prior of rejecting a hypothesis (log-likelihood units)"),
+      Number("prune_factor", &O::prune_factor, "", AtLeast(0), "reject without a solve when the lower bound exceeds reject_cost by this factor"),
+      Number("solve_max_iterations", &O::solve_max_iterations, "", AtLeast(0), "iterations of each bounded re-optimisation of the search"),
+      Number("solve_function_tolerance", &O::solve_function_tolerance, "", AtLeast(0), "function tolerance of those re-optimisations"),
+      Number("max_expansions_per_update", &O::max_expansions_per_update, "", AtLeast(0), "frontier expansions per update (bounds backtracking only)"),
+      Number("max_solves_per_update", &O::max_solves_per_update, "", AtLeast(0), "re-optimisations per update"),
+      Number("max_seconds_per_update", &O::max_seconds_per_update, "s", AtLeast(0), "wall time per update"),
+      Value("backtracking", &O::backtracking, "revisit earlier decisions when a conflict appears"),
+      Number("suspects_per_conflict", &O::suspects_per_conflict, "", AtLeast(0), "accepted hypotheses suspected per conflict"),
+      Number("suspect_min_rise", &O::suspect_min_rise, "", AtLeast(0), "least whitened χ² rise that makes one a suspect"),
+      Value("require_support", &O::require_support, "a hypothesis the map cannot check waits for a consistent partner"),
+      Number("verified_inflation", &O::verified_inflation, "", AtLeast(0), "the map checks a hypothesis when its gate volume grows at most this much"),
+      Number("partner_window", &O::partner_window, "", AtLeast(0), "a partner's ends lie within this many nodes"),
+      Number("partner_chi2", &O::partner_chi2, "", AtLeast(0), "the cycle with a partner closes below this χ² (3 dof)"),
+      Value("estimate_scale", &O::estimate_scale, "χ² divided by the variance factor of the accepted graph"),
+      Number("scale_prior_dof", &O::scale_prior_dof, "", AtLeast(0), "degrees of freedom of that factor's prior at 1"),
+      Number("path_search_max_nodes", &O::path_search_max_nodes, "", AtLeast(0), "the lower bound's path search gives up after this many nodes"),
+      core::Enum("sparse_library", &O::sparse_library, {{"eigen", L::kEigen}, {"suite_sparse", L::kSuiteSparse}},
+                 "sparse linear algebra of the solves"),
+  };
+  return table;
+}
+
+absl::Status DataAssociationOptions::Validate() const {
+  return core::ValidateOptions(*this, DataAssociationOptionsTable());
+}
+
+}  // namespace adit::backend
