@@ -1,8 +1,10 @@
 // The server's back-end configuration in one JSON file (config/server.json holds the defaults,
-// which are the built-in ones): {"map_builder": {...}, "loop_closure": {...}} with the fields of
-// MapBuilderOptions and LoopClosureOptions under their C++ names (the Huber scale of accepted
-// proposals is decided by the search with "reject_cost"). Every key optional; unknown keys, wrong types and invalid
-// values are errors naming the file and the key. Loaded by `adit-server --config` and by the
+// which are the built-in ones): {"map_builder": {..., "association": {...}}, "loop_closure":
+// {"candidates": {...}, ..., "global": {...}, "join": {...}, "descriptor": {...}}}, nested like
+// MapBuilderOptions (with its DataAssociationOptions) and LoopClosureOptions; the reference is
+// docs/configuration.md (`adit config docs`). Every key optional; unknown keys, wrong types and
+// invalid values are errors naming the file and the full key ("config/server.json:
+// loop_closure.join.min_score: must be in [0, 1]"). Loaded by `adit-server --config` and by the
 // embedded server of `adit run --server-config`.
 // Thread-safety: plain value type; the loaders are reentrant.
 #pragma once

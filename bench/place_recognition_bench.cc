@@ -71,7 +71,7 @@ int main(int argc, char** argv) {
   double neighbourhood_radius_m = -1;
   int neighbourhood_old = -1;
   bool relaxed_verify = false;
-  int tolerance_cells = -1;  // -1: the config's join_tolerance_cells
+  int tolerance_cells = 0;  // the server dilates nothing
   bool truth_chain = false;
   double free_probability = -1;  // -1: the config's join_free_probability
   app.add_option("--log", logs, "CARMEN log(s); default ../shared/data/carmen/{intel,aces,fr079}.clf.gz");
@@ -98,15 +98,14 @@ int main(int argc, char** argv) {
     config = *loaded;
   }
   const adit::backend::LoopClosureOptions& lc = config.loop_closure;
-  if (neighbourhood < 0) neighbourhood = lc.join_neighbourhood_preceding;
-  if (neighbourhood_radius_m < 0) neighbourhood_radius_m = lc.join_neighbourhood_radius_m;
-  if (neighbourhood_old < 0) neighbourhood_old = lc.join_neighbourhood_max_submaps;
-  if (tolerance_cells < 0) tolerance_cells = lc.join_tolerance_cells;
-  if (free_probability < 0) free_probability = lc.join_free_probability;
+  if (neighbourhood < 0) neighbourhood = lc.join.neighbourhood_preceding;
+  if (neighbourhood_radius_m < 0) neighbourhood_radius_m = lc.join.neighbourhood_radius_m;
+  if (neighbourhood_old < 0) neighbourhood_old = lc.join.neighbourhood_max_submaps;
+  if (free_probability < 0) free_probability = lc.join.free_probability;
   adit::backend::SubmapDescriptorOptions dopt;
-  dopt.num_rings = lc.descriptor_num_rings;
-  dopt.num_sectors = lc.descriptor_num_sectors;
-  dopt.max_radius_m = lc.descriptor_max_radius_m;
+  dopt.num_rings = lc.descriptor.num_rings;
+  dopt.num_sectors = lc.descriptor.num_sectors;
+  dopt.max_radius_m = lc.descriptor.max_radius_m;
   nlohmann::ordered_json all = nlohmann::ordered_json::array();
   for (const std::string& path : logs) {
     auto log = adit::core::ReadCarmenLog(path);
@@ -132,8 +131,8 @@ int main(int argc, char** argv) {
     for (const SubmapId& id : ids) descriptors[id] = SubmapDescriptor::Compute(*truth.submaps.at(id), dopt);
     adit::backend::LoopClosureFinder finder(lc);
     adit::backend::LoopClosureOptions relaxed_options = lc;
-    relaxed_options.min_overlap_mean = 0;
-    relaxed_options.min_overlap_fraction = 0;
+    relaxed_options.verification.min_overlap_mean = 0;
+    relaxed_options.verification.min_overlap_fraction = 0;
     adit::backend::LoopClosureFinder relaxed(relaxed_options);
     // Per submap: its decoded cells and its voxel-filtered points, for the agreement (the
     // product's EvaluateMapAgreement; the neighbourhoods chosen here by the truth).
@@ -142,7 +141,7 @@ int main(int argc, char** argv) {
     for (const SubmapId& id : ids) {
       const adit::core::Submap& s = *truth.submaps.at(id);
       cells[id] = adit::backend::DilateCells(s.grid_geometry, s.grid_cells.Decode(), tolerance_cells);
-      adit::core::VoxelFilter(s.points, lc.refine_points_voxel_m, &points[id]);
+      adit::core::VoxelFilter(s.points, lc.matching.refine_points_voxel_m, &points[id]);
     }
     // The new side: submap j and up to k preceding second-half submaps, in j's frame.
     const auto news_for = [&](size_t j, int k) {
@@ -204,7 +203,7 @@ int main(int argc, char** argv) {
       mean0->push_back(adit::backend::EvaluateMapAgreement(old_from_j, news_for(j, 0), olds, free_probability).mean());
     };
     std::vector<double> truth_scores, truth_fraction, truth_mean;
-    const int separation = std::max(1, lc.descriptor_num_sectors / 6);
+    const int separation = std::max(1, lc.descriptor.num_sectors / 6);
     std::vector<int> first_right;  // rank (0-based) of the first right hypothesis, -1 none
     std::vector<double> correct_scores, wrong_scores, best_correct_similarity;
     std::vector<double> correct_fraction, wrong_fraction, correct_mean, wrong_mean;
@@ -248,7 +247,7 @@ int main(int argc, char** argv) {
         const SubmapDescriptor& d = descriptors.at(ids[i]);
         if (d.valid()) ranked.push_back({RingKeyDistance(d, q), i});
       }
-      const size_t keep = std::min(ranked.size(), size_t(std::max(0, lc.global_preselect)));
+      const size_t keep = std::min(ranked.size(), size_t(std::max(0, lc.global.preselect)));
       std::partial_sort(ranked.begin(), ranked.begin() + keep, ranked.end());
       ranked.resize(keep);
       struct Hyp {
@@ -258,9 +257,9 @@ int main(int argc, char** argv) {
       std::vector<Hyp> hyps;
       for (const auto& [dist, i] : ranked) {
         for (const DescriptorAlignment& a : AlignDescriptors(descriptors.at(ids[i]), q,
-                                                             std::max(1, lc.global_alignments_per_candidate),
+                                                             std::max(1, lc.global.alignments_per_candidate),
                                                              separation)) {
-          if (a.similarity >= lc.global_min_similarity) hyps.push_back({i, a});
+          if (a.similarity >= lc.global.min_similarity) hyps.push_back({i, a});
         }
       }
       std::sort(hyps.begin(), hyps.end(), [](const Hyp& a, const Hyp& b) {
@@ -271,8 +270,8 @@ int main(int argc, char** argv) {
         const Pose2 t = truth.submap_poses.at(ids[hyps[k].i]).between(pose_j);
         const Pose2 d = hyps[k].a.from_to.between(t);
         const Eigen::Vector2d dt = t.translation() - hyps[k].a.from_to.translation();
-        if (std::abs(dt.x()) <= lc.global_linear_window_m && std::abs(dt.y()) <= lc.global_linear_window_m &&
-            std::abs(d.theta()) <= lc.global_angular_window_rad) {
+        if (std::abs(dt.x()) <= lc.global.linear_window_m && std::abs(dt.y()) <= lc.global.linear_window_m &&
+            std::abs(d.theta()) <= lc.global.angular_window_rad) {
           rank = int(k);
           best_correct_similarity.push_back(hyps[k].a.similarity);
         }
@@ -284,8 +283,8 @@ int main(int argc, char** argv) {
         const adit::core::Submap& from = *truth.submaps.at(ids[hyps[k].i]);
         adit::backend::ConstraintProposal p;
         if (!(relaxed_verify ? relaxed : finder)
-                 .MatchPair(from, *truth.submaps.at(bj), hyps[k].a.from_to, lc.global_linear_window_m,
-                            lc.global_angular_window_rad, lc.min_score, &p)) {
+                 .MatchPair(from, *truth.submaps.at(bj), hyps[k].a.from_to, lc.global.linear_window_m,
+                            lc.global.angular_window_rad, lc.verification.min_score, &p)) {
           continue;
         }
         const Pose2 t = truth.submap_poses.at(from.id).between(pose_j);
@@ -294,7 +293,7 @@ int main(int argc, char** argv) {
         (correct ? correct_scores : wrong_scores).push_back(p.match_score);
         (correct ? correct_fraction : wrong_fraction).push_back(p.overlap_fraction);
         (correct ? correct_mean : wrong_mean).push_back(p.overlap_mean);
-        if (p.match_score >= lc.join_min_score) {
+        if (p.match_score >= lc.join.min_score) {
           const std::vector<adit::backend::PlacedCells> olds =
               olds_for(truth.submap_poses.at(from.id) * p.constraint.from_to, j);
           const adit::backend::MapAgreement a = adit::backend::EvaluateMapAgreement(
@@ -310,7 +309,7 @@ int main(int argc, char** argv) {
           agreement(truth.submap_poses.at(from.id) * p.constraint.from_to, j, &wrong_nb_mean, &wrong_nb_known,
                     &wrong_nb_contra, &wrong_nb0_mean);
         }
-        if (p.match_score >= lc.global_min_score) ++(correct ? correct_strict : wrong_strict);
+        if (p.match_score >= lc.global.min_score) ++(correct ? correct_strict : wrong_strict);
         if (p.match_score > best_score) {
           best_score = p.match_score;
           best_correct = correct;

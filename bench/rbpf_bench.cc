@@ -40,14 +40,14 @@ nlohmann::json RunOne(const std::string& log_path, const std::string& relations_
                       const std::string& mode, const std::string& map_png) {
   const auto t0 = std::chrono::steady_clock::now();
   nlohmann::json j = {{"log", fs::path(log_path).filename().string()}, {"mode", mode},
-                      {"particles", options.particles}, {"seed", options.seed}};
+                      {"particles", options.filter.particles}, {"seed", options.filter.seed}};
   auto log = adit::core::ReadCarmenLog(log_path);
   if (!log.ok()) return {{"error", std::string(log.status().message())}};
   auto run = adit::frontend::RunRbpf(log->scans, options);
   if (!run.ok()) return {{"error", std::string(run.status().message())}};
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   const double data_seconds = log->scans.back().time_s - log->scans.front().time_s;
-  double min_neff = options.particles;
+  double min_neff = options.filter.particles;
   for (const auto& s : run->steps) min_neff = std::min(min_neff, s.neff);
   j["scans"] = int64_t(log->scans.size());
   j["scans_processed"] = int64_t(run->steps.size());
@@ -55,7 +55,7 @@ nlohmann::json RunOne(const std::string& log_path, const std::string& relations_
   j["proposal_fallbacks"] = run->fallbacks;
   j["odometry_doubted"] = run->odometry_doubted;
   j["odometry_replaced"] = run->odometry_replaced;
-  j["motion"] = {{"source", options.motion_source},
+  j["motion"] = {{"source", adit::frontend::MotionSourceName(options.motion_input.source)},
                  {"steps_replaced", run->motion_steps_replaced},
                  {"front_end_rejected_scans", run->front_end_rejected_scans},
                  {"seconds_front_end", run->seconds_front_end}};
@@ -86,11 +86,11 @@ nlohmann::json RunOne(const std::string& log_path, const std::string& relations_
     std::vector<double> neff_fraction;
     std::vector<bool> resampled;
     for (const auto& s : run->steps) {
-      neff_fraction.push_back(s.neff / options.particles);
+      neff_fraction.push_back(s.neff / options.filter.particles);
       resampled.push_back(s.resampled);
     }
     const std::string plot = map_png.substr(0, map_png.size() - 4) + "_neff.png";
-    const double threshold = options.adaptive_resampling ? options.resample_threshold : 1.0;
+    const double threshold = options.filter.adaptive_resampling ? options.filter.resample_threshold : 1.0;
     if (auto s = adit::core::WritePng(adit::bench::NeffPlot(neff_fraction, resampled, threshold), plot);
         !s.ok()) {
       j["plot_error"] = std::string(s.message());
@@ -159,17 +159,17 @@ int main(int argc, char** argv) {
     }
     base = *loaded;
   }
-  if (seed >= 0) base.seed = seed;
+  if (seed >= 0) base.filter.seed = seed;
   if (!maps_dir.empty()) fs::create_directories(maps_dir);
   nlohmann::json runs = nlohmann::json::array();
   for (size_t i = 0; i < logs.size(); ++i) {
     for (const int particles : particle_counts) {
       for (const std::string& mode : modes) {
         RbpfOptions options = base;
-        options.particles = particles;
+        options.filter.particles = particles;
         if (mode == "odometry") {
-          options.improved_proposal = false;
-          options.adaptive_resampling = false;
+          options.filter.improved_proposal = false;
+          options.filter.adaptive_resampling = false;
         } else if (mode != "improved") {
           std::cerr << "error: unknown mode " << mode << " (improved, odometry)\n";
           return 2;

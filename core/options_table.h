@@ -18,13 +18,12 @@
 #include <functional>
 #include <initializer_list>
 #include <limits>
+#include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
 #include <type_traits>
 #include <utility>
 #include <vector>
-
-#include <nlohmann/json.hpp>
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
@@ -59,10 +58,16 @@ struct OptionRange {
 inline OptionRange AnyValue() { return {}; }
 inline OptionRange AtLeast(double v) { return {true, false, v, 0, false, false}; }
 inline OptionRange Above(double v) { return {true, false, v, 0, true, false}; }
-inline OptionRange Closed(double a, double b) { return {true, true, a, b, false, false}; }   // [a, b]
-inline OptionRange Open(double a, double b) { return {true, true, a, b, true, true}; }       // (a, b)
-inline OptionRange OpenClosed(double a, double b) { return {true, true, a, b, true, false}; }  // (a, b]
-inline OptionRange ClosedOpen(double a, double b) { return {true, true, a, b, false, true}; }  // [a, b)
+inline OptionRange Closed(double a, double b) {
+  return {true, true, a, b, false, false};
+}  // [a, b]
+inline OptionRange Open(double a, double b) { return {true, true, a, b, true, true}; }  // (a, b)
+inline OptionRange OpenClosed(double a, double b) {
+  return {true, true, a, b, true, false};
+}  // (a, b]
+inline OptionRange ClosedOpen(double a, double b) {
+  return {true, true, a, b, false, true};
+}  // [a, b)
 
 // One row of the generated reference.
 struct OptionDoc {
@@ -79,13 +84,15 @@ template <typename T>
 struct Option {
   std::string key;
   // Applies the JSON value to the struct; errors are "<path>: ..." (path = the full key).
-  std::function<absl::Status(const nlohmann::json& value, const std::string& path, T* options)> read;
+  std::function<absl::Status(const nlohmann::json& value, const std::string& path, T* options)>
+      read;
   std::function<nlohmann::ordered_json(const T& options)> write;
   // The range (numbers) or the nested struct's Validate(); errors are "<key>: ..." or
   // "<key>.<nested key>: ...".
   std::function<absl::Status(const T& options)> validate;
   // Appends the rows of this entry (several for a nested struct) with `defaults`' values.
-  std::function<void(const T& defaults, const std::string& prefix, std::vector<OptionDoc>* out)> document;
+  std::function<void(const T& defaults, const std::string& prefix, std::vector<OptionDoc>* out)>
+      document;
 };
 
 template <typename T>
@@ -155,10 +162,11 @@ absl::Status ReadValue(const nlohmann::json& v, const std::string& path, V* out)
 // Applies the keys of the JSON object `j` to `options` (absent keys keep their values). `path`
 // is the object's own path ("" at the top); errors are "<path>.<key>: ...".
 template <typename T>
-absl::Status ReadOptions(const nlohmann::json& j, const OptionTable<T>& table, const std::string& path,
-                         T* options) {
+absl::Status ReadOptions(const nlohmann::json& j, const OptionTable<T>& table,
+                         const std::string& path, T* options) {
   if (!j.is_object()) {
-    return absl::InvalidArgumentError(path.empty() ? "not a JSON object" : absl::StrCat(path, ": not a JSON object"));
+    return absl::InvalidArgumentError(path.empty() ? "not a JSON object"
+                                                   : absl::StrCat(path, ": not a JSON object"));
   }
   for (auto it = j.begin(); it != j.end(); ++it) {
     const Option<T>* option = nullptr;
@@ -167,8 +175,8 @@ absl::Status ReadOptions(const nlohmann::json& j, const OptionTable<T>& table, c
     }
     const std::string key_path = options_internal::Join(path, it.key());
     if (option == nullptr) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(path.empty() ? "" : absl::StrCat(path, ": "), "unknown key \"", it.key(), "\""));
+      return absl::InvalidArgumentError(absl::StrCat(path.empty() ? "" : absl::StrCat(path, ": "),
+                                                     "unknown key \"", it.key(), "\""));
     }
     if (absl::Status s = option->read(it.value(), key_path, options); !s.ok()) return s;
   }
@@ -205,7 +213,8 @@ std::vector<OptionDoc> DocumentOptions(const OptionTable<T>& table, const T& def
 
 // A number (double, int or int64_t) in `range`, with its unit ("" for none).
 template <typename T, typename V>
-Option<T> Number(const char* key, V T::*member, const char* unit, OptionRange range, const char* help) {
+Option<T> Number(const char* key, V T::*member, const char* unit, OptionRange range,
+                 const char* help) {
   static_assert(std::is_same_v<V, double> || std::is_same_v<V, int> || std::is_same_v<V, int64_t>);
   Option<T> o;
   o.key = key;
@@ -216,9 +225,10 @@ Option<T> Number(const char* key, V T::*member, const char* unit, OptionRange ra
   o.validate = [member, range, key = o.key](const T& options) {
     if (range.Contains(double(options.*member))) return absl::OkStatus();
     return options_internal::Invalid(
-        key, range.has_min || range.has_max ? absl::StrCat("must be ", range.has_min && range.has_max ? "in " : "",
-                                                           range.Text())
-                                            : std::string("must be finite"));
+        key,
+        range.has_min || range.has_max
+            ? absl::StrCat("must be ", range.has_min && range.has_max ? "in " : "", range.Text())
+            : std::string("must be finite"));
   };
   o.document = [member, unit = std::string(unit), range, help = std::string(help), key = o.key](
                    const T& defaults, const std::string& prefix, std::vector<OptionDoc>* out) {
@@ -239,8 +249,8 @@ Option<T> Value(const char* key, V T::*member, const char* help) {
   };
   o.write = [member](const T& options) { return nlohmann::ordered_json(options.*member); };
   o.validate = [](const T&) { return absl::OkStatus(); };
-  o.document = [member, help = std::string(help), key = o.key](const T& defaults, const std::string& prefix,
-                                                                std::vector<OptionDoc>* out) {
+  o.document = [member, help = std::string(help), key = o.key](
+                   const T& defaults, const std::string& prefix, std::vector<OptionDoc>* out) {
     out->push_back({options_internal::Join(prefix, key), options_internal::TypeName<V>(), "",
                     nlohmann::ordered_json(defaults.*member).dump(), "", help});
   };
@@ -249,7 +259,8 @@ Option<T> Value(const char* key, V T::*member, const char* help) {
 
 // An enum spelled in JSON as one of `names` (every value of the enum must have one).
 template <typename T, typename E>
-Option<T> Enum(const char* key, E T::*member, std::vector<std::pair<std::string, E>> names, const char* help) {
+Option<T> Enum(const char* key, E T::*member, std::vector<std::pair<std::string, E>> names,
+               const char* help) {
   std::vector<std::string> quoted;
   for (const auto& [name, value] : names) quoted.push_back(absl::StrCat("\"", name, "\""));
   Option<T> o;
@@ -263,7 +274,8 @@ Option<T> Enum(const char* key, E T::*member, std::vector<std::pair<std::string,
       }
     }
     return options_internal::Invalid(
-        path, absl::StrCat("must be one of ", absl::StrJoin(quoted, ", "), " (got \"", v.get<std::string>(), "\")"));
+        path, absl::StrCat("must be one of ", absl::StrJoin(quoted, ", "), " (got \"",
+                           v.get<std::string>(), "\")"));
   };
   o.write = [member, names](const T& options) {
     for (const auto& [name, value] : names) {
@@ -272,9 +284,11 @@ Option<T> Enum(const char* key, E T::*member, std::vector<std::pair<std::string,
     return nlohmann::ordered_json(int(options.*member));  // not reached: every value is named
   };
   o.validate = [](const T&) { return absl::OkStatus(); };
-  o.document = [write = o.write, range = absl::StrJoin(quoted, " \\| "), help = std::string(help), key = o.key](
-                   const T& defaults, const std::string& prefix, std::vector<OptionDoc>* out) {
-    out->push_back({options_internal::Join(prefix, key), "enum", "", write(defaults).dump(), range, help});
+  o.document = [write = o.write, range = absl::StrJoin(quoted, " \\| "), help = std::string(help),
+                key = o.key](const T& defaults, const std::string& prefix,
+                             std::vector<OptionDoc>* out) {
+    out->push_back(
+        {options_internal::Join(prefix, key), "enum", "", write(defaults).dump(), range, help});
   };
   return o;
 }
@@ -294,8 +308,9 @@ Option<T> Nested(const char* key, S T::*member, const OptionTable<S>& (*table)()
     return absl::InvalidArgumentError(absl::StrCat(key, ".", s.message()));
   };
   o.document = [member, table, key = o.key](const T& defaults, const std::string& prefix,
-                                           std::vector<OptionDoc>* out) {
-    for (OptionDoc& row : DocumentOptions(table(), defaults.*member, options_internal::Join(prefix, key))) {
+                                            std::vector<OptionDoc>* out) {
+    for (OptionDoc& row :
+         DocumentOptions(table(), defaults.*member, options_internal::Join(prefix, key))) {
       out->push_back(std::move(row));
     }
   };
@@ -305,7 +320,8 @@ Option<T> Nested(const char* key, S T::*member, const OptionTable<S>& (*table)()
 // --- Files.
 
 // The JSON text of a configuration; errors name `source`.
-inline absl::StatusOr<nlohmann::json> ParseJsonConfig(const std::string& text, const std::string& source) {
+inline absl::StatusOr<nlohmann::json> ParseJsonConfig(const std::string& text,
+                                                      const std::string& source) {
   try {
     return nlohmann::json::parse(text);
   } catch (const nlohmann::json::exception& e) {
@@ -324,7 +340,8 @@ inline absl::StatusOr<std::string> ReadConfigFile(const std::string& path) {
 // An options struct from JSON text: parsed, the keys applied to the defaults, then
 // T::Validate(); every error is "<source>: <path>: ...".
 template <typename T>
-absl::StatusOr<T> OptionsFromJson(const std::string& text, const std::string& source, const OptionTable<T>& table) {
+absl::StatusOr<T> OptionsFromJson(const std::string& text, const std::string& source,
+                                  const OptionTable<T>& table) {
   absl::StatusOr<nlohmann::json> j = ParseJsonConfig(text, source);
   if (!j.ok()) return j.status();
   T options;
@@ -350,10 +367,11 @@ std::string OptionsToJson(const T& options, const OptionTable<T>& table) {
 
 // The reference of one configuration file as a Markdown table.
 inline std::string OptionDocsMarkdown(const std::vector<OptionDoc>& rows) {
-  std::string out = "| Option | Type | Unit | Default | Range | Meaning |\n|---|---|---|---|---|---|\n";
+  std::string out =
+      "| Option | Type | Unit | Default | Range | Meaning |\n|---|---|---|---|---|---|\n";
   for (const OptionDoc& r : rows) {
-    absl::StrAppend(&out, "| `", r.name, "` | ", r.type, " | ", r.unit, " | `", r.default_value, "` | ", r.range,
-                    " | ", r.help, " |\n");
+    absl::StrAppend(&out, "| `", r.name, "` | ", r.type, " | ", r.unit, " | `", r.default_value,
+                    "` | ", r.range, " | ", r.help, " |\n");
   }
   return out;
 }

@@ -50,16 +50,16 @@ struct LocalSlam::Impl {
       : filter(o),
         refiner([&] {
           core::CeresScanMatcherOptions c;
-          c.occupied_space_weight = o.ceres_occupied_space_weight;
-          c.translation_weight = o.ceres_translation_weight;
-          c.rotation_weight = o.ceres_rotation_weight;
-          c.max_iterations = o.ceres_max_iterations;
-          c.covariance_inflation = o.match_covariance_inflation;
+          c.occupied_space_weight = o.ceres.occupied_space_weight;
+          c.translation_weight = o.ceres.translation_weight;
+          c.rotation_weight = o.ceres.rotation_weight;
+          c.max_iterations = o.ceres.max_iterations;
+          c.covariance_inflation = o.ceres.covariance_inflation;
           return c;
         }()),
         startup_refiner([&] {
           core::CeresScanMatcherOptions c = refiner.options();
-          c.translation_weight *= o.startup_translation_weight_factor;
+          c.translation_weight *= o.ceres.startup_translation_weight_factor;
           return c;
         }()) {}
   ScanReturnFilter filter;
@@ -103,12 +103,12 @@ absl::Status LocalSlam::AddScan(const core::LaserScan& scan) {
   stats_.lone_far_returns = im.filter.lone_far_returns();
   const core::Pose2 odometry_delta =
       have_last_ ? last_laser_odom_.between(scan.laser_pose) : core::Pose2();
-  core::VoxelFilter(im.returns, options_.voxel_filter_size_m, &im.insert_points);
+  core::VoxelFilter(im.returns, options_.point_filters.voxel_filter_size_m, &im.insert_points);
   core::AdaptiveVoxelFilter(
       im.insert_points,
-      core::AdaptiveVoxelFilterOptions{options_.adaptive_max_length_m,
-                                       options_.adaptive_min_num_points,
-                                       options_.adaptive_max_range_m},
+      core::AdaptiveVoxelFilterOptions{options_.point_filters.adaptive_max_length_m,
+                                       options_.point_filters.adaptive_min_num_points,
+                                       options_.point_filters.adaptive_max_range_m},
       &im.match_points);
 
   const core::Pose2 predicted = have_last_ ? last_local_pose_ * odometry_delta : scan.laser_pose;
@@ -143,10 +143,10 @@ absl::Status LocalSlam::AddScan(const core::LaserScan& scan) {
 Eigen::Matrix3d LocalSlam::OdometryCovariance(const core::Pose2& delta) const {
   const double d = delta.translation().norm(), a = std::abs(delta.theta());
   const FrontendOptions& o = options_;
-  const double st = o.odometry_sigma_translation_m + o.odometry_sigma_translation_per_m * d +
-                    o.odometry_sigma_translation_per_rad * a;
-  const double sr = o.odometry_sigma_rotation_rad + o.odometry_sigma_rotation_per_rad * a +
-                    o.odometry_sigma_rotation_per_m * d;
+  const double st = o.odometry_check.sigma_translation_m + o.odometry_check.sigma_translation_per_m * d +
+                    o.odometry_check.sigma_translation_per_rad * a;
+  const double sr = o.odometry_check.sigma_rotation_rad + o.odometry_check.sigma_rotation_per_rad * a +
+                    o.odometry_check.sigma_rotation_per_m * d;
   // Isotropic in translation, so the same in the previous pose's frame and the local frame.
   return Eigen::Vector3d(st * st, st * st, sr * sr).asDiagonal();
 }
@@ -165,9 +165,9 @@ core::ScanMatchResult LocalSlam::SearchAndRefine(const core::Pose2& initial, dou
   Impl& im = *impl_;
   SubmapBuilder::ActiveSubmap& front = submaps_.front();
   core::Pose2 candidate = initial;
-  if (options_.use_correlative_search) {
+  if (options_.correlative.enabled) {
     if (!front.matcher.built() ||
-        front.insertions - front.insertions_at_rebuild >= options_.correlative_rebuild_insertions) {
+        front.insertions - front.insertions_at_rebuild >= options_.correlative.rebuild_insertions) {
       const auto tr = Clock::now();
       front.matcher.Rebuild(front.grid);
       front.insertions_at_rebuild = front.insertions;
@@ -176,14 +176,14 @@ core::ScanMatchResult LocalSlam::SearchAndRefine(const core::Pose2& initial, dou
     }
     const auto tc = Clock::now();
     core::CorrelativeSearchWindow window;
-    window.linear_window_m = std::min(linear_window_m, options_.correlative_linear_window_m);
-    window.angular_window_rad = std::min(angular_window_rad, options_.correlative_angular_window_rad);
-    window.angular_step_rad = options_.correlative_angular_step_rad;
-    window.translation_penalty_per_m2 = options_.correlative_translation_penalty;
-    window.rotation_penalty_per_rad2 = options_.correlative_rotation_penalty;
+    window.linear_window_m = std::min(linear_window_m, options_.correlative.linear_window_m);
+    window.angular_window_rad = std::min(angular_window_rad, options_.correlative.angular_window_rad);
+    window.angular_step_rad = options_.correlative.angular_step_rad;
+    window.translation_penalty_per_m2 = options_.correlative.translation_penalty;
+    window.rotation_penalty_per_rad2 = options_.correlative.rotation_penalty;
     core::CorrelativeMatch match;
     ++stats_.correlative_searches;
-    if (front.matcher.Match(initial, im.match_points, window, options_.correlative_min_score,
+    if (front.matcher.Match(initial, im.match_points, window, options_.correlative.min_score,
                             &match)) {
       candidate = match.pose;
     } else {
@@ -194,8 +194,8 @@ core::ScanMatchResult LocalSlam::SearchAndRefine(const core::Pose2& initial, dou
   const auto tf = Clock::now();
   core::ScanMatchResult result;
   const Eigen::Vector2d prior_translation =
-      options_.prior_to_prediction ? initial.translation() : candidate.translation();
-  if (startup_ && front.insertions >= options_.startup_insertions) startup_ = false;
+      options_.ceres.prior_to_prediction ? initial.translation() : candidate.translation();
+  if (startup_ && front.insertions >= options_.ceres.startup_insertions) startup_ = false;
   const core::CeresScanMatcher& refiner = startup_ ? im.startup_refiner : im.refiner;
   refiner.Match(front.grid, im.match_points, candidate, prior_translation, candidate.theta(),
                 &result);
@@ -218,7 +218,7 @@ core::Pose2 LocalSlam::MatchScan(const core::Pose2& predicted_local,
   // covariances compare as they are.
   const core::Pose2 initial = front.local_pose.inverse() * predicted_local;
   core::ScanMatchResult result = SearchAndRefine(initial);
-  if (options_.match_gate_chi2 <= 0 || startup_) {
+  if (options_.odometry_check.gate_chi2 <= 0 || startup_) {
     *covariance = result.covariance;
     return front.local_pose * result.pose;
   }
@@ -226,7 +226,7 @@ core::Pose2 LocalSlam::MatchScan(const core::Pose2& predicted_local,
   // Does a match agree with the odometry, under both uncertainties?
   const auto agrees = [&](const core::ScanMatchResult& r) {
     const Eigen::Vector3d d = Offset(initial, r.pose);
-    return d.dot((odometry_cov + r.covariance).ldlt().solve(d)) <= options_.match_gate_chi2;
+    return d.dot((odometry_cov + r.covariance).ldlt().solve(d)) <= options_.odometry_check.gate_chi2;
   };
   if (agrees(result)) {
     if (odometry_suspect_ && have_velocity_ && velocity_dt_s_ > 0) {
@@ -266,7 +266,7 @@ core::Pose2 LocalSlam::MatchScan(const core::Pose2& predicted_local,
     consistent.covariance = odometry_cov;
     stats_.seconds_refine += Since(tf);
   }
-  if (result.score > consistent.score + options_.match_override_margin) {
+  if (result.score > consistent.score + options_.odometry_check.override_margin) {
     ++stats_.matches_overriding_odometry;
     odometry_suspect_ = true;
     *covariance = result.covariance;

@@ -30,11 +30,11 @@ void ScanReturnFilter::Split(const core::LaserScan& scan, core::PointCloud2* ret
   const size_t beams = scan.ranges_m.size();
   auto is_return = [&](size_t i) {
     const double r = scan.ranges_m[i];
-    return std::isfinite(r) && r >= options_.min_range_m && r < sensor_max;
+    return std::isfinite(r) && r >= options_.range_filter.min_range_m && r < sensor_max;
   };
   const double lone_limit = range_histogram_.Quantile(0.999);
   auto isolated = [&](size_t i) {
-    if (!options_.drop_lone_far_returns || beams < 3) return false;
+    if (!options_.range_filter.drop_lone_far_returns || beams < 3) return false;
     for (size_t j : {i - 1, i + 1}) {
       if (j < beams && is_return(j)) return false;
     }
@@ -42,7 +42,7 @@ void ScanReturnFilter::Split(const core::LaserScan& scan, core::PointCloud2* ret
   };
   for (size_t i = 0; i < beams; ++i) {
     const double r = scan.ranges_m[i];
-    if (!std::isfinite(r) || r < options_.min_range_m) continue;
+    if (!std::isfinite(r) || r < options_.range_filter.min_range_m) continue;
     const double a = scan.angle(i);
     if (r < sensor_max) {
       if (isolated(i)) {
@@ -50,13 +50,13 @@ void ScanReturnFilter::Split(const core::LaserScan& scan, core::PointCloud2* ret
           ++lone_far_returns_;
           continue;
         }
-      } else if (options_.drop_lone_far_returns) {
+      } else if (options_.range_filter.drop_lone_far_returns) {
         range_histogram_.Add(r);
       }
     }
-    if (r >= sensor_max || r > options_.max_range_m) {
-      if (options_.missing_data_ray_length_m > 0) {
-        const double l = std::min(options_.missing_data_ray_length_m, r);
+    if (r >= sensor_max || r > options_.range_filter.max_range_m) {
+      if (options_.range_filter.missing_data_ray_length_m > 0) {
+        const double l = std::min(options_.range_filter.missing_data_ray_length_m, r);
         free_rays->emplace_back(float(l * std::cos(a)), float(l * std::sin(a)));
       }
       continue;

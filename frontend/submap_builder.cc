@@ -10,11 +10,11 @@ namespace adit::frontend {
 
 SubmapBuilder::SubmapBuilder(const FrontendOptions& options, int32_t robot, SubmapCallback on_submap)
     : options_(options), robot_(robot), on_submap_(std::move(on_submap)),
-      inserter_(core::ProbabilityGridInserterOptions{options.hit_probability, options.miss_probability, true}) {}
+      inserter_(core::ProbabilityGridInserterOptions{options.submaps.hit_probability, options.submaps.miss_probability, true}) {}
 
 void SubmapBuilder::Start(const core::Pose2& local_pose, int64_t key) {
   if (!active_.empty()) return;
-  auto submap = std::make_unique<ActiveSubmap>(options_.resolution_m, options_.correlative_depth);
+  auto submap = std::make_unique<ActiveSubmap>(options_.submaps.resolution_m, options_.correlative.depth);
   submap->index = next_submap_index_++;
   submap->origin_key = key;
   submap->local_pose = core::Pose2(local_pose.x(), local_pose.y(), 0.0);
@@ -38,9 +38,9 @@ bool SubmapBuilder::AddScan(double time_s, const core::Pose2& local_pose, const 
   bool insert = !have_inserted_;
   if (!insert) {
     const core::Pose2 d = last_inserted_pose_.between(local_pose);
-    insert = d.translation().norm() >= options_.motion_filter_distance_m ||
-             std::abs(d.theta()) >= options_.motion_filter_angle_rad ||
-             std::abs(time_s - last_inserted_time_s_) >= options_.motion_filter_time_s;
+    insert = d.translation().norm() >= options_.motion_filter.distance_m ||
+             std::abs(d.theta()) >= options_.motion_filter.angle_rad ||
+             std::abs(time_s - last_inserted_time_s_) >= options_.motion_filter.time_s;
   }
   if (!insert || insert_points.empty()) return false;
   Insert(time_s, local_pose, insert_points, free_rays, origin_covariance, key);
@@ -51,11 +51,11 @@ void SubmapBuilder::Insert(double time_s, const core::Pose2& local_pose, const c
                            const core::PointCloud2& free_rays, const Eigen::Matrix3d& origin_covariance,
                            int64_t key) {
   const auto ti = std::chrono::steady_clock::now();
-  const int half_insertions = std::max(1, options_.submap_insertions / 2);
-  const double half_travel = options_.submap_travel_m / 2;
+  const int half_insertions = std::max(1, options_.submaps.insertions / 2);
+  const double half_travel = options_.submaps.travel_m / 2;
   const ActiveSubmap& back = *active_.back();
   if (back.insertions >= half_insertions || back.travel_m >= half_travel) {
-    auto submap = std::make_unique<ActiveSubmap>(options_.resolution_m, options_.correlative_depth);
+    auto submap = std::make_unique<ActiveSubmap>(options_.submaps.resolution_m, options_.correlative.depth);
     submap->index = next_submap_index_++;
     submap->origin_key = key;
     submap->local_pose = core::Pose2(local_pose.x(), local_pose.y(), 0.0);
@@ -82,7 +82,7 @@ void SubmapBuilder::Insert(double time_s, const core::Pose2& local_pose, const c
   seconds_insert_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - ti).count();
   const ActiveSubmap& front = *active_.front();
   if (active_.size() >= 2 &&
-      (front.insertions >= options_.submap_insertions || front.travel_m >= options_.submap_travel_m) &&
+      (front.insertions >= options_.submaps.insertions || front.travel_m >= options_.submaps.travel_m) &&
       (active_[1]->insertions >= std::max(1, half_insertions / 2) || active_[1]->travel_m >= half_travel / 2)) {
     FinishFront();
   }
@@ -108,14 +108,14 @@ void SubmapBuilder::FinishFront() {
   const core::ProbabilityGrid cropped = s->grid.Cropped(1);
   submap->grid_geometry = cropped.geometry();
   submap->grid_cells = core::GridCells(cropped.ToBytes());
-  core::VoxelFilter(s->points, options_.submap_points_voxel_m, &submap->points);
+  core::VoxelFilter(s->points, options_.submaps.points_voxel_m, &submap->points);
   submap->scan_poses = std::move(s->scan_poses);
   submap->local_pose = s->local_pose;
   const core::Pose2 previous = have_finished_ ? last_finished_local_pose_ : core::Pose2();
   submap->previous_from_this = have_finished_ ? previous.between(s->local_pose) : s->local_pose;
   const double d = submap->previous_from_this.translation().norm();
-  const double st = options_.sequential_sigma_translation_m + options_.sequential_sigma_translation_per_m * d;
-  const double sr = options_.sequential_sigma_rotation_rad + options_.sequential_sigma_rotation_per_m * d;
+  const double st = options_.sequential.sigma_translation_m + options_.sequential.sigma_translation_per_m * d;
+  const double sr = options_.sequential.sigma_rotation_rad + options_.sequential.sigma_rotation_per_m * d;
   Eigen::Matrix3d cov = Eigen::Vector3d(st * st, st * st, sr * sr).asDiagonal();
   cov += s->origin_covariance;
   submap->covariance = 0.5 * (cov + cov.transpose());

@@ -65,20 +65,18 @@ struct LoopClosureFinder::MatchTask {
 };
 
 bool JoinAlignmentPasses(const LoopClosureOptions& o, double score, const MapAgreement& a) {
-  if (score < o.join_min_score) return false;
-  const bool clean = a.known_fraction() >= o.join_min_known_fraction &&
-                     a.contradicted_fraction() <= o.join_max_contradicted;
-  const bool sharp = a.known_fraction() >= o.join_sharp_min_known_fraction &&
-                     a.contradicted_fraction() <= o.join_sharp_max_contradicted &&
-                     a.mean() >= o.join_sharp_min_mean;
+  if (score < o.join.min_score) return false;
+  const bool clean = a.known_fraction() >= o.join.min_known_fraction &&
+                     a.contradicted_fraction() <= o.join.max_contradicted;
+  const bool sharp = a.known_fraction() >= o.join.sharp_min_known_fraction &&
+                     a.contradicted_fraction() <= o.join.sharp_max_contradicted &&
+                     a.mean() >= o.join.sharp_min_mean;
   return clean || sharp;
 }
 
 LoopClosureFinder::LoopClosureFinder(const LoopClosureOptions& options)
     : options_(options), pool_(std::make_unique<core::ThreadPool>(options.matcher_threads)) {
-  descriptor_options_.num_rings = options_.descriptor_num_rings;
-  descriptor_options_.num_sectors = options_.descriptor_num_sectors;
-  descriptor_options_.max_radius_m = options_.descriptor_max_radius_m;
+  descriptor_options_ = options_.descriptor;
 }
 LoopClosureFinder::~LoopClosureFinder() = default;
 
@@ -86,10 +84,10 @@ LoopClosureFinder::MatchPoints LoopClosureFinder::PointsFor(const core::Submap& 
   MatchPoints out;
   if (submap.points.empty()) return out;
   core::AdaptiveVoxelFilter(submap.points,
-                            core::AdaptiveVoxelFilterOptions{options_.search_points_max_length_m,
-                                                             options_.search_points_min_num, 1e9},
+                            core::AdaptiveVoxelFilterOptions{options_.matching.search_points_max_length_m,
+                                                             options_.matching.search_points_min_num, 1e9},
                             &out.search);
-  core::VoxelFilter(submap.points, options_.refine_points_voxel_m, &out.refine);
+  core::VoxelFilter(submap.points, options_.matching.refine_points_voxel_m, &out.refine);
   return out;
 }
 
@@ -105,8 +103,8 @@ void LoopClosureFinder::TouchCache(const core::SubmapId& id,
   lru_.push_front(id);
   cache_bytes_ += grid->bytes;
   cache_[id] = CacheEntry{grid, lru_.begin()};
-  const double max_bytes = options_.cache_max_mb * 1024.0 * 1024.0;
-  while (cache_.size() > 1 && (int(cache_.size()) > std::max(1, options_.cache_capacity) ||
+  const double max_bytes = options_.cache.max_mb * 1024.0 * 1024.0;
+  while (cache_.size() > 1 && (int(cache_.size()) > std::max(1, options_.cache.capacity) ||
                                double(cache_bytes_) > max_bytes)) {
     auto victim = cache_.find(lru_.back());
     cache_bytes_ -= victim->second.grid->bytes;
@@ -136,7 +134,7 @@ void LoopClosureFinder::RunMatches(std::vector<MatchTask>* tasks) {
     auto grid = core::ProbabilityGrid::FromBytes(missing[i]->grid_geometry,
                                                  missing[i]->grid_cells.Decode());
     if (!grid.ok() || grid->empty()) return;
-    built[i] = std::make_shared<const CachedGrid>(std::move(*grid), options_.branch_and_bound_depth);
+    built[i] = std::make_shared<const CachedGrid>(std::move(*grid), options_.matching.branch_and_bound_depth);
     build_seconds[i] = SecondsSince(t0);
   });
   for (const double s : build_seconds) stats_.seconds_grids += s;
@@ -183,8 +181,8 @@ bool LoopClosureFinder::MatchPair(const core::Submap& from, const core::Submap& 
   t.linear_window_m = linear_window_m;
   t.angular_window_rad = angular_window_rad;
   t.min_score = min_score;
-  t.min_overlap_mean = options_.min_overlap_mean;
-  t.min_overlap_fraction = options_.min_overlap_fraction;
+  t.min_overlap_mean = options_.verification.min_overlap_mean;
+  t.min_overlap_fraction = options_.verification.min_overlap_fraction;
   RunMatches(&tasks);
   CommitMatches(tasks, 1);
   if (t.matched) *proposal = t.proposal;
@@ -206,12 +204,12 @@ void LoopClosureFinder::Match(MatchTask* task) const {
   core::CorrelativeSearchWindow window;
   window.linear_window_m = linear_window_m;
   window.angular_window_rad = angular_window_rad;
-  window.angular_step_rad = options_.angular_step_rad;
-  window.max_evaluated = options_.max_search_evaluated;
+  window.angular_step_rad = options_.matching.angular_step_rad;
+  window.max_evaluated = options_.matching.max_search_evaluated;
   window.translation_penalty_per_m2 =
-      options_.guess_penalty / std::max(1e-3, linear_window_m * linear_window_m);
+      options_.matching.guess_penalty / std::max(1e-3, linear_window_m * linear_window_m);
   window.rotation_penalty_per_rad2 =
-      options_.guess_penalty / std::max(1e-4, angular_window_rad * angular_window_rad);
+      options_.matching.guess_penalty / std::max(1e-4, angular_window_rad * angular_window_rad);
   core::CorrelativeMatch coarse;
   // The search's working memory, per thread (kept between matches: no reallocation).
   thread_local core::FastCorrelativeScanMatcher::Scratch scratch;
@@ -223,11 +221,11 @@ void LoopClosureFinder::Match(MatchTask* task) const {
   if (!found) return;
   const auto tr = std::chrono::steady_clock::now();
   core::CeresScanMatcherOptions ceres_options;
-  ceres_options.translation_weight = options_.ceres_translation_weight;
-  ceres_options.rotation_weight = options_.ceres_rotation_weight;
-  ceres_options.covariance_inflation = options_.covariance_inflation;
-  ceres_options.min_sigma_translation_m = options_.min_sigma_translation_m;
-  ceres_options.min_sigma_rotation_rad = options_.min_sigma_rotation_rad;
+  ceres_options.translation_weight = options_.matching.ceres_translation_weight;
+  ceres_options.rotation_weight = options_.matching.ceres_rotation_weight;
+  ceres_options.covariance_inflation = options_.covariance.inflation;
+  ceres_options.min_sigma_translation_m = options_.covariance.min_sigma_translation_m;
+  ceres_options.min_sigma_rotation_rad = options_.covariance.min_sigma_rotation_rad;
   const core::CeresScanMatcher refiner(ceres_options);
   core::ScanMatchResult fine;
   if (!refiner.Match(cached.grid, refine_points, coarse.pose, coarse.pose.translation(),
@@ -325,7 +323,7 @@ std::vector<ConstraintProposal> LoopClosureFinder::Find(const core::SubmapId& ne
     std::unordered_map<core::SubmapId, std::vector<std::pair<core::SubmapId, double>>> adjacency;
     for (const Constraint& c : estimate.constraints) {
       if (c.status != ConstraintStatus::kActive || c.type == ConstraintType::kPrior) continue;
-      const double w = c.from_to.translation().norm() + options_.graph_edge_cost_m;
+      const double w = c.from_to.translation().norm() + options_.windows.graph_edge_cost_m;
       adjacency[c.from].push_back({c.to, w});
       adjacency[c.to].push_back({c.from, w});
     }
@@ -333,7 +331,7 @@ std::vector<ConstraintProposal> LoopClosureFinder::Find(const core::SubmapId& ne
     const core::SubmapId prev{new_id.robot, new_id.index - 1};
     if (new_id.index > 0 && estimate.submap_poses.count(prev)) {
       const double w = (estimate.submap_poses.at(prev).translation() - map_from_new.translation())
-                           .norm() + options_.graph_edge_cost_m;
+                           .norm() + options_.windows.graph_edge_cost_m;
       adjacency[new_id].push_back({prev, w});
       adjacency[prev].push_back({new_id, w});
     }
@@ -380,13 +378,13 @@ std::vector<ConstraintProposal> LoopClosureFinder::Find(const core::SubmapId& ne
       if (id.index >= new_id.index) continue;
       const auto path_it = path_to_new.find(id.index);
       const double path = path_it == path_to_new.end() ? 1e9 : path_it->second;
-      if (new_id.index - id.index <= options_.always_match_previous) {
+      if (new_id.index - id.index <= options_.candidates.always_match_previous) {
         previous.push_back({id, distance, path, true});
         continue;
       }
-      const double radius = std::min(options_.max_search_radius_m,
-                                     options_.search_radius_base_m +
-                                         options_.search_radius_per_m * path);
+      const double radius = std::min(options_.candidates.max_search_radius_m,
+                                     options_.candidates.search_radius_base_m +
+                                         options_.candidates.search_radius_per_m * path);
       if (distance <= radius) others.push_back({id, distance, path, false});
     } else if (estimate.SameFrame(id.robot, new_id.robot)) {
       // Another robot of the same component (one map frame; the others' poses are in unrelated
@@ -394,9 +392,9 @@ std::vector<ConstraintProposal> LoopClosureFinder::Find(const core::SubmapId& ne
       // the path over the graph (through the joins), as for an older submap of the same robot.
       const auto g = graph_path.find(id);
       const double path = g == graph_path.end() ? 1e9 : g->second;
-      const double radius = std::min(options_.inter_robot_search_radius_m,
-                                     options_.search_radius_base_m +
-                                         options_.search_radius_per_m * path);
+      const double radius = std::min(options_.candidates.inter_robot_search_radius_m,
+                                     options_.candidates.search_radius_base_m +
+                                         options_.candidates.search_radius_per_m * path);
       if (distance <= radius) others.push_back({id, distance, path, false});
     }
   }
@@ -408,10 +406,10 @@ std::vector<ConstraintProposal> LoopClosureFinder::Find(const core::SubmapId& ne
     std::vector<Candidate> kept;
     int near = 0;
     for (const Candidate& c : others) {
-      if (int(kept.size()) >= options_.max_candidates) break;
+      if (int(kept.size()) >= options_.candidates.max_candidates) break;
       const auto g = graph_path.find(c.id);
-      const bool is_near = g != graph_path.end() && g->second < options_.near_graph_path_m;
-      if (is_near && near >= options_.max_near_candidates) continue;
+      const bool is_near = g != graph_path.end() && g->second < options_.candidates.near_graph_path_m;
+      if (is_near && near >= options_.candidates.max_near_candidates) continue;
       near += is_near;
       kept.push_back(c);
     }
@@ -425,10 +423,10 @@ std::vector<ConstraintProposal> LoopClosureFinder::Find(const core::SubmapId& ne
     const double path = std::min(
         {p == path_to_new.end() ? 1e9 : p->second, g == graph_path.end() ? 1e9 : g->second, 1e4});
     return std::pair{
-        std::min(options_.max_linear_window_m,
-                 options_.linear_window_base_m + options_.linear_window_per_m * path),
-        std::min(options_.max_angular_window_rad,
-                 options_.angular_window_base_rad + options_.angular_window_per_m * path)};
+        std::min(options_.windows.max_linear_m,
+                 options_.windows.linear_base_m + options_.windows.linear_per_m * path),
+        std::min(options_.windows.max_angular_rad,
+                 options_.windows.angular_base_rad + options_.windows.angular_per_m * path)};
   };
   // The new submap's thinned points, for every match of this call that matches it.
   const MatchPoints new_points = PointsFor(new_submap);
@@ -446,15 +444,15 @@ std::vector<ConstraintProposal> LoopClosureFinder::Find(const core::SubmapId& ne
     t.points = &new_points;
     t.guess = estimate.submap_poses.at(c.id).between(map_from_new);
     if (c.previous) {
-      t.linear_window_m = options_.previous_linear_window_m;
-      t.angular_window_rad = options_.previous_angular_window_rad;
-      t.min_score = options_.min_score_previous;
+      t.linear_window_m = options_.windows.previous_linear_m;
+      t.angular_window_rad = options_.windows.previous_angular_rad;
+      t.min_score = options_.verification.min_score_previous;
     } else {
       std::tie(t.linear_window_m, t.angular_window_rad) = local_window(c.id);
-      t.min_score = options_.min_score;
+      t.min_score = options_.verification.min_score;
     }
-    t.min_overlap_mean = options_.min_overlap_mean;
-    t.min_overlap_fraction = options_.min_overlap_fraction;
+    t.min_overlap_mean = options_.verification.min_overlap_mean;
+    t.min_overlap_fraction = options_.verification.min_overlap_fraction;
   }
   RunMatches(&tasks);
   CommitMatches(tasks, tasks.size());
@@ -474,8 +472,8 @@ std::vector<ConstraintProposal> LoopClosureFinder::Find(const core::SubmapId& ne
     stats_.seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     return out;
   }
-  if (options_.global_search_every > 0 && new_id.index % options_.global_search_every == 0 &&
-      new_id.index >= options_.global_support) {
+  if (options_.global.every > 0 && new_id.index % options_.global.every == 0 &&
+      new_id.index >= options_.global.support) {
     // The reach of the local search for every older submap of the same frame it did not
     // attempt, too.
     for (const auto& [id, pose] : estimate.submap_poses) {
@@ -498,8 +496,8 @@ std::vector<ConstraintProposal> LoopClosureFinder::Find(const core::SubmapId& ne
        it = estimate.submaps.lower_bound(core::SubmapId{it->first.robot + 1, 0})) {
     others_apart = !estimate.SameFrame(it->first.robot, new_id.robot);
   }
-  if (others_apart && options_.join_search_every > 0 &&
-      new_id.index % options_.join_search_every == 0 && new_id.index >= options_.global_support) {
+  if (others_apart && options_.join.every > 0 &&
+      new_id.index % options_.join.every == 0 && new_id.index >= options_.global.support) {
     std::vector<ConstraintProposal> join =
         GlobalSearch(new_submap, new_points, estimate, {}, {}, /*other_frames=*/true);
     out.insert(out.end(), join.begin(), join.end());
@@ -522,7 +520,7 @@ bool LoopClosureFinder::Supported(const core::Submap& new_submap, const MapSnaps
   // search takes the steps in order and stops at the first that fails; here every step is
   // prepared, all matches run together, and then only the steps up to the first failure are
   // accounted: their descriptors (computed aside until then), cache accesses and counters.
-  const int num_steps = std::max(0, options_.global_support);
+  const int num_steps = std::max(0, options_.global.support);
   std::unordered_map<core::SubmapId, SubmapDescriptor> aside;  // descriptors not yet kept
   std::vector<std::vector<core::SubmapId>> step_descriptors;   // computed aside by each step
   std::vector<MatchPoints> points;
@@ -559,7 +557,7 @@ bool LoopClosureFinder::Supported(const core::Submap& new_submap, const MapSnaps
     double best_distance = 1e18;
     for (int64_t index = from_id.index - 2; index <= from_id.index + 2; ++index) {
       const core::SubmapId id{from_id.robot, index};
-      if (id.robot == prev_id.robot && prev_id.index - id.index <= options_.always_match_previous) {
+      if (id.robot == prev_id.robot && prev_id.index - id.index <= options_.candidates.always_match_previous) {
         continue;  // not an old submap for `prev`
       }
       const auto it = estimate.submaps.find(id);
@@ -581,13 +579,13 @@ bool LoopClosureFinder::Supported(const core::Submap& new_submap, const MapSnaps
     t.to = &prev;
     t.points = &points.emplace_back(PointsFor(prev));
     t.guess = best_guess;
-    t.linear_window_m = options_.previous_linear_window_m;
-    t.angular_window_rad = options_.previous_angular_window_rad;
-    t.min_score = options_.min_score;
+    t.linear_window_m = options_.windows.previous_linear_m;
+    t.angular_window_rad = options_.windows.previous_angular_rad;
+    t.min_score = options_.verification.min_score;
     // A join's (its neighbourhood already checked, map_agreement.h): the overlap mean of blurred
     // maps is low for true pairs (aces); the fraction still applies.
-    t.min_overlap_mean = matched != nullptr ? 0.0 : options_.min_overlap_mean;
-    t.min_overlap_fraction = options_.min_overlap_fraction;
+    t.min_overlap_mean = matched != nullptr ? 0.0 : options_.verification.min_overlap_mean;
+    t.min_overlap_fraction = options_.verification.min_overlap_fraction;
   }
   RunMatches(&tasks);
   bool supported = true;
@@ -619,14 +617,14 @@ std::vector<PlacedPoints> LoopClosureFinder::NewNeighbourhood(const core::Submap
   const auto new_pose = estimate.submap_poses.find(new_id);
   if (new_pose == estimate.submap_poses.end()) return {};
   clouds->clear();
-  clouds->reserve(size_t(std::max(0, options_.join_neighbourhood_preceding)));  // `news` points into it
+  clouds->reserve(size_t(std::max(0, options_.join.neighbourhood_preceding)));  // `news` points into it
   std::vector<PlacedPoints> news{{core::Pose2(), &new_points.refine}};
-  for (int back = 1; back <= options_.join_neighbourhood_preceding; ++back) {
+  for (int back = 1; back <= options_.join.neighbourhood_preceding; ++back) {
     const core::SubmapId id{new_id.robot, new_id.index - back};
     const auto it = estimate.submaps.find(id);
     const auto pose = estimate.submap_poses.find(id);
     if (it == estimate.submaps.end() || it->second == nullptr || pose == estimate.submap_poses.end()) break;
-    core::VoxelFilter(it->second->points, options_.refine_points_voxel_m, &clouds->emplace_back());
+    core::VoxelFilter(it->second->points, options_.matching.refine_points_voxel_m, &clouds->emplace_back());
     news.push_back({new_pose->second.between(pose->second), &clouds->back()});
   }
   return news;
@@ -651,13 +649,13 @@ MapAgreement LoopClosureFinder::NeighbourhoodAgreement(const core::Submap& new_s
     const auto pose = estimate.submap_poses.find(id);
     if (d == descriptors_.end() || !d->second.valid() || pose == estimate.submap_poses.end()) continue;
     const double distance = (pose->second * d->second.center() - centre).norm();
-    if (distance <= options_.join_neighbourhood_radius_m) near.push_back({distance, &submap});
+    if (distance <= options_.join.neighbourhood_radius_m) near.push_back({distance, &submap});
   }
   std::sort(near.begin(), near.end(), [](const auto& a, const auto& b) {
     return a.first < b.first || (a.first == b.first && (*a.second)->id < (*b.second)->id);
   });
-  if (int(near.size()) > options_.join_neighbourhood_max_submaps) {
-    near.resize(size_t(std::max(0, options_.join_neighbourhood_max_submaps)));
+  if (int(near.size()) > options_.join.neighbourhood_max_submaps) {
+    near.resize(size_t(std::max(0, options_.join.neighbourhood_max_submaps)));
   }
   std::vector<std::shared_ptr<const std::vector<uint8_t>>> held;  // the cells, while in use
   std::vector<PlacedCells> olds;
@@ -670,7 +668,7 @@ MapAgreement LoopClosureFinder::NeighbourhoodAgreement(const core::Submap& new_s
     olds.push_back({estimate.submap_poses.at((*submap)->id), &(*submap)->grid_geometry, cells->data()});
     held.push_back(std::move(cells));
   }
-  return EvaluateMapAgreement(old_from_new, news, olds, options_.join_free_probability);
+  return EvaluateMapAgreement(old_from_new, news, olds, options_.join.free_probability);
 }
 
 std::shared_ptr<const std::vector<uint8_t>> LoopClosureFinder::JoinCellsFor(
@@ -684,9 +682,8 @@ std::shared_ptr<const std::vector<uint8_t>> LoopClosureFinder::JoinCellsFor(
     join_cells_bytes_ -= it->second.cells->size();
     join_cells_.erase(it);
   }
-  auto cells = std::make_shared<const std::vector<uint8_t>>(
-      DilateCells(submap->grid_geometry, submap->grid_cells.Decode(), options_.join_tolerance_cells));
-  const size_t max_bytes = size_t(std::max(0.0, options_.join_cells_cache_mb) * 1024.0 * 1024.0);
+  auto cells = std::make_shared<const std::vector<uint8_t>>(submap->grid_cells.Decode());
+  const size_t max_bytes = size_t(std::max(0.0, options_.join.cells_cache_mb) * 1024.0 * 1024.0);
   while (!join_cells_.empty() && join_cells_bytes_ + cells->size() > max_bytes) {
     auto victim = join_cells_.begin();
     for (auto e = join_cells_.begin(); e != join_cells_.end(); ++e) {
@@ -727,7 +724,7 @@ std::vector<ConstraintProposal> LoopClosureFinder::GlobalSearch(
   for (const auto& [id, submap] : estimate.submaps) {
     if (submap == nullptr || id == new_id || !estimate.submap_poses.count(id)) continue;
     if (id.robot == new_id.robot &&
-        (id.index >= new_id.index || new_id.index - id.index <= options_.always_match_previous)) {
+        (id.index >= new_id.index || new_id.index - id.index <= options_.candidates.always_match_previous)) {
       continue;
     }
     if (estimate.SameFrame(id.robot, new_id.robot) == other_frames) continue;
@@ -735,7 +732,7 @@ std::vector<ConstraintProposal> LoopClosureFinder::GlobalSearch(
     if (!d.valid()) continue;
     ranked.push_back({RingKeyDistance(d, query), submap.get()});
   }
-  const size_t keep = std::min(ranked.size(), size_t(std::max(0, options_.global_preselect)));
+  const size_t keep = std::min(ranked.size(), size_t(std::max(0, options_.global.preselect)));
   std::partial_sort(ranked.begin(), ranked.begin() + keep, ranked.end(),
                     [](const auto& a, const auto& b) {
                       return a.first < b.first || (a.first == b.first && a.second->id < b.second->id);
@@ -746,12 +743,12 @@ std::vector<ConstraintProposal> LoopClosureFinder::GlobalSearch(
     DescriptorAlignment alignment;
   };
   std::vector<Hypothesis> hypotheses;
-  const int separation = std::max(1, options_.descriptor_num_sectors / 6);  // 60°
+  const int separation = std::max(1, options_.descriptor.num_sectors / 6);  // 60°
   for (const auto& [distance, submap] : ranked) {
     for (const DescriptorAlignment& a :
          AlignDescriptors(DescriptorFor(*submap), query,
-                          std::max(1, options_.global_alignments_per_candidate), separation)) {
-      if (a.similarity >= options_.global_min_similarity) hypotheses.push_back({submap, a});
+                          std::max(1, options_.global.alignments_per_candidate), separation)) {
+      if (a.similarity >= options_.global.min_similarity) hypotheses.push_back({submap, a});
     }
   }
   std::sort(hypotheses.begin(), hypotheses.end(), [](const Hypothesis& a, const Hypothesis& b) {
@@ -761,8 +758,8 @@ std::vector<ConstraintProposal> LoopClosureFinder::GlobalSearch(
     if (a.from->id != b.from->id) return a.from->id < b.from->id;
     return a.alignment.from_to.theta() < b.alignment.from_to.theta();
   });
-  if (int(hypotheses.size()) > options_.global_max_candidates) {
-    hypotheses.resize(size_t(std::max(0, options_.global_max_candidates)));
+  if (int(hypotheses.size()) > options_.global.max_candidates) {
+    hypotheses.resize(size_t(std::max(0, options_.global.max_candidates)));
   }
 
   // Where a proposal puts the new submap in the map frame.
@@ -772,8 +769,8 @@ std::vector<ConstraintProposal> LoopClosureFinder::GlobalSearch(
   // Implied poses of different components are in unrelated frames: never consistent.
   const auto consistent_in = [&](const core::Pose2& a, const core::Pose2& b) {
     const core::Pose2 d = a.between(b);
-    return d.translation().norm() <= options_.global_consistency_m &&
-           std::abs(d.theta()) <= options_.global_consistency_rad;
+    return d.translation().norm() <= options_.global.consistency_m &&
+           std::abs(d.theta()) <= options_.global.consistency_rad;
   };
   const auto frame_of = [&](const ConstraintProposal& p) {
     return estimate.ComponentOf(p.constraint.from.robot);
@@ -783,17 +780,17 @@ std::vector<ConstraintProposal> LoopClosureFinder::GlobalSearch(
   std::vector<core::Pose2> anchors;
   for (const ConstraintProposal& p : local) {
     const core::SubmapId& f = p.constraint.from;
-    if (f.robot == new_id.robot && new_id.index - f.index <= options_.always_match_previous) continue;
+    if (f.robot == new_id.robot && new_id.index - f.index <= options_.candidates.always_match_previous) continue;
     anchors.push_back(implied(p));
   }
 
   // Verification: every alignment with the ordinary overlap threshold and a score that could
-  // matter (a rival counts within the margin of a best one that passes global_min_score), so
+  // matter (a rival counts within the margin of a best one that passes global.min_score), so
   // that the alternatives to the best one are known; the best one must then pass the strict
   // thresholds. (The search is exact: a lower bound would find the same poses above it, only
   // slower.)
   const double verify_min_score = std::max(
-      options_.min_score, options_.global_min_score - options_.global_ambiguity_margin);
+      options_.verification.min_score, options_.global.min_score - options_.global.ambiguity_margin);
   struct Verified {
     ConstraintProposal proposal;
     core::Pose2 pose;  // implied map_from_new
@@ -818,16 +815,16 @@ std::vector<ConstraintProposal> LoopClosureFinder::GlobalSearch(
     t.to = &new_submap;
     t.points = &new_points;
     t.guess = h.alignment.from_to;
-    t.linear_window_m = options_.global_linear_window_m;
-    t.angular_window_rad = options_.global_angular_window_rad;
+    t.linear_window_m = options_.global.linear_window_m;
+    t.angular_window_rad = options_.global.angular_window_rad;
     if (other_frames) {  // decided on the neighbourhood (JoinDecision), not the pair
-      t.min_score = options_.min_score;
+      t.min_score = options_.verification.min_score;
       t.min_overlap_mean = 0;
       t.min_overlap_fraction = 0;
     } else {
       t.min_score = verify_min_score;
-      t.min_overlap_mean = options_.min_overlap_mean;
-      t.min_overlap_fraction = options_.min_overlap_fraction;
+      t.min_overlap_mean = options_.verification.min_overlap_mean;
+      t.min_overlap_fraction = options_.verification.min_overlap_fraction;
     }
     task_reach.push_back(r != reach.end() ? &r->second : nullptr);
   }
@@ -873,7 +870,7 @@ std::vector<ConstraintProposal> LoopClosureFinder::GlobalSearch(
     std::vector<core::PointCloud2> clouds;  // the new side, placed once for every alignment
     std::vector<PlacedPoints> news;
     for (Verified& v : verified) {
-      if (v.proposal.match_score < options_.join_min_score) continue;
+      if (v.proposal.match_score < options_.join.min_score) continue;
       if (news.empty()) news = NewNeighbourhood(new_submap, new_points, estimate, &clouds);
       const MapAgreement a = NeighbourhoodAgreement(new_submap, news, estimate, v.proposal);
       if (JoinAlignmentPasses(options_, v.proposal.match_score, a)) {
@@ -907,14 +904,14 @@ std::vector<ConstraintProposal> LoopClosureFinder::GlobalSearch(
     return out;
   }
   const auto strict = [&](const Verified& v) {
-    return v.proposal.match_score >= options_.global_min_score &&
-           v.proposal.overlap_mean >= options_.global_min_overlap_mean;
+    return v.proposal.match_score >= options_.global.min_score &&
+           v.proposal.overlap_mean >= options_.global.min_overlap_mean;
   };
   if (!verified.empty() && strict(verified.front())) {
     const Verified& best = verified.front();
     const bool ambiguous = std::any_of(verified.begin(), verified.end(), [&](const Verified& v) {
       return !consistent(best, v) &&
-             v.proposal.match_score >= best.proposal.match_score - options_.global_ambiguity_margin;
+             v.proposal.match_score >= best.proposal.match_score - options_.global.ambiguity_margin;
     });
     if (ambiguous) {
       ++stats_.global_ambiguous;

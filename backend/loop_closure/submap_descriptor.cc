@@ -1,5 +1,7 @@
 #include "backend/loop_closure/submap_descriptor.h"
 
+#include "core/options_table.h"
+
 #include <algorithm>
 #include <cmath>
 #include <numbers>
@@ -150,6 +152,25 @@ std::vector<DescriptorAlignment> AlignDescriptors(const SubmapDescriptor& from,
     out.push_back(DescriptorAlignment{std::min(1.0, here), core::Pose2(t.x(), t.y(), theta)});
   }
   return out;
+}
+
+const core::OptionTable<SubmapDescriptorOptions>& SubmapDescriptorOptionsTable() {
+  using O = SubmapDescriptorOptions;
+  using core::Above, core::AtLeast, core::Closed, core::Number;
+  static const core::OptionTable<O> table = {
+      Number("num_rings", &O::num_rings, "", Closed(1, 255), "rings of the place descriptor"),
+      Number("num_sectors", &O::num_sectors, "", Closed(6, 720), "sectors of the place descriptor"),
+      Number("max_radius_m", &O::max_radius_m, "m", Above(0), "radius of the place descriptor"),
+      Number("point_spacing_m", &O::point_spacing_m, "m", AtLeast(0),
+             "length of wall one point stands for (the front-end's submap points voxel)"),
+      Number("min_sector_fraction", &O::min_sector_fraction, "", Closed(0, 1),
+             "a descriptor with fewer non-empty sectors than this share is unusable"),
+  };
+  return table;
+}
+
+absl::Status SubmapDescriptorOptions::Validate() const {
+  return core::ValidateOptions(*this, SubmapDescriptorOptionsTable());
 }
 
 }  // namespace adit::backend

@@ -42,8 +42,14 @@
 
 #include <Eigen/Core>
 
+#include "absl/status/status.h"
 #include "core/pose2.h"
 #include "core/submap.h"
+
+namespace adit::core {
+template <typename T>
+class OptionTable;
+}  // namespace adit::core
 
 namespace adit::backend {
 
@@ -57,7 +63,12 @@ struct SubmapDescriptorOptions {
   // A descriptor with fewer non-empty sectors than this share is unusable (a submap that saw
   // almost nothing).
   double min_sector_fraction = 0.15;
+
+  absl::Status Validate() const;
 };
+
+// The table of the keys, units, ranges and explanations (core/options_table.h).
+const core::OptionTable<SubmapDescriptorOptions>& SubmapDescriptorOptionsTable();
 
 class SubmapDescriptor {
  public:

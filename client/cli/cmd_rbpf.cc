@@ -84,9 +84,9 @@ absl::StatusOr<nlohmann::json> RunRbpfCommand(const RbpfCommandOptions& cmd) {
     if (!loaded.ok()) return loaded.status();
     frontend_options = *loaded;
   }
-  if (cmd.particles >= 0) options.particles = cmd.particles;
-  if (cmd.seed >= 0) options.seed = cmd.seed;
-  if (cmd.threads >= 0) options.threads = cmd.threads;
+  if (cmd.particles >= 0) options.filter.particles = cmd.particles;
+  if (cmd.seed >= 0) options.filter.seed = cmd.seed;
+  if (cmd.threads >= 0) options.filter.threads = cmd.threads;
   if (absl::Status s = options.Validate(); !s.ok()) return s;
 
   auto log = core::ReadCarmenLog(cmd.log_path);
@@ -146,7 +146,7 @@ absl::StatusOr<nlohmann::json> RunRbpfCommand(const RbpfCommandOptions& cmd) {
     streamed = {{"server", cmd.server},
                 {"robot", cmd.robot},
                 {"submaps", result->submaps},
-                {"lag_steps", options.submap_lag_steps},
+                {"lag_steps", options.streaming.submap_lag_steps},
                 {"scans_sent", int64_t(result->streamed_trajectory.size())},
                 {"server_trajectory_poses", int64_t(server_trajectory.size())},
                 {"server_submaps", finished->submaps},
@@ -181,17 +181,17 @@ absl::StatusOr<nlohmann::json> RunRbpfCommand(const RbpfCommandOptions& cmd) {
   report["log"] = cmd.log_path;
   report["scans"] = int64_t(log->scans.size());
   report["scans_processed"] = int64_t(result->steps.size());
-  report["particles"] = options.particles;
+  report["particles"] = options.filter.particles;
   report["resamplings"] = result->resamplings;
-  report["improved_proposal"] = options.improved_proposal;
-  report["adaptive_resampling"] = options.adaptive_resampling;
-  report["seed"] = options.seed;
-  report["threads"] = options.threads;
+  report["improved_proposal"] = options.filter.improved_proposal;
+  report["adaptive_resampling"] = options.filter.adaptive_resampling;
+  report["seed"] = options.filter.seed;
+  report["threads"] = options.filter.threads;
   report["proposal_matched"] = result->matched;
   report["proposal_fallbacks"] = result->fallbacks;
   report["odometry_doubted"] = result->odometry_doubted;
   report["odometry_replaced"] = result->odometry_replaced;
-  report["motion"] = {{"source", options.motion_source},
+  report["motion"] = {{"source", frontend::MotionSourceName(options.motion_input.source)},
                       {"steps_replaced", result->motion_steps_replaced},
                       {"front_end_rejected_scans", result->front_end_rejected_scans},
                       {"seconds_front_end", result->seconds_front_end}};

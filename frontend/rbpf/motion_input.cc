@@ -15,8 +15,8 @@ std::vector<char> SelectProcessedScans(std::span<const core::Pose2> odom_poses, 
   core::Pose2 last;
   for (size_t i = 0; i < odom_poses.size(); ++i) {
     const core::Pose2 moved = last.between(odom_poses[i]);
-    if (i == 0 || moved.translation().norm() >= options.linear_update_m ||
-        std::abs(moved.theta()) >= options.angular_update_rad) {
+    if (i == 0 || moved.translation().norm() >= options.processing.linear_update_m ||
+        std::abs(moved.theta()) >= options.processing.angular_update_rad) {
       processed[i] = 1;
       last = odom_poses[i];
     }
@@ -30,7 +30,7 @@ absl::StatusOr<MotionInput> ComputeMotionInput(std::span<const core::LaserScan> 
   MotionInput in;
   std::vector<core::Pose2> odometry(scans.size());
   for (size_t i = 0; i < scans.size(); ++i) odometry[i] = scans[i].odom_pose;
-  if (options.motion_source == "odometry") {
+  if (options.motion_input.source == MotionSource::kOdometry) {
     in.odom_poses = odometry;
     in.processed = SelectProcessedScans(in.odom_poses, options);
   } else {
@@ -53,7 +53,7 @@ absl::StatusOr<MotionInput> ComputeMotionInput(std::span<const core::LaserScan> 
     }
     in.seconds_front_end = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     in.front_end_poses = front_end;
-    if (options.motion_source == "front_end") {
+    if (options.motion_input.source == MotionSource::kFrontEnd) {
       in.odom_poses = std::move(front_end);
       in.processed = SelectProcessedScans(in.odom_poses, options);
     } else {  // "checked"
@@ -71,7 +71,7 @@ absl::StatusOr<MotionInput> ComputeMotionInput(std::span<const core::LaserScan> 
         // (After the last processed scan the rest of the log is one step.)
         const core::Pose2 u = odometry[from].between(odometry[i]);
         const core::Pose2 f = front_end[from].between(front_end[i]);
-        const bool replace = in.processed[i] && motion.Mahalanobis2(f, core::Pose2(), u) > options.front_end_gate_chi2;
+        const bool replace = in.processed[i] && motion.Mahalanobis2(f, core::Pose2(), u) > options.motion_input.front_end_gate_chi2;
         const std::vector<core::Pose2>& source = replace ? front_end : odometry;
         for (size_t k = from + 1; k <= i; ++k) in.odom_poses[k] = in.odom_poses[k - 1] * source[k - 1].between(source[k]);
         in.steps_replaced += replace ? 1 : 0;

@@ -1,9 +1,9 @@
-// The RBPF's motion input (RbpfOptions::motion_source): per scan, the robot's pose in a motion
+// The RBPF's motion input (RbpfOptions::motion_input.source): per scan, the robot's pose in a motion
 // frame whose increments between two processed scans are the filter's odometry u, and which
 // scans are processed. "odometry" is the log's odometry. "front_end" is the front-end's local
 // trajectory (LocalSlam over every scan: the scan-to-submap matching of `adit run`); processed
 // scans are chosen by its motion. "checked" is the odometry, except for a step (the scans after
-// one processed scan up to the next) whose front-end motion lies beyond front_end_gate_chi2 of the
+// one processed scan up to the next) whose front-end motion lies beyond motion_input.front_end_gate_chi2 of the
 // odometry's under the motion model: there the step's increments are the front-end's. Logs like
 // fr079 report reversing as forward motion and lose parts of turns in place; the front-end,
 // which matches every scan, follows the scans there (README "Particle-filter mapping").
@@ -36,7 +36,7 @@ struct MotionInput {
 };
 
 // Scan i is processed when the motion since the last processed scan (from `odom_poses`) reaches
-// linear_update_m or angular_update_rad; the first scan always is.
+// processing.linear_update_m or processing.angular_update_rad; the first scan always is.
 std::vector<char> SelectProcessedScans(std::span<const core::Pose2> odom_poses, const RbpfOptions& options);
 
 // `frontend_options` configure the front-end (ignored for "odometry"). InvalidArgument for

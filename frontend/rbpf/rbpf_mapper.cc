@@ -15,9 +15,9 @@ namespace {
 
 core::OccupancyGridOptions GridOptions(const RbpfOptions& o) {
   core::OccupancyGridOptions g;
-  g.resolution_m = o.resolution_m;
-  g.hit_log_odds = std::log(o.hit_probability / (1 - o.hit_probability));
-  g.miss_log_odds = std::log(o.miss_probability / (1 - o.miss_probability));
+  g.resolution_m = o.map.resolution_m;
+  g.hit_log_odds = std::log(o.map.hit_probability / (1 - o.map.hit_probability));
+  g.miss_log_odds = std::log(o.map.miss_probability / (1 - o.map.miss_probability));
   return g;
 }
 
@@ -42,16 +42,16 @@ RbpfScan PrepareScan(const core::LaserScan& scan, const RbpfOptions& options) {
   int used = 0;
   for (size_t b = 0; b < scan.ranges_m.size(); ++b) {
     const double r = scan.ranges_m[b];
-    if (!(r >= options.min_range_m) || r >= max_range) continue;
+    if (!(r >= options.map.min_range_m) || r >= max_range) continue;
     const double a = scan.angle(b);
     const Eigen::Vector2d dir(std::cos(a), std::sin(a));
-    if (r >= options.usable_range_m) {
-      out.free_rays.push_back((options.usable_range_m * dir).cast<float>());
+    if (r >= options.map.usable_range_m) {
+      out.free_rays.push_back((options.map.usable_range_m * dir).cast<float>());
       continue;
     }
     const core::Point2 p = (r * dir).cast<float>();
     out.returns.push_back(p);
-    if (used++ % options.beam_step == 0) {
+    if (used++ % options.likelihood.beam_step == 0) {
       out.match_points.push_back((scan.base_from_laser * p.cast<double>()).cast<float>());
     }
   }
@@ -68,12 +68,12 @@ TrajectoryNode::~TrajectoryNode() {
 }
 
 RbpfMapper::RbpfMapper(const RbpfOptions& options)
-    : options_(options), motion_(options), likelihood_(options), pool_(options.threads), odometry_check_(options) {
-  particles_.resize(size_t(options.particles));
+    : options_(options), motion_(options), likelihood_(options), pool_(options.filter.threads) {
+  particles_.resize(size_t(options.filter.particles));
   const core::TiledOccupancyGrid empty(GridOptions(options));
   for (Particle& p : particles_) {
     p.map = empty;
-    p.log_weight = -std::log(double(options.particles));
+    p.log_weight = -std::log(double(options.filter.particles));
   }
 }
 
@@ -82,15 +82,15 @@ void RbpfMapper::CheckOdometry(const Particle& p, const core::Pose2& u, const Rb
   // Translation hypotheses: the odometry's, none (slip), reversed (a lost sign); for each, the
   // rotation that explains the scan best in ±doubt_rotation_window_rad around the odometry's
   // (a rotation under- or over-reported), on a subset of the beams.
-  const double window = options_.doubt_rotation_window_rad;
-  const double step = std::max(options_.doubt_rotation_step_rad, 1e-3);
+  const double window = options_.odometry_check.rotation_window_rad;
+  const double step = std::max(options_.odometry_check.rotation_step_rad, 1e-3);
   const int steps = int(std::floor(window / step + 1e-9));
-  const double m = options_.odometry_override_margin * double(scan.match_points.size());
-  const double mc = options_.odometry_override_margin * double(scan.coarse_points.size());
+  const double m = options_.odometry_check.override_margin * double(scan.match_points.size());
+  const double mc = options_.odometry_check.override_margin * double(scan.coarse_points.size());
   const double mode_coarse = likelihood_.Evaluate(p.map, *mode, scan.coarse_points).log_likelihood;
-  const bool failed = mode_score->hit_fraction < options_.min_match_fraction;
+  const bool failed = mode_score->hit_fraction < options_.matcher.min_match_fraction;
   bool doubt = p.odometry_suspect || failed ||
-               motion_.Mahalanobis2(*mode, p.pose, u) > options_.odometry_gate_chi2;
+               motion_.Mahalanobis2(*mode, p.pose, u) > options_.odometry_check.gate_chi2;
   core::Pose2 starts[3];
   double start_ll[3];
   for (int h = 0; h < 3; ++h) {
@@ -113,8 +113,8 @@ void RbpfMapper::CheckOdometry(const Particle& p, const core::Pose2& u, const Rb
   // unmapped one does not win by a few beams).
   // Without override_needs_weight: the margin alone, any passing alternative when the
   // odometry's match failed, rated by the proposal's likelihood × motion density.
-  const bool weight = options_.override_needs_weight;
-  const double inv_t = 1.0 / (weight ? options_.likelihood_temperature : options_.proposal_temperature);
+  const bool weight = options_.odometry_check.override_needs_weight;
+  const double inv_t = 1.0 / (weight ? options_.likelihood.temperature : options_.likelihood.proposal_temperature);
   const auto rating = [&](const core::Pose2& x, const ScanScore& s) {
     return s.log_likelihood * inv_t + motion_.LogDensity(x, p.pose, u);
   };
@@ -123,7 +123,7 @@ void RbpfMapper::CheckOdometry(const Particle& p, const core::Pose2& u, const Rb
   for (int h = 0; h < 3; ++h) {
     ScanScore other_score;
     const core::Pose2 other = likelihood_.Match(p.map, starts[h], scan.match_points, &other_score);
-    if (other_score.hit_fraction < options_.min_match_fraction) continue;
+    if (other_score.hit_fraction < options_.matcher.min_match_fraction) continue;
     if ((weight || !failed) && other_score.log_likelihood <= odometry_score.log_likelihood + m) continue;
     const double r = rating(other, other_score);
     if (r > best) *mode = other, *mode_score = other_score, best = r;
@@ -134,33 +134,33 @@ void RbpfMapper::UpdateParticle(size_t i, int64_t scan_index, const RbpfScan& sc
                                 const core::Pose2& u, std::vector<char>* matched,
                                 std::vector<char>* doubted) {
   Particle& p = particles_[i];
-  std::mt19937_64 rng = Generator(options_.seed, steps_, int64_t(i));
-  const double inv_t = 1.0 / options_.likelihood_temperature;
-  const double inv_tp = 1.0 / options_.proposal_temperature;
+  std::mt19937_64 rng = Generator(options_.filter.seed, steps_, int64_t(i));
+  const double inv_t = 1.0 / options_.likelihood.temperature;
+  const double inv_tp = 1.0 / options_.likelihood.proposal_temperature;
   bool used_proposal = false;
   if (steps_ == 0) {
     p.pose = scan.odom_pose;
-  } else if (options_.improved_proposal) {
+  } else if (options_.filter.improved_proposal) {
     const core::Pose2 predicted = p.pose * u;
     ScanScore mode_score;
     core::Pose2 mode = likelihood_.Match(p.map, predicted, scan.match_points, &mode_score);
-    if (options_.match_from_previous_pose) {
+    if (options_.matcher.from_previous_pose) {
       // The odometry can be the one that is wrong (fr079 reports forward motion while the robot
       // reverses): also climb from the previous pose and keep the likelier mode.
       ScanScore still_score;
       const core::Pose2 still = likelihood_.Match(p.map, p.pose, scan.match_points, &still_score);
       if (still_score.log_likelihood > mode_score.log_likelihood) mode = still, mode_score = still_score;
     }
-    if (options_.doubt_odometry) CheckOdometry(p, u, scan, &mode, &mode_score, &(*doubted)[i]);
+    if (options_.odometry_check.enabled) CheckOdometry(p, u, scan, &mode, &mode_score, &(*doubted)[i]);
     // While the last mode overrode the odometry, the alternatives keep competing (as in the
     // front-end): a reversing robot's odometry stays wrong for seconds.
-    p.odometry_suspect = mode_score.hit_fraction >= options_.min_match_fraction &&
-                         motion_.Mahalanobis2(mode, p.pose, u) > options_.odometry_gate_chi2;
-    if (mode_score.hit_fraction >= options_.min_match_fraction) {
+    p.odometry_suspect = mode_score.hit_fraction >= options_.matcher.min_match_fraction &&
+                         motion_.Mahalanobis2(mode, p.pose, u) > options_.odometry_check.gate_chi2;
+    if (mode_score.hit_fraction >= options_.matcher.min_match_fraction) {
       used_proposal = true;
-      const int k = options_.proposal_samples;
-      std::uniform_real_distribution<double> ux(-options_.proposal_window_m, options_.proposal_window_m);
-      std::uniform_real_distribution<double> ut(-options_.proposal_window_rad, options_.proposal_window_rad);
+      const int k = options_.proposal.samples;
+      std::uniform_real_distribution<double> ux(-options_.proposal.window_m, options_.proposal.window_m);
+      std::uniform_real_distribution<double> ut(-options_.proposal.window_rad, options_.proposal.window_rad);
       std::vector<core::Pose2> samples(static_cast<size_t>(k));
       // τ_j with the proposal's temperature (the Gaussian) and with the weights' (η).
       std::vector<double> log_tau(static_cast<size_t>(k)), log_tau_weight(static_cast<size_t>(k));
@@ -197,7 +197,7 @@ void RbpfMapper::UpdateParticle(size_t i, int64_t scan_index, const RbpfScan& sc
       const Eigen::Vector3d draw = mu + (llt.info() == Eigen::Success ? Eigen::Matrix3d(llt.matrixL()) * z
                                                                       : Eigen::Vector3d(sigma.diagonal().cwiseSqrt().cwiseProduct(z)));
       p.pose = core::Pose2(mode.x() + draw.x(), mode.y() + draw.y(), mode.theta() + draw.z());
-      const double volume = 8 * options_.proposal_window_m * options_.proposal_window_m * options_.proposal_window_rad;
+      const double volume = 8 * options_.proposal.window_m * options_.proposal.window_m * options_.proposal.window_rad;
       p.log_weight += max_log_weight + std::log(eta_weight * volume / k);
     }
   }
@@ -217,17 +217,12 @@ void RbpfMapper::UpdateParticle(size_t i, int64_t scan_index, const RbpfScan& sc
 RbpfStep RbpfMapper::Process(int64_t scan_index, const RbpfScan& scan) {
   RbpfStep step;
   step.scan_index = scan_index;
-  core::Pose2 u = last_odom_.between(scan.odom_pose);
-  if (options_.match_odometry && steps_ > 0) {
-    const Particle& best = particles_[size_t(BestParticle())];
-    u = odometry_check_.Check(best.pose, best.trajectory.get(), scan, u, &step.odometry_replaced);
-  }
+  const core::Pose2 u = last_odom_.between(scan.odom_pose);
   std::vector<char> matched(particles_.size(), 0), doubted(particles_.size(), 0);
   pool_.ParallelFor(particles_.size(), [&](size_t i) {
     UpdateParticle(i, scan_index, scan, u, &matched, &doubted);
   });
   last_odom_ = scan.odom_pose;
-  if (options_.match_odometry) odometry_check_.Remember(scan_index, scan);
   for (char m : matched) (m ? step.matched : step.fallbacks) += 1;
   for (char d : doubted) step.odometry_doubted += d;
   if (steps_ == 0) step.fallbacks = 0;
@@ -247,8 +242,8 @@ RbpfStep RbpfMapper::Process(int64_t scan_index, const RbpfScan& scan) {
   std::vector<core::Pose2> poses;
   for (const Particle& p : particles_) poses.push_back(p.pose);
   step.cloud_volume = ParticleCloudBoxVolume(poses);
-  const bool resample = options_.adaptive_resampling
-                            ? step.neff < options_.resample_threshold * double(particles_.size())
+  const bool resample = options_.filter.adaptive_resampling
+                            ? step.neff < options_.filter.resample_threshold * double(particles_.size())
                             : true;
   if (resample && steps_ > 0) {
     Resample();
@@ -261,7 +256,7 @@ RbpfStep RbpfMapper::Process(int64_t scan_index, const RbpfScan& scan) {
 void RbpfMapper::Resample() {
   std::vector<double> w(particles_.size());
   for (size_t i = 0; i < particles_.size(); ++i) w[i] = std::exp(particles_[i].log_weight);
-  std::mt19937_64 rng = Generator(options_.seed, steps_, -1);
+  std::mt19937_64 rng = Generator(options_.filter.seed, steps_, -1);
   const std::vector<int> picks = LowVarianceResample(w, std::uniform_real_distribution<double>(0, 1)(rng));
   std::vector<Particle> next;
   next.reserve(particles_.size());

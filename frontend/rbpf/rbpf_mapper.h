@@ -32,7 +32,6 @@
 #include "core/thread_pool.h"
 #include "core/tiled_occupancy_grid.h"
 #include "frontend/rbpf/motion_model.h"
-#include "frontend/rbpf/odometry_scan_check.h"
 #include "frontend/rbpf/rbpf_options.h"
 #include "frontend/rbpf/scan_likelihood.h"
 
@@ -74,7 +73,6 @@ struct RbpfStep {
   int matched = 0;             // particles that used the improved proposal
   int fallbacks = 0;           // particles that fell back to the motion model
   int odometry_doubted = 0;    // particles whose match failed the odometry check (rematched)
-  bool odometry_replaced = false;  // the once-per-scan check replaced the odometry's motion
 };
 
 class RbpfMapper {
@@ -106,7 +104,6 @@ class RbpfMapper {
   MotionModel motion_;
   ScanLikelihood likelihood_;
   core::ThreadPool pool_;
-  OdometryScanCheck odometry_check_;  // RbpfOptions::match_odometry
   std::vector<Particle> particles_;
   core::Pose2 last_odom_;
   int64_t steps_ = 0;

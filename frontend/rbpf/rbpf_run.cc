@@ -15,7 +15,7 @@ absl::StatusOr<RbpfRunResult> RunRbpf(const std::vector<core::LaserScan>& log_sc
                                       core::SubmapSink* sink, const FrontendOptions& frontend_options) {
   if (absl::Status s = options.Validate(); !s.ok()) return s;
   if (log_scans.empty()) return absl::InvalidArgumentError("rbpf: no laser scans");
-  if (sink != nullptr || options.motion_source != "odometry") {
+  if (sink != nullptr || options.motion_input.source != MotionSource::kOdometry) {
     if (absl::Status s = frontend_options.Validate(); !s.ok()) return s;
   }
   const auto t0 = std::chrono::steady_clock::now();
@@ -29,11 +29,11 @@ absl::StatusOr<RbpfRunResult> RunRbpf(const std::vector<core::LaserScan>& log_sc
   result.motion_steps_replaced = motion->steps_replaced;
   result.front_end_rejected_scans = motion->front_end_rejected_scans;
   result.seconds_front_end = motion->seconds_front_end;
-  const std::vector<core::Pose2>& path = options.interpolate_with_front_end && !motion->front_end_poses.empty()
+  const std::vector<core::Pose2>& path = options.processing.interpolate_with_front_end && !motion->front_end_poses.empty()
                                              ? motion->front_end_poses
                                              : motion->odom_poses;
   std::vector<core::LaserScan> path_scans;
-  if (options.motion_source != "odometry") {
+  if (options.motion_input.source != MotionSource::kOdometry) {
     path_scans = log_scans;
     for (size_t i = 0; i < path_scans.size(); ++i) {
       path_scans[i].odom_pose = path[i];
@@ -56,7 +56,6 @@ absl::StatusOr<RbpfRunResult> RunRbpf(const std::vector<core::LaserScan>& log_sc
       result.matched += step.matched;
       result.fallbacks += step.fallbacks;
       result.odometry_doubted += step.odometry_doubted;
-      result.odometry_replaced += step.odometry_replaced ? 1 : 0;
       if (result.steps.size() % kMemorySampleSteps == 0) {
         result.peak_map_bytes_held = std::max(result.peak_map_bytes_held, mapper.MapBytesHeld());
       }

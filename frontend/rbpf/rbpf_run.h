@@ -33,7 +33,7 @@ struct RbpfRunResult {
   int64_t resamplings = 0;
   int64_t matched = 0, fallbacks = 0;        // particle updates per proposal kind
   int64_t odometry_doubted = 0;              // particle updates that failed the odometry check
-  int64_t odometry_replaced = 0;             // steps whose motion the once-per-scan check replaced
+  int64_t odometry_replaced = 0;             // always 0 (the once-per-scan check was removed; reports keep the key)
   int64_t motion_steps_replaced = 0;         // motion_source "checked": steps moved by the front-end
   int64_t front_end_rejected_scans = 0;      // scans the motion input's front-end could not use
   double seconds_front_end = 0;              // the motion input's front-end (part of `seconds`)

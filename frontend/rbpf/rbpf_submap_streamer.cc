@@ -12,7 +12,7 @@ RbpfSubmapStreamer::RbpfSubmapStreamer(std::span<const core::LaserScan> scans, c
                                        const FrontendOptions& submap_options, int32_t robot,
                                        core::SubmapSink* sink)
     : scans_(scans),
-      lag_steps_(options.submap_lag_steps),
+      lag_steps_(options.streaming.submap_lag_steps),
       sink_(sink),
       interpolator_(scans, options),
       filter_(submap_options),
@@ -72,7 +72,7 @@ absl::Status RbpfSubmapStreamer::Commit(const ProcessedPath& path, size_t end) {
     committed_.push_back({scan.time_s, laser});
     committed_scans_.push_back(int64_t(next_scan_));
     filter_.Split(scan, &returns_, &free_rays_);
-    core::VoxelFilter(returns_, submap_options_.voxel_filter_size_m, &insert_points_);
+    core::VoxelFilter(returns_, submap_options_.point_filters.voxel_filter_size_m, &insert_points_);
     if (!builder_.started()) builder_.Start(laser, int64_t(next_scan_));
     builder_.AddScan(scan.time_s, laser, insert_points_, free_rays_, Eigen::Matrix3d::Zero(), int64_t(next_scan_));
   }

@@ -12,8 +12,8 @@ ScanScore ScanLikelihood::Evaluate(const core::TiledOccupancyGrid& map, const co
   const double c = std::cos(map_from_robot.theta()), s = std::sin(map_from_robot.theta());
   const double tx = map_from_robot.x(), ty = map_from_robot.y();
   const double res = map.resolution_m();
-  const double inv_two_sigma2 = 0.5 / (options_.likelihood_sigma_m * options_.likelihood_sigma_m);
-  const int k = options_.kernel_cells;
+  const double inv_two_sigma2 = 0.5 / (options_.likelihood.sigma_m * options_.likelihood.sigma_m);
+  const int k = options_.likelihood.kernel_cells;
   int hits = 0;
   double sum = 0;
   for (const core::Point2& p : points) {
@@ -32,7 +32,7 @@ ScanScore ScanLikelihood::Evaluate(const core::TiledOccupancyGrid& map, const co
       ++hits;
       sum -= best_d2 * inv_two_sigma2;
     } else {
-      sum -= options_.no_hit_penalty;
+      sum -= options_.likelihood.no_hit_penalty;
     }
   }
   score.log_likelihood = sum;
@@ -44,9 +44,9 @@ core::Pose2 ScanLikelihood::Match(const core::TiledOccupancyGrid& map, const cor
                                   const core::PointCloud2& points, ScanScore* score) const {
   core::Pose2 best = start;
   ScanScore best_score = Evaluate(map, best, points);
-  double step_m = options_.match_linear_step_m, step_rad = options_.match_angular_step_rad;
+  double step_m = options_.matcher.linear_step_m, step_rad = options_.matcher.angular_step_rad;
   constexpr int kMaxClimbs = 100;  // per step size; a bound, never reached on real scans
-  for (int refinement = 0; refinement <= options_.match_refinements; ++refinement) {
+  for (int refinement = 0; refinement <= options_.matcher.refinements; ++refinement) {
     for (int climb = 0; climb < kMaxClimbs; ++climb) {
       const core::Pose2 moves[6] = {
           {best.x() + step_m, best.y(), best.theta()}, {best.x() - step_m, best.y(), best.theta()},

@@ -7,9 +7,9 @@
 namespace adit::frontend {
 
 ScanPoseInterpolator::ScanPoseInterpolator(std::span<const core::LaserScan> scans, const RbpfOptions& options)
-    : scans_(scans), interpolate_(options.interpolate_between_processed), path_(scans.size(), 0) {
+    : scans_(scans), interpolate_(options.processing.interpolate_between_processed), path_(scans.size(), 0) {
   // Path length along the odometry: metres plus radians at the update thresholds' ratio.
-  const double m_per_rad = options.angular_update_rad > 0 ? options.linear_update_m / options.angular_update_rad : 1;
+  const double m_per_rad = options.processing.angular_update_rad > 0 ? options.processing.linear_update_m / options.processing.angular_update_rad : 1;
   for (size_t i = 1; i < scans.size(); ++i) {
     const core::Pose2 d = scans[i - 1].odom_pose.between(scans[i].odom_pose);
     path_[i] = path_[i - 1] + d.translation().norm() + m_per_rad * std::abs(d.theta());

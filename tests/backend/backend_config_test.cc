@@ -21,9 +21,9 @@ void ExpectInvalidNaming(const std::string& json, const std::string& needle) {
 TEST(BackendConfigTest, UnknownSectionsKeysAndWrongTypesAreNamed) {
   ExpectInvalidNaming(R"({"loop_closures": {}})", "loop_closures");
   ExpectInvalidNaming(R"({"loop_closure": {"min_scroe": 0.5}})", "min_scroe");
-  ExpectInvalidNaming(R"({"loop_closure": {"min_score": "high"}})", "min_score");
-  ExpectInvalidNaming(R"({"loop_closure": {"max_candidates": 2.5}})", "max_candidates");
-  ExpectInvalidNaming(R"({"loop_closure": {"max_candidates": 10000000000}})", "max_candidates");
+  ExpectInvalidNaming(R"({"loop_closure": {"verification": {"min_score": "high"}}})", "loop_closure.verification.min_score");
+  ExpectInvalidNaming(R"({"loop_closure": {"candidates": {"max_candidates": 2.5}}})", "candidates.max_candidates");
+  ExpectInvalidNaming(R"({"loop_closure": {"candidates": {"max_candidates": 10000000000}}})", "candidates.max_candidates");
   ExpectInvalidNaming(R"({"map_builder": {"optimize": 1}})", "optimize");
   ExpectInvalidNaming(R"({"map_builder": []})", "map_builder");
   ExpectInvalidNaming(R"({"loop_closure": )", "invalid JSON");
@@ -32,11 +32,11 @@ TEST(BackendConfigTest, UnknownSectionsKeysAndWrongTypesAreNamed) {
 }
 
 TEST(BackendConfigTest, InvalidValuesAreRefusedNamingTheKey) {
-  ExpectInvalidNaming(R"({"loop_closure": {"branch_and_bound_depth": 0}})", "branch_and_bound_depth");
-  ExpectInvalidNaming(R"({"loop_closure": {"min_score": 1.5}})", "min_score");
-  ExpectInvalidNaming(R"({"loop_closure": {"max_linear_window_m": -1}})", "max_linear_window_m");
-  ExpectInvalidNaming(R"({"loop_closure": {"max_search_evaluated": -5}})", "max_search_evaluated");
-  ExpectInvalidNaming(R"({"loop_closure": {"cache_capacity": 0}})", "cache_capacity");
+  ExpectInvalidNaming(R"({"loop_closure": {"matching": {"branch_and_bound_depth": 0}}})", "matching.branch_and_bound_depth");
+  ExpectInvalidNaming(R"({"loop_closure": {"verification": {"min_score": 1.5}}})", "verification.min_score");
+  ExpectInvalidNaming(R"({"loop_closure": {"windows": {"max_linear_m": -1}}})", "windows.max_linear_m");
+  ExpectInvalidNaming(R"({"loop_closure": {"matching": {"max_search_evaluated": -5}}})", "matching.max_search_evaluated");
+  ExpectInvalidNaming(R"({"loop_closure": {"cache": {"capacity": 0}}})", "cache.capacity");
   ExpectInvalidNaming(R"({"loop_closure": {"matcher_threads": 0}})", "matcher_threads");
   ExpectInvalidNaming(R"({"loop_closure": {"matcher_threads": 65}})", "matcher_threads");
   ExpectInvalidNaming(R"({"map_builder": {"association": {"reject_cost": 0}}})", "map_builder.association.reject_cost");
@@ -47,8 +47,10 @@ TEST(BackendConfigTest, ErrorsNameTheSourceAndTheFullPath) {
   auto message = [](const std::string& json) {
     return std::string(BackendConfigFromJson(json, "config/server.json").status().message());
   };
-  EXPECT_EQ(message(R"({"loop_closure": {"min_score": 1.5}})"),
-            "config/server.json: loop_closure.min_score: must be in [0, 1]");
+  EXPECT_EQ(message(R"({"loop_closure": {"join": {"min_score": 1.5}}})"),
+            "config/server.json: loop_closure.join.min_score: must be in [0, 1]");
+  EXPECT_EQ(message(R"({"loop_closure": {"join": {"every": 1}, "global": {"preselect": 0}}})"),
+            "config/server.json: loop_closure.global.preselect: must be >= 1");
   EXPECT_EQ(message(R"({"map_builder": {"association": {"rejectcost": 1}}})"),
             "config/server.json: map_builder.association: unknown key \"rejectcost\"");
   EXPECT_EQ(message(R"({"map_builder": {"association": {"backtracking": 1}}})"),
@@ -61,18 +63,18 @@ TEST(BackendConfigTest, ErrorsNameTheSourceAndTheFullPath) {
 
 TEST(BackendConfigTest, PartialConfigKeepsDefaults) {
   const auto r = BackendConfigFromJson(
-      R"({"loop_closure": {"min_score": 0.45, "max_search_evaluated": 1000}, "map_builder": {"association": {"reject_cost": 2.0}}})");
+      R"({"loop_closure": {"verification": {"min_score": 0.45}, "matching": {"max_search_evaluated": 1000}}, "map_builder": {"association": {"reject_cost": 2.0}}})");
   ASSERT_TRUE(r.ok()) << r.status();
-  EXPECT_EQ(r->loop_closure.min_score, 0.45);
-  EXPECT_EQ(r->loop_closure.max_search_evaluated, 1000);
-  EXPECT_EQ(r->loop_closure.max_candidates, LoopClosureOptions{}.max_candidates);
+  EXPECT_EQ(r->loop_closure.verification.min_score, 0.45);
+  EXPECT_EQ(r->loop_closure.matching.max_search_evaluated, 1000);
+  EXPECT_EQ(r->loop_closure.candidates.max_candidates, LoopClosureOptions{}.candidates.max_candidates);
   EXPECT_EQ(r->map_builder.association.reject_cost, 2.0);
   EXPECT_EQ(r->map_builder.update_max_iterations, MapBuilderOptions{}.update_max_iterations);
 }
 
 TEST(BackendConfigTest, RoundTripsAndShippedFileIsTheDefaults) {
   BackendConfig c;
-  c.loop_closure.max_candidates = 7;
+  c.loop_closure.candidates.max_candidates = 7;
   c.map_builder.search_loop_closures = false;
   const auto back = BackendConfigFromJson(BackendConfigToJson(c));
   ASSERT_TRUE(back.ok()) << back.status();

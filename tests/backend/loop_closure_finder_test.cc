@@ -141,8 +141,8 @@ TEST(LoopClosureFinderTest, FindsPlantedLoopClosureInSimulatedLoop) {
       EXPECT_EQ(p.constraint.type, ConstraintType::kLoopClosure);
       EXPECT_EQ(p.constraint.status, ConstraintStatus::kCandidate);
       EXPECT_TRUE(core::IsSymmetricPositiveDefinite(p.constraint.information));
-      EXPECT_GE(p.match_score, finder.options().min_score_previous);
-      if (new_id.index - p.constraint.from.index <= finder.options().always_match_previous) {
+      EXPECT_GE(p.match_score, finder.options().verification.min_score_previous);
+      if (new_id.index - p.constraint.from.index <= finder.options().candidates.always_match_previous) {
         ++previous;
         continue;
       }
@@ -174,7 +174,7 @@ TEST(LoopClosureFinderTest, MemoryBoundedCacheGivesTheSameProposals) {
   const Simulated& run = LoopRun();
   ASSERT_GE(run.submaps.size(), 30u);
   LoopClosureOptions tiny;
-  tiny.cache_max_mb = 0.001;  // less than one grid: only the last one stays
+  tiny.cache.max_mb = 0.001;  // less than one grid: only the last one stays
   LoopClosureFinder bounded(tiny), unbounded;
   const size_t n = run.submaps.size();
   const MapSnapshot snapshot = Chained(run, n);
@@ -201,7 +201,7 @@ TEST(LoopClosureFinderTest, RejectsAPairingThatDoesNotOverlap) {
   const core::Submap& a = *run.submaps[0];
   const core::Submap& b = *run.submaps[run.submaps.size() / 4 + 1];
   ConstraintProposal proposal;
-  EXPECT_FALSE(finder.MatchPair(a, b, core::Pose2(), 1.0, 0.2, finder.options().min_score,
+  EXPECT_FALSE(finder.MatchPair(a, b, core::Pose2(), 1.0, 0.2, finder.options().verification.min_score,
                                 &proposal));
 }
 
@@ -291,11 +291,11 @@ TEST(LoopClosureFinderTest, GlobalSearchFindsARevisitUnderLargeDrift) {
     pose = drift * pose;
   }
   LoopClosureOptions off;
-  off.global_search_every = 0;
+  off.global.every = 0;
   LoopClosureOptions on;
-  on.global_search_every = 1;
+  on.global.every = 1;
   const auto is_closure = [&](const ConstraintProposal& p) {
-    return new_id.index - p.constraint.from.index > on.always_match_previous;
+    return new_id.index - p.constraint.from.index > on.candidates.always_match_previous;
   };
   LoopClosureFinder local_only(off);
   for (const ConstraintProposal& p : local_only.FindConstraints(new_id, snapshot)) {
@@ -309,7 +309,7 @@ TEST(LoopClosureFinderTest, GlobalSearchFindsARevisitUnderLargeDrift) {
     EXPECT_EQ(p.constraint.type, ConstraintType::kLoopClosure);
     EXPECT_EQ(p.constraint.status, ConstraintStatus::kCandidate);
     EXPECT_TRUE(core::IsSymmetricPositiveDefinite(p.constraint.information));
-    EXPECT_GE(p.match_score, on.global_min_score);
+    EXPECT_GE(p.match_score, on.global.min_score);
     const core::Pose2 err =
         TrueRelative(run, *snapshot.submaps.at(p.constraint.from), run, *run.submaps[k])
             .between(p.constraint.from_to);
@@ -321,7 +321,7 @@ TEST(LoopClosureFinderTest, GlobalSearchFindsARevisitUnderLargeDrift) {
   EXPECT_EQ(global.stats().global_searches, 1);
   EXPECT_EQ(global.stats().global_proposals, closures);
   EXPECT_GE(global.stats().global_candidates, global.stats().global_proposals);
-  EXPECT_LE(global.stats().global_candidates, on.global_max_candidates);
+  EXPECT_LE(global.stats().global_candidates, on.global.max_candidates);
 }
 
 TEST(LoopClosureFinderTest, GlobalSearchProposesInterRobotConstraintsBetweenUnrelatedFrames) {
@@ -331,7 +331,7 @@ TEST(LoopClosureFinderTest, GlobalSearchProposesInterRobotConstraintsBetweenUnre
   ASSERT_GE(run1.submaps.size(), 6u);
   ASSERT_EQ(run1.submaps.front()->id.robot, 1);
   LoopClosureOptions options;
-  options.global_search_every = 1;
+  options.global.every = 1;
   LoopClosureFinder finder(options);
   int inter_robot = 0;
   for (size_t m = 0; m < run1.submaps.size(); ++m) {
@@ -346,7 +346,7 @@ TEST(LoopClosureFinderTest, GlobalSearchProposesInterRobotConstraintsBetweenUnre
       // them (the join's partner).
       EXPECT_EQ(p.constraint.to.robot, to.id.robot);
       EXPECT_LE(p.constraint.to.index, to.id.index);
-      EXPECT_GE(p.constraint.to.index, to.id.index - options.global_support);
+      EXPECT_GE(p.constraint.to.index, to.id.index - options.global.support);
       const core::Pose2 err = TrueRelative(run0, *snapshot.submaps.at(p.constraint.from), run1,
                                            *snapshot.submaps.at(p.constraint.to))
                                   .between(p.constraint.from_to);
@@ -360,7 +360,7 @@ TEST(LoopClosureFinderTest, GlobalSearchProposesInterRobotConstraintsBetweenUnre
   EXPECT_GE(inter_robot, 2);
   // Every submap but the first global_support (no preceding submaps to confirm a match).
   // (Against robot 0's submaps, in another component: the join search.)
-  EXPECT_EQ(finder.stats().join_searches, int64_t(run1.submaps.size()) - options.global_support);
+  EXPECT_EQ(finder.stats().join_searches, int64_t(run1.submaps.size()) - options.global.support);
 }
 
 // Bit-exact equality of two calls' proposals, in order.
@@ -454,8 +454,8 @@ TEST(LoopClosureFinderTest, MatcherThreadsGiveIdenticalProposalsAndCounters) {
   for (const double cache_max_mb : {512.0, 0.001}) {  // roomy; only the last grid stays
     SCOPED_TRACE(cache_max_mb);
     LoopClosureOptions options;
-    options.global_search_every = 1;
-    options.cache_max_mb = cache_max_mb;
+    options.global.every = 1;
+    options.cache.max_mb = cache_max_mb;
     const LoopClosureStats a = ExpectThreadCountIrrelevant(laps, options);
     EXPECT_GT(a.proposals, 0);
     EXPECT_GT(a.rejected_overlap, 0);

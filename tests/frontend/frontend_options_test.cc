@@ -11,35 +11,36 @@ namespace adit::frontend {
 namespace {
 
 TEST(FrontendOptionsTest, RejectsUnknownKeyNamingIt) {
-  const auto r = FrontendOptionsFromJson(R"({"resolution_m": 0.05, "resolutoin_m": 0.1})", "x.json");
+  const auto r = FrontendOptionsFromJson(R"({"submaps": {"resolution_m": 0.05, "resolutoin_m": 0.1}})", "x.json");
   ASSERT_FALSE(r.ok());
   EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_NE(r.status().message().find("resolutoin_m"), std::string::npos) << r.status();
   EXPECT_NE(r.status().message().find("x.json"), std::string::npos);
+  EXPECT_EQ(r.status().message(), "x.json: submaps: unknown key \"resolutoin_m\"");
 }
 
 TEST(FrontendOptionsTest, RejectsWrongTypesAndInvalidValues) {
-  EXPECT_FALSE(FrontendOptionsFromJson(R"({"resolution_m": "fine"})").ok());
-  EXPECT_FALSE(FrontendOptionsFromJson(R"({"submap_insertions": 2.5})").ok());
-  EXPECT_FALSE(FrontendOptionsFromJson(R"({"use_correlative_search": 1})").ok());
-  EXPECT_FALSE(FrontendOptionsFromJson(R"({"resolution_m": 0})").ok());
-  EXPECT_FALSE(FrontendOptionsFromJson(R"({"hit_probability": 0.4})").ok());
+  EXPECT_FALSE(FrontendOptionsFromJson(R"({"submaps": {"resolution_m": "fine"}})").ok());
+  EXPECT_FALSE(FrontendOptionsFromJson(R"({"submaps": {"insertions": 2.5}})").ok());
+  EXPECT_FALSE(FrontendOptionsFromJson(R"({"correlative": {"enabled": 1}})").ok());
+  EXPECT_FALSE(FrontendOptionsFromJson(R"({"submaps": {"resolution_m": 0}})").ok());
+  EXPECT_FALSE(FrontendOptionsFromJson(R"({"submaps": {"hit_probability": 0.4}})").ok());
   EXPECT_FALSE(FrontendOptionsFromJson(R"([1, 2])").ok());
-  EXPECT_FALSE(FrontendOptionsFromJson(R"({"resolution_m": )").ok());
+  EXPECT_FALSE(FrontendOptionsFromJson(R"({"submaps": )").ok());
   EXPECT_FALSE(LoadFrontendOptions("/nonexistent/frontend.json").ok());
 }
 
 TEST(FrontendOptionsTest, PartialConfigKeepsDefaults) {
-  const auto r = FrontendOptionsFromJson(R"({"submap_travel_m": 3.0})");
+  const auto r = FrontendOptionsFromJson(R"({"submaps": {"travel_m": 3.0}})");
   ASSERT_TRUE(r.ok()) << r.status();
-  EXPECT_EQ(r->submap_travel_m, 3.0);
-  EXPECT_EQ(r->resolution_m, FrontendOptions{}.resolution_m);
+  EXPECT_EQ(r->submaps.travel_m, 3.0);
+  EXPECT_EQ(r->submaps.resolution_m, FrontendOptions{}.submaps.resolution_m);
 }
 
 TEST(FrontendOptionsTest, DefaultsRoundTripThroughJson) {
   FrontendOptions o;
-  o.submap_insertions = 77;
-  o.use_correlative_search = false;
+  o.submaps.insertions = 77;
+  o.correlative.enabled = false;
   const auto r = FrontendOptionsFromJson(FrontendOptionsToJson(o));
   ASSERT_TRUE(r.ok()) << r.status();
   EXPECT_EQ(FrontendOptionsToJson(*r), FrontendOptionsToJson(o));

@@ -109,7 +109,7 @@ TEST(LocalSlamDriverTest, AFlushErrorComesBack) {
 
 TEST(LocalSlamDriverTest, InvalidOptionsAreRefusedBeforeAnyScan) {
   FrontendOptions options;
-  options.resolution_m = -1;
+  options.submaps.resolution_m = -1;
   RecordingSink sink;
   auto run = RunLocalSlam(IntelHead(), options, 0, sink);
   EXPECT_EQ(run.status().code(), absl::StatusCode::kInvalidArgument);

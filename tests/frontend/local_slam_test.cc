@@ -173,15 +173,15 @@ TEST(LocalSlamTest, LogEndingRightAfterASubmapFinishedSendsNoEmptySubmap) {
 
 TEST(LocalSlamTest, SubmapsFinishAfterAboutFiveMetresOfTravel) {
   FrontendOptions options;
-  options.submap_insertions = 1000;  // travel decides
+  options.submaps.insertions = 1000;  // travel decides
   const SimulatedLog log = Simulate(LoopPath(0.1), 4);
   const SlamRun run = RunLocalSlam(log, options);
   // A new submap starts every half of the travel: origins about 2.5 m apart along the path.
   int near_half = 0;
   for (size_t k = 1; k + 1 < run.submaps.size(); ++k) {
     const double d = run.submaps[k]->previous_from_this.translation().norm();
-    EXPECT_LE(d, options.submap_travel_m / 2 + 0.2) << k;
-    if (d >= options.submap_travel_m / 2 - 0.3) ++near_half;
+    EXPECT_LE(d, options.submaps.travel_m / 2 + 0.2) << k;
+    if (d >= options.submaps.travel_m / 2 - 0.3) ++near_half;
   }
   EXPECT_GE(near_half, int(run.submaps.size()) / 2);
   // 56 m of path: about 22 submaps.
@@ -190,7 +190,7 @@ TEST(LocalSlamTest, SubmapsFinishAfterAboutFiveMetresOfTravel) {
 
 TEST(LocalSlamTest, SubmapsFinishAfterScanCountWhenRotatingInPlace) {
   FrontendOptions options;
-  options.submap_insertions = 20;
+  options.submaps.insertions = 20;
   std::vector<core::Pose2> spin;
   for (int i = 0; i < 120; ++i) spin.emplace_back(-8.5, -5.5, i * 3 * kDeg);
   const SimulatedLog log = Simulate(spin, 5);
@@ -248,7 +248,7 @@ TEST(LocalSlamTest, FollowsTheScansWhenTheOdometryReportsReverseAsForward) {
   EXPECT_EQ(run.slam->stats().matches_replaced_by_odometry, 0);
 
   FrontendOptions unchecked;
-  unchecked.match_gate_chi2 = 0;
+  unchecked.odometry_check.gate_chi2 = 0;
   const SlamRun blind = RunLocalSlam(log, unchecked);
   EXPECT_GT(log.truth.back().between(blind.slam->local_trajectory().back().pose).translation().norm(),
             0.5);
@@ -287,7 +287,7 @@ TEST(LocalSlamTest, DropsLoneFarReturnsAmongNoReturns) {
   EXPECT_LT(MaxRelativeError(run.slam->local_trajectory(), log.truth, 5, &max_rot), 0.08);
 
   FrontendOptions keep;
-  keep.drop_lone_far_returns = false;
+  keep.range_filter.drop_lone_far_returns = false;
   const SlamRun kept = RunLocalSlam(log, keep);
   EXPECT_EQ(kept.slam->stats().lone_far_returns, 0);
   EXPECT_GT(farthest(kept), 25.0);
@@ -314,7 +314,7 @@ TEST(LocalSlamTest, RejectsUnusableScans) {
   nan_pose.laser_pose = core::Pose2(std::nan(""), 0, 0);
   EXPECT_EQ((*slam)->AddScan(nan_pose).code(), absl::StatusCode::kInvalidArgument);
   FrontendOptions bad;
-  bad.resolution_m = 0;
+  bad.submaps.resolution_m = 0;
   EXPECT_FALSE(LocalSlam::Create(bad, 0, [](std::shared_ptr<const core::Submap>) {}).ok());
 }
 

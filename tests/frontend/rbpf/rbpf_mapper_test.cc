@@ -20,7 +20,6 @@ namespace {
 
 TEST(RbpfMotionModelTest, SamplesHaveTheOdometryMeanAndTheModelsSpread) {
   RbpfOptions options;
-  options.odometry_outlier_probability = 0;  // the Gaussian alone
   const MotionModel motion(options);
   const core::Pose2 previous(2.0, -1.0, 0.7), u(0.5, 0.02, 0.2);
   const Eigen::Vector3d sigma = motion.Sigma(u);
@@ -45,7 +44,6 @@ TEST(RbpfMotionModelTest, SamplesHaveTheOdometryMeanAndTheModelsSpread) {
 
 TEST(RbpfMotionModelTest, DensityPeaksAtTheOdometryAndIsANormalisedGaussian) {
   RbpfOptions gaussian;
-  gaussian.odometry_outlier_probability = 0;
   const MotionModel motion(gaussian);
   const core::Pose2 previous(1.0, 1.0, -0.4), u(0.6, 0.0, -0.1);
   const Eigen::Vector3d sigma = motion.Sigma(u);
@@ -56,36 +54,6 @@ TEST(RbpfMotionModelTest, DensityPeaksAtTheOdometryAndIsANormalisedGaussian) {
   // A still robot still gets the minimum spread (no zero variance).
   EXPECT_GT(motion.Sigma(core::Pose2()).minCoeff(), 0);
   EXPECT_NEAR(motion.Mahalanobis2(off, previous, u), 1.0, 1e-9);
-}
-
-TEST(RbpfMotionModelTest, OutlierMixtureKeepsTheCoreAndFattensTheTails) {
-  RbpfOptions options;
-  options.odometry_outlier_probability = 0.05;  // the outliers' σ × 10 (the default scale)
-  RbpfOptions gaussian = options;
-  gaussian.odometry_outlier_probability = 0;
-  const MotionModel mixture(options), plain(gaussian);
-  const double eps = options.odometry_outlier_probability, k = options.odometry_outlier_sigma_scale;
-  const core::Pose2 previous(1.0, 1.0, -0.4), u(0.5, 0.0, 0.1);
-  const Eigen::Vector3d sigma = plain.Sigma(u);
-  EXPECT_EQ(mixture.Sigma(u), sigma);
-  // At the odometry: (1 − ε) N(0) + ε N(0) / k³.
-  EXPECT_NEAR(mixture.LogDensity(previous * u, previous, u),
-              plain.LogDensity(previous * u, previous, u) + std::log(1 - eps + eps / (k * k * k)), 1e-9);
-  // 1 m behind the odometry's 0.5 m forward (a lost sign, 20 σ): the Gaussian's density is
-  // -200 nats down, the mixture's is bounded by its wide part.
-  const core::Pose2 reversed = previous * core::Pose2(-0.5, 0.0, 0.1);
-  const double z2 = std::pow(1.0 / sigma.x(), 2);
-  EXPECT_NEAR(plain.LogDensity(reversed, previous, u) - plain.LogDensity(previous * u, previous, u), -0.5 * z2, 1e-9);
-  EXPECT_NEAR(mixture.LogDensity(reversed, previous, u),
-              plain.LogDensity(previous * u, previous, u) + std::log(eps) - 3 * std::log(k) - 0.5 * z2 / (k * k),
-              1e-6);
-  EXPECT_EQ(mixture.Mahalanobis2(reversed, previous, u), plain.Mahalanobis2(reversed, previous, u));
-  // Sampling: about ε of the draws come from the wide part (beyond 5 σ: almost only those).
-  std::mt19937_64 rng(11);
-  constexpr int kSamples = 20000;
-  int far = 0;
-  for (int i = 0; i < kSamples; ++i) far += mixture.Mahalanobis2(mixture.Sample(previous, u, &rng), previous, u) > 25;
-  EXPECT_NEAR(double(far) / kSamples, eps, 0.01);
 }
 
 TEST(RbpfWeightsTest, EffectiveSampleSizeIsNForUniformAndOneForASingleParticle) {
@@ -144,24 +112,24 @@ TEST(RbpfOptionsTest, ShippedConfigurationIsTheDefaults) {
 }
 
 TEST(RbpfOptionsTest, BadValuesAndUnknownKeysNameTheKey) {
-  auto eps = RbpfOptionsFromJson(R"({"odometry_outlier_probability": 1.0})", "cfg.json");
-  ASSERT_FALSE(eps.ok());
-  EXPECT_NE(eps.status().message().find("odometry_outlier_probability"), std::string::npos);
+  auto sigma = RbpfOptionsFromJson(R"({"motion_model": {"min_sigma_m": 0}})", "cfg.json");
+  ASSERT_FALSE(sigma.ok());
+  EXPECT_NE(sigma.status().message().find("min_sigma_m"), std::string::npos);
   auto unknown = RbpfOptionsFromJson(R"({"particle": 30})", "cfg.json");
   ASSERT_FALSE(unknown.ok());
   EXPECT_NE(unknown.status().message().find("cfg.json"), std::string::npos);
   EXPECT_NE(unknown.status().message().find("\"particle\""), std::string::npos);
-  auto zero = RbpfOptionsFromJson(R"({"particles": 0})", "cfg.json");
+  auto zero = RbpfOptionsFromJson(R"({"filter": {"particles": 0}})", "cfg.json");
   ASSERT_FALSE(zero.ok());
   EXPECT_NE(zero.status().message().find("particles"), std::string::npos);
-  auto threshold = RbpfOptionsFromJson(R"({"resample_threshold": 1.5})", "cfg.json");
+  auto threshold = RbpfOptionsFromJson(R"({"filter": {"resample_threshold": 1.5}})", "cfg.json");
   ASSERT_FALSE(threshold.ok());
   EXPECT_NE(threshold.status().message().find("resample_threshold"), std::string::npos);
-  auto source = RbpfOptionsFromJson(R"({"motion_source": "laser"})", "cfg.json");
+  auto source = RbpfOptionsFromJson(R"({"motion_input": {"source": "laser"}})", "cfg.json");
   ASSERT_FALSE(source.ok());
-  EXPECT_NE(source.status().message().find("motion_source"), std::string::npos);
+  EXPECT_NE(source.status().message().find("motion_input.source"), std::string::npos);
   EXPECT_NE(source.status().message().find("\"laser\""), std::string::npos);
-  auto not_string = RbpfOptionsFromJson(R"({"motion_source": 1})", "cfg.json");
+  auto not_string = RbpfOptionsFromJson(R"({"motion_input": {"source": 1}})", "cfg.json");
   ASSERT_FALSE(not_string.ok());
   EXPECT_NE(not_string.status().message().find("must be a string"), std::string::npos);
 }
@@ -192,10 +160,10 @@ std::vector<core::Relation>* RbpfLogTest::relations_ = nullptr;
 
 TEST_F(RbpfLogTest, ImprovedProposalBeatsThePlainOdometryProposal) {
   RbpfOptions improved;
-  improved.particles = 8;
+  improved.filter.particles = 8;
   RbpfOptions plain = improved;
-  plain.improved_proposal = false;
-  plain.adaptive_resampling = false;
+  plain.filter.improved_proposal = false;
+  plain.filter.adaptive_resampling = false;
   auto a = RunRbpf(*scans_, improved);
   auto b = RunRbpf(*scans_, plain);
   ASSERT_TRUE(a.ok() && b.ok());
@@ -213,10 +181,10 @@ TEST_F(RbpfLogTest, ImprovedProposalBeatsThePlainOdometryProposal) {
 
 TEST_F(RbpfLogTest, PlainProposalSpreadsTheCloudMoreThanTheImprovedOne) {
   RbpfOptions improved;
-  improved.particles = 6;
-  improved.resample_threshold = 0;  // no resampling: the clouds' spread is the proposals'
+  improved.filter.particles = 6;
+  improved.filter.resample_threshold = 0;  // no resampling: the clouds' spread is the proposals'
   RbpfOptions plain = improved;
-  plain.improved_proposal = false;
+  plain.filter.improved_proposal = false;
   const std::vector<core::LaserScan> head = Head(300);
   auto a = RunRbpf(head, improved);
   auto b = RunRbpf(head, plain);
@@ -228,8 +196,8 @@ TEST_F(RbpfLogTest, PlainProposalSpreadsTheCloudMoreThanTheImprovedOne) {
 
 TEST_F(RbpfLogTest, MatchingAlsoFromThePreviousPoseStillMapsTheSlice) {
   RbpfOptions options;
-  options.particles = 4;
-  options.match_from_previous_pose = true;
+  options.filter.particles = 4;
+  options.matcher.from_previous_pose = true;
   auto run = RunRbpf(*scans_, options);
   ASSERT_TRUE(run.ok());
   EXPECT_LT(core::EvaluateRelations(run->trajectory, *relations_).trans_mean_m, 0.08);
@@ -237,22 +205,22 @@ TEST_F(RbpfLogTest, MatchingAlsoFromThePreviousPoseStillMapsTheSlice) {
 
 TEST_F(RbpfLogTest, ResamplesOnlyBelowTheThresholdOrEveryStepWhenAsked) {
   RbpfOptions options;
-  options.particles = 6;
+  options.filter.particles = 6;
   const std::vector<core::LaserScan> head = Head(500);
   auto adaptive = RunRbpf(head, options);
   ASSERT_TRUE(adaptive.ok());
   int64_t below = 0;
   for (size_t k = 1; k < adaptive->steps.size(); ++k) {
     const RbpfStep& s = adaptive->steps[k];
-    EXPECT_EQ(s.resampled, s.neff < 0.5 * options.particles) << k;
+    EXPECT_EQ(s.resampled, s.neff < 0.5 * options.filter.particles) << k;
     below += s.resampled;
   }
   EXPECT_EQ(adaptive->resamplings, below);
-  options.resample_threshold = 0;
+  options.filter.resample_threshold = 0;
   auto never = RunRbpf(head, options);
   ASSERT_TRUE(never.ok());
   EXPECT_EQ(never->resamplings, 0);
-  options.adaptive_resampling = false;
+  options.filter.adaptive_resampling = false;
   auto always = RunRbpf(head, options);
   ASSERT_TRUE(always.ok());
   EXPECT_EQ(always->resamplings, int64_t(always->steps.size()) - 1);  // all but the first scan
@@ -261,13 +229,13 @@ TEST_F(RbpfLogTest, ResamplesOnlyBelowTheThresholdOrEveryStepWhenAsked) {
 
 TEST_F(RbpfLogTest, ResultIsDeterministicAndIndependentOfTheThreadCount) {
   RbpfOptions options;
-  options.particles = 5;
-  options.threads = 1;
+  options.filter.particles = 5;
+  options.filter.threads = 1;
   const std::vector<core::LaserScan> head = Head(400);
   auto one = RunRbpf(head, options);
-  options.threads = 2;
+  options.filter.threads = 2;
   auto two = RunRbpf(head, options);
-  options.seed = 2;
+  options.filter.seed = 2;
   auto other_seed = RunRbpf(head, options);
   ASSERT_TRUE(one.ok() && two.ok() && other_seed.ok());
   ASSERT_EQ(one->trajectory.size(), two->trajectory.size());
@@ -281,9 +249,9 @@ TEST_F(RbpfLogTest, ResultIsDeterministicAndIndependentOfTheThreadCount) {
 
 TEST_F(RbpfLogTest, EveryScanGetsAPoseAndOnlyMovingScansAreProcessed) {
   RbpfOptions options;
-  options.particles = 3;
-  options.adaptive_resampling = false;  // resampled copies share their maps' tiles
-  options.interpolate_between_processed = false;
+  options.filter.particles = 3;
+  options.filter.adaptive_resampling = false;  // resampled copies share their maps' tiles
+  options.processing.interpolate_between_processed = false;
   const std::vector<core::LaserScan> head = Head(300);
   auto run = RunRbpf(head, options);
   ASSERT_TRUE(run.ok());
@@ -294,8 +262,8 @@ TEST_F(RbpfLogTest, EveryScanGetsAPoseAndOnlyMovingScansAreProcessed) {
   for (size_t k = 1; k < run->steps.size(); ++k) {
     const core::Pose2 moved = head[size_t(run->steps[k - 1].scan_index)].odom_pose.between(
         head[size_t(run->steps[k].scan_index)].odom_pose);
-    EXPECT_TRUE(moved.translation().norm() >= options.linear_update_m ||
-                std::abs(moved.theta()) >= options.angular_update_rad) << k;
+    EXPECT_TRUE(moved.translation().norm() >= options.processing.linear_update_m ||
+                std::abs(moved.theta()) >= options.processing.angular_update_rad) << k;
   }
   // An unprocessed scan's pose is its processed predecessor's plus the path between them (the
   // front-end's local trajectory, interpolate_with_front_end).
@@ -315,17 +283,17 @@ TEST_F(RbpfLogTest, EveryScanGetsAPoseAndOnlyMovingScansAreProcessed) {
   for (size_t k = 1; k < run->steps.size(); ++k) {
     EXPECT_TRUE(std::isfinite(run->steps[k].cloud_volume));
     EXPECT_GE(run->steps[k].neff, 1 - 1e-9);
-    EXPECT_LE(run->steps[k].neff, options.particles + 1e-9);
+    EXPECT_LE(run->steps[k].neff, options.filter.particles + 1e-9);
   }
   EXPECT_GT(run->map.width(), 100);
 }
 
 TEST_F(RbpfLogTest, UnprocessedScansBlendTheMotionFromBothProcessedNeighbours) {
   RbpfOptions options;
-  options.particles = 3;
+  options.filter.particles = 3;
   const std::vector<core::LaserScan> head = Head(300);
   auto blended = RunRbpf(head, options);
-  options.interpolate_between_processed = false;
+  options.processing.interpolate_between_processed = false;
   auto forward = RunRbpf(head, options);
   ASSERT_TRUE(blended.ok() && forward.ok());
   const auto& b = blended->trajectory;
@@ -365,7 +333,7 @@ TEST_F(RbpfLogTest, UnprocessedScansBlendTheMotionFromBothProcessedNeighbours) {
 
 TEST_F(RbpfLogTest, InvalidOptionsAndEmptyInputAreErrors) {
   RbpfOptions bad;
-  bad.particles = 0;
+  bad.filter.particles = 0;
   EXPECT_FALSE(RunRbpf(Head(10), bad).ok());
   EXPECT_FALSE(RunRbpf({}, RbpfOptions{}).ok());
 }

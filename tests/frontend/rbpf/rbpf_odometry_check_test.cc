@@ -1,11 +1,9 @@
 // The RBPF mapper's odometry checks on simulated scans with known ground truth: the motion input
 // checked by the front-end (motion_source "checked", the default; motion_input.h), the
-// per-particle check (doubt_odometry) and the once-per-scan match (match_odometry). The settings: odometry that reports reverse motion as forward (as fr079's does) and odometry
-// that loses most of a turn in place. With the check and the motion model's outlier mixture
-// (odometry_outlier_probability; override_needs_weight false: not the defaults, README) the filter
-// follows the scans; without it
-// (the filter before the check: the plain Gaussian motion model, matching only from the
-// odometry's prediction) it follows the odometry and its map folds.
+// per-particle check (doubt_odometry). The settings: odometry that reports reverse motion as
+// forward (as fr079's does) and odometry that loses most of a turn in place. With the checked
+// motion input the filter follows the scans; without it (the filter before the checks, matching
+// only from the odometry's prediction) it follows the odometry and its map folds.
 #include <cmath>
 #include <vector>
 
@@ -65,19 +63,10 @@ SimulatedLog Simulate(const std::vector<core::Pose2>& truth, int unsigned_from, 
   return log;
 }
 
-// The filter on the log's odometry (the per-particle and once-per-scan checks as set).
-RbpfOptions OnOdometry() {
-  RbpfOptions options;
-  options.motion_source = "odometry";
-  return options;
-}
-
 // The filter before the odometry checks.
 RbpfOptions Unchecked(RbpfOptions options) {
-  options.motion_source = "odometry";
-  options.doubt_odometry = false;
-  options.match_odometry = false;
-  options.odometry_outlier_probability = 0;
+  options.motion_input.source = MotionSource::kOdometry;
+  options.odometry_check.enabled = false;
   return options;
 }
 
@@ -126,58 +115,6 @@ void ExpectFollowsTheScans(const RbpfOptions& with_options, const RbpfOptions& w
   }
 }
 
-// The check with the outlier mixture follows the scans where the odometry reports reverse as forward.
-TEST(RbpfOdometryCheckTest, FollowsTheScansWhenTheOdometryReportsReverseAsForward) {
-  const SimulatedLog log = ReverseReportedAsForward();
-  ASSERT_GT(log.truth.back().between(log.scans.back().odom_pose).translation().norm(), 4.0);
-
-  RbpfOptions options = OnOdometry();
-  options.particles = 6;
-  options.odometry_outlier_probability = 0.05;  // the check as it maps fr079 seed 1 (not the default)
-  options.override_needs_weight = false;
-  options.match_odometry = false;  // the per-particle check alone
-  auto checked = RunRbpf(log.scans, options);
-  auto unchecked = RunRbpf(log.scans, Unchecked(options));
-  ASSERT_TRUE(checked.ok() && unchecked.ok());
-  EXPECT_LT(FinalError(*checked, log), 0.15) << FinalError(*checked, log);
-  EXPECT_GT(checked->odometry_doubted, 0);
-  EXPECT_GT(FinalError(*unchecked, log), 0.5) << FinalError(*unchecked, log);
-  EXPECT_EQ(unchecked->odometry_doubted, 0);
-}
-
-// The rotation sweep finds the turn the odometry lost.
-TEST(RbpfOdometryCheckTest, FindsTheRotationTheOdometryLostInATurnInPlace) {
-  const SimulatedLog log = TurnReportedAsLess();
-  ASSERT_GT(std::abs(core::NormalizeAngle(log.truth.back().theta() - log.scans.back().odom_pose.theta())), 40 * kDeg);
-
-  RbpfOptions options = OnOdometry();
-  options.particles = 6;
-  options.odometry_outlier_probability = 0.05;  // the check as it maps fr079 seed 1 (not the default)
-  options.override_needs_weight = false;
-  options.match_odometry = false;  // the per-particle check alone
-  auto checked = RunRbpf(log.scans, options);
-  auto unchecked = RunRbpf(log.scans, Unchecked(options));
-  ASSERT_TRUE(checked.ok() && unchecked.ok());
-  const auto heading_error = [&](const RbpfRunResult& r) {
-    return std::abs(core::NormalizeAngle(r.trajectory.back().pose.theta() - log.truth.back().theta()));
-  };
-  EXPECT_LT(heading_error(*checked), 2 * kDeg) << heading_error(*checked) / kDeg;
-  EXPECT_LT(FinalError(*checked, log), 0.15) << FinalError(*checked, log);
-  EXPECT_GT(heading_error(*unchecked), 10 * kDeg) << heading_error(*unchecked) / kDeg;
-}
-
-// The once-per-scan check (match_odometry, the default before motion_source "checked") under the
-// shipped Gaussian motion model (no outlier mixture, override_needs_weight): the same reverse-as-forward corridor and the lost
-// turn; without it (the per-particle check alone) the filter follows the odometry.
-TEST(RbpfOdometryCheckTest, TheOncePerScanMatchFollowsTheScansWhereTheOdometryLostItsSignOrATurn) {
-  RbpfOptions matched = OnOdometry();
-  matched.particles = 6;
-  matched.match_odometry = true;
-  RbpfOptions options = matched;
-  options.match_odometry = false;
-  ExpectFollowsTheScans(matched, options, &RbpfRunResult::odometry_replaced);
-}
-
 // The motion input checked by the front-end: the steps where the odometry reports reversing as
 // forward, or loses most of a turn, take the front-end's motion, and the chain of poses follows
 // the truth; the others keep the odometry's increments exactly.
@@ -220,7 +157,7 @@ TEST(RbpfMotionInputTest, CheckedMotionTakesTheFrontEndsStepsWhereTheOdometryIsW
 TEST(RbpfMotionInputTest, OdometryAndFrontEndSources) {
   const SimulatedLog log = ReverseReportedAsForward();
   RbpfOptions options;
-  options.motion_source = "odometry";
+  options.motion_input.source = MotionSource::kOdometry;
   auto odometry = ComputeMotionInput(log.scans, options, FrontendOptions{});
   ASSERT_TRUE(odometry.ok());
   EXPECT_EQ(odometry->steps_replaced, 0);
@@ -228,7 +165,7 @@ TEST(RbpfMotionInputTest, OdometryAndFrontEndSources) {
   for (size_t i = 0; i < log.scans.size(); ++i) {
     EXPECT_EQ(odometry->odom_poses[i].x(), log.scans[i].odom_pose.x());
   }
-  options.motion_source = "front_end";
+  options.motion_input.source = MotionSource::kFrontEnd;
   auto front_end = ComputeMotionInput(log.scans, options, FrontendOptions{});
   ASSERT_TRUE(front_end.ok());
   const core::Pose2 moved = front_end->odom_poses.front().between(front_end->odom_poses.back());
@@ -241,7 +178,7 @@ TEST(RbpfMotionInputTest, OdometryAndFrontEndSources) {
 // checks off) it folds.
 TEST(RbpfMotionInputTest, TheFilterOnTheCheckedMotionFollowsTheScans) {
   RbpfOptions options;
-  options.particles = 6;
+  options.filter.particles = 6;
   ExpectFollowsTheScans(options, Unchecked(options), &RbpfRunResult::motion_steps_replaced);
 }
 

@@ -66,8 +66,8 @@ std::pair<double, double> RmsDifference(const std::vector<core::Pose2>& a, const
 
 RbpfOptions TestOptions() {
   RbpfOptions options;
-  options.particles = 8;
-  options.seed = 1;
+  options.filter.particles = 8;
+  options.filter.seed = 1;
   return options;
 }
 
