@@ -26,6 +26,11 @@ adit_add_test(adit_cli_test SOURCES adit_cli_test.cc LIBS adit_core nlohmann_jso
 target_compile_definitions(adit_cli_test PRIVATE ADIT_CLI_PATH="$<TARGET_FILE:adit>")
 add_dependencies(adit_cli_test adit)
 
+# `adit config`: docs/configuration.md and config/*.json are what the option tables generate.
+adit_add_test(config_docs_test SOURCES config_docs_test.cc LIBS adit_core nlohmann_json::nlohmann_json)
+target_compile_definitions(config_docs_test PRIVATE ADIT_CLI_PATH="$<TARGET_FILE:adit>")
+add_dependencies(config_docs_test adit)
+
 # `adit plan` offline on a committed map and against an in-process server.
 adit_add_test(plan_cli_test SOURCES plan_cli_test.cc
   LIBS adit_server adit_core nlohmann_json::nlohmann_json)
