@@ -110,7 +110,7 @@ TEST(AditRunTest, MissingLogFailsWithOneLineError) {
 
 TEST(AditRunTest, UnknownConfigurationKeyIsRefused) {
   const auto out = TempDir("config");
-  std::ofstream(out / "bad.json") << "{\"resolution_m\": 0.05, \"no_such_key\": 1}\n";
+  std::ofstream(out / "bad.json") << "{\"submaps\": {\"resolution_m\": 0.05}, \"no_such_key\": 1}\n";
   const auto result =
       RunAdit("run " + kSlice + " --out " + out.string() + " --config " + (out / "bad.json").string());
   EXPECT_EQ(result.exit_code, 1);

@@ -69,14 +69,14 @@ TEST(AditRbpfTest, MissingLogAndBadConfigurationFailWithOneLineErrors) {
   EXPECT_NE(r.err.find("/nonexistent.clf"), std::string::npos) << r.err;
   std::filesystem::create_directories(out);
   const auto config = out / "bad.json";
-  std::ofstream(config) << R"({"particles": 10, "proposal": "improved"})";
+  std::ofstream(config) << R"({"filter": {"particles": 10, "proposal": "improved"}})";
   r = RunAdit("rbpf " + std::string(ADIT_SOURCE_DIR) + "/data/test/intel_1000.clf.gz --no-progress --config " +
               config.string() + " --out " + out.string());
   EXPECT_NE(r.exit_code, 0);
   EXPECT_NE(r.err.find("\"proposal\""), std::string::npos) << r.err;
   // The front-end configuration of the motion input's check: a bad key is named with its file.
   const auto frontend = out / "bad_frontend.json";
-  std::ofstream(frontend) << R"({"voxel_filter_size": 0.05})";
+  std::ofstream(frontend) << R"({"point_filters": {"voxel_filter_size": 0.05}})";
   r = RunAdit("rbpf " + std::string(ADIT_SOURCE_DIR) + "/data/test/intel_1000.clf.gz --no-progress --frontend-config " +
               frontend.string() + " --out " + out.string());
   EXPECT_NE(r.exit_code, 0);
