@@ -21,9 +21,7 @@ core::Pose2 Implied(const MapSnapshot& estimate, const ConstraintProposal& p) {
 
 DescriptorCache::DescriptorCache(const LoopClosureOptions& options, LoopClosureStats* stats)
     : options_(options), stats_(*stats) {
-  descriptor_options_.num_rings = options_.descriptor_num_rings;
-  descriptor_options_.num_sectors = options_.descriptor_num_sectors;
-  descriptor_options_.max_radius_m = options_.descriptor_max_radius_m;
+  descriptor_options_ = options_.descriptor;
 }
 
 const SubmapDescriptor& DescriptorCache::DescriptorFor(const core::Submap& submap) {
@@ -89,7 +87,7 @@ std::vector<GlobalSearch::Hypothesis> GlobalSearch::Rank(const core::Submap& new
   for (const auto& [id, submap] : estimate.submaps) {
     if (submap == nullptr || id == new_id || !estimate.submap_poses.count(id)) continue;
     if (id.robot == new_id.robot &&
-        (id.index >= new_id.index || new_id.index - id.index <= options_.always_match_previous)) {
+        (id.index >= new_id.index || new_id.index - id.index <= options_.candidates.always_match_previous)) {
       continue;
     }
     if (estimate.SameFrame(id.robot, new_id.robot) == other_frames) continue;
@@ -97,19 +95,19 @@ std::vector<GlobalSearch::Hypothesis> GlobalSearch::Rank(const core::Submap& new
     if (!d.valid()) continue;
     ranked.push_back({RingKeyDistance(d, query), submap.get()});
   }
-  const size_t keep = std::min(ranked.size(), size_t(std::max(0, options_.global_preselect)));
+  const size_t keep = std::min(ranked.size(), size_t(std::max(0, options_.global.preselect)));
   std::partial_sort(ranked.begin(), ranked.begin() + keep, ranked.end(),
                     [](const auto& a, const auto& b) {
                       return a.first < b.first || (a.first == b.first && a.second->id < b.second->id);
                     });
   ranked.resize(keep);
   std::vector<Hypothesis> hypotheses;
-  const int separation = std::max(1, options_.descriptor_num_sectors / 6);  // 60°
+  const int separation = std::max(1, options_.descriptor.num_sectors / 6);  // 60°
   for (const auto& [distance, submap] : ranked) {
     for (const DescriptorAlignment& a :
          AlignDescriptors(descriptors_.DescriptorFor(*submap), query,
-                          std::max(1, options_.global_alignments_per_candidate), separation)) {
-      if (a.similarity >= options_.global_min_similarity) hypotheses.push_back({submap, a});
+                          std::max(1, options_.global.alignments_per_candidate), separation)) {
+      if (a.similarity >= options_.global.min_similarity) hypotheses.push_back({submap, a});
     }
   }
   std::sort(hypotheses.begin(), hypotheses.end(), [](const Hypothesis& a, const Hypothesis& b) {
@@ -119,16 +117,16 @@ std::vector<GlobalSearch::Hypothesis> GlobalSearch::Rank(const core::Submap& new
     if (a.from->id != b.from->id) return a.from->id < b.from->id;
     return a.alignment.from_to.theta() < b.alignment.from_to.theta();
   });
-  if (int(hypotheses.size()) > options_.global_max_candidates) {
-    hypotheses.resize(size_t(std::max(0, options_.global_max_candidates)));
+  if (int(hypotheses.size()) > options_.global.max_candidates) {
+    hypotheses.resize(size_t(std::max(0, options_.global.max_candidates)));
   }
   return hypotheses;
 }
 
 bool GlobalSearch::ConsistentPoses(const core::Pose2& a, const core::Pose2& b) const {
   const core::Pose2 d = a.between(b);
-  return d.translation().norm() <= options_.global_consistency_m &&
-         std::abs(d.theta()) <= options_.global_consistency_rad;
+  return d.translation().norm() <= options_.global.consistency_m &&
+         std::abs(d.theta()) <= options_.global.consistency_rad;
 }
 
 bool GlobalSearch::Consistent(const MapSnapshot& estimate, const VerifiedAlignment& a,
@@ -150,7 +148,7 @@ std::vector<VerifiedAlignment> GlobalSearch::Alignments(
   std::vector<core::Pose2> anchors;
   for (const ConstraintProposal& p : local) {
     const core::SubmapId& f = p.constraint.from;
-    if (f.robot == new_id.robot && new_id.index - f.index <= options_.always_match_previous) continue;
+    if (f.robot == new_id.robot && new_id.index - f.index <= options_.candidates.always_match_previous) continue;
     anchors.push_back(Implied(estimate, p));
   }
   // The alignments to verify, matched together, then taken in rank order.
@@ -201,7 +199,7 @@ void GlobalSearch::VerificationTasks(const std::vector<Hypothesis>& hypotheses,
   // thresholds. (The search is exact: a lower bound would find the same poses above it, only
   // slower.)
   const double verify_min_score = std::max(
-      options_.min_score, options_.global_min_score - options_.global_ambiguity_margin);
+      options_.verification.min_score, options_.global.min_score - options_.global.ambiguity_margin);
   for (const Hypothesis& h : hypotheses) {
     const auto r = reach.find(h.from->id);
     // The local search found this pair, or searched the window this guess falls in.
@@ -215,16 +213,16 @@ void GlobalSearch::VerificationTasks(const std::vector<Hypothesis>& hypotheses,
     t.to = &new_submap;
     t.points = &new_points;
     t.guess = h.alignment.from_to;
-    t.linear_window_m = options_.global_linear_window_m;
-    t.angular_window_rad = options_.global_angular_window_rad;
+    t.linear_window_m = options_.global.linear_window_m;
+    t.angular_window_rad = options_.global.angular_window_rad;
     if (other_frames) {  // decided on the neighbourhood (join_search.h), not the pair
-      t.min_score = options_.min_score;
+      t.min_score = options_.verification.min_score;
       t.min_overlap_mean = 0;
       t.min_overlap_fraction = 0;
     } else {
       t.min_score = verify_min_score;
-      t.min_overlap_mean = options_.min_overlap_mean;
-      t.min_overlap_fraction = options_.min_overlap_fraction;
+      t.min_overlap_mean = options_.verification.min_overlap_mean;
+      t.min_overlap_fraction = options_.verification.min_overlap_fraction;
     }
     task_reach->push_back(r != reach.end() ? &r->second : nullptr);
   }
@@ -235,14 +233,14 @@ std::vector<ConstraintProposal> GlobalSearch::Decide(
     const std::vector<VerifiedAlignment>& verified) {
   GlobalProposals proposals(&stats_);
   const auto strict = [&](const VerifiedAlignment& v) {
-    return v.proposal.match_score >= options_.global_min_score &&
-           v.proposal.overlap_mean >= options_.global_min_overlap_mean;
+    return v.proposal.match_score >= options_.global.min_score &&
+           v.proposal.overlap_mean >= options_.global.min_overlap_mean;
   };
   if (verified.empty() || !strict(verified.front())) return proposals.Take();
   const VerifiedAlignment& best = verified.front();
   const bool ambiguous = std::any_of(verified.begin(), verified.end(), [&](const auto& v) {
     return !Consistent(estimate, best, v) &&
-           v.proposal.match_score >= best.proposal.match_score - options_.global_ambiguity_margin;
+           v.proposal.match_score >= best.proposal.match_score - options_.global.ambiguity_margin;
   });
   if (ambiguous) {
     ++stats_.global_ambiguous;
@@ -275,7 +273,7 @@ bool GlobalSearch::Supported(const core::Submap& new_submap, const MapSnapshot& 
   if (new_pose == estimate.submap_poses.end() || from_pose == estimate.submap_poses.end()) {
     return false;
   }
-  const int num_steps = std::max(0, options_.global_support);
+  const int num_steps = std::max(0, options_.global.support);
   SupportSteps steps;
   steps.points.reserve(size_t(num_steps));  // the tasks point into it
   for (int back = 1; back <= num_steps; ++back) {
@@ -343,7 +341,7 @@ bool GlobalSearch::PrepareSupportStep(const core::Submap& new_submap, const MapS
   double best_distance = 1e18;
   for (int64_t index = from_id.index - 2; index <= from_id.index + 2; ++index) {
     const core::SubmapId id{from_id.robot, index};
-    if (id.robot == prev_id.robot && prev_id.index - id.index <= options_.always_match_previous) {
+    if (id.robot == prev_id.robot && prev_id.index - id.index <= options_.candidates.always_match_previous) {
       continue;  // not an old submap for `prev`
     }
     const auto it = estimate.submaps.find(id);
@@ -366,13 +364,13 @@ bool GlobalSearch::PrepareSupportStep(const core::Submap& new_submap, const MapS
   t.to = &prev;
   t.points = &steps->points.emplace_back(runner_.PointsFor(prev));
   t.guess = best_guess;
-  t.linear_window_m = options_.previous_linear_window_m;
-  t.angular_window_rad = options_.previous_angular_window_rad;
-  t.min_score = options_.min_score;
+  t.linear_window_m = options_.windows.previous_linear_m;
+  t.angular_window_rad = options_.windows.previous_angular_rad;
+  t.min_score = options_.verification.min_score;
   // A join's (its neighbourhood already checked, map_agreement.h): the overlap mean of blurred
   // maps is low for true pairs (aces); the fraction still applies.
-  t.min_overlap_mean = joined ? 0.0 : options_.min_overlap_mean;
-  t.min_overlap_fraction = options_.min_overlap_fraction;
+  t.min_overlap_mean = joined ? 0.0 : options_.verification.min_overlap_mean;
+  t.min_overlap_fraction = options_.verification.min_overlap_fraction;
   return true;
 }
 

@@ -37,8 +37,8 @@ void GridCache::Touch(const core::SubmapId& id, const std::shared_ptr<const Cach
   lru_.push_front(id);
   cache_bytes_ += grid->bytes;
   cache_[id] = CacheEntry{grid, lru_.begin()};
-  const double max_bytes = options_.cache_max_mb * 1024.0 * 1024.0;
-  while (cache_.size() > 1 && (int(cache_.size()) > std::max(1, options_.cache_capacity) ||
+  const double max_bytes = options_.cache.max_mb * 1024.0 * 1024.0;
+  while (cache_.size() > 1 && (int(cache_.size()) > std::max(1, options_.cache.capacity) ||
                                double(cache_bytes_) > max_bytes)) {
     auto victim = cache_.find(lru_.back());
     cache_bytes_ -= victim->second.grid->bytes;

@@ -12,12 +12,12 @@
 namespace adit::backend {
 
 bool JoinAlignmentPasses(const LoopClosureOptions& o, double score, const MapAgreement& a) {
-  if (score < o.join_min_score) return false;
-  const bool clean = a.known_fraction() >= o.join_min_known_fraction &&
-                     a.contradicted_fraction() <= o.join_max_contradicted;
-  const bool sharp = a.known_fraction() >= o.join_sharp_min_known_fraction &&
-                     a.contradicted_fraction() <= o.join_sharp_max_contradicted &&
-                     a.mean() >= o.join_sharp_min_mean;
+  if (score < o.join.min_score) return false;
+  const bool clean = a.known_fraction() >= o.join.min_known_fraction &&
+                     a.contradicted_fraction() <= o.join.max_contradicted;
+  const bool sharp = a.known_fraction() >= o.join.sharp_min_known_fraction &&
+                     a.contradicted_fraction() <= o.join.sharp_max_contradicted &&
+                     a.mean() >= o.join.sharp_min_mean;
   return clean || sharp;
 }
 
@@ -38,8 +38,8 @@ bool JoinSearch::Due(const core::SubmapId& new_id, const MapSnapshot& estimate) 
        it = estimate.submaps.lower_bound(core::SubmapId{it->first.robot + 1, 0})) {
     others_apart = !estimate.SameFrame(it->first.robot, new_id.robot);
   }
-  return others_apart && options_.join_search_every > 0 &&
-         new_id.index % options_.join_search_every == 0 && new_id.index >= options_.global_support;
+  return others_apart && options_.join.every > 0 &&
+         new_id.index % options_.join.every == 0 && new_id.index >= options_.global.support;
 }
 
 std::vector<ConstraintProposal> JoinSearch::Run(const core::Submap& new_submap,
@@ -82,7 +82,7 @@ std::vector<VerifiedAlignment> JoinSearch::Passing(const core::Submap& new_subma
   std::vector<core::PointCloud2> clouds;  // the new side, placed once for every alignment
   std::vector<PlacedPoints> news;
   for (VerifiedAlignment& v : *verified) {
-    if (v.proposal.match_score < options_.join_min_score) continue;
+    if (v.proposal.match_score < options_.join.min_score) continue;
     if (news.empty()) news = NewNeighbourhood(new_submap, new_points, estimate, &clouds);
     const MapAgreement a = NeighbourhoodAgreement(new_submap, news, estimate, v.proposal);
     if (JoinAlignmentPasses(options_, v.proposal.match_score, a)) {
@@ -102,14 +102,14 @@ std::vector<PlacedPoints> JoinSearch::NewNeighbourhood(const core::Submap& new_s
   const auto new_pose = estimate.submap_poses.find(new_id);
   if (new_pose == estimate.submap_poses.end()) return {};
   clouds->clear();
-  clouds->reserve(size_t(std::max(0, options_.join_neighbourhood_preceding)));  // `news` points into it
+  clouds->reserve(size_t(std::max(0, options_.join.neighbourhood_preceding)));  // `news` points into it
   std::vector<PlacedPoints> news{{core::Pose2(), &new_points.refine}};
-  for (int back = 1; back <= options_.join_neighbourhood_preceding; ++back) {
+  for (int back = 1; back <= options_.join.neighbourhood_preceding; ++back) {
     const core::SubmapId id{new_id.robot, new_id.index - back};
     const auto it = estimate.submaps.find(id);
     const auto pose = estimate.submap_poses.find(id);
     if (it == estimate.submaps.end() || it->second == nullptr || pose == estimate.submap_poses.end()) break;
-    core::VoxelFilter(it->second->points, options_.refine_points_voxel_m, &clouds->emplace_back());
+    core::VoxelFilter(it->second->points, options_.matching.refine_points_voxel_m, &clouds->emplace_back());
     news.push_back({new_pose->second.between(pose->second), &clouds->back()});
   }
   return news;
@@ -134,13 +134,13 @@ MapAgreement JoinSearch::NeighbourhoodAgreement(const core::Submap& new_submap,
     const auto pose = estimate.submap_poses.find(id);
     if (d == nullptr || !d->valid() || pose == estimate.submap_poses.end()) continue;
     const double distance = (pose->second * d->center() - centre).norm();
-    if (distance <= options_.join_neighbourhood_radius_m) near.push_back({distance, &submap});
+    if (distance <= options_.join.neighbourhood_radius_m) near.push_back({distance, &submap});
   }
   std::sort(near.begin(), near.end(), [](const auto& a, const auto& b) {
     return a.first < b.first || (a.first == b.first && (*a.second)->id < (*b.second)->id);
   });
-  if (int(near.size()) > options_.join_neighbourhood_max_submaps) {
-    near.resize(size_t(std::max(0, options_.join_neighbourhood_max_submaps)));
+  if (int(near.size()) > options_.join.neighbourhood_max_submaps) {
+    near.resize(size_t(std::max(0, options_.join.neighbourhood_max_submaps)));
   }
   std::vector<std::shared_ptr<const std::vector<uint8_t>>> held;  // the cells, while in use
   std::vector<PlacedCells> olds;
@@ -153,7 +153,7 @@ MapAgreement JoinSearch::NeighbourhoodAgreement(const core::Submap& new_submap,
     olds.push_back({estimate.submap_poses.at((*submap)->id), &(*submap)->grid_geometry, cells->data()});
     held.push_back(std::move(cells));
   }
-  return EvaluateMapAgreement(old_from_new, news, olds, options_.join_free_probability);
+  return EvaluateMapAgreement(old_from_new, news, olds, options_.join.free_probability);
 }
 
 std::shared_ptr<const std::vector<uint8_t>> JoinSearch::JoinCellsFor(
@@ -167,9 +167,8 @@ std::shared_ptr<const std::vector<uint8_t>> JoinSearch::JoinCellsFor(
     join_cells_bytes_ -= it->second.cells->size();
     join_cells_.erase(it);
   }
-  auto cells = std::make_shared<const std::vector<uint8_t>>(
-      DilateCells(submap->grid_geometry, submap->grid_cells.Decode(), options_.join_tolerance_cells));
-  const size_t max_bytes = size_t(std::max(0.0, options_.join_cells_cache_mb) * 1024.0 * 1024.0);
+  auto cells = std::make_shared<const std::vector<uint8_t>>(submap->grid_cells.Decode());
+  const size_t max_bytes = size_t(std::max(0.0, options_.join.cells_cache_mb) * 1024.0 * 1024.0);
   while (!join_cells_.empty() && join_cells_bytes_ + cells->size() > max_bytes) {
     auto victim = join_cells_.begin();
     for (auto e = join_cells_.begin(); e != join_cells_.end(); ++e) {

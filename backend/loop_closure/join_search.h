@@ -58,8 +58,8 @@ class JoinSearch {
   // join alignment; map_agreement.h).
   MapAgreement NeighbourhoodAgreement(const core::Submap& new_submap, const std::vector<PlacedPoints>& news,
                                       const MapSnapshot& estimate, const ConstraintProposal& alignment);
-  // The other components' submaps' cells, dilated for the join's neighbourhood check
-  // (join_tolerance_cells), least recently used evicted beyond join_cells_cache_mb.
+  // The other components' submaps' decoded cells for the join's neighbourhood check, least
+  // recently used evicted beyond join.cells_cache_mb.
   std::shared_ptr<const std::vector<uint8_t>> JoinCellsFor(const std::shared_ptr<const core::Submap>& submap);
 
   struct JoinCells {

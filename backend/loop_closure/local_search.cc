@@ -46,7 +46,7 @@ void LocalSearch::MeasureGraphPaths() {
   std::unordered_map<core::SubmapId, std::vector<std::pair<core::SubmapId, double>>> adjacency;
   for (const Constraint& c : estimate_.constraints) {
     if (c.status != ConstraintStatus::kActive || c.type == ConstraintType::kPrior) continue;
-    const double w = c.from_to.translation().norm() + options_.graph_edge_cost_m;
+    const double w = c.from_to.translation().norm() + options_.windows.graph_edge_cost_m;
     adjacency[c.from].push_back({c.to, w});
     adjacency[c.to].push_back({c.from, w});
   }
@@ -54,7 +54,7 @@ void LocalSearch::MeasureGraphPaths() {
   const core::SubmapId prev{new_id_.robot, new_id_.index - 1};
   if (new_id_.index > 0 && estimate_.submap_poses.count(prev)) {
     const double w = (estimate_.submap_poses.at(prev).translation() - map_from_new_.translation())
-                         .norm() + options_.graph_edge_cost_m;
+                         .norm() + options_.windows.graph_edge_cost_m;
     adjacency[new_id_].push_back({prev, w});
     adjacency[prev].push_back({new_id_, w});
   }
@@ -96,13 +96,13 @@ std::vector<LocalSearch::Candidate> LocalSearch::SelectCandidates(bool joined_on
       if (id.index >= new_id_.index) continue;
       const auto path_it = path_to_new_.find(id.index);
       const double path = path_it == path_to_new_.end() ? 1e9 : path_it->second;
-      if (new_id_.index - id.index <= options_.always_match_previous) {
+      if (new_id_.index - id.index <= options_.candidates.always_match_previous) {
         previous.push_back({id, distance, path, true});
         continue;
       }
-      const double radius = std::min(options_.max_search_radius_m,
-                                     options_.search_radius_base_m +
-                                         options_.search_radius_per_m * path);
+      const double radius = std::min(options_.candidates.max_search_radius_m,
+                                     options_.candidates.search_radius_base_m +
+                                         options_.candidates.search_radius_per_m * path);
       if (distance <= radius) others.push_back({id, distance, path, false});
     } else if (estimate_.SameFrame(id.robot, new_id_.robot)) {
       // Another robot of the same component (one map frame; the others' poses are in unrelated
@@ -110,9 +110,9 @@ std::vector<LocalSearch::Candidate> LocalSearch::SelectCandidates(bool joined_on
       // the path over the graph (through the joins), as for an older submap of the same robot.
       const auto g = graph_path_.find(id);
       const double path = g == graph_path_.end() ? 1e9 : g->second;
-      const double radius = std::min(options_.inter_robot_search_radius_m,
-                                     options_.search_radius_base_m +
-                                         options_.search_radius_per_m * path);
+      const double radius = std::min(options_.candidates.inter_robot_search_radius_m,
+                                     options_.candidates.search_radius_base_m +
+                                         options_.candidates.search_radius_per_m * path);
       if (distance <= radius) others.push_back({id, distance, path, false});
     }
   }
@@ -129,10 +129,10 @@ void LocalSearch::KeepFewNear(std::vector<Candidate>* others) const {
   std::vector<Candidate> kept;
   int near = 0;
   for (const Candidate& c : *others) {
-    if (int(kept.size()) >= options_.max_candidates) break;
+    if (int(kept.size()) >= options_.candidates.max_candidates) break;
     const auto g = graph_path_.find(c.id);
-    const bool is_near = g != graph_path_.end() && g->second < options_.near_graph_path_m;
-    if (is_near && near >= options_.max_near_candidates) continue;
+    const bool is_near = g != graph_path_.end() && g->second < options_.candidates.near_graph_path_m;
+    if (is_near && near >= options_.candidates.max_near_candidates) continue;
     near += is_near;
     kept.push_back(c);
   }
@@ -145,10 +145,10 @@ std::pair<double, double> LocalSearch::Window(const core::SubmapId& id) const {
   const double path = std::min(
       {p == path_to_new_.end() ? 1e9 : p->second, g == graph_path_.end() ? 1e9 : g->second, 1e4});
   return std::pair{
-      std::min(options_.max_linear_window_m,
-               options_.linear_window_base_m + options_.linear_window_per_m * path),
-      std::min(options_.max_angular_window_rad,
-               options_.angular_window_base_rad + options_.angular_window_per_m * path)};
+      std::min(options_.windows.max_linear_m,
+               options_.windows.linear_base_m + options_.windows.linear_per_m * path),
+      std::min(options_.windows.max_angular_rad,
+               options_.windows.angular_base_rad + options_.windows.angular_per_m * path)};
 }
 
 std::vector<ConstraintProposal> LocalSearch::Run(bool joined_only, const MatchPoints& new_points,
@@ -164,15 +164,15 @@ std::vector<ConstraintProposal> LocalSearch::Run(bool joined_only, const MatchPo
     t.points = &new_points;
     t.guess = estimate_.submap_poses.at(c.id).between(map_from_new_);
     if (c.previous) {
-      t.linear_window_m = options_.previous_linear_window_m;
-      t.angular_window_rad = options_.previous_angular_window_rad;
-      t.min_score = options_.min_score_previous;
+      t.linear_window_m = options_.windows.previous_linear_m;
+      t.angular_window_rad = options_.windows.previous_angular_rad;
+      t.min_score = options_.verification.min_score_previous;
     } else {
       std::tie(t.linear_window_m, t.angular_window_rad) = Window(c.id);
-      t.min_score = options_.min_score;
+      t.min_score = options_.verification.min_score;
     }
-    t.min_overlap_mean = options_.min_overlap_mean;
-    t.min_overlap_fraction = options_.min_overlap_fraction;
+    t.min_overlap_mean = options_.verification.min_overlap_mean;
+    t.min_overlap_fraction = options_.verification.min_overlap_fraction;
   }
   runner->RunMatches(&tasks);
   runner->CommitMatches(tasks, tasks.size());

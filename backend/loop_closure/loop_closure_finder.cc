@@ -43,8 +43,8 @@ bool LoopClosureFinder::MatchPair(const core::Submap& from, const core::Submap& 
   t.linear_window_m = linear_window_m;
   t.angular_window_rad = angular_window_rad;
   t.min_score = min_score;
-  t.min_overlap_mean = options_.min_overlap_mean;
-  t.min_overlap_fraction = options_.min_overlap_fraction;
+  t.min_overlap_mean = options_.verification.min_overlap_mean;
+  t.min_overlap_fraction = options_.verification.min_overlap_fraction;
   parts_->runner.RunMatches(&tasks);
   parts_->runner.CommitMatches(tasks, 1);
   if (t.matched) *proposal = t.proposal;
@@ -86,8 +86,8 @@ std::vector<ConstraintProposal> LoopClosureFinder::Find(const core::SubmapId& ne
     stats_.seconds += loop_closure::SecondsSince(t0);
     return out;
   }
-  if (options_.global_search_every > 0 && new_id.index % options_.global_search_every == 0 &&
-      new_id.index >= options_.global_support) {
+  if (options_.global.every > 0 && new_id.index % options_.global.every == 0 &&
+      new_id.index >= options_.global.support) {
     // The reach of the local search for every older submap of the same frame it did not
     // attempt, too.
     local.AddUnattemptedReach(&reach);

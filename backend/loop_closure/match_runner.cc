@@ -75,10 +75,10 @@ MatchPoints MatchRunner::PointsFor(const core::Submap& submap) const {
   MatchPoints out;
   if (submap.points.empty()) return out;
   core::AdaptiveVoxelFilter(submap.points,
-                            core::AdaptiveVoxelFilterOptions{options_.search_points_max_length_m,
-                                                             options_.search_points_min_num, 1e9},
+                            core::AdaptiveVoxelFilterOptions{options_.matching.search_points_max_length_m,
+                                                             options_.matching.search_points_min_num, 1e9},
                             &out.search);
-  core::VoxelFilter(submap.points, options_.refine_points_voxel_m, &out.refine);
+  core::VoxelFilter(submap.points, options_.matching.refine_points_voxel_m, &out.refine);
   return out;
 }
 
@@ -99,7 +99,7 @@ void MatchRunner::RunMatches(std::vector<MatchTask>* tasks) {
   std::vector<double> build_seconds(missing.size(), 0.0);
   pool_->ParallelFor(missing.size(), [&](size_t i) {
     const auto t0 = std::chrono::steady_clock::now();
-    built[i] = CachedGrid::Build(*missing[i], options_.branch_and_bound_depth);
+    built[i] = CachedGrid::Build(*missing[i], options_.matching.branch_and_bound_depth);
     if (built[i] != nullptr) build_seconds[i] = SecondsSince(t0);
   });
   for (const double s : build_seconds) stats_.seconds_grids += s;
@@ -155,12 +155,12 @@ bool MatchRunner::Search(MatchTask* task, core::CorrelativeMatch* coarse) const 
   core::CorrelativeSearchWindow window;
   window.linear_window_m = linear_window_m;
   window.angular_window_rad = angular_window_rad;
-  window.angular_step_rad = options_.angular_step_rad;
-  window.max_evaluated = options_.max_search_evaluated;
+  window.angular_step_rad = options_.matching.angular_step_rad;
+  window.max_evaluated = options_.matching.max_search_evaluated;
   window.translation_penalty_per_m2 =
-      options_.guess_penalty / std::max(1e-3, linear_window_m * linear_window_m);
+      options_.matching.guess_penalty / std::max(1e-3, linear_window_m * linear_window_m);
   window.rotation_penalty_per_rad2 =
-      options_.guess_penalty / std::max(1e-4, angular_window_rad * angular_window_rad);
+      options_.matching.guess_penalty / std::max(1e-4, angular_window_rad * angular_window_rad);
   // The search's working memory, per thread (kept between matches: no reallocation).
   thread_local core::FastCorrelativeScanMatcher::Scratch scratch;
   const auto ts = std::chrono::steady_clock::now();
@@ -175,11 +175,11 @@ bool MatchRunner::Refine(MatchTask* task, const core::CorrelativeMatch& coarse,
                          core::ScanMatchResult* fine) const {
   const auto tr = std::chrono::steady_clock::now();
   core::CeresScanMatcherOptions ceres_options;
-  ceres_options.translation_weight = options_.ceres_translation_weight;
-  ceres_options.rotation_weight = options_.ceres_rotation_weight;
-  ceres_options.covariance_inflation = options_.covariance_inflation;
-  ceres_options.min_sigma_translation_m = options_.min_sigma_translation_m;
-  ceres_options.min_sigma_rotation_rad = options_.min_sigma_rotation_rad;
+  ceres_options.translation_weight = options_.matching.ceres_translation_weight;
+  ceres_options.rotation_weight = options_.matching.ceres_rotation_weight;
+  ceres_options.covariance_inflation = options_.covariance.inflation;
+  ceres_options.min_sigma_translation_m = options_.covariance.min_sigma_translation_m;
+  ceres_options.min_sigma_rotation_rad = options_.covariance.min_sigma_rotation_rad;
   const core::CeresScanMatcher refiner(ceres_options);
   if (!refiner.Match(task->grid->grid, task->points->refine, coarse.pose, coarse.pose.translation(),
                      coarse.pose.theta(), fine)) {
