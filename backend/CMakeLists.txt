@@ -3,7 +3,14 @@ add_library(adit_backend
   backend_config.cc
   ceres_optimizer.cc
   chordal_initializer.cc
-  data_association.cc
+  data_association/backtracking.cc
+  data_association/bounds.cc
+  data_association/components.cc
+  data_association/data_association.cc
+  data_association/estimate.cc
+  data_association/hypothesis_graph.cc
+  data_association/support.cc
+  data_association/tree_search.cc
   global_map.cc
   tiled_map.cc
   graph_corrupt.cc

@@ -8,7 +8,7 @@
 #include <string>
 
 #include "absl/status/statusor.h"
-#include "backend/data_association.h"
+#include "backend/data_association/data_association.h"
 #include "backend/optimizer.h"
 #include "backend/pose_graph.h"
 #include "core/g2o_io.h"

@@ -60,7 +60,6 @@ struct MapBuilder::State {
   CeresOptimizer optimizer;
   DataAssociation search;
   std::unique_ptr<ConstraintFinder> finder;
-  std::map<core::ConstraintId, Constraint> fixed;  // sequential and operator constraints
   int64_t next_constraint_id = 0;
   bool converged = true;  // the last solve reached its tolerance (no pending work)
   // Robots' components as last published; submaps of robots that joined others since, to be
@@ -91,6 +90,7 @@ struct MapBuilder::State {
   void Fill(MapSnapshot* next) const {
     next->submap_poses = optimizer.Poses();
     next->constraints.clear();
+    const auto& fixed = search.fixed_constraints();  // sequential and operator constraints
     const auto& hypotheses = search.hypotheses();
     next->constraints.reserve(fixed.size() + hypotheses.size());
     auto f = fixed.begin();
@@ -194,11 +194,11 @@ absl::Status MapBuilder::AddSubmap(std::shared_ptr<const core::Submap> submap, b
 
   State& s = *state_;
   s.search.set_local_solve_nodes(defer_solve ? options_.backlog_local_solve_nodes : 0);
-  s.search.AddNode(id, map_from_submap);
   if (id.index > 0) {
     const Constraint c = SequentialConstraint(*submap, s.NextId());
-    if (absl::Status st = s.search.AddFixedConstraint(c); !st.ok()) return st;
-    s.fixed.emplace(c.id, c);
+    if (absl::Status st = s.search.AddNode(id, map_from_submap, c); !st.ok()) return st;
+  } else {
+    s.search.AddNode(id, map_from_submap);
   }
 
   auto next = std::make_shared<MapSnapshot>(*current);
@@ -227,7 +227,7 @@ absl::StatusOr<core::ConstraintId> MapBuilder::AddConstraint(Constraint c, const
   State& s = *state_;
   if (c.id.value < 0) {
     c.id = s.NextId();
-  } else if (s.fixed.count(c.id) || s.search.hypotheses().count(c.id)) {
+  } else if (s.search.fixed_constraints().count(c.id) || s.search.hypotheses().count(c.id)) {
     return absl::AlreadyExistsError(absl::StrCat("constraint ", c.id.value, " already present"));
   }
   std::shared_ptr<const MapSnapshot> current = snapshot();
@@ -241,9 +241,10 @@ absl::StatusOr<core::ConstraintId> MapBuilder::AddConstraint(Constraint c, const
   }
   if (c.status == ConstraintStatus::kActive) {
     if (absl::Status st = s.search.AddFixedConstraint(c); !st.ok()) return st;
+  } else {
+    s.search.KeepConstraint(c);  // kept in the snapshot without acting
   }
   s.next_constraint_id = std::max(s.next_constraint_id, c.id.value + 1);
-  s.fixed.emplace(c.id, c);
   auto next = std::make_shared<MapSnapshot>(*current);
   next->version = current->version + 1;
   const bool need_solve = c.status == ConstraintStatus::kActive || !s.converged;
@@ -260,12 +261,10 @@ absl::Status MapBuilder::RemoveConstraint(const core::ConstraintId& id) {
   if (s.search.hypotheses().count(id)) {
     if (absl::Status st = s.search.Override(id, false); !st.ok()) return st;
   } else {
-    const auto it = s.fixed.find(id);
-    if (it == s.fixed.end()) return absl::NotFoundError(absl::StrCat("no constraint ", id.value));
-    if (it->second.status == ConstraintStatus::kActive) {
-      if (absl::Status st = s.search.RemoveFixedConstraint(id); !st.ok()) return st;
+    if (!s.search.fixed_constraints().count(id)) {
+      return absl::NotFoundError(absl::StrCat("no constraint ", id.value));
     }
-    it->second.status = ConstraintStatus::kRejected;
+    if (absl::Status st = s.search.RemoveFixedConstraint(id); !st.ok()) return st;
   }
   std::shared_ptr<const MapSnapshot> current = snapshot();
   auto next = std::make_shared<MapSnapshot>(*current);
@@ -315,7 +314,7 @@ absl::Status MapBuilder::Restore(std::vector<std::shared_ptr<const core::Submap>
   const auto start = Clock::now();
   State& s = *state_;
   std::shared_ptr<const MapSnapshot> current = snapshot();
-  if (!current->submaps.empty() || !s.fixed.empty()) {
+  if (!current->submaps.empty() || !s.search.fixed_constraints().empty()) {
     return absl::FailedPreconditionError("Restore needs an empty map builder");
   }
   // Everything is checked before anything is applied: a refused restore leaves the builder empty
@@ -378,8 +377,9 @@ absl::Status MapBuilder::Restore(std::vector<std::shared_ptr<const core::Submap>
       }
       pose = it->second * submap->previous_from_this;
     }
-    s.search.AddNode(id, pose);
-    if (id.index > 0) {
+    if (id.index == 0) {
+      s.search.AddNode(id, pose);
+    } else {
       Constraint c;
       const auto stored = sequential.find(id);
       if (stored != sequential.end()) {
@@ -392,10 +392,9 @@ absl::Status MapBuilder::Restore(std::vector<std::shared_ptr<const core::Submap>
         c = SequentialConstraint(*submap, s.NextId());
       }
       c.status = ConstraintStatus::kActive;
-      if (absl::Status st = s.search.AddFixedConstraint(c); !st.ok()) {
+      if (absl::Status st = s.search.AddNode(id, pose, c); !st.ok()) {
         return absl::InvalidArgumentError(absl::StrCat("restore: ", st.message()));
       }
-      s.fixed.emplace(c.id, c);
     }
     next->submap_poses[id] = pose;
     next->submaps[id] = std::move(submap);
@@ -415,12 +414,11 @@ absl::Status MapBuilder::Restore(std::vector<std::shared_ptr<const core::Submap>
         return absl::InvalidArgumentError(absl::StrCat("restore: ", st.message()));
       }
     } else {  // an operator's constraint, or one stored before decisions were recorded
-      if (c.status == ConstraintStatus::kActive) {
-        if (absl::Status st = s.search.AddFixedConstraint(c); !st.ok()) {
-          return absl::InvalidArgumentError(absl::StrCat("restore: ", st.message()));
-        }
+      if (c.status != ConstraintStatus::kActive) {
+        s.search.KeepConstraint(c);
+      } else if (absl::Status st = s.search.AddFixedConstraint(c); !st.ok()) {
+        return absl::InvalidArgumentError(absl::StrCat("restore: ", st.message()));
       }
-      s.fixed.emplace(c.id, std::move(c));
     }
   }
   s.restoring = true;

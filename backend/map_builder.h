@@ -4,8 +4,16 @@
 // persistent CeresOptimizer, and publishes immutable MapSnapshots.
 //
 // Which proposals become constraints is decided by the lazy data-association search
-// (backend/data_association.h): the proposals of one pair of submaps are one level of its tree
-// (reject, alignment a, b, ...); the search may later revise earlier decisions (backtracking).
+// (backend/data_association/data_association.h): the proposals of one pair of submaps are one
+// level of its tree (reject, alignment a, b, ...); the search may later revise earlier decisions
+// (backtracking).
+// One owner for the graph: the search owns the nodes and every edge (sequential, operator's and
+// hypothesis constraints, with their status), since it must see each of them to decide; the map
+// builder owns the submaps, the ids, the finder and the snapshots, keeps no copy of the graph,
+// and per step calls the search once (a new submap: AddNode with its sequential constraint,
+// then Decide with the finder's proposals; an operator's constraint: AddFixedConstraint or
+// KeepConstraint; a removal: RemoveFixedConstraint or Override) and reads it back for the
+// snapshot (Fill). So data walks one way: submap → map builder → search → snapshot.
 // Incremental policy (bounded work per update): a new node at the end of a chain with only its
 // sequential constraint does not move the optimum, so without new loop closures the update is
 // O(1) in the optimiser (pose = previous optimised pose ∘ relative pose, no solve). When the
@@ -29,7 +37,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "backend/constraint_finder.h"
-#include "backend/data_association.h"
+#include "backend/data_association/data_association.h"
 #include "backend/map_snapshot.h"
 #include "backend/optimizer.h"
 

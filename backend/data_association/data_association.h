@@ -30,6 +30,23 @@
 // re-optimised warm; the new leaf is kept when its exact score is higher, else the problem is put
 // back exactly. Work per update is bounded (expansions, solves, seconds) and a cut is reported.
 //
+// Ownership: this class owns the hypothesis graph, i.e. its nodes and every edge: the fixed
+// constraints (sequential ones, priors, an operator's, also those that no longer or never act)
+// and the hypotheses with their decisions. A map builder (backend/map_builder.h) owns the
+// submaps, the ids and the snapshots: per step it calls in once (AddNode with the submap's
+// sequential constraint; Decide with the proposals of its searches; Settle / NoteSolved around
+// its solve) and reads the graph back (fixed_constraints(), hypotheses(), stats()) for its
+// snapshot. Nothing flows from the map builder's copy back into the search: it has none.
+//
+// The parts, one concern per file in backend/data_association/:
+//   hypothesis_graph.h  nodes, edges (fixed and hypothesis constraints), records and levels;
+//   estimate.h          the persistent problem: activation, solves, χ², slack, variance factor;
+//   components.h        components of robots with unrelated frames, and the χ²-free join;
+//   bounds.h            the lower and upper bounds of an accept cost, and local windows;
+//   support.h           the levels waiting for support (a consistent partner or a tighter map);
+//   tree_search.h       the greedy step of one level (bounds, local solve, exact evaluation);
+//   backtracking.h      conflicts, frontier candidates and their best-first expansion.
+//
 // Thread-safety: none; one owner thread (the server's graph worker).
 #pragma once
 
@@ -130,12 +147,20 @@ class DataAssociation {
   DataAssociation& operator=(const DataAssociation&) = delete;
 
   void AddNode(const core::SubmapId& id, const core::Pose2& map_from_node);
+  // A node with its sequential constraint (the link to its predecessor): AddNode, then
+  // AddFixedConstraint(sequential), with its errors.
+  absl::Status AddNode(const core::SubmapId& id, const core::Pose2& map_from_node,
+                       const Constraint& sequential);
   // Holds a node fixed in the optimiser; the search's local steps never move it either.
   absl::Status SetFixed(const core::SubmapId& id, bool fixed);
   // Always active (never a hypothesis). Errors of Optimizer::AddConstraint. One between two
   // components joins them (the one without the smaller root moved rigidly onto it).
   absl::Status AddFixedConstraint(const Constraint& constraint);
-  // Stops a fixed constraint acting (an operator's removal). NotFound for unknown ids.
+  // Records a constraint that never acts (an operator's stored with another status than
+  // kActive) so that fixed_constraints() lists it; nothing when its id is already recorded.
+  void KeepConstraint(const Constraint& constraint);
+  // Stops a fixed constraint acting (an operator's removal); it stays in fixed_constraints() as
+  // kRejected. NotFound for unknown ids.
   absl::Status RemoveFixedConstraint(const core::ConstraintId& id);
 
   // New levels, one per group (a group's hypotheses are alternative alignments of one pair),
@@ -165,6 +190,8 @@ class DataAssociation {
   void NoteSolved(double final_chi2, bool converged);
 
   const std::map<core::ConstraintId, HypothesisRecord>& hypotheses() const;
+  // Every fixed constraint added or kept, by id, with its status (kActive while it acts).
+  const std::map<core::ConstraintId, Constraint>& fixed_constraints() const;
   const AssociationStats& stats() const;
   // An operator's (or a restore's) decision over the search: the hypothesis becomes active or
   // rejected as asked. NotFound for unknown ids.
