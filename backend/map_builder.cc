@@ -53,6 +53,41 @@ Constraint SequentialConstraint(const core::Submap& submap, const core::Constrai
   return c;
 }
 
+// Restore's checks, before anything is applied: submaps in order and well-formed, constraints
+// between stored submaps with a finite measurement and an SPD information.
+absl::Status CheckRestore(const std::vector<std::shared_ptr<const core::Submap>>& submaps,
+                          const std::vector<Constraint>& constraints) {
+  std::set<core::SubmapId> ids;
+  for (const std::shared_ptr<const core::Submap>& submap : submaps) {
+    if (submap == nullptr) return absl::InvalidArgumentError("restore: null submap");
+    const core::SubmapId id = submap->id;
+    if (ids.count(id)) {
+      return absl::InvalidArgumentError(absl::StrCat("restore: submap ", id.ToString(), " twice"));
+    }
+    if (id.index > 0 && !ids.count(core::SubmapId{id.robot, id.index - 1})) {
+      return absl::InvalidArgumentError(absl::StrCat("restore: submap ", id.ToString(),
+                                                     " before submap ", id.robot, "/", id.index - 1));
+    }
+    if (!submap->previous_from_this.IsFinite() ||
+        (id.index > 0 && !core::IsSymmetricPositiveDefinite(submap->covariance))) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "restore: submap ", id.ToString(), ": relative pose not finite or covariance not SPD"));
+    }
+    ids.insert(id);
+  }
+  for (const Constraint& c : constraints) {
+    if (!ids.count(c.from) || !ids.count(c.to) || c.from == c.to) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "restore: constraint ", c.id.value, " names a submap that is not stored"));
+    }
+    if (!c.from_to.IsFinite() || !core::IsSymmetricPositiveDefinite(c.information)) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "restore: constraint ", c.id.value, ": measurement not finite or information not SPD"));
+    }
+  }
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 struct MapBuilder::State {
@@ -83,6 +118,32 @@ struct MapBuilder::State {
       }
     }
     components = next.robot_component;
+  }
+
+  // A stored constraint other than a sequential one: a hypothesis with its decision, or an
+  // operator's constraint.
+  absl::Status RestoreConstraint(Constraint c, const MapSnapshot& next) {
+    if (!next.submaps.count(c.from) || !next.submaps.count(c.to)) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "restore: constraint ", c.id.value, " names a submap that is not stored"));
+    }
+    if (c.level >= 0) {  // a hypothesis with its decision
+      HypothesisRecord r;
+      r.constraint = c;
+      r.level = c.level;
+      r.log_likelihood = c.log_likelihood;
+      r.accept_cost = c.accept_cost;
+      if (absl::Status st = search.Restore(r); !st.ok()) {
+        return absl::InvalidArgumentError(absl::StrCat("restore: ", st.message()));
+      }
+    } else {  // an operator's constraint, or one stored before decisions were recorded
+      if (c.status != ConstraintStatus::kActive) {
+        search.KeepConstraint(c);
+      } else if (absl::Status st = search.AddFixedConstraint(c); !st.ok()) {
+        return absl::InvalidArgumentError(absl::StrCat("restore: ", st.message()));
+      }
+    }
+    return absl::OkStatus();
   }
 
   core::ConstraintId NextId() { return core::ConstraintId{next_constraint_id++}; }
@@ -319,34 +380,7 @@ absl::Status MapBuilder::Restore(std::vector<std::shared_ptr<const core::Submap>
   }
   // Everything is checked before anything is applied: a refused restore leaves the builder empty
   // (the caller can then add the submaps one by one, searching).
-  std::set<core::SubmapId> ids;
-  for (const std::shared_ptr<const core::Submap>& submap : submaps) {
-    if (submap == nullptr) return absl::InvalidArgumentError("restore: null submap");
-    const core::SubmapId id = submap->id;
-    if (ids.count(id)) {
-      return absl::InvalidArgumentError(absl::StrCat("restore: submap ", id.ToString(), " twice"));
-    }
-    if (id.index > 0 && !ids.count(core::SubmapId{id.robot, id.index - 1})) {
-      return absl::InvalidArgumentError(absl::StrCat("restore: submap ", id.ToString(),
-                                                     " before submap ", id.robot, "/", id.index - 1));
-    }
-    if (!submap->previous_from_this.IsFinite() ||
-        (id.index > 0 && !core::IsSymmetricPositiveDefinite(submap->covariance))) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "restore: submap ", id.ToString(), ": relative pose not finite or covariance not SPD"));
-    }
-    ids.insert(id);
-  }
-  for (const Constraint& c : constraints) {
-    if (!ids.count(c.from) || !ids.count(c.to) || c.from == c.to) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "restore: constraint ", c.id.value, " names a submap that is not stored"));
-    }
-    if (!c.from_to.IsFinite() || !core::IsSymmetricPositiveDefinite(c.information)) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "restore: constraint ", c.id.value, ": measurement not finite or information not SPD"));
-    }
-  }
+  if (absl::Status st = CheckRestore(submaps, constraints); !st.ok()) return st;
   // Stored sequential constraints by their submap; hypotheses in id order.
   std::map<core::SubmapId, Constraint> sequential;
   std::vector<Constraint> others;
@@ -400,26 +434,7 @@ absl::Status MapBuilder::Restore(std::vector<std::shared_ptr<const core::Submap>
     next->submaps[id] = std::move(submap);
   }
   for (Constraint& c : others) {
-    if (!next->submaps.count(c.from) || !next->submaps.count(c.to)) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "restore: constraint ", c.id.value, " names a submap that is not stored"));
-    }
-    if (c.level >= 0) {  // a hypothesis with its decision
-      HypothesisRecord r;
-      r.constraint = c;
-      r.level = c.level;
-      r.log_likelihood = c.log_likelihood;
-      r.accept_cost = c.accept_cost;
-      if (absl::Status st = s.search.Restore(r); !st.ok()) {
-        return absl::InvalidArgumentError(absl::StrCat("restore: ", st.message()));
-      }
-    } else {  // an operator's constraint, or one stored before decisions were recorded
-      if (c.status != ConstraintStatus::kActive) {
-        s.search.KeepConstraint(c);
-      } else if (absl::Status st = s.search.AddFixedConstraint(c); !st.ok()) {
-        return absl::InvalidArgumentError(absl::StrCat("restore: ", st.message()));
-      }
-    }
+    if (absl::Status st = s.RestoreConstraint(std::move(c), *next); !st.ok()) return st;
   }
   s.restoring = true;
   const absl::Status committed = Commit(std::move(next), true, options_.full_max_iterations, start);

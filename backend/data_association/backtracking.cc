@@ -186,9 +186,8 @@ absl::StatusOr<bool> Backtracking::Expand(const Candidate& cand) {
 // c − (½r_h − ll_h) (the estimate stays feasible with χ² + r_h), so they are accepted at once.
 absl::Status Backtracking::ReacceptFitting(DecideReport* report) {
   for (auto& [id, r] : hypotheses.records) {
-    if (r.constraint.status != ConstraintStatus::kRejected || hypotheses.level_active[r.level] > 0) {
-      continue;
-    }
+    if (r.constraint.status != ConstraintStatus::kRejected) continue;
+    if (hypotheses.level_active[r.level] > 0) continue;
     if (!r.verified) continue;  // the map never checked it: it needs support first
     const int edge = Edge(id);
     const double cost = estimate.Half(estimate.EdgeResidual(estimate.graph.edges[edge])) -

@@ -59,13 +59,14 @@ void RefineWindow::Linearise(Eigen::MatrixXd& h, Eigen::VectorXd& g) const {
     for (int k = 0; k < 6; ++k) {
       Eigen::Vector3d va = pa.vector(), vb = pb.vector();
       (k < 3 ? va[k] : vb[k - 3]) += 1e-7;
-      Eigen::Vector3d d =
-          ConstraintError(core::Pose2::FromVector(va), core::Pose2::FromVector(vb), e.constraint.from_to) - e0;
+      const core::Pose2 qa = core::Pose2::FromVector(va), qb = core::Pose2::FromVector(vb);
+      Eigen::Vector3d d = ConstraintError(qa, qb, e.constraint.from_to) - e0;
       d[2] = core::NormalizeAngle(d[2]);
       j.col(k) = d / 1e-7;
     }
     const Eigen::Matrix3d& info = e.constraint.information;
-    const int ia = sa == slot.end() ? -1 : 3 * sa->second, ib = sb == slot.end() ? -1 : 3 * sb->second;
+    const int ia = sa == slot.end() ? -1 : 3 * sa->second;
+    const int ib = sb == slot.end() ? -1 : 3 * sb->second;
     const Eigen::Matrix3d ja = j.leftCols<3>(), jb = j.rightCols<3>();
     if (ia >= 0) {
       h.block<3, 3>(ia, ia) += ja.transpose() * info * ja;

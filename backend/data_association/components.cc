@@ -48,8 +48,9 @@ absl::Status Components::ActivateJoining(int edge) {
       if (!(move_b ? fixed_b : fixed_a)) {
         const int32_t moving = move_b ? root_b : root_a;
         const core::Pose2& z = e.constraint.from_to;  // x_b = x_a · z
-        const core::Pose2 t = move_b ? estimate.Pose(e.a) * z * estimate.Pose(e.b).inverse()
-                                     : estimate.Pose(e.b) * z.inverse() * estimate.Pose(e.a).inverse();
+        const core::Pose2 t =
+            move_b ? estimate.Pose(e.a) * z * estimate.Pose(e.b).inverse()
+                   : estimate.Pose(e.b) * z.inverse() * estimate.Pose(e.a).inverse();
         for (size_t n = 0; n < node_ids.size(); ++n) {
           if (RootOf(roots, node_ids[n].robot) == moving) {
             estimate.optimizer->SetPose(node_ids[n], t * estimate.Pose(int(n)));

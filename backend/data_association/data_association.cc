@@ -98,7 +98,9 @@ absl::Status DataAssociation::SetFixed(const core::SubmapId& id, bool fixed) {
   association::HypothesisGraph& graph = impl_->graph;
   if (absl::Status s = impl_->estimate.optimizer->SetFixed(id, fixed); !s.ok()) return s;
   const auto it = graph.node_index.find(id);
-  if (it == graph.node_index.end()) return absl::NotFoundError(absl::StrCat("no node ", id.ToString()));
+  if (it == graph.node_index.end()) {
+    return absl::NotFoundError(absl::StrCat("no node ", id.ToString()));
+  }
   if (fixed) graph.fixed_nodes.insert(it->second);
   else graph.fixed_nodes.erase(it->second);
   return absl::OkStatus();
@@ -174,7 +176,8 @@ absl::Status DataAssociation::Restore(const HypothesisRecord& record) {
   absl::StatusOr<int> edge = m.graph.AddEdge(record.constraint);
   if (!edge.ok()) return edge.status();
   std::vector<int>& level_active = m.hypotheses.level_active;
-  const int64_t level = record.level >= 0 ? record.level : static_cast<int64_t>(level_active.size());
+  const int64_t level =
+      record.level >= 0 ? record.level : static_cast<int64_t>(level_active.size());
   while (static_cast<int64_t>(level_active.size()) <= level) m.hypotheses.AddLevel(&m.stats);
   HypothesisRecord r = record;
   r.level = level;

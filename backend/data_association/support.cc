@@ -11,9 +11,11 @@ namespace adit::backend::association {
 bool Support::Closes(const Constraint& h, const Eigen::Matrix3d& h_cov, const core::SubmapId& from,
                      const core::SubmapId& to, const core::Pose2& from_to,
                      const Eigen::Matrix3d& covariance) const {
-  const auto& node_index = graph.node_index;
-  const core::Pose2 p = estimate.Pose(node_index.at(h.from)).between(estimate.Pose(node_index.at(from)));
-  const core::Pose2 q = estimate.Pose(node_index.at(to)).between(estimate.Pose(node_index.at(h.to)));
+  const auto pose = [&](const core::SubmapId& id) {
+    return estimate.Pose(graph.node_index.at(id));
+  };
+  const core::Pose2 p = pose(h.from).between(pose(from));
+  const core::Pose2 q = pose(to).between(pose(h.to));
   const Eigen::Vector3d e = (h.from_to.inverse() * p * from_to * q).vector();
   // Covariance of the cycle error: h's own, and g's carried into h's `to` frame (rotation
   // only: the stretch between the two `to` ends is short).

@@ -57,7 +57,8 @@ absl::Status TreeSearch::DecideLevel(std::vector<core::ConstraintId> group, Deci
   }
   std::vector<Option> alternatives;
   for (const core::ConstraintId& id : group) {
-    alternatives.push_back({id, bounds.Evaluate(graph.edge(id), hypotheses.records.at(id).log_likelihood)});
+    const double ll = hypotheses.records.at(id).log_likelihood;
+    alternatives.push_back({id, bounds.Evaluate(graph.edge(id), ll)});
   }
   if (WaitsForSupport(alternatives, force_verified)) {
     ++report->rejected;
