@@ -687,6 +687,40 @@ TEST(DataAssociationTest, MalformedGroupIsAnErrorAndNothingOfItIsKept) {
   EXPECT_EQ(StatusOf(h.search(), next.id.value), ConstraintStatus::kActive) << Describe(h.search());
 }
 
+// The search owns every fixed constraint (a map builder keeps no copy): a node's sequential
+// constraint added with it acts, one kept without acting is only listed, and a removed one stops
+// acting but stays listed as rejected. Hypotheses are not fixed constraints.
+TEST(DataAssociationTest, FixedConstraintsAreListedWithTheirStatus) {
+  const Trajectory t = SquareTrajectory();
+  CeresOptimizer optimizer;
+  DataAssociation search(&optimizer, PureSearch());
+  search.AddNode(Node(0), Pose2());
+  const Constraint odometry = MakeConstraint(OdometryId(1), 0, 1, t.odometry[1], t.information[1],
+                                             ConstraintType::kSequential);
+  ASSERT_TRUE(search.AddNode(Node(1), t.odometry[1], odometry).ok());
+  EXPECT_EQ(optimizer.num_constraints(), 1);
+  Constraint kept = MakeConstraint(1000, 0, 1, t.odometry[1], t.information[1],
+                                   ConstraintType::kPrior);
+  kept.status = ConstraintStatus::kRejected;
+  search.KeepConstraint(kept);
+  EXPECT_EQ(optimizer.num_constraints(), 1);
+  ASSERT_EQ(search.fixed_constraints().size(), 2u);
+  EXPECT_EQ(search.fixed_constraints().at(odometry.id).status, ConstraintStatus::kActive);
+  EXPECT_EQ(search.fixed_constraints().at(kept.id).status, ConstraintStatus::kRejected);
+  // A node whose sequential constraint does not fit is added, the constraint is not.
+  Constraint bad = MakeConstraint(OdometryId(2), 1, 1, t.odometry[2], t.information[2],
+                                  ConstraintType::kSequential);
+  EXPECT_EQ(search.AddNode(Node(2), t.odometry[2], bad).code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(search.fixed_constraints().count(bad.id), 0u);
+
+  ASSERT_TRUE(search.RemoveFixedConstraint(odometry.id).ok());
+  EXPECT_EQ(optimizer.num_constraints(), 0);
+  EXPECT_EQ(search.fixed_constraints().at(odometry.id).status, ConstraintStatus::kRejected);
+  EXPECT_EQ(search.RemoveFixedConstraint(core::ConstraintId{999}).code(),
+            absl::StatusCode::kNotFound);
+  EXPECT_TRUE(search.hypotheses().empty());
+}
+
 // A node the optimizer holds fixed (a g2o FIX vertex; OptimizeGraphLazy sets them) stays where it
 // is. The upper bound's local window optimisation moves every window node, including a loop
 // closure's older endpoint, and an accept decided by that bound writes the refined poses back.
