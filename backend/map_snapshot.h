@@ -34,7 +34,7 @@ struct Constraint {
   Eigen::Matrix3d information = Eigen::Matrix3d::Identity();
   ConstraintType type = ConstraintType::kSequential;
   ConstraintStatus status = ConstraintStatus::kActive;
-  // Loop-closure hypotheses of the data-association search (backend/data_association/data_association.h): the
+  // Loop-closure hypotheses of the data-association search (backend/data_association/): the
   // decision's level in the tree (−1: not a hypothesis), the matching log-likelihood relative to
   // the best alignment of its pair (≤ 0), and the accept cost ½Δχ² − log-likelihood at its last
   // evaluation (its score: accepted while below the reject cost).

@@ -1,6 +1,6 @@
 // JSON views of the back-end's counters, shared by `adit graph optimize`, `adit run`'s
 // report.json and the benchmarks so every tool prints the same keys: the loop-closure search
-// (backend/loop_closure) and the data-association search (backend/data_association/data_association.h).
+// (backend/loop_closure) and the data-association search (backend/data_association/).
 // Header-only (nlohmann/json); thread-safety: pure functions.
 #pragma once
 

@@ -1,5 +1,5 @@
 // data_association_bench: the data-association issue's benchmark. How well do loop-closure
-// decisions (the lazy search of backend/data_association/data_association.h) and robust losses (Huber, Cauchy) cope
+// decisions (the lazy search of backend/data_association/) and robust losses (Huber, Cauchy) cope
 // with false loop closures, against the plain least-squares solve?
 //
 // For each graph × outlier count × outlier mode × seed, the graph is corrupted in memory with

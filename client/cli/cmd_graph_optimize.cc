@@ -3,7 +3,7 @@
 // prints one JSON line with vertices, edges, init, initial_chi2, final_chi2, iterations,
 // seconds_total (+ seconds_read, seconds_init, seconds_solve). With --robust lazy every
 // non-sequential edge is a loop-closure hypothesis of the data-association search
-// (backend/data_association/data_association.h): --out then holds only the accepted edges, and the JSON adds
+// (backend/data_association/): --out then holds only the accepted edges, and the JSON adds
 // loop_closures_accepted, loop_closures_rejected, seconds_search and the search's effort.
 #include <string>
 

@@ -1,4 +1,4 @@
-// Tests of backend/data_association/data_association.h (the lazy search over loop-closure hypotheses) on small
+// Tests of backend/data_association/ (the lazy search over loop-closure hypotheses) on small
 // synthetic pose graphs grown node by node as OptimizeGraphLazy grows them: each node placed by
 // its odometry step from the previous estimate, its odometry edge added as a fixed constraint,
 // then the loop-closure groups whose newer node it is decided by one Decide call.

@@ -1,4 +1,4 @@
-// Joining robots with unrelated frames (backend/data_association/data_association.h DecideJoin / ActivateJoining,
+// Joining robots with unrelated frames (backend/data_association/: DecideJoin / ActivateJoining,
 // backend/map_snapshot.h robot_component): two robots drive the same square, each in its own
 // odometry frame; inter-robot hypotheses between them are decided only in consistent pairs, and a
 // join moves the second robot's component rigidly into the first's frame.
