@@ -53,6 +53,41 @@ Constraint SequentialConstraint(const core::Submap& submap, const core::Constrai
   return c;
 }
 
+// Restore's checks, before anything is applied: submaps in order and well-formed, constraints
+// between stored submaps with a finite measurement and an SPD information.
+absl::Status CheckRestore(const std::vector<std::shared_ptr<const core::Submap>>& submaps,
+                          const std::vector<Constraint>& constraints) {
+  std::set<core::SubmapId> ids;
+  for (const std::shared_ptr<const core::Submap>& submap : submaps) {
+    if (submap == nullptr) return absl::InvalidArgumentError("restore: null submap");
+    const core::SubmapId id = submap->id;
+    if (ids.count(id)) {
+      return absl::InvalidArgumentError(absl::StrCat("restore: submap ", id.ToString(), " twice"));
+    }
+    if (id.index > 0 && !ids.count(core::SubmapId{id.robot, id.index - 1})) {
+      return absl::InvalidArgumentError(absl::StrCat("restore: submap ", id.ToString(),
+                                                     " before submap ", id.robot, "/", id.index - 1));
+    }
+    if (!submap->previous_from_this.IsFinite() ||
+        (id.index > 0 && !core::IsSymmetricPositiveDefinite(submap->covariance))) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "restore: submap ", id.ToString(), ": relative pose not finite or covariance not SPD"));
+    }
+    ids.insert(id);
+  }
+  for (const Constraint& c : constraints) {
+    if (!ids.count(c.from) || !ids.count(c.to) || c.from == c.to) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "restore: constraint ", c.id.value, " names a submap that is not stored"));
+    }
+    if (!c.from_to.IsFinite() || !core::IsSymmetricPositiveDefinite(c.information)) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "restore: constraint ", c.id.value, ": measurement not finite or information not SPD"));
+    }
+  }
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 struct MapBuilder::State {
@@ -60,7 +95,6 @@ struct MapBuilder::State {
   CeresOptimizer optimizer;
   DataAssociation search;
   std::unique_ptr<ConstraintFinder> finder;
-  std::map<core::ConstraintId, Constraint> fixed;  // sequential and operator constraints
   int64_t next_constraint_id = 0;
   bool converged = true;  // the last solve reached its tolerance (no pending work)
   // Robots' components as last published; submaps of robots that joined others since, to be
@@ -86,11 +120,38 @@ struct MapBuilder::State {
     components = next.robot_component;
   }
 
+  // A stored constraint other than a sequential one: a hypothesis with its decision, or an
+  // operator's constraint.
+  absl::Status RestoreConstraint(Constraint c, const MapSnapshot& next) {
+    if (!next.submaps.count(c.from) || !next.submaps.count(c.to)) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "restore: constraint ", c.id.value, " names a submap that is not stored"));
+    }
+    if (c.level >= 0) {  // a hypothesis with its decision
+      HypothesisRecord r;
+      r.constraint = c;
+      r.level = c.level;
+      r.log_likelihood = c.log_likelihood;
+      r.accept_cost = c.accept_cost;
+      if (absl::Status st = search.Restore(r); !st.ok()) {
+        return absl::InvalidArgumentError(absl::StrCat("restore: ", st.message()));
+      }
+    } else {  // an operator's constraint, or one stored before decisions were recorded
+      if (c.status != ConstraintStatus::kActive) {
+        search.KeepConstraint(c);
+      } else if (absl::Status st = search.AddFixedConstraint(c); !st.ok()) {
+        return absl::InvalidArgumentError(absl::StrCat("restore: ", st.message()));
+      }
+    }
+    return absl::OkStatus();
+  }
+
   core::ConstraintId NextId() { return core::ConstraintId{next_constraint_id++}; }
 
   void Fill(MapSnapshot* next) const {
     next->submap_poses = optimizer.Poses();
     next->constraints.clear();
+    const auto& fixed = search.fixed_constraints();  // sequential and operator constraints
     const auto& hypotheses = search.hypotheses();
     next->constraints.reserve(fixed.size() + hypotheses.size());
     auto f = fixed.begin();
@@ -194,11 +255,11 @@ absl::Status MapBuilder::AddSubmap(std::shared_ptr<const core::Submap> submap, b
 
   State& s = *state_;
   s.search.set_local_solve_nodes(defer_solve ? options_.backlog_local_solve_nodes : 0);
-  s.search.AddNode(id, map_from_submap);
   if (id.index > 0) {
     const Constraint c = SequentialConstraint(*submap, s.NextId());
-    if (absl::Status st = s.search.AddFixedConstraint(c); !st.ok()) return st;
-    s.fixed.emplace(c.id, c);
+    if (absl::Status st = s.search.AddNode(id, map_from_submap, c); !st.ok()) return st;
+  } else {
+    s.search.AddNode(id, map_from_submap);
   }
 
   auto next = std::make_shared<MapSnapshot>(*current);
@@ -227,7 +288,7 @@ absl::StatusOr<core::ConstraintId> MapBuilder::AddConstraint(Constraint c, const
   State& s = *state_;
   if (c.id.value < 0) {
     c.id = s.NextId();
-  } else if (s.fixed.count(c.id) || s.search.hypotheses().count(c.id)) {
+  } else if (s.search.fixed_constraints().count(c.id) || s.search.hypotheses().count(c.id)) {
     return absl::AlreadyExistsError(absl::StrCat("constraint ", c.id.value, " already present"));
   }
   std::shared_ptr<const MapSnapshot> current = snapshot();
@@ -241,9 +302,10 @@ absl::StatusOr<core::ConstraintId> MapBuilder::AddConstraint(Constraint c, const
   }
   if (c.status == ConstraintStatus::kActive) {
     if (absl::Status st = s.search.AddFixedConstraint(c); !st.ok()) return st;
+  } else {
+    s.search.KeepConstraint(c);  // kept in the snapshot without acting
   }
   s.next_constraint_id = std::max(s.next_constraint_id, c.id.value + 1);
-  s.fixed.emplace(c.id, c);
   auto next = std::make_shared<MapSnapshot>(*current);
   next->version = current->version + 1;
   const bool need_solve = c.status == ConstraintStatus::kActive || !s.converged;
@@ -260,12 +322,10 @@ absl::Status MapBuilder::RemoveConstraint(const core::ConstraintId& id) {
   if (s.search.hypotheses().count(id)) {
     if (absl::Status st = s.search.Override(id, false); !st.ok()) return st;
   } else {
-    const auto it = s.fixed.find(id);
-    if (it == s.fixed.end()) return absl::NotFoundError(absl::StrCat("no constraint ", id.value));
-    if (it->second.status == ConstraintStatus::kActive) {
-      if (absl::Status st = s.search.RemoveFixedConstraint(id); !st.ok()) return st;
+    if (!s.search.fixed_constraints().count(id)) {
+      return absl::NotFoundError(absl::StrCat("no constraint ", id.value));
     }
-    it->second.status = ConstraintStatus::kRejected;
+    if (absl::Status st = s.search.RemoveFixedConstraint(id); !st.ok()) return st;
   }
   std::shared_ptr<const MapSnapshot> current = snapshot();
   auto next = std::make_shared<MapSnapshot>(*current);
@@ -315,39 +375,12 @@ absl::Status MapBuilder::Restore(std::vector<std::shared_ptr<const core::Submap>
   const auto start = Clock::now();
   State& s = *state_;
   std::shared_ptr<const MapSnapshot> current = snapshot();
-  if (!current->submaps.empty() || !s.fixed.empty()) {
+  if (!current->submaps.empty() || !s.search.fixed_constraints().empty()) {
     return absl::FailedPreconditionError("Restore needs an empty map builder");
   }
   // Everything is checked before anything is applied: a refused restore leaves the builder empty
   // (the caller can then add the submaps one by one, searching).
-  std::set<core::SubmapId> ids;
-  for (const std::shared_ptr<const core::Submap>& submap : submaps) {
-    if (submap == nullptr) return absl::InvalidArgumentError("restore: null submap");
-    const core::SubmapId id = submap->id;
-    if (ids.count(id)) {
-      return absl::InvalidArgumentError(absl::StrCat("restore: submap ", id.ToString(), " twice"));
-    }
-    if (id.index > 0 && !ids.count(core::SubmapId{id.robot, id.index - 1})) {
-      return absl::InvalidArgumentError(absl::StrCat("restore: submap ", id.ToString(),
-                                                     " before submap ", id.robot, "/", id.index - 1));
-    }
-    if (!submap->previous_from_this.IsFinite() ||
-        (id.index > 0 && !core::IsSymmetricPositiveDefinite(submap->covariance))) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "restore: submap ", id.ToString(), ": relative pose not finite or covariance not SPD"));
-    }
-    ids.insert(id);
-  }
-  for (const Constraint& c : constraints) {
-    if (!ids.count(c.from) || !ids.count(c.to) || c.from == c.to) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "restore: constraint ", c.id.value, " names a submap that is not stored"));
-    }
-    if (!c.from_to.IsFinite() || !core::IsSymmetricPositiveDefinite(c.information)) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "restore: constraint ", c.id.value, ": measurement not finite or information not SPD"));
-    }
-  }
+  if (absl::Status st = CheckRestore(submaps, constraints); !st.ok()) return st;
   // Stored sequential constraints by their submap; hypotheses in id order.
   std::map<core::SubmapId, Constraint> sequential;
   std::vector<Constraint> others;
@@ -378,8 +411,9 @@ absl::Status MapBuilder::Restore(std::vector<std::shared_ptr<const core::Submap>
       }
       pose = it->second * submap->previous_from_this;
     }
-    s.search.AddNode(id, pose);
-    if (id.index > 0) {
+    if (id.index == 0) {
+      s.search.AddNode(id, pose);
+    } else {
       Constraint c;
       const auto stored = sequential.find(id);
       if (stored != sequential.end()) {
@@ -392,36 +426,15 @@ absl::Status MapBuilder::Restore(std::vector<std::shared_ptr<const core::Submap>
         c = SequentialConstraint(*submap, s.NextId());
       }
       c.status = ConstraintStatus::kActive;
-      if (absl::Status st = s.search.AddFixedConstraint(c); !st.ok()) {
+      if (absl::Status st = s.search.AddNode(id, pose, c); !st.ok()) {
         return absl::InvalidArgumentError(absl::StrCat("restore: ", st.message()));
       }
-      s.fixed.emplace(c.id, c);
     }
     next->submap_poses[id] = pose;
     next->submaps[id] = std::move(submap);
   }
   for (Constraint& c : others) {
-    if (!next->submaps.count(c.from) || !next->submaps.count(c.to)) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "restore: constraint ", c.id.value, " names a submap that is not stored"));
-    }
-    if (c.level >= 0) {  // a hypothesis with its decision
-      HypothesisRecord r;
-      r.constraint = c;
-      r.level = c.level;
-      r.log_likelihood = c.log_likelihood;
-      r.accept_cost = c.accept_cost;
-      if (absl::Status st = s.search.Restore(r); !st.ok()) {
-        return absl::InvalidArgumentError(absl::StrCat("restore: ", st.message()));
-      }
-    } else {  // an operator's constraint, or one stored before decisions were recorded
-      if (c.status == ConstraintStatus::kActive) {
-        if (absl::Status st = s.search.AddFixedConstraint(c); !st.ok()) {
-          return absl::InvalidArgumentError(absl::StrCat("restore: ", st.message()));
-        }
-      }
-      s.fixed.emplace(c.id, std::move(c));
-    }
+    if (absl::Status st = s.RestoreConstraint(std::move(c), *next); !st.ok()) return st;
   }
   s.restoring = true;
   const absl::Status committed = Commit(std::move(next), true, options_.full_max_iterations, start);

@@ -32,7 +32,7 @@ JoinSearch::JoinSearch(const LoopClosureOptions& options, GlobalSearch* global,
 bool JoinSearch::Due(const core::SubmapId& new_id, const MapSnapshot& estimate) const {
   // Robots of other components (unrelated frames, unknown relative start): only the global
   // search can place the new submap among their submaps; it runs more often, since joining
-  // needs a consistent pair of matches (backend/data_association.h, joins).
+  // needs a consistent pair of matches (backend/data_association/data_association.h, joins).
   bool others_apart = false;
   for (auto it = estimate.submaps.begin(); it != estimate.submaps.end() && !others_apart;
        it = estimate.submaps.lower_bound(core::SubmapId{it->first.robot + 1, 0})) {

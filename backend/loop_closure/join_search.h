@@ -9,7 +9,7 @@
 // new submap. The best passing alignment (JoinAlignmentPasses, by score) is proposed with the
 // passing ones consistent with it, unless a passing one contradicts it (ambiguous), together
 // with the matches of the preceding submaps where it puts them (the join's partner,
-// backend/data_association.h). The other components' submaps' cells are kept for that check
+// backend/data_association/data_association.h). The other components' submaps' cells are kept for that check
 // (bounded by join_cells_cache_mb, least recently used evicted).
 // See docs/design.md, section "Several robots".
 // Thread-safety: one thread at a time (the graph worker).

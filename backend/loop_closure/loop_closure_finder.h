@@ -1,7 +1,7 @@
 // Server-side loop-closure search (Hess et al. 2016 §V), the map builder's ConstraintFinder: for
 // a newly added submap, proposes constraints to older submaps (kLoopClosure within a robot,
 // kInterRobot across robots; status kCandidate) with information = covariance⁻¹ and the match
-// score. Accepting or rejecting them is the caller's job (backend/data_association.h). Three
+// score. Accepting or rejecting them is the caller's job (backend/data_association/data_association.h). Three
 // searches feed it: the local search around the estimate (local_search.h), the global search by
 // place descriptors (global_search.h) and the join search against other robots' maps in unrelated
 // frames (join_search.h). Their matches run together on a thread pool, with the proposals, their

@@ -150,7 +150,7 @@ struct GlobalSearchOptions {
 // proposed, with the passing ones consistent with it, unless a passing one contradicts it
 // (ambiguous). (The pair thresholds global.min_score / global.min_overlap_mean and the support
 // check stay for the global search within a component.) The join itself still needs a
-// consistent partner (backend/data_association.h).
+// consistent partner (backend/data_association/data_association.h).
 struct JoinSearchOptions {
   int every = 1;
   int neighbourhood_preceding = 8;

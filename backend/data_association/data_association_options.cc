@@ -1,6 +1,6 @@
 // DataAssociationOptions' table (keys, units, ranges, explanations) and Validate().
 // Thread-safety: the table is a function-local static, immutable once built.
-#include "backend/data_association.h"
+#include "backend/data_association/data_association.h"
 #include "core/options_table.h"
 
 namespace adit::backend {
