@@ -1,5 +1,5 @@
 // Assembles the global occupancy map from the submap grids at their optimised poses
-// (DESIGN.md data flow step 5). Each submap's cells are resampled into the map frame and
+// (docs/design.md data flow step 5). Each submap's cells are resampled into the map frame and
 // fused as a sum of log-odds, so evidence from overlapping submaps (and robots) adds up.
 // A map draws the submaps of one connected component (MapSnapshot::robot_component) only: the
 // map frames of different components are unrelated, so drawing them together would be wrong.

@@ -6,7 +6,7 @@
 # when present; artifacts stay in the work folder (printed), to be fixed and then committed into
 # fuzz/corpus/<target>/ as crash_<what> (tests/fuzz/corpus_replay_test.cc replays them).
 #   bench/fuzz_bench.sh [SECONDS (default 60)] [TARGET ...]   (default: carmen g2o relations submap)
-# The fuzzers come from a clang build with -DADIT_FUZZ=ON (README "Fuzzing"); FUZZ_BUILD names it
+# The fuzzers come from a clang build with -DADIT_FUZZ=ON (docs/development.md "Fuzzing"); FUZZ_BUILD names it
 # (default build-fuzz), FUZZ_WORK the work folder (default a new temp folder).
 set -euo pipefail
 cd "$(dirname "$0")/.."

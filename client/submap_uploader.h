@@ -1,6 +1,6 @@
 // SubmapUploader: streams one robot's finished submaps to the server over the UploadSubmaps
 // bidirectional stream and keeps every submap until the server acknowledges it as durable
-// (DESIGN.md "Data flow" 3; the robot integrator's "no lost data on a dropped link").
+// (docs/design.md "Data flow" 3; the robot integrator's "no lost data on a dropped link").
 //
 // Protocol:
 // - Send() converts and queues a submap and returns at once. A background thread keeps one

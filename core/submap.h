@@ -1,5 +1,5 @@
 // A finished submap as the robot sends it and the server stores it (Groundhog's local map,
-// DESIGN.md "Scan matching and submaps"). Everything is in the submap frame except
+// docs/design.md "Scan matching and submaps"). Everything is in the submap frame except
 // `previous_from_this`, the sequential constraint to the previous submap of the same robot.
 // Thread-safety: plain value type.
 #pragma once

@@ -1,5 +1,5 @@
 // Trajectory files, one line per laser scan:
-//   per-scan text  `timestamp x y theta`                (DESIGN.md's trajectory.txt)
+//   per-scan text  `timestamp x y theta`                (docs/design.md's trajectory.txt)
 //   TUM            `timestamp x y z qx qy qz qw`        (z = 0, rotation about +z only)
 // Numbers are written with 17 significant digits (lossless for doubles). Readers accept plain
 // or .gz files, skip blank lines and '#' comments, and report a malformed line as

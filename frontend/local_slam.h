@@ -1,4 +1,4 @@
-// The robot-side local trajectory builder (DESIGN.md "Scan matching and submaps"; Hess et al.
+// The robot-side local trajectory builder (docs/design.md "Scan matching and submaps"; Hess et al.
 // 2016 §IV; Groundhog §3's local maps): consumes laser scans in file order and gives every scan
 // a pose in the robot's local frame by matching it against the older of two overlapping active
 // submaps: the odometry delta (of the laser pose, so a mount offset is respected) predicts the

@@ -1,4 +1,4 @@
-// SubmapBuilder: one robot's submaps from scans whose poses are known (DESIGN.md "Scan matching
+// SubmapBuilder: one robot's submaps from scans whose poses are known (docs/design.md "Scan matching
 // and submaps"; Hess et al. 2016 §IV's two overlapping active submaps; Groundhog §3's local
 // maps). Scans come in order, each with its pose in the robot's local frame (the laser's);
 // every scan's pose goes to the front (oldest) active submap, which owns it; a scan that moved

@@ -1,5 +1,5 @@
 // Conversion between adit.v1 protobuf messages and the core / backend types, validating at the
-// edge (DESIGN.md: "the server converts protobuf to backend types at its edge, validating as it
+// edge (docs/design.md: "the server converts protobuf to backend types at its edge, validating as it
 // converts"). Every FromProto refuses non-finite numbers, out-of-range sizes and inconsistent
 // fields with InvalidArgument whose message starts with the offending field's path, e.g.
 // "submap.covariance: not symmetric positive-definite" or

@@ -1,4 +1,4 @@
-// Authentication and authorisation of the server's RPCs (DESIGN.md "The command-line contract").
+// Authentication and authorisation of the server's RPCs (docs/design.md "The command-line contract").
 // Clients send "authorization: Bearer TOKEN" in the request metadata. The tokens file has one
 // token per line, `TOKEN ROLE [ROBOT]`, ROLE one of
 //   robot     writes only ROBOT (register, upload) and reads everything,

@@ -1,6 +1,6 @@
 // The server's single graph worker (Cartographer's "one writer thread"): one thread owns all
 // mutation of the backend::MapBuilder and takes submaps from a FIFO queue; readers call
-// snapshot() and never wait for an optimisation (DESIGN.md data flow steps 4-5). After each
+// snapshot() and never wait for an optimisation (docs/design.md data flow steps 4-5). After each
 // update the worker records the back-end's constraints that changed in the SubmapStore.
 // Behind several robots (submaps of other robots queued behind the one being added) the
 // bounded solve is deferred for up to MapBuilderOptions::max_deferred_solves submaps in a row,

@@ -1,4 +1,4 @@
-// adit-server: the map server executable (DESIGN.md "The command-line contract").
+// adit-server: the map server executable (docs/design.md "The command-line contract").
 //   adit-server --data DIR --listen HOST:PORT [--tokens FILE] [--tls-cert F --tls-key F]
 //               [--http-listen HOST:PORT]
 //   adit-server --health-check HOST:PORT   (exit 0 when the server reports SERVING)

@@ -1,5 +1,5 @@
 // The operator's web page and its HTTP API (`adit-server --http-listen HOST:PORT`), served by
-// Debian's cpp-httplib beside the gRPC services and reading the same products (DESIGN.md
+// Debian's cpp-httplib beside the gRPC services and reading the same products (docs/design.md
 // "Tiled products"):
 //   GET /, /app.js, /style.css   the live view (server/web/, embedded at build time); it holds
 //                                no data and is served to anyone

@@ -1,5 +1,5 @@
 // Writes a simulated run as a CARMEN log that core::CarmenReader reads like a real one, and its
-// ground truth beside it (DESIGN.md: LOG.truth, one line per laser scan `timestamp x y theta`,
+// ground truth beside it (docs/design.md: LOG.truth, one line per laser scan `timestamp x y theta`,
 // the laser's true pose in the world frame: the frame of `adit run`'s trajectory.txt).
 //
 // Log contents, in time order (a scan and the odometry reading of the same instant: ODOM first):

@@ -1,7 +1,7 @@
 // A 2-D simulated world: a fine boolean occupancy raster (default 1 cm cells) built from simple
 // shapes (segments, rectangles, circles) or from an occupancy image, with exact ray casting
 // (grid traversal of Amanatides & Woo 1987: the distance to the first occupied cell's boundary).
-// Seed of the simulator (DESIGN.md "sim/"). Worlds are drawn either additively (walls as shapes in
+// Seed of the simulator (docs/design.md "sim/"). Worlds are drawn either additively (walls as shapes in
 // free space) or subtractively (Fill, then ClearRectangle carves corridors and rooms out of rock).
 // 3-D: this class stays the 2-D footprint that a planar laser sees; sim/world3d.h's World3 adds
 // floor and ceiling heights beside it and casts 3-D beams through it, so the 2-D API and its

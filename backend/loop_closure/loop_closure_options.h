@@ -133,7 +133,7 @@ struct GlobalSearchOptions {
 // apart), with the same verification; a join needs a consistent pair of such matches.
 // A join search verifies its alignments with the ordinary verification.min_score and no overlap
 // thresholds, and then decides on the neighbourhood, not the pair (map_agreement.h; measured by
-// bench/place_recognition_bench on intel, aces and fr079 cut in halves, README): the new
+// bench/place_recognition_bench on intel, aces and fr079 cut in halves, docs/results.md): the new
 // submap and its neighbourhood_preceding preceding submaps (as many as there are: the search
 // runs from index global.support on; placed by the chain) against the other component's
 // submaps whose centre lies within neighbourhood_radius_m of where the alignment puts the new
@@ -179,7 +179,7 @@ struct LoopClosureOptions {
   // candidates.always_match_previous + candidates.max_candidates (13) matches and a global one
   // global.max_candidates (3), so more than a few threads gain little. On intel with both cores
   // idle, 2 threads cut the search from 11 s to 7 s and the per-update p50 / p95 from 44 / 95
-  // to 30 / 64 ms (README).
+  // to 30 / 64 ms (docs/results.md).
   int matcher_threads = 2;
   LoopClosureCandidateOptions candidates;
   LoopClosureMatchOptions matching;

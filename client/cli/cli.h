@@ -1,5 +1,5 @@
 // The `adit` command-line tool: each command lives in its own cmd_*.cc file and registers
-// itself with ADIT_CLI_COMMAND. Conventions (DESIGN.md "The command-line contract"):
+// itself with ADIT_CLI_COMMAND. Conventions (docs/design.md "The command-line contract"):
 // every command has --help, exits 0 on success, non-zero with a one-line error otherwise,
 // and commands with a result print one JSON object as the last line of standard output.
 #pragma once

@@ -1,4 +1,4 @@
-// `adit plan`: a route for the robot (DESIGN.md "The command-line contract").
+// `adit plan`: a route for the robot (docs/design.md "The command-line contract").
 //   adit plan --map MAP.yaml --from X,Y,TH --to X,Y[,TH] [--out PATH.png]   (offline, in process)
 //   adit plan --server HOST:PORT --token T --robot NAME --to X,Y[,TH] | --ahead M [--from X,Y,TH]
 //                                                                          (PlanRoute on a server)

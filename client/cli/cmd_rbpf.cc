@@ -1,7 +1,7 @@
 // adit rbpf LOG [--particles N] [--out DIR] [--config FILE] [--seed S] [--threads T]
 //           [--server HOST:PORT [--token T] [--tls-ca F] [--robot NAME] [--patience S]]
 // The Rao-Blackwellized particle-filter mapper (frontend/rbpf) on a CARMEN log; writes the
-// outputs of `run` for the best particle (DESIGN.md "The command-line contract"): map.png,
+// outputs of `run` for the best particle (docs/design.md "The command-line contract"): map.png,
 // map.pgm + map.yaml, trajectory.txt / .tum (every laser scan), graph.g2o (the processed scans'
 // poses as a chain), report.json (scans, particles, resamplings, seconds_total, peak_rss_mb,
 // N_eff and the particle cloud's volume per processed scan). With --server, the best particle's

@@ -6,7 +6,7 @@
 // one processed scan up to the next) whose front-end motion lies beyond motion_input.front_end_gate_chi2 of the
 // odometry's under the motion model: there the step's increments are the front-end's. Logs like
 // fr079 report reversing as forward motion and lose parts of turns in place; the front-end,
-// which matches every scan, follows the scans there (README "Particle-filter mapping").
+// which matches every scan, follows the scans there (docs/results.md "Particle-filter mapping").
 // Causal: a step's decision uses only the scans up to its end, so the same input can be
 // computed scan by scan on a robot; here it is computed once before the filter runs.
 // Thread-safety: a blocking call.

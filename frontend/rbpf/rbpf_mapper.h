@@ -1,5 +1,5 @@
 // The Rao-Blackwellized particle-filter mapper of seed 000 (Grisetti, Stachniss, Burgard 2007;
-// GMapping's algorithm), DESIGN.md "RBPF mapping". Each particle carries a pose, a log weight, a
+// GMapping's algorithm), docs/design.md "RBPF mapping". Each particle carries a pose, a log weight, a
 // copy-on-write occupancy grid (core::TiledOccupancyGrid: resampled copies share every tile
 // until one writes it) and its trajectory as a node of a tree shared by all particles (a copy
 // shares its ancestors' nodes). Per processed scan, for every particle:

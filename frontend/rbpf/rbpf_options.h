@@ -58,7 +58,7 @@ struct RbpfProcessingOptions {
   // the front-end's local trajectory when one ran (motion_input.source "checked" or "front_end"), else
   // the motion input. It moves no particle, only the poses of the scans in between. Measured
   // (seed 1): intel 0.0260 -> 0.0238 m, aces 0.0548 -> 0.0486 m, fr079 0.0407 -> 0.0341 m;
-  // rotation 0.69-1.05° -> 0.31-0.45° (README "Particle-filter mapping").
+  // rotation 0.69-1.05° -> 0.31-0.45° (docs/results.md "Particle-filter mapping").
   bool interpolate_with_front_end = true;
 
   absl::Status Validate() const;
@@ -133,7 +133,7 @@ struct RbpfMatcherOptions {
 };
 
 struct RbpfOdometryCheckOptions {
-  // The odometry check (as the front-end's, README "Every match checked against the odometry";
+  // The odometry check (as the front-end's, docs/design.md "Every match checked against the odometry";
   // fr079's odometry reports forward motion while the robot reverses and loses up to half of
   // some turns). Per particle and processed scan, three alternatives to the odometry's motion:
   // its translation, none (slip) and reversed (a lost sign), each with the rotation that
@@ -180,7 +180,7 @@ struct RbpfMotionInputOptions {
   // for a step between two processed scans whose front-end motion lies beyond
   // motion_input.front_end_gate_chi2 of the odometry's (squared Mahalanobis distance under the motion
   // model's Gaussian; 4.0 ≈ 2 σ in 3 DoF): that step's motion, and the poses of the scans
-  // within it, are the front-end's. Measured (README "Particle-filter mapping", 6-seed means,
+  // within it, are the front-end's. Measured (docs/results.md "Particle-filter mapping", 6-seed means,
   // odometry with the once-per-scan check, a rejected variant, -> checked): fr079 0.209 ->
   // 0.040 m, intel 0.031 -> 0.025 m,
   // aces 0.068 -> 0.058 m. "front_end" (seeds 1-3): fr079 0.034 m, aces 0.041 m, but intel

@@ -19,7 +19,7 @@ find_program(ADIT_CHROMIUM NAMES chromium-headless-shell chromium
 adit_add_test(web_page_test SOURCES web_page_test.cc headless_browser.cc
               LIBS adit_server adit_frontend adit_core nlohmann_json::nlohmann_json)
 target_compile_definitions(web_page_test PRIVATE ADIT_CHROMIUM="${ADIT_CHROMIUM}")
-# Not a test: the screenshot of the README's live view (tests/server/web_screenshot.cc).
+# Not a test: the screenshot of docs/live-view.md (tests/server/web_screenshot.cc).
 add_executable(web_screenshot web_screenshot.cc headless_browser.cc)
 target_link_libraries(web_screenshot PRIVATE adit_core nlohmann_json::nlohmann_json absl::strings absl::status absl::statusor)
 target_include_directories(web_screenshot PRIVATE ${PROJECT_SOURCE_DIR})

@@ -1,7 +1,7 @@
 // web_screenshot URL OUT.png [--wait-ms N] [--width W --height H]: opens URL in headless Chromium
 // (tests/server/headless_browser.h), waits until the live view is live with a drawn map (the
 // #status data-* attributes, or N ms), then writes a PNG of the page and prints #status's
-// attributes as JSON. How docs/web/live_view.png was made (README "Live view"); not a test.
+// attributes as JSON. How docs/web/live_view.png was made (docs/live-view.md); not a test.
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>

@@ -1,5 +1,5 @@
 // `adit rbpf` end to end on the committed Intel slice (data/test/intel_1000.clf.gz): the
-// outputs of DESIGN.md's contract, the report keys, the last stdout line as JSON, errors.
+// outputs of docs/design.md's contract, the report keys, the last stdout line as JSON, errors.
 #include <filesystem>
 #include <fstream>
 #include <sstream>
