@@ -19,13 +19,13 @@ add_library(adit_backend
   map_builder.cc
   map_builder_options.cc
   map_builder_sink.cc
-  map_snapshot.cc
   pose_graph.cc
 )
 # adit_loop_closure is a layer below (it only uses the header-only graph types and
 # constraint_finder.h); the back-end's config and stats carry its options and counters.
-target_link_libraries(adit_backend PUBLIC adit_core adit_loop_closure Ceres::ceres absl::status
+target_link_libraries(adit_backend PUBLIC adit_core adit_graph_types adit_loop_closure Ceres::ceres absl::status
                       absl::strings PRIVATE nlohmann_json::nlohmann_json)
+add_subdirectory(types)
 add_subdirectory(loop_closure)
 
 # Terrain, C-space and route planning (Groundhog §5-6).

@@ -8,7 +8,7 @@
 
 #include <vector>
 
-#include "backend/map_snapshot.h"
+#include "backend/types/map_snapshot.h"
 
 namespace adit::backend {
 

@@ -12,7 +12,7 @@
 #include <Eigen/Core>
 
 #include "absl/status/statusor.h"
-#include "backend/map_snapshot.h"
+#include "backend/types/map_snapshot.h"
 #include "core/occupancy_grid.h"
 
 namespace adit::backend {

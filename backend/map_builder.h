@@ -38,7 +38,7 @@
 #include "absl/status/statusor.h"
 #include "backend/constraint_finder.h"
 #include "backend/data_association/data_association.h"
-#include "backend/map_snapshot.h"
+#include "backend/types/map_snapshot.h"
 #include "backend/optimizer.h"
 
 namespace adit::backend {

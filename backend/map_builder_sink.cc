@@ -4,7 +4,7 @@
 #include <utility>
 
 #include "backend/map_builder.h"
-#include "backend/map_snapshot.h"
+#include "backend/types/map_snapshot.h"
 
 namespace adit::backend {
 

@@ -13,7 +13,7 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
-#include "backend/map_snapshot.h"
+#include "backend/types/constraint.h"
 #include "core/ids.h"
 #include "core/pose2.h"
 

@@ -13,7 +13,7 @@
 #include <Eigen/Core>
 
 #include "absl/status/statusor.h"
-#include "backend/map_snapshot.h"
+#include "backend/types/map_snapshot.h"
 #include "core/g2o_io.h"
 #include "core/ids.h"
 #include "core/pose2.h"

@@ -7,7 +7,7 @@
 #include <nlohmann/json.hpp>
 
 #include "backend/loop_closure/loop_closure_finder.h"
-#include "backend/map_snapshot.h"
+#include "backend/types/map_snapshot.h"
 
 namespace adit::backend {
 

@@ -26,7 +26,7 @@
 
 #include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
-#include "backend/map_snapshot.h"
+#include "backend/types/map_snapshot.h"
 #include "core/grid_cells.h"
 #include "core/occupancy_grid.h"
 #include "core/submap.h"

@@ -19,7 +19,7 @@
 
 #include "backend/backend_config.h"
 #include "backend/map_builder.h"
-#include "backend/map_snapshot.h"
+#include "backend/types/map_snapshot.h"
 #include "bench/benchmark_logs.h"
 #include "core/carmen_reader.h"
 #include "core/odometry_perturb.h"

@@ -47,25 +47,6 @@ absl::StatusOr<core::GridGeometry> GeometryFromProto(const v1::GridGeometry& in)
   return g;
 }
 
-ConstraintType TypeFromProto(v1::ConstraintType type) {
-  switch (type) {
-    case v1::CONSTRAINT_TYPE_SEQUENTIAL: return ConstraintType::kSequential;
-    case v1::CONSTRAINT_TYPE_LOOP_CLOSURE: return ConstraintType::kLoopClosure;
-    case v1::CONSTRAINT_TYPE_INTER_ROBOT: return ConstraintType::kInterRobot;
-    case v1::CONSTRAINT_TYPE_PRIOR: return ConstraintType::kPrior;
-    default: return ConstraintType::kUnspecified;
-  }
-}
-
-ConstraintStatus StatusFromProto(v1::ConstraintStatus status) {
-  switch (status) {
-    case v1::CONSTRAINT_STATUS_ACTIVE: return ConstraintStatus::kActive;
-    case v1::CONSTRAINT_STATUS_REJECTED: return ConstraintStatus::kRejected;
-    case v1::CONSTRAINT_STATUS_CANDIDATE: return ConstraintStatus::kCandidate;
-    default: return ConstraintStatus::kUnspecified;
-  }
-}
-
 // Server answers are checked too: a malformed answer is DATA_LOSS, not a crash.
 absl::Status AnswerError(const absl::Status& status) {
   return absl::DataLossError(absl::StrCat("malformed server answer: ", std::string(status.message())));
@@ -98,25 +79,6 @@ absl::Status ClientOptions::Validate() const {
     }
   }
   return absl::OkStatus();
-}
-
-const char* ToString(ConstraintType type) {
-  switch (type) {
-    case ConstraintType::kSequential: return "sequential";
-    case ConstraintType::kLoopClosure: return "loop_closure";
-    case ConstraintType::kInterRobot: return "inter_robot";
-    case ConstraintType::kPrior: return "prior";
-    default: return "unspecified";
-  }
-}
-
-const char* ToString(ConstraintStatus status) {
-  switch (status) {
-    case ConstraintStatus::kActive: return "active";
-    case ConstraintStatus::kRejected: return "rejected";
-    case ConstraintStatus::kCandidate: return "candidate";
-    default: return "unspecified";
-  }
 }
 
 absl::StatusOr<core::OccupancyGrid> MapResult::ToOccupancyGrid() const {
@@ -452,8 +414,12 @@ absl::StatusOr<GraphResult> MapClient::GetGraph() const {
     out.to_index = c.to_index();
     out.from_to = *from_to;
     out.information = *information;
-    out.type = TypeFromProto(c.type());
-    out.status = StatusFromProto(c.status());
+    auto type = proto_convert::FromProto(c.type(), field + ".type");
+    if (!type.ok()) return AnswerError(type.status());
+    auto status = proto_convert::FromProto(c.status(), field + ".status");
+    if (!status.ok()) return AnswerError(status.status());
+    out.type = *type;
+    out.status = *status;
   }
   return result;
 }

@@ -29,6 +29,7 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "backend/types/constraint.h"
 #include "core/g2o_io.h"
 #include "core/occupancy_grid.h"
 #include "core/pose2.h"
@@ -133,10 +134,10 @@ struct ComponentTrajectory {
 };
 ComponentTrajectory MergeComponent(const TrajectoriesResult& result, const std::string& component);
 
-enum class ConstraintType { kUnspecified, kSequential, kLoopClosure, kInterRobot, kPrior };
-enum class ConstraintStatus { kUnspecified, kActive, kRejected, kCandidate };
-const char* ToString(ConstraintType type);
-const char* ToString(ConstraintStatus status);
+// The back-end's constraint enums (backend/types/constraint.h), not a mirror of them.
+using backend::ConstraintStatus;
+using backend::ConstraintType;
+using backend::ToString;
 
 struct GraphNode {
   std::string robot;
@@ -153,8 +154,8 @@ struct GraphConstraint {
   int64_t to_index = 0;
   core::Pose2 from_to;  // measured pose of `to` in the frame of `from` (g2o's Z_ij)
   Eigen::Matrix3d information = Eigen::Matrix3d::Identity();
-  ConstraintType type = ConstraintType::kUnspecified;
-  ConstraintStatus status = ConstraintStatus::kUnspecified;
+  ConstraintType type = ConstraintType::kSequential;
+  ConstraintStatus status = ConstraintStatus::kActive;
 };
 
 struct GraphResult {

@@ -34,6 +34,6 @@ endforeach()
 
 # Conversion between adit.v1 messages and core/backend types, validating at the edge.
 add_library(adit_proto_convert convert.cc)
-# Uses backend/map_snapshot.h (plain structs, header only), so it does not link adit_backend:
-# clients can use it without pulling in Ceres.
-target_link_libraries(adit_proto_convert PUBLIC adit_proto adit_core absl::status absl::statusor absl::strings)
+# Uses the graph types (adit_graph_types), not adit_backend: clients can use it without pulling
+# in Ceres.
+target_link_libraries(adit_proto_convert PUBLIC adit_proto adit_core adit_graph_types absl::status absl::statusor absl::strings)

@@ -362,6 +362,29 @@ adit::v1::ConstraintStatus ToProto(backend::ConstraintStatus status) {
   return adit::v1::CONSTRAINT_STATUS_UNSPECIFIED;
 }
 
+absl::StatusOr<backend::ConstraintType> FromProto(adit::v1::ConstraintType type, const std::string& field) {
+  switch (type) {
+    case adit::v1::CONSTRAINT_TYPE_SEQUENTIAL: return backend::ConstraintType::kSequential;
+    case adit::v1::CONSTRAINT_TYPE_LOOP_CLOSURE: return backend::ConstraintType::kLoopClosure;
+    case adit::v1::CONSTRAINT_TYPE_INTER_ROBOT: return backend::ConstraintType::kInterRobot;
+    case adit::v1::CONSTRAINT_TYPE_PRIOR: return backend::ConstraintType::kPrior;
+    default:
+      return absl::InvalidArgumentError(absl::StrCat(field, ": unknown constraint type ", int(type)));
+  }
+}
+
+absl::StatusOr<backend::ConstraintStatus> FromProto(adit::v1::ConstraintStatus status,
+                                                    const std::string& field) {
+  switch (status) {
+    case adit::v1::CONSTRAINT_STATUS_ACTIVE: return backend::ConstraintStatus::kActive;
+    case adit::v1::CONSTRAINT_STATUS_REJECTED: return backend::ConstraintStatus::kRejected;
+    case adit::v1::CONSTRAINT_STATUS_CANDIDATE: return backend::ConstraintStatus::kCandidate;
+    default:
+      return absl::InvalidArgumentError(
+          absl::StrCat(field, ": unknown constraint status ", int(status)));
+  }
+}
+
 void ToProto(const backend::Constraint& constraint, const std::string& from_robot,
              const std::string& to_robot, adit::v1::GraphConstraint* out) {
   out->set_id(constraint.id.value);

@@ -16,7 +16,7 @@
 #include "absl/status/statusor.h"
 #include "adit/v1/common.pb.h"
 #include "adit/v1/map_service.pb.h"
-#include "backend/map_snapshot.h"
+#include "backend/types/map_snapshot.h"
 #include "core/occupancy_grid.h"
 #include "core/pose2.h"
 #include "core/submap.h"
@@ -96,6 +96,11 @@ absl::StatusOr<core::Submap> FromProto(const adit::v1::Submap& in, const SubmapL
 // --- Constraints -----------------------------------------------------------------------------
 adit::v1::ConstraintType ToProto(backend::ConstraintType type);
 adit::v1::ConstraintStatus ToProto(backend::ConstraintStatus status);
+// The back-end's enums of a message's values; InvalidArgument naming `field` for UNSPECIFIED and
+// for values this build does not know (a newer server's).
+absl::StatusOr<backend::ConstraintType> FromProto(adit::v1::ConstraintType type, const std::string& field);
+absl::StatusOr<backend::ConstraintStatus> FromProto(adit::v1::ConstraintStatus status,
+                                                    const std::string& field);
 // `from_robot` / `to_robot` are the names of constraint.from.robot / constraint.to.robot.
 void ToProto(const backend::Constraint& constraint, const std::string& from_robot,
              const std::string& to_robot, adit::v1::GraphConstraint* out);

@@ -33,7 +33,7 @@
 #include "absl/synchronization/mutex.h"
 #include "backend/loop_closure/loop_closure_finder.h"
 #include "backend/map_builder.h"
-#include "backend/map_snapshot.h"
+#include "backend/types/map_snapshot.h"
 #include "core/submap.h"
 
 namespace adit::server {

@@ -21,7 +21,7 @@
 #include <vector>
 
 #include "absl/synchronization/mutex.h"
-#include "backend/map_snapshot.h"
+#include "backend/types/map_snapshot.h"
 #include "backend/tiled_map.h"
 
 namespace adit::server {

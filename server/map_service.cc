@@ -10,7 +10,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "backend/global_map.h"
-#include "backend/map_snapshot.h"
+#include "backend/types/map_snapshot.h"
 #include "backend/tiled_map.h"
 #include "core/map_io.h"
 #include "proto/convert.h"

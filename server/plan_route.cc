@@ -16,7 +16,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/synchronization/mutex.h"
 #include "backend/global_map.h"
-#include "backend/map_snapshot.h"
+#include "backend/types/map_snapshot.h"
 #include "backend/planning/terrain.h"
 #include "backend/planning/tiled_costs.h"
 #include "backend/tiled_map.h"

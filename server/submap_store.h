@@ -36,7 +36,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
-#include "backend/map_snapshot.h"
+#include "backend/types/map_snapshot.h"
 
 struct sqlite3;
 

@@ -11,7 +11,7 @@
 #include <thread>
 
 #include "absl/strings/str_cat.h"
-#include "backend/map_snapshot.h"
+#include "backend/types/map_snapshot.h"
 #include "client/map_client.h"
 #include "client/submap_uploader.h"
 #include "client/uploader_sink.h"

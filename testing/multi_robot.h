@@ -17,7 +17,7 @@
 #include "absl/status/statusor.h"
 #include "backend/backend_config.h"
 #include "backend/loop_closure/loop_closure_finder.h"
-#include "backend/map_snapshot.h"
+#include "backend/types/map_snapshot.h"
 #include "core/carmen_reader.h"
 #include "core/pose2.h"
 #include "frontend/frontend_options.h"

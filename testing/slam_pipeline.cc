@@ -6,7 +6,7 @@
 
 #include "backend/map_builder.h"
 #include "backend/map_builder_sink.h"
-#include "backend/map_snapshot.h"
+#include "backend/types/map_snapshot.h"
 #include "frontend/local_slam_driver.h"
 
 namespace adit::bench {

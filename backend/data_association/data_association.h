@@ -58,7 +58,7 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
-#include "backend/map_snapshot.h"
+#include "backend/types/map_snapshot.h"
 #include "backend/optimizer.h"
 
 namespace adit::core {

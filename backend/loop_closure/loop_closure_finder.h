@@ -20,7 +20,7 @@
 
 #include "backend/constraint_finder.h"
 #include "backend/loop_closure/loop_closure_options.h"
-#include "backend/map_snapshot.h"
+#include "backend/types/map_snapshot.h"
 #include "core/ids.h"
 #include "core/pose2.h"
 #include "core/submap.h"

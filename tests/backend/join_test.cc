@@ -1,5 +1,5 @@
 // Joining robots with unrelated frames (backend/data_association/: DecideJoin / ActivateJoining,
-// backend/map_snapshot.h robot_component): two robots drive the same square, each in its own
+// backend/types/map_snapshot.h robot_component): two robots drive the same square, each in its own
 // odometry frame; inter-robot hypotheses between them are decided only in consistent pairs, and a
 // join moves the second robot's component rigidly into the first's frame.
 #include <cmath>

@@ -19,7 +19,7 @@
 
 #include "backend/loop_closure/loop_closure_finder.h"
 #include "backend/loop_closure/submap_descriptor.h"
-#include "backend/map_snapshot.h"
+#include "backend/types/map_snapshot.h"
 #include "core/covariance.h"
 #include "frontend/local_slam.h"
 #include "sim/laser_model.h"

@@ -8,7 +8,7 @@
 #include <gtest/gtest.h>
 
 #include "backend/map_builder.h"
-#include "backend/map_snapshot.h"
+#include "backend/types/map_snapshot.h"
 #include "core/covariance.h"
 #include "core/submap.h"
 

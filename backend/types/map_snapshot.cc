@@ -1,28 +1,9 @@
-#include "backend/map_snapshot.h"
+#include "backend/types/map_snapshot.h"
 
 #include <limits>
 #include <set>
 
 namespace adit::backend {
-
-const char* ToString(ConstraintType type) {
-  switch (type) {
-    case ConstraintType::kSequential: return "sequential";
-    case ConstraintType::kLoopClosure: return "loop_closure";
-    case ConstraintType::kInterRobot: return "inter_robot";
-    case ConstraintType::kPrior: return "prior";
-  }
-  return "unknown";
-}
-
-const char* ToString(ConstraintStatus status) {
-  switch (status) {
-    case ConstraintStatus::kActive: return "active";
-    case ConstraintStatus::kRejected: return "rejected";
-    case ConstraintStatus::kCandidate: return "candidate";
-  }
-  return "unknown";
-}
 
 std::map<int32_t, int32_t> RobotComponents(const MapSnapshot& snapshot) {
   std::map<int32_t, int32_t> parent;
