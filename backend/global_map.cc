@@ -6,8 +6,8 @@
 #include <limits>
 #include <map>
 
-#include "absl/strings/str_cat.h"
 #include "backend/map_draw.h"
+#include "core/grid_geometry.h"
 
 namespace adit::backend {
 
@@ -60,26 +60,13 @@ absl::StatusOr<core::GridGeometry> Layout(const MapSnapshot& snapshot,
     all.lo = options.region_min_m->cwiseMax(all.lo);
     all.hi = options.region_max_m->cwiseMin(all.hi);
   }
-  core::GridGeometry geometry;
-  geometry.resolution_m = options.resolution_m;
   if (items->empty() || all.Empty()) {
     items->clear();
+    core::GridGeometry geometry;
+    geometry.resolution_m = options.resolution_m;
     return geometry;
   }
-  // Sizes in double first: a tiny resolution or a far-flung submap must be refused, not wrap
-  // around int (the map is at most max_cells, so its sides fit an int once checked).
-  geometry.origin_m = (all.lo / options.resolution_m).array().floor().matrix() * options.resolution_m;
-  const double width = std::ceil((all.hi.x() - geometry.origin_m.x()) / options.resolution_m) + 1;
-  const double height = std::ceil((all.hi.y() - geometry.origin_m.y()) / options.resolution_m) + 1;
-  if (!(width * height <= double(options.max_cells)) || !(width <= double(options.max_cells)) ||
-      !(height <= double(options.max_cells))) {
-    return absl::ResourceExhaustedError(absl::StrCat(
-        "global map of ", absl::SixDigits(width), "x", absl::SixDigits(height), " cells at ",
-        options.resolution_m, " m exceeds the limit of ", options.max_cells, " cells"));
-  }
-  geometry.width = int(width);
-  geometry.height = int(height);
-  return geometry;
+  return core::GridCoveringBox(all.lo, all.hi, options.resolution_m, options.max_cells, "global map");
 }
 
 }  // namespace
@@ -106,8 +93,8 @@ absl::StatusOr<core::OccupancyGrid> AssembleGlobalMap(const MapSnapshot& snapsho
   // is the only full-size buffer, and each submap's cells are decoded one submap at a time.
   core::OccupancyGrid map(grid_options, geometry);
   // The map's cell (0, 0) on the lattice (its origin is a multiple of the resolution).
-  const int64_t x0 = std::llround(geometry.origin_m.x() / options.resolution_m);
-  const int64_t y0 = std::llround(geometry.origin_m.y() / options.resolution_m);
+  const core::LatticeCell origin = core::LatticeOrigin(geometry);
+  const int64_t x0 = origin.x, y0 = origin.y;
   std::vector<uint8_t> cells;
   for (const Item& item : items) {
     const core::GridGeometry& g = item.submap->grid_geometry;

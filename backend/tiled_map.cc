@@ -7,6 +7,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "backend/map_draw.h"
+#include "core/grid_geometry.h"
 
 namespace adit::backend {
 
@@ -163,18 +164,7 @@ absl::StatusOr<core::GridGeometry> CutGeometry(
     hi = region_max_m->cwiseMin(hi);
   }
   if (!(lo.x() <= hi.x() && lo.y() <= hi.y())) return geometry;
-  geometry.origin_m = (lo / res).array().floor().matrix() * res;
-  const double width = std::ceil((hi.x() - geometry.origin_m.x()) / res) + 1;
-  const double height = std::ceil((hi.y() - geometry.origin_m.y()) / res) + 1;
-  if (!(width * height <= double(max_cells)) || !(width <= double(max_cells)) ||
-      !(height <= double(max_cells))) {
-    return absl::ResourceExhaustedError(absl::StrCat(
-        "global map of ", absl::SixDigits(width), "x", absl::SixDigits(height), " cells at ", res,
-        " m exceeds the limit of ", max_cells, " cells"));
-  }
-  geometry.width = int(width);
-  geometry.height = int(height);
-  return geometry;
+  return core::GridCoveringBox(lo, hi, res, max_cells, "global map");
 }
 
 core::OccupancyGridOptions MapGridOptions(double res) {
@@ -211,8 +201,8 @@ absl::StatusOr<core::OccupancyGrid> TiledMap::Assemble(std::optional<Eigen::Vect
   if (geometry.width == 0) return core::OccupancyGrid(grid_options);
   std::vector<uint8_t> bytes(size_t(geometry.width) * size_t(geometry.height), 0);
   const int s = options_.tile_size_cells;
-  const int64_t x0 = std::llround(geometry.origin_m.x() / res);
-  const int64_t y0 = std::llround(geometry.origin_m.y() / res);
+  const core::LatticeCell origin = core::LatticeOrigin(geometry);
+  const int64_t x0 = origin.x, y0 = origin.y;
   const int64_t x1 = x0 + geometry.width - 1, y1 = y0 + geometry.height - 1;
   for (int64_t ty = FloorDiv(y0, s); ty <= FloorDiv(y1, s); ++ty) {
     for (int64_t tx = FloorDiv(x0, s); tx <= FloorDiv(x1, s); ++tx) {
@@ -248,8 +238,8 @@ absl::StatusOr<core::OccupancyGrid> TiledMap::AssembleCoarse(
   const int64_t s = options_.tile_size_cells;
   const int64_t k = factor, half = factor / 2;
   // Coarse lattice cell X samples the tiles' lattice cell k·X + ⌊k/2⌋.
-  const int64_t x0 = std::llround(geometry.origin_m.x() / resolution_m);
-  const int64_t y0 = std::llround(geometry.origin_m.y() / resolution_m);
+  const core::LatticeCell origin = core::LatticeOrigin(geometry);
+  const int64_t x0 = origin.x, y0 = origin.y;
   constexpr int64_t kTileLimit = int64_t{1} << 30;
   for (int64_t y = 0; y < geometry.height; ++y) {
     const int64_t fy = k * (y0 + y) + half;

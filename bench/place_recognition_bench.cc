@@ -35,6 +35,7 @@
 #include "backend/loop_closure/submap_descriptor.h"
 #include "bench/benchmark_logs.h"
 #include "bench/slam_pipeline.h"
+#include "bench/stats.h"
 #include "core/carmen_reader.h"
 #include "core/matching/point_cloud_filter.h"
 #include "core/process_memory.h"
@@ -45,17 +46,14 @@ using adit::backend::AlignDescriptors;
 using adit::backend::DescriptorAlignment;
 using adit::backend::RingKeyDistance;
 using adit::backend::SubmapDescriptor;
+using adit::bench::Percentile;
 using adit::core::Pose2;
 using adit::core::SubmapId;
 
-double Quantile(std::vector<double> v, double q) {
-  if (v.empty()) return -1;
-  std::sort(v.begin(), v.end());
-  return v[std::min(v.size() - 1, size_t(q * double(v.size() - 1) + 0.5))];
-}
-
+// -1 for no samples.
 nlohmann::ordered_json Quantiles(const std::vector<double>& v) {
-  return {{"n", v.size()}, {"p10", Quantile(v, 0.1)}, {"p50", Quantile(v, 0.5)}, {"p90", Quantile(v, 0.9)}};
+  auto q = [&v](double p) { return v.empty() ? -1.0 : Percentile(v, p); };
+  return {{"n", v.size()}, {"p10", q(0.1)}, {"p50", q(0.5)}, {"p90", q(0.9)}};
 }
 
 }  // namespace

@@ -37,11 +37,14 @@
 #include <nlohmann/json.hpp>
 
 #include "backend/planning/planner.h"
+#include "bench/stats.h"
 #include "client/map_client.h"
 #include "client/submap_uploader.h"
 #include "core/map_io.h"
 
 namespace {
+
+using adit::bench::Percentile;
 
 namespace planning = adit::backend::planning;
 
@@ -87,14 +90,6 @@ double GridAStar(const std::vector<uint8_t>& free, int w, int h, double res, int
     }
   }
   return -1;
-}
-
-double Percentile(std::vector<double> v, double q) {
-  if (v.empty()) return 0;
-  std::sort(v.begin(), v.end());
-  const double pos = q * double(v.size() - 1);
-  const size_t lo = size_t(std::floor(pos)), hi = size_t(std::ceil(pos));
-  return v[lo] + (pos - double(lo)) * (v[hi] - v[lo]);
 }
 
 // --follow-s: PlanRoute back to back while the server's map changes.

@@ -18,21 +18,17 @@
 
 #include "adit/v1/map_service.grpc.pb.h"
 #include "adit/v1/robot_service.grpc.pb.h"
+#include "bench/stats.h"
 #include "bench/synthetic_submap.h"
 #include "server/map_server.h"
 #include "server/submap_store.h"
 
 namespace {
 
+using adit::bench::Percentile;
 using Clock = std::chrono::steady_clock;
 double Seconds(Clock::time_point a, Clock::time_point b) {
   return std::chrono::duration<double>(b - a).count();
-}
-
-double Percentile(std::vector<double> v, double q) {
-  if (v.empty()) return 0;
-  std::sort(v.begin(), v.end());
-  return v[std::min(v.size() - 1, size_t(q * double(v.size())))];
 }
 
 }  // namespace

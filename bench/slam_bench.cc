@@ -21,6 +21,7 @@
 #include "backend/map_builder.h"
 #include "backend/map_snapshot.h"
 #include "bench/benchmark_logs.h"
+#include "bench/stats.h"
 #include "core/carmen_reader.h"
 #include "core/odometry_perturb.h"
 #include "core/process_memory.h"
@@ -34,14 +35,10 @@
 
 namespace {
 
+using adit::bench::Percentile;
+
 namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
-
-double Percentile(std::vector<double> v, double q) {
-  if (v.empty()) return 0;
-  std::sort(v.begin(), v.end());
-  return v[std::min(v.size() - 1, size_t(q * double(v.size())))];
-}
 
 }  // namespace
 

@@ -38,6 +38,7 @@
 #include "backend/backend_config.h"
 #include "backend/stats_json.h"
 #include "bench/soak_plot.h"
+#include "bench/stats.h"
 #include "core/carmen_reader.h"
 #include "core/map_io.h"
 #include "core/process_memory.h"
@@ -50,15 +51,10 @@
 
 namespace {
 
+using adit::bench::Percentile;
 using Clock = std::chrono::steady_clock;
 double SecondsSince(Clock::time_point t) {
   return std::chrono::duration<double>(Clock::now() - t).count();
-}
-
-double Percentile(std::vector<double> v, double q) {
-  if (v.empty()) return 0;
-  std::sort(v.begin(), v.end());
-  return v[std::min(v.size() - 1, size_t(q * double(v.size())))];
 }
 
 // Keeps the front-end's submaps.

@@ -40,6 +40,7 @@
 
 #include "adit/v1/robot_service.grpc.pb.h"
 #include "backend/backend_config.h"
+#include "bench/stats.h"
 #include "client/map_client.h"
 #include "client/map_watch.h"
 #include "core/carmen_reader.h"
@@ -53,6 +54,7 @@
 
 namespace {
 
+using adit::bench::Percentile;
 using Clock = std::chrono::steady_clock;
 
 double Seconds(Clock::duration d) { return std::chrono::duration<double>(d).count(); }
@@ -94,19 +96,13 @@ double ThreadCpuSeconds(const std::string& name) {
   return found ? total : -1.0;
 }
 
-double Percentile(std::vector<double> v, double q) {
-  if (v.empty()) return -1;
-  std::sort(v.begin(), v.end());
-  return v[std::min(v.size() - 1, size_t(q * double(v.size() - 1) + 0.5))];
-}
-
 nlohmann::json Summary(const std::vector<double>& v, double scale = 1.0) {
   double sum = 0;
   for (double x : v) sum += x;
   return {{"n", v.size()},
           {"mean", v.empty() ? -1 : scale * sum / double(v.size())},
-          {"p50", scale * Percentile(v, 0.5)},
-          {"p95", scale * Percentile(v, 0.95)},
+          {"p50", v.empty() ? -1 : scale * Percentile(v, 0.5)},
+          {"p95", v.empty() ? -1 : scale * Percentile(v, 0.95)},
           {"max", v.empty() ? -1 : scale * *std::max_element(v.begin(), v.end())}};
 }
 

@@ -5,6 +5,7 @@ add_library(adit_core
   covariance.cc
   g2o_io.cc
   grid_cells.cc
+  grid_geometry.cc
   line_reader.cc
   log_split.cc
   laser_scan.cc

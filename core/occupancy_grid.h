@@ -9,18 +9,11 @@
 
 #include <Eigen/Core>
 
+#include "core/grid_geometry.h"
 #include "core/laser_scan.h"
 #include "core/pose2.h"
 
 namespace adit::core {
-
-struct GridGeometry {
-  double resolution_m = 0.05;
-  Eigen::Vector2d origin_m = Eigen::Vector2d::Zero();  // world position of cell (0,0)'s corner
-  int width = 0;
-  int height = 0;
-  bool operator==(const GridGeometry&) const = default;
-};
 
 struct OccupancyGridOptions {
   double resolution_m = 0.05;

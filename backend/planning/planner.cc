@@ -230,9 +230,35 @@ std::optional<PlanResult> Planner::Reuse(const PlanRequest& request) {
   return std::nullopt;
 }
 
-absl::StatusOr<PlanResult> Planner::Plan(const PlanRequest& request) {
-  const auto t0 = std::chrono::steady_clock::now();
-  if (absl::Status s = options_.Validate(); !s.ok()) return s;
+namespace {
+
+// A motion primitive from one heading index: an arc driven forward or in reverse, or a turn in
+// place.
+struct Motion {
+  int dk = 0;
+  bool reverse = false;
+  bool rotate = false;                   // turn in place by dk bins
+  std::vector<Eigen::Vector3d> offsets;  // dx, dy, θ at each sample (last = end)
+};
+
+struct Node {
+  double x, y;
+  int k;
+  double g;
+  int parent;
+  bool reverse;
+  int splice = -1;  // a terminal state: joins the previous path at this pose
+};
+
+// The cheapest join of a state into the previous path: (total cost, pose index, reverse), or
+// index -1.
+struct Join {
+  double total = 0;
+  int index = -1;
+  bool reverse = false;
+};
+
+absl::Status CheckRequest(const PlanRequest& request) {
   if (!std::isfinite(request.start.x()) || !std::isfinite(request.start.y()) ||
       !std::isfinite(request.start.theta())) {
     return absl::InvalidArgumentError("start: not finite");
@@ -241,53 +267,112 @@ absl::StatusOr<PlanResult> Planner::Plan(const PlanRequest& request) {
   if (request.goal_theta_rad && !std::isfinite(*request.goal_theta_rad)) {
     return absl::InvalidArgumentError("goal_theta: not finite");
   }
-  auto finish = [&](PlanResult r) {
-    r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    return r;
-  };
-  if (std::optional<PlanResult> reused = Reuse(request)) return finish(*reused);
+  return absl::OkStatus();
+}
 
-  const CostGrid& grid = cspace_->grid();
-  const double res = grid.geometry.resolution_m;
-  const int bins = cspace_->heading_bins();
-  const double bin_rad = 2.0 * std::numbers::pi / bins;
-  const uint8_t threshold = ThresholdByte(options_.cost_threshold);
-  PlanResult result;
-  const Eigen::Array2i start_cell = grid.CellOf(Eigen::Vector2d(request.start.x(), request.start.y()));
-  if (!grid.Contains(start_cell.x(), start_cell.y())) {
-    result.reason = absl::StrFormat("the start (%.2f, %.2f) is outside the map", request.start.x(),
-                                    request.start.y());
-    return finish(result);
+}  // namespace
+
+// One Plan() that searches: the checks of the start, the motion table from the start heading,
+// the closed-set lattice, the previous path's poses by cell (splicing), then a weighted A* per
+// goal radius until one reaches the goal region.
+class Planner::Search {
+ public:
+  Search(Planner* planner, const PlanRequest& request);
+
+  // Why the search cannot start (the start outside the map or in collision), or nullopt.
+  std::optional<std::string> StartProblem() const;
+  // The path to the goal region, grown from goal_radius_m until one is found (then it becomes
+  // the planner's previous path), or the reason there is none ("unnavigable: ...").
+  void Run(PlanResult* result);
+
+ private:
+  using Open = std::pair<double, int>;  // (f, node); ties: larger g first via tiny bias
+  // The states of one weighted A* run.
+  struct Frontier {
+    std::vector<Node> nodes;
+    absl::flat_hash_map<int64_t, int> best;  // closed-set key -> its cheapest node
+    std::priority_queue<Open, std::vector<Open>, std::greater<>> open;
+  };
+
+  void BuildMotions();
+  int StrideCells(double resolution_m) const;
+  int64_t KeyOf(double x, double y, int k) const;
+  void IndexPreviousPath();
+  Join BestJoin(double x, double y, int k, double g, bool node_reverse, bool first) const;
+  void PushJoin(Frontier* frontier, int ni, const Join& join) const;
+  // The weighted A* to the goal region of `radius` (the goal node, or -1) and its expansions.
+  int SearchTo(Field* field, float h_start, double radius, Frontier* frontier,
+               int64_t* expansions);
+  void Expand(Field* field, int ni, bool may_splice, Frontier* frontier);
+  // The path to `goal_node` (and the rest of the previous path when it joined it), smoothed.
+  void TakePath(const Frontier& frontier, int goal_node, double radius, PlanResult* result);
+  // Why no path reaches the goal region of `radius`, or "" when a search is to be run.
+  std::string FieldProblem(const Field* field, float h_start, double radius) const;
+
+  Planner* planner_;
+  const PlanRequest& request_;
+  const PlannerOptions& options_;
+  CSpace* cspace_;
+  const CostGrid& grid_;
+  const double res_;
+  const int bins_;
+  const double bin_rad_;
+  const uint8_t threshold_;
+  const Eigen::Array2i start_cell_;
+  const double theta0_;
+  // Motion table: heading index k (θ = θ0 + k·bin) -> samples of each primitive.
+  std::vector<std::vector<Motion>> motions_;
+  int stride_ = 1;
+  int64_t sw_ = 0;
+  // Splicing into the previous path (same goal, same C-space): its poses by closed-set cell,
+  // each registered in the cells within step_m of it.
+  const Previous* splice_into_ = nullptr;
+  double join_m_ = 0;
+  double stride_m_ = 0;
+  absl::flat_hash_map<int64_t, std::vector<int>> splice_cells_;
+};
+
+Planner::Search::Search(Planner* planner, const PlanRequest& request)
+    : planner_(planner),
+      request_(request),
+      options_(planner->options_),
+      cspace_(planner->cspace_),
+      grid_(cspace_->grid()),
+      res_(grid_.geometry.resolution_m),
+      bins_(cspace_->heading_bins()),
+      bin_rad_(2.0 * std::numbers::pi / bins_),
+      threshold_(ThresholdByte(options_.cost_threshold)),
+      start_cell_(grid_.CellOf(Eigen::Vector2d(request_.start.x(), request_.start.y()))),
+      theta0_(request_.start.theta()) {}
+
+std::optional<std::string> Planner::Search::StartProblem() const {
+  if (!grid_.Contains(start_cell_.x(), start_cell_.y())) {
+    return absl::StrFormat("the start (%.2f, %.2f) is outside the map", request_.start.x(),
+                           request_.start.y());
   }
-  const uint8_t start_cost = cspace_->CostAt(request.start.x(), request.start.y(), request.start.theta());
-  if (start_cost >= threshold) {
-    result.reason = absl::StrFormat(
+  const uint8_t start_cost = cspace_->CostAt(request_.start.x(), request_.start.y(), request_.start.theta());
+  if (start_cost >= threshold_) {
+    return absl::StrFormat(
         "the start pose (%.2f, %.2f, %.2f rad) is in collision: the footprint with %.2f m "
         "clearance overlaps an obstacle or unknown space",
-        request.start.x(), request.start.y(), request.start.theta(), cspace_->footprint().clearance_m);
-    return finish(result);
+        request_.start.x(), request_.start.y(), request_.start.theta(), cspace_->footprint().clearance_m);
   }
+  return std::nullopt;
+}
 
-  // Motion table: heading index k (θ = θ0 + k·bin) -> samples of each primitive.
-  const double theta0 = request.start.theta();
-  const int m = std::max(1, int(std::floor(options_.step_m / options_.min_turning_radius_m / bin_rad)));
-  const int samples = std::max(2, int(std::ceil(options_.step_m / (0.5 * res))));
-  struct Motion {
-    int dk = 0;
-    bool reverse = false;
-    bool rotate = false;                   // turn in place by dk bins
-    std::vector<Eigen::Vector3d> offsets;  // dx, dy, θ at each sample (last = end)
-  };
-  std::vector<std::vector<Motion>> motions(static_cast<size_t>(bins));
-  for (int k = 0; k < bins; ++k) {
-    const double theta = theta0 + k * bin_rad;
+void Planner::Search::BuildMotions() {
+  const int m = std::max(1, int(std::floor(options_.step_m / options_.min_turning_radius_m / bin_rad_)));
+  const int samples = std::max(2, int(std::ceil(options_.step_m / (0.5 * res_))));
+  motions_.assign(static_cast<size_t>(bins_), {});
+  for (int k = 0; k < bins_; ++k) {
+    const double theta = theta0_ + k * bin_rad_;
     if (options_.turn_in_place) {
       for (int dk : {-1, 1}) {
         Motion motion;
         motion.dk = dk;
         motion.rotate = true;
-        motion.offsets.emplace_back(0.0, 0.0, theta + dk * bin_rad);
-        motions[size_t(k)].push_back(std::move(motion));
+        motion.offsets.emplace_back(0.0, 0.0, theta + dk * bin_rad_);
+        motions_[size_t(k)].push_back(std::move(motion));
       }
     }
     for (int dir : {1, -1}) {
@@ -297,7 +382,7 @@ absl::StatusOr<PlanResult> Planner::Plan(const PlanRequest& request) {
         motion.dk = dk;
         motion.reverse = dir < 0;
         const double s_total = dir * options_.step_m;
-        const double kappa = dk * bin_rad / s_total;  // signed curvature over the signed length
+        const double kappa = dk * bin_rad_ / s_total;  // signed curvature over the signed length
         for (int i = 1; i <= samples; ++i) {
           const double s = s_total * i / samples;
           double dx, dy;
@@ -309,232 +394,138 @@ absl::StatusOr<PlanResult> Planner::Plan(const PlanRequest& request) {
           }
           motion.offsets.emplace_back(dx, dy, theta + kappa * s);
         }
-        motions[size_t(k)].push_back(std::move(motion));
+        motions_[size_t(k)].push_back(std::move(motion));
       }
     }
   }
-  auto stride_cells = [&](double resolution_m) {
-    return std::max(1, int(std::lround(options_.state_cell_m / resolution_m)));
-  };
-  const int stride = stride_cells(res);
-  const int64_t sw = grid.width() / stride + 1;
-  auto key_of = [&](double x, double y, int k) {
-    const Eigen::Array2i c = grid.CellOf(Eigen::Vector2d(x, y));
-    const int bin = cspace_->kernels().BinOf(theta0 + k * bin_rad);
-    return ((int64_t(c.y() / stride) * sw) + c.x() / stride) * bins + bin;
-  };
+}
 
-  struct Node {
-    double x, y;
-    int k;
-    double g;
-    int parent;
-    bool reverse;
-    int splice = -1;  // a terminal state: joins the previous path at this pose
-  };
-  // Splicing into the previous path (same goal, same C-space): its poses by closed-set cell,
-  // each registered in the cells within step_m of it.
-  const Previous* splice_into =
-      previous_ && previous_->version == cspace_->version() && previous_->goal_m == request.goal_m &&
-              previous_->goal_theta_rad == request.goal_theta_rad &&
-              previous_->g.size() == previous_->result.path.size() &&
-              previous_->result.path.size() >= 2
-          ? &*previous_
+int Planner::Search::StrideCells(double resolution_m) const {
+  return std::max(1, int(std::lround(options_.state_cell_m / resolution_m)));
+}
+
+int64_t Planner::Search::KeyOf(double x, double y, int k) const {
+  const Eigen::Array2i c = grid_.CellOf(Eigen::Vector2d(x, y));
+  const int bin = cspace_->kernels().BinOf(theta0_ + k * bin_rad_);
+  return ((int64_t(c.y() / stride_) * sw_) + c.x() / stride_) * bins_ + bin;
+}
+
+namespace {
+
+int64_t CellKey(int64_t cx, int64_t cy) { return (cy << 32) ^ int64_t(uint32_t(cx)); }
+
+}  // namespace
+
+void Planner::Search::IndexPreviousPath() {
+  const std::optional<Previous>& previous = planner_->previous_;
+  splice_into_ =
+      previous && previous->version == cspace_->version() && previous->goal_m == request_.goal_m &&
+              previous->goal_theta_rad == request_.goal_theta_rad &&
+              previous->g.size() == previous->result.path.size() &&
+              previous->result.path.size() >= 2
+          ? &*previous
           : nullptr;
-  const double join_m = options_.step_m;
-  absl::flat_hash_map<int64_t, std::vector<int>> splice_cells;
-  auto cell_key = [&](int64_t cx, int64_t cy) { return (cy << 32) ^ int64_t(uint32_t(cx)); };
-  const double stride_m = stride_cells(res) * res;
-  if (splice_into != nullptr) {
-    const std::vector<PathPose>& path = splice_into->result.path;
+  join_m_ = options_.step_m;
+  stride_m_ = StrideCells(res_) * res_;
+  if (splice_into_ != nullptr) {
+    const std::vector<PathPose>& path = splice_into_->result.path;
     for (size_t j = 1; j < path.size(); ++j) {
-      const int64_t x0 = int64_t(std::floor((path[j].x_m - join_m) / stride_m));
-      const int64_t x1 = int64_t(std::floor((path[j].x_m + join_m) / stride_m));
-      const int64_t y0 = int64_t(std::floor((path[j].y_m - join_m) / stride_m));
-      const int64_t y1 = int64_t(std::floor((path[j].y_m + join_m) / stride_m));
+      const int64_t x0 = int64_t(std::floor((path[j].x_m - join_m_) / stride_m_));
+      const int64_t x1 = int64_t(std::floor((path[j].x_m + join_m_) / stride_m_));
+      const int64_t y0 = int64_t(std::floor((path[j].y_m - join_m_) / stride_m_));
+      const int64_t y1 = int64_t(std::floor((path[j].y_m + join_m_) / stride_m_));
       for (int64_t cy = y0; cy <= y1; ++cy) {
-        for (int64_t cx = x0; cx <= x1; ++cx) splice_cells[cell_key(cx, cy)].push_back(int(j));
+        for (int64_t cx = x0; cx <= x1; ++cx) splice_cells_[CellKey(cx, cy)].push_back(int(j));
       }
     }
   }
-  // The cheapest join of the state (x, y, heading index k) at cost g into the previous path:
-  // (total cost, pose index, reverse), or index -1.
-  struct Join {
-    double total = 0;
-    int index = -1;
-    bool reverse = false;
-  };
-  auto best_join = [&](double x, double y, int k, double g, bool node_reverse, bool first) {
-    Join join;
-    const auto it = splice_cells.find(
-        cell_key(int64_t(std::floor(x / stride_m)), int64_t(std::floor(y / stride_m))));
-    if (it == splice_cells.end()) return join;
-    const std::vector<PathPose>& path = splice_into->result.path;
-    const double theta = theta0 + k * bin_rad;
-    const double rest_base = splice_into->g.back();
-    for (int j : it->second) {
-      const PathPose& p = path[size_t(j)];
-      const double d = std::hypot(p.x_m - x, p.y_m - y);
-      if (d > join_m || std::abs(AngleDiff(p.theta_rad, theta)) > bin_rad) continue;
-      bool reverse = node_reverse;
-      if (d > 0.5 * res) {
-        const double direction = std::atan2(p.y_m - y, p.x_m - x);
-        if (std::abs(AngleDiff(direction, theta)) <= 2 * bin_rad) {
-          reverse = false;
-        } else if (std::abs(AngleDiff(direction, theta + std::numbers::pi)) <= 2 * bin_rad) {
-          reverse = true;
-        } else {
-          continue;  // not along the heading: a sideways jump
-        }
+}
+
+// The cheapest join of the state (x, y, heading index k) at cost g into the previous path.
+Join Planner::Search::BestJoin(double x, double y, int k, double g, bool node_reverse,
+                               bool first) const {
+  Join join;
+  const auto it = splice_cells_.find(
+      CellKey(int64_t(std::floor(x / stride_m_)), int64_t(std::floor(y / stride_m_))));
+  if (it == splice_cells_.end()) return join;
+  const std::vector<PathPose>& path = splice_into_->result.path;
+  const double theta = theta0_ + k * bin_rad_;
+  const double rest_base = splice_into_->g.back();
+  for (int j : it->second) {
+    const PathPose& p = path[size_t(j)];
+    const double d = std::hypot(p.x_m - x, p.y_m - y);
+    if (d > join_m_ || std::abs(AngleDiff(p.theta_rad, theta)) > bin_rad_) continue;
+    bool reverse = node_reverse;
+    if (d > 0.5 * res_) {
+      const double direction = std::atan2(p.y_m - y, p.x_m - x);
+      if (std::abs(AngleDiff(direction, theta)) <= 2 * bin_rad_) {
+        reverse = false;
+      } else if (std::abs(AngleDiff(direction, theta + std::numbers::pi)) <= 2 * bin_rad_) {
+        reverse = true;
+      } else {
+        continue;  // not along the heading: a sideways jump
       }
-      const uint8_t c = cspace_->CostAt(p.x_m, p.y_m, p.theta_rad);
-      double total = g + d * (1.0 + options_.cost_weight * c / 254.0) *
-                             (reverse ? options_.reverse_factor : 1.0);
-      if (!first && reverse != node_reverse && d > 0.5 * res) total += options_.switch_penalty_m;
-      const bool next_reverse = size_t(j) + 1 < path.size() ? path[size_t(j) + 1].reverse : reverse;
-      if (size_t(j) + 1 < path.size() && next_reverse != reverse) total += options_.switch_penalty_m;
-      total += rest_base - splice_into->g[size_t(j)];
-      if (join.index >= 0 && total >= join.total) continue;
-      if (!SegmentFree({x, y, theta, false}, p)) continue;
-      join = {total, j, reverse};
     }
-    return join;
-  };
+    const uint8_t c = cspace_->CostAt(p.x_m, p.y_m, p.theta_rad);
+    double total = g + d * (1.0 + options_.cost_weight * c / 254.0) *
+                           (reverse ? options_.reverse_factor : 1.0);
+    if (!first && reverse != node_reverse && d > 0.5 * res_) total += options_.switch_penalty_m;
+    const bool next_reverse = size_t(j) + 1 < path.size() ? path[size_t(j) + 1].reverse : reverse;
+    if (size_t(j) + 1 < path.size() && next_reverse != reverse) total += options_.switch_penalty_m;
+    total += rest_base - splice_into_->g[size_t(j)];
+    if (join.index >= 0 && total >= join.total) continue;
+    if (!planner_->SegmentFree({x, y, theta, false}, p)) continue;
+    join = {total, j, reverse};
+  }
+  return join;
+}
+
+void Planner::Search::PushJoin(Frontier* frontier, int ni, const Join& join) const {
+  if (join.index < 0) return;
+  std::vector<Node>& nodes = frontier->nodes;
+  const PathPose& p = splice_into_->result.path[size_t(join.index)];
+  Node terminal{p.x_m, p.y_m, nodes[size_t(ni)].k, join.total, ni, join.reverse, join.index};
+  nodes.push_back(terminal);
+  frontier->open.emplace(join.total, int(nodes.size()) - 1);  // exact cost to the goal: f = total
+}
+
+std::string Planner::Search::FieldProblem(const Field* field, float h_start, double radius) const {
+  if (field->seeds == 0) {
+    return absl::StrFormat(
+        "no pose within %.2f m of the goal (%.2f, %.2f) fits the footprint: obstacles or unknown "
+        "space",
+        radius, request_.goal_m.x(), request_.goal_m.y());
+  }
+  if (!std::isfinite(h_start)) {
+    return absl::StrFormat(
+        "no corridor wide enough for the footprint joins the start to within %.2f m of the goal",
+        radius);
+  }
+  return "";
+}
+
+void Planner::Search::Run(PlanResult* result) {
+  BuildMotions();
+  stride_ = StrideCells(res_);
+  sw_ = grid_.width() / stride_ + 1;
+  IndexPreviousPath();
   double radius = options_.goal_radius_m;
   std::string reason;
   while (true) {
-    Field* field = FieldFor(request.goal_m, radius);
+    Field* field = planner_->FieldFor(request_.goal_m, radius);
     const float h_start = field->seeds == 0
                               ? kInf
-                              : field->Get(cspace_, start_cell.x(), start_cell.y(),
-                                           options_.cost_weight, threshold);
-    if (field->seeds == 0) {
-      reason = absl::StrFormat(
-          "no pose within %.2f m of the goal (%.2f, %.2f) fits the footprint: obstacles or unknown "
-          "space",
-          radius, request.goal_m.x(), request.goal_m.y());
-    } else if (!std::isfinite(h_start)) {
-      reason = absl::StrFormat(
-          "no corridor wide enough for the footprint joins the start to within %.2f m of the goal",
-          radius);
-    } else {
-      std::vector<Node> nodes;
-      absl::flat_hash_map<int64_t, int> best;
-      using Open = std::pair<double, int>;  // (f, node); ties: larger g first via tiny bias
-      std::priority_queue<Open, std::vector<Open>, std::greater<>> open;
-      nodes.push_back({request.start.x(), request.start.y(), 0, 0.0, -1, false});
-      best[key_of(request.start.x(), request.start.y(), 0)] = 0;
-      open.emplace(kHeuristicScale * options_.heuristic_weight * h_start, 0);
-      const bool may_splice = splice_into != nullptr && radius >= splice_into->result.goal_radius_m;
-      auto push_join = [&](int ni, const Join& join) {
-        if (join.index < 0) return;
-        const PathPose& p = splice_into->result.path[size_t(join.index)];
-        Node terminal{p.x_m, p.y_m, nodes[size_t(ni)].k, join.total, ni, join.reverse, join.index};
-        nodes.push_back(terminal);
-        open.emplace(join.total, int(nodes.size()) - 1);  // exact cost to the goal: f = total
-      };
-      if (may_splice) {
-        push_join(0, best_join(request.start.x(), request.start.y(), 0, 0.0, false, true));
-      }
-      int goal_node = -1;
+                              : field->Get(cspace_, start_cell_.x(), start_cell_.y(),
+                                           options_.cost_weight, threshold_);
+    reason = FieldProblem(field, h_start, radius);
+    if (reason.empty()) {
+      Frontier frontier;
       int64_t expansions = 0;
-      while (!open.empty() && expansions < options_.max_expansions) {
-        const auto [f, ni] = open.top();
-        open.pop();
-        const Node node = nodes[size_t(ni)];
-        if (node.splice >= 0) {
-          goal_node = ni;
-          break;
-        }
-        auto found = best.find(key_of(node.x, node.y, node.k));
-        if (found != best.end() && found->second != ni) continue;  // superseded
-        ++expansions;
-        const double theta = theta0 + node.k * bin_rad;
-        if (std::hypot(node.x - request.goal_m.x(), node.y - request.goal_m.y()) <= radius &&
-            (!request.goal_theta_rad ||
-             std::abs(AngleDiff(theta, *request.goal_theta_rad)) <= options_.goal_heading_tolerance_rad)) {
-          goal_node = ni;
-          break;
-        }
-        for (const Motion& motion : motions[size_t(node.k)]) {
-          double cost_sum = 0;
-          bool free = true;
-          for (const Eigen::Vector3d& o : motion.offsets) {
-            const uint8_t c = cspace_->CostAt(node.x + o.x(), node.y + o.y(), o.z());
-            if (c >= threshold) {
-              free = false;
-              break;
-            }
-            cost_sum += c;
-          }
-          if (!free) continue;
-          const Eigen::Vector3d& end = motion.offsets.back();
-          const double x = node.x + end.x(), y = node.y + end.y();
-          const int k = ((node.k + motion.dk) % bins + bins) % bins;
-          const double cost_factor =
-              1.0 + options_.cost_weight * cost_sum / (254.0 * double(motion.offsets.size()));
-          double g = node.g;
-          bool reverse = motion.reverse;
-          if (motion.rotate) {
-            g += options_.rotate_cost_m * cost_factor;
-            reverse = node.reverse;
-          } else {
-            g += options_.step_m * cost_factor * (motion.reverse ? options_.reverse_factor : 1.0);
-            if (node.parent >= 0 && motion.reverse != node.reverse) g += options_.switch_penalty_m;
-          }
-          const int64_t key = key_of(x, y, k);
-          auto it = best.find(key);
-          if (it != best.end() && nodes[size_t(it->second)].g <= g) continue;
-          const Eigen::Array2i cell = grid.CellOf(Eigen::Vector2d(x, y));
-          const float h = field->Get(cspace_, cell.x(), cell.y(), options_.cost_weight, threshold);
-          if (!std::isfinite(h)) continue;
-          const int index = int(nodes.size());
-          nodes.push_back({x, y, k, g, ni, reverse});
-          best[key] = index;
-          // Slightly prefer deeper nodes among equal f (fewer plateau expansions).
-          open.emplace(g + kHeuristicScale * options_.heuristic_weight * h - 1e-9 * g, index);
-          if (may_splice) push_join(index, best_join(x, y, k, g, reverse, false));
-        }
-      }
-      result.expansions += expansions;
+      const int goal_node = SearchTo(field, h_start, radius, &frontier, &expansions);
+      result->expansions += expansions;
       if (goal_node >= 0) {
-        std::vector<PathPose> path;
-        std::vector<double> g_along;
-        for (int i = goal_node; i >= 0; i = nodes[size_t(i)].parent) {
-          const Node& n = nodes[size_t(i)];
-          const double theta = n.splice >= 0 ? splice_into->result.path[size_t(n.splice)].theta_rad
-                                             : theta0 + n.k * bin_rad;
-          path.push_back({n.x, n.y, std::remainder(theta, 2 * std::numbers::pi), n.reverse});
-          g_along.push_back(n.g);
-        }
-        std::reverse(path.begin(), path.end());
-        std::reverse(g_along.begin(), g_along.end());
-        path[0].theta_rad = request.start.theta();
-        const Node& last = nodes[size_t(goal_node)];
-        result.cost = last.g;
-        size_t movable_end = SIZE_MAX;
-        if (last.splice >= 0) {
-          // The joined pose's g is the total less the rest; then the rest of the previous path.
-          const std::vector<PathPose>& old_path = splice_into->result.path;
-          const std::vector<double>& old_g = splice_into->g;
-          const size_t joined_at = path.size() - 1;
-          g_along.back() = last.g - (old_g.back() - old_g[size_t(last.splice)]);
-          for (size_t j = size_t(last.splice) + 1; j < old_path.size(); ++j) {
-            path.push_back(old_path[j]);
-            g_along.push_back(last.g - (old_g.back() - old_g[j]));
-          }
-          // Smooth the new part and the joint; the rest was smoothed already.
-          movable_end = std::min(path.size(), joined_at + 8);
-          result.spliced = true;
-        }
-        Smooth(&path, movable_end);
-        result.found = true;
-        result.path = std::move(path);
-        result.length_m = PathLength(result.path);
-        result.goal_radius_m = last.splice >= 0 ? splice_into->result.goal_radius_m : radius;
-        previous_ = Previous{cspace_->version(), request.goal_m, request.goal_theta_rad, result,
-                             std::move(g_along)};
-        return finish(result);
+        TakePath(frontier, goal_node, radius, result);
+        return;
       }
       reason = expansions >= options_.max_expansions
                    ? absl::StrCat("the search limit of ", options_.max_expansions,
@@ -542,13 +533,147 @@ absl::StatusOr<PlanResult> Planner::Plan(const PlanRequest& request) {
                    : absl::StrFormat(
                          "no motion sequence fits the footprint through the corridor to within "
                          "%.2f m of the goal (too narrow to pass or to turn%s)",
-                         radius, request.goal_theta_rad ? " to the goal heading" : "");
+                         radius, request_.goal_theta_rad ? " to the goal heading" : "");
     }
     if (radius >= options_.max_goal_radius_m) break;
-    radius = std::min(options_.max_goal_radius_m, std::max(radius * options_.goal_growth, res));
+    radius = std::min(options_.max_goal_radius_m, std::max(radius * options_.goal_growth, res_));
   }
-  result.reason = absl::StrCat("unnavigable: ", reason);
-  result.goal_radius_m = radius;
+  result->reason = absl::StrCat("unnavigable: ", reason);
+  result->goal_radius_m = radius;
+}
+
+int Planner::Search::SearchTo(Field* field, float h_start, double radius, Frontier* frontier,
+                              int64_t* expansions) {
+  std::vector<Node>& nodes = frontier->nodes;
+  nodes.push_back({request_.start.x(), request_.start.y(), 0, 0.0, -1, false});
+  frontier->best[KeyOf(request_.start.x(), request_.start.y(), 0)] = 0;
+  frontier->open.emplace(kHeuristicScale * options_.heuristic_weight * h_start, 0);
+  const bool may_splice = splice_into_ != nullptr && radius >= splice_into_->result.goal_radius_m;
+  if (may_splice) {
+    PushJoin(frontier, 0, BestJoin(request_.start.x(), request_.start.y(), 0, 0.0, false, true));
+  }
+  while (!frontier->open.empty() && *expansions < options_.max_expansions) {
+    const auto [f, ni] = frontier->open.top();
+    frontier->open.pop();
+    const Node node = nodes[size_t(ni)];
+    if (node.splice >= 0) return ni;
+    auto found = frontier->best.find(KeyOf(node.x, node.y, node.k));
+    if (found != frontier->best.end() && found->second != ni) continue;  // superseded
+    ++*expansions;
+    const double theta = theta0_ + node.k * bin_rad_;
+    if (std::hypot(node.x - request_.goal_m.x(), node.y - request_.goal_m.y()) <= radius &&
+        (!request_.goal_theta_rad ||
+         std::abs(AngleDiff(theta, *request_.goal_theta_rad)) <= options_.goal_heading_tolerance_rad)) {
+      return ni;
+    }
+    Expand(field, ni, may_splice, frontier);
+  }
+  return -1;
+}
+
+// Pushes the states the motions_ from node `ni` reach clear of the C-space threshold_.
+void Planner::Search::Expand(Field* field, int ni, bool may_splice, Frontier* frontier) {
+  std::vector<Node>& nodes = frontier->nodes;
+  const Node node = nodes[size_t(ni)];
+  for (const Motion& motion : motions_[size_t(node.k)]) {
+    double cost_sum = 0;
+    bool free = true;
+    for (const Eigen::Vector3d& o : motion.offsets) {
+      const uint8_t c = cspace_->CostAt(node.x + o.x(), node.y + o.y(), o.z());
+      if (c >= threshold_) {
+        free = false;
+        break;
+      }
+      cost_sum += c;
+    }
+    if (!free) continue;
+    const Eigen::Vector3d& end = motion.offsets.back();
+    const double x = node.x + end.x(), y = node.y + end.y();
+    const int k = ((node.k + motion.dk) % bins_ + bins_) % bins_;
+    const double cost_factor =
+        1.0 + options_.cost_weight * cost_sum / (254.0 * double(motion.offsets.size()));
+    double g = node.g;
+    bool reverse = motion.reverse;
+    if (motion.rotate) {
+      g += options_.rotate_cost_m * cost_factor;
+      reverse = node.reverse;
+    } else {
+      g += options_.step_m * cost_factor * (motion.reverse ? options_.reverse_factor : 1.0);
+      if (node.parent >= 0 && motion.reverse != node.reverse) g += options_.switch_penalty_m;
+    }
+    const int64_t key = KeyOf(x, y, k);
+    auto it = frontier->best.find(key);
+    if (it != frontier->best.end() && nodes[size_t(it->second)].g <= g) continue;
+    const Eigen::Array2i cell = grid_.CellOf(Eigen::Vector2d(x, y));
+    const float h = field->Get(cspace_, cell.x(), cell.y(), options_.cost_weight, threshold_);
+    if (!std::isfinite(h)) continue;
+    const int index = int(nodes.size());
+    nodes.push_back({x, y, k, g, ni, reverse});
+    frontier->best[key] = index;
+    // Slightly prefer deeper nodes among equal f (fewer plateau expansions).
+    frontier->open.emplace(g + kHeuristicScale * options_.heuristic_weight * h - 1e-9 * g, index);
+    if (may_splice) PushJoin(frontier, index, BestJoin(x, y, k, g, reverse, false));
+  }
+}
+
+void Planner::Search::TakePath(const Frontier& frontier, int goal_node, double radius,
+                               PlanResult* result) {
+  const std::vector<Node>& nodes = frontier.nodes;
+  std::vector<PathPose> path;
+  std::vector<double> g_along;
+  for (int i = goal_node; i >= 0; i = nodes[size_t(i)].parent) {
+    const Node& n = nodes[size_t(i)];
+    const double theta = n.splice >= 0 ? splice_into_->result.path[size_t(n.splice)].theta_rad
+                                       : theta0_ + n.k * bin_rad_;
+    path.push_back({n.x, n.y, std::remainder(theta, 2 * std::numbers::pi), n.reverse});
+    g_along.push_back(n.g);
+  }
+  std::reverse(path.begin(), path.end());
+  std::reverse(g_along.begin(), g_along.end());
+  path[0].theta_rad = request_.start.theta();
+  const Node& last = nodes[size_t(goal_node)];
+  result->cost = last.g;
+  size_t movable_end = SIZE_MAX;
+  if (last.splice >= 0) {
+    // The joined pose's g is the total less the rest; then the rest of the previous path.
+    const std::vector<PathPose>& old_path = splice_into_->result.path;
+    const std::vector<double>& old_g = splice_into_->g;
+    const size_t joined_at = path.size() - 1;
+    g_along.back() = last.g - (old_g.back() - old_g[size_t(last.splice)]);
+    for (size_t j = size_t(last.splice) + 1; j < old_path.size(); ++j) {
+      path.push_back(old_path[j]);
+      g_along.push_back(last.g - (old_g.back() - old_g[j]));
+    }
+    // Smooth the new part and the joint; the rest was smoothed already.
+    movable_end = std::min(path.size(), joined_at + 8);
+    result->spliced = true;
+  }
+  planner_->Smooth(&path, movable_end);
+  result->found = true;
+  result->path = std::move(path);
+  result->length_m = PathLength(result->path);
+  result->goal_radius_m = last.splice >= 0 ? splice_into_->result.goal_radius_m : radius;
+  planner_->previous_ = Previous{cspace_->version(), request_.goal_m, request_.goal_theta_rad,
+                                 *result, std::move(g_along)};
+}
+
+absl::StatusOr<PlanResult> Planner::Plan(const PlanRequest& request) {
+  const auto t0 = std::chrono::steady_clock::now();
+  if (absl::Status s = options_.Validate(); !s.ok()) return s;
+  if (absl::Status s = CheckRequest(request); !s.ok()) return s;
+  auto finish = [&](PlanResult r) {
+    r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    return r;
+  };
+  if (std::optional<PlanResult> reused = Reuse(request)) return finish(*reused);
+
+  PlanResult result;
+  Search search(this, request);
+  if (std::optional<std::string> problem = search.StartProblem()) {
+    result.reason = *std::move(problem);
+    return finish(result);
+  }
+  search.Run(&result);
   return finish(result);
 }
 

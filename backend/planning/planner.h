@@ -107,7 +107,7 @@ class Planner {
 
  private:
   struct Field;
-  struct Search;
+  class Search;  // one Plan() that searches
   Field* FieldFor(const Eigen::Vector2d& goal_m, double radius_m);
   bool SegmentFree(const PathPose& a, const PathPose& b);
   // Poses at and after movable_end stay where they are (as do the ends and cusps).

@@ -12,17 +12,15 @@
 #include <chrono>
 #include <filesystem>
 
-#include "absl/strings/str_cat.h"
 #include "client/cli/cli.h"
 #include "client/cli/progress_bar.h"
+#include "client/cli/run_steps.h"
 #include "client/map_client.h"
 #include "client/submap_uploader.h"
 #include "client/uploader_sink.h"
 #include "core/carmen_reader.h"
 #include "core/g2o_io.h"
 #include "core/line_reader.h"
-#include "core/map_io.h"
-#include "core/process_memory.h"
 #include "core/trajectory_io.h"
 #include "frontend/rbpf/motion_model.h"
 #include "frontend/rbpf/rbpf_run.h"
@@ -70,152 +68,138 @@ core::PoseGraphFile ChainGraph(const frontend::RbpfRunResult& result, const fron
   return graph;
 }
 
-absl::StatusOr<nlohmann::json> RunRbpfCommand(const RbpfCommandOptions& cmd) {
-  const auto t_start = std::chrono::steady_clock::now();
-  frontend::RbpfOptions options;
+// The filter's options (--config with the flags that override it, checked) and the front-end's
+// (--frontend-config).
+absl::Status LoadOptions(const RbpfCommandOptions& cmd, frontend::RbpfOptions* rbpf_options,
+                         frontend::FrontendOptions* frontend_options) {
+  frontend::RbpfOptions& options = *rbpf_options;
   if (!cmd.config_path.empty()) {
     auto loaded = frontend::LoadRbpfOptions(cmd.config_path);
     if (!loaded.ok()) return loaded.status();
     options = *loaded;
   }
-  frontend::FrontendOptions frontend_options;
   if (!cmd.frontend_config_path.empty()) {
     auto loaded = frontend::LoadFrontendOptions(cmd.frontend_config_path);
     if (!loaded.ok()) return loaded.status();
-    frontend_options = *loaded;
+    *frontend_options = *loaded;
   }
   if (cmd.particles >= 0) options.particles = cmd.particles;
   if (cmd.seed >= 0) options.seed = cmd.seed;
   if (cmd.threads >= 0) options.threads = cmd.threads;
-  if (absl::Status s = options.Validate(); !s.ok()) return s;
+  return options.Validate();
+}
 
-  auto log = core::ReadCarmenLog(cmd.log_path);
-  if (!log.ok()) return log.status();
-  if (log->scans.empty()) {
-    return absl::InvalidArgumentError(absl::StrCat(cmd.log_path, ": no laser scans (FLASER, ROBOTLASER1)"));
+// The server finishes the robot's trajectory (all its submaps processed, a final
+// optimisation), as after `adit run`; then its trajectory of the robot is written to
+// server_trajectory.txt. Returns the report's "streamed".
+absl::StatusOr<nlohmann::json> FinishStreaming(const RbpfCommandOptions& cmd, const Upload& upload,
+                                               const frontend::RbpfRunResult& result,
+                                               const frontend::RbpfOptions& options) {
+  auto finished = FinishOnServer(*upload.client, cmd.robot);
+  if (!finished.ok()) return finished.status();
+  std::vector<core::TimedPose2> server_trajectory;
+  if (finished->trajectory) server_trajectory = finished->trajectory->scan_poses;
+  if (absl::Status s = core::WriteTrajectoryText((std::filesystem::path(cmd.out_dir) / "server_trajectory.txt").string(),
+                                                 server_trajectory);
+      !s.ok()) {
+    return s;
   }
-  const double data_seconds = log->scans.back().time_s - log->scans.front().time_s;
-  std::error_code ec;
-  std::filesystem::create_directories(cmd.out_dir, ec);
-  if (ec) return absl::PermissionDeniedError(absl::StrCat(cmd.out_dir, ": cannot create: ", ec.message()));
+  return nlohmann::json{{"server", cmd.server},
+                        {"robot", cmd.robot},
+                        {"submaps", result.submaps},
+                        {"lag_steps", options.submap_lag_steps},
+                        {"scans_sent", int64_t(result.streamed_trajectory.size())},
+                        {"server_trajectory_poses", int64_t(server_trajectory.size())},
+                        {"server_submaps", finished->finish.submaps},
+                        {"final_chi2", finished->finish.final_chi2},
+                        // How far the final best trajectory moved from the poses sent.
+                        {"rms_change_after_sent_m", result.streamed_rms_change_m},
+                        {"max_change_after_sent_m", result.streamed_max_change_m},
+                        {"rms_change_after_sent_rad", result.streamed_rms_change_rad},
+                        {"uploads", UploadsJson(upload.sink->uploader().stats())}};
+}
 
-  // The map server the best particle's submaps go to (optional).
-  std::unique_ptr<client::MapClient> client;
-  std::unique_ptr<client::UploaderSink> sink;
-  if (!cmd.server.empty()) {
-    client::ClientOptions client_options;
-    client_options.server = cmd.server;
-    client_options.token = cmd.token;
-    client_options.tls_root_cert_file = cmd.tls_ca_file;
-    auto connected = client::MapClient::Connect(client_options);
-    if (!connected.ok()) return connected.status();
-    client = std::move(*connected);
-    client::UploaderOptions uploader_options;
-    uploader_options.patience_s = cmd.patience_s;
-    auto opened = client::UploaderSink::Open(*client, cmd.robot, uploader_options,
-                                             /*flush_timeout_s=*/cmd.patience_s);
-    if (!opened.ok()) return opened.status();
-    sink = std::move(*opened);
-  }
-
-  ProgressBar progress(cmd.progress && StderrIsTerminal(), int64_t(log->scans.size()), data_seconds,
-                       "resamplings");
-  auto result = frontend::RunRbpf(
-      log->scans, options, [&progress](int64_t done, int64_t resamplings) { progress.Update(done, resamplings); },
-      sink.get(), frontend_options);
-  if (!result.ok()) return result.status();
-  // The server finishes the robot's trajectory (all its submaps processed, a final
-  // optimisation), as after `adit run`; then its trajectory of the robot is read back.
-  nlohmann::json streamed;
-  if (client != nullptr) {
-    progress.Note("filter done; waiting for the server to absorb the submaps...");
-    auto finished = client->FinishTrajectory(cmd.robot, 0.0);
-    if (!finished.ok()) return finished.status();
-    auto trajectories = client->GetTrajectories({cmd.robot});
-    if (!trajectories.ok()) return trajectories.status();
-    std::vector<core::TimedPose2> server_trajectory;
-    for (const auto& t : trajectories->trajectories) {
-      if (t.robot == cmd.robot) server_trajectory = t.scan_poses;
-    }
-    if (absl::Status s = core::WriteTrajectoryText((std::filesystem::path(cmd.out_dir) / "server_trajectory.txt").string(),
-                                                   server_trajectory);
-        !s.ok()) {
-      return s;
-    }
-    const client::UploaderStats uploads = sink->uploader().stats();
-    streamed = {{"server", cmd.server},
-                {"robot", cmd.robot},
-                {"submaps", result->submaps},
-                {"lag_steps", options.submap_lag_steps},
-                {"scans_sent", int64_t(result->streamed_trajectory.size())},
-                {"server_trajectory_poses", int64_t(server_trajectory.size())},
-                {"server_submaps", finished->submaps},
-                {"final_chi2", finished->final_chi2},
-                // How far the final best trajectory moved from the poses sent.
-                {"rms_change_after_sent_m", result->streamed_rms_change_m},
-                {"max_change_after_sent_m", result->streamed_max_change_m},
-                {"rms_change_after_sent_rad", result->streamed_rms_change_rad},
-                {"uploads", {{"sent", uploads.sent}, {"acked", uploads.acked}, {"resent", uploads.resent},
-                             {"duplicates", uploads.duplicates}, {"reconnects", uploads.reconnects}}}};
-  }
-
-  const std::filesystem::path out(cmd.out_dir);
-  const core::MapImage image = core::RenderMap(result->map);
-  if (absl::Status s = core::WritePng(image, (out / "map.png").string()); !s.ok()) return s;
-  if (absl::Status s = core::WriteRosMap(image, (out / "map.yaml").string()); !s.ok()) return s;
-  if (absl::Status s = core::WriteTrajectoryText((out / "trajectory.txt").string(), result->trajectory); !s.ok()) return s;
-  if (absl::Status s = core::WriteTrajectoryTum((out / "trajectory.tum").string(), result->trajectory); !s.ok()) return s;
-  if (absl::Status s = core::WriteG2oFile((out / "graph.g2o").string(), ChainGraph(*result, options)); !s.ok()) return s;
-
-  const double seconds_total =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+// report.json (the printed line leaves the per-scan series out).
+nlohmann::json Report(const RbpfCommandOptions& cmd, const core::CarmenLog& log,
+                      const frontend::RbpfRunResult& result, const frontend::RbpfOptions& options,
+                      double seconds_total) {
   nlohmann::json neff = nlohmann::json::array(), volume = nlohmann::json::array();
   nlohmann::json processed = nlohmann::json::array(), resampled_at = nlohmann::json::array();
-  for (const frontend::RbpfStep& s : result->steps) {
+  for (const frontend::RbpfStep& s : result.steps) {
     processed.push_back(s.scan_index);
     neff.push_back(s.neff);
     volume.push_back(s.cloud_volume);
     if (s.resampled) resampled_at.push_back(s.scan_index);
   }
-  nlohmann::json report;
-  report["log"] = cmd.log_path;
-  report["scans"] = int64_t(log->scans.size());
-  report["scans_processed"] = int64_t(result->steps.size());
+  nlohmann::json report = LogRunReport(cmd.log_path, log, seconds_total, cmd.out_dir);
+  report["scans_processed"] = int64_t(result.steps.size());
   report["particles"] = options.particles;
-  report["resamplings"] = result->resamplings;
+  report["resamplings"] = result.resamplings;
   report["improved_proposal"] = options.improved_proposal;
   report["adaptive_resampling"] = options.adaptive_resampling;
   report["seed"] = options.seed;
   report["threads"] = options.threads;
-  report["proposal_matched"] = result->matched;
-  report["proposal_fallbacks"] = result->fallbacks;
-  report["odometry_doubted"] = result->odometry_doubted;
-  report["odometry_replaced"] = result->odometry_replaced;
+  report["proposal_matched"] = result.matched;
+  report["proposal_fallbacks"] = result.fallbacks;
+  report["odometry_doubted"] = result.odometry_doubted;
+  report["odometry_replaced"] = result.odometry_replaced;
   report["motion"] = {{"source", options.motion_source},
-                      {"steps_replaced", result->motion_steps_replaced},
-                      {"front_end_rejected_scans", result->front_end_rejected_scans},
-                      {"seconds_front_end", result->seconds_front_end}};
-  report["log_warnings"] = log->stats.malformed;
-  report["max_range_m"] = log->scans.front().max_range_m;
-  report["beams"] = int64_t(log->scans.front().ranges_m.size());
-  report["data_seconds"] = data_seconds;
-  report["seconds_filter"] = result->seconds;
-  report["seconds_total"] = seconds_total;
-  report["realtime_factor"] = seconds_total > 0 ? data_seconds / seconds_total : 0;
-  report["peak_rss_mb"] = core::PeakRssMb();
-  report["map"] = {{"width", result->map.width()}, {"height", result->map.height()},
-                   {"resolution_m", result->map.resolution_m()}};
-  report["map_memory"] = {{"held_mb", result->map_bytes_held / 1048576.0},
-                          {"full_copies_mb", result->map_bytes_full_copies / 1048576.0},
-                          {"peak_held_mb", result->peak_map_bytes_held / 1048576.0}};
+                      {"steps_replaced", result.motion_steps_replaced},
+                      {"front_end_rejected_scans", result.front_end_rejected_scans},
+                      {"seconds_front_end", result.seconds_front_end}};
+  report["seconds_filter"] = result.seconds;
+  report["map"] = {{"width", result.map.width()}, {"height", result.map.height()},
+                   {"resolution_m", result.map.resolution_m()}};
+  report["map_memory"] = {{"held_mb", result.map_bytes_held / 1048576.0},
+                          {"full_copies_mb", result.map_bytes_full_copies / 1048576.0},
+                          {"peak_held_mb", result.peak_map_bytes_held / 1048576.0}};
   // Per processed scan (index into the log's scans): N_eff before resampling and the volume of
   // the PCA-oriented bounding box of the particle cloud (m² rad), the exploration's H(t).
   report["processed_scans"] = processed;
   report["neff"] = neff;
   report["uncertainty_volume"] = volume;
   report["resampled_at"] = resampled_at;
+  return report;
+}
+
+absl::StatusOr<nlohmann::json> RunRbpfCommand(const RbpfCommandOptions& cmd) {
+  const auto t_start = std::chrono::steady_clock::now();
+  frontend::RbpfOptions options;
+  frontend::FrontendOptions frontend_options;
+  if (absl::Status s = LoadOptions(cmd, &options, &frontend_options); !s.ok()) return s;
+  auto log = ReadLogAndCreateOutDir(cmd.log_path, cmd.out_dir);
+  if (!log.ok()) return log.status();
+
+  // The map server the best particle's submaps go to (optional).
+  Upload upload;
+  if (!cmd.server.empty()) {
+    auto opened = OpenUpload(cmd.server, cmd.token, cmd.tls_ca_file, cmd.robot, cmd.patience_s);
+    if (!opened.ok()) return opened.status();
+    upload = *std::move(opened);
+  }
+
+  ProgressBar progress(cmd.progress && StderrIsTerminal(), int64_t(log->scans.size()),
+                       DataSeconds(*log), "resamplings");
+  auto result = frontend::RunRbpf(
+      log->scans, options, [&progress](int64_t done, int64_t resamplings) { progress.Update(done, resamplings); },
+      upload.sink.get(), frontend_options);
+  if (!result.ok()) return result.status();
+  nlohmann::json streamed;
+  if (upload.client != nullptr) {
+    progress.Note("filter done; waiting for the server to absorb the submaps...");
+    auto finished = FinishStreaming(cmd, upload, *result, options);
+    if (!finished.ok()) return finished.status();
+    streamed = *std::move(finished);
+  }
+
+  if (absl::Status s = WriteMapAndTrajectory(cmd.out_dir, result->map, result->trajectory); !s.ok()) return s;
+  const std::filesystem::path out(cmd.out_dir);
+  if (absl::Status s = core::WriteG2oFile((out / "graph.g2o").string(), ChainGraph(*result, options)); !s.ok()) return s;
+
+  const double seconds_total =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+  nlohmann::json report = Report(cmd, *log, *result, options, seconds_total);
   if (!streamed.is_null()) report["streamed"] = streamed;
-  report["out"] = cmd.out_dir;
   if (absl::Status s = core::WriteFileAtomically((out / "report.json").string(), report.dump(2) + "\n"); !s.ok()) return s;
   // The printed line leaves the per-scan series out (they are in report.json).
   for (const char* key : {"processed_scans", "neff", "uncertainty_volume", "resampled_at"}) report.erase(key);
