@@ -6,9 +6,11 @@
 
 namespace adit::core {
 
+// Off a cell border the grid has one column (row) beyond the cell of hi_m: the rule the global
+// map, the tiled map and the planning grid always had, kept so that their cells do not move.
 absl::StatusOr<GridGeometry> GridCoveringBox(const Eigen::Vector2d& lo_m, const Eigen::Vector2d& hi_m,
                                              double resolution_m, int64_t max_cells,
-                                             std::string_view what) {
+                                             absl::string_view what) {
   const double res = resolution_m;
   GridGeometry geometry;
   geometry.resolution_m = res;

@@ -6,11 +6,11 @@
 #pragma once
 
 #include <cstdint>
-#include <string_view>
 
 #include <Eigen/Core>
 
 #include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
 
 namespace adit::core {
 
@@ -31,7 +31,7 @@ struct GridGeometry {
 // width × height, width or height is above max_cells (or is not a number).
 absl::StatusOr<GridGeometry> GridCoveringBox(const Eigen::Vector2d& lo_m, const Eigen::Vector2d& hi_m,
                                              double resolution_m, int64_t max_cells,
-                                             std::string_view what);
+                                             absl::string_view what);
 
 // The lattice index of the grid's cell (0, 0): origin_m / resolution_m, rounded (exact for an
 // origin that GridCoveringBox laid out).

@@ -3,7 +3,6 @@
 #include <filesystem>
 
 #include "absl/strings/str_cat.h"
-#include "client/submap_uploader.h"
 #include "core/map_io.h"
 #include "core/process_memory.h"
 

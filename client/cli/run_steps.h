@@ -13,6 +13,7 @@
 
 #include "absl/status/statusor.h"
 #include "client/map_client.h"
+#include "client/submap_uploader.h"
 #include "client/uploader_sink.h"
 #include "core/carmen_reader.h"
 #include "core/occupancy_grid.h"

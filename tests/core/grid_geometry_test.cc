@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <limits>
+#include <string>
 
 #include <gtest/gtest.h>
 
@@ -36,22 +37,33 @@ TEST(GridCoveringBoxTest, UpperCornerOnACellBorderGetsItsCell) {
   EXPECT_EQ(g->height, 3);
 }
 
-TEST(GridCoveringBoxTest, APointIsOneCell) {
-  const absl::StatusOr<GridGeometry> g =
-      GridCoveringBox(Eigen::Vector2d(-3.3, 7.7), Eigen::Vector2d(-3.3, 7.7), 1.0, 1, "map");
-  ASSERT_TRUE(g.ok()) << g.status();
-  EXPECT_EQ(g->origin_m, Eigen::Vector2d(-4, 7));
-  EXPECT_EQ(g->width, 1);
-  EXPECT_EQ(g->height, 1);
+TEST(GridCoveringBoxTest, APointGetsTheCellsAroundItsCorner) {
+  // Inside a cell: the rule's extra column and row (⌈0.7⌉ + 1 = 2).
+  const absl::StatusOr<GridGeometry> inside =
+      GridCoveringBox(Eigen::Vector2d(-3.3, 7.7), Eigen::Vector2d(-3.3, 7.7), 1.0, 4, "map");
+  ASSERT_TRUE(inside.ok()) << inside.status();
+  EXPECT_EQ(inside->origin_m, Eigen::Vector2d(-4, 7));
+  EXPECT_EQ(inside->width, 2);
+  EXPECT_EQ(inside->height, 2);
+  // On a lattice corner: one cell.
+  const absl::StatusOr<GridGeometry> corner =
+      GridCoveringBox(Eigen::Vector2d(-3, 7), Eigen::Vector2d(-3, 7), 1.0, 1, "map");
+  ASSERT_TRUE(corner.ok()) << corner.status();
+  EXPECT_EQ(corner->origin_m, Eigen::Vector2d(-3, 7));
+  EXPECT_EQ(corner->width, 1);
+  EXPECT_EQ(corner->height, 1);
 }
 
 TEST(GridCoveringBoxTest, MoreCellsThanTheCapAreRefusedNamingTheGrid) {
   // 10 x 10 cells: fits a cap of 100, not of 99.
-  const Eigen::Vector2d lo(0.5, 0.5), hi(9.5, 9.5);
-  EXPECT_TRUE(GridCoveringBox(lo, hi, 1.0, 100, "map").ok());
+  const Eigen::Vector2d lo(0, 0), hi(9, 9);
+  const absl::StatusOr<GridGeometry> fits = GridCoveringBox(lo, hi, 1.0, 100, "map");
+  ASSERT_TRUE(fits.ok()) << fits.status();
+  EXPECT_EQ(fits->width, 10);
+  EXPECT_EQ(fits->height, 10);
   const absl::StatusOr<GridGeometry> g = GridCoveringBox(lo, hi, 1.0, 99, "planning map");
   ASSERT_EQ(g.status().code(), absl::StatusCode::kResourceExhausted);
-  EXPECT_EQ(g.status().message(),
+  EXPECT_EQ(std::string(g.status().message()),
             "planning map of 10x10 cells at 1 m exceeds the limit of 99 cells");
 }
 
