@@ -335,8 +335,11 @@ absl::StatusOr<bool> CarmenReader::ParseLine(std::string_view line, CarmenRecord
       value.append(tok[i].data(), tok[i].size());
     }
     // A key read as a number must hold one within its range (else it would fall back to the
-    // default silently, or pass 1e308 on as a mount offset).
-    if (const FieldRange* range = NumericParamRange(record->param_key)) {
+    // default silently, or pass 1e308 on as a mount offset). A value of several words (CARMEN's
+    // own "PARAM key value ipc_ts host logger_ts" leaves "value ipc_ts" here) is not checked:
+    // ParamDouble never reads it as a number, so it falls back to the default, as it always has.
+    const FieldRange* range = NumericParamRange(record->param_key);
+    if (range != nullptr && value.find(' ') == std::string::npos) {
       double v = 0;
       if (auto s = ParseFieldInRange(value, absl::StrCat("PARAM ", record->param_key), *range, &v);
           !s.ok()) {

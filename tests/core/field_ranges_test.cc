@@ -86,6 +86,22 @@ TEST(FieldRangesTest, CarmenMountOffsetBeyondTenMetresIsRefusedWithFileLineAndFi
             "accepted");
 }
 
+// fr079's PARAM lines have CARMEN's six fields ("PARAM key value ipc_ts host logger_ts"): the
+// reader keeps "value ipc_ts" as the value, which ParamDouble never reads as a number, so such a
+// line is read (strictly too) and its offset is not applied, as before the range checks. (Found
+// by slam_bench --perturb on fr079, which reads strictly; applying these offsets would change
+// the benchmark logs' figures and is left for a change of its own.)
+TEST(FieldRangesTest, CarmenSixFieldParamLineIsReadAndItsValueLeftAsText) {
+  const std::string log =
+      "PARAM robot_frontlaser_offset -0.04 1071078718.462495 merci 1071078718.462494\n" +
+      kGoodFlaser;
+  EXPECT_EQ(StrictError("six.clf", log), "accepted");
+  absl::StatusOr<CarmenLog> read = ReadCarmenLog(WriteTemp("six2.clf", log), {.strict = true});
+  ASSERT_TRUE(read.ok()) << read.status();
+  ASSERT_EQ(read->scans.size(), 1u);
+  EXPECT_EQ(read->scans[0].base_from_laser.x(), 0.0);
+}
+
 TEST(FieldRangesTest, CarmenPosesRangesAndTimestampsOutsideTheirRangesAreRefused) {
   struct Case {
     std::string line;
