@@ -8,6 +8,8 @@
 #include <string>
 #include <vector>
 
+#include "testing/source_dir.h"
+
 namespace adit::bench {
 
 // Fills the defaults when `logs` is empty; false (with a message on stderr) when `relations` is

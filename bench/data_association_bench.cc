@@ -55,6 +55,7 @@
 #include "backend/stats_json.h"
 #include "backend/pose_graph.h"
 #include "core/g2o_io.h"
+#include "testing/source_dir.h"
 
 namespace {
 

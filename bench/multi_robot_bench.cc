@@ -24,6 +24,7 @@
 #include "core/log_split.h"
 #include "core/relations.h"
 #include "core/relations_json.h"
+#include "testing/source_dir.h"
 
 namespace {
 

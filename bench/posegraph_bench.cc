@@ -17,6 +17,7 @@
 
 #include "backend/graph_optimize.h"
 #include "core/g2o_io.h"
+#include "testing/source_dir.h"
 
 namespace {
 

@@ -51,6 +51,7 @@
 #include "server/graph_worker.h"
 #include "server/map_publisher.h"
 #include "server/map_server.h"
+#include "testing/source_dir.h"
 
 namespace {
 

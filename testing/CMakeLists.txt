@@ -4,6 +4,10 @@
 #                       (slam_bench, sim_bench, place_recognition_bench, slam_pipeline_test).
 #   adit_multi_robot:   several robots streaming through one embedded server
 #                       (multi_robot_bench, multi_robot_test).
+# adit_source_dir: the source root for tests and benchmarks (testing/source_dir.h).
+add_library(adit_source_dir source_dir.cc)
+target_compile_definitions(adit_source_dir PRIVATE ADIT_SOURCE_DIR_PATH="${PROJECT_SOURCE_DIR}")
+target_include_directories(adit_source_dir PUBLIC ${PROJECT_SOURCE_DIR})
 add_library(adit_slam_pipeline slam_pipeline.cc)
 target_link_libraries(adit_slam_pipeline PUBLIC adit_frontend adit_backend absl::statusor)
 add_library(adit_multi_robot multi_robot.cc)

@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include "backend/backend_config.h"
+#include "testing/source_dir.h"
 
 namespace adit::backend {
 namespace {

@@ -10,6 +10,7 @@
 #include "backend/chordal_initializer.h"
 #include "core/covariance.h"
 #include "core/g2o_io.h"
+#include "testing/source_dir.h"
 
 namespace adit::backend {
 namespace {

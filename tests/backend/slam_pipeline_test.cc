@@ -14,6 +14,7 @@
 #include "testing/slam_pipeline.h"
 #include "core/carmen_reader.h"
 #include "core/relations.h"
+#include "testing/source_dir.h"
 
 namespace adit::bench {
 namespace {

@@ -17,6 +17,7 @@
 #include "core/relations.h"
 #include "core/trajectory_io.h"
 #include "tests/client/run_command.h"
+#include "testing/source_dir.h"
 
 namespace adit::client {
 namespace {

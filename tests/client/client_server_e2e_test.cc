@@ -20,6 +20,7 @@
 #include "server/map_server.h"
 #include "server/submap_store.h"
 #include "tests/client/run_command.h"
+#include "testing/source_dir.h"
 
 namespace adit::client {
 namespace {

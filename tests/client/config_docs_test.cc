@@ -9,6 +9,7 @@
 #include <string>
 
 #include "tests/client/run_command.h"
+#include "testing/source_dir.h"
 
 namespace adit::client::testing {
 namespace {

@@ -12,6 +12,7 @@
 #include "server/map_server.h"
 #include "tests/client/run_command.h"
 #include "tests/server/test_util.h"
+#include "testing/source_dir.h"
 
 namespace adit::client {
 namespace {

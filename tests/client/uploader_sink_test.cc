@@ -20,6 +20,7 @@
 #include "proto/convert.h"
 #include "server/map_server.h"
 #include "tests/server/test_util.h"
+#include "testing/source_dir.h"
 
 namespace adit::client {
 namespace {

@@ -1,4 +1,5 @@
 #include "core/carmen_reader.h"
+#include "testing/source_dir.h"
 
 #include <algorithm>
 #include <cmath>

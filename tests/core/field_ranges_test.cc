@@ -17,6 +17,7 @@
 #include "core/text_fields.h"
 #include "core/trajectory_io.h"
 #include "tests/core/temp_files.h"
+#include "testing/source_dir.h"
 
 namespace adit::core {
 namespace {

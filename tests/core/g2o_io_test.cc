@@ -1,4 +1,5 @@
 #include "core/g2o_io.h"
+#include "testing/source_dir.h"
 
 #include <cstdio>
 #include <fstream>

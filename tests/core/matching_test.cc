@@ -17,6 +17,7 @@
 #include "core/matching/probability_grid_inserter.h"
 #include "sim/laser_model.h"
 #include "sim/world.h"
+#include "testing/source_dir.h"
 
 namespace adit::core {
 namespace {

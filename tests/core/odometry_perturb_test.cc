@@ -12,6 +12,7 @@
 
 #include "core/carmen_reader.h"
 #include "tests/core/temp_files.h"
+#include "testing/source_dir.h"
 
 namespace adit::core {
 namespace {

@@ -9,6 +9,7 @@
 #include <gtest/gtest.h>
 
 #include "core/carmen_reader.h"
+#include "testing/source_dir.h"
 
 namespace adit::core {
 namespace {

@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include "frontend/frontend_options.h"
+#include "testing/source_dir.h"
 
 namespace adit::frontend {
 namespace {

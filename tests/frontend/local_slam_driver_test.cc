@@ -14,6 +14,7 @@
 #include "core/carmen_reader.h"
 #include "core/submap.h"
 #include "core/submap_sink.h"
+#include "testing/source_dir.h"
 
 namespace adit::frontend {
 namespace {

@@ -14,6 +14,7 @@
 #include <gtest/gtest.h>
 
 #include "fuzz/fuzz_targets.h"
+#include "testing/source_dir.h"
 
 namespace adit::fuzz {
 namespace {

@@ -16,6 +16,7 @@
 #include "server/map_service.h"
 #include "server/submap_store.h"
 #include "tests/server/test_util.h"
+#include "testing/source_dir.h"
 
 namespace adit::server {
 namespace {
@@ -729,8 +730,8 @@ std::string ReadText(const std::string& path) {
 TEST(MapServerTest, ServesOverTlsWhenGivenACertificate) {
   TempDir dir;
   ServerOptions options = Options(dir);
-  options.tls_cert_file = ADIT_SOURCE_DIR "/data/test/tls/server.crt";
-  options.tls_key_file = ADIT_SOURCE_DIR "/data/test/tls/server.key";
+  options.tls_cert_file = std::string(ADIT_SOURCE_DIR) + "/data/test/tls/server.crt";
+  options.tls_key_file = std::string(ADIT_SOURCE_DIR) + "/data/test/tls/server.key";
   auto server = StartServer(options);
   ASSERT_TRUE(server);
 

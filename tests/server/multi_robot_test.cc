@@ -16,6 +16,7 @@
 #include "core/carmen_reader.h"
 #include "core/log_split.h"
 #include "core/relations.h"
+#include "testing/source_dir.h"
 
 namespace adit {
 namespace {

@@ -29,6 +29,7 @@
 #include "server/map_server.h"
 #include "tests/server/headless_browser.h"
 #include "tests/server/test_util.h"
+#include "testing/source_dir.h"
 
 namespace adit::server {
 namespace {

@@ -18,6 +18,7 @@
 
 #include "server/map_server.h"
 #include "tests/server/test_util.h"
+#include "testing/source_dir.h"
 
 namespace adit::server {
 namespace {

@@ -11,6 +11,7 @@
 #include "core/map_io.h"
 #include "core/trajectory_io.h"
 #include "tests/client/run_command.h"
+#include "testing/source_dir.h"
 
 namespace adit {
 namespace {

@@ -14,6 +14,7 @@
 #include "frontend/rbpf/motion_model.h"
 #include "frontend/rbpf/rbpf_options.h"
 #include "frontend/rbpf/rbpf_run.h"
+#include "testing/source_dir.h"
 
 namespace adit::frontend {
 namespace {
