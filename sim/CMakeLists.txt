@@ -10,5 +10,6 @@ add_library(adit_sim
   waypoint_follower.cc
   world3d.cc
   world.cc
+  world_from_log.cc
 )
 target_link_libraries(adit_sim PUBLIC adit_core absl::status absl::statusor absl::strings)

@@ -119,6 +119,43 @@ TEST(SimCliTest, EvalAteIsZeroForTheTruthAndRigidCopiesAndKnownForAKnownError) {
   EXPECT_NEAR(known["mean_m"].get<double>(), 0.05, 0.002);
 }
 
+// `adit sim world`: a world drawn from a run's scans at their true poses (LOG.truth), which
+// `adit sim run --world W.yaml` drives in; a trajectory that does not fit the log is refused.
+TEST(SimCliTest, WorldFromLogIsDrawnFromTheTruthAndDrivable) {
+  const auto dir = TempDir("world");
+  const std::string log = ShortRun(dir);
+  const std::string world = (dir / "w.yaml").string();
+  auto r = RunAdit("sim world --from-log " + log + " --trajectory " + log + ".truth --out " + world);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  auto json = LastJsonLine(r.out);
+  EXPECT_EQ(json["scans"].get<int>(), 61) << r.out;
+  EXPECT_EQ(json["poses_on_free"].get<int>(), 61) << r.out;
+  EXPECT_EQ(json["scans_without_pose"].get<int>(), 0) << r.out;
+  EXPECT_GT(json["free_area_m2"].get<double>(), 10.0) << r.out;
+  EXPECT_TRUE(std::filesystem::exists(dir / "w.pgm"));
+  // Drive the first metres of the logged path again, in the drawn world.
+  auto truth = core::ReadTrajectory(log + ".truth");
+  ASSERT_TRUE(truth.ok()) << truth.status();
+  const core::Pose2& a = truth->front().pose;
+  const core::Pose2& b = (*truth)[truth->size() / 2].pose;
+  r = RunAdit("sim run --world " + world + " --seed 1 --waypoints '" + std::to_string(a.x()) + "," +
+              std::to_string(a.y()) + ";" + std::to_string(b.x()) + "," + std::to_string(b.y()) +
+              "' --out " + (dir / "again.clf").string());
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  json = LastJsonLine(r.out);
+  EXPECT_TRUE(json["route_completed"].get<bool>()) << r.out;
+  // A pose whose timestamp is no scan's: refused, naming the file.
+  const std::string bad = (dir / "bad.txt").string();
+  ASSERT_TRUE(core::WriteTrajectoryText(bad, {{12345.0, core::Pose2()}}).ok());
+  r = RunAdit("sim world --from-log " + log + " --trajectory " + bad + " --out " + world);
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.err.find(bad), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("matches no later scan"), std::string::npos) << r.err;
+  r = RunAdit("sim world --from-log " + log + " --out " + (dir / "w.png").string());
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.err.find("--out"), std::string::npos) << r.err;
+}
+
 TEST(SimCliTest, BadInputGivesAOneLineErrorAndNonZeroExit) {
   const auto dir = TempDir("errors");
   const auto unknown = RunAdit("sim run --world atlantis --out " + (dir / "x.clf").string());
