@@ -5,3 +5,4 @@ add_library(adit_frontend frontend_options.cc local_slam.cc local_slam_driver.cc
 target_link_libraries(adit_frontend PUBLIC adit_core adit_matching absl::status absl::statusor
                       nlohmann_json::nlohmann_json PRIVATE absl::strings Threads::Threads)
 add_subdirectory(rbpf)
+add_subdirectory(exploration)
