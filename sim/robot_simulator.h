@@ -9,7 +9,10 @@
 // draw from their own options' seeds (SetSeed derives both from one).
 // A run fails with InvalidArgument when an option is invalid or the robot's true position enters
 // an occupied cell (the route crosses a wall).
-// Thread-safety: Simulate is reentrant.
+// RobotSimulator is the same run one control period at a time, for a closed loop (an explorer
+// that gives the robot a new route while it drives); SimulateRun is a RobotSimulator driven
+// along one route, so both give the same measurements for the same seed and route.
+// Thread-safety: SimulateRun is reentrant; a RobotSimulator is used by one thread.
 #pragma once
 
 #include <cstdint>
@@ -35,13 +38,13 @@ LaserModelOptions DefaultSimulatorLaser();
 struct RobotSimulatorOptions {
   // Rates are rounded to a whole number of control periods (100 Hz: 20 Hz = every 5th step).
   double control_rate_hz = 100.0;
-  double odometry_rate_hz = 20.0;   // ODOM messages
-  double laser_rate_hz = 5.0;       // laser scans (each also gets an odometry reading)
+  double odometry_rate_hz = 20.0;  // ODOM messages
+  double laser_rate_hz = 5.0;      // laser scans (each also gets an odometry reading)
   double initial_wait_s = 2.0;
   double final_wait_s = 1.0;
   double max_duration_s = 3600.0;
   double start_time_s = 1000.0;
-  core::Pose2 base_from_laser;      // laser mount offset
+  core::Pose2 base_from_laser;  // laser mount offset
   LaserModelOptions laser = DefaultSimulatorLaser();
   OdometryModelOptions odometry;
   WaypointFollowerOptions follower;
@@ -52,9 +55,9 @@ struct RobotSimulatorOptions {
 };
 
 struct SimulatedScan {
-  core::LaserScan scan;          // ranges, noisy odometry (odom_pose, laser_pose), mount offset
-  core::Pose2 map_from_base;     // ground truth of the robot base
-  core::Pose2 map_from_laser;    // ground truth of the laser (map_from_base · base_from_laser)
+  core::LaserScan scan;        // ranges, noisy odometry (odom_pose, laser_pose), mount offset
+  core::Pose2 map_from_base;   // ground truth of the robot base
+  core::Pose2 map_from_laser;  // ground truth of the laser (map_from_base · base_from_laser)
 };
 
 struct SimulatedOdometry {
@@ -65,10 +68,49 @@ struct SimulatedOdometry {
 struct SimulationResult {
   std::vector<SimulatedScan> scans;
   std::vector<SimulatedOdometry> odometry;
-  double distance_m = 0;          // true distance driven
-  double duration_s = 0;          // simulated time from the first to the last step
+  double distance_m = 0;  // true distance driven
+  double duration_s = 0;  // simulated time from the first to the last step
   bool route_completed = false;
   size_t waypoints_reached = 0;
+};
+
+class RobotSimulator {
+ public:
+  // `world` must outlive the simulator. Errors: invalid options, a start inside an obstacle.
+  static absl::StatusOr<RobotSimulator> Create(const World* world, const core::Pose2& start,
+                                               const RobotSimulatorOptions& options);
+
+  // The measurements due at the current step (odometry and/or a scan), appended to `out`.
+  void Measure(SimulationResult* out);
+  // Moves one control period: standing during initial_wait_s, then following the route.
+  // InvalidArgument when the robot's true position enters an occupied cell.
+  absl::Status Move(SimulationResult* out);
+  void SetRoute(std::vector<Eigen::Vector2d> route) { follower_.SetWaypoints(std::move(route)); }
+
+  bool route_done() const { return follower_.done(); }
+  size_t next_waypoint() const { return follower_.next_waypoint(); }
+  bool waiting() const { return step_ < wait_steps_; }  // still in initial_wait_s
+  int64_t step() const { return step_; }
+  double time_s() const;  // of the current step
+  double elapsed_s() const { return double(step_) * dt_; }
+  const core::Pose2& truth() const { return truth_; }
+  const core::Pose2& odometry() const { return odometry_.pose(); }
+  const RobotSimulatorOptions& options() const { return options_; }
+
+ private:
+  RobotSimulator(const World* world, const core::Pose2& start,
+                 const RobotSimulatorOptions& options);
+
+  const World* world_;
+  RobotSimulatorOptions options_;
+  double dt_;
+  int64_t odom_every_, laser_every_, wait_steps_;
+  LaserModel laser_;
+  OdometryModel odometry_;
+  WaypointFollower follower_;
+  core::Pose2 truth_, truth_at_last_odometry_;
+  VelocityCommand command_;
+  int64_t step_ = 0;
 };
 
 // `start`: the robot's true initial pose, which is also the odometry frame's origin pose (the

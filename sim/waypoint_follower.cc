@@ -10,19 +10,28 @@ namespace adit::sim {
 absl::Status WaypointFollowerOptions::Validate() const {
   for (auto [field, value] : {std::pair{"max_speed_mps", max_speed_mps},
                               {"max_angular_rad_s", max_angular_rad_s},
-                              {"max_accel_mps2", max_accel_mps2}, {"kp", kp},
+                              {"max_accel_mps2", max_accel_mps2},
+                              {"kp", kp},
                               {"waypoint_tolerance_m", waypoint_tolerance_m}}) {
     if (!(value > 0) || !std::isfinite(value)) {
-      return absl::InvalidArgumentError(absl::StrCat("follower: ", field, " must be > 0, got ", value));
+      return absl::InvalidArgumentError(
+          absl::StrCat("follower: ", field, " must be > 0, got ", value));
     }
   }
-  if (!(kd >= 0)) return absl::InvalidArgumentError(absl::StrCat("follower: kd must be >= 0, got ", kd));
+  if (!(kd >= 0))
+    return absl::InvalidArgumentError(absl::StrCat("follower: kd must be >= 0, got ", kd));
   return absl::OkStatus();
 }
 
 WaypointFollower::WaypointFollower(const WaypointFollowerOptions& options,
                                    std::vector<Eigen::Vector2d> waypoints)
     : options_(options), waypoints_(std::move(waypoints)) {}
+
+void WaypointFollower::SetWaypoints(std::vector<Eigen::Vector2d> waypoints) {
+  waypoints_ = std::move(waypoints);
+  next_ = 0;
+  has_previous_error_ = false;
+}
 
 VelocityCommand WaypointFollower::Update(const core::Pose2& pose, double dt_s) {
   while (next_ < waypoints_.size() &&
@@ -36,8 +45,9 @@ VelocityCommand WaypointFollower::Update(const core::Pose2& pose, double dt_s) {
   }
   const Eigen::Vector2d to = waypoints_[next_] - pose.translation();
   const double error = core::NormalizeAngle(std::atan2(to.y(), to.x()) - pose.theta());
-  const double derivative =
-      has_previous_error_ && dt_s > 0 ? core::NormalizeAngle(error - previous_error_rad_) / dt_s : 0.0;
+  const double derivative = has_previous_error_ && dt_s > 0
+                                ? core::NormalizeAngle(error - previous_error_rad_) / dt_s
+                                : 0.0;
   previous_error_rad_ = error;
   has_previous_error_ = true;
   VelocityCommand command;

@@ -39,6 +39,8 @@ class WaypointFollower {
   // The command for the next `dt_s` seconds from the robot's true pose (advances past reached
   // waypoints first). Zero once done().
   VelocityCommand Update(const core::Pose2& pose, double dt_s);
+  // A new path from the robot's current state (its speed is kept: no stop between routes).
+  void SetWaypoints(std::vector<Eigen::Vector2d> waypoints);
   bool done() const { return next_ >= waypoints_.size(); }
   size_t next_waypoint() const { return next_; }
 

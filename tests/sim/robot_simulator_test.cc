@@ -67,6 +67,46 @@ TEST(RobotSimulatorTest, RunFollowsTheRouteWithGroundTruthBesideEveryMeasurement
   EXPECT_LT((run->scans.back().map_from_base.translation() - kRoute.back()).norm(), 0.3);
 }
 
+// Stepping a RobotSimulator along one route gives SimulateRun's measurements exactly; a new route
+// set while driving is followed from where the robot is, without stopping.
+TEST(RobotSimulatorTest, SteppingGivesTheSameRunAndANewRouteIsFollowedWhileDriving) {
+  const World world = Room();
+  const RobotSimulatorOptions options = Options();
+  absl::StatusOr<SimulationResult> whole = SimulateRun(world, core::Pose2(0, -2, 0), kRoute, options);
+  ASSERT_TRUE(whole.ok()) << whole.status();
+  absl::StatusOr<RobotSimulator> sim = RobotSimulator::Create(&world, core::Pose2(0, -2, 0), options);
+  ASSERT_TRUE(sim.ok()) << sim.status();
+  sim->SetRoute(kRoute);
+  SimulationResult stepped;
+  while (stepped.scans.size() < whole->scans.size()) {
+    sim->Measure(&stepped);
+    ASSERT_TRUE(sim->Move(&stepped).ok());
+  }
+  for (size_t i = 0; i < whole->scans.size(); ++i) {
+    ASSERT_EQ(stepped.scans[i].scan.ranges_m, whole->scans[i].scan.ranges_m) << i;
+    ASSERT_EQ(stepped.scans[i].scan.time_s, whole->scans[i].scan.time_s) << i;
+  }
+  // Drive towards (4, -2), then turn back to (-4, -2) half way, without stopping.
+  absl::StatusOr<RobotSimulator> loop = RobotSimulator::Create(&world, core::Pose2(0, -2, 0), options);
+  ASSERT_TRUE(loop.ok());
+  loop->SetRoute({{4, -2}});
+  SimulationResult run;
+  while (loop->truth().x() < 2.0) {
+    loop->Measure(&run);
+    ASSERT_TRUE(loop->Move(&run).ok());
+    ASSERT_LT(loop->elapsed_s(), 60);
+  }
+  loop->SetRoute({{-4, -2}});
+  EXPECT_FALSE(loop->route_done());
+  while (!loop->route_done()) {
+    loop->Measure(&run);
+    ASSERT_TRUE(loop->Move(&run).ok());
+    ASSERT_LT(loop->elapsed_s(), 120);
+  }
+  EXPECT_LT((loop->truth().translation() - Eigen::Vector2d(-4, -2)).norm(), 0.3);
+  EXPECT_GT(run.distance_m, 2.0 + 6.0 - 0.5);
+}
+
 TEST(RobotSimulatorTest, RouteThroughAWallIsAnError) {
   const absl::StatusOr<SimulationResult> run =
       SimulateRun(Room(), core::Pose2(-4, 0, 0), {{4, 0}}, Options());
