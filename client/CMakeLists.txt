@@ -8,6 +8,6 @@ add_executable(adit cli/main.cc cli/run_pipeline.cc cli/run_steps.cc ${ADIT_CLI_
 # in ccache across checkouts.
 set_source_files_properties(cli/cmd_demo.cc PROPERTIES COMPILE_DEFINITIONS
                             ADIT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-target_link_libraries(adit PRIVATE adit_client adit_server adit_backend adit_planning adit_frontend
+target_link_libraries(adit PRIVATE adit_client adit_server adit_backend adit_planning adit_explore adit_frontend
                       adit_rbpf adit_sim adit_core CLI11::CLI11 nlohmann_json::nlohmann_json
                       absl::status)

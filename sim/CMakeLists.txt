@@ -13,3 +13,8 @@ add_library(adit_sim
   world_from_log.cc
 )
 target_link_libraries(adit_sim PUBLIC adit_core absl::status absl::statusor absl::strings)
+# The closed exploration loop (sim/explore_run.h): the simulated robot, the RBPF, the frontier
+# explorer and the planner (`adit explore`, bench/explore_bench).
+add_library(adit_explore explore_run.cc)
+target_link_libraries(adit_explore PUBLIC adit_sim adit_rbpf adit_planning adit_exploration
+                      absl::statusor PRIVATE absl::strings)

@@ -16,6 +16,7 @@
 #pragma once
 
 #include <cstdint>
+#include <optional>
 #include <vector>
 
 #include <Eigen/Core>
@@ -85,7 +86,9 @@ class RobotSimulator {
   // Moves one control period: standing during initial_wait_s, then following the route.
   // InvalidArgument when the robot's true position enters an occupied cell.
   absl::Status Move(SimulationResult* out);
-  void SetRoute(std::vector<Eigen::Vector2d> route) { follower_.SetWaypoints(std::move(route)); }
+  void SetRoute(std::vector<Eigen::Vector2d> route, std::optional<double> final_heading_rad = {}) {
+    follower_.SetWaypoints(std::move(route), final_heading_rad);
+  }
 
   bool route_done() const { return follower_.done(); }
   size_t next_waypoint() const { return follower_.next_waypoint(); }

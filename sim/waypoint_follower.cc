@@ -27,8 +27,10 @@ WaypointFollower::WaypointFollower(const WaypointFollowerOptions& options,
                                    std::vector<Eigen::Vector2d> waypoints)
     : options_(options), waypoints_(std::move(waypoints)) {}
 
-void WaypointFollower::SetWaypoints(std::vector<Eigen::Vector2d> waypoints) {
+void WaypointFollower::SetWaypoints(std::vector<Eigen::Vector2d> waypoints,
+                                    std::optional<double> final_heading_rad) {
   waypoints_ = std::move(waypoints);
+  final_heading_rad_ = final_heading_rad;
   next_ = 0;
   has_previous_error_ = false;
 }
@@ -39,9 +41,19 @@ VelocityCommand WaypointFollower::Update(const core::Pose2& pose, double dt_s) {
     ++next_;
     has_previous_error_ = false;  // a new target: no derivative kick from the bearing jump
   }
-  if (done()) {
+  if (next_ >= waypoints_.size()) {
     v_mps_ = 0;
-    return {};
+    if (!final_heading_rad_) return {};
+    // Turn in place to the final heading, then done.
+    const double error = core::NormalizeAngle(*final_heading_rad_ - pose.theta());
+    if (std::abs(error) < kHeadingToleranceRad) {
+      final_heading_rad_.reset();
+      return {};
+    }
+    VelocityCommand turn;
+    turn.omega_rad_s =
+        std::clamp(options_.kp * error, -options_.max_angular_rad_s, options_.max_angular_rad_s);
+    return turn;
   }
   const Eigen::Vector2d to = waypoints_[next_] - pose.translation();
   const double error = core::NormalizeAngle(std::atan2(to.y(), to.x()) - pose.theta());

@@ -8,6 +8,7 @@
 #pragma once
 
 #include <cstddef>
+#include <optional>
 #include <vector>
 
 #include <Eigen/Core>
@@ -39,14 +40,18 @@ class WaypointFollower {
   // The command for the next `dt_s` seconds from the robot's true pose (advances past reached
   // waypoints first). Zero once done().
   VelocityCommand Update(const core::Pose2& pose, double dt_s);
-  // A new path from the robot's current state (its speed is kept: no stop between routes).
-  void SetWaypoints(std::vector<Eigen::Vector2d> waypoints);
-  bool done() const { return next_ >= waypoints_.size(); }
+  // A new path from the robot's current state (its speed is kept: no stop between routes); with
+  // a final heading, the robot turns in place to it (within 0.1 rad) after the last waypoint.
+  void SetWaypoints(std::vector<Eigen::Vector2d> waypoints,
+                    std::optional<double> final_heading_rad = std::nullopt);
+  bool done() const { return next_ >= waypoints_.size() && !final_heading_rad_; }
   size_t next_waypoint() const { return next_; }
 
  private:
   WaypointFollowerOptions options_;
+  static constexpr double kHeadingToleranceRad = 0.1;
   std::vector<Eigen::Vector2d> waypoints_;
+  std::optional<double> final_heading_rad_;
   size_t next_ = 0;
   double previous_error_rad_ = 0;
   bool has_previous_error_ = false;

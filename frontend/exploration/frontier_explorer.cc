@@ -132,7 +132,7 @@ ExplorerDecision FrontierExplorer::Decide(const ExplorationGrid& grid,
       return d;
     }
     d.switched = !current_ || !current_->home;
-    current_ = ExplorationGoal{*home_, true, {}, "home: asked to return"};
+    current_ = ExplorationGoal{*home_, 0.0, true, {}, "home: asked to return"};
     d.goal = current_;
     return d;
   }
@@ -148,8 +148,12 @@ ExplorerDecision FrontierExplorer::Decide(const ExplorationGrid& grid,
     if (same == nullptr) {
       current_.reset();  // explored (or cut off): choose anew
     } else if ((robot_m - current_->position_m).norm() <= options_.goal_reached_m) {
-      Blacklist(grid, current_->position_m, "reached", time_s);
+      if (!arrived_s_) arrived_s_ = time_s;
+      if (time_s - *arrived_s_ >= options_.reached_dwell_s) {
+        Blacklist(grid, current_->position_m, "reached", time_s);
+      }
     } else {
+      arrived_s_.reset();
       current_->frontier = *same;
       current_->position_m = same->goal_m;
       if (same->path_cost_m < best_cost_m_ - options_.progress_m) {
@@ -194,8 +198,9 @@ ExplorerDecision FrontierExplorer::Decide(const ExplorationGrid& grid,
     }
   }
   if (!current_ || !same_as_current) {
+    arrived_s_.reset();
     current_ = ExplorationGoal{
-        best->goal_m, false, *best,
+        best->goal_m, best->facing_rad, false, *best,
         absl::StrFormat("frontier: gain %.1f m², path %.1f m", best->gain_m2, best->path_cost_m)};
     best_cost_m_ = best->path_cost_m;
     progress_time_s_ = time_s;

@@ -6,8 +6,9 @@
 //   not oscillate between two frontiers for a marginal gain;
 // - a goal is blacklisted only with a reason: `unreachable` (the caller's planner found no route:
 //   ReportUnreachable), `no_progress` (its path cost did not fall by progress_m in no_progress_s),
-//   `reached` (the robot stood within goal_reached_m and the frontier is still there: its unknown
-//   cannot be seen from there, so the explorer moves on instead of hanging);
+//   `reached` (the robot stood within goal_reached_m for reached_dwell_s, time to turn to the
+//   goal's heading and look, and the frontier is still there: its unknown cannot be seen from
+//   there, so the explorer moves on instead of hanging);
 // - a blacklisted goal is tried again when the map around it has changed (the free and the occupied
 // area within
 //   ±sensor_range_m changed by retry_changed_m2 together), and before declaring the run done every
@@ -39,6 +40,7 @@ struct ExplorerOptions {
   double switch_margin = 0.2;     // relative utility gain needed to switch goals, [0, 10]
   double switch_margin_m2 = 2.0;  // and absolute, [0, 1e4] m²
   double goal_reached_m = 0.5;    // the robot is at its goal, (0, 10] m
+  double reached_dwell_s = 5.0;   // at its goal this long (to turn and look) before `reached`
   double no_progress_s = 30.0;    // path cost must fall by progress_m within this, (0, 1e5] s
   double progress_m = 0.5;        // (0, 100] m
   double same_goal_m = 1.0;       // frontiers' goals this close are the same goal, (0, 20] m
@@ -63,6 +65,7 @@ struct BlacklistEntry {
 
 struct ExplorationGoal {
   Eigen::Vector2d position_m = Eigen::Vector2d::Zero();
+  double heading_rad = 0;  // face the unknown on arrival (the frontier's facing)
   bool home = false;
   Frontier frontier;   // the frontier it leads to (not set for home)
   std::string reason;  // why this goal, e.g. "frontier: gain 12.3 m², path 8.1 m"
@@ -101,8 +104,9 @@ class FrontierExplorer {
   ExplorerOptions options_;
   std::optional<ExplorationGoal> current_;
   std::optional<Eigen::Vector2d> home_;
-  double best_cost_m_ = 0;      // the current goal's lowest path cost so far
-  double progress_time_s_ = 0;  // when it last fell by progress_m
+  double best_cost_m_ = 0;           // the current goal's lowest path cost so far
+  double progress_time_s_ = 0;       // when it last fell by progress_m
+  std::optional<double> arrived_s_;  // when the robot came within goal_reached_m of it
   std::vector<BlacklistEntry> blacklist_;
   int switches_ = 0;
 };

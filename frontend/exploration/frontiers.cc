@@ -15,32 +15,32 @@ bool IsFrontierCell(const ExplorationGrid& grid, int x, int y) {
          grid.At(x, y + 1) == CellState::kUnknown || grid.At(x, y - 1) == CellState::kUnknown;
 }
 
-// Summed-area table of unknown cells, (w + 1) × (h + 1).
-std::vector<int64_t> UnknownTable(const ExplorationGrid& grid) {
-  const int w = grid.width(), h = grid.height();
-  std::vector<int64_t> t(size_t(w + 1) * size_t(h + 1), 0);
-  for (int y = 0; y < h; ++y) {
-    int64_t row = 0;
-    for (int x = 0; x < w; ++x) {
-      row += grid.At(x, y) == CellState::kUnknown;
-      t[size_t(y + 1) * size_t(w + 1) + size_t(x + 1)] =
-          t[size_t(y) * size_t(w + 1) + size_t(x + 1)] + row;
+// The unknown cells a laser at `origin` would see within range_m: kRays rays, each stopped by
+// the first occupied cell; each unknown cell counts once (stamped with `stamp`); cells beyond the
+// raster are unknown and counted per step of one cell.
+constexpr int kGainRays = 64;
+int64_t VisibleUnknown(const ExplorationGrid& grid, const Eigen::Vector2d& origin, double range_m,
+                       int stamp, std::vector<int>* stamps) {
+  const double res = grid.resolution_m();
+  const int steps = int(std::ceil(range_m / res));
+  int64_t count = 0;
+  for (int k = 0; k < kGainRays; ++k) {
+    const double a = 2 * M_PI * k / kGainRays;
+    const Eigen::Vector2d dir(std::cos(a), std::sin(a));
+    for (int i = 1; i <= steps; ++i) {
+      const Eigen::Array2i c = grid.CellOf(origin + (i * res) * dir);
+      if (!grid.Contains(c.x(), c.y())) {
+        ++count;
+        continue;
+      }
+      const CellState state = grid.At(c.x(), c.y());
+      if (state == CellState::kOccupied) break;
+      if (state != CellState::kUnknown) continue;
+      int& s = (*stamps)[grid.Index(c.x(), c.y())];
+      if (s != stamp) s = stamp, ++count;
     }
   }
-  return t;
-}
-
-// Unknown cells in the square [x - r, x + r] × [y - r, y + r]; cells outside the raster count.
-int64_t UnknownAround(const ExplorationGrid& grid, const std::vector<int64_t>& table, int x, int y,
-                      int r) {
-  const int w = grid.width(), h = grid.height();
-  const int x0 = std::max(0, x - r), x1 = std::min(w, x + r + 1);
-  const int y0 = std::max(0, y - r), y1 = std::min(h, y + r + 1);
-  const int64_t all = int64_t(2 * r + 1) * int64_t(2 * r + 1);
-  if (x0 >= x1 || y0 >= y1) return all;
-  auto at = [&](int xx, int yy) { return table[size_t(yy) * size_t(w + 1) + size_t(xx)]; };
-  const int64_t inside = at(x1, y1) - at(x0, y1) - at(x1, y0) + at(x0, y0);
-  return inside + (all - int64_t(x1 - x0) * int64_t(y1 - y0));
+  return count;
 }
 
 // The cheapest way to a frontier cell: min over reached cells within `tol` cells of path cost +
@@ -87,10 +87,10 @@ FrontierSearch FindFrontiers(const ExplorationGrid& grid, const Eigen::Vector2d&
   const PathField field =
       ComputePathField(grid, clearance, robot_m, options.robot_radius_m, options.start_snap_m);
   out.start_fits = field.start_cell.x() >= 0;
-  const std::vector<int64_t> unknown = UnknownTable(grid);
+  if (out.start_fits) out.start_m = grid.CellCenter(field.start_cell.x(), field.start_cell.y());
+  std::vector<int> stamps(grid.cells().size(), -1);
   const double res = grid.resolution_m();
   const int tol = int(std::ceil(options.goal_tolerance_m / res));
-  const int r = std::max(1, int(std::lround(options.sensor_range_m / res)));
   std::vector<uint8_t> seen(grid.cells().size(), 0);
   std::vector<Eigen::Array2i> stack, cluster;
   for (int y = 0; y < grid.height(); ++y) {
@@ -127,9 +127,19 @@ FrontierSearch FindFrontiers(const ExplorationGrid& grid, const Eigen::Vector2d&
       }
       f.centroid_m /= double(cluster.size());
       f.goal_m = grid.CellCenter(goal.x(), goal.y());
+      Eigen::Vector2d towards = Eigen::Vector2d::Zero();
+      for (int dy = -1; dy <= 1; ++dy) {
+        for (int dx = -1; dx <= 1; ++dx) {
+          if (grid.At(goal.x() + dx, goal.y() + dy) == CellState::kUnknown)
+            towards += Eigen::Vector2d(dx, dy);
+        }
+      }
+      f.facing_rad = std::atan2(towards.y(), towards.x());
       f.reachable = std::isfinite(best);
       f.path_cost_m = best;
-      f.gain_m2 = double(UnknownAround(grid, unknown, goal.x(), goal.y(), r)) * res * res;
+      f.gain_m2 = double(VisibleUnknown(grid, f.goal_m, options.sensor_range_m,
+                                        int(out.frontiers.size()), &stamps)) *
+                  res * res;
       f.utility = f.reachable ? f.gain_m2 - options.cost_weight_m2_per_m * best
                               : -std::numeric_limits<double>::infinity();
       out.reachable += f.reachable;

@@ -9,5 +9,6 @@ adit_add_test(sim_cli_test SOURCES sim_cli_test.cc LIBS adit_core nlohmann_json:
 target_compile_definitions(sim_cli_test PRIVATE ADIT_CLI_PATH="$<TARGET_FILE:adit>")
 add_dependencies(sim_cli_test adit)
 adit_add_test(sim_world_from_log_test SOURCES world_from_log_test.cc LIBS adit_sim)
+adit_add_test(sim_explore_run_test SOURCES explore_run_test.cc LIBS adit_explore)
 adit_add_test(sim_world3d_test SOURCES world3d_test.cc LIBS adit_sim)
 adit_add_test(sim_blocked_corridor_test SOURCES blocked_corridor_test.cc LIBS adit_sim adit_planning)

@@ -156,6 +156,30 @@ TEST(SimCliTest, WorldFromLogIsDrawnFromTheTruthAndDrivable) {
   EXPECT_NE(r.err.find("--out"), std::string::npos) << r.err;
 }
 
+// `adit explore`: a short run writes the log with its truth, the map, the trajectory and a
+// report with the keys; strategies and mappers not built are refused by name.
+TEST(SimCliTest, ExploreWritesItsFilesAndReport) {
+  const auto dir = TempDir("explore");
+  auto r = RunAdit("explore --world corridor_loop --particles 5 --seed 2 --time-limit-s 20 "
+                   "--no-progress --out " + dir.string());
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto json = LastJsonLine(r.out);
+  for (const char* key : {"coverage", "path_length_m", "sim_time_s", "wall_s", "stopped", "ate_m",
+                          "loop_closings", "decision_ms"}) {
+    EXPECT_TRUE(json.contains(key)) << key << ": " << r.out;
+  }
+  EXPECT_EQ(json["stopped"], "time_limit") << r.out;
+  EXPECT_NEAR(json["sim_time_s"].get<double>(), 20.0, 0.05);
+  EXPECT_GT(json["coverage"].get<double>(), 0.0);
+  for (const char* file : {"log.clf", "log.clf.truth", "map.png", "map.yaml", "trajectory.txt",
+                           "report.json"}) {
+    EXPECT_TRUE(std::filesystem::exists(dir / file)) << file;
+  }
+  r = RunAdit("explore --world corridor_loop --strategy active --out " + dir.string());
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.err.find("--strategy"), std::string::npos) << r.err;
+}
+
 TEST(SimCliTest, BadInputGivesAOneLineErrorAndNonZeroExit) {
   const auto dir = TempDir("errors");
   const auto unknown = RunAdit("sim run --world atlantis --out " + (dir / "x.clf").string());

@@ -39,7 +39,9 @@ std::vector<std::string> Corridor(bool right_open = true) {
 }
 
 TEST(FrontierExplorerTest, KeepsItsGoalForAMarginalGainAndSwitchesForALargeOne) {
-  FrontierExplorer explorer(Options());
+  ExplorerOptions o = Options();
+  o.frontiers.sensor_range_m = 3.0;  // the hall's gain: what a laser at its entrance would see
+  FrontierExplorer explorer(o);
   // The robot a little left of the middle: the left end is nearer and wins.
   ExplorerDecision d = explorer.Decide(GridFromArt(Corridor()), {4.9, kMidY}, 0);
   ASSERT_TRUE(d.goal);
@@ -136,7 +138,11 @@ TEST(FrontierExplorerTest, AReachedGoalWhoseFrontierStaysIsLeftNotHungOn) {
   const ExplorationGrid grid = GridFromArt(Corridor(/*right_open=*/false));
   ExplorerDecision d = explorer.Decide(grid, {5.0, kMidY}, 0);
   ASSERT_TRUE(d.goal);
-  d = explorer.Decide(grid, d.goal->position_m, 1);  // standing on it; the map does not change
+  const Eigen::Vector2d goal = d.goal->position_m;
+  d = explorer.Decide(grid, goal, 1);  // standing on it; the map does not change
+  EXPECT_TRUE(d.goal);                 // turning to look: not yet given up
+  EXPECT_TRUE(explorer.blacklist().empty());
+  d = explorer.Decide(grid, goal, 1 + Options().reached_dwell_s);
   EXPECT_FALSE(d.goal);
   ASSERT_EQ(explorer.blacklist().size(), 1u);
   EXPECT_EQ(explorer.blacklist().front().reason, "reached");

@@ -1,0 +1,59 @@
+// sim::RunExploration, the closed loop: in a small two-room world a simulated robot with the
+// RBPF and the frontier explorer covers the reachable free space on its own, without touching a
+// wall or oscillating, and reports why it stopped; the report's figures are consistent.
+#include "sim/explore_run.h"
+
+#include <gtest/gtest.h>
+
+namespace adit::sim {
+namespace {
+
+// Two 5 × 4 m rooms joined by a 1.2 m door; the robot starts in the left one facing the wall.
+World TwoRooms() {
+  World world({-1, -1}, {12, 6}, 0.02);
+  world.AddRectangleOutline({0, 0}, {11, 5}, 0.1);
+  world.AddSegment({5.5, 0}, {5.5, 1.9}, 0.1);
+  world.AddSegment({5.5, 3.1}, {5.5, 5}, 0.1);
+  world.AddFilledRectangle({2.0, 3.5}, {2.6, 4.1});  // a cupboard
+  return world;
+}
+
+ExploreOptions Options() {
+  ExploreOptions o;
+  o.robot.SetSeed(3);
+  o.rbpf.filter.particles = 5;
+  o.rbpf.filter.threads = 1;
+  o.time_limit_s = 300;
+  return o;
+}
+
+TEST(ExploreRunTest, TheRobotExploresBothRoomsOnItsOwn) {
+  absl::StatusOr<ExploreResult> r =
+      RunExploration(TwoRooms(), core::Pose2(1.5, 1.5, M_PI), Options());
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_NE(r->stopped, "collision") << r->stop_detail;
+  EXPECT_GT(r->coverage, 0.9) << r->stopped;
+  EXPECT_EQ(r->oscillations, 0);
+  EXPECT_GT(r->path_length_m, 4.0);  // it went through the door
+  EXPECT_LT(r->ate_m, 0.2);
+  // The curve rises to the final coverage; the reachable area is the rooms' (~54 m² less walls).
+  ASSERT_GE(r->coverage_curve.size(), 2u);
+  EXPECT_DOUBLE_EQ(r->coverage_curve.back().second, r->coverage);
+  EXPECT_NEAR(r->reachable_area_m2, 53.0, 3.0);
+  EXPECT_EQ(r->trajectory.size() > 10, true);
+  EXPECT_GT(r->decisions, 10);
+}
+
+TEST(ExploreRunTest, BadOptionsAndAStartInAWallAreRefused) {
+  ExploreOptions o = Options();
+  o.decision_period_s = 0;
+  absl::StatusOr<ExploreResult> r = RunExploration(TwoRooms(), core::Pose2(1.5, 1.5, 0), o);
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("decision_period_s"), std::string::npos) << r.status();
+  r = RunExploration(TwoRooms(), core::Pose2(2.3, 3.8, 0), Options());
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("inside an obstacle"), std::string::npos) << r.status();
+}
+
+}  // namespace
+}  // namespace adit::sim
