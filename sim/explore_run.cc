@@ -143,6 +143,8 @@ class ExploreLoop {
   uint64_t map_version_ = 0;
   std::vector<std::pair<double, Eigen::Vector2d>> abandoned_;  // (time, goal) of goals left
   std::optional<Eigen::Vector2d> goal_;
+  int64_t safety_stops_seen_ = 0;
+  bool planned_to_goal_ = false;  // the route is a plan to the current goal (not a retreat)
 };
 
 void ExploreLoop::ProcessNewScans(size_t first) {
@@ -207,6 +209,7 @@ void ExploreLoop::Decide() {
     ++result_.goals;
     CountOscillation(d.goal->position_m);
   }
+  if (!d.switched && planned_to_goal_ && sim_.route_done()) explorer_.ReportArrived(now);
   if (d.switched || now - last_plan_s_ >= options_.replan_period_s || sim_.route_done()) {
     Plan(map, grid, estimate, *d.goal, d.search);
   }
@@ -216,6 +219,7 @@ void ExploreLoop::Plan(const core::OccupancyGrid& map, const ExplorationGrid& gr
                        const core::Pose2& estimate, const exploration::ExplorationGoal& goal,
                        const exploration::FrontierSearch& search) {
   last_plan_s_ = sim_.elapsed_s();
+  planned_to_goal_ = false;
   ++result_.plans;
   auto costs =
       std::make_shared<backend::planning::CostGrid>(backend::planning::CostFromOccupancy(map));
@@ -235,14 +239,13 @@ void ExploreLoop::Plan(const core::OccupancyGrid& map, const ExplorationGrid& gr
   const core::Pose2 truth_from_map = sim_.truth() * estimate.inverse();
   if (plan.ok() && !plan->found && plan->reason.find("start pose") != std::string::npos) {
     // Too close to a wall for the planner to start: step 0.35 m away from what is near (the
-    // occupied and unknown cells within 0.6 m, weighted by 1/d²) and plan again from there; the
-    // goal stays.
+    // occupied cells within 0.6 m, weighted by 1/d²) and plan again from there; the goal stays.
     Eigen::Vector2d away = Eigen::Vector2d::Zero();
     const Eigen::Array2i c = grid.CellOf(estimate.translation());
     const int r = int(std::ceil(0.6 / grid.resolution_m()));
     for (int y = c.y() - r; y <= c.y() + r; ++y) {
       for (int x = c.x() - r; x <= c.x() + r; ++x) {
-        if (grid.At(x, y) == CellState::kFree) continue;
+        if (grid.At(x, y) != CellState::kOccupied) continue;
         const Eigen::Vector2d d = estimate.translation() - grid.CellCenter(x, y);
         if (d.norm() > 0.6 || d.norm() < 1e-6) continue;
         away += d / d.squaredNorm();
@@ -273,6 +276,7 @@ void ExploreLoop::Plan(const core::OccupancyGrid& map, const ExplorationGrid& gr
     route.push_back(truth_from_map * p);
     last = p;
   }
+  planned_to_goal_ = true;
   // On arrival the robot turns to face the frontier's unknown (in the truth frame).
   sim_.SetRoute(std::move(route), goal.heading_rad + truth_from_map.theta());
 }
@@ -283,6 +287,7 @@ absl::Status ExploreLoop::Finish() {
   result_.goal_switches = explorer_.goal_switches();
   result_.blacklisted = explorer_.blacklist();
   result_.resamplings = mapper_.resamplings();
+  result_.safety_stops = sim_.safety_stops();
   const frontend::Particle& best = mapper_.particles()[size_t(mapper_.BestParticle())];
   result_.map = best.map.ToOccupancyGrid();
   const ExplorationGrid grid = ExplorationGrid::FromOccupancyGrid(result_.map);
@@ -311,6 +316,13 @@ absl::StatusOr<ExploreResult> ExploreLoop::Run(const core::Pose2& start) {
     const size_t before = result_.measurements.scans.size();
     sim_.Measure(&result_.measurements);
     ProcessNewScans(before);
+    if (sim_.safety_stops() > safety_stops_seen_) {
+      // The base stopped short of an obstacle: the route leads into it (the map or the pose
+      // estimate is off there). Plan again at the next decision, from where the robot stands.
+      safety_stops_seen_ = sim_.safety_stops();
+      sim_.SetRoute({});
+      last_plan_s_ = -1e9;
+    }
     if (!sim_.waiting() && last_processed_odom_ && sim_.elapsed_s() >= next_decision_s_) {
       Decide();
       next_decision_s_ = sim_.elapsed_s() + options_.decision_period_s;
@@ -355,6 +367,11 @@ absl::StatusOr<ExploreResult> RunExploration(const World& world, const core::Pos
                                              const std::function<void(double, double)>& progress) {
   if (absl::Status s = options.Validate(); !s.ok()) return s;
   ExploreOptions run = options;
+  if (run.robot.stop_distance_m == 0) run.robot.stop_distance_m = 0.25;
+  // The explorer's disc is at least the planner's: a frontier goal the footprint cannot reach
+  // with any heading is not a goal.
+  run.explorer.frontiers.robot_radius_m =
+      std::max(run.explorer.frontiers.robot_radius_m, run.footprint.inscribed_radius_m());
   run.robot.max_duration_s = std::max(run.robot.max_duration_s, run.time_limit_s);
   absl::StatusOr<RobotSimulator> sim = RobotSimulator::Create(&world, start, run.robot);
   if (!sim.ok()) return sim.status();

@@ -6,7 +6,9 @@
 // goal is planned with the planner of PlanRoute (backend/planning: C-space of the footprint,
 // hybrid A*, growing goal region) on the same map, and the path, expressed relative to the
 // robot's own pose estimate, is handed to the follower (which drives on the truth: a robot
-// follows its plan with its own localisation). A planner refusal blacklists the goal
+// follows its plan with its own localisation), with a safety stop 0.25 m short of obstacles
+// (RobotSimulatorOptions::stop_distance_m; a stop makes the loop plan again). A planner refusal
+// blacklists the goal
 // (`unreachable`). The run ends when the explorer has nothing left (`no_frontiers`,
 // `unreachable`), at time_limit_s (`time_limit`), or when the robot touches a wall
 // (`collision`, an error of the loop, reported, not thrown).
@@ -54,6 +56,7 @@ struct ExploreResult {
   double path_length_m = 0;                               // true distance driven
   double sim_time_s = 0, wall_s = 0;
   int64_t decisions = 0, goals = 0, plans = 0, plans_failed = 0, goal_switches = 0;
+  int64_t safety_stops = 0;       // control periods the base's safety stop cut
   int64_t retreats = 0;           // steps out of the clearance margin to plan
   std::string last_plan_failure;  // the planner's reason, the last time it failed
   int64_t oscillations = 0;       // a goal switched back to within 10 s

@@ -44,6 +44,10 @@ absl::Status RobotSimulatorOptions::Validate() const {
     return absl::InvalidArgumentError(
         "sim: odometry and laser rates must not exceed control_rate_hz");
   }
+  if (!(stop_distance_m >= 0 && stop_distance_m <= 5)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("sim: stop_distance_m must be in [0, 5], got ", stop_distance_m));
+  }
   if (!(initial_wait_s >= 0) || !(final_wait_s >= 0) || !std::isfinite(start_time_s)) {
     return absl::InvalidArgumentError(
         "sim: initial_wait_s, final_wait_s must be >= 0, start_time_s finite");
@@ -111,6 +115,16 @@ void RobotSimulator::Measure(SimulationResult* out) {
 
 absl::Status RobotSimulator::Move(SimulationResult* out) {
   command_ = step_ < wait_steps_ ? VelocityCommand{} : follower_.Update(truth_, dt_);
+  if (options_.stop_distance_m > 0 && command_.v_mps > 0) {
+    const double reach = options_.stop_distance_m + command_.v_mps * dt_;
+    for (double off : {0.0, 0.35, -0.35}) {
+      if (world_->CastRay(truth_.translation(), truth_.theta() + off, reach) < reach) {
+        command_.v_mps = 0;
+        ++safety_stops_;
+        break;
+      }
+    }
+  }
   const core::Pose2 increment = UnicycleIncrement(command_, dt_);
   truth_ = truth_ * increment;
   out->distance_m += increment.translation().norm();

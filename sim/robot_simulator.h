@@ -47,6 +47,10 @@ struct RobotSimulatorOptions {
   double start_time_s = 1000.0;
   core::Pose2 base_from_laser;  // laser mount offset
   LaserModelOptions laser = DefaultSimulatorLaser();
+  // A safety stop, as on a real base (0: off, the default; `adit explore` uses one): forward
+  // motion is cut when the truth has an obstacle within this distance ahead (rays at 0 and
+  // ±20° from the heading); turning in place stays allowed. Counted in safety_stops().
+  double stop_distance_m = 0;
   OdometryModelOptions odometry;
   WaypointFollowerOptions follower;
 
@@ -92,7 +96,8 @@ class RobotSimulator {
 
   bool route_done() const { return follower_.done(); }
   size_t next_waypoint() const { return follower_.next_waypoint(); }
-  bool waiting() const { return step_ < wait_steps_; }  // still in initial_wait_s
+  bool waiting() const { return step_ < wait_steps_; }    // still in initial_wait_s
+  int64_t safety_stops() const { return safety_stops_; }  // control periods cut by the stop
   int64_t step() const { return step_; }
   double time_s() const;  // of the current step
   double elapsed_s() const { return double(step_) * dt_; }
@@ -114,6 +119,7 @@ class RobotSimulator {
   core::Pose2 truth_, truth_at_last_odometry_;
   VelocityCommand command_;
   int64_t step_ = 0;
+  int64_t safety_stops_ = 0;
 };
 
 // `start`: the robot's true initial pose, which is also the odometry frame's origin pose (the

@@ -123,6 +123,7 @@ nlohmann::json Report(const ExploreFlags& flags, const sim::SimWorld& world,
   j["plans"] = r.plans;
   j["plans_failed"] = r.plans_failed;
   j["retreats"] = r.retreats;
+  j["safety_stops"] = r.safety_stops;
   if (!r.last_plan_failure.empty()) j["last_plan_failure"] = r.last_plan_failure;
   j["decision_ms"] = {{"median", 1e3 * Percentile(r.decision_seconds, 0.5)},
                       {"p95", 1e3 * Percentile(r.decision_seconds, 0.95)},

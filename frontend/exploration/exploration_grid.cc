@@ -51,33 +51,32 @@ Eigen::Vector2d ExplorationGrid::CellCenter(int x, int y) const {
 }
 
 std::vector<float> Clearance(const ExplorationGrid& grid, double cap_m) {
-  const float res = float(grid.resolution_m());
-  const float cap = float(cap_m);
+  // Borgefors' two-pass chamfer transform with the 3 × 3 mask (1, √2): exactly the 8-neighbour
+  // path distance, in two raster scans instead of a priority queue.
+  const float res = float(grid.resolution_m()), diag = res * kSqrt2, cap = float(cap_m);
+  const int w = grid.width(), h = grid.height();
   std::vector<float> d(grid.cells().size(), cap);
-  MinQueue queue;
-  for (int y = 0; y < grid.height(); ++y) {
-    for (int x = 0; x < grid.width(); ++x) {
-      if (grid.At(x, y) != CellState::kOccupied) continue;
-      d[grid.Index(x, y)] = 0;
-      queue.emplace(0.0f, uint32_t(grid.Index(x, y)));
+  for (size_t i = 0; i < d.size(); ++i) {
+    if (grid.cells()[i] == CellState::kOccupied) d[i] = 0;
+  }
+  auto relax = [&](int x, int y, int nx, int ny, float step) {
+    if (nx < 0 || ny < 0 || nx >= w || ny >= h) return;
+    float& here = d[grid.Index(x, y)];
+    here = std::min(here, d[grid.Index(nx, ny)] + step);
+  };
+  for (int y = 0; y < h; ++y) {
+    for (int x = 0; x < w; ++x) {
+      relax(x, y, x - 1, y, res), relax(x, y, x, y - 1, res);
+      relax(x, y, x - 1, y - 1, diag), relax(x, y, x + 1, y - 1, diag);
     }
   }
-  while (!queue.empty()) {
-    const auto [cost, index] = queue.top();
-    queue.pop();
-    if (cost > d[index]) continue;
-    const int x = int(index % uint32_t(grid.width())), y = int(index / uint32_t(grid.width()));
-    for (int k = 0; k < 8; ++k) {
-      const int nx = x + kDx[k], ny = y + kDy[k];
-      if (!grid.Contains(nx, ny)) continue;
-      const float next = cost + res * (k < 4 ? 1.0f : kSqrt2);
-      const size_t n = grid.Index(nx, ny);
-      if (next < d[n] && next < cap) {
-        d[n] = next;
-        queue.emplace(next, uint32_t(n));
-      }
+  for (int y = h - 1; y >= 0; --y) {
+    for (int x = w - 1; x >= 0; --x) {
+      relax(x, y, x + 1, y, res), relax(x, y, x, y + 1, res);
+      relax(x, y, x + 1, y + 1, diag), relax(x, y, x - 1, y + 1, diag);
     }
   }
+  for (float& v : d) v = std::min(v, cap);
   return d;
 }
 

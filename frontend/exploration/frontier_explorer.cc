@@ -42,6 +42,8 @@ absl::Status ExplorerOptions::Validate() const {
   if (!(retry_changed_m2 > 0 && retry_changed_m2 <= 1e4))
     return bad("retry_changed_m2", "(0, 1e4] m²", retry_changed_m2);
   if (!(max_retries >= 0 && max_retries <= 100)) return bad("max_retries", "[0, 100]", max_retries);
+  if (!(missing_grace >= 0 && missing_grace <= 100))
+    return bad("missing_grace", "[0, 100]", missing_grace);
   return absl::OkStatus();
 }
 
@@ -145,14 +147,20 @@ ExplorerDecision FrontierExplorer::Decide(const ExplorationGrid& grid,
         break;
       }
     }
-    if (same == nullptr) {
+    if (same == nullptr && ++missing_ > options_.missing_grace) {
       current_.reset();  // explored (or cut off): choose anew
-    } else if ((robot_m - current_->position_m).norm() <= options_.goal_reached_m) {
+    } else if (same == nullptr) {
+      // Gone from one map update: often the map flickering (a frontier below min_cells for a
+      // moment, a path closed by a passing cell); keep driving to it for missing_grace decisions.
+      d.goal = current_;
+      return d;
+    } else if (arrived_s_ || (robot_m - current_->position_m).norm() <= options_.goal_reached_m) {
       if (!arrived_s_) arrived_s_ = time_s;
       if (time_s - *arrived_s_ >= options_.reached_dwell_s) {
         Blacklist(grid, current_->position_m, "reached", time_s);
       }
     } else {
+      missing_ = 0;
       arrived_s_.reset();
       current_->frontier = *same;
       current_->position_m = same->goal_m;
@@ -199,6 +207,7 @@ ExplorerDecision FrontierExplorer::Decide(const ExplorationGrid& grid,
   }
   if (!current_ || !same_as_current) {
     arrived_s_.reset();
+    missing_ = 0;
     current_ = ExplorationGoal{
         best->goal_m, best->facing_rad, false, *best,
         absl::StrFormat("frontier: gain %.1f m², path %.1f m", best->gain_m2, best->path_cost_m)};

@@ -1,7 +1,8 @@
 // The frontier explorer's decisions over time (docs/design.md "Exploration"): which frontier to
 // drive to, when to change its mind, what to give up on and why, and when exploring is done.
 // It answers the failure modes users report of open frontier explorers (explore_lite/m-explore):
-// - hysteresis: the current goal is kept while its frontier exists, unless another frontier's
+// - hysteresis: the current goal is kept while its frontier exists (and for missing_grace
+//   decisions after it vanished from the map, which flickers), unless another frontier's
 //   utility beats it by switch_margin (relative) and switch_margin_m2 (absolute), so the robot does
 //   not oscillate between two frontiers for a marginal gain;
 // - a goal is blacklisted only with a reason: `unreachable` (the caller's planner found no route:
@@ -46,6 +47,7 @@ struct ExplorerOptions {
   double same_goal_m = 1.0;       // frontiers' goals this close are the same goal, (0, 20] m
   double retry_changed_m2 = 1.0;  // newly known area around a blacklisted goal to retry it
   int max_retries = 2;            // of a `no_progress` goal before the run may end, [0, 100]
+  int missing_grace = 2;  // decisions the current goal may be missing from the frontiers, [0, 100]
   absl::Status Validate() const;
 };
 
@@ -87,6 +89,13 @@ class FrontierExplorer {
   // The planner found no route to the current goal: blacklist it (`unreachable`).
   void ReportUnreachable(const ExplorationGrid& grid, double time_s);
   void ReturnHome(const Eigen::Vector2d& home_m) { home_ = home_m; }
+  // The robot came to the end of its route to the current goal without being within
+  // goal_reached_m (the planner's goal region ends short of a goal in the clearance margin): it
+  // counts as arrived, so after reached_dwell_s the goal is given up as `reached`, not after
+  // no_progress_s as `no_progress`.
+  void ReportArrived(double time_s) {
+    if (current_ && !arrived_s_) arrived_s_ = time_s;
+  }
 
   const std::vector<BlacklistEntry>& blacklist() const { return blacklist_; }
   const std::optional<ExplorationGoal>& current() const { return current_; }
@@ -107,6 +116,7 @@ class FrontierExplorer {
   double best_cost_m_ = 0;           // the current goal's lowest path cost so far
   double progress_time_s_ = 0;       // when it last fell by progress_m
   std::optional<double> arrived_s_;  // when the robot came within goal_reached_m of it
+  int missing_ = 0;  // decisions in a row without the current goal among the frontiers
   std::vector<BlacklistEntry> blacklist_;
   int switches_ = 0;
 };
