@@ -368,10 +368,6 @@ absl::StatusOr<ExploreResult> RunExploration(const World& world, const core::Pos
   if (absl::Status s = options.Validate(); !s.ok()) return s;
   ExploreOptions run = options;
   if (run.robot.stop_distance_m == 0) run.robot.stop_distance_m = 0.25;
-  // The explorer's disc is at least the planner's: a frontier goal the footprint cannot reach
-  // with any heading is not a goal.
-  run.explorer.frontiers.robot_radius_m =
-      std::max(run.explorer.frontiers.robot_radius_m, run.footprint.inscribed_radius_m());
   run.robot.max_duration_s = std::max(run.robot.max_duration_s, run.time_limit_s);
   absl::StatusOr<RobotSimulator> sim = RobotSimulator::Create(&world, start, run.robot);
   if (!sim.ok()) return sim.status();
