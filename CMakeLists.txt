@@ -30,8 +30,13 @@ find_package(nlohmann_json 3 CONFIG REQUIRED)
 find_package(GTest REQUIRED)
 find_package(Threads REQUIRED)
 find_package(PkgConfig REQUIRED)
-# cpp-httplib (libcpp-httplib-dev): a compiled library; its Cflags turn on OpenSSL (HTTPS), zlib
-# and brotli support, so they must reach every file that includes httplib.h.
+# The web front end (server/web_server.cc): Boost.Beast and Asio (libboost-dev, header-only)
+# with OpenSSL for HTTPS.
+find_package(Boost 1.74 REQUIRED)
+find_package(OpenSSL REQUIRED)
+# cpp-httplib (libcpp-httplib-dev): the HTTP(S) client of tests/server/web_server_test only; its
+# Cflags turn on OpenSSL, zlib and brotli support, so they must reach every file that includes
+# httplib.h.
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)

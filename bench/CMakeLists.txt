@@ -42,3 +42,6 @@ add_executable(place_recognition_bench place_recognition_bench.cc)
 target_link_libraries(place_recognition_bench PRIVATE adit_slam_pipeline adit_backend adit_core CLI11::CLI11
                       nlohmann_json::nlohmann_json)
 target_link_libraries(place_recognition_bench PRIVATE adit_source_dir)
+# Issue 27's unauthenticated attacks on the web port (plain sockets): RSS and probe latencies.
+add_executable(http_attack http_attack.cc)
+target_link_libraries(http_attack PRIVATE CLI11::CLI11 nlohmann_json::nlohmann_json Threads::Threads)

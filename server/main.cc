@@ -56,6 +56,23 @@ void AddServiceOptions(CLI::App& app, CommandLine* line) {
                  "HOST:PORT of the operator's web page and HTTP API (/, /map.png, /api/watch); "
                  "port 0 picks a free port (printed at start). Same tokens as gRPC (operator or "
                  "admin); without --tokens only on a loopback address; HTTPS with --tls-cert");
+  app.add_option("--http-max-connections", options.web.max_connections,
+                 "most web connections open at once, all peers (beyond: refused at once)")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 1 << 20));
+  app.add_option("--http-max-connections-per-ip", options.web.max_connections_per_ip,
+                 "most web connections open at once from one address (a reverse proxy is one "
+                 "address: raise it to --http-max-connections there)")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 1 << 20));
+  app.add_option("--http-request-timeout-s", options.web.request_timeout_s,
+                 "a web request must arrive whole within this of its first byte")
+      ->capture_default_str()
+      ->check(CLI::Range(0.01, 3600.0));
+  app.add_option("--http-idle-timeout-s", options.web.idle_timeout_s,
+                 "a web connection without a request's first byte for this long is closed")
+      ->capture_default_str()
+      ->check(CLI::Range(0.01, 3600.0));
 }
 
 // The message, submap, map, thread and upload-stream limits, and --plan-from-submaps.

@@ -56,6 +56,23 @@ int64_t MapServiceImpl::maps_from_tiles() const {
   return maps_from_tiles_;
 }
 
+namespace {
+
+// A map larger than --max-map-cells is the request's fault, and no retry helps: INVALID_ARGUMENT
+// naming what to change (the region, else the resolution). RESOURCE_EXHAUSTED stays for a map
+// that fits but must wait for the cells of the builds running now (CellBudget).
+absl::Status TooLarge(const adit::v1::GetMapRequest& request, const absl::Status& status) {
+  if (status.code() != absl::StatusCode::kResourceExhausted) return status;
+  return request.has_region()
+             ? Invalid("region_min_x_m..region_max_y_m",
+                       absl::StrCat(status.message(), " (--max-map-cells): ask for a smaller "
+                                    "region or a coarser resolution_m"))
+             : Invalid("resolution_m", absl::StrCat(status.message(), " (--max-map-cells): ask "
+                                                    "for a coarser resolution_m or a region"));
+}
+
+}  // namespace
+
 absl::StatusOr<std::shared_ptr<const adit::v1::GetMapResponse>> MapServiceImpl::BuildMap(
     const adit::v1::GetMapRequest& request) {
   // Validate the request.
@@ -156,7 +173,7 @@ absl::StatusOr<std::shared_ptr<const adit::v1::GetMapResponse>> MapServiceImpl::
   if (auto hit = cached()) return hit;
 
   absl::StatusOr<core::GridGeometry> geometry = backend::GlobalMapGeometry(*snapshot, map_options);
-  if (!geometry.ok()) return geometry.status();
+  if (!geometry.ok()) return TooLarge(request, geometry.status());
   absl::StatusOr<CellBudget::Lease> lease =
       build_budget_.Acquire(int64_t{geometry->width} * geometry->height);
   if (!lease.ok()) return lease.status();
@@ -169,7 +186,7 @@ absl::StatusOr<std::shared_ptr<const adit::v1::GetMapResponse>> MapServiceImpl::
                                                map_options.region_max_m, map_options.max_cells)
                        : tiled->Assemble(map_options.region_min_m, map_options.region_max_m,
                                          map_options.max_cells);
-  if (!grid.ok()) return grid.status();
+  if (!grid.ok()) return TooLarge(request, grid.status());
   auto response = std::make_shared<adit::v1::GetMapResponse>();
   response->set_version(snapshot->version);
   const std::vector<int32_t> drawn = proto_convert::RobotsOfComponent(*snapshot, map_options.component);

@@ -2,10 +2,22 @@
 // 127.0.0.1:0, through httplib's client: the page without a token, the tokens' roles (401 with
 // WWW-Authenticate, 403 for robots), /map.png byte-equal to GetMap's PNG, its parameters'
 // errors, the long-poll (answers on a new version, waits its time otherwise, a full set for
-// another component, bounded with 503), the loopback rule without tokens, and HTTPS.
+// another component, bounded with 503), the loopback rule without tokens, and HTTPS; and the
+// front end's limits (issue 27), through raw sockets: long header lines and header floods (431),
+// slow and idle connections beside a probe of the page, unknown methods and HTTP/2 (501/505),
+// bodies (413), pipelining, the per-IP cap, and a map larger than the whole budget (400).
+// httplib is the tests' HTTP(S) client only; the server does not use it.
 #include "server/web_server.h"
 
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <poll.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <algorithm>
 #include <chrono>
+#include <cstdio>
 #include <fstream>
 #include <future>
 #include <thread>
@@ -31,6 +43,86 @@ using testing::Upload;
 using Clock = std::chrono::steady_clock;
 
 constexpr char kPng[] = "\x89PNG\r\n\x1a\n";
+
+double SecondsSince(Clock::time_point t0) {
+  return std::chrono::duration<double>(Clock::now() - t0).count();
+}
+
+// A raw TCP connection to the web port, to send what no HTTP client would.
+class RawConnection {
+ public:
+  explicit RawConnection(int port) : fd_(socket(AF_INET, SOCK_STREAM, 0)) {
+    sockaddr_in addr{};
+    addr.sin_family = AF_INET;
+    addr.sin_port = htons(uint16_t(port));
+    addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    timeval tv{5, 0};
+    setsockopt(fd_, SOL_SOCKET, SO_SNDTIMEO, &tv, sizeof(tv));
+    connected_ = connect(fd_, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) == 0;
+  }
+  ~RawConnection() { close(fd_); }
+  RawConnection(const RawConnection&) = delete;
+  RawConnection& operator=(const RawConnection&) = delete;
+
+  bool connected() const { return connected_; }
+  // False once the server closed (or stopped reading for 5 s).
+  bool Send(std::string_view data) {
+    while (!data.empty()) {
+      const ssize_t n = send(fd_, data.data(), data.size(), MSG_NOSIGNAL);
+      if (n <= 0) return false;
+      data.remove_prefix(size_t(n));
+    }
+    return true;
+  }
+  // What the server sends until it has sent `responses` whole responses, closes, or `timeout_s`.
+  std::string Read(int responses, double timeout_s) {
+    const auto end = Clock::now() + std::chrono::duration_cast<Clock::duration>(
+                                        std::chrono::duration<double>(timeout_s));
+    while (Complete(received_) < responses && !closed_) {
+      const int ms = int(std::chrono::duration<double, std::milli>(end - Clock::now()).count());
+      pollfd p{fd_, POLLIN, 0};
+      if (ms <= 0 || poll(&p, 1, ms) <= 0) break;
+      char buffer[65536];
+      const ssize_t n = recv(fd_, buffer, sizeof(buffer), 0);
+      if (n <= 0) {
+        closed_ = true;
+      } else {
+        received_.append(buffer, size_t(n));
+      }
+    }
+    return received_;
+  }
+  // True when the server closes the connection within `timeout_s` (what it sent is kept).
+  bool ClosedWithin(double timeout_s) {
+    Read(1 << 20, timeout_s);
+    return closed_;
+  }
+
+  // The number of whole responses at the start of `data` (Content-Length framed).
+  static int Complete(const std::string& data) {
+    int count = 0;
+    for (size_t at = 0;; ++count) {
+      const size_t end = data.find("\r\n\r\n", at);
+      if (end == std::string::npos) return count;
+      std::string head = data.substr(at, end - at);
+      std::transform(head.begin(), head.end(), head.begin(), ::tolower);
+      const size_t field = head.find("content-length:");
+      const size_t length = field == std::string::npos ? 0 : std::stoul(head.substr(field + 15));
+      if (data.size() < end + 4 + length) return count;
+      at = end + 4 + length;
+    }
+  }
+  // The status of the first response in `data`, 0 if none.
+  static int Status(const std::string& data) {
+    return data.rfind("HTTP/1.", 0) == 0 && data.size() > 12 ? std::atoi(data.c_str() + 9) : 0;
+  }
+
+ private:
+  int fd_;
+  bool connected_ = false;
+  bool closed_ = false;
+  std::string received_;
+};
 
 class WebServerTest : public ::testing::Test {
  protected:
@@ -338,6 +430,164 @@ TEST_F(WebServerTest, WithTheGrpcSidesCertificateItServesHttpsOnly) {
   plain.set_read_timeout(5);
   httplib::Result refused = plain.Get("/");
   EXPECT_TRUE(!refused || refused->status != 200);
+}
+
+// Issue 27, item 1: header bytes are bounded before routing and auth.
+TEST_F(WebServerTest, AOneMegabyteHeaderLineIs431AndTheServerStillAnswers) {
+  Start();
+  RawConnection big(server_->web()->port());
+  ASSERT_TRUE(big.connected());
+  big.Send("GET / HTTP/1.1\r\nHost: x\r\nX-Big: ");
+  big.Send(std::string(1 << 20, 'v') + "\r\n\r\n");  // may fail: the server closes early
+  const std::string answer = big.Read(1, 5);
+  EXPECT_TRUE(answer.empty() || RawConnection::Status(answer) == 431) << answer.substr(0, 200);
+  EXPECT_TRUE(big.ClosedWithin(5));
+  httplib::Result page = Get("/", "");
+  ASSERT_TRUE(page);
+  EXPECT_EQ(page->status, 200);
+}
+
+TEST_F(WebServerTest, HeaderFieldsAreBoundedInNumberAndBytes) {
+  Start();
+  // Many short fields, far below the byte limit: the count stops them.
+  RawConnection many(server_->web()->port());
+  std::string request = "GET / HTTP/1.1\r\nHost: x\r\n";
+  for (int i = 0; i < 200; ++i) request += "X-H" + std::to_string(i) + ": v\r\n";
+  many.Send(request + "\r\n");
+  std::string answer = many.Read(1, 5);
+  EXPECT_EQ(RawConnection::Status(answer), 431) << answer.substr(0, 200);
+  EXPECT_THAT(answer, HasSubstr("header fields"));
+  // A flood of 88-byte lines (4 MB): refused at the byte limit, long before its end.
+  std::string block;
+  for (int i = 0; block.size() < (64 << 10); ++i) {
+    char line[128];
+    std::snprintf(line, sizeof(line), "X-H%07d: %074d\r\n", i, 0);
+    block += line;
+  }
+  RawConnection flood(server_->web()->port());
+  bool all_sent = flood.Send("GET / HTTP/1.1\r\nHost: x\r\n");
+  for (int i = 0; all_sent && i < 64; ++i) all_sent = flood.Send(block);
+  if (all_sent) flood.Send("\r\n");
+  answer = flood.Read(1, 5);
+  EXPECT_TRUE(answer.empty() || RawConnection::Status(answer) == 431) << answer.substr(0, 200);
+  EXPECT_EQ(Get("/", "")->status, 200);
+}
+
+// Issue 27, item 2: slow and idle connections hold no thread; deadlines close them.
+TEST_F(WebServerTest, SixteenSlowAndSixtyFourIdleConnectionsLeaveThePageAnswering) {
+  Start(true, [](ServerOptions& o) {
+    o.web.request_timeout_s = 1.5;
+    o.web.idle_timeout_s = 1.5;
+  });
+  Feed("alpha", 0, 1);
+  const int port = server_->web()->port();
+  std::vector<std::unique_ptr<RawConnection>> idle, slow;
+  for (int i = 0; i < 64; ++i) idle.push_back(std::make_unique<RawConnection>(port));
+  for (int i = 0; i < 16; ++i) {
+    slow.push_back(std::make_unique<RawConnection>(port));
+    ASSERT_TRUE(slow.back()->Send("GET / HTTP/1.1\r\nHost: x\r\nX-Slow: "));
+  }
+  for (int round = 0; round < 3; ++round) {  // the drip: a byte each, every 0.1 s
+    for (auto& c : slow) c->Send("v");
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  for (const std::string path : {"/", "/map.png"}) {
+    const auto t0 = Clock::now();
+    RawConnection probe(port);
+    probe.Send("GET " + path + " HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer tok-operator\r\n\r\n");
+    const std::string answer = probe.Read(1, 5);
+    EXPECT_EQ(RawConnection::Status(answer), 200) << path;
+    EXPECT_LT(SecondsSince(t0), 1.0) << path;
+  }
+  // The deadlines end them all: the slow ones 1.5 s after their first byte, the idle ones
+  // after 1.5 s without one.
+  for (auto& c : slow) EXPECT_TRUE(c->ClosedWithin(5));
+  for (auto& c : idle) EXPECT_TRUE(c->ClosedWithin(5));
+}
+
+TEST_F(WebServerTest, ConnectionsBeyondThePerAddressCapAreRefusedAtOnce) {
+  Start(true, [](ServerOptions& o) { o.web.max_connections_per_ip = 4; });
+  const int port = server_->web()->port();
+  std::vector<std::unique_ptr<RawConnection>> held;
+  for (int i = 0; i < 4; ++i) held.push_back(std::make_unique<RawConnection>(port));
+  // The server counts a connection once it accepted it: wait until all four are.
+  const auto deadline = Clock::now() + std::chrono::seconds(5);
+  while (server_->web()->connections() < 4 && Clock::now() < deadline) std::this_thread::yield();
+  ASSERT_EQ(server_->web()->connections(), 4);
+  RawConnection fifth(port);
+  const std::string refused = fifth.Read(1, 5);
+  EXPECT_EQ(RawConnection::Status(refused), 503);
+  EXPECT_THAT(refused, HasSubstr("Retry-After: 1"));
+  EXPECT_TRUE(fifth.ClosedWithin(5));
+  held.pop_back();  // one leaves: a newcomer is served again
+  while (server_->web()->connections() > 3 && Clock::now() < deadline) std::this_thread::yield();
+  RawConnection next(port);
+  next.Send("GET / HTTP/1.1\r\nHost: x\r\n\r\n");
+  EXPECT_EQ(RawConnection::Status(next.Read(1, 5)), 200);
+}
+
+TEST_F(WebServerTest, UnknownMethodsHttp2AndBodiesAreRefusedAtOnce) {
+  Start();
+  const struct {
+    std::string request;
+    int status;
+  } cases[] = {
+      {"BREW / HTTP/1.1\r\nHost: x\r\n\r\n", 501},
+      {"DELETE / HTTP/1.1\r\nHost: x\r\n\r\n", 405},
+      {"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n", 505},
+      {"GET / HTTP/1.1\r\nHost: x\r\nContent-Length: 1000000000\r\n\r\n", 413},
+      {"GET / HTTP/1.1\r\nHost: x\r\nTransfer-Encoding: chunked\r\n\r\n100000\r\n", 413},
+  };
+  for (const auto& c : cases) {
+    SCOPED_TRACE(c.request.substr(0, c.request.find('\r')));
+    const auto t0 = Clock::now();
+    RawConnection connection(server_->web()->port());
+    connection.Send(c.request);
+    const std::string answer = connection.Read(1, 10);
+    EXPECT_EQ(RawConnection::Status(answer), c.status) << answer.substr(0, 200);
+    EXPECT_LT(SecondsSince(t0), 1.0);
+    EXPECT_TRUE(connection.ClosedWithin(5));
+  }
+}
+
+TEST_F(WebServerTest, PipelinedRequestsGetOneResponseEachInOrder) {
+  Start();
+  RawConnection connection(server_->web()->port());
+  connection.Send("GET / HTTP/1.1\r\nHost: x\r\n\r\n"
+                  "GET /nothing HTTP/1.1\r\nHost: x\r\n\r\n"
+                  "GET /style.css HTTP/1.1\r\nHost: x\r\n\r\n");
+  const std::string answer = connection.Read(3, 5);
+  ASSERT_EQ(RawConnection::Complete(answer), 3) << answer.substr(0, 300);
+  const size_t second = answer.find("HTTP/1.1 ", 1);
+  const size_t third = answer.find("HTTP/1.1 ", second + 1);
+  EXPECT_EQ(RawConnection::Status(answer), 200);
+  EXPECT_EQ(RawConnection::Status(answer.substr(second)), 404);
+  EXPECT_EQ(RawConnection::Status(answer.substr(third)), 200);
+  EXPECT_THAT(answer.substr(third), HasSubstr("text/css"));
+}
+
+// Issue 27, item 9: a map larger than the whole budget is the request's fault (no retry helps).
+TEST_F(WebServerTest, AMapLargerThanTheWholeBudgetIs400NamingTheParameter) {
+  Start(true, [](ServerOptions& o) { o.map_query.max_map_cells = 2000; });
+  Feed("alpha", 0, 2);
+  httplib::Result whole = Get("/map.png?resolution=0.05");
+  ASSERT_TRUE(whole);
+  EXPECT_EQ(whole->status, 400) << whole->body;
+  EXPECT_THAT(whole->body, ::testing::StartsWith("resolution: "));
+  EXPECT_THAT(whole->body, HasSubstr("2000 cells"));
+  EXPECT_FALSE(whole->has_header("Retry-After"));
+  httplib::Result region = Get("/map.png?region=-20,-20,20,20");
+  ASSERT_TRUE(region);
+  EXPECT_EQ(region->status, 400) << region->body;
+  EXPECT_THAT(region->body, ::testing::StartsWith("region: "));
+  // gRPC's GetMap: INVALID_ARGUMENT naming the field.
+  adit::v1::GetMapRequest request;
+  request.set_resolution_m(0.05);
+  adit::v1::GetMapResponse response;
+  auto context = Context("tok-operator");
+  const grpc::Status status = maps_->GetMap(context.get(), request, &response);
+  EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(status.error_message(), ::testing::StartsWith("resolution_m: "));
 }
 
 }  // namespace
