@@ -8,6 +8,7 @@
 //   header_flood    --flood-conns connections, each --flood-mb MB of 88-byte header lines
 //   slowloris       --slow connections that send a partial header, then a byte every --drip-s
 //   idle_reconnect  --idle connections that send nothing and reconnect when closed
+//   slow_and_idle   both at once
 //   unknown_method  `BREW / HTTP/1.1`
 //   http2_preface   the HTTP/2 connection preface
 //   content_length  `Content-Length: 1000000000` on a GET
@@ -52,8 +53,8 @@ struct Flags {
   int pid = 0;
   std::string token;
   std::string attacks =
-      "big_line,header_flood,slowloris,idle_reconnect,unknown_method,http2_preface,"
-      "content_length,pipelined";
+      "big_line,header_flood,slowloris,idle_reconnect,slow_and_idle,unknown_method,"
+      "http2_preface,content_length,pipelined";
   int big_line_mb = 64;
   int flood_mb = 256;
   int flood_conns = 4;
@@ -304,47 +305,62 @@ json HeaderFlood(const Flags& f) {
 
 // Keeps `n` connections open for --duration-s: `start` is sent on connecting, `drip` every
 // `interval_s` (none if empty); a connection the server closes is counted and reopened.
-json HoldConnections(const Flags& f, int n, const std::string& start, const std::string& drip,
-                     double interval_s) {
-  Monitor monitor(f);
+struct Holders {
   std::atomic<int> closed_by_server{0}, opened{0};
-  const auto end = Clock::now() + std::chrono::duration_cast<Clock::duration>(
-                                      std::chrono::duration<double>(f.duration_s));
   std::vector<std::thread> threads;
-  for (int i = 0; i < n; ++i) {
-    threads.emplace_back([&] {
-      while (Clock::now() < end) {
-        const int fd = Connect(f, 1);
-        if (fd < 0) {
-          std::this_thread::sleep_for(std::chrono::milliseconds(100));
-          continue;
-        }
-        ++opened;
-        bool alive = start.empty() || SendAll(fd, start);
-        auto next_drip = Clock::now() + std::chrono::duration_cast<Clock::duration>(
-                                            std::chrono::duration<double>(interval_s));
-        while (alive && Clock::now() < end) {
-          pollfd p{fd, POLLIN, 0};
-          if (poll(&p, 1, 50) > 0) {
-            char c[4096];
-            if (recv(fd, c, sizeof(c), 0) <= 0) alive = false;  // closed (or answered)
+
+  void Hold(const Flags& f, int n, const std::string& start, const std::string& drip,
+            double interval_s) {
+    const auto end = Clock::now() + std::chrono::duration_cast<Clock::duration>(
+                                        std::chrono::duration<double>(f.duration_s));
+    const auto every = std::chrono::duration_cast<Clock::duration>(
+        std::chrono::duration<double>(std::max(interval_s, 0.001)));
+    for (int i = 0; i < n; ++i) {
+      threads.emplace_back([&f, this, end, every, start, drip] {
+        while (Clock::now() < end) {
+          const int fd = Connect(f, 1);
+          if (fd < 0) {
+            std::this_thread::sleep_for(std::chrono::milliseconds(100));
+            continue;
           }
-          if (alive && !drip.empty() && Clock::now() >= next_drip) {
-            alive = SendAll(fd, drip);
-            next_drip += std::chrono::duration_cast<Clock::duration>(
-                std::chrono::duration<double>(interval_s));
+          ++opened;
+          bool alive = start.empty() || SendAll(fd, start);
+          auto next_drip = Clock::now() + every;
+          while (alive && Clock::now() < end) {
+            pollfd p{fd, POLLIN, 0};
+            if (poll(&p, 1, 50) > 0) {
+              char c[4096];
+              if (recv(fd, c, sizeof(c), 0) <= 0) alive = false;  // closed (or answered)
+            }
+            if (alive && !drip.empty() && Clock::now() >= next_drip) {
+              alive = SendAll(fd, drip);
+              next_drip += every;
+            }
           }
+          if (!alive) ++closed_by_server;
+          close(fd);
         }
-        if (!alive) ++closed_by_server;
-        close(fd);
-      }
-    });
+      });
+    }
   }
-  for (std::thread& t : threads) t.join();
+  json Join() {
+    for (std::thread& t : threads) t.join();
+    return {{"opened", opened.load()}, {"closed_by_server", closed_by_server.load()}};
+  }
+};
+
+// --slow slowloris connections (a partial header, then a byte every --drip-s) and/or --idle
+// connections that send nothing, for --duration-s, with the probes.
+json SlowAndIdle(const Flags& f, int slow, int idle) {
+  Monitor monitor(f);
+  Holders slow_holders, idle_holders;
+  slow_holders.Hold(f, slow, "GET / HTTP/1.1\r\nHost: x\r\nX-Slow: ", "v", f.drip_s);
+  idle_holders.Hold(f, idle, "", "", 0);
+  json slow_result = slow_holders.Join();
+  json idle_result = idle_holders.Join();
   json out = monitor.Finish(0.5);
-  out["connections"] = n;
-  out["opened"] = opened.load();
-  out["closed_by_server"] = closed_by_server.load();
+  if (slow > 0) out["slow"] = slow_result;
+  if (idle > 0) out["idle"] = idle_result;
   out["pass"] = out["probes_pass"].get<bool>() && out["rss_pass"].get<bool>();
   return out;
 }
@@ -425,9 +441,11 @@ int main(int argc, char** argv) {
     } else if (name == "header_flood") {
       r = HeaderFlood(f);
     } else if (name == "slowloris") {
-      r = HoldConnections(f, f.slow, "GET / HTTP/1.1\r\nHost: x\r\n", "X", f.drip_s);
+      r = SlowAndIdle(f, f.slow, 0);
     } else if (name == "idle_reconnect") {
-      r = HoldConnections(f, f.idle, "", "", 0);
+      r = SlowAndIdle(f, 0, f.idle);
+    } else if (name == "slow_and_idle") {
+      r = SlowAndIdle(f, f.slow, f.idle);
     } else if (name == "unknown_method") {
       r = OneRequest(f, "BREW / HTTP/1.1\r\nHost: x\r\n\r\n", {405, 501});
     } else if (name == "http2_preface") {
