@@ -9,7 +9,7 @@ packages=(
   libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler libabsl-dev
   libsqlite3-dev zlib1g-dev libpng-dev libcli11-dev nlohmann-json3-dev
   libgtest-dev libgmock-dev
-  libcpp-httplib-dev libssl-dev chromium-headless-shell
+  libboost-dev libssl-dev libcpp-httplib-dev chromium-headless-shell
 )
 if [ $# -gt 0 ]; then packages=("$@"); fi
 missing=()

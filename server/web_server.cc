@@ -794,6 +794,9 @@ class Session : public std::enable_shared_from_this<Session<Stream>> {
     if (path == "/style.css") {
       return Write(Asset(embedded::kStyleCss, embedded::kStyleCss_size, "text/css; charset=utf-8"));
     }
+    if (server_.stopping.load() && (path == "/map.png" || path == "/api/watch")) {
+      return Write(Fail(absl::UnavailableError("the server is shutting down")));
+    }
     if (path == "/map.png") {
       return net::post(server_.workers, [self = this->shared_from_this(), request] {
         self->Send(Guarded([&] { return ServeMapPng(self->server_.sources, request); }));
@@ -928,11 +931,17 @@ void WebServer::Impl::Stop() {
   if (stopped) return;
   stopped = true;
   stopping.store(true);
-  net::post(io, [this] {
-    beast::error_code ignored;
-    acceptor.close(ignored);
-    retry.cancel();
-  });
+  if (thread.joinable()) {
+    // Once this ran on the I/O thread no request is given to the workers any more.
+    auto closed = std::make_shared<absl::Notification>();
+    net::post(io, [this, closed] {
+      beast::error_code ignored;
+      acceptor.close(ignored);
+      retry.cancel();
+      closed->Notify();
+    });
+    closed->WaitForNotification();
+  }
   waiter.Stop();   // waiting long-polls: 503 "shutting down"
   workers.join();  // the answers being built are sent
   // The I/O thread writes what it was given (a bounded wait: a peer that does not read is cut).
