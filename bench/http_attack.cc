@@ -30,6 +30,7 @@
 #include <fstream>
 #include <functional>
 #include <iostream>
+#include <map>
 #include <mutex>
 #include <optional>
 #include <sstream>
@@ -431,33 +432,33 @@ int main(int argc, char** argv) {
   app.add_option("--latency-bound-s", f.latency_bound_s, "pass: probes and refusals within this, s");
   CLI11_PARSE(app, argc, argv);
 
+  const std::map<std::string, std::function<json()>> attacks = {
+      {"big_line", [&] { return BigLine(f); }},
+      {"header_flood", [&] { return HeaderFlood(f); }},
+      {"slowloris", [&] { return SlowAndIdle(f, f.slow, 0); }},
+      {"idle_reconnect", [&] { return SlowAndIdle(f, 0, f.idle); }},
+      {"slow_and_idle", [&] { return SlowAndIdle(f, f.slow, f.idle); }},
+      {"unknown_method",
+       [&] { return OneRequest(f, "BREW / HTTP/1.1\r\nHost: x\r\n\r\n", {405, 501}); }},
+      {"http2_preface",
+       [&] { return OneRequest(f, "PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n", {400, 505}); }},
+      {"content_length",
+       [&] {
+         return OneRequest(
+             f, "GET / HTTP/1.1\r\nHost: x\r\nContent-Length: 1000000000\r\n\r\n", {413});
+       }},
+      {"pipelined", [&] { return Pipelined(f); }},
+  };
   json report;
   std::stringstream list(f.attacks);
   std::string name;
   while (std::getline(list, name, ',')) {
-    json r;
-    if (name == "big_line") {
-      r = BigLine(f);
-    } else if (name == "header_flood") {
-      r = HeaderFlood(f);
-    } else if (name == "slowloris") {
-      r = SlowAndIdle(f, f.slow, 0);
-    } else if (name == "idle_reconnect") {
-      r = SlowAndIdle(f, 0, f.idle);
-    } else if (name == "slow_and_idle") {
-      r = SlowAndIdle(f, f.slow, f.idle);
-    } else if (name == "unknown_method") {
-      r = OneRequest(f, "BREW / HTTP/1.1\r\nHost: x\r\n\r\n", {405, 501});
-    } else if (name == "http2_preface") {
-      r = OneRequest(f, "PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n", {400, 505});
-    } else if (name == "content_length") {
-      r = OneRequest(f, "GET / HTTP/1.1\r\nHost: x\r\nContent-Length: 1000000000\r\n\r\n", {413});
-    } else if (name == "pipelined") {
-      r = Pipelined(f);
-    } else {
+    auto attack = attacks.find(name);
+    if (attack == attacks.end()) {
       std::cerr << "--attacks: unknown attack '" << name << "'\n";
       return 2;
     }
+    json r = attack->second();
     report[name] = r;
     std::cerr << name << ": " << (r["pass"].get<bool>() ? "pass" : "FAIL") << "\n";
   }

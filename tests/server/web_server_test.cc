@@ -200,6 +200,11 @@ TEST_F(WebServerTest, ThePageIsServedWithoutATokenAndHoldsNoData) {
   EXPECT_EQ(script->status, 200);
   EXPECT_THAT(script->body, HasSubstr("DecompressionStream('deflate')"));
   EXPECT_EQ(Get("/style.css", "")->status, 200);
+  httplib::Result head = Client().Head("/");  // GET's headers, no body
+  ASSERT_TRUE(head);
+  EXPECT_EQ(head->status, 200);
+  EXPECT_EQ(head->get_header_value("Content-Length"), std::to_string(page->body.size()));
+  EXPECT_TRUE(head->body.empty());
   httplib::Result missing = Get("/nothing", "");
   EXPECT_EQ(missing->status, 404);
   EXPECT_THAT(missing->body, HasSubstr("/nothing"));
