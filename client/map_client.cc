@@ -436,7 +436,8 @@ absl::StatusOr<std::vector<RobotInfo>> MapClient::ListRobots() const {
   std::vector<RobotInfo> robots;
   for (const v1::RobotInfo& r : response.robots()) {
     robots.push_back(RobotInfo{r.robot(), r.robot_id(), r.submaps(), r.component(),
-                               {r.joined_with().begin(), r.joined_with().end()}});
+                               {r.joined_with().begin(), r.joined_with().end()},
+                               r.submaps_in_graph(), r.submaps_queued()});
   }
   return robots;
 }

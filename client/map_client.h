@@ -77,6 +77,8 @@ struct RobotInfo {
   int64_t submaps = 0;
   std::string component;                 // root robot of its component (itself when alone)
   std::vector<std::string> joined_with;  // the other robots of its component
+  int64_t submaps_in_graph = 0;          // of `submaps`, those in the server's graph
+  int64_t submaps_queued = 0;            // stored, waiting for the graph (its backlog)
 };
 
 enum class MapFormat { kGrid, kPng, kPgm };

@@ -26,6 +26,7 @@ add_library(adit_server
   plan_route.cc
   robot_service.cc
   submap_store.cc
+  watch_slots.cc
   web_server.cc
   ${CMAKE_CURRENT_BINARY_DIR}/generated/adit_web_assets.h
 )

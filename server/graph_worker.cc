@@ -43,25 +43,35 @@ GraphWorker::GraphWorker(const backend::MapBuilderOptions& options,
 
 GraphWorker::~GraphWorker() { Shutdown(); }
 
-bool GraphWorker::Push(Task task, int64_t submaps) {
+bool GraphWorker::Push(Task task, const std::vector<int32_t>& robots) {
   {
     absl::MutexLock lock(&mutex_);
     if (stop_) return false;
+    if (std::holds_alternative<RestoreTask>(task)) ++restores_pending_;
     queue_.push_back(std::move(task));
-    stats_.enqueued += submaps;
+    stats_.enqueued += static_cast<int64_t>(robots.size());
+    for (int32_t robot : robots) ++queued_[robot];
   }
   wake_.Signal();
   return true;
 }
 
 void GraphWorker::Enqueue(std::shared_ptr<const core::Submap> submap) {
-  Push(AddSubmapTask{std::move(submap)}, 1);
+  const int32_t robot = submap->id.robot;
+  Push(AddSubmapTask{std::move(submap)}, {robot});
 }
 
 void GraphWorker::EnqueueRestore(std::vector<std::shared_ptr<const core::Submap>> submaps,
                                  std::vector<backend::Constraint> constraints) {
-  const int64_t n = static_cast<int64_t>(submaps.size());
-  Push(RestoreTask{std::move(submaps), std::move(constraints)}, n);
+  std::vector<int32_t> robots;
+  robots.reserve(submaps.size());
+  for (const auto& submap : submaps) robots.push_back(submap->id.robot);
+  Push(RestoreTask{std::move(submaps), std::move(constraints)}, robots);
+}
+
+void GraphWorker::Dequeued(int32_t robot) {
+  const auto it = queued_.find(robot);
+  if (it != queued_.end() && --it->second <= 0) queued_.erase(it);
 }
 
 void GraphWorker::WaitUntilIdle() {
@@ -69,10 +79,20 @@ void GraphWorker::WaitUntilIdle() {
   while (!((queue_.empty() && !busy_) || stop_)) idle_.Wait(&mutex_);
 }
 
+void GraphWorker::WaitUntilRestored() {
+  absl::MutexLock lock(&mutex_);
+  while (!(restores_pending_ == 0 || stop_)) published_.Wait(&mutex_);
+}
+
+std::map<int32_t, int64_t> GraphWorker::QueuedByRobot() const {
+  absl::MutexLock lock(&mutex_);
+  return queued_;
+}
+
 absl::Status GraphWorker::OptimizeAfterQueued() {
   OptimizeTask task;
   std::future<absl::Status> result = task.done.get_future();
-  if (!Push(std::move(task), 0)) {
+  if (!Push(std::move(task), {})) {
     return absl::FailedPreconditionError("the graph worker is shut down");
   }
   return result.get();
@@ -82,7 +102,7 @@ absl::StatusOr<core::ConstraintId> GraphWorker::AddConstraintAfterQueued(
     backend::Constraint constraint) {
   ConstraintTask task{std::move(constraint), {}};
   std::future<absl::StatusOr<core::ConstraintId>> result = task.done.get_future();
-  if (!Push(std::move(task), 0)) {
+  if (!Push(std::move(task), {})) {
     return absl::FailedPreconditionError("the graph worker is shut down");
   }
   return result.get();
@@ -101,6 +121,8 @@ void GraphWorker::Shutdown() {
       }
     }
     queue_.clear();
+    queued_.clear();
+    restores_pending_ = 0;
   }
   wake_.SignalAll();
   idle_.SignalAll();
@@ -156,10 +178,13 @@ void GraphWorker::Run() {
   idle_.SignalAll();
 }
 
-void GraphWorker::Commit(const std::function<void(GraphWorkerStats&)>& record) {
+void GraphWorker::Commit(const std::function<void(GraphWorkerStats&)>& record,
+                         const std::vector<int32_t>& robots, bool restore) {
   absl::MutexLock lock(&mutex_);
   busy_ = false;
   record(stats_);
+  for (int32_t robot : robots) Dequeued(robot);
+  if (restore) --restores_pending_;
   published_.SignalAll();
   if (queue_.empty()) idle_.SignalAll();
 }
@@ -168,6 +193,7 @@ void GraphWorker::Process(AddSubmapTask& task, bool more_submaps_waiting) {
   std::shared_ptr<const core::Submap> submap = std::move(task.submap);
   const core::SubmapId id = submap->id;
   // Behind several robots the queue holds more submaps: one solve per batch of them.
+  if (before_add_) before_add_(id);
   const bool defer = more_submaps_waiting && deferred_in_row_ < max_deferred_solves_;
   deferred_in_row_ = defer ? deferred_in_row_ + 1 : 0;
   const absl::Status status = builder_.AddSubmap(std::move(submap), defer);
@@ -191,13 +217,15 @@ void GraphWorker::Process(AddSubmapTask& task, bool more_submaps_waiting) {
       ++stats.failed;
       stats.last_error = std::string(status.message());
     }
-  });
+  }, {id.robot});
 }
 
 void GraphWorker::Process(RestoreTask& task, bool /*more_submaps_waiting*/) {
   const auto start = std::chrono::steady_clock::now();
   const int64_t n = static_cast<int64_t>(task.submaps.size());
   std::vector<std::shared_ptr<const core::Submap>> submaps = task.submaps;
+  std::vector<int32_t> robots;
+  for (const auto& submap : submaps) robots.push_back(submap->id.robot);
   int64_t fallback_failed = 0;
   const absl::Status status =
       builder_.Restore(std::move(task.submaps), std::move(task.constraints));
@@ -224,7 +252,7 @@ void GraphWorker::Process(RestoreTask& task, bool /*more_submaps_waiting*/) {
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     stats.failed += fallback_failed;
     if (!status.ok()) stats.last_error = std::string(status.message());
-  });
+  }, robots, /*restore=*/true);
 }
 
 void GraphWorker::Process(ConstraintTask& task, bool /*more_submaps_waiting*/) {

@@ -10,9 +10,11 @@
 // A queued task is one of four kinds (a std::variant): a submap to add, a stored map to restore,
 // a constraint to add, a full optimisation; each runs on the builder, then one epilogue commits
 // its outcome (busy_, stats, the waiters' wake-ups) under the lock and answers its caller.
-// Thread-safety: Enqueue, WaitUntilIdle, OptimizeAfterQueued, AddConstraintAfterQueued, snapshot,
-// stats and Shutdown are thread-safe. The queue and the stats are guarded by mutex_ (checked by
-// clang's -Wthread-safety); the builder and persisted_ belong to the worker thread.
+// The backlog (submaps queued or being added) is counted per robot: QueuedByRobot().
+// Thread-safety: Enqueue, WaitUntilIdle, WaitUntilRestored, QueuedByRobot, OptimizeAfterQueued,
+// AddConstraintAfterQueued, snapshot, stats and Shutdown are thread-safe. The queue, the backlog
+// and the stats are guarded by mutex_ (checked by clang's -Wthread-safety); the builder,
+// persisted_ and the test hook belong to the worker thread.
 #pragma once
 
 #include <chrono>
@@ -78,6 +80,16 @@ class GraphWorker {
 
   // Blocks until the queue is empty and the worker is not processing anything.
   void WaitUntilIdle() ABSL_LOCKS_EXCLUDED(mutex_);
+  // Blocks until every queued restore (EnqueueRestore) is in the graph (or the worker shut
+  // down); the submaps queued behind it may still be waiting. The server serves from then on.
+  void WaitUntilRestored() ABSL_LOCKS_EXCLUDED(mutex_);
+  // Per robot id, its submaps queued or being added (the graph's backlog; absent: none).
+  std::map<int32_t, int64_t> QueuedByRobot() const ABSL_LOCKS_EXCLUDED(mutex_);
+  // Tests: runs on the worker thread before each submap added with the search (AddSubmap, not
+  // the restore), e.g. to hold the graph behind a backlog. Set before anything is queued.
+  void SetBeforeAddForTesting(std::function<void(const core::SubmapId&)> hook) {
+    before_add_ = std::move(hook);
+  }
 
   // Queues a full optimisation behind every submap queued so far and blocks until it ran
   // (FailedPrecondition after Shutdown()). Thread-safe.
@@ -121,16 +133,22 @@ class GraphWorker {
   using Task = std::variant<AddSubmapTask, RestoreTask, ConstraintTask, OptimizeTask>;
 
   void Run() ABSL_LOCKS_EXCLUDED(mutex_);
-  // Queues a task (false after Shutdown(): it is dropped) and wakes the worker.
-  bool Push(Task task, int64_t submaps) ABSL_LOCKS_EXCLUDED(mutex_);
+  // Queues a task holding `robots`' submaps (one entry per submap; false after Shutdown(): it
+  // is dropped) and wakes the worker.
+  bool Push(Task task, const std::vector<int32_t>& robots) ABSL_LOCKS_EXCLUDED(mutex_);
+  // Under the lock: `robot`'s submap has left the backlog.
+  void Dequeued(int32_t robot) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mutex_);
   // Each task's work on the builder, then Commit().
   void Process(AddSubmapTask& task, bool more_submaps_waiting);
   void Process(RestoreTask& task, bool more_submaps_waiting);
   void Process(ConstraintTask& task, bool more_submaps_waiting);
   void Process(OptimizeTask& task, bool more_submaps_waiting);
   // The shared epilogue of every task: not busy any more, `record` its stats, wake the
-  // snapshot's followers (and WaitUntilIdle's callers when the queue is empty).
-  void Commit(const std::function<void(GraphWorkerStats&)>& record) ABSL_LOCKS_EXCLUDED(mutex_);
+  // snapshot's followers (and WaitUntilIdle's callers when the queue is empty); `robots`'
+  // submaps (one entry each) leave the backlog, and with `restore` a restore is done.
+  void Commit(const std::function<void(GraphWorkerStats&)>& record,
+              const std::vector<int32_t>& robots = {}, bool restore = false)
+      ABSL_LOCKS_EXCLUDED(mutex_);
   void PersistConstraints(const backend::MapSnapshot& snapshot,
                           std::optional<std::pair<int32_t, int64_t>> decided = std::nullopt);
 
@@ -147,6 +165,9 @@ class GraphWorker {
   int deferred_in_row_ = 0;        // worker thread only
   bool stop_ ABSL_GUARDED_BY(mutex_) = false;
   GraphWorkerStats stats_ ABSL_GUARDED_BY(mutex_);
+  std::map<int32_t, int64_t> queued_ ABSL_GUARDED_BY(mutex_);  // QueuedByRobot()
+  int restores_pending_ ABSL_GUARDED_BY(mutex_) = 0;           // queued or running
+  std::function<void(const core::SubmapId&)> before_add_;      // SetBeforeAddForTesting
   // Worker thread only: what the store holds of each constraint (to write only changes).
   std::map<int64_t, backend::Constraint> persisted_;
   std::thread thread_;

@@ -8,6 +8,15 @@
 
 namespace adit::server {
 
+int64_t SubmapsInGraph(const backend::MapSnapshot& snapshot, int32_t robot) {
+  int64_t n = 0;
+  for (auto it = snapshot.submaps.lower_bound(core::SubmapId{robot, 0});
+       it != snapshot.submaps.end() && it->first.robot == robot; ++it) {
+    ++n;
+  }
+  return n;
+}
+
 WatchSession::WatchSession(const WatchOptions& options, LiveMapSources sources)
     : options_(options), sources_(std::move(sources)), version_(options.since_version) {}
 
@@ -49,20 +58,19 @@ std::optional<adit::v1::WatchMapUpdate> WatchSession::Next(const MapView& view) 
   // Robots of the component: status, pose, tail.
   const std::map<int32_t, RobotActivity> activity =
       sources_.activity ? sources_.activity() : std::map<int32_t, RobotActivity>{};
+  const std::map<int32_t, int64_t> queued =
+      sources_.queued ? sources_.queued() : std::map<int32_t, int64_t>{};
   const auto now = std::chrono::steady_clock::now();
   for (int32_t robot : proto_convert::RobotsOfComponent(snapshot, component)) {
     adit::v1::RobotStatus* status = update.add_robots();
     status->set_robot(name(robot));
     status->set_robot_id(robot);
     status->set_component(name(component));
-    int64_t in_graph = 0;
-    for (auto it = snapshot.submaps.lower_bound(core::SubmapId{robot, 0});
-         it != snapshot.submaps.end() && it->first.robot == robot; ++it) {
-      ++in_graph;
-    }
+    const int64_t in_graph = SubmapsInGraph(snapshot, robot);
     status->set_submaps_in_graph(in_graph);
     status->set_submaps_acknowledged(sources_.store != nullptr ? sources_.store->NextIndex(robot)
                                                                : in_graph);
+    if (const auto q = queued.find(robot); q != queued.end()) status->set_submaps_queued(q->second);
     const auto act = activity.find(robot);
     status->set_connected(act != activity.end() && act->second.open_streams > 0);
     status->set_last_ack_age_s(
@@ -106,6 +114,9 @@ std::optional<adit::v1::WatchMapUpdate> WatchSession::Next(const MapView& view) 
   std::set<int32_t> components;
   for (const auto& [robot, root] : snapshot.robot_component) components.insert(root);
   for (int32_t root : components) update.add_components(name(root));
+  int64_t backlog = 0;
+  for (const auto& [robot, n] : queued) backlog += n;
+  update.set_submaps_queued(backlog);
   update.set_seconds_since_optimized(
       std::chrono::duration<double>(now - snapshot.published_at).count());
   version_ = view.version();

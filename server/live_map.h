@@ -27,7 +27,12 @@ struct LiveMapSources {
   const SubmapStore* store = nullptr;
   // Per robot id; may be empty (no robot service: nobody connected).
   std::function<std::map<int32_t, RobotActivity>()> activity;
+  // Per robot id, its submaps waiting for the graph (GraphWorker::QueuedByRobot); may be empty.
+  std::function<std::map<int32_t, int64_t>()> queued;
 };
+
+// How many submaps of `robot` the snapshot's graph holds.
+int64_t SubmapsInGraph(const backend::MapSnapshot& snapshot, int32_t robot);
 
 struct WatchOptions {
   std::optional<int32_t> robot;  // follow this robot's component; nullopt: the largest

@@ -1,6 +1,6 @@
 // adit-server: the map server executable (docs/design.md "The command-line contract").
 //   adit-server --data DIR --listen HOST:PORT [--tokens FILE] [--tls-cert F --tls-key F]
-//               [--http-listen HOST:PORT]
+//               [--http-listen HOST:PORT] [--salvage] [--max-watchers-per-token N] ...
 //   adit-server --health-check HOST:PORT   (exit 0 when the server reports SERVING)
 // SIGINT / SIGTERM shut down cleanly; a SIGKILL loses nothing acknowledged (server/submap_store.h).
 #include <pthread.h>
@@ -103,6 +103,29 @@ void AddLimitOptions(CLI::App& app, CommandLine* line) {
                  "an upload stream whose next request does not arrive within this is cancelled")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
+}
+
+// WatchMap's slots and the salvage of a damaged store.
+void AddWatchAndSalvageOptions(CLI::App& app, CommandLine* line) {
+  adit::server::MapQueryOptions& query = line->options.map_query;
+  app.add_option("--max-watchers", query.max_watchers,
+                 "most WatchMap streams open at once (each holds a gRPC thread); when all are "
+                 "taken, the one stalled longest (not reading) is dropped to admit a new one")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 100000));
+  app.add_option("--max-watchers-per-token", query.max_watchers_per_token,
+                 "most WatchMap streams open at once per token (without --tokens: for all local "
+                 "clients together)")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 100000));
+  app.add_option("--watch-write-deadline", query.watch_write_deadline_s,
+                 "seconds a WatchMap update may wait for its client to read it; then the watcher "
+                 "is dropped with DEADLINE_EXCEEDED")
+      ->capture_default_str()
+      ->check(CLI::Range(0.001, 86400.0));
+  app.add_flag("--salvage", line->options.salvage,
+               "start even if stored submaps are damaged: move them to the store's quarantine "
+               "table (nothing deleted), report them on stderr, serve the rest");
 }
 
 // The back-end's configuration and the health probe.
@@ -252,6 +275,7 @@ int main(int argc, char** argv) {
   line.max_send_mb = line.options.max_send_message_bytes / double(1 << 20);
   AddServiceOptions(app, &line);
   AddLimitOptions(app, &line);
+  AddWatchAndSalvageOptions(app, &line);
   AddConfigAndProbeOptions(app, &line);
   CLI11_PARSE(app, argc, argv);
   line.options.map_query.plan_on_tiles = !line.plan_from_submaps;

@@ -6,6 +6,7 @@
 #include <iostream>
 #include <limits>
 #include <map>
+#include <set>
 #include <vector>
 #include <sstream>
 
@@ -38,54 +39,115 @@ absl::StatusOr<std::string> ReadFile(const std::string& path, const std::string&
 // the worker as one batch with the stored constraints and decisions (no loop-closure search);
 // the rest are queued after it in arrival order and searched as new.
 // A stored submap beyond `bounds`' coordinate bounds (stored before they existed) is skipped
-// with a warning: it would make every map of its component undrawable; the robot's later
-// submaps cannot chain to it and are refused by the map builder (counted as refused).
+// with a warning: it would make every map of its component undrawable. A damaged one (checksum,
+// parse, validation) refuses the restore, naming it, unless `salvage`: then it is moved to the
+// store's quarantine table and reported. Either way the robot's later submaps cannot chain to
+// it: they are queued (not restored) and refused by the map builder (counted as refused), and
+// the restore batch leaves out the stored constraints that name a submap it does not hold.
 struct ReplayResult {
   int64_t replayed = 0;
   int64_t skipped = 0;
+  std::vector<DamagedSubmap> quarantined;
 };
-absl::StatusOr<ReplayResult> Replay(const SubmapStore& store, GraphWorker* worker,
-                                    const proto_convert::SubmapLimits& bounds,
+
+// The damaged rows' report (stderr) and their move to the quarantine.
+absl::Status QuarantineDamaged(SubmapStore& store, const std::vector<DamagedSubmap>& damaged) {
+  if (damaged.empty()) return absl::OkStatus();
+  for (const DamagedSubmap& d : damaged) {
+    const std::optional<std::string> name = store.RobotName(d.robot);
+    std::cerr << "adit-server: --salvage: " << store.path() << ": quarantined submap "
+              << (name ? *name : absl::StrCat(d.robot)) << "/" << d.index << " (robot id "
+              << d.robot << "): " << d.reason << std::endl;
+  }
+  if (absl::Status s = store.Quarantine(damaged); !s.ok()) return s;
+  std::cerr << "adit-server: --salvage: " << damaged.size()
+            << " damaged submaps moved to the quarantine table of " << store.path()
+            << " (nothing deleted; docs/operations.md \"Salvage\" says how to get them back); "
+               "their robots' later submaps cannot chain past them" << std::endl;
+  return absl::OkStatus();
+}
+
+absl::StatusOr<ReplayResult> Replay(SubmapStore& store, GraphWorker* worker,
+                                    const proto_convert::SubmapLimits& bounds, bool salvage,
                                     const std::atomic<bool>* stop) {
   // The stored bytes passed validation when they arrived; limits may have been lowered since,
   // so replay with the widest ones (the coordinate bounds apart, checked on their own).
   const proto_convert::SubmapLimits wide = proto_convert::SubmapLimits::Unlimited();
-  const std::map<int32_t, int64_t> decided = store.DecidedNextIndex();
+  std::map<int32_t, int64_t> decided = store.DecidedNextIndex();
   std::vector<std::shared_ptr<const core::Submap>> restored;
   std::vector<std::shared_ptr<const core::Submap>> searched;
+  std::set<core::SubmapId> in_batch;
   ReplayResult result;
+  std::vector<DamagedSubmap> damaged;
+  const auto leave_out = [&](int32_t robot, int64_t index) {  // later ones cannot chain
+    auto it = decided.find(robot);
+    if (it != decided.end()) it->second = std::min(it->second, index);
+  };
   absl::Status s = store.ForEachSubmap(
       [&](int32_t robot, int64_t index, const std::string& bytes) -> absl::Status {
         if (stop->load()) return absl::CancelledError("shut down while restoring");
         adit::v1::Submap proto;
-        if (!proto.ParseFromString(bytes)) {
-          return absl::DataLossError(absl::StrCat(store.path(), ": stored submap ", robot, "/",
-                                                  index, " does not parse"));
-        }
-        absl::StatusOr<core::Submap> submap = proto_convert::FromProto(proto, wide);
+        absl::StatusOr<core::Submap> submap = absl::DataLossError("does not parse");
+        if (proto.ParseFromString(bytes)) submap = proto_convert::FromProto(proto, wide);
         if (!submap.ok()) {
-          return absl::DataLossError(absl::StrCat(store.path(), ": stored submap ", robot, "/",
-                                                  index, ": ", submap.status().message()));
+          if (!salvage) {
+            return absl::DataLossError(absl::StrCat(store.path(), ": stored submap ", robot, "/",
+                                                    index, ": ", submap.status().message()));
+          }
+          damaged.push_back({robot, index, std::string(submap.status().message())});
+          leave_out(robot, index);
+          return absl::OkStatus();
         }
         if (absl::Status b = proto_convert::CheckCoordinateBounds(proto, bounds); !b.ok()) {
           std::cerr << "adit-server: warning: " << store.path() << ": stored submap "
                     << proto.robot() << "/" << index << " skipped: " << b.message()
                     << " (the robot's later submaps cannot chain to it)" << std::endl;
           ++result.skipped;
+          leave_out(robot, index);
           return absl::OkStatus();
         }
         submap->id.robot = robot;
         auto shared = std::make_shared<const core::Submap>(std::move(*submap));
         const auto it = decided.find(robot);
-        (it != decided.end() && index < it->second ? restored : searched).push_back(std::move(shared));
+        const bool restore = it != decided.end() && index < it->second;
+        if (restore) in_batch.insert(shared->id);
+        (restore ? restored : searched).push_back(std::move(shared));
         ++result.replayed;
         return absl::OkStatus();
-      });
-  if (!s.ok()) return s;
-  if (!restored.empty()) {
+      },
+      salvage ? &damaged : nullptr);
+  if (!s.ok()) {
+    if (absl::IsDataLoss(s)) {
+      return absl::DataLossError(absl::StrCat(
+          s.message(), " (start with --salvage to move the damaged submaps to a quarantine "
+                       "table and serve the rest)"));
+    }
+    return s;
+  }
+  for (const DamagedSubmap& d : damaged) leave_out(d.robot, d.index);  // checksum ones too
+  if (absl::Status q = QuarantineDamaged(store, damaged); !q.ok()) return q;
+  result.quarantined = std::move(damaged);
+  // A robot cut short (skipped or damaged submap): its decided submaps past the cut go back
+  // to the queue, where the map builder refuses them (they cannot chain).
+  std::vector<std::shared_ptr<const core::Submap>> batch, requeued;
+  for (auto& submap : restored) {
+    const core::SubmapId id = submap->id;
+    if (id.index < decided[id.robot]) {
+      batch.push_back(std::move(submap));
+    } else {
+      in_batch.erase(id);
+      requeued.push_back(std::move(submap));
+    }
+  }
+  searched.insert(searched.begin(), std::make_move_iterator(requeued.begin()),
+                  std::make_move_iterator(requeued.end()));
+  if (!batch.empty()) {
     absl::StatusOr<std::vector<backend::Constraint>> constraints = store.Constraints();
     if (!constraints.ok()) return constraints.status();
-    worker->EnqueueRestore(std::move(restored), std::move(*constraints));
+    std::erase_if(*constraints, [&](const backend::Constraint& c) {
+      return !in_batch.count(c.from) || !in_batch.count(c.to);
+    });
+    worker->EnqueueRestore(std::move(batch), std::move(*constraints));
   }
   for (auto& submap : searched) worker->Enqueue(std::move(submap));
   return result;
@@ -122,6 +184,12 @@ absl::StatusOr<std::unique_ptr<MapServer>> MapServer::Create(const ServerOptions
       !s.ok()) {
     return s;
   }
+  if (absl::Status s = WatchSlots::Validate(
+          {options.map_query.max_watchers, options.map_query.max_watchers_per_token,
+           options.map_query.watch_write_deadline_s});
+      !s.ok()) {
+    return s;
+  }
 
   // Auth.
   std::optional<std::vector<TokenEntry>> tokens;
@@ -153,6 +221,7 @@ absl::StatusOr<std::unique_ptr<MapServer>> MapServer::Create(const ServerOptions
   server->store_ = std::move(*store);
   server->worker_ = std::make_unique<GraphWorker>(options.map_builder, options.loop_closure,
                                                  server->store_.get());
+  if (options.before_add_submap) server->worker_->SetBeforeAddForTesting(options.before_add_submap);
   server->publisher_ = std::make_unique<MapPublisher>(server->worker_.get(), options.map_tiles,
                                                       options.map_publisher);
   // Services.
@@ -178,6 +247,7 @@ absl::StatusOr<std::unique_ptr<MapServer>> MapServer::Create(const ServerOptions
     sources.worker = server->worker_.get();
     sources.live.store = server->store_.get();
     sources.live.activity = [robots = server->robot_service_.get()] { return robots->Activity(); };
+    sources.live.queued = [worker = server->worker_.get()] { return worker->QueuedByRobot(); };
     absl::StatusOr<std::unique_ptr<WebServer>> started = WebServer::Start(web, sources);
     if (!started.ok()) {
       server->publisher_->Stop();
@@ -227,6 +297,13 @@ absl::StatusOr<std::unique_ptr<MapServer>> MapServer::Create(const ServerOptions
               << " (health NOT_SERVING) while restoring " << server->store_->submap_count()
               << " submaps from " << server->store_->path() << std::endl;
   }
+  if (options.announce && server->web_) {  // it listens already
+    std::cout << "adit-server: web page on " << server->web_->url();
+    if (server->store_->submap_count() > 0) {
+      std::cout << " (its data routes answer 503 until the restore is done)";
+    }
+    std::cout << std::endl;
+  }
   MapServer* s = server.get();
   server->restore_thread_ = std::thread([s] { s->Restore(); });
   return server;
@@ -235,15 +312,19 @@ absl::StatusOr<std::unique_ptr<MapServer>> MapServer::Create(const ServerOptions
 void MapServer::Restore() {
   if (options_.before_restore) options_.before_restore();
   absl::Status status;
-  auto replayed = Replay(*store_, worker_.get(), options_.submap_limits, &stopping_);
+  auto replayed =
+      Replay(*store_, worker_.get(), options_.submap_limits, options_.salvage, &stopping_);
   if (!replayed.ok()) {
     status = replayed.status();
   } else {
     replayed_ = replayed->replayed;
     skipped_ = replayed->skipped;
-    // Serve only once the graph is what it was: a client that sees SERVING sees the restored
-    // map (uploads would queue behind the replay anyway).
-    worker_->WaitUntilIdle();
+    quarantined_ = static_cast<int64_t>(replayed->quarantined.size());
+    // Serve once the graph holds what it had decided: a client that sees SERVING sees the
+    // restored map. The submaps it had not decided yet (a backlog when it stopped) are searched
+    // behind the batch while serving: their searches would keep the server closed for as long
+    // as the backlog takes (minutes for thousands of submaps). They show in submaps_queued.
+    worker_->WaitUntilRestored();
   }
   {
     absl::MutexLock lock(&shutdown_mutex_);
@@ -257,17 +338,17 @@ void MapServer::Restore() {
     if (!authenticator_->has_tokens()) {
       std::cout << "adit-server: no tokens file: accepting loopback clients only\n";
     }
-    if (replayed_ > 0 || skipped_ > 0) {
+    if (replayed_ > 0 || skipped_ > 0 || quarantined_ > 0) {
       const GraphWorkerStats stats = worker_->stats();
       std::cout << "adit-server: restored " << replayed_ << " submaps of "
                 << store_->Robots().size() << " robots (" << stats.restored
                 << " with their stored decisions in " << stats.restore_seconds << " s, "
-                << replayed_ - stats.restored << " searched)";
+                << replayed_ - stats.restored << " queued for the search, serving meanwhile)";
       if (stats.failed > 0) std::cout << " (" << stats.failed << " refused by the map builder)";
       if (skipped_ > 0) std::cout << " (" << skipped_ << " skipped: beyond the coordinate bounds)";
+      if (quarantined_ > 0) std::cout << " (" << quarantined_ << " quarantined: damaged)";
       std::cout << "\n";
     }
-    if (web_) std::cout << "adit-server: web page on " << web_->url() << "\n";
     std::cout << "adit-server listening on " << address() << std::endl;
   }
   absl::MutexLock lock(&ready_mutex_);

@@ -3,9 +3,12 @@
 // auth and optional TLS. Usable in-process (`adit run` embeds one on loopback; tests start one
 // on 127.0.0.1:0) and as the `adit-server` executable (server/main.cc).
 // The server listens at once (Create) and replays the stored submaps into the graph worker in
-// arrival order on a thread of its own; until the replay is done the health service reports
-// NOT_SERVING and every adit RPC is answered UNAVAILABLE (server/serving_gate.h), then the
-// restored map is the one the server had. Start = Create + WaitUntilReady.
+// arrival order on a thread of its own; until the graph holds the submaps it had decided (one
+// restore batch with their stored decisions, no search) the health service reports NOT_SERVING
+// and every adit RPC is answered UNAVAILABLE (server/serving_gate.h). Then it serves (SERVING,
+// reads and uploads) while the stored submaps the graph had not decided yet (a backlog when
+// it stopped) go through the worker's queue with the search, behind the batch; ListRobots and
+// WatchMap show that backlog (submaps_queued). Start = Create + WaitUntilReady.
 // Limits (defaults): receive messages up to 32 MiB, send up to 128 MiB; submaps per
 // proto_convert::SubmapLimits (4 Mi grid cells, 1 Mi points, 100k scan poses); maps up to
 // 64 Mi cells; at most 256 gRPC threads (concurrent calls and streams), of which upload streams
@@ -69,9 +72,16 @@ struct ServerOptions {
   // port); empty: none. It uses the tokens and the TLS files above.
   std::string http_listen;
   WebServerOptions web;  // its listen address and TLS files are the ones above
+  // A damaged stored submap (checksum, parse, validation) refuses the start, naming it; with
+  // salvage it is moved to the store's quarantine table, reported on stderr, and the server
+  // starts with the rest (adit-server --salvage; docs/operations.md "Salvage").
+  bool salvage = false;
   bool announce = true;  // print "adit-server listening on HOST:PORT" (and notes) to stdout
-                         // once ready, i.e. after the restore
+                         // once ready, i.e. after the restore; the web page's URL at once
   std::function<void()> before_restore;  // tests: runs on the restore thread before the replay
+  // Tests: runs on the graph worker before each submap it adds with the search (not the
+  // restore batch), e.g. to hold the graph behind a backlog.
+  std::function<void(const core::SubmapId&)> before_add_submap;
 };
 
 class MapServer {
@@ -107,6 +117,8 @@ class MapServer {
   int64_t replayed_submaps() const { return replayed_; }
   // Stored submaps left out of the restore: beyond the coordinate bounds (warned on stderr).
   int64_t skipped_submaps() const { return skipped_; }
+  // Damaged stored submaps moved to the store's quarantine by ServerOptions::salvage.
+  int64_t quarantined_submaps() const { return quarantined_; }
 
  private:
   MapServer() = default;
@@ -125,6 +137,7 @@ class MapServer {
   int port_ = 0;
   int64_t replayed_ = 0;
   int64_t skipped_ = 0;
+  int64_t quarantined_ = 0;
   ServingGate gate_;
   std::atomic<bool> stopping_{false};
   absl::Mutex shutdown_mutex_;

@@ -8,6 +8,8 @@
 #include <thread>
 #include <vector>
 
+#include <grpc/grpc.h>
+
 #include "absl/strings/str_cat.h"
 #include "backend/global_map.h"
 #include "backend/types/map_snapshot.h"
@@ -32,13 +34,33 @@ MapServiceImpl::MapServiceImpl(SubmapStore* store, GraphWorker* worker,
       gate_(gate),
       build_budget_(std::max(options.max_map_cells, options.max_map_cells_in_flight),
                     options.map_build_wait_s),
-      publisher_(publisher) {}
+      publisher_(publisher),
+      watch_slots_(WatchSlotOptions{options.max_watchers, options.max_watchers_per_token,
+                                    options.watch_write_deadline_s}) {}
 
 absl::Status MapServiceImpl::Authorize(const grpc::ServerContext& context) const {
   auto principal = AuthenticateCall(*authenticator_, context);
   if (!principal.ok()) return principal.status();
   if (absl::Status s = CanRead(*principal); !s.ok()) return s;
   return gate_ != nullptr ? gate_->Check() : absl::OkStatus();
+}
+
+std::string MapServiceImpl::WatcherPrincipal(const grpc::ServerContext& context) const {
+  if (!authenticator_->has_tokens()) return "loopback";
+  const auto& metadata = context.client_metadata();
+  const auto it = metadata.find("authorization");
+  return it == metadata.end() ? std::string() : std::string(it->second.data(), it->second.size());
+}
+
+std::string MapServiceImpl::WatcherName(const grpc::ServerContext& context) const {
+  absl::StatusOr<Principal> principal = AuthenticateCall(*authenticator_, context);
+  if (!principal.ok() || principal->loopback_only_mode) {
+    return "the loopback clients (no tokens file)";
+  }
+  if (principal->role == Role::kRobot) {
+    return absl::StrCat("the robot token of '", principal->robot, "'");
+  }
+  return absl::StrCat("this ", ToString(principal->role), " token");
 }
 
 std::string MapServiceImpl::RobotName(int32_t id) const {
@@ -230,21 +252,18 @@ grpc::Status MapServiceImpl::WatchMap(grpc::ServerContext* context,
     }
   }
   watch.since_version = request->since_version();
-  // Admission: watchers hold a gRPC thread each.
-  struct Slot {
-    std::atomic<int>* count;
-    bool admitted;
-    ~Slot() {
-      if (admitted) count->fetch_sub(1);
-    }
-  } slot{&watchers_, watchers_.fetch_add(1) < options_.max_watchers};
-  if (!slot.admitted) {
-    watchers_.fetch_sub(1);
-    return ToGrpc(absl::ResourceExhaustedError(absl::StrCat(
-        "WatchMap: ", options_.max_watchers, " watchers are open already (the server's limit)")));
-  }
+  // Admission: watchers hold a gRPC thread each; one token holds a bounded share of them.
+  absl::StatusOr<std::unique_ptr<WatchSlots::Slot>> slot = watch_slots_.Admit(
+      WatcherPrincipal(*context), WatcherName(*context),
+      [call = context->c_call()](const absl::Status& status) {
+        // Sent ahead of the data the client did not read; the blocked Write fails.
+        grpc_call_cancel_with_status(call, static_cast<grpc_status_code>(status.code()),
+                                     std::string(status.message()).c_str(), nullptr);
+      });
+  if (!slot.ok()) return ToGrpc(slot.status());
 
-  WatchSession session(watch, LiveMapSources{store_, activity_});
+  WatchSession session(watch, LiveMapSources{store_, activity_,
+                                              [worker = worker_] { return worker->QueuedByRobot(); }});
   using Clock = std::chrono::steady_clock;
   const auto slice = std::chrono::milliseconds(250);  // cancellation is noticed within one
   const auto interval = std::chrono::duration_cast<Clock::duration>(
@@ -260,7 +279,10 @@ grpc::Status MapServiceImpl::WatchMap(grpc::ServerContext* context,
   Clock::time_point last_sent{};
   while (!context->IsCancelled()) {
     if (std::optional<adit::v1::WatchMapUpdate> update = session.Next(*view)) {
-      if (!writer->Write(*update)) break;  // the client went away
+      (*slot)->BeginWrite();  // blocks while the client does not read: the deadline is watched
+      const bool written = writer->Write(*update);
+      (*slot)->EndWrite();
+      if (!written) break;  // the client went away, or it was dropped
       last_sent = Clock::now();
     }
     // Rate limit, then the next version (whatever the newest is by then).
@@ -339,13 +361,21 @@ grpc::Status MapServiceImpl::ListRobots(grpc::ServerContext* context,
   if (auto s = Authorize(*context); !s.ok()) return ToGrpc(s);
   const std::shared_ptr<const backend::MapSnapshot> snapshot = worker_->snapshot();
   const proto_convert::RobotNamer name = [this](int32_t id) { return RobotName(id); };
+  const std::map<int32_t, int64_t> queued = worker_->QueuedByRobot();
+  int64_t backlog = 0;
   for (const StoredRobot& r : store_->Robots()) {
     adit::v1::RobotInfo* info = response->add_robots();
     info->set_robot(r.name);
     info->set_robot_id(r.id);
     info->set_submaps(r.submaps);
+    info->set_submaps_in_graph(SubmapsInGraph(*snapshot, r.id));
+    if (const auto q = queued.find(r.id); q != queued.end()) {
+      info->set_submaps_queued(q->second);
+      backlog += q->second;
+    }
     proto_convert::SetComponent(*snapshot, r.id, name, info);
   }
+  response->set_submaps_queued(backlog);
   return grpc::Status::OK;
 }
 

@@ -39,6 +39,7 @@
 #include "server/cell_budget.h"
 #include "server/robot_service.h"
 #include "server/serving_gate.h"
+#include "server/watch_slots.h"
 
 namespace adit::backend {
 class TiledMap;
@@ -60,8 +61,13 @@ struct MapQueryOptions {
   int64_t max_map_cells_in_flight = int64_t{64} << 20;
   double map_build_wait_s = 10.0;
   int cache_entries = 8;                       // GetMap results kept (per snapshot version)
-  // WatchMap streams open at once (each holds a gRPC thread); beyond: RESOURCE_EXHAUSTED.
+  // WatchMap streams open at once (each holds a gRPC thread), of which one token may hold
+  // max_watchers_per_token (without a tokens file: the loopback clients together); a watcher
+  // whose update is not accepted for watch_write_deadline_s is dropped, and when all are taken
+  // the one stalled longest makes room (server/watch_slots.h). Beyond: RESOURCE_EXHAUSTED.
   int max_watchers = 32;
+  int max_watchers_per_token = 8;
+  double watch_write_deadline_s = 30.0;
   // PlanRoute: the robots' footprint and the planner (the map is planned on at
   // default_resolution_m).
   backend::planning::FootprintOptions footprint;
@@ -106,7 +112,8 @@ class MapServiceImpl final : public adit::v1::MapService::Service {
   void SetRobotActivity(std::function<std::map<int32_t, RobotActivity>()> activity) {
     activity_ = std::move(activity);
   }
-  int watchers() const { return watchers_.load(); }
+  int watchers() const { return watch_slots_.open(); }
+  WatchSlots& watch_slots() { return watch_slots_; }
 
   // The route for a request (no authentication).
   absl::StatusOr<adit::v1::PlanRouteResponse> Route(const adit::v1::PlanRouteRequest& request)
@@ -123,6 +130,10 @@ class MapServiceImpl final : public adit::v1::MapService::Service {
   struct ComponentPlanner;  // server/plan_route.cc
   absl::Status Authorize(const grpc::ServerContext& context) const;
   std::string RobotName(int32_t id) const;
+  // WatchMap's cap key: the call's bearer token (without a tokens file: "loopback", all of
+  // them together), and its name in messages (never the token).
+  std::string WatcherPrincipal(const grpc::ServerContext& context) const;
+  std::string WatcherName(const grpc::ServerContext& context) const;
   // The component's planner (created on first use).
   std::shared_ptr<ComponentPlanner> PlannerOf(int32_t component)
       ABSL_LOCKS_EXCLUDED(planners_mutex_);
@@ -145,7 +156,7 @@ class MapServiceImpl final : public adit::v1::MapService::Service {
   int64_t maps_from_tiles_ ABSL_GUARDED_BY(cache_mutex_) = 0;
   MapPublisher* publisher_;
   std::function<std::map<int32_t, RobotActivity>()> activity_;
-  std::atomic<int> watchers_{0};
+  WatchSlots watch_slots_;  // WatchMap's admission and write deadline
   absl::Mutex planners_mutex_;
   // By component root.
   std::map<int32_t, std::shared_ptr<ComponentPlanner>> planners_ ABSL_GUARDED_BY(planners_mutex_);

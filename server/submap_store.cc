@@ -205,7 +205,11 @@ absl::Status SubmapStore::Init() {
       "  id INTEGER PRIMARY KEY, from_robot INTEGER NOT NULL, from_idx INTEGER NOT NULL,"
       "  to_robot INTEGER NOT NULL, to_idx INTEGER NOT NULL, type INTEGER NOT NULL,"
       "  status INTEGER NOT NULL, x_m REAL NOT NULL, y_m REAL NOT NULL, theta_rad REAL NOT NULL,"
-      "  information BLOB NOT NULL, updated_unix_s REAL NOT NULL);");
+      "  information BLOB NOT NULL, updated_unix_s REAL NOT NULL);"
+      "CREATE TABLE IF NOT EXISTS quarantine("
+      "  robot INTEGER NOT NULL, idx INTEGER NOT NULL, seq INTEGER NOT NULL, bytes BLOB NOT NULL,"
+      "  received_unix_s REAL NOT NULL, crc32 INTEGER, reason TEXT NOT NULL,"
+      "  quarantined_unix_s REAL NOT NULL, PRIMARY KEY(robot, idx));");
   bool fresh = false;
   if (s.ok()) {
     Statement count(db_, "SELECT COUNT(*) FROM schema_version");
@@ -260,7 +264,10 @@ absl::Status SubmapStore::Init() {
   }
   next_index_.assign(robot_names_.size(), 0);
   {
-    Statement counts(db_, "SELECT robot, COUNT(*), MAX(idx) FROM submaps GROUP BY robot");
+    // A quarantined submap keeps its index.
+    Statement counts(db_,
+                     "SELECT robot, COUNT(*), MAX(idx) FROM (SELECT robot, idx FROM submaps "
+                     "UNION ALL SELECT robot, idx FROM quarantine) GROUP BY robot");
     if (!counts.ok()) return Error("reading submaps");
     int rc;
     while ((rc = counts.Step()) == SQLITE_ROW) {
@@ -271,12 +278,18 @@ absl::Status SubmapStore::Init() {
                                                 max_idx, ")"));
       }
       next_index_[size_t(robot)] = n;
-      submap_count_ += n;
     }
     if (rc != SQLITE_DONE) return Error("reading submaps");
   }
   {
-    Statement seq(db_, "SELECT COALESCE(MAX(seq) + 1, 0) FROM submaps");
+    Statement count(db_, "SELECT COUNT(*) FROM submaps");
+    if (!count.ok() || count.Step() != SQLITE_ROW) return Error("reading submaps");
+    submap_count_ = count.Int(0);
+  }
+  {
+    Statement seq(db_,
+                  "SELECT COALESCE(MAX(seq) + 1, 0) FROM (SELECT seq FROM submaps "
+                  "UNION ALL SELECT seq FROM quarantine)");
     if (!seq.ok() || seq.Step() != SQLITE_ROW) return Error("reading submaps");
     next_seq_ = seq.Int(0);
   }
@@ -355,7 +368,14 @@ absl::StatusOr<PutResult> SubmapStore::PutSubmapLocked(int32_t robot, int64_t in
     if (!get.ok()) return Error("reading submap");
     get.Bind(1, int64_t{robot});
     get.Bind(2, index);
-    if (get.Step() != SQLITE_ROW) return Error(absl::StrCat("reading submap ", robot, "/", index));
+    if (get.Step() != SQLITE_ROW) {
+      if (IsQuarantinedLocked(robot, index)) {
+        return absl::FailedPreconditionError(absl::StrCat(
+            "submap ", robot_names_[size_t(robot)], "/", index,
+            " is quarantined (its stored copy was damaged; docs/operations.md \"Salvage\")"));
+      }
+      return Error(absl::StrCat("reading submap ", robot, "/", index));
+    }
     const std::string stored = get.Blob(0);
     if (absl::Status s = CheckBlob(robot, index, stored,
                                    get.IsNull(1) ? std::nullopt : std::optional(get.Int(1)));
@@ -452,7 +472,8 @@ absl::StatusOr<std::string> SubmapStore::GetSubmapBytes(int32_t robot, int64_t i
 }
 
 absl::Status SubmapStore::ForEachSubmap(
-    const std::function<absl::Status(int32_t, int64_t, const std::string&)>& fn) const {
+    const std::function<absl::Status(int32_t, int64_t, const std::string&)>& fn,
+    std::vector<DamagedSubmap>* damaged) const {
   absl::MutexLock lock(&mutex_);
   Statement all(db_, "SELECT robot, idx, bytes, crc32 FROM submaps ORDER BY seq");
   if (!all.ok()) return Error("reading submaps");
@@ -464,12 +485,72 @@ absl::Status SubmapStore::ForEachSubmap(
     if (absl::Status s = CheckBlob(robot, index, bytes,
                                    all.IsNull(3) ? std::nullopt : std::optional(all.Int(3)));
         !s.ok()) {
-      return s;
+      if (damaged == nullptr) return s;
+      damaged->push_back({robot, index, "checksum mismatch (the stored bytes are damaged)"});
+      continue;
     }
     if (absl::Status s = fn(robot, index, bytes); !s.ok()) return s;
   }
   if (rc != SQLITE_DONE) return Error("reading submaps");
   return absl::OkStatus();
+}
+
+bool SubmapStore::IsQuarantinedLocked(int32_t robot, int64_t index) const {
+  Statement get(db_, "SELECT 1 FROM quarantine WHERE robot = ? AND idx = ?");
+  if (!get.ok()) return false;
+  get.Bind(1, int64_t{robot});
+  get.Bind(2, index);
+  return get.Step() == SQLITE_ROW;
+}
+
+absl::Status SubmapStore::Quarantine(const std::vector<DamagedSubmap>& damaged) {
+  if (damaged.empty()) return absl::OkStatus();
+  absl::MutexLock lock(&mutex_);
+  if (auto s = Exec("BEGIN IMMEDIATE"); !s.ok()) return s;
+  absl::Status status;
+  int64_t moved = 0;
+  for (const DamagedSubmap& d : damaged) {
+    Statement copy(db_,
+                   "INSERT INTO quarantine(robot, idx, seq, bytes, received_unix_s, crc32, reason,"
+                   " quarantined_unix_s) SELECT robot, idx, seq, bytes, received_unix_s, crc32, ?,"
+                   " ? FROM submaps WHERE robot = ? AND idx = ?");
+    Statement remove(db_, "DELETE FROM submaps WHERE robot = ? AND idx = ?");
+    if (!copy.ok() || !remove.ok()) {
+      status = Error("quarantining submap");
+      break;
+    }
+    copy.Bind(1, d.reason);
+    copy.Bind(2, NowUnixS());
+    copy.Bind(3, int64_t{d.robot});
+    copy.Bind(4, d.index);
+    remove.Bind(1, int64_t{d.robot});
+    remove.Bind(2, d.index);
+    if (copy.Step() != SQLITE_DONE || sqlite3_changes(db_) != 1 || remove.Step() != SQLITE_DONE) {
+      status = Error(absl::StrCat("quarantining submap ", d.robot, "/", d.index));
+      break;
+    }
+    ++moved;
+  }
+  if (status.ok()) status = Exec("COMMIT");
+  if (!status.ok()) {
+    Exec("ROLLBACK").IgnoreError();
+    return status;
+  }
+  submap_count_ -= moved;
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::vector<DamagedSubmap>> SubmapStore::Quarantined() const {
+  absl::MutexLock lock(&mutex_);
+  Statement all(db_, "SELECT robot, idx, reason FROM quarantine ORDER BY robot, idx");
+  if (!all.ok()) return Error("reading the quarantine");
+  std::vector<DamagedSubmap> out;
+  int rc;
+  while ((rc = all.Step()) == SQLITE_ROW) {
+    out.push_back({int32_t(all.Int(0)), all.Int(1), all.Text(2)});
+  }
+  if (rc != SQLITE_DONE) return Error("reading the quarantine");
+  return out;
 }
 
 absl::Status SubmapStore::PutConstraints(const std::vector<backend::Constraint>& constraints,

@@ -16,6 +16,11 @@
 //               x_m, y_m, theta_rad, information BLOB (9 doubles, row-major), updated_unix_s,
 //               level, log_likelihood, accept_cost)          -- the last three since version 2
 //   decided(robot INTEGER PRIMARY KEY, next_index)          -- since version 2
+//   quarantine(robot, idx, seq, bytes, received_unix_s, crc32, reason, quarantined_unix_s,
+//              PRIMARY KEY(robot, idx))   -- damaged submaps moved aside by `adit-server
+//              --salvage` (Quarantine); created when missing, in any version
+// A quarantined submap keeps its index: the robot's next index and the density of its indices
+// count the quarantine's rows too, and a resend of that index is refused (FailedPrecondition).
 // A version-1 or -2 store is upgraded in place when opened (version 1's submaps count as
 // undecided, so they are searched once more and their decisions recorded).
 // Thread-safety: all methods are thread-safe (one connection behind a mutex); PutSubmap is
@@ -46,6 +51,13 @@ struct StoredRobot {
   int32_t id = -1;
   std::string name;
   int64_t submaps = 0;  // == the next submap index of this robot
+};
+
+// A stored submap that cannot be read back (checksum, parse or validation), with why.
+struct DamagedSubmap {
+  int32_t robot = -1;
+  int64_t index = 0;
+  std::string reason;
 };
 
 enum class PutOutcome {
@@ -99,10 +111,19 @@ class SubmapStore {
   absl::StatusOr<std::string> GetSubmapBytes(int32_t robot, int64_t index) const
       ABSL_LOCKS_EXCLUDED(mutex_);
 
-  // Calls fn for every stored submap in arrival order; stops at the first error.
+  // Calls fn for every stored submap in arrival order; stops at the first error. A checksum
+  // mismatch is that error, unless `damaged` is given: then the row is appended there, skipped,
+  // and the others are read on.
   absl::Status ForEachSubmap(
       const std::function<absl::Status(int32_t robot, int64_t index, const std::string& bytes)>&
-          fn) const ABSL_LOCKS_EXCLUDED(mutex_);
+          fn,
+      std::vector<DamagedSubmap>* damaged = nullptr) const ABSL_LOCKS_EXCLUDED(mutex_);
+
+  // Moves the rows of `damaged` from submaps to the quarantine table with their reasons (one
+  // transaction; nothing is deleted). They no longer count in submap_count() or ForEachSubmap.
+  absl::Status Quarantine(const std::vector<DamagedSubmap>& damaged) ABSL_LOCKS_EXCLUDED(mutex_);
+  // What the quarantine table holds, by (robot, index).
+  absl::StatusOr<std::vector<DamagedSubmap>> Quarantined() const ABSL_LOCKS_EXCLUDED(mutex_);
 
   // Inserts or replaces the given constraints and, when `decided` = (robot, next_index) is
   // given, records that the graph has decided that robot's submaps below next_index (one
@@ -128,6 +149,8 @@ class SubmapStore {
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mutex_);
   absl::Status CheckBlob(int32_t robot, int64_t index, const std::string& bytes,
                          std::optional<int64_t> crc32) const;
+  bool IsQuarantinedLocked(int32_t robot, int64_t index) const
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mutex_);
 
   const std::string path_;
   sqlite3* db_;

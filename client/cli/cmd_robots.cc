@@ -1,7 +1,9 @@
 // `adit robots list --server HOST:PORT --token T`: the robots a server knows, with their dense
 // ids, how many submaps it holds of each and each one's component (the root robot of the robots
-// sharing its map frame) and the robots it is joined with. Prints one JSON object; `components`
-// counts the distinct components.
+// sharing its map frame) and the robots it is joined with, how many of its submaps the graph
+// holds and how many wait for it (`queued`: the graph's backlog, e.g. after a restart behind
+// one). Prints one JSON object; `components` counts the distinct components, `queued` sums the
+// robots' backlogs.
 #include <memory>
 #include <set>
 #include <string>
@@ -25,20 +27,24 @@ absl::Status RunRobotsList(const ServerFlags& flags) {
                                                              std::string(robots.status().message())));
   }
   nlohmann::json list = nlohmann::json::array();
-  int64_t submaps = 0;
+  int64_t submaps = 0, queued = 0;
   std::set<std::string> components;
   for (const client::RobotInfo& r : *robots) {
     list.push_back({{"robot", r.robot},
                     {"robot_id", r.robot_id},
                     {"submaps", r.submaps},
+                    {"in_graph", r.submaps_in_graph},
+                    {"queued", r.submaps_queued},
                     {"component", r.component},
                     {"joined_with", r.joined_with}});
     submaps += r.submaps;
+    queued += r.submaps_queued;
     components.insert(r.component);
   }
   PrintJsonResult({{"robots", list},
                    {"count", robots->size()},
                    {"submaps", submaps},
+                   {"queued", queued},
                    {"components", components.size()}});
   return absl::OkStatus();
 }

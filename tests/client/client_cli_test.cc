@@ -153,6 +153,8 @@ class CliMapService final : public v1::MapService::Service {
     s->set_submaps(1);
     s->set_component("r");
     s->add_joined_with("r");
+    s->set_submaps_queued(1);  // behind the graph
+    response->set_submaps_queued(1);
     return grpc::Status::OK;
   }
 };
@@ -283,6 +285,9 @@ TEST_F(ClientCliTest, RobotsListPrintsTheRobots) {
   ASSERT_EQ(j["robots"].size(), 2u);
   EXPECT_EQ(j["robots"][1]["component"], "r");
   EXPECT_EQ(j["robots"][1]["joined_with"], nlohmann::json({"r"}));
+  EXPECT_EQ(j["robots"][1]["in_graph"], 0);
+  EXPECT_EQ(j["robots"][1]["queued"], 1);  // the graph's backlog
+  EXPECT_EQ(j.value("queued", 0), 1);
 }
 
 TEST_F(ClientCliTest, WrongTokenAndBadOutputFailWithOneLineErrors) {

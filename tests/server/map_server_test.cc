@@ -1118,3 +1118,195 @@ TEST(MapServerTest, ShutdownDuringTheRestoreCancelsItAndNeverServes) {
 
 }  // namespace
 }  // namespace adit::server
+
+// A store whose graph was behind when the server stopped: alpha's 3 submaps decided (in the
+// graph, their decisions stored), beta's 5 stored but never added (acknowledged, undecided).
+void StoreBehindABacklog(const TempDir& dir) {
+  {
+    auto server = StartServer(Options(dir));
+    ASSERT_TRUE(server);
+    Clients c(server->address());
+    ASSERT_EQ(Upload(*c.robot, "", {MakeSubmap("alpha", 0), MakeSubmap("alpha", 1),
+                                    MakeSubmap("alpha", 2)})
+                  .acks.size(),
+              3u);
+    server->WaitUntilIdle();
+  }
+  auto store = SubmapStore::Open(dir.file("data"));
+  ASSERT_TRUE(store.ok()) << store.status();
+  auto first = (*store)->PutFirstSubmap("beta", MakeSubmap("beta", 0).SerializeAsString());
+  ASSERT_TRUE(first.ok()) << first.status();
+  for (int64_t i = 1; i < 5; ++i) {
+    ASSERT_TRUE((*store)->PutSubmap(first->first, i, MakeSubmap("beta", i).SerializeAsString()).ok());
+  }
+}
+
+TEST(MapServerTest, ServesOnceTheDecidedSubmapsAreRestoredWhileTheBacklogIsSearched) {
+  TempDir dir;
+  StoreBehindABacklog(dir);
+  // The graph's search is held: before the fix the server waited for it to serve.
+  std::promise<void> release;
+  std::shared_future<void> released = release.get_future().share();
+  std::atomic<int> held{0};
+  ServerOptions options = Options(dir);
+  options.before_add_submap = [released, &held](const core::SubmapId&) {
+    ++held;
+    released.wait();
+  };
+  std::future<absl::StatusOr<std::unique_ptr<MapServer>>> starting =
+      std::async(std::launch::async, [&options] { return MapServer::Start(options); });
+  if (starting.wait_for(std::chrono::seconds(30)) != std::future_status::ready) {
+    release.set_value();
+    FAIL() << "not serving while the backlog's search is held";
+  }
+  absl::StatusOr<std::unique_ptr<MapServer>> server = starting.get();
+  ASSERT_TRUE(server.ok()) << server.status();
+  HealthProbeOptions probe;
+  probe.address = (*server)->address();
+  EXPECT_TRUE(ProbeHealth(probe).ok());
+  EXPECT_EQ((*server)->worker().stats().restored, 3);
+  Clients c((*server)->address());
+  adit::v1::ListRobotsResponse robots = ListRobots(c);
+  ASSERT_EQ(robots.robots_size(), 2);
+  EXPECT_EQ(robots.robots(0).submaps_in_graph(), 3);
+  EXPECT_EQ(robots.robots(0).submaps_queued(), 0);
+  EXPECT_EQ(robots.robots(1).submaps(), 5);
+  EXPECT_EQ(robots.robots(1).submaps_in_graph(), 0);
+  EXPECT_EQ(robots.robots(1).submaps_queued(), 5);  // queued, or being added (held)
+  EXPECT_EQ(robots.submaps_queued(), 5);
+  {  // Reads are served from the restored graph.
+    adit::v1::GetMapRequest request;
+    request.set_robot("alpha");
+    adit::v1::GetMapResponse map;
+    auto ctx = Context("");
+    ASSERT_TRUE(c.map->GetMap(ctx.get(), request, &map).ok());
+    EXPECT_GT(map.geometry().width(), 0);
+  }
+  // An upload meanwhile is stored (durable) and acknowledged, and joins the backlog.
+  const testing::UploadResult up = Upload(*c.robot, "", {MakeSubmap("beta", 5)});
+  ASSERT_EQ(up.acks.size(), 1u);
+  EXPECT_EQ(up.acks[0].code(), 0) << up.acks[0].message();
+  EXPECT_EQ((*server)->store().NextIndex(1), 6);
+  EXPECT_EQ(ListRobots(c).robots(1).submaps_queued(), 6);
+  {  // The live view shows the backlog.
+    adit::v1::WatchMapRequest request;
+    auto ctx = Context("");
+    auto reader = c.map->WatchMap(ctx.get(), request);
+    adit::v1::WatchMapUpdate update;
+    ASSERT_TRUE(reader->Read(&update));
+    EXPECT_EQ(update.submaps_queued(), 6);
+    ctx->TryCancel();
+    while (reader->Read(&update)) {
+    }
+    reader->Finish().IgnoreError();
+  }
+  EXPECT_GE(held.load(), 1);
+  release.set_value();
+  (*server)->WaitUntilIdle();
+  robots = ListRobots(c);
+  EXPECT_EQ(robots.robots(1).submaps_in_graph(), 6);
+  EXPECT_EQ(robots.robots(1).submaps_queued(), 0);
+  EXPECT_EQ(robots.submaps_queued(), 0);
+}
+
+// --- salvage ---------------------------------------------------------------------------------
+
+// Runs `sql` on the store of `dir` (no server open).
+void ExecOnStore(const TempDir& dir, const std::string& sql) {
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open((dir.file("data") + "/adit.sqlite3").c_str(), &db), SQLITE_OK);
+  char* error = nullptr;
+  EXPECT_EQ(sqlite3_exec(db, sql.c_str(), nullptr, nullptr, &error), SQLITE_OK)
+      << (error ? error : "");
+  sqlite3_free(error);
+  sqlite3_close(db);
+}
+
+TEST(MapServerTest, DamagedSubmapsRefuseTheStartUnlessSalvageQuarantinesThem) {
+  TempDir dir;
+  {
+    auto server = StartServer(Options(dir));
+    ASSERT_TRUE(server);
+    Clients c(server->address());
+    ASSERT_EQ(Upload(*c.robot, "", {MakeSubmap("alpha", 0), MakeSubmap("alpha", 1),
+                                    MakeSubmap("alpha", 2), MakeSubmap("beta", 0),
+                                    MakeSubmap("beta", 1), MakeSubmap("gamma", 0),
+                                    MakeSubmap("gamma", 1)})
+                  .acks.size(),
+              7u);
+    server->WaitUntilIdle();
+  }
+  // alpha/2: bytes that do not parse (no checksum: a row of an older schema); beta/0: a flipped
+  // byte (checksum mismatch).
+  ExecOnStore(dir, "UPDATE submaps SET bytes = X'FFFFFFFF', crc32 = NULL WHERE robot = 0 AND idx = 2;"
+                   "UPDATE submaps SET bytes = CAST(bytes || X'00' AS BLOB) WHERE robot = 1 AND idx = 0;");
+  auto refused = MapServer::Start(Options(dir));
+  ASSERT_FALSE(refused.ok());
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kDataLoss);
+  EXPECT_THAT(std::string(refused.status().message()), HasSubstr("stored submap 0/2"));
+  EXPECT_THAT(std::string(refused.status().message()), HasSubstr("--salvage"));
+
+  ServerOptions options = Options(dir);
+  options.salvage = true;
+  ::testing::internal::CaptureStderr();
+  auto server = MapServer::Start(options);
+  const std::string err = ::testing::internal::GetCapturedStderr();
+  ASSERT_TRUE(server.ok()) << server.status();
+  EXPECT_EQ((*server)->quarantined_submaps(), 2);
+  EXPECT_THAT(err, HasSubstr("quarantined submap alpha/2 (robot id 0): "));
+  EXPECT_THAT(err, HasSubstr("quarantined submap beta/0 (robot id 1): checksum mismatch"));
+  EXPECT_THAT(err, HasSubstr("2 damaged submaps moved to the quarantine table"));
+  absl::StatusOr<std::vector<DamagedSubmap>> quarantined = (*server)->store().Quarantined();
+  ASSERT_TRUE(quarantined.ok()) << quarantined.status();
+  ASSERT_EQ(quarantined->size(), 2u);
+  EXPECT_EQ((*quarantined)[0].robot, 0);
+  EXPECT_EQ((*quarantined)[0].index, 2);
+  EXPECT_EQ((*quarantined)[1].robot, 1);
+  EXPECT_EQ((*quarantined)[1].index, 0);
+  EXPECT_EQ((*server)->store().submap_count(), 5);
+  // The rest is restored in one batch; beta/1 cannot chain past beta/0 (refused).
+  (*server)->WaitUntilIdle();
+  EXPECT_EQ((*server)->worker().stats().restored, 4);
+  EXPECT_EQ((*server)->worker().stats().failed, 1);
+  Clients c((*server)->address());
+  adit::v1::ListRobotsResponse robots = ListRobots(c);
+  ASSERT_EQ(robots.robots_size(), 3);
+  EXPECT_EQ(robots.robots(0).submaps_in_graph(), 2);
+  EXPECT_EQ(robots.robots(1).submaps_in_graph(), 0);
+  EXPECT_EQ(robots.robots(2).submaps_in_graph(), 2);  // gamma intact
+  EXPECT_EQ(robots.robots(0).submaps(), 3);  // the quarantined index stays taken
+  server->reset();
+
+  // Started again without --salvage: nothing is damaged any more; a resend of a quarantined
+  // index is refused naming the quarantine.
+  server = MapServer::Start(Options(dir));
+  ASSERT_TRUE(server.ok()) << server.status();
+  Clients again((*server)->address());
+  const testing::UploadResult resent = Upload(*again.robot, "", {MakeSubmap("alpha", 2)});
+  ASSERT_EQ(resent.acks.size(), 1u);
+  EXPECT_NE(resent.acks[0].code(), 0);
+  EXPECT_THAT(resent.acks[0].message(), HasSubstr("quarantined"));
+}
+
+TEST(MapServerTest, TheWebPagesUrlIsPrintedAtOnceNotAfterTheRestore) {
+  TempDir dir;
+  StoreThroughAServer(dir, {MakeSubmap("alpha", 0)});
+  std::promise<void> release;
+  ServerOptions options = Options(dir);
+  std::shared_future<void> released = release.get_future().share();
+  options.before_restore = [released] { released.wait(); };
+  options.announce = true;
+  options.http_listen = "127.0.0.1:0";
+  ::testing::internal::CaptureStdout();
+  absl::StatusOr<std::unique_ptr<MapServer>> server = MapServer::Create(options);
+  const std::string out = ::testing::internal::GetCapturedStdout();
+  ASSERT_TRUE(server.ok()) << server.status();
+  EXPECT_THAT(out, HasSubstr("adit-server: web page on " + (*server)->web()->url()));
+  EXPECT_THAT(out, HasSubstr("answer 503 until the restore is done"));
+  release.set_value();
+  ::testing::internal::CaptureStdout();
+  EXPECT_TRUE((*server)->WaitUntilReady().ok());
+  const std::string ready = ::testing::internal::GetCapturedStdout();
+  EXPECT_THAT(ready, HasSubstr("adit-server listening on"));
+  EXPECT_THAT(ready, ::testing::Not(HasSubstr("web page on")));  // said once
+}

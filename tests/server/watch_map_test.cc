@@ -4,6 +4,7 @@
 // Also the WatchSession's coalescing (a slow watcher gets the union of changes, not a backlog),
 // tiles encoded once per version and shared by every session, and GetMap answering from the
 // latest view at once while the publisher is behind the graph.
+#include <fstream>
 #include <future>
 
 #include <gmock/gmock.h>
@@ -368,6 +369,177 @@ TEST(WatchSessionTest, TilesAreEncodedOncePerVersionAndSharedByEverySession) {
     EXPECT_EQ(ua->tiles(i).cells_zlib(), tile->compressed.zlib());
     EXPECT_EQ(ub->tiles(i).cells_zlib(), tile->compressed.zlib());
   }
+}
+
+}  // namespace
+}  // namespace adit::server
+
+namespace adit::server {
+namespace {
+
+// --- slots: per-token caps, the write deadline, the stalled watcher making room ---------------
+
+// A server with two operator tokens ("tok-a", "tok-b") and an admin one ("tok-admin").
+std::unique_ptr<MapServer> StartServerWithTokens(const TempDir& dir, const MapQueryOptions& query) {
+  std::ofstream(dir.file("tokens")) << "tok-a operator\ntok-b operator\ntok-admin admin\n";
+  ServerOptions o;
+  o.data_dir = dir.file("data");
+  o.listen_address = "127.0.0.1:0";
+  o.announce = false;
+  o.tokens_file = dir.file("tokens");
+  o.map_query = query;
+  auto server = MapServer::Start(o);
+  EXPECT_TRUE(server.ok()) << server.status();
+  return server.ok() ? std::move(*server) : nullptr;
+}
+
+// A submap whose 25 000 scan poses make a watcher's update (its trajectory tail) about 1 MB:
+// more than an HTTP/2 stream window, so a client that does not read blocks the server's Write.
+adit::v1::Submap LongTrajectorySubmap() {
+  adit::v1::Submap s = MakeSubmap("alpha", 0);
+  s.clear_scan_poses();
+  constexpr int kPoses = 25000;
+  for (int i = 0; i < kPoses; ++i) {
+    auto* p = s.add_scan_poses();
+    p->set_time_s(100.0 + 1e-4 * i);
+    p->mutable_pose()->set_x_m(1e-4 * i);
+    p->mutable_pose()->set_y_m(1e-5 * (i % 97));
+    p->mutable_pose()->set_theta_rad(1e-6 * i);
+  }
+  s.set_last_scan_time_s(100.0 + 1e-4 * kPoses);
+  return s;
+}
+
+// A channel whose stream windows stay at HTTP/2's 64 KiB (no BDP probing widens them).
+std::shared_ptr<grpc::Channel> NarrowChannel(const MapServer& server) {
+  grpc::ChannelArguments args;
+  args.SetInt(GRPC_ARG_HTTP2_BDP_PROBE, 0);
+  return grpc::CreateCustomChannel(server.address(), grpc::InsecureChannelCredentials(), args);
+}
+
+// An open WatchMap stream that the test does not read (unless it says so).
+struct Watcher {
+  std::unique_ptr<grpc::ClientContext> context;
+  std::unique_ptr<grpc::ClientReader<adit::v1::WatchMapUpdate>> reader;
+  // Reads what arrives until the stream ends; its status.
+  grpc::Status Drain() {
+    adit::v1::WatchMapUpdate update;
+    while (reader->Read(&update)) {
+    }
+    return reader->Finish();
+  }
+};
+
+Watcher OpenWatcher(adit::v1::MapService::Stub& stub, const std::string& token, int tail = 0) {
+  Watcher w{Context(token), nullptr};
+  adit::v1::WatchMapRequest request;
+  request.set_trajectory_tail(tail);
+  w.reader = stub.WatchMap(w.context.get(), request);
+  return w;
+}
+
+TEST(WatchMapSlotsTest, OneTokensStreamsDoNotLockOutAnotherTokenBeyondItsCap) {
+  TempDir dir;
+  MapQueryOptions query;  // 32 slots, 8 per token
+  auto server = StartServerWithTokens(dir, query);
+  ASSERT_TRUE(server);
+  auto channel = testing::InsecureChannel(server->address());
+  auto stub = adit::v1::MapService::NewStub(channel);
+  // 32 streams of one token that read nothing after their first update (an empty map).
+  std::vector<Watcher> hog;
+  for (int i = 0; i < 32; ++i) hog.push_back(OpenWatcher(*stub, "tok-a"));
+  int admitted = 0;
+  for (Watcher& w : hog) {
+    adit::v1::WatchMapUpdate update;
+    if (w.reader->Read(&update)) {
+      ++admitted;
+      continue;
+    }
+    const grpc::Status s = w.reader->Finish();
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+    EXPECT_THAT(s.error_message(), HasSubstr("this operator token holds 8 watchers"));
+    EXPECT_THAT(s.error_message(), HasSubstr("--max-watchers-per-token, is 8"));
+  }
+  EXPECT_EQ(admitted, 8);
+  EXPECT_EQ(server->map_service().watchers(), 8);
+  // Another token still gets in.
+  Watcher other = OpenWatcher(*stub, "tok-b");
+  adit::v1::WatchMapUpdate update;
+  ASSERT_TRUE(other.reader->Read(&update)) << other.reader->Finish().error_message();
+  other.context->TryCancel();
+  other.Drain();
+  for (Watcher& w : hog) w.context->TryCancel();
+}
+
+// The map of LongTrajectorySubmap, uploaded by the admin token.
+void UploadLongTrajectory(MapServer& server) {
+  auto robot = adit::v1::RobotService::NewStub(testing::InsecureChannel(server.address()));
+  const testing::UploadResult r = Upload(*robot, "tok-admin", {LongTrajectorySubmap()});
+  ASSERT_TRUE(r.status.ok()) << r.status.error_message();
+  ASSERT_EQ(r.acks.size(), 1u);
+  ASSERT_EQ(r.acks[0].code(), 0) << r.acks[0].message();
+  server.WaitUntilIdle();
+}
+
+TEST(WatchMapSlotsTest, AWatcherThatDoesNotReadIsDroppedAfterTheWriteDeadline) {
+  TempDir dir;
+  MapQueryOptions query;
+  query.watch_write_deadline_s = 0.3;
+  auto server = StartServerWithTokens(dir, query);
+  ASSERT_TRUE(server);
+  UploadLongTrajectory(*server);
+  auto stub = adit::v1::MapService::NewStub(NarrowChannel(*server));
+  const auto opened = std::chrono::steady_clock::now();
+  Watcher stuck = OpenWatcher(*stub, "tok-a", /*tail=*/100000);  // ~1 MB, never read
+  WatchSlots& slots = server->map_service().watch_slots();
+  ASSERT_TRUE(slots.WaitUntilDropped(1, opened + std::chrono::seconds(10)));
+  EXPECT_GE(std::chrono::steady_clock::now() - opened, std::chrono::milliseconds(300));
+  // Its client learns why when it reads again.
+  const grpc::Status s = stuck.Drain();
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED) << s.error_message();
+  EXPECT_THAT(s.error_message(), HasSubstr("did not read its update for 0.3 s"));
+  // A watcher that reads is served.
+  Watcher reading = OpenWatcher(*stub, "tok-a", /*tail=*/100000);
+  adit::v1::WatchMapUpdate update;
+  ASSERT_TRUE(reading.reader->Read(&update));
+  EXPECT_EQ(update.robots(0).trajectory_tail_size(), 25000);
+  reading.context->TryCancel();
+  reading.Drain();
+  EXPECT_EQ(slots.dropped(), 1);
+}
+
+TEST(WatchMapSlotsTest, WhenEverySlotIsTakenTheStalledWatcherMakesRoomForANewOne) {
+  TempDir dir;
+  MapQueryOptions query;
+  query.max_watchers = 2;
+  query.watch_write_deadline_s = 60;  // the deadline plays no part here
+  auto server = StartServerWithTokens(dir, query);
+  ASSERT_TRUE(server);
+  UploadLongTrajectory(*server);
+  auto stub = adit::v1::MapService::NewStub(NarrowChannel(*server));
+  Watcher a = OpenWatcher(*stub, "tok-a", /*tail=*/100000);
+  Watcher b = OpenWatcher(*stub, "tok-a", /*tail=*/100000);
+  WatchSlots& slots = server->map_service().watch_slots();
+  // Both blocked in a write for the eviction's minimum (1 s).
+  ASSERT_TRUE(slots.WaitUntilStalled(2, std::chrono::steady_clock::now() + std::chrono::seconds(10)));
+  // Before: RESOURCE_EXHAUSTED for the new watcher, for as long as the two stay connected.
+  Watcher fresh = OpenWatcher(*stub, "tok-b");
+  adit::v1::WatchMapUpdate update;
+  ASSERT_TRUE(fresh.reader->Read(&update)) << fresh.reader->Finish().error_message();
+  EXPECT_EQ(slots.dropped(), 1);
+  a.context->TryCancel();
+  b.context->TryCancel();
+  const grpc::Status sa = a.Drain(), sb = b.Drain();
+  const grpc::Status& dropped =
+      sa.error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED ? sa : sb;
+  EXPECT_EQ(dropped.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_THAT(dropped.error_message(), HasSubstr("dropped to admit another watcher"));
+  EXPECT_THAT(dropped.error_message(), HasSubstr("every slot (2) was taken"));
+  EXPECT_EQ(int(sa.error_code() == grpc::StatusCode::CANCELLED) +
+                int(sb.error_code() == grpc::StatusCode::CANCELLED),
+            1);
+  fresh.context->TryCancel();
+  fresh.Drain();
 }
 
 }  // namespace
