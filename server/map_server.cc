@@ -83,6 +83,10 @@ absl::StatusOr<ReplayResult> Replay(SubmapStore& store, GraphWorker* worker,
     auto it = decided.find(robot);
     if (it != decided.end()) it->second = std::min(it->second, index);
   };
+  // Quarantined by an earlier --salvage: their robots' later submaps cannot chain either.
+  absl::StatusOr<std::vector<DamagedSubmap>> earlier = store.Quarantined();
+  if (!earlier.ok()) return earlier.status();
+  for (const DamagedSubmap& d : *earlier) leave_out(d.robot, d.index);
   absl::Status s = store.ForEachSubmap(
       [&](int32_t robot, int64_t index, const std::string& bytes) -> absl::Status {
         if (stop->load()) return absl::CancelledError("shut down while restoring");

@@ -1116,8 +1116,6 @@ TEST(MapServerTest, ShutdownDuringTheRestoreCancelsItAndNeverServes) {
   EXPECT_EQ((*server)->replayed_submaps(), 0);
 }
 
-}  // namespace
-}  // namespace adit::server
 
 // A store whose graph was behind when the server stopped: alpha's 3 submaps decided (in the
 // graph, their decisions stored), beta's 5 stored but never added (acknowledged, undecided).
@@ -1281,6 +1279,7 @@ TEST(MapServerTest, DamagedSubmapsRefuseTheStartUnlessSalvageQuarantinesThem) {
   // index is refused naming the quarantine.
   server = MapServer::Start(Options(dir));
   ASSERT_TRUE(server.ok()) << server.status();
+  EXPECT_EQ((*server)->worker().stats().restored, 4);  // the batch still stops at the quarantine
   Clients again((*server)->address());
   const testing::UploadResult resent = Upload(*again.robot, "", {MakeSubmap("alpha", 2)});
   ASSERT_EQ(resent.acks.size(), 1u);
@@ -1303,10 +1302,13 @@ TEST(MapServerTest, TheWebPagesUrlIsPrintedAtOnceNotAfterTheRestore) {
   ASSERT_TRUE(server.ok()) << server.status();
   EXPECT_THAT(out, HasSubstr("adit-server: web page on " + (*server)->web()->url()));
   EXPECT_THAT(out, HasSubstr("answer 503 until the restore is done"));
-  release.set_value();
   ::testing::internal::CaptureStdout();
+  release.set_value();
   EXPECT_TRUE((*server)->WaitUntilReady().ok());
   const std::string ready = ::testing::internal::GetCapturedStdout();
   EXPECT_THAT(ready, HasSubstr("adit-server listening on"));
   EXPECT_THAT(ready, ::testing::Not(HasSubstr("web page on")));  // said once
 }
+
+}  // namespace
+}  // namespace adit::server

@@ -527,17 +527,25 @@ TEST(WatchMapSlotsTest, WhenEverySlotIsTakenTheStalledWatcherMakesRoomForANewOne
   adit::v1::WatchMapUpdate update;
   ASSERT_TRUE(fresh.reader->Read(&update)) << fresh.reader->Finish().error_message();
   EXPECT_EQ(slots.dropped(), 1);
-  a.context->TryCancel();
-  b.context->TryCancel();
-  const grpc::Status sa = a.Drain(), sb = b.Drain();
-  const grpc::Status& dropped =
-      sa.error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED ? sa : sb;
-  EXPECT_EQ(dropped.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  // The dropped one's stream ends by itself with the reason; then the other is cancelled.
+  std::promise<Watcher*> first;
+  std::atomic<bool> told{false};
+  const auto drain = [&](Watcher* w) {
+    grpc::Status s = w->Drain();
+    if (!told.exchange(true)) first.set_value(w);
+    return s;
+  };
+  std::future<grpc::Status> fa = std::async(std::launch::async, drain, &a);
+  std::future<grpc::Status> fb = std::async(std::launch::async, drain, &b);
+  Watcher* ended = first.get_future().get();
+  (ended == &a ? b : a).context->TryCancel();
+  const grpc::Status sa = fa.get(), sb = fb.get();
+  const grpc::Status& dropped = ended == &a ? sa : sb;
+  const grpc::Status& kept = ended == &a ? sb : sa;
+  EXPECT_EQ(dropped.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << dropped.error_message();
   EXPECT_THAT(dropped.error_message(), HasSubstr("dropped to admit another watcher"));
   EXPECT_THAT(dropped.error_message(), HasSubstr("every slot (2) was taken"));
-  EXPECT_EQ(int(sa.error_code() == grpc::StatusCode::CANCELLED) +
-                int(sb.error_code() == grpc::StatusCode::CANCELLED),
-            1);
+  EXPECT_EQ(kept.error_code(), grpc::StatusCode::CANCELLED);  // by this test
   fresh.context->TryCancel();
   fresh.Drain();
 }
