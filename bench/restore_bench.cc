@@ -4,7 +4,12 @@
 // submap with its decision, every submap marked decided), then MapServer::Start timed until it
 // listens: the submaps are read and parsed and restored with their stored decisions in one
 // batch and one solve, without the loop-closure search. Prints one JSON object.
-//   restore_bench [--sizes 1000,2000,5000,10000] [--cells-per-side C] [--points P] [--data DIR]
+// With --behind B the store is that of a graph B submaps behind the uploads (the last B stored,
+// not decided): the server serves once the decided ones are restored (seconds_to_listen, its
+// health SERVING) while the B are searched behind it; --drain also times that backlog
+// (seconds_backlog_drained, from the start).
+//   restore_bench [--sizes 1000,2000,5000,10000] [--behind B] [--drain] [--cells-per-side C]
+//                 [--points P] [--data DIR]
 #include <chrono>
 #include <filesystem>
 #include <iostream>
@@ -29,8 +34,8 @@ double SecondsSince(Clock::time_point t) {
   return std::chrono::duration<double>(Clock::now() - t).count();
 }
 
-// Writes the store a finished run of n submaps leaves behind.
-absl::Status WriteStore(const std::string& dir, int n, int side, int points) {
+// Writes the store a run of n submaps leaves behind, the graph `behind` submaps behind it.
+absl::Status WriteStore(const std::string& dir, int n, int behind, int side, int points) {
   auto store = adit::server::SubmapStore::Open(dir);
   if (!store.ok()) return store.status();
   auto robot = (*store)->GetOrCreateRobot("alpha");
@@ -38,10 +43,12 @@ absl::Status WriteStore(const std::string& dir, int n, int side, int points) {
   std::mt19937 rng(1);
   std::vector<adit::backend::Constraint> constraints;
   int64_t next_id = 0;
+  const int decided = std::max(0, n - behind);
   for (int i = 0; i < n; ++i) {
     const adit::v1::Submap s = adit::bench::MakeSubmap("alpha", i, side, points, rng);
     auto put = (*store)->PutSubmap(*robot, i, s.SerializeAsString());
     if (!put.ok()) return put.status();
+    if (i >= decided) continue;  // stored, not yet in the graph
     if (i > 0) {
       adit::backend::Constraint c;
       c.id.value = next_id++;
@@ -66,7 +73,7 @@ absl::Status WriteStore(const std::string& dir, int n, int side, int points) {
       constraints.push_back(c);
     }
   }
-  return (*store)->PutConstraints(constraints, std::make_pair(*robot, int64_t{n}));
+  return (*store)->PutConstraints(constraints, std::make_pair(*robot, int64_t{decided}));
 }
 
 }  // namespace
@@ -74,9 +81,12 @@ absl::Status WriteStore(const std::string& dir, int n, int side, int points) {
 int main(int argc, char** argv) {
   CLI::App app{"adit-server restart time against store size (JSON)"};
   std::vector<int> sizes = {1000, 2000, 5000, 10000};
-  int side = 100, points = 1000;
+  int side = 100, points = 1000, behind = 0;
+  bool drain = false;
   std::string data;
   app.add_option("--sizes", sizes, "store sizes (submaps)")->delimiter(',');
+  app.add_option("--behind", behind, "of each store, the last submaps not yet decided (a backlog)");
+  app.add_flag("--drain", drain, "also time the backlog's search (WaitUntilIdle)");
   app.add_option("--cells-per-side", side, "submap grid side (cells, 0.05 m)");
   app.add_option("--points", points, "points per submap");
   app.add_option("--data", data, "scratch directory (default: a fresh temp dir, removed)");
@@ -93,7 +103,7 @@ int main(int argc, char** argv) {
     fs::remove_all(dir);
     std::cerr << "restore_bench: writing " << n << " submaps..." << std::endl;
     auto t0 = Clock::now();
-    if (absl::Status s = WriteStore(dir.string(), n, side, points); !s.ok()) {
+    if (absl::Status s = WriteStore(dir.string(), n, behind, side, points); !s.ok()) {
       std::cerr << "restore_bench: " << s << std::endl;
       return 1;
     }
@@ -111,12 +121,21 @@ int main(int argc, char** argv) {
     const double start_s = SecondsSince(t0);
     const adit::server::GraphWorkerStats stats = (*server)->worker().stats();
     const auto snapshot = (*server)->snapshot();
+    int64_t queued = 0;
+    for (const auto& [robot, q] : (*server)->worker().QueuedByRobot()) queued += q;
+    double drained_s = -1;
+    if (drain) {
+      (*server)->WaitUntilIdle();
+      drained_s = SecondsSince(t0);
+    }
     int64_t active = 0;
     for (const auto& c : snapshot->constraints) active += c.status == adit::backend::ConstraintStatus::kActive;
     const double mb = double(fs::file_size(dir / adit::server::SubmapStore::kFileName)) / 1e6;
     std::cerr << "restore_bench: " << n << " submaps (" << mb << " MB): listening after " << start_s
               << " s (restore batch " << stats.restore_seconds << " s)" << std::endl;
-    out["runs"].push_back({{"submaps", n}, {"store_mb", mb}, {"seconds_write", write_s},
+    out["runs"].push_back({{"submaps", n}, {"behind", behind}, {"queued_when_serving", queued},
+                           {"seconds_backlog_drained", drained_s},
+                           {"store_mb", mb}, {"seconds_write", write_s},
                            {"seconds_to_listen", start_s}, {"seconds_restore_batch", stats.restore_seconds},
                            {"restored", stats.restored}, {"searched", stats.processed - stats.restored},
                            {"failed", stats.failed}, {"nodes", snapshot->submap_poses.size()},
