@@ -346,8 +346,11 @@ void MapServer::Restore() {
       const GraphWorkerStats stats = worker_->stats();
       std::cout << "adit-server: restored " << replayed_ << " submaps of "
                 << store_->Robots().size() << " robots (" << stats.restored
-                << " with their stored decisions in " << stats.restore_seconds << " s, "
-                << replayed_ - stats.restored << " queued for the search, serving meanwhile)";
+                << " with their stored decisions in " << stats.restore_seconds << " s";
+      if (replayed_ > stats.restored) {
+        std::cout << ", " << replayed_ - stats.restored << " queued for the search while serving";
+      }
+      std::cout << ")";
       if (stats.failed > 0) std::cout << " (" << stats.failed << " refused by the map builder)";
       if (skipped_ > 0) std::cout << " (" << skipped_ << " skipped: beyond the coordinate bounds)";
       if (quarantined_ > 0) std::cout << " (" << quarantined_ << " quarantined: damaged)";

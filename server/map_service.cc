@@ -10,6 +10,8 @@
 
 #include <grpc/grpc.h>
 
+#include "absl/strings/ascii.h"
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "backend/global_map.h"
 #include "backend/types/map_snapshot.h"
@@ -49,7 +51,15 @@ std::string MapServiceImpl::WatcherPrincipal(const grpc::ServerContext& context)
   if (!authenticator_->has_tokens()) return "loopback";
   const auto& metadata = context.client_metadata();
   const auto it = metadata.find("authorization");
-  return it == metadata.end() ? std::string() : std::string(it->second.data(), it->second.size());
+  if (it == metadata.end()) return std::string();
+  // The token as Authenticate reads it: "bearer" in any case and spaces name the same token.
+  std::string_view value(it->second.data(), it->second.size());
+  constexpr std::string_view kBearer = "bearer ";
+  if (value.size() >= kBearer.size() &&
+      absl::EqualsIgnoreCase(value.substr(0, kBearer.size()), kBearer)) {
+    value.remove_prefix(kBearer.size());
+  }
+  return std::string(absl::StripAsciiWhitespace(value));
 }
 
 std::string MapServiceImpl::WatcherName(const grpc::ServerContext& context) const {

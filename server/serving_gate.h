@@ -1,7 +1,8 @@
-// The server listens while it restores its store (health NOT_SERVING); until the restore is
-// done every RPC of the adit services is answered UNAVAILABLE by this gate, with a message
-// saying so: the restored map becomes visible at once when the restore ends, a partial one
-// would mislead readers, and uploads would queue behind the replay anyway.
+// The server listens while it restores its store (health NOT_SERVING); until the submaps the
+// graph had decided are restored (one batch) every RPC of the adit services is answered
+// UNAVAILABLE by this gate, with a message saying so: the restored map becomes visible at once
+// when the batch is in, a partial one would mislead readers. A backlog of undecided submaps is
+// searched after the gate opens (server/map_server.h).
 // Thread-safety: all methods are thread-safe.
 #pragma once
 

@@ -462,6 +462,12 @@ TEST(WatchMapSlotsTest, OneTokensStreamsDoNotLockOutAnotherTokenBeyondItsCap) {
   }
   EXPECT_EQ(admitted, 8);
   EXPECT_EQ(server->map_service().watchers(), 8);
+  {  // The same token spelt otherwise is the same token.
+    Watcher again = OpenWatcher(*stub, "tok-a ");
+    adit::v1::WatchMapUpdate update;
+    EXPECT_FALSE(again.reader->Read(&update));
+    EXPECT_EQ(again.reader->Finish().error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  }
   // Another token still gets in.
   Watcher other = OpenWatcher(*stub, "tok-b");
   adit::v1::WatchMapUpdate update;
