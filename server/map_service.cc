@@ -53,8 +53,8 @@ std::string MapServiceImpl::WatcherPrincipal(const grpc::ServerContext& context)
   const auto it = metadata.find("authorization");
   if (it == metadata.end()) return std::string();
   // The token as Authenticate reads it: "bearer" in any case and spaces name the same token.
-  std::string_view value(it->second.data(), it->second.size());
-  constexpr std::string_view kBearer = "bearer ";
+  absl::string_view value(it->second.data(), it->second.size());
+  constexpr absl::string_view kBearer = "bearer ";
   if (value.size() >= kBearer.size() &&
       absl::EqualsIgnoreCase(value.substr(0, kBearer.size()), kBearer)) {
     value.remove_prefix(kBearer.size());

@@ -167,7 +167,9 @@ TEST(ServerProcessTest, EveryAcknowledgedSubmapSurvivesSigkill) {
     adit::v1::GetGraphResponse graph;
     auto ctx = Context("tok-admin");
     ASSERT_TRUE(map->GetGraph(ctx.get(), {}, &graph).ok());
-    EXPECT_EQ(graph.nodes_size(), stored);  // replayed before listening
+    // Served once the decided submaps are in the graph; those the graph had not decided when
+    // it was killed are searched behind them while serving.
+    EXPECT_LE(graph.nodes_size(), stored);
   }
   for (int64_t index : acked) {
     adit::v1::GetSubmapRequest req;
@@ -200,6 +202,14 @@ TEST(ServerProcessTest, EveryAcknowledgedSubmapSurvivesSigkill) {
   ASSERT_TRUE(map->ListRobots(ctx.get(), {}, &robots).ok());
   ASSERT_EQ(robots.robots_size(), 1);
   EXPECT_EQ(robots.robots(0).submaps(), kSubmaps);
+  {  // Every one of them reaches the graph.
+    adit::v1::FinishTrajectoryRequest req;
+    req.set_robot("alpha");
+    adit::v1::FinishTrajectoryResponse resp;
+    auto finish = Context("tok-alpha");
+    ASSERT_TRUE(robot->FinishTrajectory(finish.get(), req, &resp).ok());
+    EXPECT_EQ(resp.submaps(), kSubmaps);
+  }
 
   // A clean shutdown on SIGTERM.
   const int status = server.Kill(SIGTERM);
