@@ -15,7 +15,7 @@ add_custom_command(
 
 add_library(adit_server
   auth.cc
-  cell_budget.cc
+  memory_budget.cc
   graph_worker.cc
   grpc_util.cc
   health_probe.cc

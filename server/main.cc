@@ -83,6 +83,25 @@ void AddLimitOptions(CLI::App& app, CommandLine* line) {
                  "largest global map (cells) GetMap builds")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
+  app.add_option("--read-budget-mb", options.map_query.read_budget_mb,
+                 "memory that read calls hold at once, MiB: GetMap builds, GetTrajectories, "
+                 "/api/watch, PlanRoute's grids and the planner cache (beyond: a call waits "
+                 "--read-budget-wait-s, then RESOURCE_EXHAUSTED)")
+      ->capture_default_str()
+      ->check(CLI::Range(int64_t{16}, int64_t{1} << 30));
+  app.add_option("--read-budget-wait-s", options.map_query.read_budget_wait_s,
+                 "how long a read call waits for room in the read budget")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 600.0));
+  app.add_option("--planner-cache-mb", options.map_query.planner_cache_mb,
+                 "of the read budget, MiB the planners kept between PlanRoute calls may hold "
+                 "(least recently used components evicted)")
+      ->capture_default_str()
+      ->check(CLI::Range(int64_t{0}, int64_t{1} << 30));
+  app.add_option("--plan-time-budget-s", options.map_query.planner.max_plan_s,
+                 "PlanRoute's search stops after this long (not found, the reason says so)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.01, 3600.0));
   app.add_flag("--plan-from-submaps", line->plan_from_submaps,
                "PlanRoute draws its map from the submaps at each new version instead of following "
                "the live view's tiles (slower; for comparison)");

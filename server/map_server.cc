@@ -117,6 +117,7 @@ absl::StatusOr<std::unique_ptr<MapServer>> MapServer::Create(const ServerOptions
   if (options.max_receive_message_bytes <= 0 || options.max_send_message_bytes <= 0) {
     return absl::InvalidArgumentError("maximum message sizes must be positive");
   }
+  if (absl::Status s = options.map_query.Validate(); !s.ok()) return s;
   const int max_threads = std::max(4, options.max_threads);
   if (absl::Status s = options.upload_streams.Validate(max_threads, std::max(4, max_threads / 4));
       !s.ok()) {

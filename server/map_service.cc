@@ -21,6 +21,34 @@
 #include "server/submap_store.h"
 
 namespace adit::server {
+namespace {
+
+// A pose of GetTrajectories' answer while it is built: the scan trajectory's TimedPose2 (32 B),
+// the answer's TimedPose2 and Pose2 messages (~110 B with the allocator's overhead) and its
+// serialised bytes (~40 B), rounded up.
+constexpr int64_t kTrajectoryBytesPerPose = 192;
+
+}  // namespace
+
+absl::Status MapQueryOptions::Validate() const {
+  if (read_budget_mb < 1 || read_budget_mb > (int64_t{1} << 30)) {
+    return absl::InvalidArgumentError("--read-budget-mb: must be in [1, 2^30] MiB");
+  }
+  if (!(read_budget_wait_s >= 0 && read_budget_wait_s <= 600)) {
+    return absl::InvalidArgumentError("--read-budget-wait-s: must be in [0, 600] s");
+  }
+  if (planner_cache_mb < 0 || planner_cache_mb > read_budget_mb) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "--planner-cache-mb: must be in [0, --read-budget-mb = ", read_budget_mb, "] MiB"));
+  }
+  if (plan_tiles_mb < 1 || plan_tiles_mb > read_budget_mb) {
+    return absl::InvalidArgumentError("plan_tiles_mb: must be in [1, --read-budget-mb] MiB");
+  }
+  if (absl::Status s = planner.Validate(); !s.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat("planner.", s.message()));
+  }
+  return absl::OkStatus();
+}
 
 MapServiceImpl::MapServiceImpl(SubmapStore* store, GraphWorker* worker,
                                const Authenticator* authenticator, const MapQueryOptions& options,
@@ -30,8 +58,8 @@ MapServiceImpl::MapServiceImpl(SubmapStore* store, GraphWorker* worker,
       authenticator_(authenticator),
       options_(options),
       gate_(gate),
-      build_budget_(std::max(options.max_map_cells, options.max_map_cells_in_flight),
-                    options.map_build_wait_s),
+      read_budget_("read budget (--read-budget-mb)", options.read_budget_mb << 20,
+                   options.read_budget_wait_s),
       publisher_(publisher) {}
 
 absl::Status MapServiceImpl::Authorize(const grpc::ServerContext& context) const {
@@ -157,8 +185,10 @@ absl::StatusOr<std::shared_ptr<const adit::v1::GetMapResponse>> MapServiceImpl::
 
   absl::StatusOr<core::GridGeometry> geometry = backend::GlobalMapGeometry(*snapshot, map_options);
   if (!geometry.ok()) return geometry.status();
-  absl::StatusOr<CellBudget::Lease> lease =
-      build_budget_.Acquire(int64_t{geometry->width} * geometry->height);
+  // A build holds about 8 B per cell: the grid's log-odds and known flags, its bytes, the answer.
+  absl::StatusOr<MemoryBudget::Lease> lease = read_budget_.Acquire(
+      int64_t{8} * geometry->width * geometry->height,
+      absl::StrCat("GetMap of ", geometry->width, " x ", geometry->height, " cells"));
   if (!lease.ok()) return lease.status();
   if (auto hit = cached()) return hit;  // built by a call that held the budget meanwhile
   const std::shared_ptr<const backend::TiledMap> tiled =
@@ -291,6 +321,18 @@ grpc::Status MapServiceImpl::GetTrajectories(grpc::ServerContext* context,
     }
   }
   const std::shared_ptr<const backend::MapSnapshot> snapshot = worker_->snapshot();
+  // Charged before it is built: each pose costs about kTrajectoryBytesPerPose.
+  int64_t poses = 0;
+  for (int32_t robot : robots) {
+    for (auto it = snapshot->submaps.lower_bound(core::SubmapId{robot, 0});
+         it != snapshot->submaps.end() && it->first.robot == robot; ++it) {
+      poses += int64_t(it->second->scan_poses.size()) + 1;
+    }
+  }
+  absl::StatusOr<MemoryBudget::Lease> lease =
+      read_budget_.Acquire(poses * kTrajectoryBytesPerPose,
+                           absl::StrCat("GetTrajectories of ", poses, " poses"));
+  if (!lease.ok()) return ToGrpc(lease.status());
   response->set_version(snapshot->version);
   const proto_convert::RobotNamer name = [this](int32_t id) { return RobotName(id); };
   for (int32_t robot : robots) {

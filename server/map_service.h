@@ -4,9 +4,12 @@
 // the request's robot, else the one with the most submaps: backend::LargestComponent); its
 // results are cached by (snapshot version, component, request without the robot).
 // Errors name the offending request field, e.g. "resolution_m: must be in [0.001, 10]".
-// Memory: GetMap builds share a budget of cells (CellBudget: a build that does not fit waits,
-// then RESOURCE_EXHAUSTED); GetTrajectories answers each robot once however often it is named.
-// PlanRoute keeps one planner per component (backend/planning): its C-space follows the map
+// Memory: GetMap builds, GetTrajectories answers, /api/watch bodies and PlanRoute's grids share
+// one byte budget (read_budget(), server/memory_budget.h: a call that does not fit waits, then
+// RESOURCE_EXHAUSTED naming the budget); GetTrajectories answers each robot once however often
+// it is named. PlanRoute keeps a planner per component (backend/planning) in a cache evicted by
+// LRU within planner_cache_mb of that budget (each cached planner holds a lease of its grids'
+// bytes; components that no longer exist are dropped); its C-space follows the map
 // versions, rebuilding only the tiles a new version changed; plans of one component are serialised
 // by that planner's mutex. At the live view's resolution the planner's map comes from the
 // publisher's tiles (planning::TiledCostGrid: only the map tiles redrawn since the planner's
@@ -36,12 +39,13 @@
 #include "adit/v1/map_service.grpc.pb.h"
 #include "backend/planning/planner.h"
 #include "server/auth.h"
-#include "server/cell_budget.h"
+#include "server/memory_budget.h"
 #include "server/robot_service.h"
 #include "server/serving_gate.h"
 
 namespace adit::backend {
 class TiledMap;
+struct MapSnapshot;
 }  // namespace adit::backend
 
 namespace adit::server {
@@ -55,10 +59,15 @@ struct MapQueryOptions {
   double min_resolution_m = 0.001;
   double max_resolution_m = 10.0;
   int64_t max_map_cells = int64_t{64} << 20;  // AssembleGlobalMap limit (ResourceExhausted)
-  // All GetMap builds together (about 8 B per cell: 64 Mi cells ~ 0.5 GB); a build waits up
-  // to map_build_wait_s for room.
-  int64_t max_map_cells_in_flight = int64_t{64} << 20;
-  double map_build_wait_s = 10.0;
+  // The read budget, MiB (--read-budget-mb): what GetMap builds (8 B per cell), GetTrajectories
+  // answers, /api/watch bodies and PlanRoute's grids (the planner cache's included) hold at once.
+  // A call that does not fit waits up to read_budget_wait_s for room, then RESOURCE_EXHAUSTED.
+  int64_t read_budget_mb = 1024;
+  double read_budget_wait_s = 10.0;
+  // Of the read budget, the planners kept between calls (LRU by component), MiB, and the C-space
+  // tiles one planner keeps (built as the search reaches them; beyond: dropped and rebuilt).
+  int64_t planner_cache_mb = 256;
+  int64_t plan_tiles_mb = 128;
   int cache_entries = 8;                       // GetMap results kept (per snapshot version)
   // WatchMap streams open at once (each holds a gRPC thread); beyond: RESOURCE_EXHAUSTED.
   int max_watchers = 32;
@@ -75,6 +84,8 @@ struct MapQueryOptions {
   // Otherwise, when the latest view is older than the graph's snapshot or lacks the component,
   // PlanRoute waits up to this long for the publisher's next view (a paused one catches up).
   double plan_wait_s = 1.0;
+  // The read budget's, the planner cache's and the planner's ranges (errors name the flag).
+  absl::Status Validate() const;
 };
 
 class MapServiceImpl final : public adit::v1::MapService::Service {
@@ -107,9 +118,16 @@ class MapServiceImpl final : public adit::v1::MapService::Service {
     activity_ = std::move(activity);
   }
   int watchers() const { return watchers_.load(); }
+  // The read budget shared by GetMap, GetTrajectories, PlanRoute and the web server's /api/watch.
+  MemoryBudget& read_budget() { return read_budget_; }
+  // Planners cached and the bytes of the read budget they hold (tests, operations).
+  int planners_cached() const ABSL_LOCKS_EXCLUDED(planners_mutex_);
+  int64_t planner_cache_bytes() const ABSL_LOCKS_EXCLUDED(planners_mutex_);
 
-  // The route for a request (no authentication).
-  absl::StatusOr<adit::v1::PlanRouteResponse> Route(const adit::v1::PlanRouteRequest& request)
+  // The route for a request (no authentication). `cancelled` (may be null) is polled between
+  // expansions: true stops the search (CANCELLED).
+  absl::StatusOr<adit::v1::PlanRouteResponse> Route(const adit::v1::PlanRouteRequest& request,
+                                                    std::function<bool()> cancelled = nullptr)
       ABSL_LOCKS_EXCLUDED(planners_mutex_);
 
   // The map for a request (no authentication), through the cache.
@@ -123,9 +141,14 @@ class MapServiceImpl final : public adit::v1::MapService::Service {
   struct ComponentPlanner;  // server/plan_route.cc
   absl::Status Authorize(const grpc::ServerContext& context) const;
   std::string RobotName(int32_t id) const;
-  // The component's planner (created on first use).
-  std::shared_ptr<ComponentPlanner> PlannerOf(int32_t component)
+  // The component's planner (created on first use, made the most recently used); drops the
+  // planners of components that are not in `snapshot`.
+  std::shared_ptr<ComponentPlanner> PlannerOf(int32_t component,
+                                              const backend::MapSnapshot& snapshot)
       ABSL_LOCKS_EXCLUDED(planners_mutex_);
+  // Drops `drop` (may be null) from the cache, then evicts idle planners, least recently used
+  // first, while the cache holds more than planner_cache_mb.
+  void TrimPlanners(const ComponentPlanner* drop) ABSL_LOCKS_EXCLUDED(planners_mutex_);
   // The live view's tiles to plan on (nullptr: draw from the submaps).
   std::shared_ptr<const backend::TiledMap> PlanningTiles(int32_t robot, int32_t component,
                                                          uint64_t snapshot_version,
@@ -136,7 +159,7 @@ class MapServiceImpl final : public adit::v1::MapService::Service {
   const Authenticator* authenticator_;
   MapQueryOptions options_;
   const ServingGate* gate_;
-  CellBudget build_budget_;
+  MemoryBudget read_budget_;
   mutable absl::Mutex cache_mutex_;
   // Most recently used first: (key, response); the key includes the snapshot version.
   std::list<std::pair<std::string, std::shared_ptr<const adit::v1::GetMapResponse>>> cache_
@@ -146,9 +169,10 @@ class MapServiceImpl final : public adit::v1::MapService::Service {
   MapPublisher* publisher_;
   std::function<std::map<int32_t, RobotActivity>()> activity_;
   std::atomic<int> watchers_{0};
-  absl::Mutex planners_mutex_;
-  // By component root.
-  std::map<int32_t, std::shared_ptr<ComponentPlanner>> planners_ ABSL_GUARDED_BY(planners_mutex_);
+  mutable absl::Mutex planners_mutex_;
+  // Most recently used first: (component root, its planner).
+  std::list<std::pair<int32_t, std::shared_ptr<ComponentPlanner>>> planners_
+      ABSL_GUARDED_BY(planners_mutex_);
 };
 
 }  // namespace adit::server

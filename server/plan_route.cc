@@ -3,14 +3,25 @@
 // live view's tiles, else the submaps). The request is read and validated (errors name the
 // field), the component's planner found (the planner cache), its map brought to the version
 // planned on, then the route planned and answered.
+// Memory (docs/operations.md "Read budget"): a plan holds a lease of the read budget for the
+// map it draws (kMapBytesPerCell) and for its search (kSearchBytesPerCell, the C-space tiles up
+// to plan_tiles_mb, the search's nodes); a map that can never fit is refused before anything
+// is allocated. Between calls a planner keeps a lease of the bytes it holds (its grids, tiles,
+// distance field); the cache evicts idle planners, least recently used first, beyond
+// planner_cache_mb, and drops those of components that no longer exist.
+// Time: the planner stops at its time budget (PlannerOptions::max_plan_s) and when the call is
+// cancelled; a plan waits at most max_plan_s + plan_wait_s for its component's planner.
 // Thread-safety: handlers run on many gRPC threads; the planner cache is guarded by
-// planners_mutex_, each planner by its own mutex (plans of one component are serialised),
-// checked by clang's -Wthread-safety.
+// planners_mutex_, each planner by its own mutex (plans of one component take turns),
+// checked by clang's -Wthread-safety. Lock order: a planner's mutex, then planners_mutex_.
 #include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <functional>
+#include <numbers>
 #include <optional>
+#include <set>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
@@ -20,6 +31,7 @@
 #include "backend/planning/terrain.h"
 #include "backend/planning/tiled_costs.h"
 #include "backend/tiled_map.h"
+#include "proto/convert.h"
 #include "server/graph_worker.h"
 #include "server/grpc_util.h"
 #include "server/map_publisher.h"
@@ -28,6 +40,17 @@
 
 namespace adit::server {
 namespace {
+
+// A new map for the planner, per cell: the occupancy grid it is drawn from (8 B, GetMap's
+// figure) and the planner's cost grid and C-space integral images (CSpace::GridBytes).
+int64_t MapBytes(int64_t cells) {
+  return cells * 8 + backend::planning::CSpace::GridBytes(cells);
+}
+// A search, per map cell: the distance field (a float and a flag); and its nodes (about 112 B
+// each with the closed set and the open queue), at most kSearchNodes of them charged.
+constexpr int64_t kSearchBytesPerCell = 5;
+constexpr int64_t kSearchNodeBytes = 112;
+constexpr int64_t kSearchNodes = int64_t{1} << 20;
 
 // A validated request: the robot, the snapshot it was read against and what to plan.
 struct RouteQuery {
@@ -75,6 +98,16 @@ absl::StatusOr<RouteQuery> ReadRouteRequest(const adit::v1::PlanRouteRequest& re
   for (const auto& [name, v] : values) {
     if (!std::isfinite(v)) return Invalid(name, "not finite");
   }
+  // Angles are normalised to (-π, π]; beyond ±1e6 rad that means nothing (refused).
+  const std::pair<const char*, double> angles[] = {
+      {"goal_theta_rad", request.goal_theta_rad()}, {"start.theta_rad", request.start().theta_rad()}};
+  for (const auto& [name, v] : angles) {
+    if (std::abs(v) > backend::planning::kMaxAngleRad) {
+      return Invalid(name, absl::StrCat("an angle must be within ±", backend::planning::kMaxAngleRad,
+                                        " rad, got ", proto_convert::ExactNumber(v)));
+    }
+  }
+  const auto normalised = [](double theta) { return std::remainder(theta, 2 * std::numbers::pi); };
   RouteQuery query;
   query.robot = *robot;
   query.snapshot = worker.snapshot();
@@ -82,7 +115,8 @@ absl::StatusOr<RouteQuery> ReadRouteRequest(const adit::v1::PlanRouteRequest& re
   query.component = snapshot.ComponentOf(*robot);
   if (request.go_ahead_m() < 0) return Invalid("go_ahead_m", "must be >= 0");
   if (request.go_ahead_fit_m() < 0) return Invalid("go_ahead_fit_m", "must be >= 0");
-  core::Pose2 start(request.start().x_m(), request.start().y_m(), request.start().theta_rad());
+  core::Pose2 start(request.start().x_m(), request.start().y_m(),
+                    normalised(request.start().theta_rad()));
   // The robot's poses: its latest for the start, the whole trajectory for the go-ahead fit.
   const std::vector<core::TimedPose2> poses =
       request.go_ahead_m() > 0 ? backend::ScanTrajectory(snapshot, *robot)
@@ -95,7 +129,7 @@ absl::StatusOr<RouteQuery> ReadRouteRequest(const adit::v1::PlanRouteRequest& re
   if (!request.has_start()) start = poses.back().pose;
   query.plan = backend::planning::PlanRequest{
       start, Eigen::Vector2d(request.goal_x_m(), request.goal_y_m()), std::nullopt};
-  if (request.has_goal_theta()) query.plan.goal_theta_rad = request.goal_theta_rad();
+  if (request.has_goal_theta()) query.plan.goal_theta_rad = normalised(request.goal_theta_rad());
   if (request.go_ahead_m() > 0) {
     if (absl::Status s = AimAhead(request, poses, &query.plan); !s.ok()) return s;
   }
@@ -114,35 +148,84 @@ struct MapChange {
 // One component's planner: its C-space follows the map versions.
 struct MapServiceImpl::ComponentPlanner {
   ComponentPlanner(const MapQueryOptions& options)
-      : cspace(options.footprint, options.heading_bins), planner(&cspace, options.planner) {}
+      : cspace(options.footprint, options.heading_bins), planner(&cspace, options.planner) {
+    cspace.set_max_tiles(std::max<int64_t>(
+        1, (options.plan_tiles_mb << 20) /
+               backend::planning::CSpace::TileBytes(options.heading_bins)));
+  }
 
   // Brings the map to the tiles' version when it is older: only the tiles redrawn since are
   // converted (an incremental C-space update when the last map came from tiles too).
   absl::StatusOr<MapChange> FollowTiles(const backend::TiledMap& tiled, int64_t max_map_cells,
-                                        CellBudget& budget) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mutex);
+                                        MemoryBudget& budget) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mutex);
   // Draws the map of `component` from the snapshot's submaps when the version differs.
   absl::StatusOr<MapChange> DrawSubmaps(const backend::MapSnapshot& snapshot, int32_t component,
-                                        const MapQueryOptions& options, CellBudget& budget)
+                                        const MapQueryOptions& options, MemoryBudget& budget)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mutex);
+  // The bytes it holds between plans: the grids, the C-space tiles, the distance field.
+  int64_t HeldBytes() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mutex);
+  // Sets `held` to HeldBytes() after a plan, without waiting; false when that is more than
+  // `cap` or the budget has no room now (the lease is then returned: drop this planner).
+  bool Recharge(MemoryBudget& budget, int64_t cap) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mutex);
+  // Brings the map to the version planned on (`tiled`: the live view's, else drawn from the
+  // submaps), then plans under the read budget; the response without its `seconds`.
+  absl::StatusOr<adit::v1::PlanRouteResponse> Plan(const RouteQuery& query,
+                                                   const backend::TiledMap* tiled,
+                                                   const MapQueryOptions& options,
+                                                   MemoryBudget& budget,
+                                                   std::function<bool()> cancelled)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mutex);
+  // Waits up to `wait_s` for the plans before this one to end; false: still busy.
+  bool TakeTurn(double wait_s) ABSL_LOCKS_EXCLUDED(turn_mutex);
+  void EndTurn() ABSL_LOCKS_EXCLUDED(turn_mutex);
 
+  absl::Mutex turn_mutex;
+  bool busy ABSL_GUARDED_BY(turn_mutex) = false;
   absl::Mutex mutex;
   uint64_t version ABSL_GUARDED_BY(mutex) = 0;
   bool has_map ABSL_GUARDED_BY(mutex) = false;
   bool from_tiles ABSL_GUARDED_BY(mutex) = false;  // the C-space's grid is tiled_costs.grid()
   std::atomic<int64_t> last_plan_ns{0};  // steady clock of the last PlanRoute (no mutex)
+  // The read budget's lease of HeldBytes(), and that figure for the cache (no mutex).
+  MemoryBudget::Lease held ABSL_GUARDED_BY(mutex);
+  std::atomic<int64_t> held_bytes{0};
   backend::planning::TiledCostGrid tiled_costs ABSL_GUARDED_BY(mutex);
   backend::planning::CSpace cspace ABSL_GUARDED_BY(mutex);
   backend::planning::Planner planner ABSL_GUARDED_BY(mutex);
 };
 
+bool MapServiceImpl::ComponentPlanner::TakeTurn(double wait_s) {
+  const auto free = [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(turn_mutex) { return !busy; };
+  absl::MutexLock lock(&turn_mutex);
+  if (!turn_mutex.AwaitWithTimeout(absl::Condition(&free), absl::Seconds(wait_s))) return false;
+  busy = true;
+  return true;
+}
+
+void MapServiceImpl::ComponentPlanner::EndTurn() {
+  absl::MutexLock lock(&turn_mutex);
+  busy = false;
+}
+
+int64_t MapServiceImpl::ComponentPlanner::HeldBytes() const {
+  int64_t bytes = cspace.MemoryBytes() + planner.CachedBytes();
+  const std::shared_ptr<const backend::planning::CostGrid> tiled = tiled_costs.grid();
+  if (tiled != nullptr && !(from_tiles && has_map && &cspace.grid() == tiled.get())) {
+    bytes += int64_t(tiled->cost.size()) * 5;  // a grid the C-space no longer plans on
+  }
+  return bytes;
+}
+
 absl::StatusOr<MapChange> MapServiceImpl::ComponentPlanner::FollowTiles(
-    const backend::TiledMap& tiled, int64_t max_map_cells, CellBudget& budget) {
+    const backend::TiledMap& tiled, int64_t max_map_cells, MemoryBudget& budget) {
   if (has_map && version >= tiled.version()) return MapChange{};
   absl::StatusOr<core::GridGeometry> geometry =
       backend::planning::TiledCostGrid::GeometryOf(tiled, max_map_cells);
   if (!geometry.ok()) return geometry.status();
-  absl::StatusOr<CellBudget::Lease> lease =
-      budget.Acquire(int64_t{geometry->width} * geometry->height);
+  absl::StatusOr<MemoryBudget::Lease> lease =
+      budget.Acquire(MapBytes(int64_t{geometry->width} * geometry->height),
+                     absl::StrCat("PlanRoute's map of ", geometry->width, " x ",
+                                  geometry->height, " cells"));
   if (!lease.ok()) return lease.status();
   absl::StatusOr<backend::planning::TiledCostUpdate> update =
       tiled_costs.Follow(tiled, max_map_cells);
@@ -160,17 +243,18 @@ absl::StatusOr<MapChange> MapServiceImpl::ComponentPlanner::FollowTiles(
 
 absl::StatusOr<MapChange> MapServiceImpl::ComponentPlanner::DrawSubmaps(
     const backend::MapSnapshot& snapshot, int32_t component, const MapQueryOptions& options,
-    CellBudget& budget) {
+    MemoryBudget& budget) {
   if (has_map && version == snapshot.version) return MapChange{};
   backend::GlobalMapOptions map_options;
   map_options.resolution_m = options.default_resolution_m;
   map_options.max_cells = options.max_map_cells;
   map_options.component = component;
-  // The planner's map counts against the same budget as GetMap's builds.
   absl::StatusOr<core::GridGeometry> geometry = backend::GlobalMapGeometry(snapshot, map_options);
   if (!geometry.ok()) return geometry.status();
-  absl::StatusOr<CellBudget::Lease> lease =
-      budget.Acquire(int64_t{geometry->width} * geometry->height);
+  absl::StatusOr<MemoryBudget::Lease> lease =
+      budget.Acquire(MapBytes(int64_t{geometry->width} * geometry->height),
+                     absl::StrCat("PlanRoute's map of ", geometry->width, " x ",
+                                  geometry->height, " cells"));
   if (!lease.ok()) return lease.status();
   absl::StatusOr<core::OccupancyGrid> grid = backend::AssembleGlobalMap(snapshot, map_options);
   if (!grid.ok()) return grid.status();
@@ -183,11 +267,72 @@ absl::StatusOr<MapChange> MapServiceImpl::ComponentPlanner::DrawSubmaps(
   return MapChange{true, -1, -1};
 }
 
-std::shared_ptr<MapServiceImpl::ComponentPlanner> MapServiceImpl::PlannerOf(int32_t component) {
+std::shared_ptr<MapServiceImpl::ComponentPlanner> MapServiceImpl::PlannerOf(
+    int32_t component, const backend::MapSnapshot& snapshot) {
+  std::vector<std::shared_ptr<ComponentPlanner>> dropped;  // destroyed after the lock
   absl::MutexLock lock(&planners_mutex_);
-  std::shared_ptr<ComponentPlanner>& slot = planners_[component];
-  if (!slot) slot = std::make_shared<ComponentPlanner>(options_);
-  return slot;
+  std::set<int32_t> roots;
+  for (const auto& [robot, root] : snapshot.robot_component) roots.insert(root);
+  std::shared_ptr<ComponentPlanner> found;
+  for (auto it = planners_.begin(); it != planners_.end();) {
+    if (it->first == component) {
+      found = it->second;
+      it = planners_.erase(it);
+    } else if (!roots.count(it->first) && it->second.use_count() == 1) {
+      dropped.push_back(std::move(it->second));  // a component that joined another or is gone
+      it = planners_.erase(it);
+    } else {
+      ++it;
+    }
+  }
+  if (!found) found = std::make_shared<ComponentPlanner>(options_);
+  planners_.emplace_front(component, found);
+  return found;
+}
+
+bool MapServiceImpl::ComponentPlanner::Recharge(MemoryBudget& budget, int64_t cap) {
+  const int64_t bytes = HeldBytes();
+  bool kept = bytes <= cap;
+  if (kept && held.bytes() > 0) {
+    kept = held.Resize(bytes);  // never waits: a plan that ends does not queue
+  } else if (kept) {
+    absl::StatusOr<MemoryBudget::Lease> lease =
+        budget.Acquire(bytes, "the planner cache", /*wait_s=*/0);
+    kept = lease.ok();
+    if (kept) held = *std::move(lease);
+  }
+  if (!kept) held.Release();
+  held_bytes = kept ? bytes : 0;
+  return kept;
+}
+
+void MapServiceImpl::TrimPlanners(const ComponentPlanner* drop) {
+  const int64_t cap = options_.planner_cache_mb << 20;
+  std::vector<std::shared_ptr<ComponentPlanner>> dropped;  // destroyed after the lock
+  absl::MutexLock lock(&planners_mutex_);
+  int64_t total = 0;
+  for (const auto& [component, cached] : planners_) total += cached->held_bytes;
+  // `drop` (it did not fit), then idle planners (nobody else holds them), least recently used
+  // first, while the cache holds more than its cap.
+  for (auto it = planners_.end(); it != planners_.begin();) {
+    --it;
+    if (it->second.get() != drop && !(total > cap && it->second.use_count() == 1)) continue;
+    total -= it->second->held_bytes;
+    dropped.push_back(std::move(it->second));
+    it = planners_.erase(it);
+  }
+}
+
+int MapServiceImpl::planners_cached() const {
+  absl::MutexLock lock(&planners_mutex_);
+  return int(planners_.size());
+}
+
+int64_t MapServiceImpl::planner_cache_bytes() const {
+  absl::MutexLock lock(&planners_mutex_);
+  int64_t total = 0;
+  for (const auto& [component, cached] : planners_) total += cached->held_bytes;
+  return total;
 }
 
 std::shared_ptr<const backend::TiledMap> MapServiceImpl::PlanningTiles(
@@ -244,45 +389,75 @@ adit::v1::PlanRouteResponse RouteResponse(const backend::planning::PlanResult& r
 
 }  // namespace
 
-absl::StatusOr<adit::v1::PlanRouteResponse> MapServiceImpl::Route(
-    const adit::v1::PlanRouteRequest& request) {
-  const auto t0 = std::chrono::steady_clock::now();
-  absl::StatusOr<RouteQuery> query = ReadRouteRequest(request, *store_, *worker_);
-  if (!query.ok()) return query.status();
-  const backend::MapSnapshot& snapshot = *query->snapshot;
-  const std::shared_ptr<ComponentPlanner> planner_of_component = PlannerOf(query->component);
-  ComponentPlanner& planner = *planner_of_component;
-  const std::shared_ptr<const backend::TiledMap> tiled =
-      PlanningTiles(query->robot, query->component, snapshot.version, planner);
-  absl::MutexLock lock(&planner.mutex);
+absl::StatusOr<adit::v1::PlanRouteResponse> MapServiceImpl::ComponentPlanner::Plan(
+    const RouteQuery& query, const backend::TiledMap* tiled, const MapQueryOptions& options,
+    MemoryBudget& budget, std::function<bool()> cancelled) {
   const auto t_map = std::chrono::steady_clock::now();
   absl::StatusOr<MapChange> change =
-      tiled != nullptr
-          ? planner.FollowTiles(*tiled, options_.max_map_cells, build_budget_)
-          : planner.DrawSubmaps(snapshot, query->component, options_, build_budget_);
+      tiled != nullptr ? FollowTiles(*tiled, options.max_map_cells, budget)
+                       : DrawSubmaps(*query.snapshot, query.component, options, budget);
   if (!change.ok()) return change.status();
   const double map_update_s =
       change->updated
           ? std::chrono::duration<double>(std::chrono::steady_clock::now() - t_map).count()
           : 0.0;
-  const uint64_t map_version = planner.version;
-  const int64_t tiles_before = planner.cspace.tiles_built();
-  absl::StatusOr<backend::planning::PlanResult> result = planner.planner.Plan(query->plan);
+  // The search's memory: its distance field, the C-space tiles it builds, its nodes.
+  const int64_t cells = int64_t(cspace.grid().cost.size());
+  absl::StatusOr<MemoryBudget::Lease> search_lease = budget.Acquire(
+      cells * kSearchBytesPerCell + (options.plan_tiles_mb << 20) + kSearchNodes * kSearchNodeBytes,
+      absl::StrCat("PlanRoute's search on ", cspace.grid().width(), " x ",
+                   cspace.grid().height(), " cells"));
+  if (!search_lease.ok()) return search_lease.status();
+  const int64_t tiles_before = cspace.tiles_built();
+  absl::StatusOr<backend::planning::PlanResult> result =
+      planner.Plan(query.plan, backend::planning::PlanControl{std::move(cancelled)});
   if (!result.ok()) return result.status();
   adit::v1::PlanRouteResponse response = RouteResponse(*result);
-  response.set_version(map_version);
+  response.set_version(version);
   response.set_map_update_s(map_update_s);
   response.set_map_tiles_changed(change->tiles_changed);
   response.set_map_blocks_changed(change->blocks_changed);
-  response.set_cspace_tiles_built(planner.cspace.tiles_built() - tiles_before);
-  const core::Pose2& start = query->plan.start;
+  response.set_cspace_tiles_built(cspace.tiles_built() - tiles_before);
+  const core::Pose2& start = query.plan.start;
   response.mutable_start()->set_x_m(start.x());
   response.mutable_start()->set_y_m(start.y());
   response.mutable_start()->set_theta_rad(start.theta());
-  response.mutable_goal()->set_x_m(query->plan.goal_m.x());
-  response.mutable_goal()->set_y_m(query->plan.goal_m.y());
-  response.mutable_goal()->set_theta_rad(query->plan.goal_theta_rad.value_or(0.0));
-  response.set_seconds(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  response.mutable_goal()->set_x_m(query.plan.goal_m.x());
+  response.mutable_goal()->set_y_m(query.plan.goal_m.y());
+  response.mutable_goal()->set_theta_rad(query.plan.goal_theta_rad.value_or(0.0));
+  return response;
+}
+
+absl::StatusOr<adit::v1::PlanRouteResponse> MapServiceImpl::Route(
+    const adit::v1::PlanRouteRequest& request, std::function<bool()> cancelled) {
+  const auto t0 = std::chrono::steady_clock::now();
+  absl::StatusOr<RouteQuery> query = ReadRouteRequest(request, *store_, *worker_);
+  if (!query.ok()) return query.status();
+  const std::shared_ptr<ComponentPlanner> planner_of_component =
+      PlannerOf(query->component, *query->snapshot);
+  ComponentPlanner& planner = *planner_of_component;
+  const std::shared_ptr<const backend::TiledMap> tiled =
+      PlanningTiles(query->robot, query->component, query->snapshot->version, planner);
+  // Plans of one component take turns; one waits for the plan before it at most that plan's
+  // time budget (and its wait for the map).
+  const double turn_wait_s = options_.planner.max_plan_s + options_.plan_wait_s;
+  if (!planner.TakeTurn(turn_wait_s)) {
+    return absl::UnavailableError(absl::StrCat(
+        "PlanRoute: another plan of this component held its planner for more than ", turn_wait_s,
+        " s (the planner's time budget, --plan-time-budget-s, + plan_wait_s); retry"));
+  }
+  absl::StatusOr<adit::v1::PlanRouteResponse> response;
+  bool kept = false;
+  {
+    absl::MutexLock lock(&planner.mutex);
+    response = planner.Plan(*query, tiled.get(), options_, read_budget_, std::move(cancelled));
+    kept = planner.Recharge(read_budget_, options_.planner_cache_mb << 20);
+  }
+  planner.EndTurn();
+  TrimPlanners(kept ? nullptr : &planner);
+  if (!response.ok()) return response.status();
+  response->set_seconds(
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
   return response;
 }
 
@@ -298,7 +473,7 @@ grpc::Status MapServiceImpl::PlanRoute(grpc::ServerContext* context,
   if (gate_ != nullptr) {
     if (absl::Status s = gate_->Check(); !s.ok()) return ToGrpc(s);
   }
-  auto route = Route(*request);
+  auto route = Route(*request, [context] { return context->IsCancelled(); });
   if (!route.ok()) return ToGrpc(route.status());
   *response = std::move(*route);
   return grpc::Status::OK;

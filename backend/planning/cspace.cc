@@ -261,6 +261,11 @@ void CSpace::BuildTile(int tx, int ty, Tile* tile) const {
 CSpace::Tile* CSpace::TileFor(int tx, int ty) {
   Tile*& slot = dense_[size_t(ty) * tiles_x_ + tx];
   if (slot != nullptr) return slot;
+  if (max_tiles_ > 0 && int64_t(tiles_.size()) >= max_tiles_) {
+    tiles_dropped_ += int64_t(tiles_.size());
+    tiles_.clear();
+    std::fill(dense_.begin(), dense_.end(), nullptr);
+  }
   auto tile = std::make_unique<Tile>();
   tile->source_hash = SourceHash(tx, ty);
   BuildTile(tx, ty, tile.get());
@@ -299,5 +304,17 @@ void CSpace::BuildAll() {
 }
 
 int CSpace::tiles_cached() const { return int(tiles_.size()); }
+
+int64_t CSpace::GridBytes(int64_t cells) {
+  // The cost grid (a float and an unknown flag per cell), two int32 integral images, the dense
+  // tile index (a pointer per 64 x 64 cells, negligible).
+  return cells * int64_t(sizeof(float) + 1 + 2 * sizeof(int32_t));
+}
+
+int64_t CSpace::MemoryBytes() const {
+  const int64_t tile_bytes = TileBytes(heading_bins(), tile_cells_);
+  const int64_t grid_cells = grid_ != nullptr ? int64_t(grid_->cost.size()) : 0;
+  return GridBytes(grid_cells) + int64_t(tiles_.size()) * tile_bytes;
+}
 
 }  // namespace adit::backend::planning

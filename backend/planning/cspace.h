@@ -110,9 +110,21 @@ class CSpace {
   // The cost at a metric pose.
   uint8_t CostAt(double x_m, double y_m, double theta_rad);
 
+  // At most this many tiles are kept (0: no limit); building one more first drops them all
+  // (they are rebuilt on demand), so a search over a large map holds bounded memory.
+  void set_max_tiles(int64_t max_tiles) { max_tiles_ = max_tiles; }
+  static int64_t TileBytes(int heading_bins, int tile_cells = 64) {
+    return int64_t(tile_cells) * tile_cells * (heading_bins + 1);
+  }
+  int64_t tiles_dropped() const { return tiles_dropped_; }  // by max_tiles, since construction
+
   void BuildAll();                 // every tile (benchmarks, warm-up)
   int64_t tiles_built() const { return tiles_built_; }  // since construction (for tests)
   int tiles_cached() const;
+  // Bytes held: the cost grid, the integral images and the tiles built.
+  int64_t MemoryBytes() const;
+  // The same before any tile is built, for a grid of `cells` cells (what Update() allocates).
+  static int64_t GridBytes(int64_t cells);
 
  private:
   struct Tile {
@@ -148,6 +160,8 @@ class CSpace {
   // Integral images (width+1) x (height+1) of lethal cells and of cells with 0 < cost < 1.
   std::vector<int32_t> lethal_integral_, partial_integral_;
   int64_t tiles_built_ = 0;
+  int64_t max_tiles_ = 0;
+  int64_t tiles_dropped_ = 0;
 };
 
 }  // namespace adit::backend::planning

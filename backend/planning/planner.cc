@@ -53,9 +53,41 @@ absl::Status PlannerOptions::Validate() const {
     return absl::InvalidArgumentError("goal_heading_tolerance_rad: must be >= 0");
   }
   if (max_expansions <= 0) return absl::InvalidArgumentError("max_expansions: must be > 0");
+  if (!(max_plan_s > 0 && max_plan_s <= 3600)) {
+    return absl::InvalidArgumentError("max_plan_s: must be in (0, 3600] s");
+  }
   if (smoothing_iterations < 0) return absl::InvalidArgumentError("smoothing_iterations: must be >= 0");
   return absl::OkStatus();
 }
+
+// When a Plan() stops: its time budget (max_plan_s) spent or the caller's cancellation, looked
+// at every kEvery calls of Poll() (an expansion, a settled field cell) and at each Check().
+class Planner::Stopper {
+ public:
+  using Clock = std::chrono::steady_clock;
+  Stopper(Clock::time_point deadline, const std::function<bool()>& cancelled)
+      : deadline_(deadline), cancelled_(cancelled) {}
+  bool Poll() { return stopped_ || (++calls_ % kEvery == 0 && Check()); }
+  bool Check() {
+    if (stopped_) return true;
+    if (Clock::now() >= deadline_) {
+      stopped_ = out_of_time_ = true;
+    } else if (cancelled_ && cancelled_()) {
+      stopped_ = was_cancelled_ = true;
+    }
+    return stopped_;
+  }
+  bool stopped() const { return stopped_; }
+  bool out_of_time() const { return out_of_time_; }
+  bool cancelled() const { return was_cancelled_; }
+
+ private:
+  static constexpr int64_t kEvery = 256;
+  const Clock::time_point deadline_;
+  const std::function<bool()>& cancelled_;
+  int64_t calls_ = 0;
+  bool stopped_ = false, out_of_time_ = false, was_cancelled_ = false;
+};
 
 // Lazy Dijkstra from the goal region over the 2-D cells where some heading fits.
 struct Planner::Field {
@@ -69,8 +101,10 @@ struct Planner::Field {
   using Entry = std::pair<float, int>;
   std::priority_queue<Entry, std::vector<Entry>, std::greater<>> open;
 
-  // Distance of the cell (kInf when not connected), settling cells until it is known.
-  float Get(CSpace* cspace, int ix, int iy, double cost_weight, uint8_t threshold) {
+  // Distance of the cell (kInf when not connected), settling cells until it is known; kInf
+  // too when `stopper` stops it first (the field stays valid: a later Get() resumes).
+  float Get(CSpace* cspace, int ix, int iy, double cost_weight, uint8_t threshold,
+            Stopper* stopper) {
     if (ix < 0 || iy < 0 || ix >= w || iy >= h) return kInf;
     const int target = iy * w + ix;
     const double res = cspace->grid().geometry.resolution_m;
@@ -82,7 +116,7 @@ struct Planner::Field {
                                        std::sqrt(5.0), std::sqrt(5.0), std::sqrt(5.0),
                                        std::sqrt(5.0), std::sqrt(5.0), std::sqrt(5.0),
                                        std::sqrt(5.0)};
-    while (!settled[size_t(target)] && !open.empty()) {
+    while (!settled[size_t(target)] && !open.empty() && !stopper->Poll()) {
       const auto [d, c] = open.top();
       open.pop();
       if (settled[size_t(c)]) continue;
@@ -107,7 +141,20 @@ struct Planner::Field {
 
 Planner::Planner(CSpace* cspace, const PlannerOptions& options) : cspace_(cspace), options_(options) {}
 
-Planner::Field* Planner::FieldFor(const Eigen::Vector2d& goal_m, double radius_m) {
+int64_t Planner::CachedBytes() const {
+  int64_t bytes = 0;
+  if (field_) {
+    bytes += int64_t(field_->dist.size()) * int64_t(sizeof(float) + 1) +
+             int64_t(field_->open.size()) * int64_t(sizeof(Field::Entry));
+  }
+  if (previous_) {
+    bytes += int64_t(previous_->result.path.size()) * int64_t(sizeof(PathPose) + sizeof(double));
+  }
+  return bytes;
+}
+
+Planner::Field* Planner::FieldFor(const Eigen::Vector2d& goal_m, double radius_m,
+                                  Stopper* stopper) {
   if (field_ && field_->version == cspace_->version() && field_->goal_m == goal_m &&
       field_->radius_m == radius_m) {
     return field_.get();
@@ -267,6 +314,16 @@ absl::Status CheckRequest(const PlanRequest& request) {
   if (request.goal_theta_rad && !std::isfinite(*request.goal_theta_rad)) {
     return absl::InvalidArgumentError("goal_theta: not finite");
   }
+  // Beyond this an angle's remainder modulo 2π has lost its meaning (the spacing of doubles
+  // near it approaches a bin).
+  if (std::abs(request.start.theta()) > kMaxAngleRad) {
+    return absl::InvalidArgumentError(absl::StrCat("start.theta: must be within ±", kMaxAngleRad,
+                                                   " rad, got ", request.start.theta()));
+  }
+  if (request.goal_theta_rad && std::abs(*request.goal_theta_rad) > kMaxAngleRad) {
+    return absl::InvalidArgumentError(absl::StrCat("goal_theta: must be within ±", kMaxAngleRad,
+                                                   " rad, got ", *request.goal_theta_rad));
+  }
   return absl::OkStatus();
 }
 
@@ -277,7 +334,7 @@ absl::Status CheckRequest(const PlanRequest& request) {
 // goal radius until one reaches the goal region.
 class Planner::Search {
  public:
-  Search(Planner* planner, const PlanRequest& request);
+  Search(Planner* planner, const PlanRequest& request, Stopper* stopper);
 
   // Why the search cannot start (the start outside the map or in collision), or nullopt.
   std::optional<std::string> StartProblem() const;
@@ -311,6 +368,7 @@ class Planner::Search {
 
   Planner* planner_;
   const PlanRequest& request_;
+  Stopper* stopper_;
   const PlannerOptions& options_;
   CSpace* cspace_;
   const CostGrid& grid_;
@@ -332,9 +390,10 @@ class Planner::Search {
   absl::flat_hash_map<int64_t, std::vector<int>> splice_cells_;
 };
 
-Planner::Search::Search(Planner* planner, const PlanRequest& request)
+Planner::Search::Search(Planner* planner, const PlanRequest& request, Stopper* stopper)
     : planner_(planner),
       request_(request),
+      stopper_(stopper),
       options_(planner->options_),
       cspace_(planner->cspace_),
       grid_(cspace_->grid()),
@@ -511,12 +570,13 @@ void Planner::Search::Run(PlanResult* result) {
   IndexPreviousPath();
   double radius = options_.goal_radius_m;
   std::string reason;
-  while (true) {
-    Field* field = planner_->FieldFor(request_.goal_m, radius);
+  while (!stopper_->Check()) {
+    Field* field = planner_->FieldFor(request_.goal_m, radius, stopper_);
     const float h_start = field->seeds == 0
                               ? kInf
                               : field->Get(cspace_, start_cell_.x(), start_cell_.y(),
-                                           options_.cost_weight, threshold_);
+                                           options_.cost_weight, threshold_, stopper_);
+    if (stopper_->stopped()) break;
     reason = FieldProblem(field, h_start, radius);
     if (reason.empty()) {
       Frontier frontier;
@@ -527,6 +587,7 @@ void Planner::Search::Run(PlanResult* result) {
         TakePath(frontier, goal_node, radius, result);
         return;
       }
+      if (stopper_->stopped()) break;
       reason = expansions >= options_.max_expansions
                    ? absl::StrCat("the search limit of ", options_.max_expansions,
                                   " expansions was reached")
@@ -535,10 +596,18 @@ void Planner::Search::Run(PlanResult* result) {
                          "%.2f m of the goal (too narrow to pass or to turn%s)",
                          radius, request_.goal_theta_rad ? " to the goal heading" : "");
     }
-    if (radius >= options_.max_goal_radius_m) break;
+    if (radius >= options_.max_goal_radius_m) {
+      result->reason = absl::StrCat("unnavigable: ", reason);
+      result->goal_radius_m = radius;
+      return;
+    }
     radius = std::min(options_.max_goal_radius_m, std::max(radius * options_.goal_growth, res_));
   }
-  result->reason = absl::StrCat("unnavigable: ", reason);
+  // Stopped: out of time (cancellation is the caller's error, Plan() answers it).
+  result->reason = absl::StrFormat(
+      "out of time: the search stopped at the planner's time budget of %g s (max_plan_s) after "
+      "%d expansions, at a goal radius of %.2f m; no path was found within it",
+      options_.max_plan_s, result->expansions, radius);
   result->goal_radius_m = radius;
 }
 
@@ -552,7 +621,7 @@ int Planner::Search::SearchTo(Field* field, float h_start, double radius, Fronti
   if (may_splice) {
     PushJoin(frontier, 0, BestJoin(request_.start.x(), request_.start.y(), 0, 0.0, false, true));
   }
-  while (!frontier->open.empty() && *expansions < options_.max_expansions) {
+  while (!frontier->open.empty() && *expansions < options_.max_expansions && !stopper_->Poll()) {
     const auto [f, ni] = frontier->open.top();
     frontier->open.pop();
     const Node node = nodes[size_t(ni)];
@@ -605,7 +674,8 @@ void Planner::Search::Expand(Field* field, int ni, bool may_splice, Frontier* fr
     auto it = frontier->best.find(key);
     if (it != frontier->best.end() && nodes[size_t(it->second)].g <= g) continue;
     const Eigen::Array2i cell = grid_.CellOf(Eigen::Vector2d(x, y));
-    const float h = field->Get(cspace_, cell.x(), cell.y(), options_.cost_weight, threshold_);
+    const float h =
+        field->Get(cspace_, cell.x(), cell.y(), options_.cost_weight, threshold_, stopper_);
     if (!std::isfinite(h)) continue;
     const int index = int(nodes.size());
     nodes.push_back({x, y, k, g, ni, reverse});
@@ -657,7 +727,7 @@ void Planner::Search::TakePath(const Frontier& frontier, int goal_node, double r
                                  *result, std::move(g_along)};
 }
 
-absl::StatusOr<PlanResult> Planner::Plan(const PlanRequest& request) {
+absl::StatusOr<PlanResult> Planner::Plan(const PlanRequest& request, const PlanControl& control) {
   const auto t0 = std::chrono::steady_clock::now();
   if (absl::Status s = options_.Validate(); !s.ok()) return s;
   if (absl::Status s = CheckRequest(request); !s.ok()) return s;
@@ -668,12 +738,19 @@ absl::StatusOr<PlanResult> Planner::Plan(const PlanRequest& request) {
   if (std::optional<PlanResult> reused = Reuse(request)) return finish(*reused);
 
   PlanResult result;
-  Search search(this, request);
+  Stopper stopper(t0 + std::chrono::duration_cast<Stopper::Clock::duration>(
+                           std::chrono::duration<double>(options_.max_plan_s)),
+                  control.cancelled);
+  Search search(this, request, &stopper);
   if (std::optional<std::string> problem = search.StartProblem()) {
     result.reason = *std::move(problem);
     return finish(result);
   }
   search.Run(&result);
+  if (stopper.cancelled()) {
+    return absl::CancelledError(absl::StrCat("the plan was cancelled by the caller after ",
+                                             result.expansions, " expansions"));
+  }
   return finish(result);
 }
 

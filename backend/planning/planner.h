@@ -29,11 +29,17 @@
 // like any goal state, so a spliced path keeps the weighted A* bound (its cost is at most
 // heuristic_weight × the optimum) and every path check; a goal reachable only otherwise is
 // still found by the same search. The joint is smoothed with the new part of the path.
+// Bounds: a Plan() stops after max_expansions expansions per goal radius or max_plan_s seconds in
+// all (the search and the lazy distance field), whichever comes first, and when the caller's
+// `cancelled` (PlanControl) turns true; both are polled every few hundred expansions and at each
+// goal radius, so a stop is noticed within milliseconds. Out of time: not found, with a reason
+// naming max_plan_s; cancelled: CANCELLED.
 // Thread-safety: none; one Plan() at a time (the server holds a mutex around it).
 #pragma once
 
 #include <cstdint>
 #include <cstddef>
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
@@ -46,6 +52,9 @@
 #include "core/pose2.h"
 
 namespace adit::backend::planning {
+
+// Largest |angle| a request may hold (rad): beyond it the angle modulo 2π means nothing.
+inline constexpr double kMaxAngleRad = 1e6;
 
 struct PlannerOptions {
   double step_m = 0.15;
@@ -67,6 +76,7 @@ struct PlannerOptions {
   double goal_growth = 2.0;
   double max_goal_radius_m = 2.0;
   int64_t max_expansions = 2'000'000;
+  double max_plan_s = 3.0;  // time budget of one Plan() (s), in (0, 3600]
   int smoothing_iterations = 60;
   absl::Status Validate() const;
 };
@@ -95,20 +105,29 @@ struct PlanRequest {
   std::optional<double> goal_theta_rad;
 };
 
+// How the caller stops a Plan(): `cancelled` (may be empty) is polled between expansions.
+struct PlanControl {
+  std::function<bool()> cancelled;
+};
+
 class Planner {
  public:
   // The C-space is borrowed; it may be Update()d between plans (the caches follow its version).
   Planner(CSpace* cspace, const PlannerOptions& options);
 
-  // InvalidArgument for non-finite values; otherwise a result (found or unnavigable).
-  absl::StatusOr<PlanResult> Plan(const PlanRequest& request);
+  // InvalidArgument for non-finite values; Cancelled when control.cancelled turned true;
+  // otherwise a result (found, unnavigable, or out of time).
+  absl::StatusOr<PlanResult> Plan(const PlanRequest& request, const PlanControl& control = {});
 
   const PlannerOptions& options() const { return options_; }
+  // Bytes held between plans: the cached distance field and the previous path (not the C-space).
+  int64_t CachedBytes() const;
 
  private:
   struct Field;
-  class Search;  // one Plan() that searches
-  Field* FieldFor(const Eigen::Vector2d& goal_m, double radius_m);
+  class Stopper;  // one Plan()'s time budget and cancellation
+  class Search;   // one Plan() that searches
+  Field* FieldFor(const Eigen::Vector2d& goal_m, double radius_m, Stopper* stopper);
   bool SegmentFree(const PathPose& a, const PathPose& b);
   // Poses at and after movable_end stay where they are (as do the ends and cusps).
   void Smooth(std::vector<PathPose>* path, size_t movable_end = SIZE_MAX);
