@@ -15,7 +15,6 @@ add_custom_command(
 
 add_library(adit_server
   auth.cc
-  memory_budget.cc
   graph_worker.cc
   grpc_util.cc
   health_probe.cc
@@ -23,9 +22,12 @@ add_library(adit_server
   map_publisher.cc
   map_server.cc
   map_service.cc
+  memory_budget.cc
   plan_route.cc
+  proto_json.cc
   robot_service.cc
   submap_store.cc
+  watch_body.cc
   web_server.cc
   ${CMAKE_CURRENT_BINARY_DIR}/generated/adit_web_assets.h
 )

@@ -1,5 +1,6 @@
 #include "server/live_map.h"
 
+#include <algorithm>
 #include <set>
 
 #include "backend/global_map.h"
@@ -10,6 +11,39 @@ namespace adit::server {
 
 WatchSession::WatchSession(const WatchOptions& options, LiveMapSources sources)
     : options_(options), sources_(std::move(sources)), version_(options.since_version) {}
+
+int64_t WatchSession::EstimateUpdateBytes(const MapView& view) const {
+  // Wire bytes per item, rounded up: a tail pose (time, x, y, θ and the tags), a robot's status
+  // without its tail, a loop closure (names, indices, two poses), a tile's header.
+  constexpr int64_t kPose = 48, kRobot = 160, kLoopClosure = 160, kTile = 32;
+  const backend::MapSnapshot& snapshot = *view.snapshot;
+  const int32_t component = options_.robot ? snapshot.ComponentOf(*options_.robot)
+                                            : backend::LargestComponent(snapshot);
+  int64_t bytes = 256;
+  const std::shared_ptr<const backend::TiledMap> map = view.MapOf(component);
+  if (map != nullptr) {
+    const bool all = first_ || component != component_;
+    for (const auto& tile : map->ChangedSince(all ? 0 : version_)) {
+      bytes += kTile + int64_t(tile->compressed.zlib().size());
+    }
+  }
+  const size_t tail = size_t(std::max(1, options_.trajectory_tail));
+  for (int32_t robot : proto_convert::RobotsOfComponent(snapshot, component)) {
+    size_t poses = 0;
+    for (auto it = snapshot.submaps.lower_bound(core::SubmapId{robot, 0});
+         it != snapshot.submaps.end() && it->first.robot == robot && poses < tail; ++it) {
+      poses += it->second->scan_poses.size();
+    }
+    bytes += kRobot + kPose * int64_t(std::min(poses, tail));
+  }
+  for (const backend::Constraint& c : snapshot.constraints) {
+    if (c.type == backend::ConstraintType::kLoopClosure ||
+        c.type == backend::ConstraintType::kInterRobot) {
+      bytes += kLoopClosure;
+    }
+  }
+  return bytes + 32 * int64_t(snapshot.robot_component.size());
+}
 
 std::optional<adit::v1::WatchMapUpdate> WatchSession::Next(const MapView& view) {
   const backend::MapSnapshot& snapshot = *view.snapshot;

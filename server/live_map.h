@@ -43,6 +43,10 @@ class WatchSession {
   // (the first call always answers, possibly with an empty map).
   std::optional<adit::v1::WatchMapUpdate> Next(const MapView& view);
   uint64_t version() const { return version_; }  // of the last update made
+  // An upper bound of the serialised size (bytes) of the update Next(view) would make, from the
+  // tiles' compressed sizes, the trajectory tails' and the loop closures' counts; cheap (no
+  // update is built), so a caller can charge a memory budget before building it.
+  int64_t EstimateUpdateBytes(const MapView& view) const;
 
  private:
   WatchOptions options_;

@@ -10,7 +10,6 @@
 #include <string_view>
 #include <vector>
 
-#include <google/protobuf/util/json_util.h>
 #include <httplib.h>
 
 #include "absl/strings/numbers.h"
@@ -24,6 +23,7 @@
 #include "server/map_service.h"
 #include "server/serving_gate.h"
 #include "server/submap_store.h"
+#include "server/watch_body.h"
 
 namespace adit::server {
 namespace {
@@ -289,16 +289,11 @@ void ServeWatch(const WebSources& sources, const WebServerOptions& options,
   }
   if (other_component) watch.since_version = 0;
   WatchSession session(watch, sources.live);
-  std::optional<adit::v1::WatchMapUpdate> update = session.Next(*view);  // the first always answers
-  std::string json;
-  google::protobuf::util::JsonPrintOptions print;
-  print.preserve_proto_field_names = true;
-  print.always_print_primitive_fields = true;
-  if (auto s = google::protobuf::util::MessageToJsonString(*update, &json, print); !s.ok()) {
-    return Fail(response, absl::InternalError(absl::StrCat("WatchMapUpdate to JSON: ", s.ToString())));
-  }
+  // The update as JSON under the read budget (server/watch_body.h); over it: 503 naming it.
+  absl::StatusOr<WatchBody> body = BuildWatchBody(session, *view, sources.maps->read_budget());
+  if (!body.ok()) return Fail(response, body.status());
   response.set_header("Cache-Control", "no-store");
-  response.set_content(json, "application/json");
+  response.set_content(body->json, "application/json");
 }
 
 // 404s name the routes; an exception in a handler is a 500 naming it.

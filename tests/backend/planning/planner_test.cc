@@ -1,5 +1,6 @@
 #include "backend/planning/planner.h"
 
+#include <chrono>
 #include <cmath>
 #include <random>
 
@@ -262,6 +263,68 @@ TEST(GoAheadGoal, FollowsTheLineFitOfRecentPoses) {
   ASSERT_TRUE(back.ok());
   EXPECT_NEAR(std::abs(std::remainder(back->theta() - heading, 2 * M_PI)), M_PI, 0.05);
   EXPECT_FALSE(GoAheadGoal({{1, 1}, {1, 1}}, 3.0).ok());
+}
+
+// A long corridor too narrow to turn around in, for a robot that can neither reverse nor turn
+// in place: a goal heading back the way it came is 2-D reachable but never reached, so the
+// search would explore the whole corridor at every goal radius (seconds).
+struct NoUTurn {
+  NoUTurn(double max_plan_s)
+      : world(Corridor(), FootprintOptions{}, Options(max_plan_s)) {}
+  static CostGrid Corridor() {
+    CostGrid g = FreeGrid(100, 2.4);
+    Border(&g, 0.2);
+    return g;
+  }
+  static PlannerOptions Options(double max_plan_s) {
+    PlannerOptions o;
+    o.allow_reverse = false;
+    o.turn_in_place = false;
+    o.max_expansions = 100'000'000;
+    o.max_plan_s = max_plan_s;
+    return o;
+  }
+  PlanRequest Request() const {
+    return {core::Pose2(2.0, 1.2, 0.0), Eigen::Vector2d(60.0, 1.2), M_PI};
+  }
+  World world;
+};
+
+TEST(Planner, StopsAtItsTimeBudgetWithTheReason) {
+  NoUTurn w(/*max_plan_s=*/0.2);
+  const auto t0 = std::chrono::steady_clock::now();
+  const absl::StatusOr<PlanResult> r = w.world.planner.Plan(w.Request());
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_FALSE(r->found);
+  EXPECT_NE(r->reason.find("out of time"), std::string::npos) << r->reason;
+  EXPECT_NE(r->reason.find("max_plan_s"), std::string::npos) << r->reason;
+  EXPECT_LT(seconds, 0.2 + 0.3);
+}
+
+TEST(Planner, ACancelledPlanStopsWithinAFewPolls) {
+  NoUTurn w(/*max_plan_s=*/600);
+  int polls = 0;
+  PlanControl control;
+  control.cancelled = [&polls] { return ++polls > 3; };
+  const auto t0 = std::chrono::steady_clock::now();
+  const absl::StatusOr<PlanResult> r = w.world.planner.Plan(w.Request(), control);
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  EXPECT_EQ(r.status().code(), absl::StatusCode::kCancelled) << r.status();
+  EXPECT_NE(r.status().message().find("cancelled"), std::string::npos);
+  EXPECT_EQ(polls, 4);  // stopped at the first poll that saw it
+  EXPECT_LT(seconds, 0.5);
+}
+
+TEST(Planner, RefusesAnglesBeyondTheRange) {
+  World w(Maze());
+  absl::StatusOr<PlanResult> r =
+      w.planner.Plan({core::Pose2(1.0, 1.0, 0.0), Eigen::Vector2d(5.0, 5.0), 1e300});
+  EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(r.status().message().find("goal_theta"), std::string::npos) << r.status();
+  PlannerOptions bad;
+  bad.max_plan_s = 0;
+  EXPECT_NE(bad.Validate().message().find("max_plan_s"), std::string::npos);
 }
 
 }  // namespace
