@@ -67,7 +67,7 @@ struct MapQueryOptions {
   // Of the read budget, the planners kept between calls (LRU by component), MiB, and the C-space
   // tiles one planner keeps (built as the search reaches them; beyond: dropped and rebuilt).
   int64_t planner_cache_mb = 256;
-  int64_t plan_tiles_mb = 128;
+  int64_t plan_tiles_mb = 64;
   int cache_entries = 8;                       // GetMap results kept (per snapshot version)
   // WatchMap streams open at once (each holds a gRPC thread); beyond: RESOURCE_EXHAUSTED.
   int max_watchers = 32;

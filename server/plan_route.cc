@@ -4,8 +4,8 @@
 // field), the component's planner found (the planner cache), its map brought to the version
 // planned on, then the route planned and answered.
 // Memory (docs/operations.md "Read budget"): a plan holds a lease of the read budget for the
-// map it draws (kMapBytesPerCell) and for its search (kSearchBytesPerCell, the C-space tiles up
-// to plan_tiles_mb, the search's nodes); a map that can never fit is refused before anything
+// map it draws (MapBytes) and for its search (SearchBytes: the distance field, the C-space tiles
+// up to plan_tiles_mb, the search's nodes); a map that can never fit is refused before anything
 // is allocated. Between calls a planner keeps a lease of the bytes it holds (its grids, tiles,
 // distance field); the cache evicts idle planners, least recently used first, beyond
 // planner_cache_mb, and drops those of components that no longer exist.
@@ -46,11 +46,22 @@ namespace {
 int64_t MapBytes(int64_t cells) {
   return cells * 8 + backend::planning::CSpace::GridBytes(cells);
 }
-// A search, per map cell: the distance field (a float and a flag); and its nodes (about 112 B
-// each with the closed set and the open queue), at most kSearchNodes of them charged.
-constexpr int64_t kSearchBytesPerCell = 5;
-constexpr int64_t kSearchNodeBytes = 112;
-constexpr int64_t kSearchNodes = int64_t{1} << 20;
+// A search: the distance field (a float and a flag per map cell), the C-space tiles it may build
+// (all of the map's, at most plan_tiles_mb) and its nodes (about 112 B each with the closed set
+// and the open queue; one per lattice state, at most kSearchNodes: the searches measured hold far
+// fewer, e.g. 178 k expansions in 3 s on a 100 x 2.4 m corridor peaked at 33 MB in all).
+int64_t SearchBytes(const backend::planning::CSpace& cspace, const MapQueryOptions& options) {
+  constexpr int64_t kNodeBytes = 112, kSearchNodes = int64_t{1} << 19;
+  const int64_t w = cspace.grid().width(), h = cspace.grid().height();
+  const int64_t tiles = ((w + 63) / 64) * ((h + 63) / 64);
+  const int64_t tile_bytes = std::min(
+      options.plan_tiles_mb << 20,
+      tiles * backend::planning::CSpace::TileBytes(cspace.heading_bins()));
+  const int64_t stride = std::max<int64_t>(
+      1, std::lround(options.planner.state_cell_m / options.default_resolution_m));
+  const int64_t states = (w / stride + 1) * (h / stride + 1) * cspace.heading_bins();
+  return w * h * 5 + tile_bytes + std::min(states, kSearchNodes) * kNodeBytes;
+}
 
 // A validated request: the robot, the snapshot it was read against and what to plan.
 struct RouteQuery {
@@ -402,9 +413,8 @@ absl::StatusOr<adit::v1::PlanRouteResponse> MapServiceImpl::ComponentPlanner::Pl
           ? std::chrono::duration<double>(std::chrono::steady_clock::now() - t_map).count()
           : 0.0;
   // The search's memory: its distance field, the C-space tiles it builds, its nodes.
-  const int64_t cells = int64_t(cspace.grid().cost.size());
   absl::StatusOr<MemoryBudget::Lease> search_lease = budget.Acquire(
-      cells * kSearchBytesPerCell + (options.plan_tiles_mb << 20) + kSearchNodes * kSearchNodeBytes,
+      SearchBytes(cspace, options),
       absl::StrCat("PlanRoute's search on ", cspace.grid().width(), " x ",
                    cspace.grid().height(), " cells"));
   if (!search_lease.ok()) return search_lease.status();

@@ -1,6 +1,7 @@
 // MapService.PlanRoute on the real server (127.0.0.1 port 0): a route on the global map of the
 // robot's component, the start defaulting to the robot's latest pose, the auth rules (operator
 // and admin for any robot, a robot token only for its own robot) and field validation.
+#include <chrono>
 #include <cmath>
 #include <fstream>
 #include <limits>
@@ -241,6 +242,49 @@ TEST_F(PlanRouteTest, InvalidFieldsAreRefusedNamingTheField) {
   request = Request();
   request.set_robot("nobody");
   EXPECT_EQ(Plan("tok-operator", request, &r).error_code(), grpc::StatusCode::NOT_FOUND);
+}
+
+// A finite but absurd heading (issue 27: 1e300 made remainder() meaningless and the search ran
+// to max_expansions at every goal radius, 74 s) is refused at once naming the field; headings
+// within the range are normalised.
+TEST_F(PlanRouteTest, AbsurdAnglesAreRefusedAtOnceNamingTheField) {
+  adit::v1::PlanRouteResponse r;
+  adit::v1::PlanRouteRequest request = Request();
+  request.set_has_goal_theta(true);
+  request.set_goal_theta_rad(1e300);
+  const auto t0 = std::chrono::steady_clock::now();
+  grpc::Status s = Plan("tok-operator", request, &r);
+  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 1.0);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(s.error_message(), HasSubstr("goal_theta_rad"));
+  EXPECT_THAT(s.error_message(), HasSubstr("1e+06 rad"));
+  request = Request();
+  request.mutable_start()->set_theta_rad(-2e6);
+  s = Plan("tok-operator", request, &r);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(s.error_message(), HasSubstr("start.theta_rad"));
+  request = Request();
+  request.mutable_start()->set_theta_rad(4 * M_PI + 0.25);
+  request.set_has_goal_theta(true);
+  request.set_goal_theta_rad(-6 * M_PI);
+  ASSERT_TRUE(Plan("tok-operator", request, &r).ok());
+  EXPECT_NEAR(r.start().theta_rad(), 0.25, 1e-9);
+  EXPECT_NEAR(r.goal().theta_rad(), 0.0, 1e-9);
+  EXPECT_TRUE(r.found()) << r.reason();
+}
+
+// The call's cancellation reaches the planner: a cancelled call stops with CANCELLED and the
+// planner is free for the next plan at once.
+TEST_F(PlanRouteTest, ACancelledCallStopsTheSearch) {
+  MapServiceImpl& maps = server_->map_service();
+  int polls = 0;
+  absl::StatusOr<adit::v1::PlanRouteResponse> cancelled =
+      maps.Route(Request(), [&polls] { return ++polls >= 1; });
+  EXPECT_EQ(cancelled.status().code(), absl::StatusCode::kCancelled) << cancelled.status();
+  EXPECT_GE(polls, 1);
+  absl::StatusOr<adit::v1::PlanRouteResponse> next = maps.Route(Request());
+  ASSERT_TRUE(next.ok()) << next.status();
+  EXPECT_TRUE(next->found()) << next->reason();
 }
 
 }  // namespace
