@@ -42,3 +42,7 @@ add_executable(place_recognition_bench place_recognition_bench.cc)
 target_link_libraries(place_recognition_bench PRIVATE adit_slam_pipeline adit_backend adit_core CLI11::CLI11
                       nlohmann_json::nlohmann_json)
 target_link_libraries(place_recognition_bench PRIVATE adit_source_dir)
+# Issue 27's read-call cases (PlanRoute, /api/watch, GetTrajectories) against the read budget.
+add_executable(read_budget_bench read_budget_bench.cc)
+target_link_libraries(read_budget_bench PRIVATE adit_server PkgConfig::HTTPLIB CLI11::CLI11
+                      nlohmann_json::nlohmann_json)
