@@ -28,6 +28,7 @@
 
 namespace {
 
+using adit::server::testing::AlongTheBand;
 using adit::server::testing::MakeSubmap;
 using Clock = std::chrono::steady_clock;
 
@@ -67,16 +68,6 @@ void Feed(adit::v1::RobotService::Stub& robots, std::vector<adit::v1::Submap> su
               << up.status.error_message() << std::endl;
     std::exit(1);
   }
-}
-
-adit::v1::PlanRouteRequest PlanRequest(const std::string& robot) {
-  adit::v1::PlanRouteRequest r;
-  r.set_robot(robot);
-  r.mutable_start()->set_x_m(0.0);
-  r.mutable_start()->set_y_m(-0.25);
-  r.set_goal_x_m(3.5);
-  r.set_goal_y_m(-0.25);
-  return r;
 }
 
 }  // namespace
@@ -135,7 +126,7 @@ int main(int argc, char** argv) {
   out["rss_loaded_mb"] = RssMb();
 
   out["plan_absurd_goal"] = Measure([&](nlohmann::json* o) {
-    adit::v1::PlanRouteRequest r = PlanRequest("walker");
+    adit::v1::PlanRouteRequest r = AlongTheBand("walker");
     r.set_has_goal_theta(true);
     r.set_goal_theta_rad(1e300);
     adit::v1::PlanRouteResponse response;
@@ -148,7 +139,7 @@ int main(int argc, char** argv) {
     for (int i = 0; i < 4; ++i) {
       adit::v1::PlanRouteResponse response;
       grpc::ClientContext ctx;
-      const grpc::Status s = maps->PlanRoute(&ctx, PlanRequest("far"), &response);
+      const grpc::Status s = maps->PlanRoute(&ctx, AlongTheBand("far"), &response);
       (*o)["status"] = s.error_code();
       (*o)["message"] = s.ok() ? response.reason() : s.error_message();
     }

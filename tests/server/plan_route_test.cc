@@ -57,15 +57,7 @@ class PlanRouteTest : public ::testing::Test {
     return map_->PlanRoute(ctx.get(), request, response);
   }
 
-  static adit::v1::PlanRouteRequest Request() {
-    adit::v1::PlanRouteRequest r;
-    r.set_robot("alpha");
-    r.mutable_start()->set_x_m(0.0);
-    r.mutable_start()->set_y_m(-0.25);
-    r.set_goal_x_m(3.5);
-    r.set_goal_y_m(-0.25);
-    return r;
-  }
+  static adit::v1::PlanRouteRequest Request() { return testing::AlongTheBand("alpha"); }
 
   TempDir dir_;
   std::unique_ptr<MapServer> server_;

@@ -62,15 +62,9 @@ class ReadBudgetTest : public ::testing::Test {
     return lease.ok() ? *std::move(lease) : MemoryBudget::Lease();
   }
   adit::v1::PlanRouteResponse Plan(const std::string& robot, grpc::Status* status = nullptr) {
-    adit::v1::PlanRouteRequest request;
-    request.set_robot(robot);
-    request.mutable_start()->set_x_m(0.0);
-    request.mutable_start()->set_y_m(-0.25);
-    request.set_goal_x_m(3.5);
-    request.set_goal_y_m(-0.25);
     adit::v1::PlanRouteResponse response;
     auto ctx = Context("");
-    const grpc::Status s = maps_->PlanRoute(ctx.get(), request, &response);
+    const grpc::Status s = maps_->PlanRoute(ctx.get(), testing::AlongTheBand(robot), &response);
     if (status != nullptr) {
       *status = s;
     } else {

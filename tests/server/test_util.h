@@ -63,6 +63,18 @@ inline adit::v1::Submap MakeSubmap(const std::string& robot, int64_t index) {
   return s;
 }
 
+// A PlanRoute along the free band of MakeSubmap's submaps (y in [-0.75, 0.25] below the wall):
+// from (0, -0.25) to (3.5, -0.25), any heading at the goal.
+inline adit::v1::PlanRouteRequest AlongTheBand(const std::string& robot) {
+  adit::v1::PlanRouteRequest r;
+  r.set_robot(robot);
+  r.mutable_start()->set_x_m(0.0);
+  r.mutable_start()->set_y_m(-0.25);
+  r.set_goal_x_m(3.5);
+  r.set_goal_y_m(-0.25);
+  return r;
+}
+
 // A fresh directory under the test temp dir, removed by the destructor.
 class TempDir {
  public:
