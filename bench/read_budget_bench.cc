@@ -61,12 +61,17 @@ nlohmann::json Measure(const std::function<void(nlohmann::json*)>& work) {
   return out;
 }
 
-void Feed(adit::v1::RobotService::Stub& robots, std::vector<adit::v1::Submap> submaps) {
-  const adit::server::testing::UploadResult up = adit::server::testing::Upload(robots, "", submaps);
-  if (up.acks.size() != submaps.size()) {
-    std::cerr << "upload: " << up.acks.size() << " of " << submaps.size() << " acked: "
-              << up.status.error_message() << std::endl;
-    std::exit(1);
+// In streams of 100 submaps (each stream has the test helper's 10 s deadline).
+void Feed(adit::v1::RobotService::Stub& robots, const std::vector<adit::v1::Submap>& submaps) {
+  for (size_t from = 0; from < submaps.size(); from += 100) {
+    const std::vector<adit::v1::Submap> part(
+        submaps.begin() + long(from), submaps.begin() + long(std::min(submaps.size(), from + 100)));
+    const adit::server::testing::UploadResult up = adit::server::testing::Upload(robots, "", part);
+    if (up.acks.size() != part.size()) {
+      std::cerr << "upload: " << up.acks.size() << " of " << part.size() << " acked: "
+                << up.status.error_message() << std::endl;
+      std::exit(1);
+    }
   }
 }
 

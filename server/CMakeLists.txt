@@ -15,6 +15,7 @@ add_custom_command(
 
 add_library(adit_server
   auth.cc
+  call_leases.cc
   graph_worker.cc
   grpc_util.cc
   health_probe.cc

@@ -209,6 +209,10 @@ absl::StatusOr<std::unique_ptr<MapServer>> MapServer::Create(const ServerOptions
   builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
   builder.RegisterService(server->robot_service_.get());
   builder.RegisterService(server->map_service_.get());
+  // Read-budget leases that last until their call's answer is sent (server/call_leases.h).
+  std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> interceptors;
+  interceptors.push_back(server->map_service_->call_leases().Factory());
+  builder.experimental().SetInterceptorCreators(std::move(interceptors));
   server->server_ = builder.BuildAndStart();
   if (!server->server_ || selected_port == 0) {
     if (server->web_) server->web_->Stop();

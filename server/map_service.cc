@@ -23,10 +23,10 @@
 namespace adit::server {
 namespace {
 
-// A pose of GetTrajectories' answer while it is built: the scan trajectory's TimedPose2 (32 B),
-// the answer's TimedPose2 and Pose2 messages (~110 B with the allocator's overhead) and its
-// serialised bytes (~40 B), rounded up.
-constexpr int64_t kTrajectoryBytesPerPose = 192;
+// A pose of GetTrajectories' answer until it is sent: the scan trajectory's TimedPose2 (32 B),
+// the answer's TimedPose2 and Pose2 messages (~150 B with the allocator's overhead) and its
+// serialised bytes (~31 B); measured ~260 B (read_budget_bench, 100 calls at once), rounded up.
+constexpr int64_t kTrajectoryBytesPerPose = 288;
 
 }  // namespace
 
@@ -350,6 +350,7 @@ grpc::Status MapServiceImpl::GetTrajectories(grpc::ServerContext* context,
       proto_convert::ToProto(it->second, p->mutable_pose());
     }
   }
+  call_leases_.Hold(context, *std::move(lease));  // until the answer has been sent
   return grpc::Status::OK;
 }
 

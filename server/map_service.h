@@ -39,6 +39,7 @@
 #include "adit/v1/map_service.grpc.pb.h"
 #include "backend/planning/planner.h"
 #include "server/auth.h"
+#include "server/call_leases.h"
 #include "server/memory_budget.h"
 #include "server/robot_service.h"
 #include "server/serving_gate.h"
@@ -120,6 +121,8 @@ class MapServiceImpl final : public adit::v1::MapService::Service {
   int watchers() const { return watchers_.load(); }
   // The read budget shared by GetMap, GetTrajectories, PlanRoute and the web server's /api/watch.
   MemoryBudget& read_budget() { return read_budget_; }
+  // Leases held until their call's answer is sent; the server installs its interceptor.
+  CallLeases& call_leases() { return call_leases_; }
   // Planners cached and the bytes of the read budget they hold (tests, operations).
   int planners_cached() const ABSL_LOCKS_EXCLUDED(planners_mutex_);
   int64_t planner_cache_bytes() const ABSL_LOCKS_EXCLUDED(planners_mutex_);
@@ -160,6 +163,7 @@ class MapServiceImpl final : public adit::v1::MapService::Service {
   MapQueryOptions options_;
   const ServingGate* gate_;
   MemoryBudget read_budget_;
+  CallLeases call_leases_;  // after read_budget_: its leases are returned first
   mutable absl::Mutex cache_mutex_;
   // Most recently used first: (key, response); the key includes the snapshot version.
   std::list<std::pair<std::string, std::shared_ptr<const adit::v1::GetMapResponse>>> cache_

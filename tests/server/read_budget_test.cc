@@ -6,6 +6,7 @@
 
 #include <chrono>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <gmock/gmock.h>
@@ -54,6 +55,15 @@ class ReadBudgetTest : public ::testing::Test {
     server_->WaitUntilIdle();
   }
   MemoryBudget& budget() { return server_->map_service().read_budget(); }
+  // The budget's use once the calls have ended on the server too (a call's lease may be returned
+  // just after its client has the answer), waiting up to 5 s for it to reach `bytes`.
+  int64_t InUseWhenSettled(int64_t bytes = 0) {
+    const auto end = Clock::now() + std::chrono::seconds(5);
+    while (budget().in_use() != bytes && Clock::now() < end) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    }
+    return budget().in_use();
+  }
   // Holds all of the budget but `left` bytes (as running calls would).
   MemoryBudget::Lease HoldAllBut(int64_t left) {
     absl::StatusOr<MemoryBudget::Lease> lease =
@@ -89,7 +99,8 @@ TEST_F(ReadBudgetTest, GetTrajectoriesBeyondTheBudgetIsRefusedAfterTheWait) {
     auto ctx = Context("");
     ASSERT_TRUE(maps_->GetTrajectories(ctx.get(), request, &response).ok());
     EXPECT_EQ(response.trajectories(0).poses_size(), 15);
-    EXPECT_EQ(budget().in_use(), 0);  // returned when the call ends
+    EXPECT_EQ(InUseWhenSettled(), 0);  // returned when the call ends
+    EXPECT_EQ(server_->map_service().call_leases().held(), 0);
   }
   // Other calls hold the budget: this one waits read_budget_wait_s, then is refused.
   MemoryBudget::Lease held = HoldAllBut(100);
@@ -116,7 +127,7 @@ TEST_F(ReadBudgetTest, WatchBeyondTheBudgetIs503NamingIt) {
   ASSERT_TRUE(ok);
   EXPECT_EQ(ok->status, 200);
   EXPECT_THAT(ok->body, HasSubstr("\"trajectory_tail\""));
-  EXPECT_EQ(budget().in_use(), 0);
+  EXPECT_EQ(InUseWhenSettled(), 0);
   MemoryBudget::Lease held = HoldAllBut(100);
   httplib::Result refused = client.Get("/api/watch?since=0&robot=alpha&tail=100000");
   ASSERT_TRUE(refused);
