@@ -45,3 +45,7 @@ target_link_libraries(place_recognition_bench PRIVATE adit_source_dir)
 # Issue 27's unauthenticated attacks on the web port (plain sockets): RSS and probe latencies.
 add_executable(http_attack http_attack.cc)
 target_link_libraries(http_attack PRIVATE CLI11::CLI11 nlohmann_json::nlohmann_json Threads::Threads)
+# Issue 27's read-call cases (PlanRoute, /api/watch, GetTrajectories) against the read budget.
+add_executable(read_budget_bench read_budget_bench.cc)
+target_link_libraries(read_budget_bench PRIVATE adit_server PkgConfig::HTTPLIB CLI11::CLI11
+                      nlohmann_json::nlohmann_json)

@@ -183,6 +183,7 @@ absl::StatusOr<std::unique_ptr<MapServer>> MapServer::Create(const ServerOptions
   if (options.max_receive_message_bytes <= 0 || options.max_send_message_bytes <= 0) {
     return absl::InvalidArgumentError("maximum message sizes must be positive");
   }
+  if (absl::Status s = options.map_query.Validate(); !s.ok()) return s;
   const int max_threads = std::max(4, options.max_threads);
   if (absl::Status s = options.upload_streams.Validate(max_threads, std::max(4, max_threads / 4));
       !s.ok()) {
@@ -282,6 +283,10 @@ absl::StatusOr<std::unique_ptr<MapServer>> MapServer::Create(const ServerOptions
   builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
   builder.RegisterService(server->robot_service_.get());
   builder.RegisterService(server->map_service_.get());
+  // Read-budget leases that last until their call's answer is sent (server/call_leases.h).
+  std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> interceptors;
+  interceptors.push_back(server->map_service_->call_leases().Factory());
+  builder.experimental().SetInterceptorCreators(std::move(interceptors));
   server->server_ = builder.BuildAndStart();
   if (!server->server_ || selected_port == 0) {
     if (server->web_) server->web_->Stop();

@@ -23,7 +23,6 @@
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
 #include <boost/beast/ssl.hpp>
-#include <google/protobuf/util/json_util.h>
 
 #include "absl/container/flat_hash_map.h"
 #include "absl/strings/numbers.h"
@@ -39,6 +38,7 @@
 #include "server/map_service.h"
 #include "server/serving_gate.h"
 #include "server/submap_store.h"
+#include "server/watch_body.h"
 
 namespace adit::server {
 namespace {
@@ -439,38 +439,27 @@ absl::StatusOr<WatchPlan> PlanWatch(const WebSources& sources, const WebServerOp
   return plan;
 }
 
-// The update from what the client holds to `view`.
-adit::v1::WatchMapUpdate BuildWatchUpdate(const WebSources& sources, WatchPlan plan,
-                                          const MapView& view) {
+// The update from what the client holds to `view`, as JSON, with its lease of the read budget.
+absl::StatusOr<WatchBody> BuildWatchUpdate(const WebSources& sources, WatchPlan plan,
+                                           const MapView& view) {
   if (plan.watch.since_version != 0 && plan.held_component &&
       ShownComponent(sources, plan.watch, *view.snapshot) != *plan.held_component) {
     plan.other_component = true;  // (also when it changed while waiting)
   }
   if (plan.other_component) plan.watch.since_version = 0;
   WatchSession session(plan.watch, sources.live);
-  return *session.Next(view);  // the first always answers
-}
-
-// The update as protobuf JSON with the proto's field names.
-absl::StatusOr<std::string> WatchJson(const adit::v1::WatchMapUpdate& update) {
-  std::string json;
-  google::protobuf::util::JsonPrintOptions print;
-  print.preserve_proto_field_names = true;
-  print.always_print_primitive_fields = true;
-  if (auto s = google::protobuf::util::MessageToJsonString(update, &json, print); !s.ok()) {
-    return absl::InternalError(absl::StrCat("WatchMapUpdate to JSON: ", s.ToString()));
-  }
-  return json;
+  // The update as JSON under the read budget (server/watch_body.h); over it: 503 naming it.
+  return BuildWatchBody(session, view, sources.maps->read_budget());
 }
 
 // GET /api/watch, the answer (on a worker thread): `view` is what the wait ended with.
 Response AnswerWatch(const WebSources& sources, const WatchPlan& plan, const MapView& view) {
-  absl::StatusOr<std::string> json = WatchJson(BuildWatchUpdate(sources, plan, view));
+  absl::StatusOr<WatchBody> json = BuildWatchUpdate(sources, plan, view);
   if (!json.ok()) return Fail(json.status());
   Response response(http::status::ok, 11);
   response.set(http::field::cache_control, "no-store");
   response.set(http::field::content_type, "application/json");
-  response.body() = std::move(*json);
+  response.body() = std::move(json->json);
   return response;
 }
 

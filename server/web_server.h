@@ -5,7 +5,7 @@
 //                                no data and is served to anyone
 //   GET /map.png[?region=x0,y0,x1,y1][&robot=NAME][&resolution=M]
 //                                the current map as PNG: MapServiceImpl::BuildMap, i.e. GetMap's
-//                                cache, cell budget and validation (headers X-Adit-Version,
+//                                cache, read budget and validation (headers X-Adit-Version,
 //                                X-Adit-Component, X-Adit-Resolution-M, X-Adit-Origin-M "x,y"); 204
 //                                while the map is empty
 //   GET /api/watch?since=V[&component=NAME][&robot=NAME][&tail=N]
