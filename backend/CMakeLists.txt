@@ -5,6 +5,7 @@ add_library(adit_backend
   chordal_initializer.cc
   data_association/backtracking.cc
   data_association/bounds.cc
+  data_association/clusters.cc
   data_association/components.cc
   data_association/data_association.cc
   data_association/data_association_options.cc
@@ -20,6 +21,7 @@ add_library(adit_backend
   map_builder_options.cc
   map_builder_sink.cc
   pose_graph.cc
+  robust_baselines.cc
 )
 # adit_loop_closure is a layer below (it only uses the header-only graph types and
 # constraint_finder.h); the back-end's config and stats carry its options and counters.

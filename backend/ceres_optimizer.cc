@@ -12,6 +12,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "backend/pose_graph.h"
+#include "backend/robust_baselines.h"
 #include "core/covariance.h"
 
 namespace adit::backend {
@@ -290,6 +291,7 @@ absl::Status CeresOptimizer::AddConstraint(const Constraint& c, const RobustLoss
     case RobustLoss::Kind::kNone: break;
     case RobustLoss::Kind::kHuber: loss_function = new ceres::HuberLoss(loss.scale); break;
     case RobustLoss::Kind::kCauchy: loss_function = new ceres::CauchyLoss(loss.scale); break;
+    case RobustLoss::Kind::kDcs: loss_function = NewDcsLoss(loss.scale); break;
   }
   Impl::Entry entry;
   entry.constraint = c;

@@ -130,16 +130,20 @@ class Placer {
   }
 
   size_t n() const { return ids_.size(); }
+  bool IsLocal() const {
+    return options_.mode == OutlierMode::kLocal || options_.mode == OutlierMode::kLocalGroup;
+  }
 
   // One draw; may be invalid (Valid() decides).
   Anchor Draw(int size) {
-    if (options_.mode == OutlierMode::kLocal) {
-      const size_t i = rng_.Below(n());
-      const size_t d = 2 + rng_.Below(static_cast<uint64_t>(options_.local_window - 1));
-      return {i, i + d};
+    const uint64_t range = n() - static_cast<size_t>(size) + 1;
+    if (IsLocal()) {  // Vertigo's --local: d uniform in [0, window], 0 redrawn, 1 → 2
+      const size_t i = rng_.Below(range);
+      size_t d = rng_.Below(static_cast<uint64_t>(options_.local_window) + 1);
+      if (d == 1) d = 2;
+      return {i, i + d};  // d = 0: invalid, drawn again
     }
     // kRandom (size 1) and kGroup: both anchors where the whole group fits.
-    const uint64_t range = n() - static_cast<size_t>(size) + 1;
     size_t i = rng_.Below(range), j = rng_.Below(range);
     if (i > j) std::swap(i, j);
     return {i, j};
@@ -167,7 +171,7 @@ class Placer {
     std::vector<Anchor> all;
     for (size_t i = 0; i < n(); ++i) {
       size_t j_begin = i + 1, j_end = n();  // Valid() needs ids more than 1 apart
-      if (options_.mode == OutlierMode::kLocal) {  // as Draw(): 2 to local_window places after i
+      if (IsLocal()) {  // as Draw(): 2 to local_window places after i
         j_begin = i + 2;
         j_end = std::min(n(), i + static_cast<size_t>(options_.local_window) + 1);
       }
@@ -189,6 +193,7 @@ class Placer {
                             " apart (--local-window) is left");
         break;
       case OutlierMode::kGroup:
+      case OutlierMode::kLocalGroup:
         what = "no anchor is left for a group of unconnected pairs (from + k, to + k) with a step "
                "(edge or vertices) between consecutive vertices on both sides";
         break;
@@ -213,8 +218,9 @@ absl::StatusOr<OutlierMode> ParseOutlierMode(const std::string& name) {
   if (name == "random") return OutlierMode::kRandom;
   if (name == "local") return OutlierMode::kLocal;
   if (name == "group") return OutlierMode::kGroup;
-  return absl::InvalidArgumentError(
-      absl::StrCat("unknown outlier mode '", name, "' (expected random, local or group)"));
+  if (name == "local-group") return OutlierMode::kLocalGroup;
+  return absl::InvalidArgumentError(absl::StrCat(
+      "unknown outlier mode '", name, "' (expected random, local, group or local-group)"));
 }
 
 const char* ToString(OutlierMode mode) {
@@ -222,6 +228,7 @@ const char* ToString(OutlierMode mode) {
     case OutlierMode::kRandom: return "random";
     case OutlierMode::kLocal: return "local";
     case OutlierMode::kGroup: return "group";
+    case OutlierMode::kLocalGroup: return "local-group";
   }
   return "unknown";
 }
@@ -236,7 +243,10 @@ absl::StatusOr<CorruptResult> CorruptGraph(const core::PoseGraphFile& in,
     return absl::InvalidArgumentError(
         absl::StrCat("group size must be >= 1, got ", options.group_size));
   }
-  if (options.mode == OutlierMode::kLocal && options.local_window < 2) {
+  const bool grouped =
+      options.mode == OutlierMode::kGroup || options.mode == OutlierMode::kLocalGroup;
+  if ((options.mode == OutlierMode::kLocal || options.mode == OutlierMode::kLocalGroup) &&
+      options.local_window < 2) {
     return absl::InvalidArgumentError(absl::StrCat(
         "local window must be >= 2 vertices (false edges skip at least one), got ",
         options.local_window));
@@ -262,8 +272,7 @@ absl::StatusOr<CorruptResult> CorruptGraph(const core::PoseGraphFile& in,
                                                    id_set.size(), " vertices has only ", pairs,
                                                    " vertex pairs"));
   }
-  if (options.mode == OutlierMode::kGroup &&
-      static_cast<size_t>(options.group_size) + 2 > id_set.size()) {
+  if (grouped && static_cast<size_t>(options.group_size) + 2 > id_set.size()) {
     return absl::InvalidArgumentError(absl::StrCat("group size ", options.group_size,
                                                    " does not fit in a graph of ", id_set.size(),
                                                    " vertices (at most vertices - 2)"));
@@ -281,7 +290,7 @@ absl::StatusOr<CorruptResult> CorruptGraph(const core::PoseGraphFile& in,
   result.information = *information;
   result.graph.edges.reserve(in.edges.size() + static_cast<size_t>(options.outliers));
   Placer placer(in, options, std::vector<int64_t>(id_set.begin(), id_set.end()));
-  const int group_size = options.mode == OutlierMode::kGroup ? options.group_size : 1;
+  const int group_size = grouped ? options.group_size : 1;
   int group = 0;
   for (int placed = 0; placed < options.outliers; placed += group_size, ++group) {
     if (absl::Status s =

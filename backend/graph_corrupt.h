@@ -23,8 +23,9 @@
 //    the loop closures' determinants span 6e5 to 2e13 with median 1.7e8, and the first closure's
 //    (4.7e9) has σ = 2 mm along one axis.
 //  * kRandom: `from` and `to` uniform over the vertices (Vertigo's default).
-//  * kLocal: `from` uniform, `to` = the vertex `d` places after it in id order with d uniform in
-//    [2, local_window] (Vertigo's --local: within 20 poses after the first).
+//  * kLocal: `from` uniform, `to` = the vertex `d` places after it in id order, d drawn as
+//    Vertigo's --local draws it: uniform in [0, local_window] (window 20), 0 drawn again and 1
+//    turned into 2, so d ∈ [2, local_window] with d = 2 twice as likely as each other distance.
 //  * kGroup: floor(N / group_size) groups of group_size edges (from + k, to + k), k = 0..K−1, plus
 //    one shorter group of N mod group_size edges; anchors (from, to) uniform as in kRandom, and all
 //    K ids on either side must exist. Vertigo repeats the same measurement along a group, which is
@@ -37,6 +38,11 @@
 //    With the odometry held fixed, the whole group agrees with one wrong alignment of the two
 //    stretches: the hard case for robust methods. Anchors without a step on either stretch are
 //    drawn again.
+//  * kLocalGroup: Vertigo's --local with --groupsize: groups as kGroup (consecutive pairs, one
+//    false alignment propagated along the group), anchors drawn as kLocal (the second stretch
+//    starts 2 to local_window vertices after the first, so the two stretches overlap when the
+//    distance is below the group size). The measurements are Vertigo's small wrong transforms:
+//    "to is at from, give or take 0.3 m and 10°", for places a few metres apart.
 //  * Random numbers: std::mt19937_64 seeded with `seed` (its output is fixed by the standard); the
 //    uniform integers (rejection, unbiased), uniform doubles (53 bits) and normal deviates
 //    (Box–Muller, cosine branch) are computed here, not by <random>'s distributions, so one seed
@@ -44,7 +50,7 @@
 //  * Placement: draws are rejected and redrawn; after many consecutive rejections the valid pairs
 //    (or group anchors) left are enumerated and drawn from, so a nearly full graph still gets its
 //    N edges when they exist and an InvalidArgument naming how many fit when they do not.
-// Errors (InvalidArgument): N < 0, group_size < 1, local_window < 2 in kLocal, a group larger than
+// Errors (InvalidArgument): N < 0, group_size < 1, local_window < 2 in kLocal(Group), a group larger than
 // the graph allows, fewer than 4 vertices, no edges (no information matrix to copy), N false
 // edges that cannot be placed.
 // Thread-safety: pure functions.
@@ -63,16 +69,16 @@
 
 namespace adit::backend {
 
-enum class OutlierMode { kRandom, kLocal, kGroup };
+enum class OutlierMode { kRandom, kLocal, kGroup, kLocalGroup };
 
-absl::StatusOr<OutlierMode> ParseOutlierMode(const std::string& name);  // random|local|group
+absl::StatusOr<OutlierMode> ParseOutlierMode(const std::string& name);  // random|local|group|local-group
 const char* ToString(OutlierMode mode);
 
 struct CorruptOptions {
   int outliers = 100;          // N false edges in all
   OutlierMode mode = OutlierMode::kRandom;
-  int group_size = 10;         // edges per group (kGroup only)
-  int local_window = 20;       // kLocal: `to` at most this many vertices after `from` (≥ 2)
+  int group_size = 10;         // edges per group (kGroup, kLocalGroup)
+  int local_window = 20;       // kLocal(Group): `to` at most this many vertices after `from` (≥ 2)
   uint64_t seed = 1;
   double sigma_xy_m = 0.3;     // Vertigo's standard deviation of x and y
   double sigma_theta_rad = 10.0 * std::numbers::pi / 180.0;  // and of θ

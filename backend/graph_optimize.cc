@@ -31,8 +31,10 @@ absl::StatusOr<RobustMode> ParseRobustMode(const std::string& name) {
   if (name == "huber") return RobustMode::kHuber;
   if (name == "cauchy") return RobustMode::kCauchy;
   if (name == "lazy") return RobustMode::kLazy;
-  return absl::InvalidArgumentError(
-      absl::StrCat("unknown robust mode '", name, "' (expected none, huber, cauchy or lazy)"));
+  if (name == "dcs") return RobustMode::kDcs;
+  if (name == "gnc") return RobustMode::kGnc;
+  return absl::InvalidArgumentError(absl::StrCat(
+      "unknown robust mode '", name, "' (expected none, huber, cauchy, lazy, dcs or gnc)"));
 }
 
 const char* ToString(InitMethod method) {
@@ -50,6 +52,8 @@ const char* ToString(RobustMode mode) {
     case RobustMode::kHuber: return "huber";
     case RobustMode::kCauchy: return "cauchy";
     case RobustMode::kLazy: return "lazy";
+    case RobustMode::kDcs: return "dcs";
+    case RobustMode::kGnc: return "gnc";
   }
   return "unknown";
 }
@@ -176,6 +180,59 @@ absl::StatusOr<GraphOptimizeResult> OptimizeGraphLazy(PoseGraph graph, const Gra
   return result;
 }
 
+// none, huber, cauchy, dcs: every active constraint with the mode's loss (dcs: loop closures
+// only; the odometry stays plain, as in Agarwal et al.), one solve.
+absl::StatusOr<SolveSummary> SolveWithLoss(const GraphOptimizeOptions& options,
+                                           const PoseGraph& graph, Optimizer* optimizer) {
+  RobustLoss loss;
+  loss.scale = options.robust_scale;
+  if (options.robust == RobustMode::kHuber) loss.kind = RobustLoss::Kind::kHuber;
+  if (options.robust == RobustMode::kCauchy) loss.kind = RobustLoss::Kind::kCauchy;
+  if (options.robust == RobustMode::kDcs) {
+    loss.kind = RobustLoss::Kind::kDcs;
+    loss.scale = options.dcs_phi;
+  }
+  for (const Constraint& c : graph.constraints) {
+    if (c.status != ConstraintStatus::kActive) continue;
+    const bool plain = options.robust == RobustMode::kDcs &&
+                       (c.type == ConstraintType::kSequential || c.type == ConstraintType::kPrior);
+    if (absl::Status s = optimizer->AddConstraint(c, plain ? RobustLoss{} : loss); !s.ok()) {
+      return s;
+    }
+  }
+  return optimizer->Solve(options.solve);
+}
+
+// gnc: GNC-TLS over the active constraints; loop closures whose final weight is 0 become
+// kRejected (its decisions, counted as the lazy search's are).
+absl::StatusOr<SolveSummary> SolveGnc(const GraphOptimizeOptions& options, Optimizer* optimizer,
+                                      PoseGraph* graph, GraphOptimizeResult* result) {
+  std::vector<Constraint> active;
+  std::vector<size_t> index;
+  for (size_t k = 0; k < graph->constraints.size(); ++k) {
+    if (graph->constraints[k].status != ConstraintStatus::kActive) continue;
+    active.push_back(graph->constraints[k]);
+    index.push_back(k);
+  }
+  absl::StatusOr<GncResult> gnc = SolveGncTls(active, options.gnc, options.solve, optimizer);
+  if (!gnc.ok()) return gnc.status();
+  for (size_t i = 0; i < active.size(); ++i) {
+    Constraint& c = graph->constraints[index[i]];
+    if (c.type == ConstraintType::kSequential || c.type == ConstraintType::kPrior) continue;
+    if (gnc->weights[i] > 0.5) {
+      ++result->loop_closures_accepted;
+    } else {
+      c.status = ConstraintStatus::kRejected;
+      ++result->loop_closures_rejected;
+    }
+  }
+  result->gnc_rounds = gnc->rounds;
+  result->gnc_converged = gnc->converged;
+  SolveSummary summary = gnc->last;
+  summary.initial_chi2 = gnc->first.initial_chi2;
+  return summary;
+}
+
 }  // namespace
 
 absl::StatusOr<GraphOptimizeResult> OptimizeGraph(PoseGraph graph, const GraphOptimizeOptions& options) {
@@ -186,22 +243,18 @@ absl::StatusOr<GraphOptimizeResult> OptimizeGraph(PoseGraph graph, const GraphOp
   result.seconds_init = SecondsSince(t0);
 
   t0 = Clock::now();
-  CeresOptimizer optimizer(CeresOptimizerOptions{.fast_removal = false});  // one-shot: nothing is removed
+  // One-shot: nothing is removed, except by GNC's reweighting.
+  CeresOptimizer optimizer(
+      CeresOptimizerOptions{.fast_removal = options.robust == RobustMode::kGnc});
   for (const auto& [id, node] : graph.nodes) {
     optimizer.SetPose(id, node.pose);
     if (node.fixed) {
       if (absl::Status s = optimizer.SetFixed(id, true); !s.ok()) return s;
     }
   }
-  RobustLoss loss;
-  loss.scale = options.robust_scale;
-  if (options.robust == RobustMode::kHuber) loss.kind = RobustLoss::Kind::kHuber;
-  if (options.robust == RobustMode::kCauchy) loss.kind = RobustLoss::Kind::kCauchy;
-  for (const Constraint& c : graph.constraints) {
-    if (c.status != ConstraintStatus::kActive) continue;
-    if (absl::Status s = optimizer.AddConstraint(c, loss); !s.ok()) return s;
-  }
-  absl::StatusOr<SolveSummary> summary = optimizer.Solve(options.solve);
+  absl::StatusOr<SolveSummary> summary = options.robust == RobustMode::kGnc
+                                              ? SolveGnc(options, &optimizer, &graph, &result)
+                                              : SolveWithLoss(options, graph, &optimizer);
   if (!summary.ok()) return summary.status();
   for (const auto& [id, pose] : optimizer.Poses()) graph.nodes[id].pose = pose;
   result.seconds_solve = SecondsSince(t0);

@@ -11,22 +11,28 @@
 #include "backend/data_association/data_association.h"
 #include "backend/optimizer.h"
 #include "backend/pose_graph.h"
+#include "backend/robust_baselines.h"
 #include "core/g2o_io.h"
 
 namespace adit::backend {
 
 enum class InitMethod { kChordal, kOdometry, kGiven };
-enum class RobustMode { kNone, kHuber, kCauchy, kLazy };
+// kDcs: Dynamic Covariance Scaling on the loop closures (odometry plain); kGnc: graduated
+// non-convexity with the truncated-least-squares loss on the loop closures, whose final binary
+// weights are decisions (backend/robust_baselines.h).
+enum class RobustMode { kNone, kHuber, kCauchy, kLazy, kDcs, kGnc };
 
 absl::StatusOr<InitMethod> ParseInitMethod(const std::string& name);  // chordal|odometry|given
-absl::StatusOr<RobustMode> ParseRobustMode(const std::string& name);  // none|huber|cauchy|lazy
+absl::StatusOr<RobustMode> ParseRobustMode(const std::string& name);  // none|huber|cauchy|lazy|dcs|gnc
 const char* ToString(InitMethod method);
 const char* ToString(RobustMode mode);
 
 struct GraphOptimizeOptions {
   InitMethod init = InitMethod::kChordal;
   RobustMode robust = RobustMode::kNone;
-  double robust_scale = 1.0;  // in standard deviations of the whitened residual
+  double robust_scale = 1.0;  // huber, cauchy: in standard deviations of the whitened residual
+  double dcs_phi = 1.0;       // kDcs: Φ in χ² units (Agarwal et al.'s default 1)
+  GncOptions gnc;             // kGnc
   SolveOptions solve;
   // kLazy: every non-sequential edge (|from − to| ≠ 1) is a hypothesis of the data-association
   // search, decided in the order a robot would meet it (by its newer vertex).
@@ -53,8 +59,11 @@ struct GraphOptimizeResult {
   double seconds_init = 0;
   double seconds_solve = 0;
   double seconds_total = 0;
-  PoseGraph graph;           // with the optimised poses; kLazy: rejected edges kRejected
-  // kLazy only.
+  PoseGraph graph;           // with the optimised poses; kLazy, kGnc: rejected edges kRejected
+  // kGnc only: its rounds and whether its weights became binary.
+  int gnc_rounds = 0;
+  bool gnc_converged = false;
+  // kLazy (and kGnc for the two counts).
   int loop_closures_accepted = 0;
   int loop_closures_rejected = 0;
   AssociationStats association;

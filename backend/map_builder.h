@@ -47,6 +47,7 @@ inline DataAssociationOptions ServerAssociationDefaults() {
   DataAssociationOptions o;
   o.require_support = false;
   o.estimate_scale = false;
+  o.judge_clusters = false;
   return o;
 }
 

@@ -21,8 +21,9 @@ namespace adit::backend {
 
 // Robust loss on the whitened residual; `scale` is in standard deviations (the residual is
 // already scaled by the constraint's information), so a scale of ~1-3 suits any information.
+// kDcs (Dynamic Covariance Scaling, backend/robust_baselines.h): `scale` is DCS's Φ, in χ² units.
 struct RobustLoss {
-  enum class Kind { kNone, kHuber, kCauchy };
+  enum class Kind { kNone, kHuber, kCauchy, kDcs };
   Kind kind = Kind::kNone;
   double scale = 1.0;
 };

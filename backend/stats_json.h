@@ -26,6 +26,8 @@ inline nlohmann::json AssociationStatsToJson(const AssociationStats& a) {
           {"expansions", a.expansions},
           {"switches", a.switches},
           {"reaccepted", a.reaccepted},
+          {"cluster_tests", a.cluster_tests},
+          {"clusters_rejected", a.clusters_rejected},
           {"waiting", a.waiting},
           {"supported", a.supported},
           {"bound_cuts", a.bound_cuts},

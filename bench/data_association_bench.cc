@@ -1,34 +1,50 @@
 // data_association_bench: the data-association issue's benchmark. How well do loop-closure
-// decisions (the lazy search of backend/data_association/) and robust losses (Huber, Cauchy) cope
-// with false loop closures, against the plain least-squares solve?
+// decisions (the lazy search of backend/data_association/) and robust back-ends (Huber, Cauchy,
+// DCS, GNC-TLS: backend/robust_baselines.h) cope with false loop closures, against the plain
+// least-squares solve?
 //
 // For each graph × outlier count × outlier mode × seed, the graph is corrupted in memory with
-// backend/graph_corrupt.h (Vertigo's false loop closures, appended after the file's edges), then
-// optimised with each method by backend/graph_optimize.h: none, huber and cauchy from the chordal
-// initial guess (as `adit graph optimize --robust ...` does), lazy by growing the graph vertex by
-// vertex and deciding every non-sequential edge (as OptimizeGraph does). Measured per run:
-//   * false_accepted: lazy only, the false edges whose status is kActive at the end (null for
-//     none/huber/cauchy, which decide nothing: every edge stays in the problem);
-//   * false_fitting: the false edges whose whitened residual eᵀΩe at the final poses is below the
-//     3-dof χ² gate 16.27 (p = 0.999), i.e. the ones the solution agrees with; every method;
-//   * true_kept / true_total: lazy only, the file's non-sequential edges still active at the end,
-//     of all of them (true_kept and true_kept_fraction null for the other methods);
+// backend/graph_corrupt.h (false loop closures after Vertigo's generateDataset.py, appended after
+// the file's edges; N is the number of false EDGES, so N = 500 in groups of 10 is 50 groups,
+// Vertigo's -n 50 -g 10):
+//   * random: both vertices uniform;
+//   * local: the second vertex d after the first, d uniform in [0, --local-window] (20), 0 drawn
+//     again, 1 → 2 (Vertigo's --local);
+//   * group: groups of --group-size (10) consecutive pairs (a+k, b+k), anchors as random;
+//   * local-group: such groups with anchors as local (Vertigo's --local --groupsize).
+// Every group's first edge gets Vertigo's small wrong transform (x, y ~ N(0, 0.3 m), θ ~ N(0, 10°)),
+// its later edges the same false alignment carried along the odometry, so a group is mutually
+// consistent (Vertigo repeats the first measurement, which is consistent only on straight
+// stretches); information: the file's median loop-closure matrix. Then optimised with each
+// method by backend/graph_optimize.h: none, huber, cauchy, dcs and gnc from the chordal initial
+// guess (as `adit graph optimize --robust ...` does), lazy by growing the graph vertex by vertex
+// and deciding every non-sequential edge (as OptimizeGraph does). Measured per run:
+//   * false_accepted: the false edges the method accepts. Acceptance rule (run.acceptance):
+//       - "decision" (lazy, gnc): lazy's status kActive at the end; gnc's final TLS weight > 0.5
+//         (the weights end binary);
+//       - "chi2_gate" (none, huber, cauchy, dcs: they weigh but decide nothing): the edge's
+//         whitened residual eᵀΩe at the final poses is below the 3-dof χ² gate 16.27
+//         (p = 0.999), i.e. the solution agrees with it. (DCS's own scale s = 2Φ/(Φ + χ²) is
+//         0.11 there with Φ = 1.)
+//   * false_fitting: the false edges below that gate, every method;
+//   * true_kept / true_total: the file's non-sequential edges accepted by the same rule, of all
+//     of them, and true_kept_fraction;
 //   * chi2_true: Σ eᵀΩe over ALL the file's edges (the true ones) at the method's final poses, and
 //     chi2_ratio = chi2_true / the outlier-free optimum (the clean file solved once per graph with
 //     none from the chordal guess);
 //   * seconds: wall time of OptimizeGraph (initial guess + solve, or search + final solve), and
 //     time_ratio = seconds / the outlier-free solve's seconds measured in the same run.
-// The summary has, per graph × outliers × mode × method, the mean false_accepted and
-// false_fitting, the min true_kept_fraction, the max chi2_ratio, the mean seconds and goal_met =
-// false_accepted == 0 in every seed && true_kept_fraction ≥ 0.99 && chi2_ratio ≤ 1.01. goal_met is
-// false for methods that decide nothing (false_accepted null) and for configurations with skipped
-// or failed seeds (not every seed was checked).
+// The summary has, per graph × outliers × mode × method, the mean and max false_accepted, the
+// mean false_fitting, the min true_kept_fraction, the max chi2_ratio, the mean seconds and
+// goal_met = false_accepted == 0 in every seed && true_kept_fraction ≥ 0.99 && chi2_ratio ≤ 1.01
+// (false for configurations with skipped or failed seeds: not every seed was checked).
 // Prints one JSON document on stdout (machine, config, graphs, runs, summary); progress on stderr.
 //
 // Usage: data_association_bench [--data DIR] [--graphs a.g2o.gz,b.g2o.gz,...]
-//            [--outliers 10,100,500,1000,2000] [--modes random,group] [--group-size 10]
-//            [--local-window 20] [--seeds 5] [--methods none,huber,cauchy,lazy]
-//            [--robust-scale 1] [--reject-cost 12.5] [--max-seconds-per-run S] [--out FILE]
+//            [--outliers 10,100,500,1000,2000] [--modes random,local,group,local-group]
+//            [--group-size 10] [--local-window 20] [--seeds 5]
+//            [--methods none,huber,cauchy,dcs,gnc,lazy] [--robust-scale 1] [--dcs-phi 1]
+//            [--reject-cost 25] [--first-seed 1] [--max-seconds-per-run S] [--out FILE]
 // Default graphs: DATA/posegraph/sesync/{manhattan,intel,city10000}.g2o.gz, DATA = ../shared/data
 // beside the source tree. none/huber/cauchy take tens of seconds per run on manhattan with 1000+
 // outliers; --max-seconds-per-run skips a configuration's remaining seeds after a slower run.
@@ -133,7 +149,8 @@ struct Evaluation {
   double chi2_true = 0;
   int false_active = 0;
   int false_fitting = 0;
-  int true_kept = 0;
+  int true_kept = 0;     // non-sequential file edges still kActive
+  int true_fitting = 0;  // non-sequential file edges below the gate
 };
 
 Evaluation Evaluate(const PoseGraph& solved, size_t original_edges,
@@ -146,10 +163,11 @@ Evaluation Evaluate(const PoseGraph& solved, size_t original_edges,
   };
   for (size_t k = 0; k < original_edges; ++k) {
     const adit::backend::Constraint& c = solved.constraints[k];
-    ev.chi2_true += residual(c);
-    if (c.type != ConstraintType::kSequential && c.status == ConstraintStatus::kActive) {
-      ++ev.true_kept;
-    }
+    const double chi2 = residual(c);
+    ev.chi2_true += chi2;
+    if (c.type == ConstraintType::kSequential) continue;
+    if (c.status == ConstraintStatus::kActive) ++ev.true_kept;
+    if (chi2 < kChi2Gate3Dof) ++ev.true_fitting;
   }
   for (size_t k : false_edge_indices) {
     const adit::backend::Constraint& c = solved.constraints[k];
@@ -173,8 +191,8 @@ struct Aggregate {
   int runs = 0;
   int errors = 0;
   bool skipped = false;
-  bool decides = false;  // lazy: false_accepted and true_kept are defined
   double sum_false_accepted = 0;
+  int max_false_accepted = 0;
   double sum_false_fitting = 0;
   double min_true_kept_fraction = std::numeric_limits<double>::infinity();
   double max_chi2_ratio = 0;
@@ -192,7 +210,9 @@ int main(int argc, char** argv) {
   std::string graphs_arg;
   std::vector<int> outlier_counts = {10, 100, 500, 1000, 2000};
   std::string modes_arg = "random,group";
-  std::string methods_arg = "none,huber,cauchy,lazy";
+  std::string methods_arg = "none,huber,cauchy,dcs,gnc,lazy";
+  double dcs_phi = GraphOptimizeOptions().dcs_phi;
+  int first_seed = 1;
   int group_size = 10;
   int local_window = 20;
   int seeds = 5;
@@ -206,12 +226,17 @@ int main(int argc, char** argv) {
                  "city10000}.g2o.gz)");
   app.add_option("--outliers", outlier_counts, "comma-separated false-edge counts")
       ->delimiter(',');
-  app.add_option("--modes", modes_arg, "comma-separated outlier modes: random, local, group");
-  app.add_option("--group-size", group_size, "false edges per group in group mode (default 10)");
+  app.add_option("--modes", modes_arg,
+                 "comma-separated outlier modes: random, local, group, local-group");
+  app.add_option("--group-size", group_size,
+                 "false edges per group in group and local-group mode (default 10)");
   app.add_option("--local-window", local_window, "local mode's window (default 20)");
-  app.add_option("--seeds", seeds, "seeds 1..N per configuration (default 5)");
-  app.add_option("--methods", methods_arg, "comma-separated: none, huber, cauchy, lazy");
+  app.add_option("--seeds", seeds, "seeds per configuration, from --first-seed (default 5)");
+  app.add_option("--first-seed", first_seed, "the first seed (default 1)");
+  app.add_option("--methods", methods_arg,
+                 "comma-separated: none, huber, cauchy, dcs, gnc, lazy");
   app.add_option("--robust-scale", robust_scale, "huber/cauchy scale in standard deviations");
+  app.add_option("--dcs-phi", dcs_phi, "dcs: Φ in χ² units (default 1)");
   app.add_option("--reject-cost", reject_cost, "lazy: -log prior of rejecting a loop closure");
   app.add_option("--max-seconds-per-run", max_seconds_per_run,
                  "skip a configuration's remaining seeds after a run slower than this (0: never)");
@@ -255,7 +280,9 @@ int main(int argc, char** argv) {
                    {"local_window", local_window},
                    {"seeds", seeds},
                    {"methods", SplitComma(methods_arg)},
+                   {"first_seed", first_seed},
                    {"robust_scale", robust_scale},
+                   {"dcs_phi", dcs_phi},
                    {"reject_cost", reject_cost},
                    {"chi2_gate", kChi2Gate3Dof},
                    {"max_seconds_per_run", max_seconds_per_run}};
@@ -314,10 +341,7 @@ int main(int argc, char** argv) {
     for (int outliers : outlier_counts) {
       for (OutlierMode mode : modes) {
         std::map<RobustMode, Aggregate> aggregates;
-        for (RobustMode method : methods) {
-          aggregates[method].decides = method == RobustMode::kLazy;
-        }
-        for (int seed = 1; seed <= seeds; ++seed) {
+        for (int seed = first_seed; seed < first_seed + seeds; ++seed) {
           const std::string label = clean.name + " " + adit::backend::ToString(mode) + " " +
                                     std::to_string(outliers) + " seed " + std::to_string(seed);
           Json base = {{"graph", clean.name},
@@ -355,6 +379,7 @@ int main(int argc, char** argv) {
             GraphOptimizeOptions options;
             options.robust = method;
             options.robust_scale = robust_scale;
+            options.dcs_phi = dcs_phi;
             options.association.reject_cost = reject_cost;
             PoseGraph input = *corrupted_graph;
             const auto t0 = Clock::now();
@@ -372,17 +397,20 @@ int main(int argc, char** argv) {
             }
             const Evaluation ev = Evaluate(result->graph, clean.file.edges.size(),
                                            corrupted->false_edge_indices);
-            const bool decides = method == RobustMode::kLazy;
+            const bool decides = method == RobustMode::kLazy || method == RobustMode::kGnc;
+            const int false_accepted = decides ? ev.false_active : ev.false_fitting;
+            const int true_kept = decides ? ev.true_kept : ev.true_fitting;
             const double kept_fraction =
-                clean.loop_closures > 0 ? static_cast<double>(ev.true_kept) / clean.loop_closures
+                clean.loop_closures > 0 ? static_cast<double>(true_kept) / clean.loop_closures
                                         : 1.0;
             const double chi2_ratio = ev.chi2_true / clean.outlier_free_chi2;
             const double time_ratio = run_seconds / clean.outlier_free_seconds;
-            run["false_accepted"] = decides ? Json(ev.false_active) : Json(nullptr);
+            run["acceptance"] = decides ? "decision" : "chi2_gate";
+            run["false_accepted"] = false_accepted;
             run["false_fitting"] = ev.false_fitting;
-            run["true_kept"] = decides ? Json(ev.true_kept) : Json(nullptr);
+            run["true_kept"] = true_kept;
             run["true_total"] = clean.loop_closures;
-            run["true_kept_fraction"] = decides ? Json(kept_fraction) : Json(nullptr);
+            run["true_kept_fraction"] = kept_fraction;
             run["chi2_true"] = ev.chi2_true;
             run["chi2_ratio"] = chi2_ratio;
             run["final_chi2"] = result->final_chi2;
@@ -390,30 +418,31 @@ int main(int argc, char** argv) {
             run["converged"] = result->converged;
             run["seconds"] = run_seconds;
             run["time_ratio"] = time_ratio;
-            run["search"] = decides ? SearchJson(*result, reject_cost) : Json(nullptr);
+            run["search"] =
+                method == RobustMode::kLazy ? SearchJson(*result, reject_cost) : Json(nullptr);
+            if (method == RobustMode::kGnc) {
+              run["gnc"] = {{"rounds", result->gnc_rounds}, {"converged", result->gnc_converged}};
+            }
             doc["runs"].push_back(run);
 
             ++agg.runs;
-            agg.sum_false_accepted += ev.false_active;
+            agg.sum_false_accepted += false_accepted;
+            agg.max_false_accepted = std::max(agg.max_false_accepted, false_accepted);
             agg.sum_false_fitting += ev.false_fitting;
             agg.min_true_kept_fraction = std::min(agg.min_true_kept_fraction, kept_fraction);
             agg.max_chi2_ratio = std::max(agg.max_chi2_ratio, chi2_ratio);
             agg.sum_seconds += run_seconds;
             agg.sum_time_ratio += time_ratio;
-            if (!(ev.false_active == 0 && kept_fraction >= 0.99 && chi2_ratio <= 1.01)) {
+            if (!(false_accepted == 0 && kept_fraction >= 0.99 && chi2_ratio <= 1.01)) {
               agg.every_seed_meets_goal = false;
             }
 
             std::cerr << label << " " << adit::backend::ToString(method) << ": "
                       << Fixed(run_seconds, 1) << " s, ";
-            if (decides) {
-              std::cerr << "false " << ev.false_active << ", kept "
-                        << Fixed(100.0 * kept_fraction, 1) << "%";
-            } else {
-              std::cerr << "false -, fitting " << ev.false_fitting;
-            }
-            std::cerr << ", chi2 x" << Fixed(chi2_ratio, 3) << "\n";
-            if (max_seconds_per_run > 0 && run_seconds > max_seconds_per_run && seed < seeds) {
+            std::cerr << "false " << false_accepted << ", kept " << Fixed(100.0 * kept_fraction, 1)
+                      << "%, chi2 x" << Fixed(chi2_ratio, 3) << "\n";
+            if (max_seconds_per_run > 0 && run_seconds > max_seconds_per_run &&
+                seed + 1 < first_seed + seeds) {
               agg.skipped = true;
               std::cerr << label << " " << adit::backend::ToString(method) << ": slower than "
                         << max_seconds_per_run << " s, skipping the remaining seeds\n";
@@ -430,16 +459,18 @@ int main(int argc, char** argv) {
                     {"errors", agg.errors},
                     {"skipped", agg.skipped}};
           if (agg.runs > 0) {
-            s["mean_false_accepted"] =
-                agg.decides ? Json(agg.sum_false_accepted / agg.runs) : Json(nullptr);
+            s["acceptance"] = method == RobustMode::kLazy || method == RobustMode::kGnc
+                                  ? "decision"
+                                  : "chi2_gate";
+            s["mean_false_accepted"] = agg.sum_false_accepted / agg.runs;
+            s["max_false_accepted"] = agg.max_false_accepted;
             s["mean_false_fitting"] = agg.sum_false_fitting / agg.runs;
-            s["min_true_kept_fraction"] =
-                agg.decides ? Json(agg.min_true_kept_fraction) : Json(nullptr);
+            s["min_true_kept_fraction"] = agg.min_true_kept_fraction;
             s["max_chi2_ratio"] = agg.max_chi2_ratio;
             s["mean_seconds"] = agg.sum_seconds / agg.runs;
             s["mean_time_ratio"] = agg.sum_time_ratio / agg.runs;
           }
-          s["goal_met"] = agg.decides && agg.runs == seeds && agg.errors == 0 && !agg.skipped &&
+          s["goal_met"] = agg.runs == seeds && agg.errors == 0 && !agg.skipped &&
                           agg.every_seed_meets_goal;
           doc["summary"].push_back(s);
         }

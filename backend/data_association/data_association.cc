@@ -8,6 +8,7 @@
 #include "absl/strings/str_cat.h"
 #include "backend/data_association/backtracking.h"
 #include "backend/data_association/bounds.h"
+#include "backend/data_association/clusters.h"
 #include "backend/data_association/components.h"
 #include "backend/data_association/estimate.h"
 #include "backend/data_association/hypothesis_graph.h"
@@ -26,6 +27,7 @@ struct DataAssociation::Impl {
         bounds(options, graph, estimate),
         support(options, graph, hypotheses, estimate, components, bounds, stats),
         backtracking(options, hypotheses, estimate, stats),
+        clusters(options, graph, hypotheses, estimate, stats),
         search(options, graph, hypotheses, estimate, components, bounds, support, backtracking,
                stats) {}
 
@@ -51,6 +53,7 @@ struct DataAssociation::Impl {
   association::BoundEvaluator bounds;
   association::Support support;
   association::Backtracking backtracking;
+  association::ClusterJudge clusters;
   association::TreeSearch search;
 };
 
@@ -216,6 +219,10 @@ absl::StatusOr<DecideReport> DataAssociation::DecideWaiting() {
   DecideReport report;
   if (absl::Status s = m.estimate.Settle(m.options.solve_max_iterations); !s.ok()) return s;
   if (absl::Status s = m.search.DecideSupported(&report, false, /*all=*/true); !s.ok()) return s;
+  if (m.options.judge_clusters) {
+    absl::StatusOr<int> rejected = m.clusters.Judge(m.options.cluster_max_tests, &report);
+    if (!rejected.ok()) return rejected.status();
+  }
   if (m.options.backtracking) {
     if (absl::Status s = m.backtracking.Backtrack(&report, true); !s.ok()) return s;
   }

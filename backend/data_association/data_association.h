@@ -45,7 +45,8 @@
 //   bounds.h            the lower and upper bounds of an accept cost, and local windows;
 //   support.h           the levels waiting for support (a consistent partner or a tighter map);
 //   tree_search.h       the greedy step of one level (bounds, local solve, exact evaluation);
-//   backtracking.h      conflicts, frontier candidates and their best-first expansion.
+//   backtracking.h      conflicts, frontier candidates and their best-first expansion;
+//   clusters.h          the group judgement: clusters of accepted hypotheses tested as a whole.
 //
 // Thread-safety: none; one owner thread (the server's graph worker).
 #pragma once
@@ -107,6 +108,14 @@ struct DataAssociationOptions {
   // accepted graph, with a prior of `scale_prior_dof` degrees of freedom at scale 1.
   bool estimate_scale = true;
   double scale_prior_dof = 30.0;
+  // Group judgement at the end of a batch (DecideWaiting; clusters.h): clusters of accepted
+  // hypotheses between the same stretches (both ends within `partner_window` nodes) whose joint
+  // leave-out χ² exceeds the gate reject_cost + ½χ²_{3(n−1)}(cluster_p) are rejected as a whole.
+  // Tested when their own residual reaches cluster_screen × 3n, within cluster_max_tests solves.
+  bool judge_clusters = true;
+  double cluster_p = 0.999;
+  double cluster_screen = 1.0;
+  int cluster_max_tests = 200;
   // The path search for the lower bound gives up (no pruning) after settling this many nodes.
   int path_search_max_nodes = 50000;
   SolveOptions::SparseLibrary sparse_library = SolveOptions::SparseLibrary::kEigen;

@@ -40,6 +40,8 @@ struct AssociationStats {
   int64_t supported = 0;           // decided after a partner arrived
   int64_t bound_cuts = 0;          // updates whose backtracking the work bound cut short
   int64_t joins = 0;               // components joined (one moved rigidly onto the other)
+  int64_t cluster_tests = 0;       // leave-one-cluster-out solves of the group judgement
+  int64_t clusters_rejected = 0;   // clusters of accepted hypotheses rejected as a whole
   double seconds = 0;
   double leaf_score = 0;           // the chosen leaf's score after the last update
   double variance_factor = 1;      // σ̂²: χ² per redundant dof of the accepted graph (with prior)

@@ -1,4 +1,4 @@
-// `adit graph corrupt IN --outliers N [--mode random|local|group] [--group-size K]
+// `adit graph corrupt IN --outliers N [--mode random|local|group|local-group] [--group-size K]
 //  [--local-window W] [--seed S] --out OUT`: appends N false loop closures to a 2-D pose graph
 // after Vertigo's recipe (backend/graph_corrupt.h). Reads g2o, TORO or iSAM (plain or .gz), writes
 // OUT as g2o and OUT.outliers beside it (a '#' header line, then "FROM TO" per false edge, in edge
@@ -46,8 +46,10 @@ absl::Status RunGraphCorrupt(const GraphCorruptArgs& args) {
   std::string text = absl::StrCat(
       "# adit graph corrupt: the ", result->false_edges.size(), " false edges appended to ",
       args.output, " (input ", args.input, ", mode ", backend::ToString(options.mode),
-      options.mode == backend::OutlierMode::kGroup ? absl::StrCat(", group size ", args.group_size)
-                                                   : std::string(),
+      options.mode == backend::OutlierMode::kGroup ||
+              options.mode == backend::OutlierMode::kLocalGroup
+          ? absl::StrCat(", group size ", args.group_size)
+          : std::string(),
       ", seed ", args.seed, "), one per line in edge order: FROM TO (vertex ids)\n");
   for (const backend::FalseEdge& e : result->false_edges) {
     absl::StrAppend(&text, e.from, " ", e.to, "\n");
@@ -79,8 +81,9 @@ ADIT_CLI_COMMAND([](CLI::App& root) {
   cmd->add_option("--outliers", args->outliers, "number of false edges to append")->required();
   cmd->add_option("--mode", args->mode,
                   "random (default): any pairs; local: within --local-window vertices; "
-                  "group: groups of --group-size mutually consistent edges")
-      ->check(CLI::IsMember({"random", "local", "group"}));
+                  "group: groups of --group-size mutually consistent edges; local-group: "
+                  "such groups within --local-window vertices")
+      ->check(CLI::IsMember({"random", "local", "group", "local-group"}));
   cmd->add_option("--group-size", args->group_size, "edges per group in group mode (default 10)");
   cmd->add_option("--local-window", args->local_window,
                   "local mode: the second vertex at most this many after the first (default 20)");

@@ -1,5 +1,5 @@
 // `adit graph optimize IN.g2o[.gz] [--out OUT.g2o] [--init chordal|odometry|given]
-//  [--robust none|huber|cauchy|lazy] [--sparse eigen|suitesparse]`: batch pose-graph optimisation (backend/graph_optimize.h);
+//  [--robust none|huber|cauchy|lazy|dcs|gnc] [--sparse eigen|suitesparse]`: batch pose-graph optimisation (backend/graph_optimize.h);
 // prints one JSON line with vertices, edges, init, initial_chi2, final_chi2, iterations,
 // seconds_total (+ seconds_read, seconds_init, seconds_solve). With --robust lazy every
 // non-sequential edge is a loop-closure hypothesis of the data-association search
@@ -95,8 +95,10 @@ ADIT_CLI_COMMAND([](CLI::App& root) {
   cmd->add_option("--out", args->output, "write the optimised graph as g2o (17 significant digits)");
   cmd->add_option("--init", args->init, "initial guess: chordal (default), odometry, given")
       ->check(CLI::IsMember({"chordal", "odometry", "given"}));
-  cmd->add_option("--robust", args->robust, "loss on every edge: none (default), huber, cauchy, lazy")
-      ->check(CLI::IsMember({"none", "huber", "cauchy", "lazy"}));
+  cmd->add_option("--robust", args->robust,
+                  "loss on every edge: none (default), huber, cauchy, lazy; dcs, gnc (TLS) on the "
+                  "loop closures")
+      ->check(CLI::IsMember({"none", "huber", "cauchy", "lazy", "dcs", "gnc"}));
   cmd->add_option("--robust-scale", args->robust_scale,
                   "robust loss scale in standard deviations (default 1)");
   cmd->add_option("--reject-cost", args->reject_cost,

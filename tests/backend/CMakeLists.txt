@@ -13,3 +13,4 @@ adit_add_test(map_agreement_test SOURCES map_agreement_test.cc LIBS adit_loop_cl
 adit_add_test(global_map_test SOURCES global_map_test.cc LIBS adit_backend)
 adit_add_test(tiled_map_test SOURCES tiled_map_test.cc LIBS adit_backend)
 add_subdirectory(planning)
+adit_add_test(robust_baselines_test SOURCES robust_baselines_test.cc LIBS adit_backend)

@@ -96,7 +96,8 @@ TEST(GraphCorruptTest, FalseEdgesSkipConsecutiveAndAlreadyConnectedPairs) {
   const core::PoseGraphFile in = SquareGraph();
   std::set<std::pair<int64_t, int64_t>> original;
   for (const auto& e : in.edges) original.insert(Key(e.from, e.to));
-  for (OutlierMode mode : {OutlierMode::kRandom, OutlierMode::kLocal, OutlierMode::kGroup}) {
+  for (OutlierMode mode : {OutlierMode::kRandom, OutlierMode::kLocal, OutlierMode::kGroup,
+                           OutlierMode::kLocalGroup}) {
     absl::StatusOr<CorruptResult> r = CorruptGraph(in, Options(mode, 200));
     ASSERT_TRUE(r.ok()) << ToString(mode) << ": " << r.status();
     ASSERT_EQ(r->false_edges.size(), 200u) << ToString(mode);
@@ -115,7 +116,8 @@ TEST(GraphCorruptTest, FalseEdgesSkipConsecutiveAndAlreadyConnectedPairs) {
 
 TEST(GraphCorruptTest, SameSeedGivesTheSameGraphAnotherSeedAnother) {
   const core::PoseGraphFile in = SquareGraph();
-  for (OutlierMode mode : {OutlierMode::kRandom, OutlierMode::kLocal, OutlierMode::kGroup}) {
+  for (OutlierMode mode : {OutlierMode::kRandom, OutlierMode::kLocal, OutlierMode::kGroup,
+                           OutlierMode::kLocalGroup}) {
     absl::StatusOr<CorruptResult> a = CorruptGraph(in, Options(mode, 30, 42));
     absl::StatusOr<CorruptResult> b = CorruptGraph(in, Options(mode, 30, 42));
     absl::StatusOr<CorruptResult> c = CorruptGraph(in, Options(mode, 30, 43));
@@ -137,6 +139,35 @@ TEST(GraphCorruptTest, LocalModeStaysWithinTheWindow) {
     spans.insert(e.to - e.from);
   }
   EXPECT_EQ(spans, (std::set<int64_t>{2, 3, 4, 5}));
+}
+
+// Vertigo's --local with --groupsize: groups of consecutive pairs whose first pair lies 2 to
+// window vertices apart, one false alignment per group.
+TEST(GraphCorruptTest, LocalGroupsStayWithinTheWindowAndShareOneAlignment) {
+  const core::PoseGraphFile in = SquareGraph();
+  CorruptOptions o = Options(OutlierMode::kLocalGroup, 30);
+  o.group_size = 5;
+  o.local_window = 6;
+  absl::StatusOr<CorruptResult> r = CorruptGraph(in, o);
+  ASSERT_TRUE(r.ok()) << r.status();
+  ASSERT_EQ(r->false_edges.size(), 30u);
+  std::set<int64_t> spans;
+  for (size_t k = 0; k < r->false_edges.size(); ++k) {
+    const FalseEdge& e = r->false_edges[k];
+    const FalseEdge& first = r->false_edges[k - k % 5];
+    EXPECT_EQ(e.group, static_cast<int>(k / 5));
+    EXPECT_EQ(e.from - first.from, static_cast<int64_t>(k % 5));
+    EXPECT_EQ(e.to - e.from, first.to - first.from);
+    EXPECT_GE(e.to - e.from, 2);
+    EXPECT_LE(e.to - e.from, 6);
+    spans.insert(e.to - e.from);
+    const auto alignment = [&](const FalseEdge& f, size_t index) {
+      const core::Pose2& z = r->graph.edges[r->false_edge_indices[index]].measurement;
+      return in.vertices.at(f.from) * z * in.vertices.at(f.to).inverse();
+    };
+    ExpectPoseNear(alignment(e, k), alignment(first, k - k % 5), 1e-9);
+  }
+  EXPECT_GT(spans.size(), 1u);
 }
 
 TEST(GraphCorruptTest, GroupsAreConsecutivePairsConsistentWithOneFalseAlignment) {
@@ -190,7 +221,8 @@ TEST(GraphCorruptTest, GroupsAreConsecutivePairsConsistentWithOneFalseAlignment)
 }
 
 TEST(GraphCorruptTest, InformationIsTheTypicalInlierLoopClosures) {
-  for (OutlierMode mode : {OutlierMode::kRandom, OutlierMode::kLocal, OutlierMode::kGroup}) {
+  for (OutlierMode mode : {OutlierMode::kRandom, OutlierMode::kLocal, OutlierMode::kGroup,
+                           OutlierMode::kLocalGroup}) {
     absl::StatusOr<CorruptResult> r = CorruptGraph(SquareGraph(), Options(mode, 20));
     ASSERT_TRUE(r.ok());
     EXPECT_EQ(r->information, Diagonal(50, 200));
@@ -310,14 +342,15 @@ TEST(GraphCorruptTest, RejectsBadOptionsAndTinyGraphs) {
 }
 
 TEST(GraphCorruptTest, ParsesAndNamesModes) {
-  for (OutlierMode mode : {OutlierMode::kRandom, OutlierMode::kLocal, OutlierMode::kGroup}) {
+  for (OutlierMode mode : {OutlierMode::kRandom, OutlierMode::kLocal, OutlierMode::kGroup,
+                           OutlierMode::kLocalGroup}) {
     absl::StatusOr<OutlierMode> parsed = ParseOutlierMode(ToString(mode));
     ASSERT_TRUE(parsed.ok());
     EXPECT_EQ(*parsed, mode);
   }
   absl::StatusOr<OutlierMode> bad = ParseOutlierMode("switchable");
   EXPECT_EQ(bad.status().code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_THAT(bad.status().message(), HasSubstr("random, local or group"));
+  EXPECT_THAT(bad.status().message(), HasSubstr("random, local, group or local-group"));
 }
 
 }  // namespace

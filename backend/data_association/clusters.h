@@ -1,0 +1,62 @@
+// Group judgement of the lazy search (data_association.h, DataAssociationOptions::judge_clusters):
+// a group of mutually consistent false loop closures supports itself (each member is the others'
+// consistent partner, and together they bend the map until each one alone costs less than the
+// reject cost), so accepted hypotheses are judged as clusters against the rest of the graph, after
+// RRR's clusters (Latif, Cadena, Neira 2013) and PCM's joint consistency (Mangelson et al. 2018):
+//   * a cluster: accepted hypotheses linked (single linkage) when both their ends lie within
+//     `partner_window` nodes of each other's, i.e. between the same two stretches of trajectory;
+//   * its joint test: the χ² the rest of the graph gains when the whole cluster leaves,
+//     Δχ² = χ²_opt(accepted) − χ²_opt(accepted \ cluster) (a warm solve), in the graph's noise
+//     scale; the cluster is rejected when ½Δχ²/σ̂² − Σ ll exceeds
+//         reject_cost + ½ χ²_{3(n−1)}(cluster_p),
+//     n its size. One member pays the reject cost (the tree's rule for n = 1, unchanged); the
+//     further members, consistent with it, are one piece of evidence and may add only their own
+//     3-dof noise. The tree's sum rule would let a group of n through until ½Δχ² = n·reject_cost.
+//   * screening: a cluster is tested only when its members' own residual Σ eᵀΩe/σ̂² reaches
+//     `cluster_screen` × 3n (a cluster that fits its own noise leaves little strain behind);
+//   * order: the tested clusters over the gate, worst excess first, one rejection per round, then
+//     the clusters over the gate are re-tested (removing the worst often relieves the others);
+//     afterwards the search re-accepts rejected hypotheses that now fit (backtracking).
+// The σ̂² of the test is the variance factor of the accepted graph without the tested cluster.
+// Thread-safety: none; owned by one DataAssociation.
+#pragma once
+
+#include <vector>
+
+#include "absl/status/status.h"
+#include "backend/data_association/estimate.h"
+
+namespace adit::backend::association {
+
+// χ²_k quantile at probability p (Wilson–Hilferty; 0 for k ≤ 0), good to ~1 % for k ≥ 3.
+double Chi2Quantile(int k, double p);
+
+struct ClusterJudge {
+  ClusterJudge(const DataAssociationOptions& opt, HypothesisGraph& g, Hypotheses& h, Estimate& e,
+               AssociationStats& s)
+      : options(opt), graph(g), hypotheses(h), estimate(e), stats(s) {}
+
+  // The clusters of the accepted hypotheses (ids in each, clusters in order of their first id).
+  std::vector<std::vector<core::ConstraintId>> Clusters() const;
+
+  // Judges the accepted clusters as described above, within `max_tests` leave-out solves;
+  // rejected clusters' hypotheses become kRejected. Returns the number of clusters rejected.
+  absl::StatusOr<int> Judge(int max_tests, DecideReport* report);
+
+  const DataAssociationOptions& options;
+  HypothesisGraph& graph;
+  Hypotheses& hypotheses;
+  Estimate& estimate;
+  AssociationStats& stats;
+
+ private:
+  struct Test {
+    double excess = 0;  // ½Δχ²/σ̂² − Σll − gate (> 0: reject)
+    bool ran = false;
+  };
+  // The leave-out test of one cluster; the problem is put back exactly.
+  absl::StatusOr<Test> LeaveOut(const std::vector<core::ConstraintId>& cluster);
+  double OwnResidual(const std::vector<core::ConstraintId>& cluster) const;
+};
+
+}  // namespace adit::backend::association
