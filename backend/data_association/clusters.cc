@@ -85,7 +85,21 @@ std::vector<std::vector<core::ConstraintId>> ClusterJudge::Clusters() const {
 double ClusterJudge::OwnResidual(const std::vector<core::ConstraintId>& cluster) const {
   double sum = 0;
   for (const core::ConstraintId& id : cluster) sum += estimate.EdgeResidual(graph.edge(id));
-  return sum / estimate.scale;
+  return sum / scale;
+}
+
+double ClusterJudge::RobustScale() const {
+  if (!options.estimate_scale) return 1.0;
+  std::vector<double> r;
+  for (const auto& [id, c] : graph.fixed) {
+    if (c.type != ConstraintType::kSequential || c.status != ConstraintStatus::kActive) continue;
+    const auto edge = graph.edge_of.find(id);
+    if (edge != graph.edge_of.end()) r.push_back(estimate.EdgeResidual(graph.edges[edge->second]));
+  }
+  if (r.size() < 10) return estimate.scale;
+  std::nth_element(r.begin(), r.begin() + r.size() / 2, r.end());
+  constexpr double kChi2Median3Dof = 2.366;
+  return std::clamp(r[r.size() / 2] / kChi2Median3Dof, 1e-4, estimate.scale);
 }
 
 absl::StatusOr<ClusterJudge::Test> ClusterJudge::LeaveOut(
@@ -105,7 +119,7 @@ absl::StatusOr<ClusterJudge::Test> ClusterJudge::LeaveOut(
   const double n = static_cast<double>(cluster.size());
   const double gate =
       options.reject_cost + 0.5 * Chi2Quantile(3 * (static_cast<int>(n) - 1), options.cluster_p);
-  t.excess = estimate.Half(before - estimate.chi2) - ll - gate;
+  t.excess = 0.5 * (before - estimate.chi2) / scale - ll - gate;
   for (const core::ConstraintId& id : cluster) {
     if (absl::Status s = estimate.Activate(graph.edge_of.at(id)); !s.ok()) return s;
   }
@@ -115,6 +129,7 @@ absl::StatusOr<ClusterJudge::Test> ClusterJudge::LeaveOut(
 
 absl::StatusOr<int> ClusterJudge::Judge(int max_tests, DecideReport* report) {
   if (absl::Status s = estimate.Settle(options.solve_max_iterations); !s.ok()) return s;
+  scale = RobustScale();
   std::vector<std::vector<core::ConstraintId>> pending;
   for (std::vector<core::ConstraintId>& cluster : Clusters()) {
     const double own = OwnResidual(cluster);
@@ -132,17 +147,23 @@ absl::StatusOr<int> ClusterJudge::Judge(int max_tests, DecideReport* report) {
     }
     if (over.empty()) break;
     std::sort(over.begin(), over.end(), std::greater<>());
-    for (const core::ConstraintId& id : pending[over.front().second]) {
-      if (absl::Status s = estimate.Deactivate(graph.edge_of.at(id)); !s.ok()) return s;
-      hypotheses.SetActive(hypotheses.records.at(id), false, &stats);
-      ++report->rejected;
+    // The worst, and with it those at least half as far over the gate (clearly false on their
+    // own; the rest are tested again once these are gone).
+    size_t taken = 0;
+    while (taken < over.size() && over[taken].first >= 0.5 * over.front().first) {
+      for (const core::ConstraintId& id : pending[over[taken].second]) {
+        if (absl::Status s = estimate.Deactivate(graph.edge_of.at(id)); !s.ok()) return s;
+        hypotheses.SetActive(hypotheses.records.at(id), false, &stats);
+        ++report->rejected;
+      }
+      ++taken;
+      ++rejected;
+      ++stats.clusters_rejected;
     }
-    ++rejected;
-    ++stats.clusters_rejected;
     report->changed_active_set = true;
     if (absl::Status s = estimate.Solve(options.solve_max_iterations); !s.ok()) return s;
     std::vector<std::vector<core::ConstraintId>> next;
-    for (size_t k = 1; k < over.size(); ++k) next.push_back(std::move(pending[over[k].second]));
+    for (size_t k = taken; k < over.size(); ++k) next.push_back(std::move(pending[over[k].second]));
     pending = std::move(next);
     if (tests >= max_tests) break;
   }

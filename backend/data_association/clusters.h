@@ -14,10 +14,11 @@
 //     3-dof noise. The tree's sum rule would let a group of n through until ½Δχ² = n·reject_cost.
 //   * screening: a cluster is tested only when its members' own residual Σ eᵀΩe/σ̂² reaches
 //     `cluster_screen` × 3n (a cluster that fits its own noise leaves little strain behind);
-//   * order: the tested clusters over the gate, worst excess first, one rejection per round, then
-//     the clusters over the gate are re-tested (removing the worst often relieves the others);
+//   * order: the tested clusters over the gate, worst excess first, then the clusters still over
+//     the gate are re-tested (removing the worst often relieves the others);
 //     afterwards the search re-accepts rejected hypotheses that now fit (backtracking).
-// The σ̂² of the test is the variance factor of the accepted graph without the tested cluster.
+// The noise scale of the test is robust (RobustScale below). Several clusters far over the gate
+// go in one round: the worst and those at least half as far over it.
 // Thread-safety: none; owned by one DataAssociation.
 #pragma once
 
@@ -57,6 +58,12 @@ struct ClusterJudge {
   // The leave-out test of one cluster; the problem is put back exactly.
   absl::StatusOr<Test> LeaveOut(const std::vector<core::ConstraintId>& cluster);
   double OwnResidual(const std::vector<core::ConstraintId>& cluster) const;
+  // The noise scale of the test: the median whitened χ² of the active sequential constraints
+  // over χ²₃'s median, at most the variance factor (1 without estimate_scale). False clusters
+  // the search accepted inflate the variance factor (intel's goes from 0.03 to 3 with 150 of
+  // them), which would let them pass their own test; most odometry steps stay untouched.
+  double RobustScale() const;
+  double scale = 1.0;
 };
 
 }  // namespace adit::backend::association
