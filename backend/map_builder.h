@@ -47,7 +47,6 @@ inline DataAssociationOptions ServerAssociationDefaults() {
   DataAssociationOptions o;
   o.require_support = false;
   o.estimate_scale = false;
-  o.judge_clusters = false;
   return o;
 }
 

@@ -44,7 +44,10 @@
 //            [--outliers 10,100,500,1000,2000] [--modes random,local,group,local-group]
 //            [--group-size 10] [--local-window 20] [--seeds 5]
 //            [--methods none,huber,cauchy,dcs,gnc,lazy] [--robust-scale 1] [--dcs-phi 1]
-//            [--reject-cost 25] [--first-seed 1] [--max-seconds-per-run S] [--out FILE]
+//            [--reject-cost 25] [--judge-clusters true|false] [--first-seed 1]
+//            [--max-seconds-per-run S] [--out FILE]
+// --judge-clusters (default true here, off in the library): the lazy search's group judgement
+// (backend/data_association/clusters.h) at the end of the batch.
 // Default graphs: DATA/posegraph/sesync/{manhattan,intel,city10000}.g2o.gz, DATA = ../shared/data
 // beside the source tree. none/huber/cauchy take tens of seconds per run on manhattan with 1000+
 // outliers; --max-seconds-per-run skips a configuration's remaining seeds after a slower run.
@@ -213,6 +216,7 @@ int main(int argc, char** argv) {
   std::string methods_arg = "none,huber,cauchy,dcs,gnc,lazy";
   double dcs_phi = GraphOptimizeOptions().dcs_phi;
   int first_seed = 1;
+  bool judge_clusters = true;
   int group_size = 10;
   int local_window = 20;
   int seeds = 5;
@@ -237,6 +241,8 @@ int main(int argc, char** argv) {
                  "comma-separated: none, huber, cauchy, dcs, gnc, lazy");
   app.add_option("--robust-scale", robust_scale, "huber/cauchy scale in standard deviations");
   app.add_option("--dcs-phi", dcs_phi, "dcs: Φ in χ² units (default 1)");
+  app.add_option("--judge-clusters", judge_clusters,
+                 "lazy: judge accepted clusters as a whole at the end (default true)");
   app.add_option("--reject-cost", reject_cost, "lazy: -log prior of rejecting a loop closure");
   app.add_option("--max-seconds-per-run", max_seconds_per_run,
                  "skip a configuration's remaining seeds after a run slower than this (0: never)");
@@ -283,6 +289,7 @@ int main(int argc, char** argv) {
                    {"first_seed", first_seed},
                    {"robust_scale", robust_scale},
                    {"dcs_phi", dcs_phi},
+                   {"judge_clusters", judge_clusters},
                    {"reject_cost", reject_cost},
                    {"chi2_gate", kChi2Gate3Dof},
                    {"max_seconds_per_run", max_seconds_per_run}};
@@ -381,6 +388,7 @@ int main(int argc, char** argv) {
             options.robust_scale = robust_scale;
             options.dcs_phi = dcs_phi;
             options.association.reject_cost = reject_cost;
+            options.association.judge_clusters = judge_clusters;
             PoseGraph input = *corrupted_graph;
             const auto t0 = Clock::now();
             absl::StatusOr<GraphOptimizeResult> result =

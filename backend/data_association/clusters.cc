@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <numeric>
+#include <set>
 #include <utility>
 
 namespace adit::backend::association {
@@ -47,14 +48,15 @@ double Chi2Quantile(int k, double p) {
   return k * t * t * t;
 }
 
-std::vector<std::vector<core::ConstraintId>> ClusterJudge::Clusters() const {
+std::vector<std::vector<core::ConstraintId>> ClusterJudge::Clusters(
+    ConstraintStatus status) const {
   struct End {
     int a, b;
     core::ConstraintId id;
   };
   std::vector<End> ends;
   for (const auto& [id, r] : hypotheses.records) {
-    if (r.constraint.status != ConstraintStatus::kActive) continue;
+    if (r.constraint.status != status) continue;
     const GraphEdge& e = graph.edge(id);
     ends.push_back({std::min(e.a, e.b), std::max(e.a, e.b), id});
   }
@@ -88,6 +90,10 @@ double ClusterJudge::OwnResidual(const std::vector<core::ConstraintId>& cluster)
   return sum / scale;
 }
 
+double ClusterJudge::Gate(size_t n) const {
+  return options.reject_cost + 0.5 * Chi2Quantile(3 * (static_cast<int>(n) - 1), options.cluster_p);
+}
+
 double ClusterJudge::RobustScale() const {
   if (!options.estimate_scale) return 1.0;
   std::vector<double> r;
@@ -116,10 +122,7 @@ absl::StatusOr<ClusterJudge::Test> ClusterJudge::LeaveOut(
   Test t;
   t.ran = true;
   // A bounded solve ends at or above the optimum without the cluster: Δχ² from below.
-  const double n = static_cast<double>(cluster.size());
-  const double gate =
-      options.reject_cost + 0.5 * Chi2Quantile(3 * (static_cast<int>(n) - 1), options.cluster_p);
-  t.excess = 0.5 * (before - estimate.chi2) / scale - ll - gate;
+  t.excess = 0.5 * (before - estimate.chi2) / scale - ll - Gate(cluster.size());
   for (const core::ConstraintId& id : cluster) {
     if (absl::Status s = estimate.Activate(graph.edge_of.at(id)); !s.ok()) return s;
   }
@@ -138,6 +141,7 @@ absl::StatusOr<int> ClusterJudge::Judge(int max_tests, DecideReport* report) {
     }
   }
   int tests = 0, rejected = 0;
+  std::vector<std::pair<double, std::vector<core::ConstraintId>>> gone;  // (excess, cluster)
   while (!pending.empty()) {
     std::vector<std::pair<double, size_t>> over;
     for (size_t i = 0; i < pending.size() && tests < max_tests; ++i, ++tests) {
@@ -156,6 +160,7 @@ absl::StatusOr<int> ClusterJudge::Judge(int max_tests, DecideReport* report) {
         hypotheses.SetActive(hypotheses.records.at(id), false, &stats);
         ++report->rejected;
       }
+      gone.push_back({over[taken].first, pending[over[taken].second]});
       ++taken;
       ++rejected;
       ++stats.clusters_rejected;
@@ -167,7 +172,62 @@ absl::StatusOr<int> ClusterJudge::Judge(int max_tests, DecideReport* report) {
     pending = std::move(next);
     if (tests >= max_tests) break;
   }
-  return rejected;
+  std::set<core::ConstraintId> judged;
+  for (const auto& [excess, cluster] : gone) judged.insert(cluster.begin(), cluster.end());
+  absl::StatusOr<int> back = Retry(std::move(gone), report);
+  if (!back.ok()) return back.status();
+  if (rejected - *back > 0) {
+    // The map the rejected clusters bent is straight again: the clusters of hypotheses the search
+    // had rejected meanwhile are tried again as a whole (the ones that fit best first).
+    std::vector<std::pair<double, std::vector<core::ConstraintId>>> retry;
+    for (std::vector<core::ConstraintId>& cluster : Clusters(ConstraintStatus::kRejected)) {
+      std::erase_if(cluster, [&](const core::ConstraintId& id) {
+        const HypothesisRecord& r = hypotheses.records.at(id);
+        return judged.contains(id) || !r.verified || hypotheses.level_active[r.level] > 0;
+      });
+      if (!cluster.empty()) retry.push_back({OwnResidual(cluster), std::move(cluster)});
+    }
+    absl::StatusOr<int> more = Retry(std::move(retry), report);
+    if (!more.ok()) return more.status();
+    stats.clusters_rejected += *more;  // Retry counts them as rejected clusters coming back
+  }
+  return rejected - *back;
+}
+
+absl::StatusOr<int> ClusterJudge::Retry(
+    std::vector<std::pair<double, std::vector<core::ConstraintId>>> gone, DecideReport* report) {
+  if (gone.empty() || !options.estimate_scale) return 0;
+  // Least far over the gate first: those are the true clusters the tight scale caught.
+  std::sort(gone.begin(), gone.end());
+  int back = 0;
+  for (const auto& [excess, cluster] : gone) {
+    const Estimate::Saved saved = estimate.Save();
+    const double before = estimate.chi2_optimum;
+    double ll = 0;
+    for (const core::ConstraintId& id : cluster) {
+      if (absl::Status s = estimate.Activate(graph.edge_of.at(id)); !s.ok()) return s;
+      ll += hypotheses.records.at(id).log_likelihood;
+    }
+    if (absl::Status s = estimate.Solve(options.solve_max_iterations); !s.ok()) return s;
+    ++stats.cluster_tests;
+    // In the accepted graph's own variance factor, now that the worst clusters are out.
+    const double cost = 0.5 * (estimate.chi2 - before) / std::max(saved.scale, scale) - ll;
+    if (cost <= Gate(cluster.size())) {
+      for (const core::ConstraintId& id : cluster) {
+        hypotheses.SetActive(hypotheses.records.at(id), true, &stats);
+        --report->rejected;
+        ++report->accepted;
+      }
+      ++back;
+      --stats.clusters_rejected;
+      continue;
+    }
+    for (const core::ConstraintId& id : cluster) {
+      if (absl::Status s = estimate.Deactivate(graph.edge_of.at(id)); !s.ok()) return s;
+    }
+    estimate.Restore(saved);
+  }
+  return back;
 }
 
 }  // namespace adit::backend::association

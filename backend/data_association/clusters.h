@@ -18,10 +18,14 @@
 //     the gate are re-tested (removing the worst often relieves the others);
 //     afterwards the search re-accepts rejected hypotheses that now fit (backtracking).
 // The noise scale of the test is robust (RobustScale below). Several clusters far over the gate
-// go in one round: the worst and those at least half as far over it.
+// go in one round: the worst and those at least half as far over it. Then the backtracking: the
+// rejected clusters are re-tried one by one (Retry), each kept when it passes the gate in the
+// variance factor of the graph the worst clusters have left; and the clusters of hypotheses the
+// search itself rejected (under the bent map) are tried again the same way.
 // Thread-safety: none; owned by one DataAssociation.
 #pragma once
 
+#include <utility>
 #include <vector>
 
 #include "absl/status/status.h"
@@ -37,8 +41,10 @@ struct ClusterJudge {
                AssociationStats& s)
       : options(opt), graph(g), hypotheses(h), estimate(e), stats(s) {}
 
-  // The clusters of the accepted hypotheses (ids in each, clusters in order of their first id).
-  std::vector<std::vector<core::ConstraintId>> Clusters() const;
+  // The clusters of the hypotheses of one status (ids in each, clusters in order of their first
+  // id): kActive for the judgement, kRejected for the re-try after it.
+  std::vector<std::vector<core::ConstraintId>> Clusters(
+      ConstraintStatus status = ConstraintStatus::kActive) const;
 
   // Judges the accepted clusters as described above, within `max_tests` leave-out solves;
   // rejected clusters' hypotheses become kRejected. Returns the number of clusters rejected.
@@ -63,6 +69,13 @@ struct ClusterJudge {
   // the search accepted inflate the variance factor (intel's goes from 0.03 to 3 with 150 of
   // them), which would let them pass their own test; most odometry steps stay untouched.
   double RobustScale() const;
+  // reject_cost + ½χ²_{3(n−1)}(cluster_p).
+  double Gate(size_t n) const;
+  // Re-tries the rejected clusters (excess, ids), least far over the gate first: each is added
+  // back with a solve and kept when its accept cost in the variance factor of the graph without
+  // the rejected clusters (at least the robust scale) is within the gate. Returns how many.
+  absl::StatusOr<int> Retry(std::vector<std::pair<double, std::vector<core::ConstraintId>>> gone,
+                            DecideReport* report);
   double scale = 1.0;
 };
 

@@ -112,7 +112,8 @@ struct DataAssociationOptions {
   // hypotheses between the same stretches (both ends within `partner_window` nodes) whose joint
   // leave-out χ² exceeds the gate reject_cost + ½χ²_{3(n−1)}(cluster_p) are rejected as a whole.
   // Tested when their own residual reaches cluster_screen × 3n, within cluster_max_tests solves.
-  bool judge_clusters = true;
+  // Off by default (and so in the server); bench/data_association_bench turns it on.
+  bool judge_clusters = false;
   double cluster_p = 0.999;
   double cluster_screen = 1.0;
   int cluster_max_tests = 200;

@@ -2,12 +2,14 @@
 
 #include <cmath>
 #include <fstream>
+#include <iostream>
 #include <numbers>
 #include <random>
 
 #include <gtest/gtest.h>
 
 #include "backend/chordal_initializer.h"
+#include "backend/graph_corrupt.h"
 #include "core/covariance.h"
 #include "core/g2o_io.h"
 #include "testing/source_dir.h"
@@ -175,6 +177,39 @@ TEST(GraphOptimizeTest, FileWithAMeasurementBeyondItsRangeIsRefusedWithFileAndLi
     EXPECT_NE(r.status().message().find(path + ":3: EDGE_SE2: field 3 (x)"), std::string::npos)
         << r.status();
   }
+}
+
+// Grouped false loop closures (Vertigo's --local --groupsize 10) support each other, so the
+// search's per-hypothesis tests accept them; judged as clusters against the rest of the graph
+// (DataAssociationOptions::judge_clusters) they are rejected.
+TEST(GraphOptimizeTest, LazySearchRejectsGroupedFalseClosuresAsClusters) {
+  absl::StatusOr<core::PoseGraphFile> file =
+      core::ReadPoseGraphFile(TestData("vertigo_intel.g2o.gz"));
+  ASSERT_TRUE(file.ok()) << file.status();
+  CorruptOptions corrupt;
+  corrupt.outliers = 100;
+  corrupt.mode = OutlierMode::kLocalGroup;
+  corrupt.seed = 1;
+  absl::StatusOr<CorruptResult> corrupted = CorruptGraph(*file, corrupt);
+  ASSERT_TRUE(corrupted.ok()) << corrupted.status();
+  auto false_accepted = [&](bool judge) {
+    absl::StatusOr<PoseGraph> graph = PoseGraphFromFile(corrupted->graph);
+    EXPECT_TRUE(graph.ok());
+    GraphOptimizeOptions options;
+    options.robust = RobustMode::kLazy;
+    options.association.judge_clusters = judge;
+    absl::StatusOr<GraphOptimizeResult> r = OptimizeGraph(*graph, options);
+    EXPECT_TRUE(r.ok()) << r.status();
+    int accepted = 0;
+    for (size_t k : corrupted->false_edge_indices) {
+      accepted += r->graph.constraints[k].status == ConstraintStatus::kActive;
+    }
+    std::cerr << "judge " << judge << ": " << accepted << " false accepted, "
+              << r->association.clusters_rejected << " clusters rejected\n";
+    return accepted;
+  };
+  EXPECT_GT(false_accepted(false), 10);
+  EXPECT_EQ(false_accepted(true), 0);
 }
 
 }  // namespace

@@ -29,7 +29,7 @@ TEST(RobustBaselinesTest, DcsLossIsTheMEstimatorOfDcsScaling) {
     EXPECT_NEAR(rho[1], scale * scale, 1e-12) << s;  // ρ'(χ²) = s², DCS's weight
     const double h = 1e-6;
     loss->Evaluate(s + h, hi);
-    if (s > h) {
+    if (s > h && s != phi) {  // ρ'' jumps at Φ
       loss->Evaluate(s - h, lo);
       EXPECT_NEAR((hi[0] - lo[0]) / (2 * h), rho[1], 1e-6) << s;
       EXPECT_NEAR((hi[1] - lo[1]) / (2 * h), rho[2], 1e-5) << s;
