@@ -8,6 +8,7 @@
 #include <gtest/gtest.h>
 
 #include "backend/chordal_initializer.h"
+#include "backend/graph_corrupt.h"
 #include "core/covariance.h"
 #include "core/g2o_io.h"
 #include "testing/source_dir.h"
@@ -175,6 +176,47 @@ TEST(GraphOptimizeTest, FileWithAMeasurementBeyondItsRangeIsRefusedWithFileAndLi
     EXPECT_NE(r.status().message().find(path + ":3: EDGE_SE2: field 3 (x)"), std::string::npos)
         << r.status();
   }
+}
+
+// Grouped false loop closures (groups of 10 mutually consistent edges) support each other, so the
+// search's per-hypothesis tests accept them; judged as clusters against the rest of the graph
+// (DataAssociationOptions::judge_clusters) some are rejected as a whole. On Vertigo's ring with
+// 50 grouped (seed 1) the search accepts 25; with the judgement 15 (measured).
+TEST(GraphOptimizeTest, GroupJudgementRejectsGroupedFalseClosuresAsClusters) {
+  absl::StatusOr<core::PoseGraphFile> file =
+      core::ReadPoseGraphFile(TestData("vertigo_ring.g2o.gz"));
+  ASSERT_TRUE(file.ok()) << file.status();
+  CorruptOptions corrupt;
+  corrupt.outliers = 50;
+  corrupt.mode = OutlierMode::kGroup;
+  corrupt.seed = 1;
+  absl::StatusOr<CorruptResult> corrupted = CorruptGraph(*file, corrupt);
+  ASSERT_TRUE(corrupted.ok()) << corrupted.status();
+  struct Outcome {
+    int false_accepted = 0;
+    int64_t clusters_rejected = 0;
+  };
+  auto run = [&](bool judge) {
+    absl::StatusOr<PoseGraph> graph = PoseGraphFromFile(corrupted->graph);
+    EXPECT_TRUE(graph.ok());
+    GraphOptimizeOptions options;
+    options.robust = RobustMode::kLazy;
+    options.association.judge_clusters = judge;
+    absl::StatusOr<GraphOptimizeResult> r = OptimizeGraph(*graph, options);
+    EXPECT_TRUE(r.ok()) << r.status();
+    Outcome o;
+    for (size_t k : corrupted->false_edge_indices) {
+      o.false_accepted += r->graph.constraints[k].status == ConstraintStatus::kActive;
+    }
+    o.clusters_rejected = r->association.clusters_rejected;
+    return o;
+  };
+  const Outcome without = run(false);
+  const Outcome with = run(true);
+  EXPECT_EQ(without.clusters_rejected, 0);
+  EXPECT_GE(without.false_accepted, 20);
+  EXPECT_GE(with.clusters_rejected, 1);
+  EXPECT_LE(with.false_accepted, without.false_accepted - 10);  // at least one group of 10
 }
 
 }  // namespace
