@@ -42,3 +42,8 @@ add_executable(place_recognition_bench place_recognition_bench.cc)
 target_link_libraries(place_recognition_bench PRIVATE adit_slam_pipeline adit_backend adit_core CLI11::CLI11
                       nlohmann_json::nlohmann_json)
 target_link_libraries(place_recognition_bench PRIVATE adit_source_dir)
+# Joins of robots cut from the corrected CARMEN logs, scored against their corrected poses.
+add_executable(join_bench join_bench.cc)
+target_link_libraries(join_bench PRIVATE adit_multi_robot adit_join_score adit_core CLI11::CLI11
+                      nlohmann_json::nlohmann_json)
+target_link_libraries(join_bench PRIVATE adit_source_dir)

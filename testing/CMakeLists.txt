@@ -2,7 +2,8 @@
 # process, so that a test and a benchmark measure the same thing.
 #   adit_slam_pipeline: the front-end (RunLocalSlam) into a MapBuilderSink, no gRPC
 #                       (slam_bench, sim_bench, place_recognition_bench, slam_pipeline_test).
-#   adit_multi_robot:   several robots streaming through one embedded server
+#   adit_multi_robot:   several robots streaming through one embedded server, or interleaved
+#                       into one map builder (deterministic; join_bench)
 #                       (multi_robot_bench, multi_robot_test).
 # adit_source_dir: the source root for tests and benchmarks (testing/source_dir.h).
 add_library(adit_source_dir source_dir.cc)
@@ -13,3 +14,6 @@ target_link_libraries(adit_slam_pipeline PUBLIC adit_frontend adit_backend absl:
 add_library(adit_multi_robot multi_robot.cc)
 target_link_libraries(adit_multi_robot PUBLIC adit_client adit_server adit_frontend adit_backend
                       absl::statusor)
+#   adit_join_score:    whether joined robots are joined in the right place (join_bench, its test).
+add_library(adit_join_score join_score.cc)
+target_link_libraries(adit_join_score PUBLIC adit_core)

@@ -11,7 +11,10 @@
 #include <thread>
 
 #include "absl/strings/str_cat.h"
+#include "backend/map_builder.h"
 #include "backend/types/map_snapshot.h"
+#include "core/submap.h"
+#include "core/submap_sink.h"
 #include "client/map_client.h"
 #include "client/submap_uploader.h"
 #include "client/uploader_sink.h"
@@ -34,7 +37,69 @@ int64_t Components(const backend::MapSnapshot& snapshot) {
   return static_cast<int64_t>(roots.size());
 }
 
+// Keeps a robot's submaps for RunRobotsInterleaved.
+class CollectingSink final : public core::SubmapSink {
+ public:
+  explicit CollectingSink(std::string robot) : robot_(std::move(robot)) {}
+  absl::Status Add(std::shared_ptr<const core::Submap> submap) override {
+    submaps.push_back(std::move(submap));
+    return absl::OkStatus();
+  }
+  absl::Status Flush() override { return absl::OkStatus(); }
+  const std::string& robot() const override { return robot_; }
+  std::vector<std::shared_ptr<const core::Submap>> submaps;
+
+ private:
+  std::string robot_;
+};
+
 }  // namespace
+
+absl::StatusOr<InterleavedResult> RunRobotsInterleaved(const std::vector<core::CarmenLog>& parts,
+                                                       const frontend::FrontendOptions& frontend,
+                                                       const backend::BackendConfig& backend) {
+  if (parts.empty()) return absl::InvalidArgumentError("no parts");
+  std::vector<CollectingSink> sinks;
+  sinks.reserve(parts.size());
+  InterleavedResult result;
+  for (size_t k = 0; k < parts.size(); ++k) {
+    sinks.emplace_back(absl::StrCat("r", k));
+    auto run = frontend::RunLocalSlam(parts[k].scans, frontend, int32_t(k), sinks.back());
+    if (!run.ok()) return run.status();
+    result.submaps.push_back(int64_t(sinks.back().submaps.size()));
+    result.rounds = std::max(result.rounds, result.submaps.back());
+  }
+  backend::MapBuilderOptions builder_options = backend.map_builder;
+  builder_options.search_loop_closures = true;
+  backend::MapBuilder builder(builder_options);
+  auto finder = std::make_unique<backend::LoopClosureFinder>(backend.loop_closure);
+  const backend::LoopClosureFinder* stats = finder.get();
+  builder.SetConstraintFinder(std::move(finder));
+  result.joined_round.assign(parts.size(), -1);
+  result.joined_round[0] = 0;
+  for (int64_t round = 0; round < result.rounds; ++round) {
+    for (CollectingSink& sink : sinks) {
+      if (round >= int64_t(sink.submaps.size())) continue;
+      if (absl::Status s = builder.AddSubmap(sink.submaps[size_t(round)]); !s.ok()) return s;
+    }
+    const auto snapshot = builder.snapshot();
+    for (size_t k = 1; k < parts.size(); ++k) {
+      if (result.joined_round[k] < 0 && snapshot->SameFrame(0, int32_t(k))) {
+        result.joined_round[k] = round + 1;
+      }
+    }
+  }
+  if (absl::Status s = builder.Optimize(); !s.ok()) return s;
+  result.snapshot = builder.snapshot();
+  result.loop_closure = stats->stats();
+  for (size_t k = 0; k < parts.size(); ++k) {
+    result.trajectories.push_back(backend::ScanTrajectory(*result.snapshot, int32_t(k)));
+    if (result.joined_round[k] < 0 && result.snapshot->SameFrame(0, int32_t(k))) {
+      result.joined_round[k] = result.rounds;  // by the final optimisation's re-searches
+    }
+  }
+  return result;
+}
 
 absl::StatusOr<MultiRobotResult> RunMultiRobot(const std::vector<core::CarmenLog>& parts,
                                                const MultiRobotOptions& options) {

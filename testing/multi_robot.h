@@ -7,10 +7,17 @@
 // worker's queue (submaps acknowledged but not yet in the graph), the process's resident memory
 // and the number of components, and when the robots became one component.
 // Used by bench/multi_robot_bench and tests/server/multi_robot_test.
-// Thread-safety: RunMultiRobot is blocking and reentrant (each call has its own server).
+// RunRobotsInterleaved is the deterministic counterpart (bench/join_bench): each part through
+// its own front-end, one after the other, then their submaps into one backend::MapBuilder (with
+// the loop-closure finder) round-robin by submap index (r0's 0, r1's 0, ..., r0's 1, ...), as if
+// the robots ran at the same pace into a graph worker that keeps up (a solve per submap, no
+// deferral), then a final Optimize(). The same parts and options give the same graph.
+// Thread-safety: RunMultiRobot and RunRobotsInterleaved are blocking and reentrant (each call has
+// its own server or builder).
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -62,5 +69,22 @@ struct MultiRobotResult {
 // robot's front-end or upload (naming it), the final queries.
 absl::StatusOr<MultiRobotResult> RunMultiRobot(const std::vector<core::CarmenLog>& parts,
                                                const MultiRobotOptions& options);
+
+struct InterleavedResult {
+  std::shared_ptr<const backend::MapSnapshot> snapshot;  // the final graph
+  std::vector<std::vector<core::TimedPose2>> trajectories;  // per robot (part), in its map frame
+  std::vector<int64_t> submaps;                             // per robot
+  // Per robot: the round (submaps of each robot added, 1-based) after which it was first in the
+  // component of robot 0 (−1: never; 0 for robot 0 itself). The round is the later robot's
+  // submap count when the robots run at the same pace.
+  std::vector<int64_t> joined_round;
+  int64_t rounds = 0;  // the largest part's submaps
+  backend::LoopClosureStats loop_closure;  // the finder's at the end
+};
+
+// Errors: a front-end's (naming the robot), the map builder's, the final optimisation's.
+absl::StatusOr<InterleavedResult> RunRobotsInterleaved(const std::vector<core::CarmenLog>& parts,
+                                                       const frontend::FrontendOptions& frontend,
+                                                       const backend::BackendConfig& backend);
 
 }  // namespace adit::bench

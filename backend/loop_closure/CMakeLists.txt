@@ -8,6 +8,7 @@ add_library(adit_loop_closure
   global_search.cc
   grid_cache.cc
   join_search.cc
+  join_evidence.cc
   local_search.cc
   loop_closure_finder.cc
   loop_closure_options.cc

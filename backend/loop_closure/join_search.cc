@@ -2,11 +2,15 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
+#include <map>
 #include <utility>
 
 #include "backend/loop_closure/global_search.h"
+#include "backend/loop_closure/join_evidence.h"
 #include "backend/loop_closure/loop_closure_finder.h"
 #include "backend/loop_closure/match_runner.h"
+#include "core/covariance.h"
 #include "core/matching/point_cloud_filter.h"
 
 namespace adit::backend {
@@ -61,17 +65,179 @@ std::vector<ConstraintProposal> JoinSearch::Run(const core::Submap& new_submap,
     if (ambiguous) {
       ++stats_.global_ambiguous;
     } else {
-      for (const VerifiedAlignment& v : passing) proposals.Propose(v.proposal);
+      Pending match{best.proposal, {}};
+      for (const VerifiedAlignment& v : passing) {
+        const bool seen = std::any_of(match.proposals.begin(), match.proposals.end(), [&](const auto& p) {
+          return p.constraint.from == v.proposal.constraint.from;
+        });
+        if (!seen) match.proposals.push_back(v.proposal);
+      }
       // The preceding submaps matched against the other map where the best alignment and the
       // chain put them (small windows): independent scans of the same stretch, so the join's
       // partner (data_association.h) when they match. Proposed as well.
-      std::vector<ConstraintProposal> support;
-      global_.Supported(new_submap, estimate, best.proposal, &support);
-      for (ConstraintProposal& p : support) proposals.Add(std::move(p));
+      global_.Supported(new_submap, estimate, best.proposal, &match.proposals);
+      if (options_.join.min_matches <= 1) {
+        for (ConstraintProposal& p : match.proposals) proposals.Add(std::move(p));
+      } else {
+        ++stats_.join_pending;
+        pending_.push_back(std::move(match));
+        for (ConstraintProposal& p : Corroborated(estimate, best.proposal.constraint)) {
+          proposals.Add(std::move(p));
+        }
+      }
     }
   }
   stats_.seconds_global += SecondsSince(t0);
   return proposals.Take();
+}
+
+namespace {
+
+// Ad_z of an SE(2) pose: z·Exp(δ) = Exp(Ad_z δ)·z.
+Eigen::Matrix3d Adjoint(const core::Pose2& z) {
+  const double c = std::cos(z.theta()), s = std::sin(z.theta());
+  Eigen::Matrix3d ad;
+  ad << c, -s, z.y(), s, c, -z.x(), 0, 0, 1;
+  return ad;
+}
+
+// Path length along each robot's submaps up to each index, in the estimate (lazily per robot).
+class PathLengths {
+ public:
+  explicit PathLengths(const MapSnapshot& estimate) : estimate_(estimate) {}
+  // Between two submaps of one component: along the path for one robot, in the plane for two.
+  double Between(const core::SubmapId& a, const core::SubmapId& b) {
+    if (a.robot != b.robot) {
+      return (estimate_.submap_poses.at(a).translation() - estimate_.submap_poses.at(b).translation()).norm();
+    }
+    const std::vector<double>& cum = Of(a.robot);
+    const auto at = [&](int64_t i) { return cum[size_t(std::clamp<int64_t>(i, 0, int64_t(cum.size()) - 1))]; };
+    return std::abs(at(a.index) - at(b.index));
+  }
+
+ private:
+  const std::vector<double>& Of(int32_t robot) {
+    auto [it, added] = cum_.try_emplace(robot);
+    if (!added) return it->second;
+    const core::Pose2* last = nullptr;
+    for (auto p = estimate_.submap_poses.lower_bound(core::SubmapId{robot, 0});
+         p != estimate_.submap_poses.end() && p->first.robot == robot; ++p) {
+      const double step = last == nullptr ? 0 : (p->second.translation() - last->translation()).norm();
+      it->second.resize(size_t(p->first.index) + 1, it->second.empty() ? 0 : it->second.back());
+      it->second.back() += step;
+      last = &p->second;
+    }
+    if (it->second.empty()) it->second.push_back(0);
+    return it->second;
+  }
+  const MapSnapshot& estimate_;
+  std::map<int32_t, std::vector<double>> cum_;
+};
+
+}  // namespace
+
+std::vector<ConstraintProposal> JoinSearch::Corroborated(const MapSnapshot& estimate,
+                                                         const Constraint& trigger) {
+  const int a_component = estimate.ComponentOf(trigger.from.robot);
+  const int b_component = estimate.ComponentOf(trigger.to.robot);
+  // The pending matches between the two components, oriented from A to B; the others stay,
+  // but those now within one component (joined since) or without their submaps are dropped.
+  struct Oriented {
+    size_t index;
+    core::SubmapId a, b;
+    JoinMatch match;
+    double score;
+  };
+  std::vector<Oriented> between;
+  std::vector<Pending> kept;
+  for (size_t i = 0; i < pending_.size(); ++i) {
+    const Constraint& c = pending_[i].best.constraint;
+    const auto from_pose = estimate.submap_poses.find(c.from);
+    const auto to_pose = estimate.submap_poses.find(c.to);
+    const int from_component = estimate.ComponentOf(c.from.robot);
+    const int to_component = estimate.ComponentOf(c.to.robot);
+    if (from_pose == estimate.submap_poses.end() || to_pose == estimate.submap_poses.end() ||
+        from_component == to_component) {
+      continue;
+    }
+    kept.push_back(std::move(pending_[i]));
+    const bool forward = from_component == a_component && to_component == b_component;
+    const bool backward = from_component == b_component && to_component == a_component;
+    if (!forward && !backward) continue;
+    const Eigen::Matrix3d covariance = core::InverseSpd(c.information);
+    Oriented o{kept.size() - 1, forward ? c.from : c.to, forward ? c.to : c.from, {}, kept.back().best.match_score};
+    o.match.a_from_b = forward ? c.from_to : c.from_to.inverse();
+    o.match.covariance = forward ? covariance : Eigen::Matrix3d(Adjoint(c.from_to) * covariance *
+                                                                Adjoint(c.from_to).transpose());
+    o.match.b_heading_in_a = (estimate.submap_poses.at(o.a) * o.match.a_from_b).theta();
+    between.push_back(o);
+  }
+  pending_ = std::move(kept);
+  // Bounded: the oldest of the pair dropped.
+  const size_t max_pending = size_t(std::max(1, options_.join.max_pending));
+  if (between.size() > max_pending) {
+    const size_t drop = between.size() - max_pending;
+    std::vector<bool> dropped(pending_.size(), false);
+    for (size_t i = 0; i < drop; ++i) dropped[between[i].index] = true;
+    between.erase(between.begin(), between.begin() + std::ptrdiff_t(drop));
+    std::vector<Pending> rest;
+    std::vector<size_t> remap(pending_.size());
+    for (size_t i = 0; i < pending_.size(); ++i) {
+      remap[i] = rest.size();
+      if (!dropped[i]) rest.push_back(std::move(pending_[i]));
+    }
+    pending_ = std::move(rest);
+    for (Oriented& o : between) o.index = remap[o.index];
+  }
+  // The consistency graph and its maximum clique.
+  PathLengths paths(estimate);
+  const size_t n = between.size();
+  std::vector<std::vector<bool>> adjacent(n, std::vector<bool>(n, false));
+  for (size_t i = 0; i < n; ++i) {
+    for (size_t j = i + 1; j < n; ++j) {
+      const JoinChain chain_a{estimate.submap_poses.at(between[i].a).between(estimate.submap_poses.at(between[j].a)),
+                              paths.Between(between[i].a, between[j].a)};
+      const JoinChain chain_b{estimate.submap_poses.at(between[i].b).between(estimate.submap_poses.at(between[j].b)),
+                              paths.Between(between[i].b, between[j].b)};
+      const double chi2 = JoinCycleChi2(options_.join, between[i].match, between[j].match, chain_a, chain_b);
+      adjacent[i][j] = adjacent[j][i] = chi2 <= options_.join.consistency_chi2;
+    }
+  }
+  const std::vector<int> clique = MaximumClique(adjacent);
+  // Its matches at distinct places (greedily by score), and their structure.
+  std::vector<int> by_score = clique;
+  std::stable_sort(by_score.begin(), by_score.end(),
+                   [&](int x, int y) { return between[size_t(x)].score > between[size_t(y)].score; });
+  std::vector<int> distinct;
+  std::vector<JoinMatch> group;
+  for (int c : by_score) {
+    const Oriented& o = between[size_t(c)];
+    const bool apart = std::all_of(distinct.begin(), distinct.end(), [&](int d) {
+      const Oriented& p = between[size_t(d)];
+      return paths.Between(o.a, p.a) >= options_.join.distinct_m && paths.Between(o.b, p.b) >= options_.join.distinct_m;
+    });
+    if (!apart) continue;
+    distinct.push_back(c);
+    group.push_back(o.match);
+  }
+  if (int(distinct.size()) < options_.join.min_matches || !JoinGroupHasStructure(options_.join, group)) {
+    ++stats_.join_uncorroborated;
+    return {};
+  }
+  ++stats_.join_corroborated;
+  std::vector<ConstraintProposal> out;
+  std::vector<bool> proposed(pending_.size(), false);
+  for (int c : clique) proposed[between[size_t(c)].index] = true;
+  std::vector<Pending> rest;
+  for (size_t i = 0; i < pending_.size(); ++i) {
+    if (!proposed[i]) {
+      rest.push_back(std::move(pending_[i]));
+      continue;
+    }
+    for (ConstraintProposal& p : pending_[i].proposals) out.push_back(std::move(p));
+  }
+  pending_ = std::move(rest);
+  return out;
 }
 
 std::vector<VerifiedAlignment> JoinSearch::Passing(const core::Submap& new_submap,

@@ -6,10 +6,14 @@
 // thresholds, and the alignments are decided on the neighbourhood, not the pair
 // (map_agreement.h): the new submap and its join_neighbourhood_preceding preceding submaps,
 // placed by the chain, against the other component's submaps near where the alignment puts the
-// new submap. The best passing alignment (JoinAlignmentPasses, by score) is proposed with the
-// passing ones consistent with it, unless a passing one contradicts it (ambiguous), together
-// with the matches of the preceding submaps where it puts them (the join's partner,
-// backend/data_association/data_association.h). The other components' submaps' cells are kept for that check
+// new submap. The best passing alignment (JoinAlignmentPasses, by score), unless a passing one
+// contradicts it (ambiguous), is a join match: with the passing ones consistent with it and the
+// matches of the preceding submaps where it puts them (the join's partner,
+// backend/data_association/data_association.h), it is kept pending until the pending matches
+// between the two components hold a corroborated group (join_evidence.h: join.min_matches
+// pairwise-consistent matches at distinct places, with structure in both directions); then the
+// group's proposals are all proposed (with join.min_matches <= 1 each match at once).
+// The other components' submaps' cells are kept for that check
 // (bounded by join_cells_cache_mb, least recently used evicted).
 // See docs/design.md, section "Several robots".
 // Thread-safety: one thread at a time (the graph worker).
@@ -58,6 +62,16 @@ class JoinSearch {
   // join alignment; map_agreement.h).
   MapAgreement NeighbourhoodAgreement(const core::Submap& new_submap, const std::vector<PlacedPoints>& news,
                                       const MapSnapshot& estimate, const ConstraintProposal& alignment);
+  // One join match kept until corroborated: the best alignment of its search and everything it
+  // proposes (the passing alignments consistent with it and the support matches).
+  struct Pending {
+    ConstraintProposal best;
+    std::vector<ConstraintProposal> proposals;
+  };
+  // The pending matches' proposals of a corroborated join between the components of the
+  // `trigger`'s two ends (join_evidence.h; removed from pending_), or none.
+  std::vector<ConstraintProposal> Corroborated(const MapSnapshot& estimate, const Constraint& trigger);
+
   // The other components' submaps' decoded cells for the join's neighbourhood check, least
   // recently used evicted beyond join.cells_cache_mb.
   std::shared_ptr<const std::vector<uint8_t>> JoinCellsFor(const std::shared_ptr<const core::Submap>& submap);
@@ -71,6 +85,7 @@ class JoinSearch {
   GlobalSearch& global_;
   DescriptorCache& descriptors_;
   LoopClosureStats& stats_;
+  std::vector<Pending> pending_;  // in arrival order
   std::unordered_map<core::SubmapId, JoinCells> join_cells_;
   size_t join_cells_bytes_ = 0;
   uint64_t join_cells_tick_ = 0;

@@ -55,6 +55,9 @@ struct LoopClosureStats {
   int64_t global_ambiguous = 0;   // runs whose best alignment had a contradicting near rival
   int64_t global_unsupported = 0; // runs whose best alignment the preceding submaps did not confirm
   int64_t join_disagreed = 0;     // join alignments whose neighbourhood did not lie on the other map
+  int64_t join_pending = 0;       // join matches kept pending until corroborated (join_evidence.h)
+  int64_t join_corroborated = 0;  // groups of them proposed (a join's evidence)
+  int64_t join_uncorroborated = 0;  // evaluations that found no group yet
   int64_t descriptors_built = 0;
   double seconds_global = 0;      // of `seconds`: descriptors, ranking and verification
 };

@@ -149,8 +149,18 @@ struct GlobalSearchOptions {
 // alignment measured reached a mean of 0.68 (p90 0.56-0.64). The best passing one (by score) is
 // proposed, with the passing ones consistent with it, unless a passing one contradicts it
 // (ambiguous). (The pair thresholds global.min_score / global.min_overlap_mean and the support
-// check stay for the global search within a component.) The join itself still needs a
-// consistent partner (backend/data_association/data_association.h).
+// check stay for the global search within a component.)
+// Corroboration (join_evidence.h; issue 28: one neighbourhood agreement joined robots rotated by
+// 93° on a building the rule was not tuned on): such a proposal is not proposed at once but kept
+// pending (at most max_pending per pair of components, the oldest dropped) until a maximum clique
+// of pairwise-consistent pending matches (PCM: their cycle through both components' chains
+// within consistency_chi2, a chain over d metres with the covariance of a random walk,
+// chain_trans_var_m2_per_m · d and chain_rot_var_deg2_per_m · d, at least chain_min_sigma_m and
+// chain_min_sigma_deg) holds min_matches matches at distinct places (distinct_m apart on both
+// sides) and constrains both directions (one match, or their sum, with a translational
+// information ratio λ_min/λ_max of at least min_structure_ratio); then the whole clique is
+// proposed, each match with its support. min_matches <= 1: proposed at once (the rule before).
+// The join itself still needs a consistent partner (backend/data_association/data_association.h).
 struct JoinSearchOptions {
   int every = 1;
   int neighbourhood_preceding = 8;
@@ -166,6 +176,16 @@ struct JoinSearchOptions {
   double free_probability = 0.35;
   // Decoded cells of the other components' submaps for that check (bounded).
   double cells_cache_mb = 64;
+  // Corroboration (see above).
+  int min_matches = 3;
+  double distinct_m = 10.0;
+  double consistency_chi2 = 11.34;  // χ²(3) at 99 %
+  double chain_trans_var_m2_per_m = 0.01;
+  double chain_rot_var_deg2_per_m = 0.04;
+  double chain_min_sigma_m = 0.1;
+  double chain_min_sigma_deg = 1.0;
+  double min_structure_ratio = 0.1;
+  int max_pending = 48;
 
   absl::Status Validate() const;
 };

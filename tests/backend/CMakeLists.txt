@@ -13,3 +13,5 @@ adit_add_test(map_agreement_test SOURCES map_agreement_test.cc LIBS adit_loop_cl
 adit_add_test(global_map_test SOURCES global_map_test.cc LIBS adit_backend)
 adit_add_test(tiled_map_test SOURCES tiled_map_test.cc LIBS adit_backend)
 add_subdirectory(planning)
+adit_add_test(join_score_test SOURCES join_score_test.cc LIBS adit_join_score)
+adit_add_test(join_evidence_test SOURCES join_evidence_test.cc LIBS adit_loop_closure)

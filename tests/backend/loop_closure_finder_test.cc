@@ -13,6 +13,7 @@
 #include <memory>
 #include <string>
 #include <utility>
+#include <set>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -332,6 +333,7 @@ TEST(LoopClosureFinderTest, GlobalSearchProposesInterRobotConstraintsBetweenUnre
   ASSERT_EQ(run1.submaps.front()->id.robot, 1);
   LoopClosureOptions options;
   options.global.every = 1;
+  options.join.min_matches = 1;  // each join match proposed at once (see the next test)
   LoopClosureFinder finder(options);
   int inter_robot = 0;
   for (size_t m = 0; m < run1.submaps.size(); ++m) {
@@ -361,6 +363,48 @@ TEST(LoopClosureFinderTest, GlobalSearchProposesInterRobotConstraintsBetweenUnre
   // Every submap but the first global_support (no preceding submaps to confirm a match).
   // (Against robot 0's submaps, in another component: the join search.)
   EXPECT_EQ(finder.stats().join_searches, int64_t(run1.submaps.size()) - options.global.support);
+}
+
+// With the default rule a join match is kept pending (issue 28: one neighbourhood agreement
+// joined robots in the wrong place) until min_matches pairwise-consistent matches at distinct
+// places are found; then the whole group is proposed at once, every match right.
+TEST(LoopClosureFinderTest, AJoinWaitsForCorroboratedMatches) {
+  const Simulated& run0 = LoopRun();
+  static const Simulated run1 = Simulate(1, 2, 4, 21);  // a whole lap from the top-right corner
+  LoopClosureOptions options;
+  options.global.every = 1;
+  ASSERT_GE(options.join.min_matches, 3);
+  LoopClosureFinder finder(options);
+  int64_t first_batch = -1;
+  std::set<core::SubmapId> ends;
+  for (size_t m = 0; m < run1.submaps.size(); ++m) {
+    MapSnapshot snapshot = Chained(run0, run0.submaps.size());
+    AddChained(run1, m + 1, core::Pose2(30.0, 0.0, 90 * kDeg), &snapshot);
+    const core::Submap& to = *run1.submaps[m];
+    const int64_t pending_before = finder.stats().join_pending;
+    int inter_robot = 0;
+    for (const ConstraintProposal& p : finder.FindConstraints(to.id, snapshot)) {
+      if (p.constraint.from.robot == to.id.robot) continue;
+      const core::Pose2 err = TrueRelative(run0, *snapshot.submaps.at(p.constraint.from), run1,
+                                           *snapshot.submaps.at(p.constraint.to))
+                                  .between(p.constraint.from_to);
+      EXPECT_LT(err.translation().norm(), 0.05);
+      EXPECT_LT(std::abs(err.theta()), 1.0 * kDeg);
+      ends.insert(p.constraint.to);
+      ++inter_robot;
+    }
+    if (inter_robot > 0 && first_batch < 0) {
+      first_batch = int64_t(m);
+      // Not the first match: it waited for the others, now proposed with it.
+      EXPECT_GE(pending_before, options.join.min_matches - 1);
+      EXPECT_EQ(finder.stats().join_corroborated, 1);
+      EXPECT_GE(int(ends.size()), options.join.min_matches);
+      EXPECT_LT(ends.begin()->index, to.id.index - options.global.support);
+    }
+    if (first_batch < 0) EXPECT_EQ(finder.stats().join_corroborated, 0);
+  }
+  EXPECT_GE(first_batch, 0) << "pending " << finder.stats().join_pending << ", uncorroborated "
+                            << finder.stats().join_uncorroborated;
 }
 
 // Bit-exact equality of two calls' proposals, in order.
