@@ -3,10 +3,12 @@
 // frame (core/log_split.h), streamed concurrently by two robots (front-end + gRPC sink each)
 // into one server. They must end as one component, and the merged trajectory (pairs across the
 // two robots included) must score about as well as the same scans as one robot. The halves
-// share 100 scans (the second robot starts where the first one passed ~20 s earlier): in this
+// share 400 scans (the second robot starts where the first one passed ~100 s earlier): in this
 // slice the second half explores new corridors and comes back to the first half's area only
-// in its last ~150 scans, too late for a consistent pair of matches; the full logs
-// (bench/multi_robot_bench) are split without overlap.
+// in its last ~150 scans, too late; and a join needs join.min_matches (3) consistent matches at
+// places 10 m apart on both robots' paths (backend/loop_closure/join_evidence.h), which the
+// 100 shared scans this test had before (two join matches in the whole run) cannot give. The
+// full logs (bench/multi_robot_bench) are split without overlap.
 #include <filesystem>
 #include <string>
 
@@ -39,7 +41,7 @@ TEST(MultiRobotTest, TwoHalvesWithUnknownStartsEndInOneMap) {
 
   core::LogSplitOptions split;
   split.parts = 2;
-  split.overlap_scans = 100;
+  split.overlap_scans = 400;
   auto halves = core::SplitCarmenLog(*log, split);
   ASSERT_TRUE(halves.ok()) << halves.status();
   // Re-based: the second half's odometry starts at the origin, far from where it really is.
