@@ -95,6 +95,9 @@ TEST(WebPageTest, TwoRobotsBuildingOneMapShowLiveInTheBrowser) {
   options.http_listen = "127.0.0.1:0";
   options.tokens_file = dir.file("tokens");
   options.announce = false;
+  // The scene needs a join within bravo's few submaps: one match with its partner (the rule
+  // before loop_closure.join.min_matches; the corroborated rule is tested in backend/).
+  options.loop_closure.join.min_matches = 1;
   auto server = MapServer::Start(options);
   ASSERT_TRUE(server.ok()) << server.status();
   auto robots = adit::v1::RobotService::NewStub(testing::InsecureChannel((*server)->address()));
