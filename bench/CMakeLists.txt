@@ -49,3 +49,8 @@ target_link_libraries(http_attack PRIVATE CLI11::CLI11 nlohmann_json::nlohmann_j
 add_executable(read_budget_bench read_budget_bench.cc)
 target_link_libraries(read_budget_bench PRIVATE adit_server PkgConfig::HTTPLIB CLI11::CLI11
                       nlohmann_json::nlohmann_json)
+# Joins of robots cut from the corrected CARMEN logs, scored against their corrected poses.
+add_executable(join_bench join_bench.cc)
+target_link_libraries(join_bench PRIVATE adit_multi_robot adit_join_score adit_core CLI11::CLI11
+                      nlohmann_json::nlohmann_json)
+target_link_libraries(join_bench PRIVATE adit_source_dir)
