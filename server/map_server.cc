@@ -157,6 +157,55 @@ absl::StatusOr<ReplayResult> Replay(SubmapStore& store, GraphWorker* worker,
   return result;
 }
 
+// The limits every other part checks later, checked at once.
+int MaxThreads(const ServerOptions& options) { return std::max(4, options.max_threads); }
+
+absl::Status ValidateLimits(const ServerOptions& options) {
+  if (options.max_receive_message_bytes <= 0 || options.max_send_message_bytes <= 0) {
+    return absl::InvalidArgumentError("maximum message sizes must be positive");
+  }
+  if (absl::Status s = options.map_query.Validate(); !s.ok()) return s;
+  const int max_threads = MaxThreads(options);
+  if (absl::Status s = options.upload_streams.Validate(max_threads, std::max(4, max_threads / 4));
+      !s.ok()) {
+    return s;
+  }
+  return WatchSlots::Validate({options.map_query.max_watchers,
+                               options.map_query.max_watchers_per_token,
+                               options.map_query.watch_write_deadline_s});
+}
+
+// TLS from --tls-cert and --tls-key (both or neither), else insecure.
+absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> Credentials(const ServerOptions& options) {
+  if (options.tls_cert_file.empty() != options.tls_key_file.empty()) {
+    return absl::InvalidArgumentError("--tls-cert and --tls-key must be given together");
+  }
+  if (options.tls_cert_file.empty()) return grpc::InsecureServerCredentials();
+  auto cert = ReadFile(options.tls_cert_file, "TLS certificate");
+  if (!cert.ok()) return cert.status();
+  auto key = ReadFile(options.tls_key_file, "TLS private key");
+  if (!key.ok()) return key.status();
+  grpc::SslServerCredentialsOptions ssl;
+  ssl.pem_key_cert_pairs.push_back({*key, *cert});
+  return grpc::SslServerCredentials(ssl);
+}
+
+// Message sizes, keepalive and the port's exclusivity.
+void ConfigureChannel(const ServerOptions& options, grpc::ServerBuilder* builder) {
+  builder->SetMaxReceiveMessageSize(options.max_receive_message_bytes);
+  builder->SetMaxSendMessageSize(options.max_send_message_bytes);
+  // Notice dead robot links: ping idle connections every 60 s, drop them after 20 s of silence;
+  // allow clients to ping every 10 s.
+  builder->AddChannelArgument(GRPC_ARG_KEEPALIVE_TIME_MS, 60000);
+  builder->AddChannelArgument(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 20000);
+  builder->AddChannelArgument(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);
+  builder->AddChannelArgument(GRPC_ARG_HTTP2_MIN_RECV_PING_INTERVAL_WITHOUT_DATA_MS, 10000);
+  builder->AddChannelArgument(GRPC_ARG_HTTP2_MAX_PING_STRIKES, 0);
+  // A second server on the same port must fail, not share the port (gRPC's default is
+  // SO_REUSEPORT).
+  builder->AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
+}
+
 }  // namespace
 
 absl::StatusOr<std::unique_ptr<MapServer>> MapServer::Start(const ServerOptions& options) {
@@ -180,21 +229,8 @@ absl::StatusOr<std::unique_ptr<MapServer>> MapServer::Create(const ServerOptions
         absl::StrCat("--listen: expected HOST:PORT, got '", options.listen_address, "'"));
   }
   server->host_ = options.listen_address.substr(0, colon);
-  if (options.max_receive_message_bytes <= 0 || options.max_send_message_bytes <= 0) {
-    return absl::InvalidArgumentError("maximum message sizes must be positive");
-  }
-  if (absl::Status s = options.map_query.Validate(); !s.ok()) return s;
-  const int max_threads = std::max(4, options.max_threads);
-  if (absl::Status s = options.upload_streams.Validate(max_threads, std::max(4, max_threads / 4));
-      !s.ok()) {
-    return s;
-  }
-  if (absl::Status s = WatchSlots::Validate(
-          {options.map_query.max_watchers, options.map_query.max_watchers_per_token,
-           options.map_query.watch_write_deadline_s});
-      !s.ok()) {
-    return s;
-  }
+  if (absl::Status s = ValidateLimits(options); !s.ok()) return s;
+  const int max_threads = MaxThreads(options);
 
   // Auth.
   std::optional<std::vector<TokenEntry>> tokens;
@@ -204,21 +240,8 @@ absl::StatusOr<std::unique_ptr<MapServer>> MapServer::Create(const ServerOptions
     tokens = std::move(*loaded);
   }
   server->authenticator_ = std::make_unique<Authenticator>(std::move(tokens));
-  std::shared_ptr<grpc::ServerCredentials> credentials;
-  if (options.tls_cert_file.empty() != options.tls_key_file.empty()) {
-    return absl::InvalidArgumentError("--tls-cert and --tls-key must be given together");
-  }
-  if (!options.tls_cert_file.empty()) {
-    auto cert = ReadFile(options.tls_cert_file, "TLS certificate");
-    if (!cert.ok()) return cert.status();
-    auto key = ReadFile(options.tls_key_file, "TLS private key");
-    if (!key.ok()) return key.status();
-    grpc::SslServerCredentialsOptions ssl;
-    ssl.pem_key_cert_pairs.push_back({*key, *cert});
-    credentials = grpc::SslServerCredentials(ssl);
-  } else {
-    credentials = grpc::InsecureServerCredentials();
-  }
+  absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> credentials = Credentials(options);
+  if (!credentials.ok()) return credentials.status();
 
   // Storage, graph worker, replay.
   auto store = SubmapStore::Open(options.data_dir);
@@ -265,22 +288,11 @@ absl::StatusOr<std::unique_ptr<MapServer>> MapServer::Create(const ServerOptions
   grpc::EnableDefaultHealthCheckService(true);
   grpc::ServerBuilder builder;
   int selected_port = 0;
-  builder.AddListeningPort(options.listen_address, credentials, &selected_port);
-  builder.SetMaxReceiveMessageSize(options.max_receive_message_bytes);
-  builder.SetMaxSendMessageSize(options.max_send_message_bytes);
+  builder.AddListeningPort(options.listen_address, *credentials, &selected_port);
   grpc::ResourceQuota quota("adit-server");
   quota.SetMaxThreads(max_threads);
   builder.SetResourceQuota(quota);
-  // Notice dead robot links: ping idle connections every 60 s, drop them after 20 s of silence;
-  // allow clients to ping every 10 s.
-  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIME_MS, 60000);
-  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 20000);
-  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);
-  builder.AddChannelArgument(GRPC_ARG_HTTP2_MIN_RECV_PING_INTERVAL_WITHOUT_DATA_MS, 10000);
-  builder.AddChannelArgument(GRPC_ARG_HTTP2_MAX_PING_STRIKES, 0);
-  // A second server on the same port must fail, not share the port (gRPC's default is
-  // SO_REUSEPORT).
-  builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
+  ConfigureChannel(options, &builder);
   builder.RegisterService(server->robot_service_.get());
   builder.RegisterService(server->map_service_.get());
   // Read-budget leases that last until their call's answer is sent (server/call_leases.h).
