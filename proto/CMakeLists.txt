@@ -1,5 +1,5 @@
 # The adit.v1 gRPC API: C++ messages and gRPC stubs (with mock stubs) from proto/adit/v1/*.proto.
-set(ADIT_PROTO_NAMES common robot_service map_service)
+set(ADIT_PROTO_NAMES common robot_service map_service exploration_service)
 set(ADIT_PROTOS)
 foreach(name ${ADIT_PROTO_NAMES})
   list(APPEND ADIT_PROTOS ${CMAKE_CURRENT_SOURCE_DIR}/adit/v1/${name}.proto)

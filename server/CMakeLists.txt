@@ -24,6 +24,8 @@ add_library(adit_server
   map_server.cc
   map_service.cc
   memory_budget.cc
+  exploration_service.cc
+  exploration_service_goals.cc
   plan_route.cc
   proto_json.cc
   robot_service.cc
@@ -36,7 +38,8 @@ add_library(adit_server
 target_include_directories(adit_server PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/generated)
 target_include_directories(adit_server PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(adit_server
-  PUBLIC adit_proto adit_proto_convert adit_backend adit_planning adit_core gRPC::grpc++ absl::status
+  PUBLIC adit_proto adit_proto_convert adit_backend adit_planning adit_exploration adit_core
+         gRPC::grpc++ absl::status
          absl::statusor Threads::Threads
   PRIVATE SQLite::SQLite3 ZLIB::ZLIB absl::strings Boost::headers OpenSSL::SSL)
 

@@ -119,6 +119,24 @@ void AddLimitOptions(CLI::App& app, CommandLine* line) {
                  "PlanRoute's search stops after this long (not found, the reason says so)")
       ->capture_default_str()
       ->check(CLI::Range(0.01, 3600.0));
+  app.add_option("--goal-lease-s", options.exploration.assign.goal_lease_s,
+                 "NextGoal: a robot's goal is freed for the others when the robot has not asked "
+                 "for a goal this long")
+      ->capture_default_str()
+      ->check(CLI::Range(0.01, 86400.0));
+  app.add_option("--explore-beta", options.exploration.assign.beta_m2_per_m,
+                 "NextGoal: m² of a frontier's gain that one metre of route cost is worth")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1000.0));
+  app.add_option("--explore-discount-radius-m", options.exploration.assign.discount_radius_m,
+                 "NextGoal: a frontier this close to another robot's goal keeps none of its gain "
+                 "(linearly more with distance)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.01, 100.0));
+  app.add_option("--explore-resolution-m", options.exploration.resolution_m,
+                 "NextGoal: resolution of the component map the frontiers are found on")
+      ->capture_default_str()
+      ->check(CLI::Range(0.01, 1.0));
   app.add_flag("--plan-from-submaps", line->plan_from_submaps,
                "PlanRoute draws its map from the submaps at each new version instead of following "
                "the live view's tiles (slower; for comparison)");

@@ -165,6 +165,9 @@ absl::Status ValidateLimits(const ServerOptions& options) {
     return absl::InvalidArgumentError("maximum message sizes must be positive");
   }
   if (absl::Status s = options.map_query.Validate(); !s.ok()) return s;
+  if (absl::Status s = options.exploration.Validate(); !s.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat("exploration: ", s.message()));
+  }
   const int max_threads = MaxThreads(options);
   if (absl::Status s = options.upload_streams.Validate(max_threads, std::max(4, max_threads / 4));
       !s.ok()) {
@@ -261,6 +264,9 @@ absl::StatusOr<std::unique_ptr<MapServer>> MapServer::Create(const ServerOptions
       options.map_query, &server->gate_, server->publisher_.get());
   server->map_service_->SetRobotActivity(
       [robots = server->robot_service_.get()] { return robots->Activity(); });
+  server->exploration_service_ = std::make_unique<ExplorationServiceImpl>(
+      server->store_.get(), server->worker_.get(), server->map_service_.get(),
+      server->authenticator_.get(), options.exploration, &server->gate_);
   server->gate_.set_restoring(server->store_->submap_count());
   if (!options.http_listen.empty()) {
     WebServerOptions web = options.web;
@@ -295,6 +301,7 @@ absl::StatusOr<std::unique_ptr<MapServer>> MapServer::Create(const ServerOptions
   ConfigureChannel(options, &builder);
   builder.RegisterService(server->robot_service_.get());
   builder.RegisterService(server->map_service_.get());
+  builder.RegisterService(server->exploration_service_.get());
   // Read-budget leases that last until their call's answer is sent (server/call_leases.h).
   std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> interceptors;
   interceptors.push_back(server->map_service_->call_leases().Factory());

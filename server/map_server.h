@@ -34,6 +34,7 @@
 #include "backend/types/map_snapshot.h"
 #include "proto/convert.h"
 #include "backend/tiled_map.h"
+#include "server/exploration_service.h"
 #include "server/map_publisher.h"
 #include "server/map_service.h"
 #include "server/robot_service.h"
@@ -64,6 +65,7 @@ struct ServerOptions {
   UploadStreamOptions upload_streams;  // must leave max(4, max_threads / 4) threads
   proto_convert::SubmapLimits submap_limits;
   MapQueryOptions map_query;
+  ExplorationServiceOptions exploration;   // NextGoal (server/exploration_service.h)
   backend::TiledMapOptions map_tiles;       // the live view (server/map_publisher.h)
   MapPublisherOptions map_publisher;        // its idle time, cache, priority, coalescing
   backend::MapBuilderOptions map_builder;   // see backend/backend_config.h for the JSON form
@@ -113,6 +115,7 @@ class MapServer {
   const SubmapStore& store() const { return *store_; }
   GraphWorker& worker() { return *worker_; }
   MapServiceImpl& map_service() { return *map_service_; }
+  ExplorationServiceImpl& exploration_service() { return *exploration_service_; }
   MapPublisher& publisher() { return *publisher_; }
   int64_t replayed_submaps() const { return replayed_; }
   // Stored submaps left out of the restore: beyond the coordinate bounds (warned on stderr).
@@ -131,6 +134,7 @@ class MapServer {
   std::unique_ptr<Authenticator> authenticator_;
   std::unique_ptr<RobotServiceImpl> robot_service_;
   std::unique_ptr<MapServiceImpl> map_service_;
+  std::unique_ptr<ExplorationServiceImpl> exploration_service_;
   std::unique_ptr<grpc::Server> server_;
   std::unique_ptr<WebServer> web_;  // after the services: stopped and destroyed before them
   std::string host_;

@@ -1,7 +1,9 @@
 #include "backend/planning/cspace.h"
 
+#include <chrono>
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <numbers>
 
 #include "absl/strings/str_cat.h"
@@ -17,6 +19,35 @@ double DistanceToRectangle(const Eigen::Vector2d& u, double hx, double hy) {
   const double dx = std::max(0.0, std::abs(u.x()) - hx);
   const double dy = std::max(0.0, std::abs(u.y()) - hy);
   return std::hypot(dx, dy);
+}
+
+FootprintContact ContactAt(const CostGrid& grid, const FootprintOptions& footprint, double x_m,
+                           double y_m, double theta_rad) {
+  const double res = grid.geometry.resolution_m;
+  const double hx = 0.5 * footprint.length_m, hy = 0.5 * footprint.width_m;
+  const int r = int(std::ceil((footprint.circumscribed_radius_m() + res) / res));
+  const Eigen::Array2i c = grid.CellOf(Eigen::Vector2d(x_m, y_m));
+  const double cs = std::cos(theta_rad), sn = std::sin(theta_rad);
+  FootprintContact contact;
+  contact.distance_m = std::numeric_limits<double>::infinity();
+  for (int iy = c.y() - r; iy <= c.y() + r; ++iy) {
+    for (int ix = c.x() - r; ix <= c.x() + r; ++ix) {
+      const float cost = grid.At(ix, iy);
+      if (cost <= 0) continue;
+      const Eigen::Vector2d o = grid.CellCenter(ix, iy) - Eigen::Vector2d(x_m, y_m);
+      const Eigen::Vector2d u(cs * o.x() + sn * o.y(), -sn * o.x() + cs * o.y());
+      const double d = DistanceToRectangle(u, hx, hy);
+      if (cost >= kLethalCost) {
+        if (d < contact.distance_m) contact = {d, ix, iy, contact.terrain};
+        continue;
+      }
+      if (d > footprint.clearance_m) continue;
+      const bool under_wheel = d == 0 && std::abs(u.y()) >= hy - footprint.wheel_bar_width_m;
+      contact.terrain = std::max(
+          contact.terrain, cost * float(under_wheel ? footprint.wheel_weight : 1.0));
+    }
+  }
+  return contact;
 }
 
 absl::Status FootprintOptions::Validate() const {
@@ -266,10 +297,12 @@ CSpace::Tile* CSpace::TileFor(int tx, int ty) {
     tiles_.clear();
     std::fill(dense_.begin(), dense_.end(), nullptr);
   }
+  const auto t0 = std::chrono::steady_clock::now();
   auto tile = std::make_unique<Tile>();
   tile->source_hash = SourceHash(tx, ty);
   BuildTile(tx, ty, tile.get());
   ++tiles_built_;
+  build_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   slot = tile.get();
   tiles_[WorldKey(tx, ty)] = std::move(tile);
   return slot;
@@ -295,6 +328,18 @@ uint8_t CSpace::MinCost(int ix, int iy) {
 uint8_t CSpace::CostAt(double x_m, double y_m, double theta_rad) {
   const Eigen::Array2i c = grid_->CellOf(Eigen::Vector2d(x_m, y_m));
   return Cost(c.x(), c.y(), kernels_.BinOf(theta_rad));
+}
+
+uint8_t CSpace::MarginCost(double x_m, double y_m, double theta_rad) const {
+  const double res = grid_->geometry.resolution_m;
+  const Eigen::Array2i c = grid_->CellOf(Eigen::Vector2d(x_m, y_m));
+  if (!grid_->Contains(c.x(), c.y())) return kLethal;
+  const FootprintContact contact = ContactAt(*grid_, footprint_, x_m, y_m, theta_rad);
+  if (contact.Overlaps(res) || contact.terrain >= kLethalCost) return kLethal;
+  const double ring_m = footprint_.clearance_m + res * std::sqrt(0.5);
+  const double margin = std::clamp(1.0 - contact.distance_m / ring_m, 0.0, 1.0);
+  const double cost = std::max(margin, double(contact.terrain));
+  return uint8_t(std::min(254.0, std::round(cost * 254.0)));
 }
 
 void CSpace::BuildAll() {

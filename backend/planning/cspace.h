@@ -49,6 +49,19 @@ struct FootprintOptions {
 // Distance from the point u (robot frame) to the rectangle [-hx, hx] x [-hy, hy] (0 inside).
 double DistanceToRectangle(const Eigen::Vector2d& u, double hx, double hy);
 
+// The footprint rectangle (no clearance) at one exact pose against the cost grid.
+struct FootprintContact {
+  double distance_m = 0;  // to the centre of the nearest lethal cell (infinity: none within reach)
+  int ix = 0, iy = 0;     // that cell
+  float terrain = 0;      // max of weight × cost over the non-lethal cells within clearance_m
+  // The rectangle reaches into an occupied (or unknown) cell: a lethal cell centre closer than
+  // half a cell.
+  bool Overlaps(double resolution_m) const { return distance_m < 0.5 * resolution_m; }
+};
+// Looks at the cells within the circumscribed radius (+ a cell) of (x, y).
+FootprintContact ContactAt(const CostGrid& grid, const FootprintOptions& footprint,
+                           double x_m, double y_m, double theta_rad);
+
 // A box of grid cells [x0, x1] x [y0, y1] (inclusive; may reach outside the grid).
 struct CellBox {
   int x0 = 0, y0 = 0, x1 = -1, y1 = -1;
@@ -109,6 +122,12 @@ class CSpace {
   uint8_t MinCost(int ix, int iy);
   // The cost at a metric pose.
   uint8_t CostAt(double x_m, double y_m, double theta_rad);
+  // The cost of the exact pose with the clearance margin as a cost instead of lethal (like the
+  // inflation zone of Nav2's costmaps): kLethal when the footprint overlaps a lethal cell (or a
+  // wheel a step), else the largest of the terrain under it and 1 − d / (clearance_m + half a
+  // cell diagonal) for the distance d to the nearest lethal cell, rising towards obstacles.
+  // Computed on each call (not cached): for the few poses near a start or goal in the margin.
+  uint8_t MarginCost(double x_m, double y_m, double theta_rad) const;
 
   // At most this many tiles are kept (0: no limit); building one more first drops them all
   // (they are rebuilt on demand), so a search over a large map holds bounded memory.
@@ -120,6 +139,7 @@ class CSpace {
 
   void BuildAll();                 // every tile (benchmarks, warm-up)
   int64_t tiles_built() const { return tiles_built_; }  // since construction (for tests)
+  double build_seconds() const { return build_seconds_; }  // building tiles, since construction
   int tiles_cached() const;
   // Bytes held: the cost grid, the integral images and the tiles built.
   int64_t MemoryBytes() const;
@@ -162,6 +182,7 @@ class CSpace {
   int64_t tiles_built_ = 0;
   int64_t max_tiles_ = 0;
   int64_t tiles_dropped_ = 0;
+  double build_seconds_ = 0;
 };
 
 }  // namespace adit::backend::planning

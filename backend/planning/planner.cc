@@ -57,6 +57,12 @@ absl::Status PlannerOptions::Validate() const {
     return absl::InvalidArgumentError("max_plan_s: must be in (0, 3600] s");
   }
   if (smoothing_iterations < 0) return absl::InvalidArgumentError("smoothing_iterations: must be >= 0");
+  if (!(margin_escape_m >= 0 && margin_escape_m <= 5)) {
+    return absl::InvalidArgumentError("margin_escape_m: must be in [0, 5] m");
+  }
+  if (!(max_escape_m >= 0 && max_escape_m <= 1)) {
+    return absl::InvalidArgumentError("max_escape_m: must be in [0, 1] m");
+  }
   return absl::OkStatus();
 }
 
@@ -95,6 +101,7 @@ struct Planner::Field {
   Eigen::Vector2d goal_m;
   double radius_m = 0;
   int seeds = 0;
+  bool soft_goal = false;  // no pose fits outside the margin in the goal region: seeded around it
   int w = 0, h = 0;
   std::vector<float> dist;
   std::vector<uint8_t> settled;
@@ -171,17 +178,37 @@ Planner::Field* Planner::FieldFor(const Eigen::Vector2d& goal_m, double radius_m
   const uint8_t threshold = ThresholdByte(options_.cost_threshold);
   const double res = grid.geometry.resolution_m;
   const Eigen::Array2i g = grid.CellOf(goal_m);
-  const int r = int(std::ceil(radius_m / res)) + 1;
-  for (int iy = g.y() - r; iy <= g.y() + r; ++iy) {
-    for (int ix = g.x() - r; ix <= g.x() + r; ++ix) {
-      if (!grid.Contains(ix, iy)) continue;
-      if ((grid.CellCenter(ix, iy) - goal_m).norm() > std::max(radius_m, 0.5 * res)) continue;
-      if (cspace_->MinCost(ix, iy) >= threshold) continue;
-      const int c = iy * field->w + ix;
-      field->dist[size_t(c)] = 0;
-      field->open.emplace(0.0f, c);
-      ++field->seeds;
+  // The cells within `reach` of the goal where some heading fits, at their distance beyond
+  // radius_m (0 inside the goal region).
+  auto seed = [&](double reach) {
+    const int r = int(std::ceil(reach / res)) + 1;
+    for (int iy = g.y() - r; iy <= g.y() + r; ++iy) {
+      for (int ix = g.x() - r; ix <= g.x() + r; ++ix) {
+        if (!grid.Contains(ix, iy)) continue;
+        const double d = (grid.CellCenter(ix, iy) - goal_m).norm();
+        if (d > std::max(reach, 0.5 * res)) continue;
+        if (cspace_->MinCost(ix, iy) >= threshold) continue;
+        const int c = iy * field->w + ix;
+        const float offset = float(std::max(0.0, d - radius_m));
+        field->dist[size_t(c)] = offset;
+        field->open.emplace(offset, c);
+        ++field->seeds;
+      }
     }
+  };
+  seed(radius_m);
+  auto fits_in_margin = [&] {
+    for (int k = 0; k < 16; ++k) {
+      if (cspace_->MarginCost(goal_m.x(), goal_m.y(), k * std::numbers::pi / 8) < threshold) {
+        return true;
+      }
+    }
+    return false;
+  };
+  if (field->seeds == 0 && options_.margin_escape_m > 0 && fits_in_margin()) {
+    // The last metres to the goal run inside the margin (Search::SampleCost).
+    field->soft_goal = true;
+    seed(radius_m + options_.margin_escape_m);
   }
   field_ = std::move(field);
   return field_.get();
@@ -337,7 +364,7 @@ class Planner::Search {
   Search(Planner* planner, const PlanRequest& request, Stopper* stopper);
 
   // Why the search cannot start (the start outside the map or in collision), or nullopt.
-  std::optional<std::string> StartProblem() const;
+  std::optional<std::string> StartProblem();
   // The path to the goal region, grown from goal_radius_m until one is found (then it becomes
   // the planner's previous path), or the reason there is none ("unnavigable: ...").
   void Run(PlanResult* result);
@@ -360,11 +387,17 @@ class Planner::Search {
   // The weighted A* to the goal region of `radius` (the goal node, or -1) and its expansions.
   int SearchTo(Field* field, float h_start, double radius, Frontier* frontier,
                int64_t* expansions);
-  void Expand(Field* field, int ni, bool may_splice, Frontier* frontier);
+  void Expand(Field* field, double radius, int ni, bool may_splice, Frontier* frontier);
   // The path to `goal_node` (and the rest of the previous path when it joined it), smoothed.
   void TakePath(const Frontier& frontier, int goal_node, double radius, PlanResult* result);
   // Why no path reaches the goal region of `radius`, or "" when a search is to be run.
   std::string FieldProblem(const Field* field, float h_start, double radius) const;
+  // The C-space cost of a motion sample; inside the margin near a start or goal in it, the
+  // margin's cost (CSpace::MarginCost).
+  uint8_t SampleCost(double x, double y, double theta, const Field* field) const;
+  // The heuristic of a pose: the distance field where some heading fits the cell, else (a pose
+  // in the margin) the straight distance to the goal region.
+  float Heuristic(Field* field, double x, double y, double radius) const;
 
   Planner* planner_;
   const PlanRequest& request_;
@@ -378,6 +411,7 @@ class Planner::Search {
   const uint8_t threshold_;
   const Eigen::Array2i start_cell_;
   const double theta0_;
+  bool soft_start_ = false;  // the start is inside the clearance margin
   // Motion table: heading index k (θ = θ0 + k·bin) -> samples of each primitive.
   std::vector<std::vector<Motion>> motions_;
   int stride_ = 1;
@@ -404,19 +438,64 @@ Planner::Search::Search(Planner* planner, const PlanRequest& request, Stopper* s
       start_cell_(grid_.CellOf(Eigen::Vector2d(request_.start.x(), request_.start.y()))),
       theta0_(request_.start.theta()) {}
 
-std::optional<std::string> Planner::Search::StartProblem() const {
+std::optional<std::string> Planner::Search::StartProblem() {
   if (!grid_.Contains(start_cell_.x(), start_cell_.y())) {
     return absl::StrFormat("the start (%.2f, %.2f) is outside the map", request_.start.x(),
                            request_.start.y());
   }
-  const uint8_t start_cost = cspace_->CostAt(request_.start.x(), request_.start.y(), request_.start.theta());
-  if (start_cost >= threshold_) {
-    return absl::StrFormat(
-        "the start pose (%.2f, %.2f, %.2f rad) is in collision: the footprint with %.2f m "
-        "clearance overlaps an obstacle or unknown space",
-        request_.start.x(), request_.start.y(), request_.start.theta(), cspace_->footprint().clearance_m);
+  const core::Pose2& start = request_.start;
+  if (cspace_->CostAt(start.x(), start.y(), start.theta()) < threshold_) return std::nullopt;
+  if (options_.margin_escape_m > 0 &&
+      cspace_->MarginCost(start.x(), start.y(), start.theta()) < threshold_) {
+    soft_start_ = true;  // inside the clearance margin: planned from, the margin as a cost
+    return std::nullopt;
   }
-  return std::nullopt;
+  FootprintContact contact = ContactAt(grid_, cspace_->footprint(), start.x(), start.y(),
+                                       start.theta());
+  std::string escape = absl::StrFormat(
+      "and no pose within %.2f m ahead or behind (max_escape_m) is clear of it",
+      options_.max_escape_m);
+  if (grid_.At(start_cell_.x(), start_cell_.y()) >= kLethalCost) {
+    contact.ix = start_cell_.x(), contact.iy = start_cell_.y();
+    escape = "with its centre (no escape from inside an obstacle)";
+  }
+  if (!contact.Overlaps(res_)) {
+    return absl::StrFormat(
+        "the start pose (%.2f, %.2f, %.2f rad) is in collision: %s", start.x(), start.y(),
+        start.theta(),
+        contact.terrain >= kLethalCost ? "a wheel stands on a step"
+                                       : absl::StrFormat("the footprint with %.2f m clearance "
+                                                         "overlaps an obstacle or unknown space",
+                                                         cspace_->footprint().clearance_m));
+  }
+  const Eigen::Vector2d cell = grid_.CellCenter(contact.ix, contact.iy);
+  const bool unknown = !grid_.unknown.empty() && grid_.unknown[grid_.Index(contact.ix, contact.iy)];
+  return absl::StrCat(
+      absl::StrFormat("the start pose (%.2f, %.2f, %.2f rad) is in collision: the footprint "
+                      "overlaps the %s cell (%d, %d) at (%.2f, %.2f) ",
+                      start.x(), start.y(), start.theta(), unknown ? "unknown" : "occupied",
+                      contact.ix, contact.iy, cell.x(), cell.y()),
+      escape);
+}
+
+uint8_t Planner::Search::SampleCost(double x, double y, double theta, const Field* field) const {
+  const uint8_t c = cspace_->CostAt(x, y, theta);
+  if (c < threshold_ || !(soft_start_ || field->soft_goal)) return c;
+  const double reach = options_.margin_escape_m;
+  const bool near_start =
+      soft_start_ && std::hypot(x - request_.start.x(), y - request_.start.y()) <= reach;
+  const bool near_goal =
+      field->soft_goal && (Eigen::Vector2d(x, y) - request_.goal_m).norm() <= field->radius_m + reach;
+  return near_start || near_goal ? cspace_->MarginCost(x, y, theta) : c;
+}
+
+float Planner::Search::Heuristic(Field* field, double x, double y, double radius) const {
+  const Eigen::Array2i cell = grid_.CellOf(Eigen::Vector2d(x, y));
+  if (cspace_->MinCost(cell.x(), cell.y()) < threshold_) {
+    return field->Get(cspace_, cell.x(), cell.y(), options_.cost_weight, threshold_, stopper_);
+  }
+  if (!(soft_start_ || field->soft_goal)) return kInf;
+  return float(std::max(0.0, (Eigen::Vector2d(x, y) - request_.goal_m).norm() - radius));
 }
 
 void Planner::Search::BuildMotions() {
@@ -572,10 +651,8 @@ void Planner::Search::Run(PlanResult* result) {
   std::string reason;
   while (!stopper_->Check()) {
     Field* field = planner_->FieldFor(request_.goal_m, radius, stopper_);
-    const float h_start = field->seeds == 0
-                              ? kInf
-                              : field->Get(cspace_, start_cell_.x(), start_cell_.y(),
-                                           options_.cost_weight, threshold_, stopper_);
+    const float h_start =
+        field->seeds == 0 ? kInf : Heuristic(field, request_.start.x(), request_.start.y(), radius);
     if (stopper_->stopped()) break;
     reason = FieldProblem(field, h_start, radius);
     if (reason.empty()) {
@@ -585,6 +662,9 @@ void Planner::Search::Run(PlanResult* result) {
       result->expansions += expansions;
       if (goal_node >= 0) {
         TakePath(frontier, goal_node, radius, result);
+        const PathPose& end = result->path.back();
+        result->start_in_margin = soft_start_;
+        result->goal_in_margin = cspace_->CostAt(end.x_m, end.y_m, end.theta_rad) >= threshold_;
         return;
       }
       if (stopper_->stopped()) break;
@@ -635,20 +715,21 @@ int Planner::Search::SearchTo(Field* field, float h_start, double radius, Fronti
          std::abs(AngleDiff(theta, *request_.goal_theta_rad)) <= options_.goal_heading_tolerance_rad)) {
       return ni;
     }
-    Expand(field, ni, may_splice, frontier);
+    Expand(field, radius, ni, may_splice, frontier);
   }
   return -1;
 }
 
 // Pushes the states the motions_ from node `ni` reach clear of the C-space threshold_.
-void Planner::Search::Expand(Field* field, int ni, bool may_splice, Frontier* frontier) {
+void Planner::Search::Expand(Field* field, double radius, int ni, bool may_splice,
+                             Frontier* frontier) {
   std::vector<Node>& nodes = frontier->nodes;
   const Node node = nodes[size_t(ni)];
   for (const Motion& motion : motions_[size_t(node.k)]) {
     double cost_sum = 0;
     bool free = true;
     for (const Eigen::Vector3d& o : motion.offsets) {
-      const uint8_t c = cspace_->CostAt(node.x + o.x(), node.y + o.y(), o.z());
+      const uint8_t c = SampleCost(node.x + o.x(), node.y + o.y(), o.z(), field);
       if (c >= threshold_) {
         free = false;
         break;
@@ -673,9 +754,7 @@ void Planner::Search::Expand(Field* field, int ni, bool may_splice, Frontier* fr
     const int64_t key = KeyOf(x, y, k);
     auto it = frontier->best.find(key);
     if (it != frontier->best.end() && nodes[size_t(it->second)].g <= g) continue;
-    const Eigen::Array2i cell = grid_.CellOf(Eigen::Vector2d(x, y));
-    const float h =
-        field->Get(cspace_, cell.x(), cell.y(), options_.cost_weight, threshold_, stopper_);
+    const float h = Heuristic(field, x, y, radius);
     if (!std::isfinite(h)) continue;
     const int index = int(nodes.size());
     nodes.push_back({x, y, k, g, ni, reverse});
@@ -741,7 +820,11 @@ absl::StatusOr<PlanResult> Planner::Plan(const PlanRequest& request, const PlanC
   Stopper stopper(t0 + std::chrono::duration_cast<Stopper::Clock::duration>(
                            std::chrono::duration<double>(options_.max_plan_s)),
                   control.cancelled);
-  Search search(this, request, &stopper);
+  // A start overlapping an occupied cell: plan from the end of its straight escape.
+  const std::optional<std::pair<core::Pose2, double>> escape = Escape(request.start);
+  PlanRequest from = request;
+  if (escape) from.start = escape->first;
+  Search search(this, from, &stopper);
   if (std::optional<std::string> problem = search.StartProblem()) {
     result.reason = *std::move(problem);
     return finish(result);
@@ -751,27 +834,48 @@ absl::StatusOr<PlanResult> Planner::Plan(const PlanRequest& request, const PlanC
     return absl::CancelledError(absl::StrCat("the plan was cancelled by the caller after ",
                                              result.expansions, " expansions"));
   }
+  if (escape && result.found) {
+    const core::Pose2& s = request.start;
+    result.path.front().reverse = escape->second < 0;
+    result.path.insert(result.path.begin(), PathPose{s.x(), s.y(), s.theta(), false});
+    result.escape_m = std::abs(escape->second);
+    result.length_m = PathLength(result.path);
+    result.cost += result.escape_m * (1.0 + options_.cost_weight);
+  }
   return finish(result);
+}
+
+std::optional<std::pair<core::Pose2, double>> Planner::Escape(const core::Pose2& start) const {
+  const CostGrid& grid = cspace_->grid();
+  const double res = grid.geometry.resolution_m;
+  const FootprintOptions& footprint = cspace_->footprint();
+  const Eigen::Array2i cell = grid.CellOf(Eigen::Vector2d(start.x(), start.y()));
+  // Not from inside a wall: the robot's centre on a lethal cell is refused (StartProblem).
+  if (options_.max_escape_m <= 0 || grid.At(cell.x(), cell.y()) >= kLethalCost ||
+      !ContactAt(grid, footprint, start.x(), start.y(), start.theta()).Overlaps(res)) {
+    return std::nullopt;
+  }
+  const uint8_t threshold = ThresholdByte(options_.cost_threshold);
+  const double c = std::cos(start.theta()), s = std::sin(start.theta());
+  const double step = 0.5 * res;
+  for (double d = step; d <= options_.max_escape_m + 1e-9; d += step) {
+    for (double signed_d : {d, -d}) {
+      if (signed_d < 0 && !options_.allow_reverse) continue;
+      const double x = start.x() + signed_d * c, y = start.y() + signed_d * s;
+      if (cspace_->MarginCost(x, y, start.theta()) < threshold) {
+        return std::make_pair(core::Pose2(x, y, start.theta()), signed_d);
+      }
+    }
+  }
+  return std::nullopt;
 }
 
 double PathClearance(const CostGrid& grid, const FootprintOptions& footprint,
                      const std::vector<PathPose>& path) {
   const double res = grid.geometry.resolution_m;
-  const double hx = 0.5 * footprint.length_m, hy = 0.5 * footprint.width_m;
-  const double reach = footprint.circumscribed_radius_m() + res;
-  const int r = int(std::ceil(reach / res));
   double best = std::numeric_limits<double>::infinity();
   auto check = [&](double x, double y, double theta) {
-    const Eigen::Array2i c = grid.CellOf(Eigen::Vector2d(x, y));
-    const double cs = std::cos(theta), sn = std::sin(theta);
-    for (int iy = c.y() - r; iy <= c.y() + r; ++iy) {
-      for (int ix = c.x() - r; ix <= c.x() + r; ++ix) {
-        if (grid.At(ix, iy) < kLethalCost) continue;
-        const Eigen::Vector2d o = grid.CellCenter(ix, iy) - Eigen::Vector2d(x, y);
-        const Eigen::Vector2d u(cs * o.x() + sn * o.y(), -sn * o.x() + cs * o.y());
-        best = std::min(best, DistanceToRectangle(u, hx, hy));
-      }
-    }
+    best = std::min(best, ContactAt(grid, footprint, x, y, theta).distance_m);
   };
   for (size_t i = 0; i < path.size(); ++i) {
     if (i == 0) {

@@ -20,6 +20,13 @@
 // Goal region: the cells within goal_radius_m of the goal (and, with a goal heading, poses within
 // goal_heading_tolerance_rad); when no path reaches it the radius grows by goal_growth up to
 // max_goal_radius_m; then the answer is "unnavigable" with the reason.
+// Starts and goals in the clearance margin: a start whose footprint clears the occupied cells
+// but not by clearance_m (the C-space calls it lethal) is planned from: within margin_escape_m
+// of it the search may enter such poses at their CSpace::MarginCost (rising towards the
+// obstacle, heuristic: the straight distance), so the route leaves the margin the cheapest way;
+// likewise within margin_escape_m of a goal with no pose outside the margin in its region (the
+// distance field is then seeded around it). A start that overlaps an occupied cell first gets a
+// straight escape (PlanResult::escape_m) or a reason naming the cell.
 // Replanning to the same goal on an unchanged C-space from a pose on the previous path returns
 // the rest of that path (checked again) without searching. From anywhere else the search may
 // also end by joining the previous path (a splice): a state within step_m of a previous path
@@ -78,6 +85,14 @@ struct PlannerOptions {
   int64_t max_expansions = 2'000'000;
   double max_plan_s = 3.0;  // time budget of one Plan() (s), in (0, 3600]
   int smoothing_iterations = 60;
+  // A start or goal inside the clearance margin (the footprint clear of occupied cells, not of
+  // clearance_m): the route may run inside the margin within this distance of it, at the
+  // margin's cost (CSpace::MarginCost), [0, 5] m. 0: such starts are refused, and goals are
+  // only reached from outside the margin.
+  double margin_escape_m = 0.5;
+  // A start whose footprint overlaps an occupied cell (not its centre) first drives straight,
+  // forward or in reverse, at most this far to the nearest pose out of the overlap, [0, 1] m.
+  double max_escape_m = 0.15;
   absl::Status Validate() const;
 };
 
@@ -96,6 +111,9 @@ struct PlanResult {
   int64_t expansions = 0;
   bool reused = false;             // the rest of the previous path, no search
   bool spliced = false;            // a search that joined the previous path
+  bool start_in_margin = false;    // the route starts inside the clearance margin
+  bool goal_in_margin = false;     // it ends inside it (no pose near the goal is outside it)
+  double escape_m = 0;             // the straight escape of a start overlapping an occupied cell
   double seconds = 0;
 };
 
@@ -132,6 +150,9 @@ class Planner {
   // Poses at and after movable_end stay where they are (as do the ends and cusps).
   void Smooth(std::vector<PathPose>* path, size_t movable_end = SIZE_MAX);
   std::optional<PlanResult> Reuse(const PlanRequest& request);
+  // A start whose footprint overlaps an occupied cell: the nearest pose along its heading
+  // (forward or in reverse, within margin_escape_m) where it does not, and the signed distance.
+  std::optional<std::pair<core::Pose2, double>> Escape(const core::Pose2& start) const;
 
   CSpace* cspace_;
   PlannerOptions options_;

@@ -11,6 +11,8 @@ target_compile_definitions(server_process_test PRIVATE ADIT_SERVER_BINARY="$<TAR
 add_dependencies(server_process_test adit-server)
 adit_add_test(multi_robot_test SOURCES multi_robot_test.cc LIBS adit_multi_robot adit_core)
 adit_add_test(plan_route_test SOURCES plan_route_test.cc LIBS adit_server)
+adit_add_test(exploration_goals_test SOURCES exploration_goals_test.cc LIBS adit_server)
+adit_add_test(exploration_service_test SOURCES exploration_service_test.cc LIBS adit_server)
 adit_add_test(server_read_budget_test SOURCES read_budget_test.cc
               LIBS adit_server PkgConfig::HTTPLIB)
 adit_add_test(watch_map_test SOURCES watch_map_test.cc LIBS adit_server adit_client)

@@ -316,6 +316,93 @@ TEST(Planner, ACancelledPlanStopsWithinAFewPolls) {
   EXPECT_LT(seconds, 0.5);
 }
 
+// A 6 x 3 m room; its bottom wall's top cell centres lie at y = 0.075 (cells up to y = 0.1).
+CostGrid Room() {
+  CostGrid g = FreeGrid(6, 3);
+  Border(&g);
+  return g;
+}
+constexpr double kWallTop = 0.075;  // the highest wall cell centre of the bottom wall
+
+TEST(Planner, PlansFromAStartInsideTheClearanceMargin) {
+  // Parallel to the wall, the footprint's side 0.08 m from it: clear of the wall, not of the
+  // 0.15 m clearance (the "parked 0.3 m from a wall").
+  const double y = kWallTop + 0.175 + 0.08;
+  World w(Room());
+  ASSERT_EQ(w.cspace.CostAt(1.0, y, 0.0), CSpace::kLethal);
+  const PlanResult r = w.Plan(1.0, y, 0.0, 5.0, 2.0);
+  ASSERT_TRUE(r.found) << r.reason;
+  EXPECT_TRUE(r.start_in_margin);
+  EXPECT_FALSE(r.goal_in_margin);
+  EXPECT_EQ(r.escape_m, 0);
+  EXPECT_NEAR(r.path.front().y_m, y, 1e-9);
+  // It never touches the wall, and leaves the margin within margin_escape_m of the start.
+  EXPECT_GE(PathClearance(*w.grid, w.cspace.footprint(), r.path), 0.025);
+  for (const PathPose& p : r.path) {
+    if (std::hypot(p.x_m - 1.0, p.y_m - y) > 0.5) {
+      EXPECT_LT(w.cspace.CostAt(p.x_m, p.y_m, p.theta_rad), CSpace::kLethal) << p.x_m << "," << p.y_m;
+    }
+  }
+  // The margin is a cost rising towards the wall.
+  EXPECT_LT(w.cspace.MarginCost(1.0, y + 0.05, 0.0), w.cspace.MarginCost(1.0, y, 0.0));
+  EXPECT_LT(w.cspace.MarginCost(1.0, y, 0.0), w.cspace.MarginCost(1.0, y - 0.05, 0.0));
+  // Without the margin as a cost, the start is refused (the behaviour before).
+  PlannerOptions strict;
+  strict.margin_escape_m = 0;
+  World w0(Room(), FootprintOptions{}, strict);
+  const PlanResult r0 = w0.Plan(1.0, y, 0.0, 5.0, 2.0);
+  EXPECT_FALSE(r0.found);
+  EXPECT_NE(r0.reason.find("in collision"), std::string::npos) << r0.reason;
+}
+
+TEST(Planner, AStartOverlappingAWallEscapesStraightFirst) {
+  // Facing away from the wall, its back 0.02 m into the wall's top cells.
+  const double y = kWallTop + 0.225 - 0.02;
+  World w(Room());
+  ASSERT_TRUE(ContactAt(*w.grid, w.cspace.footprint(), 1.0, y, M_PI / 2).Overlaps(0.05));
+  const PlanResult r = w.Plan(1.0, y, M_PI / 2, 5.0, 2.0);
+  ASSERT_TRUE(r.found) << r.reason;
+  EXPECT_GT(r.escape_m, 0);
+  EXPECT_LE(r.escape_m, 0.05 + 1e-9);
+  ASSERT_GE(r.path.size(), 3u);
+  EXPECT_NEAR(r.path[1].y_m - r.path[0].y_m, r.escape_m, 1e-9);  // forward, along the heading
+  EXPECT_FALSE(r.path[1].reverse);
+  EXPECT_FALSE(ContactAt(*w.grid, w.cspace.footprint(), r.path[1].x_m, r.path[1].y_m,
+                         r.path[1].theta_rad).Overlaps(0.05));
+  EXPECT_NEAR(r.length_m, PathLength(r.path), 1e-9);
+}
+
+TEST(Planner, AnOverlappingStartWithNoStraightEscapeNamesTheCell) {
+  // Parallel to the wall and into it: driving along the heading never clears it.
+  const double y = kWallTop + 0.175 - 0.02;
+  World w(Room());
+  const PlanResult r = w.Plan(1.0, y, 0.0, 5.0, 2.0);
+  EXPECT_FALSE(r.found);
+  EXPECT_NE(r.reason.find("overlaps the occupied cell ("), std::string::npos) << r.reason;
+  EXPECT_NE(r.reason.find("max_escape_m"), std::string::npos) << r.reason;
+  // Facing away from the wall but deeper into it than max_escape_m.
+  const PlanResult deep = w.Plan(1.0, kWallTop + 0.225 - 0.2, M_PI / 2, 5.0, 2.0);
+  EXPECT_FALSE(deep.found);
+  EXPECT_NE(deep.reason.find("overlaps the occupied cell ("), std::string::npos) << deep.reason;
+}
+
+TEST(Planner, ReachesAGoalInsideTheMarginOfANarrowDeadEnd) {
+  // A dead-end corridor 0.5 m wide (the footprint is 0.35 m: 0.075 m each side, < clearance).
+  CostGrid g = FreeGrid(6, 3);
+  Border(&g);
+  Fill(&g, 3.0, 0, 6, 1.25);
+  Fill(&g, 3.0, 1.75, 6, 3);
+  // The goal is 1 m into the corridor: the route may run inside the margin that far.
+  PlannerOptions options;
+  options.margin_escape_m = 1.5;
+  World w(g, FootprintOptions{}, options);
+  const PlanResult r = w.Plan(1.0, 1.5, 0.0, 4.0, 1.5, 0.0);
+  ASSERT_TRUE(r.found) << r.reason;
+  EXPECT_TRUE(r.goal_in_margin);
+  EXPECT_LE(std::hypot(r.path.back().x_m - 4.0, r.path.back().y_m - 1.5), 0.2 + 1e-9);
+  EXPECT_GE(PathClearance(*w.grid, w.cspace.footprint(), r.path), 0.025);
+}
+
 TEST(Planner, RefusesAnglesBeyondTheRange) {
   World w(Maze());
   absl::StatusOr<PlanResult> r =
