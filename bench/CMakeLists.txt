@@ -54,3 +54,6 @@ add_executable(join_bench join_bench.cc)
 target_link_libraries(join_bench PRIVATE adit_multi_robot adit_join_score adit_core CLI11::CLI11
                       nlohmann_json::nlohmann_json)
 target_link_libraries(join_bench PRIVATE adit_source_dir)
+# The server's goal decision for a fleet on a large map (issue 25).
+add_executable(fleet_bench fleet_bench.cc)
+target_link_libraries(fleet_bench PRIVATE adit_server CLI11::CLI11 nlohmann_json::nlohmann_json)

@@ -22,6 +22,7 @@
 // (from --bump-start, else the robot's latest pose, to --follow-goal) is polled every 20 ms until it answers on the
 // new version: that first call's server time, map update time and tiles rewritten, then the
 // same request once more (search only).
+// With --margin-starts N: starts inside the clearance margin (MarginStarts below).
 // Prints one JSON object (and writes it to --out).
 #include <algorithm>
 #include <chrono>
@@ -296,6 +297,68 @@ int Bumps(const std::string& server, const std::string& robot, int bumps,
 
 }  // namespace
 
+// --margin-starts N: the issue's reproduction. N seeded starts on free cells whose nearest
+// occupied or unknown cell centre lies 0.25-0.46 m from the robot's centre, heading 0, each to a
+// goal >= 10 m away where some heading fits; how many are planned from, the escapes, and the
+// refusals with their reasons.
+int MarginStarts(const planning::CostGrid& grid, int n, int seed, const planning::PlannerOptions& options,
+                 int headings, const std::string& out_path) {
+  const int w = grid.width(), h = grid.height();
+  const double res = grid.geometry.resolution_m;
+  const planning::FootprintOptions footprint;
+  planning::CSpace cspace(footprint, headings);
+  cspace.Update(std::make_shared<planning::CostGrid>(grid), 1);
+  std::mt19937 rng(seed);
+  std::vector<int> starts, goals;
+  const int r = int(std::ceil(0.46 / res)) + 1;
+  for (int iy = 0; iy < h; ++iy) {
+    for (int ix = 0; ix < w; ++ix) {
+      if (grid.At(ix, iy) > 0) continue;
+      if (cspace.MinCost(ix, iy) < planning::CSpace::kLethal) goals.push_back(iy * w + ix);
+      double nearest = 1e9;
+      for (int dy = -r; dy <= r; ++dy) {
+        for (int dx = -r; dx <= r; ++dx) {
+          if (grid.At(ix + dx, iy + dy) >= planning::kLethalCost) nearest = std::min(nearest, res * std::hypot(dx, dy));
+        }
+      }
+      if (nearest >= 0.25 && nearest <= 0.46) starts.push_back(iy * w + ix);
+    }
+  }
+  nlohmann::json runs = nlohmann::json::array();
+  int planned = 0, in_margin = 0, escaped = 0;
+  std::vector<double> ms;
+  for (int i = 0; i < n && !starts.empty() && !goals.empty(); ++i) {
+    const int s = starts[std::uniform_int_distribution<size_t>(0, starts.size() - 1)(rng)];
+    const Eigen::Vector2d sp = grid.CellCenter(s % w, s / w);
+    Eigen::Vector2d gp;
+    do {
+      const int g = goals[std::uniform_int_distribution<size_t>(0, goals.size() - 1)(rng)];
+      gp = grid.CellCenter(g % w, g / w);
+    } while ((gp - sp).norm() < 10.0);
+    planning::Planner planner(&cspace, options);
+    auto result = planner.Plan({adit::core::Pose2(sp.x(), sp.y(), 0.0), gp, std::nullopt});
+    if (!result.ok()) continue;
+    planned += result->found;
+    in_margin += result->start_in_margin;
+    escaped += result->escape_m > 0;
+    ms.push_back(1e3 * result->seconds);
+    nlohmann::json run = {{"start", {sp.x(), sp.y(), 0.0}}, {"goal", {gp.x(), gp.y()}},
+                          {"found", result->found}, {"start_in_margin", result->start_in_margin},
+                          {"escape_m", result->escape_m}, {"ms", 1e3 * result->seconds}};
+    if (!result->found) run["reason"] = result->reason;
+    runs.push_back(run);
+  }
+  nlohmann::json out = {{"mode", "margin_starts"}, {"starts", int(runs.size())}, {"seed", seed},
+                        {"margin_escape_m", options.margin_escape_m},
+                        {"max_escape_m", options.max_escape_m}, {"found", planned},
+                        {"start_in_margin", in_margin}, {"escaped", escaped},
+                        {"ms_median", Percentile(ms, 0.5)}, {"ms_p95", Percentile(ms, 0.95)},
+                        {"runs", runs}};
+  std::cout << out.dump(2) << "\n";
+  if (!out_path.empty()) std::ofstream(out_path) << out.dump(2) << "\n";
+  return 0;
+}
+
 int main(int argc, char** argv) {
   CLI::App app{"Route planning benchmark (C-space hybrid A* vs 2-D A* on an inflated grid)"};
   std::string map_path = "/tmp/intel_run/map.yaml";
@@ -334,6 +397,14 @@ int main(int argc, char** argv) {
       ->delimiter(',')
       ->expected(3);
   app.add_option("--bumps", bumps, "with --server: re-upload the robot's last submap N times, time the first PlanRoute on each new version");
+  int margin_starts = 0;
+  double margin_escape_m = planning::PlannerOptions{}.margin_escape_m;
+  double max_escape_m = planning::PlannerOptions{}.max_escape_m;
+  app.add_option("--margin-starts", margin_starts,
+                 "instead: N seeded starts 0.25-0.46 m from a wall, heading 0 (issue 25's check)");
+  app.add_option("--margin-escape", margin_escape_m, "PlannerOptions::margin_escape_m (0: refuse "
+                 "starts in the clearance margin, the behaviour before)")->capture_default_str();
+  app.add_option("--max-escape", max_escape_m, "PlannerOptions::max_escape_m")->capture_default_str();
   CLI11_PARSE(app, argc, argv);
   if (bumps > 0) return Bumps(server, robot, bumps, follow_goal, bump_start, out_path);
   if (follow_s > 0) return Follow(server, robot, follow_s, follow_interval_s, follow_goal, out_path);
@@ -344,6 +415,12 @@ int main(int argc, char** argv) {
     return 1;
   }
   auto grid = std::make_shared<planning::CostGrid>(planning::CostFromMapImage(*image));
+  if (margin_starts > 0) {
+    planning::PlannerOptions options;
+    options.margin_escape_m = margin_escape_m;
+    options.max_escape_m = max_escape_m;
+    return MarginStarts(*grid, margin_starts, seed, options, headings, out_path);
+  }
   const int w = grid->width(), h = grid->height();
   const double res = grid->geometry.resolution_m;
   const planning::FootprintOptions footprint;

@@ -55,15 +55,24 @@ absl::Status ExplorationServiceOptions::Validate() const {
   return absl::OkStatus();
 }
 
-ExplorationServiceImpl::ExplorationServiceImpl(SubmapStore* store, GraphWorker* worker,
-                                               MapServiceImpl* maps,
+ExplorationSources ExplorationSources::Of(SubmapStore* store, GraphWorker* worker,
+                                          MapServiceImpl* maps) {
+  ExplorationSources sources;
+  sources.find_robot = [store](const std::string& robot) { return store->FindRobot(robot); };
+  sources.snapshot = [worker] { return worker->snapshot(); };
+  sources.route = [maps](const adit::v1::PlanRouteRequest& request,
+                         std::function<bool()> cancelled) {
+    return maps->Route(request, std::move(cancelled));
+  };
+  return sources;
+}
+
+ExplorationServiceImpl::ExplorationServiceImpl(ExplorationSources sources,
                                                const Authenticator* authenticator,
                                                const ExplorationServiceOptions& options,
                                                const ServingGate* gate,
                                                std::function<double()> now_s)
-    : store_(store),
-      worker_(worker),
-      maps_(maps),
+    : sources_(std::move(sources)),
       authenticator_(authenticator),
       options_(options),
       gate_(gate),
@@ -104,7 +113,7 @@ absl::StatusOr<adit::v1::PlanRouteResponse> ExplorationServiceImpl::RouteTo(
   *request.mutable_start() = start;
   request.set_goal_x_m(candidate.goal_m.x());
   request.set_goal_y_m(candidate.goal_m.y());
-  return maps_->Route(request, cancelled);
+  return sources_.route(request, cancelled);
 }
 
 namespace {
@@ -168,7 +177,7 @@ absl::StatusOr<NextGoalResponse> ExplorationServiceImpl::Decide(
   const auto t0 = std::chrono::steady_clock::now();
   if (absl::Status s = options_.Validate(); !s.ok()) return s;
   if (request.robot().empty()) return Invalid("robot", "required");
-  const std::optional<int32_t> robot = store_->FindRobot(request.robot());
+  const std::optional<int32_t> robot = sources_.find_robot(request.robot());
   if (!robot) return absl::NotFoundError(absl::StrCat("robot: unknown robot '", request.robot(), "'"));
   if (request.has_start()) {
     const adit::v1::Pose2& s = request.start();
@@ -176,7 +185,7 @@ absl::StatusOr<NextGoalResponse> ExplorationServiceImpl::Decide(
       return Invalid("start", "not finite");
     }
   }
-  const std::shared_ptr<const backend::MapSnapshot> snapshot = worker_->snapshot();
+  const std::shared_ptr<const backend::MapSnapshot> snapshot = sources_.snapshot();
   const int32_t component = snapshot->ComponentOf(*robot);
   if (!snapshot->robot_component.contains(*robot)) {
     return absl::FailedPreconditionError(absl::StrCat(

@@ -15,6 +15,8 @@
 #include <functional>
 #include <map>
 #include <memory>
+#include <optional>
+#include <string>
 #include <vector>
 
 #include "absl/status/statusor.h"
@@ -38,6 +40,18 @@ class GraphWorker;
 class MapServiceImpl;
 class SubmapStore;
 
+// What a decision reads: the robots' ids, the graph's latest snapshot and the component's route
+// planner (in the server: the store, the graph worker and MapServiceImpl::Route; a benchmark or
+// test may give its own).
+struct ExplorationSources {
+  std::function<std::optional<int32_t>(const std::string& robot)> find_robot;
+  std::function<std::shared_ptr<const backend::MapSnapshot>()> snapshot;
+  std::function<absl::StatusOr<adit::v1::PlanRouteResponse>(const adit::v1::PlanRouteRequest&,
+                                                            std::function<bool()> cancelled)>
+      route;
+  static ExplorationSources Of(SubmapStore* store, GraphWorker* worker, MapServiceImpl* maps);
+};
+
 struct ExplorationServiceOptions {
   GoalAssignerOptions assign;
   exploration::FrontierOptions frontiers;  // robot_radius_m, sensor_range_m, min_cells, ...
@@ -50,8 +64,7 @@ struct ExplorationServiceOptions {
 class ExplorationServiceImpl final : public adit::v1::ExplorationService::Service {
  public:
   // `now_s` (monotonic seconds; empty: the steady clock) drives the goal leases.
-  ExplorationServiceImpl(SubmapStore* store, GraphWorker* worker, MapServiceImpl* maps,
-                         const Authenticator* authenticator,
+  ExplorationServiceImpl(ExplorationSources sources, const Authenticator* authenticator,
                          const ExplorationServiceOptions& options,
                          const ServingGate* gate = nullptr, std::function<double()> now_s = {});
 
@@ -88,10 +101,8 @@ class ExplorationServiceImpl final : public adit::v1::ExplorationService::Servic
                                   adit::v1::NextGoalResponse* response)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(decide_mutex_);
 
-  SubmapStore* store_;
-  GraphWorker* worker_;
-  MapServiceImpl* maps_;
-  const Authenticator* authenticator_;
+  ExplorationSources sources_;
+  const Authenticator* authenticator_;  // NextGoal's; Decide does not authenticate
   ExplorationServiceOptions options_;
   const ServingGate* gate_;
 

@@ -265,7 +265,8 @@ absl::StatusOr<std::unique_ptr<MapServer>> MapServer::Create(const ServerOptions
   server->map_service_->SetRobotActivity(
       [robots = server->robot_service_.get()] { return robots->Activity(); });
   server->exploration_service_ = std::make_unique<ExplorationServiceImpl>(
-      server->store_.get(), server->worker_.get(), server->map_service_.get(),
+      ExplorationSources::Of(server->store_.get(), server->worker_.get(),
+                             server->map_service_.get()),
       server->authenticator_.get(), options.exploration, &server->gate_);
   server->gate_.set_restoring(server->store_->submap_count());
   if (!options.http_listen.empty()) {

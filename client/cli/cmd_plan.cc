@@ -3,8 +3,10 @@
 //   adit plan --server HOST:PORT --token T --robot NAME --to X,Y[,TH] | --ahead M [--from X,Y,TH]
 //                                                                          (PlanRoute on a server)
 // Prints one JSON object: found, length_m, cost, seconds, reason (when not found), path =
-// [[x, y, theta], ...] (map frame), plus goal_radius_m, expansions and, offline, setup_seconds
-// and search_seconds (the C-space tiles the search touches are built lazily inside it).
+// [[x, y, theta], ...] (map frame), plus goal_radius_m, expansions, start_in_margin,
+// goal_in_margin, escape_m and, offline, setup_seconds (map read, cost grid),
+// cspace_build_seconds (the C-space tiles, built lazily where the search looks) and
+// search_seconds (the search without those builds).
 // --out draws the path (dark grey, start and end marked) on the map image as a PNG.
 // Exit code 0 whether or not a route exists (the answer is the JSON); 1 on bad input.
 #include <chrono>
@@ -124,9 +126,13 @@ absl::Status RunOffline(const PlanFlags& flags, const std::vector<double>& from,
   out["length_m"] = result->length_m;
   out["cost"] = result->cost;
   out["seconds"] = total_s;
-  out["search_seconds"] = result->seconds;
-  out["setup_seconds"] = total_s - result->seconds;  // map read, cost grid (tiles: lazily, in the search)
+  out["cspace_build_seconds"] = cspace.build_seconds();  // inside the plan, where it looked
+  out["search_seconds"] = result->seconds - cspace.build_seconds();
+  out["setup_seconds"] = total_s - result->seconds;  // map read, cost grid
   if (!result->found) out["reason"] = result->reason;
+  out["start_in_margin"] = result->start_in_margin;
+  out["goal_in_margin"] = result->goal_in_margin;
+  out["escape_m"] = result->escape_m;
   out["goal_radius_m"] = result->goal_radius_m;
   out["expansions"] = result->expansions;
   out["tiles_built"] = cspace.tiles_built();

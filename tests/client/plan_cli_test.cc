@@ -32,6 +32,10 @@ TEST(PlanCli, PlansThroughTheDoorAndDrawsThePath) {
   ASSERT_TRUE(j.is_object()) << r.out;
   EXPECT_TRUE(j["found"].get<bool>());
   for (const char* key : {"length_m", "cost", "seconds", "path"}) EXPECT_TRUE(j.contains(key)) << key;
+  // The C-space build (lazily, inside the plan) and the search are told apart.
+  EXPECT_GT(j["cspace_build_seconds"].get<double>(), 0) << j;
+  EXPECT_GE(j["search_seconds"].get<double>(), 0) << j;
+  EXPECT_LE(j["cspace_build_seconds"].get<double>(), j["seconds"].get<double>()) << j;
   EXPECT_FALSE(j.contains("reason"));
   const auto& path = j["path"];
   ASSERT_GE(path.size(), 2u);
