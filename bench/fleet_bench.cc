@@ -135,6 +135,10 @@ int main(int argc, char** argv) {
   CLI::App app{"Goal decision time of the server's exploration service for a fleet"};
   int robots = 5, rounds = 8, seed = 1;
   double size_m = 100;
+  adit::server::ExplorationServiceOptions options;
+  app.add_option("--resolution-m", options.resolution_m, "of the frontiers' map")->capture_default_str();
+  app.add_option("--route-candidates", options.assign.route_candidates,
+                 "frontiers planned in the C-space per decision")->capture_default_str();
   std::string out_path;
   app.add_option("--robots", robots, "robots of the component")->capture_default_str()->check(CLI::Range(1, 50));
   app.add_option("--size-m", size_m, "side of the square world")->capture_default_str()->check(CLI::Range(20.0, 200.0));
@@ -146,7 +150,7 @@ int main(int argc, char** argv) {
   const int n = int(std::lround(size_m / 0.1));
   const std::vector<uint8_t> world = World(n, size_m, uint64_t(seed));
   std::mt19937 rng(uint64_t(seed) + 1);
-  std::vector<adit::v1::Pose2> at(size_t(robots));
+  std::vector<adit::v1::Pose2> at(static_cast<size_t>(robots));
   auto snapshot = std::make_shared<adit::backend::MapSnapshot>();
   snapshot->version = 1;
   for (int r = 0; r < robots; ++r) {
@@ -190,7 +194,19 @@ int main(int argc, char** argv) {
   sources.route = [&routes](const adit::v1::PlanRouteRequest& request, std::function<bool()>) {
     return routes.Route(request);
   };
-  adit::server::ExplorationServiceImpl service(std::move(sources), nullptr, {});
+  adit::server::ExplorationServiceImpl service(std::move(sources), nullptr, options);
+  // The frontier search alone (one robot's, on the frontiers' map), for the breakdown.
+  adit::backend::GlobalMapOptions frontier_map_options;
+  frontier_map_options.component = 0;
+  frontier_map_options.resolution_m = options.resolution_m;
+  const adit::exploration::ExplorationGrid frontier_grid =
+      adit::exploration::ExplorationGrid::FromOccupancyGrid(
+          *AssembleGlobalMap(*snapshot, frontier_map_options));
+  const auto t_frontiers = std::chrono::steady_clock::now();
+  const adit::exploration::FrontierSearch search = adit::exploration::FindFrontiers(
+      frontier_grid, {at[0].x_m(), at[0].y_m()}, options.frontiers);
+  const double frontiers_ms =
+      1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - t_frontiers).count();
 
   std::vector<double> all_ms, first_ms, fresh_ms, kept_ms;
   std::map<std::string, int> reasons;
@@ -223,6 +239,9 @@ int main(int argc, char** argv) {
       {"robots", robots}, {"size_m", size_m}, {"rounds", rounds}, {"seed", seed},
       {"map_cells", {map->width(), map->height()}}, {"map_and_cspace_setup_s", map_s},
       {"cspace_build_s", routes.cspace_build_s()},
+      {"resolution_m", options.resolution_m},
+      {"route_candidates", options.assign.route_candidates},
+      {"frontier_search_ms", frontiers_ms}, {"frontiers", search.frontiers.size()},
       {"decision_ms", Summary(all_ms)}, {"first_decision_ms", Summary(first_ms)},
       {"fresh_assignment_ms", Summary(fresh_ms)}, {"kept_goal_ms", Summary(kept_ms)},
       {"reasons", reasons}, {"distinct_goals_per_round", {{"min", least_distinct}, {"max", most_distinct}}}};

@@ -55,7 +55,7 @@ struct ExplorationSources {
 struct ExplorationServiceOptions {
   GoalAssignerOptions assign;
   exploration::FrontierOptions frontiers;  // robot_radius_m, sensor_range_m, min_cells, ...
-  double resolution_m = 0.1;               // of the map the frontiers are found on, [0.01, 1] m
+  double resolution_m = 0.2;               // of the map the frontiers are found on, [0.01, 1] m
   int cached_maps = 4;                     // (component, version) maps kept, [1, 64]
   int64_t max_map_cells = int64_t{16} << 20;  // a larger component map is refused
   absl::Status Validate() const;
