@@ -172,37 +172,51 @@ absl::StatusOr<bool> ExplorationServiceImpl::AssignBest(
   return true;
 }
 
-absl::StatusOr<NextGoalResponse> ExplorationServiceImpl::Decide(
-    const adit::v1::NextGoalRequest& request, std::function<bool()> cancelled) {
-  const auto t0 = std::chrono::steady_clock::now();
+absl::StatusOr<ExplorationServiceImpl::GoalQuery> ExplorationServiceImpl::ReadRequest(
+    const adit::v1::NextGoalRequest& request) const {
   if (absl::Status s = options_.Validate(); !s.ok()) return s;
   if (request.robot().empty()) return Invalid("robot", "required");
+  GoalQuery query;
   const std::optional<int32_t> robot = sources_.find_robot(request.robot());
   if (!robot) return absl::NotFoundError(absl::StrCat("robot: unknown robot '", request.robot(), "'"));
+  query.robot = *robot;
   if (request.has_start()) {
     const adit::v1::Pose2& s = request.start();
     if (!std::isfinite(s.x_m()) || !std::isfinite(s.y_m()) || !std::isfinite(s.theta_rad())) {
       return Invalid("start", "not finite");
     }
   }
-  const std::shared_ptr<const backend::MapSnapshot> snapshot = sources_.snapshot();
-  const int32_t component = snapshot->ComponentOf(*robot);
-  if (!snapshot->robot_component.contains(*robot)) {
+  query.snapshot = sources_.snapshot();
+  query.component = query.snapshot->ComponentOf(*robot);
+  if (!query.snapshot->robot_component.contains(*robot)) {
     return absl::FailedPreconditionError(absl::StrCat(
-        "robot: the component of '", request.robot(), "' (component ", component,
+        "robot: the component of '", request.robot(), "' (component ", query.component,
         ") has no map yet: upload submaps first"));
   }
-  adit::v1::Pose2 start = request.start();
+  query.start = request.start();
   if (!request.has_start()) {
-    const std::vector<core::TimedPose2> tail = backend::ScanTrajectoryTail(*snapshot, *robot, 1);
+    const std::vector<core::TimedPose2> tail =
+        backend::ScanTrajectoryTail(*query.snapshot, *robot, 1);
     if (tail.empty()) {
       return absl::FailedPreconditionError(
           absl::StrCat("robot: '", request.robot(), "' has no pose in the map yet"));
     }
-    start.set_x_m(tail.back().pose.x());
-    start.set_y_m(tail.back().pose.y());
-    start.set_theta_rad(tail.back().pose.theta());
+    query.start.set_x_m(tail.back().pose.x());
+    query.start.set_y_m(tail.back().pose.y());
+    query.start.set_theta_rad(tail.back().pose.theta());
   }
+  return query;
+}
+
+absl::StatusOr<NextGoalResponse> ExplorationServiceImpl::Decide(
+    const adit::v1::NextGoalRequest& request, std::function<bool()> cancelled) {
+  const auto t0 = std::chrono::steady_clock::now();
+  absl::StatusOr<GoalQuery> query = ReadRequest(request);
+  if (!query.ok()) return query.status();
+  const int32_t robot = query->robot;
+  const int32_t component = query->component;
+  const backend::MapSnapshot* snapshot = query->snapshot.get();
+  const adit::v1::Pose2& start = query->start;
   absl::StatusOr<std::shared_ptr<const exploration::ExplorationGrid>> grid =
       GridOf(*snapshot, component);
   if (!grid.ok()) return grid.status();
@@ -219,14 +233,14 @@ absl::StatusOr<NextGoalResponse> ExplorationServiceImpl::Decide(
     absl::MutexLock lock(&decide_mutex_);
     assigner_.Expire();
     if (request.goal_not_reached()) {
-      if (std::optional<HeldGoal> held = assigner_.HeldBy(*robot)) {
-        assigner_.Blacklist(*robot, held->candidate.goal_m);
+      if (std::optional<HeldGoal> held = assigner_.HeldBy(robot)) {
+        assigner_.Blacklist(robot, held->candidate.goal_m);
       }
     }
-    const std::string withdrawn = assigner_.Withdraw(*robot, component);
+    const std::string withdrawn = assigner_.Withdraw(robot, component);
     response.set_withdrawn(!withdrawn.empty());
     bool answered = false;
-    if (std::optional<HeldGoal> kept = assigner_.Keep(*robot, candidates)) {
+    if (std::optional<HeldGoal> kept = assigner_.Keep(robot, candidates)) {
       absl::StatusOr<adit::v1::PlanRouteResponse> routed = RouteTo(request.robot(), start, kept->candidate, cancelled);
       if (!routed.ok()) return routed.status();
       if (routed->found()) {
@@ -237,17 +251,17 @@ absl::StatusOr<NextGoalResponse> ExplorationServiceImpl::Decide(
                                             kept->candidate.gain_m2));
         answered = true;
       } else {
-        assigner_.Blacklist(*robot, kept->candidate.goal_m);
+        assigner_.Blacklist(robot, kept->candidate.goal_m);
       }
     }
     if (!answered) {
-      absl::StatusOr<bool> assigned = AssignBest(*robot, request.robot(), component, start,
+      absl::StatusOr<bool> assigned = AssignBest(robot, request.robot(), component, start,
                                                  candidates, cancelled, &response);
       if (!assigned.ok()) return assigned.status();
       answered = *assigned;
     }
     if (!answered) {
-      assigner_.Release(*robot);
+      assigner_.Release(robot);
       const bool none = search.frontiers.empty();
       response.set_reason(none ? NextGoalResponse::NO_FRONTIERS : NextGoalResponse::UNREACHABLE);
       response.set_detail(

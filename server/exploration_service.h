@@ -86,6 +86,14 @@ class ExplorationServiceImpl final : public adit::v1::ExplorationService::Servic
     uint64_t version = 0;
     std::shared_ptr<const exploration::ExplorationGrid> grid;
   };
+  // A validated request: the robot, the snapshot read, its component and where it stands.
+  struct GoalQuery {
+    int32_t robot = -1;
+    std::shared_ptr<const backend::MapSnapshot> snapshot;
+    int32_t component = -1;
+    adit::v1::Pose2 start;
+  };
+  absl::StatusOr<GoalQuery> ReadRequest(const adit::v1::NextGoalRequest& request) const;
   absl::StatusOr<std::shared_ptr<const exploration::ExplorationGrid>> GridOf(
       const backend::MapSnapshot& snapshot, int32_t component) ABSL_LOCKS_EXCLUDED(grids_mutex_);
   // The C-space route from `start` to the candidate's goal.

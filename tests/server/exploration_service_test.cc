@@ -33,17 +33,8 @@ class ExplorationServiceTest : public ::testing::Test {
       out << "tok-alpha robot alpha\ntok-beta robot beta\ntok-gamma robot gamma\n"
              "tok-operator operator\n";
     }
-    ServerOptions options;
-    options.data_dir = dir_.file("data");
-    options.listen_address = "127.0.0.1:0";
-    options.announce = false;
-    options.tokens_file = dir_.file("tokens");
-    auto server = MapServer::Start(options);
-    ASSERT_TRUE(server.ok()) << server.status();
-    server_ = std::move(*server);
-    channel_ = testing::InsecureChannel(server_->address());
-    robots_ = adit::v1::RobotService::NewStub(channel_);
-    explore_ = adit::v1::ExplorationService::NewStub(channel_);
+    StartServer();
+    if (HasFatalFailure()) return;
     // Each robot: three submaps 2 m apart, a free band y in [-0.75, 0.25] below a wall,
     // x in [-1, 5]; unknown beyond, so its ends and its lower edge are frontiers, except under
     // the middle submap, whose lowest row is a wall: two frontiers, west and east.
@@ -55,6 +46,20 @@ class ExplorationServiceTest : public ::testing::Test {
       ASSERT_EQ(up.acks.size(), 3u);
     }
     server_->WaitUntilIdle();
+  }
+
+  void StartServer() {
+    ServerOptions options;
+    options.data_dir = dir_.file("data");
+    options.listen_address = "127.0.0.1:0";
+    options.announce = false;
+    options.tokens_file = dir_.file("tokens");
+    auto server = MapServer::Start(options);
+    ASSERT_TRUE(server.ok()) << server.status();
+    server_ = std::move(*server);
+    channel_ = testing::InsecureChannel(server_->address());
+    robots_ = adit::v1::RobotService::NewStub(channel_);
+    explore_ = adit::v1::ExplorationService::NewStub(channel_);
   }
 
   static NextGoalRequest Request(const std::string& robot) {
@@ -126,6 +131,22 @@ TEST_F(ExplorationServiceTest, AGoalNotReachedIsReplacedByAnother) {
   EXPECT_EQ(third.reason(), NextGoalResponse::UNREACHABLE) << third.detail();
   EXPECT_EQ(third.route_size(), 0);
   EXPECT_EQ(server_->exploration_service().HeldGoals().count(0), 0u);
+}
+
+TEST_F(ExplorationServiceTest, AfterARestartTheRobotsGetGoalsAgain) {
+  NextGoalResponse before, after;
+  ASSERT_TRUE(Ask("tok-alpha", Request("alpha"), &before).ok());
+  ExpectRouteToGoal(before);
+  // The assignments are not stored: the restarted server gives goals anew as robots ask.
+  server_.reset();
+  StartServer();
+  ASSERT_FALSE(HasFatalFailure());
+  server_->WaitUntilIdle();
+  EXPECT_TRUE(server_->exploration_service().HeldGoals().empty());
+  ASSERT_TRUE(Ask("tok-alpha", Request("alpha"), &after).ok());
+  ExpectRouteToGoal(after);
+  EXPECT_FALSE(after.kept());
+  EXPECT_EQ(after.frontier_id(), before.frontier_id());  // the same map, the same best frontier
 }
 
 TEST_F(ExplorationServiceTest, AuthAndStatusCodes) {
