@@ -54,3 +54,8 @@ add_executable(join_bench join_bench.cc)
 target_link_libraries(join_bench PRIVATE adit_multi_robot adit_join_score adit_core CLI11::CLI11
                       nlohmann_json::nlohmann_json)
 target_link_libraries(join_bench PRIVATE adit_source_dir)
+# Revisits after long traversals (issue 28 item 3): closed by the final graph, against the truth.
+add_executable(revisit_bench revisit_bench.cc)
+target_link_libraries(revisit_bench PRIVATE adit_slam_pipeline adit_revisit_score adit_backend adit_core
+                      CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_link_libraries(revisit_bench PRIVATE adit_source_dir)

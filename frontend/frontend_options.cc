@@ -83,6 +83,10 @@ const core::OptionTable<FrontendCorrelativeSearchOptions>& FrontendCorrelativeSe
       Number("min_score", &O::min_score, "", Closed(0, 1), "least score of a search result"),
       Number("rebuild_insertions", &O::rebuild_insertions, "", AtLeast(1),
              "the search grids are refreshed every n insertions"),
+      Number("rebuild_step_m", &O::rebuild_step_m, "m", AtLeast(0),
+             "... and before matching a scan this far from the previous one (0 = off)"),
+      Number("rebuild_step_rad", &O::rebuild_step_rad, "rad", AtLeast(0),
+             "... or turned this much from it (0 = off)"),
   };
   return table;
 }

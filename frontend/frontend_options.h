@@ -79,6 +79,13 @@ struct FrontendCorrelativeSearchOptions {
   double rotation_penalty = 0.2;
   double min_score = 0.15;
   int rebuild_insertions = 8;  // refresh the search grids every n insertions
+  // ... and before matching a scan that moved at least this far (or turned this much) from the
+  // previous one, when the grids lack insertions: on key-frame logs (~1 m, often 20-40° between
+  // scans) 8 insertions are 8 m, and a grid without the latest scans pulled matches by up to 20°
+  // toward the parts it still had (aces-corrected: front-end ATE 8.2 m with perfect odometry).
+  // Raw logs (centimetres between scans) never step this far.
+  double rebuild_step_m = 0.5;
+  double rebuild_step_rad = 0.35;
 
   absl::Status Validate() const;
 };

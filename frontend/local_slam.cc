@@ -112,6 +112,7 @@ absl::Status LocalSlam::AddScan(const core::LaserScan& scan) {
       &im.match_points);
 
   const core::Pose2 predicted = have_last_ ? last_local_pose_ * odometry_delta : scan.laser_pose;
+  step_ = odometry_delta;
   if (!submaps_.started()) submaps_.Start(predicted, stats_.scans);
   core::Pose2 pose = predicted;
   Eigen::Matrix3d covariance = im.last_covariance;
@@ -160,14 +161,24 @@ Eigen::Vector3d Offset(const core::Pose2& a, const core::Pose2& b) {
 
 }  // namespace
 
+bool LocalSlam::SearchGridStale(const SubmapBuilder::ActiveSubmap& front) const {
+  if (!front.matcher.built()) return true;
+  const int since = front.insertions - front.insertions_at_rebuild;
+  if (since >= options_.correlative.rebuild_insertions) return true;
+  // A scan far from the previous one sees much that the latest scans saw and the grids lack.
+  const FrontendCorrelativeSearchOptions& o = options_.correlative;
+  return since > 0 &&
+         ((o.rebuild_step_m > 0 && step_.translation().norm() >= o.rebuild_step_m) ||
+          (o.rebuild_step_rad > 0 && std::abs(step_.theta()) >= o.rebuild_step_rad));
+}
+
 core::ScanMatchResult LocalSlam::SearchAndRefine(const core::Pose2& initial, double linear_window_m,
                                                  double angular_window_rad) {
   Impl& im = *impl_;
   SubmapBuilder::ActiveSubmap& front = submaps_.front();
   core::Pose2 candidate = initial;
   if (options_.correlative.enabled) {
-    if (!front.matcher.built() ||
-        front.insertions - front.insertions_at_rebuild >= options_.correlative.rebuild_insertions) {
+    if (SearchGridStale(front)) {
       const auto tr = Clock::now();
       front.matcher.Rebuild(front.grid);
       front.insertions_at_rebuild = front.insertions;

@@ -97,6 +97,10 @@ class LocalSlam {
   core::ScanMatchResult SearchAndRefine(const core::Pose2& initial,
                                         double linear_window_m = 1e9,
                                         double angular_window_rad = 1e9);
+  // Whether the front submap's search grids must be rebuilt before matching the current scan:
+  // never built, rebuild_insertions insertions old, or inserted into since and the scan stepped
+  // rebuild_step_m / rebuild_step_rad from the previous one.
+  bool SearchGridStale(const SubmapBuilder::ActiveSubmap& front) const;
   // The last matched motion continued for dt_s, in the front submap's frame.
   core::Pose2 ConstantVelocityPrediction(double dt_s) const;
   Eigen::Matrix3d OdometryCovariance(const core::Pose2& delta) const;
@@ -110,6 +114,7 @@ class LocalSlam {
   bool have_last_ = false;
   bool finished_ = false;
   core::Pose2 last_local_pose_;
+  core::Pose2 step_;  // odometry increment of the scan being matched
   core::Pose2 last_laser_odom_;
   double last_time_s_ = 0;
   core::Pose2 velocity_;  // last matched increment (local frame, relative) over velocity_dt_s_

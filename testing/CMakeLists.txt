@@ -17,3 +17,6 @@ target_link_libraries(adit_multi_robot PUBLIC adit_client adit_server adit_front
 #   adit_join_score:    whether joined robots are joined in the right place (join_bench, its test).
 add_library(adit_join_score join_score.cc)
 target_link_libraries(adit_join_score PUBLIC adit_core)
+#   adit_revisit_score: whether the revisits after long traversals were closed (revisit_bench, its test).
+add_library(adit_revisit_score revisit_score.cc)
+target_link_libraries(adit_revisit_score PUBLIC adit_backend adit_core)
