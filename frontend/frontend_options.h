@@ -80,12 +80,14 @@ struct FrontendCorrelativeSearchOptions {
   double min_score = 0.15;
   int rebuild_insertions = 8;  // refresh the search grids every n insertions
   // ... and before matching a scan that moved at least this far (or turned this much) from the
-  // previous one, when the grids lack insertions: on key-frame logs (~1 m, often 20-40° between
-  // scans) 8 insertions are 8 m, and a grid without the latest scans pulled matches by up to 20°
-  // toward the parts it still had (aces-corrected: front-end ATE 8.2 m with perfect odometry).
-  // Raw logs (centimetres between scans) never step this far.
+  // previous one, when the grids lack insertions: on key-frame logs (~1 m between scans) 8
+  // insertions are 8 m, and a grid without the latest scans pulled matches by up to 20° toward
+  // the parts it still had (aces-corrected: front-end ATE 8.2 m with perfect odometry). Raw logs
+  // never step 0.5 m (intel, aces, fr079: at most 0.38 m), so their results are unchanged. The
+  // turn rule is off: aces's odometry turns 0.36-1.06 rad in one scan 4 times, and refreshing
+  // there moved its error by 1.5 % (docs/results.md).
   double rebuild_step_m = 0.5;
-  double rebuild_step_rad = 0.35;
+  double rebuild_step_rad = 0;
 
   absl::Status Validate() const;
 };

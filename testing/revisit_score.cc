@@ -181,7 +181,8 @@ RevisitScore ScoreRevisits(const MapSnapshot& snapshot, const std::vector<Revisi
     while (j + 1 < score.revisits.size() &&
            score.revisits[j + 1].later.robot == score.revisits[j].later.robot &&
            score.revisits[j + 1].later.index - score.revisits[j].later.index <= 2) {
-      closed = closed || score.revisits[++j].closed;
+      ++j;
+      closed = closed || score.revisits[j].closed;
     }
     ++score.events;
     score.events_closed += closed;

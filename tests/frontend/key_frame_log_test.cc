@@ -3,7 +3,7 @@
 // truth): with the search grids refreshed only every 8 insertions (8 m here), the correlative
 // search matched scans against a grid without the latest scans and turned scan 62 by 20°
 // toward the parts it still had (the front-end's heading stayed 20° off; ATE of the whole log
-// 8.2 m). With a refresh before a scan 0.5 m or 20° from the previous one the heading stays within a few
+// 8.2 m). With a refresh before a scan 0.5 m from the previous one the heading stays within a few
 // degrees of the truth.
 #include <cmath>
 #include <string>
