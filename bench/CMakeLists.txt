@@ -57,3 +57,8 @@ target_link_libraries(join_bench PRIVATE adit_source_dir)
 # The server's goal decision for a fleet on a large map (issue 25).
 add_executable(fleet_bench fleet_bench.cc)
 target_link_libraries(fleet_bench PRIVATE adit_server CLI11::CLI11 nlohmann_json::nlohmann_json)
+# Revisits after long traversals (issue 28 item 3): closed by the final graph, against the truth.
+add_executable(revisit_bench revisit_bench.cc)
+target_link_libraries(revisit_bench PRIVATE adit_slam_pipeline adit_revisit_score adit_backend adit_core
+                      CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_link_libraries(revisit_bench PRIVATE adit_source_dir)
