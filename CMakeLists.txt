@@ -38,6 +38,8 @@ find_package(OpenSSL REQUIRED)
 # Cflags turn on OpenSSL, zlib and brotli support, so they must reach every file that includes
 # httplib.h.
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
+# libpq (libpq-dev): the PostgreSQL store (server/pg_store.h).
+pkg_check_modules(LIBPQ REQUIRED IMPORTED_TARGET libpq)
 
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 

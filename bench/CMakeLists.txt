@@ -8,7 +8,8 @@ target_link_libraries(slam_bench PRIVATE adit_slam_pipeline adit_frontend adit_b
                       nlohmann_json::nlohmann_json)
 target_link_libraries(slam_bench PRIVATE adit_source_dir)
 add_executable(server_upload_bench server_upload_bench.cc)
-target_link_libraries(server_upload_bench PRIVATE adit_server CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_link_libraries(server_upload_bench PRIVATE adit_server adit_postgres_fixture CLI11::CLI11
+                      nlohmann_json::nlohmann_json)
 add_executable(data_association_bench data_association_bench.cc)
 target_link_libraries(data_association_bench PRIVATE adit_backend CLI11::CLI11 nlohmann_json::nlohmann_json)
 target_link_libraries(data_association_bench PRIVATE adit_source_dir)

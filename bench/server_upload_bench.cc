@@ -1,8 +1,10 @@
 // Server throughput: durable submap acknowledgements per second through a real in-process
-// adit-server on 127.0.0.1 (SQLite WAL + synchronous=FULL, so one fsync per submap), the ack
-// latency of one-at-a-time uploads, the graph worker's time to absorb them, and GetMap latency.
-// Synthetic submaps of a straight corridor (sizes set by flags). Prints one JSON object.
-//   server_upload_bench [--submaps N] [--cells-per-side C] [--points P] [--data DIR]
+// adit-server on 127.0.0.1 (SQLite WAL + synchronous=FULL, so one fsync per submap; or with
+// --postgres the PostgreSQL store on a server of its own, testing/postgres_fixture.h: one WAL
+// flush per submap), the ack latency of one-at-a-time uploads, the graph worker's time to
+// absorb them, and GetMap latency. Synthetic submaps of a straight corridor (sizes set by
+// flags). Prints one JSON object.
+//   server_upload_bench [--submaps N] [--cells-per-side C] [--points P] [--data DIR | --postgres]
 #include <algorithm>
 #include <chrono>
 #include <filesystem>
@@ -22,6 +24,7 @@
 #include "bench/synthetic_submap.h"
 #include "server/map_server.h"
 #include "server/submap_store.h"
+#include "testing/postgres_fixture.h"
 
 namespace {
 
@@ -41,7 +44,23 @@ int main(int argc, char** argv) {
   app.add_option("--cells-per-side", side, "submap grid side (cells, 0.05 m)")->capture_default_str();
   app.add_option("--points", points, "points per submap")->capture_default_str();
   app.add_option("--data", data_dir, "data directory (default: a fresh temp dir, removed)");
+  bool postgres = false;
+  app.add_flag("--postgres", postgres,
+               "the PostgreSQL store, on a PostgreSQL server started for the run (initdb in a "
+               "temp dir; Debian's postgresql package)");
   CLI11_PARSE(app, argc, argv);
+  std::unique_ptr<adit::bench::PostgresServer> pg;
+  adit::server::ServerOptions options;
+  if (postgres) {
+    auto started = adit::bench::PostgresServer::Start();
+    auto uri = started.ok() ? (*started)->CreateDatabase() : started.status();
+    if (!uri.ok()) {
+      std::cerr << "server_upload_bench: " << uri.status() << "\n";
+      return 1;
+    }
+    pg = std::move(*started);
+    options.store = *uri;
+  }
   const bool temp = data_dir.empty();
   if (temp) {
     data_dir = (std::filesystem::temp_directory_path() /
@@ -49,9 +68,7 @@ int main(int argc, char** argv) {
                    .string();
   }
   std::filesystem::remove_all(data_dir);
-
-  adit::server::ServerOptions options;
-  options.data_dir = data_dir;
+  if (!postgres) options.data_dir = data_dir;
   options.listen_address = "127.0.0.1:0";
   options.announce = false;
   auto server = adit::server::MapServer::Start(options);
@@ -131,8 +148,11 @@ int main(int argc, char** argv) {
   const auto [grid_cold_ms, map_cells] = get_map(adit::v1::MAP_FORMAT_GRID);
   const auto [grid_cached_ms, unused] = get_map(adit::v1::MAP_FORMAT_GRID);
   const auto [png_ms, unused2] = get_map(adit::v1::MAP_FORMAT_PNG);
-  const double db_mb =
-      double(std::filesystem::file_size(std::filesystem::path(data_dir) / "adit.sqlite3")) / 1e6;
+  std::error_code ec;
+  const double db_mb = postgres ? -1.0
+                                : double(std::filesystem::file_size(
+                                      std::filesystem::path(data_dir) / "adit.sqlite3", ec)) /
+                                      1e6;
   (*server)->Shutdown();
   server->reset();
   if (temp) std::filesystem::remove_all(data_dir);
@@ -142,6 +162,7 @@ int main(int argc, char** argv) {
   nlohmann::json out = {
       {"machine", host},
       {"cpus", std::thread::hardware_concurrency()},
+      {"store", postgres ? "postgresql" : "sqlite"},
       {"submaps_per_phase", submaps},
       {"submap_bytes", bytes},
       {"grid_cells_per_submap", side * side},

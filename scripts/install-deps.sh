@@ -2,6 +2,8 @@
 # Installs adit's build and run dependencies from Debian 12 packages, only what is missing.
 # Used by ./quickstart, the Dockerfile and CI alike. With arguments it installs those packages
 # instead, only what is missing (scripts/check-thread-safety.sh: clang-14).
+# libpq-dev: the PostgreSQL store (adit-server --store); postgresql: the server its tests start
+# (initdb / pg_ctl in a temporary directory, testing/postgres_fixture.h).
 set -euo pipefail
 packages=(
   build-essential cmake ninja-build ccache pkg-config
@@ -10,6 +12,7 @@ packages=(
   libsqlite3-dev zlib1g-dev libpng-dev libcli11-dev nlohmann-json3-dev
   libgtest-dev libgmock-dev
   libboost-dev libssl-dev libcpp-httplib-dev chromium-headless-shell
+  libpq-dev postgresql
 )
 if [ $# -gt 0 ]; then packages=("$@"); fi
 missing=()

@@ -26,7 +26,9 @@ add_library(adit_server
   memory_budget.cc
   plan_route.cc
   proto_json.cc
+  pg_store.cc
   robot_service.cc
+  sqlite_store.cc
   submap_store.cc
   watch_slots.cc
   watch_body.cc
@@ -38,7 +40,7 @@ target_include_directories(adit_server PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(adit_server
   PUBLIC adit_proto adit_proto_convert adit_backend adit_planning adit_core gRPC::grpc++ absl::status
          absl::statusor Threads::Threads
-  PRIVATE SQLite::SQLite3 ZLIB::ZLIB absl::strings Boost::headers OpenSSL::SSL)
+  PRIVATE SQLite::SQLite3 PkgConfig::LIBPQ ZLIB::ZLIB absl::strings Boost::headers OpenSSL::SSL)
 
 add_executable(adit-server main.cc)
 target_link_libraries(adit-server PRIVATE adit_server CLI11::CLI11)

@@ -1,5 +1,6 @@
 // adit-server: the map server executable (docs/design.md "The command-line contract").
-//   adit-server --data DIR --listen HOST:PORT [--tokens FILE] [--tls-cert F --tls-key F]
+//   adit-server --data DIR | --store postgresql://... --listen HOST:PORT [--tokens FILE]
+//               [--tls-cert F --tls-key F]
 //               [--http-listen HOST:PORT] [--salvage] [--max-watchers-per-token N] ...
 //   adit-server --health-check HOST:PORT   (exit 0 when the server reports SERVING)
 // SIGINT / SIGTERM shut down cleanly; a SIGKILL loses nothing acknowledged (server/submap_store.h).
@@ -18,10 +19,12 @@
 #include "core/process_memory.h"
 #include "server/health_probe.h"
 #include "server/map_server.h"
+#include "server/pg_store.h"
 
 namespace {
 
 using adit::server::MapServer;
+using adit::server::RedactPostgresUri;
 using adit::server::ServerOptions;
 
 // What the command line sets besides ServerOptions.
@@ -36,11 +39,15 @@ struct CommandLine {
   bool plan_from_submaps = false;
 };
 
-// --data, --listen, the tokens and TLS files, --http-listen.
+// --data or --store, --listen, the tokens and TLS files, --http-listen.
 void AddServiceOptions(CLI::App& app, CommandLine* line) {
   ServerOptions& options = line->options;
   app.add_option("--data", options.data_dir,
-                 "data directory (created if missing); holds adit.sqlite3");
+                 "data directory (created if missing); holds adit.sqlite3 (the SQLite store)");
+  app.add_option("--store", options.store,
+                 "instead of --data: the PostgreSQL store, a connection URI "
+                 "postgresql://USER[:PASSWORD]@HOST[:PORT]/DATABASE[?host=/socket/dir&...] "
+                 "(docs/operations.md \"PostgreSQL store\")");
   app.add_option("--listen", options.listen_address,
                  "HOST:PORT to listen on; port 0 picks a free port (printed at start)")
       ->capture_default_str();
@@ -213,8 +220,10 @@ std::optional<int> Configure(CommandLine* line) {
     return 0;
   }
   ServerOptions& options = line->options;
-  if (options.data_dir.empty()) {
-    std::cerr << "adit-server: --data DIR is required (run with --help)" << std::endl;
+  if (options.data_dir.empty() == options.store.empty()) {
+    std::cerr << "adit-server: give one of --data DIR (SQLite) and --store postgresql://... "
+                 "(PostgreSQL) (run with --help)"
+              << std::endl;
     return 2;
   }
   options.max_receive_message_bytes = int(line->max_receive_mb * (1 << 20));
@@ -283,7 +292,9 @@ class ShutdownSignals {
 int Serve(const ServerOptions& options) {
   ShutdownSignals signals;
   if (options.announce) {
-    std::cout << "adit-server: opening the store in " << options.data_dir << std::endl;
+    std::cout << "adit-server: opening the store in "
+              << (options.store.empty() ? options.data_dir : RedactPostgresUri(options.store))
+              << std::endl;
   }
   auto server = MapServer::Create(options);
   if (!server.ok()) signals.Fail(server.status());
@@ -304,7 +315,8 @@ int main(int argc, char** argv) {
       "adit-server: the adit multi-robot SLAM map server. Robots stream submaps "
       "(adit.v1.RobotService); operators query maps, trajectories and the graph "
       "(adit.v1.MapService). Every acknowledged submap is durable in DATA/adit.sqlite3 "
-      "(SQLite, WAL, synchronous=FULL) and restored at start.",
+      "(SQLite, WAL, synchronous=FULL) or in PostgreSQL (--store; committed before the ack) "
+      "and restored at start.",
       "adit-server"};
   CommandLine line;
   line.max_receive_mb = line.options.max_receive_message_bytes / double(1 << 20);

@@ -244,7 +244,11 @@ absl::StatusOr<std::unique_ptr<MapServer>> MapServer::Create(const ServerOptions
   if (!credentials.ok()) return credentials.status();
 
   // Storage, graph worker, replay.
-  auto store = SubmapStore::Open(options.data_dir);
+  if (!options.data_dir.empty() && !options.store.empty()) {
+    return absl::InvalidArgumentError(
+        "--data and --store: give one (--data DIR: SQLite; --store postgresql://...: PostgreSQL)");
+  }
+  auto store = SubmapStore::Open(options.data_dir, options.store);
   if (!store.ok()) return store.status();
   server->store_ = std::move(*store);
   server->worker_ = std::make_unique<GraphWorker>(options.map_builder, options.loop_closure,

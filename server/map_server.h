@@ -1,6 +1,6 @@
-// The adit map server: durable submap store (SQLite in the data directory), one graph worker,
-// the adit.v1 RobotService and MapService, and the gRPC health service, behind bearer-token
-// auth and optional TLS. Usable in-process (`adit run` embeds one on loopback; tests start one
+// The adit map server: durable submap store (SQLite in the data directory, or PostgreSQL;
+// server/submap_store.h), one graph worker, the adit.v1 RobotService and MapService, and the
+// gRPC health service, behind bearer-token auth and optional TLS. Usable in-process (`adit run` embeds one on loopback; tests start one
 // on 127.0.0.1:0) and as the `adit-server` executable (server/main.cc).
 // The server listens at once (Create) and replays the stored submaps into the graph worker in
 // arrival order on a thread of its own; until the graph holds the submaps it had decided (one
@@ -53,7 +53,8 @@ class RobotServiceImpl;
 class SubmapStore;
 
 struct ServerOptions {
-  std::string data_dir;                            // required; created if missing
+  std::string data_dir;  // the SQLite store's directory (created if missing), or empty with:
+  std::string store;     // a postgresql:// URI: the PostgreSQL store (server/pg_store.h)
   std::string listen_address = "127.0.0.1:50051";  // HOST:PORT; port 0 picks a free port
   std::string tokens_file;                         // empty: loopback clients only
   std::string tls_cert_file;                       // PEM; both or neither

@@ -17,3 +17,9 @@ target_link_libraries(adit_multi_robot PUBLIC adit_client adit_server adit_front
 #   adit_join_score:    whether joined robots are joined in the right place (join_bench, its test).
 add_library(adit_join_score join_score.cc)
 target_link_libraries(adit_join_score PUBLIC adit_core)
+#   adit_postgres_fixture: a real PostgreSQL server in a temporary directory for the PostgreSQL
+#                       store's tests and server_upload_bench --postgres (postgresql package).
+add_library(adit_postgres_fixture postgres_fixture.cc)
+target_link_libraries(adit_postgres_fixture PUBLIC absl::status absl::statusor
+                      PRIVATE PkgConfig::LIBPQ GTest::gtest absl::strings)
+target_include_directories(adit_postgres_fixture PUBLIC ${PROJECT_SOURCE_DIR})

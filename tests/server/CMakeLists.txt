@@ -1,11 +1,25 @@
 # Tests of the proto conversion/validation and the gRPC server.
 adit_add_test(proto_convert_test SOURCES convert_test.cc LIBS adit_proto_convert)
-adit_add_test(server_submap_store_test SOURCES submap_store_test.cc LIBS adit_server)
+# A test binary with PostgreSQL tests (suites named *Postgres*, testing/postgres_fixture.h): its
+# other tests are ctest entries of their own; the PostgreSQL ones run as one entry, NAME_postgres,
+# so that the binary's one PostgreSQL server (initdb + pg_ctl, about a second) starts once.
+function(adit_add_postgres_test name)
+  cmake_parse_arguments(T "" "" "SOURCES;LIBS" ${ARGN})
+  add_executable(${name} ${T_SOURCES})
+  target_link_libraries(${name} PRIVATE ${T_LIBS} adit_postgres_fixture adit_source_dir
+                        GTest::gmock GTest::gtest_main)
+  gtest_discover_tests(${name} TEST_FILTER "-*Postgres*" DISCOVERY_TIMEOUT 60
+                       PROPERTIES TIMEOUT 300)
+  add_test(NAME ${name}_postgres COMMAND ${name} --gtest_filter=*Postgres*)
+  set_tests_properties(${name}_postgres PROPERTIES TIMEOUT 300)
+endfunction()
+
+adit_add_postgres_test(server_submap_store_test SOURCES submap_store_test.cc LIBS adit_server)
 adit_add_test(server_auth_test SOURCES auth_test.cc LIBS adit_server)
 adit_add_test(server_memory_budget_test SOURCES memory_budget_test.cc LIBS adit_server)
 adit_add_test(server_proto_json_test SOURCES proto_json_test.cc
               LIBS adit_server nlohmann_json::nlohmann_json)
-adit_add_test(map_server_test SOURCES map_server_test.cc LIBS adit_server)
+adit_add_postgres_test(map_server_test SOURCES map_server_test.cc LIBS adit_server)
 adit_add_test(server_process_test SOURCES server_process_test.cc LIBS adit_server)
 target_compile_definitions(server_process_test PRIVATE ADIT_SERVER_BINARY="$<TARGET_FILE:adit-server>")
 add_dependencies(server_process_test adit-server)

@@ -16,6 +16,7 @@
 #include "server/map_service.h"
 #include "server/submap_store.h"
 #include "tests/server/test_util.h"
+#include "testing/postgres_fixture.h"
 #include "testing/source_dir.h"
 
 namespace adit::server {
@@ -664,11 +665,31 @@ TEST(MapServerTest, MapsDrawOneComponentAndAnswersNameItUntilAConstraintJoinsThe
 
 // --- durability across restarts (in-process) -------------------------------------------------
 
-TEST(MapServerTest, RestartRestoresGraphFromTheStore) {
-  TempDir dir;
+// On either store: "Sqlite" (the data directory) or "Postgres" (a database of its own on the
+// test binary's PostgreSQL server, testing/postgres_fixture.h).
+class StoreRestartTest : public ::testing::TestWithParam<std::string> {
+ protected:
+  void SetUp() override {
+    options_ = Options(dir_);
+    if (GetParam() == "Sqlite") return;
+    absl::StatusOr<bench::PostgresServer*> postgres = bench::SharedPostgres();
+    ASSERT_TRUE(postgres.ok()) << postgres.status();
+    absl::StatusOr<std::string> uri = (*postgres)->CreateDatabase();
+    ASSERT_TRUE(uri.ok()) << uri.status();
+    options_.data_dir.clear();
+    options_.store = *uri;
+  }
+  TempDir dir_;
+  ServerOptions options_;
+};
+
+INSTANTIATE_TEST_SUITE_P(Stores, StoreRestartTest, ::testing::Values("Sqlite", "Postgres"),
+                         [](const auto& info) { return info.param; });
+
+TEST_P(StoreRestartTest, RestartRestoresGraphFromTheStore) {
   adit::v1::GetGraphResponse before;
   {
-    auto server = StartServer(Options(dir));
+    auto server = StartServer(options_);
     ASSERT_TRUE(server);
     Clients c(server->address());
     ASSERT_EQ(Upload(*c.robot, "", {MakeSubmap("alpha", 0), MakeSubmap("beta", 0),
@@ -679,7 +700,7 @@ TEST(MapServerTest, RestartRestoresGraphFromTheStore) {
     auto ctx = Context("");
     ASSERT_TRUE(c.map->GetGraph(ctx.get(), {}, &before).ok());
   }
-  auto server = StartServer(Options(dir));
+  auto server = StartServer(options_);
   ASSERT_TRUE(server);
   EXPECT_EQ(server->replayed_submaps(), 3);
   // Restored with their stored decisions, not searched again.
@@ -707,6 +728,16 @@ TEST(MapServerTest, RestartRestoresGraphFromTheStore) {
   auto up = Upload(*c.robot, "", {MakeSubmap("alpha", 2)});
   ASSERT_EQ(up.acks.size(), 1u);
   EXPECT_EQ(up.acks[0].code(), 0) << up.acks[0].message();
+}
+
+TEST(MapServerTest, DataAndStoreTogetherAreAStartError) {
+  TempDir dir;
+  ServerOptions options = Options(dir);
+  options.store = "postgresql://adit@/maps";
+  auto server = MapServer::Start(options);
+  ASSERT_FALSE(server.ok());
+  EXPECT_EQ(server.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(server.status().message()), HasSubstr("--data and --store: give one"));
 }
 
 TEST(MapServerTest, CorruptDatabaseIsAStartErrorNamingTheFile) {

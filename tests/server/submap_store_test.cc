@@ -1,3 +1,7 @@
+// The store's test suite, run against both backends (the parameterised StoreTest: SQLite in a
+// temporary directory, PostgreSQL in a database of its own on the test binary's server,
+// testing/postgres_fixture.h), then the tests of one backend (SqliteStoreTest,
+// PostgresStoreTest).
 #include "server/submap_store.h"
 
 #include <fstream>
@@ -7,18 +11,145 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include "server/pg_store.h"
 #include "tests/server/test_util.h"
+#include "testing/postgres_fixture.h"
 
 namespace adit::server {
 namespace {
 
 using ::testing::HasSubstr;
+using ::testing::Not;
 using testing::TempDir;
 
-TEST(SubmapStoreTest, StoresAndRestoresRobotsSubmapsAndConstraintsAfterReopen) {
-  TempDir dir;
+// Runs SQL on an SQLite file through a connection of its own (the store closed).
+void ExecSql(const std::string& path, const std::string& sql) {
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+  EXPECT_EQ(sqlite3_exec(db, sql.c_str(), nullptr, nullptr, nullptr), SQLITE_OK)
+      << sqlite3_errmsg(db);
+  sqlite3_close(db);
+}
+
+// The database name of a URI postgresql:///NAME?...
+std::string DatabaseOf(const std::string& uri) {
+  const size_t start = uri.find(":///") + 4;
+  return uri.substr(start, uri.find('?') - start);
+}
+
+// Where a test's store lives, and the SQL dialect to reach its database behind its back.
+class StoreKind {
+ public:
+  virtual ~StoreKind() = default;
+  virtual absl::StatusOr<std::unique_ptr<SubmapStore>> Open() = 0;
+  virtual std::string location() const = 0;  // what errors name
+  virtual void Exec(const std::string& sql) = 0;
+  virtual std::string Blob(const std::string& hex) const = 0;  // a blob literal
+  virtual std::string FailEverySubmapInsert() const = 0;       // a trigger, as a full disk
+  virtual std::string Version1Schema() const = 0;  // tables as version 1 made them
+};
+
+class SqliteKind : public StoreKind {
+ public:
+  absl::StatusOr<std::unique_ptr<SubmapStore>> Open() override {
+    return SubmapStore::Open(dir_.path());
+  }
+  std::string location() const override { return dir_.file("adit.sqlite3"); }
+  void Exec(const std::string& sql) override { ExecSql(location(), sql); }
+  std::string Blob(const std::string& hex) const override { return "x'" + hex + "'"; }
+  std::string FailEverySubmapInsert() const override {
+    return "CREATE TRIGGER full BEFORE INSERT ON submaps BEGIN"
+           " SELECT RAISE(ABORT, 'database or disk is full'); END;";
+  }
+  std::string Version1Schema() const override {
+    return "CREATE TABLE schema_version(version INTEGER NOT NULL);"
+           "INSERT INTO schema_version(version) VALUES(1);"
+           "CREATE TABLE robots(id INTEGER PRIMARY KEY, name TEXT UNIQUE NOT NULL,"
+           " created_unix_s REAL NOT NULL);"
+           "CREATE TABLE submaps(robot INTEGER NOT NULL REFERENCES robots(id),"
+           " idx INTEGER NOT NULL, seq INTEGER NOT NULL UNIQUE, bytes BLOB NOT NULL,"
+           " received_unix_s REAL NOT NULL, PRIMARY KEY(robot, idx));"
+           "CREATE TABLE constraints(id INTEGER PRIMARY KEY, from_robot INTEGER NOT NULL,"
+           " from_idx INTEGER NOT NULL, to_robot INTEGER NOT NULL, to_idx INTEGER NOT NULL,"
+           " type INTEGER NOT NULL, status INTEGER NOT NULL, x_m REAL NOT NULL,"
+           " y_m REAL NOT NULL, theta_rad REAL NOT NULL, information BLOB NOT NULL,"
+           " updated_unix_s REAL NOT NULL);";
+  }
+
+ private:
+  TempDir dir_;
+};
+
+class PostgresKind : public StoreKind {
+ public:
+  PostgresKind(bench::PostgresServer* server, std::string uri)
+      : server_(server), uri_(std::move(uri)) {}
+  absl::StatusOr<std::unique_ptr<SubmapStore>> Open() override {
+    return SubmapStore::OpenPostgres(uri_);
+  }
+  std::string location() const override { return uri_; }
+  void Exec(const std::string& sql) override {
+    const absl::Status s = server_->Exec(DatabaseOf(uri_), sql);
+    EXPECT_TRUE(s.ok()) << s;
+  }
+  std::string Blob(const std::string& hex) const override { return "'\\x" + hex + "'::bytea"; }
+  std::string FailEverySubmapInsert() const override {
+    return "CREATE FUNCTION full_disk() RETURNS trigger AS $$ BEGIN"
+           " RAISE EXCEPTION 'database or disk is full'; END $$ LANGUAGE plpgsql;"
+           "CREATE TRIGGER full_disk BEFORE INSERT ON submaps FOR EACH ROW"
+           " EXECUTE FUNCTION full_disk();";
+  }
+  std::string Version1Schema() const override {
+    return "CREATE TABLE schema_version(version INTEGER NOT NULL);"
+           "INSERT INTO schema_version(version) VALUES(1);"
+           "CREATE TABLE robots(id INTEGER PRIMARY KEY, name TEXT UNIQUE NOT NULL,"
+           " created_unix_s DOUBLE PRECISION NOT NULL);"
+           "CREATE TABLE submaps(robot INTEGER NOT NULL REFERENCES robots(id),"
+           " idx BIGINT NOT NULL, seq BIGINT NOT NULL UNIQUE, bytes BYTEA NOT NULL,"
+           " received_unix_s DOUBLE PRECISION NOT NULL, PRIMARY KEY(robot, idx));"
+           "CREATE TABLE constraints(id BIGINT PRIMARY KEY, from_robot INTEGER NOT NULL,"
+           " from_idx BIGINT NOT NULL, to_robot INTEGER NOT NULL, to_idx BIGINT NOT NULL,"
+           " type INTEGER NOT NULL, status INTEGER NOT NULL, x_m DOUBLE PRECISION NOT NULL,"
+           " y_m DOUBLE PRECISION NOT NULL, theta_rad DOUBLE PRECISION NOT NULL,"
+           " information BYTEA NOT NULL, updated_unix_s DOUBLE PRECISION NOT NULL);"
+           "CREATE TABLE quarantine(robot INTEGER NOT NULL, idx BIGINT NOT NULL,"
+           " seq BIGINT NOT NULL, bytes BYTEA NOT NULL, received_unix_s DOUBLE PRECISION NOT NULL,"
+           " crc32 BIGINT, reason TEXT NOT NULL, quarantined_unix_s DOUBLE PRECISION NOT NULL,"
+           " PRIMARY KEY(robot, idx));";
+  }
+
+ private:
+  bench::PostgresServer* server_;
+  std::string uri_;
+};
+
+// The suite of both backends: GetParam() is "Sqlite" or "Postgres".
+class StoreTest : public ::testing::TestWithParam<std::string> {
+ protected:
+  void SetUp() override {
+    if (GetParam() == "Sqlite") {
+      kind_ = std::make_unique<SqliteKind>();
+      return;
+    }
+    absl::StatusOr<bench::PostgresServer*> server = bench::SharedPostgres();
+    ASSERT_TRUE(server.ok()) << server.status();
+    absl::StatusOr<std::string> uri = (*server)->CreateDatabase();
+    ASSERT_TRUE(uri.ok()) << uri.status();
+    kind_ = std::make_unique<PostgresKind>(*server, *uri);
+  }
+  absl::StatusOr<std::unique_ptr<SubmapStore>> Open() { return kind_->Open(); }
+  StoreKind& kind() { return *kind_; }
+
+ private:
+  std::unique_ptr<StoreKind> kind_;
+};
+
+INSTANTIATE_TEST_SUITE_P(Backends, StoreTest, ::testing::Values("Sqlite", "Postgres"),
+                         [](const auto& info) { return info.param; });
+
+TEST_P(StoreTest, StoresAndRestoresRobotsSubmapsAndConstraintsAfterReopen) {
   {
-    auto store = SubmapStore::Open(dir.path());
+    auto store = Open();
     ASSERT_TRUE(store.ok()) << store.status();
     auto alpha = (*store)->GetOrCreateRobot("alpha");
     auto beta = (*store)->GetOrCreateRobot("beta");
@@ -49,7 +180,7 @@ TEST(SubmapStoreTest, StoresAndRestoresRobotsSubmapsAndConstraintsAfterReopen) {
     ASSERT_TRUE((*store)->PutConstraints({c}, std::make_pair(0, int64_t{3})).ok());
     ASSERT_TRUE((*store)->PutConstraints({}, std::make_pair(1, int64_t{1})).ok());
   }  // closed without any explicit flush: every write was already committed
-  auto store = SubmapStore::Open(dir.path());
+  auto store = Open();
   ASSERT_TRUE(store.ok()) << store.status();
   const auto robots = (*store)->Robots();
   ASSERT_EQ(robots.size(), 2u);
@@ -95,47 +226,43 @@ TEST(SubmapStoreTest, StoresAndRestoresRobotsSubmapsAndConstraintsAfterReopen) {
               ::testing::ElementsAre(::testing::Pair(0, 3), ::testing::Pair(1, 1)));
 }
 
-TEST(SubmapStoreTest, UpgradesAVersion1StoreInPlace) {
-  TempDir dir;
-  {  // a store as version 1 wrote it: no decision columns, no decided table
-    sqlite3* db = nullptr;
-    ASSERT_EQ(sqlite3_open(dir.file("adit.sqlite3").c_str(), &db), SQLITE_OK);
-    const char* v1 =
-        "CREATE TABLE schema_version(version INTEGER NOT NULL);"
-        "INSERT INTO schema_version(version) VALUES(1);"
-        "CREATE TABLE robots(id INTEGER PRIMARY KEY, name TEXT UNIQUE NOT NULL,"
-        " created_unix_s REAL NOT NULL);"
-        "CREATE TABLE submaps(robot INTEGER NOT NULL REFERENCES robots(id), idx INTEGER NOT NULL,"
-        " seq INTEGER NOT NULL UNIQUE, bytes BLOB NOT NULL, received_unix_s REAL NOT NULL,"
-        " PRIMARY KEY(robot, idx));"
-        "CREATE TABLE constraints(id INTEGER PRIMARY KEY, from_robot INTEGER NOT NULL,"
-        " from_idx INTEGER NOT NULL, to_robot INTEGER NOT NULL, to_idx INTEGER NOT NULL,"
-        " type INTEGER NOT NULL, status INTEGER NOT NULL, x_m REAL NOT NULL, y_m REAL NOT NULL,"
-        " theta_rad REAL NOT NULL, information BLOB NOT NULL, updated_unix_s REAL NOT NULL);"
-        "INSERT INTO robots VALUES(0, 'alpha', 0);"
-        "INSERT INTO submaps VALUES(0, 0, 0, x'00', 0);"
-        "INSERT INTO constraints VALUES(5, 0, 0, 0, 0, 1, 0, 1, 2, 0.5,"
-        " zeroblob(72), 0);";
-    ASSERT_EQ(sqlite3_exec(db, v1, nullptr, nullptr, nullptr), SQLITE_OK) << sqlite3_errmsg(db);
-    sqlite3_close(db);
-  }
-  for (int open = 0; open < 2; ++open) {  // upgraded once, then opened as version 2
-    auto store = SubmapStore::Open(dir.path());
+TEST_P(StoreTest, UpgradesAVersion1StoreInPlace) {
+  // A store as version 1 wrote it: no decision columns, no decided table.
+  kind().Exec(kind().Version1Schema() +
+              "INSERT INTO robots VALUES(0, 'alpha', 0);"
+              "INSERT INTO submaps VALUES(0, 0, 0, " + kind().Blob("00") + ", 0);"
+              "INSERT INTO constraints VALUES(5, 0, 0, 0, 0, 1, 0, 1, 2, 0.5, " +
+              kind().Blob(std::string(144, '0')) + ", 0);");
+  for (int open = 0; open < 2; ++open) {  // upgraded once, then opened as version 3
+    auto store = Open();
     ASSERT_TRUE(store.ok()) << store.status();
-    EXPECT_EQ((*store)->submap_count(), 1);
+    EXPECT_EQ((*store)->submap_count(), 1 + open);
+    EXPECT_EQ(*(*store)->GetSubmapBytes(0, 0), std::string(1, '\0'));
     auto constraints = (*store)->Constraints();
     ASSERT_TRUE(constraints.ok()) << constraints.status();
     ASSERT_EQ(constraints->size(), 1u);
     EXPECT_EQ((*constraints)[0].id.value, 5);
     EXPECT_EQ((*constraints)[0].level, -1);  // not a recorded decision: searched again
     EXPECT_TRUE((*store)->DecidedNextIndex().empty());
+    // Version 3's checksums from now on.
+    ASSERT_EQ((*store)->PutSubmap(0, 1, "more")->outcome,
+              open == 0 ? PutOutcome::kStored : PutOutcome::kDuplicate);
   }
 }
 
-TEST(SubmapStoreTest, DeduplicatesAndRefusesConflictsAndGaps) {
-  TempDir dir;
-  auto store = SubmapStore::Open(dir.path());
-  ASSERT_TRUE(store.ok());
+TEST_P(StoreTest, ASchemaNewerThanThisServerIsRefusedNamingTheStore) {
+  { ASSERT_TRUE(Open().ok()); }
+  kind().Exec("UPDATE schema_version SET version = 4");
+  auto store = Open();
+  ASSERT_FALSE(store.ok());
+  EXPECT_EQ(store.status().code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_THAT(std::string(store.status().message()),
+              HasSubstr(kind().location() + ": schema version 4, this server supports versions 1-3"));
+}
+
+TEST_P(StoreTest, DeduplicatesAndRefusesConflictsAndGaps) {
+  auto store = Open();
+  ASSERT_TRUE(store.ok()) << store.status();
   ASSERT_EQ(*(*store)->GetOrCreateRobot("r"), 0);
   ASSERT_EQ((*store)->PutSubmap(0, 0, "zero")->outcome, PutOutcome::kStored);
   EXPECT_EQ((*store)->PutSubmap(0, 0, "zero")->outcome, PutOutcome::kDuplicate);
@@ -148,7 +275,149 @@ TEST(SubmapStoreTest, DeduplicatesAndRefusesConflictsAndGaps) {
   EXPECT_TRUE(absl::IsNotFound((*store)->PutSubmap(3, 0, "x").status()));
 }
 
-TEST(SubmapStoreTest, UsesWalWithFullSync) {
+TEST_P(StoreTest, LargeAndEmptyBlobsComeBackByteForByte) {
+  std::string large(3 << 20, '\0');  // 3 MiB, every byte value
+  for (size_t i = 0; i < large.size(); ++i) large[i] = char((i * 131 + i / 7) & 0xff);
+  {
+    auto store = Open();
+    ASSERT_TRUE(store.ok()) << store.status();
+    ASSERT_EQ((*store)->PutFirstSubmap("r", large)->second.outcome, PutOutcome::kStored);
+    ASSERT_EQ((*store)->PutSubmap(0, 1, "")->outcome, PutOutcome::kStored);
+    EXPECT_EQ((*store)->PutSubmap(0, 0, large)->outcome, PutOutcome::kDuplicate);
+  }
+  auto store = Open();
+  ASSERT_TRUE(store.ok()) << store.status();
+  EXPECT_TRUE(*(*store)->GetSubmapBytes(0, 0) == large);
+  EXPECT_EQ(*(*store)->GetSubmapBytes(0, 1), "");
+}
+
+TEST_P(StoreTest, OneStorePerLocation) {
+  auto first = Open();
+  ASSERT_TRUE(first.ok()) << first.status();
+  auto second = Open();
+  ASSERT_FALSE(second.ok());
+  EXPECT_EQ(second.status().code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_THAT(std::string(second.status().message()), HasSubstr("in use by another adit-server"));
+  first->reset();
+  EXPECT_TRUE(Open().ok());
+}
+
+TEST_P(StoreTest, AByteFlippedInAStoredSubmapIsDataLossOnReadAndRestore) {
+  const std::string bytes = "0123456789abcdef";
+  {
+    auto store = Open();
+    ASSERT_TRUE(store.ok()) << store.status();
+    auto first = (*store)->PutFirstSubmap("alpha", bytes);
+    ASSERT_TRUE(first.ok()) << first.status();
+    ASSERT_TRUE((*store)->PutSubmap(first->first, 1, bytes + "!").ok());
+  }
+  // Submap 1's blob with one byte changed ('!' -> '?'), its checksum as it was.
+  kind().Exec("UPDATE submaps SET bytes = " + kind().Blob("303132333435363738396162636465663f") +
+              " WHERE idx = 1");
+  {
+    auto store = Open();
+    ASSERT_TRUE(store.ok()) << store.status();
+    EXPECT_TRUE((*store)->GetSubmapBytes(0, 0).ok());
+    const absl::StatusOr<std::string> damaged = (*store)->GetSubmapBytes(0, 1);
+    EXPECT_EQ(damaged.status().code(), absl::StatusCode::kDataLoss);
+    EXPECT_THAT(std::string(damaged.status().message()),
+                HasSubstr(kind().location() + ": stored submap 0/1: checksum mismatch"));
+    int seen = 0;
+    const absl::Status all = (*store)->ForEachSubmap(
+        [&](int32_t, int64_t, const std::string&) { ++seen; return absl::OkStatus(); });
+    EXPECT_EQ(all.code(), absl::StatusCode::kDataLoss);
+    EXPECT_EQ(seen, 1);
+    // The duplicate check does not compare against damaged bytes either.
+    EXPECT_EQ((*store)->PutSubmap(0, 1, bytes + "!").status().code(), absl::StatusCode::kDataLoss);
+    // Salvage: the damaged row moves to the quarantine, keeping its index.
+    std::vector<DamagedSubmap> found;
+    ASSERT_TRUE((*store)
+                    ->ForEachSubmap([](int32_t, int64_t, const std::string&) {
+                      return absl::OkStatus();
+                    }, &found)
+                    .ok());
+    ASSERT_EQ(found.size(), 1u);
+    ASSERT_TRUE((*store)->Quarantine(found).ok());
+    EXPECT_EQ((*store)->submap_count(), 1);
+  }
+  auto store = Open();
+  ASSERT_TRUE(store.ok()) << store.status();
+  EXPECT_EQ((*store)->submap_count(), 1);
+  EXPECT_EQ((*store)->NextIndex(0), 2);
+  const auto quarantined = (*store)->Quarantined();
+  ASSERT_TRUE(quarantined.ok()) << quarantined.status();
+  ASSERT_EQ(quarantined->size(), 1u);
+  EXPECT_EQ((*quarantined)[0].index, 1);
+  EXPECT_THAT((*quarantined)[0].reason, HasSubstr("checksum mismatch"));
+  const absl::Status resent = (*store)->PutSubmap(0, 1, bytes + "!").status();
+  EXPECT_EQ(resent.code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_THAT(std::string(resent.message()), HasSubstr("submap alpha/1 is quarantined"));
+  EXPECT_EQ((*store)->PutSubmap(0, 2, "two")->outcome, PutOutcome::kStored);
+}
+
+TEST_P(StoreTest, ChecksumlessRowsOfOlderVersionsAreReadUnchecked) {
+  {
+    auto store = Open();
+    ASSERT_TRUE(store.ok()) << store.status();
+    ASSERT_TRUE((*store)->PutFirstSubmap("alpha", "abc").ok());
+  }
+  kind().Exec("UPDATE submaps SET bytes = " + kind().Blob("616263") + ", crc32 = NULL");
+  auto store = Open();
+  ASSERT_TRUE(store.ok()) << store.status();
+  EXPECT_EQ(*(*store)->GetSubmapBytes(0, 0), "abc");
+  kind().Exec("UPDATE submaps SET bytes = " + kind().Blob("616264"));
+  const absl::StatusOr<std::string> unchecked = (*store)->GetSubmapBytes(0, 0);
+  ASSERT_TRUE(unchecked.ok()) << unchecked.status();
+  EXPECT_EQ(*unchecked, "abd");
+}
+
+TEST_P(StoreTest, ARefusedFirstSubmapLeavesNoRobotBehind) {
+  { ASSERT_TRUE(Open().ok()); }
+  kind().Exec(kind().FailEverySubmapInsert());  // every submap insert fails as on a full disk
+  for (int open = 0; open < 2; ++open) {
+    auto store = Open();
+    ASSERT_TRUE(store.ok()) << store.status();
+    if (open == 0) {
+      const auto first = (*store)->PutFirstSubmap("alpha", "bytes");
+      EXPECT_FALSE(first.ok());
+      EXPECT_THAT(std::string(first.status().message()), HasSubstr("disk is full"));
+      EXPECT_THAT(std::string(first.status().message()), HasSubstr(kind().location()));
+    }
+    EXPECT_TRUE((*store)->Robots().empty());
+    EXPECT_FALSE((*store)->FindRobot("alpha").has_value());
+  }
+}
+
+TEST_P(StoreTest, AnErrorInTheMiddleOfForEachSubmapLeavesTheStoreUsable) {
+  auto store = Open();
+  ASSERT_TRUE(store.ok()) << store.status();
+  ASSERT_TRUE((*store)->PutFirstSubmap("r", std::string(100000, 'a')).ok());
+  for (int i = 1; i < 20; ++i) {
+    ASSERT_EQ((*store)->PutSubmap(0, i, std::string(100000, char('a' + i)))->outcome,
+              PutOutcome::kStored);
+  }
+  int seen = 0;
+  const absl::Status stopped =
+      (*store)->ForEachSubmap([&](int32_t, int64_t, const std::string&) {
+        return ++seen == 3 ? absl::CancelledError("enough") : absl::OkStatus();
+      });
+  EXPECT_TRUE(absl::IsCancelled(stopped)) << stopped;
+  EXPECT_EQ(seen, 3);
+  EXPECT_EQ((*store)->PutSubmap(0, 20, "next")->outcome, PutOutcome::kStored);
+  EXPECT_EQ(*(*store)->GetSubmapBytes(0, 20), "next");
+  seen = 0;
+  ASSERT_TRUE((*store)
+                  ->ForEachSubmap([&](int32_t, int64_t, const std::string&) {
+                    ++seen;
+                    return absl::OkStatus();
+                  })
+                  .ok());
+  EXPECT_EQ(seen, 21);
+}
+
+// --- SQLite only -----------------------------------------------------------------------------
+
+TEST(SqliteStoreTest, UsesWalWithFullSync) {
   TempDir dir;
   auto store = SubmapStore::Open(dir.path());
   ASSERT_TRUE(store.ok());
@@ -158,18 +427,7 @@ TEST(SubmapStoreTest, UsesWalWithFullSync) {
   EXPECT_TRUE(std::filesystem::exists(dir.file("adit.sqlite3-wal")));
 }
 
-TEST(SubmapStoreTest, OneStorePerDataDirectory) {
-  TempDir dir;
-  auto first = SubmapStore::Open(dir.path());
-  ASSERT_TRUE(first.ok());
-  auto second = SubmapStore::Open(dir.path());
-  ASSERT_FALSE(second.ok());
-  EXPECT_THAT(std::string(second.status().message()), HasSubstr("in use"));
-  first->reset();
-  EXPECT_TRUE(SubmapStore::Open(dir.path()).ok());
-}
-
-TEST(SubmapStoreTest, CorruptDatabaseIsAnErrorNamingTheFile) {
+TEST(SqliteStoreTest, CorruptDatabaseIsAnErrorNamingTheFile) {
   TempDir dir;
   {
     std::ofstream out(dir.file("adit.sqlite3"), std::ios::binary);
@@ -180,7 +438,7 @@ TEST(SubmapStoreTest, CorruptDatabaseIsAnErrorNamingTheFile) {
   EXPECT_THAT(std::string(store.status().message()), HasSubstr(dir.file("adit.sqlite3")));
 }
 
-TEST(SubmapStoreTest, UnwritableDataDirectoryIsAnError) {
+TEST(SqliteStoreTest, UnwritableDataDirectoryIsAnError) {
   TempDir dir;
   { std::ofstream(dir.file("plainfile")) << "x"; }
   auto store = SubmapStore::Open(dir.file("plainfile") + "/sub");
@@ -188,7 +446,7 @@ TEST(SubmapStoreTest, UnwritableDataDirectoryIsAnError) {
   EXPECT_THAT(std::string(store.status().message()), HasSubstr("plainfile"));
 }
 
-TEST(SubmapStoreTest, AnEmptyDatabaseFileIsRefusedNotOpenedAsAnEmptyStore) {
+TEST(SqliteStoreTest, AnEmptyDatabaseFileIsRefusedNotOpenedAsAnEmptyStore) {
   TempDir dir;
   { std::ofstream(dir.file("adit.sqlite3"), std::ios::binary); }  // 0 bytes
   auto store = SubmapStore::Open(dir.path());
@@ -198,71 +456,105 @@ TEST(SubmapStoreTest, AnEmptyDatabaseFileIsRefusedNotOpenedAsAnEmptyStore) {
               HasSubstr(dir.file("adit.sqlite3") + ": empty file (0 bytes)"));
 }
 
-// Runs SQL on the store's file through a connection of its own (the store closed).
-void ExecSql(const std::string& path, const std::string& sql) {
-  sqlite3* db = nullptr;
-  ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
-  EXPECT_EQ(sqlite3_exec(db, sql.c_str(), nullptr, nullptr, nullptr), SQLITE_OK)
-      << sqlite3_errmsg(db);
-  sqlite3_close(db);
+// --- PostgreSQL only -------------------------------------------------------------------------
+
+TEST(PostgresStoreTest, UrisAreNamedWithoutTheirPasswords) {
+  EXPECT_EQ(RedactPostgresUri("postgresql://adit:s3cret@db.example:5433/maps"),
+            "postgresql://adit@db.example:5433/maps");
+  EXPECT_EQ(RedactPostgresUri("postgres://adit@db/maps?password=s3cret&sslmode=require"),
+            "postgres://adit@db/maps?sslmode=require");
+  EXPECT_EQ(RedactPostgresUri("postgresql:///maps?host=/run/pg&password=x"),
+            "postgresql:///maps?host=/run/pg");
+  EXPECT_EQ(RedactPostgresUri("postgresql://db/maps"), "postgresql://db/maps");
 }
 
-TEST(SubmapStoreTest, AByteFlippedInAStoredSubmapIsDataLossOnReadAndRestore) {
-  TempDir dir;
-  const std::string bytes = "0123456789abcdef";
-  {
-    auto store = SubmapStore::Open(dir.path());
-    ASSERT_TRUE(store.ok()) << store.status();
-    auto first = (*store)->PutFirstSubmap("alpha", bytes);
-    ASSERT_TRUE(first.ok()) << first.status();
-    ASSERT_TRUE((*store)->PutSubmap(first->first, 1, bytes + "!").ok());
-  }
-  // Submap 1's blob with one byte changed ('!' -> '?'), its checksum as it was.
-  ExecSql(dir.file("adit.sqlite3"),
-          "UPDATE submaps SET bytes = CAST('0123456789abcdef?' AS BLOB) WHERE idx = 1");
-  {
-    auto store = SubmapStore::Open(dir.path());
-    ASSERT_TRUE(store.ok()) << store.status();
-    EXPECT_TRUE((*store)->GetSubmapBytes(0, 0).ok());
-    const absl::StatusOr<std::string> damaged = (*store)->GetSubmapBytes(0, 1);
-    EXPECT_EQ(damaged.status().code(), absl::StatusCode::kDataLoss);
-    EXPECT_THAT(std::string(damaged.status().message()),
-                HasSubstr("stored submap 0/1: checksum mismatch"));
-    int seen = 0;
-    const absl::Status all = (*store)->ForEachSubmap(
-        [&](int32_t, int64_t, const std::string&) { ++seen; return absl::OkStatus(); });
-    EXPECT_EQ(all.code(), absl::StatusCode::kDataLoss);
-    EXPECT_EQ(seen, 1);
-    // The duplicate check does not compare against damaged bytes either.
-    EXPECT_EQ((*store)->PutSubmap(0, 1, bytes + "!").status().code(), absl::StatusCode::kDataLoss);
-  }
-  // Rows written before checksums existed (NULL) are read unchecked.
-  ExecSql(dir.file("adit.sqlite3"), "UPDATE submaps SET crc32 = NULL WHERE idx = 1");
-  auto store = SubmapStore::Open(dir.path());
+TEST(PostgresStoreTest, AnUnreachableServerIsAnErrorNamingTheUriAndTheReason) {
+  TempDir dir;  // no server listens there
+  const std::string uri = "postgresql://adit:s3cret@/maps?host=" + dir.path() + "&port=5432";
+  auto store = SubmapStore::OpenPostgres(uri);
+  ASSERT_FALSE(store.ok());
+  EXPECT_EQ(store.status().code(), absl::StatusCode::kUnavailable);
+  const std::string message(store.status().message());
+  EXPECT_THAT(message, HasSubstr("postgresql://adit@/maps?host=" + dir.path() +
+                                 "&port=5432: cannot connect: "));
+  EXPECT_THAT(message, HasSubstr("No such file or directory"));  // the socket is missing
+  EXPECT_THAT(message, Not(HasSubstr("s3cret")));
+  auto other = SubmapStore::OpenPostgres("mysql://adit@db/maps");
+  EXPECT_EQ(other.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(other.status().message()), HasSubstr("--store: expected a postgresql://"));
+}
+
+TEST(PostgresStoreTest, AnUnknownDatabaseIsAnErrorNamingIt) {
+  absl::StatusOr<bench::PostgresServer*> server = bench::SharedPostgres();
+  ASSERT_TRUE(server.ok()) << server.status();
+  auto store = SubmapStore::OpenPostgres((*server)->Uri("no_such_database"));
+  ASSERT_FALSE(store.ok());
+  EXPECT_THAT(std::string(store.status().message()),
+              HasSubstr("database \"no_such_database\" does not exist"));
+}
+
+// The acknowledged puts are in PostgreSQL's WAL on disk: a crash of the database server
+// (pg_ctl stop -m immediate: no checkpoint, no clean shutdown) loses none. The store's open
+// connection is lost meanwhile: the call under way fails UNAVAILABLE, the next connects again.
+TEST(PostgresStoreTest, AnAcknowledgedPutSurvivesACrashOfPostgres) {
+  absl::StatusOr<bench::PostgresServer*> server = bench::SharedPostgres();
+  ASSERT_TRUE(server.ok()) << server.status();
+  absl::StatusOr<std::string> uri = (*server)->CreateDatabase();
+  ASSERT_TRUE(uri.ok()) << uri.status();
+  auto store = SubmapStore::OpenPostgres(*uri);
   ASSERT_TRUE(store.ok()) << store.status();
-  const absl::StatusOr<std::string> unchecked = (*store)->GetSubmapBytes(0, 1);
-  ASSERT_TRUE(unchecked.ok()) << unchecked.status();
-  EXPECT_EQ(*unchecked, bytes + "?");
+  ASSERT_EQ((*store)->PutFirstSubmap("alpha", "a0")->second.outcome, PutOutcome::kStored);
+  for (int i = 1; i < 5; ++i) {
+    ASSERT_EQ((*store)->PutSubmap(0, i, "a" + std::to_string(i))->outcome, PutOutcome::kStored);
+  }
+  ASSERT_TRUE((*store)->PutConstraints({}, std::make_pair(0, int64_t{5})).ok());
+  ASSERT_TRUE((*server)->Stop("immediate").ok());
+  ASSERT_TRUE((*server)->Restart().ok());
+  // The connection was lost with the crash: this call fails, and says so.
+  const absl::StatusOr<PutResult> lost = (*store)->PutSubmap(0, 5, "a5");
+  ASSERT_FALSE(lost.ok());
+  EXPECT_EQ(lost.status().code(), absl::StatusCode::kUnavailable) << lost.status();
+  // The next one connects again (the lock taken again, the caches checked) and is stored.
+  const absl::StatusOr<PutResult> again = (*store)->PutSubmap(0, 5, "a5");
+  ASSERT_TRUE(again.ok()) << again.status();
+  EXPECT_EQ(again->outcome, PutOutcome::kStored);
+  store->reset();
+  auto reopened = SubmapStore::OpenPostgres(*uri);
+  ASSERT_TRUE(reopened.ok()) << reopened.status();
+  EXPECT_EQ((*reopened)->submap_count(), 6);
+  for (int i = 0; i < 6; ++i) EXPECT_EQ(*(*reopened)->GetSubmapBytes(0, i), "a" + std::to_string(i));
+  EXPECT_THAT((*reopened)->DecidedNextIndex(), ::testing::ElementsAre(::testing::Pair(0, 5)));
 }
 
-TEST(SubmapStoreTest, ARefusedFirstSubmapLeavesNoRobotBehind) {
-  TempDir dir;
-  { ASSERT_TRUE(SubmapStore::Open(dir.path()).ok()); }
-  // Every submap insert fails as on a full disk.
-  ExecSql(dir.file("adit.sqlite3"),
-          "CREATE TRIGGER full BEFORE INSERT ON submaps BEGIN"
-          " SELECT RAISE(ABORT, 'database or disk is full'); END;");
-  for (int open = 0; open < 2; ++open) {
-    auto store = SubmapStore::Open(dir.path());
-    ASSERT_TRUE(store.ok()) << store.status();
-    if (open == 0) {
-      const auto first = (*store)->PutFirstSubmap("alpha", "bytes");
-      EXPECT_FALSE(first.ok());
-      EXPECT_THAT(std::string(first.status().message()), HasSubstr("disk is full"));
-    }
-    EXPECT_TRUE((*store)->Robots().empty());
-    EXPECT_FALSE((*store)->FindRobot("alpha").has_value());
+// Another writer while the connection was lost: the caches no longer match the database, so
+// the store refuses every call until a restart restores from it.
+TEST(PostgresStoreTest, AStoreChangedWhileDisconnectedRefusesWrites) {
+  absl::StatusOr<bench::PostgresServer*> server = bench::SharedPostgres();
+  ASSERT_TRUE(server.ok()) << server.status();
+  absl::StatusOr<std::string> uri = (*server)->CreateDatabase();
+  ASSERT_TRUE(uri.ok()) << uri.status();
+  auto store = SubmapStore::OpenPostgres(*uri);
+  ASSERT_TRUE(store.ok()) << store.status();
+  ASSERT_EQ((*store)->PutFirstSubmap("alpha", "a0")->second.outcome, PutOutcome::kStored);
+  // Ends the store's session (its lock with it; waits for it) and writes behind its back.
+  const absl::Status behind_its_back = (*server)->Exec(
+      DatabaseOf(*uri),
+      "SELECT pg_terminate_backend(pid, 5000) FROM pg_stat_activity WHERE "
+      "application_name = 'adit-server' AND datname = current_database();"
+      "INSERT INTO submaps(robot, idx, seq, bytes, received_unix_s) VALUES(0, 1, 1, 'x', 0)");
+  ASSERT_TRUE(behind_its_back.ok()) << behind_its_back;
+  EXPECT_FALSE((*store)->PutSubmap(0, 1, "a1").ok());  // the lost connection
+  for (int i = 0; i < 2; ++i) {
+    const absl::StatusOr<PutResult> refused = (*store)->PutSubmap(0, 1, "a1");
+    ASSERT_FALSE(refused.ok());
+    EXPECT_EQ(refused.status().code(), absl::StatusCode::kFailedPrecondition);
+    EXPECT_THAT(std::string(refused.status().message()),
+                HasSubstr("the store changed while the connection to it was lost"));
   }
+  store->reset();
+  auto reopened = SubmapStore::OpenPostgres(*uri);
+  ASSERT_TRUE(reopened.ok()) << reopened.status();
+  EXPECT_EQ((*reopened)->NextIndex(0), 2);
 }
 
 }  // namespace
