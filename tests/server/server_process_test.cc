@@ -235,6 +235,33 @@ TEST(ServerProcessTest, HealthCheckModeAndStartErrors) {
   EXPECT_NE(std::system(probe.c_str()), 0);
 }
 
+// The exit status and stderr of `adit-server ARGS`.
+std::pair<int, std::string> RunServer(const TempDir& dir, const std::string& args) {
+  const std::string err = dir.file("stderr");
+  const int status =
+      std::system((std::string(ADIT_SERVER_BINARY) + " " + args + " > /dev/null 2> " + err).c_str());
+  std::ifstream in(err);
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1,
+          std::string(std::istreambuf_iterator<char>(in), {})};
+}
+
+TEST(ServerProcessTest, OneOfDataAndStoreAndTheStoresErrorNamesTheUriWithoutThePassword) {
+  TempDir dir;
+  const auto [neither, neither_err] = RunServer(dir, "--listen 127.0.0.1:0");
+  EXPECT_EQ(neither, 2);
+  EXPECT_THAT(neither_err, ::testing::HasSubstr("give one of --data DIR (SQLite) and --store"));
+  const auto [both, both_err] =
+      RunServer(dir, "--data " + dir.file("data") + " --store postgresql:///x --listen 127.0.0.1:0");
+  EXPECT_EQ(both, 2);
+  // No PostgreSQL server listens in `dir`: a start error naming the URI and the reason.
+  const std::string uri = "'postgresql://adit:s3cret@/maps?host=" + dir.path() + "'";
+  const auto [unreachable, unreachable_err] = RunServer(dir, "--store " + uri + " --listen 127.0.0.1:0");
+  EXPECT_EQ(unreachable, 1);
+  EXPECT_THAT(unreachable_err,
+              ::testing::HasSubstr("postgresql://adit@/maps?host=" + dir.path() + ": cannot connect"));
+  EXPECT_THAT(unreachable_err, ::testing::Not(::testing::HasSubstr("s3cret")));
+}
+
 TEST(ServerProcessTest, SigtermBeforeTheServerIsReadyExitsPromptlyWithZero) {
   TempDir dir;
   WriteTokens(dir);

@@ -37,6 +37,16 @@ std::string DatabaseOf(const std::string& uri) {
   return uri.substr(start, uri.find('?') - start);
 }
 
+// A database of its own on the test binary's PostgreSQL server.
+void NewPostgresDatabase(bench::PostgresServer** server, std::string* uri) {
+  absl::StatusOr<bench::PostgresServer*> shared = bench::SharedPostgres();
+  ASSERT_TRUE(shared.ok()) << shared.status();
+  absl::StatusOr<std::string> created = (*shared)->CreateDatabase();
+  ASSERT_TRUE(created.ok()) << created.status();
+  *server = *shared;
+  *uri = *created;
+}
+
 // Where a test's store lives, and the SQL dialect to reach its database behind its back.
 class StoreKind {
  public:
@@ -131,11 +141,10 @@ class StoreTest : public ::testing::TestWithParam<std::string> {
       kind_ = std::make_unique<SqliteKind>();
       return;
     }
-    absl::StatusOr<bench::PostgresServer*> server = bench::SharedPostgres();
-    ASSERT_TRUE(server.ok()) << server.status();
-    absl::StatusOr<std::string> uri = (*server)->CreateDatabase();
-    ASSERT_TRUE(uri.ok()) << uri.status();
-    kind_ = std::make_unique<PostgresKind>(*server, *uri);
+    bench::PostgresServer* server = nullptr;
+    std::string uri;
+    NewPostgresDatabase(&server, &uri);
+    if (!HasFatalFailure()) kind_ = std::make_unique<PostgresKind>(server, uri);
   }
   absl::StatusOr<std::unique_ptr<SubmapStore>> Open() { return kind_->Open(); }
   StoreKind& kind() { return *kind_; }
@@ -496,30 +505,39 @@ TEST(PostgresStoreTest, AnUnknownDatabaseIsAnErrorNamingIt) {
 // The acknowledged puts are in PostgreSQL's WAL on disk: a crash of the database server
 // (pg_ctl stop -m immediate: no checkpoint, no clean shutdown) loses none. The store's open
 // connection is lost meanwhile: the call under way fails UNAVAILABLE, the next connects again.
-TEST(PostgresStoreTest, AnAcknowledgedPutSurvivesACrashOfPostgres) {
-  absl::StatusOr<bench::PostgresServer*> server = bench::SharedPostgres();
-  ASSERT_TRUE(server.ok()) << server.status();
-  absl::StatusOr<std::string> uri = (*server)->CreateDatabase();
-  ASSERT_TRUE(uri.ok()) << uri.status();
-  auto store = SubmapStore::OpenPostgres(*uri);
-  ASSERT_TRUE(store.ok()) << store.status();
-  ASSERT_EQ((*store)->PutFirstSubmap("alpha", "a0")->second.outcome, PutOutcome::kStored);
-  for (int i = 1; i < 5; ++i) {
-    ASSERT_EQ((*store)->PutSubmap(0, i, "a" + std::to_string(i))->outcome, PutOutcome::kStored);
+// A store on a database of its own: server_, uri_, store_.
+class PostgresOutageTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    NewPostgresDatabase(&server_, &uri_);
+    if (HasFatalFailure()) return;
+    absl::StatusOr<std::unique_ptr<SubmapStore>> store = SubmapStore::OpenPostgres(uri_);
+    ASSERT_TRUE(store.ok()) << store.status();
+    store_ = std::move(*store);
   }
-  ASSERT_TRUE((*store)->PutConstraints({}, std::make_pair(0, int64_t{5})).ok());
-  ASSERT_TRUE((*server)->Stop("immediate").ok());
-  ASSERT_TRUE((*server)->Restart().ok());
+  bench::PostgresServer* server_ = nullptr;
+  std::string uri_;
+  std::unique_ptr<SubmapStore> store_;
+};
+
+TEST_F(PostgresOutageTest, AnAcknowledgedPutSurvivesACrashOfPostgres) {
+  ASSERT_EQ(store_->PutFirstSubmap("alpha", "a0")->second.outcome, PutOutcome::kStored);
+  for (int i = 1; i < 5; ++i) {
+    ASSERT_EQ(store_->PutSubmap(0, i, "a" + std::to_string(i))->outcome, PutOutcome::kStored);
+  }
+  ASSERT_TRUE(store_->PutConstraints({}, std::make_pair(0, int64_t{5})).ok());
+  ASSERT_TRUE(server_->Stop("immediate").ok());
+  ASSERT_TRUE(server_->Restart().ok());
   // The connection was lost with the crash: this call fails, and says so.
-  const absl::StatusOr<PutResult> lost = (*store)->PutSubmap(0, 5, "a5");
+  const absl::StatusOr<PutResult> lost = store_->PutSubmap(0, 5, "a5");
   ASSERT_FALSE(lost.ok());
   EXPECT_EQ(lost.status().code(), absl::StatusCode::kUnavailable) << lost.status();
   // The next one connects again (the lock taken again, the caches checked) and is stored.
-  const absl::StatusOr<PutResult> again = (*store)->PutSubmap(0, 5, "a5");
+  const absl::StatusOr<PutResult> again = store_->PutSubmap(0, 5, "a5");
   ASSERT_TRUE(again.ok()) << again.status();
   EXPECT_EQ(again->outcome, PutOutcome::kStored);
-  store->reset();
-  auto reopened = SubmapStore::OpenPostgres(*uri);
+  store_.reset();
+  auto reopened = SubmapStore::OpenPostgres(uri_);
   ASSERT_TRUE(reopened.ok()) << reopened.status();
   EXPECT_EQ((*reopened)->submap_count(), 6);
   for (int i = 0; i < 6; ++i) EXPECT_EQ(*(*reopened)->GetSubmapBytes(0, i), "a" + std::to_string(i));
@@ -528,31 +546,25 @@ TEST(PostgresStoreTest, AnAcknowledgedPutSurvivesACrashOfPostgres) {
 
 // Another writer while the connection was lost: the caches no longer match the database, so
 // the store refuses every call until a restart restores from it.
-TEST(PostgresStoreTest, AStoreChangedWhileDisconnectedRefusesWrites) {
-  absl::StatusOr<bench::PostgresServer*> server = bench::SharedPostgres();
-  ASSERT_TRUE(server.ok()) << server.status();
-  absl::StatusOr<std::string> uri = (*server)->CreateDatabase();
-  ASSERT_TRUE(uri.ok()) << uri.status();
-  auto store = SubmapStore::OpenPostgres(*uri);
-  ASSERT_TRUE(store.ok()) << store.status();
-  ASSERT_EQ((*store)->PutFirstSubmap("alpha", "a0")->second.outcome, PutOutcome::kStored);
+TEST_F(PostgresOutageTest, AStoreChangedWhileDisconnectedRefusesWrites) {
+  ASSERT_EQ(store_->PutFirstSubmap("alpha", "a0")->second.outcome, PutOutcome::kStored);
   // Ends the store's session (its lock with it; waits for it) and writes behind its back.
-  const absl::Status behind_its_back = (*server)->Exec(
-      DatabaseOf(*uri),
+  const absl::Status behind_its_back = server_->Exec(
+      DatabaseOf(uri_),
       "SELECT pg_terminate_backend(pid, 5000) FROM pg_stat_activity WHERE "
       "application_name = 'adit-server' AND datname = current_database();"
       "INSERT INTO submaps(robot, idx, seq, bytes, received_unix_s) VALUES(0, 1, 1, 'x', 0)");
   ASSERT_TRUE(behind_its_back.ok()) << behind_its_back;
-  EXPECT_FALSE((*store)->PutSubmap(0, 1, "a1").ok());  // the lost connection
+  EXPECT_FALSE(store_->PutSubmap(0, 1, "a1").ok());  // the lost connection
   for (int i = 0; i < 2; ++i) {
-    const absl::StatusOr<PutResult> refused = (*store)->PutSubmap(0, 1, "a1");
+    const absl::StatusOr<PutResult> refused = store_->PutSubmap(0, 1, "a1");
     ASSERT_FALSE(refused.ok());
     EXPECT_EQ(refused.status().code(), absl::StatusCode::kFailedPrecondition);
     EXPECT_THAT(std::string(refused.status().message()),
                 HasSubstr("the store changed while the connection to it was lost"));
   }
-  store->reset();
-  auto reopened = SubmapStore::OpenPostgres(*uri);
+  store_.reset();
+  auto reopened = SubmapStore::OpenPostgres(uri_);
   ASSERT_TRUE(reopened.ok()) << reopened.status();
   EXPECT_EQ((*reopened)->NextIndex(0), 2);
 }
