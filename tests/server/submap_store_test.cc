@@ -11,6 +11,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include "absl/strings/str_cat.h"
 #include "server/pg_store.h"
 #include "tests/server/test_util.h"
 #include "testing/postgres_fixture.h"
@@ -66,7 +67,7 @@ class SqliteKind : public StoreKind {
   }
   std::string location() const override { return dir_.file("adit.sqlite3"); }
   void Exec(const std::string& sql) override { ExecSql(location(), sql); }
-  std::string Blob(const std::string& hex) const override { return "x'" + hex + "'"; }
+  std::string Blob(const std::string& hex) const override { return absl::StrCat("x'", hex, "'"); }
   std::string FailEverySubmapInsert() const override {
     return "CREATE TRIGGER full BEFORE INSERT ON submaps BEGIN"
            " SELECT RAISE(ABORT, 'database or disk is full'); END;";
@@ -102,7 +103,9 @@ class PostgresKind : public StoreKind {
     const absl::Status s = server_->Exec(DatabaseOf(uri_), sql);
     EXPECT_TRUE(s.ok()) << s;
   }
-  std::string Blob(const std::string& hex) const override { return "'\\x" + hex + "'::bytea"; }
+  std::string Blob(const std::string& hex) const override {
+    return absl::StrCat("'\\x", hex, "'::bytea");
+  }
   std::string FailEverySubmapInsert() const override {
     return "CREATE FUNCTION full_disk() RETURNS trigger AS $$ BEGIN"
            " RAISE EXCEPTION 'database or disk is full'; END $$ LANGUAGE plpgsql;"
@@ -523,7 +526,7 @@ class PostgresOutageTest : public ::testing::Test {
 TEST_F(PostgresOutageTest, AnAcknowledgedPutSurvivesACrashOfPostgres) {
   ASSERT_EQ(store_->PutFirstSubmap("alpha", "a0")->second.outcome, PutOutcome::kStored);
   for (int i = 1; i < 5; ++i) {
-    ASSERT_EQ(store_->PutSubmap(0, i, "a" + std::to_string(i))->outcome, PutOutcome::kStored);
+    ASSERT_EQ(store_->PutSubmap(0, i, absl::StrCat("a", i))->outcome, PutOutcome::kStored);
   }
   ASSERT_TRUE(store_->PutConstraints({}, std::make_pair(0, int64_t{5})).ok());
   ASSERT_TRUE(server_->Stop("immediate").ok());
@@ -540,7 +543,7 @@ TEST_F(PostgresOutageTest, AnAcknowledgedPutSurvivesACrashOfPostgres) {
   auto reopened = SubmapStore::OpenPostgres(uri_);
   ASSERT_TRUE(reopened.ok()) << reopened.status();
   EXPECT_EQ((*reopened)->submap_count(), 6);
-  for (int i = 0; i < 6; ++i) EXPECT_EQ(*(*reopened)->GetSubmapBytes(0, i), "a" + std::to_string(i));
+  for (int i = 0; i < 6; ++i) EXPECT_EQ(*(*reopened)->GetSubmapBytes(0, i), absl::StrCat("a", i));
   EXPECT_THAT((*reopened)->DecidedNextIndex(), ::testing::ElementsAre(::testing::Pair(0, 5)));
 }
 
