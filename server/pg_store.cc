@@ -379,11 +379,11 @@ absl::Status PostgresBackend::ForEachSubmap(
     const std::function<absl::Status(int32_t, int64_t, StoredBlob&)>& fn) {
   // Row by row (single-row mode): a large map is never held whole in memory.
   if (!PQsendQueryParams(conn_, "SELECT robot, idx, bytes, crc32 FROM submaps ORDER BY seq", 0,
-                         nullptr, nullptr, nullptr, nullptr, /*resultFormat=*/1) ||
-      !PQsetSingleRowMode(conn_)) {
+                         nullptr, nullptr, nullptr, nullptr, /*resultFormat=*/1)) {
     return Error("reading submaps", nullptr);
   }
   absl::Status status;
+  if (!PQsetSingleRowMode(conn_)) status = Error("reading submaps in single-row mode", nullptr);
   bool cancelled = false;
   while (Result r{PQgetResult(conn_)}) {
     const ExecStatusType type = PQresultStatus(r.get());

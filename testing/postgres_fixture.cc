@@ -113,7 +113,9 @@ PostgresServer::PostgresServer(std::string bin_dir, std::string dir)
     : bin_dir_(std::move(bin_dir)), dir_(std::move(dir)) {}
 
 PostgresServer::~PostgresServer() {
-  if (running_) Stop("fast").IgnoreError();
+  // Immediate: the cluster is thrown away, so its shutdown checkpoint (seconds of fsyncs of
+  // every test's database) would be wasted.
+  if (running_) Stop("immediate").IgnoreError();
   std::error_code ec;
   std::filesystem::remove_all(dir_, ec);
 }

@@ -24,7 +24,7 @@ namespace adit::bench {
 class PostgresServer {
  public:
   static absl::StatusOr<std::unique_ptr<PostgresServer>> Start();
-  ~PostgresServer();  // stops the server (fast) and removes the directory
+  ~PostgresServer();  // stops the server (immediate) and removes the directory
   PostgresServer(const PostgresServer&) = delete;
   PostgresServer& operator=(const PostgresServer&) = delete;
 
