@@ -54,3 +54,7 @@ add_executable(join_bench join_bench.cc)
 target_link_libraries(join_bench PRIVATE adit_multi_robot adit_join_score adit_core CLI11::CLI11
                       nlohmann_json::nlohmann_json)
 target_link_libraries(join_bench PRIVATE adit_source_dir)
+# Seed 001's exploration experiments: active loop closing against frontier-only (issue 24).
+add_executable(explore_bench explore_bench.cc)
+target_link_libraries(explore_bench PRIVATE adit_explore adit_core CLI11::CLI11
+                      nlohmann_json::nlohmann_json)

@@ -113,6 +113,7 @@ class ExploreLoop {
         progress_(progress),
         mapper_(options.rbpf),
         explorer_(options.explorer),
+        closer_(options.loop),
         cspace_(options.footprint, options.heading_bins),
         planner_(&cspace_, options.planner) {}
 
@@ -122,9 +123,12 @@ class ExploreLoop {
   void ProcessNewScans(size_t first);
   core::Pose2 Estimate() const;
   void Decide();
+  // Closing a loop: plan to the loop closer's waypoint. Returns false when it is not closing.
+  bool DecideLoop(const core::OccupancyGrid& map, const ExplorationGrid& grid,
+                  const core::Pose2& estimate, double now);
   void Plan(const core::OccupancyGrid& map, const ExplorationGrid& grid,
             const core::Pose2& estimate, const exploration::ExplorationGoal& goal,
-            const exploration::FrontierSearch& search);
+            bool loop = false);
   void CountOscillation(const Eigen::Vector2d& goal_m);
   absl::Status Finish();
 
@@ -134,6 +138,7 @@ class ExploreLoop {
   std::function<void(double, double)> progress_;
   frontend::RbpfMapper mapper_;
   exploration::FrontierExplorer explorer_;
+  exploration::ActiveLoopCloser closer_;
   backend::planning::CSpace cspace_;
   backend::planning::Planner planner_;
   ReachableMask mask_;
@@ -145,6 +150,8 @@ class ExploreLoop {
   std::optional<Eigen::Vector2d> goal_;
   int64_t safety_stops_seen_ = 0;
   bool planned_to_goal_ = false;  // the route is a plan to the current goal (not a retreat)
+  std::optional<Eigen::Vector2d> loop_waypoint_;  // the loop closer's, while it closes a loop
+  double uncertainty_ = 0;                        // H(t) after the last filter step
 };
 
 void ExploreLoop::ProcessNewScans(size_t first) {
@@ -160,8 +167,26 @@ void ExploreLoop::ProcessNewScans(size_t first) {
     }
     frontend::RbpfScan prepared = frontend::PrepareScan(scan, options_.rbpf);
     prepared.odom_pose = scan.odom_pose;
-    mapper_.Process(int64_t(i), prepared);
+    const frontend::RbpfStep step = mapper_.Process(int64_t(i), prepared);
     last_processed_odom_ = scan.odom_pose;
+    std::vector<core::Pose2> poses;
+    std::vector<double> log_weights;
+    for (const frontend::Particle& p : mapper_.particles()) {
+      poses.push_back(p.pose);
+      log_weights.push_back(p.log_weight);
+    }
+    if (options_.active) {
+      const auto& particles = mapper_.particles();
+      closer_.OnFilterStep(
+          poses, log_weights, step.parents,
+          [&particles](int k, const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
+            return exploration::LineOfSight(particles[size_t(k)].map, a, b);
+          },
+          sim_.elapsed_s());
+      uncertainty_ = closer_.uncertainty();
+    } else {
+      uncertainty_ = exploration::PoseCloudUncertainty(poses, log_weights);
+    }
   }
 }
 
@@ -191,16 +216,18 @@ void ExploreLoop::Decide() {
   const ExplorationGrid grid = ExplorationGrid::FromOccupancyGrid(map);
   const core::Pose2 estimate = Estimate();
   const double now = sim_.elapsed_s();
+  if (now >= next_coverage_s_) {
+    result_.coverage = Coverage(mask_, grid);
+    result_.coverage_curve.emplace_back(now, result_.coverage);
+    result_.uncertainty_curve.emplace_back(now, uncertainty_);
+    if (progress_) progress_(now, result_.coverage);
+    next_coverage_s_ = now + options_.coverage_sample_s;
+  }
+  if (options_.active && DecideLoop(map, grid, estimate, now)) return;
   const exploration::ExplorerDecision d = explorer_.Decide(grid, estimate.translation(), now);
   result_.decision_seconds.push_back(
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
   ++result_.decisions;
-  if (now >= next_coverage_s_) {
-    result_.coverage = Coverage(mask_, grid);
-    result_.coverage_curve.emplace_back(now, result_.coverage);
-    if (progress_) progress_(now, result_.coverage);
-    next_coverage_s_ = now + options_.coverage_sample_s;
-  }
   if (!d.goal) {
     result_.stopped = exploration::ToString(d.stop);
     return;
@@ -211,13 +238,38 @@ void ExploreLoop::Decide() {
   }
   if (!d.switched && planned_to_goal_ && sim_.route_done()) explorer_.ReportArrived(now);
   if (d.switched || now - last_plan_s_ >= options_.replan_period_s || sim_.route_done()) {
-    Plan(map, grid, estimate, *d.goal, d.search);
+    Plan(map, grid, estimate, *d.goal);
   }
+}
+
+bool ExploreLoop::DecideLoop(const core::OccupancyGrid& map, const ExplorationGrid& grid,
+                             const core::Pose2& estimate, double now) {
+  const std::optional<Eigen::Vector2d> waypoint =
+      closer_.Decide(mapper_.BestParticle(), grid, estimate.translation(), now);
+  if (!waypoint) {
+    if (loop_waypoint_) {
+      // The loop closing ended: frontier exploration resumes, choosing a goal afresh.
+      loop_waypoint_.reset();
+      explorer_.ClearGoal();
+      goal_.reset();
+      last_plan_s_ = -1e9;
+    }
+    return false;
+  }
+  const bool changed = !loop_waypoint_ || (*loop_waypoint_ - *waypoint).norm() > 1e-9;
+  loop_waypoint_ = waypoint;
+  if (changed || now - last_plan_s_ >= options_.replan_period_s || sim_.route_done()) {
+    exploration::ExplorationGoal goal;
+    goal.position_m = *waypoint;
+    goal.heading_rad = std::atan2(waypoint->y() - estimate.y(), waypoint->x() - estimate.x());
+    Plan(map, grid, estimate, goal, /*loop=*/true);
+  }
+  return true;
 }
 
 void ExploreLoop::Plan(const core::OccupancyGrid& map, const ExplorationGrid& grid,
                        const core::Pose2& estimate, const exploration::ExplorationGoal& goal,
-                       const exploration::FrontierSearch& search) {
+                       bool loop) {
   last_plan_s_ = sim_.elapsed_s();
   planned_to_goal_ = false;
   ++result_.plans;
@@ -263,7 +315,11 @@ void ExploreLoop::Plan(const core::OccupancyGrid& map, const ExplorationGrid& gr
     ++result_.plans_failed;
     result_.last_plan_failure = plan.ok() ? plan->reason : std::string(plan.status().message());
     sim_.SetRoute({});
-    explorer_.ReportUnreachable(grid, sim_.elapsed_s());
+    if (loop) {
+      closer_.ReportUnreachable(estimate.translation(), sim_.elapsed_s());
+    } else {
+      explorer_.ReportUnreachable(grid, sim_.elapsed_s());
+    }
     return;
   }
   // The path in the map frame, driven from where the robot truly is: each pose relative to the
@@ -276,7 +332,11 @@ void ExploreLoop::Plan(const core::OccupancyGrid& map, const ExplorationGrid& gr
     route.push_back(truth_from_map * p);
     last = p;
   }
-  planned_to_goal_ = true;
+  planned_to_goal_ = !loop;
+  if (loop) {
+    sim_.SetRoute(std::move(route));  // drives on through the loop's nodes, no turn at each
+    return;
+  }
   // On arrival the robot turns to face the frontier's unknown (in the truth frame).
   sim_.SetRoute(std::move(route), goal.heading_rad + truth_from_map.theta());
 }
@@ -301,6 +361,14 @@ absl::Status ExploreLoop::Finish() {
   absl::StatusOr<core::AteResult> ate =
       core::EvaluateAte(result_.trajectory, LaserTruth(result_.measurements));
   if (ate.ok()) result_.ate_m = ate->rmse_m;
+  result_.relative_error_m =
+      RelativeDistanceError(result_.trajectory, LaserTruth(result_.measurements));
+  result_.loop_closings = closer_.records();
+  if (options_.active && !closer_.maps().empty()) {
+    for (const auto& n : closer_.maps()[size_t(mapper_.BestParticle())].nodes())
+      result_.topological_nodes.push_back(n.position_m);
+  }
+  result_.uncertainty_curve.emplace_back(result_.sim_time_s, uncertainty_);
   return absl::OkStatus();
 }
 
@@ -340,10 +408,37 @@ absl::StatusOr<ExploreResult> ExploreLoop::Run(const core::Pose2& start) {
 
 }  // namespace
 
+double RelativeDistanceError(const std::vector<core::TimedPose2>& estimate,
+                             const std::vector<core::TimedPose2>& truth, size_t max_poses) {
+  std::vector<std::pair<Eigen::Vector2d, Eigen::Vector2d>> matched;  // (estimated, true)
+  size_t j = 0;
+  for (const core::TimedPose2& e : estimate) {
+    while (j < truth.size() && truth[j].time_s < e.time_s - 1e-3) ++j;
+    if (j < truth.size() && std::abs(truth[j].time_s - e.time_s) <= 1e-3)
+      matched.emplace_back(e.pose.translation(), truth[j].pose.translation());
+  }
+  if (matched.size() < 2) return 0;
+  std::vector<size_t> pick;
+  const size_t n = std::min(max_poses, matched.size());
+  for (size_t k = 0; k < n; ++k) pick.push_back(k * (matched.size() - 1) / std::max<size_t>(1, n - 1));
+  double sum = 0;
+  int64_t pairs = 0;
+  for (size_t a = 0; a < pick.size(); ++a) {
+    for (size_t b = a + 1; b < pick.size(); ++b) {
+      const auto& [ea, ta] = matched[pick[a]];
+      const auto& [eb, tb] = matched[pick[b]];
+      sum += std::abs((ea - eb).norm() - (ta - tb).norm());
+      ++pairs;
+    }
+  }
+  return pairs > 0 ? sum / double(pairs) : 0;
+}
+
 absl::Status ExploreOptions::Validate() const {
   if (absl::Status s = robot.Validate(); !s.ok()) return s;
   if (absl::Status s = rbpf.Validate(); !s.ok()) return s;
   if (absl::Status s = explorer.Validate(); !s.ok()) return s;
+  if (absl::Status s = loop.Validate(); !s.ok()) return s;
   if (absl::Status s = footprint.Validate(); !s.ok()) return s;
   if (absl::Status s = planner.Validate(); !s.ok()) return s;
   auto bad = [](const char* name, const char* range, double v) {

@@ -12,6 +12,10 @@
 // (`unreachable`). The run ends when the explorer has nothing left (`no_frontiers`,
 // `unreachable`), at time_limit_s (`time_limit`), or when the robot touches a wall
 // (`collision`, an error of the loop, reported, not thrown).
+// With `active` (seed 001's active loop closing, frontend/exploration/active_loop_closer.h) every
+// particle keeps a topological map and every decision first asks the loop closer: while it
+// closes a loop, the robot is planned to its waypoints (the entry point, then the loop's nodes)
+// and the frontier explorer waits; when it stops, frontier exploration resumes with a new goal.
 // Coverage: the share of the world's free cells reachable from the start (4-connected on the
 // map's lattice) that the best particle's map knows as free, sampled every coverage_sample_s.
 // Thread-safety: a blocking call; the progress callback runs on the calling thread.
@@ -27,6 +31,7 @@
 #include "backend/planning/planner.h"
 #include "core/occupancy_grid.h"
 #include "core/pose2.h"
+#include "frontend/exploration/active_loop_closer.h"
 #include "frontend/exploration/frontier_explorer.h"
 #include "frontend/rbpf/rbpf_options.h"
 #include "sim/robot_simulator.h"
@@ -38,6 +43,8 @@ struct ExploreOptions {
   RobotSimulatorOptions robot;
   frontend::RbpfOptions rbpf;  // motion input: the odometry (the loop is online)
   exploration::ExplorerOptions explorer;
+  bool active = false;  // active loop closing (seed 001) on top of the frontier explorer
+  exploration::LoopClosingOptions loop;
   backend::planning::FootprintOptions footprint;
   backend::planning::PlannerOptions planner;
   int heading_bins = 32;
@@ -68,7 +75,18 @@ struct ExploreResult {
   core::OccupancyGrid map;                   // the best particle's map at the end
   double ate_m = 0;                          // RMSE against the truth, after rigid alignment
   int64_t resamplings = 0;
+  // Seed 001 §V-C's figure: the mean over pairs of trajectory poses (up to 400 evenly spaced, all
+  // pairs) of | |p_i − p_j| estimated − |p_i − p_j| true | (m); independent of the alignment.
+  double relative_error_m = 0;
+  std::vector<exploration::LoopClosingRecord> loop_closings;
+  std::vector<std::pair<double, double>> uncertainty_curve;  // (sim s, H(t) m²) per coverage sample
+  std::vector<Eigen::Vector2d> topological_nodes;             // the best particle's, at the end
 };
+
+// The mean relative-distance error above, of `estimate` against `truth` matched by timestamp
+// (within 1 ms); 0 with fewer than 2 matches.
+double RelativeDistanceError(const std::vector<core::TimedPose2>& estimate,
+                             const std::vector<core::TimedPose2>& truth, size_t max_poses = 400);
 
 // `progress(sim_s, coverage)` after every coverage sample.
 absl::StatusOr<ExploreResult> RunExploration(

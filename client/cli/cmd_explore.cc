@@ -1,12 +1,15 @@
-// `adit explore --world NAME|MAP.yaml [--strategy frontier] [--mapper rbpf] [--particles N]
-// [--seed S] [--start x,y,deg] [--time-limit-s T] [--no-progress] --out DIR`: a simulated robot
-// explores the world on its own (sim/explore_run.h: the RBPF maps, the frontier explorer
-// chooses, the planner routes, the follower drives) until no frontier is left or the time limit.
-// Writes DIR/log.clf with its truth (log.clf.truth), map.png + map.pgm/.yaml of the best
-// particle, trajectory.txt (+ .tum) and report.json. Prints report.json's summary as one JSON
-// line. A built-in world starts at its start pose; a MAP.yaml world (e.g. one drawn by `adit sim
-// world`) at --start, or at a free pose drawn with --seed (0.6 m from every wall).
-// Not built yet: --strategy active (active loop closing) and --mapper graph; both are refused.
+// `adit explore --world NAME|MAP.yaml [--strategy frontier|active] [--stop te|threshold]
+// [--threshold M2] [--mapper rbpf] [--particles N] [--seed S] [--start x,y,deg]
+// [--time-limit-s T] [--no-progress] --out DIR`: a simulated robot explores the world on its own
+// (sim/explore_run.h: the RBPF maps, the frontier explorer chooses, the planner routes, the
+// follower drives) until no frontier is left or the time limit; with `--strategy active` it also
+// closes loops actively (seed 001, frontend/exploration/active_loop_closer.h) with the stop rule
+// --stop. Writes DIR/log.clf with its truth (log.clf.truth), map.pgm/.yaml of the best particle,
+// map.png (that map with the path, the topological nodes and the loop closings' entry and exit
+// points drawn on it), trajectory.txt (+ .tum) and report.json. Prints report.json's summary as
+// one JSON line. A built-in world starts at its start pose; a MAP.yaml world (e.g. one drawn by
+// `adit sim world`) at --start, or at a free pose drawn with --seed (0.6 m from every wall).
+// Not built yet: --mapper graph; it is refused.
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
@@ -23,6 +26,7 @@
 #include "client/cli/progress_bar.h"
 #include "client/cli/run_steps.h"
 #include "core/line_reader.h"
+#include "core/map_io.h"
 #include "sim/builtin_worlds.h"
 #include "sim/carmen_log_writer.h"
 #include "sim/explore_run.h"
@@ -35,6 +39,8 @@ constexpr double kDegToRad = std::numbers::pi / 180.0;
 struct ExploreFlags {
   std::string world;
   std::string strategy = "frontier";
+  std::string stop = "te";
+  double threshold_m2 = exploration::LoopClosingOptions().threshold_m2;
   std::string mapper = "rbpf";
   int particles = 30;
   uint64_t seed = 1;
@@ -137,18 +143,75 @@ nlohmann::json Report(const ExploreFlags& flags, const sim::SimWorld& world,
                                 {"retries", b.retries},
                                 {"active", b.active}});
   }
-  j["loop_closings"] = nlohmann::json::array();  // the frontier strategy closes none actively
+  if (flags.strategy == "active") {
+    j["stop_rule"] = flags.stop;
+    j["threshold_m2"] = flags.threshold_m2;
+  }
+  j["relative_error_m"] = r.relative_error_m;
+  j["loop_closings"] = nlohmann::json::array();
+  for (const auto& c : r.loop_closings) {
+    j["loop_closings"].push_back({{"entry", {c.entry_m.x(), c.entry_m.y()}},
+                                  {"exit", {c.exit_m.x(), c.exit_m.y()}},
+                                  {"start_s", c.start_s},
+                                  {"entry_s", c.entry_s},
+                                  {"end_s", c.end_s},
+                                  {"h_start_m2", c.h_start},
+                                  {"h_entry_last_m2", c.h_entry_last},
+                                  {"h_end_m2", c.h_end},
+                                  {"loop_topo_m", c.topo_m},
+                                  {"path_nodes", c.path_nodes},
+                                  {"rounds", c.rounds},
+                                  {"reason", c.reason}});
+  }
+  j["uncertainty_curve"] = nlohmann::json::array();
+  for (const auto& [t, h] : r.uncertainty_curve) j["uncertainty_curve"].push_back({t, h});
+  j["topological_nodes"] = r.topological_nodes.size();
   j["resamplings"] = r.resamplings;
   j["scans"] = r.measurements.scans.size();
   j["out"] = flags.out;
   return j;
 }
 
+// The best particle's map with the estimated path (grey 120), the topological nodes (3 × 3,
+// grey 60) and each loop closing's entry (a filled 9 × 9 black square) and exit (a hollow one).
+core::MapImage AnnotatedMap(const sim::ExploreResult& r) {
+  core::MapImage image = core::RenderMap(r.map);
+  auto set = [&image](const Eigen::Vector2d& p, int dx, int dy, uint8_t v) {
+    const Eigen::Vector2d c = (p - image.origin_m) / image.resolution_m;
+    const int x = int(std::floor(c.x())) + dx, y = image.height - 1 - int(std::floor(c.y())) - dy;
+    if (x >= 0 && y >= 0 && x < image.width && y < image.height)
+      image.pixels[size_t(y) * size_t(image.width) + size_t(x)] = v;
+  };
+  for (size_t i = 1; i < r.trajectory.size(); ++i) {
+    const Eigen::Vector2d a = r.trajectory[i - 1].pose.translation();
+    const Eigen::Vector2d b = r.trajectory[i].pose.translation();
+    const int n = std::max(1, int(std::ceil((b - a).norm() / (0.5 * image.resolution_m))));
+    for (int k = 0; k <= n; ++k) set(a + (b - a) * (double(k) / n), 0, 0, 120);
+  }
+  auto square = [&set](const Eigen::Vector2d& p, int half, bool filled, uint8_t v) {
+    for (int dy = -half; dy <= half; ++dy) {
+      for (int dx = -half; dx <= half; ++dx) {
+        if (filled || std::abs(dx) == half || std::abs(dy) == half) set(p, dx, dy, v);
+      }
+    }
+  };
+  for (const Eigen::Vector2d& n : r.topological_nodes) square(n, 1, true, 60);
+  for (const auto& c : r.loop_closings) {
+    square(c.entry_m, 4, true, 0);
+    square(c.exit_m, 4, false, 0);
+    square(c.exit_m, 3, false, 0);
+  }
+  return image;
+}
+
 absl::Status RunExplore(const ExploreFlags& flags) {
-  if (flags.strategy != "frontier") {
+  if (flags.strategy != "frontier" && flags.strategy != "active") {
     return absl::InvalidArgumentError(
-        absl::StrCat("--strategy: '", flags.strategy,
-                     "' is not available (built: frontier; active loop closing is not built yet)"));
+        absl::StrCat("--strategy: expected frontier or active, got '", flags.strategy, "'"));
+  }
+  if (flags.stop != "te" && flags.stop != "threshold") {
+    return absl::InvalidArgumentError(
+        absl::StrCat("--stop: expected te or threshold, got '", flags.stop, "'"));
   }
   if (flags.mapper != "rbpf") {
     return absl::InvalidArgumentError(
@@ -167,6 +230,13 @@ absl::Status RunExplore(const ExploreFlags& flags) {
   options.rbpf.filter.particles = flags.particles;
   options.rbpf.filter.seed = int64_t(flags.seed);
   options.time_limit_s = flags.time_limit_s;
+  options.active = flags.strategy == "active";
+  options.loop.stop = flags.stop == "threshold" ? exploration::LoopStopRule::kThreshold
+                                                : exploration::LoopStopRule::kEntryUncertainty;
+  options.loop.threshold_m2 = flags.threshold_m2;
+  options.loop.robot_radius_m = options.explorer.frontiers.robot_radius_m;
+  if (absl::Status s = options.loop.Validate(); !s.ok())
+    return absl::InvalidArgumentError(absl::StrCat("--threshold: ", s.message()));
   std::error_code ec;
   std::filesystem::create_directories(flags.out, ec);
   if (ec)
@@ -187,12 +257,15 @@ absl::Status RunExplore(const ExploreFlags& flags) {
     return s;
   if (absl::Status s = WriteMapAndTrajectory(flags.out, result->map, result->trajectory); !s.ok())
     return s;
+  if (absl::Status s = core::WritePng(AnnotatedMap(*result), (out / "map.png").string()); !s.ok())
+    return s;
   nlohmann::json report = Report(flags, *world, *result);
   if (absl::Status s =
           core::WriteFileAtomically((out / "report.json").string(), report.dump(2) + "\n");
       !s.ok())
     return s;
   report.erase("coverage_curve");
+  report.erase("uncertainty_curve");
   report.erase("blacklisted");
   PrintJsonResult(report);
   return absl::OkStatus();
@@ -205,7 +278,16 @@ ADIT_CLI_COMMAND([](CLI::App& root) {
   auto f = std::make_shared<ExploreFlags>();
   cmd->add_option("--world", f->world, "built-in world (see 'adit sim worlds') or a MAP.yaml")
       ->required();
-  cmd->add_option("--strategy", f->strategy, "frontier (active: not built yet)")
+  cmd->add_option("--strategy", f->strategy,
+                  "frontier, or active: frontiers and active loop closing (seed 001)")
+      ->capture_default_str();
+  cmd->add_option("--stop", f->stop,
+                  "active: stop re-traversing a loop when H(t) <= H(t_e) or the threshold (te), "
+                  "or only at the threshold (threshold)")
+      ->capture_default_str();
+  cmd->add_option("--threshold", f->threshold_m2,
+                  "active: the uncertainty H(t) (m², the particle cloud's PCA box) above which a "
+                  "loop is closed and at which it stops")
       ->capture_default_str();
   cmd->add_option("--mapper", f->mapper, "rbpf (graph: not built yet)")->capture_default_str();
   cmd->add_option("--particles", f->particles, "RBPF particles")->capture_default_str();

@@ -81,7 +81,8 @@ std::vector<float> Clearance(const ExplorationGrid& grid, double cap_m) {
 }
 
 PathField ComputePathField(const ExplorationGrid& grid, const std::vector<float>& clearance_m,
-                           const Eigen::Vector2d& start_m, double radius_m, double start_snap_m) {
+                           const Eigen::Vector2d& start_m, double radius_m, double start_snap_m,
+                           double max_cost_m) {
   PathField field;
   field.cost_m.assign(grid.cells().size(), PathField::kUnreached);
   const float res = float(grid.resolution_m());
@@ -118,6 +119,7 @@ PathField ComputePathField(const ExplorationGrid& grid, const std::vector<float>
       if (!fits(nx, ny)) continue;
       if (k >= 4 && (!fits(x + kDx[k], y) || !fits(x, y + kDy[k]))) continue;  // no corner cutting
       const float next = cost + res * (k < 4 ? 1.0f : kSqrt2);
+      if (next > max_cost_m) continue;
       const size_t n = grid.Index(nx, ny);
       if (next < field.cost_m[n]) {
         field.cost_m[n] = next;

@@ -62,7 +62,8 @@ std::vector<float> Clearance(const ExplorationGrid& grid, double cap_m);
 // 8-connected moves between such cells (no corner cutting past a blocked cell); +inf elsewhere.
 // A start on a cell the robot does not fit on (inside the clearance margin, or unknown) starts
 // from the nearest such cell within `start_snap_m`, paying the straight distance to it; none
-// within it: every cell is +inf.
+// within it: every cell is +inf. With a finite `max_cost_m` the search stops there (cells
+// farther along a path stay +inf): a local field, much cheaper on a large map.
 struct PathField {
   std::vector<float> cost_m;
   Eigen::Array2i start_cell{-1, -1};  // the cell the search started from (-1: none)
@@ -70,6 +71,7 @@ struct PathField {
   static constexpr float kUnreached = 1e30f;
 };
 PathField ComputePathField(const ExplorationGrid& grid, const std::vector<float>& clearance_m,
-                           const Eigen::Vector2d& start_m, double radius_m, double start_snap_m);
+                           const Eigen::Vector2d& start_m, double radius_m, double start_snap_m,
+                           double max_cost_m = PathField::kUnreached);
 
 }  // namespace adit::exploration

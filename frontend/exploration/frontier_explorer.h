@@ -97,6 +97,14 @@ class FrontierExplorer {
     if (current_ && !arrived_s_) arrived_s_ = time_s;
   }
 
+  // Forget the current goal (its progress and arrival timers too): the next Decide chooses
+  // afresh. For a caller that drove elsewhere meanwhile (an active loop closing).
+  void ClearGoal() {
+    current_.reset();
+    arrived_s_.reset();
+    missing_ = 0;
+  }
+
   const std::vector<BlacklistEntry>& blacklist() const { return blacklist_; }
   const std::optional<ExplorationGoal>& current() const { return current_; }
   int goal_switches() const { return switches_; }

@@ -246,14 +246,14 @@ RbpfStep RbpfMapper::Process(int64_t scan_index, const RbpfScan& scan) {
                             ? step.neff < options_.filter.resample_threshold * double(particles_.size())
                             : true;
   if (resample && steps_ > 0) {
-    Resample();
+    step.parents = Resample();
     step.resampled = true;
   }
   ++steps_;
   return step;
 }
 
-void RbpfMapper::Resample() {
+std::vector<int> RbpfMapper::Resample() {
   std::vector<double> w(particles_.size());
   for (size_t i = 0; i < particles_.size(); ++i) w[i] = std::exp(particles_[i].log_weight);
   std::mt19937_64 rng = Generator(options_.filter.seed, steps_, -1);
@@ -267,6 +267,7 @@ void RbpfMapper::Resample() {
   }
   particles_ = std::move(next);
   ++resamplings_;
+  return picks;
 }
 
 int RbpfMapper::BestParticle() const {

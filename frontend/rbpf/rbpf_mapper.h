@@ -69,6 +69,7 @@ struct RbpfStep {
   int64_t scan_index = 0;
   double neff = 0;             // before resampling
   bool resampled = false;
+  std::vector<int> parents;    // when resampled: particle i is a copy of the old parents[i]
   double cloud_volume = 0;     // ParticleCloudBoxVolume of the updated particles (m² rad)
   int matched = 0;             // particles that used the improved proposal
   int fallbacks = 0;           // particles that fell back to the motion model
@@ -98,7 +99,7 @@ class RbpfMapper {
   // alternative to the odometry; sets *doubted when it looked at the alternatives.
   void CheckOdometry(const Particle& p, const core::Pose2& u, const RbpfScan& scan, core::Pose2* mode,
                      ScanScore* mode_score, char* doubted) const;
-  void Resample();
+  std::vector<int> Resample();  // the picks
 
   RbpfOptions options_;
   MotionModel motion_;

@@ -157,7 +157,8 @@ TEST(SimCliTest, WorldFromLogIsDrawnFromTheTruthAndDrivable) {
 }
 
 // `adit explore`: a short run writes the log with its truth, the map, the trajectory and a
-// report with the keys; strategies and mappers not built are refused by name.
+// report with the keys; the active strategy runs too; bad choices and the mapper not
+// built are refused by name.
 TEST(SimCliTest, ExploreWritesItsFilesAndReport) {
   const auto dir = TempDir("explore");
   auto r = RunAdit("explore --world corridor_loop --particles 5 --seed 2 --time-limit-s 20 "
@@ -175,9 +176,17 @@ TEST(SimCliTest, ExploreWritesItsFilesAndReport) {
                            "report.json"}) {
     EXPECT_TRUE(std::filesystem::exists(dir / file)) << file;
   }
-  r = RunAdit("explore --world corridor_loop --strategy active --out " + dir.string());
-  EXPECT_NE(r.exit_code, 0);
-  EXPECT_NE(r.err.find("--strategy"), std::string::npos) << r.err;
+  r = RunAdit("explore --world corridor_loop --strategy active --stop threshold --particles 5 "
+              "--time-limit-s 10 --no-progress --out " + dir.string());
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(LastJsonLine(r.out)["stop_rule"], "threshold") << r.out;
+  EXPECT_TRUE(LastJsonLine(r.out).contains("relative_error_m")) << r.out;
+  for (const char* bad : {"--strategy greedy", "--stop never", "--threshold -1", "--mapper graph"}) {
+    r = RunAdit(std::string("explore --world corridor_loop ") + bad + " --out " + dir.string());
+    EXPECT_NE(r.exit_code, 0) << bad;
+    const std::string flag(bad, std::string(bad).find(' '));
+    EXPECT_NE(r.err.find(flag), std::string::npos) << bad << ": " << r.err;
+  }
 }
 
 TEST(SimCliTest, BadInputGivesAOneLineErrorAndNonZeroExit) {
