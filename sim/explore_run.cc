@@ -129,6 +129,8 @@ class ExploreLoop {
   void Plan(const core::OccupancyGrid& map, const ExplorationGrid& grid,
             const core::Pose2& estimate, const exploration::ExplorationGoal& goal,
             bool loop = false);
+  bool Retreat(const ExplorationGrid& grid, const core::Pose2& estimate,
+               const core::Pose2& truth_from_map);
   void CountOscillation(const Eigen::Vector2d& goal_m);
   absl::Status Finish();
 
@@ -152,6 +154,7 @@ class ExploreLoop {
   bool planned_to_goal_ = false;  // the route is a plan to the current goal (not a retreat)
   std::optional<Eigen::Vector2d> loop_waypoint_;  // the loop closer's, while it closes a loop
   double uncertainty_ = 0;                        // H(t) after the last filter step
+  int loop_retreats_ = 0;  // steps away after the planner refused the loop's current waypoint
 };
 
 void ExploreLoop::ProcessNewScans(size_t first) {
@@ -289,33 +292,22 @@ void ExploreLoop::Plan(const core::OccupancyGrid& map, const ExplorationGrid& gr
   request.goal_m = goal.position_m;
   absl::StatusOr<backend::planning::PlanResult> plan = planner_.Plan(request);
   const core::Pose2 truth_from_map = sim_.truth() * estimate.inverse();
-  if (plan.ok() && !plan->found && plan->reason.find("start pose") != std::string::npos) {
-    // Too close to a wall for the planner to start: step 0.35 m away from what is near (the
-    // occupied cells within 0.6 m, weighted by 1/d²) and plan again from there; the goal stays.
-    Eigen::Vector2d away = Eigen::Vector2d::Zero();
-    const Eigen::Array2i c = grid.CellOf(estimate.translation());
-    const int r = int(std::ceil(0.6 / grid.resolution_m()));
-    for (int y = c.y() - r; y <= c.y() + r; ++y) {
-      for (int x = c.x() - r; x <= c.x() + r; ++x) {
-        if (grid.At(x, y) != CellState::kOccupied) continue;
-        const Eigen::Vector2d d = estimate.translation() - grid.CellCenter(x, y);
-        if (d.norm() > 0.6 || d.norm() < 1e-6) continue;
-        away += d / d.squaredNorm();
-      }
-    }
-    if (away.norm() > 1e-9) {
-      ++result_.retreats;
-      sim_.SetRoute(std::vector<Eigen::Vector2d>{
-          truth_from_map * (estimate.translation() + 0.35 * away.normalized())});
-      last_plan_s_ = -1e9;
-      return;
-    }
+  const bool start_refused =
+      plan.ok() && !plan->found && plan->reason.find("start pose") != std::string::npos;
+  // Too close to a wall for the planner to start: step away and plan again, the goal stays.
+  // On a loop closer's waypoint (the robot drove there before) any refusal gets two such steps.
+  const bool failed = !plan.ok() || !plan->found;
+  if ((start_refused || (loop && failed && loop_retreats_ < 2)) &&
+      Retreat(grid, estimate, truth_from_map)) {
+    loop_retreats_ += loop && !start_refused;
+    return;
   }
   if (!plan.ok() || !plan->found) {
     ++result_.plans_failed;
     result_.last_plan_failure = plan.ok() ? plan->reason : std::string(plan.status().message());
     sim_.SetRoute({});
     if (loop) {
+      loop_retreats_ = 0;
       closer_.ReportUnreachable(estimate.translation(), sim_.elapsed_s());
     } else {
       explorer_.ReportUnreachable(grid, sim_.elapsed_s());
@@ -333,12 +325,36 @@ void ExploreLoop::Plan(const core::OccupancyGrid& map, const ExplorationGrid& gr
     last = p;
   }
   planned_to_goal_ = !loop;
+  loop_retreats_ = 0;
   if (loop) {
     sim_.SetRoute(std::move(route));  // drives on through the loop's nodes, no turn at each
     return;
   }
   // On arrival the robot turns to face the frontier's unknown (in the truth frame).
   sim_.SetRoute(std::move(route), goal.heading_rad + truth_from_map.theta());
+}
+
+// Steps 0.35 m away from what is near (the occupied cells within 0.6 m, weighted by 1/d²), so
+// the planner can start; false when nothing is near.
+bool ExploreLoop::Retreat(const ExplorationGrid& grid, const core::Pose2& estimate,
+                          const core::Pose2& truth_from_map) {
+  Eigen::Vector2d away = Eigen::Vector2d::Zero();
+  const Eigen::Array2i c = grid.CellOf(estimate.translation());
+  const int r = int(std::ceil(0.6 / grid.resolution_m()));
+  for (int y = c.y() - r; y <= c.y() + r; ++y) {
+    for (int x = c.x() - r; x <= c.x() + r; ++x) {
+      if (grid.At(x, y) != CellState::kOccupied) continue;
+      const Eigen::Vector2d d = estimate.translation() - grid.CellCenter(x, y);
+      if (d.norm() > 0.6 || d.norm() < 1e-6) continue;
+      away += d / d.squaredNorm();
+    }
+  }
+  if (away.norm() <= 1e-9) return false;
+  ++result_.retreats;
+  sim_.SetRoute(std::vector<Eigen::Vector2d>{
+      truth_from_map * (estimate.translation() + 0.35 * away.normalized())});
+  last_plan_s_ = -1e9;
+  return true;
 }
 
 absl::Status ExploreLoop::Finish() {
@@ -364,6 +380,7 @@ absl::Status ExploreLoop::Finish() {
   result_.relative_error_m =
       RelativeDistanceError(result_.trajectory, LaserTruth(result_.measurements));
   result_.loop_closings = closer_.records();
+  result_.loop_opportunities = closer_.opportunities();
   if (options_.active && !closer_.maps().empty()) {
     for (const auto& n : closer_.maps()[size_t(mapper_.BestParticle())].nodes())
       result_.topological_nodes.push_back(n.position_m);

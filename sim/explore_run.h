@@ -79,6 +79,7 @@ struct ExploreResult {
   // pairs) of | |p_i − p_j| estimated − |p_i − p_j| true | (m); independent of the alignment.
   double relative_error_m = 0;
   std::vector<exploration::LoopClosingRecord> loop_closings;
+  int64_t loop_opportunities = 0;  // decisions that found one (ActiveLoopCloser::opportunities)
   std::vector<std::pair<double, double>> uncertainty_curve;  // (sim s, H(t) m²) per coverage sample
   std::vector<Eigen::Vector2d> topological_nodes;             // the best particle's, at the end
 };

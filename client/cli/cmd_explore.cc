@@ -148,6 +148,7 @@ nlohmann::json Report(const ExploreFlags& flags, const sim::SimWorld& world,
     j["threshold_m2"] = flags.threshold_m2;
   }
   j["relative_error_m"] = r.relative_error_m;
+  j["loop_opportunities"] = r.loop_opportunities;
   j["loop_closings"] = nlohmann::json::array();
   for (const auto& c : r.loop_closings) {
     j["loop_closings"].push_back({{"entry", {c.entry_m.x(), c.entry_m.y()}},

@@ -33,6 +33,8 @@ absl::Status LoopClosingOptions::Validate() const {
   if (!(max_rounds >= 1 && max_rounds <= 100)) return bad("max_rounds", "[1, 100]", max_rounds);
   if (!(max_duration_s > 0 && max_duration_s <= 1e6))
     return bad("max_duration_s", "(0, 1e6] s", max_duration_s);
+  if (!(uncertainty_window >= 1 && uncertainty_window <= 1000))
+    return bad("uncertainty_window", "[1, 1000]", uncertainty_window);
   if (!(robot_radius_m >= 0 && robot_radius_m <= 5))
     return bad("robot_radius_m", "[0, 5] m", robot_radius_m);
   return absl::OkStatus();
@@ -133,7 +135,11 @@ void ActiveLoopCloser::OnFilterStep(const std::vector<core::Pose2>& poses,
                       return visible(int(i), a, b);
                     });
   }
-  history_.push_back(PoseCloudUncertainty(poses, log_weights));
+  raw_.push_back(PoseCloudUncertainty(poses, log_weights));
+  const size_t w = std::min(raw_.size(), size_t(options_.uncertainty_window));
+  double sum = 0;
+  for (size_t k = raw_.size() - w; k < raw_.size(); ++k) sum += raw_[k];
+  history_.push_back(sum / double(w));
 }
 
 void ActiveLoopCloser::Start(const LoopOpportunity& o, const TopologicalMap& topo, double time_s) {
@@ -166,10 +172,11 @@ std::optional<Eigen::Vector2d> ActiveLoopCloser::Decide(int best, const Explorat
   if (history_.empty() || best < 0 || size_t(best) >= maps_.size()) return std::nullopt;
   const double h = uncertainty();
   if (!active_) {
-    if (h <= options_.threshold_m2) return std::nullopt;
     const std::optional<LoopOpportunity> o =
         FindLoopOpportunity(maps_[size_t(best)], grid, robot_m, options_);
     if (!o) return std::nullopt;
+    ++opportunities_;
+    if (h <= options_.threshold_m2) return std::nullopt;
     Start(*o, maps_[size_t(best)], time_s);
   }
   Active& a = *active_;

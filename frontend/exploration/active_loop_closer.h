@@ -12,7 +12,7 @@
 //   kThreshold (`threshold`): continue while H(t) > threshold.
 // Besides, at most max_rounds rounds and max_duration_s. Then frontier exploration resumes.
 // H(t) = PoseCloudUncertainty: the area of the PCA-oriented bounding box of the particles'
-// positions (the formula is in the function's comment).
+// positions (the formula is in the function's comment), averaged over uncertainty_window steps.
 // Thread-safety: one caller (the exploration loop).
 #pragma once
 
@@ -40,11 +40,15 @@ struct LoopClosingOptions {
   double entry_grid_m = 6.0;        // c1: grid path to the entry node below this, (0, 1e3] m
   double loop_topo_m = 20.0;        // c2: topological distance above this, (c1, 1e4] m
   LoopStopRule stop = LoopStopRule::kEntryUncertainty;
-  double threshold_m2 = 0.02;       // H threshold: start above it, stop at or below it, [0, 1e6]
+  double threshold_m2 = 5e-4;       // H threshold: start above it, stop at or below it, [0, 1e6]
   double waypoint_reached_m = 1.0;  // a path node this close is passed, (0, 10] m
   int max_rounds = 3;               // of the loop per closing, [1, 100]
   double max_duration_s = 900;      // per closing, (0, 1e6] s
   double robot_radius_m = 0.3;      // the grid path's disc (the explorer's), [0, 5] m
+  // H(t) is the mean of PoseCloudUncertainty over the last this many filter steps, [1, 1000]:
+  // the RBPF's cloud collapses at each resampling and spreads again in a few steps, so one
+  // step's box is mostly the phase of that cycle; 1 is the paper's instantaneous H.
+  int uncertainty_window = 10;
   absl::Status Validate() const;
 };
 
@@ -110,6 +114,8 @@ class ActiveLoopCloser {
   bool closing() const { return active_.has_value(); }
   double uncertainty() const { return history_.empty() ? 0 : history_.back(); }
   const std::vector<LoopClosingRecord>& records() const { return records_; }
+  // Decisions (not closing) that found a loop opportunity, whether H(t) started one or not.
+  int64_t opportunities() const { return opportunities_; }
   const std::vector<TopologicalMap>& maps() const { return maps_; }
 
  private:
@@ -124,9 +130,11 @@ class ActiveLoopCloser {
 
   LoopClosingOptions options_;
   std::vector<TopologicalMap> maps_;
-  std::vector<double> history_;  // H after each filter step
+  std::vector<double> raw_;      // PoseCloudUncertainty after each filter step
+  std::vector<double> history_;  // H(t) (the window's mean) after each filter step
   std::optional<Active> active_;
   std::vector<LoopClosingRecord> records_;
+  int64_t opportunities_ = 0;
 };
 
 }  // namespace adit::exploration

@@ -188,6 +188,7 @@ TEST(ActiveLoopCloserTest, ClosesTheLoopAndStopsByItsRule) {
     LoopClosingOptions options;
     options.stop = rule;
     options.threshold_m2 = 1e-4;
+    options.uncertainty_window = 1;  // the paper's instantaneous H(t)
     ActiveLoopCloser closer(options);
     DriveCloser(&closer, grid, path, 0.002);
     // H grew along the U (spread 0.002 m per step): above the threshold at the end.
