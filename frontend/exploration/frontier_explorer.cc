@@ -83,12 +83,21 @@ void FrontierExplorer::Blacklist(const ExplorationGrid& grid, const Eigen::Vecto
   }
 }
 
-// Blacklisted now; an entry whose surroundings changed enough is released to be tried again.
-bool FrontierExplorer::Blacklisted(const ExplorationGrid& grid, const Eigen::Vector2d& goal_m) {
+// Blacklisted now; an entry whose surroundings changed enough is released to be tried again. A
+// `reached` goal only once the robot is more than sensor_range_m away: what changes while it
+// still stands there and turns is what it sees from there, and that did not show the frontier's
+// unknown (retrying it then only sends the robot back to the same spot, again and again).
+bool FrontierExplorer::Blacklisted(const ExplorationGrid& grid, const Eigen::Vector2d& goal_m,
+                                   const Eigen::Vector2d& robot_m) {
   const double cell_m2 = grid.resolution_m() * grid.resolution_m();
   bool listed = false;
   for (BlacklistEntry& e : blacklist_) {
     if (!e.active || (e.goal_m - goal_m).norm() > options_.same_goal_m) continue;
+    if (e.reason == "reached" &&
+        (robot_m - e.goal_m).norm() <= options_.frontiers.sensor_range_m) {
+      listed = true;
+      continue;
+    }
     const auto [free, occupied] = CellsAround(grid, e.goal_m);
     const int64_t changed = std::abs(free - e.free_cells) + std::abs(occupied - e.occupied_cells);
     if (double(changed) * cell_m2 >= options_.retry_changed_m2) {
@@ -177,7 +186,7 @@ ExplorerDecision FrontierExplorer::Decide(const ExplorationGrid& grid,
   const Frontier* best = nullptr;
   for (int pass = 0; pass < 2 && best == nullptr; ++pass) {
     for (const Frontier& f : d.search.frontiers) {
-      if (f.reachable && !Blacklisted(grid, f.goal_m)) {
+      if (f.reachable && !Blacklisted(grid, f.goal_m, robot_m)) {
         best = &f;
         break;
       }

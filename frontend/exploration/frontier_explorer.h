@@ -11,8 +11,8 @@
 //   goal's heading and look, and the frontier is still there: its unknown cannot be seen from
 //   there, so the explorer moves on instead of hanging);
 // - a blacklisted goal is tried again when the map around it has changed (the free and the occupied
-// area within
-//   ±sensor_range_m changed by retry_changed_m2 together), and before declaring the run done every
+//   area within ±sensor_range_m changed by retry_changed_m2 together; a `reached` goal only once
+//   the robot is farther than sensor_range_m from it), and before declaring the run done every
 //   `no_progress` goal is tried again up to max_retries times, so the run does not end with
 //   reachable frontiers left;
 // - done only when no frontier is left to try: stop reason `no_frontiers` (none reachable on the
@@ -112,7 +112,8 @@ class FrontierExplorer {
  private:
   void Blacklist(const ExplorationGrid& grid, const Eigen::Vector2d& goal_m, const char* reason,
                  double time_s);
-  bool Blacklisted(const ExplorationGrid& grid, const Eigen::Vector2d& goal_m);
+  bool Blacklisted(const ExplorationGrid& grid, const Eigen::Vector2d& goal_m,
+                   const Eigen::Vector2d& robot_m);
   // Free and occupied cells within ±sensor_range_m of p_m.
   std::pair<int64_t, int64_t> CellsAround(const ExplorationGrid& grid,
                                           const Eigen::Vector2d& p_m) const;

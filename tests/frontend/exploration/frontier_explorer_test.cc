@@ -147,6 +147,19 @@ TEST(FrontierExplorerTest, AReachedGoalWhoseFrontierStaysIsLeftNotHungOn) {
   ASSERT_EQ(explorer.blacklist().size(), 1u);
   EXPECT_EQ(explorer.blacklist().front().reason, "reached");
   EXPECT_EQ(d.stop, StopReason::kNoFrontiers);
+  // While it stands there and turns, the map around the goal changes (here 2 m² of rock below it
+  // becomes free): not a reason to send it back to the same spot (that was corridor_loop's hang,
+  // the same goal re-chosen every 8 s for minutes).
+  std::vector<std::string> art = Corridor(/*right_open=*/false);
+  Fill(&art, kPad + 11, kPad + 15, kPad - 6, kPad + 14, '.');
+  const ExplorationGrid changed = GridFromArt(art);
+  d = explorer.Decide(changed, goal, 2 + Options().reached_dwell_s);
+  EXPECT_FALSE(d.goal);
+  // Once it has gone away (farther than the sensor range), the changed map makes it worth a retry.
+  d = explorer.Decide(changed, goal + Eigen::Vector2d(2.0, 0), 3 + Options().reached_dwell_s);
+  ASSERT_TRUE(d.goal);
+  EXPECT_LT((d.goal->position_m - goal).norm(), 1.0);
+  EXPECT_EQ(explorer.blacklist().front().retries, 1);
 }
 
 TEST(FrontierExplorerTest, ReturnsHomeWhenAskedAndStopsThere) {
