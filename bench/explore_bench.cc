@@ -164,24 +164,28 @@ nlohmann::json Fig7(const Flags& f) {
 
 nlohmann::json Nested(const Flags& f) {
   std::vector<nlohmann::json> runs;
-  nlohmann::json summary;
-  for (LoopStopRule rule : {LoopStopRule::kThreshold, LoopStopRule::kEntryUncertainty}) {
-    int success = 0, total = 0;
-    std::vector<double> err;
-    for (int seed = f.first_seed; seed < f.first_seed + f.seeds; ++seed) {
-      Run r = RunOne(f, "nested_loops", seed, true, rule);
+  const LoopStopRule rules[2] = {LoopStopRule::kThreshold, LoopStopRule::kEntryUncertainty};
+  int success[2] = {0, 0}, total[2] = {0, 0};
+  std::vector<double> err[2];
+  // Seed by seed, both rules (a bench cut short still compares the rules on the same seeds).
+  for (int seed = f.first_seed; seed < f.first_seed + f.seeds; ++seed) {
+    for (int k = 0; k < 2; ++k) {
+      Run r = RunOne(f, "nested_loops", seed, true, rules[k]);
       const bool ok = r.result.relative_error_m < f.success_m;
       r.json["success"] = ok;
-      success += ok, ++total;
-      err.push_back(r.result.relative_error_m);
-      const std::string png = (fs::path(f.out) / ("nested_" + std::string(ToString(rule)) + "_" +
-                                                  std::to_string(seed) + ".png")).string();
+      success[k] += ok, ++total[k];
+      err[k].push_back(r.result.relative_error_m);
+      const std::string png = (fs::path(f.out) / ("nested_" + std::string(ToString(rules[k])) +
+                                                  "_" + std::to_string(seed) + ".png")).string();
       if (absl::Status s = adit::core::WritePng(adit::core::RenderMap(r.result.map), png); !s.ok())
         throw std::runtime_error(std::string(s.message()));
       runs.push_back(r.json);
     }
-    summary[ToString(rule)] = {{"success", success}, {"runs", total},
-                               {"relative_error_m", MeanCi(err)}};
+  }
+  nlohmann::json summary;
+  for (int k = 0; k < 2; ++k) {
+    summary[ToString(rules[k])] = {{"success", success[k]}, {"runs", total[k]},
+                                   {"relative_error_m", MeanCi(err[k])}};
   }
   summary["success_below_m"] = f.success_m;
   WriteBars({summary["threshold"]["relative_error_m"], summary["te"]["relative_error_m"]},
