@@ -100,7 +100,8 @@ Run RunOne(const Flags& f, const std::string& world_name, int seed, bool active,
               {"wall_s", r->wall_s},
               {"oscillations", r->oscillations},
               {"resamplings", r->resamplings},
-              {"loop_closings", r->loop_closings.size()}};
+              {"loop_closings", r->loop_closings.size()},
+              {"loop_opportunities", r->loop_opportunities}};
   nlohmann::json closings = nlohmann::json::array();
   for (const auto& c : r->loop_closings) {
     closings.push_back({{"start_s", c.start_s}, {"end_s", c.end_s}, {"rounds", c.rounds},

@@ -40,7 +40,11 @@ struct LoopClosingOptions {
   double entry_grid_m = 6.0;        // c1: grid path to the entry node below this, (0, 1e3] m
   double loop_topo_m = 20.0;        // c2: topological distance above this, (c1, 1e4] m
   LoopStopRule stop = LoopStopRule::kEntryUncertainty;
-  double threshold_m2 = 5e-4;       // H threshold: start above it, stop at or below it, [0, 1e6]
+  // H threshold: start above it, stop at or below it, [0, 1e6] m². The RBPF's improved proposal
+  // keeps the cloud within centimetres (H ~1e-4 to 3e-3 m² in corridor_loop with 10 particles),
+  // so the default (a 3 mm box) lets every opportunity start a loop closing, and the threshold
+  // rule then follows the loop until max_rounds, the paper's failing case.
+  double threshold_m2 = 1e-5;
   double waypoint_reached_m = 1.0;  // a path node this close is passed, (0, 10] m
   int max_rounds = 3;               // of the loop per closing, [1, 100]
   double max_duration_s = 900;      // per closing, (0, 1e6] s
