@@ -379,6 +379,7 @@ absl::Status ExploreLoop::Finish() {
   if (ate.ok()) result_.ate_m = ate->rmse_m;
   result_.relative_error_m =
       RelativeDistanceError(result_.trajectory, LaserTruth(result_.measurements));
+  if (last_processed_odom_) closer_.Finish(Estimate().translation(), result_.sim_time_s);
   result_.loop_closings = closer_.records();
   result_.loop_opportunities = closer_.opportunities();
   if (options_.active && !closer_.maps().empty()) {

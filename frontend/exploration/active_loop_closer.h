@@ -91,7 +91,8 @@ struct LoopClosingRecord {
   double topo_m = 0;   // the loop's topological length at the start
   int path_nodes = 0;  // nodes of the path to follow
   int rounds = 0;      // complete rounds driven
-  std::string reason;  // why it stopped: uncertainty | max_rounds | max_duration | unreachable
+  std::string reason;  // why it stopped: uncertainty | max_rounds | max_duration | unreachable |
+                       // run_end (still closing when the run ended)
 };
 
 class ActiveLoopCloser {
@@ -114,6 +115,10 @@ class ActiveLoopCloser {
                                         const Eigen::Vector2d& robot_m, double time_s);
   // The planner found no route to the current waypoint: skip it (after 3 in a row, stop).
   void ReportUnreachable(const Eigen::Vector2d& robot_m, double time_s);
+  // The run ends: a loop closing still going on is recorded, stopped with reason `run_end`.
+  void Finish(const Eigen::Vector2d& robot_m, double time_s) {
+    if (active_) Stop(robot_m, time_s, "run_end");
+  }
 
   bool closing() const { return active_.has_value(); }
   double uncertainty() const { return history_.empty() ? 0 : history_.back(); }

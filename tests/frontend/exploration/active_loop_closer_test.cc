@@ -225,6 +225,12 @@ TEST(ActiveLoopCloserTest, ClosesTheLoopAndStopsByItsRule) {
       ASSERT_TRUE(next.has_value());
       EXPECT_GT((*next - *first).norm(), 2.0);  // on along the loop
       EXPECT_TRUE(closer.records().empty());
+      // The run ends while it still follows the loop: the closing is reported all the same.
+      closer.Finish(*first, 102.0);
+      ASSERT_EQ(closer.records().size(), 1u);
+      EXPECT_EQ(closer.records()[0].reason, "run_end");
+      EXPECT_DOUBLE_EQ(closer.records()[0].end_s, 102.0);
+      EXPECT_FALSE(closer.closing());
     }
   }
 }
