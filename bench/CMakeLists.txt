@@ -63,3 +63,7 @@ add_executable(revisit_bench revisit_bench.cc)
 target_link_libraries(revisit_bench PRIVATE adit_slam_pipeline adit_revisit_score adit_backend adit_core
                       CLI11::CLI11 nlohmann_json::nlohmann_json)
 target_link_libraries(revisit_bench PRIVATE adit_source_dir)
+# Seed 001's exploration experiments: active loop closing against frontier-only (issue 24).
+add_executable(explore_bench explore_bench.cc)
+target_link_libraries(explore_bench PRIVATE adit_explore adit_core CLI11::CLI11
+                      nlohmann_json::nlohmann_json)
