@@ -292,8 +292,11 @@ void ExploreLoop::Plan(const core::OccupancyGrid& map, const ExplorationGrid& gr
   request.goal_m = goal.position_m;
   absl::StatusOr<backend::planning::PlanResult> plan = planner_.Plan(request);
   const core::Pose2 truth_from_map = sim_.truth() * estimate.inverse();
+  // The planner plans from inside its clearance margin (and escapes a start overlapping a
+  // wall), but the simulated robot's safety stop would halt it there: step away first.
   const bool start_refused =
-      plan.ok() && !plan->found && plan->reason.find("start pose") != std::string::npos;
+      plan.ok() && ((!plan->found && plan->reason.find("start pose") != std::string::npos) ||
+                    (plan->found && (plan->start_in_margin || plan->escape_m != 0)));
   // Too close to a wall for the planner to start: step away and plan again, the goal stays.
   // On a loop closer's waypoint (the robot drove there before) any refusal gets two such steps.
   const bool failed = !plan.ok() || !plan->found;

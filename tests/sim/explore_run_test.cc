@@ -82,7 +82,7 @@ TEST(ExploreRunTest, ActiveLoopClosingDrivesRoundTheRingAgain) {
   o.loop.max_rounds = 1;
   o.rbpf.map.usable_range_m = 5;  // so the robot has to drive round to see the ring
   o.rbpf.filter.particles = 3;
-  o.time_limit_s = 210;  // the loop closing ends at ~205 s
+  o.time_limit_s = 400;  // a bound: the run ends when no frontier is left (~220 s)
   absl::StatusOr<ExploreResult> r = RunExploration(Ring(), core::Pose2(0.8, 0.8, 0), o);
   ASSERT_TRUE(r.ok()) << r.status();
   EXPECT_NE(r->stopped, "collision") << r->stop_detail;
