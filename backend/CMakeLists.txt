@@ -11,6 +11,7 @@ add_library(adit_backend
   data_association/data_association_options.cc
   data_association/estimate.cc
   data_association/hypothesis_graph.cc
+  data_association/joins.cc
   data_association/support.cc
   data_association/tree_search.cc
   global_map.cc

@@ -442,6 +442,27 @@ absl::StatusOr<std::vector<RobotInfo>> MapClient::ListRobots() const {
   return robots;
 }
 
+absl::StatusOr<std::vector<JoinInfo>> MapClient::ListJoins() const {
+  grpc::ClientContext context;
+  PrepareContext(&context, options_.rpc_timeout_s);
+  v1::GetGraphRequest request;
+  request.set_joins_only(true);
+  v1::GetGraphResponse response;
+  if (absl::Status s = ToAbslStatus(stubs_->map->GetGraph(&context, request, &response)); !s.ok()) {
+    return s;
+  }
+  std::vector<JoinInfo> joins;
+  for (const v1::GraphJoin& j : response.joins()) {
+    const char* state = j.state() == v1::JOIN_STATE_ACCEPTED  ? "accepted"
+                        : j.state() == v1::JOIN_STATE_REVISED ? "revised"
+                        : j.state() == v1::JOIN_STATE_PENDING ? "pending"
+                                                              : "unknown";
+    joins.push_back(JoinInfo{j.robot_a(), j.robot_b(), j.component_a(), j.component_b(), state,
+                             j.matches(), j.spread_a_m(), j.spread_b_m(), j.structure_ratio()});
+  }
+  return joins;
+}
+
 absl::StatusOr<core::Submap> MapClient::GetSubmap(const std::string& robot, int64_t index) const {
   grpc::ClientContext context;
   PrepareContext(&context, options_.rpc_timeout_s);

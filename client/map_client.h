@@ -81,6 +81,16 @@ struct RobotInfo {
   int64_t submaps_queued = 0;            // stored, waiting for the graph (its backlog)
 };
 
+// The join of two robots as GetGraph reports it (proto/adit/v1/map_service.proto GraphJoin).
+struct JoinInfo {
+  std::string robot_a, robot_b;
+  std::string component_a, component_b;
+  std::string state;  // "pending", "accepted" or "revised"
+  int32_t matches = 0;
+  double spread_a_m = 0, spread_b_m = 0;
+  double structure_ratio = 0;
+};
+
 enum class MapFormat { kGrid, kPng, kPgm };
 
 // An axis-aligned box in the map frame.
@@ -227,6 +237,8 @@ class MapClient {
       const std::vector<std::string>& robots = {}) const;
   absl::StatusOr<GraphResult> GetGraph() const;
   absl::StatusOr<std::vector<RobotInfo>> ListRobots() const;
+  // Every robot pair's join (GetGraph with joins_only: no nodes or constraints on the wire).
+  absl::StatusOr<std::vector<JoinInfo>> ListJoins() const;
   // One stored submap exactly as the server stored it (validated; id.robot is 0, the name is
   // `robot`).
   absl::StatusOr<core::Submap> GetSubmap(const std::string& robot, int64_t index) const;

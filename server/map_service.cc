@@ -14,6 +14,7 @@
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "backend/global_map.h"
+#include "backend/loop_closure/join_evidence.h"
 #include "backend/types/map_snapshot.h"
 #include "backend/tiled_map.h"
 #include "core/map_io.h"
@@ -99,6 +100,41 @@ std::string MapServiceImpl::WatcherName(const grpc::ServerContext& context) cons
     return absl::StrCat("the robot token of '", principal->robot, "'");
   }
   return absl::StrCat("this ", ToString(principal->role), " token");
+}
+
+void JoinsToProto(const backend::MapSnapshot& snapshot,
+                  const std::function<std::string(int32_t)>& name,
+                  adit::v1::GetGraphResponse* out) {
+  for (const backend::JoinSummary& j : backend::SummarizeJoins(snapshot)) {
+    adit::v1::GraphJoin* join = out->add_joins();
+    join->set_robot_a(name(j.robot_a));
+    join->set_robot_b(name(j.robot_b));
+    join->set_component_a(name(j.component_a));
+    join->set_component_b(name(j.component_b));
+    switch (j.state) {
+      case backend::JoinState::kPending: join->set_state(adit::v1::JOIN_STATE_PENDING); break;
+      case backend::JoinState::kAccepted: join->set_state(adit::v1::JOIN_STATE_ACCEPTED); break;
+      case backend::JoinState::kRevised: join->set_state(adit::v1::JOIN_STATE_REVISED); break;
+    }
+    join->set_matches(j.matches);
+    join->set_spread_a_m(j.spread_a_m);
+    join->set_spread_b_m(j.spread_b_m);
+    join->set_structure_ratio(j.structure_ratio);
+  }
+}
+
+void MapServiceImpl::FillGraphHead(const backend::MapSnapshot& snapshot,
+                                   adit::v1::GetGraphResponse* response) const {
+  response->set_version(snapshot.version);
+  response->set_final_chi2(snapshot.stats.final_chi2);
+  response->set_last_update_s(snapshot.stats.last_update_s);
+  JoinsToProto(snapshot, [this](int32_t id) { return RobotName(id); }, response);
+}
+
+adit::v1::GetGraphResponse MapServiceImpl::Joins() const {
+  adit::v1::GetGraphResponse response;
+  FillGraphHead(*worker_->snapshot(), &response);
+  return response;
 }
 
 std::string MapServiceImpl::RobotName(int32_t id) const {
@@ -410,7 +446,8 @@ grpc::Status MapServiceImpl::GetGraph(grpc::ServerContext* context,
                                       adit::v1::GetGraphResponse* response) {
   if (auto s = Authorize(*context); !s.ok()) return ToGrpc(s);
   const std::shared_ptr<const backend::MapSnapshot> snapshot = worker_->snapshot();
-  response->set_version(snapshot->version);
+  FillGraphHead(*snapshot, response);
+  if (request->joins_only()) return grpc::Status::OK;
   for (const auto& [id, pose] : snapshot->submap_poses) {
     adit::v1::GraphNode* node = response->add_nodes();
     node->set_robot(RobotName(id.robot));
@@ -422,8 +459,6 @@ grpc::Status MapServiceImpl::GetGraph(grpc::ServerContext* context,
     proto_convert::ToProto(c, RobotName(c.from.robot), RobotName(c.to.robot),
                            response->add_constraints());
   }
-  response->set_final_chi2(snapshot->stats.final_chi2);
-  response->set_last_update_s(snapshot->stats.last_update_s);
   return grpc::Status::OK;
 }
 

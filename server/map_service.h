@@ -56,6 +56,12 @@ class GraphWorker;
 class MapPublisher;
 class SubmapStore;
 
+// The snapshot's joins (backend::SummarizeJoins) into `out`'s joins, robots named by `name`
+// (GetGraph's and the web page's /api/joins).
+void JoinsToProto(const backend::MapSnapshot& snapshot,
+                  const std::function<std::string(int32_t)>& name,
+                  adit::v1::GetGraphResponse* out);
+
 struct MapQueryOptions {
   double default_resolution_m = 0.05;
   double min_resolution_m = 0.001;
@@ -140,6 +146,10 @@ class MapServiceImpl final : public adit::v1::MapService::Service {
                                                     std::function<bool()> cancelled = nullptr)
       ABSL_LOCKS_EXCLUDED(planners_mutex_);
 
+  // GetGraph's answer with joins_only (no authentication): the latest snapshot's version, χ²
+  // and joins (the web page's /api/joins).
+  adit::v1::GetGraphResponse Joins() const;
+
   // The map for a request (no authentication), through the cache.
   absl::StatusOr<std::shared_ptr<const adit::v1::GetMapResponse>> BuildMap(
       const adit::v1::GetMapRequest& request) ABSL_LOCKS_EXCLUDED(cache_mutex_);
@@ -151,6 +161,8 @@ class MapServiceImpl final : public adit::v1::MapService::Service {
   struct ComponentPlanner;  // server/plan_route.cc
   absl::Status Authorize(const grpc::ServerContext& context) const;
   std::string RobotName(int32_t id) const;
+  // GetGraph's version, χ², update time and joins.
+  void FillGraphHead(const backend::MapSnapshot& snapshot, adit::v1::GetGraphResponse* response) const;
   // WatchMap's cap key: the call's bearer token (without a tokens file: "loopback", all of
   // them together), and its name in messages (never the token).
   std::string WatcherPrincipal(const grpc::ServerContext& context) const;

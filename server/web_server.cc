@@ -36,6 +36,7 @@
 #include "server/graph_worker.h"
 #include "server/map_publisher.h"
 #include "server/map_service.h"
+#include "server/proto_json.h"
 #include "server/serving_gate.h"
 #include "server/submap_store.h"
 #include "server/watch_body.h"
@@ -463,6 +464,16 @@ Response AnswerWatch(const WebSources& sources, const WatchPlan& plan, const Map
   return response;
 }
 
+// GET /api/joins: every robot pair's join (GetGraph's joins, as proto JSON).
+Response ServeJoins(const WebSources& sources, const Request& request) {
+  if (absl::Status s = AuthorizeViewer(sources, request); !s.ok()) return Fail(s);
+  Response response(http::status::ok, 11);
+  response.set(http::field::cache_control, "no-store");
+  response.set(http::field::content_type, "application/json");
+  AppendProtoJson(sources.maps->Joins(), &response.body());
+  return response;
+}
+
 // Runs `build` and turns an exception into a 500 naming it.
 Response Guarded(const std::function<Response()>& build) {
   try {
@@ -792,8 +803,9 @@ class Session : public std::enable_shared_from_this<Session<Stream>> {
       });
     }
     if (path == "/api/watch") return Watch(request);
+    if (path == "/api/joins") return Write(ServeJoins(server_.sources, request));
     Write(Fail(absl::NotFoundError(
-        absl::StrCat("no such page: ", path, " (try /, /map.png or /api/watch)"))));
+        absl::StrCat("no such page: ", path, " (try /, /map.png, /api/watch or /api/joins)"))));
   }
 
   // The long-poll: planned here, waited for by the waiter, answered on a worker.

@@ -4,6 +4,8 @@
 #include <functional>
 #include <utility>
 
+#include "backend/data_association/components.h"
+
 namespace adit::backend::association {
 
 void Backtracking::AddConflict(const core::ConstraintId& id, double lower,
@@ -11,6 +13,25 @@ void Backtracking::AddConflict(const core::ConstraintId& id, double lower,
   const double c = options.reject_cost;
   const double gain = std::max(0.0, c - std::max(0.0, lower));
   conflicts.push_back(Conflict{id, gain, std::move(suspects), ++conflict_seq, false});
+}
+
+std::vector<core::ConstraintId> Backtracking::ConflictsNaming(
+    const std::vector<core::ConstraintId>& ids) const {
+  std::vector<core::ConstraintId> out;
+  for (const Conflict& k : conflicts) {
+    if (k.resolved ||
+        hypotheses.records.at(k.hypothesis).constraint.status == ConstraintStatus::kActive) {
+      continue;
+    }
+    if (std::any_of(k.suspects.begin(), k.suspects.end(), [&](const core::ConstraintId& s) {
+          return std::find(ids.begin(), ids.end(), s) != ids.end();
+        })) {
+      out.push_back(k.hypothesis);
+    }
+  }
+  std::sort(out.begin(), out.end());
+  out.erase(std::unique(out.begin(), out.end()), out.end());
+  return out;
 }
 
 absl::Status Backtracking::SetEdge(const core::ConstraintId& id, bool active) {
@@ -185,11 +206,19 @@ absl::StatusOr<bool> Backtracking::Expand(const Candidate& cand) {
 // Rejected hypotheses that fit the current estimate: accepting h gains at least
 // c − (½r_h − ll_h) (the estimate stays feasible with χ² + r_h), so they are accepted at once.
 absl::Status Backtracking::ReacceptFitting(DecideReport* report) {
+  // A join is never re-taken on one match that happens to fit (a revised join's members, once
+  // their components split): joins go through the join rule (tree_search.h, joins.h).
+  const std::map<int32_t, int32_t> roots = Components(estimate.graph, estimate, stats).RobotRoots();
+  const auto apart = [&](const GraphEdge& e) {
+    return Components::RootOf(roots, estimate.graph.node_ids[e.a].robot) !=
+           Components::RootOf(roots, estimate.graph.node_ids[e.b].robot);
+  };
   for (auto& [id, r] : hypotheses.records) {
     if (r.constraint.status != ConstraintStatus::kRejected) continue;
     if (hypotheses.level_active[r.level] > 0) continue;
     if (!r.verified) continue;  // the map never checked it: it needs support first
     const int edge = Edge(id);
+    if (apart(estimate.graph.edges[edge])) continue;
     const double cost = estimate.Half(estimate.EdgeResidual(estimate.graph.edges[edge])) -
                         r.log_likelihood;
     if (cost >= options.reject_cost) continue;

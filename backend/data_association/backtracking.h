@@ -31,6 +31,9 @@ struct Backtracking {
   // beats the leaf or the budget is spent (a cut). Nothing when nothing moved.
   absl::Status Backtrack(DecideReport* report, bool anything_moved);
 
+  // The hypotheses of the unresolved conflicts that name one of `ids` among their suspects.
+  std::vector<core::ConstraintId> ConflictsNaming(const std::vector<core::ConstraintId>& ids) const;
+
   const DataAssociationOptions& options;
   Hypotheses& hypotheses;
   Estimate& estimate;

@@ -90,9 +90,11 @@ double ClusterJudge::OwnResidual(const std::vector<core::ConstraintId>& cluster)
   return sum / scale;
 }
 
-double ClusterJudge::Gate(size_t n) const {
+double GroupGate(const DataAssociationOptions& options, size_t n) {
   return options.reject_cost + 0.5 * Chi2Quantile(3 * (static_cast<int>(n) - 1), options.cluster_p);
 }
+
+double ClusterJudge::Gate(size_t n) const { return GroupGate(options, n); }
 
 double ClusterJudge::RobustScale() const {
   if (!options.estimate_scale) return 1.0;

@@ -36,6 +36,10 @@ namespace adit::backend::association {
 // χ²_k quantile at probability p (Wilson–Hilferty; 0 for k ≤ 0), good to ~1 % for k ≥ 3.
 double Chi2Quantile(int k, double p);
 
+// The group gate of n mutually consistent hypotheses judged as one piece of evidence:
+// reject_cost + ½χ²_{3(n−1)}(cluster_p) (the cluster judgement's and the join review's).
+double GroupGate(const DataAssociationOptions& options, size_t n);
+
 struct ClusterJudge {
   ClusterJudge(const DataAssociationOptions& opt, HypothesisGraph& g, Hypotheses& h, Estimate& e,
                AssociationStats& s)

@@ -4,7 +4,7 @@
 
 namespace adit::backend::association {
 
-std::map<int32_t, int32_t> Components::RobotRoots() const {
+std::map<int32_t, int32_t> Components::RobotRoots(const std::vector<core::ConstraintId>* without) const {
   std::map<int32_t, int32_t> parent;
   const auto find = [&](int32_t r) {
     auto it = parent.try_emplace(r, r).first;
@@ -16,7 +16,10 @@ std::map<int32_t, int32_t> Components::RobotRoots() const {
   };
   for (int ei : graph.cross_robot_edges) {
     const GraphEdge& e = graph.edges[ei];
-    if (!e.active) continue;
+    if (!e.active ||
+        (without != nullptr && std::binary_search(without->begin(), without->end(), e.constraint.id))) {
+      continue;
+    }
     const int32_t a = find(graph.node_ids[e.a].robot), b = find(graph.node_ids[e.b].robot);
     if (a != b) parent[std::max(a, b)] = std::min(a, b);
   }

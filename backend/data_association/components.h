@@ -7,6 +7,7 @@
 
 #include <cstdint>
 #include <map>
+#include <vector>
 
 #include "absl/status/status.h"
 #include "backend/data_association/estimate.h"
@@ -17,8 +18,9 @@ struct Components {
   Components(const HypothesisGraph& g, Estimate& e, AssociationStats& s)
       : graph(g), estimate(e), stats(s) {}
 
-  // Robot → the smallest robot id joined to it by active edges.
-  std::map<int32_t, int32_t> RobotRoots() const;
+  // Robot → the smallest robot id joined to it by active edges (those of `without`, sorted ids,
+  // left out).
+  std::map<int32_t, int32_t> RobotRoots(const std::vector<core::ConstraintId>* without = nullptr) const;
   static int32_t RootOf(const std::map<int32_t, int32_t>& roots, int32_t robot) {
     const auto it = roots.find(robot);
     return it == roots.end() ? robot : it->second;

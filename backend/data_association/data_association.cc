@@ -12,6 +12,7 @@
 #include "backend/data_association/components.h"
 #include "backend/data_association/estimate.h"
 #include "backend/data_association/hypothesis_graph.h"
+#include "backend/data_association/joins.h"
 #include "backend/data_association/support.h"
 #include "backend/data_association/tree_search.h"
 
@@ -28,6 +29,7 @@ struct DataAssociation::Impl {
         support(options, graph, hypotheses, estimate, components, bounds, stats),
         backtracking(options, hypotheses, estimate, stats),
         clusters(options, graph, hypotheses, estimate, stats),
+        joins(options, graph, hypotheses, estimate, components, backtracking, stats),
         search(options, graph, hypotheses, estimate, components, bounds, support, backtracking,
                stats) {}
 
@@ -54,6 +56,7 @@ struct DataAssociation::Impl {
   association::Support support;
   association::Backtracking backtracking;
   association::ClusterJudge clusters;
+  association::JoinReview joins;
   association::TreeSearch search;
 };
 
@@ -168,6 +171,9 @@ absl::StatusOr<DecideReport> DataAssociation::Decide(std::vector<std::vector<Hyp
       }
     }
     const bool moved = m.estimate.update_solves > 0 || m.stats.conflicts > conflicts_before;
+    if (moved || report.changed_active_set) {
+      if (absl::StatusOr<int> r = m.joins.Review(&report); !r.ok()) return r.status();
+    }
     if (absl::Status s = m.backtracking.Backtrack(&report, moved); !s.ok()) return s;
   }
   m.EndUpdate(&report, start);
@@ -224,6 +230,7 @@ absl::StatusOr<DecideReport> DataAssociation::DecideWaiting() {
     if (!rejected.ok()) return rejected.status();
   }
   if (m.options.backtracking) {
+    if (absl::StatusOr<int> r = m.joins.Review(&report); !r.ok()) return r.status();
     if (absl::Status s = m.backtracking.Backtrack(&report, true); !s.ok()) return s;
   }
   m.EndUpdate(&report, start);

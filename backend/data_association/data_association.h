@@ -46,7 +46,9 @@
 //   support.h           the levels waiting for support (a consistent partner or a tighter map);
 //   tree_search.h       the greedy step of one level (bounds, local solve, exact evaluation);
 //   backtracking.h      conflicts, frontier candidates and their best-first expansion;
-//   clusters.h          the group judgement: clusters of accepted hypotheses tested as a whole.
+//   clusters.h          the group judgement: clusters of accepted hypotheses tested as a whole;
+//   joins.h             joins as revisable hypotheses: contradicted joins judged as a whole,
+//                       split, and re-joined elsewhere.
 //
 // Thread-safety: none; one owner thread (the server's graph worker).
 #pragma once
@@ -117,6 +119,16 @@ struct DataAssociationOptions {
   double cluster_p = 0.999;
   double cluster_screen = 1.0;
   int cluster_max_tests = 200;
+  // Joins stay revisable (joins.h): after a solve, a join (the accepted inter-robot hypotheses
+  // between two robots) with at least `join_min_violations` members whose whitened χ² passes
+  // `join_gate_chi2` (χ²₃(0.999)) is judged as a whole against cluster_p's group gate; a revised
+  // join's members are rejected (the components split), and the other rejected inter-robot
+  // hypotheses between the two components re-join them elsewhere when at least
+  // `rejoin_min_matches` of them fit together.
+  bool revise_joins = true;
+  double join_gate_chi2 = 16.27;
+  int join_min_violations = 2;
+  int rejoin_min_matches = 3;
   // The path search for the lower bound gives up (no pruning) after settling this many nodes.
   int path_search_max_nodes = 50000;
   SolveOptions::SparseLibrary sparse_library = SolveOptions::SparseLibrary::kEigen;

@@ -4,11 +4,15 @@
 #include <array>
 #include <cmath>
 #include <functional>
+#include <map>
+#include <utility>
 
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
 
 #include "backend/loop_closure/loop_closure_options.h"
+#include "backend/types/map_snapshot.h"
+#include "core/covariance.h"
 
 namespace adit::backend {
 namespace {
@@ -60,7 +64,100 @@ double EigenRatio(const Eigen::Matrix2d& m) {
   return e(1) > 0 ? std::max(0.0, e(0)) / e(1) : 0;
 }
 
+// Ad_z of an SE(2) pose: z·Exp(δ) = Exp(Ad_z δ)·z.
+Eigen::Matrix3d Adjoint(const core::Pose2& z) {
+  const double c = std::cos(z.theta()), s = std::sin(z.theta());
+  Eigen::Matrix3d ad;
+  ad << c, -s, z.y(), s, c, -z.x(), 0, 0, 1;
+  return ad;
+}
+
+// Cumulative path length along `robot`'s submaps at `index` (clamped), in the snapshot.
+double PathAt(const MapSnapshot& snapshot, int32_t robot, int64_t index) {
+  double length = 0;
+  const core::Pose2* last = nullptr;
+  for (auto p = snapshot.submap_poses.lower_bound(core::SubmapId{robot, 0});
+       p != snapshot.submap_poses.end() && p->first.robot == robot && p->first.index <= index; ++p) {
+    if (last != nullptr) length += (p->second.translation() - last->translation()).norm();
+    last = &p->second;
+  }
+  return length;
+}
+
 }  // namespace
+
+JoinMatch OrientedJoinMatch(const Constraint& c, int32_t a_robot, const core::Pose2& map_from_a) {
+  const bool forward = c.from.robot == a_robot;
+  const Eigen::Matrix3d covariance = core::InverseSpd(c.information);
+  JoinMatch m;
+  m.a_from_b = forward ? c.from_to : c.from_to.inverse();
+  m.covariance = forward ? covariance
+                         : Eigen::Matrix3d(Adjoint(c.from_to) * covariance * Adjoint(c.from_to).transpose());
+  m.b_heading_in_a = (map_from_a * m.a_from_b).theta();
+  return m;
+}
+
+const char* ToString(JoinState state) {
+  switch (state) {
+    case JoinState::kPending: return "pending";
+    case JoinState::kAccepted: return "accepted";
+    case JoinState::kRevised: return "revised";
+  }
+  return "unknown";
+}
+
+std::vector<JoinSummary> SummarizeJoins(const MapSnapshot& snapshot) {
+  // Per robot pair, the inter-robot hypotheses by status.
+  std::map<std::pair<int32_t, int32_t>, std::map<ConstraintStatus, std::vector<const Constraint*>>> pairs;
+  for (const Constraint& c : snapshot.constraints) {
+    // Hypotheses, and an operator's inter-robot constraints while they act or once removed.
+    if (c.from.robot == c.to.robot || (c.level < 0 && c.type != ConstraintType::kInterRobot)) continue;
+    pairs[std::minmax(c.from.robot, c.to.robot)][c.status].push_back(&c);
+  }
+  std::vector<JoinSummary> out;
+  for (const auto& [robots, by_status] : pairs) {
+    JoinSummary j;
+    j.robot_a = robots.first;
+    j.robot_b = robots.second;
+    j.component_a = snapshot.ComponentOf(j.robot_a);
+    j.component_b = snapshot.ComponentOf(j.robot_b);
+    const auto of = [&](ConstraintStatus s) {
+      const auto it = by_status.find(s);
+      return it == by_status.end() ? std::vector<const Constraint*>{} : it->second;
+    };
+    std::vector<const Constraint*> matches = of(ConstraintStatus::kActive);
+    j.state = JoinState::kAccepted;
+    if (matches.empty()) {
+      matches = of(ConstraintStatus::kCandidate);
+      j.state = JoinState::kPending;
+    }
+    if (matches.empty() && j.component_a != j.component_b) {
+      matches = of(ConstraintStatus::kRejected);
+      j.state = JoinState::kRevised;
+    }
+    if (matches.empty()) continue;
+    j.matches = static_cast<int>(matches.size());
+    std::vector<JoinMatch> oriented;
+    double a_lo = 1e300, a_hi = -1e300, b_lo = 1e300, b_hi = -1e300;
+    for (const Constraint* c : matches) {
+      const core::SubmapId& a = c->from.robot == j.robot_a ? c->from : c->to;
+      const core::SubmapId& b = c->from.robot == j.robot_a ? c->to : c->from;
+      const auto pose = snapshot.submap_poses.find(a);
+      if (pose == snapshot.submap_poses.end()) continue;
+      oriented.push_back(OrientedJoinMatch(*c, j.robot_a, pose->second));
+      const double pa = PathAt(snapshot, j.robot_a, a.index), pb = PathAt(snapshot, j.robot_b, b.index);
+      a_lo = std::min(a_lo, pa), a_hi = std::max(a_hi, pa);
+      b_lo = std::min(b_lo, pb), b_hi = std::max(b_hi, pb);
+    }
+    if (!oriented.empty()) {
+      j.spread_a_m = a_hi - a_lo;
+      j.spread_b_m = b_hi - b_lo;
+      j.structure_ratio = JoinStructureRatio(oriented);
+    }
+    out.push_back(j);
+  }
+  return out;
+}
 
 Eigen::Matrix3d JoinChainCovariance(const JoinSearchOptions& o, double path_m) {
   const double d = std::max(0.0, path_m);

@@ -10,7 +10,6 @@
 #include "backend/loop_closure/join_evidence.h"
 #include "backend/loop_closure/loop_closure_finder.h"
 #include "backend/loop_closure/match_runner.h"
-#include "core/covariance.h"
 #include "core/matching/point_cloud_filter.h"
 
 namespace adit::backend {
@@ -93,14 +92,6 @@ std::vector<ConstraintProposal> JoinSearch::Run(const core::Submap& new_submap,
 
 namespace {
 
-// Ad_z of an SE(2) pose: z·Exp(δ) = Exp(Ad_z δ)·z.
-Eigen::Matrix3d Adjoint(const core::Pose2& z) {
-  const double c = std::cos(z.theta()), s = std::sin(z.theta());
-  Eigen::Matrix3d ad;
-  ad << c, -s, z.y(), s, c, -z.x(), 0, 0, 1;
-  return ad;
-}
-
 // Path length along each robot's submaps up to each index, in the estimate (lazily per robot).
 class PathLengths {
  public:
@@ -164,12 +155,8 @@ std::vector<ConstraintProposal> JoinSearch::Corroborated(const MapSnapshot& esti
     const bool forward = from_component == a_component && to_component == b_component;
     const bool backward = from_component == b_component && to_component == a_component;
     if (!forward && !backward) continue;
-    const Eigen::Matrix3d covariance = core::InverseSpd(c.information);
     Oriented o{kept.size() - 1, forward ? c.from : c.to, forward ? c.to : c.from, {}, kept.back().best.match_score};
-    o.match.a_from_b = forward ? c.from_to : c.from_to.inverse();
-    o.match.covariance = forward ? covariance : Eigen::Matrix3d(Adjoint(c.from_to) * covariance *
-                                                                Adjoint(c.from_to).transpose());
-    o.match.b_heading_in_a = (estimate.submap_poses.at(o.a) * o.match.a_from_b).theta();
+    o.match = OrientedJoinMatch(c, o.a.robot, estimate.submap_poses.at(o.a));
     between.push_back(o);
   }
   pending_ = std::move(kept);

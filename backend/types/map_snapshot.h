@@ -42,6 +42,9 @@ struct AssociationStats {
   int64_t joins = 0;               // components joined (one moved rigidly onto the other)
   int64_t cluster_tests = 0;       // leave-one-cluster-out solves of the group judgement
   int64_t clusters_rejected = 0;   // clusters of accepted hypotheses rejected as a whole
+  int64_t join_reviews = 0;        // joins contradicted on several members, tested as a whole
+  int64_t joins_revised = 0;       // joins whose members were rejected as a whole
+  int64_t rejoins = 0;             // revised joins re-joined elsewhere on other matches
   double seconds = 0;
   double leaf_score = 0;           // the chosen leaf's score after the last update
   double variance_factor = 1;      // σ̂²: χ² per redundant dof of the accepted graph (with prior)

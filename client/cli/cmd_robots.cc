@@ -3,7 +3,9 @@
 // sharing its map frame) and the robots it is joined with, how many of its submaps the graph
 // holds and how many wait for it (`queued`: the graph's backlog, e.g. after a restart behind
 // one). Prints one JSON object; `components` counts the distinct components, `queued` sums the
-// robots' backlogs.
+// robots' backlogs, and `joins` lists every robot pair's join (GetGraph's joins: state pending /
+// accepted / revised, the number of consistent matches, their spread in metres along each
+// robot's trajectory and their structure ratio).
 #include <memory>
 #include <set>
 #include <string>
@@ -41,7 +43,22 @@ absl::Status RunRobotsList(const ServerFlags& flags) {
     queued += r.submaps_queued;
     components.insert(r.component);
   }
+  absl::StatusOr<std::vector<client::JoinInfo>> joins = (*client)->ListJoins();
+  if (!joins.ok()) {
+    return absl::Status(joins.status().code(), absl::StrCat("GetGraph from ", flags.server, ": ",
+                                                            std::string(joins.status().message())));
+  }
+  nlohmann::json join_list = nlohmann::json::array();
+  for (const client::JoinInfo& j : *joins) {
+    join_list.push_back({{"robots", {j.robot_a, j.robot_b}},
+                         {"components", {j.component_a, j.component_b}},
+                         {"state", j.state},
+                         {"matches", j.matches},
+                         {"spread_m", {j.spread_a_m, j.spread_b_m}},
+                         {"structure_ratio", j.structure_ratio}});
+  }
   PrintJsonResult({{"robots", list},
+                   {"joins", join_list},
                    {"count", robots->size()},
                    {"submaps", submaps},
                    {"queued", queued},

@@ -30,6 +30,7 @@ const state = {
   loops: [],
   components: [],
   updates: 0,
+  joinsVersion: -1,   // of the joins table shown (/api/joins)
   fitted: false,
   showLoops: true,
   scale: 20,           // pixels per metre
@@ -124,6 +125,9 @@ async function poll() {
         continue;
       }
       await apply(update, performance.now() - t0);
+      if (update.version !== undefined && Number(update.version) !== state.joinsVersion) {
+        await loadJoins(Number(update.version));
+      }
       // An empty server answers version 0 at once (since=0 asks for a first answer): ask again
       // in a second rather than at once.
       if (state.version === 0) await delay(1000);
@@ -461,6 +465,34 @@ function showPanel(u, rttMs) {
       : `map ${state.component} · version ${state.version} · ` +
         `${u.robots.length} robot${u.robots.length === 1 ? '' : 's'} · ${submaps} submaps · ` +
         `optimised ${age(u.seconds_since_optimized, true)} before this update`;
+}
+
+// The joins of the robots (/api/joins: GetGraph's joins), re-read when the map's version changes.
+async function loadJoins(version) {
+  let answer;
+  try {
+    const response = await fetch('/api/joins', {headers: headers(), cache: 'no-store'});
+    if (!response.ok) return;
+    answer = await response.json();
+  } catch (e) {
+    return;  // the next version tries again
+  }
+  state.joinsVersion = version;
+  const joins = answer.joins || [];
+  $('joins-section').hidden = joins.length === 0;
+  const body = $('joins').tBodies[0];
+  body.replaceChildren();
+  const states = {JOIN_STATE_PENDING: 'pending', JOIN_STATE_ACCEPTED: 'accepted',
+                  JOIN_STATE_REVISED: 'revised (split)'};
+  for (const j of joins) {
+    const row = body.insertRow();
+    cell(row, `${j.robot_a} – ${j.robot_b}`);
+    cell(row, states[j.state] || 'unknown');
+    cell(row, String(j.matches || 0), 'num');
+    cell(row, `${Number(j.spread_a_m || 0).toFixed(1)} / ${Number(j.spread_b_m || 0).toFixed(1)}`, 'num');
+    cell(row, Number(j.structure_ratio || 0).toFixed(2), 'num');
+  }
+  statusEl.dataset.joins = joins.map((j) => `${j.robot_a}-${j.robot_b}:${states[j.state] || ''}:${j.matches || 0}`).join(',');
 }
 
 function setState(s, error) {

@@ -9,6 +9,7 @@ adit_add_test(backend_config_test SOURCES backend_config_test.cc LIBS adit_backe
 adit_add_test(graph_corrupt_test SOURCES graph_corrupt_test.cc LIBS adit_backend)
 adit_add_test(data_association_test SOURCES data_association_test.cc LIBS adit_backend)
 adit_add_test(join_test SOURCES join_test.cc LIBS adit_backend)
+adit_add_test(join_revision_test SOURCES join_revision_test.cc LIBS adit_backend)
 adit_add_test(map_agreement_test SOURCES map_agreement_test.cc LIBS adit_loop_closure)
 adit_add_test(global_map_test SOURCES global_map_test.cc LIBS adit_backend)
 adit_add_test(tiled_map_test SOURCES tiled_map_test.cc LIBS adit_backend)

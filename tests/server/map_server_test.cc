@@ -618,6 +618,7 @@ TEST(MapServerTest, MapsDrawOneComponentAndAnswersNameItUntilAConstraintJoinsThe
   }
   ASSERT_EQ(graph.nodes_size(), 5);
   for (const auto& node : graph.nodes()) EXPECT_EQ(node.component(), node.robot());
+  EXPECT_EQ(graph.joins_size(), 0);
 
   // An active inter-robot constraint: beta's first submap 2 m beyond alpha's last one.
   backend::Constraint join;
@@ -660,6 +661,29 @@ TEST(MapServerTest, MapsDrawOneComponentAndAnswersNameItUntilAConstraintJoinsThe
     ASSERT_TRUE(c.map->GetGraph(ctx.get(), {}, &graph).ok());
   }
   for (const auto& node : graph.nodes()) EXPECT_EQ(node.component(), "alpha");
+  // The join and its support: one match, accepted, both robots in alpha's component.
+  ASSERT_EQ(graph.joins_size(), 1);
+  EXPECT_EQ(graph.joins(0).robot_a(), "alpha");
+  EXPECT_EQ(graph.joins(0).robot_b(), "beta");
+  EXPECT_EQ(graph.joins(0).component_a(), "alpha");
+  EXPECT_EQ(graph.joins(0).component_b(), "alpha");
+  EXPECT_EQ(graph.joins(0).state(), adit::v1::JOIN_STATE_ACCEPTED);
+  EXPECT_EQ(graph.joins(0).matches(), 1);
+  EXPECT_EQ(graph.joins(0).spread_a_m(), 0.0);
+  EXPECT_NEAR(graph.joins(0).structure_ratio(), 1.0, 1e-9);  // isotropic information
+  // joins_only: the same joins without the graph.
+  adit::v1::GetGraphRequest joins_only;
+  joins_only.set_joins_only(true);
+  adit::v1::GetGraphResponse joins;
+  {
+    auto ctx = Context("");
+    ASSERT_TRUE(c.map->GetGraph(ctx.get(), joins_only, &joins).ok());
+  }
+  EXPECT_EQ(joins.nodes_size(), 0);
+  EXPECT_EQ(joins.constraints_size(), 0);
+  EXPECT_EQ(joins.version(), graph.version());
+  ASSERT_EQ(joins.joins_size(), 1);
+  EXPECT_EQ(joins.joins(0).DebugString(), graph.joins(0).DebugString());
 }
 
 // --- durability across restarts (in-process) -------------------------------------------------
