@@ -171,9 +171,9 @@ absl::StatusOr<DecideReport> DataAssociation::Decide(std::vector<std::vector<Hyp
       }
     }
     const bool moved = m.estimate.update_solves > 0 || m.stats.conflicts > conflicts_before;
-    if (moved || report.changed_active_set) {
-      if (absl::StatusOr<int> r = m.joins.Review(&report); !r.ok()) return r.status();
-    }
+    // Joins are reviewed after every update: evidence against one may have been rejected by a
+    // bound without moving anything (JoinReview remembers what it already upheld).
+    if (absl::StatusOr<int> r = m.joins.Review(&report); !r.ok()) return r.status();
     if (absl::Status s = m.backtracking.Backtrack(&report, moved); !s.ok()) return s;
   }
   m.EndUpdate(&report, start);

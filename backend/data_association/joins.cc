@@ -54,6 +54,7 @@ std::optional<JoinReview::Alternative> JoinReview::BestAlternative(
     const auto r = hypotheses.records.find(e.constraint.id);
     if (e.active || r == hypotheses.records.end() ||
         r->second.constraint.status != ConstraintStatus::kRejected ||
+        std::binary_search(members.begin(), members.end(), e.constraint.id) ||
         std::minmax(side(e.a), side(e.b)) != std::minmax(side_a, side_b)) {
       continue;
     }

@@ -4,6 +4,8 @@
 // consistent matches can place robot 1 five metres from where it is.
 #include <cmath>
 #include <cstdint>
+#include <memory>
+#include <utility>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -38,22 +40,27 @@ class JoinRevisionTest : public ::testing::Test {
  protected:
   // Robot 0: 30 nodes along x, 1 m apart. Robot 1 (truth: robot 0's node 5 + k) with
   // `robot1_steps` as its odometry (its own frame), information `robot1_info`.
-  void Build(const std::vector<Pose2>& robot1_steps, const Eigen::Matrix3d& robot1_info) {
-    for (int k = 0; k < 30; ++k) AddNode(0, k, Pose2(k, 0, 0), Pose2(1, 0, 0), Tight());
+  // `loose_step` > 0: robot 1's odometry step into that node has `loose_info` instead.
+  void Build(const std::vector<Pose2>& robot1_steps, const Eigen::Matrix3d& robot1_info,
+             const Eigen::Matrix3d& robot0_info = Tight(), int loose_step = 0,
+             const Eigen::Matrix3d& loose_info = Tight()) {
+    search_ = std::make_unique<DataAssociation>(&optimizer_, options_);
+    for (int k = 0; k < 30; ++k) AddNode(0, k, Pose2(k, 0, 0), Pose2(1, 0, 0), robot0_info);
     Pose2 p;
     for (size_t k = 0; k < robot1_steps.size() + 1; ++k) {
-      AddNode(1, int(k), p, k > 0 ? robot1_steps[k - 1] : Pose2(), robot1_info);
+      AddNode(1, int(k), p, k > 0 ? robot1_steps[k - 1] : Pose2(),
+              int(k) == loose_step ? loose_info : robot1_info);
       if (k < robot1_steps.size()) p = p * robot1_steps[k];
     }
   }
   void AddNode(int robot, int k, const Pose2& pose, const Pose2& step, const Eigen::Matrix3d& info) {
     const SubmapId id{robot, k};
     if (k == 0) {
-      search_.AddNode(id, pose);
+      search_->AddNode(id, pose);
       return;
     }
     ASSERT_TRUE(search_
-                    .AddNode(id, pose,
+                    ->AddNode(id, pose,
                              Edge(next_id_++, SubmapId{robot, k - 1}, id, step, info,
                                   ConstraintType::kSequential))
                     .ok());
@@ -64,7 +71,7 @@ class JoinRevisionTest : public ::testing::Test {
     h.constraint = Edge(next_id_, from, to, from_to, Tight(),
                         from.robot == to.robot ? ConstraintType::kLoopClosure
                                                : ConstraintType::kInterRobot);
-    EXPECT_TRUE(search_.Decide({{h}}).ok());
+    EXPECT_TRUE(search_->Decide({{h}}).ok());
     return next_id_++;
   }
   // The join: robot 1's node k seen at robot 0's node `offset` + k, for each k.
@@ -74,12 +81,13 @@ class JoinRevisionTest : public ::testing::Test {
     return ids;
   }
   ConstraintStatus StatusOf(int64_t id) const {
-    return search_.hypotheses().at(core::ConstraintId{id}).constraint.status;
+    return search_->hypotheses().at(core::ConstraintId{id}).constraint.status;
   }
   Pose2 PoseOf(int robot, int k) const { return *optimizer_.Pose(SubmapId{robot, k}); }
 
   CeresOptimizer optimizer_;
-  DataAssociation search_{&optimizer_, ServerAssociationDefaults()};
+  DataAssociationOptions options_ = ServerAssociationDefaults();
+  std::unique_ptr<DataAssociation> search_;
   int64_t next_id_ = 0;
 };
 
@@ -88,7 +96,7 @@ class JoinRevisionTest : public ::testing::Test {
 TEST_F(JoinRevisionTest, ConsistentMatchesElsewhereReJoinAtTheRightPlace) {
   Build(std::vector<Pose2>(19, Pose2(1, 0, 0)), Tight());
   const std::vector<int64_t> wrong = Join(10, {2, 7, 12});  // robot 1 at robot 0's 10 + k
-  ASSERT_EQ(search_.stats().joins, 1);
+  ASSERT_EQ(search_->stats().joins, 1);
   for (int64_t id : wrong) ASSERT_EQ(StatusOf(id), ConstraintStatus::kActive);
   EXPECT_NEAR(PoseOf(1, 0).x(), 10, 1e-6);
 
@@ -96,11 +104,11 @@ TEST_F(JoinRevisionTest, ConsistentMatchesElsewhereReJoinAtTheRightPlace) {
   for (int k : {0, 4, 8, 12, 16}) {
     right.push_back(Propose(SubmapId{0, 5 + k}, SubmapId{1, k}, Pose2()));
   }
-  ASSERT_TRUE(search_.Settle(20).ok());
+  ASSERT_TRUE(search_->Settle(20).ok());
   for (int64_t id : wrong) EXPECT_EQ(StatusOf(id), ConstraintStatus::kRejected) << id;
   for (int64_t id : right) EXPECT_EQ(StatusOf(id), ConstraintStatus::kActive) << id;
-  EXPECT_EQ(search_.stats().joins_revised, 1);
-  EXPECT_EQ(search_.stats().rejoins, 1);
+  EXPECT_EQ(search_->stats().joins_revised, 1);
+  EXPECT_EQ(search_->stats().rejoins, 1);
   for (int k = 0; k < 20; ++k) {
     EXPECT_NEAR(PoseOf(1, k).x(), 5 + k, 1e-3) << k;
     EXPECT_NEAR(PoseOf(1, k).y(), 0, 1e-3) << k;
@@ -114,37 +122,61 @@ TEST_F(JoinRevisionTest, AnAlternativeNoLargerThanTheJoinDoesNotDisplaceIt) {
   const std::vector<int64_t> join = Join(10, {2, 7, 12});
   for (int k : {0, 6, 12}) Propose(SubmapId{0, 5 + k}, SubmapId{1, k}, Pose2());
   for (int64_t id : join) EXPECT_EQ(StatusOf(id), ConstraintStatus::kActive) << id;
-  EXPECT_EQ(search_.stats().joins_revised, 0);
+  EXPECT_EQ(search_->stats().joins_revised, 0);
   EXPECT_NEAR(PoseOf(1, 0).x(), 10, 1e-3);
 }
 
-// Robot 1's odometry is sure of its steps but not of its heading; the join pins it straight onto
-// the corridor at three places. Its own loop closures then say it turned back: the join
-// contradicts them, so it is revised and the components split (robot 1 keeps its own frame).
-TEST_F(JoinRevisionTest, IntraRobotLoopClosuresThatContradictTheJoinSplitIt) {
-  const Eigen::Matrix3d loose_heading = Eigen::Vector3d(2500, 2500, 4).asDiagonal();  // 0.5 rad
-  Build(std::vector<Pose2>(19, Pose2(1, 0, 0)), loose_heading);
-  const std::vector<int64_t> join = Join(10, {2, 7, 12});
-  ASSERT_EQ(search_.stats().joins, 1);
-  // Truth of robot 1: out along x to node 9, a U-turn, back 2 m to the side (node 19 beside
-  // node 0). Its closures: node 19 − m beside node m.
-  std::vector<int64_t> closures;
-  for (int m = 0; m < 8; ++m) {
-    closures.push_back(
-        Propose(SubmapId{1, m}, SubmapId{1, 19 - m}, Pose2(0, 2, M_PI)));
+// Robot 0's corridor is stiff; robot 1's odometry slipped between its nodes 7 and 8 (that step
+// 0.3 m, 0.05 rad uncertain) and missed a side-step of `side_m` there. The join pins robot 1
+// straight onto the corridor at its nodes 2, 7 and 12. Its own loop closures (node a + 6 seen
+// from node a, side_m to the side, across the slip) contradict the join: at 0.55 m they are
+// accepted and bend the map away from it (several members past the gate), at 0.9 m the exact
+// test and the bounds reject them (conflicts naming the join). Either way the join is judged as
+// a whole, revised, and the components split: robot 1 keeps its own frame with the side-step.
+class IntraRobotContradiction : public JoinRevisionTest,
+                                public ::testing::WithParamInterface<double> {
+ protected:
+  // The join, then the closures; their ids.
+  std::pair<std::vector<int64_t>, std::vector<int64_t>> Run(const DataAssociationOptions& o) {
+    options_ = o;
+    const Eigen::Matrix3d stiff = Eigen::Vector3d(40000, 40000, 4e6).asDiagonal();
+    const Eigen::Matrix3d slip = Eigen::Vector3d(11, 11, 400).asDiagonal();
+    Build(std::vector<Pose2>(19, Pose2(1, 0, 0)), Tight(), stiff, /*loose_step=*/8, slip);
+    const std::vector<int64_t> join = Join(10, {2, 7, 12});
+    EXPECT_EQ(search_->stats().joins, 1);
+    std::vector<int64_t> closures;
+    for (int a = 3; a < 7; ++a) {
+      closures.push_back(Propose(SubmapId{1, a}, SubmapId{1, a + 6}, Pose2(6, GetParam(), 0)));
+    }
+    EXPECT_TRUE(search_->Settle(20).ok());
+    return {join, closures};
   }
-  ASSERT_TRUE(search_.Settle(20).ok());
+};
+
+TEST_P(IntraRobotContradiction, SplitsTheJoin) {
+  const auto [join, closures] = Run(ServerAssociationDefaults());
   for (int64_t id : join) EXPECT_EQ(StatusOf(id), ConstraintStatus::kRejected) << id;
-  int accepted = 0;
-  for (int64_t id : closures) accepted += StatusOf(id) == ConstraintStatus::kActive;
-  EXPECT_GE(accepted, 6);
-  EXPECT_EQ(search_.stats().joins_revised, 1);
-  // Robot 1 in its own frame again: its first node holds the gauge at its own origin.
-  EXPECT_NEAR(PoseOf(1, 0).x(), 10, 1e-6);  // where the join had moved it, then held
-  const Pose2 rel = PoseOf(1, 0).between(PoseOf(1, 19));
-  EXPECT_NEAR(rel.x(), 0, 0.2);
-  EXPECT_NEAR(rel.y(), 2, 0.2);
+  for (int64_t id : closures) EXPECT_EQ(StatusOf(id), ConstraintStatus::kActive) << id;
+  EXPECT_EQ(search_->stats().joins_revised, 1);
+  EXPECT_EQ(search_->stats().rejoins, 0);
+  for (int a = 3; a < 7; ++a) {
+    const Pose2 rel = PoseOf(1, a).between(PoseOf(1, a + 6));
+    EXPECT_NEAR(rel.x(), 6, 0.05) << a;
+    EXPECT_NEAR(rel.y(), GetParam(), 0.05) << a;
+  }
 }
+
+// The behaviour before joins were revisable (what SplitsTheJoin fails on without it): the join
+// stays.
+TEST_P(IntraRobotContradiction, WithoutRevisionTheJoinStays) {
+  DataAssociationOptions o = ServerAssociationDefaults();
+  o.revise_joins = false;
+  const auto [join, closures] = Run(o);
+  for (int64_t id : join) EXPECT_EQ(StatusOf(id), ConstraintStatus::kActive) << id;
+  EXPECT_EQ(search_->stats().joins_revised, 0);
+}
+
+INSTANTIATE_TEST_SUITE_P(SideStep, IntraRobotContradiction, ::testing::Values(0.55, 0.9));
 
 // The display of each join (SummarizeJoins) reads the decisions back from the constraints, so a
 // restored map shows the same: robot 1 joined on three matches 5 m apart along both
