@@ -28,6 +28,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include "server/graph_worker.h"
 #include "server/map_server.h"
 #include "tests/server/test_util.h"
 #include "testing/source_dir.h"
@@ -213,7 +214,7 @@ TEST_F(WebServerTest, ThePageIsServedWithoutATokenAndHoldsNoData) {
 TEST_F(WebServerTest, DataNeedsAnOperatorOrAdminTokenLikeGrpc) {
   Start();
   Feed("alpha", 0, 2);
-  for (const std::string path : {"/map.png", "/api/watch?since=0"}) {
+  for (const std::string path : {"/map.png", "/api/watch?since=0", "/api/joins"}) {
     SCOPED_TRACE(path);
     httplib::Result none = Get(path, "");
     ASSERT_TRUE(none);
@@ -318,6 +319,40 @@ TEST_F(WebServerTest, WatchAnswersTheLiveViewAsJson) {
   const nlohmann::json other = Watch("since=" + std::to_string(version) + "&component=beta");
   EXPECT_TRUE(other["full"].get<bool>());
   EXPECT_FALSE(other["tiles"].empty());
+}
+
+// The page's Joins table: GetGraph's joins as JSON, each with its state and support.
+TEST_F(WebServerTest, JoinsAnswerGetGraphsJoinsAsJson) {
+  Start();
+  Feed("alpha", 0, 3);
+  Feed("beta", 0, 2);
+  httplib::Result apart = Get("/api/joins");
+  ASSERT_TRUE(apart);
+  EXPECT_EQ(apart->status, 200) << apart->body;
+  EXPECT_EQ(apart->get_header_value("Content-Type"), "application/json");
+  EXPECT_FALSE(nlohmann::json::parse(apart->body).contains("joins"));  // none yet (proto JSON)
+  const std::shared_ptr<const backend::MapSnapshot> before = server_->snapshot();
+  backend::Constraint join;
+  join.id.value = -1;
+  join.from = core::SubmapId{before->submaps.begin()->first.robot, 2};
+  join.to = core::SubmapId{before->submaps.rbegin()->first.robot, 0};
+  join.from_to = core::Pose2(2.0, 0.0, 0.0);
+  join.information = Eigen::Matrix3d::Identity() * 100.0;
+  join.type = backend::ConstraintType::kInterRobot;
+  join.status = backend::ConstraintStatus::kActive;
+  ASSERT_TRUE(server_->worker().AddConstraintAfterQueued(join).ok());
+  httplib::Result joined = Get("/api/joins");
+  ASSERT_TRUE(joined);
+  ASSERT_EQ(joined->status, 200) << joined->body;
+  const nlohmann::json body = nlohmann::json::parse(joined->body);
+  ASSERT_EQ(body["joins"].size(), 1u);
+  const nlohmann::json& j = body["joins"][0];
+  EXPECT_EQ(j["robot_a"], "alpha");
+  EXPECT_EQ(j["robot_b"], "beta");
+  EXPECT_EQ(j["component_b"], "alpha");
+  EXPECT_EQ(j["state"], "JOIN_STATE_ACCEPTED");
+  EXPECT_EQ(j["matches"], 1);
+  EXPECT_EQ(body["version"], std::to_string(server_->snapshot()->version));
 }
 
 TEST_F(WebServerTest, LongPollAnswersWhenANewVersionAppears) {
