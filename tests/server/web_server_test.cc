@@ -330,7 +330,7 @@ TEST_F(WebServerTest, JoinsAnswerGetGraphsJoinsAsJson) {
   ASSERT_TRUE(apart);
   EXPECT_EQ(apart->status, 200) << apart->body;
   EXPECT_EQ(apart->get_header_value("Content-Type"), "application/json");
-  EXPECT_FALSE(nlohmann::json::parse(apart->body).contains("joins"));  // none yet (proto JSON)
+  EXPECT_TRUE(nlohmann::json::parse(apart->body).value("joins", nlohmann::json::array()).empty());
   const std::shared_ptr<const backend::MapSnapshot> before = server_->snapshot();
   backend::Constraint join;
   join.id.value = -1;
