@@ -98,7 +98,10 @@ absl::StatusOr<int> JoinReview::Review(DecideReport* report) {
   if (!options.revise_joins) return 0;
   int revised = 0;
   bool settled = false;
-  for (const auto& [robots, members] : AcceptedJoins()) {
+  for (const auto& join : AcceptedJoins()) {
+    // Named references, not a structured binding: clang 14 cannot capture one in a lambda.
+    const auto& robots = join.first;
+    const auto& members = join.second;
     // An earlier revision of this review may have taken members out.
     if (std::any_of(members.begin(), members.end(), [&](const core::ConstraintId& id) {
           return hypotheses.records.at(id).constraint.status != ConstraintStatus::kActive;

@@ -115,7 +115,9 @@ std::vector<JoinSummary> SummarizeJoins(const MapSnapshot& snapshot) {
     pairs[std::minmax(c.from.robot, c.to.robot)][c.status].push_back(&c);
   }
   std::vector<JoinSummary> out;
-  for (const auto& [robots, by_status] : pairs) {
+  for (const auto& pair : pairs) {
+    const auto& robots = pair.first;  // not a structured binding: the lambda below captures it
+    const auto& by_status = pair.second;
     JoinSummary j;
     j.robot_a = robots.first;
     j.robot_b = robots.second;
