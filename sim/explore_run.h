@@ -46,7 +46,13 @@ struct ExploreOptions {
   bool active = false;  // active loop closing (seed 001) on top of the frontier explorer
   exploration::LoopClosingOptions loop;
   backend::planning::FootprintOptions footprint;
-  backend::planning::PlannerOptions planner;
+  // Bounded by expansions (max_expansions) only, not by wall-clock time, so that a simulated
+  // run with one seed gives the same result whatever the machine's load.
+  backend::planning::PlannerOptions planner = [] {
+    backend::planning::PlannerOptions p;
+    p.max_plan_s = 3600;
+    return p;
+  }();
   int heading_bins = 32;
   double decision_period_s = 1.0;   // (0, 60] s of simulated time
   double replan_period_s = 5.0;     // the route to an unchanged goal is planned anew
