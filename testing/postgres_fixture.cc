@@ -3,6 +3,7 @@
 #include <fcntl.h>
 #include <libpq-fe.h>
 #include <pwd.h>
+#include <signal.h>
 #include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -25,6 +26,7 @@ namespace {
 
 constexpr int kPort = 5432;  // names the socket file in our own directory only
 constexpr const char* kUser = "adit";
+constexpr const char* kOwnerFile = "owner.pid";  // the PID of the process that started it
 
 // The directory holding initdb and pg_ctl: PATH first, then the newest
 // /usr/lib/postgresql/N/bin (Debian keeps the server binaries out of PATH).
@@ -75,7 +77,31 @@ absl::StatusOr<std::string> MakeDirectory() {
       return absl::InternalError(absl::StrCat(pattern, ": chown: ", std::strerror(errno)));
     }
   }
+  // Which process owns the cluster, so that a later start can stop it if that process died
+  // without its teardown (killed by a test timeout, say).
+  std::ofstream(pattern + "/" + kOwnerFile) << getpid() << "\n";
   return pattern;
+}
+
+// The directories of clusters whose owning process is gone (their owner file names a PID that
+// no longer exists). A directory without the file is being set up, or not ours: left alone.
+std::vector<std::string> OrphanDirectories() {
+  std::vector<std::string> out;
+  std::error_code ec;
+  for (const char* base : {"/tmp", ""}) {
+    const std::string root =
+        *base ? std::string(base) : std::filesystem::temp_directory_path(ec).string();
+    if (ec || (!*base && root == "/tmp")) continue;
+    for (const auto& entry : std::filesystem::directory_iterator(root, ec)) {
+      const std::string name = entry.path().filename().string();
+      if (name.rfind("adit_pg_", 0) != 0) continue;
+      std::ifstream in(entry.path() / kOwnerFile);
+      pid_t pid = 0;
+      if (!(in >> pid) || pid <= 0) continue;
+      if (kill(pid, 0) != 0 && errno == ESRCH) out.push_back(entry.path().string());
+    }
+  }
+  return out;
 }
 
 // The server's options; the socket in `dir` only.
@@ -95,6 +121,10 @@ absl::StatusOr<std::unique_ptr<PostgresServer>> PostgresServer::Start() {
         "PostgreSQL server binaries (initdb, pg_ctl) not found in PATH or "
         "/usr/lib/postgresql/*/bin: install Debian's postgresql package "
         "(scripts/install-deps.sh installs it)");
+  }
+  for (const std::string& orphan : OrphanDirectories()) {
+    PostgresServer stale(bin_dir, orphan);  // its destructor stops it and removes the directory
+    stale.running_ = std::filesystem::exists(orphan + "/data/postmaster.pid");
   }
   absl::StatusOr<std::string> dir = MakeDirectory();
   if (!dir.ok()) return dir.status();

@@ -8,6 +8,8 @@
 // it after the last test; each test takes a database of its own (CreateDatabase).
 // When the binaries are missing the start is an error naming the package, so that tests
 // fail, never skip.
+// A cluster whose owning process died without its teardown (a test killed by a timeout) is
+// stopped and removed by the next Start (its directory's owner.pid names a PID that is gone).
 // The benchmarks start a PostgresServer of their own (bench/server_upload_bench --postgres).
 // Thread-safety: none; one thread uses it.
 #pragma once
