@@ -279,12 +279,8 @@ absl::StatusOr<NextGoalResponse> ExplorationServiceImpl::Decide(
 grpc::Status ExplorationServiceImpl::NextGoal(grpc::ServerContext* context,
                                               const adit::v1::NextGoalRequest* request,
                                               adit::v1::NextGoalResponse* response) {
-  auto principal = AuthenticateCall(*authenticator_, *context);
+  auto principal = AuthenticateForRobot(*authenticator_, *context, request->robot(), "ask goals");
   if (!principal.ok()) return ToGrpc(principal.status());
-  if (principal->role == Role::kRobot && principal->robot != request->robot()) {
-    return ToGrpc(absl::PermissionDeniedError(absl::StrCat(
-        "robot: a robot token may ask goals only for its own robot '", principal->robot, "'")));
-  }
   if (gate_ != nullptr) {
     if (absl::Status s = gate_->Check(); !s.ok()) return ToGrpc(s);
   }

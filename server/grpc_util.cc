@@ -30,4 +30,16 @@ absl::StatusOr<Principal> AuthenticateCall(const Authenticator& authenticator,
   return authenticator.Authenticate(authorization, context.peer());
 }
 
+absl::StatusOr<Principal> AuthenticateForRobot(const Authenticator& authenticator,
+                                               const grpc::ServerContext& context,
+                                               const std::string& robot, const char* action) {
+  absl::StatusOr<Principal> principal = AuthenticateCall(authenticator, context);
+  if (principal.ok() && principal->role == Role::kRobot && principal->robot != robot) {
+    return absl::PermissionDeniedError(absl::StrCat("robot: a robot token may ", action,
+                                                    " only for its own robot '",
+                                                    principal->robot, "'"));
+  }
+  return principal;
+}
+
 }  // namespace adit::server

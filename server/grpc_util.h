@@ -23,5 +23,10 @@ absl::Status Invalid(const std::string& field, const std::string& what);
 
 absl::StatusOr<Principal> AuthenticateCall(const Authenticator& authenticator,
                                            const grpc::ServerContext& context);
+// AuthenticateCall for a call about `robot`: a robot token for another robot is
+// PERMISSION_DENIED "robot: a robot token may <action> only for its own robot 'NAME'".
+absl::StatusOr<Principal> AuthenticateForRobot(const Authenticator& authenticator,
+                                               const grpc::ServerContext& context,
+                                               const std::string& robot, const char* action);
 
 }  // namespace adit::server

@@ -474,12 +474,8 @@ absl::StatusOr<adit::v1::PlanRouteResponse> MapServiceImpl::Route(
 grpc::Status MapServiceImpl::PlanRoute(grpc::ServerContext* context,
                                        const adit::v1::PlanRouteRequest* request,
                                        adit::v1::PlanRouteResponse* response) {
-  auto principal = AuthenticateCall(*authenticator_, *context);
+  auto principal = AuthenticateForRobot(*authenticator_, *context, request->robot(), "plan");
   if (!principal.ok()) return ToGrpc(principal.status());
-  if (principal->role == Role::kRobot && principal->robot != request->robot()) {
-    return ToGrpc(absl::PermissionDeniedError(
-        absl::StrCat("robot: a robot token may plan only for its own robot '", principal->robot, "'")));
-  }
   if (gate_ != nullptr) {
     if (absl::Status s = gate_->Check(); !s.ok()) return ToGrpc(s);
   }

@@ -109,7 +109,8 @@ absl::StatusOr<int> JoinReview::Review(DecideReport* report) {
       continue;
     }
     const auto contradicted = [&](Seen* seen) {
-      const std::optional<Alternative> alternative = BestAlternative(robots.first, robots.second, members);
+      const std::optional<Alternative> alternative =
+          BestAlternative(robots.first, robots.second, members);
       *seen = Seen{members, Violations(members),
                    static_cast<int>(backtracking.ConflictsNaming(members).size()),
                    alternative ? static_cast<int>(alternative->size()) : 0};
